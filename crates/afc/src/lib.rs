@@ -1,0 +1,7 @@
+//! # afc
+//!
+//! The adaptive fuzzy controller and the control loop (issue: adaptive and afc).
+//!
+//! Not implemented yet: this crate is a placeholder in the workspace so that the
+//! layout builds; see the open issue that fills it.
+#![cfg_attr(not(feature = "std"), no_std)]

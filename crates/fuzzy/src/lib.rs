@@ -1,0 +1,7 @@
+//! # fuzzy
+//!
+//! Takagi-Sugeno fuzzy engine and the paper's tuner (issue: fuzzy).
+//!
+//! Not implemented yet: this crate is a placeholder in the workspace so that the
+//! layout builds; see the open issue that fills it.
+#![cfg_attr(not(feature = "std"), no_std)]

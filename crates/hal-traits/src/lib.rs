@@ -1,0 +1,392 @@
+//! # hal-traits: the rig as the controller sees it
+//!
+//! The hydraulic Stewart platform is reached through exactly these interfaces,
+//! whether it is the simulated plant (`hal-sim`) or a real rig PC (`hal-linux`):
+//!
+//! - six LVDT channels, read as raw volts ([`LegSensors::read_lvdt_v`]); the
+//!   calibrated leg length is `y = a x + b` per leg ([`LvdtCalibration`], the
+//!   paper's Section 7);
+//! - six Hall current channels on the valve driver board, read in amperes
+//!   ([`LegSensors::read_hall_a`]); what the current means as a leg force is a
+//!   calibration of the controller's, not of the hardware;
+//! - six valve command outputs in volts ([`ValveOutputs::write_valves`]). The
+//!   +-10 V limit is the contract of the type [`ValveCommand`]: a command can only
+//!   be built clamped and finite, so no caller can forget it and no driver can be
+//!   handed a NaN;
+//! - a valve-enable / interlock output ([`ValveOutputs::set_valve_enable`]);
+//! - the loop's time base ([`TimeBase`]): on the rig, [`TimeBase::wait_next_period`]
+//!   sleeps until the next absolute deadline; in the simulation, it advances the
+//!   plant by one control period. This is what lets one control loop run in both
+//!   worlds.
+//!
+//! embedded-hal 1.0 has no ADC or DAC traits, so a driver for an SPI converter
+//! implements these traits on top of its `SpiDevice`; a Linux IIO sysfs backend
+//! implements them on files. Errors ([`HalError`]) say which channel failed and how.
+//!
+//! The crate is `no_std` (build with `--no-default-features`) and allocates nothing.
+//!
+//! ```
+//! use hal_traits::{LvdtCalibration, ValveCommand, LEGS, VALVE_LIMIT_V};
+//!
+//! // A command is clamped by construction and NaN is refused.
+//! let cmd = ValveCommand::new([12.0, -3.0, 0.0, 0.5, -11.0, 9.99]).unwrap();
+//! assert_eq!(cmd.volts()[0], VALVE_LIMIT_V);
+//! assert_eq!(cmd.volts()[4], -VALVE_LIMIT_V);
+//! assert!(ValveCommand::new([f64::NAN; LEGS]).is_err());
+//!
+//! // Calibrated leg length y = a x + b.
+//! let cal = LvdtCalibration { gain_m_per_v: [0.03; LEGS], offset_m: [1.3; LEGS] };
+//! let mut lengths = [0.0; LEGS];
+//! cal.apply(&[0.0, 1.0, -1.0, 0.0, 0.0, 10.0], &mut lengths);
+//! assert!((lengths[1] - 1.33).abs() < 1e-12);
+//! ```
+#![cfg_attr(not(feature = "std"), no_std)]
+#![deny(missing_docs)]
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+
+/// Number of legs (and of each kind of channel) on a Stewart platform.
+pub const LEGS: usize = 6;
+
+/// Magnitude of the valve command range, volts: commands live in `[-10, 10]` V.
+pub const VALVE_LIMIT_V: f64 = 10.0;
+
+/// Which kind of channel an error or a reading concerns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChannelKind {
+    /// LVDT leg displacement sensor (raw volts).
+    Lvdt,
+    /// Hall current sensor on the valve driver (amperes).
+    Hall,
+    /// Valve command output (volts).
+    Valve,
+    /// Valve-enable / interlock output.
+    Enable,
+    /// Watchdog heartbeat output.
+    Heartbeat,
+    /// The loop's clock.
+    Clock,
+}
+
+impl core::fmt::Display for ChannelKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            ChannelKind::Lvdt => "LVDT",
+            ChannelKind::Hall => "Hall",
+            ChannelKind::Valve => "valve",
+            ChannelKind::Enable => "valve enable",
+            ChannelKind::Heartbeat => "heartbeat",
+            ChannelKind::Clock => "clock",
+        })
+    }
+}
+
+/// One channel: its kind and, for per-leg channels, the leg index (0-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Channel {
+    /// The kind of channel.
+    pub kind: ChannelKind,
+    /// The leg (0..6) for per-leg channels, `None` for global ones.
+    pub leg: Option<u8>,
+}
+
+impl Channel {
+    /// A per-leg channel (`leg` is 0-based).
+    pub const fn leg(kind: ChannelKind, leg: usize) -> Self {
+        Channel {
+            kind,
+            leg: Some(leg as u8),
+        }
+    }
+    /// A global channel (enable, heartbeat, clock).
+    pub const fn global(kind: ChannelKind) -> Self {
+        Channel { kind, leg: None }
+    }
+}
+
+impl core::fmt::Display for Channel {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self.leg {
+            // Legs are numbered 1..6 for people, as on the rig's wiring.
+            Some(l) => write!(f, "{} channel of leg {}", self.kind, l as usize + 1),
+            None => write!(f, "{} channel", self.kind),
+        }
+    }
+}
+
+/// How a channel failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FaultKind {
+    /// The bus transfer (SPI, file read/write) failed.
+    Bus,
+    /// The device did not answer in time.
+    Timeout,
+    /// The device answered with something that is not a reading (parse error,
+    /// bad frame, wrong channel id).
+    BadData,
+    /// The reading is not a finite number.
+    NotFinite,
+    /// The reading is outside what the converter can produce.
+    OutOfRange,
+    /// The device or channel is not there (unplugged, not configured).
+    Missing,
+    /// The backend does not offer this channel.
+    Unsupported,
+}
+
+impl core::fmt::Display for FaultKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            FaultKind::Bus => "bus transfer failed",
+            FaultKind::Timeout => "device timed out",
+            FaultKind::BadData => "device returned malformed data",
+            FaultKind::NotFinite => "reading is not finite",
+            FaultKind::OutOfRange => "reading out of the converter's range",
+            FaultKind::Missing => "device or channel missing",
+            FaultKind::Unsupported => "not supported by this backend",
+        })
+    }
+}
+
+/// An error from the hardware layer: which channel, and how it failed.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum HalError {
+    /// A read from a sensor channel failed.
+    #[error("reading the {channel} failed: {fault}")]
+    Read {
+        /// The channel.
+        channel: Channel,
+        /// What went wrong.
+        fault: FaultKind,
+    },
+    /// A write to an output channel failed.
+    #[error("writing the {channel} failed: {fault}")]
+    Write {
+        /// The channel.
+        channel: Channel,
+        /// What went wrong.
+        fault: FaultKind,
+    },
+    /// A valve command was refused before it reached the hardware because it
+    /// was not a finite number.
+    #[error("valve command for leg {} is not finite", leg + 1)]
+    NonFiniteCommand {
+        /// The leg (0-based) whose command was not finite.
+        leg: usize,
+    },
+    /// The time base could not keep the period (the loop is late by this much).
+    #[error("control period overrun by {late_s:.6} s")]
+    Overrun {
+        /// How late the wake-up was, seconds.
+        late_s: f64,
+    },
+    /// The time base failed (clock read or sleep error).
+    #[error("the loop's clock failed: {fault}")]
+    Clock {
+        /// What went wrong.
+        fault: FaultKind,
+    },
+}
+
+/// A set of six valve commands, in volts, clamped to `[-10, 10]` V and finite.
+///
+/// This is the only way to hand a command to [`ValveOutputs::write_valves`], so
+/// the clamp is part of the interface's contract: a driver may rely on it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValveCommand {
+    volts: [f64; LEGS],
+}
+
+impl ValveCommand {
+    /// All valves at null (0 V): spools centred, no flow.
+    pub const NULL: ValveCommand = ValveCommand {
+        volts: [0.0; LEGS],
+    };
+
+    /// Clamp six commands to `[-10, 10]` V. A NaN is refused with the leg it was
+    /// found on; infinities are clamped like any other out-of-range value.
+    pub fn new(volts: [f64; LEGS]) -> Result<Self, HalError> {
+        let mut out = [0.0; LEGS];
+        for (leg, (o, v)) in out.iter_mut().zip(volts.iter()).enumerate() {
+            if v.is_nan() {
+                return Err(HalError::NonFiniteCommand { leg });
+            }
+            *o = v.clamp(-VALVE_LIMIT_V, VALVE_LIMIT_V);
+        }
+        Ok(ValveCommand { volts: out })
+    }
+
+    /// The clamped commands, volts.
+    pub const fn volts(&self) -> &[f64; LEGS] {
+        &self.volts
+    }
+
+    /// Which legs were clamped when this command was built from `requested`.
+    pub fn saturated(requested: &[f64; LEGS]) -> [bool; LEGS] {
+        let mut s = [false; LEGS];
+        for (o, r) in s.iter_mut().zip(requested.iter()) {
+            *o = r.abs() >= VALVE_LIMIT_V;
+        }
+        s
+    }
+}
+
+impl Default for ValveCommand {
+    fn default() -> Self {
+        Self::NULL
+    }
+}
+
+/// The LVDT calibration of the paper's Section 7: leg length `y = a x + b`, with
+/// `x` the raw LVDT voltage, per leg.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LvdtCalibration {
+    /// Gain `a` per leg, metres per volt.
+    pub gain_m_per_v: [f64; LEGS],
+    /// Offset `b` per leg, metres.
+    pub offset_m: [f64; LEGS],
+}
+
+impl LvdtCalibration {
+    /// Calibrated leg lengths (m) from raw LVDT volts: `y = a x + b`.
+    pub fn apply(&self, raw_v: &[f64; LEGS], leg_length_m: &mut [f64; LEGS]) {
+        for i in 0..LEGS {
+            leg_length_m[i] = self.gain_m_per_v[i] * raw_v[i] + self.offset_m[i];
+        }
+    }
+}
+
+/// The sensor side of the rig: six LVDT and six Hall channels.
+///
+/// Implementations return the readings as the converter gives them, converted to
+/// volts (LVDT) and amperes (Hall). A reading that the converter cannot produce
+/// is reported as an error naming the channel; plausibility (rates, stuck
+/// channels, ranges of a working leg) is the supervisor's job, not the driver's.
+pub trait LegSensors {
+    /// Read the six LVDT channels, raw volts.
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError>;
+
+    /// Read the six Hall current channels of the valve drivers, amperes.
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError>;
+
+    /// Read the six legs' chamber pressures `(P1, P2)` in pascals, for rigs that
+    /// have pressure transducers. The default says the backend has none.
+    fn read_chamber_pressures_pa(
+        &mut self,
+        _out: &mut [(f64, f64); LEGS],
+    ) -> Result<(), HalError> {
+        Err(HalError::Read {
+            channel: Channel::global(ChannelKind::Hall),
+            fault: FaultKind::Unsupported,
+        })
+    }
+}
+
+/// The output side of the rig: six valve commands and the valve-enable line.
+pub trait ValveOutputs {
+    /// Write six valve commands. The values are already clamped and finite (the
+    /// contract of [`ValveCommand`]).
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError>;
+
+    /// Switch the valve-enable / interlock output. With enable off, the valves
+    /// must not move whatever is written to them (on a rig, the driver board
+    /// cuts the coil current).
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError>;
+
+    /// Toggle the external watchdog heartbeat, if the rig has one. The default
+    /// does nothing.
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        Ok(())
+    }
+}
+
+/// What the time base reports at each period boundary.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Tick {
+    /// Index of the period that starts now (0 for the first).
+    pub index: u64,
+    /// Time since the loop started, seconds (the scheduled time, not the wake-up).
+    pub t_s: f64,
+    /// How late the wake-up was relative to the deadline, seconds (0 in the sim).
+    pub late_s: f64,
+    /// Periods missed since the previous tick (0 when on time).
+    pub missed: u32,
+}
+
+/// The loop's time base.
+///
+/// On the rig, [`TimeBase::wait_next_period`] sleeps to the next absolute
+/// deadline. In the simulation it advances the plant by one control period,
+/// holding the last valve command. Either way, after it returns the sensors show
+/// the world at the new tick.
+pub trait TimeBase {
+    /// The control period, seconds.
+    fn period_s(&self) -> f64;
+
+    /// Wait for (or simulate up to) the next period boundary.
+    fn wait_next_period(&mut self) -> Result<Tick, HalError>;
+}
+
+/// Everything a control loop needs: sensors, valve outputs and a time base.
+pub trait Rig: LegSensors + ValveOutputs + TimeBase {}
+
+impl<T: LegSensors + ValveOutputs + TimeBase> Rig for T {}
+
+/// Check that six readings are finite, naming the first channel that is not.
+pub fn check_finite(kind: ChannelKind, values: &[f64; LEGS]) -> Result<(), HalError> {
+    for (leg, v) in values.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(HalError::Read {
+                channel: Channel::leg(kind, leg),
+                fault: FaultKind::NotFinite,
+            });
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clamp_is_the_contract() {
+        let c = ValveCommand::new([10.5, -10.5, f64::INFINITY, f64::NEG_INFINITY, 3.0, -3.0])
+            .unwrap();
+        assert_eq!(c.volts(), &[10.0, -10.0, 10.0, -10.0, 3.0, -3.0]);
+    }
+
+    #[test]
+    fn nan_names_the_leg() {
+        let mut v = [0.0; LEGS];
+        v[3] = f64::NAN;
+        assert_eq!(
+            ValveCommand::new(v),
+            Err(HalError::NonFiniteCommand { leg: 3 })
+        );
+    }
+
+    #[test]
+    fn check_finite_names_channel() {
+        let mut v = [1.0; LEGS];
+        v[5] = f64::INFINITY;
+        let e = check_finite(ChannelKind::Lvdt, &v).unwrap_err();
+        assert_eq!(
+            e,
+            HalError::Read {
+                channel: Channel::leg(ChannelKind::Lvdt, 5),
+                fault: FaultKind::NotFinite
+            }
+        );
+        #[cfg(feature = "std")]
+        assert_eq!(
+            std::format!("{e}"),
+            "reading the LVDT channel of leg 6 failed: reading is not finite"
+        );
+    }
+
+    #[test]
+    fn saturated_flags() {
+        let s = ValveCommand::saturated(&[10.0, 9.9, -12.0, 0.0, -10.0, 1.0]);
+        assert_eq!(s, [true, false, true, false, true, false]);
+    }
+}

@@ -1,0 +1,7 @@
+//! # hydraulic-model
+//!
+//! Servo-valve hydraulic cylinder model (issue: hydraulic-model, hal-traits, hal-sim).
+//!
+//! Not implemented yet: this crate is a placeholder in the workspace so that the
+//! layout builds; see the open issue that fills it.
+#![cfg_attr(not(feature = "std"), no_std)]

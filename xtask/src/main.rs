@@ -1,0 +1,28 @@
+//! `cargo xtask`: the project's tasks, one module per task.
+//!
+//! The alias in `.cargo/config.toml` runs this binary in the release profile, so
+//! simulations and numerics never run in a debug build.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// The project's tasks.
+#[derive(Parser)]
+#[command(name = "cargo xtask", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    task: Task,
+}
+
+#[derive(Subcommand)]
+enum Task {
+    /// Run the paper's controller comparison in simulation.
+    Sim,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.task {
+        Task::Sim => anyhow::bail!("`cargo xtask sim` is not implemented yet (see the open issues)"),
+    }
+}
