@@ -23,6 +23,8 @@ enum Task {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
-        Task::Sim => anyhow::bail!("`cargo xtask sim` is not implemented yet (see the open issues)"),
+        Task::Sim => {
+            anyhow::bail!("`cargo xtask sim` is not implemented yet (see the open issues)")
+        }
     }
 }

@@ -42,7 +42,10 @@
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
-#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+#![cfg_attr(
+    not(test),
+    warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
 /// Number of legs (and of each kind of channel) on a Stewart platform.
 pub const LEGS: usize = 6;
@@ -198,9 +201,7 @@ pub struct ValveCommand {
 
 impl ValveCommand {
     /// All valves at null (0 V): spools centred, no flow.
-    pub const NULL: ValveCommand = ValveCommand {
-        volts: [0.0; LEGS],
-    };
+    pub const NULL: ValveCommand = ValveCommand { volts: [0.0; LEGS] };
 
     /// Clamp six commands to `[-10, 10]` V. A NaN is refused with the leg it was
     /// found on; infinities are clamped like any other out-of-range value.
@@ -270,10 +271,7 @@ pub trait LegSensors {
 
     /// Read the six legs' chamber pressures `(P1, P2)` in pascals, for rigs that
     /// have pressure transducers. The default says the backend has none.
-    fn read_chamber_pressures_pa(
-        &mut self,
-        _out: &mut [(f64, f64); LEGS],
-    ) -> Result<(), HalError> {
+    fn read_chamber_pressures_pa(&mut self, _out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
         Err(HalError::Read {
             channel: Channel::global(ChannelKind::Hall),
             fault: FaultKind::Unsupported,
@@ -350,8 +348,8 @@ mod tests {
 
     #[test]
     fn clamp_is_the_contract() {
-        let c = ValveCommand::new([10.5, -10.5, f64::INFINITY, f64::NEG_INFINITY, 3.0, -3.0])
-            .unwrap();
+        let c =
+            ValveCommand::new([10.5, -10.5, f64::INFINITY, f64::NEG_INFINITY, 3.0, -3.0]).unwrap();
         assert_eq!(c.volts(), &[10.0, -10.0, 10.0, -10.0, 3.0, -3.0]);
     }
 
