@@ -140,6 +140,8 @@ pub struct SlotineLi<const N: usize, const P: usize> {
     period_s: f64,
     theta_hat: SVector<f64, P>,
     y: SMatrix<f64, N, P>,
+    s: SVector<f64, N>,
+    pending: bool,
 }
 
 impl<const N: usize, const P: usize> SlotineLi<N, P> {
@@ -162,6 +164,8 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
             period_s,
             theta_hat,
             y: SMatrix::zeros(),
+            s: SVector::zeros(),
+            pending: false,
         })
     }
 
@@ -191,8 +195,9 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         &self.y
     }
 
-    /// One sample of the law (14)-(15). `pause_adaptation` freezes `theta_hat`
-    /// for this sample (no wind-up while an actuator is saturated).
+    /// One sample of the law (14)-(15): [`SlotineLi::control`] then
+    /// [`SlotineLi::adapt`]. `pause_adaptation` freezes `theta_hat` for this
+    /// sample (no wind-up while an actuator is saturated).
     pub fn step<M: LinearInParameters<N, P>>(
         &mut self,
         model: &M,
@@ -201,6 +206,22 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         reference: &Reference<N>,
         pause_adaptation: bool,
     ) -> Result<AdaptiveOutput<N>, StepError<M::Error>> {
+        let mut out = self.control(model, state, reference)?;
+        out.adapted = self.adapt(projection, pause_adaptation);
+        Ok(out)
+    }
+
+    /// The control half of a sample, (11)-(14): forms the regressor at the
+    /// estimate and returns `tau_d` with the current `theta_hat`. The regressor
+    /// and `s` are kept for [`SlotineLi::adapt`], which a caller runs once it
+    /// knows whether the actuators saturated. `adapted` is false in the result.
+    pub fn control<M: LinearInParameters<N, P>>(
+        &mut self,
+        model: &M,
+        state: &StateEstimate<N>,
+        reference: &Reference<N>,
+    ) -> Result<AdaptiveOutput<N>, StepError<M::Error>> {
+        self.pending = false;
         check_finite("q_hat", &state.q)?;
         check_finite("q_dot_hat", &state.q_dot)?;
         check_finite("q_d", &reference.q)?;
@@ -223,17 +244,9 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         if tau_d.iter().any(|v| !v.is_finite()) {
             return Err(StepError::NonFiniteOutput);
         }
-
-        let adapted = !pause_adaptation && s.norm() > self.gains.adaptation_deadzone;
-        if adapted {
-            let grad = y.transpose() * s;
-            let update = self.gains.gamma.component_mul(&grad) * self.period_s;
-            if update.iter().all(|v| v.is_finite()) {
-                self.theta_hat -= update;
-                projection.project(&mut self.theta_hat);
-            }
-        }
         self.y = y;
+        self.s = s;
+        self.pending = true;
         Ok(AdaptiveOutput {
             tau_d,
             tau_model,
@@ -241,8 +254,30 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
             s,
             q_dot_r,
             q_ddot_r,
-            adapted,
+            adapted: false,
         })
+    }
+
+    /// The adaptation half of a sample, (15): `theta_hat <- Proj(theta_hat - T
+    /// Gamma Y^T s)` with the regressor and `s` of the last successful
+    /// [`SlotineLi::control`]. Does nothing (returns false) when paused, inside
+    /// the dead zone, when no control step is pending, or when the update is not
+    /// finite. Returns whether the estimate was updated.
+    pub fn adapt(&mut self, projection: &impl Projection<P>, pause_adaptation: bool) -> bool {
+        if !core::mem::replace(&mut self.pending, false) {
+            return false;
+        }
+        if pause_adaptation || self.s.norm() <= self.gains.adaptation_deadzone {
+            return false;
+        }
+        let grad = self.y.transpose() * self.s;
+        let update = self.gains.gamma.component_mul(&grad) * self.period_s;
+        if update.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.theta_hat -= update;
+        projection.project(&mut self.theta_hat);
+        true
     }
 }
 
