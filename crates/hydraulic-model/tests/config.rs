@@ -1,0 +1,159 @@
+//! `configs/hydraulics.toml`: the shipped file loads to the reference leg, and
+//! bad files are refused with file, key, line and reason.
+
+use hydraulic_model::{ActuatorParams, ConfigError, load_params, params_from_toml_str};
+
+const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/hydraulics.toml");
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * (a.abs() + b.abs())
+}
+
+#[test]
+fn shipped_file_is_the_reference_leg() {
+    let p = load_params(SHIPPED).unwrap();
+    let r = ActuatorParams::reference();
+    let pairs = [
+        (p.cylinder.cap_area_m2, r.cylinder.cap_area_m2),
+        (p.cylinder.annulus_area_m2, r.cylinder.annulus_area_m2),
+        (p.cylinder.stroke_m, r.cylinder.stroke_m),
+        (p.cylinder.cap_dead_volume_m3, r.cylinder.cap_dead_volume_m3),
+        (p.cylinder.rod_dead_volume_m3, r.cylinder.rod_dead_volume_m3),
+        (p.oil.bulk_modulus_pa, r.oil.bulk_modulus_pa),
+        (p.oil.density_kg_m3, r.oil.density_kg_m3),
+        (p.oil.cavitation_knee_pa, r.oil.cavitation_knee_pa),
+        (p.oil.vapour_pressure_pa, r.oil.vapour_pressure_pa),
+        (p.supply.supply_pa, r.supply.supply_pa),
+        (p.supply.return_pa, r.supply.return_pa),
+        (
+            p.valve.flow_gain_m3_s_per_sqrt_pa,
+            r.valve.flow_gain_m3_s_per_sqrt_pa,
+        ),
+        (p.valve.discharge_coefficient, r.valve.discharge_coefficient),
+        (p.valve.laminar_band_pa, r.valve.laminar_band_pa),
+        (
+            p.valve.spool_natural_frequency_rad_s,
+            r.valve.spool_natural_frequency_rad_s,
+        ),
+        (p.valve.spool_damping_ratio, r.valve.spool_damping_ratio),
+        (p.valve.command_full_scale_v, r.valve.command_full_scale_v),
+        (p.valve.spool_limit, r.valve.spool_limit),
+        (
+            p.internal_leakage_m3_s_per_pa,
+            r.internal_leakage_m3_s_per_pa,
+        ),
+        (p.friction.viscous_n_s_per_m, r.friction.viscous_n_s_per_m),
+        (p.friction.coulomb_n, r.friction.coulomb_n),
+        (
+            p.friction.coulomb_smoothing_m_s,
+            r.friction.coulomb_smoothing_m_s,
+        ),
+        (p.end_stops.stiffness_n_per_m, r.end_stops.stiffness_n_per_m),
+        (p.end_stops.damping_n_s_per_m, r.end_stops.damping_n_s_per_m),
+        (p.end_stops.damping_ramp_m, r.end_stops.damping_ramp_m),
+    ];
+    for (i, (a, b)) in pairs.iter().enumerate() {
+        assert!(close(*a, *b), "field {i}: {a} vs {b}");
+    }
+    // SPEC: Ci = 1e-13 m^3/(s Pa), Kq = 5.35e-7.
+    assert!(close(p.internal_leakage_m3_s_per_pa, 1e-13));
+}
+
+fn shipped_text() -> String {
+    std::fs::read_to_string(SHIPPED).unwrap()
+}
+
+fn line_of(text: &str, needle: &str) -> usize {
+    text.lines().position(|l| l.starts_with(needle)).unwrap() + 1
+}
+
+#[test]
+fn negative_value_names_key_and_line() {
+    let text = shipped_text().replace("bore_mm = 32.0", "bore_mm = -32.0");
+    let e = params_from_toml_str(&text, "h.toml").unwrap_err();
+    match &e {
+        ConfigError::Invalid {
+            file,
+            line,
+            key,
+            reason,
+            ..
+        } => {
+            assert_eq!(file, "h.toml");
+            assert_eq!(key, "cylinder.bore_mm");
+            assert_eq!(*line, line_of(&text, "bore_mm"));
+            assert!(reason.contains("greater than zero"));
+        }
+        other => panic!("wrong error {other:?}"),
+    }
+    let msg = e.to_string();
+    assert!(
+        msg.starts_with("h.toml:") && msg.contains("cylinder.bore_mm"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn cross_checks() {
+    let text = shipped_text().replace("rod_mm = 20.0", "rod_mm = 40.0");
+    let e = params_from_toml_str(&text, "h.toml").unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::Invalid { key, .. } if key == "cylinder.rod_mm"),
+        "{e}"
+    );
+
+    let text = shipped_text().replace("return_pressure_bar = 2.0", "return_pressure_bar = 150.0");
+    let e = params_from_toml_str(&text, "h.toml").unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::Invalid { key, .. } if key == "supply.return_pressure_bar"),
+        "{e}"
+    );
+
+    let text = shipped_text().replace(
+        "discharge_coefficient = 0.61",
+        "discharge_coefficient = 1.5",
+    );
+    let e = params_from_toml_str(&text, "h.toml").unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::Invalid { key, .. } if key == "valve.discharge_coefficient"),
+        "{e}"
+    );
+
+    let text = shipped_text().replace("bulk_modulus_bar = 7000.0", "bulk_modulus_bar = nan");
+    let e = params_from_toml_str(&text, "h.toml").unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::Invalid { key, reason, .. } if key == "oil.bulk_modulus_bar" && reason.contains("finite")),
+        "{e}"
+    );
+}
+
+#[test]
+fn missing_unknown_and_malformed_keys() {
+    let text = shipped_text().replace("stroke_mm = 600.0", "");
+    let e = params_from_toml_str(&text, "h.toml").unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::Parse { message, .. } if message.contains("stroke_mm")),
+        "{e}"
+    );
+
+    let text = shipped_text().replace("stroke_mm = 600.0", "stroke_m = 0.6");
+    let e = params_from_toml_str(&text, "h.toml").unwrap_err();
+    match &e {
+        ConfigError::Parse { line, message, .. } => {
+            assert!(message.contains("stroke_m"), "{message}");
+            assert_eq!(*line, line_of(&text, "stroke_m"));
+        }
+        other => panic!("{other:?}"),
+    }
+
+    let text = shipped_text().replace("coulomb_n = 50.0", "coulomb_n = \"fifty\"");
+    let e = params_from_toml_str(&text, "h.toml").unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::Parse { line, .. } if *line == line_of(&text, "coulomb_n")),
+        "{e}"
+    );
+
+    let e = load_params("/nonexistent/hydraulics.toml").unwrap_err();
+    assert!(matches!(e, ConfigError::Io { .. }));
+    assert!(e.to_string().contains("/nonexistent/hydraulics.toml"));
+}
