@@ -29,3 +29,8 @@
 extern crate std;
 
 pub mod drivers;
+
+#[cfg(feature = "std")]
+pub mod config;
+#[cfg(feature = "std")]
+pub mod tomlspan;

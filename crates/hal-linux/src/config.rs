@@ -1,0 +1,833 @@
+//! `configs/rig.toml`: which I/O backend, which converter channel each leg's
+//! LVDT, Hall and valve is wired to, the GPIO lines, the real-time settings,
+//! the supervisor's limits and where the calibration lives.
+//!
+//! [`RigConfig::load`] parses and checks the file; every refusal names the file,
+//! the key and (where it can be found) the line. Values are converted to SI on
+//! load: a key that carries an engineer unit says so (`following_error_max_mm`).
+//! Relative paths in the file are relative to the file's own directory.
+//!
+//! ```
+//! use hal_linux::config::{Backend, RigConfig};
+//! let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/rig.toml")).unwrap();
+//! let cfg = RigConfig::from_str(&text, "configs/rig.toml".as_ref()).unwrap();
+//! assert_eq!(cfg.backend, Backend::Iio);
+//! assert_eq!(cfg.legs.len(), 6);
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use hal_traits::LEGS;
+use serde::Deserialize;
+
+use crate::tomlspan::{Checker, ConfigError, read};
+
+/// Which I/O backend drives the converters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// Linux IIO drivers through sysfs (`in_voltageN_raw`, `out_voltageN_raw`).
+    Iio,
+    /// Direct SPI (spidev) with this crate's drivers.
+    Spi,
+}
+
+/// A converter channel: a device named in `[iio.devices]` or `[spi.devices]`
+/// and a channel number on it.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelRef {
+    /// The device's name in this file.
+    pub device: String,
+    /// Channel number on the device (0-based, as the device numbers them).
+    pub channel: u32,
+}
+
+/// The wiring of one leg.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LegChannels {
+    /// The LVDT (leg length) input.
+    pub lvdt: ChannelRef,
+    /// The Hall current sensor input.
+    pub hall: ChannelRef,
+    /// The valve command output.
+    pub valve: ChannelRef,
+    /// Hall sensor sensitivity, volts per ampere (datasheet value).
+    pub hall_v_per_a: f64,
+}
+
+/// How an IIO device is found under the sysfs root.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IioDeviceRef {
+    /// Match the device's `name` attribute (the driver name, e.g. `ads8688`);
+    /// must be unique among the devices present.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Match the device's `label` attribute (from the device tree).
+    #[serde(default)]
+    pub label: Option<String>,
+    /// The device directory, absolute or relative to `sysfs_root`
+    /// (e.g. `iio:device0`).
+    #[serde(default)]
+    pub path: Option<PathBuf>,
+}
+
+/// `[iio]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IioConfig {
+    /// Where the IIO devices are listed (default `/sys/bus/iio/devices`).
+    #[serde(default = "default_sysfs_root")]
+    pub sysfs_root: PathBuf,
+    /// Devices by the names the legs use.
+    pub devices: BTreeMap<String, IioDeviceRef>,
+}
+
+fn default_sysfs_root() -> PathBuf {
+    PathBuf::from("/sys/bus/iio/devices")
+}
+
+/// ADS8688 input range in `rig.toml`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdcRange {
+    /// +-10.24 V.
+    Bipolar10_24V,
+    /// +-5.12 V.
+    Bipolar5_12V,
+    /// +-2.56 V.
+    Bipolar2_56V,
+    /// 0..10.24 V.
+    Unipolar10_24V,
+    /// 0..5.12 V.
+    Unipolar5_12V,
+}
+
+impl From<AdcRange> for crate::drivers::ads8688::Range {
+    fn from(r: AdcRange) -> Self {
+        use crate::drivers::ads8688::Range as R;
+        match r {
+            AdcRange::Bipolar10_24V => R::Bipolar10_24V,
+            AdcRange::Bipolar5_12V => R::Bipolar5_12V,
+            AdcRange::Bipolar2_56V => R::Bipolar2_56V,
+            AdcRange::Unipolar10_24V => R::Unipolar10_24V,
+            AdcRange::Unipolar5_12V => R::Unipolar5_12V,
+        }
+    }
+}
+
+/// AD5754 data coding (how BIN/2sCOMP is strapped).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DacCoding {
+    /// Offset binary.
+    OffsetBinary,
+    /// Two's complement.
+    TwosComplement,
+}
+
+/// One SPI converter.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum SpiDevice {
+    /// A TI ADS8688 ADC.
+    Ads8688 {
+        /// The spidev node, e.g. `/dev/spidev0.0`.
+        spidev: PathBuf,
+        /// SCLK, Hz (the ADS8688 takes up to 17 MHz).
+        max_speed_hz: u32,
+        /// Input range of every channel used.
+        range: AdcRange,
+        /// Reference voltage, volts (4.096 internal).
+        #[serde(default = "default_ads_vref")]
+        vref_v: f64,
+    },
+    /// An AD5754 DAC.
+    Ad5754 {
+        /// The spidev node.
+        spidev: PathBuf,
+        /// SCLK, Hz (the AD5754 takes up to 30 MHz).
+        max_speed_hz: u32,
+        /// Data coding.
+        coding: DacCoding,
+        /// Reference voltage, volts (2.5 nominal).
+        #[serde(default = "default_dac_vref")]
+        vref_v: f64,
+    },
+}
+
+fn default_ads_vref() -> f64 {
+    crate::drivers::ads8688::INTERNAL_VREF_V
+}
+fn default_dac_vref() -> f64 {
+    crate::drivers::ad5754::NOMINAL_VREF_V
+}
+
+impl SpiDevice {
+    fn channels(&self) -> u32 {
+        match self {
+            SpiDevice::Ads8688 { .. } => crate::drivers::ads8688::CHANNELS as u32,
+            SpiDevice::Ad5754 { .. } => crate::drivers::ad5754::CHANNELS as u32,
+        }
+    }
+    fn is_adc(&self) -> bool {
+        matches!(self, SpiDevice::Ads8688 { .. })
+    }
+}
+
+/// `[spi]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpiConfig {
+    /// Devices by the names the legs use.
+    pub devices: BTreeMap<String, SpiDevice>,
+}
+
+/// A digital output line.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum GpioLine {
+    /// A line of a GPIO character device.
+    Cdev {
+        /// The chip, e.g. `/dev/gpiochip0` or `gpiochip0`.
+        chip: PathBuf,
+        /// The line offset on the chip.
+        line: u32,
+        /// The line is active low (enable = physical low).
+        #[serde(default)]
+        active_low: bool,
+    },
+    /// A file written with `0` / `1` (the simulated rig, or a test).
+    File {
+        /// The file.
+        file: PathBuf,
+    },
+}
+
+/// `[gpio]`.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpioConfig {
+    /// The valve-enable / interlock output (on = valves may move).
+    pub valve_enable: GpioLine,
+    /// The external watchdog's heartbeat input, toggled once per period.
+    #[serde(default)]
+    pub heartbeat: Option<GpioLine>,
+}
+
+/// `[realtime]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeConfig {
+    /// Control period, seconds.
+    pub period_s: f64,
+    /// SCHED_FIFO priority, 1..=99.
+    pub priority: i32,
+    /// CPU to pin the loop thread to (none: leave the affinity alone).
+    #[serde(default)]
+    pub cpu: Option<usize>,
+    /// Lock all current and future memory (mlockall).
+    pub lock_memory: bool,
+    /// Run anyway, with a warning, if the real-time settings cannot be applied.
+    pub allow_unprivileged: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SupervisorToml {
+    lvdt_range_v: [f64; 2],
+    hall_range_a: [f64; 2],
+    leg_length_range_m: [f64; 2],
+    max_leg_speed_m_per_s: f64,
+    stuck_window_s: f64,
+    lvdt_noise_band_mm: f64,
+    stuck_min_command_v: f64,
+    following_error_max_mm: f64,
+    soft_end_stop_mm: f64,
+    force_max_n: f64,
+    fk_residual_max_mm: f64,
+    deadline_misses_max: u32,
+    park_position_m: [f64; 3],
+    park_attitude_deg: [f64; 3],
+    park_speed_m_per_s: f64,
+    park_tolerance_mm: f64,
+    park_timeout_s: f64,
+}
+
+/// The supervisor's limits, SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SupervisorLimits {
+    /// Plausible raw LVDT voltage, `[min, max]` V (beyond: wire break, short).
+    pub lvdt_range_v: [f64; 2],
+    /// Plausible Hall current, `[min, max]` A.
+    pub hall_range_a: [f64; 2],
+    /// Leg length end stops, `[min, max]` m.
+    pub leg_length_range_m: [f64; 2],
+    /// Largest physically possible leg speed, m/s (rate-of-change check).
+    pub max_leg_speed_m_per_s: f64,
+    /// Stuck sensor: no change over this window while commanded hard, s.
+    pub stuck_window_s: f64,
+    /// The LVDT's noise band, m: a reading that stays within it over
+    /// `stuck_window_s` is stuck; the rate check allows this much on top of
+    /// `max_leg_speed_m_per_s * period`.
+    pub lvdt_noise_band_m: f64,
+    /// Stuck sensor: only checked when |valve command| exceeds this, V.
+    pub stuck_min_command_v: f64,
+    /// Largest tolerated leg following error, m.
+    pub following_error_max_m: f64,
+    /// Width of the soft end-stop zone inside each end stop, m.
+    pub soft_end_stop_m: f64,
+    /// Largest plausible |leg force|, N.
+    pub force_max_n: f64,
+    /// Largest tolerated forward-kinematics residual, m.
+    pub fk_residual_max_m: f64,
+    /// Consecutive missed deadlines that trip a fault.
+    pub deadline_misses_max: u32,
+    /// Park pose `[x, y, z, psi, theta, phi]`, m and rad.
+    pub park_pose: [f64; 6],
+    /// Speed of the ramp to the park pose, m/s (per leg).
+    pub park_speed_m_per_s: f64,
+    /// Park reached when every leg is within this, m.
+    pub park_tolerance_m: f64,
+    /// Give up ramping and cut the valves after this long, s.
+    pub park_timeout_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CalibrationToml {
+    file: PathBuf,
+    max_age_days: f64,
+    tolerance_rms_mm: f64,
+    max_repeats: u32,
+    points: u32,
+    settle_s: f64,
+    move_speed_m_per_s: f64,
+    stroke_margin_mm: f64,
+}
+
+/// Calibration settings, SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationSettings {
+    /// The calibration file (resolved against the config's directory).
+    pub file: PathBuf,
+    /// Oldest calibration the loop accepts, seconds.
+    pub max_age_s: f64,
+    /// A leg's fit is accepted when its residual RMS is under this, m.
+    pub tolerance_rms_m: f64,
+    /// Fits tried per leg before calibration gives up.
+    pub max_repeats: u32,
+    /// Known positions visited per leg.
+    pub points: u32,
+    /// Wait at each position before sampling, s.
+    pub settle_s: f64,
+    /// Speed between positions, m/s.
+    pub move_speed_m_per_s: f64,
+    /// Stay this far inside the end stops, m.
+    pub stroke_margin_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RigToml {
+    backend: Backend,
+    #[serde(default)]
+    iio: Option<IioConfig>,
+    #[serde(default)]
+    spi: Option<SpiConfig>,
+    legs: Vec<LegChannels>,
+    gpio: GpioConfig,
+    realtime: RealtimeConfig,
+    supervisor: SupervisorToml,
+    calibration: CalibrationToml,
+}
+
+/// A checked `rig.toml`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigConfig {
+    /// The file it came from.
+    pub path: PathBuf,
+    /// The backend in use.
+    pub backend: Backend,
+    /// `[iio]` (present when `backend = "iio"`).
+    pub iio: Option<IioConfig>,
+    /// `[spi]` (present when `backend = "spi"`).
+    pub spi: Option<SpiConfig>,
+    /// The six legs' wiring, leg 1 first.
+    pub legs: [LegChannels; LEGS],
+    /// GPIO lines (paths resolved).
+    pub gpio: GpioConfig,
+    /// Real-time settings.
+    pub realtime: RealtimeConfig,
+    /// Supervisor limits.
+    pub supervisor: SupervisorLimits,
+    /// Calibration settings.
+    pub calibration: CalibrationSettings,
+}
+
+impl RigConfig {
+    /// Read and check `path`.
+    pub fn load(path: &Path) -> Result<RigConfig, ConfigError> {
+        let text = read(path)?;
+        Self::from_str(&text, path)
+    }
+
+    /// Check `text` as if read from `path` (used for messages and to resolve
+    /// relative paths).
+    #[allow(clippy::should_implement_trait)]
+    pub fn from_str(text: &str, path: &Path) -> Result<RigConfig, ConfigError> {
+        let ck = Checker { path, text };
+        let raw: RigToml = ck.parse()?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let resolve = |p: &Path| -> PathBuf {
+            if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                base.join(p)
+            }
+        };
+
+        // Backend section present and the legs refer to its devices.
+        match raw.backend {
+            Backend::Iio => {
+                let iio = raw.iio.as_ref().ok_or_else(|| {
+                    ck.invalid("backend", "backend = \"iio\" needs an [iio] section")
+                })?;
+                for (name, d) in &iio.devices {
+                    let n = [d.name.is_some(), d.label.is_some(), d.path.is_some()]
+                        .iter()
+                        .filter(|b| **b)
+                        .count();
+                    if n != 1 {
+                        return Err(ck.invalid(
+                            &format!("iio.devices.{name}"),
+                            "give exactly one of `name`, `label` or `path`",
+                        ));
+                    }
+                }
+                for (i, leg) in raw.legs.iter().enumerate() {
+                    for (what, c) in [
+                        ("lvdt", &leg.lvdt),
+                        ("hall", &leg.hall),
+                        ("valve", &leg.valve),
+                    ] {
+                        if !iio.devices.contains_key(&c.device) {
+                            return Err(ck.invalid(
+                                &format!("legs[{i}].{what}.device"),
+                                format!("leg {}: no device `{}` in [iio.devices]", i + 1, c.device),
+                            ));
+                        }
+                    }
+                }
+            }
+            Backend::Spi => {
+                let spi = raw.spi.as_ref().ok_or_else(|| {
+                    ck.invalid("backend", "backend = \"spi\" needs a [spi] section")
+                })?;
+                for (i, leg) in raw.legs.iter().enumerate() {
+                    for (what, c, want_adc) in [
+                        ("lvdt", &leg.lvdt, true),
+                        ("hall", &leg.hall, true),
+                        ("valve", &leg.valve, false),
+                    ] {
+                        let key = format!("legs[{i}].{what}");
+                        let Some(dev) = spi.devices.get(&c.device) else {
+                            return Err(ck.invalid(
+                                &format!("{key}.device"),
+                                format!("leg {}: no device `{}` in [spi.devices]", i + 1, c.device),
+                            ));
+                        };
+                        if dev.is_adc() != want_adc {
+                            return Err(ck.invalid(
+                                &format!("{key}.device"),
+                                format!(
+                                    "leg {}: {what} needs {}, `{}` is not one",
+                                    i + 1,
+                                    if want_adc {
+                                        "an ADC (ads8688)"
+                                    } else {
+                                        "a DAC (ad5754)"
+                                    },
+                                    c.device
+                                ),
+                            ));
+                        }
+                        if c.channel >= dev.channels() {
+                            return Err(ck.invalid(
+                                &format!("{key}.channel"),
+                                format!(
+                                    "leg {}: `{}` has channels 0..{}, not {}",
+                                    i + 1,
+                                    c.device,
+                                    dev.channels() - 1,
+                                    c.channel
+                                ),
+                            ));
+                        }
+                    }
+                }
+                for (name, d) in &spi.devices {
+                    let (hz, vref) = match d {
+                        SpiDevice::Ads8688 {
+                            max_speed_hz,
+                            vref_v,
+                            ..
+                        } => (*max_speed_hz, *vref_v),
+                        SpiDevice::Ad5754 {
+                            max_speed_hz,
+                            vref_v,
+                            ..
+                        } => (*max_speed_hz, *vref_v),
+                    };
+                    if hz == 0 {
+                        return Err(
+                            ck.invalid(&format!("spi.devices.{name}.max_speed_hz"), "must be > 0")
+                        );
+                    }
+                    if !(vref.is_finite() && vref > 0.0) {
+                        return Err(
+                            ck.invalid(&format!("spi.devices.{name}.vref_v"), "must be > 0")
+                        );
+                    }
+                }
+            }
+        }
+
+        // Exactly six legs, no channel used twice.
+        if raw.legs.len() != LEGS {
+            return Err(ck.invalid(
+                "legs",
+                format!(
+                    "a Stewart platform has {LEGS} legs; found {} [[legs]] entries",
+                    raw.legs.len()
+                ),
+            ));
+        }
+        let mut seen: BTreeMap<(String, u32, bool), String> = BTreeMap::new();
+        for (i, leg) in raw.legs.iter().enumerate() {
+            for (what, c, input) in [
+                ("lvdt", &leg.lvdt, true),
+                ("hall", &leg.hall, true),
+                ("valve", &leg.valve, false),
+            ] {
+                let here = format!("leg {} {what}", i + 1);
+                if let Some(prev) = seen.insert((c.device.clone(), c.channel, input), here.clone())
+                {
+                    return Err(ck.invalid(
+                        &format!("legs[{i}].{what}.channel"),
+                        format!(
+                            "{here} uses {} channel {}, already used by {prev}",
+                            c.device, c.channel
+                        ),
+                    ));
+                }
+            }
+            if !(leg.hall_v_per_a.is_finite() && leg.hall_v_per_a != 0.0) {
+                return Err(ck.invalid(
+                    &format!("legs[{i}].hall_v_per_a"),
+                    "must be finite and non-zero",
+                ));
+            }
+        }
+        let legs: [LegChannels; LEGS] = raw
+            .legs
+            .clone()
+            .try_into()
+            .map_err(|_| ck.invalid("legs", "expected six legs"))?;
+
+        // GPIO.
+        let fix = |l: &GpioLine| -> GpioLine {
+            match l {
+                GpioLine::Cdev {
+                    chip,
+                    line,
+                    active_low,
+                } => GpioLine::Cdev {
+                    chip: chip.clone(),
+                    line: *line,
+                    active_low: *active_low,
+                },
+                GpioLine::File { file } => GpioLine::File {
+                    file: resolve(file),
+                },
+            }
+        };
+        let gpio = GpioConfig {
+            valve_enable: fix(&raw.gpio.valve_enable),
+            heartbeat: raw.gpio.heartbeat.as_ref().map(fix),
+        };
+
+        // Real time.
+        let rt = raw.realtime.clone();
+        if !(rt.period_s.is_finite() && rt.period_s > 0.0 && rt.period_s <= 1.0) {
+            return Err(ck.invalid("realtime.period_s", "must be in (0, 1] s"));
+        }
+        if !(1..=99).contains(&rt.priority) {
+            return Err(ck.invalid("realtime.priority", "SCHED_FIFO priorities are 1..=99"));
+        }
+
+        let supervisor = check_supervisor(&ck, &raw.supervisor)?;
+
+        let c = &raw.calibration;
+        let pos = |key: &str, v: f64| -> Result<f64, ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(ck.invalid(key, format!("must be a positive number, got {v}")))
+            }
+        };
+        if c.points < 3 {
+            return Err(ck.invalid(
+                "calibration.points",
+                "a line fit with a residual needs at least 3 positions",
+            ));
+        }
+        if c.max_repeats == 0 {
+            return Err(ck.invalid("calibration.max_repeats", "must be at least 1"));
+        }
+        let calibration = CalibrationSettings {
+            file: resolve(&c.file),
+            max_age_s: pos("calibration.max_age_days", c.max_age_days)? * 86_400.0,
+            tolerance_rms_m: pos("calibration.tolerance_rms_mm", c.tolerance_rms_mm)? * 1e-3,
+            max_repeats: c.max_repeats,
+            points: c.points,
+            settle_s: if c.settle_s.is_finite() && c.settle_s >= 0.0 {
+                c.settle_s
+            } else {
+                return Err(ck.invalid("calibration.settle_s", "must be >= 0"));
+            },
+            move_speed_m_per_s: pos("calibration.move_speed_m_per_s", c.move_speed_m_per_s)?,
+            stroke_margin_m: if c.stroke_margin_mm.is_finite() && c.stroke_margin_mm >= 0.0 {
+                c.stroke_margin_mm * 1e-3
+            } else {
+                return Err(ck.invalid("calibration.stroke_margin_mm", "must be >= 0"));
+            },
+        };
+        let stroke = supervisor.leg_length_range_m[1] - supervisor.leg_length_range_m[0];
+        if 2.0 * calibration.stroke_margin_m >= stroke {
+            return Err(ck.invalid(
+                "calibration.stroke_margin_mm",
+                "the margins leave no stroke to calibrate over",
+            ));
+        }
+
+        let iio = raw.iio.map(|mut i| {
+            i.sysfs_root = resolve(&i.sysfs_root);
+            i
+        });
+        Ok(RigConfig {
+            path: path.to_path_buf(),
+            backend: raw.backend,
+            iio,
+            spi: raw.spi,
+            legs,
+            gpio,
+            realtime: rt,
+            supervisor,
+            calibration,
+        })
+    }
+}
+
+fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLimits, ConfigError> {
+    let range = |key: &str, r: [f64; 2]| -> Result<[f64; 2], ConfigError> {
+        if r[0].is_finite() && r[1].is_finite() && r[0] < r[1] {
+            Ok(r)
+        } else {
+            Err(ck.invalid(key, format!("needs [min, max] with min < max, got {r:?}")))
+        }
+    };
+    let pos = |key: &str, v: f64| -> Result<f64, ConfigError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(ck.invalid(key, format!("must be a positive number, got {v}")))
+        }
+    };
+    let legs = range("supervisor.leg_length_range_m", s.leg_length_range_m)?;
+    let soft = pos("supervisor.soft_end_stop_mm", s.soft_end_stop_mm)? * 1e-3;
+    if 2.0 * soft >= legs[1] - legs[0] {
+        return Err(ck.invalid(
+            "supervisor.soft_end_stop_mm",
+            "the soft end-stop zones cover the whole stroke",
+        ));
+    }
+    if s.deadline_misses_max == 0 {
+        return Err(ck.invalid("supervisor.deadline_misses_max", "must be at least 1"));
+    }
+    for (i, v) in s
+        .park_position_m
+        .iter()
+        .chain(s.park_attitude_deg.iter())
+        .enumerate()
+    {
+        if !v.is_finite() {
+            let key = if i < 3 {
+                "supervisor.park_position_m"
+            } else {
+                "supervisor.park_attitude_deg"
+            };
+            return Err(ck.invalid(key, "must be finite"));
+        }
+    }
+    let d = s.park_attitude_deg.map(f64::to_radians);
+    let p = s.park_position_m;
+    Ok(SupervisorLimits {
+        lvdt_range_v: range("supervisor.lvdt_range_v", s.lvdt_range_v)?,
+        hall_range_a: range("supervisor.hall_range_a", s.hall_range_a)?,
+        leg_length_range_m: legs,
+        max_leg_speed_m_per_s: pos("supervisor.max_leg_speed_m_per_s", s.max_leg_speed_m_per_s)?,
+        stuck_window_s: pos("supervisor.stuck_window_s", s.stuck_window_s)?,
+        lvdt_noise_band_m: pos("supervisor.lvdt_noise_band_mm", s.lvdt_noise_band_mm)? * 1e-3,
+        stuck_min_command_v: pos("supervisor.stuck_min_command_v", s.stuck_min_command_v)?,
+        following_error_max_m: pos(
+            "supervisor.following_error_max_mm",
+            s.following_error_max_mm,
+        )? * 1e-3,
+        soft_end_stop_m: soft,
+        force_max_n: pos("supervisor.force_max_n", s.force_max_n)?,
+        fk_residual_max_m: pos("supervisor.fk_residual_max_mm", s.fk_residual_max_mm)? * 1e-3,
+        deadline_misses_max: s.deadline_misses_max,
+        park_pose: [p[0], p[1], p[2], d[0], d[1], d[2]],
+        park_speed_m_per_s: pos("supervisor.park_speed_m_per_s", s.park_speed_m_per_s)?,
+        park_tolerance_m: pos("supervisor.park_tolerance_mm", s.park_tolerance_mm)? * 1e-3,
+        park_timeout_s: pos("supervisor.park_timeout_s", s.park_timeout_s)?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/rig.toml"
+        ))
+        .unwrap()
+    }
+
+    fn load(text: &str) -> Result<RigConfig, ConfigError> {
+        RigConfig::from_str(text, Path::new("/etc/afc/rig.toml"))
+    }
+
+    #[test]
+    fn shipped_config_loads_and_converts_units() {
+        let c = load(&shipped()).unwrap();
+        assert_eq!(c.backend, Backend::Iio);
+        assert_eq!(
+            c.calibration.file,
+            PathBuf::from("/etc/afc/calibration.toml")
+        );
+        assert!((c.supervisor.following_error_max_m - 0.02).abs() < 1e-12);
+        assert!(c.calibration.max_age_s > 86_400.0);
+        assert!(
+            c.spi.is_some(),
+            "the shipped file documents the SPI wiring too"
+        );
+    }
+
+    #[test]
+    fn spi_backend_of_the_shipped_wiring_loads() {
+        let t = shipped().replacen("backend = \"iio\"", "backend = \"spi\"", 1);
+        let c = load(&t).unwrap();
+        assert_eq!(c.backend, Backend::Spi);
+    }
+
+    #[test]
+    fn syntax_error_names_line() {
+        let t = shipped().replacen("priority = 80", "priority = = 80", 1);
+        let e = load(&t).unwrap_err().to_string();
+        assert!(e.contains("/etc/afc/rig.toml"), "{e}");
+        assert!(e.contains("line"), "{e}");
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        let t = shipped().replacen("priority = 80", "priority = 80\npriorty = 81", 1);
+        let e = load(&t).unwrap_err().to_string();
+        assert!(e.contains("priorty"), "{e}");
+    }
+
+    #[test]
+    fn bad_channel_names_file_key_and_line() {
+        let t = shipped().replacen("backend = \"iio\"", "backend = \"spi\"", 1);
+        // Put leg 3's valve on DAC channel 7 (the AD5754 has 0..3).
+        let idx = t.match_indices("\n[[legs]]\n").nth(2).unwrap().0;
+        let (head, tail) = t.split_at(idx);
+        let vpos = tail.find("valve = {").unwrap();
+        let line_start = tail[vpos..].find("channel = ").unwrap() + vpos + "channel = ".len();
+        let mut tail = tail.to_string();
+        tail.replace_range(line_start..line_start + 1, "7");
+        let t = format!("{head}{tail}");
+        let err = load(&t).unwrap_err();
+        let expected_line = t[..idx + line_start].matches('\n').count() + 1;
+        match &err {
+            ConfigError::Invalid {
+                key, line, reason, ..
+            } => {
+                assert_eq!(key, "legs[2].valve.channel");
+                assert_eq!(*line, Some(expected_line), "{err}");
+                assert!(reason.contains("leg 3"), "{reason}");
+            }
+            other => panic!("{other}"),
+        }
+    }
+
+    #[test]
+    fn duplicate_channel_is_refused() {
+        let t = shipped();
+        // Leg 2's LVDT on leg 1's LVDT channel.
+        let idx = t.match_indices("\n[[legs]]\n").nth(1).unwrap().0;
+        let (head, tail) = t.split_at(idx);
+        let tail = tail.replacen(
+            "lvdt = { device = \"adc_lvdt\", channel = 1 }",
+            "lvdt = { device = \"adc_lvdt\", channel = 0 }",
+            1,
+        );
+        let e = load(&format!("{head}{tail}")).unwrap_err().to_string();
+        assert!(e.contains("already used by leg 1 lvdt"), "{e}");
+    }
+
+    #[test]
+    fn five_legs_are_refused() {
+        let t = shipped();
+        let idx = t.match_indices("\n[[legs]]\n").nth(5).unwrap().0;
+        let end = t[idx..].find("\n\n").map(|e| idx + e).unwrap_or(t.len());
+        let t = format!("{}{}", &t[..idx], &t[end..]);
+        let e = load(&t).unwrap_err().to_string();
+        assert!(e.contains("found 5"), "{e}");
+    }
+
+    #[test]
+    fn unknown_device_and_bad_limits() {
+        let t = shipped().replacen("device = \"dac_valves\"", "device = \"dac_valvez\"", 1);
+        assert!(load(&t).unwrap_err().to_string().contains("dac_valvez"));
+        let t = shipped().replacen("priority = 80", "priority = 120", 1);
+        assert!(load(&t).unwrap_err().to_string().contains("1..=99"));
+        let t = shipped().replacen(
+            "lvdt_range_v = [-10.2, 10.2]",
+            "lvdt_range_v = [10.2, -10.2]",
+            1,
+        );
+        assert!(
+            load(&t)
+                .unwrap_err()
+                .to_string()
+                .contains("supervisor.lvdt_range_v")
+        );
+        let t = shipped().replacen("points = 7", "points = 2", 1);
+        assert!(load(&t).unwrap_err().to_string().contains("at least 3"));
+    }
+
+    #[test]
+    fn missing_file_says_so() {
+        let e = RigConfig::load(Path::new("/nonexistent/rig.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot read /nonexistent/rig.toml"), "{e}");
+    }
+}
