@@ -1,4 +1,67 @@
-//! # hal-sim
+//! # hal-sim: the simulated hydraulic Stewart platform behind `hal-traits`
 //!
-//! Not implemented yet: this crate is a placeholder in the workspace so that the
-//! layout builds; see the open issue that fills it.
+//! The plant the controllers are judged on:
+//!
+//! - [`Plant`]: the platform rigid body (Newton-Euler about the platform
+//!   origin, quaternion attitude) plus six [`hydraulic_model`] legs plus the
+//!   moving leg parts the controller does not model (rod + piston sliding with
+//!   the platform joint, barrel swinging about the base joint), integrated
+//!   jointly by classical RK4 at a fixed step (default 1e-4 s, `plant.toml`)
+//!   with the valve command held between control samples. Built at rest in
+//!   static equilibrium at any reachable pose ([`Plant::at_rest`]). Its state
+//!   (pose, rates, pressures, spools, leg forces, energy) is readable.
+//! - [`SimRig`]: the plant behind [`hal_traits::LegSensors`],
+//!   [`hal_traits::ValveOutputs`] and [`hal_traits::TimeBase`], with LVDT and
+//!   Hall sensor models (true per-leg calibration, filters, noise, ADC), a
+//!   valve enable, seeded deterministic noise, and fault injection
+//!   ([`SensorFault`], [`SimRig::set_dac_failing`], [`SimRig::set_supply_lost`]).
+//! - [`PlantConfig`]: `configs/plant.toml`.
+//!
+//! ```
+//! use hal_sim::SimRig;
+//! use hal_traits::{LegSensors, TimeBase, ValveCommand, ValveOutputs, LEGS};
+//!
+//! let configs = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+//! let mut rig = SimRig::from_config_dir(configs, None).unwrap();
+//! rig.start_holding(); // DAC at the static-equilibrium command, valves on
+//! let z0 = rig.plant().pose().position_m.z;
+//!
+//! // Open all six valves a little for 0.1 s: the platform rises.
+//! let mut cmd = *rig.plant().holding_command_v();
+//! for c in cmd.iter_mut() {
+//!     *c += 1.0;
+//! }
+//! rig.write_valves(&ValveCommand::new(cmd).unwrap()).unwrap();
+//! for _ in 0..10 {
+//!     rig.wait_next_period().unwrap();
+//! }
+//! assert!(rig.plant().pose().position_m.z > z0 + 0.01);
+//!
+//! // The controller sees volts; with the nominal calibration that is a length.
+//! let mut lvdt = [0.0; LEGS];
+//! rig.read_lvdt_v(&mut lvdt).unwrap();
+//! let length_m = 0.03 * lvdt[0] + 1.30;
+//! assert!((length_m - rig.plant().legs().lengths_m[0]).abs() < 0.01);
+//! ```
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
+
+mod config;
+mod plant;
+mod rig;
+
+pub use config::{
+    Adc, ConfigError, HallForceSource, HallTruth, HydraulicsPerLeg, LegMasses, LvdtTruth,
+    PlantConfig, substeps,
+};
+pub use plant::{
+    Energy, LegReadout, Plant, PlantError, PlantSnapshot, PlantState, StateDerivative,
+    leg_hydraulics, state_from_pose,
+};
+pub use rig::{SensorFault, SimError, SimRig};
+
+/// Number of legs.
+pub const LEGS: usize = 6;

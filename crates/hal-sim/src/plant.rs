@@ -1,0 +1,875 @@
+//! The plant: platform rigid body, six hydraulic legs and their moving masses,
+//! integrated jointly with classical RK4 at a fixed step.
+//!
+//! State: platform origin position `d` and velocity `v` in {B}, orientation as a
+//! unit quaternion (`base_from_platform`), angular velocity `omega` in {B}, and
+//! the four hydraulic states of each leg. Working with the twist `[v; omega]`
+//! and a quaternion (Newton-Euler) rather than Euler angles keeps the plant free
+//! of trigonometry and of the Euler singularity, and makes it an independent
+//! check of `stewart-kin`'s `D, C, G` (the tests compare them).
+//!
+//! Equations of motion, about the platform origin, in {B}:
+//!
+//! ```text
+//! (M_p + M_legs) [v_dot; w_dot] = sum_i f_i [n_i; a_i x n_i] + W_gravity
+//!                                 - [m w x (w x c); w x I_O w] - sum_i [h_i; a_i x h_i]
+//! ```
+//!
+//! with `M_p = [[m I, -m [c]x], [m [c]x, I_O]]` (`c`, `I_O` rotated into {B}),
+//! `a_i = R p_i`, `f_i` the net actuator force of leg `i`, and the leg terms from
+//! the moving parts: each leg's rod (sliding with the platform joint) and barrel
+//! (swinging about the base joint) are slender bodies on the leg axis, whose
+//! kinetic energy `1/2 (mu_a l_dot^2 + mu_p |P u|^2)` (`u` the platform joint's
+//! velocity, `P = I - n n^T`) gives the mass matrix term
+//! `J_a^T (mu_a n n^T + mu_p P) J_a` and, by d'Alembert, the velocity-product
+//! and gravity term `h_i`. This is the exact Lagrangian of those bodies (spin
+//! about the leg axis neglected), so the total energy is conserved when the
+//! hydraulics are lossless.
+
+use hydraulic_model::{
+    ActuatorParams, LegOutputs, LegState, LegStateDerivative, Supply, derivatives,
+    end_stop_energy_j, oil_energy_j, rest_pressures_pa, rest_spool,
+};
+use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
+use stewart_kin::{Geometry, InertialParams, Matrix6, Pose, Vector6};
+
+use crate::LEGS;
+use crate::config::{LegMasses, PlantConfig};
+
+/// Why the plant refused something.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlantError {
+    /// The requested pose is not reachable (leg out of stroke, singular, NaN).
+    #[error("pose not reachable: {0}")]
+    Kinematics(#[from] stewart_kin::KinError),
+    /// The leg Jacobian is singular at the requested pose.
+    #[error("the leg Jacobian is singular at the requested pose")]
+    Singular,
+    /// Static equilibrium at the pose needs more force on a leg than the supply can give.
+    #[error("leg {} cannot hold {force_n:.0} N at rest with the available supply", leg + 1)]
+    CannotHold {
+        /// The leg, 0-based.
+        leg: usize,
+        /// The force it would need, N.
+        force_n: f64,
+    },
+    /// A valve command was not finite (the held command is unchanged).
+    #[error("valve command for leg {} is not finite", leg + 1)]
+    NonFiniteCommand {
+        /// The leg, 0-based.
+        leg: usize,
+    },
+    /// An integration step produced a non-finite state; the step was undone.
+    #[error("the plant state became non-finite at t = {time_s:.6} s; the step was undone")]
+    Diverged {
+        /// Simulated time at the start of the step that failed, s.
+        time_s: f64,
+    },
+    /// A parameter given in code is not usable.
+    #[error("invalid plant parameter `{key}`: {reason}")]
+    Invalid {
+        /// The parameter.
+        key: &'static str,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// The integrated state of the plant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantState {
+    /// Position `d` of the platform origin in {B}, m.
+    pub position_m: Vector3<f64>,
+    /// Orientation `base_from_platform` as a quaternion (kept unit-norm by the
+    /// integrator).
+    pub orientation: Quaternion<f64>,
+    /// Velocity of the platform origin in {B}, m/s.
+    pub velocity_mps: Vector3<f64>,
+    /// Angular velocity of the platform in {B}, rad/s.
+    pub angular_velocity_rad_s: Vector3<f64>,
+    /// Hydraulic state of each leg.
+    pub legs: [LegState; LEGS],
+}
+
+impl PlantState {
+    /// All components finite.
+    pub fn is_finite(&self) -> bool {
+        self.position_m.iter().all(|v| v.is_finite())
+            && self.orientation.coords.iter().all(|v| v.is_finite())
+            && self.velocity_mps.iter().all(|v| v.is_finite())
+            && self.angular_velocity_rad_s.iter().all(|v| v.is_finite())
+            && self.legs.iter().all(LegState::is_finite)
+    }
+
+    fn add_scaled(&self, d: &StateDerivative, h: f64) -> PlantState {
+        let mut legs = self.legs;
+        for (l, dl) in legs.iter_mut().zip(d.legs.iter()) {
+            *l = l.add_scaled(dl, h);
+        }
+        PlantState {
+            position_m: self.position_m + d.position * h,
+            orientation: self.orientation + d.orientation * h,
+            velocity_mps: self.velocity_mps + d.velocity * h,
+            angular_velocity_rad_s: self.angular_velocity_rad_s + d.angular_velocity * h,
+            legs,
+        }
+    }
+}
+
+/// Time derivative of [`PlantState`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateDerivative {
+    /// `d_dot = v`, m/s.
+    pub position: Vector3<f64>,
+    /// Quaternion rate `1/2 (0, omega) q`.
+    pub orientation: Quaternion<f64>,
+    /// `v_dot`, m/s^2.
+    pub velocity: Vector3<f64>,
+    /// `omega_dot`, rad/s^2.
+    pub angular_velocity: Vector3<f64>,
+    /// Legs' hydraulic state rates.
+    pub legs: [LegStateDerivative; LEGS],
+}
+
+impl StateDerivative {
+    fn weighted(k1: &Self, k2: &Self, k3: &Self, k4: &Self) -> Self {
+        let mut legs = k1.legs;
+        for i in 0..LEGS {
+            legs[i] = k1.legs[i]
+                .add(&k2.legs[i].scale(2.0))
+                .add(&k3.legs[i].scale(2.0))
+                .add(&k4.legs[i]);
+        }
+        StateDerivative {
+            position: k1.position + (k2.position + k3.position) * 2.0 + k4.position,
+            orientation: k1.orientation + (k2.orientation + k3.orientation) * 2.0 + k4.orientation,
+            velocity: k1.velocity + (k2.velocity + k3.velocity) * 2.0 + k4.velocity,
+            angular_velocity: k1.angular_velocity
+                + (k2.angular_velocity + k3.angular_velocity) * 2.0
+                + k4.angular_velocity,
+            legs,
+        }
+    }
+}
+
+/// Leg lengths, rates and forces at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LegReadout {
+    /// Joint-to-joint lengths `|l_i|`, m.
+    pub lengths_m: [f64; LEGS],
+    /// Length rates `l_dot_i`, m/s.
+    pub rates_mps: [f64; LEGS],
+    /// Forces and flows of each leg.
+    pub outputs: [LegOutputs; LEGS],
+}
+
+/// Energy bookkeeping, J.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Energy {
+    /// Kinetic energy of platform and moving leg parts.
+    pub kinetic_j: f64,
+    /// Gravitational potential energy (zero at z = 0 of {B}).
+    pub gravity_j: f64,
+    /// Compression energy of the oil in the twelve chambers.
+    pub oil_j: f64,
+    /// Elastic energy in the end-stop cushions.
+    pub end_stop_j: f64,
+}
+
+impl Energy {
+    /// The sum of all four.
+    pub fn total_j(&self) -> f64 {
+        self.kinetic_j + self.gravity_j + self.oil_j + self.end_stop_j
+    }
+}
+
+/// Everything a logger wants from one instant of the plant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantSnapshot {
+    /// Simulated time, s.
+    pub time_s: f64,
+    /// Pose `q = [x, y, z, psi, theta, phi]`, m and rad.
+    pub pose: [f64; 6],
+    /// Pose rates `q_dot`, m/s and rad/s.
+    pub pose_rates: [f64; 6],
+    /// Leg lengths, m.
+    pub leg_lengths_m: [f64; LEGS],
+    /// Leg length rates, m/s.
+    pub leg_rates_mps: [f64; LEGS],
+    /// Cap-side pressures, Pa.
+    pub p1_pa: [f64; LEGS],
+    /// Rod-side pressures, Pa.
+    pub p2_pa: [f64; LEGS],
+    /// Spool positions, fraction of full opening.
+    pub spool: [f64; LEGS],
+    /// Net leg forces, N.
+    pub force_n: [f64; LEGS],
+    /// Pressure forces `A1 P1 - A2 P2`, N.
+    pub hydraulic_force_n: [f64; LEGS],
+    /// Valve commands being applied to the spools, V.
+    pub command_v: [f64; LEGS],
+}
+
+/// Mass moments of a leg's moving parts along its axis: rod (about the platform
+/// joint, towards the base) and barrel (about the base joint).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LegMoments {
+    /// Rod mass, first moment, second moment (+ own inertia).
+    m0: f64,
+    m1: f64,
+    m2: f64,
+    /// Barrel mass, first moment, second moment (+ own inertia).
+    b0: f64,
+    b1: f64,
+    b2: f64,
+}
+
+impl LegMoments {
+    fn new(l: &LegMasses) -> Self {
+        let cr = l.rod_com_from_platform_joint_m;
+        let cb = l.barrel_com_from_base_joint_m;
+        LegMoments {
+            m0: l.rod_mass_kg,
+            m1: l.rod_mass_kg * cr,
+            m2: l.rod_mass_kg * cr * cr + l.rod_inertia_about_com_kg_m2,
+            b0: l.barrel_mass_kg,
+            b1: l.barrel_mass_kg * cb,
+            b2: l.barrel_mass_kg * cb * cb + l.barrel_inertia_about_com_kg_m2,
+        }
+    }
+
+    fn is_zero(&self) -> bool {
+        self.m0 == 0.0 && self.m2 == 0.0 && self.b2 == 0.0 && self.b1 == 0.0
+    }
+}
+
+/// What one evaluation of the dynamics gives.
+struct Eval {
+    deriv: StateDerivative,
+    readout: LegReadout,
+}
+
+/// The simulated platform's physics (no sensors: see [`crate::SimRig`]).
+#[derive(Debug, Clone)]
+pub struct Plant {
+    base_joints_m: [Vector3<f64>; LEGS],
+    platform_joints_m: [Vector3<f64>; LEGS],
+    min_length_m: f64,
+    geometry: Geometry,
+    gravity_m_s2: f64,
+    mass_kg: f64,
+    com_p_m: Vector3<f64>,
+    inertia_origin_p: Matrix3<f64>,
+    moments: LegMoments,
+    hydraulics: [ActuatorParams; LEGS],
+    supply: [Supply; LEGS],
+    supply_lost: [bool; LEGS],
+    state: PlantState,
+    command_v: [f64; LEGS],
+    holding_command_v: [f64; LEGS],
+    step_s: f64,
+    steps: u64,
+}
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// Rotation matrix of a (not necessarily unit) quaternion: exactly orthogonal.
+#[inline]
+fn rotation(q: &Quaternion<f64>) -> Matrix3<f64> {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let s = 2.0 / (w * w + x * x + y * y + z * z);
+    Matrix3::new(
+        1.0 - s * (y * y + z * z),
+        s * (x * y - w * z),
+        s * (x * z + w * y),
+        s * (x * y + w * z),
+        1.0 - s * (x * x + z * z),
+        s * (y * z - w * x),
+        s * (x * z - w * y),
+        s * (y * z + w * x),
+        1.0 - s * (x * x + y * y),
+    )
+}
+
+/// Euler angles `(psi, theta, phi)` of `R = Rz(phi) Ry(theta) Rx(psi)`.
+fn euler_from_rotation(r: &Matrix3<f64>) -> (f64, f64, f64) {
+    let psi = r[(2, 1)].atan2(r[(2, 2)]);
+    let theta = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+    let phi = r[(1, 0)].atan2(r[(0, 0)]);
+    (psi, theta, phi)
+}
+
+/// Per-leg true hydraulics: the datasheet with this leg's deviations.
+pub fn leg_hydraulics(datasheet: &ActuatorParams, plant: &PlantConfig) -> [ActuatorParams; LEGS] {
+    let mut out = [*datasheet; LEGS];
+    let d = &plant.hydraulics_per_leg;
+    for (i, p) in out.iter_mut().enumerate() {
+        p.valve.flow_gain_m3_s_per_sqrt_pa *= d.flow_gain_scale[i];
+        p.internal_leakage_m3_s_per_pa *= d.leakage_scale[i];
+        p.friction.coulomb_n *= d.coulomb_friction_scale[i];
+    }
+    out
+}
+
+impl Plant {
+    /// A plant in a given state. `hydraulics` are the six legs' true parameters
+    /// (see [`leg_hydraulics`]); `body` the platform + payload (about the
+    /// platform origin, in {P}).
+    pub fn from_state(
+        geometry: &Geometry,
+        gravity_m_s2: f64,
+        body: &InertialParams,
+        hydraulics: &[ActuatorParams; LEGS],
+        leg_masses: &LegMasses,
+        step_s: f64,
+        state: PlantState,
+    ) -> Result<Self, PlantError> {
+        if !(step_s.is_finite() && step_s > 0.0 && step_s <= 1e-3) {
+            return Err(PlantError::Invalid {
+                key: "step_s",
+                reason: format!("{step_s} s: must be in (0, 1e-3]"),
+            });
+        }
+        if !(gravity_m_s2.is_finite() && gravity_m_s2 >= 0.0) {
+            return Err(PlantError::Invalid {
+                key: "gravity_m_s2",
+                reason: format!("{gravity_m_s2}: must be finite and not negative"),
+            });
+        }
+        body.check_physical().map_err(|e| PlantError::Invalid {
+            key: "body",
+            reason: e.to_string(),
+        })?;
+        for p in hydraulics {
+            p.validate().map_err(|e| PlantError::Invalid {
+                key: "hydraulics",
+                reason: e.to_string(),
+            })?;
+        }
+        let stroke = geometry.stroke();
+        for p in hydraulics {
+            if (p.cylinder.stroke_m - stroke.stroke_m()).abs() > 1e-9 {
+                return Err(PlantError::Invalid {
+                    key: "hydraulics.cylinder.stroke_m",
+                    reason: format!(
+                        "cylinder stroke {} m differs from the geometry's leg stroke {} m",
+                        p.cylinder.stroke_m,
+                        stroke.stroke_m()
+                    ),
+                });
+            }
+        }
+        if !state.is_finite() {
+            return Err(PlantError::Invalid {
+                key: "state",
+                reason: "not finite".into(),
+            });
+        }
+        let mass = body.mass_kg();
+        let com = body.com_m().unwrap_or_else(Vector3::zeros);
+        let mut state = state;
+        state.orientation = state.orientation.normalize();
+        Ok(Plant {
+            base_joints_m: *geometry.base_joints_m(),
+            platform_joints_m: *geometry.platform_joints_m(),
+            min_length_m: stroke.min_length_m,
+            geometry: *geometry,
+            gravity_m_s2,
+            mass_kg: mass,
+            com_p_m: com,
+            inertia_origin_p: body.inertia_about_origin_kg_m2(),
+            moments: LegMoments::new(leg_masses),
+            hydraulics: *hydraulics,
+            supply: hydraulics.map(|p| p.supply),
+            supply_lost: [false; LEGS],
+            state,
+            command_v: [0.0; LEGS],
+            holding_command_v: [0.0; LEGS],
+            step_s,
+            steps: 0,
+        })
+    }
+
+    /// The platform at rest at `pose` in static equilibrium: chamber pressures
+    /// that carry the weight of platform, payload and leg parts (at rest the two
+    /// lands of each valve pass the same leakage flow, so `P1 + P2 = Ps + Pr`),
+    /// spools at the small opening that feeds the leakage, and that opening held
+    /// as the initial command ([`Plant::holding_command_v`]).
+    pub fn at_rest(
+        geometry: &Geometry,
+        gravity_m_s2: f64,
+        body: &InertialParams,
+        hydraulics: &[ActuatorParams; LEGS],
+        leg_masses: &LegMasses,
+        step_s: f64,
+        pose: &Pose,
+    ) -> Result<Self, PlantError> {
+        let legs_ik = geometry.inverse_kinematics_in_stroke(pose)?;
+        let rot = pose.rotation_base_from_platform();
+        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot))
+            .into_inner();
+        let state = PlantState {
+            position_m: pose.position_m,
+            orientation: q,
+            velocity_mps: Vector3::zeros(),
+            angular_velocity_rad_s: Vector3::zeros(),
+            legs: [LegState::default(); LEGS],
+        };
+        let mut plant = Plant::from_state(
+            geometry,
+            gravity_m_s2,
+            body,
+            hydraulics,
+            leg_masses,
+            step_s,
+            state,
+        )?;
+        let forces = plant.static_leg_forces_n()?;
+        let _ = legs_ik;
+        for i in 0..LEGS {
+            let p = &plant.hydraulics[i];
+            let s = &plant.supply[i];
+            let (p1, p2) = rest_pressures_pa(p, forces[i], s);
+            let inside = |x: f64| x > s.return_pa && x < s.supply_pa;
+            if !(inside(p1) && inside(p2)) {
+                return Err(PlantError::CannotHold {
+                    leg: i,
+                    force_n: forces[i],
+                });
+            }
+            let x = rest_spool(p, p1, p2, s).ok_or(PlantError::CannotHold {
+                leg: i,
+                force_n: forces[i],
+            })?;
+            plant.state.legs[i] = LegState::at_rest(x, p1, p2);
+            plant.holding_command_v[i] = x * p.valve.command_full_scale_v;
+        }
+        plant.command_v = plant.holding_command_v;
+        Ok(plant)
+    }
+
+    /// The leg forces `f` that hold the platform at rest at its current pose:
+    /// `J^T f = -(gravity wrench of platform and leg parts)`, i.e.
+    /// `f = (J L)^-T G` with `G` including the leg parts.
+    pub fn static_leg_forces_n(&self) -> Result<[f64; LEGS], PlantError> {
+        let r = rotation(&self.state.orientation);
+        let g = self.gravity_m_s2;
+        let ez = Vector3::z();
+        let c = r * self.com_p_m;
+        let mut jt = Matrix6::zeros();
+        let mut force = ez * (self.mass_kg * g);
+        let mut torque = c.cross(&ez) * (self.mass_kg * g);
+        for i in 0..LEGS {
+            let arm = r * self.platform_joints_m[i];
+            let lv = self.state.position_m + arm - self.base_joints_m[i];
+            let l = lv.norm();
+            let n = lv / l;
+            let jr = arm.cross(&n);
+            for k in 0..3 {
+                jt[(k, i)] = n[k];
+                jt[(3 + k, i)] = jr[k];
+            }
+            let m = &self.moments;
+            let il = 1.0 / l;
+            let sig1 = m.m0 - (m.m1 - m.b1) * il;
+            let h = n * (m.m0 * g * n.z) + (ez - n * n.z) * (g * sig1);
+            force += h;
+            torque += arm.cross(&h);
+        }
+        let rhs = Vector6::new(force.x, force.y, force.z, torque.x, torque.y, torque.z);
+        let f = jt.lu().solve(&rhs).ok_or(PlantError::Singular)?;
+        if !f.iter().all(|v| v.is_finite()) {
+            return Err(PlantError::Singular);
+        }
+        Ok([f[0], f[1], f[2], f[3], f[4], f[5]])
+    }
+
+    /// Evaluate the dynamics at `x` with spool commands `cmd`.
+    fn eval(&self, x: &PlantState, cmd: &[f64; LEGS]) -> Eval {
+        let r = rotation(&x.orientation);
+        let w = x.angular_velocity_rad_s;
+        let v = x.velocity_mps;
+        let g = self.gravity_m_s2;
+        let m = self.mass_kg;
+        let ez = Vector3::z();
+
+        let c = r * self.com_p_m;
+        let io = r * self.inertia_origin_p * r.transpose();
+        let mc = c * m;
+        let smc = skew(&mc);
+
+        let mut mm = Matrix6::zeros();
+        // Platform spatial inertia about its origin, in {B}.
+        let mut tl = Matrix3::identity() * m;
+        let mut tr = -smc;
+        let mut br = io;
+        let mut force = -ez * (m * g) - w.cross(&w.cross(&mc));
+        let mut torque = -mc.cross(&ez) * g - w.cross(&(io * w));
+
+        let mut readout = LegReadout::default();
+        let mut legs_d = [LegStateDerivative::default(); LEGS];
+        let lm = &self.moments;
+        let with_mass = !lm.is_zero();
+        for i in 0..LEGS {
+            let arm = r * self.platform_joints_m[i];
+            let lv = x.position_m + arm - self.base_joints_m[i];
+            let l = lv.norm();
+            let n = lv / l;
+            let u = v + w.cross(&arm);
+            let ldot = n.dot(&u);
+            let stroke = l - self.min_length_m;
+            let (d, out) = derivatives(
+                &self.hydraulics[i],
+                &x.legs[i],
+                stroke,
+                ldot,
+                cmd[i],
+                &self.supply[i],
+            );
+            legs_d[i] = d;
+            readout.lengths_m[i] = l;
+            readout.rates_mps[i] = ldot;
+            readout.outputs[i] = out;
+            let jr = arm.cross(&n);
+            force += n * out.force_n;
+            torque += jr * out.force_n;
+
+            if with_mass {
+                let il = 1.0 / l;
+                let e = (u - n * ldot) * il;
+                let kap = w.cross(&w.cross(&arm));
+                let nk = n.dot(&kap);
+                let e2 = e.norm_squared();
+                let a_s = l * e2 + nk;
+                let pk = kap - n * nk;
+                let pez = ez - n * n.z;
+                let m2b2 = lm.m2 + lm.b2;
+                let mu_p = lm.m0 - 2.0 * lm.m1 * il + m2b2 * il * il;
+                let sig1 = lm.m0 - (lm.m1 - lm.b1) * il;
+                let sige = 2.0 * ldot * (lm.m1 * il - m2b2 * il * il);
+                let sign = lm.m0 * (a_s + g * n.z) - e2 * (lm.m0 * l - lm.m1);
+                let h = n * sign + e * sige + pk * mu_p + pez * (g * sig1);
+                force -= h;
+                torque -= arm.cross(&h);
+                // Mass matrix: mu_p (point mass at the joint) + (mu_a - mu_p) j j^T.
+                let sa = skew(&arm);
+                tl += Matrix3::identity() * mu_p;
+                tr -= sa * mu_p;
+                br += (Matrix3::identity() * arm.norm_squared() - arm * arm.transpose()) * mu_p;
+                let k = lm.m0 - mu_p;
+                let j = Vector6::new(n.x, n.y, n.z, jr.x, jr.y, jr.z);
+                mm += j * j.transpose() * k;
+            }
+        }
+        {
+            let mut blk = mm.fixed_view_mut::<3, 3>(0, 0);
+            blk += tl;
+        }
+        {
+            let mut blk = mm.fixed_view_mut::<3, 3>(0, 3);
+            blk += tr;
+        }
+        {
+            let mut blk = mm.fixed_view_mut::<3, 3>(3, 0);
+            blk += tr.transpose();
+        }
+        {
+            let mut blk = mm.fixed_view_mut::<3, 3>(3, 3);
+            blk += br;
+        }
+        let rhs = Vector6::new(force.x, force.y, force.z, torque.x, torque.y, torque.z);
+        let acc = match mm.cholesky() {
+            Some(ch) => ch.solve(&rhs),
+            None => Vector6::repeat(f64::NAN),
+        };
+        let q = x.orientation;
+        let wq = Quaternion::new(0.0, w.x, w.y, w.z);
+        Eval {
+            deriv: StateDerivative {
+                position: v,
+                orientation: wq * q * 0.5,
+                velocity: Vector3::new(acc[0], acc[1], acc[2]),
+                angular_velocity: Vector3::new(acc[3], acc[4], acc[5]),
+                legs: legs_d,
+            },
+            readout,
+        }
+    }
+
+    /// One RK4 step of [`Plant::step_s`] with the held valve commands. Returns
+    /// the legs' lengths, rates and forces at the start of the step (what the
+    /// sensor models sample). If the step would produce a non-finite state it
+    /// is undone and [`PlantError::Diverged`] returned.
+    pub fn step(&mut self) -> Result<LegReadout, PlantError> {
+        let h = self.step_s;
+        let x0 = self.state;
+        let cmd = self.command_v;
+        let e1 = self.eval(&x0, &cmd);
+        let k1 = e1.deriv;
+        let k2 = self.eval(&x0.add_scaled(&k1, 0.5 * h), &cmd).deriv;
+        let k3 = self.eval(&x0.add_scaled(&k2, 0.5 * h), &cmd).deriv;
+        let k4 = self.eval(&x0.add_scaled(&k3, h), &cmd).deriv;
+        let mut x1 = x0.add_scaled(&StateDerivative::weighted(&k1, &k2, &k3, &k4), h / 6.0);
+        x1.orientation = x1.orientation.normalize();
+        for (leg, p) in x1.legs.iter_mut().zip(self.hydraulics.iter()) {
+            leg.project_spool(p);
+        }
+        if !x1.is_finite() {
+            return Err(PlantError::Diverged {
+                time_s: self.time_s(),
+            });
+        }
+        self.state = x1;
+        self.steps += 1;
+        Ok(e1.readout)
+    }
+
+    /// Advance by `n` steps; stops at the first error (the state is then the
+    /// last good one).
+    pub fn advance_steps(&mut self, n: u32) -> Result<(), PlantError> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Hold these spool commands (V) from now on. Values beyond the full-scale
+    /// command are clamped; a NaN is refused and nothing changes.
+    pub fn set_valve_commands_v(&mut self, command_v: &[f64; LEGS]) -> Result<(), PlantError> {
+        if let Some(leg) = command_v.iter().position(|v| v.is_nan()) {
+            return Err(PlantError::NonFiniteCommand { leg });
+        }
+        for i in 0..LEGS {
+            let fs = self.hydraulics[i].valve.command_full_scale_v;
+            self.command_v[i] = command_v[i].clamp(-fs, fs);
+        }
+        Ok(())
+    }
+
+    /// The spool commands being held, V.
+    pub fn valve_commands_v(&self) -> &[f64; LEGS] {
+        &self.command_v
+    }
+
+    /// The commands that hold the static equilibrium of [`Plant::at_rest`], V
+    /// (zero for a plant built otherwise).
+    pub fn holding_command_v(&self) -> &[f64; LEGS] {
+        &self.holding_command_v
+    }
+
+    /// Lose (or restore) a leg's supply pressure: its valve's P port falls to the
+    /// return pressure.
+    pub fn set_supply_lost(&mut self, leg: usize, lost: bool) {
+        if let (Some(s), Some(p), Some(flag)) = (
+            self.supply.get_mut(leg),
+            self.hydraulics.get(leg),
+            self.supply_lost.get_mut(leg),
+        ) {
+            *flag = lost;
+            s.supply_pa = if lost {
+                p.supply.return_pa
+            } else {
+                p.supply.supply_pa
+            };
+        }
+    }
+
+    /// Which legs have lost their supply.
+    pub fn supply_lost(&self) -> &[bool; LEGS] {
+        &self.supply_lost
+    }
+
+    /// Integrator step, s.
+    pub fn step_s(&self) -> f64 {
+        self.step_s
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.step_s
+    }
+
+    /// The integrated state.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// Overwrite the integrated state (e.g. to perturb it in a test). Refused
+    /// if not finite.
+    pub fn set_state(&mut self, state: PlantState) -> Result<(), PlantError> {
+        if !state.is_finite() {
+            return Err(PlantError::Invalid {
+                key: "state",
+                reason: "not finite".into(),
+            });
+        }
+        self.state = state;
+        self.state.orientation = self.state.orientation.normalize();
+        Ok(())
+    }
+
+    /// The six legs' true hydraulic parameters.
+    pub fn hydraulics(&self) -> &[ActuatorParams; LEGS] {
+        &self.hydraulics
+    }
+
+    /// The geometry.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// The rotation `base_from_platform`.
+    pub fn rotation(&self) -> Matrix3<f64> {
+        rotation(&self.state.orientation)
+    }
+
+    /// The pose `q = [x, y, z, psi, theta, phi]`.
+    pub fn pose(&self) -> Pose {
+        let (psi, theta, phi) = euler_from_rotation(&self.rotation());
+        let d = self.state.position_m;
+        Pose::new(d.x, d.y, d.z, psi, theta, phi)
+    }
+
+    /// The pose rates `q_dot = [v; T^-1 omega]` (NaN at pitch +-90 deg, where the
+    /// Euler rates do not exist).
+    pub fn pose_rates(&self) -> Vector6 {
+        let t = self.pose().euler_rate_matrix();
+        let v = self.state.velocity_mps;
+        let eta = t.try_inverse().map_or(Vector3::repeat(f64::NAN), |ti| {
+            ti * self.state.angular_velocity_rad_s
+        });
+        Vector6::new(v.x, v.y, v.z, eta.x, eta.y, eta.z)
+    }
+
+    /// The twist rate `[v_dot; omega_dot]` at the current state with the held
+    /// commands (what the integrator integrates).
+    pub fn twist_rate(&self) -> Vector6 {
+        let d = self.eval(&self.state, &self.command_v).deriv;
+        Vector6::new(
+            d.velocity.x,
+            d.velocity.y,
+            d.velocity.z,
+            d.angular_velocity.x,
+            d.angular_velocity.y,
+            d.angular_velocity.z,
+        )
+    }
+
+    /// Full time derivative of the state at the current state.
+    pub fn state_derivative(&self) -> StateDerivative {
+        self.eval(&self.state, &self.command_v).deriv
+    }
+
+    /// Leg lengths, rates and forces at the current state.
+    pub fn legs(&self) -> LegReadout {
+        self.eval(&self.state, &self.command_v).readout
+    }
+
+    /// Energies at the current state.
+    pub fn energy(&self) -> Energy {
+        let x = &self.state;
+        let r = rotation(&x.orientation);
+        let w = x.angular_velocity_rad_s;
+        let v = x.velocity_mps;
+        let g = self.gravity_m_s2;
+        let c = r * self.com_p_m;
+        let io = r * self.inertia_origin_p * r.transpose();
+        let m = self.mass_kg;
+        // 1/2 xi^T M_p xi.
+        let mut kinetic =
+            0.5 * m * v.norm_squared() + m * v.dot(&w.cross(&c)) + 0.5 * w.dot(&(io * w));
+        let mut gravity = m * g * (x.position_m.z + c.z);
+        let mut oil = 0.0;
+        let mut stop = 0.0;
+        let lm = &self.moments;
+        for i in 0..LEGS {
+            let arm = r * self.platform_joints_m[i];
+            let b = self.base_joints_m[i];
+            let lv = x.position_m + arm - b;
+            let l = lv.norm();
+            let n = lv / l;
+            let u = v + w.cross(&arm);
+            let ldot = n.dot(&u);
+            let pu2 = (u - n * ldot).norm_squared();
+            let il = 1.0 / l;
+            let mu_p = lm.m0 - 2.0 * lm.m1 * il + (lm.m2 + lm.b2) * il * il;
+            kinetic += 0.5 * (lm.m0 * ldot * ldot + mu_p * pu2);
+            gravity += g * (lm.m0 * (b.z + l * n.z) - lm.m1 * n.z + lm.b0 * b.z + lm.b1 * n.z);
+            let s = l - self.min_length_m;
+            oil += oil_energy_j(&self.hydraulics[i], &x.legs[i], s);
+            stop += end_stop_energy_j(&self.hydraulics[i], s);
+        }
+        Energy {
+            kinetic_j: kinetic,
+            gravity_j: gravity,
+            oil_j: oil,
+            end_stop_j: stop,
+        }
+    }
+
+    /// A record of the current instant for logging.
+    pub fn snapshot(&self) -> PlantSnapshot {
+        let legs = self.legs();
+        let q = self.pose().to_vector();
+        let qd = self.pose_rates();
+        let mut s = PlantSnapshot {
+            time_s: self.time_s(),
+            pose: [q[0], q[1], q[2], q[3], q[4], q[5]],
+            pose_rates: [qd[0], qd[1], qd[2], qd[3], qd[4], qd[5]],
+            leg_lengths_m: legs.lengths_m,
+            leg_rates_mps: legs.rates_mps,
+            p1_pa: [0.0; LEGS],
+            p2_pa: [0.0; LEGS],
+            spool: [0.0; LEGS],
+            force_n: [0.0; LEGS],
+            hydraulic_force_n: [0.0; LEGS],
+            command_v: self.command_v,
+        };
+        for i in 0..LEGS {
+            s.p1_pa[i] = self.state.legs[i].p1_pa;
+            s.p2_pa[i] = self.state.legs[i].p2_pa;
+            s.spool[i] = self.state.legs[i].spool_pos;
+            s.force_n[i] = legs.outputs[i].force_n;
+            s.hydraulic_force_n[i] = legs.outputs[i].hydraulic_force_n;
+        }
+        s
+    }
+}
+
+/// Build the plant state for a pose and pose rates (Euler coordinates) with the
+/// given leg states.
+pub fn state_from_pose(pose: &Pose, pose_rates: &Vector6, legs: [LegState; LEGS]) -> PlantState {
+    let rot = pose.rotation_base_from_platform();
+    let w = pose.euler_rate_matrix() * Vector3::new(pose_rates[3], pose_rates[4], pose_rates[5]);
+    PlantState {
+        position_m: pose.position_m,
+        orientation: UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot))
+            .into_inner(),
+        velocity_mps: Vector3::new(pose_rates[0], pose_rates[1], pose_rates[2]),
+        angular_velocity_rad_s: w,
+        legs,
+    }
+}
+
+impl Plant {
+    /// Build from the three loaded configs. `pose` at rest in static
+    /// equilibrium.
+    pub fn from_configs_at_rest(
+        platform: &stewart_kin::PlatformConfig,
+        hydraulics: &ActuatorParams,
+        plant: &PlantConfig,
+        pose: &Pose,
+    ) -> Result<Self, PlantError> {
+        Plant::at_rest(
+            &platform.geometry,
+            platform.gravity_m_s2,
+            &platform.payload,
+            &leg_hydraulics(hydraulics, plant),
+            &plant.legs,
+            plant.step_s,
+            pose,
+        )
+    }
+}

@@ -1,0 +1,448 @@
+//! [`SimRig`]: the plant behind `hal-traits`, with sensor models, a valve
+//! enable, a time base that advances the plant, and fault injection.
+
+use std::path::Path;
+
+use hal_traits::{
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand,
+    ValveOutputs,
+};
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use stewart_kin::{PlatformConfig, Pose};
+
+use crate::config::{ConfigError, HallForceSource, PlantConfig, substeps};
+use crate::plant::{LegReadout, Plant, PlantError};
+
+/// A fault injected into one sensor channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorFault {
+    /// The reading freezes at the value it had when the fault was set.
+    Stuck,
+    /// The channel stops answering: reads return [`HalError::Read`] with
+    /// [`FaultKind::Timeout`] naming the channel.
+    Dropped,
+    /// The reading is NaN (a misbehaving driver; a compliant backend would
+    /// report an error instead, so this tests the consumer's own checks).
+    NotANumber,
+    /// A spike of `amplitude` (channel units) added to one sample in every
+    /// `every_ticks` (1 = every sample), before the converter (so it clips).
+    Spike {
+        /// Added value, V or A.
+        amplitude: f64,
+        /// Period of the spikes in control ticks (0 is treated as 1).
+        every_ticks: u32,
+    },
+    /// A constant offset (channel units) added before the converter.
+    Offset(f64),
+}
+
+/// Errors of the simulated rig's own API (the trait methods return [`HalError`]).
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A config file was refused.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The plant refused (unreachable pose, cannot hold, bad parameter).
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// No such channel for fault injection.
+    #[error("no {kind} channel for leg index {leg} (legs are 0..5)")]
+    NoSuchChannel {
+        /// The kind asked for.
+        kind: ChannelKind,
+        /// The leg index given.
+        leg: usize,
+    },
+    /// The control period is not a whole number of integrator steps.
+    #[error("control period {period_s} s is not a whole number of {step_s} s integrator steps")]
+    BadPeriod {
+        /// Requested period, s.
+        period_s: f64,
+        /// Integrator step, s.
+        step_s: f64,
+    },
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct SensorChannel {
+    /// Low-pass filter state, channel units.
+    filtered: f64,
+    /// Latched sample returned by reads.
+    sample: f64,
+    fault: Option<SensorFault>,
+    stuck_value: f64,
+}
+
+/// Standard normal draw (Box-Muller, one value per two uniforms).
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let scale = 1.0 / (1u64 << 53) as f64;
+    let u1 = ((rng.next_u64() >> 11) as f64 + 1.0) * scale; // (0, 1]
+    let u2 = (rng.next_u64() >> 11) as f64 * scale; // [0, 1)
+    (-2.0 * u1.ln()).sqrt() * (2.0 * core::f64::consts::PI * u2).cos()
+}
+
+/// The simulated hydraulic Stewart platform as the control loop sees it.
+///
+/// - [`LegSensors`]: LVDT volts (true per-leg law `l = a x + b` from
+///   `plant.toml`, first-order demodulator, white noise, ADC quantisation and
+///   clipping), Hall amperes (`i = F / k + i0`, low-passed, noise, ADC), and the
+///   chamber pressures (true + noise). Readings are latched at each tick, so
+///   reading twice in a period gives the same values.
+/// - [`ValveOutputs`]: the written command is latched by the "DAC" and applied
+///   to the spools while the valve enable is on; with enable off the spool
+///   command is null (0 V) whatever is written. The rig starts disabled with
+///   the DAC at 0 V.
+/// - [`TimeBase`]: [`TimeBase::wait_next_period`] integrates the plant over
+///   one control period with the held command, then samples the sensors.
+///
+/// Every noise stream is a ChaCha8 generator seeded from `plant.toml`: the
+/// same seed and the same calls give bit-identical runs.
+#[derive(Debug, Clone)]
+pub struct SimRig {
+    plant: Plant,
+    config: PlantConfig,
+    period_s: f64,
+    substeps: u32,
+    tick: u64,
+    enabled: bool,
+    dac_v: [f64; LEGS],
+    dac_failing: [bool; LEGS],
+    lvdt: [SensorChannel; LEGS],
+    hall: [SensorChannel; LEGS],
+    pressure: [(f64, f64); LEGS],
+    lvdt_alpha: f64,
+    hall_alpha: f64,
+    rng_lvdt: ChaCha8Rng,
+    rng_hall: ChaCha8Rng,
+    rng_pressure: ChaCha8Rng,
+    heartbeats: u64,
+    last_plant_error: Option<PlantError>,
+}
+
+impl SimRig {
+    /// Wrap a plant with the sensors and time base of `config` (its control
+    /// period, sensor truth and seed; the plant's own step is kept).
+    pub fn new(plant: Plant, config: &PlantConfig) -> Result<Self, SimError> {
+        let period_s = config.control_period_s;
+        let n = substeps(period_s, plant.step_s()).ok_or(SimError::BadPeriod {
+            period_s,
+            step_s: plant.step_s(),
+        })?;
+        let h = plant.step_s();
+        let alpha = |bw_hz: f64| 1.0 - (-2.0 * core::f64::consts::PI * bw_hz * h).exp();
+        let seed = config.seed;
+        let mut rig = SimRig {
+            lvdt_alpha: alpha(config.lvdt.bandwidth_hz),
+            hall_alpha: alpha(config.hall.bandwidth_hz),
+            plant,
+            config: *config,
+            period_s,
+            substeps: n,
+            tick: 0,
+            enabled: false,
+            dac_v: [0.0; LEGS],
+            dac_failing: [false; LEGS],
+            lvdt: [SensorChannel::default(); LEGS],
+            hall: [SensorChannel::default(); LEGS],
+            pressure: [(0.0, 0.0); LEGS],
+            rng_lvdt: ChaCha8Rng::seed_from_u64(seed ^ 0x4C56_4454_0000_0001),
+            rng_hall: ChaCha8Rng::seed_from_u64(seed ^ 0x4841_4C4C_0000_0002),
+            rng_pressure: ChaCha8Rng::seed_from_u64(seed ^ 0x5052_4553_0000_0003),
+            heartbeats: 0,
+            last_plant_error: None,
+        };
+        // Spools follow the (disabled) null command.
+        let _ = rig.plant.set_valve_commands_v(&[0.0; LEGS]);
+        // Filters start settled on the current truth.
+        let now = rig.plant.legs();
+        for i in 0..LEGS {
+            rig.lvdt[i].filtered = rig.lvdt_true_v(i, &now);
+            rig.hall[i].filtered = rig.hall_true_a(i, &now);
+        }
+        rig.sample();
+        Ok(rig)
+    }
+
+    /// Load `geometry.toml`, `hydraulics.toml` and `plant.toml` from `dir` and
+    /// build a rig at rest in static equilibrium at `pose` (the geometry's home
+    /// pose if `None`).
+    pub fn from_config_dir(dir: impl AsRef<Path>, pose: Option<&Pose>) -> Result<Self, SimError> {
+        let dir = dir.as_ref();
+        let platform =
+            PlatformConfig::load(dir.join("geometry.toml")).map_err(ConfigError::from)?;
+        let hydraulics =
+            hydraulic_model::load_params(dir.join("hydraulics.toml")).map_err(ConfigError::from)?;
+        let config = PlantConfig::load(dir.join("plant.toml"))?;
+        let home = platform.geometry.home();
+        let plant =
+            Plant::from_configs_at_rest(&platform, &hydraulics, &config, pose.unwrap_or(&home))?;
+        SimRig::new(plant, &config)
+    }
+
+    /// Change the control period (a whole number of integrator steps).
+    pub fn set_period_s(&mut self, period_s: f64) -> Result<(), SimError> {
+        let n = substeps(period_s, self.plant.step_s()).ok_or(SimError::BadPeriod {
+            period_s,
+            step_s: self.plant.step_s(),
+        })?;
+        self.period_s = period_s;
+        self.substeps = n;
+        Ok(())
+    }
+
+    /// Latch the plant's static-equilibrium holding command in the DAC and
+    /// switch the valves on: the platform stays at rest until the controller
+    /// writes something else.
+    pub fn start_holding(&mut self) {
+        self.dac_v = *self.plant.holding_command_v();
+        self.enabled = true;
+        self.apply();
+    }
+
+    /// The plant (true state, for logging and tests).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The plant, mutable (tests; a control loop must not use this).
+    pub fn plant_mut(&mut self) -> &mut Plant {
+        &mut self.plant
+    }
+
+    /// The sensor truth and seed in use.
+    pub fn config(&self) -> &PlantConfig {
+        &self.config
+    }
+
+    /// Control ticks elapsed.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Whether the valve enable is on.
+    pub fn valves_enabled(&self) -> bool {
+        self.enabled
+    }
+
+    /// The command latched in the DAC, V (applied only while enabled).
+    pub fn dac_v(&self) -> &[f64; LEGS] {
+        &self.dac_v
+    }
+
+    /// Heartbeats received.
+    pub fn heartbeats(&self) -> u64 {
+        self.heartbeats
+    }
+
+    /// The plant error behind the last failed [`TimeBase::wait_next_period`].
+    pub fn last_plant_error(&self) -> Option<&PlantError> {
+        self.last_plant_error.as_ref()
+    }
+
+    /// Inject (`Some`) or clear (`None`) a fault on an LVDT or Hall channel.
+    pub fn set_sensor_fault(
+        &mut self,
+        kind: ChannelKind,
+        leg: usize,
+        fault: Option<SensorFault>,
+    ) -> Result<(), SimError> {
+        let ch = match kind {
+            ChannelKind::Lvdt => self.lvdt.get_mut(leg),
+            ChannelKind::Hall => self.hall.get_mut(leg),
+            _ => None,
+        }
+        .ok_or(SimError::NoSuchChannel { kind, leg })?;
+        ch.stuck_value = ch.sample;
+        ch.fault = fault;
+        Ok(())
+    }
+
+    /// Make writes to a leg's valve channel fail (or work again). A failing
+    /// write returns [`HalError::Write`] naming the channel and leaves all six
+    /// outputs at their previous values.
+    pub fn set_dac_failing(&mut self, leg: usize, failing: bool) -> Result<(), SimError> {
+        let f = self
+            .dac_failing
+            .get_mut(leg)
+            .ok_or(SimError::NoSuchChannel {
+                kind: ChannelKind::Valve,
+                leg,
+            })?;
+        *f = failing;
+        Ok(())
+    }
+
+    /// Lose (or restore) a leg's supply pressure.
+    pub fn set_supply_lost(&mut self, leg: usize, lost: bool) -> Result<(), SimError> {
+        if leg >= LEGS {
+            return Err(SimError::NoSuchChannel {
+                kind: ChannelKind::Valve,
+                leg,
+            });
+        }
+        self.plant.set_supply_lost(leg, lost);
+        Ok(())
+    }
+
+    fn apply(&mut self) {
+        let cmd = if self.enabled {
+            self.dac_v
+        } else {
+            [0.0; LEGS]
+        };
+        // The DAC values came from a ValveCommand: finite, so this cannot fail.
+        let _ = self.plant.set_valve_commands_v(&cmd);
+    }
+
+    fn lvdt_true_v(&self, i: usize, r: &LegReadout) -> f64 {
+        (r.lengths_m[i] - self.config.lvdt.offset_m[i]) / self.config.lvdt.gain_m_per_v[i]
+    }
+
+    fn hall_true_a(&self, i: usize, r: &LegReadout) -> f64 {
+        let h = &self.config.hall;
+        let f = match h.force_source {
+            HallForceSource::Net => r.outputs[i].force_n,
+            HallForceSource::Pressure => r.outputs[i].hydraulic_force_n,
+        };
+        f / h.force_n_per_a[i] + h.offset_a[i]
+    }
+
+    fn filter(&mut self, r: &LegReadout) {
+        for i in 0..LEGS {
+            let lv = self.lvdt_true_v(i, r);
+            let ha = self.hall_true_a(i, r);
+            self.lvdt[i].filtered += self.lvdt_alpha * (lv - self.lvdt[i].filtered);
+            self.hall[i].filtered += self.hall_alpha * (ha - self.hall[i].filtered);
+        }
+    }
+
+    fn sample(&mut self) {
+        let tick = self.tick;
+        let sample_one = |ch: &mut SensorChannel, noise: f64, adc: &crate::config::Adc| {
+            let mut x = ch.filtered + noise;
+            match ch.fault {
+                Some(SensorFault::Spike {
+                    amplitude,
+                    every_ticks,
+                }) if tick % u64::from(every_ticks.max(1)) == 0 => x += amplitude,
+                Some(SensorFault::Offset(o)) => x += o,
+                _ => {}
+            }
+            let q = adc.quantise(x);
+            ch.sample = match ch.fault {
+                Some(SensorFault::Stuck) => ch.stuck_value,
+                Some(SensorFault::NotANumber) => f64::NAN,
+                _ => q,
+            };
+        };
+        // Always draw the same numbers, faults or not, so streams stay aligned.
+        for i in 0..LEGS {
+            let n = self.config.lvdt.noise_rms_v * gaussian(&mut self.rng_lvdt);
+            sample_one(&mut self.lvdt[i], n, &self.config.lvdt.adc);
+            let n = self.config.hall.noise_rms_a * gaussian(&mut self.rng_hall);
+            sample_one(&mut self.hall[i], n, &self.config.hall.adc);
+        }
+        let sd = self.config.pressure_noise_rms_pa;
+        for i in 0..LEGS {
+            let l = &self.plant.state().legs[i];
+            let n1 = sd * gaussian(&mut self.rng_pressure);
+            let n2 = sd * gaussian(&mut self.rng_pressure);
+            self.pressure[i] = (l.p1_pa + n1, l.p2_pa + n2);
+        }
+    }
+
+    fn read(
+        channels: &[SensorChannel; LEGS],
+        kind: ChannelKind,
+        out: &mut [f64; LEGS],
+    ) -> Result<(), HalError> {
+        let mut err = None;
+        for (i, (o, ch)) in out.iter_mut().zip(channels.iter()).enumerate() {
+            *o = ch.sample;
+            if ch.fault == Some(SensorFault::Dropped) && err.is_none() {
+                err = Some(HalError::Read {
+                    channel: Channel::leg(kind, i),
+                    fault: FaultKind::Timeout,
+                });
+            }
+        }
+        err.map_or(Ok(()), Err)
+    }
+}
+
+impl LegSensors for SimRig {
+    /// The latched LVDT samples. On a dropped channel the error names the
+    /// first dropped leg; `out` still holds the other legs' samples.
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        SimRig::read(&self.lvdt, ChannelKind::Lvdt, out)
+    }
+
+    /// The latched Hall samples (same error convention as the LVDT).
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        SimRig::read(&self.hall, ChannelKind::Hall, out)
+    }
+
+    /// True chamber pressures plus transducer noise, latched at the tick.
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        *out = self.pressure;
+        Ok(())
+    }
+}
+
+impl ValveOutputs for SimRig {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        if let Some(leg) = self.dac_failing.iter().position(|&f| f) {
+            return Err(HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, leg),
+                fault: FaultKind::Bus,
+            });
+        }
+        self.dac_v = *cmd.volts();
+        self.apply();
+        Ok(())
+    }
+
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        self.enabled = enabled;
+        self.apply();
+        Ok(())
+    }
+
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        self.heartbeats += 1;
+        Ok(())
+    }
+}
+
+impl TimeBase for SimRig {
+    fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    /// Integrate the plant over one control period with the held command, then
+    /// latch new sensor samples. If the plant diverges the state stays at the
+    /// last good step, the error is kept ([`SimRig::last_plant_error`]) and
+    /// [`HalError::Clock`] with [`FaultKind::BadData`] is returned.
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        for _ in 0..self.substeps {
+            match self.plant.step() {
+                Ok(r) => self.filter(&r),
+                Err(e) => {
+                    self.last_plant_error = Some(e);
+                    return Err(HalError::Clock {
+                        fault: FaultKind::BadData,
+                    });
+                }
+            }
+        }
+        self.tick += 1;
+        self.sample();
+        Ok(Tick {
+            index: self.tick,
+            t_s: self.tick as f64 * self.period_s,
+            late_s: 0.0,
+            missed: 0,
+        })
+    }
+}
