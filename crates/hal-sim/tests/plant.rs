@@ -1,0 +1,420 @@
+//! Physics of the joint plant: kinematics agree with stewart-kin; energy is
+//! conserved when lossless and only decreases with losses; static equilibrium
+//! carries (J L)^-T G; the step-halving convergence; bad input.
+
+mod common;
+
+use common::*;
+use hal_sim::{LegMasses, Plant, PlantError, state_from_pose};
+use hydraulic_model::LegState;
+use stewart_kin::{Pose, Vector6};
+
+fn vec6(a: [f64; 6]) -> Vector6 {
+    Vector6::from(a)
+}
+
+#[test]
+fn pose_lengths_and_rates_agree_with_stewart_kin() {
+    let pf = platform();
+    let pose = tilted();
+    let mut plant = plant_at(&pose, &datasheet(), &plant_config().legs, 1e-4);
+    let q = plant.pose().to_vector();
+    assert!((q - pose.to_vector()).amax() < 1e-12, "{q:?}");
+    let ik = pf.geometry.inverse_kinematics(&pose).unwrap();
+    let legs = plant.legs();
+    for i in 0..6 {
+        assert!((legs.lengths_m[i] - ik.lengths_m[i]).abs() < 1e-12);
+    }
+    // Rates: l_dot = J L q_dot.
+    let q_dot = vec6([0.05, -0.02, 0.1, 0.2, -0.1, 0.15]);
+    let mut st = state_from_pose(&pose, &q_dot, plant.state().legs);
+    st.legs = plant.state().legs;
+    plant.set_state(st).unwrap();
+    let back = plant.pose_rates();
+    assert!((back - q_dot).amax() < 1e-12);
+    let l_dot = ik.jacobian_l() * q_dot;
+    let legs = plant.legs();
+    for i in 0..6 {
+        assert!((legs.rates_mps[i] - l_dot[i]).abs() < 1e-12);
+    }
+}
+
+/// Generalized gravity `G = dV/dq` of platform and leg parts, by central
+/// differences of the plant's potential energy (independent of the force
+/// computation inside the plant).
+fn gravity_by_differences(plant: &mut Plant, pose: &Pose) -> Vector6 {
+    let legs = plant.state().legs;
+    let mut g = Vector6::zeros();
+    let d = 1e-6;
+    for k in 0..6 {
+        let mut dq = Vector6::zeros();
+        dq[k] = d;
+        plant
+            .set_state(state_from_pose(&pose.offset(&dq), &Vector6::zeros(), legs))
+            .unwrap();
+        let up = plant.energy().gravity_j;
+        plant
+            .set_state(state_from_pose(
+                &pose.offset(&(-dq)),
+                &Vector6::zeros(),
+                legs,
+            ))
+            .unwrap();
+        let down = plant.energy().gravity_j;
+        g[k] = (up - down) / (2.0 * d);
+    }
+    plant
+        .set_state(state_from_pose(pose, &Vector6::zeros(), legs))
+        .unwrap();
+    g
+}
+
+fn forces_from_generalized(pose: &Pose, g: &Vector6) -> Vector6 {
+    let ik = platform().geometry.inverse_kinematics(pose).unwrap();
+    ik.jacobian_l().transpose().lu().solve(g).unwrap()
+}
+
+#[test]
+fn constructed_equilibrium_carries_jl_inverse_transpose_g() {
+    for pose in [home(), tilted()] {
+        let mut plant = shipped_plant_at(&pose);
+        let g = gravity_by_differences(&mut plant, &pose);
+        // Platform alone: G_z = m g at zero attitude offset; legs add to it.
+        let mg = 200.0 * platform().gravity_m_s2;
+        assert!(g[2] > mg, "G_z {} must include the leg parts", g[2]);
+        let f_expected = forces_from_generalized(&pose, &g);
+        let f = plant.static_leg_forces_n().unwrap();
+        let out = plant.legs().outputs;
+        for i in 0..6 {
+            assert!(
+                (f[i] - f_expected[i]).abs() < 1e-4,
+                "leg {i}: {} vs {}",
+                f[i],
+                f_expected[i]
+            );
+            assert!((out[i].force_n - f_expected[i]).abs() < 1e-4);
+        }
+        // At rest: no acceleration, no pressure rate, spools still.
+        let d = plant.state_derivative();
+        assert!(
+            d.velocity.amax() < 1e-9 && d.angular_velocity.amax() < 1e-9,
+            "{d:?}"
+        );
+        for l in &d.legs {
+            assert!(l.p1_pa.abs() < 1e-3 && l.p2_pa.abs() < 1e-3 && l.spool_vel.abs() < 1e-9);
+        }
+        // It stays there for 1 s with the holding command.
+        let q0 = plant.pose().to_vector();
+        plant.advance_steps(10_000).unwrap();
+        let drift = (plant.pose().to_vector() - q0).amax();
+        assert!(drift < 1e-9, "drift {drift}");
+    }
+}
+
+#[test]
+fn held_at_home_settles_to_pressures_that_carry_jl_inverse_transpose_g() {
+    // Start from wrong pressures and let a proportional leg-length loop
+    // (1 kHz, on the true lengths) hold the platform at home.
+    let pose = home();
+    let mut plant = shipped_plant_at(&pose);
+    let target = plant.legs().lengths_m;
+    let hold = *plant.holding_command_v();
+    let mut st = *plant.state();
+    for (i, l) in st.legs.iter_mut().enumerate() {
+        l.p1_pa += 8.0e5 * (1.0 + i as f64 * 0.1);
+        l.p2_pa -= 5.0e5;
+    }
+    plant.set_state(st).unwrap();
+    // Low gain: a critically centred valve gives the oil column almost no
+    // damping near null, so a stiff proportional loop limit-cycles.
+    let gain_v_per_m = 50.0;
+    let ps = plant.hydraulics()[0].supply.supply_pa;
+    let pr = plant.hydraulics()[0].supply.return_pa;
+    let sum_error = |p: &Plant| -> [f64; 6] {
+        let mut e = [0.0; 6];
+        for (o, l) in e.iter_mut().zip(p.state().legs.iter()) {
+            *o = (l.p1_pa + l.p2_pa - ps - pr).abs();
+        }
+        e
+    };
+    let mut at_2s = [0.0; 6];
+    for k in 0..4000 {
+        if k == 2000 {
+            at_2s = sum_error(&plant);
+        }
+        let now = plant.legs().lengths_m;
+        let mut u = [0.0; 6];
+        for i in 0..6 {
+            u[i] = hold[i] + gain_v_per_m * (target[i] - now[i]);
+        }
+        plant.set_valve_commands_v(&u).unwrap();
+        plant.advance_steps(10).unwrap();
+    }
+    let g = gravity_by_differences(&mut plant.clone(), &plant.pose());
+    let f_expected = forces_from_generalized(&plant.pose(), &g);
+    let legs = plant.legs();
+    let at_4s = sum_error(&plant);
+    for i in 0..6 {
+        // The net force and the pressure force both carry (J L)^-T G.
+        let f = legs.outputs[i].force_n;
+        let fp = legs.outputs[i].hydraulic_force_n;
+        assert!(
+            (f - f_expected[i]).abs() < 0.05,
+            "leg {i}: {f} vs {}",
+            f_expected[i]
+        );
+        assert!(
+            (fp - f_expected[i]).abs() < 0.05,
+            "leg {i}: pressure force {fp} vs {}",
+            f_expected[i]
+        );
+        assert!((legs.lengths_m[i] - target[i]).abs() < 1e-4);
+        // The split between the chambers relaxes towards the equal-drop rest
+        // state P1 + P2 = Ps + Pr. Near null the valve's flow-pressure
+        // coefficient is tiny, so this mode is slow (time constant about 12 s
+        // for the reference leg, docs/plant.md): over 2 s it must fall by at
+        // least 8 %, and it may not grow.
+        assert!(
+            at_4s[i] < 0.92 * at_2s[i],
+            "leg {i}: |P1 + P2 - Ps - Pr| {} -> {}",
+            at_2s[i],
+            at_4s[i]
+        );
+    }
+    assert!(plant.pose_rates().amax() < 1e-6);
+}
+
+fn perturbed(plant: &mut Plant, pose: &Pose) {
+    let q_dot = vec6([0.02, -0.01, 0.05, 0.1, -0.05, 0.08]);
+    let mut legs = plant.state().legs;
+    for l in legs.iter_mut() {
+        l.spool_pos = 0.0;
+        l.spool_vel = 0.0;
+    }
+    plant
+        .set_state(state_from_pose(pose, &q_dot, legs))
+        .unwrap();
+    plant.set_valve_commands_v(&[0.0; 6]).unwrap();
+}
+
+#[test]
+fn lossless_energy_is_conserved_over_10_s() {
+    for (legs, name) in [
+        (plant_config().legs, "with leg parts"),
+        (LegMasses::NONE, "massless legs"),
+    ] {
+        let pose = tilted();
+        let mut plant = plant_at(&pose, &lossless(), &legs, 1e-4);
+        perturbed(&mut plant, &pose);
+        let e0 = plant.energy();
+        let ke0 = e0.kinetic_j;
+        let mut worst: f64 = 0.0;
+        let mut min_ke = f64::INFINITY;
+        for _ in 0..1000 {
+            plant.advance_steps(100).unwrap();
+            let e = plant.energy();
+            worst = worst.max((e.total_j() - e0.total_j()).abs());
+            min_ke = min_ke.min(e.kinetic_j);
+            for l in &plant.state().legs {
+                assert!(
+                    l.p1_pa > 1e5 && l.p2_pa > 1e5,
+                    "stay above the cavitation knee"
+                );
+            }
+        }
+        // Energy really moves between forms (the test is not vacuous).
+        assert!(
+            min_ke < 0.2 * ke0,
+            "{name}: kinetic energy never fell: {min_ke} of {ke0}"
+        );
+        let rel = worst / ke0;
+        eprintln!("{name}: KE0 = {ke0:.4} J, max |E - E0| = {worst:.3e} J ({rel:.2e} of KE0)");
+        assert!(
+            rel < 1e-6,
+            "{name}: energy drift {rel:e} of the initial kinetic energy"
+        );
+    }
+}
+
+#[test]
+fn with_losses_energy_only_decreases() {
+    let pose = tilted();
+    let mut hyd = datasheet();
+    hyd.internal_leakage_m3_s_per_pa = 0.0;
+    for leakage in [false, true] {
+        if leakage {
+            hyd.internal_leakage_m3_s_per_pa = datasheet().internal_leakage_m3_s_per_pa;
+        }
+        let mut plant = plant_at(&pose, &hyd, &plant_config().legs, 1e-4);
+        perturbed(&mut plant, &pose);
+        let e0 = plant.energy();
+        let ke0 = e0.kinetic_j;
+        let mut prev = e0.total_j();
+        for _ in 0..300 {
+            plant.advance_steps(10).unwrap();
+            let e = plant.energy().total_j();
+            assert!(e <= prev + 1e-9 * ke0, "energy rose by {:e} J", e - prev);
+            prev = e;
+        }
+        // Friction took most of the motion's energy within 0.3 s.
+        assert!(
+            e0.total_j() - prev > 0.5 * ke0,
+            "dissipated {} of {ke0}",
+            e0.total_j() - prev
+        );
+    }
+}
+
+/// An open-loop scenario: the holding command plus a 1 Hz, 2 V sine with a
+/// different phase on each leg, zero-order held at 100 Hz, for `t_end`.
+fn open_loop_run(step_s: f64, t_end: f64) -> Vec<(Vector6, [LegState; 6])> {
+    let pose = home();
+    let pf = platform();
+    let pc = plant_config();
+    let mut plant = Plant::at_rest(
+        &pf.geometry,
+        pf.gravity_m_s2,
+        &pf.payload,
+        &hal_sim::leg_hydraulics(&datasheet(), &pc),
+        &pc.legs,
+        step_s,
+        &pose,
+    )
+    .unwrap();
+    let hold = *plant.holding_command_v();
+    let per_period = hal_sim::substeps(0.01, step_s).unwrap();
+    let n = (t_end / 0.01).round() as usize;
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let t = k as f64 * 0.01;
+        let mut u = hold;
+        for (i, c) in u.iter_mut().enumerate() {
+            *c += 2.0 * (2.0 * std::f64::consts::PI * t + i as f64).sin();
+        }
+        plant.set_valve_commands_v(&u).unwrap();
+        plant.advance_steps(per_period).unwrap();
+        out.push((plant.pose().to_vector(), plant.state().legs));
+    }
+    out
+}
+
+fn max_differences(
+    a: &[(Vector6, [LegState; 6])],
+    b: &[(Vector6, [LegState; 6])],
+) -> (f64, f64, f64) {
+    let (mut dq, mut dp, mut dx) = (0.0f64, 0.0f64, 0.0f64);
+    for ((qa, la), (qb, lb)) in a.iter().zip(b.iter()) {
+        dq = dq.max((qa - qb).amax());
+        for (x, y) in la.iter().zip(lb.iter()) {
+            dp = dp
+                .max((x.p1_pa - y.p1_pa).abs())
+                .max((x.p2_pa - y.p2_pa).abs());
+            dx = dx.max((x.spool_pos - y.spool_pos).abs());
+        }
+    }
+    (dq, dp, dx)
+}
+
+#[test]
+fn step_quartering_converges_over_2_s() {
+    let coarse = open_loop_run(1e-4, 2.0);
+    let mid = open_loop_run(5e-5, 2.0);
+    let fine = open_loop_run(2.5e-5, 2.0);
+    // The scenario moves: heave and tilt of several cm / tens of mrad.
+    let span = coarse
+        .iter()
+        .map(|(q, _)| (q - coarse[0].0).amax())
+        .fold(0.0, f64::max);
+    assert!(span > 0.02, "scenario barely moves: {span}");
+    let (dq, dp, dx) = max_differences(&coarse, &fine);
+    let (dq2, dp2, _) = max_differences(&mid, &fine);
+    eprintln!("1e-4 vs 2.5e-5: pose {dq:.3e} (m|rad), pressure {dp:.3e} Pa, spool {dx:.3e}");
+    eprintln!("5e-5 vs 2.5e-5: pose {dq2:.3e}, pressure {dp2:.3e} Pa");
+    // Stated tolerances (docs/plant.md): 0.1 um / 0.1 urad in pose, 20 Pa
+    // (0.2 mbar) in chamber pressure, 1e-7 of full spool opening.
+    assert!(dq < 1e-7, "pose differs by {dq:e}");
+    assert!(dp < 20.0, "pressure differs by {dp:e} Pa");
+    assert!(dx < 1e-7, "spool differs by {dx:e}");
+    // And the difference shrinks with the step faster than first order would
+    // (first order: ratio 3). RK4 on smooth dynamics would give 17; the valve's
+    // port switching at x = 0 (flow continuous, slope not) and the C1 laminar
+    // band bring the observed ratio to about 4.6 (second order), see docs/plant.md.
+    assert!(dq2 < dq / 3.5, "order check: {dq2:e} vs {dq:e}");
+}
+
+#[test]
+fn nan_command_is_refused_and_state_untouched() {
+    let pose = home();
+    let mut a = shipped_plant_at(&pose);
+    let mut b = a.clone();
+    let mut bad = *a.holding_command_v();
+    bad[2] = f64::NAN;
+    assert_eq!(
+        b.set_valve_commands_v(&bad),
+        Err(PlantError::NonFiniteCommand { leg: 2 })
+    );
+    assert_eq!(b.valve_commands_v(), a.valve_commands_v());
+    a.advance_steps(500).unwrap();
+    b.advance_steps(500).unwrap();
+    assert_eq!(a.state(), b.state(), "the refused command changed the run");
+    // Out of range is clamped to the valve's full scale.
+    a.set_valve_commands_v(&[25.0, -25.0, f64::INFINITY, 0.0, 1.0, -1.0])
+        .unwrap();
+    assert_eq!(a.valve_commands_v(), &[10.0, -10.0, 10.0, 0.0, 1.0, -1.0]);
+    // A non-finite state is refused too.
+    let mut st = *a.state();
+    st.legs[0].p1_pa = f64::NAN;
+    assert!(a.set_state(st).is_err());
+    assert!(a.state().is_finite());
+}
+
+#[test]
+fn unreachable_or_unholdable_poses_are_refused() {
+    let pf = platform();
+    let pc = plant_config();
+    let hyd = hal_sim::leg_hydraulics(&datasheet(), &pc);
+    let too_high = Pose::new(0.0, 0.0, 1.7, 0.0, 0.0, 0.0);
+    let e = Plant::at_rest(
+        &pf.geometry,
+        pf.gravity_m_s2,
+        &pf.payload,
+        &hyd,
+        &pc.legs,
+        1e-4,
+        &too_high,
+    )
+    .unwrap_err();
+    assert!(matches!(e, PlantError::Kinematics(_)), "{e}");
+    // A 20 t payload cannot be carried at 100 bar.
+    let heavy = stewart_kin::InertialParams::from_mass_com_inertia(
+        20_000.0,
+        nalgebra::Vector3::zeros(),
+        nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1250.0, 1250.0, 2500.0)),
+    );
+    let e = Plant::at_rest(
+        &pf.geometry,
+        pf.gravity_m_s2,
+        &heavy,
+        &hyd,
+        &pc.legs,
+        1e-4,
+        &home(),
+    )
+    .unwrap_err();
+    assert!(matches!(e, PlantError::CannotHold { .. }), "{e}");
+    assert!(e.to_string().contains("cannot hold"));
+    let e = Plant::at_rest(
+        &pf.geometry,
+        pf.gravity_m_s2,
+        &pf.payload,
+        &hyd,
+        &pc.legs,
+        0.01,
+        &home(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(e, PlantError::Invalid { key: "step_s", .. }),
+        "{e}"
+    );
+}
