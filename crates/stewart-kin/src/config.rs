@@ -196,6 +196,11 @@ impl PlatformConfig {
         let text = read(path)?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
+
+    /// The nominal rigid body: `[payload]` under `gravity_m_s2`.
+    pub fn rigid_body(&self) -> crate::RigidBody {
+        crate::RigidBody::new(self.payload, self.gravity_m_s2)
+    }
 }
 
 impl Geometry {

@@ -12,6 +12,10 @@
 //!   reachability check that names the leg out of stroke and by how much;
 //! - the Jacobian `J` (2)-(3) and `J L` ([`LegState::jacobian`],
 //!   [`LegState::jacobian_l`]), the condition number and a singular-pose error;
+//! - rigid-body dynamics in Euler coordinates (4) ([`RigidBody`]): `D(q)`,
+//!   `C(q, q_dot)` with `D_dot - 2C` skew-symmetric, `G(q)`, forward and inverse
+//!   dynamics, and the regressor `Y(q, q_dot, q_dot_r, q_ddot_r)` of (6), (16)
+//!   ([`regressor`]) for the ten inertial parameters ([`InertialParams`]);
 //!
 //! Everything here is `no_std` (build with `--no-default-features`), allocates
 //! nothing and does not panic on bad input: NaN, legs out of stroke and singular
@@ -68,6 +72,7 @@ extern crate std;
 
 #[cfg(feature = "std")]
 mod config;
+mod dynamics;
 mod geometry;
 mod inertia;
 mod kinematics;
@@ -75,6 +80,7 @@ mod pose;
 
 #[cfg(feature = "std")]
 pub use config::{ConfigError, PlatformConfig, STANDARD_GRAVITY_M_S2};
+pub use dynamics::{DynamicsError, RigidBody, regressor};
 pub use geometry::{
     COINCIDENT_JOINT_TOLERANCE_M, Geometry, GeometryError, JointCircle, JointSet, LegStroke,
     Pairing, pair_platform_joints,
