@@ -40,6 +40,8 @@ pub struct PlatformConfig {
     pub payload: InertialParams,
     /// Gravitational acceleration (acting along -z of {B}), m/s^2.
     pub gravity_m_s2: f64,
+    /// Forward-kinematics settings (table `[forward_kinematics]`; defaults if absent).
+    pub forward_kinematics: crate::FkOptions,
 }
 
 #[derive(Deserialize)]
@@ -51,6 +53,14 @@ struct RawFile {
     legs: RawLegs,
     home: RawHome,
     payload: Option<RawPayload>,
+    forward_kinematics: Option<RawFk>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFk {
+    tolerance_m: Spanned<f64>,
+    max_iterations: Spanned<u32>,
 }
 
 #[derive(Deserialize)]
@@ -183,10 +193,36 @@ impl PlatformConfig {
                 v
             }
         };
+        let forward_kinematics = match &raw.forward_kinematics {
+            None => crate::FkOptions::default(),
+            Some(fk) => {
+                let tolerance_m = *fk.tolerance_m.get_ref();
+                if !(tolerance_m.is_finite() && tolerance_m >= 1e-13) {
+                    return ctx.err(
+                        "forward_kinematics.tolerance_m",
+                        Some(fk.tolerance_m.span()),
+                        format!("{tolerance_m} m must be finite and at least 1e-13 (rounding decides below that)"),
+                    );
+                }
+                let max_iterations = *fk.max_iterations.get_ref();
+                if max_iterations == 0 {
+                    return ctx.err(
+                        "forward_kinematics.max_iterations",
+                        Some(fk.max_iterations.span()),
+                        "must be at least 1",
+                    );
+                }
+                crate::FkOptions {
+                    tolerance_m,
+                    max_iterations,
+                }
+            }
+        };
         Ok(Self {
             geometry,
             payload,
             gravity_m_s2,
+            forward_kinematics,
         })
     }
 

@@ -12,6 +12,9 @@
 //!   reachability check that names the leg out of stroke and by how much;
 //! - the Jacobian `J` (2)-(3) and `J L` ([`LegState::jacobian`],
 //!   [`LegState::jacobian_l`]), the condition number and a singular-pose error;
+//! - forward kinematics by Newton-Raphson with the analytic `J L`, warm-started
+//!   ([`Geometry::forward_kinematics`], [`FkOptions`]), with distinct errors for
+//!   non-convergence, legs that describe no pose and NaN input ([`FkError`]);
 //! - rigid-body dynamics in Euler coordinates (4) ([`RigidBody`]): `D(q)`,
 //!   `C(q, q_dot)` with `D_dot - 2C` skew-symmetric, `G(q)`, forward and inverse
 //!   dynamics, and the regressor `Y(q, q_dot, q_dot_r, q_ddot_r)` of (6), (16)
@@ -23,7 +26,7 @@
 //!
 //! ```
 //! # #[cfg(feature = "std")] {
-//! use stewart_kin::{Geometry, Pose};
+//! use stewart_kin::{FkOptions, Geometry, Pose};
 //!
 //! let toml = r#"
 //! [base]
@@ -58,6 +61,14 @@
 //! let too_high = Pose::new(0.0, 0.0, 1.60, 0.0, 0.0, 0.0);
 //! let err = geometry.inverse_kinematics_in_stroke(&too_high).unwrap_err();
 //! assert!(err.to_string().contains("mm too long"));
+//!
+//! // Forward kinematics recovers a pose from its six leg lengths.
+//! let pose = Pose::new(0.03, -0.02, 1.25, 0.05, -0.04, 0.1);
+//! let lengths = geometry.leg_lengths(&pose).unwrap();
+//! let fk = geometry
+//!     .forward_kinematics(&lengths, &geometry.home(), &FkOptions::default())
+//!     .unwrap();
+//! assert!((fk.pose.to_vector() - pose.to_vector()).amax() < 1e-9);
 //! # }
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
@@ -73,6 +84,7 @@ extern crate std;
 #[cfg(feature = "std")]
 mod config;
 mod dynamics;
+mod fk;
 mod geometry;
 mod inertia;
 mod kinematics;
@@ -81,6 +93,7 @@ mod pose;
 #[cfg(feature = "std")]
 pub use config::{ConfigError, PlatformConfig, STANDARD_GRAVITY_M_S2};
 pub use dynamics::{DynamicsError, RigidBody, regressor};
+pub use fk::{FkError, FkOptions, FkSolution};
 pub use geometry::{
     COINCIDENT_JOINT_TOLERANCE_M, Geometry, GeometryError, JointCircle, JointSet, LegStroke,
     Pairing, pair_platform_joints,

@@ -1,0 +1,207 @@
+//! Forward kinematics: it inverts inverse kinematics over the workspace, warm
+//! starts converge fast, and each kind of failure gives its own error.
+
+use proptest::prelude::*;
+use stewart_kin::{FkError, FkOptions, Geometry, PlatformConfig, Pose, Vector6};
+
+const CONFIG: &str = include_str!("../../../configs/geometry.toml");
+
+fn reference() -> Geometry {
+    Geometry::from_toml_str(CONFIG, "configs/geometry.toml").unwrap()
+}
+
+fn options() -> FkOptions {
+    PlatformConfig::from_toml_str(CONFIG, "geometry.toml")
+        .unwrap()
+        .forward_kinematics
+}
+
+fn pose_strategy() -> impl Strategy<Value = Pose> {
+    (
+        -0.15..0.15f64,
+        -0.15..0.15f64,
+        0.95..1.40f64,
+        -0.2..0.2f64,
+        -0.2..0.2f64,
+        -0.4..0.4f64,
+    )
+        .prop_map(|(x, y, z, r, p, w)| Pose::new(x, y, z, r, p, w))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// FK(IK(q)) = q within 1e-9 m / 1e-9 rad, cold-started from home.
+    #[test]
+    fn fk_inverts_ik_from_home(pose in pose_strategy()) {
+        let g = reference();
+        let lengths = g.leg_lengths(&pose).unwrap();
+        let sol = g.forward_kinematics_from_home(&lengths, &options()).unwrap();
+        let err = (sol.pose.to_vector() - pose.to_vector()).amax();
+        prop_assert!(err < 1e-9, "pose error {} after {} iterations", err, sol.iterations);
+        prop_assert!(sol.residual_m <= options().tolerance_m);
+        prop_assert!((sol.legs.lengths_m - lengths).amax() <= options().tolerance_m);
+    }
+
+    /// Warm start from the pose 10 ms earlier at up to 0.5 m/s and 1 rad/s per
+    /// axis: a couple of Newton steps.
+    #[test]
+    fn warm_start_converges_in_few_iterations(
+        pose in pose_strategy(), rate in prop::array::uniform6(-1.0..1.0f64)
+    ) {
+        let g = reference();
+        let mut v = Vector6::from(rate);
+        for k in 0..3 { v[k] *= 0.5; }
+        let previous = pose.offset(&(-v * 0.01));
+        let lengths = g.leg_lengths(&pose).unwrap();
+        let sol = g.forward_kinematics(&lengths, &previous, &options()).unwrap();
+        prop_assert!((sol.pose.to_vector() - pose.to_vector()).amax() < 1e-9);
+        prop_assert!(sol.iterations <= 3, "{} iterations", sol.iterations);
+    }
+}
+
+#[test]
+fn exact_guess_needs_no_iteration() {
+    let g = reference();
+    let lengths = g.leg_lengths(&g.home()).unwrap();
+    let sol = g
+        .forward_kinematics_from_home(&lengths, &options())
+        .unwrap();
+    assert_eq!(sol.iterations, 0);
+    assert_eq!(sol.pose, g.home());
+}
+
+#[test]
+fn sensor_noise_still_gives_a_pose() {
+    // Six lengths with millimetre errors are still six independent equations:
+    // a nearby pose fits them exactly.
+    let g = reference();
+    let pose = Pose::new(0.02, 0.05, 1.3, 0.03, -0.02, 0.1);
+    let noise = Vector6::new(1e-3, -2e-3, 0.5e-3, 0.0, 1.5e-3, -1e-3);
+    let lengths = g.leg_lengths(&pose).unwrap() + noise;
+    let sol = g.forward_kinematics(&lengths, &pose, &options()).unwrap();
+    assert!((sol.legs.lengths_m - lengths).amax() < 1e-10);
+    assert!((sol.pose.to_vector() - pose.to_vector()).amax() < 0.02);
+}
+
+#[test]
+fn nan_input_is_refused() {
+    let g = reference();
+    let mut lengths = g.leg_lengths(&g.home()).unwrap();
+    lengths[4] = f64::NAN;
+    assert_eq!(
+        g.forward_kinematics_from_home(&lengths, &options()),
+        Err(FkError::NonFinite {
+            what: "leg lengths"
+        })
+    );
+    let lengths = g.leg_lengths(&g.home()).unwrap();
+    let guess = Pose::new(0.0, f64::NAN, 1.2, 0.0, 0.0, 0.0);
+    assert_eq!(
+        g.forward_kinematics(&lengths, &guess, &options()),
+        Err(FkError::NonFinite {
+            what: "initial pose"
+        })
+    );
+    let mut negative = lengths;
+    negative[2] = -1.0;
+    assert!(matches!(
+        g.forward_kinematics_from_home(&negative, &options()),
+        Err(FkError::NonPositiveLength { leg: 2, .. })
+    ));
+}
+
+/// Legs of 0.1 m cannot carry this platform: platform joints 1 and 2 are 0.766 m
+/// apart, base joints 1 and 2 only 0.278 m, so two 0.1 m legs cannot reach.
+/// Found by the pairwise check before any iteration.
+#[test]
+fn incompatible_lengths_are_found_before_iterating() {
+    let g = reference();
+    let p = g.platform_joints_m();
+    let b = g.base_joints_m();
+    assert!((p[0] - p[1]).norm() > (b[0] - b[1]).norm() + 0.2);
+    let err = g
+        .forward_kinematics_from_home(&Vector6::repeat(0.1), &options())
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            FkError::IncompatibleLegs {
+                first: 0,
+                second: 1,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    assert!(err.is_no_pose());
+
+    // One leg far too long for its neighbour: leg 1 at 3 m, leg 2 at 1.283 m,
+    // base joints 0.278 m apart, so their platform joints are at least
+    // 3 - 1.283 - 0.278 = 1.439 m apart, not 0.766 m.
+    let mut lengths = g.leg_lengths(&g.home()).unwrap();
+    lengths[0] = 3.0;
+    let err = g
+        .forward_kinematics_from_home(&lengths, &options())
+        .unwrap_err();
+    match err {
+        FkError::IncompatibleLegs {
+            first: 0,
+            second: 1,
+            min_distance_m,
+            ..
+        } => assert!((min_distance_m - (3.0 - lengths[1] - (b[0] - b[1]).norm())).abs() < 1e-12),
+        other => panic!("expected IncompatibleLegs, got {other:?}"),
+    }
+    assert!(err.to_string().contains("describe no pose"), "{err}");
+}
+
+/// Lengths that pass the pairwise check but that no pose near home fits (leg 1
+/// at half a metre, the others at home length): the iteration stalls at a
+/// least-squares minimum with centimetres of residual and says so, rather than
+/// running to the cap or returning a wrong pose.
+#[test]
+fn stalled_fit_reports_no_pose() {
+    let g = reference();
+    let mut lengths = g.leg_lengths(&g.home()).unwrap();
+    lengths[0] = 0.5;
+    let err = g
+        .forward_kinematics_from_home(&lengths, &options())
+        .unwrap_err();
+    match err {
+        FkError::NoPose {
+            residual_m,
+            iterations,
+            ..
+        } => {
+            assert!(residual_m > 0.01, "{err}");
+            assert!(iterations < options().max_iterations);
+        }
+        other => panic!("expected NoPose, got {other:?}"),
+    }
+    assert!(err.is_no_pose());
+}
+
+#[test]
+fn iteration_cap_gives_not_converged() {
+    let g = reference();
+    let far = Pose::new(0.12, -0.1, 1.35, 0.15, -0.1, 0.3);
+    let lengths = g.leg_lengths(&far).unwrap();
+    let one = FkOptions {
+        max_iterations: 1,
+        ..options()
+    };
+    let err = g.forward_kinematics_from_home(&lengths, &one).unwrap_err();
+    assert!(
+        matches!(err, FkError::NotConverged { iterations: 1, .. }),
+        "{err:?}"
+    );
+    let bad = FkOptions {
+        tolerance_m: 0.0,
+        ..options()
+    };
+    assert!(matches!(
+        g.forward_kinematics_from_home(&lengths, &bad),
+        Err(FkError::InvalidOptions { .. })
+    ));
+}
