@@ -356,7 +356,7 @@ pub fn substeps(period_s: f64, step_s: f64) -> Option<u32> {
         return None;
     }
     let n = (period_s / step_s).round();
-    if n >= 1.0 && n < 1.0e9 && (n * step_s - period_s).abs() <= 1e-9 * period_s {
+    if (1.0..1.0e9).contains(&n) && (n * step_s - period_s).abs() <= 1e-9 * period_s {
         Some(n as u32)
     } else {
         None

@@ -15,7 +15,7 @@
 //!   Hall sensor models (true per-leg calibration, filters, noise, ADC), a
 //!   valve enable, seeded deterministic noise, and fault injection
 //!   ([`SensorFault`], [`SimRig::set_dac_failing`], [`SimRig::set_supply_lost`]).
-//! - [`PlantConfig`]: `configs/plant.toml`.
+//! - [`PlantConfig`]: the contents of `configs/plant.toml`.
 //!
 //! ```
 //! use hal_sim::SimRig;
@@ -44,6 +44,9 @@
 //! assert!((length_m - rig.plant().legs().lengths_m[0]).abs() < 0.01);
 //! ```
 #![deny(missing_docs)]
+// Six parallel per-leg arrays (geometry, hydraulics, state, outputs) are
+// indexed by the leg number throughout; the index loops say that best.
+#![allow(clippy::needless_range_loop)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

@@ -1,6 +1,8 @@
 //! The plant's rigid body against stewart-kin's Euler-coordinate dynamics, and
 //! the moving leg parts against a brute-force point-mass computation.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::*;

@@ -2,6 +2,8 @@
 //! conserved when lossless and only decreases with losses; static equilibrium
 //! carries (J L)^-T G; the step-halving convergence; bad input.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::*;
