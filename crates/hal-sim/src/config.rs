@@ -174,6 +174,9 @@ impl HydraulicsPerLeg {
 pub struct PlantConfig {
     /// Integrator step, s.
     pub step_s: f64,
+    /// Stiffness guard: the largest `|lambda| h` of one RK4 sub-step (see
+    /// [`crate::Plant::stiffest_rate_1_s`]); infinite turns the guard off.
+    pub stiffness_limit: f64,
     /// Default control period of the time base, s (a whole number of steps).
     pub control_period_s: f64,
     /// Moving leg parts.
@@ -196,7 +199,8 @@ impl PlantConfig {
     /// follow the nominal calibration (a = 0.03 m/V, b = 1.30 m; k = 2000 N/A).
     pub fn ideal() -> Self {
         PlantConfig {
-            step_s: 1e-4,
+            step_s: 2e-4,
+            stiffness_limit: crate::DEFAULT_STIFFNESS_LIMIT,
             control_period_s: 0.01,
             legs: LegMasses::NONE,
             hydraulics_per_leg: HydraulicsPerLeg::IDENTICAL,
@@ -244,6 +248,17 @@ impl PlantConfig {
                 "integrator.step_s",
                 raw.integrator.step_s.span(),
                 "steps above 1e-3 s are unstable for the hydraulics (see docs/plant.md)",
+            ));
+        }
+        let stiffness_limit = ck.positive(
+            "integrator.stiffness_limit",
+            &raw.integrator.stiffness_limit,
+        )?;
+        if stiffness_limit > 2.785 {
+            return Err(ck.invalid(
+                "integrator.stiffness_limit",
+                raw.integrator.stiffness_limit.span(),
+                "RK4 is unstable for |lambda| h above 2.785",
             ));
         }
         let period = ck.positive(
@@ -325,6 +340,7 @@ impl PlantConfig {
         };
         Ok(PlantConfig {
             step_s,
+            stiffness_limit,
             control_period_s: period,
             legs,
             hydraulics_per_leg,
@@ -382,6 +398,7 @@ struct RawFile {
 #[serde(deny_unknown_fields)]
 struct RawIntegrator {
     step_s: V,
+    stiffness_limit: V,
     control_period_s: V,
 }
 

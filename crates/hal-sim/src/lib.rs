@@ -61,8 +61,8 @@ pub use config::{
     PlantConfig, substeps,
 };
 pub use plant::{
-    Energy, LegReadout, Plant, PlantError, PlantSnapshot, PlantState, StateDerivative,
-    leg_hydraulics, state_from_pose,
+    DEFAULT_STIFFNESS_LIMIT, Energy, LegReadout, MAX_SUBSTEPS, Plant, PlantError, PlantSnapshot,
+    PlantState, StateDerivative, leg_hydraulics, state_from_pose,
 };
 pub use rig::{SensorFault, SimError, SimRig};
 

@@ -27,8 +27,9 @@
 //! hydraulics are lossless.
 
 use hydraulic_model::{
-    ActuatorParams, LegOutputs, LegState, LegStateDerivative, Supply, derivatives,
-    end_stop_energy_j, oil_energy_j, rest_pressures_pa, rest_spool,
+    ActuatorParams, LegModel, LegOutputs, LegState, LegStateDerivative, Supply,
+    effective_bulk_modulus_pa, end_stop_energy_j, oil_energy_j, orifice_sqrt_slope,
+    rest_pressures_pa, rest_spool,
 };
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use stewart_kin::{Geometry, InertialParams, Matrix6, Pose, Vector6};
@@ -262,6 +263,7 @@ pub struct Plant {
     inertia_origin_p: Matrix3<f64>,
     moments: LegMoments,
     hydraulics: [ActuatorParams; LEGS],
+    models: [LegModel; LEGS],
     supply: [Supply; LEGS],
     supply_lost: [bool; LEGS],
     state: PlantState,
@@ -269,10 +271,64 @@ pub struct Plant {
     holding_command_v: [f64; LEGS],
     step_s: f64,
     steps: u64,
+    stiffness_limit: f64,
+    substeps_taken: u64,
 }
 
-fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+/// Largest number of RK4 sub-steps the stiffness guard splits one step into.
+pub const MAX_SUBSTEPS: u32 = 32;
+
+/// Default stiffness guard: the largest `|lambda| h` an RK4 (sub-)step may take.
+/// Classical RK4 is stable on the negative real axis up to 2.785.
+pub const DEFAULT_STIFFNESS_LIMIT: f64 = 2.5;
+
+/// Solve `A x = b` for a symmetric positive definite 6x6 `A` given by its lower
+/// triangle (`a[row][col]`, `col <= row`), in place by `L D L^T` (no square
+/// roots): `b` becomes `x`, `a` holds the unit-lower factor. Returns `false`
+/// (leaving garbage) if a pivot is not positive or not finite.
+#[inline]
+fn ldlt_solve6(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> bool {
+    let mut inv_d = [0.0; 6];
+    let mut dd = [0.0; 6];
+    for j in 0..6 {
+        let mut v = [0.0; 6];
+        let mut d = a[j][j];
+        for k in 0..j {
+            v[k] = a[j][k] * dd[k];
+            d -= a[j][k] * v[k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let inv = 1.0 / d;
+        dd[j] = d;
+        inv_d[j] = inv;
+        for i in (j + 1)..6 {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= a[i][k] * v[k];
+            }
+            a[i][j] = s * inv;
+        }
+    }
+    for i in 0..6 {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= a[i][k] * b[k];
+        }
+        b[i] = s;
+    }
+    for i in 0..6 {
+        b[i] *= inv_d[i];
+    }
+    for i in (0..6).rev() {
+        let mut s = b[i];
+        for k in (i + 1)..6 {
+            s -= a[k][i] * b[k];
+        }
+        b[i] = s;
+    }
+    true
 }
 
 /// Rotation matrix of a (not necessarily unit) quaternion: exactly orthogonal.
@@ -382,6 +438,7 @@ impl Plant {
             inertia_origin_p: body.inertia_about_origin_kg_m2(),
             moments: LegMoments::new(leg_masses),
             hydraulics: *hydraulics,
+            models: hydraulics.map(LegModel::new),
             supply: hydraulics.map(|p| p.supply),
             supply_lost: [false; LEGS],
             state,
@@ -389,6 +446,8 @@ impl Plant {
             holding_command_v: [0.0; LEGS],
             step_s,
             steps: 0,
+            stiffness_limit: DEFAULT_STIFFNESS_LIMIT,
+            substeps_taken: 0,
         })
     }
 
@@ -487,6 +546,11 @@ impl Plant {
     }
 
     /// Evaluate the dynamics at `x` with spool commands `cmd`.
+    ///
+    /// Written for speed (it runs four times per step): the legs' geometry,
+    /// hydraulics and force/mass terms are three short loops, so the six legs'
+    /// independent square roots and divisions overlap; the leg masses enter the
+    /// mass matrix as point-mass blocks plus rank-1 updates.
     fn eval(&self, x: &PlantState, cmd: &[f64; LEGS]) -> Eval {
         let r = rotation(&x.orientation);
         let w = x.angular_velocity_rad_s;
@@ -495,95 +559,125 @@ impl Plant {
         let m = self.mass_kg;
         let ez = Vector3::z();
 
-        let c = r * self.com_p_m;
-        let io = r * self.inertia_origin_p * r.transpose();
-        let mc = c * m;
-        let smc = skew(&mc);
+        // Geometry of the six legs.
+        let mut arm = [Vector3::zeros(); LEGS];
+        let mut n = [Vector3::zeros(); LEGS];
+        let mut u = [Vector3::zeros(); LEGS];
+        let mut len = [0.0; LEGS];
+        let mut inv_len = [0.0; LEGS];
+        let mut rate = [0.0; LEGS];
+        for i in 0..LEGS {
+            arm[i] = r * self.platform_joints_m[i];
+            let lv = x.position_m + arm[i] - self.base_joints_m[i];
+            len[i] = lv.norm();
+            inv_len[i] = 1.0 / len[i];
+            n[i] = lv * inv_len[i];
+            u[i] = v + w.cross(&arm[i]);
+            rate[i] = n[i].dot(&u[i]);
+        }
 
-        let mut mm = Matrix6::zeros();
-        // Platform spatial inertia about its origin, in {B}.
-        let mut tl = Matrix3::identity() * m;
-        let mut tr = -smc;
-        let mut br = io;
-        let mut force = -ez * (m * g) - w.cross(&w.cross(&mc));
-        let mut torque = -mc.cross(&ez) * g - w.cross(&(io * w));
-
+        // Hydraulics.
         let mut readout = LegReadout::default();
         let mut legs_d = [LegStateDerivative::default(); LEGS];
-        let lm = &self.moments;
-        let with_mass = !lm.is_zero();
         for i in 0..LEGS {
-            let arm = r * self.platform_joints_m[i];
-            let lv = x.position_m + arm - self.base_joints_m[i];
-            let l = lv.norm();
-            let n = lv / l;
-            let u = v + w.cross(&arm);
-            let ldot = n.dot(&u);
-            let stroke = l - self.min_length_m;
-            let (d, out) = derivatives(
-                &self.hydraulics[i],
+            let (d, out) = self.models[i].derivatives(
                 &x.legs[i],
-                stroke,
-                ldot,
+                len[i] - self.min_length_m,
+                rate[i],
                 cmd[i],
                 &self.supply[i],
             );
             legs_d[i] = d;
-            readout.lengths_m[i] = l;
-            readout.rates_mps[i] = ldot;
             readout.outputs[i] = out;
-            let jr = arm.cross(&n);
-            force += n * out.force_n;
-            torque += jr * out.force_n;
+        }
+        readout.lengths_m = len;
+        readout.rates_mps = rate;
 
+        // Platform: spatial inertia about its origin in {B}, bias and gravity.
+        // The mass matrix is kept as the lower triangle of plain arrays:
+        // [[(m + sum mu) I, -[s]x], [[s]x, I_O + sum mu (|a|^2 I - a a^T)]]
+        // with s = m c + sum mu a, plus the rank-1 terms of the legs.
+        let c = r * self.com_p_m;
+        let io = r * self.inertia_origin_p * r.transpose();
+        let mc = c * m;
+        let mut force = -ez * (m * g) - w.cross(&w.cross(&mc));
+        let mut torque = -mc.cross(&ez) * g - w.cross(&(io * w));
+        let mut mass = m;
+        let mut s_vec = mc;
+        let mut br = [
+            io[(0, 0)],
+            io[(1, 0)],
+            io[(1, 1)],
+            io[(2, 0)],
+            io[(2, 1)],
+            io[(2, 2)],
+        ];
+        let mut a = [[0.0f64; 6]; 6];
+
+        let lm = &self.moments;
+        let with_mass = !lm.is_zero();
+        let m2b2 = lm.m2 + lm.b2;
+        for i in 0..LEGS {
+            let (n, arm, f) = (n[i], arm[i], readout.outputs[i].force_n);
+            let jr = arm.cross(&n);
+            force += n * f;
+            torque += jr * f;
             if with_mass {
-                let il = 1.0 / l;
-                let e = (u - n * ldot) * il;
-                let kap = w.cross(&w.cross(&arm));
+                let (l, il, ldot) = (len[i], inv_len[i], rate[i]);
+                let e = (u[i] - n * ldot) * il;
+                // w x (w x a) = w (w . a) - a |w|^2
+                let kap = w * w.dot(&arm) - arm * w.norm_squared();
                 let nk = n.dot(&kap);
                 let e2 = e.norm_squared();
-                let a_s = l * e2 + nk;
                 let pk = kap - n * nk;
                 let pez = ez - n * n.z;
-                let m2b2 = lm.m2 + lm.b2;
                 let mu_p = lm.m0 - 2.0 * lm.m1 * il + m2b2 * il * il;
                 let sig1 = lm.m0 - (lm.m1 - lm.b1) * il;
                 let sige = 2.0 * ldot * (lm.m1 * il - m2b2 * il * il);
-                let sign = lm.m0 * (a_s + g * n.z) - e2 * (lm.m0 * l - lm.m1);
+                let sign = lm.m0 * (l * e2 + nk + g * n.z) - e2 * (lm.m0 * l - lm.m1);
                 let h = n * sign + e * sige + pk * mu_p + pez * (g * sig1);
                 force -= h;
                 torque -= arm.cross(&h);
-                // Mass matrix: mu_p (point mass at the joint) + (mu_a - mu_p) j j^T.
-                let sa = skew(&arm);
-                tl += Matrix3::identity() * mu_p;
-                tr -= sa * mu_p;
-                br += (Matrix3::identity() * arm.norm_squared() - arm * arm.transpose()) * mu_p;
+                // Mass matrix: mu_p (a point mass at the joint) + (mu_a - mu_p) j j^T.
+                mass += mu_p;
+                s_vec += arm * mu_p;
+                let a2 = arm.norm_squared();
+                br[0] += mu_p * (a2 - arm.x * arm.x);
+                br[1] -= mu_p * arm.y * arm.x;
+                br[2] += mu_p * (a2 - arm.y * arm.y);
+                br[3] -= mu_p * arm.z * arm.x;
+                br[4] -= mu_p * arm.z * arm.y;
+                br[5] += mu_p * (a2 - arm.z * arm.z);
                 let k = lm.m0 - mu_p;
-                let j = Vector6::new(n.x, n.y, n.z, jr.x, jr.y, jr.z);
-                mm += j * j.transpose() * k;
+                let j = [n.x, n.y, n.z, jr.x, jr.y, jr.z];
+                for r_ in 0..6 {
+                    let kj = k * j[r_];
+                    for c_ in 0..=r_ {
+                        a[r_][c_] += kj * j[c_];
+                    }
+                }
             }
         }
-        {
-            let mut blk = mm.fixed_view_mut::<3, 3>(0, 0);
-            blk += tl;
+        a[0][0] += mass;
+        a[1][1] += mass;
+        a[2][2] += mass;
+        // Lower-left block [s]x (rows: angular, columns: linear).
+        a[3][1] -= s_vec.z;
+        a[3][2] += s_vec.y;
+        a[4][0] += s_vec.z;
+        a[4][2] -= s_vec.x;
+        a[5][0] -= s_vec.y;
+        a[5][1] += s_vec.x;
+        a[3][3] += br[0];
+        a[4][3] += br[1];
+        a[4][4] += br[2];
+        a[5][3] += br[3];
+        a[5][4] += br[4];
+        a[5][5] += br[5];
+        let mut acc = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
+        if !ldlt_solve6(&mut a, &mut acc) {
+            acc = [f64::NAN; 6];
         }
-        {
-            let mut blk = mm.fixed_view_mut::<3, 3>(0, 3);
-            blk += tr;
-        }
-        {
-            let mut blk = mm.fixed_view_mut::<3, 3>(3, 0);
-            blk += tr.transpose();
-        }
-        {
-            let mut blk = mm.fixed_view_mut::<3, 3>(3, 3);
-            blk += br;
-        }
-        let rhs = Vector6::new(force.x, force.y, force.z, torque.x, torque.y, torque.z);
-        let acc = match mm.cholesky() {
-            Some(ch) => ch.solve(&rhs),
-            None => Vector6::repeat(f64::NAN),
-        };
         let q = x.orientation;
         let wq = Quaternion::new(0.0, w.x, w.y, w.z);
         Eval {
@@ -598,32 +692,131 @@ impl Plant {
         }
     }
 
-    /// One RK4 step of [`Plant::step_s`] with the held valve commands. Returns
-    /// the legs' lengths, rates and forces at the start of the step (what the
-    /// sensor models sample). If the step would produce a non-finite state it
-    /// is undone and [`PlantError::Diverged`] returned.
-    pub fn step(&mut self) -> Result<LegReadout, PlantError> {
-        let h = self.step_s;
-        let x0 = self.state;
-        let cmd = self.command_v;
-        let e1 = self.eval(&x0, &cmd);
+    /// The fastest decay rate of the hydraulics at the current state, 1/s: over
+    /// the twelve chambers, `beta(P) / V * (dQ/dP + Ci)` with `dQ/dP` the slope of
+    /// the open land's orifice law. It peaks (about 2.1e4 1/s for the reference
+    /// leg) in a chamber at the end of the stroke, valve fully open, with a
+    /// drop inside the laminar band (a leg stalled against a stop or a load):
+    /// the stiffest point of the plant. The mechanical modes (up to about 100 Hz,
+    /// 700 rad/s with the end-stop cushion) and the spool (500 rad/s) are far
+    /// slower.
+    pub fn stiffest_rate_1_s(&self) -> f64 {
+        self.stiffest_rate_above(0.0)
+    }
+
+    /// [`Plant::stiffest_rate_1_s`], but legs whose cheap upper bound (the
+    /// orifice slope at zero drop) is below `floor_1_s` are skipped (reported
+    /// as 0): the guard only needs to know whether the worst leg exceeds it.
+    fn stiffest_rate_above(&self, floor_1_s: f64) -> f64 {
+        let mut worst: f64 = 0.0;
+        let r = rotation(&self.state.orientation);
+        for i in 0..LEGS {
+            let p = &self.hydraulics[i];
+            let leg = &self.state.legs[i];
+            let lv = self.state.position_m + r * self.platform_joints_m[i] - self.base_joints_m[i];
+            let s = lv.norm() - self.min_length_m;
+            let x = leg
+                .spool_pos
+                .clamp(-p.valve.spool_limit, p.valve.spool_limit);
+            let k = p.valve.flow_gain_m3_s_per_sqrt_pa * x.abs();
+            let band = p.valve.laminar_band_pa;
+            let ci = p.internal_leakage_m3_s_per_pa;
+            let beta = p.oil.bulk_modulus_pa;
+            let (v1, v2) = (p.cap_volume_m3(s), p.rod_volume_m3(s));
+            let max_slope = 1.25 / band.sqrt();
+            let bound = beta / v1.min(v2) * (k * max_slope + ci);
+            if bound <= floor_1_s {
+                continue;
+            }
+            let sup = &self.supply[i];
+            let (dp1, dp2) = if x >= 0.0 {
+                (sup.supply_pa - leg.p1_pa, leg.p2_pa - sup.return_pa)
+            } else {
+                (leg.p1_pa - sup.return_pa, sup.supply_pa - leg.p2_pa)
+            };
+            let l1 = effective_bulk_modulus_pa(p, leg.p1_pa) / v1
+                * (k * orifice_sqrt_slope(dp1, band) + ci);
+            let l2 = effective_bulk_modulus_pa(p, leg.p2_pa) / v2
+                * (k * orifice_sqrt_slope(dp2, band) + ci);
+            worst = worst.max(l1).max(l2);
+        }
+        worst
+    }
+
+    /// The stiffness guard in use: the largest `|lambda| h` of one RK4 sub-step.
+    pub fn stiffness_limit(&self) -> f64 {
+        self.stiffness_limit
+    }
+
+    /// Set the stiffness guard (`f64::INFINITY` turns it off: a pure fixed-step
+    /// RK4, which diverges at the stiffest point for steps above about 1.3e-4 s).
+    pub fn set_stiffness_limit(&mut self, limit: f64) -> Result<(), PlantError> {
+        if limit.is_nan() || limit <= 0.0 {
+            return Err(PlantError::Invalid {
+                key: "stiffness_limit",
+                reason: format!("{limit}: must be positive"),
+            });
+        }
+        self.stiffness_limit = limit;
+        Ok(())
+    }
+
+    /// Sub-steps taken beyond one per step since construction (how often the
+    /// stiffness guard split a step).
+    pub fn extra_substeps(&self) -> u64 {
+        self.substeps_taken
+    }
+
+    fn rk4(&self, x0: &PlantState, h: f64, cmd: &[f64; LEGS]) -> (PlantState, LegReadout) {
+        let e1 = self.eval(x0, cmd);
         let k1 = e1.deriv;
-        let k2 = self.eval(&x0.add_scaled(&k1, 0.5 * h), &cmd).deriv;
-        let k3 = self.eval(&x0.add_scaled(&k2, 0.5 * h), &cmd).deriv;
-        let k4 = self.eval(&x0.add_scaled(&k3, h), &cmd).deriv;
+        let k2 = self.eval(&x0.add_scaled(&k1, 0.5 * h), cmd).deriv;
+        let k3 = self.eval(&x0.add_scaled(&k2, 0.5 * h), cmd).deriv;
+        let k4 = self.eval(&x0.add_scaled(&k3, h), cmd).deriv;
         let mut x1 = x0.add_scaled(&StateDerivative::weighted(&k1, &k2, &k3, &k4), h / 6.0);
         x1.orientation = x1.orientation.normalize();
         for (leg, p) in x1.legs.iter_mut().zip(self.hydraulics.iter()) {
             leg.project_spool(p);
         }
-        if !x1.is_finite() {
+        (x1, e1.readout)
+    }
+
+    /// One step of [`Plant::step_s`] with the held valve commands: classical
+    /// RK4 over the joint state, split into `n` equal RK4 sub-steps when the
+    /// stiffness guard asks for it (`n = ceil(lambda_max h / limit)`, see
+    /// [`Plant::stiffest_rate_1_s`]). Returns the legs' lengths, rates and
+    /// forces at the start of the step (what the sensor models sample). If the
+    /// step would produce a non-finite state it is undone and
+    /// [`PlantError::Diverged`] returned.
+    pub fn step(&mut self) -> Result<LegReadout, PlantError> {
+        let h = self.step_s;
+        let cmd = self.command_v;
+        let mut n = 1u32;
+        if self.stiffness_limit.is_finite() {
+            let floor = self.stiffness_limit / h;
+            let want = (self.stiffest_rate_above(floor) * h / self.stiffness_limit).ceil();
+            if want > 1.0 {
+                n = if want < MAX_SUBSTEPS as f64 {
+                    want as u32
+                } else {
+                    MAX_SUBSTEPS
+                };
+            }
+        }
+        let hs = h / n as f64;
+        let (mut x, readout) = self.rk4(&self.state, hs, &cmd);
+        for _ in 1..n {
+            x = self.rk4(&x, hs, &cmd).0;
+        }
+        if !x.is_finite() {
             return Err(PlantError::Diverged {
                 time_s: self.time_s(),
             });
         }
-        self.state = x1;
+        self.state = x;
         self.steps += 1;
-        Ok(e1.readout)
+        self.substeps_taken += u64::from(n - 1);
+        Ok(readout)
     }
 
     /// Advance by `n` steps; stops at the first error (the state is then the
@@ -862,7 +1055,7 @@ impl Plant {
         plant: &PlantConfig,
         pose: &Pose,
     ) -> Result<Self, PlantError> {
-        Plant::at_rest(
+        let mut p = Plant::at_rest(
             &platform.geometry,
             platform.gravity_m_s2,
             &platform.payload,
@@ -870,6 +1063,8 @@ impl Plant {
             &plant.legs,
             plant.step_s,
             pose,
-        )
+        )?;
+        p.set_stiffness_limit(plant.stiffness_limit)?;
+        Ok(p)
     }
 }

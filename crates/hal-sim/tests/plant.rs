@@ -420,3 +420,81 @@ fn unreachable_or_unholdable_poses_are_refused() {
         "{e}"
     );
 }
+
+#[test]
+fn default_guarded_step_converges_over_2_s() {
+    let pc = plant_config();
+    assert_eq!(pc.step_s, 2e-4);
+    let default = open_loop_run(pc.step_s, 2.0);
+    let fine = open_loop_run(2.5e-5, 2.0);
+    let (dq, dp, dx) = max_differences(&default, &fine);
+    eprintln!("2e-4 (guarded) vs 2.5e-5: pose {dq:.3e}, pressure {dp:.3e} Pa, spool {dx:.3e}");
+    // Stated tolerances for the default step (docs/plant.md): 0.1 um / 0.1 urad,
+    // 50 Pa, 1e-6 of full opening.
+    assert!(dq < 1e-7 && dp < 50.0 && dx < 1e-6, "{dq:e} {dp:e} {dx:e}");
+}
+
+/// Park the platform on its retracted end stops with the valves fully open
+/// downwards: the cap chambers drain into the laminar band around the return
+/// pressure, at the smallest volume: the plant's stiffest point
+/// (lambda about 2.3e4 1/s). Returns the largest step-to-step jump of any cap
+/// pressure over the last 0.1 s, and lambda there.
+fn stall_jitter(step_s: f64, guard: f64) -> (f64, f64) {
+    let pf = platform();
+    let pc = plant_config();
+    let bottom = Pose::new(0.0, 0.0, 0.90, 0.0, 0.0, 0.0);
+    let mut plant = Plant::at_rest(
+        &pf.geometry,
+        pf.gravity_m_s2,
+        &pf.payload,
+        &hal_sim::leg_hydraulics(&datasheet(), &pc),
+        &pc.legs,
+        step_s,
+        &bottom,
+    )
+    .unwrap();
+    plant.set_stiffness_limit(guard).unwrap();
+    plant.set_valve_commands_v(&[-10.0; 6]).unwrap();
+    let n = (0.5 / step_s).round() as usize;
+    let tail = (0.1 / step_s).round() as usize;
+    let mut prev = plant.state().legs.map(|l| l.p1_pa);
+    let mut jump: f64 = 0.0;
+    let mut lambda: f64 = 0.0;
+    for k in 0..n {
+        if plant.step().is_err() {
+            return (f64::INFINITY, lambda);
+        }
+        let now = plant.state().legs.map(|l| l.p1_pa);
+        if k >= n - tail {
+            for i in 0..6 {
+                jump = jump.max((now[i] - prev[i]).abs());
+            }
+            lambda = lambda.max(plant.stiffest_rate_1_s());
+        }
+        prev = now;
+    }
+    (jump, lambda)
+}
+
+#[test]
+fn stiffness_guard_keeps_the_stiffest_point_stable() {
+    let (j_ref, lambda) = stall_jitter(1e-4, f64::INFINITY);
+    let (j_plain, _) = stall_jitter(2e-4, f64::INFINITY);
+    let (j_guard, _) = stall_jitter(2e-4, 2.5);
+    eprintln!(
+        "lambda {lambda:.3e} 1/s; P1 jitter: RK4 1e-4 {j_ref:.3e} Pa, RK4 2e-4 {j_plain:.3e} Pa, guarded 2e-4 {j_guard:.3e} Pa"
+    );
+    assert!(lambda > 1.5e4, "not at the stiff point: {lambda}");
+    assert!(
+        lambda * 2e-4 > 2.785,
+        "plain RK4 at 2e-4 must be beyond its stability limit here"
+    );
+    // Settled on the stops: pressures still. Plain RK4 beyond its limit rings
+    // inside the laminar band instead.
+    assert!(j_ref < 10.0, "{j_ref}");
+    assert!(j_guard < 10.0, "{j_guard}");
+    assert!(
+        j_plain > 100.0 * j_guard.max(1.0),
+        "plain RK4 2e-4 did not ring: {j_plain}"
+    );
+}

@@ -18,6 +18,8 @@
 //! - The decomposition (5) `tau_dot = gamma1 f0 + gamma2 g0` ([`gamma1`],
 //!   [`gamma2`], [`motion_term_f0`], [`valve_term_g0`], [`Decomposition`]) and its
 //!   inversion for a valve command ([`command_for_force_rate`]).
+//! - [`LegModel`]: the same derivative with its constants precomputed, for
+//!   plants that call it millions of times.
 //! - Energies for conservation checks ([`oil_energy_j`], [`end_stop_energy_j`]).
 //!
 //! Conventions: stroke `s = |l| - l_min` in m (0 fully retracted); chamber 1 is
@@ -63,6 +65,7 @@
 mod config;
 mod decomposition;
 mod leg;
+mod model;
 mod params;
 
 #[cfg(feature = "std")]
@@ -76,6 +79,7 @@ pub use leg::{
     end_stop_energy_j, end_stop_n, friction_n, oil_energy_j, orifice_sqrt, orifice_sqrt_slope,
     rest_pressures_pa, rest_spool, valve_flows_m3_s,
 };
+pub use model::LegModel;
 pub use params::{ActuatorParams, Cylinder, EndStops, Friction, Oil, Supply, Valve};
 
 /// A parameter that is not finite or not physically meaningful.

@@ -81,6 +81,30 @@ proptest! {
         prop_assert!((dec.gamma1 - p.oil.bulk_modulus_pa).abs() == 0.0);
     }
 
+    /// The precomputed model is the reference model, to rounding, everywhere:
+    /// both spool signs, laminar band, cavitation knee, end stops.
+    #[test]
+    fn leg_model_equals_reference_derivatives(
+        stroke in -0.01f64..0.61,
+        rate in -1.5f64..1.5,
+        spool in -1.1f64..1.1,
+        spool_vel in -50.0f64..50.0,
+        p1 in -0.9e5f64..1.2e7,
+        p2 in -0.9e5f64..1.2e7,
+        cmd in -10.0f64..10.0,
+    ) {
+        let p = reference();
+        let m = LegModel::new(p);
+        let leg = LegState { spool_pos: spool, spool_vel, p1_pa: p1, p2_pa: p2 };
+        let (a, ao) = derivatives(&p, &leg, stroke, rate, cmd, &p.supply);
+        let (b, bo) = m.derivatives(&leg, stroke, rate, cmd, &p.supply);
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * (1.0 + x.abs().max(y.abs()));
+        prop_assert!(close(a.spool_pos, b.spool_pos) && close(a.spool_vel, b.spool_vel));
+        prop_assert!(close(a.p1_pa, b.p1_pa) && close(a.p2_pa, b.p2_pa), "{:?} {:?}", a, b);
+        prop_assert!(close(ao.force_n, bo.force_n) && close(ao.q1_m3_s, bo.q1_m3_s) && close(ao.q2_m3_s, bo.q2_m3_s));
+        prop_assert!(close(ao.end_stop_n, bo.end_stop_n) && close(ao.friction_n, bo.friction_n));
+    }
+
     /// Inverting (5) for a command and evaluating (5) at that command gives the
     /// requested force rate back when it is reachable.
     #[test]

@@ -1,0 +1,217 @@
+//! The evidence behind the plant's integrator choice (docs/plant.md):
+//! stability at the stiffest point and accuracy against a fine reference, for
+//! plain RK4 at several steps and RK4 with the stiffness guard.
+//!
+//! `cargo run --release -p hal-sim --example integrator_study`
+
+use std::time::Instant;
+
+use hal_sim::{Plant, PlantConfig, leg_hydraulics};
+use stewart_kin::{PlatformConfig, Pose, Vector6};
+
+const CONFIGS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+
+struct Setup {
+    platform: PlatformConfig,
+    hydraulics: hydraulic_model::ActuatorParams,
+    plant: PlantConfig,
+}
+
+#[derive(Clone, Copy)]
+enum Scenario {
+    /// Holding command + 2 V sine at 1 Hz, a different phase per leg.
+    Sine,
+    /// +-10 V square wave at 1 Hz on all legs: the platform slams between the
+    /// end stops, valves saturated, chambers stalled at supply / return.
+    Square,
+    /// At the bottom, -10 V (into the retracted stops) for 1 s, then +10 V.
+    Stall,
+    /// The paper's heave step z 0.90 -> 1.40 m under a proportional leg-length
+    /// loop (50 V/m on the true lengths, 100 Hz): valves saturate on the way.
+    Step,
+}
+
+impl Scenario {
+    fn name(&self) -> &'static str {
+        match self {
+            Scenario::Sine => "sine 2 V, 1 Hz",
+            Scenario::Square => "square +-10 V, 1 Hz (end stops)",
+            Scenario::Stall => "stall at bottom stop, -10 V then +10 V",
+            Scenario::Step => "closed-loop heave step 0.90 -> 1.40 m (saturating)",
+        }
+    }
+    fn pose(&self, s: &Setup) -> Pose {
+        match self {
+            Scenario::Stall | Scenario::Step => Pose::new(0.0, 0.0, 0.90, 0.0, 0.0, 0.0),
+            _ => s.platform.geometry.home(),
+        }
+    }
+    fn command(&self, t: f64, hold: &[f64; 6], plant: &Plant, target: &[f64; 6]) -> [f64; 6] {
+        let mut u = *hold;
+        if let Scenario::Step = self {
+            let now = plant.legs().lengths_m;
+            for i in 0..6 {
+                u[i] = hold[i] + 50.0 * (target[i] - now[i]);
+            }
+            return u;
+        }
+        for (i, c) in u.iter_mut().enumerate() {
+            *c = match self {
+                Scenario::Sine => hold[i] + 2.0 * (2.0 * std::f64::consts::PI * t + i as f64).sin(),
+                Scenario::Square => {
+                    if (t * 2.0).floor() as i64 % 2 == 0 {
+                        10.0
+                    } else {
+                        -10.0
+                    }
+                }
+                Scenario::Stall => {
+                    if t < 1.0 {
+                        -10.0
+                    } else {
+                        10.0
+                    }
+                }
+                Scenario::Step => hold[i],
+            };
+        }
+        u
+    }
+}
+
+struct Run {
+    samples: Vec<(Vector6, [f64; 12])>,
+    diverged_at: Option<f64>,
+    wall_s: f64,
+    extra: u64,
+    steps: u64,
+    lambda_max: f64,
+}
+
+fn run(s: &Setup, sc: Scenario, step_s: f64, guard: f64, t_end: f64) -> Run {
+    let mut plant = Plant::at_rest(
+        &s.platform.geometry,
+        s.platform.gravity_m_s2,
+        &s.platform.payload,
+        &leg_hydraulics(&s.hydraulics, &s.plant),
+        &s.plant.legs,
+        step_s,
+        &sc.pose(s),
+    )
+    .expect("scenario pose is reachable");
+    plant.set_stiffness_limit(guard).expect("positive");
+    let hold = *plant.holding_command_v();
+    let top = s
+        .platform
+        .geometry
+        .leg_lengths(&Pose::new(0.0, 0.0, 1.40, 0.0, 0.0, 0.0))
+        .expect("reachable");
+    let target = [top[0], top[1], top[2], top[3], top[4], top[5]];
+    let per = hal_sim::substeps(0.01, step_s).expect("whole number of steps");
+    let n = (t_end / 0.01).round() as usize;
+    let mut out = Run {
+        samples: Vec::with_capacity(n),
+        diverged_at: None,
+        wall_s: 0.0,
+        extra: 0,
+        steps: 0,
+        lambda_max: 0.0,
+    };
+    let t0 = Instant::now();
+    'outer: for k in 0..n {
+        let t = k as f64 * 0.01;
+        plant
+            .set_valve_commands_v(&sc.command(t, &hold, &plant, &target))
+            .expect("finite");
+        for _ in 0..per {
+            out.lambda_max = out.lambda_max.max(plant.stiffest_rate_1_s());
+            if plant.step().is_err() {
+                out.diverged_at = Some(plant.time_s());
+                break 'outer;
+            }
+            out.steps += 1;
+        }
+        let q = plant.pose().to_vector();
+        let mut p = [0.0; 12];
+        for (i, l) in plant.state().legs.iter().enumerate() {
+            p[2 * i] = l.p1_pa;
+            p[2 * i + 1] = l.p2_pa;
+        }
+        // A run that leaves the physical range has diverged even if finite.
+        if !(q.amax() < 10.0 && p.iter().all(|x| x.abs() < 1e9)) {
+            out.diverged_at = Some(plant.time_s());
+            break;
+        }
+        out.samples.push((q, p));
+    }
+    out.wall_s = t0.elapsed().as_secs_f64();
+    out.extra = plant.extra_substeps();
+    out
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let s = Setup {
+        platform: PlatformConfig::load(format!("{CONFIGS}/geometry.toml"))?,
+        hydraulics: hydraulic_model::load_params(format!("{CONFIGS}/hydraulics.toml"))?,
+        plant: PlantConfig::load(format!("{CONFIGS}/plant.toml"))?,
+    };
+    let t_end = 2.0;
+    let methods: [(&str, f64, f64); 9] = [
+        ("RK4", 5e-5, f64::INFINITY),
+        ("RK4", 1e-4, f64::INFINITY),
+        ("RK4", 1.25e-4, f64::INFINITY),
+        ("RK4", 2e-4, f64::INFINITY),
+        ("RK4 + guard 2.5", 1e-4, 2.5),
+        ("RK4 + guard 2.5", 2e-4, 2.5),
+        ("RK4 + guard 2.5", 2.5e-4, 2.5),
+        ("RK4 + guard 2.5", 5e-4, 2.5),
+        ("RK4 + guard 2.5", 1e-3, 2.5),
+    ];
+    for sc in [
+        Scenario::Sine,
+        Scenario::Step,
+        Scenario::Square,
+        Scenario::Stall,
+    ] {
+        let reference = run(&s, sc, 1e-5, 2.5, t_end);
+        println!(
+            "\n### {} (2 s; reference RK4 at 1e-5 s, max stiff rate {:.3e} 1/s)\n",
+            sc.name(),
+            reference.lambda_max
+        );
+        println!(
+            "| method | step (s) | result | max pose error (m or rad) | max pressure error (bar) | extra sub-steps | wall per simulated s (ms) |"
+        );
+        println!("|---|---|---|---|---|---|---|");
+        for (name, h, guard) in methods {
+            let r = run(&s, sc, h, guard, t_end);
+            let (mut dq, mut dp) = (0.0f64, 0.0f64);
+            for ((qa, pa), (qb, pb)) in r.samples.iter().zip(reference.samples.iter()) {
+                dq = dq.max((qa - qb).amax());
+                for (x, y) in pa.iter().zip(pb.iter()) {
+                    dp = dp.max((x - y).abs());
+                }
+            }
+            let result = match r.diverged_at {
+                Some(t) => format!("diverged at {t:.4} s"),
+                None => "stable".to_owned(),
+            };
+            println!(
+                "| {name} | {h:.2e} | {result} | {} | {} | {:.2} % | {:.1} |",
+                if r.diverged_at.is_some() {
+                    "-".to_owned()
+                } else {
+                    format!("{dq:.2e}")
+                },
+                if r.diverged_at.is_some() {
+                    "-".to_owned()
+                } else {
+                    format!("{:.2e}", dp / 1e5)
+                },
+                100.0 * r.extra as f64 / r.steps.max(1) as f64,
+                1e3 * r.wall_s / t_end
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,38 @@
+//! Run the bench's open-loop scenario (10 s simulated) a few times and print
+//! the wall time per run; under `perf stat -e task-clock` this gives the CPU
+//! time on a shared machine. `cargo run --release -p hal-sim --example speed [runs]`.
+
+use std::time::Instant;
+
+use hal_sim::SimRig;
+use hal_traits::{TimeBase, ValveCommand, ValveOutputs};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let runs: usize = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(3);
+    let configs = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        let mut rig = SimRig::from_config_dir(configs, None)?;
+        rig.start_holding();
+        let hold = *rig.plant().holding_command_v();
+        for k in 0..1000 {
+            let t = k as f64 * 0.01;
+            let mut u = hold;
+            for (i, c) in u.iter_mut().enumerate() {
+                *c += 1.5 * (2.0 * std::f64::consts::PI * 0.5 * t + i as f64).sin();
+            }
+            rig.write_valves(&ValveCommand::new(u)?)?;
+            rig.wait_next_period()?;
+        }
+        println!(
+            "10 s simulated in {:.1} ms wall, z = {:.4} m, extra sub-steps {}",
+            t0.elapsed().as_secs_f64() * 1e3,
+            rig.plant().pose().position_m.z,
+            rig.plant().extra_substeps()
+        );
+    }
+    Ok(())
+}
