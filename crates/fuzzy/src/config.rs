@@ -1,0 +1,1055 @@
+//! Loading systems and the tuner from TOML (feature `std`).
+//!
+//! The format is documented in `docs/fuzzy.md`; `configs/fuzzy_tuner.toml` is
+//! the worked example. Every validation error names the file and line and the
+//! variable, term, rule or table cell concerned.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::path::Path;
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::engine::{Conjunction, Defuzzifier, Engine, OutOfRange};
+use crate::error::FuzzyError;
+use crate::membership::{Membership, OutputTerm};
+use crate::tuner::{SixLegTuner, Tuner, TunerEngine, TunerSettings};
+
+/// What kind of problem a [`ConfigError`] reports (for programs; people read
+/// the message).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConfigErrorKind {
+    /// The file could not be read.
+    Io,
+    /// TOML syntax, an unknown key, or a value of the wrong type.
+    Syntax,
+    /// Two variables, two terms of one variable, or two table rows/columns share a name.
+    DuplicateName,
+    /// A name is not an identifier `[A-Za-z_][A-Za-z0-9_]*` of at most 32 bytes.
+    InvalidName,
+    /// A rule or table names a variable that does not exist.
+    UnknownVariable,
+    /// A rule or table names a term its variable does not have.
+    UnknownTerm,
+    /// A membership function's parameters are refused (corners out of order, ...).
+    InvalidMembership,
+    /// A range is not finite with `min < max`.
+    InvalidRange,
+    /// A value is out of its allowed set (weights, defaults, scales, options).
+    InvalidValue,
+    /// A rule's text does not follow `if x is A and ... then y is B [with w]`.
+    RuleSyntax,
+    /// Two rules have the same premise.
+    DuplicateRule,
+    /// A rule-table row has fewer cells than the table has columns.
+    MissingCell,
+    /// A rule-table row has more cells than the table has columns.
+    ExtraCell,
+    /// A rule table lacks a row for one of its row variable's terms.
+    MissingRow,
+    /// A rule table lacks a column for one of its column variable's terms.
+    MissingColumn,
+    /// The system exceeds the engine type's fixed capacity.
+    Capacity,
+    /// The system does not have the shape the tuner needs.
+    TunerShape,
+    /// A construct the engine does not support (in an imported file).
+    Unsupported,
+}
+
+/// A refused configuration: file, line (1-based, when known), kind, and a
+/// message naming the variable, term, rule or cell.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigError {
+    /// The file (or the label given for a string).
+    pub file: String,
+    /// The 1-based line, when known.
+    pub line: Option<usize>,
+    /// What kind of problem.
+    pub kind: ConfigErrorKind,
+    /// What is wrong and where, for a person.
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(line) => write!(f, "{}:{}: {}", self.file, line, self.message),
+            None => write!(f, "{}: {}", self.file, self.message),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Label used for files given as strings without a name.
+pub const STRING_LABEL: &str = "<string>";
+
+pub(crate) struct Source<'a> {
+    pub file: &'a str,
+    pub text: &'a str,
+}
+
+impl Source<'_> {
+    pub(crate) fn line_of(&self, offset: usize) -> usize {
+        let end = offset.min(self.text.len());
+        self.text.as_bytes()[..end]
+            .iter()
+            .filter(|b| **b == b'\n')
+            .count()
+            + 1
+    }
+
+    pub(crate) fn error(
+        &self,
+        line: Option<usize>,
+        kind: ConfigErrorKind,
+        message: impl Into<String>,
+    ) -> ConfigError {
+        ConfigError {
+            file: self.file.to_string(),
+            line,
+            kind,
+            message: message.into(),
+        }
+    }
+
+    fn at<T>(
+        &self,
+        spanned: &Spanned<T>,
+        kind: ConfigErrorKind,
+        message: impl Into<String>,
+    ) -> ConfigError {
+        self.error(Some(self.line_of(spanned.span().start)), kind, message)
+    }
+}
+
+/// Maps an engine builder error to a config error kind.
+pub(crate) fn kind_of(e: &FuzzyError) -> ConfigErrorKind {
+    match e {
+        FuzzyError::Capacity { .. } => ConfigErrorKind::Capacity,
+        FuzzyError::InvalidName(_) => ConfigErrorKind::InvalidName,
+        FuzzyError::DuplicateName { .. } => ConfigErrorKind::DuplicateName,
+        FuzzyError::InvalidRange { .. } => ConfigErrorKind::InvalidRange,
+        FuzzyError::InvalidMembership { .. } => ConfigErrorKind::InvalidMembership,
+        FuzzyError::InvalidTunerSettings { .. } => ConfigErrorKind::TunerShape,
+        _ => ConfigErrorKind::InvalidValue,
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    system: Spanned<RawSystem>,
+    #[serde(default)]
+    input: Vec<Spanned<RawInput>>,
+    #[serde(default)]
+    output: Vec<Spanned<RawOutput>>,
+    #[serde(default)]
+    rules: Vec<Spanned<String>>,
+    #[serde(default)]
+    rule_table: Vec<Spanned<RawTable>>,
+    #[serde(default)]
+    tuner: Option<Spanned<RawTuner>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSystem {
+    name: Spanned<String>,
+    #[serde(default)]
+    #[allow(dead_code)]
+    description: Option<String>,
+    conjunction: Spanned<String>,
+    defuzzifier: Spanned<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInput {
+    name: Spanned<String>,
+    #[serde(default)]
+    #[allow(dead_code)]
+    description: Option<String>,
+    range: Spanned<Vec<f64>>,
+    #[serde(default)]
+    out_of_range: Option<Spanned<String>>,
+    terms: Vec<Spanned<RawTerm>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOutput {
+    name: Spanned<String>,
+    #[serde(default)]
+    #[allow(dead_code)]
+    description: Option<String>,
+    range: Spanned<Vec<f64>>,
+    default: Spanned<f64>,
+    terms: Vec<Spanned<RawTerm>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTerm {
+    name: Spanned<String>,
+    trapezoid: Option<Vec<f64>>,
+    triangle: Option<Vec<f64>>,
+    gaussian: Option<Vec<f64>>,
+    bell: Option<Vec<f64>>,
+    constant: Option<f64>,
+    linear: Option<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTable {
+    #[serde(default)]
+    title: Option<String>,
+    #[serde(default)]
+    when: Option<Spanned<String>>,
+    then: Spanned<String>,
+    #[serde(default)]
+    weight: Option<Spanned<f64>>,
+    table: Spanned<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTuner {
+    window_samples: Spanned<i64>,
+    position_scale_m: Spanned<f64>,
+    velocity_scale_m_per_s: Spanned<f64>,
+    torque_scale_n: Spanned<f64>,
+}
+
+fn parse_raw(src: &Source<'_>) -> Result<RawFile, ConfigError> {
+    toml::from_str::<RawFile>(src.text).map_err(|e| {
+        let line = e.span().map(|s| src.line_of(s.start));
+        src.error(line, ConfigErrorKind::Syntax, e.message().to_string())
+    })
+}
+
+/// A rule being assembled: premise and conclusion as term indices, weight, line.
+struct PendingRule {
+    antecedent: Vec<Option<usize>>,
+    consequent: Vec<Option<usize>>,
+    weight: f64,
+    line: usize,
+}
+
+fn build<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const NW: usize>(
+    src: &Source<'_>,
+    raw: &RawFile,
+) -> Result<Engine<NI, NO, NT, NR, NW>, ConfigError> {
+    use ConfigErrorKind as K;
+    let sys = raw.system.get_ref();
+    let conjunction = match sys.conjunction.get_ref().as_str() {
+        "product" => Conjunction::Product,
+        "minimum" => Conjunction::Minimum,
+        other => {
+            return Err(src.at(
+                &sys.conjunction,
+                K::InvalidValue,
+                format!("system: conjunction `{other}` is not one of \"product\", \"minimum\""),
+            ));
+        }
+    };
+    let defuzzifier = match sys.defuzzifier.get_ref().as_str() {
+        "weighted_average" => Defuzzifier::WeightedAverage,
+        "weighted_sum" => Defuzzifier::WeightedSum,
+        other => {
+            return Err(src.at(
+                &sys.defuzzifier,
+                K::InvalidValue,
+                format!(
+                    "system: defuzzifier `{other}` is not one of \"weighted_average\", \"weighted_sum\""
+                ),
+            ));
+        }
+    };
+    let mut engine =
+        Engine::<NI, NO, NT, NR, NW>::new(sys.name.get_ref(), conjunction, defuzzifier).map_err(
+            |e| {
+                src.at(
+                    &sys.name,
+                    kind_of(&e),
+                    format!("system name `{}`: {e}", sys.name.get_ref()),
+                )
+            },
+        )?;
+
+    for input in &raw.input {
+        let inp = input.get_ref();
+        let name = inp.name.get_ref();
+        let (min, max) = range_of(src, &inp.range, "input", name)?;
+        let policy = match inp.out_of_range.as_ref().map(|s| s.get_ref().as_str()) {
+            None | Some("clamp") => OutOfRange::Clamp,
+            Some("refuse") => OutOfRange::Refuse,
+            Some(other) => {
+                let at = inp.out_of_range.as_ref().unwrap_or(&inp.name);
+                return Err(src.at(
+                    at,
+                    K::InvalidValue,
+                    format!(
+                        "input `{name}`: out_of_range `{other}` is not one of \"clamp\", \"refuse\""
+                    ),
+                ));
+            }
+        };
+        let index = engine
+            .add_input(name, min, max, policy)
+            .map_err(|e| src.at(&inp.name, kind_of(&e), format!("input `{name}`: {e}")))?;
+        for term in &inp.terms {
+            let t = term.get_ref();
+            let tname = t.name.get_ref();
+            let membership = membership_of(src, term, name)?;
+            engine
+                .add_input_term(index, tname, membership)
+                .map_err(|e| {
+                    let message = match e {
+                        FuzzyError::DuplicateName { .. } => {
+                            format!("input `{name}`: duplicate term name `{tname}`")
+                        }
+                        FuzzyError::InvalidMembership { .. } => e.to_string(),
+                        _ => format!("input `{name}`, term `{tname}`: {e}"),
+                    };
+                    src.at(term, kind_of(&e), message)
+                })?;
+        }
+    }
+    for output in &raw.output {
+        let out = output.get_ref();
+        let name = out.name.get_ref();
+        let (min, max) = range_of(src, &out.range, "output", name)?;
+        let index = engine
+            .add_output(name, min, max, *out.default.get_ref())
+            .map_err(|e| src.at(&out.name, kind_of(&e), format!("output `{name}`: {e}")))?;
+        for term in &out.terms {
+            let t = term.get_ref();
+            let tname = t.name.get_ref();
+            let consequent = output_term_of(src, term, name, engine.inputs().len())?;
+            engine
+                .add_output_term(index, tname, consequent)
+                .map_err(|e| {
+                    let message = match e {
+                        FuzzyError::DuplicateName { .. } => {
+                            format!("output `{name}`: duplicate term name `{tname}`")
+                        }
+                        _ => format!("output `{name}`, term `{tname}`: {e}"),
+                    };
+                    src.at(term, kind_of(&e), message)
+                })?;
+        }
+    }
+
+    let mut pending = Vec::new();
+    for rule in &raw.rules {
+        let line = src.line_of(rule.span().start);
+        pending.push(parse_rule_text(src, &engine, rule.get_ref(), line)?);
+    }
+    for table in &raw.rule_table {
+        parse_table(src, &engine, table, &mut pending)?;
+    }
+
+    let mut seen: HashMap<Vec<Option<usize>>, usize> = HashMap::new();
+    for rule in &pending {
+        if let Some(first) = seen.insert(rule.antecedent.clone(), rule.line) {
+            return Err(src.error(
+                Some(rule.line),
+                K::DuplicateRule,
+                format!(
+                    "rule `{}` has the same premise as the rule on line {first}",
+                    describe_premise(&engine, &rule.antecedent)
+                ),
+            ));
+        }
+        engine
+            .add_rule(&rule.antecedent, &rule.consequent, rule.weight)
+            .map_err(|e| src.error(Some(rule.line), kind_of(&e), format!("{e}")))?;
+    }
+    Ok(engine)
+}
+
+fn describe_premise<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    engine: &Engine<NI, NO, NT, NR, NW>,
+    antecedent: &[Option<usize>],
+) -> String {
+    let mut parts = Vec::new();
+    for (var, t) in engine.inputs().iter().zip(antecedent) {
+        if let Some(t) = t {
+            let term = var
+                .terms()
+                .nth(*t)
+                .map(|(n, _)| n.to_string())
+                .unwrap_or_default();
+            parts.push(format!("{} is {}", var.name(), term));
+        }
+    }
+    format!("if {}", parts.join(" and "))
+}
+
+fn range_of(
+    src: &Source<'_>,
+    range: &Spanned<Vec<f64>>,
+    what: &str,
+    name: &str,
+) -> Result<(f64, f64), ConfigError> {
+    match range.get_ref().as_slice() {
+        [min, max] if min.is_finite() && max.is_finite() && min < max => Ok((*min, *max)),
+        _ => Err(src.at(
+            range,
+            ConfigErrorKind::InvalidRange,
+            format!("{what} `{name}`: range must be [min, max], finite, with min < max"),
+        )),
+    }
+}
+
+fn membership_of(
+    src: &Source<'_>,
+    term: &Spanned<RawTerm>,
+    var: &str,
+) -> Result<Membership, ConfigError> {
+    use ConfigErrorKind as K;
+    let t = term.get_ref();
+    let tname = t.name.get_ref();
+    if t.constant.is_some() || t.linear.is_some() {
+        return Err(src.at(
+            term,
+            K::InvalidValue,
+            format!("input `{var}`, term `{tname}`: `constant` and `linear` are output terms; an input term is a trapezoid, triangle, gaussian or bell"),
+        ));
+    }
+    let shapes = [
+        t.trapezoid.as_ref().map(|p| ("trapezoid", p)),
+        t.triangle.as_ref().map(|p| ("triangle", p)),
+        t.gaussian.as_ref().map(|p| ("gaussian", p)),
+        t.bell.as_ref().map(|p| ("bell", p)),
+    ];
+    let mut given = shapes.iter().flatten();
+    let (Some((shape, params)), None) = (given.next(), given.next()) else {
+        return Err(src.at(
+            term,
+            K::InvalidValue,
+            format!("input `{var}`, term `{tname}`: give exactly one of trapezoid = [a, b, c, d], triangle = [a, b, c], gaussian = [mean, sigma], bell = [center, width, slope]"),
+        ));
+    };
+    let wrong_count = |n: usize| {
+        src.at(
+            term,
+            K::InvalidMembership,
+            format!(
+                "input `{var}`, term `{tname}`: a {shape} takes {n} numbers, got {}",
+                params.len()
+            ),
+        )
+    };
+    let m = match (*shape, params.as_slice()) {
+        ("trapezoid", [a, b, c, d]) => Membership::Trapezoid {
+            a: *a,
+            b: *b,
+            c: *c,
+            d: *d,
+        },
+        ("trapezoid", _) => return Err(wrong_count(4)),
+        ("triangle", [a, b, c]) => Membership::Triangle {
+            a: *a,
+            b: *b,
+            c: *c,
+        },
+        ("triangle", _) => return Err(wrong_count(3)),
+        ("gaussian", [mean, sigma]) => Membership::Gaussian {
+            mean: *mean,
+            sigma: *sigma,
+        },
+        ("gaussian", _) => return Err(wrong_count(2)),
+        ("bell", [center, width, slope]) => Membership::Bell {
+            center: *center,
+            width: *width,
+            slope: *slope,
+        },
+        _ => return Err(wrong_count(3)),
+    };
+    m.validate().map_err(|reason| {
+        src.at(
+            term,
+            K::InvalidMembership,
+            format!(
+                "input `{var}`, term `{tname}`: {shape} {params:?}: {}",
+                reason.reason()
+            ),
+        )
+    })?;
+    Ok(m)
+}
+
+fn output_term_of<const NI: usize>(
+    src: &Source<'_>,
+    term: &Spanned<RawTerm>,
+    var: &str,
+    n_inputs: usize,
+) -> Result<OutputTerm<NI>, ConfigError> {
+    use ConfigErrorKind as K;
+    let t = term.get_ref();
+    let tname = t.name.get_ref();
+    let membership_given =
+        t.trapezoid.is_some() || t.triangle.is_some() || t.gaussian.is_some() || t.bell.is_some();
+    match (t.constant, t.linear.as_ref(), membership_given) {
+        (Some(c), None, false) => Ok(OutputTerm::Constant(c)),
+        (None, Some(coeffs), false) => {
+            if coeffs.len() != n_inputs + 1 {
+                return Err(src.at(
+                    term,
+                    K::InvalidValue,
+                    format!(
+                        "output `{var}`, term `{tname}`: linear takes one coefficient per input then the constant ({} numbers), got {}",
+                        n_inputs + 1,
+                        coeffs.len()
+                    ),
+                ));
+            }
+            let mut coefficients = [0.0; NI];
+            for (slot, c) in coefficients.iter_mut().zip(coeffs.iter()) {
+                *slot = *c;
+            }
+            Ok(OutputTerm::Linear {
+                coefficients,
+                constant: coeffs.last().copied().unwrap_or(0.0),
+            })
+        }
+        _ => Err(src.at(
+            term,
+            K::InvalidValue,
+            format!("output `{var}`, term `{tname}`: give exactly one of constant = c or linear = [a_1, ..., a_n, c] (Takagi-Sugeno consequents)"),
+        )),
+    }
+}
+
+/// Parses `var is term (and var is term)*` into (input index, term index) pairs.
+fn parse_clauses<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    engine: &Engine<NI, NO, NT, NR, NW>,
+    text: &str,
+    outputs: bool,
+) -> Result<Vec<(usize, usize)>, (ConfigErrorKind, String)> {
+    use ConfigErrorKind as K;
+    let tokens: Vec<&str> = text.split_whitespace().collect();
+    let mut clauses = Vec::new();
+    for (k, chunk) in tokens.split(|t| *t == "and").enumerate() {
+        let [var, is, term] = chunk else {
+            return Err((
+                K::RuleSyntax,
+                format!(
+                    "clause {} `{}` is not `variable is term`",
+                    k + 1,
+                    chunk.join(" ")
+                ),
+            ));
+        };
+        if *is != "is" {
+            return Err((
+                K::RuleSyntax,
+                format!("expected `is` after `{var}`, found `{is}`"),
+            ));
+        }
+        let (index, term_index) = if outputs {
+            let o = engine
+                .output_index(var)
+                .ok_or((K::UnknownVariable, format!("no output variable `{var}`")))?;
+            let out = engine
+                .outputs()
+                .get(o)
+                .ok_or((K::UnknownVariable, format!("no output variable `{var}`")))?;
+            let t = out.term_index(term).ok_or((
+                K::UnknownTerm,
+                format!("output `{var}` has no term `{term}`"),
+            ))?;
+            (o, t)
+        } else {
+            let i = engine.input_index(var).ok_or_else(|| {
+                if engine.output_index(var).is_some() {
+                    (
+                        K::UnknownVariable,
+                        format!("`{var}` is an output and cannot appear in a premise"),
+                    )
+                } else {
+                    (K::UnknownVariable, format!("no input variable `{var}`"))
+                }
+            })?;
+            let inp = engine
+                .inputs()
+                .get(i)
+                .ok_or((K::UnknownVariable, format!("no input variable `{var}`")))?;
+            let t = inp.term_index(term).ok_or((
+                K::UnknownTerm,
+                format!("input `{var}` has no term `{term}`"),
+            ))?;
+            (i, t)
+        };
+        if clauses.iter().any(|(i, _)| *i == index) {
+            return Err((K::RuleSyntax, format!("variable `{var}` appears twice")));
+        }
+        clauses.push((index, term_index));
+    }
+    Ok(clauses)
+}
+
+fn parse_rule_text<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    src: &Source<'_>,
+    engine: &Engine<NI, NO, NT, NR, NW>,
+    text: &str,
+    line: usize,
+) -> Result<PendingRule, ConfigError> {
+    use ConfigErrorKind as K;
+    let fail =
+        |kind, message: String| src.error(Some(line), kind, format!("rule `{text}`: {message}"));
+    let body = text
+        .trim()
+        .strip_prefix("if ")
+        .ok_or_else(|| fail(K::RuleSyntax, "a rule starts with `if`".into()))?;
+    let (premise, rest) = body
+        .split_once(" then ")
+        .ok_or_else(|| fail(K::RuleSyntax, "a rule needs ` then `".into()))?;
+    let (conclusion, weight) = match rest.split_once(" with ") {
+        Some((c, w)) => {
+            let w: f64 = w.trim().parse().map_err(|_| {
+                fail(
+                    K::RuleSyntax,
+                    format!("weight `{}` is not a number", w.trim()),
+                )
+            })?;
+            (c, w)
+        }
+        None => (rest, 1.0),
+    };
+    if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
+        return Err(fail(
+            K::InvalidValue,
+            format!("weight {weight} is not in [0, 1]"),
+        ));
+    }
+    let mut antecedent = vec![None; engine.inputs().len()];
+    for (i, t) in parse_clauses(engine, premise, false).map_err(|(k, m)| fail(k, m))? {
+        if let Some(slot) = antecedent.get_mut(i) {
+            *slot = Some(t);
+        }
+    }
+    let mut consequent = vec![None; engine.outputs().len()];
+    for (o, t) in parse_clauses(engine, conclusion, true).map_err(|(k, m)| fail(k, m))? {
+        if let Some(slot) = consequent.get_mut(o) {
+            *slot = Some(t);
+        }
+    }
+    Ok(PendingRule {
+        antecedent,
+        consequent,
+        weight,
+        line,
+    })
+}
+
+fn parse_table<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    src: &Source<'_>,
+    engine: &Engine<NI, NO, NT, NR, NW>,
+    table: &Spanned<RawTable>,
+    pending: &mut Vec<PendingRule>,
+) -> Result<(), ConfigError> {
+    use ConfigErrorKind as K;
+    let t = table.get_ref();
+    let table_line = src.line_of(table.span().start);
+    let title = t
+        .title
+        .clone()
+        .unwrap_or_else(|| format!("rule table on line {table_line}"));
+    let fail_at = |line: usize, kind, message: String| {
+        src.error(Some(line), kind, format!("{title}: {message}"))
+    };
+
+    // Fixed premises.
+    let mut fixed = Vec::new();
+    if let Some(when) = &t.when {
+        let line = src.line_of(when.span().start);
+        fixed = parse_clauses(engine, when.get_ref(), false)
+            .map_err(|(k, m)| fail_at(line, k, format!("when = \"{}\": {m}", when.get_ref())))?;
+    }
+    // Output.
+    let then_line = src.line_of(t.then.span().start);
+    let output = engine.output_index(t.then.get_ref()).ok_or_else(|| {
+        fail_at(
+            then_line,
+            K::UnknownVariable,
+            format!("then: no output variable `{}`", t.then.get_ref()),
+        )
+    })?;
+    let out_var = engine
+        .outputs()
+        .get(output)
+        .ok_or_else(|| fail_at(then_line, K::UnknownVariable, "then: no such output".into()))?;
+    let weight = match &t.weight {
+        Some(w) if !(w.get_ref().is_finite() && (0.0..=1.0).contains(w.get_ref())) => {
+            return Err(fail_at(
+                src.line_of(w.span().start),
+                K::InvalidValue,
+                format!("weight {} is not in [0, 1]", w.get_ref()),
+            ));
+        }
+        Some(w) => *w.get_ref(),
+        None => 1.0,
+    };
+
+    // The table text. A multi-line string's first line follows its opening quotes.
+    let start = t.table.span().start;
+    let multiline = src
+        .text
+        .get(start..)
+        .is_some_and(|s| s.starts_with("'''") || s.starts_with("\"\"\""));
+    let base_line = src.line_of(start) + usize::from(multiline);
+    let mut lines = t
+        .table
+        .get_ref()
+        .lines()
+        .enumerate()
+        .map(|(k, l)| (base_line + k, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+    let Some((header_line, header)) = lines.next() else {
+        return Err(fail_at(
+            base_line,
+            K::MissingRow,
+            "the table is empty".into(),
+        ));
+    };
+    let Some((corner, columns)) = header.split_once('|') else {
+        return Err(fail_at(
+            header_line,
+            K::RuleSyntax,
+            "the header must read `row_variable \\ column_variable | term term ...`".into(),
+        ));
+    };
+    let Some((row_name, col_name)) = corner.split_once('\\') else {
+        return Err(fail_at(
+            header_line,
+            K::RuleSyntax,
+            "the header's left part must read `row_variable \\ column_variable`".into(),
+        ));
+    };
+    let (row_name, col_name) = (row_name.trim(), col_name.trim());
+    let find_input = |name: &str| {
+        engine.input_index(name).ok_or_else(|| {
+            fail_at(
+                header_line,
+                K::UnknownVariable,
+                format!("no input variable `{name}`"),
+            )
+        })
+    };
+    let row_var = find_input(row_name)?;
+    let col_var = find_input(col_name)?;
+    if row_var == col_var || fixed.iter().any(|(i, _)| *i == row_var || *i == col_var) {
+        return Err(fail_at(
+            header_line,
+            K::RuleSyntax,
+            "the row variable, the column variable and the `when` variables must all differ".into(),
+        ));
+    }
+    let (Some(row_input), Some(col_input)) =
+        (engine.inputs().get(row_var), engine.inputs().get(col_var))
+    else {
+        return Err(fail_at(
+            header_line,
+            K::UnknownVariable,
+            "no such input".into(),
+        ));
+    };
+    let mut col_terms = Vec::new();
+    for name in columns.split_whitespace() {
+        let index = col_input.term_index(name).ok_or_else(|| {
+            fail_at(
+                header_line,
+                K::UnknownTerm,
+                format!("column `{name}`: input `{col_name}` has no term `{name}`"),
+            )
+        })?;
+        if col_terms.contains(&index) {
+            return Err(fail_at(
+                header_line,
+                K::DuplicateName,
+                format!("column `{name}` appears twice"),
+            ));
+        }
+        col_terms.push(index);
+    }
+    for (k, (name, _)) in col_input.terms().enumerate() {
+        if !col_terms.contains(&k) {
+            return Err(fail_at(
+                header_line,
+                K::MissingColumn,
+                format!("no column for term `{name}` of input `{col_name}`"),
+            ));
+        }
+    }
+    let mut rows_seen = Vec::new();
+    for (line, row) in lines {
+        let Some((label, cells)) = row.split_once('|') else {
+            return Err(fail_at(
+                line,
+                K::RuleSyntax,
+                format!("row `{row}` must read `term | cell cell ...`"),
+            ));
+        };
+        let label = label.trim();
+        let row_term = row_input.term_index(label).ok_or_else(|| {
+            fail_at(
+                line,
+                K::UnknownTerm,
+                format!("row `{label}`: input `{row_name}` has no term `{label}`"),
+            )
+        })?;
+        if rows_seen.contains(&row_term) {
+            return Err(fail_at(
+                line,
+                K::DuplicateName,
+                format!("row `{label}` appears twice"),
+            ));
+        }
+        rows_seen.push(row_term);
+        let cells: Vec<&str> = cells.split_whitespace().collect();
+        if cells.len() < col_terms.len() {
+            let missing: Vec<String> = columns
+                .split_whitespace()
+                .skip(cells.len())
+                .map(|c| format!("`{c}`"))
+                .collect();
+            return Err(fail_at(
+                line,
+                K::MissingCell,
+                format!(
+                    "row `{label}` has {} cells for {} columns: missing the cell(s) under {}",
+                    cells.len(),
+                    col_terms.len(),
+                    missing.join(", ")
+                ),
+            ));
+        }
+        if cells.len() > col_terms.len() {
+            return Err(fail_at(
+                line,
+                K::ExtraCell,
+                format!(
+                    "row `{label}` has {} cells for {} columns",
+                    cells.len(),
+                    col_terms.len()
+                ),
+            ));
+        }
+        for (cell, (&col_term, col_label)) in cells
+            .iter()
+            .zip(col_terms.iter().zip(columns.split_whitespace()))
+        {
+            if *cell == "-" {
+                continue; // explicitly no rule for this cell
+            }
+            let out_term = out_var.term_index(cell).ok_or_else(|| {
+                fail_at(
+                    line,
+                    K::UnknownTerm,
+                    format!(
+                        "row `{label}`, column `{col_label}`: output `{}` has no term `{cell}`",
+                        t.then.get_ref()
+                    ),
+                )
+            })?;
+            let mut antecedent = vec![None; engine.inputs().len()];
+            for (i, term) in fixed
+                .iter()
+                .copied()
+                .chain([(row_var, row_term), (col_var, col_term)])
+            {
+                if let Some(slot) = antecedent.get_mut(i) {
+                    *slot = Some(term);
+                }
+            }
+            let mut consequent = vec![None; engine.outputs().len()];
+            if let Some(slot) = consequent.get_mut(output) {
+                *slot = Some(out_term);
+            }
+            pending.push(PendingRule {
+                antecedent,
+                consequent,
+                weight,
+                line,
+            });
+        }
+    }
+    for (k, (name, _)) in row_input.terms().enumerate() {
+        if !rows_seen.contains(&k) {
+            return Err(fail_at(
+                header_line,
+                K::MissingRow,
+                format!("no row for term `{name}` of input `{row_name}`"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn tuner_settings(src: &Source<'_>, raw: &RawFile) -> Result<TunerSettings, ConfigError> {
+    use ConfigErrorKind as K;
+    let Some(tuner) = &raw.tuner else {
+        return Err(src.error(
+            None,
+            K::TunerShape,
+            "missing [tuner] table (window_samples, position_scale_m, velocity_scale_m_per_s, torque_scale_n)",
+        ));
+    };
+    let t = tuner.get_ref();
+    let window = *t.window_samples.get_ref();
+    let window_samples = usize::try_from(window)
+        .ok()
+        .filter(|n| (1..=crate::tuner::MAX_WINDOW_SAMPLES).contains(n))
+        .ok_or_else(|| {
+            src.at(
+                &t.window_samples,
+                K::InvalidValue,
+                format!(
+                    "tuner.window_samples = {window}: must be in 1..={}",
+                    crate::tuner::MAX_WINDOW_SAMPLES
+                ),
+            )
+        })?;
+    for (key, value) in [
+        ("position_scale_m", &t.position_scale_m),
+        ("velocity_scale_m_per_s", &t.velocity_scale_m_per_s),
+        ("torque_scale_n", &t.torque_scale_n),
+    ] {
+        let v = *value.get_ref();
+        if !(v.is_finite() && v > 0.0) {
+            return Err(src.at(
+                value,
+                K::InvalidValue,
+                format!("tuner.{key} = {v}: must be finite and > 0"),
+            ));
+        }
+    }
+    Ok(TunerSettings {
+        window_samples,
+        position_scale_m: *t.position_scale_m.get_ref(),
+        velocity_scale_m_per_s: *t.velocity_scale_m_per_s.get_ref(),
+        torque_scale_n: *t.torque_scale_n.get_ref(),
+    })
+}
+
+impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const NW: usize>
+    Engine<NI, NO, NT, NR, NW>
+{
+    /// Loads a system from TOML text; errors name `file` (a label) and the line.
+    pub fn from_toml_named(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let src = Source { file, text };
+        let raw = parse_raw(&src)?;
+        build(&src, &raw)
+    }
+
+    /// Loads a system from TOML text (errors name the file as `<string>`).
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        Self::from_toml_named(text, STRING_LABEL)
+    }
+
+    /// Loads a system from a TOML file.
+    pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref();
+        let text = read(path)?;
+        Self::from_toml_named(&text, &path.display().to_string())
+    }
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|e| ConfigError {
+        file: path.display().to_string(),
+        line: None,
+        kind: ConfigErrorKind::Io,
+        message: format!("cannot read: {e}"),
+    })
+}
+
+/// Loads the tuner's system and its `[tuner]` settings from TOML text, checking
+/// that the system has the tuner's shape (see [`crate::TunerCore::new`]).
+pub fn load_tuner_toml(
+    text: &str,
+    file: &str,
+) -> Result<(TunerEngine, TunerSettings), ConfigError> {
+    let src = Source { file, text };
+    let raw = parse_raw(&src)?;
+    let engine: TunerEngine = build(&src, &raw)?;
+    let settings = tuner_settings(&src, &raw)?;
+    // Shape check (names, one output, singletons in [0, 1]).
+    crate::tuner::TunerCore::new(engine.clone(), settings)
+        .map_err(|e| src.error(None, ConfigErrorKind::TunerShape, e.to_string()))?;
+    Ok((engine, settings))
+}
+
+impl Tuner {
+    /// A one-leg tuner from TOML text (`configs/fuzzy_tuner.toml`'s format).
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        Self::from_toml_named(text, STRING_LABEL)
+    }
+    /// As [`Tuner::from_toml_str`], naming the file `file` in errors.
+    pub fn from_toml_named(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let (engine, settings) = load_tuner_toml(text, file)?;
+        Tuner::new(engine, settings).map_err(|e| ConfigError {
+            file: file.to_string(),
+            line: None,
+            kind: ConfigErrorKind::TunerShape,
+            message: e.to_string(),
+        })
+    }
+    /// A one-leg tuner from a TOML file.
+    pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref();
+        Self::from_toml_named(&read(path)?, &path.display().to_string())
+    }
+}
+
+impl SixLegTuner {
+    /// A six-leg tuner from TOML text (`configs/fuzzy_tuner.toml`'s format).
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        Self::from_toml_named(text, STRING_LABEL)
+    }
+    /// As [`SixLegTuner::from_toml_str`], naming the file `file` in errors.
+    pub fn from_toml_named(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let (engine, settings) = load_tuner_toml(text, file)?;
+        SixLegTuner::new(engine, settings).map_err(|e| ConfigError {
+            file: file.to_string(),
+            line: None,
+            kind: ConfigErrorKind::TunerShape,
+            message: e.to_string(),
+        })
+    }
+    /// A six-leg tuner from a TOML file.
+    pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref();
+        Self::from_toml_named(&read(path)?, &path.display().to_string())
+    }
+}

@@ -1,0 +1,464 @@
+//! The paper's fuzzy tuner (Section 5, Definition 1, Tables 1-3) with the
+//! windowed inputs (8)-(10), for one leg ([`Tuner`]) or six ([`SixLegTuner`]).
+
+use num_traits::Float;
+
+use crate::engine::Engine;
+use crate::error::{FuzzyError, TunerQuantity};
+use crate::membership::OutputTerm;
+
+/// Number of legs of the platform.
+pub const LEGS: usize = 6;
+
+/// Largest window length `n` of (8)-(10) that the fixed ring buffer holds.
+pub const MAX_WINDOW_SAMPLES: usize = 64;
+
+/// The engine size the tuner uses: 3 inputs, 1 output, up to 8 terms per
+/// variable, up to 64 rules (the paper's tuner has 5 x 3 x 3 = 45).
+pub type TunerEngine = Engine<3, 1, 8, 64, 1>;
+
+/// Names the tuner requires of its system's inputs, in the order
+/// position (8), velocity (9), torque (10).
+pub const TUNER_INPUT_NAMES: [&str; 3] = ["position_error", "velocity_error", "torque_error"];
+
+/// The tuner's numeric settings (the `[tuner]` table of `configs/fuzzy_tuner.toml`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TunerSettings {
+    /// `n` of (8)-(10): the number of samples averaged, `1..=MAX_WINDOW_SAMPLES`.
+    pub window_samples: usize,
+    /// Position error that maps to 1 on the normalised universe, m.
+    pub position_scale_m: f64,
+    /// Velocity error that maps to 1 on the normalised universe, m/s.
+    pub velocity_scale_m_per_s: f64,
+    /// Torque (leg force) error magnitude that maps to 1, N.
+    pub torque_scale_n: f64,
+}
+
+impl TunerSettings {
+    /// Checks the window length and that every scale is finite and positive.
+    pub fn validate(&self) -> Result<(), FuzzyError> {
+        if !(1..=MAX_WINDOW_SAMPLES).contains(&self.window_samples) {
+            return Err(FuzzyError::InvalidTunerSettings {
+                reason: "window_samples must be in 1..=64",
+            });
+        }
+        let scales = [
+            self.position_scale_m,
+            self.velocity_scale_m_per_s,
+            self.torque_scale_n,
+        ];
+        if !scales.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(FuzzyError::InvalidTunerSettings {
+                reason: "every normalisation scale must be finite and > 0",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The mean over the last `n` samples of the three errors, (8)-(10), in a
+/// fixed-size ring buffer (no heap).
+///
+/// The sum is kept incrementally (one add and one subtract per push) and
+/// recomputed exactly from the buffer each time the ring wraps, so rounding
+/// drift cannot accumulate beyond one window.
+#[derive(Clone, Debug)]
+pub struct ErrorWindow {
+    samples: [[f64; 3]; MAX_WINDOW_SAMPLES],
+    n: usize,
+    len: usize,
+    head: usize,
+    sum: [f64; 3],
+}
+
+impl ErrorWindow {
+    /// An empty window of `n` samples (`1..=MAX_WINDOW_SAMPLES`).
+    pub fn new(n: usize) -> Result<Self, FuzzyError> {
+        if !(1..=MAX_WINDOW_SAMPLES).contains(&n) {
+            return Err(FuzzyError::InvalidTunerSettings {
+                reason: "window_samples must be in 1..=64",
+            });
+        }
+        Ok(ErrorWindow {
+            samples: [[0.0; 3]; MAX_WINDOW_SAMPLES],
+            n,
+            len: 0,
+            head: 0,
+            sum: [0.0; 3],
+        })
+    }
+
+    /// The window length `n`.
+    pub fn capacity(&self) -> usize {
+        self.n
+    }
+
+    /// Samples held so far (`<= n`).
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether no sample has been pushed since creation or [`ErrorWindow::clear`].
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Forgets every sample.
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.head = 0;
+        self.sum = [0.0; 3];
+    }
+
+    /// Pushes `[e_pos, e_vel, e_torque]`, dropping the oldest sample once full.
+    /// A sample with a NaN or infinite entry is refused and nothing is stored.
+    pub fn push(&mut self, sample: [f64; 3]) -> Result<(), FuzzyError> {
+        const QUANTITIES: [TunerQuantity; 3] = [
+            TunerQuantity::Position,
+            TunerQuantity::Velocity,
+            TunerQuantity::Torque,
+        ];
+        for (value, quantity) in sample.iter().zip(QUANTITIES) {
+            if !value.is_finite() {
+                return Err(FuzzyError::NonFiniteSample {
+                    leg_number: 1,
+                    quantity,
+                    value: *value,
+                });
+            }
+        }
+        let n = self.n;
+        let Some(slot) = self.samples.get_mut(self.head) else {
+            // Unreachable by construction (head < n <= capacity); stay defined.
+            self.clear();
+            return Ok(());
+        };
+        if self.len == n {
+            for (s, old) in self.sum.iter_mut().zip(slot.iter()) {
+                *s -= *old;
+            }
+        } else {
+            self.len += 1;
+        }
+        *slot = sample;
+        for (s, new) in self.sum.iter_mut().zip(sample.iter()) {
+            *s += *new;
+        }
+        self.head += 1;
+        if self.head >= n {
+            self.head = 0;
+            // Exact re-summation once per revolution bounds the drift.
+            let mut sum = [0.0; 3];
+            for s in self.samples.iter().take(self.len) {
+                for (acc, v) in sum.iter_mut().zip(s.iter()) {
+                    *acc += *v;
+                }
+            }
+            self.sum = sum;
+        }
+        Ok(())
+    }
+
+    /// The means `[e_q, e_qdot, e_tau]` of (8)-(10) over the samples held (all
+    /// `n` once full), or `None` before the first sample.
+    pub fn mean(&self) -> Option<[f64; 3]> {
+        if self.len == 0 {
+            return None;
+        }
+        let inv = 1.0 / self.len as f64;
+        Some([self.sum[0] * inv, self.sum[1] * inv, self.sum[2] * inv])
+    }
+}
+
+/// The shared, read-only part of a tuner: the engine, the settings and where
+/// each of the three quantities enters the engine.
+#[derive(Clone, Debug)]
+pub struct TunerCore {
+    engine: TunerEngine,
+    settings: TunerSettings,
+    /// `slot[k]`: engine input index of quantity k (position, velocity, torque).
+    slot: [usize; 3],
+}
+
+impl TunerCore {
+    /// Checks that `engine` has the tuner's shape: inputs named
+    /// [`TUNER_INPUT_NAMES`] (any order), exactly one output, whose terms are all
+    /// constants in `[0, 1]` and whose default lies in `[0, 1]`.
+    pub fn new(engine: TunerEngine, settings: TunerSettings) -> Result<Self, FuzzyError> {
+        settings.validate()?;
+        if engine.inputs().len() != 3 {
+            return Err(FuzzyError::InvalidTunerSettings {
+                reason: "the tuner system needs exactly three inputs: position_error, velocity_error, torque_error",
+            });
+        }
+        let mut slot = [0usize; 3];
+        for (s, name) in slot.iter_mut().zip(TUNER_INPUT_NAMES) {
+            *s = engine
+                .input_index(name)
+                .ok_or(FuzzyError::InvalidTunerSettings {
+                    reason: "the tuner system needs inputs named position_error, velocity_error, torque_error",
+                })?;
+        }
+        let [output] = engine.outputs() else {
+            return Err(FuzzyError::InvalidTunerSettings {
+                reason: "the tuner system needs exactly one output",
+            });
+        };
+        let singletons_ok = output
+            .terms()
+            .all(|(_, t)| matches!(t, OutputTerm::Constant(v) if (0.0..=1.0).contains(v)));
+        if !singletons_ok || !(0.0..=1.0).contains(&output.default_value()) {
+            return Err(FuzzyError::InvalidTunerSettings {
+                reason: "the tuner output's terms must be constants (singletons) in [0, 1], and its default in [0, 1]",
+            });
+        }
+        Ok(TunerCore {
+            engine,
+            settings,
+            slot,
+        })
+    }
+
+    /// The fuzzy system.
+    pub fn engine(&self) -> &TunerEngine {
+        &self.engine
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &TunerSettings {
+        &self.settings
+    }
+
+    /// The normalised engine inputs for windowed means `[e_q, e_qdot, e_tau]`:
+    /// `[e_q / s_q, e_qdot / s_qdot, |e_tau| / s_tau]`, in that order.
+    #[inline]
+    pub fn normalise(&self, mean: [f64; 3]) -> [f64; 3] {
+        [
+            mean[0] / self.settings.position_scale_m,
+            mean[1] / self.settings.velocity_scale_m_per_s,
+            Float::abs(mean[2]) / self.settings.torque_scale_n,
+        ]
+    }
+
+    /// `F in [0, 1]` for windowed means `[e_q, e_qdot, e_tau]` (Definition 1).
+    #[inline]
+    pub fn evaluate_mean(&self, mean: [f64; 3], leg_number: usize) -> Result<f64, FuzzyError> {
+        const QUANTITIES: [TunerQuantity; 3] = [
+            TunerQuantity::Position,
+            TunerQuantity::Velocity,
+            TunerQuantity::Torque,
+        ];
+        for (m, quantity) in mean.iter().zip(QUANTITIES) {
+            if !m.is_finite() {
+                return Err(FuzzyError::NonFiniteMean {
+                    leg_number,
+                    quantity,
+                });
+            }
+        }
+        let normalised = self.normalise(mean);
+        let mut x = [0.0; 3];
+        for (value, &slot) in normalised.iter().zip(self.slot.iter()) {
+            if let Some(xi) = x.get_mut(slot) {
+                *xi = *value;
+            }
+        }
+        let f = self.engine.evaluate_one(&x)?;
+        // The weighted average of singletons in [0, 1] lies in [0, 1]; the clamp
+        // only removes rounding at the last ulp and guards the contract.
+        Ok(f.clamp(0.0, 1.0))
+    }
+}
+
+/// The fuzzy tuner of one leg: window (8)-(10) plus the 45-rule system.
+///
+/// ```
+/// # #[cfg(feature = "std")] {
+/// let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/fuzzy_tuner.toml")).unwrap();
+/// let mut tuner = fuzzy::Tuner::from_toml_str(&text).unwrap();
+/// tuner.push(0.002, -0.01, 150.0).unwrap(); // e_pos m, e_vel m/s, e_torque N
+/// let f = tuner.output().unwrap();
+/// assert!((0.0..=1.0).contains(&f));
+/// # }
+/// ```
+#[derive(Clone, Debug)]
+pub struct Tuner {
+    core: TunerCore,
+    window: ErrorWindow,
+}
+
+impl Tuner {
+    /// A tuner from a validated system and settings.
+    pub fn new(engine: TunerEngine, settings: TunerSettings) -> Result<Self, FuzzyError> {
+        let core = TunerCore::new(engine, settings)?;
+        let window = ErrorWindow::new(settings.window_samples)?;
+        Ok(Tuner { core, window })
+    }
+
+    /// The shared part (engine, settings).
+    pub fn core(&self) -> &TunerCore {
+        &self.core
+    }
+
+    /// The window.
+    pub fn window(&self) -> &ErrorWindow {
+        &self.window
+    }
+
+    /// Pushes one control sample: position error `e_pos_m` and velocity error
+    /// `e_vel_m_per_s` (desired minus actual, (8)-(9)) and torque error
+    /// `e_torque_n` (measured minus desired, (10)). Non-finite samples are
+    /// refused and not stored.
+    pub fn push(
+        &mut self,
+        e_pos_m: f64,
+        e_vel_m_per_s: f64,
+        e_torque_n: f64,
+    ) -> Result<(), FuzzyError> {
+        self.window.push([e_pos_m, e_vel_m_per_s, e_torque_n])
+    }
+
+    /// `F in [0, 1]` for the current window.
+    pub fn output(&self) -> Result<f64, FuzzyError> {
+        let mean = self
+            .window
+            .mean()
+            .ok_or(FuzzyError::EmptyWindow { leg_number: 1 })?;
+        self.core.evaluate_mean(mean, 1)
+    }
+
+    /// The normalised inputs `[e_q / s_q, e_qdot / s_qdot, |e_tau| / s_tau]` the
+    /// system sees now (before clamping to the ranges), for logging.
+    pub fn normalised_inputs(&self) -> Option<[f64; 3]> {
+        self.window.mean().map(|m| self.core.normalise(m))
+    }
+
+    /// Forgets every sample.
+    pub fn reset(&mut self) {
+        self.window.clear();
+    }
+}
+
+/// Six per-leg tuners sharing one system: six windows, one engine.
+#[derive(Clone, Debug)]
+pub struct SixLegTuner {
+    core: TunerCore,
+    windows: [ErrorWindow; LEGS],
+}
+
+impl SixLegTuner {
+    /// Six tuners from one validated system and settings.
+    pub fn new(engine: TunerEngine, settings: TunerSettings) -> Result<Self, FuzzyError> {
+        let core = TunerCore::new(engine, settings)?;
+        let window = ErrorWindow::new(settings.window_samples)?;
+        Ok(SixLegTuner {
+            core,
+            windows: [
+                window.clone(),
+                window.clone(),
+                window.clone(),
+                window.clone(),
+                window.clone(),
+                window,
+            ],
+        })
+    }
+
+    /// The shared part (engine, settings).
+    pub fn core(&self) -> &TunerCore {
+        &self.core
+    }
+
+    /// The window of leg `leg` (0-based).
+    pub fn window(&self, leg: usize) -> Result<&ErrorWindow, FuzzyError> {
+        self.windows
+            .get(leg)
+            .ok_or(FuzzyError::UnknownLeg { index: leg })
+    }
+
+    /// Pushes one sample for leg `leg` (0-based); see [`Tuner::push`].
+    pub fn push(
+        &mut self,
+        leg: usize,
+        e_pos_m: f64,
+        e_vel_m_per_s: f64,
+        e_torque_n: f64,
+    ) -> Result<(), FuzzyError> {
+        let window = self
+            .windows
+            .get_mut(leg)
+            .ok_or(FuzzyError::UnknownLeg { index: leg })?;
+        window
+            .push([e_pos_m, e_vel_m_per_s, e_torque_n])
+            .map_err(|e| with_leg(e, leg + 1))
+    }
+
+    /// Pushes one sample for every leg. All-or-nothing: if any value is not
+    /// finite, no window changes and the error names the first bad leg.
+    pub fn push_all(
+        &mut self,
+        e_pos_m: &[f64; LEGS],
+        e_vel_m_per_s: &[f64; LEGS],
+        e_torque_n: &[f64; LEGS],
+    ) -> Result<(), FuzzyError> {
+        for leg in 0..LEGS {
+            let sample = [e_pos_m[leg], e_vel_m_per_s[leg], e_torque_n[leg]];
+            let quantities = [
+                TunerQuantity::Position,
+                TunerQuantity::Velocity,
+                TunerQuantity::Torque,
+            ];
+            for (value, quantity) in sample.iter().zip(quantities) {
+                if !value.is_finite() {
+                    return Err(FuzzyError::NonFiniteSample {
+                        leg_number: leg + 1,
+                        quantity,
+                        value: *value,
+                    });
+                }
+            }
+        }
+        for (leg, window) in self.windows.iter_mut().enumerate() {
+            window.push([e_pos_m[leg], e_vel_m_per_s[leg], e_torque_n[leg]])?;
+        }
+        Ok(())
+    }
+
+    /// `F_i in [0, 1]` of leg `leg` (0-based).
+    pub fn output(&self, leg: usize) -> Result<f64, FuzzyError> {
+        let window = self.window(leg)?;
+        let mean = window.mean().ok_or(FuzzyError::EmptyWindow {
+            leg_number: leg + 1,
+        })?;
+        self.core.evaluate_mean(mean, leg + 1)
+    }
+
+    /// `F_i in [0, 1]` of all six legs.
+    pub fn outputs(&self) -> Result<[f64; LEGS], FuzzyError> {
+        let mut f = [0.0; LEGS];
+        for (leg, fi) in f.iter_mut().enumerate() {
+            *fi = self.output(leg)?;
+        }
+        Ok(f)
+    }
+
+    /// Forgets every sample of every leg.
+    pub fn reset(&mut self) {
+        for w in &mut self.windows {
+            w.clear();
+        }
+    }
+}
+
+fn with_leg(e: FuzzyError, leg_number: usize) -> FuzzyError {
+    match e {
+        FuzzyError::NonFiniteSample {
+            quantity, value, ..
+        } => FuzzyError::NonFiniteSample {
+            leg_number,
+            quantity,
+            value,
+        },
+        other => other,
+    }
+}
