@@ -337,6 +337,7 @@ fn build<const NI: usize, const NO: usize, const NT: usize, const NR: usize, con
                         FuzzyError::DuplicateName { .. } => {
                             format!("output `{name}`: duplicate term name `{tname}`")
                         }
+                        FuzzyError::InvalidOutputTerm { .. } => e.to_string(),
                         _ => format!("output `{name}`, term `{tname}`: {e}"),
                     };
                     src.at(term, kind_of(&e), message)
@@ -516,7 +517,7 @@ fn output_term_of<const NI: usize>(
                 ));
             }
             let mut coefficients = [0.0; NI];
-            for (slot, c) in coefficients.iter_mut().zip(coeffs.iter()) {
+            for (slot, c) in coefficients.iter_mut().zip(coeffs.iter().take(n_inputs)) {
                 *slot = *c;
             }
             Ok(OutputTerm::Linear {

@@ -141,6 +141,19 @@ pub fn to_fis<
     s
 }
 
+/// The message for a refused term, without repeating the context the error
+/// already carries.
+fn term_message(e: &crate::FuzzyError, what: &str, var: &str, term: &str) -> String {
+    match e {
+        crate::FuzzyError::InvalidMembership { .. }
+        | crate::FuzzyError::InvalidOutputTerm { .. } => e.to_string(),
+        crate::FuzzyError::DuplicateName { .. } => {
+            format!("{what} `{var}`: duplicate term name `{term}`")
+        }
+        _ => format!("{what} `{var}`, term `{term}`: {e}"),
+    }
+}
+
 fn join(v: &[f64]) -> String {
     v.iter().map(|x| num(*x)).collect::<Vec<_>>().join(" ")
 }
@@ -461,7 +474,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
                     src.error(
                         Some(mf.line),
                         kind_of(&e),
-                        format!("input `{vname}`, term `{tname}`: {e}"),
+                        term_message(&e, "input", &vname, &tname),
                     )
                 })?;
             }
@@ -491,7 +504,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
                     ("constant", [c]) => OutputTerm::Constant(*c),
                     ("linear", p) if p.len() == n_inputs + 1 => {
                         let mut coefficients = [0.0; NI];
-                        for (slot, c) in coefficients.iter_mut().zip(p) {
+                        for (slot, c) in coefficients.iter_mut().zip(p.iter().take(n_inputs)) {
                             *slot = *c;
                         }
                         OutputTerm::Linear {
@@ -510,7 +523,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
                     src.error(
                         Some(mf.line),
                         kind_of(&e),
-                        format!("output `{vname}`, term `{tname}`: {e}"),
+                        term_message(&e, "output", &vname, &tname),
                     )
                 })?;
             }

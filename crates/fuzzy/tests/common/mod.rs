@@ -1,0 +1,405 @@
+//! Shared test helpers: a tiny deterministic PRNG, random system descriptions,
+//! and a deliberately naive evaluator that shares no code with the engine.
+#![allow(dead_code, clippy::type_complexity)]
+
+use fuzzy::{Conjunction, Defuzzifier, Engine, Membership, OutOfRange, OutputTerm};
+
+pub const TUNER_TOML: &str = include_str!("../../../../configs/fuzzy_tuner.toml");
+
+/// SplitMix64: small, deterministic, good enough for test inputs.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+}
+
+/// A plain description of a system, independent of the engine's storage.
+#[derive(Clone, Debug)]
+pub struct Desc {
+    pub conjunction: Conjunction,
+    pub defuzzifier: Defuzzifier,
+    /// (min, max, clamp?, terms)
+    pub inputs: Vec<(f64, f64, bool, Vec<Membership>)>,
+    /// (min, max, default, terms as (coefficients per input, constant))
+    pub outputs: Vec<(f64, f64, f64, Vec<(Vec<f64>, f64)>)>,
+    /// (antecedent, consequent, weight)
+    pub rules: Vec<(Vec<Option<usize>>, Vec<Option<usize>>, f64)>,
+}
+
+fn sorted<const N: usize>(mut v: [f64; N]) -> [f64; N] {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v
+}
+
+pub fn random_membership(rng: &mut Rng, min: f64, max: f64) -> Membership {
+    let w = max - min;
+    let p = |rng: &mut Rng| rng.range(min - 0.2 * w, max + 0.2 * w);
+    match rng.below(7) {
+        0 | 1 => {
+            let [a, b, c, d] = sorted([p(rng), p(rng), p(rng), p(rng)]);
+            Membership::Trapezoid { a, b, c, d }
+        }
+        2 => {
+            let [c, d] = sorted([p(rng), p(rng)]);
+            Membership::Trapezoid {
+                a: f64::NEG_INFINITY,
+                b: f64::NEG_INFINITY,
+                c,
+                d,
+            }
+        }
+        3 => {
+            let [a, b] = sorted([p(rng), p(rng)]);
+            Membership::Trapezoid {
+                a,
+                b,
+                c: f64::INFINITY,
+                d: f64::INFINITY,
+            }
+        }
+        4 => {
+            let [a, b, c] = sorted([p(rng), p(rng), p(rng)]);
+            Membership::Triangle { a, b, c }
+        }
+        5 => Membership::Gaussian {
+            mean: p(rng),
+            sigma: rng.range(0.05, 0.6) * w,
+        },
+        _ => Membership::Bell {
+            center: p(rng),
+            width: rng.range(0.05, 0.6) * w,
+            slope: rng.range(0.3, 4.0),
+        },
+    }
+}
+
+/// A random system: 1-4 inputs, 1-3 outputs, 1-6 terms each, 1-60 rules with
+/// don't-cares, weights, both conjunctions and defuzzifiers, linear consequents.
+pub fn random_desc(rng: &mut Rng, midpoint_defaults: bool) -> Desc {
+    let n_in = 1 + rng.below(4);
+    let n_out = 1 + rng.below(3);
+    let mut inputs = Vec::new();
+    for _ in 0..n_in {
+        let min = rng.range(-5.0, 1.0);
+        let max = min + rng.range(0.5, 6.0);
+        let n_terms = 1 + rng.below(6);
+        let terms: Vec<_> = (0..n_terms)
+            .map(|_| random_membership(rng, min, max))
+            .collect();
+        inputs.push((min, max, rng.below(4) != 0, terms));
+    }
+    let mut outputs = Vec::new();
+    for _ in 0..n_out {
+        let min = rng.range(-3.0, 0.0);
+        let max = min + rng.range(0.5, 4.0);
+        let default = if midpoint_defaults {
+            0.5 * (min + max)
+        } else {
+            rng.range(min, max)
+        };
+        let n_terms = 1 + rng.below(6);
+        let terms: Vec<_> = (0..n_terms)
+            .map(|_| {
+                if rng.below(3) == 0 {
+                    (
+                        (0..n_in).map(|_| rng.range(-1.0, 1.0)).collect(),
+                        rng.range(-1.0, 1.0),
+                    )
+                } else {
+                    (vec![0.0; n_in], rng.range(min, max))
+                }
+            })
+            .collect();
+        outputs.push((min, max, default, terms));
+    }
+    let n_rules = 1 + rng.below(60);
+    let mut rules = Vec::new();
+    for _ in 0..n_rules {
+        let mut ant: Vec<Option<usize>> = inputs
+            .iter()
+            .map(|(_, _, _, t)| {
+                if rng.below(4) == 0 {
+                    None
+                } else {
+                    Some(rng.below(t.len()))
+                }
+            })
+            .collect();
+        if ant.iter().all(Option::is_none) {
+            ant[0] = Some(0);
+        }
+        let mut cons: Vec<Option<usize>> = outputs
+            .iter()
+            .map(|(_, _, _, t)| {
+                if rng.below(4) == 0 {
+                    None
+                } else {
+                    Some(rng.below(t.len()))
+                }
+            })
+            .collect();
+        if cons.iter().all(Option::is_none) {
+            cons[0] = Some(0);
+        }
+        let weight = if rng.below(2) == 0 { 1.0 } else { rng.unit() };
+        rules.push((ant, cons, weight));
+    }
+    Desc {
+        conjunction: if rng.below(2) == 0 {
+            Conjunction::Product
+        } else {
+            Conjunction::Minimum
+        },
+        defuzzifier: if rng.below(3) == 0 {
+            Defuzzifier::WeightedSum
+        } else {
+            Defuzzifier::WeightedAverage
+        },
+        inputs,
+        outputs,
+        rules,
+    }
+}
+
+pub fn build(desc: &Desc) -> fuzzy::System {
+    let mut e = Engine::new("random", desc.conjunction, desc.defuzzifier).unwrap();
+    for (i, (min, max, clamp, terms)) in desc.inputs.iter().enumerate() {
+        let policy = if *clamp {
+            OutOfRange::Clamp
+        } else {
+            OutOfRange::Refuse
+        };
+        let idx = e.add_input(&format!("x{i}"), *min, *max, policy).unwrap();
+        for (t, m) in terms.iter().enumerate() {
+            e.add_input_term(idx, &format!("t{t}"), *m).unwrap();
+        }
+    }
+    for (o, (min, max, default, terms)) in desc.outputs.iter().enumerate() {
+        let idx = e
+            .add_output(&format!("y{o}"), *min, *max, *default)
+            .unwrap();
+        for (t, (coeffs, c)) in terms.iter().enumerate() {
+            let term = if coeffs.iter().all(|a| *a == 0.0) {
+                OutputTerm::Constant(*c)
+            } else {
+                let mut coefficients = [0.0; 8];
+                coefficients[..coeffs.len()].copy_from_slice(coeffs);
+                OutputTerm::Linear {
+                    coefficients,
+                    constant: *c,
+                }
+            };
+            e.add_output_term(idx, &format!("o{t}"), term).unwrap();
+        }
+    }
+    for (ant, cons, w) in &desc.rules {
+        e.add_rule(ant, cons, *w).unwrap();
+    }
+    e
+}
+
+/// Reads a description back from an engine's public accessors (data only).
+pub fn describe<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    e: &Engine<NI, NO, NT, NR, NW>,
+) -> Desc {
+    let n_in = e.inputs().len();
+    Desc {
+        conjunction: e.conjunction(),
+        defuzzifier: e.defuzzifier(),
+        inputs: e
+            .inputs()
+            .iter()
+            .map(|v| {
+                let (min, max) = v.range();
+                (
+                    min,
+                    max,
+                    v.out_of_range() == OutOfRange::Clamp,
+                    v.terms().map(|(_, m)| *m).collect(),
+                )
+            })
+            .collect(),
+        outputs: e
+            .outputs()
+            .iter()
+            .map(|v| {
+                let (min, max) = v.range();
+                let terms = v
+                    .terms()
+                    .map(|(_, t)| match t {
+                        OutputTerm::Constant(c) => (vec![0.0; n_in], *c),
+                        OutputTerm::Linear {
+                            coefficients,
+                            constant,
+                        } => (coefficients[..n_in].to_vec(), *constant),
+                    })
+                    .collect();
+                (min, max, v.default_value(), terms)
+            })
+            .collect(),
+        rules: e
+            .rules()
+            .iter()
+            .map(|r| {
+                (
+                    (0..n_in).map(|i| r.antecedent(i)).collect(),
+                    (0..e.outputs().len()).map(|o| r.consequent(o)).collect(),
+                    r.weight(),
+                )
+            })
+            .collect(),
+    }
+}
+
+/// MATLAB-style trapezoid: min(rise, 1, fall) clipped at 0, with open shoulders.
+pub fn naive_trapezoid(x: f64, a: f64, b: f64, c: f64, d: f64) -> f64 {
+    let rise = if a == f64::NEG_INFINITY {
+        1.0
+    } else if b > a {
+        (x - a) / (b - a)
+    } else if x >= a {
+        1.0
+    } else {
+        0.0
+    };
+    let fall = if d == f64::INFINITY {
+        1.0
+    } else if d > c {
+        (d - x) / (d - c)
+    } else if x <= d {
+        1.0
+    } else {
+        0.0
+    };
+    rise.min(1.0).min(fall).max(0.0)
+}
+
+pub fn naive_membership(m: &Membership, x: f64) -> f64 {
+    match *m {
+        Membership::Trapezoid { a, b, c, d } => naive_trapezoid(x, a, b, c, d),
+        Membership::Triangle { a, b, c } => naive_trapezoid(x, a, b, b, c),
+        Membership::Gaussian { mean, sigma } => {
+            (-(x - mean) * (x - mean) / (2.0 * sigma * sigma)).exp()
+        }
+        Membership::Bell {
+            center,
+            width,
+            slope,
+        } => 1.0 / (1.0 + ((x - center) / width).abs().powf(2.0 * slope)),
+    }
+}
+
+/// Every rule, every membership, no shortcuts. `None` where the engine must
+/// refuse (NaN, or out of range on a refusing input).
+pub fn naive_eval(desc: &Desc, raw: &[f64]) -> Option<Vec<f64>> {
+    let mut x = Vec::new();
+    for ((min, max, clamp, _), v) in desc.inputs.iter().zip(raw) {
+        if v.is_nan() {
+            return None;
+        }
+        if *v < *min || *v > *max {
+            if !*clamp {
+                return None;
+            }
+            x.push(v.max(*min).min(*max));
+        } else {
+            x.push(*v);
+        }
+    }
+    let mut out = Vec::new();
+    for (o, (_, _, default, terms)) in desc.outputs.iter().enumerate() {
+        let mut num = 0.0;
+        let mut den = 0.0;
+        for (ant, cons, weight) in &desc.rules {
+            let Some(c) = cons[o] else { continue };
+            let mut w = match desc.conjunction {
+                Conjunction::Product => 1.0,
+                Conjunction::Minimum => 1.0,
+            };
+            for (i, t) in ant.iter().enumerate() {
+                if let Some(t) = t {
+                    let mu = naive_membership(&desc.inputs[i].3[*t], x[i]);
+                    w = match desc.conjunction {
+                        Conjunction::Product => w * mu,
+                        Conjunction::Minimum => w.min(mu),
+                    };
+                }
+            }
+            w *= weight;
+            let (coeffs, constant) = &terms[c];
+            let y = constant + coeffs.iter().zip(&x).map(|(a, xi)| a * xi).sum::<f64>();
+            num += w * y;
+            den += w;
+        }
+        out.push(if den > 0.0 {
+            match desc.defuzzifier {
+                Defuzzifier::WeightedAverage => num / den,
+                Defuzzifier::WeightedSum => num,
+            }
+        } else {
+            *default
+        });
+    }
+    Some(out)
+}
+
+/// Random input vector: mostly inside the ranges, sometimes outside, sometimes
+/// exactly on a corner of some term.
+pub fn random_inputs(rng: &mut Rng, desc: &Desc) -> Vec<f64> {
+    desc.inputs
+        .iter()
+        .map(|(min, max, _, terms)| {
+            let w = max - min;
+            match rng.below(10) {
+                0 => rng.range(min - w, max + w),
+                1 => {
+                    let corners: Vec<f64> = terms
+                        .iter()
+                        .flat_map(|m| match *m {
+                            Membership::Trapezoid { a, b, c, d } => vec![a, b, c, d],
+                            Membership::Triangle { a, b, c } => vec![a, b, c],
+                            Membership::Gaussian { mean, .. } => vec![mean],
+                            Membership::Bell { center, .. } => vec![center],
+                        })
+                        .filter(|v| v.is_finite())
+                        .collect();
+                    if corners.is_empty() {
+                        *min
+                    } else {
+                        corners[rng.below(corners.len())]
+                    }
+                }
+                _ => rng.range(*min, *max),
+            }
+        })
+        .collect()
+}
+
+pub fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+}
