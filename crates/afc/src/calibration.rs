@@ -1,0 +1,300 @@
+//! What the controller believes about its sensors: `configs/calibration.toml`.
+//!
+//! - LVDT (the paper's Section 7): leg length `y = a x + b` per leg, `x` in volts.
+//! - Hall current sensor: leg force `F = k (i - i0)` per leg, `i` in amperes.
+//!
+//! The loader (feature `std`) refuses a missing or malformed file with the file,
+//! the key, its line and the reason; a calibration that would make the loop
+//! misread its legs (zero or non-finite gain, an offset that puts the stroke
+//! outside the converter's range) is refused the same way.
+
+use hal_traits::{LEGS, LvdtCalibration};
+
+/// The Hall channel's calibration: leg force `F = k (i - i0)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HallCalibration {
+    /// `k` per leg, newtons per ampere.
+    pub force_n_per_a: [f64; LEGS],
+    /// `i0` per leg, amperes.
+    pub offset_a: [f64; LEGS],
+}
+
+impl HallCalibration {
+    /// Leg forces (N) from Hall currents (A).
+    pub fn apply(&self, current_a: &[f64; LEGS], force_n: &mut [f64; LEGS]) {
+        for i in 0..LEGS {
+            force_n[i] = self.force_n_per_a[i] * (current_a[i] - self.offset_a[i]);
+        }
+    }
+}
+
+/// The whole calibration file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    /// When it was made (RFC 3339 text, as written by `afc-rig calibrate`).
+    #[cfg(feature = "std")]
+    pub created_utc: std::string::String,
+    /// Who made it (`nominal` or `afc-rig calibrate`).
+    #[cfg(feature = "std")]
+    pub source: std::string::String,
+    /// LVDT: `y = a x + b`.
+    pub lvdt: LvdtCalibration,
+    /// Fit residuals per leg, m (0 when unknown).
+    pub lvdt_residual_rms_m: [f64; LEGS],
+    /// Hall: `F = k (i - i0)`.
+    pub hall: HallCalibration,
+}
+
+impl Calibration {
+    /// The nominal calibration of the reference platform (brief: 1.00 m -> -10 V,
+    /// 1.60 m -> +10 V, so `a = 0.03 m/V`, `b = 1.30 m`; Hall 2000 N/A, no offset).
+    pub fn nominal() -> Self {
+        Self {
+            #[cfg(feature = "std")]
+            created_utc: "1970-01-01T00:00:00Z".into(),
+            #[cfg(feature = "std")]
+            source: "nominal".into(),
+            lvdt: LvdtCalibration {
+                gain_m_per_v: [0.03; LEGS],
+                offset_m: [1.30; LEGS],
+            },
+            lvdt_residual_rms_m: [0.0; LEGS],
+            hall: HallCalibration {
+                force_n_per_a: [2000.0; LEGS],
+                offset_a: [0.0; LEGS],
+            },
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+pub use loader::*;
+
+#[cfg(feature = "std")]
+mod loader {
+    use super::*;
+    use crate::config::{ConfigError, Ctx};
+    use serde::Deserialize;
+    use std::path::Path;
+    use std::string::String;
+    use toml::Spanned;
+
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct RawFile {
+        created_utc: Spanned<String>,
+        source: Spanned<String>,
+        lvdt: RawLvdt,
+        hall: RawHall,
+    }
+
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct RawLvdt {
+        gain_m_per_v: Spanned<[f64; LEGS]>,
+        offset_m: Spanned<[f64; LEGS]>,
+        residual_rms_m: Option<Spanned<[f64; LEGS]>>,
+    }
+
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct RawHall {
+        force_n_per_a: Spanned<[f64; LEGS]>,
+        offset_a: Spanned<[f64; LEGS]>,
+    }
+
+    /// Largest LVDT gain magnitude accepted, m/V: 10x the nominal 0.03 m/V.
+    const MAX_LVDT_GAIN_M_PER_V: f64 = 0.3;
+
+    impl Calibration {
+        /// Load and validate `configs/calibration.toml` (or any path).
+        ///
+        /// A missing file is refused as such ("run `afc-rig calibrate`, or copy
+        /// the nominal file"), a malformed one with its line and key.
+        pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+            let path = path.as_ref();
+            let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+                file: path.display().to_string(),
+                key: String::new(),
+                line: None,
+                reason: if e.kind() == std::io::ErrorKind::NotFound {
+                    "calibration file not found: run `afc-rig calibrate` on the rig, or \
+                     start from the nominal configs/calibration.toml"
+                        .into()
+                } else {
+                    format!("cannot read the calibration file: {e}")
+                },
+            })?;
+            Self::from_toml_str(&text, &path.display().to_string())
+        }
+
+        /// Parse and validate calibration text; `file` names it in errors.
+        pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
+            let ctx = Ctx { file, text };
+            let raw: RawFile = ctx.parse(text)?;
+            if raw.created_utc.get_ref().trim().is_empty()
+                || !looks_like_rfc3339(raw.created_utc.get_ref())
+            {
+                return ctx.err(
+                    "created_utc",
+                    Some(raw.created_utc.span()),
+                    "must be an RFC 3339 UTC time such as 2026-12-12T00:00:00Z",
+                );
+            }
+            let gain = *raw.lvdt.gain_m_per_v.get_ref();
+            let offset = *raw.lvdt.offset_m.get_ref();
+            for leg in 0..LEGS {
+                let g = gain[leg];
+                if !g.is_finite() || g.abs() < 1e-6 || g.abs() > MAX_LVDT_GAIN_M_PER_V {
+                    return ctx.err(
+                        "lvdt.gain_m_per_v",
+                        Some(raw.lvdt.gain_m_per_v.span()),
+                        format!(
+                            "leg {}: gain {g} m/V is not usable (finite, 1e-6 <= |a| <= {MAX_LVDT_GAIN_M_PER_V})",
+                            leg + 1
+                        ),
+                    );
+                }
+                if !offset[leg].is_finite() || !(0.0..=5.0).contains(&offset[leg]) {
+                    return ctx.err(
+                        "lvdt.offset_m",
+                        Some(raw.lvdt.offset_m.span()),
+                        format!(
+                            "leg {}: offset {} m is not a leg length (0..5 m)",
+                            leg + 1,
+                            offset[leg]
+                        ),
+                    );
+                }
+            }
+            let residual = match &raw.lvdt.residual_rms_m {
+                Some(r) => {
+                    let v = *r.get_ref();
+                    if let Some(leg) = v.iter().position(|x| !x.is_finite() || *x < 0.0) {
+                        return ctx.err(
+                            "lvdt.residual_rms_m",
+                            Some(r.span()),
+                            format!("leg {}: residual must be finite and >= 0", leg + 1),
+                        );
+                    }
+                    v
+                }
+                None => [0.0; LEGS],
+            };
+            let k = *raw.hall.force_n_per_a.get_ref();
+            if let Some(leg) = k.iter().position(|x| !x.is_finite() || x.abs() < 1e-6) {
+                return ctx.err(
+                    "hall.force_n_per_a",
+                    Some(raw.hall.force_n_per_a.span()),
+                    format!("leg {}: gain must be finite and non-zero", leg + 1),
+                );
+            }
+            let i0 = *raw.hall.offset_a.get_ref();
+            if let Some(leg) = i0.iter().position(|x| !x.is_finite()) {
+                return ctx.err(
+                    "hall.offset_a",
+                    Some(raw.hall.offset_a.span()),
+                    format!("leg {}: offset must be finite", leg + 1),
+                );
+            }
+            Ok(Self {
+                created_utc: raw.created_utc.into_inner(),
+                source: raw.source.into_inner(),
+                lvdt: LvdtCalibration {
+                    gain_m_per_v: gain,
+                    offset_m: offset,
+                },
+                lvdt_residual_rms_m: residual,
+                hall: HallCalibration {
+                    force_n_per_a: k,
+                    offset_a: i0,
+                },
+            })
+        }
+    }
+
+    /// `YYYY-MM-DDTHH:MM:SS` followed by `Z`, fractional seconds or an offset.
+    fn looks_like_rfc3339(s: &str) -> bool {
+        let b = s.as_bytes();
+        if b.len() < 20 {
+            return false;
+        }
+        let digits = |r: core::ops::Range<usize>| r.into_iter().all(|i| b[i].is_ascii_digit());
+        digits(0..4)
+            && b[4] == b'-'
+            && digits(5..7)
+            && b[7] == b'-'
+            && digits(8..10)
+            && (b[10] == b'T' || b[10] == b't')
+            && digits(11..13)
+            && b[13] == b':'
+            && digits(14..16)
+            && b[16] == b':'
+            && digits(17..19)
+            && matches!(b[19], b'Z' | b'z' | b'.' | b'+' | b'-')
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        const GOOD: &str = r#"
+created_utc = "2026-12-12T00:00:00Z"
+source = "nominal"
+[lvdt]
+gain_m_per_v = [0.03, 0.03, 0.03, 0.03, 0.03, 0.03]
+offset_m = [1.30, 1.30, 1.30, 1.30, 1.30, 1.30]
+residual_rms_m = [0, 0, 0, 0, 0, 0]
+[hall]
+force_n_per_a = [2000.0, 2000.0, 2000.0, 2000.0, 2000.0, 2000.0]
+offset_a = [0, 0, 0, 0, 0, 0]
+"#;
+
+        #[test]
+        fn good_file_loads() {
+            let c = Calibration::from_toml_str(GOOD, "cal.toml").unwrap();
+            assert_eq!(c.lvdt.gain_m_per_v, [0.03; LEGS]);
+            assert_eq!(c.hall.force_n_per_a, [2000.0; LEGS]);
+            assert_eq!(c.source, "nominal");
+        }
+
+        #[test]
+        fn missing_file_says_so() {
+            let e = Calibration::load("/nonexistent/calibration.toml").unwrap_err();
+            assert!(e.to_string().contains("not found"), "{e}");
+            assert!(e.to_string().contains("/nonexistent/calibration.toml"), "{e}");
+        }
+
+        #[test]
+        fn zero_gain_names_leg_and_line() {
+            let bad = GOOD.replace(
+                "gain_m_per_v = [0.03, 0.03, 0.03, 0.03, 0.03, 0.03]",
+                "gain_m_per_v = [0.03, 0.03, 0.0, 0.03, 0.03, 0.03]",
+            );
+            let e = Calibration::from_toml_str(&bad, "cal.toml").unwrap_err();
+            let s = e.to_string();
+            assert!(s.contains("cal.toml:5"), "{s}");
+            assert!(s.contains("leg 3"), "{s}");
+            assert_eq!(e.key, "lvdt.gain_m_per_v");
+        }
+
+        #[test]
+        fn malformed_files_are_refused() {
+            for (bad, key) in [
+                (GOOD.replace("[hall]", "[hal]"), "hal"),
+                (
+                    GOOD.replace("offset_m = [1.30, 1.30, 1.30, 1.30, 1.30, 1.30]", "offset_m = [1.3]"),
+                    "offset_m",
+                ),
+                (GOOD.replace("2026-12-12T00:00:00Z", "yesterday"), "created_utc"),
+                (GOOD.replace("offset_a = [0, 0, 0, 0, 0, 0]", "offset_a = [0, 0, 0, 0, 0, nan]"), "hall.offset_a"),
+                (GOOD.replace("source = \"nominal\"\n", ""), "source"),
+            ] {
+                let e = Calibration::from_toml_str(&bad, "cal.toml").unwrap_err();
+                let s = e.to_string();
+                assert!(s.contains(key), "expected {key} in: {s}");
+                assert!(s.starts_with("cal.toml"), "{s}");
+            }
+        }
+    }
+}

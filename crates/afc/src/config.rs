@@ -1,0 +1,422 @@
+//! Loading `configs/controller.toml` (feature `std`). Every refusal names the
+//! file, the key, its line and the reason.
+
+use std::path::Path;
+use std::string::{String, ToString};
+
+use adaptive::{AdaptiveGains, BoxBounds, InertialBounds};
+use nalgebra::{SVector, Vector6};
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::settings::*;
+
+/// A configuration file refused: which file, which key, on which line, and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}{}: {}{reason}", .line.map(|l| format!(":{l}")).unwrap_or_default(), if .key.is_empty() { String::new() } else { format!("key `{}`: ", .key) })]
+pub struct ConfigError {
+    /// The file (or the name given to a `from_toml_str`).
+    pub file: String,
+    /// Dotted key path, e.g. `adaptive.kd` (empty when the whole file is at fault).
+    pub key: String,
+    /// 1-based line of the offending value, when known.
+    pub line: Option<usize>,
+    /// What is wrong, in words a person can act on.
+    pub reason: String,
+}
+
+/// Builds errors that carry the file name and turn byte offsets into lines.
+pub(crate) struct Ctx<'a> {
+    pub(crate) file: &'a str,
+    pub(crate) text: &'a str,
+}
+
+impl Ctx<'_> {
+    pub(crate) fn err<T>(
+        &self,
+        key: &str,
+        span: Option<core::ops::Range<usize>>,
+        reason: impl ToString,
+    ) -> Result<T, ConfigError> {
+        Err(ConfigError {
+            file: self.file.to_string(),
+            key: key.to_string(),
+            line: span.map(|s| line_of(self.text, s.start)),
+            reason: reason.to_string(),
+        })
+    }
+
+    pub(crate) fn parse<T: serde::de::DeserializeOwned>(&self, text: &str) -> Result<T, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError {
+            file: self.file.to_string(),
+            key: String::new(),
+            line: e.span().map(|s| line_of(self.text, s.start)),
+            reason: e.message().trim().to_string(),
+        })
+    }
+}
+
+pub(crate) fn line_of(text: &str, offset: usize) -> usize {
+    text.as_bytes()
+        .iter()
+        .take(offset)
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+pub(crate) fn read_file(path: &Path, what: &str) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|e| ConfigError {
+        file: path.display().to_string(),
+        key: String::new(),
+        line: None,
+        reason: format!("cannot read the {what}: {e}"),
+    })
+}
+
+type F = Spanned<f64>;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    force_source: Spanned<String>,
+    estimator: RawEstimator,
+    adaptive: RawAdaptive,
+    actuator: RawActuator,
+    fuzzy: RawFuzzy,
+    pid: RawPid,
+    model_error: RawModelError,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEstimator {
+    fk_tolerance_m: F,
+    fk_max_iterations: Spanned<i64>,
+    velocity_filter: Spanned<String>,
+    velocity_bandwidth_rad_s: F,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAdaptive {
+    lambda_per_s: Spanned<[f64; 6]>,
+    kd: Spanned<[f64; 6]>,
+    gamma: Spanned<[f64; 10]>,
+    adaptation_deadzone: F,
+    bounds: RawBounds,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBounds {
+    mass_kg: Spanned<[f64; 2]>,
+    first_moment_kg_m: Spanned<[f64; 2]>,
+    inertia_diagonal_kg_m2: Spanned<[f64; 2]>,
+    inertia_product_kg_m2: Spanned<[f64; 2]>,
+    min_inertia_eigen_kg_m2: F,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawActuator {
+    force_gain_per_s: F,
+    motion_velocity: Spanned<String>,
+    motion_velocity_blend: Option<F>,
+    force_rate_feedforward: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFuzzy {
+    gain_v: F,
+    lambda_f_s: F,
+    sigma_ref_m: F,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPid {
+    kp_v_per_m: F,
+    ki_v_per_m_s: F,
+    kd_v_s_per_m: F,
+    velocity_feedforward: F,
+    integral_limit_v: F,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawModelError {
+    fraction: F,
+    inertial_sign: F,
+    bulk_modulus_sign: F,
+    flow_gain_sign: F,
+}
+
+impl Ctx<'_> {
+    fn positive(&self, key: &str, v: &F) -> Result<f64, ConfigError> {
+        let x = *v.get_ref();
+        if x.is_finite() && x > 0.0 {
+            Ok(x)
+        } else {
+            self.err(key, Some(v.span()), format!("{x} must be finite and > 0"))
+        }
+    }
+    fn non_negative(&self, key: &str, v: &F) -> Result<f64, ConfigError> {
+        let x = *v.get_ref();
+        if x.is_finite() && x >= 0.0 {
+            Ok(x)
+        } else {
+            self.err(key, Some(v.span()), format!("{x} must be finite and >= 0"))
+        }
+    }
+    fn sign(&self, key: &str, v: &F) -> Result<f64, ConfigError> {
+        let x = *v.get_ref();
+        if x == 1.0 || x == -1.0 {
+            Ok(x)
+        } else {
+            self.err(key, Some(v.span()), format!("{x} must be 1 or -1"))
+        }
+    }
+    fn range(&self, key: &str, v: &Spanned<[f64; 2]>) -> Result<(f64, f64), ConfigError> {
+        let [lo, hi] = *v.get_ref();
+        if lo.is_finite() && hi.is_finite() && lo <= hi {
+            Ok((lo, hi))
+        } else {
+            self.err(
+                key,
+                Some(v.span()),
+                format!("[{lo}, {hi}] must be finite [lower, upper] with lower <= upper"),
+            )
+        }
+    }
+}
+
+impl ControllerSettings {
+    /// Load and validate `configs/controller.toml` (or any path).
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref();
+        let text = read_file(path, "controller config")?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parse and validate controller settings; `file` names the text in errors.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let c = Ctx { file, text };
+        let raw: RawFile = c.parse(text)?;
+
+        let force_source = match raw.force_source.get_ref().as_str() {
+            "hall" => ForceSource::Hall,
+            "pressure" => ForceSource::Pressure,
+            other => {
+                return c.err(
+                    "force_source",
+                    Some(raw.force_source.span()),
+                    format!("`{other}`: expected \"hall\" or \"pressure\""),
+                );
+            }
+        };
+
+        let e = &raw.estimator;
+        let iters = *e.fk_max_iterations.get_ref();
+        if !(1..=100).contains(&iters) {
+            return c.err(
+                "estimator.fk_max_iterations",
+                Some(e.fk_max_iterations.span()),
+                format!("{iters} must be in 1..=100"),
+            );
+        }
+        let estimator = EstimatorSettings {
+            fk_tolerance_m: c.positive("estimator.fk_tolerance_m", &e.fk_tolerance_m)?,
+            fk_max_iterations: iters as usize,
+            velocity_filter: match e.velocity_filter.get_ref().as_str() {
+                "alpha-beta" => VelocityFilter::AlphaBeta,
+                "alpha-beta-gamma" => VelocityFilter::AlphaBetaGamma,
+                other => {
+                    return c.err(
+                        "estimator.velocity_filter",
+                        Some(e.velocity_filter.span()),
+                        format!("`{other}`: expected \"alpha-beta\" or \"alpha-beta-gamma\""),
+                    );
+                }
+            },
+            velocity_bandwidth_rad_s: c.positive(
+                "estimator.velocity_bandwidth_rad_s",
+                &e.velocity_bandwidth_rad_s,
+            )?,
+        };
+
+        let a = &raw.adaptive;
+        let gains = AdaptiveGains {
+            lambda_per_s: Vector6::from_column_slice(a.lambda_per_s.get_ref()),
+            kd: Vector6::from_column_slice(a.kd.get_ref()),
+            gamma: SVector::<f64, 10>::from_column_slice(a.gamma.get_ref()),
+            adaptation_deadzone: *a.adaptation_deadzone.get_ref(),
+        };
+        if let Err(err) = gains.validate() {
+            let span = match err {
+                adaptive::AdaptiveError::BadGain { gain: "lambda", .. } => a.lambda_per_s.span(),
+                adaptive::AdaptiveError::BadGain { gain: "kd", .. } => a.kd.span(),
+                adaptive::AdaptiveError::BadGain { gain: "gamma", .. } => a.gamma.span(),
+                _ => a.adaptation_deadzone.span(),
+            };
+            return c.err("adaptive", Some(span), err);
+        }
+        let b = &a.bounds;
+        let (m_lo, m_hi) = c.range("adaptive.bounds.mass_kg", &b.mass_kg)?;
+        let (h_lo, h_hi) = c.range("adaptive.bounds.first_moment_kg_m", &b.first_moment_kg_m)?;
+        let (d_lo, d_hi) = c.range(
+            "adaptive.bounds.inertia_diagonal_kg_m2",
+            &b.inertia_diagonal_kg_m2,
+        )?;
+        let (p_lo, p_hi) = c.range(
+            "adaptive.bounds.inertia_product_kg_m2",
+            &b.inertia_product_kg_m2,
+        )?;
+        let lower = SVector::<f64, 10>::from_column_slice(&[
+            m_lo, h_lo, h_lo, h_lo, d_lo, p_lo, p_lo, d_lo, p_lo, d_lo,
+        ]);
+        let upper = SVector::<f64, 10>::from_column_slice(&[
+            m_hi, h_hi, h_hi, h_hi, d_hi, p_hi, p_hi, d_hi, p_hi, d_hi,
+        ]);
+        let min_eig = c.non_negative(
+            "adaptive.bounds.min_inertia_eigen_kg_m2",
+            &b.min_inertia_eigen_kg_m2,
+        )?;
+        let bounds = match BoxBounds::new(lower, upper)
+            .and_then(|bx| InertialBounds::new(bx, min_eig))
+        {
+            Ok(b) => b,
+            Err(err) => return c.err("adaptive.bounds", None, err),
+        };
+
+        let act = &raw.actuator;
+        let motion_velocity = match act.motion_velocity.get_ref().as_str() {
+            "measured" => MotionVelocity::Measured,
+            "desired" => MotionVelocity::Desired,
+            "blend" => {
+                let Some(w) = &act.motion_velocity_blend else {
+                    return c.err(
+                        "actuator.motion_velocity_blend",
+                        Some(act.motion_velocity.span()),
+                        "\"blend\" needs motion_velocity_blend (weight of the measured velocity, 0..1)",
+                    );
+                };
+                let x = *w.get_ref();
+                if !(0.0..=1.0).contains(&x) {
+                    return c.err(
+                        "actuator.motion_velocity_blend",
+                        Some(w.span()),
+                        format!("{x} must be in [0, 1]"),
+                    );
+                }
+                MotionVelocity::Blend(x)
+            }
+            other => {
+                return c.err(
+                    "actuator.motion_velocity",
+                    Some(act.motion_velocity.span()),
+                    format!("`{other}`: expected \"measured\", \"desired\" or \"blend\""),
+                );
+            }
+        };
+        let actuator = ActuatorSettings {
+            force_gain_per_s: c.positive("actuator.force_gain_per_s", &act.force_gain_per_s)?,
+            motion_velocity,
+            force_rate_feedforward: act.force_rate_feedforward,
+        };
+
+        let f = &raw.fuzzy;
+        let fuzzy = FuzzyTermSettings {
+            gain_v: c.non_negative("fuzzy.gain_v", &f.gain_v)?,
+            lambda_f_s: c.non_negative("fuzzy.lambda_f_s", &f.lambda_f_s)?,
+            sigma_ref_m: c.positive("fuzzy.sigma_ref_m", &f.sigma_ref_m)?,
+        };
+
+        let p = &raw.pid;
+        let pid = PidSettings {
+            kp_v_per_m: c.non_negative("pid.kp_v_per_m", &p.kp_v_per_m)?,
+            ki_v_per_m_s: c.non_negative("pid.ki_v_per_m_s", &p.ki_v_per_m_s)?,
+            kd_v_s_per_m: c.non_negative("pid.kd_v_s_per_m", &p.kd_v_s_per_m)?,
+            velocity_feedforward: c
+                .non_negative("pid.velocity_feedforward", &p.velocity_feedforward)?,
+            integral_limit_v: c.non_negative("pid.integral_limit_v", &p.integral_limit_v)?,
+        };
+
+        let m = &raw.model_error;
+        let fraction = c.non_negative("model_error.fraction", &m.fraction)?;
+        if fraction >= 1.0 {
+            return c.err(
+                "model_error.fraction",
+                Some(m.fraction.span()),
+                format!("{fraction} must be below 1"),
+            );
+        }
+        let model_error = ModelError {
+            fraction,
+            inertial_sign: c.sign("model_error.inertial_sign", &m.inertial_sign)?,
+            bulk_modulus_sign: c.sign("model_error.bulk_modulus_sign", &m.bulk_modulus_sign)?,
+            flow_gain_sign: c.sign("model_error.flow_gain_sign", &m.flow_gain_sign)?,
+        };
+
+        Ok(Self {
+            force_source,
+            estimator,
+            adaptive: AdaptiveSettings { gains, bounds },
+            actuator,
+            fuzzy,
+            pid,
+            model_error,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/controller.toml"
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn shipped_config_loads() {
+        let s = ControllerSettings::from_toml_str(&shipped(), "controller.toml").unwrap();
+        assert_eq!(s.force_source, ForceSource::Hall);
+        assert!((s.model_error.fraction - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_values_name_key_and_line() {
+        let text = shipped();
+        for (from, to, key) in [
+            ("force_source = \"hall\"", "force_source = \"magic\"", "force_source"),
+            (
+                "velocity_filter = \"alpha-beta-gamma\"",
+                "velocity_filter = \"kalman\"",
+                "estimator.velocity_filter",
+            ),
+            ("fraction = 0.2", "fraction = 1.5", "model_error.fraction"),
+            ("inertial_sign = -1.0", "inertial_sign = 0.5", "model_error.inertial_sign"),
+        ] {
+            assert!(text.contains(from), "shipped config lacks `{from}`");
+            let bad = text.replacen(from, to, 1);
+            let e = ControllerSettings::from_toml_str(&bad, "controller.toml").unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+            let line = text.lines().position(|l| l.contains(from)).unwrap() + 1;
+            assert_eq!(e.line, Some(line), "{e}");
+        }
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        let bad = shipped().replacen("[pid]", "[pid]\nkp = 3.0", 1);
+        let e = ControllerSettings::from_toml_str(&bad, "controller.toml").unwrap_err();
+        assert!(e.to_string().contains("kp"), "{e}");
+        assert!(e.line.is_some());
+    }
+}

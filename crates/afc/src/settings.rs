@@ -1,0 +1,157 @@
+//! The controllers' settings as plain data (no_std). `configs/controller.toml`
+//! fills them through [`crate::config`] (feature `std`).
+
+use adaptive::{AdaptiveGains, InertialBounds};
+
+/// Where the controller's leg force measurement comes from (SPEC section 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ForceSource {
+    /// The Hall current sensor on the driver board, `F = k (i - i0)` (the paper).
+    Hall,
+    /// Chamber pressure transducers, `F = A1 P1 - A2 P2` (rigs that have them).
+    Pressure,
+}
+
+/// The velocity estimator applied to the forward-kinematics pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VelocityFilter {
+    /// Critically damped alpha-beta tracker (type 2).
+    AlphaBeta,
+    /// Critically damped alpha-beta-gamma tracker (type 3).
+    AlphaBetaGamma,
+}
+
+/// State estimation: forward kinematics and velocity filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorSettings {
+    /// Newton-Raphson tolerance on leg lengths, m.
+    pub fk_tolerance_m: f64,
+    /// Newton-Raphson iteration cap.
+    pub fk_max_iterations: usize,
+    /// Which tracker.
+    pub velocity_filter: VelocityFilter,
+    /// Its bandwidth, rad/s.
+    pub velocity_bandwidth_rad_s: f64,
+}
+
+/// Which leg velocity the actuator law uses to compensate the motion term
+/// `gamma1 f0(s_dot)` (SPEC 4.3, trap (a)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MotionVelocity {
+    /// The estimated (measured) leg velocity: exact cancellation if the model is
+    /// exact, a velocity feedback of gain near one if it is not.
+    Measured,
+    /// The desired leg velocity: a feed-forward, no feedback path.
+    Desired,
+    /// `w * measured + (1 - w) * desired`, `w` in `[0, 1]`.
+    Blend(f64),
+}
+
+/// The actuator loop per leg (SPEC 4.3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActuatorSettings {
+    /// `a` of Theorem 2: force error decay rate, 1/s.
+    pub force_gain_per_s: f64,
+    /// The velocity used in `f0`.
+    pub motion_velocity: MotionVelocity,
+    /// Include `F_d_dot` (backward difference of the desired leg force).
+    pub force_rate_feedforward: bool,
+}
+
+/// The fuzzy correction `u_f = k_f F_i sat(sigma_i / sigma_ref)` (SPEC 4.4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FuzzyTermSettings {
+    /// `k_f`, volts at full fuzzy output and saturated `sigma`.
+    pub gain_v: f64,
+    /// `lambda_f` of `sigma = e_pos + lambda_f e_vel`, seconds.
+    pub lambda_f_s: f64,
+    /// `sigma_ref`, m.
+    pub sigma_ref_m: f64,
+}
+
+/// Per-leg PID on leg length with velocity feed-forward.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidSettings {
+    /// Proportional gain, V/m.
+    pub kp_v_per_m: f64,
+    /// Integral gain, V/(m s).
+    pub ki_v_per_m_s: f64,
+    /// Derivative gain (on the velocity error), V s/m.
+    pub kd_v_s_per_m: f64,
+    /// Scale on the nominal velocity feed-forward `A1 l_dot_d / (Kq sqrt(dp))`
+    /// (1 = the nominal model's, 0 = none).
+    pub velocity_feedforward: f64,
+    /// Clamp on the integral term's contribution, V.
+    pub integral_limit_v: f64,
+}
+
+/// "20 % model error" (SPEC section 5): the controller's initial inertial
+/// estimate and its nominal actuator parameters are off the plant's by
+/// `1 + sign * fraction`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelError {
+    /// The fraction, e.g. 0.2.
+    pub fraction: f64,
+    /// Sign applied to the ten inertial parameters.
+    pub inertial_sign: f64,
+    /// Sign applied to the bulk modulus.
+    pub bulk_modulus_sign: f64,
+    /// Sign applied to the valve flow gain `Kq`.
+    pub flow_gain_sign: f64,
+}
+
+impl ModelError {
+    /// No model error.
+    pub const NONE: ModelError = ModelError {
+        fraction: 0.0,
+        inertial_sign: 1.0,
+        bulk_modulus_sign: 1.0,
+        flow_gain_sign: 1.0,
+    };
+
+    /// The same signs with another fraction.
+    pub fn with_fraction(self, fraction: f64) -> Self {
+        Self { fraction, ..self }
+    }
+
+    /// Factor on the inertial parameters.
+    pub fn inertial_factor(&self) -> f64 {
+        1.0 + self.inertial_sign * self.fraction
+    }
+    /// Factor on the bulk modulus.
+    pub fn bulk_modulus_factor(&self) -> f64 {
+        1.0 + self.bulk_modulus_sign * self.fraction
+    }
+    /// Factor on the flow gain.
+    pub fn flow_gain_factor(&self) -> f64 {
+        1.0 + self.flow_gain_sign * self.fraction
+    }
+}
+
+/// The adaptive law's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveSettings {
+    /// `Lambda`, `K_D`, `Gamma`, dead zone.
+    pub gains: AdaptiveGains<6, 10>,
+    /// Projection set.
+    pub bounds: InertialBounds,
+}
+
+/// Everything in `configs/controller.toml`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerSettings {
+    /// Leg force measurement.
+    pub force_source: ForceSource,
+    /// Forward kinematics and velocity filter.
+    pub estimator: EstimatorSettings,
+    /// Slotine-Li.
+    pub adaptive: AdaptiveSettings,
+    /// Actuator loop.
+    pub actuator: ActuatorSettings,
+    /// Fuzzy correction.
+    pub fuzzy: FuzzyTermSettings,
+    /// PID.
+    pub pid: PidSettings,
+    /// Model error.
+    pub model_error: ModelError,
+}
