@@ -1,0 +1,169 @@
+//! Data that flows through one control period.
+
+use hal_traits::{LEGS, ValveCommand};
+use nalgebra::SVector;
+use stewart_kin::{Matrix6, Vector6};
+
+/// What the controller knows about the plant at one sample (from the LVDTs and
+/// the force channel only).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// `q_hat`: forward kinematics of the calibrated leg lengths (SPEC 4.1).
+    pub q: Vector6,
+    /// `q_dot_hat`: the velocity filter's output.
+    pub q_dot: Vector6,
+    /// Calibrated leg lengths `y = a x + b`, m.
+    pub leg_length_m: Vector6,
+    /// Leg rates `J L q_dot_hat`, m/s.
+    pub leg_rate_mps: Vector6,
+    /// Measured leg forces, N (Hall or pressures, per the force source).
+    pub leg_force_n: Vector6,
+    /// Measured chamber pressures `(P1, P2)` per leg, Pa, with the pressure
+    /// force source.
+    pub pressures_pa: Option<[(f64, f64); LEGS]>,
+    /// `J L` at `q_hat`.
+    pub jl: Matrix6,
+    /// Newton iterations the forward kinematics took.
+    pub fk_iterations: usize,
+}
+
+impl Default for Estimate {
+    fn default() -> Self {
+        Self {
+            q: Vector6::zeros(),
+            q_dot: Vector6::zeros(),
+            leg_length_m: Vector6::zeros(),
+            leg_rate_mps: Vector6::zeros(),
+            leg_force_n: Vector6::zeros(),
+            pressures_pa: None,
+            jl: Matrix6::identity(),
+            fk_iterations: 0,
+        }
+    }
+}
+
+/// The desired motion at one sample, in pose and in leg coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReferenceSample {
+    /// `q_d`.
+    pub q: Vector6,
+    /// `q_dot_d`.
+    pub q_dot: Vector6,
+    /// `q_ddot_d`.
+    pub q_ddot: Vector6,
+    /// Desired leg lengths (inverse kinematics of `q_d`), m.
+    pub leg_length_m: Vector6,
+    /// Desired leg rates `J L q_dot_d`, m/s.
+    pub leg_rate_mps: Vector6,
+}
+
+/// Which controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ControllerKind {
+    /// The paper's adaptive fuzzy controller: Section 4 Steps 1-9.
+    Afc,
+    /// The paper's baseline: the same without the fuzzy term.
+    Adaptive,
+    /// Per-leg PID on leg length with velocity feed-forward.
+    Pid,
+}
+
+impl ControllerKind {
+    /// All three, in the order reports list them.
+    pub const ALL: [ControllerKind; 3] = [
+        ControllerKind::Afc,
+        ControllerKind::Adaptive,
+        ControllerKind::Pid,
+    ];
+
+    /// Lower-case name (`afc`, `adaptive`, `pid`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControllerKind::Afc => "afc",
+            ControllerKind::Adaptive => "adaptive",
+            ControllerKind::Pid => "pid",
+        }
+    }
+
+    /// Parse a lower-case name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+}
+
+impl core::fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What a controller produced in one period, with its internals for logging.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    /// `u` before the +-10 V clamp (what the law asked for), V.
+    pub requested_v: [f64; LEGS],
+    /// `u = sat_10V(...)`: what goes to the valves.
+    pub command: ValveCommand,
+    /// Legs whose command was clamped or whose nominal inversion saturated.
+    pub saturated: [bool; LEGS],
+    /// Actuator-law command `u_a`, V (adaptive, afc; the PID's full command).
+    pub u_a_v: [f64; LEGS],
+    /// Fuzzy correction `u_f`, V (afc only).
+    pub u_f_v: [f64; LEGS],
+    /// Fuzzy magnitude `F_i` in `[0, 1]` (afc only).
+    pub fuzzy_magnitude: [f64; LEGS],
+    /// Desired generalized force `tau_d`.
+    pub tau_d: Vector6,
+    /// Desired leg forces `F_d = (J L)^-T tau_d`, N.
+    pub force_desired_n: Vector6,
+    /// Inertial estimate `theta_hat` after this period's update.
+    pub theta_hat: SVector<f64, 10>,
+    /// Whether the estimate was updated this period.
+    pub adapted: bool,
+}
+
+impl Default for ControlOutput {
+    fn default() -> Self {
+        Self {
+            requested_v: [0.0; LEGS],
+            command: ValveCommand::NULL,
+            saturated: [false; LEGS],
+            u_a_v: [0.0; LEGS],
+            u_f_v: [0.0; LEGS],
+            fuzzy_magnitude: [0.0; LEGS],
+            tau_d: Vector6::zeros(),
+            force_desired_n: Vector6::zeros(),
+            theta_hat: SVector::zeros(),
+            adapted: false,
+        }
+    }
+}
+
+/// Why a control step failed. The loop's reaction is always the same: valves
+/// to null, enable off, and the error handed up.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    /// The kinematics refused a pose (singular, out of stroke, NaN).
+    #[error("kinematics: {0}")]
+    Kinematics(#[from] stewart_kin::KinError),
+    /// Forward kinematics did not converge on the measured legs.
+    #[error("forward kinematics did not converge in {iterations} iterations (leg residual {residual_m:.3e} m)")]
+    ForwardKinematics {
+        /// Iterations spent.
+        iterations: usize,
+        /// Largest leg-length residual, m.
+        residual_m: f64,
+    },
+    /// The adaptive law refused its input.
+    #[error("adaptive law: {0}")]
+    Adaptive(#[from] adaptive::StepError<stewart_kin::KinError>),
+    /// The fuzzy tuner refused its input.
+    #[error("fuzzy tuner: {0}")]
+    Fuzzy(#[from] fuzzy::FuzzyError),
+    /// A computed command was not finite.
+    #[error("valve command for leg {} is not finite", .leg + 1)]
+    NonFiniteCommand {
+        /// The leg, 0-based.
+        leg: usize,
+    },
+}
