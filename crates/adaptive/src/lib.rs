@@ -11,6 +11,8 @@
 //!   period, projected after every update onto a [`Projection`]'s set
 //!   ([`BoxBounds`], or [`InertialBounds`] for rigid bodies: mass > 0, inertia
 //!   positive definite), with a pause input for saturated actuators (no wind-up);
+//! - [`PlatformModel`]: the Stewart platform's rigid body through the
+//!   `stewart-kin` regressor (ten inertial parameters);
 //! - [`AlphaBeta`]: the velocity estimate from position samples only (the paper
 //!   measures only LVDT displacement), a critically damped alpha-beta tracker.
 //!
@@ -55,11 +57,13 @@
 )]
 
 mod model;
+mod platform;
 mod projection;
 mod slotine_li;
 mod velocity;
 
 pub use model::LinearInParameters;
+pub use platform::PlatformModel;
 pub use projection::{BoxBounds, INERTIAL_PARAMS, InertialBounds, Projection};
 pub use slotine_li::{
     AdaptiveGains, AdaptiveOutput, Reference, SlotineLi, StateEstimate, StepError,

@@ -178,6 +178,11 @@ impl<const N: usize> AlphaBetaGamma<N> {
         })
     }
 
+    /// The sample period, seconds.
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
     /// The gains `(alpha, beta, gamma)`.
     pub fn gains(&self) -> (f64, f64, f64) {
         (self.gains[0], self.gains[1], self.gains[2])

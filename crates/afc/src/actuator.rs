@@ -20,7 +20,9 @@
 //! 0.4 kN of the 8 kN a leg can push. With the `pressure` force source the
 //! measured pressures are used instead.
 
-use hydraulic_model::{ActuatorParams, PressureEstimate, command_for_force_rate, pressures_from_force};
+use hydraulic_model::{
+    ActuatorParams, PressureEstimate, command_for_force_rate, pressures_from_force,
+};
 
 use crate::settings::{ActuatorSettings, MotionVelocity};
 
@@ -168,7 +170,12 @@ impl NominalActuator {
 
     /// Velocity feed-forward: the command that keeps the force constant while
     /// the leg moves at `velocity_mps` (the flow the motion needs).
-    pub fn velocity_feedforward_v(&self, leg_length_m: f64, velocity_mps: f64, force_n: f64) -> f64 {
+    pub fn velocity_feedforward_v(
+        &self,
+        leg_length_m: f64,
+        velocity_mps: f64,
+        force_n: f64,
+    ) -> f64 {
         self.command_for(leg_length_m, velocity_mps, force_n, None, 0.0)
             .command_v
     }
@@ -206,7 +213,11 @@ mod tests {
         assert!(!out.saturated);
         let d = Decomposition::new(&p, 0.3, 0.05, out.command_v / 10.0, p1, p2, &p.supply);
         let want = 1000.0 - 40.0 * (500.0 - 700.0);
-        assert!((d.force_rate_n_per_s() - want).abs() < 1e-6 * want, "{}", d.force_rate_n_per_s());
+        assert!(
+            (d.force_rate_n_per_s() - want).abs() < 1e-6 * want,
+            "{}",
+            d.force_rate_n_per_s()
+        );
     }
 
     #[test]
@@ -220,7 +231,10 @@ mod tests {
         let approx = p.cylinder.cap_area_m2 * 0.1
             / (p.valve.flow_gain_m3_s_per_sqrt_pa * (p.supply.supply_pa - p1).sqrt())
             * 10.0;
-        assert!(u > 0.0 && (u - approx).abs() < 0.05 * approx, "{u} vs {approx}");
+        assert!(
+            u > 0.0 && (u - approx).abs() < 0.05 * approx,
+            "{u} vs {approx}"
+        );
         assert!(n.velocity_feedforward_v(1.3, -0.1, 0.0) < 0.0);
     }
 

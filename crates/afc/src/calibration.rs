@@ -68,9 +68,6 @@ impl Calibration {
 }
 
 #[cfg(feature = "std")]
-pub use loader::*;
-
-#[cfg(feature = "std")]
 mod loader {
     use super::*;
     use crate::config::{ConfigError, Ctx};
@@ -262,7 +259,10 @@ offset_a = [0, 0, 0, 0, 0, 0]
         fn missing_file_says_so() {
             let e = Calibration::load("/nonexistent/calibration.toml").unwrap_err();
             assert!(e.to_string().contains("not found"), "{e}");
-            assert!(e.to_string().contains("/nonexistent/calibration.toml"), "{e}");
+            assert!(
+                e.to_string().contains("/nonexistent/calibration.toml"),
+                "{e}"
+            );
         }
 
         #[test]
@@ -283,11 +283,23 @@ offset_a = [0, 0, 0, 0, 0, 0]
             for (bad, key) in [
                 (GOOD.replace("[hall]", "[hal]"), "hal"),
                 (
-                    GOOD.replace("offset_m = [1.30, 1.30, 1.30, 1.30, 1.30, 1.30]", "offset_m = [1.3]"),
-                    "offset_m",
+                    GOOD.replace(
+                        "offset_m = [1.30, 1.30, 1.30, 1.30, 1.30, 1.30]",
+                        "offset_m = [1.3]",
+                    ),
+                    "cal.toml:6: invalid length 1",
                 ),
-                (GOOD.replace("2026-12-12T00:00:00Z", "yesterday"), "created_utc"),
-                (GOOD.replace("offset_a = [0, 0, 0, 0, 0, 0]", "offset_a = [0, 0, 0, 0, 0, nan]"), "hall.offset_a"),
+                (
+                    GOOD.replace("2026-12-12T00:00:00Z", "yesterday"),
+                    "created_utc",
+                ),
+                (
+                    GOOD.replace(
+                        "offset_a = [0, 0, 0, 0, 0, 0]",
+                        "offset_a = [0, 0, 0, 0, 0, nan]",
+                    ),
+                    "hall.offset_a",
+                ),
                 (GOOD.replace("source = \"nominal\"\n", ""), "source"),
             ] {
                 let e = Calibration::from_toml_str(&bad, "cal.toml").unwrap_err();

@@ -46,7 +46,10 @@ impl Ctx<'_> {
         })
     }
 
-    pub(crate) fn parse<T: serde::de::DeserializeOwned>(&self, text: &str) -> Result<T, ConfigError> {
+    pub(crate) fn parse<T: serde::de::DeserializeOwned>(
+        &self,
+        text: &str,
+    ) -> Result<T, ConfigError> {
         toml::from_str(text).map_err(|e| ConfigError {
             file: self.file.to_string(),
             key: String::new(),
@@ -283,12 +286,11 @@ impl ControllerSettings {
             "adaptive.bounds.min_inertia_eigen_kg_m2",
             &b.min_inertia_eigen_kg_m2,
         )?;
-        let bounds = match BoxBounds::new(lower, upper)
-            .and_then(|bx| InertialBounds::new(bx, min_eig))
-        {
-            Ok(b) => b,
-            Err(err) => return c.err("adaptive.bounds", None, err),
-        };
+        let bounds =
+            match BoxBounds::new(lower, upper).and_then(|bx| InertialBounds::new(bx, min_eig)) {
+                Ok(b) => b,
+                Err(err) => return c.err("adaptive.bounds", None, err),
+            };
 
         let act = &raw.actuator;
         let motion_velocity = match act.motion_velocity.get_ref().as_str() {
@@ -394,14 +396,22 @@ mod tests {
     fn bad_values_name_key_and_line() {
         let text = shipped();
         for (from, to, key) in [
-            ("force_source = \"hall\"", "force_source = \"magic\"", "force_source"),
+            (
+                "force_source = \"hall\"",
+                "force_source = \"magic\"",
+                "force_source",
+            ),
             (
                 "velocity_filter = \"alpha-beta-gamma\"",
                 "velocity_filter = \"kalman\"",
                 "estimator.velocity_filter",
             ),
             ("fraction = 0.2", "fraction = 1.5", "model_error.fraction"),
-            ("inertial_sign = -1.0", "inertial_sign = 0.5", "model_error.inertial_sign"),
+            (
+                "inertial_sign = -1.0",
+                "inertial_sign = 0.5",
+                "model_error.inertial_sign",
+            ),
         ] {
             assert!(text.contains(from), "shipped config lacks `{from}`");
             let bad = text.replacen(from, to, 1);

@@ -69,7 +69,11 @@ impl StateEstimator {
 
     /// Newton-Raphson forward kinematics from the last pose:
     /// `q <- q + (J L)^-1 (l_meas - l(q))`. Returns the pose and iterations.
-    pub fn forward_kinematics(&self, legs_m: &Vector6, start: &Pose) -> Result<(Pose, usize), ControlError> {
+    pub fn forward_kinematics(
+        &self,
+        legs_m: &Vector6,
+        start: &Pose,
+    ) -> Result<(Pose, usize), ControlError> {
         if !legs_m.iter().all(|v| v.is_finite()) {
             return Err(KinError::NonFinite {
                 what: "leg lengths",
@@ -86,14 +90,10 @@ impl StateEstimator {
             if residual <= self.settings.fk_tolerance_m {
                 return Ok((pose, it));
             }
-            let dq = legs
-                .jacobian_l()
-                .lu()
-                .solve(&r)
-                .ok_or(KinError::Singular {
-                    condition: f64::INFINITY,
-                    limit: self.geometry.max_condition_number(),
-                })?;
+            let dq = legs.jacobian_l().lu().solve(&r).ok_or(KinError::Singular {
+                condition: f64::INFINITY,
+                limit: self.geometry.max_condition_number(),
+            })?;
             q += dq;
         }
         let pose = Pose::from_vector(&q);

@@ -1,7 +1,66 @@
-//! # afc
+//! # afc: the adaptive fuzzy controller, its baselines and the one control loop
 //!
-//! The adaptive fuzzy controller and the control loop (issue: adaptive and afc).
+//! The paper's algorithm (Section 6, Steps 1-9) as allocation-free controllers
+//! behind one [`Controller`] trait:
 //!
-//! Not implemented yet: this crate is a placeholder in the workspace so that the
-//! layout builds; see the open issue that fills it.
+//! - [`AdaptiveFuzzy::afc`]: Slotine-Li in task space (11)-(15) with projection
+//!   (`adaptive` crate), desired leg forces `F_d = (J L)^-T tau_d`, the actuator
+//!   law per leg on a nominal copy of the decomposition (5)
+//!   ([`NominalActuator`], SPEC 4.3), the 45-rule fuzzy tuner per leg with
+//!   windowed inputs (8)-(10) (`fuzzy` crate) giving `u_f`, and
+//!   `u = sat_10V(u_a + u_f)` (26) with adaptation paused on saturation;
+//! - [`AdaptiveFuzzy::adaptive`]: the paper's baseline, the same without `u_f`;
+//! - [`Pid`]: per-leg PID on leg length with velocity feed-forward.
+//!
+//! [`StateEstimator`] makes `q_hat` (warm-started Newton forward kinematics of
+//! the calibrated legs) and `q_dot_hat` (position-only tracker);
+//! [`ReferenceGenerator`] samples a scenario's [`Trajectory`] and refuses one
+//! that leaves the workspace. [`control_loop::run`] is the one loop, written
+//! only against `hal_traits::Rig`, with an [`Observer`] hook for logging.
+//! With feature `std`: the loaders of `configs/controller.toml`
+//! ([`ControllerSettings::load`]), `configs/calibration.toml`
+//! ([`Calibration::load`]) and `configs/scenarios/*.toml` ([`Scenario::load`]).
+//!
+//! ```
+//! use afc::{ControllerKind, NominalActuator};
+//! use hydraulic_model::ActuatorParams;
+//!
+//! assert_eq!(ControllerKind::from_name("pid"), Some(ControllerKind::Pid));
+//! // The nominal model's valve opening for 0.1 m/s of extension, unloaded leg:
+//! // about A1 v / (Kq sqrt(Ps - P1)), a little over 0.7 V.
+//! let leg = NominalActuator::new(ActuatorParams::reference(), 1.0);
+//! let u = leg.velocity_feedforward_v(1.3, 0.1, 0.0);
+//! assert!(u > 0.5 && u < 1.0, "{u}");
+//! ```
 #![cfg_attr(not(feature = "std"), no_std)]
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
+
+mod actuator;
+mod calibration;
+#[cfg(feature = "std")]
+mod config;
+pub mod control_loop;
+mod controllers;
+mod estimator;
+#[cfg(feature = "std")]
+mod scenario;
+mod settings;
+mod trajectory;
+mod types;
+
+pub use actuator::{LegActuatorInput, LegActuatorOutput, NominalActuator};
+pub use calibration::{Calibration, HallCalibration};
+#[cfg(feature = "std")]
+pub use config::ConfigError;
+pub use control_loop::{LoopError, LoopSettings, LoopSummary, NoObserver, Observer, Record};
+pub use controllers::{AdaptiveFuzzy, Controller, Pid};
+pub use estimator::StateEstimator;
+#[cfg(feature = "std")]
+pub use scenario::{Scenario, ScenarioKind};
+pub use settings::*;
+pub use trajectory::{ReferenceGenerator, Trajectory, WorkspaceError};
+pub use types::{ControlError, ControlOutput, ControllerKind, Estimate, ReferenceSample};

@@ -147,7 +147,9 @@ pub enum ControlError {
     #[error("kinematics: {0}")]
     Kinematics(#[from] stewart_kin::KinError),
     /// Forward kinematics did not converge on the measured legs.
-    #[error("forward kinematics did not converge in {iterations} iterations (leg residual {residual_m:.3e} m)")]
+    #[error(
+        "forward kinematics did not converge in {iterations} iterations (leg residual {residual_m:.3e} m)"
+    )]
     ForwardKinematics {
         /// Iterations spent.
         iterations: usize,

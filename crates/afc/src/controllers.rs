@@ -1,0 +1,304 @@
+//! The [`Controller`] trait and its three implementations: the paper's AFC, its
+//! adaptive baseline (AFC without the fuzzy term), and a per-leg PID.
+
+use adaptive::{InertialBounds, PlatformModel, Reference, SlotineLi, StateEstimate};
+use fuzzy::SixLegTuner;
+use hal_traits::{LEGS, VALVE_LIMIT_V, ValveCommand};
+use nalgebra::SVector;
+use stewart_kin::{Vector6, leg_forces_from_generalized};
+
+use crate::actuator::{LegActuatorInput, NominalActuator};
+use crate::settings::{ActuatorSettings, AdaptiveSettings, FuzzyTermSettings, PidSettings};
+use crate::types::{ControlError, ControlOutput, ControllerKind, Estimate, ReferenceSample};
+
+/// A controller: one period's estimate and reference in, valve commands out.
+///
+/// Implementations allocate nothing in [`Controller::step`] and never return a
+/// non-finite command: a failure is an error, on which the loop puts the
+/// valves to null.
+pub trait Controller {
+    /// Which controller this is.
+    fn kind(&self) -> ControllerKind;
+
+    /// Forget the state that depends on the past (integrators, windows, force
+    /// history); adaptive estimates are kept.
+    fn reset(&mut self);
+
+    /// One control period. `out.command` is what goes to the valves.
+    fn step(
+        &mut self,
+        estimate: &Estimate,
+        reference: &ReferenceSample,
+        out: &mut ControlOutput,
+    ) -> Result<(), ControlError>;
+}
+
+/// The paper's controller (Section 6, Steps 1-9) and, without its fuzzy
+/// tuner, the paper's adaptive baseline.
+///
+/// Per period (Step 1, the estimate, and Step 2, reading the LVDTs, are the
+/// loop's and the [`crate::StateEstimator`]'s):
+/// - Steps 3-4: Slotine-Li (11)-(14) in task space: `tau_d = Y theta_hat - K_D s`,
+///   then `F_d = (J L)^-T tau_d`;
+/// - Step 5: the actuator law per leg ([`NominalActuator::control`]):
+///   `gamma1_hat f0 + gamma2_hat g0(u_a) = F_d_dot - a (F - F_d)`;
+/// - Steps 6-7: torque error `F - F_d`, the windowed means (8)-(10), the 45-rule
+///   tuner, `u_f = k_f F_i sat(sigma_i / sigma_ref)` with
+///   `sigma_i = e_pos,i + lambda_f e_vel,i` (desired minus actual, this sample);
+/// - Step 8: `u = sat_10V(u_a + u_f)` (26);
+/// - then the adaptation (15) with projection, paused for the whole platform
+///   when any leg saturated (the force asked of a saturated leg is not the
+///   force applied, so `s` says nothing about `theta` then).
+#[derive(Debug, Clone)]
+pub struct AdaptiveFuzzy {
+    kind: ControllerKind,
+    law: SlotineLi<6, 10>,
+    model: PlatformModel,
+    bounds: InertialBounds,
+    nominal: NominalActuator,
+    actuator: ActuatorSettings,
+    fuzzy: Option<(SixLegTuner, FuzzyTermSettings)>,
+    period_s: f64,
+    prev_force_desired_n: Option<Vector6>,
+}
+
+impl AdaptiveFuzzy {
+    /// The adaptive baseline (no fuzzy term).
+    pub fn adaptive(
+        settings: &AdaptiveSettings,
+        theta0: SVector<f64, 10>,
+        gravity_m_s2: f64,
+        nominal: NominalActuator,
+        actuator: ActuatorSettings,
+        period_s: f64,
+    ) -> Result<Self, adaptive::AdaptiveError> {
+        Ok(Self {
+            kind: ControllerKind::Adaptive,
+            law: SlotineLi::new(settings.gains, period_s, theta0, &settings.bounds)?,
+            model: PlatformModel { gravity_m_s2 },
+            bounds: settings.bounds,
+            nominal,
+            actuator,
+            fuzzy: None,
+            period_s,
+            prev_force_desired_n: None,
+        })
+    }
+
+    /// The AFC: the adaptive baseline plus the fuzzy tuner.
+    #[allow(clippy::too_many_arguments)]
+    pub fn afc(
+        settings: &AdaptiveSettings,
+        theta0: SVector<f64, 10>,
+        gravity_m_s2: f64,
+        nominal: NominalActuator,
+        actuator: ActuatorSettings,
+        tuner: SixLegTuner,
+        fuzzy: FuzzyTermSettings,
+        period_s: f64,
+    ) -> Result<Self, adaptive::AdaptiveError> {
+        let mut c = Self::adaptive(settings, theta0, gravity_m_s2, nominal, actuator, period_s)?;
+        c.kind = ControllerKind::Afc;
+        c.fuzzy = Some((tuner, fuzzy));
+        Ok(c)
+    }
+
+    /// The current inertial estimate.
+    pub fn theta_hat(&self) -> &SVector<f64, 10> {
+        self.law.theta_hat()
+    }
+
+    /// The projection set of the estimate.
+    pub fn bounds(&self) -> &InertialBounds {
+        &self.bounds
+    }
+}
+
+fn sat_unit(x: f64) -> f64 {
+    x.clamp(-1.0, 1.0)
+}
+
+impl Controller for AdaptiveFuzzy {
+    fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+
+    fn reset(&mut self) {
+        self.prev_force_desired_n = None;
+        if let Some((tuner, _)) = &mut self.fuzzy {
+            tuner.reset();
+        }
+    }
+
+    fn step(
+        &mut self,
+        est: &Estimate,
+        r: &ReferenceSample,
+        out: &mut ControlOutput,
+    ) -> Result<(), ControlError> {
+        // Steps 3-4: the adaptive law and the desired leg forces.
+        let law = self.law.control(
+            &self.model,
+            &StateEstimate {
+                q: est.q,
+                q_dot: est.q_dot,
+            },
+            &Reference {
+                q: r.q,
+                q_dot: r.q_dot,
+                q_ddot: r.q_ddot,
+            },
+        )?;
+        let f_d = leg_forces_from_generalized(&est.jl, &law.tau_d)?;
+        let f_d_rate = match self.prev_force_desired_n {
+            Some(prev) => (f_d - prev) / self.period_s,
+            None => Vector6::zeros(),
+        };
+        self.prev_force_desired_n = Some(f_d);
+
+        // Step 5: the actuator law per leg.
+        let mut u = [0.0; LEGS];
+        let mut saturated = [false; LEGS];
+        for leg in 0..LEGS {
+            let inp = LegActuatorInput {
+                leg_length_m: est.leg_length_m[leg],
+                leg_rate_mps: est.leg_rate_mps[leg],
+                leg_rate_desired_mps: r.leg_rate_mps[leg],
+                force_n: est.leg_force_n[leg],
+                force_desired_n: f_d[leg],
+                force_desired_rate_n_per_s: f_d_rate[leg],
+                pressures_pa: est.pressures_pa.map(|p| p[leg]),
+            };
+            let a = self.nominal.control(&self.actuator, &inp);
+            out.u_a_v[leg] = a.command_v;
+            saturated[leg] = a.saturated;
+            u[leg] = a.command_v;
+        }
+
+        // Steps 6-7: the fuzzy correction.
+        out.u_f_v = [0.0; LEGS];
+        out.fuzzy_magnitude = [0.0; LEGS];
+        if let Some((tuner, fs)) = &mut self.fuzzy {
+            let mut e_pos = [0.0; LEGS];
+            let mut e_vel = [0.0; LEGS];
+            let mut e_tau = [0.0; LEGS];
+            for leg in 0..LEGS {
+                e_pos[leg] = r.leg_length_m[leg] - est.leg_length_m[leg];
+                e_vel[leg] = r.leg_rate_mps[leg] - est.leg_rate_mps[leg];
+                e_tau[leg] = est.leg_force_n[leg] - f_d[leg];
+            }
+            tuner.push_all(&e_pos, &e_vel, &e_tau)?;
+            let mag = tuner.outputs()?;
+            for leg in 0..LEGS {
+                let sigma = e_pos[leg] + fs.lambda_f_s * e_vel[leg];
+                let uf = fs.gain_v * mag[leg] * sat_unit(sigma / fs.sigma_ref_m);
+                out.fuzzy_magnitude[leg] = mag[leg];
+                out.u_f_v[leg] = uf;
+                u[leg] += uf;
+            }
+        }
+
+        // Step 8: u = sat(u_a + u_f).
+        if let Some(leg) = u.iter().position(|v| !v.is_finite()) {
+            return Err(ControlError::NonFiniteCommand { leg });
+        }
+        out.requested_v = u;
+        out.command =
+            ValveCommand::new(u).map_err(|_| ControlError::NonFiniteCommand { leg: 0 })?;
+        for leg in 0..LEGS {
+            saturated[leg] |= u[leg].abs() >= VALVE_LIMIT_V;
+        }
+        out.saturated = saturated;
+
+        // Adaptation (15), paused while any leg saturates (no wind-up).
+        out.adapted = self.law.adapt(&self.bounds, saturated.iter().any(|&s| s));
+        out.tau_d = law.tau_d;
+        out.force_desired_n = f_d;
+        out.theta_hat = *self.law.theta_hat();
+        Ok(())
+    }
+}
+
+/// Per-leg PID on leg length with velocity feed-forward: what an industrial
+/// user runs on a hydraulic platform.
+///
+/// `u_i = k_ff u_ff(l_dot_d,i) + Kp e_i + I_i + Kd e_dot_i`, with `e = l_d - l`
+/// (desired minus measured leg length), `e_dot = l_dot_d - l_dot_hat`, and
+/// `u_ff` the nominal model's valve opening for the flow that the desired leg
+/// velocity needs ([`NominalActuator::velocity_feedforward_v`]). The integral
+/// is conditional (frozen while the leg saturates) and clamped.
+#[derive(Debug, Clone)]
+pub struct Pid {
+    settings: PidSettings,
+    nominal: NominalActuator,
+    period_s: f64,
+    integral_v: [f64; LEGS],
+    saturated: [bool; LEGS],
+}
+
+impl Pid {
+    /// A PID with these gains, using `nominal` for the feed-forward.
+    pub fn new(settings: PidSettings, nominal: NominalActuator, period_s: f64) -> Self {
+        Self {
+            settings,
+            nominal,
+            period_s,
+            integral_v: [0.0; LEGS],
+            saturated: [false; LEGS],
+        }
+    }
+}
+
+#[allow(clippy::needless_range_loop)]
+impl Controller for Pid {
+    fn kind(&self) -> ControllerKind {
+        ControllerKind::Pid
+    }
+
+    fn reset(&mut self) {
+        self.integral_v = [0.0; LEGS];
+        self.saturated = [false; LEGS];
+    }
+
+    fn step(
+        &mut self,
+        est: &Estimate,
+        r: &ReferenceSample,
+        out: &mut ControlOutput,
+    ) -> Result<(), ControlError> {
+        let s = &self.settings;
+        let mut u = [0.0; LEGS];
+        for leg in 0..LEGS {
+            let e = r.leg_length_m[leg] - est.leg_length_m[leg];
+            let e_dot = r.leg_rate_mps[leg] - est.leg_rate_mps[leg];
+            if !self.saturated[leg] {
+                self.integral_v[leg] = (self.integral_v[leg] + s.ki_v_per_m_s * e * self.period_s)
+                    .clamp(-s.integral_limit_v, s.integral_limit_v);
+            }
+            let ff = if s.velocity_feedforward > 0.0 {
+                s.velocity_feedforward
+                    * self.nominal.velocity_feedforward_v(
+                        est.leg_length_m[leg],
+                        r.leg_rate_mps[leg],
+                        est.leg_force_n[leg],
+                    )
+            } else {
+                0.0
+            };
+            u[leg] = ff + s.kp_v_per_m * e + self.integral_v[leg] + s.kd_v_s_per_m * e_dot;
+            if !u[leg].is_finite() {
+                return Err(ControlError::NonFiniteCommand { leg });
+            }
+            out.u_a_v[leg] = u[leg];
+        }
+        out.requested_v = u;
+        out.command =
+            ValveCommand::new(u).map_err(|_| ControlError::NonFiniteCommand { leg: 0 })?;
+        out.saturated = ValveCommand::saturated(&u);
+        self.saturated = out.saturated;
+        out.u_f_v = [0.0; LEGS];
+        out.fuzzy_magnitude = [0.0; LEGS];
+        out.adapted = false;
+        Ok(())
+    }
+}
