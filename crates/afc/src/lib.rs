@@ -49,6 +49,8 @@ mod estimator;
 #[cfg(feature = "std")]
 mod scenario;
 mod settings;
+#[cfg(feature = "std")]
+mod setup;
 mod trajectory;
 mod types;
 
@@ -62,5 +64,7 @@ pub use estimator::StateEstimator;
 #[cfg(feature = "std")]
 pub use scenario::{Scenario, ScenarioKind};
 pub use settings::*;
+#[cfg(feature = "std")]
+pub use setup::{AnyController, ScenarioRefused, Setup, SetupError};
 pub use trajectory::{ReferenceGenerator, Trajectory, WorkspaceError};
 pub use types::{ControlError, ControlOutput, ControllerKind, Estimate, ReferenceSample};

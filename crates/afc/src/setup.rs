@@ -1,0 +1,219 @@
+//! Building the controllers from the config directory (feature `std`): the
+//! same sensors, the same nominal model and the same gains for all three.
+
+use std::path::{Path, PathBuf};
+
+use fuzzy::SixLegTuner;
+use hydraulic_model::ActuatorParams;
+use stewart_kin::{Geometry, ParamVector, PlatformConfig};
+
+use crate::actuator::NominalActuator;
+use crate::calibration::Calibration;
+use crate::config::ConfigError;
+use crate::control_loop::LoopSettings;
+use crate::controllers::{AdaptiveFuzzy, Controller, Pid};
+use crate::estimator::StateEstimator;
+use crate::scenario::Scenario;
+use crate::settings::{ControllerSettings, ModelError};
+use crate::trajectory::ReferenceGenerator;
+use crate::types::{ControlError, ControlOutput, ControllerKind, Estimate, ReferenceSample};
+
+/// Why the controllers could not be built from the configs.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// `controller.toml`, `calibration.toml` or a scenario.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// `geometry.toml`.
+    #[error(transparent)]
+    Geometry(#[from] stewart_kin::ConfigError),
+    /// `hydraulics.toml`.
+    #[error(transparent)]
+    Hydraulics(#[from] hydraulic_model::ConfigError),
+    /// `fuzzy_tuner.toml`.
+    #[error(transparent)]
+    Fuzzy(#[from] fuzzy::ConfigError),
+    /// A gain or filter setting the controllers refuse.
+    #[error("configs/controller.toml: {0}")]
+    Adaptive(#[from] adaptive::AdaptiveError),
+}
+
+/// Everything the controllers are built from.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// The config directory.
+    pub dir: PathBuf,
+    /// `geometry.toml`: geometry, nominal payload, gravity.
+    pub platform: PlatformConfig,
+    /// `hydraulics.toml` (the datasheet the controller's nominal copy starts from).
+    pub hydraulics: ActuatorParams,
+    /// `controller.toml`.
+    pub settings: ControllerSettings,
+    /// `calibration.toml`.
+    pub calibration: Calibration,
+    /// `fuzzy_tuner.toml`.
+    pub tuner: SixLegTuner,
+}
+
+/// One of the three controllers, without boxing.
+#[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
+pub enum AnyController {
+    /// AFC or adaptive.
+    AdaptiveFuzzy(AdaptiveFuzzy),
+    /// PID.
+    Pid(Pid),
+}
+
+impl Controller for AnyController {
+    fn kind(&self) -> ControllerKind {
+        match self {
+            AnyController::AdaptiveFuzzy(c) => c.kind(),
+            AnyController::Pid(c) => c.kind(),
+        }
+    }
+    fn reset(&mut self) {
+        match self {
+            AnyController::AdaptiveFuzzy(c) => c.reset(),
+            AnyController::Pid(c) => c.reset(),
+        }
+    }
+    fn step(
+        &mut self,
+        e: &Estimate,
+        r: &ReferenceSample,
+        o: &mut ControlOutput,
+    ) -> Result<(), ControlError> {
+        match self {
+            AnyController::AdaptiveFuzzy(c) => c.step(e, r, o),
+            AnyController::Pid(c) => c.step(e, r, o),
+        }
+    }
+}
+
+impl Setup {
+    /// Load `geometry.toml`, `hydraulics.toml`, `controller.toml`,
+    /// `calibration.toml` and `fuzzy_tuner.toml` from `dir`.
+    pub fn load(dir: impl AsRef<Path>) -> Result<Self, SetupError> {
+        let dir = dir.as_ref();
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            platform: PlatformConfig::load(dir.join("geometry.toml"))?,
+            hydraulics: hydraulic_model::load_params(dir.join("hydraulics.toml"))?,
+            settings: ControllerSettings::load(dir.join("controller.toml"))?,
+            calibration: Calibration::load(dir.join("calibration.toml"))?,
+            tuner: SixLegTuner::from_toml_file(dir.join("fuzzy_tuner.toml"))?,
+        })
+    }
+
+    /// The geometry.
+    pub fn geometry(&self) -> &Geometry {
+        &self.platform.geometry
+    }
+
+    /// The model error in force for `scenario` (its fraction if it gives one).
+    pub fn model_error(&self, scenario_fraction: Option<f64>) -> ModelError {
+        match scenario_fraction {
+            Some(f) => self.settings.model_error.with_fraction(f),
+            None => self.settings.model_error,
+        }
+    }
+
+    /// The controller's nominal leg: the datasheet with bulk modulus and flow
+    /// gain off by the model error.
+    pub fn nominal_actuator(&self, error: &ModelError) -> NominalActuator {
+        let mut p = self.hydraulics;
+        p.oil.bulk_modulus_pa *= error.bulk_modulus_factor();
+        p.valve.flow_gain_m3_s_per_sqrt_pa *= error.flow_gain_factor();
+        NominalActuator::new(p, self.geometry().stroke().min_length_m)
+    }
+
+    /// The controller's initial inertial estimate: the nominal payload off by
+    /// the model error.
+    pub fn initial_theta(&self, error: &ModelError) -> ParamVector {
+        self.platform.payload.theta * error.inertial_factor()
+    }
+
+    /// Build controller `kind` at `period_s` with `error`.
+    pub fn controller(
+        &self,
+        kind: ControllerKind,
+        period_s: f64,
+        error: &ModelError,
+    ) -> Result<AnyController, SetupError> {
+        let s = &self.settings;
+        let nominal = self.nominal_actuator(error);
+        let theta0 = self.initial_theta(error);
+        let g = self.platform.gravity_m_s2;
+        Ok(match kind {
+            ControllerKind::Adaptive => AnyController::AdaptiveFuzzy(AdaptiveFuzzy::adaptive(
+                &s.adaptive,
+                theta0,
+                g,
+                nominal,
+                s.actuator,
+                period_s,
+            )?),
+            ControllerKind::Afc => AnyController::AdaptiveFuzzy(AdaptiveFuzzy::afc(
+                &s.adaptive,
+                theta0,
+                g,
+                nominal,
+                s.actuator,
+                self.tuner.clone(),
+                s.fuzzy,
+                period_s,
+            )?),
+            ControllerKind::Pid => AnyController::Pid(Pid::new(s.pid, nominal, period_s)),
+        })
+    }
+
+    /// The state estimator at `period_s`.
+    pub fn estimator(&self, period_s: f64) -> Result<StateEstimator, SetupError> {
+        Ok(StateEstimator::new(
+            *self.geometry(),
+            self.settings.estimator,
+            period_s,
+        )?)
+    }
+
+    /// The reference generator of `scenario`, checked against the workspace
+    /// over its whole duration (refused with the time and the leg).
+    pub fn reference(&self, scenario: &Scenario) -> Result<ReferenceGenerator, ScenarioRefused> {
+        let fk = self
+            .estimator(scenario.period_s)
+            .map_err(|e| ScenarioRefused {
+                scenario: scenario.name.clone(),
+                reason: e.to_string(),
+            })?;
+        let mut r = ReferenceGenerator::new(scenario.trajectory, *self.geometry(), fk);
+        r.check_workspace(scenario.duration_s, scenario.period_s)
+            .map_err(|e| ScenarioRefused {
+                scenario: scenario.name.clone(),
+                reason: e.to_string(),
+            })?;
+        Ok(r)
+    }
+
+    /// The loop settings for `periods` periods.
+    pub fn loop_settings(&self, periods: u64) -> LoopSettings {
+        let c = &self.hydraulics.cylinder;
+        LoopSettings {
+            lvdt: self.calibration.lvdt,
+            hall: self.calibration.hall,
+            force_source: self.settings.force_source,
+            areas_m2: (c.cap_area_m2, c.annulus_area_m2),
+            periods,
+        }
+    }
+}
+
+/// A scenario refused before it runs.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("scenario `{scenario}` refused: {reason}")]
+pub struct ScenarioRefused {
+    /// The scenario's name.
+    pub scenario: String,
+    /// Why (for a workspace violation: the time and the leg).
+    pub reason: String,
+}
