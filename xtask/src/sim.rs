@@ -1,0 +1,569 @@
+//! `cargo xtask sim`: the paper's controller comparison in simulation.
+//!
+//! With no arguments: every controller on `paper-sine` and `paper-step` with the
+//! model error of `configs/controller.toml` (20 %) at the scenarios' 0.01 s
+//! period; one summary table, and per run a CSV time series and a
+//! `summary.json` under `target/sim/` (plus the comparison plots).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use afc::{
+    ControlOutput, Controller, ControllerKind, Estimate, Observer, Record, ReferenceSample,
+    Scenario, ScenarioKind, Setup,
+};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use hal_sim::SimRig;
+use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::Serialize;
+use stewart_kin::{Pose, Vector6};
+
+use crate::sim_plot;
+
+/// Options of `cargo xtask sim`.
+#[derive(Args, Debug, Clone)]
+pub struct SimArgs {
+    /// Scenario name (in configs/scenarios/) or file; repeatable. Default: paper-sine and paper-step.
+    #[arg(long = "scenario", value_name = "NAME|FILE")]
+    pub scenarios: Vec<String>,
+    /// Controller: afc, adaptive, pid or all.
+    #[arg(long, default_value = "all")]
+    pub controller: String,
+    /// Control period, s (overrides the scenario's; must be a whole number of plant steps).
+    #[arg(long)]
+    pub period: Option<f64>,
+    /// Model error fraction (overrides the scenario and controller.toml).
+    #[arg(long)]
+    pub model_error: Option<f64>,
+    /// Output directory (default target/sim/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Config directory.
+    #[arg(long, default_value = "configs")]
+    pub configs: PathBuf,
+    /// Print the summary as JSON on standard output, nothing else there.
+    #[arg(long)]
+    pub json: bool,
+    /// Skip the plots (faster).
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// One logged period.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Row {
+    /// Time, s.
+    pub t_s: f64,
+    /// Desired pose.
+    pub q_d: [f64; 6],
+    /// True pose (plant).
+    pub q_true: [f64; 6],
+    /// Estimated pose.
+    pub q_hat: [f64; 6],
+    /// Desired legs, m.
+    pub l_d: [f64; 6],
+    /// True legs, m.
+    pub l_true: [f64; 6],
+    /// Measured (calibrated) legs, m.
+    pub l_meas: [f64; 6],
+    /// Measured leg force, N.
+    pub force_n: [f64; 6],
+    /// Desired leg force, N.
+    pub force_d_n: [f64; 6],
+    /// Valve command (after the clamp), V.
+    pub u_v: [f64; 6],
+    /// Requested command (before the clamp), V.
+    pub u_req_v: [f64; 6],
+    /// u_a, V.
+    pub u_a_v: [f64; 6],
+    /// u_f, V.
+    pub u_f_v: [f64; 6],
+    /// F_i.
+    pub fuzzy: [f64; 6],
+    /// theta_hat.
+    pub theta: [f64; 10],
+}
+
+/// The rig wrapped so that the plant's truth is sampled with each sensor read.
+struct TruthRig {
+    inner: SimRig,
+    /// Plant pose and true leg lengths at each sensor read (reserved up front).
+    truths: Vec<([f64; 6], [f64; LEGS])>,
+}
+
+impl LegSensors for TruthRig {
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        if self.truths.len() < self.truths.capacity() {
+            let p = self.inner.plant();
+            self.truths.push((a6(&p.pose().to_vector()), p.legs().lengths_m));
+        }
+        self.inner.read_lvdt_v(out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.inner.read_hall_a(out)
+    }
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        self.inner.read_chamber_pressures_pa(out)
+    }
+}
+impl ValveOutputs for TruthRig {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        self.inner.write_valves(cmd)
+    }
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        self.inner.set_valve_enable(enabled)
+    }
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        self.inner.heartbeat()
+    }
+}
+impl TimeBase for TruthRig {
+    fn period_s(&self) -> f64 {
+        self.inner.period_s()
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.inner.wait_next_period()
+    }
+}
+
+fn a6(v: &Vector6) -> [f64; 6] {
+    [v[0], v[1], v[2], v[3], v[4], v[5]]
+}
+
+fn row(tick: &Tick, e: &Estimate, r: &ReferenceSample, o: &ControlOutput) -> Row {
+    let mut theta = [0.0; 10];
+    theta.copy_from_slice(o.theta_hat.as_slice());
+    Row {
+        t_s: tick.t_s,
+        q_d: a6(&r.q),
+        q_true: [0.0; 6],
+        q_hat: a6(&e.q),
+        l_d: a6(&r.leg_length_m),
+        l_true: [0.0; 6],
+        l_meas: a6(&e.leg_length_m),
+        force_n: a6(&e.leg_force_n),
+        force_d_n: a6(&o.force_desired_n),
+        u_v: *o.command.volts(),
+        u_req_v: o.requested_v,
+        u_a_v: o.u_a_v,
+        u_f_v: o.u_f_v,
+        fuzzy: o.fuzzy_magnitude,
+        theta,
+    }
+}
+
+/// Logs into a buffer reserved before the run: no allocation in the loop.
+struct Logger<'a> {
+    rows: &'a mut Vec<Row>,
+}
+
+impl Observer for Logger<'_> {
+    fn observe(&mut self, rec: &Record<'_>) {
+        if self.rows.len() < self.rows.capacity() {
+            self.rows
+                .push(row(&rec.tick, rec.estimate, rec.reference, rec.output));
+        }
+    }
+}
+
+/// Metrics of one run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Metrics {
+    /// Scenario name.
+    pub scenario: String,
+    /// Controller name.
+    pub controller: String,
+    /// Control period, s.
+    pub period_s: f64,
+    /// Model error fraction.
+    pub model_error: f64,
+    /// Leg length error (true minus desired) RMS over legs and samples, mm.
+    pub leg_error_rms_mm: f64,
+    /// Its largest magnitude, mm.
+    pub leg_error_max_mm: f64,
+    /// Position error norm RMS, mm.
+    pub position_error_rms_mm: f64,
+    /// Position error norm max, mm.
+    pub position_error_max_mm: f64,
+    /// Attitude error norm RMS, mrad.
+    pub attitude_error_rms_mrad: f64,
+    /// Attitude error norm max, mrad.
+    pub attitude_error_max_mrad: f64,
+    /// Step: 10-90 % rise time, s.
+    pub rise_time_s: Option<f64>,
+    /// Step: 2 % settling time after the step, s.
+    pub settling_time_s: Option<f64>,
+    /// Step: overshoot, % of the step.
+    pub overshoot_pct: Option<f64>,
+    /// Valve command RMS, V.
+    pub valve_rms_v: f64,
+    /// Fraction of leg-samples at the +-10 V limit.
+    pub saturation_fraction: f64,
+    /// Whether the run finished (false: the loop stopped on an error).
+    pub completed: bool,
+    /// The error that stopped it.
+    pub error: Option<String>,
+    /// Wall time of the run, s.
+    pub wall_s: f64,
+    /// Where its files are.
+    pub dir: String,
+}
+
+/// Result of one run.
+pub struct RunData {
+    /// Logged periods.
+    pub rows: Vec<Row>,
+    /// Metrics.
+    pub metrics: Metrics,
+}
+
+/// Run one controller on one scenario.
+pub fn run_one(
+    setup: &Setup,
+    scenario: &Scenario,
+    kind: ControllerKind,
+    model_error: f64,
+) -> Result<RunData> {
+    let start = Instant::now();
+    let period = scenario.period_s;
+    let error = setup.model_error(Some(model_error));
+    let mut reference = setup.reference(scenario)?;
+    let (q0, _, _) = reference
+        .pose_at(0.0)
+        .map_err(|e| anyhow::anyhow!("scenario `{}`: {e}", scenario.name))?;
+    let pose0 = Pose::from_vector(&q0);
+    let mut sim = SimRig::from_config_dir(&setup.dir, Some(&pose0))
+        .with_context(|| format!("building the simulated plant from {}", setup.dir.display()))?;
+    sim.set_period_s(period)
+        .with_context(|| format!("control period {period} s"))?;
+    let periods = scenario.periods();
+    let mut rig = TruthRig {
+        inner: sim,
+        truths: Vec::with_capacity(periods as usize),
+    };
+    let mut controller = setup.controller(kind, period, &error)?;
+    let mut estimator = setup.estimator(period)?;
+    let settings = setup.loop_settings(periods);
+    let mut rows = Vec::with_capacity(periods as usize);
+    let result = {
+        let mut obs = Logger { rows: &mut rows };
+        afc::control_loop::run(
+            &mut rig,
+            &mut controller,
+            &mut estimator,
+            &mut reference,
+            &settings,
+            &mut obs,
+        )
+    };
+    for (r, (q, l)) in rows.iter_mut().zip(rig.truths.iter()) {
+        r.q_true = *q;
+        r.l_true = *l;
+    }
+    let (completed, err) = match result {
+        Ok(_) => (true, None),
+        Err(e) => (false, Some(e.to_string())),
+    };
+    let mut metrics = metrics(&rows, scenario, kind, model_error);
+    metrics.completed = completed;
+    metrics.error = err;
+    metrics.wall_s = start.elapsed().as_secs_f64();
+    Ok(RunData { rows, metrics })
+}
+
+fn rms(sum_sq: f64, n: usize) -> f64 {
+    if n == 0 { 0.0 } else { (sum_sq / n as f64).sqrt() }
+}
+
+/// Compute the metrics of a run.
+pub fn metrics(rows: &[Row], scenario: &Scenario, kind: ControllerKind, model_error: f64) -> Metrics {
+    let (mut leg_sq, mut leg_max, mut leg_n) = (0.0, 0.0_f64, 0);
+    let (mut pos_sq, mut pos_max, mut att_sq, mut att_max) = (0.0, 0.0_f64, 0.0, 0.0_f64);
+    let (mut u_sq, mut sat, mut u_n) = (0.0, 0usize, 0usize);
+    for r in rows {
+        for i in 0..6 {
+            let e = r.l_true[i] - r.l_d[i];
+            leg_sq += e * e;
+            leg_max = leg_max.max(e.abs());
+            leg_n += 1;
+            u_sq += r.u_v[i] * r.u_v[i];
+            if r.u_req_v[i].abs() >= hal_traits::VALVE_LIMIT_V {
+                sat += 1;
+            }
+            u_n += 1;
+        }
+        let dp: f64 = (0..3).map(|k| (r.q_true[k] - r.q_d[k]).powi(2)).sum::<f64>();
+        let da: f64 = (3..6).map(|k| (r.q_true[k] - r.q_d[k]).powi(2)).sum::<f64>();
+        pos_sq += dp;
+        att_sq += da;
+        pos_max = pos_max.max(dp.sqrt());
+        att_max = att_max.max(da.sqrt());
+    }
+    let (mut rise, mut settle, mut over) = (None, None, None);
+    if let (ScenarioKind::Step, afc::Trajectory::Step { from, to, at_s }) = (scenario.kind, scenario.trajectory) {
+        // The axis that steps most.
+        let axis = (0..6)
+            .max_by(|&a, &b| (to[a] - from[a]).abs().total_cmp(&(to[b] - from[b]).abs()))
+            .unwrap_or(2);
+        let (z0, z1) = (from[axis], to[axis]);
+        let dz = z1 - z0;
+        if dz.abs() > 0.0 {
+            let frac = |r: &Row| (r.q_true[axis] - z0) / dz;
+            let after: Vec<&Row> = rows.iter().filter(|r| r.t_s >= at_s).collect();
+            let t10 = after.iter().find(|r| frac(r) >= 0.1).map(|r| r.t_s);
+            let t90 = after.iter().find(|r| frac(r) >= 0.9).map(|r| r.t_s);
+            if let (Some(a), Some(b)) = (t10, t90) {
+                rise = Some(b - a);
+            }
+            let last_out = after.iter().rposition(|r| (frac(r) - 1.0).abs() > 0.02);
+            settle = match last_out {
+                None => Some(0.0),
+                Some(i) if i + 1 < after.len() => Some(after[i + 1].t_s - at_s),
+                Some(_) => None,
+            };
+            over = after
+                .iter()
+                .map(|r| (frac(r) - 1.0) * 100.0)
+                .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))))
+                .map(|v| v.max(0.0));
+        }
+    }
+    Metrics {
+        scenario: scenario.name.clone(),
+        controller: kind.name().into(),
+        period_s: scenario.period_s,
+        model_error,
+        leg_error_rms_mm: rms(leg_sq, leg_n) * 1e3,
+        leg_error_max_mm: leg_max * 1e3,
+        position_error_rms_mm: rms(pos_sq, rows.len()) * 1e3,
+        position_error_max_mm: pos_max * 1e3,
+        attitude_error_rms_mrad: rms(att_sq, rows.len()) * 1e3,
+        attitude_error_max_mrad: att_max * 1e3,
+        rise_time_s: rise,
+        settling_time_s: settle,
+        overshoot_pct: over,
+        valve_rms_v: rms(u_sq, u_n),
+        saturation_fraction: if u_n == 0 { 0.0 } else { sat as f64 / u_n as f64 },
+        completed: true,
+        error: None,
+        wall_s: 0.0,
+        dir: String::new(),
+    }
+}
+
+fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(f);
+    let mut header = vec!["t_s".to_string()];
+    let axes = ["x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad"];
+    for p in ["ref", "true", "est"] {
+        for a in axes {
+            header.push(format!("{p}_{a}"));
+        }
+    }
+    for g in [
+        "leg_ref_m", "leg_true_m", "leg_meas_m", "leg_err_mm", "force_n", "force_desired_n",
+        "valve_v", "valve_requested_v", "u_a_v", "u_f_v", "fuzzy",
+    ] {
+        for i in 1..=6 {
+            header.push(format!("{g}_{i}"));
+        }
+    }
+    for n in stewart_kin::PARAM_NAMES {
+        header.push(format!("theta_{n}"));
+    }
+    writeln!(w, "{}", header.join(","))?;
+    for r in rows {
+        let mut v: Vec<f64> = vec![r.t_s];
+        v.extend(r.q_d);
+        v.extend(r.q_true);
+        v.extend(r.q_hat);
+        v.extend(r.l_d);
+        v.extend(r.l_true);
+        v.extend(r.l_meas);
+        v.extend((0..6).map(|i| (r.l_true[i] - r.l_d[i]) * 1e3));
+        v.extend(r.force_n);
+        v.extend(r.force_d_n);
+        v.extend(r.u_v);
+        v.extend(r.u_req_v);
+        v.extend(r.u_a_v);
+        v.extend(r.u_f_v);
+        v.extend(r.fuzzy);
+        v.extend(r.theta);
+        let s: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
+        writeln!(w, "{}", s.join(","))?;
+    }
+    Ok(())
+}
+
+fn resolve_scenario(configs: &Path, s: &str) -> Result<Scenario> {
+    let p = Path::new(s);
+    let path = if p.exists() {
+        p.to_path_buf()
+    } else {
+        configs.join("scenarios").join(format!("{s}.toml"))
+    };
+    if !path.exists() {
+        bail!(
+            "scenario `{s}`: no such file, and no {} (scenarios there: {})",
+            path.display(),
+            list_scenarios(configs).join(", ")
+        );
+    }
+    Ok(Scenario::load(&path)?)
+}
+
+fn list_scenarios(configs: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(configs.join("scenarios"))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter_map(|e| {
+                    let p = e.path();
+                    (p.extension()? == "toml").then(|| p.file_stem()?.to_string_lossy().into_owned())
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |x| format!("{x:.digits$}"))
+}
+
+/// Entry point.
+pub fn run(args: SimArgs) -> Result<()> {
+    let setup = Setup::load(&args.configs)
+        .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
+    let names = if args.scenarios.is_empty() {
+        vec!["paper-sine".to_string(), "paper-step".to_string()]
+    } else {
+        args.scenarios.clone()
+    };
+    let mut scenarios = Vec::new();
+    for n in &names {
+        let mut s = resolve_scenario(&args.configs, n)?;
+        if let Some(p) = args.period {
+            if !(p > 0.0 && p <= 0.1) {
+                bail!("--period {p}: must be in (0, 0.1] s");
+            }
+            s.period_s = p;
+        }
+        // Refuse a scenario that leaves the workspace before anything runs.
+        setup.reference(&s)?;
+        scenarios.push(s);
+    }
+    let kinds: Vec<ControllerKind> = match args.controller.as_str() {
+        "all" => ControllerKind::ALL.to_vec(),
+        n => vec![ControllerKind::from_name(n).with_context(|| {
+            format!("--controller `{n}`: expected afc, adaptive, pid or all")
+        })?],
+    };
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("target/sim"));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+
+    let jobs: Vec<(usize, ControllerKind)> = (0..scenarios.len())
+        .flat_map(|i| kinds.iter().map(move |&k| (i, k)))
+        .collect();
+    let bar = if args.json {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(jobs.len() as u64);
+        b.set_style(
+            ProgressStyle::with_template("{spinner} [{bar:30}] {pos}/{len} runs {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let t0 = Instant::now();
+    let results: Vec<Result<RunData>> = jobs
+        .par_iter()
+        .map(|&(i, k)| {
+            let s = &scenarios[i];
+            let me = args
+                .model_error
+                .or(s.model_error_fraction)
+                .unwrap_or(setup.settings.model_error.fraction);
+            let r = run_one(&setup, s, k, me);
+            bar.inc(1);
+            bar.set_message(format!("{} / {}", s.name, k));
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+
+    let mut runs = Vec::new();
+    for r in results {
+        let mut d = r?;
+        let dir = out.join(&d.metrics.scenario).join(&d.metrics.controller);
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        write_csv(&dir.join("timeseries.csv"), &d.rows)?;
+        d.metrics.dir = dir.display().to_string();
+        std::fs::write(
+            dir.join("summary.json"),
+            serde_json::to_string_pretty(&d.metrics)?,
+        )?;
+        runs.push(d);
+    }
+    let mut plots = Vec::new();
+    if !args.no_plots {
+        for s in &scenarios {
+            let these: Vec<&RunData> = runs.iter().filter(|r| r.metrics.scenario == s.name).collect();
+            let dir = out.join(&s.name);
+            plots.extend(sim_plot::plot_scenario(&dir, s, &these)?);
+        }
+    }
+    let all: Vec<&Metrics> = runs.iter().map(|r| &r.metrics).collect();
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&all)?)?;
+
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&all)?);
+        return Ok(());
+    }
+    println!(
+        "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
+        "scenario", "ctl", "T s", "err", "leg rms", "leg max", "pos rms", "pos max", "att rms", "att max",
+        "rise", "settle", "over%", "u rms", "sat"
+    );
+    println!(
+        "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
+        "", "", "", "", "mm", "mm", "mm", "mm", "mrad", "mrad", "s", "s", "", "V", "frac"
+    );
+    for m in &all {
+        println!(
+            "{:<16} {:<9} {:>7} {:>6} | {:>8.3} {:>8.3} | {:>8.3} {:>8.3} {:>8.3} {:>8.3} | {:>6} {:>6} {:>6} | {:>6.2} {:>6.3}{}",
+            m.scenario,
+            m.controller,
+            m.period_s,
+            m.model_error,
+            m.leg_error_rms_mm,
+            m.leg_error_max_mm,
+            m.position_error_rms_mm,
+            m.position_error_max_mm,
+            m.attitude_error_rms_mrad,
+            m.attitude_error_max_mrad,
+            fmt_opt(m.rise_time_s, 3),
+            fmt_opt(m.settling_time_s, 3),
+            fmt_opt(m.overshoot_pct, 1),
+            m.valve_rms_v,
+            m.saturation_fraction,
+            m.error.as_ref().map_or(String::new(), |e| format!("  STOPPED: {e}"))
+        );
+    }
+    println!(
+        "\n{} runs in {wall:.2} s wall. Files: {}/<scenario>/<controller>/{{timeseries.csv,summary.json}}, {}/summary.json",
+        all.len(),
+        out.display(),
+        out.display()
+    );
+    for p in plots {
+        println!("plot: {}", p.display());
+    }
+    Ok(())
+}
