@@ -33,4 +33,8 @@ pub mod drivers;
 #[cfg(feature = "std")]
 pub mod config;
 #[cfg(feature = "std")]
+pub mod gpio;
+#[cfg(feature = "std")]
+pub mod iio;
+#[cfg(feature = "std")]
 pub mod tomlspan;

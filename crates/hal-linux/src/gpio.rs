@@ -1,0 +1,272 @@
+//! Digital outputs (valve enable, watchdog heartbeat) behind one small trait,
+//! so the rest of the crate never knows whether a line is a character-device
+//! GPIO, a file of the simulated rig, or a test double.
+//!
+//! ```
+//! use hal_linux::gpio::{DigitalOutput, MockLine};
+//! let line = MockLine::default();
+//! let mut out: Box<dyn DigitalOutput> = Box::new(line.clone());
+//! out.set(true).unwrap();
+//! out.set(false).unwrap();
+//! assert_eq!(line.history(), vec![true, false]);
+//! ```
+
+use std::fs::{File, OpenOptions};
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use crate::config::GpioLine;
+
+/// A digital output line. `set(true)` means *active* (enable on, heartbeat
+/// high); polarity is the implementation's business.
+pub trait DigitalOutput: Send {
+    /// Drive the line.
+    fn set(&mut self, active: bool) -> Result<(), GpioError>;
+    /// What the line is, for messages.
+    fn describe(&self) -> String;
+}
+
+/// A GPIO line could not be opened or driven.
+#[derive(Debug, thiserror::Error)]
+pub enum GpioError {
+    /// Requesting the line from the GPIO character device failed.
+    #[error("cannot request GPIO line {line} on {}: {message}", chip.display())]
+    Request {
+        /// The chip.
+        chip: PathBuf,
+        /// The line offset.
+        line: u32,
+        /// What gpiocdev said.
+        message: String,
+    },
+    /// Setting the line failed.
+    #[error("cannot drive {what}: {message}")]
+    Set {
+        /// The line.
+        what: String,
+        /// The OS error.
+        message: String,
+    },
+    /// A file line could not be opened.
+    #[error("cannot open GPIO file {}: {source}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+/// One output line of a GPIO character device (`/dev/gpiochipN`), requested
+/// inactive. The kernel keeps the request for the life of this value; on
+/// drop the line is released (and typically returns to its default).
+pub struct CdevLine {
+    request: gpiocdev::Request,
+    line: u32,
+    chip: PathBuf,
+}
+
+impl CdevLine {
+    /// Request `line` on `chip` as an output, initially inactive.
+    pub fn open(
+        chip: &Path,
+        line: u32,
+        active_low: bool,
+        consumer: &str,
+    ) -> Result<Self, GpioError> {
+        let chip = if chip.is_absolute() {
+            chip.to_path_buf()
+        } else {
+            Path::new("/dev").join(chip)
+        };
+        let mut b = gpiocdev::Request::builder();
+        b.on_chip(&chip)
+            .with_consumer(consumer)
+            .with_line(line)
+            .as_output(gpiocdev::line::Value::Inactive);
+        if active_low {
+            b.as_active_low();
+        }
+        let request = b.request().map_err(|e| GpioError::Request {
+            chip: chip.clone(),
+            line,
+            message: e.to_string(),
+        })?;
+        Ok(CdevLine {
+            request,
+            line,
+            chip,
+        })
+    }
+}
+
+impl DigitalOutput for CdevLine {
+    fn set(&mut self, active: bool) -> Result<(), GpioError> {
+        let v = if active {
+            gpiocdev::line::Value::Active
+        } else {
+            gpiocdev::line::Value::Inactive
+        };
+        self.request
+            .set_value(self.line, v)
+            .map_err(|e| GpioError::Set {
+                what: self.describe(),
+                message: e.to_string(),
+            })
+    }
+    fn describe(&self) -> String {
+        format!("GPIO {} line {}", self.chip.display(), self.line)
+    }
+}
+
+/// A line that is a file holding `0` or `1` (the simulated rig's tree; a
+/// legacy sysfs GPIO `value` file works the same way). Written in place at
+/// offset 0, without allocating.
+pub struct FileLine {
+    file: File,
+    path: PathBuf,
+}
+
+impl FileLine {
+    /// Open (creating it if needed) and drive it inactive.
+    pub fn open(path: &Path) -> Result<Self, GpioError> {
+        let file = OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .map_err(|source| GpioError::File {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let mut l = FileLine {
+            file,
+            path: path.to_path_buf(),
+        };
+        l.set(false)?;
+        Ok(l)
+    }
+}
+
+impl DigitalOutput for FileLine {
+    fn set(&mut self, active: bool) -> Result<(), GpioError> {
+        let b: &[u8] = if active { b"1\n" } else { b"0\n" };
+        self.file
+            .write_at(b, 0)
+            .map(|_| ())
+            .map_err(|e| GpioError::Set {
+                what: self.describe(),
+                message: e.to_string(),
+            })
+    }
+    fn describe(&self) -> String {
+        format!("GPIO file {}", self.path.display())
+    }
+}
+
+/// A test double: records every value set; can be told to fail.
+#[derive(Debug, Clone, Default)]
+pub struct MockLine {
+    inner: Arc<Mutex<MockState>>,
+}
+
+#[derive(Debug, Default)]
+struct MockState {
+    history: Vec<bool>,
+    fail: bool,
+}
+
+impl MockLine {
+    /// Every value set so far, oldest first.
+    pub fn history(&self) -> Vec<bool> {
+        self.inner
+            .lock()
+            .map(|s| s.history.clone())
+            .unwrap_or_default()
+    }
+    /// The last value set (`None` if never set).
+    pub fn last(&self) -> Option<bool> {
+        self.inner
+            .lock()
+            .ok()
+            .and_then(|s| s.history.last().copied())
+    }
+    /// Make every following `set` fail (or succeed again).
+    pub fn set_failing(&self, fail: bool) {
+        if let Ok(mut s) = self.inner.lock() {
+            s.fail = fail;
+        }
+    }
+}
+
+impl DigitalOutput for MockLine {
+    fn set(&mut self, active: bool) -> Result<(), GpioError> {
+        let mut s = self.inner.lock().map_err(|_| GpioError::Set {
+            what: "mock line".into(),
+            message: "poisoned".into(),
+        })?;
+        if s.fail {
+            return Err(GpioError::Set {
+                what: "mock line".into(),
+                message: "injected failure".into(),
+            });
+        }
+        s.history.push(active);
+        Ok(())
+    }
+    fn describe(&self) -> String {
+        "mock line".into()
+    }
+}
+
+/// Open the line a config names.
+pub fn open_line(line: &GpioLine, consumer: &str) -> Result<Box<dyn DigitalOutput>, GpioError> {
+    Ok(match line {
+        GpioLine::Cdev {
+            chip,
+            line,
+            active_low,
+        } => Box::new(CdevLine::open(chip, *line, *active_low, consumer)?),
+        GpioLine::File { file } => Box::new(FileLine::open(file)?),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_line_writes_in_place() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("enable");
+        let mut l = FileLine::open(&p).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "0\n");
+        l.set(true).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "1\n");
+        l.set(false).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "0\n");
+    }
+
+    #[test]
+    fn missing_chip_is_a_clear_error() {
+        let e = CdevLine::open(Path::new("/nonexistent/gpiochip9"), 3, false, "test")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("/nonexistent/gpiochip9") && e.contains("line 3"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn mock_can_fail() {
+        let m = MockLine::default();
+        let mut l = m.clone();
+        l.set(true).unwrap();
+        m.set_failing(true);
+        assert!(l.set(false).is_err());
+        assert_eq!(m.history(), vec![true]);
+    }
+}

@@ -1,0 +1,740 @@
+//! The Linux IIO backend: converters driven by the kernel's own drivers
+//! (e.g. `ti-ads8688`, `ad7606`, `ad5755`), reached through sysfs.
+//!
+//! IIO semantics: an input channel `N` of a device directory has
+//! `in_voltageN_raw`, and a scale and offset either per channel
+//! (`in_voltageN_scale`, `in_voltageN_offset`) or shared by the type
+//! (`in_voltage_scale`, `in_voltage_offset`). The value in millivolts is
+//! `(raw + offset) * scale`; a missing offset is 0, a missing scale is an error
+//! (the raw number alone means nothing). Outputs are the same with `out_`,
+//! written as `raw = value / scale - offset`, rounded.
+//!
+//! Each attribute file is opened once; a cycle reads each input with one
+//! `pread` at offset 0 into a stack buffer and parses it without allocating.
+//! Errors at run time name the channel (leg and kind) via [`HalError`].
+//!
+//! ```
+//! use hal_linux::iio::IioInput;
+//! use hal_traits::{Channel, ChannelKind};
+//! let dir = tempfile::tempdir().unwrap();
+//! std::fs::write(dir.path().join("in_voltage3_raw"), "40000\n").unwrap();
+//! std::fs::write(dir.path().join("in_voltage_scale"), "0.3125\n").unwrap();
+//! std::fs::write(dir.path().join("in_voltage_offset"), "-32768\n").unwrap();
+//! let ch = IioInput::open(dir.path(), 3, Channel::leg(ChannelKind::Lvdt, 0)).unwrap();
+//! assert!((ch.read_mv().unwrap() - 2260.0).abs() < 1e-9);
+//! ```
+
+use std::fs::{File, OpenOptions};
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+
+use hal_traits::{
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, ValveCommand, ValveOutputs,
+};
+
+use crate::config::{IioConfig, IioDeviceRef, RigConfig};
+use crate::gpio::{DigitalOutput, GpioError, open_line};
+
+/// Setting up the IIO backend failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IioError {
+    /// A device named in the config is not under the sysfs root.
+    #[error("IIO device `{device}` ({wanted}) not found under {}", root.display())]
+    DeviceNotFound {
+        /// The name the config gives it.
+        device: String,
+        /// How it was looked for.
+        wanted: String,
+        /// Where.
+        root: PathBuf,
+    },
+    /// More than one device matches.
+    #[error("IIO device `{device}`: {wanted} matches {count} devices under {}; use `label` or `path`", root.display())]
+    Ambiguous {
+        /// The name the config gives it.
+        device: String,
+        /// How it was looked for.
+        wanted: String,
+        /// Where.
+        root: PathBuf,
+        /// How many matched.
+        count: usize,
+    },
+    /// An attribute file is missing or unreadable.
+    #[error("{channel}: cannot open {}: {source}", path.display())]
+    Attribute {
+        /// The channel it belongs to.
+        channel: Channel,
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// An attribute file does not hold a number.
+    #[error("{channel}: {} holds {text:?}, not a number", path.display())]
+    NotANumber {
+        /// The channel it belongs to.
+        channel: Channel,
+        /// The file.
+        path: PathBuf,
+        /// What it holds.
+        text: String,
+    },
+    /// The config has no `[iio]` section.
+    #[error("the config selects the IIO backend but has no [iio] section")]
+    NoSection,
+    /// A GPIO line could not be opened.
+    #[error(transparent)]
+    Gpio(#[from] GpioError),
+}
+
+/// Find the device directory a config entry names.
+pub fn find_device(root: &Path, name: &str, dev: &IioDeviceRef) -> Result<PathBuf, IioError> {
+    if let Some(p) = &dev.path {
+        let p = if p.is_absolute() {
+            p.clone()
+        } else {
+            root.join(p)
+        };
+        return if p.is_dir() {
+            Ok(p)
+        } else {
+            Err(IioError::DeviceNotFound {
+                device: name.into(),
+                wanted: format!("path {}", p.display()),
+                root: root.to_path_buf(),
+            })
+        };
+    }
+    let (attr, value) = match (&dev.name, &dev.label) {
+        (Some(n), _) => ("name", n.as_str()),
+        (None, Some(l)) => ("label", l.as_str()),
+        (None, None) => ("name", ""),
+    };
+    let wanted = format!("{attr} = {value:?}");
+    let mut found = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(root) {
+        for e in entries.flatten() {
+            let p = e.path();
+            if let Ok(t) = std::fs::read_to_string(p.join(attr))
+                && t.trim_end() == value
+            {
+                found.push(p);
+            }
+        }
+    }
+    found.sort();
+    match found.len() {
+        0 => Err(IioError::DeviceNotFound {
+            device: name.into(),
+            wanted,
+            root: root.to_path_buf(),
+        }),
+        1 => Ok(found.remove(0)),
+        count => Err(IioError::Ambiguous {
+            device: name.into(),
+            wanted,
+            root: root.to_path_buf(),
+            count,
+        }),
+    }
+}
+
+fn read_number(channel: Channel, path: &Path) -> Result<f64, IioError> {
+    let text = std::fs::read_to_string(path).map_err(|source| IioError::Attribute {
+        channel,
+        path: path.to_path_buf(),
+        source,
+    })?;
+    text.trim()
+        .parse::<f64>()
+        .map_err(|_| IioError::NotANumber {
+            channel,
+            path: path.to_path_buf(),
+            text: text.trim().to_string(),
+        })
+}
+
+/// Scale and offset of channel `n` of type `dir_prefix` (`in_voltage`,
+/// `out_voltage`): per channel if present, else shared.
+fn scale_offset(
+    dev: &Path,
+    prefix: &str,
+    n: u32,
+    channel: Channel,
+) -> Result<(f64, f64), IioError> {
+    let pick = |what: &str| -> Option<PathBuf> {
+        let own = dev.join(format!("{prefix}{n}_{what}"));
+        if own.exists() {
+            return Some(own);
+        }
+        let shared = dev.join(format!("{prefix}_{what}"));
+        shared.exists().then_some(shared)
+    };
+    let scale = match pick("scale") {
+        Some(p) => read_number(channel, &p)?,
+        None => {
+            return Err(IioError::Attribute {
+                channel,
+                path: dev.join(format!("{prefix}{n}_scale")),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "no per-channel or shared scale",
+                ),
+            });
+        }
+    };
+    let offset = match pick("offset") {
+        Some(p) => read_number(channel, &p)?,
+        None => 0.0,
+    };
+    Ok((scale, offset))
+}
+
+/// Parse an IIO raw value (an integer, optionally followed by a newline and,
+/// in the simulated tree, leftovers of a longer earlier value) from `buf`.
+fn parse_raw(buf: &[u8]) -> Option<i64> {
+    let end = buf
+        .iter()
+        .position(|&b| b == b'\n' || b == 0)
+        .unwrap_or(buf.len());
+    let s = core::str::from_utf8(buf.get(..end)?).ok()?.trim();
+    s.parse::<i64>().ok()
+}
+
+/// One IIO input channel (`in_voltageN_raw`).
+#[derive(Debug)]
+pub struct IioInput {
+    file: File,
+    scale: f64,
+    offset: f64,
+    channel: Channel,
+}
+
+impl IioInput {
+    /// Open channel `n` of device directory `dev` and read its scale/offset.
+    pub fn open(dev: &Path, n: u32, channel: Channel) -> Result<Self, IioError> {
+        let path = dev.join(format!("in_voltage{n}_raw"));
+        let file = File::open(&path).map_err(|source| IioError::Attribute {
+            channel,
+            path: path.clone(),
+            source,
+        })?;
+        let (scale, offset) = scale_offset(dev, "in_voltage", n, channel)?;
+        Ok(IioInput {
+            file,
+            scale,
+            offset,
+            channel,
+        })
+    }
+
+    /// Read the channel, millivolts: `(raw + offset) * scale`.
+    pub fn read_mv(&self) -> Result<f64, HalError> {
+        let mut buf = [0u8; 32];
+        let n = self.file.read_at(&mut buf, 0).map_err(|_| HalError::Read {
+            channel: self.channel,
+            fault: FaultKind::Bus,
+        })?;
+        let raw = buf.get(..n).and_then(parse_raw).ok_or(HalError::Read {
+            channel: self.channel,
+            fault: FaultKind::BadData,
+        })?;
+        Ok((raw as f64 + self.offset) * self.scale)
+    }
+}
+
+/// One IIO output channel (`out_voltageN_raw`).
+#[derive(Debug)]
+pub struct IioOutput {
+    file: File,
+    scale: f64,
+    offset: f64,
+    channel: Channel,
+}
+
+impl IioOutput {
+    /// Open channel `n` of device directory `dev` and read its scale/offset.
+    /// If the channel has a `powerdown` attribute, the output is powered up.
+    pub fn open(dev: &Path, n: u32, channel: Channel) -> Result<Self, IioError> {
+        let path = dev.join(format!("out_voltage{n}_raw"));
+        let file = OpenOptions::new()
+            .write(true)
+            .open(&path)
+            .map_err(|source| IioError::Attribute {
+                channel,
+                path: path.clone(),
+                source,
+            })?;
+        let (scale, offset) = scale_offset(dev, "out_voltage", n, channel)?;
+        let pd = dev.join(format!("out_voltage{n}_powerdown"));
+        if pd.exists() {
+            std::fs::write(&pd, "0\n").map_err(|source| IioError::Attribute {
+                channel,
+                path: pd,
+                source,
+            })?;
+        }
+        Ok(IioOutput {
+            file,
+            scale,
+            offset,
+            channel,
+        })
+    }
+
+    /// The raw code for `mv` millivolts: `mv / scale - offset`, rounded.
+    pub fn raw_for_mv(&self, mv: f64) -> i64 {
+        (mv / self.scale - self.offset).round() as i64
+    }
+
+    /// Write `mv` millivolts.
+    pub fn write_mv(&self, mv: f64) -> Result<(), HalError> {
+        let raw = self.raw_for_mv(mv);
+        let mut buf = [0u8; 24];
+        let n = format_i64(raw, &mut buf);
+        let bytes = buf.get(..n).unwrap_or(&[]);
+        match self.file.write_at(bytes, 0) {
+            Ok(w) if w == n => Ok(()),
+            _ => Err(HalError::Write {
+                channel: self.channel,
+                fault: FaultKind::Bus,
+            }),
+        }
+    }
+}
+
+/// Format `v` as decimal plus `\n` into `buf`, returning the length.
+fn format_i64(v: i64, buf: &mut [u8; 24]) -> usize {
+    let mut digits = [0u8; 20];
+    let mut n = 0;
+    let neg = v < 0;
+    let mut u = v.unsigned_abs();
+    loop {
+        if let Some(d) = digits.get_mut(n) {
+            *d = b'0' + (u % 10) as u8;
+        }
+        n += 1;
+        u /= 10;
+        if u == 0 || n >= digits.len() {
+            break;
+        }
+    }
+    let mut len = 0;
+    if neg {
+        buf[0] = b'-';
+        len = 1;
+    }
+    for i in (0..n).rev() {
+        if let (Some(b), Some(d)) = (buf.get_mut(len), digits.get(i)) {
+            *b = *d;
+        }
+        len += 1;
+    }
+    if let Some(b) = buf.get_mut(len) {
+        *b = b'\n';
+    }
+    len + 1
+}
+
+/// The rig on IIO: six LVDT and six Hall inputs, six valve outputs, the
+/// valve-enable and heartbeat lines.
+pub struct IioRig {
+    lvdt: [IioInput; LEGS],
+    hall: [IioInput; LEGS],
+    hall_v_per_a: [f64; LEGS],
+    valves: [IioOutput; LEGS],
+    enable: Box<dyn DigitalOutput>,
+    heartbeat: Option<Box<dyn DigitalOutput>>,
+    beat: bool,
+}
+
+impl std::fmt::Debug for IioRig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("IioRig")
+            .field("enable", &self.enable.describe())
+            .finish_non_exhaustive()
+    }
+}
+
+impl IioRig {
+    /// Open every channel the config names, with the GPIO lines from the
+    /// config. Valves are written to 0 V and the enable is left off.
+    pub fn open(cfg: &RigConfig) -> Result<IioRig, IioError> {
+        let enable = open_line(&cfg.gpio.valve_enable, "afc-rig valve enable")?;
+        let heartbeat = match &cfg.gpio.heartbeat {
+            Some(l) => Some(open_line(l, "afc-rig heartbeat")?),
+            None => None,
+        };
+        Self::open_with_lines(cfg, enable, heartbeat)
+    }
+
+    /// As [`IioRig::open`], with the digital outputs supplied (tests).
+    pub fn open_with_lines(
+        cfg: &RigConfig,
+        mut enable: Box<dyn DigitalOutput>,
+        heartbeat: Option<Box<dyn DigitalOutput>>,
+    ) -> Result<IioRig, IioError> {
+        enable.set(false)?;
+        let iio: &IioConfig = cfg.iio.as_ref().ok_or(IioError::NoSection)?;
+        let dev = |name: &str| -> Result<PathBuf, IioError> {
+            let r = iio
+                .devices
+                .get(name)
+                .ok_or_else(|| IioError::DeviceNotFound {
+                    device: name.into(),
+                    wanted: "an entry in [iio.devices]".into(),
+                    root: iio.sysfs_root.clone(),
+                })?;
+            find_device(&iio.sysfs_root, name, r)
+        };
+        let mut lvdt = Vec::with_capacity(LEGS);
+        let mut hall = Vec::with_capacity(LEGS);
+        let mut valves = Vec::with_capacity(LEGS);
+        for (i, leg) in cfg.legs.iter().enumerate() {
+            lvdt.push(IioInput::open(
+                &dev(&leg.lvdt.device)?,
+                leg.lvdt.channel,
+                Channel::leg(ChannelKind::Lvdt, i),
+            )?);
+            hall.push(IioInput::open(
+                &dev(&leg.hall.device)?,
+                leg.hall.channel,
+                Channel::leg(ChannelKind::Hall, i),
+            )?);
+            valves.push(IioOutput::open(
+                &dev(&leg.valve.device)?,
+                leg.valve.channel,
+                Channel::leg(ChannelKind::Valve, i),
+            )?);
+        }
+        let arr = |v: Vec<IioInput>| -> [IioInput; LEGS] {
+            match v.try_into() {
+                Ok(a) => a,
+                Err(_) => unreachable!("six legs are pushed above"),
+            }
+        };
+        let valves: [IioOutput; LEGS] = match valves.try_into() {
+            Ok(a) => a,
+            Err(_) => unreachable!("six legs are pushed above"),
+        };
+        let mut rig = IioRig {
+            lvdt: arr(lvdt),
+            hall: arr(hall),
+            hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
+            valves,
+            enable,
+            heartbeat,
+            beat: false,
+        };
+        // Valves to null before anything else can happen.
+        for v in &rig.valves {
+            v.write_mv(0.0).map_err(|_| IioError::Attribute {
+                channel: v.channel,
+                path: PathBuf::from(format!("out_voltage_raw of {}", v.channel)),
+                source: std::io::Error::other("cannot write null command"),
+            })?;
+        }
+        rig.beat = false;
+        Ok(rig)
+    }
+}
+
+impl LegSensors for IioRig {
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        for (o, ch) in out.iter_mut().zip(self.lvdt.iter()) {
+            *o = ch.read_mv()? * 1e-3;
+        }
+        Ok(())
+    }
+
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        for ((o, ch), k) in out
+            .iter_mut()
+            .zip(self.hall.iter())
+            .zip(self.hall_v_per_a.iter())
+        {
+            *o = ch.read_mv()? * 1e-3 / k;
+        }
+        Ok(())
+    }
+}
+
+impl ValveOutputs for IioRig {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        for (v, ch) in cmd.volts().iter().zip(self.valves.iter()) {
+            ch.write_mv(v * 1e3)?;
+        }
+        Ok(())
+    }
+
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        self.enable.set(enabled).map_err(|_| HalError::Write {
+            channel: Channel::global(ChannelKind::Enable),
+            fault: FaultKind::Bus,
+        })
+    }
+
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        if let Some(h) = self.heartbeat.as_mut() {
+            self.beat = !self.beat;
+            h.set(self.beat).map_err(|_| HalError::Write {
+                channel: Channel::global(ChannelKind::Heartbeat),
+                fault: FaultKind::Bus,
+            })?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpio::MockLine;
+    use std::fs;
+
+    /// A fake sysfs tree like the kernel's ti-ads8688 (in: raw, shared scale
+    /// and offset) and ad5755-like DACs (out: raw, per-channel scale, offset).
+    fn tree(root: &Path) {
+        let mk = |dev: &str, name: &str, label: &str| {
+            let d = root.join(dev);
+            fs::create_dir_all(&d).unwrap();
+            fs::write(d.join("name"), format!("{name}\n")).unwrap();
+            fs::write(d.join("label"), format!("{label}\n")).unwrap();
+            d
+        };
+        for (dev, label) in [("iio:device0", "lvdt"), ("iio:device1", "hall")] {
+            let d = mk(dev, "ads8688", label);
+            fs::write(d.join("in_voltage_scale"), "0.312500000\n").unwrap();
+            fs::write(d.join("in_voltage_offset"), "-32768\n").unwrap();
+            for n in 0..8 {
+                fs::write(d.join(format!("in_voltage{n}_raw")), "32768\n").unwrap();
+            }
+        }
+        for (dev, label) in [("iio:device2", "valves"), ("iio:device3", "valves2")] {
+            let d = mk(dev, "ad5755", label);
+            for n in 0..4 {
+                fs::write(d.join(format!("out_voltage{n}_raw")), "0\n").unwrap();
+                fs::write(d.join(format!("out_voltage{n}_scale")), "0.305175781\n").unwrap();
+                fs::write(d.join(format!("out_voltage{n}_offset")), "-32768\n").unwrap();
+                fs::write(d.join(format!("out_voltage{n}_powerdown")), "1\n").unwrap();
+            }
+        }
+    }
+
+    fn config(root: &Path) -> RigConfig {
+        let text = fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/rig.toml"
+        ))
+        .unwrap();
+        let text = text.replacen(
+            "sysfs_root = \"/sys/bus/iio/devices\"",
+            &format!("sysfs_root = {:?}", root),
+            1,
+        );
+        RigConfig::from_str(&text, Path::new("/tmp/rig.toml")).unwrap()
+    }
+
+    fn open(root: &Path) -> (IioRig, MockLine, MockLine) {
+        let en = MockLine::default();
+        let hb = MockLine::default();
+        let rig = IioRig::open_with_lines(
+            &config(root),
+            Box::new(en.clone()),
+            Some(Box::new(hb.clone())),
+        )
+        .unwrap();
+        (rig, en, hb)
+    }
+
+    #[test]
+    fn reads_apply_iio_scale_and_offset() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        // Leg 2's LVDT is adc_lvdt channel 1; leg 4's Hall is adc_hall channel 3.
+        fs::write(d.path().join("iio:device0/in_voltage1_raw"), "65535\n").unwrap();
+        fs::write(d.path().join("iio:device1/in_voltage3_raw"), "0\n").unwrap();
+        let (mut rig, _, _) = open(d.path());
+        let mut v = [0.0; LEGS];
+        rig.read_lvdt_v(&mut v).unwrap();
+        assert!(
+            (v[1] - (65535.0 - 32768.0) * 0.3125e-3).abs() < 1e-12,
+            "{v:?}"
+        );
+        assert_eq!(v[0], 0.0);
+        rig.read_hall_a(&mut v).unwrap();
+        // hall_v_per_a = 1: -10.24 V -> -10.24 A.
+        assert!((v[3] + 10.24).abs() < 1e-12, "{v:?}");
+    }
+
+    #[test]
+    fn per_channel_scale_wins_over_shared() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        fs::write(d.path().join("iio:device0/in_voltage0_scale"), "1.0\n").unwrap();
+        fs::write(d.path().join("iio:device0/in_voltage0_offset"), "0\n").unwrap();
+        fs::write(d.path().join("iio:device0/in_voltage0_raw"), "1500\n").unwrap();
+        let (mut rig, _, _) = open(d.path());
+        let mut v = [0.0; LEGS];
+        rig.read_lvdt_v(&mut v).unwrap();
+        assert!((v[0] - 1.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn writes_valve_codes_and_nulls_on_open() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        fs::write(d.path().join("iio:device3/out_voltage1_raw"), "12345\n").unwrap();
+        let (mut rig, en, _) = open(d.path());
+        let raw = |dev: &str, n: u32| {
+            fs::read_to_string(d.path().join(format!("{dev}/out_voltage{n}_raw"))).unwrap()
+        };
+        // Opened: all null (raw 32768 = 0 mV with offset -32768), powered up, enable off.
+        assert_eq!(parse_raw(raw("iio:device3", 1).as_bytes()), Some(32768));
+        assert_eq!(
+            fs::read_to_string(d.path().join("iio:device2/out_voltage0_powerdown")).unwrap(),
+            "0\n"
+        );
+        assert_eq!(en.history(), vec![false]);
+        let cmd = ValveCommand::new([10.0, -10.0, 5.0, 0.0, -2.5, 1e-4]).unwrap();
+        rig.write_valves(&cmd).unwrap();
+        let scale = 0.305175781;
+        let expect = |mv: f64| (mv / scale + 32768.0).round() as i64;
+        assert_eq!(
+            parse_raw(raw("iio:device2", 0).as_bytes()),
+            Some(expect(10_000.0))
+        );
+        assert_eq!(
+            parse_raw(raw("iio:device2", 1).as_bytes()),
+            Some(expect(-10_000.0))
+        );
+        assert_eq!(
+            parse_raw(raw("iio:device2", 2).as_bytes()),
+            Some(expect(5_000.0))
+        );
+        assert_eq!(
+            parse_raw(raw("iio:device3", 0).as_bytes()),
+            Some(expect(-2_500.0))
+        );
+        assert_eq!(parse_raw(raw("iio:device3", 1).as_bytes()), Some(32768));
+        // Shorter value written over a longer one: the first line is the value.
+        assert_eq!(expect(-10_000.0), 0);
+        rig.set_valve_enable(true).unwrap();
+        assert_eq!(en.last(), Some(true));
+    }
+
+    #[test]
+    fn heartbeat_toggles() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        let (mut rig, _, hb) = open(d.path());
+        for _ in 0..4 {
+            rig.heartbeat().unwrap();
+        }
+        assert_eq!(hb.history(), vec![true, false, true, false]);
+    }
+
+    #[test]
+    fn garbage_names_the_channel() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        let (mut rig, _, _) = open(d.path());
+        fs::write(d.path().join("iio:device0/in_voltage4_raw"), "nan\n").unwrap();
+        let mut v = [0.0; LEGS];
+        let e = rig.read_lvdt_v(&mut v).unwrap_err();
+        assert_eq!(
+            e,
+            HalError::Read {
+                channel: Channel::leg(ChannelKind::Lvdt, 4),
+                fault: FaultKind::BadData
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "reading the LVDT channel of leg 5 failed: device returned malformed data"
+        );
+    }
+
+    #[test]
+    fn write_failure_names_the_channel() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        let (mut rig, _, _) = open(d.path());
+        // The DAC channel of leg 6 disappears (file replaced by a directory:
+        // writes to the already open, unlinked file still succeed, so swap the
+        // open file's target for a full device instead).
+        rig.valves[5] = IioOutput {
+            file: OpenOptions::new().write(true).open("/dev/full").unwrap(),
+            scale: 1.0,
+            offset: 0.0,
+            channel: Channel::leg(ChannelKind::Valve, 5),
+        };
+        let e = rig.write_valves(&ValveCommand::NULL).unwrap_err();
+        assert_eq!(
+            e,
+            HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 5),
+                fault: FaultKind::Bus
+            }
+        );
+    }
+
+    #[test]
+    fn setup_errors_name_device_and_file() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        fs::remove_file(d.path().join("iio:device1/in_voltage_scale")).unwrap();
+        let e = IioRig::open_with_lines(&config(d.path()), Box::new(MockLine::default()), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("Hall channel of leg 1") && e.contains("in_voltage0_scale"),
+            "{e}"
+        );
+
+        fs::remove_dir_all(d.path().join("iio:device3")).unwrap();
+        let e = find_device(
+            d.path(),
+            "dac_valves_2",
+            &IioDeviceRef {
+                name: None,
+                label: Some("valves2".into()),
+                path: None,
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("dac_valves_2") && e.contains("label = \"valves2\""),
+            "{e}"
+        );
+        // Two ADS8688: the name is ambiguous.
+        let e = find_device(
+            d.path(),
+            "adc",
+            &IioDeviceRef {
+                name: Some("ads8688".into()),
+                label: None,
+                path: None,
+            },
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("matches 2 devices"), "{e}");
+    }
+
+    #[test]
+    fn raw_parsing_and_formatting() {
+        assert_eq!(parse_raw(b"123\n"), Some(123));
+        assert_eq!(parse_raw(b"-5\n34\n"), Some(-5));
+        assert_eq!(parse_raw(b" 7 "), Some(7));
+        assert_eq!(parse_raw(b"x"), None);
+        assert_eq!(parse_raw(b""), None);
+        for v in [0i64, 1, -1, 65535, -32768, i64::MAX, i64::MIN + 1] {
+            let mut b = [0u8; 24];
+            let n = format_i64(v, &mut b);
+            assert_eq!(std::str::from_utf8(&b[..n]).unwrap(), format!("{v}\n"));
+        }
+    }
+}
