@@ -37,4 +37,6 @@ pub mod gpio;
 #[cfg(feature = "std")]
 pub mod iio;
 #[cfg(feature = "std")]
+pub mod spi_rig;
+#[cfg(feature = "std")]
 pub mod tomlspan;

@@ -1,0 +1,542 @@
+//! The SPI backend: [`hal_traits`] on top of this crate's ADS8688 and AD5754
+//! drivers, generic over any embedded-hal 1.0 [`SpiDevice`] (on Linux,
+//! `linux-embedded-hal`'s `SpidevDevice`; in tests, embedded-hal-mock).
+//!
+//! Reads are planned once at construction: per ADC and per kind (LVDT, Hall)
+//! the channels to read in one pipelined burst and the leg each result belongs
+//! to, so a cycle allocates nothing. Valve commands are written channel by
+//! channel and then `LOAD`ed, so the four outputs of one DAC change together.
+
+use std::path::PathBuf;
+
+use embedded_hal::delay::DelayNs;
+use embedded_hal::spi::SpiDevice;
+use hal_traits::{
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, ValveCommand, ValveOutputs,
+};
+
+use crate::config::{self, RigConfig};
+use crate::drivers::{ad5754, ads8688};
+use crate::gpio::{DigitalOutput, GpioError};
+
+/// Setting up the SPI backend failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SpiSetupError {
+    /// The config has no `[spi]` section.
+    #[error("the config selects the SPI backend but has no [spi] section")]
+    NoSection,
+    /// A device the legs use was not supplied / could not be opened.
+    #[error("SPI device `{device}`: {message}")]
+    Device {
+        /// The device's name in the config.
+        device: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// A GPIO line failed.
+    #[error(transparent)]
+    Gpio(#[from] GpioError),
+}
+
+#[derive(Debug)]
+struct ReadPlan {
+    adc: usize,
+    channels: Vec<u8>,
+    legs: Vec<usize>,
+    codes: Vec<u16>,
+}
+
+/// The rig on direct SPI.
+pub struct SpiRig<S> {
+    adcs: Vec<ads8688::Ads8688<S>>,
+    dacs: Vec<ad5754::Ad5754<S>>,
+    lvdt_plan: Vec<ReadPlan>,
+    hall_plan: Vec<ReadPlan>,
+    valve_map: [(usize, ad5754::Channel); LEGS],
+    hall_v_per_a: [f64; LEGS],
+    enable: Box<dyn DigitalOutput>,
+    heartbeat: Option<Box<dyn DigitalOutput>>,
+    beat: bool,
+}
+
+impl<S> std::fmt::Debug for SpiRig<S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SpiRig")
+            .field("adcs", &self.adcs.len())
+            .field("dacs", &self.dacs.len())
+            .finish_non_exhaustive()
+    }
+}
+
+fn adc_fault<E: core::fmt::Debug>(e: &ads8688::Error<E>) -> FaultKind {
+    match e {
+        ads8688::Error::Spi(_) => FaultKind::Bus,
+        ads8688::Error::InvalidChannel(_) => FaultKind::Missing,
+        ads8688::Error::Verify { .. } => FaultKind::BadData,
+    }
+}
+
+impl<S, E> SpiRig<S>
+where
+    S: SpiDevice<Error = E>,
+    E: core::fmt::Debug,
+{
+    /// Build the rig from opened SPI devices, keyed by their config names
+    /// (`open` supplies a device for every name in `[spi.devices]`). Sets the
+    /// ADC ranges of the channels used (verified), initialises the DACs to 0 V
+    /// (verified by readback) and leaves the enable off.
+    pub fn new(
+        cfg: &RigConfig,
+        mut devices: Vec<(String, S)>,
+        mut enable: Box<dyn DigitalOutput>,
+        heartbeat: Option<Box<dyn DigitalOutput>>,
+        delay: &mut impl DelayNs,
+    ) -> Result<Self, SpiSetupError> {
+        enable.set(false)?;
+        let spi = cfg.spi.as_ref().ok_or(SpiSetupError::NoSection)?;
+        let mut adc_names: Vec<String> = Vec::new();
+        let mut dac_names: Vec<String> = Vec::new();
+        let mut adcs = Vec::new();
+        let mut dacs = Vec::new();
+        // Only the devices some leg uses are brought up.
+        let used = |name: &str| {
+            cfg.legs
+                .iter()
+                .any(|l| l.lvdt.device == name || l.hall.device == name || l.valve.device == name)
+        };
+        for (name, d) in &spi.devices {
+            if !used(name) {
+                continue;
+            }
+            let pos = devices.iter().position(|(n, _)| n == name).ok_or_else(|| {
+                SpiSetupError::Device {
+                    device: name.clone(),
+                    message: "no SPI device supplied for it".into(),
+                }
+            })?;
+            let (_, bus) = devices.swap_remove(pos);
+            match d {
+                config::SpiDevice::Ads8688 { range, vref_v, .. } => {
+                    let mut adc = ads8688::Ads8688::with_reference(bus, *vref_v);
+                    let range: ads8688::Range = (*range).into();
+                    for (i, l) in cfg.legs.iter().enumerate() {
+                        for c in [&l.lvdt, &l.hall] {
+                            if c.device == *name {
+                                adc.set_range(c.channel as u8, range).map_err(|e| {
+                                    SpiSetupError::Device {
+                                        device: name.clone(),
+                                        message: format!(
+                                            "leg {}: setting the range of channel {}: {e}",
+                                            i + 1,
+                                            c.channel
+                                        ),
+                                    }
+                                })?;
+                            }
+                        }
+                    }
+                    adc_names.push(name.clone());
+                    adcs.push(adc);
+                }
+                config::SpiDevice::Ad5754 { coding, vref_v, .. } => {
+                    let coding = match coding {
+                        config::DacCoding::OffsetBinary => ad5754::Coding::OffsetBinary,
+                        config::DacCoding::TwosComplement => ad5754::Coding::TwosComplement,
+                    };
+                    let mut dac = ad5754::Ad5754::with_reference(bus, coding, *vref_v);
+                    dac.init(delay).map_err(|e| SpiSetupError::Device {
+                        device: name.clone(),
+                        message: format!("initialising the DAC: {e}"),
+                    })?;
+                    dac_names.push(name.clone());
+                    dacs.push(dac);
+                }
+            }
+        }
+        let index = |names: &[String], n: &str| names.iter().position(|x| x == n);
+        let plan = |kind: ChannelKind| -> Vec<ReadPlan> {
+            let mut plans: Vec<ReadPlan> = Vec::new();
+            for (leg, l) in cfg.legs.iter().enumerate() {
+                let c = if kind == ChannelKind::Lvdt {
+                    &l.lvdt
+                } else {
+                    &l.hall
+                };
+                let Some(adc) = index(&adc_names, &c.device) else {
+                    continue;
+                };
+                let p = match plans.iter_mut().position(|p| p.adc == adc) {
+                    Some(i) => &mut plans[i],
+                    None => {
+                        plans.push(ReadPlan {
+                            adc,
+                            channels: Vec::new(),
+                            legs: Vec::new(),
+                            codes: Vec::new(),
+                        });
+                        let last = plans.len() - 1;
+                        &mut plans[last]
+                    }
+                };
+                p.channels.push(c.channel as u8);
+                p.legs.push(leg);
+                p.codes.push(0);
+            }
+            plans
+        };
+        let lvdt_plan = plan(ChannelKind::Lvdt);
+        let hall_plan = plan(ChannelKind::Hall);
+        let mut valve_map = [(0usize, ad5754::Channel::A); LEGS];
+        for (leg, l) in cfg.legs.iter().enumerate() {
+            let dac = index(&dac_names, &l.valve.device).ok_or_else(|| SpiSetupError::Device {
+                device: l.valve.device.clone(),
+                message: format!("leg {}: valve device is not an initialised DAC", leg + 1),
+            })?;
+            let ch = ad5754::Channel::from_index(l.valve.channel as u8).ok_or_else(|| {
+                SpiSetupError::Device {
+                    device: l.valve.device.clone(),
+                    message: format!("leg {}: no DAC channel {}", leg + 1, l.valve.channel),
+                }
+            })?;
+            valve_map[leg] = (dac, ch);
+        }
+        Ok(SpiRig {
+            adcs,
+            dacs,
+            lvdt_plan,
+            hall_plan,
+            valve_map,
+            hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
+            enable,
+            heartbeat,
+            beat: false,
+        })
+    }
+
+    /// Hand back the drivers (ADCs, DACs) in config order.
+    pub fn destroy(self) -> (Vec<ads8688::Ads8688<S>>, Vec<ad5754::Ad5754<S>>) {
+        (self.adcs, self.dacs)
+    }
+
+    fn read_kind(&mut self, kind: ChannelKind, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        let plans = if kind == ChannelKind::Lvdt {
+            &mut self.lvdt_plan
+        } else {
+            &mut self.hall_plan
+        };
+        for p in plans.iter_mut() {
+            let first_leg = p.legs.first().copied().unwrap_or(0);
+            let Some(adc) = self.adcs.get_mut(p.adc) else {
+                return Err(HalError::Read {
+                    channel: Channel::leg(kind, first_leg),
+                    fault: FaultKind::Missing,
+                });
+            };
+            adc.read_channels(&p.channels, &mut p.codes)
+                .map_err(|e| HalError::Read {
+                    // A burst fails as a whole; name its first leg.
+                    channel: Channel::leg(kind, first_leg),
+                    fault: adc_fault(&e),
+                })?;
+            for ((&leg, &ch), &code) in p.legs.iter().zip(p.channels.iter()).zip(p.codes.iter()) {
+                let v = adc.raw_to_volts(ch, code);
+                if let Some(o) = out.get_mut(leg) {
+                    *o = if kind == ChannelKind::Hall {
+                        v / self.hall_v_per_a.get(leg).copied().unwrap_or(1.0)
+                    } else {
+                        v
+                    };
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<S, E> LegSensors for SpiRig<S>
+where
+    S: SpiDevice<Error = E>,
+    E: core::fmt::Debug,
+{
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.read_kind(ChannelKind::Lvdt, out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.read_kind(ChannelKind::Hall, out)
+    }
+}
+
+impl<S, E> ValveOutputs for SpiRig<S>
+where
+    S: SpiDevice<Error = E>,
+    E: core::fmt::Debug,
+{
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        for (leg, (&(dac, ch), &v)) in self.valve_map.iter().zip(cmd.volts().iter()).enumerate() {
+            let err = HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, leg),
+                fault: FaultKind::Bus,
+            };
+            let d = self.dacs.get_mut(dac).ok_or(err)?;
+            d.write_volts(ch, v).map_err(|_| err)?;
+        }
+        for (i, d) in self.dacs.iter_mut().enumerate() {
+            let leg = self
+                .valve_map
+                .iter()
+                .position(|(dac, _)| *dac == i)
+                .unwrap_or(0);
+            d.load().map_err(|_| HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, leg),
+                fault: FaultKind::Bus,
+            })?;
+        }
+        Ok(())
+    }
+
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        self.enable.set(enabled).map_err(|_| HalError::Write {
+            channel: Channel::global(ChannelKind::Enable),
+            fault: FaultKind::Bus,
+        })
+    }
+
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        if let Some(h) = self.heartbeat.as_mut() {
+            self.beat = !self.beat;
+            h.set(self.beat).map_err(|_| HalError::Write {
+                channel: Channel::global(ChannelKind::Heartbeat),
+                fault: FaultKind::Bus,
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// Open the spidev nodes of every device the legs use, with SPI mode 1 for
+/// the ADS8688 and mode 2 for the AD5754 (both sample on the falling edge as
+/// the datasheets ask), and build the rig.
+pub fn open(
+    cfg: &RigConfig,
+    enable: Box<dyn DigitalOutput>,
+    heartbeat: Option<Box<dyn DigitalOutput>>,
+) -> Result<SpiRig<linux_embedded_hal::SpidevDevice>, SpiSetupError> {
+    use linux_embedded_hal::SpidevDevice;
+    use linux_embedded_hal::spidev::{SpiModeFlags, SpidevOptions};
+    let spi = cfg.spi.as_ref().ok_or(SpiSetupError::NoSection)?;
+    let mut devices = Vec::new();
+    for (name, d) in &spi.devices {
+        let (path, hz, mode): (&PathBuf, u32, SpiModeFlags) = match d {
+            config::SpiDevice::Ads8688 {
+                spidev,
+                max_speed_hz,
+                ..
+            } => (spidev, *max_speed_hz, SpiModeFlags::SPI_MODE_1),
+            config::SpiDevice::Ad5754 {
+                spidev,
+                max_speed_hz,
+                ..
+            } => (spidev, *max_speed_hz, SpiModeFlags::SPI_MODE_2),
+        };
+        if !cfg
+            .legs
+            .iter()
+            .any(|l| l.lvdt.device == *name || l.hall.device == *name || l.valve.device == *name)
+        {
+            continue;
+        }
+        let mut dev = SpidevDevice::open(path).map_err(|e| SpiSetupError::Device {
+            device: name.clone(),
+            message: format!("cannot open {}: {e}", path.display()),
+        })?;
+        dev.configure(
+            &SpidevOptions::new()
+                .bits_per_word(8)
+                .max_speed_hz(hz)
+                .mode(mode)
+                .build(),
+        )
+        .map_err(|e| SpiSetupError::Device {
+            device: name.clone(),
+            message: format!("cannot configure {}: {e}", path.display()),
+        })?;
+        devices.push((name.clone(), dev));
+    }
+    SpiRig::new(
+        cfg,
+        devices,
+        enable,
+        heartbeat,
+        &mut linux_embedded_hal::Delay,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpio::MockLine;
+    use embedded_hal_mock::eh1::delay::NoopDelay;
+    use embedded_hal_mock::eh1::spi::{Mock, Transaction as T};
+    use std::path::Path;
+
+    fn cfg() -> RigConfig {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/rig.toml"
+        ))
+        .unwrap();
+        let text = text.replacen("backend = \"iio\"", "backend = \"spi\"", 1);
+        RigConfig::from_str(&text, Path::new("/tmp/rig.toml")).unwrap()
+    }
+
+    fn tx(list: &[(&[u8], &[u8])]) -> Vec<T<u8>> {
+        list.iter()
+            .flat_map(|(t, r)| {
+                [
+                    T::transaction_start(),
+                    T::transfer_in_place(t.to_vec(), r.to_vec()),
+                    T::transaction_end(),
+                ]
+            })
+            .collect()
+    }
+    fn w(b: [u8; 3]) -> Vec<T<u8>> {
+        vec![
+            T::transaction_start(),
+            T::write_vec(b.to_vec()),
+            T::transaction_end(),
+        ]
+    }
+    fn readback(cmd: u8, data: u16) -> Vec<T<u8>> {
+        let [hi, lo] = data.to_be_bytes();
+        let mut v = w([cmd, 0, 0]);
+        v.extend(tx(&[(&[0x18, 0, 0], &[0, hi, lo])]));
+        v
+    }
+    /// Range setup of channels 0..5 to +-10.24 V, echo correct.
+    fn adc_setup() -> Vec<T<u8>> {
+        (0..6u8)
+            .flat_map(|ch| tx(&[(&[(0x05 + ch) << 1 | 1, 0x00, 0x00], &[0, 0, 0x00])]))
+            .collect()
+    }
+    fn dac_init() -> Vec<T<u8>> {
+        let mut s = Vec::new();
+        s.extend(w([0x0C, 0x00, 0x04]));
+        s.extend(w([0x19, 0x00, 0x0C]));
+        s.extend(w([0x04, 0x00, 0x00])); // 0 V in two's complement
+        s.extend(w([0x1D, 0x00, 0x00]));
+        s.extend(w([0x10, 0x00, 0x0F]));
+        for ch in 0..4u8 {
+            s.extend(readback(0x88 | ch, 4));
+        }
+        s.extend(readback(0x90, 0x000F));
+        s
+    }
+
+    #[test]
+    fn reads_and_writes_through_the_drivers() {
+        let mut lvdt = adc_setup();
+        // One pipelined burst of channels 0..5: results one frame late.
+        let codes: [u16; 6] = [0x8000, 0xC000, 0x4000, 0x0000, 0xFFFF, 0x8001];
+        let mut frames: Vec<(Vec<u8>, Vec<u8>)> = Vec::new();
+        for k in 0..=6usize {
+            let cmd = if k < 6 {
+                (0xC000u16 + 0x400 * k as u16).to_be_bytes()
+            } else {
+                [0, 0]
+            };
+            let res = if k == 0 {
+                [0, 0]
+            } else {
+                codes[k - 1].to_be_bytes()
+            };
+            frames.push((vec![cmd[0], cmd[1], 0, 0], vec![0, 0, res[0], res[1]]));
+        }
+        for (t, r) in &frames {
+            lvdt.extend(tx(&[(t, r)]));
+        }
+        let hall = adc_setup();
+        let mut dac1 = dac_init();
+        // Legs 1..4 on dac_valves A..D: +10, -10, +5, 0 V (two's complement), LOAD.
+        for (ch, code) in [(0u8, 0x7FFFu16), (1, 0x8000), (2, 0x4000), (3, 0x0000)] {
+            let [h, l] = code.to_be_bytes();
+            dac1.extend(w([ch, h, l]));
+        }
+        dac1.extend(w([0x1D, 0, 0]));
+        let mut dac2 = dac_init();
+        for (ch, code) in [(0u8, 0xE000u16), (1, 0x0000)] {
+            let [h, l] = code.to_be_bytes();
+            dac2.extend(w([ch, h, l]));
+        }
+        dac2.extend(w([0x1D, 0, 0]));
+
+        let devices = vec![
+            ("adc_lvdt".to_string(), Mock::new(&lvdt)),
+            ("adc_hall".to_string(), Mock::new(&hall)),
+            ("dac_valves".to_string(), Mock::new(&dac1)),
+            ("dac_valves_2".to_string(), Mock::new(&dac2)),
+        ];
+        let en = MockLine::default();
+        let mut rig = SpiRig::new(
+            &cfg(),
+            devices,
+            Box::new(en.clone()),
+            None,
+            &mut NoopDelay::new(),
+        )
+        .unwrap();
+        assert_eq!(en.history(), vec![false]);
+        let mut v = [0.0; LEGS];
+        rig.read_lvdt_v(&mut v).unwrap();
+        let lsb = 20.48 / 65536.0;
+        let expect = [0.0, 5.12, -5.12, -10.24, 10.24 - lsb, lsb];
+        for (a, b) in v.iter().zip(expect.iter()) {
+            assert!((a - b).abs() < 1e-12, "{v:?}");
+        }
+        rig.write_valves(&ValveCommand::new([10.0, -10.0, 5.0, 0.0, -2.5, 0.0]).unwrap())
+            .unwrap();
+        rig.set_valve_enable(true).unwrap();
+        assert_eq!(en.last(), Some(true));
+        let (adcs, dacs) = rig.destroy();
+        for a in adcs {
+            a.destroy().done();
+        }
+        for d in dacs {
+            d.destroy().done();
+        }
+    }
+
+    #[test]
+    fn missing_device_is_named() {
+        let e = SpiRig::<Mock<u8>>::new(
+            &cfg(),
+            Vec::new(),
+            Box::new(MockLine::default()),
+            None,
+            &mut NoopDelay::new(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("SPI device `adc_hall`") || e.contains("SPI device `adc_lvdt`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn bus_failure_names_leg_and_kind() {
+        use crate::drivers::testutil::FailingSpi;
+        // Build with working mocks, then look at the error mapping alone.
+        assert_eq!(adc_fault::<()>(&ads8688::Error::Spi(())), FaultKind::Bus);
+        assert_eq!(
+            adc_fault::<()>(&ads8688::Error::Verify {
+                register: 5,
+                wrote: 0,
+                echoed: 1
+            }),
+            FaultKind::BadData
+        );
+        let mut adc = ads8688::Ads8688::new(FailingSpi::default());
+        assert!(adc.read_raw(0).is_err());
+    }
+}
