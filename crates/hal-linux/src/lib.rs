@@ -37,6 +37,12 @@ pub mod gpio;
 #[cfg(feature = "std")]
 pub mod iio;
 #[cfg(feature = "std")]
+pub mod lifecycle;
+#[cfg(feature = "std")]
+pub mod mock_rig;
+#[cfg(feature = "std")]
 pub mod spi_rig;
+#[cfg(feature = "std")]
+pub mod supervisor;
 #[cfg(feature = "std")]
 pub mod tomlspan;

@@ -1,0 +1,519 @@
+//! The rig's lifecycle as types: `Configured -> Calibrating -> Inactive ->
+//! Active -> Fault`, where each state owns the rig and offers only what is
+//! allowed in it.
+//!
+//! - [`Configured`]: the hardware is open; valves were nulled and the enable
+//!   switched off on entry. Nothing else.
+//! - [`Calibrating`]: the calibration is being established (loaded and
+//!   checked, or measured): sensors may be read, valves stay null, enable off.
+//! - [`Inactive`]: sensors read and supervised every period; valves null,
+//!   enable off.
+//! - [`Active`]: enable on; the only state with a method that writes a valve
+//!   command ([`Active::write_valves`]), and the only one that hands out a
+//!   [`hal_traits::Rig`] ([`Active::rig`]) for a control loop. A controlled
+//!   stop (the ramp to the park pose after a trip) is the last phase of
+//!   `Active`: the fault is already latched ([`Active::latched`]) and the loop
+//!   tracks the park ramp instead of its reference.
+//! - [`Fault`]: valves null, enable off, the reason latched. Only
+//!   [`Fault::reset`], called explicitly, leaves it.
+//!
+//! The rig itself is private to these types, so code outside `Active` has no
+//! way to reach `write_valves`: a non-null command outside `Active` does not
+//! compile. Entering `Inactive`, `Calibrating` or `Fault` writes the null
+//! command and switches the enable off, in that order.
+//!
+//! ```compile_fail
+//! # use hal_linux::lifecycle::*;
+//! # fn f<R: hal_traits::Rig>(mut s: Inactive<R>) {
+//! // Inactive has no way to write a valve command:
+//! s.write_valves(&hal_traits::ValveCommand::NULL);
+//! # }
+//! ```
+//!
+//! ```
+//! use hal_linux::lifecycle::Configured;
+//! use hal_linux::mock_rig::MockRig;
+//! use hal_traits::ValveCommand;
+//!
+//! let rig = MockRig::default();
+//! let log = rig.log();
+//! let cfg = Configured::new(rig).unwrap();
+//! let inactive = cfg.start_calibration().unwrap().accept().unwrap();
+//! let mut active = inactive.activate().unwrap();
+//! active.write_valves(&ValveCommand::new([1.0; 6]).unwrap()).unwrap();
+//! let fault = active.trip(hal_linux::supervisor::FaultReason::Operator);
+//! assert_eq!(fault.reason(), hal_linux::supervisor::FaultReason::Operator);
+//! // Null written and enable off on the way into Fault.
+//! assert_eq!(log.lock().unwrap().last_valves, ValveCommand::NULL);
+//! assert!(!log.lock().unwrap().enabled);
+//! ```
+
+use hal_traits::{HalError, LEGS, LegSensors, Rig, Tick, TimeBase, ValveCommand, ValveOutputs};
+
+use crate::supervisor::FaultReason;
+
+/// The state names, for logs and status lines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StateName {
+    /// Configured.
+    Configured,
+    /// Calibrating.
+    Calibrating,
+    /// Inactive.
+    Inactive,
+    /// Active (running).
+    Active,
+    /// Active, stopping: a fault is latched and the park ramp runs.
+    Stopping,
+    /// Fault.
+    Fault,
+}
+
+impl core::fmt::Display for StateName {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            StateName::Configured => "configured",
+            StateName::Calibrating => "calibrating",
+            StateName::Inactive => "inactive",
+            StateName::Active => "active",
+            StateName::Stopping => "active (controlled stop)",
+            StateName::Fault => "fault",
+        })
+    }
+}
+
+/// Null the valves, then drop the enable. Both are attempted even if the first
+/// fails (the enable is the independent path that must not depend on the DAC);
+/// the first error is returned.
+fn make_safe<R: ValveOutputs>(rig: &mut R) -> Result<(), HalError> {
+    let a = rig.write_valves(&ValveCommand::NULL);
+    let b = rig.set_valve_enable(false);
+    a.and(b)
+}
+
+/// Sensor readings of one period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Readings {
+    /// Raw LVDT volts.
+    pub lvdt_v: [f64; LEGS],
+    /// Hall currents, A.
+    pub hall_a: [f64; LEGS],
+}
+
+fn read<R: LegSensors>(rig: &mut R, out: &mut Readings) -> Result<(), HalError> {
+    rig.read_lvdt_v(&mut out.lvdt_v)?;
+    rig.read_hall_a(&mut out.hall_a)
+}
+
+macro_rules! sensing {
+    ($t:ident) => {
+        impl<R: Rig> $t<R> {
+            /// Read all twelve sensor channels.
+            pub fn read(&mut self, out: &mut Readings) -> Result<(), HalError> {
+                read(&mut self.rig, out)
+            }
+            /// Wait for the next period (and toggle the watchdog heartbeat).
+            pub fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+                let t = self.rig.wait_next_period()?;
+                self.rig.heartbeat()?;
+                Ok(t)
+            }
+            /// The control period, s.
+            pub fn period_s(&self) -> f64 {
+                self.rig.period_s()
+            }
+            /// Trip into `Fault` (null, enable off, reason latched).
+            pub fn trip(mut self, reason: FaultReason) -> Fault<R> {
+                let safe = make_safe(&mut self.rig);
+                Fault {
+                    rig: self.rig,
+                    reason,
+                    safe_error: safe.err(),
+                }
+            }
+        }
+    };
+}
+
+/// Hardware open, outputs safe.
+#[derive(Debug)]
+pub struct Configured<R> {
+    rig: R,
+}
+
+impl<R: Rig> Configured<R> {
+    /// Take the rig: null the valves and switch the enable off. If that fails
+    /// the rig is handed back with the error: nothing may run on it.
+    pub fn new(mut rig: R) -> Result<Self, (R, HalError)> {
+        match make_safe(&mut rig) {
+            Ok(()) => Ok(Configured { rig }),
+            Err(e) => Err((rig, e)),
+        }
+    }
+
+    /// Go on to establish the calibration.
+    pub fn start_calibration(mut self) -> Result<Calibrating<R>, Fault<R>> {
+        match make_safe(&mut self.rig) {
+            Ok(()) => Ok(Calibrating { rig: self.rig }),
+            Err(e) => Err(self.trip(FaultReason::Hardware(e))),
+        }
+    }
+}
+sensing!(Configured);
+
+/// Establishing the calibration: sensors only.
+#[derive(Debug)]
+pub struct Calibrating<R> {
+    rig: R,
+}
+
+impl<R: Rig> Calibrating<R> {
+    /// The calibration was found good: go to `Inactive`.
+    pub fn accept(mut self) -> Result<Inactive<R>, Fault<R>> {
+        match make_safe(&mut self.rig) {
+            Ok(()) => Ok(Inactive { rig: self.rig }),
+            Err(e) => Err(self.trip(FaultReason::Hardware(e))),
+        }
+    }
+}
+sensing!(Calibrating);
+
+/// Sensors supervised, valves null, enable off.
+#[derive(Debug)]
+pub struct Inactive<R> {
+    rig: R,
+}
+
+impl<R: Rig> Inactive<R> {
+    /// Switch the enable on (valves still null) and go `Active`.
+    pub fn activate(mut self) -> Result<Active<R>, Fault<R>> {
+        let r = self
+            .rig
+            .write_valves(&ValveCommand::NULL)
+            .and_then(|_| self.rig.set_valve_enable(true));
+        match r {
+            Ok(()) => Ok(Active {
+                rig: self.rig,
+                latched: None,
+                last: ValveCommand::NULL,
+            }),
+            Err(e) => Err(self.trip(FaultReason::Hardware(e))),
+        }
+    }
+}
+sensing!(Inactive);
+
+/// Enable on, commands written.
+#[derive(Debug)]
+pub struct Active<R> {
+    rig: R,
+    latched: Option<FaultReason>,
+    last: ValveCommand,
+}
+
+impl<R: Rig> Active<R> {
+    /// Write a valve command (the only way to move a valve).
+    pub fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        self.rig.write_valves(cmd)?;
+        self.last = *cmd;
+        Ok(())
+    }
+
+    /// The last command written.
+    pub fn last_command(&self) -> &ValveCommand {
+        &self.last
+    }
+
+    /// Latch `reason` and begin the controlled stop: the loop keeps running in
+    /// `Active` but must track the park ramp; finish with [`Active::stopped`].
+    /// A reason already latched is kept (the first fault is the cause).
+    pub fn begin_stop(&mut self, reason: FaultReason) {
+        if self.latched.is_none() {
+            self.latched = Some(reason);
+        }
+    }
+
+    /// The latched fault, if a controlled stop is under way.
+    pub fn latched(&self) -> Option<FaultReason> {
+        self.latched
+    }
+
+    /// Which state this is, for logs.
+    pub fn name(&self) -> StateName {
+        if self.latched.is_some() {
+            StateName::Stopping
+        } else {
+            StateName::Active
+        }
+    }
+
+    /// The controlled stop is over (park reached, or given up): null, enable
+    /// off, `Fault` with the latched reason.
+    pub fn stopped(self) -> Fault<R> {
+        let reason = self.latched.unwrap_or(FaultReason::Operator);
+        self.trip(reason)
+    }
+
+    /// Leave `Active` normally (no fault): null, enable off.
+    pub fn deactivate(mut self) -> Result<Inactive<R>, Fault<R>> {
+        if let Some(r) = self.latched {
+            return Err(self.trip(r));
+        }
+        match make_safe(&mut self.rig) {
+            Ok(()) => Ok(Inactive { rig: self.rig }),
+            Err(e) => Err(self.trip(FaultReason::Hardware(e))),
+        }
+    }
+
+    /// The rig as a control loop sees it (sensors, valve outputs, time base);
+    /// it exists only while `Active` is borrowed.
+    pub fn rig(&mut self) -> ActiveRig<'_, R> {
+        ActiveRig { active: self }
+    }
+}
+sensing!(Active);
+
+/// A borrow of [`Active`] that implements [`hal_traits::Rig`], for a control
+/// loop written against the traits. Valve enable cannot be switched on
+/// through it (only off, which trips nothing by itself: the next write still
+/// goes to a disabled driver).
+#[derive(Debug)]
+pub struct ActiveRig<'a, R> {
+    active: &'a mut Active<R>,
+}
+
+impl<R: Rig> LegSensors for ActiveRig<'_, R> {
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.active.rig.read_lvdt_v(out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.active.rig.read_hall_a(out)
+    }
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        self.active.rig.read_chamber_pressures_pa(out)
+    }
+}
+
+impl<R: Rig> ValveOutputs for ActiveRig<'_, R> {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        self.active.write_valves(cmd)
+    }
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        if enabled {
+            Ok(())
+        } else {
+            self.active.rig.set_valve_enable(false)
+        }
+    }
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        self.active.rig.heartbeat()
+    }
+}
+
+impl<R: Rig> TimeBase for ActiveRig<'_, R> {
+    fn period_s(&self) -> f64 {
+        self.active.rig.period_s()
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.active.wait_next_period()
+    }
+}
+
+/// Latched fault: valves null, enable off.
+#[derive(Debug)]
+pub struct Fault<R> {
+    rig: R,
+    reason: FaultReason,
+    safe_error: Option<HalError>,
+}
+
+impl<R: Rig> Fault<R> {
+    /// Why.
+    pub fn reason(&self) -> FaultReason {
+        self.reason
+    }
+
+    /// If making the outputs safe itself failed, the error (the operator must
+    /// be told: the hardware interlock is then the only barrier).
+    pub fn safe_error(&self) -> Option<HalError> {
+        self.safe_error
+    }
+
+    /// Read the sensors (a fault still shows what the platform does).
+    pub fn read(&mut self, out: &mut Readings) -> Result<(), HalError> {
+        read(&mut self.rig, out)
+    }
+
+    /// Wait for the next period (heartbeat stops: the watchdog drops the
+    /// interlock too).
+    pub fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.rig.wait_next_period()
+    }
+
+    /// The explicit reset: outputs made safe again, then `Inactive`. The caller
+    /// decides that the cause is gone; the supervisor will trip again if not.
+    pub fn reset(mut self) -> Result<Inactive<R>, Fault<R>> {
+        match make_safe(&mut self.rig) {
+            Ok(()) => Ok(Inactive { rig: self.rig }),
+            Err(e) => {
+                self.safe_error = Some(e);
+                Err(self)
+            }
+        }
+    }
+
+    /// Give the rig back (shutdown), outputs made safe once more.
+    pub fn into_rig(mut self) -> R {
+        let _ = make_safe(&mut self.rig);
+        self.rig
+    }
+}
+
+/// Any state, for a loop that switches between them at run time.
+#[derive(Debug)]
+pub enum Machine<R> {
+    /// Configured.
+    Configured(Configured<R>),
+    /// Calibrating.
+    Calibrating(Calibrating<R>),
+    /// Inactive.
+    Inactive(Inactive<R>),
+    /// Active (possibly stopping).
+    Active(Active<R>),
+    /// Fault.
+    Fault(Fault<R>),
+}
+
+impl<R: Rig> Machine<R> {
+    /// The state's name.
+    pub fn name(&self) -> StateName {
+        match self {
+            Machine::Configured(_) => StateName::Configured,
+            Machine::Calibrating(_) => StateName::Calibrating,
+            Machine::Inactive(_) => StateName::Inactive,
+            Machine::Active(a) => a.name(),
+            Machine::Fault(_) => StateName::Fault,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mock_rig::MockRig;
+    use hal_traits::{Channel, ChannelKind, FaultKind};
+
+    fn to_active(rig: MockRig) -> Active<MockRig> {
+        Configured::new(rig)
+            .unwrap()
+            .start_calibration()
+            .unwrap()
+            .accept()
+            .unwrap()
+            .activate()
+            .unwrap()
+    }
+
+    #[test]
+    fn every_entry_to_a_safe_state_nulls_then_disables() {
+        let rig = MockRig::default();
+        let log = rig.log();
+        let c = Configured::new(rig).unwrap();
+        {
+            let l = log.lock().unwrap();
+            assert_eq!(l.events, vec!["valves 0", "enable false"]);
+        }
+        let mut a = c
+            .start_calibration()
+            .unwrap()
+            .accept()
+            .unwrap()
+            .activate()
+            .unwrap();
+        a.write_valves(&ValveCommand::new([2.0; LEGS]).unwrap())
+            .unwrap();
+        let i = a.deactivate().unwrap();
+        let l = log.lock().unwrap().events.clone();
+        let tail: Vec<&str> = l.iter().rev().take(5).rev().map(|s| s.as_str()).collect();
+        assert_eq!(
+            tail,
+            vec![
+                "valves 0",
+                "enable true",
+                "valves 2",
+                "valves 0",
+                "enable false"
+            ]
+        );
+        drop(i);
+    }
+
+    #[test]
+    fn stop_latches_the_first_reason_and_reset_is_explicit() {
+        let rig = MockRig::default();
+        let log = rig.log();
+        let mut a = to_active(rig);
+        assert_eq!(a.name(), StateName::Active);
+        let first = FaultReason::FollowingError {
+            leg: 1,
+            error_m: 0.03,
+            max_m: 0.02,
+        };
+        a.begin_stop(first);
+        a.begin_stop(FaultReason::Operator);
+        assert_eq!(a.name(), StateName::Stopping);
+        // The park ramp still writes commands in Active.
+        a.write_valves(&ValveCommand::new([-1.0; LEGS]).unwrap())
+            .unwrap();
+        let f = a.stopped();
+        assert_eq!(f.reason(), first);
+        assert!(!log.lock().unwrap().enabled);
+        assert_eq!(log.lock().unwrap().last_valves, ValveCommand::NULL);
+        // Deactivating with a latched fault cannot skip Fault.
+        let mut a = to_active(MockRig::default());
+        a.begin_stop(FaultReason::Operator);
+        assert!(a.deactivate().is_err());
+        // Reset goes to Inactive, not Active.
+        let i: Inactive<MockRig> = f.reset().unwrap();
+        drop(i);
+    }
+
+    #[test]
+    fn a_failing_dac_still_drops_the_enable() {
+        let rig = MockRig::default();
+        let log = rig.log();
+        let mut a = to_active(rig);
+        log.lock().unwrap().fail_valves = true;
+        let e = a
+            .write_valves(&ValveCommand::new([3.0; LEGS]).unwrap())
+            .unwrap_err();
+        let f = a.trip(FaultReason::Hardware(e));
+        assert_eq!(
+            f.reason(),
+            FaultReason::Hardware(HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 0),
+                fault: FaultKind::Bus
+            })
+        );
+        // The null write failed too, but the enable went off.
+        assert!(f.safe_error().is_some());
+        assert!(!log.lock().unwrap().enabled);
+    }
+
+    #[test]
+    fn the_active_rig_view_cannot_enable() {
+        let rig = MockRig::default();
+        let log = rig.log();
+        let mut a = to_active(rig);
+        {
+            let mut r = a.rig();
+            r.set_valve_enable(false).unwrap();
+            assert!(!log.lock().unwrap().enabled);
+            r.set_valve_enable(true).unwrap();
+            assert!(!log.lock().unwrap().enabled, "the view must not re-enable");
+            r.write_valves(&ValveCommand::new([0.5; LEGS]).unwrap())
+                .unwrap();
+        }
+        assert_eq!(a.last_command().volts()[0], 0.5);
+    }
+}
