@@ -31,6 +31,8 @@ extern crate std;
 pub mod drivers;
 
 #[cfg(feature = "std")]
+pub mod calibration;
+#[cfg(feature = "std")]
 pub mod config;
 #[cfg(feature = "std")]
 pub mod gpio;

@@ -1,0 +1,680 @@
+//! LVDT calibration (the paper's Section 7): fit `y = a x + b` per leg from
+//! pairs of raw LVDT volts `x` and known leg lengths `y`, repeat a leg until
+//! its residual is under tolerance, and write `configs/calibration.toml`
+//! atomically, keeping the previous file as `calibration.toml.prev`.
+//!
+//! Reading the file is the controller's loader (`afc::calibration`); this module
+//! adds what the rig checks on top: the file's age.
+//!
+//! ```
+//! use hal_linux::calibration::fit_line;
+//! // Three points on y = 0.03 x + 1.3.
+//! let f = fit_line(&[-5.0, 0.0, 5.0], &[1.15, 1.30, 1.45]).unwrap();
+//! assert!((f.gain - 0.03).abs() < 1e-12 && (f.offset - 1.3).abs() < 1e-12);
+//! assert!(f.residual_rms < 1e-12);
+//! ```
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use hal_traits::LEGS;
+
+/// A least-squares line `y = gain * x + offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineFit {
+    /// Slope `a` (m/V for an LVDT).
+    pub gain: f64,
+    /// Intercept `b` (m).
+    pub offset: f64,
+    /// RMS of the residuals `y - (a x + b)`.
+    pub residual_rms: f64,
+    /// Largest |residual|.
+    pub residual_max: f64,
+    /// Points used.
+    pub points: usize,
+}
+
+/// A fit could not be made.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum FitError {
+    /// Fewer than three points (two always fit exactly: no residual to judge).
+    #[error("{0} points: a line fit with a residual needs at least 3")]
+    TooFewPoints(usize),
+    /// The x and y lists differ in length.
+    #[error("{x} x values but {y} y values")]
+    LengthMismatch {
+        /// x count.
+        x: usize,
+        /// y count.
+        y: usize,
+    },
+    /// A value is NaN or infinite.
+    #[error("point {0} is not finite")]
+    NotFinite(usize),
+    /// The x values do not spread (the leg did not move, or the sensor is dead).
+    #[error("the raw readings span only {span:.3e}: the leg did not move or the sensor is dead")]
+    Degenerate {
+        /// max(x) - min(x).
+        span: f64,
+    },
+}
+
+/// Least-squares fit of `y = a x + b` (centred sums, so large offsets do not
+/// cost precision).
+pub fn fit_line(x: &[f64], y: &[f64]) -> Result<LineFit, FitError> {
+    if x.len() != y.len() {
+        return Err(FitError::LengthMismatch {
+            x: x.len(),
+            y: y.len(),
+        });
+    }
+    let n = x.len();
+    if n < 3 {
+        return Err(FitError::TooFewPoints(n));
+    }
+    if let Some(i) = x
+        .iter()
+        .zip(y)
+        .position(|(a, b)| !a.is_finite() || !b.is_finite())
+    {
+        return Err(FitError::NotFinite(i));
+    }
+    let nf = n as f64;
+    let mx = x.iter().sum::<f64>() / nf;
+    let my = y.iter().sum::<f64>() / nf;
+    let sxx: f64 = x.iter().map(|v| (v - mx) * (v - mx)).sum();
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let span = x.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - x.iter().cloned().fold(f64::INFINITY, f64::min);
+    if span < 1e-6 * (1.0 + mx.abs()) || sxx <= 0.0 {
+        return Err(FitError::Degenerate { span });
+    }
+    let gain = sxy / sxx;
+    let offset = my - gain * mx;
+    let mut ss = 0.0;
+    let mut max = 0.0f64;
+    for (a, b) in x.iter().zip(y) {
+        let r = b - (gain * a + offset);
+        ss += r * r;
+        max = max.max(r.abs());
+    }
+    Ok(LineFit {
+        gain,
+        offset,
+        residual_rms: (ss / nf).sqrt(),
+        residual_max: max,
+        points: n,
+    })
+}
+
+/// The leg lengths a sweep visits: `points` evenly spaced between the end
+/// stops, `margin_m` inside them.
+pub fn sweep_targets(range_m: [f64; 2], margin_m: f64, points: u32) -> Vec<f64> {
+    let lo = range_m[0] + margin_m;
+    let hi = range_m[1] - margin_m;
+    let n = points.max(2);
+    (0..n)
+        .map(|k| lo + (hi - lo) * f64::from(k) / f64::from(n - 1))
+        .collect()
+}
+
+/// The repeat-until-tolerance bookkeeping over the six legs.
+#[derive(Debug, Clone)]
+pub struct Calibrator {
+    tolerance_rms_m: f64,
+    max_repeats: u32,
+    sweeps: u32,
+    fits: [Option<LineFit>; LEGS],
+    last_try: [Option<Result<LineFit, FitError>>; LEGS],
+}
+
+/// Calibration gave up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("calibration failed after {sweeps} sweeps: {}", describe(.legs))]
+pub struct CalibrationFailed {
+    /// Sweeps done.
+    pub sweeps: u32,
+    /// Per failing leg (0-based): its last fit or why there was none.
+    pub legs: Vec<(usize, Result<LineFit, FitError>)>,
+}
+
+fn describe(legs: &[(usize, Result<LineFit, FitError>)]) -> String {
+    legs.iter()
+        .map(|(l, r)| match r {
+            Ok(f) => format!("leg {} residual {:.3} mm RMS", l + 1, f.residual_rms * 1e3),
+            Err(e) => format!("leg {}: {e}", l + 1),
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+impl Calibrator {
+    /// Accept a leg when its residual RMS is below `tolerance_rms_m`; give up
+    /// after `max_repeats` sweeps.
+    pub fn new(tolerance_rms_m: f64, max_repeats: u32) -> Self {
+        Calibrator {
+            tolerance_rms_m,
+            max_repeats,
+            sweeps: 0,
+            fits: [None; LEGS],
+            last_try: [None; LEGS],
+        }
+    }
+
+    /// Legs still to calibrate (0-based).
+    pub fn pending(&self) -> Vec<usize> {
+        (0..LEGS).filter(|&l| self.fits[l].is_none()).collect()
+    }
+
+    /// Sweeps done so far.
+    pub fn sweeps(&self) -> u32 {
+        self.sweeps
+    }
+
+    /// Record one sweep: per leg the raw volts and the known lengths at each
+    /// position. Legs already accepted are ignored. Returns `Ok(true)` when all
+    /// six are accepted, `Ok(false)` when another sweep is needed, and the
+    /// failure when `max_repeats` sweeps are used up.
+    pub fn record_sweep(
+        &mut self,
+        raw_v: &[Vec<f64>; LEGS],
+        known_m: &[Vec<f64>; LEGS],
+    ) -> Result<bool, CalibrationFailed> {
+        self.sweeps += 1;
+        for leg in self.pending() {
+            let r = fit_line(&raw_v[leg], &known_m[leg]);
+            if let Ok(f) = r
+                && f.residual_rms < self.tolerance_rms_m
+            {
+                self.fits[leg] = Some(f);
+            }
+            self.last_try[leg] = Some(r);
+        }
+        let pending = self.pending();
+        if pending.is_empty() {
+            return Ok(true);
+        }
+        if self.sweeps >= self.max_repeats {
+            return Err(CalibrationFailed {
+                sweeps: self.sweeps,
+                legs: pending
+                    .into_iter()
+                    .map(|l| {
+                        (
+                            l,
+                            self.last_try[l].unwrap_or(Err(FitError::TooFewPoints(0))),
+                        )
+                    })
+                    .collect(),
+            });
+        }
+        Ok(false)
+    }
+
+    /// The accepted fits, once all six are in.
+    pub fn fits(&self) -> Option<[LineFit; LEGS]> {
+        let mut out = [LineFit {
+            gain: 0.0,
+            offset: 0.0,
+            residual_rms: 0.0,
+            residual_max: 0.0,
+            points: 0,
+        }; LEGS];
+        for (o, f) in out.iter_mut().zip(self.fits.iter()) {
+            *o = (*f)?;
+        }
+        Some(out)
+    }
+}
+
+/// The contents of `calibration.toml` (the format agreed in the project brief).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationRecord {
+    /// RFC 3339 UTC creation time.
+    pub created_utc: String,
+    /// Who made it.
+    pub source: String,
+    /// LVDT gain `a` per leg, m/V.
+    pub gain_m_per_v: [f64; LEGS],
+    /// LVDT offset `b` per leg, m.
+    pub offset_m: [f64; LEGS],
+    /// Fit residual RMS per leg, m.
+    pub residual_rms_m: [f64; LEGS],
+    /// Hall `k` per leg, N/A.
+    pub force_n_per_a: [f64; LEGS],
+    /// Hall `i0` per leg, A.
+    pub offset_a: [f64; LEGS],
+}
+
+fn list(v: &[f64; LEGS]) -> String {
+    // `{:?}` prints the shortest text that parses back to the same f64.
+    let items: Vec<String> = v.iter().map(|x| format!("{x:?}")).collect();
+    format!("[{}]", items.join(", "))
+}
+
+impl CalibrationRecord {
+    /// The file's text.
+    pub fn to_toml(&self) -> String {
+        format!(
+            "# What the controller believes about its sensors. Written by {source}.\n\
+             created_utc = \"{created}\"\n\
+             source = \"{source}\"\n\
+             \n\
+             [lvdt]                                  # leg length y = a x + b, x in volts\n\
+             gain_m_per_v = {gain}\n\
+             offset_m = {offset}\n\
+             residual_rms_m = {res}\n\
+             \n\
+             [hall]                                  # leg force F = k (i - i0), i in amperes\n\
+             force_n_per_a = {k}\n\
+             offset_a = {i0}\n",
+            source = self.source,
+            created = self.created_utc,
+            gain = list(&self.gain_m_per_v),
+            offset = list(&self.offset_m),
+            res = list(&self.residual_rms_m),
+            k = list(&self.force_n_per_a),
+            i0 = list(&self.offset_a),
+        )
+    }
+}
+
+/// Writing the calibration failed.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write {}: {what}: {source}", path.display())]
+pub struct WriteError {
+    /// The file being written.
+    pub path: PathBuf,
+    /// The step that failed.
+    pub what: &'static str,
+    /// The OS error.
+    pub source: std::io::Error,
+}
+
+/// `path` with `suffix` appended to its file name.
+pub fn sibling(path: &Path, suffix: &str) -> PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(suffix);
+    path.with_file_name(name)
+}
+
+/// Write `text` to `path` atomically: a temporary file in the same directory,
+/// flushed to disk, then renamed over `path`. If `path` existed, its old
+/// contents are kept as `<path>.prev` first. A reader sees either the old or
+/// the new file, never a partial one.
+pub fn write_atomic(path: &Path, text: &str) -> Result<(), WriteError> {
+    let err = |what, source| WriteError {
+        path: path.to_path_buf(),
+        what,
+        source,
+    };
+    let tmp = sibling(path, ".tmp");
+    {
+        let mut f =
+            std::fs::File::create(&tmp).map_err(|e| err("creating the temporary file", e))?;
+        f.write_all(text.as_bytes())
+            .map_err(|e| err("writing the temporary file", e))?;
+        f.sync_all()
+            .map_err(|e| err("flushing the temporary file", e))?;
+    }
+    if path.exists() {
+        std::fs::copy(path, sibling(path, ".prev"))
+            .map_err(|e| err("keeping the previous file as .prev", e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| err("renaming the temporary file into place", e))?;
+    if let Some(dir) = path.parent()
+        && let Ok(d) = std::fs::File::open(if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        })
+    {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// RFC 3339 UTC text (`2026-12-12T08:30:00Z`) for a time.
+pub fn rfc3339_utc(t: SystemTime) -> String {
+    let secs = t
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    let (y, m, d) = civil_from_days(days);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+/// Parse RFC 3339 (`YYYY-MM-DDTHH:MM:SS[.frac](Z|+HH:MM|-HH:MM)`).
+pub fn parse_rfc3339(s: &str) -> Option<SystemTime> {
+    let b = s.trim().as_bytes();
+    let num = |r: core::ops::Range<usize>| -> Option<i64> {
+        let t = core::str::from_utf8(b.get(r)?).ok()?;
+        if !t.bytes().all(|c| c.is_ascii_digit()) {
+            return None;
+        }
+        t.parse().ok()
+    };
+    let (y, mo, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
+    let (h, mi, sec) = (num(11..13)?, num(14..16)?, num(17..19)?);
+    if b.get(4) != Some(&b'-')
+        || b.get(7) != Some(&b'-')
+        || !matches!(b.get(10), Some(b'T' | b't' | b' '))
+    {
+        return None;
+    }
+    if !(1..=12).contains(&mo) || !(1..=31).contains(&d) || h > 23 || mi > 59 || sec > 60 {
+        return None;
+    }
+    let mut i = 19;
+    let mut frac = 0.0;
+    if b.get(i) == Some(&b'.') {
+        let start = i + 1;
+        i = start;
+        while b.get(i).is_some_and(|c| c.is_ascii_digit()) {
+            i += 1;
+        }
+        frac = format!("0.{}", core::str::from_utf8(b.get(start..i)?).ok()?)
+            .parse()
+            .ok()?;
+    }
+    let offset_s = match b.get(i) {
+        Some(b'Z' | b'z') if i + 1 == b.len() => 0,
+        Some(c @ (b'+' | b'-')) if i + 6 == b.len() => {
+            let oh = num(i + 1..i + 3)?;
+            let om = num(i + 4..i + 6)?;
+            let o = oh * 3600 + om * 60;
+            if *c == b'+' { o } else { -o }
+        }
+        _ => return None,
+    };
+    let secs = days_from_civil(y, mo, d) * 86_400 + h * 3600 + mi * 60 + sec - offset_s;
+    if secs < 0 {
+        return None;
+    }
+    Some(UNIX_EPOCH + Duration::from_secs(secs as u64) + Duration::from_secs_f64(frac))
+}
+
+// Howard Hinnant's civil-calendar algorithms (proleptic Gregorian).
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+fn civil_from_days(z: i64) -> (i64, i64, i64) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    (if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+/// The calibration's timestamp is not acceptable.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AgeError {
+    /// Not RFC 3339.
+    #[error("created_utc = {0:?} is not an RFC 3339 time")]
+    Unparsable(String),
+    /// Older than allowed.
+    #[error("calibration is {:.1} days old (created {created}), the limit is {:.1} days: run `afc-rig calibrate`", age_s / 86_400.0, max_s / 86_400.0)]
+    TooOld {
+        /// When it was made.
+        created: String,
+        /// Its age, s.
+        age_s: f64,
+        /// The limit, s.
+        max_s: f64,
+    },
+    /// Made more than a day in the future: the clock or the file is wrong.
+    #[error("calibration claims to be made {:.1} days in the future (created {created}): check the system clock", ahead_s / 86_400.0)]
+    InTheFuture {
+        /// When it claims to be made.
+        created: String,
+        /// How far ahead, s.
+        ahead_s: f64,
+    },
+}
+
+/// Refuse a calibration older than `max_age_s` at time `now`.
+pub fn check_age(created_utc: &str, now: SystemTime, max_age_s: f64) -> Result<(), AgeError> {
+    let t = parse_rfc3339(created_utc).ok_or_else(|| AgeError::Unparsable(created_utc.into()))?;
+    match now.duration_since(t) {
+        Ok(age) => {
+            let age_s = age.as_secs_f64();
+            if age_s > max_age_s {
+                return Err(AgeError::TooOld {
+                    created: created_utc.into(),
+                    age_s,
+                    max_s: max_age_s,
+                });
+            }
+            Ok(())
+        }
+        Err(e) => {
+            let ahead_s = e.duration().as_secs_f64();
+            if ahead_s > 86_400.0 {
+                return Err(AgeError::InTheFuture {
+                    created: created_utc.into(),
+                    ahead_s,
+                });
+            }
+            Ok(())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn fit_recovers_a_noisy_line_and_its_residual() {
+        // y = 0.0297 x + 1.3021 plus a known +-e alternating error.
+        let e = 1e-4;
+        let x: Vec<f64> = (0..8).map(|k| -9.0 + 18.0 * k as f64 / 7.0).collect();
+        let y: Vec<f64> = x
+            .iter()
+            .enumerate()
+            .map(|(k, x)| 0.0297 * x + 1.3021 + if k % 2 == 0 { e } else { -e })
+            .collect();
+        let f = fit_line(&x, &y).unwrap();
+        assert!((f.gain - 0.0297).abs() < 2e-5, "{f:?}");
+        assert!((f.offset - 1.3021).abs() < 2e-4, "{f:?}");
+        // Alternating +-e about the line: RMS residual close to e.
+        assert!((f.residual_rms - e).abs() < 0.1 * e, "{f:?}");
+    }
+
+    #[test]
+    fn fit_refuses_bad_input() {
+        assert_eq!(
+            fit_line(&[1.0, 2.0], &[1.0, 2.0]),
+            Err(FitError::TooFewPoints(2))
+        );
+        assert_eq!(
+            fit_line(&[1.0, 2.0, 3.0], &[1.0, 2.0]),
+            Err(FitError::LengthMismatch { x: 3, y: 2 })
+        );
+        assert_eq!(
+            fit_line(&[1.0, f64::NAN, 3.0], &[1.0, 2.0, 3.0]),
+            Err(FitError::NotFinite(1))
+        );
+        assert!(matches!(
+            fit_line(&[2.0, 2.0, 2.0], &[1.0, 1.1, 1.2]),
+            Err(FitError::Degenerate { .. })
+        ));
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn exact_lines_fit_exactly(a in 0.005f64..0.1, b in 0.5f64..2.0, n in 3usize..12) {
+            let x: Vec<f64> = (0..n).map(|k| -10.0 + 20.0 * k as f64 / (n - 1) as f64).collect();
+            let y: Vec<f64> = x.iter().map(|x| a * x + b).collect();
+            let f = fit_line(&x, &y).unwrap();
+            prop_assert!((f.gain - a).abs() < 1e-12);
+            prop_assert!((f.offset - b).abs() < 1e-12);
+            prop_assert!(f.residual_rms < 1e-12);
+        }
+    }
+
+    #[test]
+    fn targets_span_the_stroke_inside_the_margins() {
+        let t = sweep_targets([1.0, 1.6], 0.04, 7);
+        assert_eq!(t.len(), 7);
+        assert!((t[0] - 1.04).abs() < 1e-12 && (t[6] - 1.56).abs() < 1e-12);
+        assert!((t[3] - 1.30).abs() < 1e-12);
+    }
+
+    fn sweep(noise: [f64; LEGS]) -> ([Vec<f64>; LEGS], [Vec<f64>; LEGS]) {
+        let t = sweep_targets([1.0, 1.6], 0.04, 7);
+        let mut raw: [Vec<f64>; LEGS] = Default::default();
+        let mut known: [Vec<f64>; LEGS] = Default::default();
+        for leg in 0..LEGS {
+            for (k, y) in t.iter().enumerate() {
+                let x =
+                    (y - 1.30) / 0.03 + if k % 2 == 0 { noise[leg] } else { -noise[leg] } / 0.03;
+                raw[leg].push(x);
+                known[leg].push(*y);
+            }
+        }
+        (raw, known)
+    }
+
+    #[test]
+    fn only_the_bad_leg_is_repeated_and_failure_names_it() {
+        let mut c = Calibrator::new(0.5e-3, 3);
+        // Leg 4 has 1 mm of scatter, the others 0.1 mm.
+        let mut n = [1e-4; LEGS];
+        n[3] = 1e-3;
+        let (r, k) = sweep(n);
+        assert_eq!(c.record_sweep(&r, &k), Ok(false));
+        assert_eq!(c.pending(), vec![3]);
+        // Second sweep: leg 4 is fine now.
+        let (r, k) = sweep([1e-4; LEGS]);
+        assert_eq!(c.record_sweep(&r, &k), Ok(true));
+        assert_eq!(c.sweeps(), 2);
+        let fits = c.fits().unwrap();
+        assert!(fits.iter().all(|f| (f.gain - 0.03).abs() < 1e-3));
+
+        let mut c = Calibrator::new(0.5e-3, 2);
+        let (r, k) = sweep(n);
+        assert_eq!(c.record_sweep(&r, &k), Ok(false));
+        let e = c.record_sweep(&r, &k).unwrap_err();
+        assert_eq!(e.sweeps, 2);
+        assert_eq!(e.legs.len(), 1);
+        assert!(e.to_string().contains("leg 4 residual"), "{e}");
+        assert!(c.fits().is_none());
+    }
+
+    #[test]
+    fn the_file_round_trips_through_toml() {
+        let r = CalibrationRecord {
+            created_utc: "2026-12-12T08:30:00Z".into(),
+            source: "afc-rig calibrate".into(),
+            gain_m_per_v: [0.0301, 0.0299, 0.03, 0.030_05, 0.029_95, 0.1 + 0.2],
+            offset_m: [1.301, 1.299, 1.3, 1.3005, 1.2995, 1.3],
+            residual_rms_m: [1e-5, 2e-5, 0.0, 0.0, 0.0, 3.2e-4],
+            force_n_per_a: [2000.0; LEGS],
+            offset_a: [0.0, 0.01, -0.01, 0.0, 0.0, 0.0],
+        };
+        let v: toml::Table = toml::from_str(&r.to_toml()).unwrap();
+        let g: Vec<f64> = v["lvdt"]["gain_m_per_v"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_float().unwrap())
+            .collect();
+        assert_eq!(g, r.gain_m_per_v.to_vec(), "exact round trip");
+        assert_eq!(v["created_utc"].as_str(), Some("2026-12-12T08:30:00Z"));
+        assert_eq!(v["hall"]["offset_a"].as_array().unwrap().len(), 6);
+    }
+
+    #[test]
+    fn atomic_write_keeps_previous() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("calibration.toml");
+        write_atomic(&p, "first\n").unwrap();
+        assert!(!sibling(&p, ".prev").exists());
+        write_atomic(&p, "second\n").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "second\n");
+        assert_eq!(
+            std::fs::read_to_string(sibling(&p, ".prev")).unwrap(),
+            "first\n"
+        );
+        assert!(!sibling(&p, ".tmp").exists());
+        let e = write_atomic(&d.path().join("no/such/dir/c.toml"), "x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("creating the temporary file"), "{e}");
+    }
+
+    #[test]
+    fn rfc3339_both_ways() {
+        let t = UNIX_EPOCH + Duration::from_secs(1_797_065_400); // 2026-12-12T08:50:00Z
+        assert_eq!(rfc3339_utc(t), "2026-12-12T08:50:00Z");
+        assert_eq!(parse_rfc3339("2026-12-12T08:50:00Z"), Some(t));
+        assert_eq!(parse_rfc3339("2026-12-12T10:50:00+02:00"), Some(t));
+        assert_eq!(
+            parse_rfc3339("2026-12-12T08:50:00.5Z"),
+            Some(t + Duration::from_millis(500))
+        );
+        assert_eq!(parse_rfc3339("1970-01-01T00:00:00Z"), Some(UNIX_EPOCH));
+        assert_eq!(
+            parse_rfc3339("2024-02-29T00:00:00Z")
+                .map(rfc3339_utc)
+                .as_deref(),
+            Some("2024-02-29T00:00:00Z")
+        );
+        for bad in [
+            "2026-13-01T00:00:00Z",
+            "2026-12-12 08:50",
+            "yesterday",
+            "2026-12-12T08:50:00",
+        ] {
+            assert_eq!(parse_rfc3339(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn age_check() {
+        let now = parse_rfc3339("2026-12-12T00:00:00Z").unwrap();
+        let day = 86_400.0;
+        assert!(check_age("2026-12-01T00:00:00Z", now, 30.0 * day).is_ok());
+        let e = check_age("2026-10-01T00:00:00Z", now, 30.0 * day).unwrap_err();
+        assert!(matches!(e, AgeError::TooOld { .. }));
+        assert!(e.to_string().contains("72.0 days old"), "{e}");
+        assert!(matches!(
+            check_age("2027-01-01T00:00:00Z", now, 30.0 * day),
+            Err(AgeError::InTheFuture { .. })
+        ));
+        assert!(
+            check_age("2026-12-12T06:00:00Z", now, 30.0 * day).is_ok(),
+            "a few hours of clock skew is fine"
+        );
+        assert!(matches!(
+            check_age("soon", now, day),
+            Err(AgeError::Unparsable(_))
+        ));
+    }
+}
