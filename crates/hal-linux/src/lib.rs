@@ -43,6 +43,8 @@ pub mod lifecycle;
 #[cfg(feature = "std")]
 pub mod mock_rig;
 #[cfg(feature = "std")]
+pub mod rt;
+#[cfg(feature = "std")]
 pub mod spi_rig;
 #[cfg(feature = "std")]
 pub mod supervisor;
