@@ -6,6 +6,8 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod kin;
+
 /// The project's tasks.
 #[derive(Parser)]
 #[command(name = "cargo xtask", version, about)]
@@ -18,11 +20,14 @@ struct Cli {
 enum Task {
     /// Run the paper's controller comparison in simulation.
     Sim,
+    /// Kinematics of the platform: ik, fk, jacobian, workspace.
+    Kin(kin::KinArgs),
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
+        Task::Kin(args) => kin::run(args),
         Task::Sim => {
             anyhow::bail!("`cargo xtask sim` is not implemented yet (see the open issues)")
         }

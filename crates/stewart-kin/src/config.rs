@@ -18,7 +18,11 @@ pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 
 /// A configuration file refused: which file, which key, on which line, and why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{file}{}: key `{key}`: {reason}", .line.map(|l| format!(":{l}")).unwrap_or_default())]
+#[error(
+    "{file}{}: {}{reason}",
+    .line.map(|l| format!(":{l}")).unwrap_or_default(),
+    if .key.is_empty() { String::new() } else { format!("key `{}`: ", .key) }
+)]
 pub struct ConfigError {
     /// The file (or the name given to [`PlatformConfig::from_toml_str`]).
     pub file: String,

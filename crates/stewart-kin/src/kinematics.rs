@@ -28,7 +28,7 @@ pub enum KinError {
     },
     /// A leg is outside its stroke; the leg reported is the one furthest out.
     #[error(
-        "leg {} is {:.2} mm too {}: length {:.5} m, stroke {} m to {} m",
+        "leg {} is {:.2} mm too {}: length {:.5} m, stroke {:.3} m to {:.3} m",
         .leg + 1,
         1e3 * out_of_stroke_m(*.length_m, *.min_length_m, *.max_length_m).abs(),
         if *.length_m > *.max_length_m { "long" } else { "short" },
