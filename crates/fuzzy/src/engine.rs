@@ -3,6 +3,7 @@
 use crate::error::FuzzyError;
 use crate::membership::{Membership, OutputTerm};
 use crate::name::Name;
+use num_traits::Float;
 
 /// Marker for "this input does not appear in the rule" / "no consequent".
 const NONE: u8 = u8::MAX;
@@ -99,18 +100,24 @@ impl<const NT: usize> InputVariable<NT> {
         if raw.is_nan() {
             return Err(FuzzyError::NotANumber { input: self.name });
         }
-        if raw < self.min || raw > self.max {
-            match self.policy {
-                OutOfRange::Clamp => Ok(raw.clamp(self.min, self.max)),
-                OutOfRange::Refuse => Err(FuzzyError::OutOfRange {
-                    input: self.name,
-                    value: raw,
-                    min: self.min,
-                    max: self.max,
-                }),
+        match self.policy {
+            // Branch-free clamp (maxsd / minsd).
+            OutOfRange::Clamp => {
+                let v = if raw > self.min { raw } else { self.min };
+                Ok(if v < self.max { v } else { self.max })
             }
-        } else {
-            Ok(raw)
+            OutOfRange::Refuse => {
+                if raw < self.min || raw > self.max {
+                    Err(FuzzyError::OutOfRange {
+                        input: self.name,
+                        value: raw,
+                        min: self.min,
+                        max: self.max,
+                    })
+                } else {
+                    Ok(raw)
+                }
+            }
         }
     }
 }
@@ -216,6 +223,128 @@ fn set_bit<const NW: usize>(set: &mut RuleSet<NW>, bit: usize) {
     }
 }
 
+/// A membership function pre-processed for branch-free evaluation.
+///
+/// Piecewise-linear terms (trapezoids, triangles) without vertical edges:
+/// `rise = (x - a) ra + rb`, `fall = (d - x) fd + fb`,
+/// `mu = clamp(min(rise, fall), 0, 1)`. An open shoulder has slope 0 and
+/// offset 1. The reciprocal slopes carry a relative bias of 4 ulp so that the
+/// plateau corners `b`, `c` evaluate to exactly 1 (the feet `a`, `d` give
+/// exactly 0); between corners the result is within a few ulp of
+/// [`Membership::degree`]. A vertical edge (`a == b` or `c == d`) is a slope of
+/// 1e300 with offset 1: 1 at and beyond the corner, 0 once `x` is more than
+/// 1e-300 outside it (the exact step differs only for `|x - a| < 1e-300`).
+/// No branch is taken on `x`.
+#[derive(Clone, Copy, Debug)]
+enum Compiled {
+    Linear {
+        a: f64,
+        ra: f64,
+        rb: f64,
+        d: f64,
+        fd: f64,
+        fb: f64,
+    },
+    Gaussian {
+        mean: f64,
+        inv_sigma: f64,
+    },
+    Bell {
+        center: f64,
+        inv_width: f64,
+        two_slope: f64,
+    },
+}
+
+impl Compiled {
+    /// A term that is never active (for unused slots).
+    const ZERO: Compiled = Compiled::Linear {
+        a: 0.0,
+        ra: 0.0,
+        rb: 0.0,
+        d: 0.0,
+        fd: 0.0,
+        fb: 0.0,
+    };
+
+    fn new(m: &Membership) -> Compiled {
+        const BIAS: f64 = 1.0 + 4.0 * f64::EPSILON;
+        // Slope of a vertical edge: a step within 1e-300 of its corner.
+        const STEP: f64 = 1e300;
+        let linear = |a: f64, b: f64, c: f64, d: f64| {
+            let (a, ra, rb) = if !a.is_finite() {
+                (0.0, 0.0, 1.0)
+            } else if a == b {
+                (a, STEP, 1.0)
+            } else {
+                (a, BIAS / (b - a), 0.0)
+            };
+            let (d, fd, fb) = if !d.is_finite() {
+                (0.0, 0.0, 1.0)
+            } else if c == d {
+                (d, STEP, 1.0)
+            } else {
+                (d, BIAS / (d - c), 0.0)
+            };
+            Compiled::Linear {
+                a,
+                ra,
+                rb,
+                d,
+                fd,
+                fb,
+            }
+        };
+        match *m {
+            Membership::Trapezoid { a, b, c, d } => linear(a, b, c, d),
+            Membership::Triangle { a, b, c } => linear(a, b, b, c),
+            Membership::Gaussian { mean, sigma } => Compiled::Gaussian {
+                mean,
+                inv_sigma: 1.0 / sigma,
+            },
+            Membership::Bell {
+                center,
+                width,
+                slope,
+            } => Compiled::Bell {
+                center,
+                inv_width: 1.0 / width,
+                two_slope: 2.0 * slope,
+            },
+        }
+    }
+
+    #[inline(always)]
+    fn degree(&self, x: f64) -> f64 {
+        match *self {
+            Compiled::Linear {
+                a,
+                ra,
+                rb,
+                d,
+                fd,
+                fb,
+            } => {
+                let rise = (x - a) * ra + rb;
+                let fall = (d - x) * fd + fb;
+                rise.min(fall).clamp(0.0, 1.0)
+            }
+            Compiled::Gaussian { mean, inv_sigma } => {
+                let z = (x - mean) * inv_sigma;
+                Float::exp(-0.5 * z * z)
+            }
+            Compiled::Bell {
+                center,
+                inv_width,
+                two_slope,
+            } => {
+                let z = Float::abs((x - center) * inv_width);
+                1.0 / (1.0 + Float::powf(z, two_slope))
+            }
+        }
+    }
+}
+
 /// A Takagi-Sugeno fuzzy system with fixed capacity, evaluated without
 /// allocation.
 ///
@@ -257,6 +386,12 @@ pub struct Engine<
     dont_care: [RuleSet<NW>; NI],
     /// Rules that exist.
     present: RuleSet<NW>,
+    /// Hot copy of the input terms for evaluation.
+    compiled: [[Compiled; NT]; NI],
+    /// Hot copy of the constant consequents (linear ones are computed per call).
+    constant_y: [[f64; NT]; NO],
+    /// Whether any consequent is linear.
+    has_linear: bool,
 }
 
 impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const NW: usize>
@@ -286,6 +421,9 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             masks: [[[0; NW]; NT]; NI],
             dont_care: [[0; NW]; NI],
             present: [0; NW],
+            compiled: [[Compiled::ZERO; NT]; NI],
+            constant_y: [[0.0; NT]; NO],
+            has_linear: false,
         })
     }
 
@@ -407,6 +545,13 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
         };
         *n = term_name;
         *m = membership;
+        if let Some(slot) = self
+            .compiled
+            .get_mut(input)
+            .and_then(|terms| terms.get_mut(index))
+        {
+            *slot = Compiled::new(&membership);
+        }
         var.n_terms += 1;
         Ok(index)
     }
@@ -493,6 +638,18 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
         };
         *n = term_name;
         *t = term;
+        match term {
+            OutputTerm::Constant(v) => {
+                if let Some(slot) = self
+                    .constant_y
+                    .get_mut(output)
+                    .and_then(|ys| ys.get_mut(index))
+                {
+                    *slot = v;
+                }
+            }
+            OutputTerm::Linear { .. } => self.has_linear = true,
+        }
         var.n_terms += 1;
         Ok(index)
     }
@@ -602,22 +759,24 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
                 got: outputs.len(),
             });
         }
+        // Memberships once per input; the active rule set is the AND over inputs
+        // of (rules not mentioning the input | rules on a term with mu > 0).
         let mut x = [0.0f64; NI];
         let mut mu = [[0.0f64; NT]; NI];
         let mut active = self.present;
-        for ((((var, &raw), xi), mu_i), (masks_i, dont_care_i)) in self
+        for (((((var, &raw), xi), mu_i), compiled_i), (masks_i, dont_care_i)) in self
             .inputs
             .iter()
             .zip(inputs)
             .zip(x.iter_mut())
             .zip(mu.iter_mut())
+            .zip(self.compiled.iter())
             .zip(self.masks.iter().zip(self.dont_care.iter()))
         {
             let v = var.accept(raw)?;
             *xi = v;
             let mut acc = *dont_care_i;
-            for ((term, m), mask) in var
-                .terms
+            for ((term, m), mask) in compiled_i
                 .iter()
                 .take(var.n_terms)
                 .zip(mu_i.iter_mut())
@@ -625,10 +784,10 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             {
                 let degree = term.degree(v);
                 *m = degree;
-                if degree > 0.0 {
-                    for (a, b) in acc.iter_mut().zip(mask.iter()) {
-                        *a |= *b;
-                    }
+                // Branch-free: all ones if the term is active, else zero.
+                let on = 0u64.wrapping_sub(u64::from(degree > 0.0));
+                for (a, b) in acc.iter_mut().zip(mask.iter()) {
+                    *a |= *b & on;
                 }
             }
             for (a, b) in active.iter_mut().zip(acc.iter()) {
@@ -636,13 +795,33 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             }
         }
 
-        // Consequent values, once per term (linear terms depend on x).
-        let mut y = [[0.0f64; NT]; NO];
-        for (var, y_o) in self.outputs.iter().take(self.n_outputs).zip(y.iter_mut()) {
-            for (term, y_t) in var.terms.iter().take(var.n_terms).zip(y_o.iter_mut()) {
-                *y_t = term.value(&x);
+        // Consequent values: constants are stored; linear terms depend on x.
+        let mut linear_y = [[0.0f64; NT]; NO];
+        let y: &[[f64; NT]; NO] = if self.has_linear {
+            for ((var, y_o), c_o) in self
+                .outputs
+                .iter()
+                .take(self.n_outputs)
+                .zip(linear_y.iter_mut())
+                .zip(self.constant_y.iter())
+            {
+                for ((term, y_t), c_t) in var
+                    .terms
+                    .iter()
+                    .take(var.n_terms)
+                    .zip(y_o.iter_mut())
+                    .zip(c_o.iter())
+                {
+                    *y_t = match term {
+                        OutputTerm::Constant(_) => *c_t,
+                        linear => linear.value(&x),
+                    };
+                }
             }
-        }
+            &linear_y
+        } else {
+            &self.constant_y
+        };
 
         let mut num = [0.0f64; NO];
         let mut den = [0.0f64; NO];

@@ -178,6 +178,8 @@ pub struct TunerCore {
     settings: TunerSettings,
     /// `slot[k]`: engine input index of quantity k (position, velocity, torque).
     slot: [usize; 3],
+    /// Reciprocal scales, 1/m, s/m, 1/N.
+    inv_scale: [f64; 3],
 }
 
 impl TunerCore {
@@ -216,6 +218,11 @@ impl TunerCore {
             engine,
             settings,
             slot,
+            inv_scale: [
+                1.0 / settings.position_scale_m,
+                1.0 / settings.velocity_scale_m_per_s,
+                1.0 / settings.torque_scale_n,
+            ],
         })
     }
 
@@ -234,9 +241,9 @@ impl TunerCore {
     #[inline]
     pub fn normalise(&self, mean: [f64; 3]) -> [f64; 3] {
         [
-            mean[0] / self.settings.position_scale_m,
-            mean[1] / self.settings.velocity_scale_m_per_s,
-            Float::abs(mean[2]) / self.settings.torque_scale_n,
+            mean[0] * self.inv_scale[0],
+            mean[1] * self.inv_scale[1],
+            Float::abs(mean[2]) * self.inv_scale[2],
         ]
     }
 

@@ -1,0 +1,80 @@
+//! The 45-rule tuner: one evaluation, and the six-leg tuner with its windows.
+//!
+//! Targets (issue 4): <= 50 ns per evaluation, <= 400 ns for six legs with
+//! windows; fuzzylite 7.0 takes 3.6-4.0 us per evaluation of this shape.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+
+const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+
+/// Deterministic inputs spread over (and a little beyond) the universes, so
+/// every branch of the memberships is taken and the branch predictor is not
+/// flattered by a fixed point.
+fn inputs(n: usize) -> Vec<[f64; 3]> {
+    let mut s = 0x1234_5678_9abc_def0u64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let engine = fuzzy::TunerEngine::from_toml_str(TUNER_TOML).expect("tuner config");
+    let xs = inputs(4096);
+
+    let mut g = c.benchmark_group("tuner_45_rules");
+    g.bench_function("evaluate_fixed_point", |b| {
+        let x = [0.25, -0.6, 0.25];
+        b.iter(|| engine.evaluate_one(black_box(&x)))
+    });
+    g.bench_function("evaluate_varied_inputs", |b| {
+        let mut k = 0usize;
+        b.iter(|| {
+            k = (k + 1) & 4095;
+            engine.evaluate_one(black_box(&xs[k]))
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("tuner_with_window");
+    g.bench_function("one_leg_push_and_output", |b| {
+        let mut tuner = fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner config");
+        let mut k = 0usize;
+        b.iter(|| {
+            k = (k + 1) & 4095;
+            let [p, v, t] = xs[k];
+            tuner.push(p * 0.02, v * 0.1, t * 2000.0).ok();
+            tuner.output()
+        })
+    });
+    g.bench_function("six_legs_push_all_and_outputs", |b| {
+        let mut six = fuzzy::SixLegTuner::from_toml_str(TUNER_TOML).expect("tuner config");
+        let mut k = 0usize;
+        b.iter(|| {
+            k = (k + 6) & 4095;
+            let mut p = [0.0; 6];
+            let mut v = [0.0; 6];
+            let mut t = [0.0; 6];
+            for leg in 0..6 {
+                let x = xs[(k + leg) & 4095];
+                p[leg] = x[0] * 0.02;
+                v[leg] = x[1] * 0.1;
+                t[leg] = x[2] * 2000.0;
+            }
+            six.push_all(black_box(&p), black_box(&v), black_box(&t))
+                .ok();
+            six.outputs()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
