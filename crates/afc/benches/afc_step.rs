@@ -1,0 +1,48 @@
+//! One full AFC period for six legs: forward kinematics (warm-started), the
+//! velocity filter, the regressor, the adaptive law and its update, six
+//! actuator inversions and six fuzzy evaluations (windows included).
+
+use afc::{Controller, ControllerKind, ControlOutput, Estimate, ReferenceSample, Setup};
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+use stewart_kin::{Pose, Vector6};
+
+fn bench(c: &mut Criterion) {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+    let setup = Setup::load(dir).expect("configs load");
+    let period = 0.01;
+    let err = setup.model_error(None);
+    let geometry = *setup.geometry();
+    let mut group = c.benchmark_group("afc");
+    for kind in ControllerKind::ALL {
+        let mut ctl = setup.controller(kind, period, &err).expect("controller");
+        let mut est = setup.estimator(period).expect("estimator");
+        let mut e = Estimate::default();
+        let mut out = ControlOutput::default();
+        let home = geometry.home();
+        let mut k = 0u64;
+        group.bench_function(format!("{kind}_full_step_six_legs"), |b| {
+            b.iter(|| {
+                // A pose 10 ms further along a 0.5 Hz heave sine each time.
+                k += 1;
+                let t = (k % 200) as f64 * period;
+                let dz = 0.05 * (std::f64::consts::TAU * 0.5 * t).sin();
+                let pose = Pose::new(0.0, 0.0, home.position_m.z + dz, 0.0, 0.0, 0.0);
+                let legs = geometry.leg_lengths(&pose).expect("ik");
+                est.update(black_box(&legs), &Vector6::repeat(400.0), None, &mut e)
+                    .expect("estimate");
+                let mut r = ReferenceSample {
+                    q: pose.to_vector(),
+                    ..Default::default()
+                };
+                r.leg_length_m = legs;
+                ctl.step(black_box(&e), &r, &mut out).expect("step");
+                black_box(&out);
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
