@@ -3,6 +3,9 @@
 //! The alias in `.cargo/config.toml` runs this binary in the release profile, so
 //! simulations and numerics never run in a debug build.
 
+mod sim;
+mod sim_plot;
+
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
@@ -17,14 +20,12 @@ struct Cli {
 #[derive(Subcommand)]
 enum Task {
     /// Run the paper's controller comparison in simulation.
-    Sim,
+    Sim(sim::SimArgs),
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
-        Task::Sim => {
-            anyhow::bail!("`cargo xtask sim` is not implemented yet (see the open issues)")
-        }
+        Task::Sim(args) => sim::run(args),
     }
 }

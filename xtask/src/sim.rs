@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use afc::{
-    ControlOutput, Controller, ControllerKind, Estimate, Observer, Record, ReferenceSample,
-    Scenario, ScenarioKind, Setup,
+    ControlOutput, ControllerKind, Estimate, Observer, Record, ReferenceSample, Scenario,
+    ScenarioKind, Setup,
 };
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -99,7 +99,8 @@ impl LegSensors for TruthRig {
     fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
         if self.truths.len() < self.truths.capacity() {
             let p = self.inner.plant();
-            self.truths.push((a6(&p.pose().to_vector()), p.legs().lengths_m));
+            self.truths
+                .push((a6(&p.pose().to_vector()), p.legs().lengths_m));
         }
         self.inner.read_lvdt_v(out)
     }
@@ -276,11 +277,20 @@ pub fn run_one(
 }
 
 fn rms(sum_sq: f64, n: usize) -> f64 {
-    if n == 0 { 0.0 } else { (sum_sq / n as f64).sqrt() }
+    if n == 0 {
+        0.0
+    } else {
+        (sum_sq / n as f64).sqrt()
+    }
 }
 
 /// Compute the metrics of a run.
-pub fn metrics(rows: &[Row], scenario: &Scenario, kind: ControllerKind, model_error: f64) -> Metrics {
+pub fn metrics(
+    rows: &[Row],
+    scenario: &Scenario,
+    kind: ControllerKind,
+    model_error: f64,
+) -> Metrics {
     let (mut leg_sq, mut leg_max, mut leg_n) = (0.0, 0.0_f64, 0);
     let (mut pos_sq, mut pos_max, mut att_sq, mut att_max) = (0.0, 0.0_f64, 0.0, 0.0_f64);
     let (mut u_sq, mut sat, mut u_n) = (0.0, 0usize, 0usize);
@@ -296,15 +306,21 @@ pub fn metrics(rows: &[Row], scenario: &Scenario, kind: ControllerKind, model_er
             }
             u_n += 1;
         }
-        let dp: f64 = (0..3).map(|k| (r.q_true[k] - r.q_d[k]).powi(2)).sum::<f64>();
-        let da: f64 = (3..6).map(|k| (r.q_true[k] - r.q_d[k]).powi(2)).sum::<f64>();
+        let dp: f64 = (0..3)
+            .map(|k| (r.q_true[k] - r.q_d[k]).powi(2))
+            .sum::<f64>();
+        let da: f64 = (3..6)
+            .map(|k| (r.q_true[k] - r.q_d[k]).powi(2))
+            .sum::<f64>();
         pos_sq += dp;
         att_sq += da;
         pos_max = pos_max.max(dp.sqrt());
         att_max = att_max.max(da.sqrt());
     }
     let (mut rise, mut settle, mut over) = (None, None, None);
-    if let (ScenarioKind::Step, afc::Trajectory::Step { from, to, at_s }) = (scenario.kind, scenario.trajectory) {
+    if let (ScenarioKind::Step, afc::Trajectory::Step { from, to, at_s }) =
+        (scenario.kind, scenario.trajectory)
+    {
         // The axis that steps most.
         let axis = (0..6)
             .max_by(|&a, &b| (to[a] - from[a]).abs().total_cmp(&(to[b] - from[b]).abs()))
@@ -347,7 +363,11 @@ pub fn metrics(rows: &[Row], scenario: &Scenario, kind: ControllerKind, model_er
         settling_time_s: settle,
         overshoot_pct: over,
         valve_rms_v: rms(u_sq, u_n),
-        saturation_fraction: if u_n == 0 { 0.0 } else { sat as f64 / u_n as f64 },
+        saturation_fraction: if u_n == 0 {
+            0.0
+        } else {
+            sat as f64 / u_n as f64
+        },
         completed: true,
         error: None,
         wall_s: 0.0,
@@ -366,8 +386,17 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
         }
     }
     for g in [
-        "leg_ref_m", "leg_true_m", "leg_meas_m", "leg_err_mm", "force_n", "force_desired_n",
-        "valve_v", "valve_requested_v", "u_a_v", "u_f_v", "fuzzy",
+        "leg_ref_m",
+        "leg_true_m",
+        "leg_meas_m",
+        "leg_err_mm",
+        "force_n",
+        "force_desired_n",
+        "valve_v",
+        "valve_requested_v",
+        "u_a_v",
+        "u_f_v",
+        "fuzzy",
     ] {
         for i in 1..=6 {
             header.push(format!("{g}_{i}"));
@@ -423,7 +452,11 @@ fn list_scenarios(configs: &Path) -> Vec<String> {
             d.filter_map(|e| e.ok())
                 .filter_map(|e| {
                     let p = e.path();
-                    (p.extension()? == "toml").then(|| p.file_stem()?.to_string_lossy().into_owned())
+                    if p.extension()? == "toml" {
+                        Some(p.file_stem()?.to_string_lossy().into_owned())
+                    } else {
+                        None
+                    }
                 })
                 .collect()
         })
@@ -458,13 +491,17 @@ pub fn run(args: SimArgs) -> Result<()> {
         setup.reference(&s)?;
         scenarios.push(s);
     }
-    let kinds: Vec<ControllerKind> = match args.controller.as_str() {
-        "all" => ControllerKind::ALL.to_vec(),
-        n => vec![ControllerKind::from_name(n).with_context(|| {
-            format!("--controller `{n}`: expected afc, adaptive, pid or all")
-        })?],
-    };
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("target/sim"));
+    let kinds: Vec<ControllerKind> =
+        match args.controller.as_str() {
+            "all" => ControllerKind::ALL.to_vec(),
+            n => vec![ControllerKind::from_name(n).with_context(|| {
+                format!("--controller `{n}`: expected afc, adaptive, pid or all")
+            })?],
+        };
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("target/sim"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
 
     let jobs: Vec<(usize, ControllerKind)> = (0..scenarios.len())
@@ -514,13 +551,19 @@ pub fn run(args: SimArgs) -> Result<()> {
     let mut plots = Vec::new();
     if !args.no_plots {
         for s in &scenarios {
-            let these: Vec<&RunData> = runs.iter().filter(|r| r.metrics.scenario == s.name).collect();
+            let these: Vec<&RunData> = runs
+                .iter()
+                .filter(|r| r.metrics.scenario == s.name)
+                .collect();
             let dir = out.join(&s.name);
             plots.extend(sim_plot::plot_scenario(&dir, s, &these)?);
         }
     }
     let all: Vec<&Metrics> = runs.iter().map(|r| &r.metrics).collect();
-    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&all)?)?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&all)?,
+    )?;
 
     if args.json {
         println!("{}", serde_json::to_string_pretty(&all)?);
@@ -528,8 +571,21 @@ pub fn run(args: SimArgs) -> Result<()> {
     }
     println!(
         "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
-        "scenario", "ctl", "T s", "err", "leg rms", "leg max", "pos rms", "pos max", "att rms", "att max",
-        "rise", "settle", "over%", "u rms", "sat"
+        "scenario",
+        "ctl",
+        "T s",
+        "err",
+        "leg rms",
+        "leg max",
+        "pos rms",
+        "pos max",
+        "att rms",
+        "att max",
+        "rise",
+        "settle",
+        "over%",
+        "u rms",
+        "sat"
     );
     println!(
         "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
@@ -553,7 +609,9 @@ pub fn run(args: SimArgs) -> Result<()> {
             fmt_opt(m.overshoot_pct, 1),
             m.valve_rms_v,
             m.saturation_fraction,
-            m.error.as_ref().map_or(String::new(), |e| format!("  STOPPED: {e}"))
+            m.error
+                .as_ref()
+                .map_or(String::new(), |e| format!("  STOPPED: {e}"))
         );
     }
     println!(

@@ -113,7 +113,10 @@ pub fn plot_scenario(dir: &Path, scenario: &Scenario, runs: &[&RunData]) -> Resu
         }
         panel(
             &areas[0],
-            &format!("{}: leg 1 length (true), {} s period", scenario.name, scenario.period_s),
+            &format!(
+                "{}: leg 1 length (true), {} s period",
+                scenario.name, scenario.period_s
+            ),
             "leg 1, m",
             &track,
         )?;
@@ -147,7 +150,10 @@ pub fn plot_scenario(dir: &Path, scenario: &Scenario, runs: &[&RunData]) -> Resu
     out.push(path);
 
     // Parameter estimates (mass and Izz) and the fuzzy correction.
-    let adaptive_runs: Vec<&&RunData> = runs.iter().filter(|r| r.metrics.controller != "pid").collect();
+    let adaptive_runs: Vec<&&RunData> = runs
+        .iter()
+        .filter(|r| r.metrics.controller != "pid")
+        .collect();
     if !adaptive_runs.is_empty() {
         let path = dir.join("estimates.svg");
         {

@@ -2,7 +2,7 @@
 //! velocity filter, the regressor, the adaptive law and its update, six
 //! actuator inversions and six fuzzy evaluations (windows included).
 
-use afc::{Controller, ControllerKind, ControlOutput, Estimate, ReferenceSample, Setup};
+use afc::{ControlOutput, Controller, ControllerKind, Estimate, ReferenceSample, Setup};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use stewart_kin::{Pose, Vector6};
