@@ -35,6 +35,8 @@ pub struct LegActuatorInput {
     pub leg_rate_mps: f64,
     /// Desired leg velocity, m/s.
     pub leg_rate_desired_mps: f64,
+    /// Reference leg velocity `(J L q_dot_r)_i`, m/s.
+    pub leg_rate_reference_mps: f64,
     /// Measured leg force, N.
     pub force_n: f64,
     /// Desired leg force `F_d`, N.
@@ -157,6 +159,7 @@ impl NominalActuator {
         let v = match s.motion_velocity {
             MotionVelocity::Measured => inp.leg_rate_mps,
             MotionVelocity::Desired => inp.leg_rate_desired_mps,
+            MotionVelocity::Reference => inp.leg_rate_reference_mps,
             MotionVelocity::Blend(w) => w * inp.leg_rate_mps + (1.0 - w) * inp.leg_rate_desired_mps,
         };
         let ff = if s.force_rate_feedforward {
@@ -204,6 +207,7 @@ mod tests {
             leg_length_m: 1.3,
             leg_rate_mps: 0.05,
             leg_rate_desired_mps: 0.0,
+            leg_rate_reference_mps: 0.0,
             force_n: 500.0,
             force_desired_n: 700.0,
             force_desired_rate_n_per_s: 1000.0,

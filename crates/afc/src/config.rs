@@ -296,6 +296,7 @@ impl ControllerSettings {
         let motion_velocity = match act.motion_velocity.get_ref().as_str() {
             "measured" => MotionVelocity::Measured,
             "desired" => MotionVelocity::Desired,
+            "reference" => MotionVelocity::Reference,
             "blend" => {
                 let Some(w) = &act.motion_velocity_blend else {
                     return c.err(
@@ -318,7 +319,7 @@ impl ControllerSettings {
                 return c.err(
                     "actuator.motion_velocity",
                     Some(act.motion_velocity.span()),
-                    format!("`{other}`: expected \"measured\", \"desired\" or \"blend\""),
+                    format!("`{other}`: expected \"measured\", \"desired\", \"reference\" or \"blend\""),
                 );
             }
         };

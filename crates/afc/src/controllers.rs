@@ -157,6 +157,7 @@ impl Controller for AdaptiveFuzzy {
         self.prev_force_desired_n = Some(f_d);
 
         // Step 5: the actuator law per leg.
+        let leg_rate_reference = est.jl * law.q_dot_r;
         let mut u = [0.0; LEGS];
         let mut saturated = [false; LEGS];
         for leg in 0..LEGS {
@@ -164,6 +165,7 @@ impl Controller for AdaptiveFuzzy {
                 leg_length_m: est.leg_length_m[leg],
                 leg_rate_mps: est.leg_rate_mps[leg],
                 leg_rate_desired_mps: r.leg_rate_mps[leg],
+                leg_rate_reference_mps: leg_rate_reference[leg],
                 force_n: est.leg_force_n[leg],
                 force_desired_n: f_d[leg],
                 force_desired_rate_n_per_s: f_d_rate[leg],

@@ -43,6 +43,11 @@ pub enum MotionVelocity {
     Measured,
     /// The desired leg velocity: a feed-forward, no feedback path.
     Desired,
+    /// The Slotine-Li reference velocity mapped to the legs,
+    /// `J L q_dot_r = J L (q_dot_d - Lambda e)`: the feed-forward plus a
+    /// position feedback into the flow command (the classic hydraulic position
+    /// servo), no velocity feedback.
+    Reference,
     /// `w * measured + (1 - w) * desired`, `w` in `[0, 1]`.
     Blend(f64),
 }
