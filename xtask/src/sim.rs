@@ -186,6 +186,10 @@ pub struct Metrics {
     pub leg_error_rms_mm: f64,
     /// Its largest magnitude, mm.
     pub leg_error_max_mm: f64,
+    /// Leg error as the controller measures it (calibrated LVDT minus
+    /// desired) RMS, mm: what feedback can remove; the true error also holds
+    /// the calibration's error.
+    pub measured_leg_error_rms_mm: f64,
     /// Position error norm RMS, mm.
     pub position_error_rms_mm: f64,
     /// Position error norm max, mm.
@@ -292,12 +296,14 @@ pub fn metrics(
     model_error: f64,
 ) -> Metrics {
     let (mut leg_sq, mut leg_max, mut leg_n) = (0.0, 0.0_f64, 0);
+    let mut meas_sq = 0.0;
     let (mut pos_sq, mut pos_max, mut att_sq, mut att_max) = (0.0, 0.0_f64, 0.0, 0.0_f64);
     let (mut u_sq, mut sat, mut u_n) = (0.0, 0usize, 0usize);
     for r in rows {
         for i in 0..6 {
             let e = r.l_true[i] - r.l_d[i];
             leg_sq += e * e;
+            meas_sq += (r.l_meas[i] - r.l_d[i]).powi(2);
             leg_max = leg_max.max(e.abs());
             leg_n += 1;
             u_sq += r.u_v[i] * r.u_v[i];
@@ -355,6 +361,7 @@ pub fn metrics(
         model_error,
         leg_error_rms_mm: rms(leg_sq, leg_n) * 1e3,
         leg_error_max_mm: leg_max * 1e3,
+        measured_leg_error_rms_mm: rms(meas_sq, leg_n) * 1e3,
         position_error_rms_mm: rms(pos_sq, rows.len()) * 1e3,
         position_error_max_mm: pos_max * 1e3,
         attitude_error_rms_mrad: rms(att_sq, rows.len()) * 1e3,
@@ -588,18 +595,19 @@ pub fn run(args: SimArgs) -> Result<()> {
         "sat"
     );
     println!(
-        "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
-        "", "", "", "", "mm", "mm", "mm", "mm", "mrad", "mrad", "s", "s", "", "V", "frac"
+        "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
+        "", "", "", "", "mm", "mm", "mm", "mm", "mm", "mrad", "mrad", "s", "s", "", "V", "frac"
     );
     for m in &all {
         println!(
-            "{:<16} {:<9} {:>7} {:>6} | {:>8.3} {:>8.3} | {:>8.3} {:>8.3} {:>8.3} {:>8.3} | {:>6} {:>6} {:>6} | {:>6.2} {:>6.3}{}",
+            "{:<16} {:<9} {:>7} {:>6} | {:>8.3} {:>8.3} {:>8.3} | {:>8.3} {:>8.3} {:>8.3} {:>8.3} | {:>6} {:>6} {:>6} | {:>6.2} {:>6.3}{}",
             m.scenario,
             m.controller,
             m.period_s,
             m.model_error,
             m.leg_error_rms_mm,
             m.leg_error_max_mm,
+            m.measured_leg_error_rms_mm,
             m.position_error_rms_mm,
             m.position_error_max_mm,
             m.attitude_error_rms_mrad,

@@ -319,7 +319,9 @@ impl ControllerSettings {
                 return c.err(
                     "actuator.motion_velocity",
                     Some(act.motion_velocity.span()),
-                    format!("`{other}`: expected \"measured\", \"desired\", \"reference\" or \"blend\""),
+                    format!(
+                        "`{other}`: expected \"measured\", \"desired\", \"reference\" or \"blend\""
+                    ),
                 );
             }
         };
