@@ -3,6 +3,9 @@
 //! The alias in `.cargo/config.toml` runs this binary in the release profile, so
 //! simulations and numerics never run in a debug build.
 
+mod sim;
+mod sim_plot;
+
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
@@ -19,7 +22,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Task {
     /// Run the paper's controller comparison in simulation.
-    Sim,
+    Sim(sim::SimArgs),
     /// Kinematics of the platform: ik, fk, jacobian, workspace.
     Kin(kin::KinArgs),
 }
@@ -27,9 +30,7 @@ enum Task {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
+        Task::Sim(args) => sim::run(args),
         Task::Kin(args) => kin::run(args),
-        Task::Sim => {
-            anyhow::bail!("`cargo xtask sim` is not implemented yet (see the open issues)")
-        }
     }
 }
