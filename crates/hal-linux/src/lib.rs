@@ -45,6 +45,8 @@ pub mod mock_rig;
 #[cfg(feature = "std")]
 pub mod rt;
 #[cfg(feature = "std")]
+pub mod runner;
+#[cfg(feature = "std")]
 pub mod spi_rig;
 #[cfg(feature = "std")]
 pub mod supervisor;

@@ -157,6 +157,9 @@ pub enum FaultReason {
     /// An operator stop.
     #[error("stop requested by the operator")]
     Operator,
+    /// The control software failed (reference, ramp or controller step).
+    #[error("control software: {0}")]
+    Software(&'static str),
 }
 
 impl FaultReason {

@@ -1,0 +1,769 @@
+//! The supervised control loop of the rig.
+//!
+//! It runs the `afc` crate's controller, state estimator and reference
+//! generator period by period (the same building blocks `afc::control_loop::run`
+//! uses), with the [`Supervisor`] between the estimate and the valves and the
+//! [`lifecycle`](crate::lifecycle) types around the rig:
+//!
+//! 1. `Inactive` for a settling time: sensors read, estimate warmed up,
+//!    supervisor running, valves null, enable off.
+//! 2. `Active`, approach: a smooth ramp from where the platform is to the
+//!    reference's first pose at `park_speed` (a reference that starts
+//!    elsewhere would otherwise be a step).
+//! 3. `Active`, the scenario.
+//! 4. At the end, a ramp to the park pose and `Inactive` again (or hold where
+//!    it is, if asked).
+//!
+//! Any trip: a *hold* reason nulls the valves in the same period and drops
+//! the enable (`Fault`); a *ramp* reason latches the fault and the loop tracks
+//! a ramp to the park pose (controlled stop) before `Fault`. A second trip
+//! during the stop holds at once.
+//!
+//! Each period produces a [`CycleRecord`] handed to a sink that must not block
+//! (the binary's sink is a bounded channel to a logging thread).
+
+use afc::{
+    Calibration, ControlOutput, Controller, Estimate, ReferenceGenerator, ReferenceSample,
+    StateEstimator,
+};
+use hal_traits::{LEGS, Rig, Tick, ValveCommand};
+use stewart_kin::{Geometry, Pose, Vector6};
+
+use crate::lifecycle::{Active, Fault, Inactive, Readings, StateName};
+use crate::supervisor::{FaultReason, Observation, StopKind, Supervisor};
+
+/// A smooth pose ramp (C1 smoothstep in pose coordinates) from `from` to `to`
+/// whose slowest leg moves at `speed_m_per_s` on average.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseRamp {
+    from: Vector6,
+    to: Vector6,
+    duration_s: f64,
+}
+
+impl PoseRamp {
+    /// Plan the ramp; the duration is the largest leg travel over the speed
+    /// times 1.5 (the smoothstep's peak speed), at least 0.1 s.
+    pub fn new(
+        geometry: &Geometry,
+        from: &Vector6,
+        to: &Vector6,
+        speed_m_per_s: f64,
+    ) -> Result<Self, stewart_kin::KinError> {
+        let a = geometry.leg_lengths(&Pose::from_vector(from))?;
+        let b = geometry.leg_lengths(&Pose::from_vector(to))?;
+        let travel = (b - a).amax();
+        Ok(PoseRamp {
+            from: *from,
+            to: *to,
+            duration_s: (1.5 * travel / speed_m_per_s.max(1e-6)).max(0.1),
+        })
+    }
+
+    /// The ramp's length, s.
+    pub fn duration_s(&self) -> f64 {
+        self.duration_s
+    }
+
+    /// Pose, velocity and acceleration at `t_s` after the start.
+    pub fn at(&self, t_s: f64) -> (Vector6, Vector6, Vector6) {
+        let d = self.duration_s;
+        let s = (t_s / d).clamp(0.0, 1.0);
+        let h = s * s * (3.0 - 2.0 * s);
+        let (h1, h2) = if t_s > 0.0 && t_s < d {
+            (6.0 * s * (1.0 - s) / d, (6.0 - 12.0 * s) / (d * d))
+        } else {
+            (0.0, 0.0)
+        };
+        let dq = self.to - self.from;
+        (self.from + dq * h, dq * h1, dq * h2)
+    }
+
+    /// Fill a reference sample at `t_s` (legs by inverse kinematics).
+    pub fn sample(
+        &self,
+        geometry: &Geometry,
+        t_s: f64,
+        out: &mut ReferenceSample,
+    ) -> Result<(), stewart_kin::KinError> {
+        let (q, qd, qdd) = self.at(t_s);
+        let legs = geometry.inverse_kinematics(&Pose::from_vector(&q))?;
+        out.q = q;
+        out.q_dot = qd;
+        out.q_ddot = qdd;
+        out.leg_length_m = legs.lengths_m;
+        out.leg_rate_mps = legs.jacobian_l() * qd;
+        Ok(())
+    }
+}
+
+/// What the loop is doing in a period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Inactive: sensors only.
+    Settling,
+    /// Ramp to the scenario's first pose.
+    Approach,
+    /// The scenario.
+    Scenario,
+    /// Normal ramp to the park pose at the end.
+    Parking,
+    /// Controlled stop after a trip (ramp to park).
+    Stopping,
+    /// Fault (valves null, enable off).
+    Fault,
+}
+
+impl Phase {
+    /// Small integer for the log.
+    pub fn code(self) -> u8 {
+        match self {
+            Phase::Settling => 0,
+            Phase::Approach => 1,
+            Phase::Scenario => 2,
+            Phase::Parking => 3,
+            Phase::Stopping => 4,
+            Phase::Fault => 5,
+        }
+    }
+}
+
+/// One period, for the log (Copy: it travels through a bounded channel).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleRecord {
+    /// The period's tick.
+    pub tick: Tick,
+    /// Time since the scenario started, s (negative before).
+    pub t_scenario_s: f64,
+    /// Lifecycle state.
+    pub state: StateName,
+    /// Loop phase.
+    pub phase: Phase,
+    /// Raw LVDT volts.
+    pub lvdt_v: [f64; LEGS],
+    /// Hall amperes.
+    pub hall_a: [f64; LEGS],
+    /// The estimate.
+    pub estimate: Estimate,
+    /// The reference tracked.
+    pub reference: ReferenceSample,
+    /// The controller's output (`command` is what was written).
+    pub output: ControlOutput,
+    /// The FK residual, m.
+    pub fk_residual_m: f64,
+    /// The trip of this period, if any.
+    pub trip: Option<FaultReason>,
+}
+
+/// How the run ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Ending {
+    /// The scenario ran to the end (then parked or held).
+    Completed,
+    /// A fault; the platform was stopped.
+    Faulted {
+        /// The latched reason.
+        reason: FaultReason,
+        /// How it was stopped.
+        stop: StopKind,
+        /// Period index of the trip.
+        trip_period: u64,
+        /// Whether the park pose was reached (ramp stops).
+        parked: bool,
+    },
+}
+
+/// A finished run: how it ended and counts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunReport {
+    /// How it ended.
+    pub ending: Ending,
+    /// Periods run in all.
+    pub periods: u64,
+    /// Periods reported missed by the time base.
+    pub missed_periods: u64,
+    /// Largest wake-up lateness, s.
+    pub max_late_s: f64,
+}
+
+/// The machine after a run: `Inactive` (normal end) or `Fault`.
+#[derive(Debug)]
+pub enum After<R> {
+    /// Normal end.
+    Inactive(Inactive<R>),
+    /// Fault (valves null, enable off).
+    Fault(Fault<R>),
+}
+
+/// What the loop runs.
+pub struct LoopParts<'a, C: Controller + ?Sized> {
+    /// The controller.
+    pub controller: &'a mut C,
+    /// The state estimator.
+    pub estimator: &'a mut StateEstimator,
+    /// The scenario's reference.
+    pub reference: &'a mut ReferenceGenerator,
+    /// The calibration.
+    pub calibration: &'a Calibration,
+    /// The geometry (for ramps and the FK residual).
+    pub geometry: Geometry,
+    /// The supervisor.
+    pub supervisor: &'a mut Supervisor,
+}
+
+/// Timing of the run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunPlan {
+    /// Inactive settling time before activation, s.
+    pub settle_s: f64,
+    /// Scenario periods.
+    pub scenario_periods: u64,
+    /// Ramp to park at the end (else hold where it is).
+    pub park_at_end: bool,
+}
+
+struct Stop {
+    reason: FaultReason,
+    ramp: PoseRamp,
+    started_s: f64,
+    period: u64,
+}
+
+/// Run the supervised loop from `Inactive`.
+pub fn run<R: Rig, C: Controller + ?Sized>(
+    inactive: Inactive<R>,
+    parts: &mut LoopParts<'_, C>,
+    plan: &RunPlan,
+    sink: &mut dyn FnMut(&CycleRecord),
+) -> (After<R>, RunReport) {
+    let mut report = RunReport {
+        ending: Ending::Completed,
+        periods: 0,
+        missed_periods: 0,
+        max_late_s: 0.0,
+    };
+    let limits = parts.supervisor.limits().clone();
+    let park = Vector6::from(limits.park_pose);
+    let period_s = inactive.period_s();
+    let mut readings = Readings::default();
+    let mut legs = [0.0; LEGS];
+    let mut force = [0.0; LEGS];
+    let mut est = Estimate::default();
+    let mut reference = ReferenceSample::default();
+    let mut out = ControlOutput::default();
+    let mut tick = Tick::default();
+    parts.supervisor.clear_history();
+
+    // Everything a period computes from the sensors; errors are fault reasons.
+    let sense = |readings: &Readings,
+                 legs: &mut [f64; LEGS],
+                 force: &mut [f64; LEGS],
+                 est: &mut Estimate,
+                 parts: &mut LoopParts<'_, C>|
+     -> Result<f64, FaultReason> {
+        parts.calibration.lvdt.apply(&readings.lvdt_v, legs);
+        parts.calibration.hall.apply(&readings.hall_a, force);
+        let legs_v = Vector6::from(*legs);
+        if !legs.iter().all(|v| v.is_finite()) || !force.iter().all(|v| v.is_finite()) {
+            // Let the supervisor name the channel.
+            return Ok(f64::NAN);
+        }
+        match parts
+            .estimator
+            .update(&legs_v, &Vector6::from(*force), None, est)
+        {
+            Ok(()) => {}
+            Err(afc::ControlError::ForwardKinematics { residual_m, .. }) => {
+                return Err(FaultReason::FkResidual {
+                    residual_m,
+                    max_m: parts.supervisor.limits().fk_residual_max_m,
+                });
+            }
+            Err(_) => {
+                return Err(FaultReason::FkResidual {
+                    residual_m: f64::INFINITY,
+                    max_m: parts.supervisor.limits().fk_residual_max_m,
+                });
+            }
+        }
+        let fk = parts
+            .geometry
+            .leg_lengths(&Pose::from_vector(&est.q))
+            .map(|l| (l - legs_v).amax())
+            .unwrap_or(f64::INFINITY);
+        Ok(fk)
+    };
+
+    // 1. Settle in Inactive.
+    let mut inactive = inactive;
+    let settle_periods = (plan.settle_s / period_s).ceil() as u64;
+    for _ in 0..settle_periods.max(1) {
+        let r = inactive
+            .read(&mut readings)
+            .map_err(FaultReason::Hardware)
+            .and_then(|_| sense(&readings, &mut legs, &mut force, &mut est, parts))
+            .and_then(|fk| {
+                parts.supervisor.check(&observation(
+                    &tick,
+                    &readings,
+                    &legs,
+                    &force,
+                    None,
+                    &[0.0; LEGS],
+                    fk,
+                ))?;
+                Ok(fk)
+            });
+        let fk = match r {
+            Ok(fk) => fk,
+            Err(reason) => {
+                let f = inactive.trip(reason);
+                report.ending = faulted(reason, report.periods);
+                return (After::Fault(f), report);
+            }
+        };
+        out = ControlOutput::default();
+        reference.leg_length_m = Vector6::from(legs);
+        reference.q = est.q;
+        sink(&record(
+            &tick,
+            -1.0,
+            StateName::Inactive,
+            Phase::Settling,
+            &readings,
+            &est,
+            &reference,
+            &out,
+            fk,
+            None,
+        ));
+        report.periods += 1;
+        match inactive.wait_next_period() {
+            Ok(t) => {
+                tick = t;
+                report.missed_periods += u64::from(t.missed);
+                report.max_late_s = report.max_late_s.max(t.late_s);
+            }
+            Err(e) => {
+                let reason = FaultReason::Hardware(e);
+                let f = inactive.trip(reason);
+                report.ending = faulted(reason, report.periods);
+                return (After::Fault(f), report);
+            }
+        }
+    }
+
+    // 2. Plan the approach from where the platform is.
+    let q_start = match parts.reference.pose_at(0.0) {
+        Ok((q, _, _)) => q,
+        Err(_) => {
+            let reason = FaultReason::Software("the reference has no first pose");
+            let f = inactive.trip(reason);
+            report.ending = faulted(reason, report.periods);
+            return (After::Fault(f), report);
+        }
+    };
+    let approach = PoseRamp::new(&parts.geometry, &est.q, &q_start, limits.park_speed_m_per_s);
+    let approach = match approach {
+        Ok(a) => a,
+        Err(_) => {
+            let reason = FaultReason::Software("no ramp from the measured pose to the reference");
+            let f = inactive.trip(reason);
+            report.ending = faulted(reason, report.periods);
+            return (After::Fault(f), report);
+        }
+    };
+    let mut active: Active<R> = match inactive.activate() {
+        Ok(a) => a,
+        Err(f) => {
+            report.ending = faulted(f.reason(), report.periods);
+            return (After::Fault(f), report);
+        }
+    };
+    parts.controller.reset();
+    let t0 = tick.t_s;
+    let scenario_start = t0 + approach.duration_s();
+    let scenario_end = scenario_start + plan.scenario_periods as f64 * period_s;
+    let mut parking: Option<PoseRamp> = None;
+    let mut park_start = 0.0;
+    let mut stop: Option<Stop> = None;
+
+    loop {
+        let now = tick.t_s;
+        // Read and estimate.
+        let sensed = active
+            .read(&mut readings)
+            .map_err(FaultReason::Hardware)
+            .and_then(|_| sense(&readings, &mut legs, &mut force, &mut est, parts));
+        // Which reference this period.
+        let phase;
+        let ref_result: Result<(), FaultReason> = if let Some(s) = &stop {
+            phase = Phase::Stopping;
+            s.ramp
+                .sample(&parts.geometry, now - s.started_s, &mut reference)
+                .map_err(|_| s.reason)
+        } else if let Some(p) = &parking {
+            phase = Phase::Parking;
+            p.sample(&parts.geometry, now - park_start, &mut reference)
+                .map_err(|_| FaultReason::Software("park ramp"))
+        } else if now < scenario_start {
+            phase = Phase::Approach;
+            approach
+                .sample(&parts.geometry, now - t0, &mut reference)
+                .map_err(|_| FaultReason::Software("approach ramp"))
+        } else {
+            phase = Phase::Scenario;
+            parts
+                .reference
+                .sample(now - scenario_start, &mut reference)
+                .map_err(|_| FaultReason::Software("scenario reference"))
+        };
+        let checked = sensed.and_then(|fk| {
+            ref_result?;
+            let desired: [f64; LEGS] = reference.leg_length_m.into();
+            parts.supervisor.check(&observation(
+                &tick,
+                &readings,
+                &legs,
+                &force,
+                Some(desired),
+                active.last_command().volts(),
+                fk,
+            ))?;
+            Ok(fk)
+        });
+        let mut trip = None;
+        let fk = match checked {
+            Ok(fk) => fk,
+            Err(reason) => {
+                trip = Some(reason);
+                f64::NAN
+            }
+        };
+        if let Some(reason) = trip {
+            let hold = reason.stop_kind() == StopKind::Hold || stop.is_some();
+            let ramp = if hold {
+                None
+            } else {
+                PoseRamp::new(&parts.geometry, &est.q, &park, limits.park_speed_m_per_s).ok()
+            };
+            match ramp {
+                Some(ramp) => {
+                    active.begin_stop(reason);
+                    stop = Some(Stop {
+                        reason,
+                        ramp,
+                        started_s: now,
+                        period: report.periods,
+                    });
+                    // Re-sample: this period already tracks the park ramp.
+                    if ramp.sample(&parts.geometry, 0.0, &mut reference).is_err() {
+                        return finish_fault(
+                            active,
+                            reason,
+                            StopKind::Hold,
+                            report.periods,
+                            false,
+                            &mut report,
+                            sink,
+                            &tick,
+                            &readings,
+                            &est,
+                            &reference,
+                        );
+                    }
+                }
+                None => {
+                    let (first, kind, period) = match &stop {
+                        Some(s) => (s.reason, StopKind::Hold, s.period),
+                        None => (reason, StopKind::Hold, report.periods),
+                    };
+                    let _ = active.write_valves(&ValveCommand::NULL);
+                    sink(&record(
+                        &tick,
+                        now - scenario_start,
+                        StateName::Fault,
+                        Phase::Fault,
+                        &readings,
+                        &est,
+                        &reference,
+                        &ControlOutput::default(),
+                        fk,
+                        Some(reason),
+                    ));
+                    report.periods += 1;
+                    return finish_fault(
+                        active,
+                        first,
+                        kind,
+                        period,
+                        false,
+                        &mut report,
+                        &mut |_| {},
+                        &tick,
+                        &readings,
+                        &est,
+                        &reference,
+                    );
+                }
+            }
+        }
+        // Control and write.
+        let stepped = parts.controller.step(&est, &reference, &mut out);
+        if stepped.is_err() {
+            let reason = FaultReason::Software("controller step");
+            let first = stop.as_ref().map_or(reason, |s| s.reason);
+            let period = stop.as_ref().map_or(report.periods, |s| s.period);
+            return finish_fault(
+                active,
+                first,
+                StopKind::Hold,
+                period,
+                false,
+                &mut report,
+                sink,
+                &tick,
+                &readings,
+                &est,
+                &reference,
+            );
+        }
+        if let Err(e) = active.write_valves(&out.command) {
+            let reason = FaultReason::Hardware(e);
+            let first = stop.as_ref().map_or(reason, |s| s.reason);
+            let period = stop.as_ref().map_or(report.periods, |s| s.period);
+            sink(&record(
+                &tick,
+                now - scenario_start,
+                StateName::Fault,
+                Phase::Fault,
+                &readings,
+                &est,
+                &reference,
+                &out,
+                fk,
+                Some(reason),
+            ));
+            report.periods += 1;
+            return finish_fault(
+                active,
+                first,
+                StopKind::Hold,
+                period,
+                false,
+                &mut report,
+                &mut |_| {},
+                &tick,
+                &readings,
+                &est,
+                &reference,
+            );
+        }
+        sink(&record(
+            &tick,
+            now - scenario_start,
+            active.name(),
+            if stop.is_some() {
+                Phase::Stopping
+            } else {
+                phase
+            },
+            &readings,
+            &est,
+            &reference,
+            &out,
+            fk,
+            trip,
+        ));
+        report.periods += 1;
+
+        // End conditions.
+        if let Some(s) = &stop {
+            let elapsed = now - s.started_s;
+            let done = elapsed >= s.ramp.duration_s()
+                && at_pose(&parts.geometry, &legs, &park, limits.park_tolerance_m);
+            if done || elapsed > s.ramp.duration_s() + limits.park_timeout_s {
+                let (reason, period) = (s.reason, s.period);
+                return finish_fault(
+                    active,
+                    reason,
+                    StopKind::Ramp,
+                    period,
+                    done,
+                    &mut report,
+                    &mut |_| {},
+                    &tick,
+                    &readings,
+                    &est,
+                    &reference,
+                );
+            }
+        } else if let Some(p) = &parking {
+            let elapsed = now - park_start;
+            let done = elapsed >= p.duration_s()
+                && at_pose(&parts.geometry, &legs, &park, limits.park_tolerance_m);
+            if done || elapsed > p.duration_s() + limits.park_timeout_s {
+                return match active.deactivate() {
+                    Ok(i) => (After::Inactive(i), report),
+                    Err(f) => {
+                        report.ending = faulted(f.reason(), report.periods);
+                        (After::Fault(f), report)
+                    }
+                };
+            }
+        } else if now + 0.5 * period_s >= scenario_end - period_s {
+            if !plan.park_at_end {
+                return match active.deactivate() {
+                    Ok(i) => (After::Inactive(i), report),
+                    Err(f) => {
+                        report.ending = faulted(f.reason(), report.periods);
+                        (After::Fault(f), report)
+                    }
+                };
+            }
+            match PoseRamp::new(&parts.geometry, &est.q, &park, limits.park_speed_m_per_s) {
+                Ok(p) => {
+                    parking = Some(p);
+                    park_start = now + period_s;
+                }
+                Err(_) => {
+                    return match active.deactivate() {
+                        Ok(i) => (After::Inactive(i), report),
+                        Err(f) => (After::Fault(f), report),
+                    };
+                }
+            }
+        }
+
+        match active.wait_next_period() {
+            Ok(t) => {
+                tick = t;
+                report.missed_periods += u64::from(t.missed);
+                report.max_late_s = report.max_late_s.max(t.late_s);
+            }
+            Err(e) => {
+                let reason = FaultReason::Hardware(e);
+                let first = stop.as_ref().map_or(reason, |s| s.reason);
+                let period = stop.as_ref().map_or(report.periods, |s| s.period);
+                return finish_fault(
+                    active,
+                    first,
+                    StopKind::Hold,
+                    period,
+                    false,
+                    &mut report,
+                    &mut |_| {},
+                    &tick,
+                    &readings,
+                    &est,
+                    &reference,
+                );
+            }
+        }
+    }
+}
+
+fn faulted(reason: FaultReason, period: u64) -> Ending {
+    Ending::Faulted {
+        reason,
+        stop: reason.stop_kind(),
+        trip_period: period,
+        parked: false,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finish_fault<R: Rig>(
+    mut active: Active<R>,
+    reason: FaultReason,
+    stop: StopKind,
+    trip_period: u64,
+    parked: bool,
+    report: &mut RunReport,
+    sink: &mut dyn FnMut(&CycleRecord),
+    tick: &Tick,
+    readings: &Readings,
+    est: &Estimate,
+    reference: &ReferenceSample,
+) -> (After<R>, RunReport) {
+    active.begin_stop(reason);
+    let f = active.stopped();
+    sink(&record(
+        tick,
+        f64::NAN,
+        StateName::Fault,
+        Phase::Fault,
+        readings,
+        est,
+        reference,
+        &ControlOutput::default(),
+        f64::NAN,
+        Some(reason),
+    ));
+    report.ending = Ending::Faulted {
+        reason,
+        stop,
+        trip_period,
+        parked,
+    };
+    (After::Fault(f), *report)
+}
+
+fn at_pose(geometry: &Geometry, legs: &[f64; LEGS], pose: &Vector6, tol_m: f64) -> bool {
+    match geometry.leg_lengths(&Pose::from_vector(pose)) {
+        Ok(l) => legs
+            .iter()
+            .zip(l.iter())
+            .all(|(a, b)| (a - b).abs() <= tol_m),
+        Err(_) => false,
+    }
+}
+
+fn observation(
+    tick: &Tick,
+    r: &Readings,
+    legs: &[f64; LEGS],
+    force: &[f64; LEGS],
+    desired: Option<[f64; LEGS]>,
+    last_command: &[f64; LEGS],
+    fk: f64,
+) -> Observation {
+    Observation {
+        tick: *tick,
+        lvdt_v: r.lvdt_v,
+        leg_length_m: *legs,
+        hall_a: r.hall_a,
+        leg_force_n: *force,
+        desired_length_m: desired,
+        last_command_v: *last_command,
+        fk_residual_m: if fk.is_nan() { None } else { Some(fk) },
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn record(
+    tick: &Tick,
+    t_scenario_s: f64,
+    state: StateName,
+    phase: Phase,
+    r: &Readings,
+    est: &Estimate,
+    reference: &ReferenceSample,
+    out: &ControlOutput,
+    fk: f64,
+    trip: Option<FaultReason>,
+) -> CycleRecord {
+    CycleRecord {
+        tick: *tick,
+        t_scenario_s,
+        state,
+        phase,
+        lvdt_v: r.lvdt_v,
+        hall_a: r.hall_a,
+        estimate: *est,
+        reference: *reference,
+        output: *out,
+        fk_residual_m: fk,
+        trip,
+    }
+}
