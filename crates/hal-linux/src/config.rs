@@ -233,6 +233,10 @@ pub struct RealtimeConfig {
     pub lock_memory: bool,
     /// Run anyway, with a warning, if the real-time settings cannot be applied.
     pub allow_unprivileged: bool,
+    /// Hardware-in-the-loop only: instead of the clock, step in lock-step with
+    /// a simulated plant served on this Unix socket (`afc-rig serve-sim`).
+    #[serde(default)]
+    pub lockstep_socket: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -561,7 +565,8 @@ impl RigConfig {
         };
 
         // Real time.
-        let rt = raw.realtime.clone();
+        let mut rt = raw.realtime.clone();
+        rt.lockstep_socket = rt.lockstep_socket.as_deref().map(resolve);
         if !(rt.period_s.is_finite() && rt.period_s > 0.0 && rt.period_s <= 1.0) {
             return Err(ck.invalid("realtime.period_s", "must be in (0, 1] s"));
         }

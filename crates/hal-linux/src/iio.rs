@@ -245,20 +245,26 @@ impl IioInput {
 }
 
 /// One IIO output channel (`out_voltageN_raw`).
+///
+/// The attribute is opened for each write (one `open`, `write`, `close` on a
+/// path prepared at start-up, no allocation): like kernfs after a driver
+/// unbind, an attribute that has vanished or been replaced makes the write
+/// fail instead of going into a stale file.
 #[derive(Debug)]
 pub struct IioOutput {
-    file: File,
+    path: std::ffi::CString,
     scale: f64,
     offset: f64,
     channel: Channel,
 }
 
 impl IioOutput {
-    /// Open channel `n` of device directory `dev` and read its scale/offset.
-    /// If the channel has a `powerdown` attribute, the output is powered up.
+    /// Check channel `n` of device directory `dev` is writable and read its
+    /// scale/offset. If the channel has a `powerdown` attribute, the output is
+    /// powered up.
     pub fn open(dev: &Path, n: u32, channel: Channel) -> Result<Self, IioError> {
         let path = dev.join(format!("out_voltage{n}_raw"));
-        let file = OpenOptions::new()
+        OpenOptions::new()
             .write(true)
             .open(&path)
             .map_err(|source| IioError::Attribute {
@@ -275,8 +281,18 @@ impl IioOutput {
                 source,
             })?;
         }
+        let c = std::ffi::CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| {
+            IioError::Attribute {
+                channel,
+                path: path.clone(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::InvalidInput,
+                    "path contains a NUL byte",
+                ),
+            }
+        })?;
         Ok(IioOutput {
-            file,
+            path: c,
             scale,
             offset,
             channel,
@@ -290,16 +306,25 @@ impl IioOutput {
 
     /// Write `mv` millivolts.
     pub fn write_mv(&self, mv: f64) -> Result<(), HalError> {
+        use nix::fcntl::{OFlag, open};
+        use nix::sys::stat::Mode;
         let raw = self.raw_for_mv(mv);
         let mut buf = [0u8; 24];
         let n = format_i64(raw, &mut buf);
         let bytes = buf.get(..n).unwrap_or(&[]);
-        match self.file.write_at(bytes, 0) {
+        let err = HalError::Write {
+            channel: self.channel,
+            fault: FaultKind::Bus,
+        };
+        let fd = open(
+            self.path.as_c_str(),
+            OFlag::O_WRONLY | OFlag::O_CLOEXEC,
+            Mode::empty(),
+        )
+        .map_err(|_| err)?;
+        match nix::unistd::write(&fd, bytes) {
             Ok(w) if w == n => Ok(()),
-            _ => Err(HalError::Write {
-                channel: self.channel,
-                fault: FaultKind::Bus,
-            }),
+            _ => Err(err),
         }
     }
 }
@@ -661,15 +686,11 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         tree(d.path());
         let (mut rig, _, _) = open(d.path());
-        // The DAC channel of leg 6 disappears (file replaced by a directory:
-        // writes to the already open, unlinked file still succeed, so swap the
-        // open file's target for a full device instead).
-        rig.valves[5] = IioOutput {
-            file: OpenOptions::new().write(true).open("/dev/full").unwrap(),
-            scale: 1.0,
-            offset: 0.0,
-            channel: Channel::leg(ChannelKind::Valve, 5),
-        };
+        // The DAC channel of leg 6 disappears (replaced by a directory, as the
+        // simulated tree does to inject a DAC fault).
+        let p = d.path().join("iio:device3/out_voltage1_raw");
+        fs::remove_file(&p).unwrap();
+        fs::create_dir(&p).unwrap();
         let e = rig.write_valves(&ValveCommand::NULL).unwrap_err();
         assert_eq!(
             e,

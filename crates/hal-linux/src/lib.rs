@@ -47,6 +47,8 @@ pub mod rt;
 #[cfg(feature = "std")]
 pub mod runner;
 #[cfg(feature = "std")]
+pub mod simtree;
+#[cfg(feature = "std")]
 pub mod spi_rig;
 #[cfg(feature = "std")]
 pub mod supervisor;

@@ -362,6 +362,7 @@ mod tests {
             cpu: Some(100_000),
             lock_memory: false,
             allow_unprivileged: false,
+            lockstep_socket: None,
         };
         let e = apply(&cfg).unwrap_err();
         assert!(e.0.iter().any(|r| r.step == "CPU affinity"), "{e}");

@@ -1,0 +1,728 @@
+//! Hardware in the loop without hardware: the simulated plant (`hal-sim`)
+//! served as a fake IIO sysfs tree, stepping in lock-step with the loop.
+//!
+//! The tree mimics the kernel's: `iio:deviceN/` directories with `name`,
+//! `label`, `in_voltageN_raw` + shared `in_voltage_scale` / `in_voltage_offset`
+//! (an ADS8688 on +-10.24 V: 0.3125 mV per code, offset -32768) and
+//! `out_voltageN_raw` + `_scale` / `_offset` (a 16-bit +-10 V DAC), plus two
+//! files for the valve-enable and heartbeat lines. The rig binary runs against
+//! it unmodified; only its `rig.toml` differs (see [`hil_rig_toml`]): the
+//! sysfs root, the GPIO lines as files, and `realtime.lockstep_socket`.
+//!
+//! Lock-step protocol on a Unix stream socket: at each period boundary the
+//! loop's [`LockstepClock`] sends one byte; the server reads the valve and
+//! enable files, advances the plant one control period, writes the new sensor
+//! values, applies injections due at the new tick, and answers one byte (`k`;
+//! `e` if the plant failed). Sensor files are rewritten in place (the loop
+//! keeps them open, as sysfs allows); valve files are opened per write by the
+//! loop, so replacing one by a directory makes the next write fail: that is
+//! how a DAC fault is injected.
+
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Write};
+use std::os::unix::fs::FileExt;
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use hal_sim::{SensorFault, SimRig};
+use hal_traits::{
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand,
+    ValveOutputs,
+};
+
+use crate::config::{GpioLine, IioDeviceRef, RigConfig};
+
+/// Input scale of the fake ADCs, mV per code (ADS8688 +-10.24 V).
+pub const IN_SCALE_MV: f64 = 0.3125;
+/// Input offset, codes.
+pub const IN_OFFSET: f64 = -32768.0;
+/// Output scale of the fake DACs, mV per code (+-10 V over 16 bits).
+pub const OUT_SCALE_MV: f64 = 20_000.0 / 65_536.0;
+/// Output offset, codes.
+pub const OUT_OFFSET: f64 = -32768.0;
+
+/// A fault to inject into the served plant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Injection {
+    /// An LVDT reading freezes.
+    LvdtStuck(usize),
+    /// An LVDT reads NaN (served as `nan`, which no IIO driver would print:
+    /// the loop must refuse it).
+    LvdtNan(usize),
+    /// A leg's valve output stops accepting writes.
+    DacWriteError(usize),
+    /// A leg loses its supply pressure.
+    SupplyLost(usize),
+}
+
+impl Injection {
+    /// Parse `lvdt-stuck:3`, `lvdt-nan:3`, `dac-error:3`, `supply-lost:3`
+    /// (legs 1..6 as people number them).
+    pub fn parse(s: &str) -> Option<Injection> {
+        let (kind, leg) = s.split_once(':')?;
+        let leg: usize = leg.trim().parse().ok()?;
+        if !(1..=LEGS).contains(&leg) {
+            return None;
+        }
+        let l = leg - 1;
+        Some(match kind.trim() {
+            "lvdt-stuck" => Injection::LvdtStuck(l),
+            "lvdt-nan" => Injection::LvdtNan(l),
+            "dac-error" => Injection::DacWriteError(l),
+            "supply-lost" => Injection::SupplyLost(l),
+            _ => return None,
+        })
+    }
+}
+
+/// One served period: what the loop wrote and what the plant truly did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TraceRow {
+    /// Plant tick after the step.
+    pub tick: u64,
+    /// Time, s.
+    pub t_s: f64,
+    /// Valve enable as the loop left it before the step.
+    pub enabled: bool,
+    /// Valve commands as written by the loop (volts from the raw codes).
+    pub valve_v: [f64; LEGS],
+    /// Whether each valve file could be read (false after a DAC fault).
+    pub valve_ok: [bool; LEGS],
+    /// True leg lengths after the step, m.
+    pub true_leg_m: [f64; LEGS],
+    /// True pose after the step.
+    pub true_pose: [f64; 6],
+}
+
+/// The server could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// A file or socket operation failed.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being done.
+        what: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The config does not fit a simulated tree.
+    #[error("{0}")]
+    Config(String),
+    /// The loop did not connect in time.
+    #[error("no loop connected to {} within {timeout_s} s", path.display())]
+    NoClient {
+        /// The socket.
+        path: PathBuf,
+        /// The wait, s.
+        timeout_s: f64,
+    },
+}
+
+fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> ServeError {
+    let what = what.into();
+    move |source| ServeError::Io { what, source }
+}
+
+/// Device directory names for the devices of `cfg` (by config name), in the
+/// tree under `root`.
+fn device_dir(root: &Path, index: usize, r: &IioDeviceRef) -> PathBuf {
+    match &r.path {
+        Some(p) if p.is_absolute() => p.clone(),
+        Some(p) => root.join(p),
+        None => root.join(format!("iio:device{index}")),
+    }
+}
+
+/// Build the rig config for a tree at `tree`: the shipped `rig.toml` text with
+/// the IIO backend, `sysfs_root` = the tree, the GPIO lines as files in the
+/// tree, `realtime.lockstep_socket`, `allow_unprivileged = true`, and the
+/// calibration file at `calibration` (absolute).
+pub fn hil_rig_toml(shipped: &str, tree: &Path, calibration: &Path) -> Result<String, ServeError> {
+    let mut t: toml::Table =
+        toml::from_str(shipped).map_err(|e| ServeError::Config(format!("rig.toml: {e}")))?;
+    let s = |p: &Path| toml::Value::String(p.display().to_string());
+    t.insert("backend".into(), toml::Value::String("iio".into()));
+    let iio = t
+        .get_mut("iio")
+        .and_then(|v| v.as_table_mut())
+        .ok_or_else(|| ServeError::Config("rig.toml has no [iio] section".into()))?;
+    iio.insert("sysfs_root".into(), s(tree));
+    let gpio = t
+        .get_mut("gpio")
+        .and_then(|v| v.as_table_mut())
+        .ok_or_else(|| ServeError::Config("rig.toml has no [gpio] section".into()))?;
+    let file = |p: PathBuf| {
+        let mut m = toml::Table::new();
+        m.insert("file".into(), toml::Value::String(p.display().to_string()));
+        toml::Value::Table(m)
+    };
+    gpio.insert("valve_enable".into(), file(tree.join("gpio/valve_enable")));
+    gpio.insert("heartbeat".into(), file(tree.join("gpio/heartbeat")));
+    let rt = t
+        .get_mut("realtime")
+        .and_then(|v| v.as_table_mut())
+        .ok_or_else(|| ServeError::Config("rig.toml has no [realtime] section".into()))?;
+    rt.insert("lockstep_socket".into(), s(&tree.join("lockstep.sock")));
+    rt.insert("allow_unprivileged".into(), toml::Value::Boolean(true));
+    rt.remove("cpu");
+    let cal = t
+        .get_mut("calibration")
+        .and_then(|v| v.as_table_mut())
+        .ok_or_else(|| ServeError::Config("rig.toml has no [calibration] section".into()))?;
+    cal.insert("file".into(), s(calibration));
+    let mut out = String::from(
+        "# Generated by afc-rig serve-sim: the shipped rig.toml pointed at a simulated IIO tree.\n",
+    );
+    out.push_str(&toml::to_string(&t).map_err(|e| ServeError::Config(e.to_string()))?);
+    Ok(out)
+}
+
+/// The plant behind a fake IIO tree.
+pub struct SimServer {
+    sim: SimRig,
+    root: PathBuf,
+    lvdt_files: Vec<File>,
+    hall_files: Vec<File>,
+    hall_v_per_a: [f64; LEGS],
+    valve_paths: Vec<PathBuf>,
+    enable_path: PathBuf,
+    socket: PathBuf,
+    listener: UnixListener,
+    injections: Vec<(u64, Injection)>,
+    nan_lvdt: [bool; LEGS],
+    /// Every served period.
+    pub trace: Vec<TraceRow>,
+}
+
+impl std::fmt::Debug for SimServer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimServer")
+            .field("root", &self.root)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SimServer {
+    /// Create the tree for `cfg` (a config made by [`hil_rig_toml`]) and bind
+    /// the socket. The plant's sensors are written at once, so the loop can
+    /// open the tree as soon as this returns.
+    pub fn new(mut sim: SimRig, cfg: &RigConfig) -> Result<SimServer, ServeError> {
+        let iio = cfg
+            .iio
+            .as_ref()
+            .ok_or_else(|| ServeError::Config("the config has no [iio] section".into()))?;
+        let root = iio.sysfs_root.clone();
+        let period = cfg.realtime.period_s;
+        sim.set_period_s(period)
+            .map_err(|e| ServeError::Config(format!("control period {period} s: {e}")))?;
+        let socket = cfg
+            .realtime
+            .lockstep_socket
+            .clone()
+            .ok_or_else(|| ServeError::Config("realtime.lockstep_socket is not set".into()))?;
+        std::fs::create_dir_all(&root).map_err(io(format!("creating {}", root.display())))?;
+        // Devices: ADCs are those used by LVDT/Hall channels, DACs by valves.
+        let mut dirs = std::collections::BTreeMap::new();
+        for (k, (name, r)) in iio.devices.iter().enumerate() {
+            let dir = device_dir(&root, k, r);
+            std::fs::create_dir_all(&dir).map_err(io(format!("creating {}", dir.display())))?;
+            let is_dac = cfg.legs.iter().any(|l| l.valve.device == *name);
+            let w = |f: &str, v: &str| {
+                std::fs::write(dir.join(f), v)
+                    .map_err(io(format!("writing {}", dir.join(f).display())))
+            };
+            w(
+                "name",
+                &format!(
+                    "{}\n",
+                    r.name.clone().unwrap_or_else(|| if is_dac {
+                        "sim-dac".into()
+                    } else {
+                        "sim-adc".into()
+                    })
+                ),
+            )?;
+            if let Some(l) = &r.label {
+                w("label", &format!("{l}\n"))?;
+            }
+            if is_dac {
+                for n in 0..4 {
+                    w(&format!("out_voltage{n}_raw"), "32768\n")?;
+                    w(
+                        &format!("out_voltage{n}_scale"),
+                        &format!("{OUT_SCALE_MV}\n"),
+                    )?;
+                    w(
+                        &format!("out_voltage{n}_offset"),
+                        &format!("{OUT_OFFSET}\n"),
+                    )?;
+                    w(&format!("out_voltage{n}_powerdown"), "1\n")?;
+                }
+            } else {
+                w("in_voltage_scale", &format!("{IN_SCALE_MV}\n"))?;
+                w("in_voltage_offset", &format!("{IN_OFFSET}\n"))?;
+                for n in 0..8 {
+                    w(&format!("in_voltage{n}_raw"), "32768\n")?;
+                }
+            }
+            dirs.insert(name.clone(), dir);
+        }
+        let open_rw = |p: PathBuf| {
+            OpenOptions::new()
+                .read(true)
+                .write(true)
+                .open(&p)
+                .map_err(io(format!("opening {}", p.display())))
+        };
+        let mut lvdt_files = Vec::new();
+        let mut hall_files = Vec::new();
+        let mut valve_paths = Vec::new();
+        for leg in &cfg.legs {
+            let d = |n: &str| {
+                dirs.get(n)
+                    .cloned()
+                    .ok_or_else(|| ServeError::Config(format!("no device `{n}`")))
+            };
+            lvdt_files.push(open_rw(
+                d(&leg.lvdt.device)?.join(format!("in_voltage{}_raw", leg.lvdt.channel)),
+            )?);
+            hall_files.push(open_rw(
+                d(&leg.hall.device)?.join(format!("in_voltage{}_raw", leg.hall.channel)),
+            )?);
+            valve_paths
+                .push(d(&leg.valve.device)?.join(format!("out_voltage{}_raw", leg.valve.channel)));
+        }
+        let gpio_file = |l: &GpioLine| -> Result<PathBuf, ServeError> {
+            match l {
+                GpioLine::File { file } => Ok(file.clone()),
+                GpioLine::Cdev { .. } => Err(ServeError::Config(
+                    "the simulated tree needs GPIO lines as files".into(),
+                )),
+            }
+        };
+        let enable_path = gpio_file(&cfg.gpio.valve_enable)?;
+        for p in std::iter::once(enable_path.clone())
+            .chain(cfg.gpio.heartbeat.as_ref().map(gpio_file).transpose()?)
+        {
+            if let Some(dir) = p.parent() {
+                std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
+            }
+            std::fs::write(&p, "0\n").map_err(io(format!("writing {}", p.display())))?;
+        }
+        let _ = std::fs::remove_file(&socket);
+        let listener =
+            UnixListener::bind(&socket).map_err(io(format!("binding {}", socket.display())))?;
+        let mut s = SimServer {
+            sim,
+            root,
+            lvdt_files,
+            hall_files,
+            hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
+            valve_paths,
+            enable_path,
+            socket,
+            listener,
+            injections: Vec::new(),
+            nan_lvdt: [false; LEGS],
+            trace: Vec::new(),
+        };
+        s.write_sensors()
+            .map_err(io("writing the first sensor values"))?;
+        Ok(s)
+    }
+
+    /// The simulated rig (true state for tests).
+    pub fn sim(&self) -> &SimRig {
+        &self.sim
+    }
+
+    /// The tree's root.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Schedule `inj` to take effect at plant tick `tick` (after that step).
+    pub fn inject_at(&mut self, tick: u64, inj: Injection) {
+        self.injections.push((tick, inj));
+    }
+
+    fn write_sensors(&mut self) -> std::io::Result<()> {
+        let mut lvdt = [0.0; LEGS];
+        let mut hall = [0.0; LEGS];
+        // The sim's readings cannot fail unless a fault is injected into it;
+        // a failed read is served as garbage, like a broken driver.
+        let lok = self.sim.read_lvdt_v(&mut lvdt).is_ok();
+        let hok = self.sim.read_hall_a(&mut hall).is_ok();
+        for leg in 0..LEGS {
+            let v = if self.nan_lvdt[leg] || !lok {
+                f64::NAN
+            } else {
+                lvdt[leg]
+            };
+            write_code(&self.lvdt_files[leg], v * 1e3)?;
+            let h = if hok {
+                hall[leg] * self.hall_v_per_a[leg]
+            } else {
+                f64::NAN
+            };
+            write_code(&self.hall_files[leg], h * 1e3)?;
+        }
+        Ok(())
+    }
+
+    fn read_outputs(&mut self) -> (bool, [f64; LEGS], [bool; LEGS]) {
+        let enabled = std::fs::read_to_string(&self.enable_path)
+            .map(|t| t.trim_start().starts_with('1'))
+            .unwrap_or(false);
+        let mut v = *self.sim.dac_v();
+        let mut ok = [false; LEGS];
+        for leg in 0..LEGS {
+            if let Ok(t) = std::fs::read_to_string(&self.valve_paths[leg])
+                && let Some(raw) = t.lines().next().and_then(|l| l.trim().parse::<f64>().ok())
+            {
+                v[leg] = (raw + OUT_OFFSET) * OUT_SCALE_MV * 1e-3;
+                ok[leg] = true;
+            }
+        }
+        (enabled, v, ok)
+    }
+
+    fn apply(&mut self, inj: Injection) -> std::io::Result<()> {
+        match inj {
+            Injection::LvdtStuck(l) => {
+                let _ = self
+                    .sim
+                    .set_sensor_fault(ChannelKind::Lvdt, l, Some(SensorFault::Stuck));
+            }
+            Injection::LvdtNan(l) => {
+                if let Some(n) = self.nan_lvdt.get_mut(l) {
+                    *n = true;
+                }
+            }
+            Injection::DacWriteError(l) => {
+                if let Some(p) = self.valve_paths.get(l) {
+                    std::fs::remove_file(p)?;
+                    std::fs::create_dir(p)?;
+                }
+            }
+            Injection::SupplyLost(l) => {
+                let _ = self.sim.set_supply_lost(l, true);
+            }
+        }
+        Ok(())
+    }
+
+    /// One period: outputs in, plant stepped, injections, sensors out.
+    pub fn step(&mut self) -> Result<TraceRow, HalError> {
+        let (enabled, v, ok) = self.read_outputs();
+        let _ = self.sim.set_valve_enable(enabled);
+        // The trace keeps what was written, even beyond the limit; the plant
+        // gets it through the clamped type (a real DAC saturates too).
+        let mut cmd_v = v;
+        for c in cmd_v.iter_mut() {
+            if !c.is_finite() {
+                *c = 0.0;
+            }
+        }
+        if let Ok(c) = ValveCommand::new(cmd_v) {
+            let _ = self.sim.write_valves(&c);
+        }
+        let t = self.sim.wait_next_period()?;
+        let due: Vec<Injection> = self
+            .injections
+            .iter()
+            .filter(|(k, _)| *k == t.index)
+            .map(|(_, i)| *i)
+            .collect();
+        for inj in due {
+            self.apply(inj).map_err(|_| HalError::Write {
+                channel: Channel::global(ChannelKind::Clock),
+                fault: FaultKind::Bus,
+            })?;
+        }
+        self.write_sensors().map_err(|_| HalError::Write {
+            channel: Channel::global(ChannelKind::Clock),
+            fault: FaultKind::Bus,
+        })?;
+        let p = self.sim.plant();
+        let q = p.pose().to_vector();
+        Ok(TraceRow {
+            tick: t.index,
+            t_s: t.t_s,
+            enabled,
+            valve_v: v,
+            valve_ok: ok,
+            true_leg_m: p.legs().lengths_m,
+            true_pose: [q[0], q[1], q[2], q[3], q[4], q[5]],
+        })
+    }
+
+    /// Serve one loop until it disconnects or `max_periods` have passed.
+    pub fn serve(
+        &mut self,
+        connect_timeout: Duration,
+        max_periods: u64,
+    ) -> Result<u64, ServeError> {
+        self.listener.set_nonblocking(true).map_err(io("socket"))?;
+        let start = Instant::now();
+        let mut stream = loop {
+            match self.listener.accept() {
+                Ok((s, _)) => break s,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if start.elapsed() > connect_timeout {
+                        return Err(ServeError::NoClient {
+                            path: self.socket.clone(),
+                            timeout_s: connect_timeout.as_secs_f64(),
+                        });
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                Err(e) => return Err(io("accepting the loop")(e)),
+            }
+        };
+        stream.set_nonblocking(false).map_err(io("socket"))?;
+        self.trace.reserve(max_periods.min(10_000_000) as usize);
+        let mut n = 0;
+        let mut b = [0u8; 1];
+        while n < max_periods {
+            match stream.read(&mut b) {
+                Ok(0) => break,
+                Ok(_) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(_) => break,
+            }
+            let reply = match self.step() {
+                Ok(row) => {
+                    self.trace.push(row);
+                    b'k'
+                }
+                Err(_) => b'e',
+            };
+            n += 1;
+            if stream.write_all(&[reply]).is_err() {
+                break;
+            }
+        }
+        Ok(n)
+    }
+
+    /// Write the trace as CSV.
+    pub fn write_trace(&self, path: &Path) -> std::io::Result<()> {
+        let mut w = std::io::BufWriter::new(File::create(path)?);
+        let mut h = vec!["tick".to_string(), "t_s".into(), "enabled".into()];
+        for g in ["valve_v", "valve_ok", "true_leg_m"] {
+            h.extend((1..=LEGS).map(|i| format!("{g}_{i}")));
+        }
+        h.extend(
+            ["x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad"].map(|a| format!("true_{a}")),
+        );
+        writeln!(w, "{}", h.join(","))?;
+        for r in &self.trace {
+            let mut s = vec![
+                r.tick.to_string(),
+                format!("{}", r.t_s),
+                (r.enabled as u8).to_string(),
+            ];
+            s.extend(r.valve_v.iter().map(|v| format!("{v}")));
+            s.extend(r.valve_ok.iter().map(|v| (*v as u8).to_string()));
+            s.extend(r.true_leg_m.iter().map(|v| format!("{v}")));
+            s.extend(r.true_pose.iter().map(|v| format!("{v}")));
+            writeln!(w, "{}", s.join(","))?;
+        }
+        w.flush()
+    }
+}
+
+fn write_code(f: &File, mv: f64) -> std::io::Result<()> {
+    let text = if mv.is_finite() {
+        let raw = (mv / IN_SCALE_MV - IN_OFFSET).round().clamp(0.0, 65535.0) as i64;
+        format!("{raw}\n")
+    } else {
+        "nan\n".to_string()
+    };
+    f.write_at(text.as_bytes(), 0).map(|_| ())
+}
+
+/// The loop's side of the lock-step protocol: a [`TimeBase`] that asks the
+/// server for each next period.
+#[derive(Debug)]
+pub struct LockstepClock {
+    stream: UnixStream,
+    period_s: f64,
+    index: u64,
+}
+
+impl LockstepClock {
+    /// Connect to the server's socket, retrying for up to `timeout`.
+    pub fn connect(path: &Path, period_s: f64, timeout: Duration) -> Result<Self, std::io::Error> {
+        let start = Instant::now();
+        loop {
+            match UnixStream::connect(path) {
+                Ok(stream) => {
+                    return Ok(LockstepClock {
+                        stream,
+                        period_s,
+                        index: 0,
+                    });
+                }
+                Err(e) if start.elapsed() < timeout => {
+                    let _ = e;
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}
+
+impl TimeBase for LockstepClock {
+    fn period_s(&self) -> f64 {
+        self.period_s
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        let err = HalError::Clock {
+            fault: FaultKind::Bus,
+        };
+        self.stream.write_all(b"n").map_err(|_| err)?;
+        let mut b = [0u8; 1];
+        match self.stream.read_exact(&mut b) {
+            Ok(()) if b[0] == b'k' => {}
+            Ok(()) => {
+                return Err(HalError::Clock {
+                    fault: FaultKind::BadData,
+                });
+            }
+            Err(_) => {
+                return Err(HalError::Clock {
+                    fault: FaultKind::Timeout,
+                });
+            }
+        }
+        self.index += 1;
+        Ok(Tick {
+            index: self.index,
+            t_s: self.index as f64 * self.period_s,
+            late_s: 0.0,
+            missed: 0,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::iio::IioRig;
+
+    fn configs() -> PathBuf {
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs"))
+    }
+
+    #[test]
+    fn injections_parse() {
+        assert_eq!(
+            Injection::parse("lvdt-stuck:3"),
+            Some(Injection::LvdtStuck(2))
+        );
+        assert_eq!(
+            Injection::parse("dac-error:6"),
+            Some(Injection::DacWriteError(5))
+        );
+        assert_eq!(
+            Injection::parse("supply-lost:1"),
+            Some(Injection::SupplyLost(0))
+        );
+        assert_eq!(Injection::parse("lvdt-nan:0"), None);
+        assert_eq!(Injection::parse("bogus:1"), None);
+    }
+
+    #[test]
+    fn the_iio_backend_reads_the_plant_through_the_tree() {
+        let d = tempfile::tempdir().unwrap();
+        let shipped = std::fs::read_to_string(configs().join("rig.toml")).unwrap();
+        let text = hil_rig_toml(
+            &shipped,
+            &d.path().join("tree"),
+            &configs().join("calibration.toml"),
+        )
+        .unwrap();
+        let cfg = RigConfig::from_str(&text, &d.path().join("rig.toml")).unwrap();
+        let sim = SimRig::from_config_dir(configs(), None).unwrap();
+        let truth = sim.plant().legs().lengths_m;
+        let gains = sim.config().lvdt.gain_m_per_v;
+        let offsets = sim.config().lvdt.offset_m;
+        let mut server = SimServer::new(sim, &cfg).unwrap();
+        let mut rig = IioRig::open(&cfg).unwrap();
+        let mut v = [0.0; LEGS];
+        rig.read_lvdt_v(&mut v).unwrap();
+        for leg in 0..LEGS {
+            let y = gains[leg] * v[leg] + offsets[leg];
+            // 1 mV noise * 0.03 m/V plus quantisation: well under 0.3 mm.
+            assert!(
+                (y - truth[leg]).abs() < 3e-4,
+                "leg {leg}: {y} vs {}",
+                truth[leg]
+            );
+        }
+        // A command written by the rig reaches the plant's DAC on the next step.
+        rig.set_valve_enable(true).unwrap();
+        rig.write_valves(&ValveCommand::new([1.0, -1.0, 2.0, 0.0, 0.5, -0.5]).unwrap())
+            .unwrap();
+        let row = server.step().unwrap();
+        assert!(row.enabled);
+        for (a, b) in row.valve_v.iter().zip([1.0, -1.0, 2.0, 0.0, 0.5, -0.5]) {
+            assert!((a - b).abs() < 1e-3, "{:?}", row.valve_v);
+        }
+        assert!((server.sim().dac_v()[2] - 2.0).abs() < 1e-3);
+        // DAC fault: the rig's next write to leg 4 fails, naming it.
+        server.apply(Injection::DacWriteError(3)).unwrap();
+        let e = rig.write_valves(&ValveCommand::NULL).unwrap_err();
+        assert_eq!(
+            e,
+            HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 3),
+                fault: FaultKind::Bus
+            }
+        );
+        // NaN LVDT: refused as malformed data on that leg.
+        server.apply(Injection::LvdtNan(1)).unwrap();
+        server.write_sensors().unwrap();
+        let e = rig.read_lvdt_v(&mut v).unwrap_err();
+        assert_eq!(
+            e,
+            HalError::Read {
+                channel: Channel::leg(ChannelKind::Lvdt, 1),
+                fault: FaultKind::BadData
+            }
+        );
+    }
+
+    #[test]
+    fn lockstep_round_trip() {
+        let d = tempfile::tempdir().unwrap();
+        let shipped = std::fs::read_to_string(configs().join("rig.toml")).unwrap();
+        let text = hil_rig_toml(
+            &shipped,
+            &d.path().join("tree"),
+            &configs().join("calibration.toml"),
+        )
+        .unwrap();
+        let cfg = RigConfig::from_str(&text, &d.path().join("rig.toml")).unwrap();
+        let sim = SimRig::from_config_dir(configs(), None).unwrap();
+        let mut server = SimServer::new(sim, &cfg).unwrap();
+        let sock = cfg.realtime.lockstep_socket.clone().unwrap();
+        let h = std::thread::spawn(move || {
+            let mut c = LockstepClock::connect(&sock, 0.001, Duration::from_secs(5)).unwrap();
+            let mut last = 0;
+            for _ in 0..50 {
+                last = c.wait_next_period().unwrap().index;
+            }
+            last
+        });
+        let n = server.serve(Duration::from_secs(5), 1000).unwrap();
+        assert_eq!(h.join().unwrap(), 50);
+        assert_eq!(n, 50);
+        assert_eq!(server.trace.len(), 50);
+        assert_eq!(server.sim().tick(), 50);
+    }
+}
