@@ -45,6 +45,10 @@ pub mod mock_rig;
 #[cfg(feature = "std")]
 pub mod rt;
 #[cfg(feature = "std")]
+pub mod runner;
+#[cfg(feature = "std")]
+pub mod simtree;
+#[cfg(feature = "std")]
 pub mod spi_rig;
 #[cfg(feature = "std")]
 pub mod supervisor;
