@@ -6,6 +6,8 @@
 
 use std::time::Instant;
 
+use nalgebra::DMatrix;
+
 use hal_sim::{Plant, PlantConfig, leg_hydraulics};
 use stewart_kin::{PlatformConfig, Pose, Vector6};
 
@@ -149,12 +151,143 @@ fn run(s: &Setup, sc: Scenario, step_s: f64, guard: f64, t_end: f64) -> Run {
     out
 }
 
+/// Pack / unpack the plant state as 37 numbers.
+fn pack(p: &Plant) -> Vec<f64> {
+    let s = p.state();
+    let mut v = Vec::with_capacity(37);
+    v.extend(s.position_m.iter());
+    v.extend(s.orientation.coords.iter());
+    v.extend(s.velocity_mps.iter());
+    v.extend(s.angular_velocity_rad_s.iter());
+    for l in &s.legs {
+        v.extend([l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]);
+    }
+    v
+}
+
+fn unpack(p: &mut Plant, v: &[f64]) {
+    let mut s = *p.state();
+    s.position_m = nalgebra::Vector3::new(v[0], v[1], v[2]);
+    s.orientation = nalgebra::Quaternion::from(nalgebra::Vector4::new(v[3], v[4], v[5], v[6]));
+    s.velocity_mps = nalgebra::Vector3::new(v[7], v[8], v[9]);
+    s.angular_velocity_rad_s = nalgebra::Vector3::new(v[10], v[11], v[12]);
+    for (i, l) in s.legs.iter_mut().enumerate() {
+        let b = 13 + 4 * i;
+        *l = hydraulic_model::LegState {
+            spool_pos: v[b],
+            spool_vel: v[b + 1],
+            p1_pa: v[b + 2],
+            p2_pa: v[b + 3],
+        };
+    }
+    p.set_state(s).expect("finite");
+}
+
+fn rate(p: &Plant) -> Vec<f64> {
+    let d = p.state_derivative();
+    let mut v = Vec::with_capacity(37);
+    v.extend(d.position.iter());
+    v.extend(d.orientation.coords.iter());
+    v.extend(d.velocity.iter());
+    v.extend(d.angular_velocity.iter());
+    for l in &d.legs {
+        v.extend([l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]);
+    }
+    v
+}
+
+/// Eigenvalues of the plant linearised at its current state (central
+/// differences, states scaled so pressures and positions are comparable).
+fn print_modes(label: &str, plant: &Plant) {
+    let mut p = plant.clone();
+    let x0 = pack(&p);
+    let scale: Vec<f64> = (0..37)
+        .map(|k| {
+            if k >= 13 && (k - 13) % 4 >= 2 {
+                1e5
+            } else {
+                1e-3
+            }
+        })
+        .collect();
+    let mut jac = DMatrix::<f64>::zeros(37, 37);
+    for k in 0..37 {
+        let h = 1e-4 * scale[k];
+        let mut xp = x0.clone();
+        xp[k] += h;
+        unpack(&mut p, &xp);
+        let fp = rate(&p);
+        let mut xm = x0.clone();
+        xm[k] -= h;
+        unpack(&mut p, &xm);
+        let fm = rate(&p);
+        for r in 0..37 {
+            jac[(r, k)] = (fp[r] - fm[r]) / (2.0 * h) * scale[k] / scale[r];
+        }
+    }
+    let ev = jac.complex_eigenvalues();
+    let mut osc: Vec<(f64, f64)> = ev
+        .iter()
+        .filter(|z| z.im > 1.0)
+        .map(|z| (z.norm() / (2.0 * std::f64::consts::PI), -z.re / z.norm()))
+        .collect();
+    osc.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let fastest = ev.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let real_fastest = ev
+        .iter()
+        .filter(|z| z.im.abs() < 1e-6)
+        .map(|z| -z.re)
+        .fold(0.0, f64::max);
+    println!(
+        "\n{label}: largest |lambda| = {fastest:.3e} 1/s (largest real decay {real_fastest:.3e} 1/s; plain-RK4 step limit 2.785/|lambda| = {:.2e} s)",
+        2.785 / fastest
+    );
+    println!(
+        "oscillatory modes (undamped Hz, damping ratio): {}",
+        osc.iter()
+            .map(|(f, z)| format!("{f:.1} Hz/{z:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let s = Setup {
         platform: PlatformConfig::load(format!("{CONFIGS}/geometry.toml"))?,
         hydraulics: hydraulic_model::load_params(format!("{CONFIGS}/hydraulics.toml"))?,
         plant: PlantConfig::load(format!("{CONFIGS}/plant.toml"))?,
     };
+    // Modes of the linearised plant: at home at rest (valves at null), and at the
+    // stiffest point (on the retracted stops, valves fully open downwards).
+    let home = Plant::from_configs_at_rest(
+        &s.platform,
+        &s.hydraulics,
+        &s.plant,
+        &s.platform.geometry.home(),
+    )?;
+    print_modes("home, at rest, valves at null", &home);
+    let mut mid = home.clone();
+    let mut u = *mid.holding_command_v();
+    for c in u.iter_mut() {
+        *c += 5.0;
+    }
+    mid.set_valve_commands_v(&u)?;
+    mid.advance_steps(200)?;
+    print_modes("home, extending at 5 V (valves half open)", &mid);
+    let mut stall = Plant::from_configs_at_rest(
+        &s.platform,
+        &s.hydraulics,
+        &s.plant,
+        &Pose::new(0.0, 0.0, 0.90, 0.0, 0.0, 0.0),
+    )?;
+    stall.set_stiffness_limit(2.5)?;
+    stall.set_valve_commands_v(&[-10.0; 6])?;
+    stall.advance_steps(2500)?;
+    print_modes(
+        "on the retracted stops, valves fully open downwards",
+        &stall,
+    );
+
     let t_end = 2.0;
     let methods: [(&str, f64, f64); 9] = [
         ("RK4", 5e-5, f64::INFINITY),

@@ -551,6 +551,7 @@ impl Plant {
     /// hydraulics and force/mass terms are three short loops, so the six legs'
     /// independent square roots and divisions overlap; the leg masses enter the
     /// mass matrix as point-mass blocks plus rank-1 updates.
+    #[inline(always)]
     fn eval(&self, x: &PlantState, cmd: &[f64; LEGS]) -> Eval {
         let r = rotation(&x.orientation);
         let w = x.angular_velocity_rad_s;
@@ -701,20 +702,24 @@ impl Plant {
     /// 700 rad/s with the end-stop cushion) and the spool (500 rad/s) are far
     /// slower.
     pub fn stiffest_rate_1_s(&self) -> f64 {
-        self.stiffest_rate_above(0.0)
+        let r = rotation(&self.state.orientation);
+        let mut lengths = [0.0; LEGS];
+        for (i, l) in lengths.iter_mut().enumerate() {
+            *l = (self.state.position_m + r * self.platform_joints_m[i] - self.base_joints_m[i])
+                .norm();
+        }
+        self.stiffest_rate_above(0.0, &lengths)
     }
 
     /// [`Plant::stiffest_rate_1_s`], but legs whose cheap upper bound (the
     /// orifice slope at zero drop) is below `floor_1_s` are skipped (reported
     /// as 0): the guard only needs to know whether the worst leg exceeds it.
-    fn stiffest_rate_above(&self, floor_1_s: f64) -> f64 {
+    fn stiffest_rate_above(&self, floor_1_s: f64, lengths_m: &[f64; LEGS]) -> f64 {
         let mut worst: f64 = 0.0;
-        let r = rotation(&self.state.orientation);
         for i in 0..LEGS {
             let p = &self.hydraulics[i];
             let leg = &self.state.legs[i];
-            let lv = self.state.position_m + r * self.platform_joints_m[i] - self.base_joints_m[i];
-            let s = lv.norm() - self.min_length_m;
+            let s = lengths_m[i] - self.min_length_m;
             let x = leg
                 .spool_pos
                 .clamp(-p.valve.spool_limit, p.valve.spool_limit);
@@ -767,18 +772,17 @@ impl Plant {
         self.substeps_taken
     }
 
-    fn rk4(&self, x0: &PlantState, h: f64, cmd: &[f64; LEGS]) -> (PlantState, LegReadout) {
-        let e1 = self.eval(x0, cmd);
-        let k1 = e1.deriv;
-        let k2 = self.eval(&x0.add_scaled(&k1, 0.5 * h), cmd).deriv;
+    /// One RK4 step of size `h` from `x0`, whose derivative `k1` is given.
+    fn rk4(&self, x0: &PlantState, k1: &StateDerivative, h: f64, cmd: &[f64; LEGS]) -> PlantState {
+        let k2 = self.eval(&x0.add_scaled(k1, 0.5 * h), cmd).deriv;
         let k3 = self.eval(&x0.add_scaled(&k2, 0.5 * h), cmd).deriv;
         let k4 = self.eval(&x0.add_scaled(&k3, h), cmd).deriv;
-        let mut x1 = x0.add_scaled(&StateDerivative::weighted(&k1, &k2, &k3, &k4), h / 6.0);
+        let mut x1 = x0.add_scaled(&StateDerivative::weighted(k1, &k2, &k3, &k4), h / 6.0);
         x1.orientation = x1.orientation.normalize();
         for (leg, p) in x1.legs.iter_mut().zip(self.hydraulics.iter()) {
             leg.project_spool(p);
         }
-        (x1, e1.readout)
+        x1
     }
 
     /// One step of [`Plant::step_s`] with the held valve commands: classical
@@ -791,10 +795,15 @@ impl Plant {
     pub fn step(&mut self) -> Result<LegReadout, PlantError> {
         let h = self.step_s;
         let cmd = self.command_v;
+        // The first stage does not depend on the step: evaluate it, then let the
+        // guard choose the sub-step from the same geometry.
+        let e1 = self.eval(&self.state, &cmd);
+        let readout = e1.readout;
         let mut n = 1u32;
         if self.stiffness_limit.is_finite() {
             let floor = self.stiffness_limit / h;
-            let want = (self.stiffest_rate_above(floor) * h / self.stiffness_limit).ceil();
+            let lambda = self.stiffest_rate_above(floor, &readout.lengths_m);
+            let want = (lambda * h / self.stiffness_limit).ceil();
             if want > 1.0 {
                 n = if want < MAX_SUBSTEPS as f64 {
                     want as u32
@@ -804,9 +813,10 @@ impl Plant {
             }
         }
         let hs = h / n as f64;
-        let (mut x, readout) = self.rk4(&self.state, hs, &cmd);
+        let mut x = self.rk4(&self.state, &e1.deriv, hs, &cmd);
         for _ in 1..n {
-            x = self.rk4(&x, hs, &cmd).0;
+            let k1 = self.eval(&x, &cmd).deriv;
+            x = self.rk4(&x, &k1, hs, &cmd);
         }
         if !x.is_finite() {
             return Err(PlantError::Diverged {
