@@ -247,7 +247,7 @@ impl PlantConfig {
             return Err(ck.invalid(
                 "integrator.step_s",
                 raw.integrator.step_s.span(),
-                "steps above 1e-3 s are unstable for the hydraulics (see docs/plant.md)",
+                "steps above 1e-3 s are not supported: the 80 Hz spool and the oil-column modes need smaller ones (docs/plant.md)",
             ));
         }
         let stiffness_limit = ck.positive(

@@ -1,5 +1,6 @@
 //! The plant: platform rigid body, six hydraulic legs and their moving masses,
-//! integrated jointly with classical RK4 at a fixed step.
+//! integrated jointly with classical RK4 at a fixed step, sub-stepped by a
+//! stiffness guard where a chamber's orifice pole would make RK4 unstable.
 //!
 //! State: platform origin position `d` and velocity `v` in {B}, orientation as a
 //! unit quaternion (`base_from_platform`), angular velocity `omega` in {B}, and
@@ -465,7 +466,7 @@ impl Plant {
         step_s: f64,
         pose: &Pose,
     ) -> Result<Self, PlantError> {
-        let legs_ik = geometry.inverse_kinematics_in_stroke(pose)?;
+        geometry.inverse_kinematics_in_stroke(pose)?;
         let rot = pose.rotation_base_from_platform();
         let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot))
             .into_inner();
@@ -486,7 +487,6 @@ impl Plant {
             state,
         )?;
         let forces = plant.static_leg_forces_n()?;
-        let _ = legs_ik;
         for i in 0..LEGS {
             let p = &plant.hydraulics[i];
             let s = &plant.supply[i];
