@@ -2,6 +2,7 @@
 //! with the analytic Jacobian `J L`, damped (Levenberg-Marquardt) only when a
 //! full Newton step fails to reduce the residual.
 
+use crate::linalg::solve6;
 use crate::{Geometry, LEGS, LegState, Matrix6, Pose, Vector6};
 
 /// Settings of the forward-kinematics iteration.
@@ -16,7 +17,7 @@ pub struct FkOptions {
 
 impl Default for FkOptions {
     /// `tolerance_m = 1e-10`, `max_iterations = 30`. Warm starts 10 ms apart
-    /// converge in 2-3 iterations, cold starts across the workspace in 4-6.
+    /// converge in 2-3 iterations, cold starts across the workspace in 3-4.
     fn default() -> Self {
         Self {
             tolerance_m: 1e-10,
@@ -201,8 +202,9 @@ impl Geometry {
         self.check_leg_pairs(leg_lengths_m)?;
 
         let mut q = initial_guess.to_vector();
-        let mut legs = self
-            .inverse_kinematics(initial_guess)
+        let mut legs = LegState::default();
+        let mut trial = LegState::default();
+        self.inverse_kinematics_into(initial_guess, &mut legs)
             .map_err(|_| FkError::NonFinite {
                 what: "initial pose",
             })?;
@@ -229,36 +231,44 @@ impl Geometry {
                 });
             }
             let a = legs.jacobian_l();
-            let ata = a.tr_mul(&a);
-            let atr = a.tr_mul(&r);
-            let scale = (ata.trace() / LEGS as f64).max(f64::MIN_POSITIVE);
-            // Stationary point of the squared residual with a residual left: a
-            // least-squares minimum that fits no pose.
-            if atr.amax() <= STATIONARY * a.amax() * r.amax() {
-                return Err(FkError::NoPose {
-                    leg: worst,
-                    residual_m,
-                    iterations: iteration + 1,
-                });
-            }
+            // Normal equations, formed only if a damped step is needed.
+            let mut normal: Option<(Matrix6, Vector6, f64)> = None;
             let cost_before = cost;
             let mut accepted = false;
             for _ in 0..MAX_RETRIES {
                 let step = if damping == 0.0 {
-                    a.lu().solve(&(-r))
+                    solve6(&a, &(-r))
                 } else {
+                    let (ata, atr, scale) = *normal.get_or_insert_with(|| {
+                        let ata = a.tr_mul(&a);
+                        let scale = (ata.trace() / LEGS as f64).max(f64::MIN_POSITIVE);
+                        (ata, a.tr_mul(&r), scale)
+                    });
+                    // Stationary point of the squared residual with a residual
+                    // left: a least-squares minimum that fits no pose.
+                    if atr.amax() <= STATIONARY * a.amax() * r.amax() {
+                        return Err(FkError::NoPose {
+                            leg: worst,
+                            residual_m,
+                            iterations: iteration + 1,
+                        });
+                    }
                     (ata + Matrix6::identity() * (damping * scale))
                         .cholesky()
                         .map(|c| c.solve(&(-atr)))
+                        .filter(|s| s.iter().all(|v| v.is_finite()))
                 };
-                if let Some(step) = step.filter(|s| s.iter().all(|v| v.is_finite())) {
+                if let Some(step) = step {
                     let trial_q = q + step;
-                    if let Ok(trial_legs) = self.inverse_kinematics(&Pose::from_vector(&trial_q)) {
-                        let trial_r = trial_legs.lengths_m - leg_lengths_m;
+                    if self
+                        .inverse_kinematics_into(&Pose::from_vector(&trial_q), &mut trial)
+                        .is_ok()
+                    {
+                        let trial_r = trial.lengths_m - leg_lengths_m;
                         let trial_cost = trial_r.norm_squared();
                         if trial_cost < cost {
                             q = trial_q;
-                            legs = trial_legs;
+                            core::mem::swap(&mut legs, &mut trial);
                             r = trial_r;
                             cost = trial_cost;
                             damping = if damping < START_DAMPING {

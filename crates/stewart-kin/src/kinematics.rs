@@ -93,6 +93,19 @@ pub struct LegState {
     pub euler_rate_matrix: Matrix3<f64>,
 }
 
+impl Default for LegState {
+    /// All zeros: a buffer for [`Geometry::inverse_kinematics_into`].
+    fn default() -> Self {
+        Self {
+            vectors_m: [Vector3::zeros(); LEGS],
+            lengths_m: Vector6::zeros(),
+            unit_vectors: [Vector3::zeros(); LEGS],
+            joint_arms_m: [Vector3::zeros(); LEGS],
+            euler_rate_matrix: Matrix3::zeros(),
+        }
+    }
+}
+
 impl LegState {
     /// The Jacobian `J` of (2)-(3): `l_dot = J [v; omega]`, with the twist of the
     /// platform origin in {B}. Row `i` is `[n_i^T, ((R p_i) x n_i)^T]`.
@@ -205,18 +218,20 @@ impl Geometry {
     /// Errors: [`KinError::NonFinite`] for NaN/infinity in the pose,
     /// [`KinError::DegenerateLeg`] if a leg has zero length.
     pub fn inverse_kinematics(&self, pose: &Pose) -> Result<LegState, KinError> {
+        let mut state = LegState::default();
+        self.inverse_kinematics_into(pose, &mut state)?;
+        Ok(state)
+    }
+
+    /// [`Geometry::inverse_kinematics`] writing into `out` (no copy of the
+    /// result; `out` is left partly written on error).
+    pub fn inverse_kinematics_into(&self, pose: &Pose, out: &mut LegState) -> Result<(), KinError> {
         if !pose.is_finite() {
             return Err(KinError::NonFinite { what: "pose" });
         }
         let trig = pose.trig();
         let r = trig.rotation();
-        let mut state = LegState {
-            vectors_m: [Vector3::zeros(); LEGS],
-            lengths_m: Vector6::zeros(),
-            unit_vectors: [Vector3::zeros(); LEGS],
-            joint_arms_m: [Vector3::zeros(); LEGS],
-            euler_rate_matrix: trig.t_matrix(),
-        };
+        out.euler_rate_matrix = trig.t_matrix();
         for i in 0..LEGS {
             let arm = r * self.platform_joints_m[i];
             let l = arm + pose.position_m - self.base_joints_m[i];
@@ -224,12 +239,12 @@ impl Geometry {
             if len <= f64::MIN_POSITIVE {
                 return Err(KinError::DegenerateLeg { leg: i });
             }
-            state.joint_arms_m[i] = arm;
-            state.vectors_m[i] = l;
-            state.lengths_m[i] = len;
-            state.unit_vectors[i] = l / len;
+            out.joint_arms_m[i] = arm;
+            out.vectors_m[i] = l;
+            out.lengths_m[i] = len;
+            out.unit_vectors[i] = l / len;
         }
-        Ok(state)
+        Ok(())
     }
 
     /// Leg lengths only, metres (inverse kinematics without the rest).

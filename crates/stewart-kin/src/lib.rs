@@ -88,6 +88,7 @@ mod fk;
 mod geometry;
 mod inertia;
 mod kinematics;
+mod linalg;
 mod pose;
 
 #[cfg(feature = "std")]
