@@ -28,7 +28,7 @@ pub(crate) fn solve6(a: &Matrix6, b: &Vector6) -> Option<Vector6> {
                 p = i;
             }
         }
-        if !(m[p][k].abs() > tiny) {
+        if m[p][k].abs() <= tiny {
             return None;
         }
         if p != k {
