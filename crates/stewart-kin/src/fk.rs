@@ -2,7 +2,6 @@
 //! with the analytic Jacobian `J L`, damped (Levenberg-Marquardt) only when a
 //! full Newton step fails to reduce the residual.
 
-use crate::linalg::solve6;
 use crate::{Geometry, LEGS, LegState, Matrix6, Pose, Vector6};
 
 /// Settings of the forward-kinematics iteration.
@@ -237,7 +236,11 @@ impl Geometry {
             let mut accepted = false;
             for _ in 0..MAX_RETRIES {
                 let step = if damping == 0.0 {
-                    solve6(&a, &(-r))
+                    // LU with partial pivoting; nalgebra's is allocation-free for
+                    // fixed sizes and refuses an exactly singular matrix.
+                    a.lu()
+                        .solve(&(-r))
+                        .filter(|s| s.iter().all(|v| v.is_finite()))
                 } else {
                     let (ata, atr, scale) = *normal.get_or_insert_with(|| {
                         let ata = a.tr_mul(&a);
@@ -319,10 +322,12 @@ impl Geometry {
     /// distance is between `max(0, d_b - l_i - l_j, |l_i - l_j| - d_b)` and
     /// `d_b + l_i + l_j`, `d_b = |b_i - b_j|`; it must equal `|p_i - p_j|`.
     fn check_leg_pairs(&self, l: &Vector6) -> Result<(), FkError> {
+        let mut pairs = self.pair_distances_m.iter();
         for first in 0..LEGS {
             for second in first + 1..LEGS {
-                let d_b = (self.base_joints_m[first] - self.base_joints_m[second]).norm();
-                let d_p = (self.platform_joints_m[first] - self.platform_joints_m[second]).norm();
+                let Some(&[d_b, d_p]) = pairs.next() else {
+                    return Ok(());
+                };
                 let (li, lj) = (l[first], l[second]);
                 let min_distance_m = (d_b - li - lj).max((li - lj).abs() - d_b).max(0.0);
                 let max_distance_m = d_b + li + lj;

@@ -171,7 +171,13 @@ pub struct Geometry {
     pub(crate) stroke: LegStroke,
     pub(crate) home: Pose,
     pub(crate) max_condition_number: f64,
+    /// For each leg pair (i < j, in order): `[|b_i - b_j|, |p_i - p_j|]`, for
+    /// the forward-kinematics consistency check.
+    pub(crate) pair_distances_m: [[f64; 2]; LEG_PAIRS],
 }
+
+/// Number of unordered leg pairs.
+pub(crate) const LEG_PAIRS: usize = LEGS * (LEGS - 1) / 2;
 
 impl Geometry {
     /// A geometry from explicit joints (leg `i` joins `base_joints_m[i]` to
@@ -204,12 +210,26 @@ impl Geometry {
         if !(max_condition_number.is_finite() && max_condition_number > 1.0) {
             return Err(GeometryError::InvalidConditionLimit(max_condition_number));
         }
+        let mut pair_distances_m = [[0.0; 2]; LEG_PAIRS];
+        let mut k = 0;
+        for i in 0..LEGS {
+            for j in i + 1..LEGS {
+                if let Some(slot) = pair_distances_m.get_mut(k) {
+                    *slot = [
+                        (base_joints_m[i] - base_joints_m[j]).norm(),
+                        (platform_joints_m[i] - platform_joints_m[j]).norm(),
+                    ];
+                }
+                k += 1;
+            }
+        }
         let geometry = Self {
             base_joints_m,
             platform_joints_m,
             stroke,
             home,
             max_condition_number,
+            pair_distances_m,
         };
         let legs = geometry
             .inverse_kinematics_in_stroke(&home)

@@ -88,7 +88,6 @@ mod fk;
 mod geometry;
 mod inertia;
 mod kinematics;
-mod linalg;
 mod pose;
 
 #[cfg(feature = "std")]
