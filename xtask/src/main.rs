@@ -3,6 +3,8 @@
 //! The alias in `.cargo/config.toml` runs this binary in the release profile, so
 //! simulations and numerics never run in a debug build.
 
+mod fuzzy;
+
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
@@ -18,11 +20,14 @@ struct Cli {
 enum Task {
     /// Run the paper's controller comparison in simulation.
     Sim,
+    /// Fuzzy systems: evaluate, export (FLL, .fis), draw control surfaces.
+    Fuzzy(fuzzy::FuzzyArgs),
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
+        Task::Fuzzy(args) => fuzzy::run(args),
         Task::Sim => {
             anyhow::bail!("`cargo xtask sim` is not implemented yet (see the open issues)")
         }

@@ -1,0 +1,514 @@
+//! `cargo xtask fuzzy`: evaluate a fuzzy system, export it (FLL, `.fis`), and
+//! draw its control surface.
+//!
+//! A system file is TOML (this project's format, e.g. `configs/fuzzy_tuner.toml`)
+//! or MATLAB `.fis` (by extension).
+
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand, ValueEnum};
+
+/// Arguments of `cargo xtask fuzzy`.
+#[derive(Args)]
+pub struct FuzzyArgs {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Evaluate a system: one input vector from --input, or CSV lines on
+    /// standard input (one output line each).
+    Eval {
+        /// The system (.toml or .fis).
+        #[arg(long)]
+        system: PathBuf,
+        /// Comma-separated inputs in declaration order, e.g. 0.3,-0.1,0.5.
+        #[arg(long, allow_hyphen_values = true)]
+        input: Option<String>,
+    },
+    /// Export a system to fuzzylite FLL or MATLAB .fis (standard output by default).
+    Export {
+        /// The system (.toml or .fis).
+        #[arg(long)]
+        system: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum)]
+        format: Format,
+        /// Write to this file instead of standard output.
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
+    /// Draw the control surface over two inputs as a PNG or SVG image.
+    Surface {
+        /// The system (.toml or .fis).
+        #[arg(long)]
+        system: PathBuf,
+        /// Input on the horizontal axis.
+        #[arg(long)]
+        x: String,
+        /// Input on the depth axis.
+        #[arg(long)]
+        y: String,
+        /// Output variable to draw (default: the first).
+        #[arg(long)]
+        output_var: Option<String>,
+        /// Fixed values of the other inputs, e.g. --fix torque_error=0.5
+        /// (default: the middle of each range).
+        #[arg(long, allow_hyphen_values = true)]
+        fix: Vec<String>,
+        /// Grid points per axis.
+        #[arg(long, default_value_t = 61)]
+        resolution: usize,
+        /// Image file, .png or .svg (default: target/fuzzy/surface-<system>-<x>-<y>.png).
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Format {
+    /// fuzzylite's FLL.
+    Fll,
+    /// MATLAB Fuzzy Logic Toolbox .fis.
+    Fis,
+}
+
+/// Runs `cargo xtask fuzzy ...`.
+pub fn run(args: FuzzyArgs) -> Result<()> {
+    match args.command {
+        Command::Eval { system, input } => eval(&system, input.as_deref()),
+        Command::Export {
+            system,
+            format,
+            output,
+        } => export(&system, format, output.as_deref()),
+        Command::Surface {
+            system,
+            x,
+            y,
+            output_var,
+            fix,
+            resolution,
+            output,
+        } => surface(
+            &system,
+            &x,
+            &y,
+            output_var.as_deref(),
+            &fix,
+            resolution,
+            output,
+        ),
+    }
+}
+
+fn load(path: &Path) -> Result<Box<::fuzzy::System>> {
+    let is_fis = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("fis"));
+    let system = if is_fis {
+        ::fuzzy::System::from_fis_file(path)
+    } else {
+        ::fuzzy::System::from_toml_file(path)
+    };
+    Ok(Box::new(system.with_context(|| {
+        format!("cannot load the fuzzy system {}", path.display())
+    })?))
+}
+
+fn parse_row(text: &str, n: usize) -> Result<Vec<f64>> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|t| {
+            let t = t.trim();
+            t.parse::<f64>()
+                .with_context(|| format!("`{t}` is not a number"))
+        })
+        .collect::<Result<_>>()?;
+    if values.len() != n {
+        bail!(
+            "expected {n} comma-separated inputs, got {} in `{text}`",
+            values.len()
+        );
+    }
+    Ok(values)
+}
+
+fn format_outputs(values: &[f64]) -> String {
+    values
+        .iter()
+        .map(|v| format!("{v}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+fn eval(path: &Path, input: Option<&str>) -> Result<()> {
+    let system = load(path)?;
+    let names: Vec<String> = system
+        .inputs()
+        .iter()
+        .map(|v| v.name().to_string())
+        .collect();
+    let mut out = vec![0.0; system.outputs().len()];
+    if let Some(text) = input {
+        let x = parse_row(text, names.len())
+            .with_context(|| format!("--input (inputs: {})", names.join(", ")))?;
+        system
+            .evaluate(&x, &mut out)
+            .with_context(|| format!("evaluating {} at {text}", path.display()))?;
+        println!("{}", format_outputs(&out));
+        return Ok(());
+    }
+    let stdin = std::io::stdin();
+    let stdout = std::io::stdout();
+    let mut stdout = stdout.lock();
+    for (k, line) in stdin.lock().lines().enumerate() {
+        let line = line.context("reading standard input")?;
+        let trimmed = line.trim();
+        if trimmed.is_empty() || trimmed.starts_with('#') {
+            continue;
+        }
+        // A header naming the inputs is allowed on the first line.
+        if k == 0 && trimmed.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
+            continue;
+        }
+        let x = parse_row(trimmed, names.len()).with_context(|| {
+            format!(
+                "standard input line {} (inputs: {})",
+                k + 1,
+                names.join(", ")
+            )
+        })?;
+        system
+            .evaluate(&x, &mut out)
+            .with_context(|| format!("standard input line {}", k + 1))?;
+        writeln!(stdout, "{}", format_outputs(&out)).context("writing standard output")?;
+    }
+    Ok(())
+}
+
+fn export(path: &Path, format: Format, output: Option<&Path>) -> Result<()> {
+    let system = load(path)?;
+    let text = match format {
+        Format::Fll => ::fuzzy::to_fll(system.as_ref()),
+        Format::Fis => {
+            for var in system.outputs() {
+                let (min, max) = var.range();
+                if var.default_value() != 0.5 * (min + max) {
+                    eprintln!(
+                        "note: .fis has no default value: MATLAB returns the middle of `{}`'s range ({}) when no rule fires, this system {}",
+                        var.name(),
+                        0.5 * (min + max),
+                        var.default_value()
+                    );
+                }
+            }
+            if system
+                .inputs()
+                .iter()
+                .any(|v| v.out_of_range() == ::fuzzy::OutOfRange::Refuse)
+            {
+                eprintln!(
+                    "note: .fis cannot say `out_of_range = \"refuse\"`; MATLAB evaluates out-of-range inputs without clamping"
+                );
+            }
+            ::fuzzy::to_fis(system.as_ref())
+        }
+    };
+    match output {
+        Some(file) => {
+            std::fs::write(file, text).with_context(|| format!("writing {}", file.display()))?;
+            eprintln!("wrote {}", file.display());
+        }
+        None => print!("{text}"),
+    }
+    Ok(())
+}
+
+fn surface(
+    path: &Path,
+    x_name: &str,
+    y_name: &str,
+    output_var: Option<&str>,
+    fix: &[String],
+    resolution: usize,
+    output: Option<PathBuf>,
+) -> Result<()> {
+    use plotters::prelude::*;
+
+    let system = load(path)?;
+    let names: Vec<String> = system
+        .inputs()
+        .iter()
+        .map(|v| v.name().to_string())
+        .collect();
+    let find = |name: &str| {
+        system.input_index(name).with_context(|| {
+            format!(
+                "{} has no input `{name}` (inputs: {})",
+                path.display(),
+                names.join(", ")
+            )
+        })
+    };
+    let xi = find(x_name)?;
+    let yi = find(y_name)?;
+    if xi == yi {
+        bail!("--x and --y must be different inputs");
+    }
+    let oi = match output_var {
+        Some(name) => system
+            .output_index(name)
+            .with_context(|| format!("{} has no output `{name}`", path.display()))?,
+        None => 0,
+    };
+    let out_name = system
+        .outputs()
+        .get(oi)
+        .map(|v| v.name().to_string())
+        .context("the system has no output")?;
+    if !(2..=400).contains(&resolution) {
+        bail!("--resolution must be in 2..=400");
+    }
+    // Base point: the middle of every range, then the --fix values.
+    let mut base: Vec<f64> = system
+        .inputs()
+        .iter()
+        .map(|v| {
+            let (min, max) = v.range();
+            0.5 * (min + max)
+        })
+        .collect();
+    for f in fix {
+        let (name, value) = f
+            .split_once('=')
+            .with_context(|| format!("--fix `{f}` must read name=value"))?;
+        let i = find(name.trim())?;
+        base[i] = value
+            .trim()
+            .parse()
+            .with_context(|| format!("--fix `{f}`: `{value}` is not a number"))?;
+    }
+    let (x_min, x_max) = system.inputs()[xi].range();
+    let (y_min, y_max) = system.inputs()[yi].range();
+    let step =
+        |min: f64, max: f64, k: usize| min + (max - min) * k as f64 / (resolution - 1) as f64;
+    let mut out = vec![0.0; system.outputs().len()];
+    let mut grid = vec![vec![0.0; resolution]; resolution];
+    let (mut z_min, mut z_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (i, row) in grid.iter_mut().enumerate() {
+        for (j, cell) in row.iter_mut().enumerate() {
+            let mut x = base.clone();
+            x[xi] = step(x_min, x_max, i);
+            x[yi] = step(y_min, y_max, j);
+            system
+                .evaluate(&x, &mut out)
+                .with_context(|| format!("evaluating at {x:?}"))?;
+            *cell = out[oi];
+            z_min = z_min.min(out[oi]);
+            z_max = z_max.max(out[oi]);
+        }
+    }
+    let (o_min, o_max) = system.outputs()[oi].range();
+    let (z_lo, z_hi) = (z_min.min(o_min), z_max.max(o_max));
+
+    let file = output.unwrap_or_else(|| {
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        PathBuf::from(format!("target/fuzzy/surface-{stem}-{x_name}-{y_name}.png"))
+    });
+    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    // Text needs a font: the embedded DejaVu Sans, never a system font.
+    plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+        .map_err(|_| anyhow::anyhow!("the embedded DejaVu Sans font did not load"))?;
+
+    let fixed: Vec<String> = names
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != xi && *i != yi)
+        .map(|(i, n)| format!("{n} = {}", base[i]))
+        .collect();
+    let caption = format!(
+        "{}: {out_name} over {x_name}, {y_name}{}",
+        system.name(),
+        if fixed.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", fixed.join(", "))
+        }
+    );
+    let plot = SurfacePlot {
+        caption,
+        x_name: x_name.to_string(),
+        y_name: y_name.to_string(),
+        out_name: out_name.clone(),
+        x_range: (x_min, x_max),
+        y_range: (y_min, y_max),
+        z_range: (z_lo, z_hi),
+        grid,
+    };
+    let is_svg = file
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+    let size = (960, 640);
+    if is_svg {
+        plot.draw(SVGBackend::new(&file, size).into_drawing_area())
+    } else {
+        plot.draw(BitMapBackend::new(&file, size).into_drawing_area())
+    }
+    .with_context(|| format!("drawing {}", file.display()))?;
+    eprintln!(
+        "wrote {} ({resolution} x {resolution} points, {out_name} in [{z_min:.4}, {z_max:.4}])",
+        file.display()
+    );
+    Ok(())
+}
+
+/// Everything needed to draw one surface.
+struct SurfacePlot {
+    caption: String,
+    x_name: String,
+    y_name: String,
+    out_name: String,
+    x_range: (f64, f64),
+    y_range: (f64, f64),
+    z_range: (f64, f64),
+    /// `grid[i][j]`: output at the i-th x and j-th y grid point.
+    grid: Vec<Vec<f64>>,
+}
+
+impl SurfacePlot {
+    fn resolution(&self) -> usize {
+        self.grid.len()
+    }
+
+    fn at(&self, axis: (f64, f64), k: usize) -> f64 {
+        axis.0 + (axis.1 - axis.0) * k as f64 / (self.resolution() - 1) as f64
+    }
+
+    /// Blue (low) -> cyan -> green -> yellow -> red (high).
+    fn colour(&self, z: f64) -> plotters::style::RGBColor {
+        let (lo, hi) = self.z_range;
+        let t = if hi > lo {
+            ((z - lo) / (hi - lo)).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        let stops = [
+            (0.0, (48u8, 18u8, 160u8)),
+            (0.35, (30, 150, 200)),
+            (0.6, (120, 200, 60)),
+            (0.8, (250, 200, 40)),
+            (1.0, (200, 30, 30)),
+        ];
+        let k = stops
+            .iter()
+            .rposition(|(s, _)| *s <= t)
+            .unwrap_or(0)
+            .min(stops.len() - 2);
+        let ((s0, c0), (s1, c1)) = (stops[k], stops[k + 1]);
+        let u = (t - s0) / (s1 - s0);
+        let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * u).round() as u8;
+        plotters::style::RGBColor(mix(c0.0, c1.0), mix(c0.1, c1.1), mix(c0.2, c1.2))
+    }
+
+    fn draw<DB>(
+        &self,
+        area: plotters::drawing::DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<()>
+    where
+        DB: plotters::backend::DrawingBackend,
+        DB::ErrorType: 'static,
+    {
+        use plotters::prelude::*;
+        let n = self.resolution();
+        let (x_min, x_max) = self.x_range;
+        let (y_min, y_max) = self.y_range;
+        let (z_lo, z_hi) = self.z_range;
+        area.fill(&WHITE)?;
+        let (left, right) = area.split_horizontally(800);
+        let mut chart = ChartBuilder::on(&left)
+            .caption(&self.caption, ("sans-serif", 18))
+            .margin(10)
+            .build_cartesian_3d(x_min..x_max, z_lo..z_hi, y_min..y_max)?;
+        chart.with_projection(|mut pb| {
+            pb.yaw = 0.6;
+            pb.pitch = 0.45;
+            pb.scale = 0.78;
+            pb.into_matrix()
+        });
+        chart
+            .configure_axes()
+            .light_grid_style(BLACK.mix(0.1))
+            .max_light_lines(4)
+            .label_style(("sans-serif", 13))
+            .x_formatter(&|v| format!("{v:.2}"))
+            .y_formatter(&|v| format!("{v:.2}"))
+            .z_formatter(&|v| format!("{v:.2}"))
+            .draw()?;
+        let lookup = |x: f64, y: f64| -> f64 {
+            let i = ((x - x_min) / (x_max - x_min) * (n - 1) as f64).round() as usize;
+            let j = ((y - y_min) / (y_max - y_min) * (n - 1) as f64).round() as usize;
+            self.grid[i.min(n - 1)][j.min(n - 1)]
+        };
+        let xs: Vec<f64> = (0..n).map(|k| self.at(self.x_range, k)).collect();
+        let ys: Vec<f64> = (0..n).map(|k| self.at(self.y_range, k)).collect();
+        let style = |z: &f64| self.colour(*z).filled();
+        chart.draw_series(
+            SurfaceSeries::xoz(xs.into_iter(), ys.into_iter(), lookup).style_func(&style),
+        )?;
+        // plotters' 3D axes carry no titles: name them in the corner.
+        let (_, h) = left.dim_in_pixel();
+        let h = h as i32;
+        left.draw(&Text::new(
+            format!("x (right): {}", self.x_name),
+            (16, h - 66),
+            ("sans-serif", 15),
+        ))?;
+        left.draw(&Text::new(
+            format!("depth: {}", self.y_name),
+            (16, h - 46),
+            ("sans-serif", 15),
+        ))?;
+        left.draw(&Text::new(
+            format!("height: {}", self.out_name),
+            (16, h - 26),
+            ("sans-serif", 15),
+        ))?;
+
+        // Colour bar.
+        let (_, h) = right.dim_in_pixel();
+        let top = 70i32;
+        let bottom = h as i32 - 70;
+        for py in top..bottom {
+            let t = (bottom - py) as f64 / (bottom - top) as f64;
+            right.draw(&Rectangle::new(
+                [(30, py), (60, py + 1)],
+                self.colour(z_lo + t * (z_hi - z_lo)).filled(),
+            ))?;
+        }
+        for k in 0..=4 {
+            let t = k as f64 / 4.0;
+            let py = bottom - (t * (bottom - top) as f64) as i32;
+            right.draw(&Text::new(
+                format!("{:.2}", z_lo + t * (z_hi - z_lo)),
+                (66, py - 7),
+                ("sans-serif", 14),
+            ))?;
+        }
+        right.draw(&Text::new(
+            self.out_name.clone(),
+            (20, top - 30),
+            ("sans-serif", 15),
+        ))?;
+        area.present()?;
+        Ok(())
+    }
+}
