@@ -1,0 +1,56 @@
+//! Minimum-of-batches timing of the tuner, for a shared, loaded machine.
+//!
+//! Criterion reports means and medians, which on a machine shared by several
+//! builds measure the contention as much as the code. The minimum over many
+//! short batches is the cost when the core was ours. Run with
+//! `cargo run --profile bench -p fuzzy --example min_time`.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+
+fn main() {
+    let engine = fuzzy::TunerEngine::from_toml_str(TUNER_TOML).expect("tuner config");
+    let mut six = fuzzy::SixLegTuner::from_toml_str(TUNER_TOML).expect("tuner config");
+    let mut s = 0x1234_5678_9abc_def0u64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let xs: Vec<[f64; 3]> = (0..4096)
+        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
+        .collect();
+    let (mut fixed, mut varied, mut legs) = (f64::MAX, f64::MAX, f64::MAX);
+    for _ in 0..2000 {
+        let t = Instant::now();
+        for _ in 0..1000 {
+            black_box(engine.evaluate_one(black_box(&[0.25, -0.6, 0.25])).ok());
+        }
+        fixed = fixed.min(t.elapsed().as_nanos() as f64 / 1000.0);
+        let t = Instant::now();
+        for x in xs.iter().take(1000) {
+            black_box(engine.evaluate_one(black_box(x)).ok());
+        }
+        varied = varied.min(t.elapsed().as_nanos() as f64 / 1000.0);
+        let t = Instant::now();
+        for k in 0..100 {
+            let (mut p, mut v, mut q) = ([0.0; 6], [0.0; 6], [0.0; 6]);
+            for leg in 0..6 {
+                let x = xs[(k * 6 + leg) & 4095];
+                p[leg] = x[0] * 0.02;
+                v[leg] = x[1] * 0.1;
+                q[leg] = x[2] * 2000.0;
+            }
+            six.push_all(black_box(&p), black_box(&v), black_box(&q))
+                .ok();
+            black_box(six.outputs().ok());
+        }
+        legs = legs.min(t.elapsed().as_nanos() as f64 / 100.0);
+    }
+    println!(
+        "minimum of 2000 batches: 45-rule evaluation {fixed:.1} ns (fixed point), {varied:.1} ns (varied inputs); six legs push_all + outputs {legs:.1} ns"
+    );
+}
