@@ -4,9 +4,13 @@
 //! simulations and numerics never run in a debug build.
 
 mod fuzzy;
+mod sim;
+mod sim_plot;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
+
+mod kin;
 
 /// The project's tasks.
 #[derive(Parser)]
@@ -19,7 +23,9 @@ struct Cli {
 #[derive(Subcommand)]
 enum Task {
     /// Run the paper's controller comparison in simulation.
-    Sim,
+    Sim(sim::SimArgs),
+    /// Kinematics of the platform: ik, fk, jacobian, workspace.
+    Kin(kin::KinArgs),
     /// Fuzzy systems: evaluate, export (FLL, .fis), draw control surfaces.
     Fuzzy(fuzzy::FuzzyArgs),
 }
@@ -27,9 +33,8 @@ enum Task {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
+        Task::Sim(args) => sim::run(args),
+        Task::Kin(args) => kin::run(args),
         Task::Fuzzy(args) => fuzzy::run(args),
-        Task::Sim => {
-            anyhow::bail!("`cargo xtask sim` is not implemented yet (see the open issues)")
-        }
     }
 }
