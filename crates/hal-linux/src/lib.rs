@@ -31,6 +31,26 @@ extern crate std;
 pub mod drivers;
 
 #[cfg(feature = "std")]
+pub mod calibration;
+#[cfg(feature = "std")]
 pub mod config;
+#[cfg(feature = "std")]
+pub mod gpio;
+#[cfg(feature = "std")]
+pub mod iio;
+#[cfg(feature = "std")]
+pub mod lifecycle;
+#[cfg(feature = "std")]
+pub mod mock_rig;
+#[cfg(feature = "std")]
+pub mod rt;
+#[cfg(feature = "std")]
+pub mod runner;
+#[cfg(feature = "std")]
+pub mod simtree;
+#[cfg(feature = "std")]
+pub mod spi_rig;
+#[cfg(feature = "std")]
+pub mod supervisor;
 #[cfg(feature = "std")]
 pub mod tomlspan;
