@@ -1,0 +1,185 @@
+//! The controllers in closed loop on the simulated platform (`hal-sim`),
+//! through the one control loop. Figures measured at the time of writing are
+//! in docs/results.md; the assertions are set below them with margin.
+
+use adaptive::Projection;
+use afc::{ControlOutput, ControllerKind, Observer, Record, Scenario, Setup, control_loop};
+use hal_sim::{Plant, PlantConfig, SimRig};
+use hal_traits::VALVE_LIMIT_V;
+use stewart_kin::Pose;
+
+fn configs() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+struct Log {
+    leg_err_sq: Vec<f64>,
+    commands: Vec<[f64; 6]>,
+    theta_in_bounds: bool,
+    outputs: Vec<ControlOutput>,
+    bounds: adaptive::InertialBounds,
+}
+
+impl Observer for Log {
+    fn observe(&mut self, rec: &Record<'_>) {
+        let e: f64 = (0..6)
+            .map(|i| (rec.estimate.leg_length_m[i] - rec.reference.leg_length_m[i]).powi(2))
+            .sum();
+        self.leg_err_sq.push(e);
+        self.commands.push(*rec.output.command.volts());
+        self.outputs.push(*rec.output);
+        if rec.output.theta_hat.iter().any(|v| *v != 0.0)
+            && !self.bounds.contains(&rec.output.theta_hat)
+        {
+            self.theta_in_bounds = false;
+        }
+    }
+}
+
+fn run(
+    setup: &Setup,
+    scenario: &Scenario,
+    kind: ControllerKind,
+    fraction: f64,
+    ideal: bool,
+) -> Log {
+    let mut reference = setup.reference(scenario).unwrap();
+    let (q0, _, _) = reference.pose_at(0.0).unwrap();
+    let pose0 = Pose::from_vector(&q0);
+    let mut rig = if ideal {
+        let cfg = PlantConfig::ideal();
+        let plant =
+            Plant::from_configs_at_rest(&setup.platform, &setup.hydraulics, &cfg, &pose0).unwrap();
+        SimRig::new(plant, &cfg).unwrap()
+    } else {
+        SimRig::from_config_dir(configs(), Some(&pose0)).unwrap()
+    };
+    rig.set_period_s(scenario.period_s).unwrap();
+    let err = setup.model_error(Some(fraction));
+    let mut ctl = setup.controller(kind, scenario.period_s, &err).unwrap();
+    let mut est = setup.estimator(scenario.period_s).unwrap();
+    let settings = setup.loop_settings(scenario.periods());
+    let mut log = Log {
+        leg_err_sq: vec![],
+        commands: vec![],
+        theta_in_bounds: true,
+        outputs: vec![],
+        bounds: setup.settings.adaptive.bounds,
+    };
+    control_loop::run(
+        &mut rig,
+        &mut ctl,
+        &mut est,
+        &mut reference,
+        &settings,
+        &mut log,
+    )
+    .unwrap();
+    log
+}
+
+fn leg_rms_mm(log: &Log) -> f64 {
+    (log.leg_err_sq.iter().sum::<f64>() / (6.0 * log.leg_err_sq.len() as f64)).sqrt() * 1e3
+}
+
+fn paper_sine() -> Scenario {
+    Scenario::load(configs().join("scenarios/paper-sine.toml")).unwrap()
+}
+
+#[test]
+fn exact_model_adaptive_tracks_paper_sine() {
+    let setup = Setup::load(configs()).unwrap();
+    let log = run(&setup, &paper_sine(), ControllerKind::Adaptive, 0.0, true);
+    let rms = leg_rms_mm(&log);
+    println!("exact model, ideal sensors: adaptive leg error RMS {rms:.3} mm");
+    // Measured 0.58 mm on a 100 mm, 0.5 Hz sine (0.314 m/s peak).
+    assert!(rms < 1.5, "{rms} mm");
+}
+
+#[test]
+fn afc_beats_adaptive_with_20_percent_model_error() {
+    let setup = Setup::load(configs()).unwrap();
+    let s = paper_sine();
+    let afc = run(&setup, &s, ControllerKind::Afc, 0.2, false);
+    let ada = run(&setup, &s, ControllerKind::Adaptive, 0.2, false);
+    let (a, b) = (leg_rms_mm(&afc), leg_rms_mm(&ada));
+    println!(
+        "20 % model error, paper-sine, measured leg error RMS: afc {a:.3} mm, adaptive {b:.3} mm, ratio {:.2}",
+        b / a
+    );
+    // Measured ratio 2.4 (afc 1.70 mm, adaptive 4.04 mm): not the paper's
+    // "almost an order"; assert what holds, with margin.
+    assert!(b / a > 1.8, "afc {a} mm, adaptive {b} mm");
+    for log in [&afc, &ada] {
+        assert!(log.theta_in_bounds, "an estimate left its bounds");
+        assert!(
+            log.commands
+                .iter()
+                .flatten()
+                .all(|v| v.is_finite() && v.abs() <= VALVE_LIMIT_V),
+            "a valve command outside +-10 V"
+        );
+    }
+}
+
+#[test]
+fn step_commands_stay_in_range_for_every_controller() {
+    let setup = Setup::load(configs()).unwrap();
+    let s = Scenario::load(configs().join("scenarios/paper-step.toml")).unwrap();
+    for kind in ControllerKind::ALL {
+        let log = run(&setup, &s, kind, 0.2, false);
+        // The step saturates the valves (the law asks for 10 V or more); the
+        // written commands never leave +-10 V.
+        assert!(
+            log.outputs.iter().any(|o| o.saturated.iter().any(|&s| s)),
+            "{kind}: the step should saturate"
+        );
+        assert!(
+            log.commands
+                .iter()
+                .flatten()
+                .all(|v| v.abs() <= VALVE_LIMIT_V),
+            "{kind}"
+        );
+        assert!(log.theta_in_bounds, "{kind}");
+        for o in &log.outputs {
+            if o.saturated.iter().any(|&s| s) {
+                assert!(!o.adapted, "{kind} adapted while saturated");
+            }
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_result_to_the_bit() {
+    let setup = Setup::load(configs()).unwrap();
+    let mut s = paper_sine();
+    s.duration_s = 3.0;
+    let a = run(&setup, &s, ControllerKind::Afc, 0.2, false);
+    let b = run(&setup, &s, ControllerKind::Afc, 0.2, false);
+    assert_eq!(a.outputs.len(), b.outputs.len());
+    for (x, y) in a.outputs.iter().zip(&b.outputs) {
+        for i in 0..6 {
+            assert_eq!(
+                x.command.volts()[i].to_bits(),
+                y.command.volts()[i].to_bits()
+            );
+        }
+        for (p, q) in x.theta_hat.iter().zip(y.theta_hat.iter()) {
+            assert_eq!(p.to_bits(), q.to_bits());
+        }
+    }
+}
+
+#[test]
+fn scenario_leaving_the_workspace_is_refused_with_time_and_leg() {
+    let setup = Setup::load(configs()).unwrap();
+    let text = std::fs::read_to_string(configs().join("scenarios/paper-sine.toml"))
+        .unwrap()
+        .replace("amplitude_m = 0.10", "amplitude_m = 0.35");
+    let s = Scenario::from_toml_str(&text, "too-far.toml").unwrap();
+    let e = setup.reference(&s).unwrap_err().to_string();
+    println!("{e}");
+    assert!(e.contains("t = "), "{e}");
+    assert!(e.contains("leg "), "{e}");
+}
