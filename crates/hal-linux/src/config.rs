@@ -300,10 +300,27 @@ pub struct SupervisorLimits {
     pub park_timeout_s: f64,
 }
 
+/// Where `afc-rig calibrate` gets the known leg lengths from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReferenceKind {
+    /// The operator measures each leg (gauge, tape, laser) and types it in.
+    Prompt,
+    /// A reference transducer per leg on IIO channels (`reference_channels`).
+    Iio,
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct CalibrationToml {
     file: PathBuf,
+    reference: ReferenceKind,
+    #[serde(default)]
+    reference_channels: Vec<ChannelRef>,
+    #[serde(default = "one")]
+    reference_m_per_v: f64,
+    #[serde(default)]
+    reference_offset_m: f64,
     max_age_days: f64,
     tolerance_rms_mm: f64,
     max_repeats: u32,
@@ -313,11 +330,23 @@ struct CalibrationToml {
     stroke_margin_mm: f64,
 }
 
+fn one() -> f64 {
+    1.0
+}
+
 /// Calibration settings, SI.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationSettings {
     /// The calibration file (resolved against the config's directory).
     pub file: PathBuf,
+    /// Where the known lengths come from.
+    pub reference: ReferenceKind,
+    /// With `reference = "iio"`: one channel per leg (in `[iio.devices]`).
+    pub reference_channels: Vec<ChannelRef>,
+    /// Reference transducer: length = `m_per_v * volts + offset_m`.
+    pub reference_m_per_v: f64,
+    /// Reference transducer offset, m.
+    pub reference_offset_m: f64,
     /// Oldest calibration the loop accepts, seconds.
     pub max_age_s: f64,
     /// A leg's fit is accepted when its residual RMS is under this, m.
@@ -593,8 +622,32 @@ impl RigConfig {
         if c.max_repeats == 0 {
             return Err(ck.invalid("calibration.max_repeats", "must be at least 1"));
         }
+        if c.reference == ReferenceKind::Iio {
+            if c.reference_channels.len() != LEGS {
+                return Err(ck.invalid(
+                    "calibration.reference_channels",
+                    format!("reference = \"iio\" needs one channel per leg, {LEGS} in all"),
+                ));
+            }
+            let known = raw.iio.as_ref().map(|i| &i.devices);
+            for (i, r) in c.reference_channels.iter().enumerate() {
+                if !known.is_some_and(|d| d.contains_key(&r.device)) {
+                    return Err(ck.invalid(
+                        &format!("calibration.reference_channels[{i}].device"),
+                        format!("leg {}: no device `{}` in [iio.devices]", i + 1, r.device),
+                    ));
+                }
+            }
+            if !(c.reference_m_per_v.is_finite() && c.reference_m_per_v != 0.0 && c.reference_offset_m.is_finite()) {
+                return Err(ck.invalid("calibration.reference_m_per_v", "must be finite and non-zero"));
+            }
+        }
         let calibration = CalibrationSettings {
             file: resolve(&c.file),
+            reference: c.reference,
+            reference_channels: c.reference_channels.clone(),
+            reference_m_per_v: c.reference_m_per_v,
+            reference_offset_m: c.reference_offset_m,
             max_age_s: pos("calibration.max_age_days", c.max_age_days)? * 86_400.0,
             tolerance_rms_m: pos("calibration.tolerance_rms_mm", c.tolerance_rms_mm)? * 1e-3,
             max_repeats: c.max_repeats,

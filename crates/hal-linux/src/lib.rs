@@ -54,3 +54,7 @@ pub mod spi_rig;
 pub mod supervisor;
 #[cfg(feature = "std")]
 pub mod tomlspan;
+#[cfg(feature = "std")]
+pub mod app;
+#[cfg(feature = "std")]
+pub mod calibrate;

@@ -466,7 +466,7 @@ pub mod tests_support {
             stuck_min_command_v: 3.0,
             following_error_max_m: 0.02,
             soft_end_stop_m: 0.01,
-            force_max_n: 9000.0,
+            force_max_n: 12000.0,
             fk_residual_max_m: 0.001,
             deadline_misses_max: 3,
             park_pose: [0.0, 0.0, 0.95, 0.0, 0.0, 0.0],
@@ -644,7 +644,7 @@ mod tests {
         let mut s = sup();
         let mut o = Observation::at_rest(1.3);
         o.lvdt_v[0] += 1e-3;
-        o.leg_force_n[2] = -9500.0;
+        o.leg_force_n[2] = -12500.0;
         assert!(matches!(
             s.check(&o),
             Err(FaultReason::Force { leg: 2, .. })

@@ -1,0 +1,197 @@
+//! `afc-rig`: the control loop on a rig PC.
+//!
+//! ```text
+//! afc-rig run        [--configs DIR] [--rig FILE] [--scenario NAME] [--controller afc|adaptive|pid] [--log FILE]
+//! afc-rig calibrate  [--configs DIR] [--rig FILE] [--out FILE]
+//! afc-rig --dry-run  [--configs DIR] [--rig FILE] [--duration-s 60]
+//! afc-rig serve-sim  --tree DIR [--configs DIR] [--scenario NAME] [--inject KIND:LEG@T_S]...
+//! ```
+//!
+//! Exit codes: 0 done, 1 refused to start (config, calibration, hardware),
+//! 2 the supervisor stopped the platform (the reason is printed).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use hal_linux::app::{self, RunOptions};
+use hal_linux::runner::Ending;
+
+#[derive(Parser)]
+#[command(name = "afc-rig", version, about = "Run the adaptive fuzzy controller on a hydraulic Stewart platform rig")]
+struct Cli {
+    /// Run the loop against the simulated plant in real time and print the
+    /// wake-up latency histogram (like cyclictest).
+    #[arg(long)]
+    dry_run: bool,
+    /// Dry run length, s.
+    #[arg(long, default_value_t = 60.0)]
+    duration_s: f64,
+    #[command(flatten)]
+    common: Common,
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+}
+
+#[derive(clap::Args, Clone)]
+struct Common {
+    /// Config directory.
+    #[arg(long, global = true, default_value = "configs")]
+    configs: PathBuf,
+    /// The rig file (default: CONFIGS/rig.toml).
+    #[arg(long, global = true)]
+    rig: Option<PathBuf>,
+    /// Scenario name (in CONFIGS/scenarios/) or file.
+    #[arg(long, global = true, default_value = "paper-sine-1ms")]
+    scenario: String,
+    /// Controller: afc, adaptive or pid.
+    #[arg(long, global = true, default_value = "afc")]
+    controller: String,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario on the rig, supervised.
+    Run {
+        /// Per-cycle log (CSV; `cargo xtask plot LOG` draws it).
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// Hold where the platform is at the end instead of ramping to park.
+        #[arg(long)]
+        hold_at_end: bool,
+        /// Inactive settling before the valves are enabled, s.
+        #[arg(long, default_value_t = 0.5)]
+        settle_s: f64,
+        /// Override the scenario's duration, s.
+        #[arg(long)]
+        duration_s: Option<f64>,
+    },
+    /// Calibrate the LVDTs (y = a x + b per leg) and write the calibration file.
+    Calibrate {
+        /// Where to write (default: the file rig.toml names).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Serve the simulated plant as a fake IIO sysfs tree (hardware in the loop).
+    ServeSim {
+        /// The tree's directory (created); `DIR/rig.toml` is the config to run against it.
+        #[arg(long)]
+        tree: PathBuf,
+        /// Start the plant at this scenario's first pose.
+        #[arg(long)]
+        start_at_scenario: bool,
+        /// Inject a fault: `lvdt-stuck:LEG@T`, `lvdt-nan:LEG@T`, `dac-error:LEG@T`, `supply-lost:LEG@T` (leg 1..6, T in s).
+        #[arg(long)]
+        inject: Vec<String>,
+        /// Stop serving after this long (simulated), s.
+        #[arg(long, default_value_t = 600.0)]
+        max_s: f64,
+        /// Only write the tree and its rig.toml, then exit.
+        #[arg(long)]
+        prepare_only: bool,
+    },
+}
+
+fn options(c: &Common) -> Result<RunOptions> {
+    let controller = afc::ControllerKind::from_name(&c.controller)
+        .with_context(|| format!("--controller {}: expected afc, adaptive or pid", c.controller))?;
+    Ok(RunOptions {
+        configs: c.configs.clone(),
+        rig: c.rig.clone().unwrap_or_else(|| c.configs.join("rig.toml")),
+        scenario: c.scenario.clone(),
+        controller,
+        log: None,
+        park_at_end: true,
+        settle_s: 0.5,
+        duration_s: None,
+    })
+}
+
+fn main() -> ExitCode {
+    match real_main() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("afc-rig: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn report_run(out: &app::RunOutcome) -> ExitCode {
+    if let Some(rt) = &out.rt {
+        for a in &rt.applied {
+            eprintln!("afc-rig: real-time: {a}");
+        }
+        for r in &rt.refused {
+            eprintln!("afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}");
+        }
+    }
+    let r = &out.report;
+    println!(
+        "afc-rig: {} after {} periods ({} missed, worst wake-up {:.1} us late); log: {} records, {} dropped",
+        app::describe_ending(&r.ending),
+        r.periods,
+        r.missed_periods,
+        r.max_late_s * 1e6,
+        out.log.0,
+        out.log.1
+    );
+    match r.ending {
+        Ending::Completed => ExitCode::SUCCESS,
+        Ending::Faulted { .. } => ExitCode::from(2),
+    }
+}
+
+fn real_main() -> Result<ExitCode> {
+    let cli = Cli::parse();
+    let mut opts = options(&cli.common)?;
+    if cli.dry_run {
+        let d = app::dry_run(&opts, cli.duration_s)?;
+        let code = report_run(&d.outcome);
+        print!("{}", hal_linux::app::latency_report(&d));
+        return Ok(code);
+    }
+    match cli.cmd {
+        None => anyhow::bail!("nothing to do: give a command (run, calibrate, serve-sim) or --dry-run; see --help"),
+        Some(Cmd::Run {
+            log,
+            hold_at_end,
+            settle_s,
+            duration_s,
+        }) => {
+            opts.log = log;
+            opts.park_at_end = !hold_at_end;
+            opts.settle_s = settle_s;
+            opts.duration_s = duration_s;
+            let out = app::run(&opts)?;
+            Ok(report_run(&out))
+        }
+        Some(Cmd::Calibrate { out }) => {
+            let rep = hal_linux::calibrate::run(&opts, out.as_deref())?;
+            println!("{rep}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Cmd::ServeSim {
+            tree,
+            start_at_scenario,
+            inject,
+            max_s,
+            prepare_only,
+        }) => {
+            let mut inj = Vec::new();
+            for s in &inject {
+                let (what, at) = s
+                    .split_once('@')
+                    .with_context(|| format!("--inject {s}: expected KIND:LEG@T_S"))?;
+                let i = hal_linux::simtree::Injection::parse(what)
+                    .with_context(|| format!("--inject {s}: unknown fault or leg (lvdt-stuck, lvdt-nan, dac-error, supply-lost; legs 1..6)"))?;
+                let t: f64 = at.parse().with_context(|| format!("--inject {s}: time `{at}` is not a number"))?;
+                inj.push((t, i));
+            }
+            let n = app::serve_sim(&opts, &tree, start_at_scenario, &inj, max_s, prepare_only)?;
+            eprintln!("afc-rig serve-sim: served {n} periods; trace in {}", tree.join("truth.csv").display());
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

@@ -1,0 +1,369 @@
+//! `afc-rig calibrate`: the paper's Section 7 on the rig (or against the sim).
+//!
+//! The platform is moved in heave (all six legs together, so every pose on
+//! the way is a reachable one) through `points` leg lengths spread over the
+//! stroke inside `stroke_margin`. Each leg is position-controlled on its raw
+//! LVDT through the previous (or nominal) calibration by a plain P law with a
+//! ramped set point at `move_speed`; at each position the loop waits
+//! `settle_s`, then averages the raw volts and the known lengths from the
+//! reference (a transducer per leg on IIO, or the operator's measurements)
+//! over 0.2 s. After a sweep each leg not yet accepted is fitted
+//! ([`crate::calibration::Calibrator`]); the sweep is repeated for the legs
+//! whose residual is over tolerance, up to `max_repeats`. The Hall
+//! calibration is carried over from the previous file. The new file is
+//! written atomically, the previous kept as `.prev`.
+//!
+//! The moves run in `Active` under the supervisor (range, rate, stuck, force,
+//! following error against the set point, soft end stops): any trip stops the
+//! platform and aborts the calibration, writing nothing.
+
+use std::path::Path;
+use std::sync::mpsc::{Receiver, channel};
+use std::time::SystemTime;
+
+use afc::Calibration;
+use hal_traits::{LEGS, Rig, ValveCommand};
+use stewart_kin::PlatformConfig;
+
+use crate::app::{HwRig, RunOptions, check_against_readings, open_clock, open_io};
+use crate::calibration::{CalibrationRecord, Calibrator, rfc3339_utc, sweep_targets, write_atomic};
+use crate::config::{ReferenceKind, RigConfig};
+use crate::iio::{IioError, IioInput, find_device};
+use crate::lifecycle::{Active, Configured, Readings};
+use crate::supervisor::{FaultReason, Observation, Supervisor};
+
+/// Proportional gain of the calibration mover, V per m of leg error.
+const KP_V_PER_M: f64 = 300.0;
+/// Largest valve command the mover uses, V.
+const U_MAX_V: f64 = 3.0;
+/// Averaging window at each position, s.
+const AVERAGE_S: f64 = 0.2;
+
+/// Known leg lengths at a position.
+pub trait ReferenceLengths {
+    /// Start measuring position `k` (of `n`): for a person, the prompt.
+    fn begin(&mut self, k: usize, n: usize, setpoint_m: f64);
+    /// Poll once per period; `Some` when the six lengths are available. A
+    /// transducer answers at once; a person when they have typed them.
+    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String>;
+}
+
+/// Reference transducers on IIO input channels.
+pub struct IioReference {
+    inputs: Vec<IioInput>,
+    m_per_v: f64,
+    offset_m: f64,
+}
+
+impl IioReference {
+    /// Open the channels `rig.toml` names.
+    pub fn open(cfg: &RigConfig) -> Result<Self, IioError> {
+        let iio = cfg.iio.as_ref().ok_or(IioError::NoSection)?;
+        let mut inputs = Vec::new();
+        for (leg, c) in cfg.calibration.reference_channels.iter().enumerate() {
+            let r = iio.devices.get(&c.device).ok_or_else(|| IioError::DeviceNotFound {
+                device: c.device.clone(),
+                wanted: "an entry in [iio.devices]".into(),
+                root: iio.sysfs_root.clone(),
+            })?;
+            let dir = find_device(&iio.sysfs_root, &c.device, r)?;
+            inputs.push(IioInput::open(&dir, c.channel, hal_traits::Channel::leg(hal_traits::ChannelKind::Lvdt, leg))?);
+        }
+        Ok(IioReference {
+            inputs,
+            m_per_v: cfg.calibration.reference_m_per_v,
+            offset_m: cfg.calibration.reference_offset_m,
+        })
+    }
+}
+
+impl ReferenceLengths for IioReference {
+    fn begin(&mut self, _k: usize, _n: usize, _setpoint_m: f64) {}
+    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String> {
+        let mut out = [0.0; LEGS];
+        for (o, i) in out.iter_mut().zip(self.inputs.iter()) {
+            *o = self.m_per_v * i.read_mv().map_err(|e| format!("reference transducer: {e}"))? * 1e-3 + self.offset_m;
+        }
+        Ok(Some(out))
+    }
+}
+
+/// The operator types six lengths in millimetres (a reader thread, so the
+/// loop keeps holding the platform while they measure).
+pub struct PromptReference {
+    rx: Receiver<String>,
+}
+
+impl Default for PromptReference {
+    fn default() -> Self {
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            let stdin = std::io::stdin();
+            let mut line = String::new();
+            while stdin.read_line(&mut line).map(|n| n > 0).unwrap_or(false) {
+                if tx.send(std::mem::take(&mut line)).is_err() {
+                    break;
+                }
+            }
+        });
+        PromptReference { rx }
+    }
+}
+
+impl ReferenceLengths for PromptReference {
+    fn begin(&mut self, k: usize, n: usize, setpoint_m: f64) {
+        eprintln!(
+            "afc-rig calibrate: position {}/{} (set point {:.1} mm): measure the six legs joint to joint and type them in mm, separated by spaces:",
+            k + 1,
+            n,
+            setpoint_m * 1e3
+        );
+    }
+    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String> {
+        match self.rx.try_recv() {
+            Ok(line) => {
+                let v: Vec<f64> = line.split_whitespace().filter_map(|t| t.parse().ok()).collect();
+                if v.len() != LEGS || !v.iter().all(|x| x.is_finite()) {
+                    eprintln!("afc-rig calibrate: expected six numbers (mm), got {:?}; again:", line.trim());
+                    return Ok(None);
+                }
+                let mut out = [0.0; LEGS];
+                for (o, x) in out.iter_mut().zip(v) {
+                    *o = x * 1e-3;
+                }
+                Ok(Some(out))
+            }
+            Err(std::sync::mpsc::TryRecvError::Empty) => Ok(None),
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => Err("standard input closed before the measurements were typed".into()),
+        }
+    }
+}
+
+/// The calibration mover's result for one sweep: per leg the averaged raw
+/// volts and known lengths at each position.
+type Sweep = ([Vec<f64>; LEGS], [Vec<f64>; LEGS]);
+
+struct Mover<'a, R: Rig> {
+    active: Active<R>,
+    cal: &'a Calibration,
+    sup: &'a mut Supervisor,
+    readings: Readings,
+    legs: [f64; LEGS],
+    setpoint: [f64; LEGS],
+    period_s: f64,
+}
+
+impl<R: Rig> Mover<'_, R> {
+    /// One period: read, supervise, P law toward the set point, write, wait.
+    fn period(&mut self) -> Result<(), FaultReason> {
+        self.active.read(&mut self.readings).map_err(FaultReason::Hardware)?;
+        self.cal.lvdt.apply(&self.readings.lvdt_v, &mut self.legs);
+        let mut force = [0.0; LEGS];
+        self.cal.hall.apply(&self.readings.hall_a, &mut force);
+        let obs = Observation {
+            tick: hal_traits::Tick::default(),
+            lvdt_v: self.readings.lvdt_v,
+            leg_length_m: self.legs,
+            hall_a: self.readings.hall_a,
+            leg_force_n: force,
+            desired_length_m: Some(self.setpoint),
+            last_command_v: *self.active.last_command().volts(),
+            fk_residual_m: None,
+        };
+        self.sup.check(&obs)?;
+        let mut u = [0.0; LEGS];
+        for ((u, sp), y) in u.iter_mut().zip(self.setpoint.iter()).zip(self.legs.iter()) {
+            *u = (KP_V_PER_M * (sp - y)).clamp(-U_MAX_V, U_MAX_V);
+        }
+        let cmd = ValveCommand::new(u).map_err(FaultReason::Hardware)?;
+        self.active.write_valves(&cmd).map_err(FaultReason::Hardware)?;
+        self.active.wait_next_period().map_err(FaultReason::Hardware)?;
+        Ok(())
+    }
+
+    /// Ramp the set point to `target` at `speed`, then hold `settle_s`.
+    fn move_to(&mut self, target: f64, speed: f64, settle_s: f64) -> Result<(), FaultReason> {
+        let step = speed * self.period_s;
+        loop {
+            let mut done = true;
+            for sp in self.setpoint.iter_mut() {
+                let d = target - *sp;
+                if d.abs() > step {
+                    *sp += step * d.signum();
+                    done = false;
+                } else {
+                    *sp = target;
+                }
+            }
+            self.period()?;
+            if done {
+                break;
+            }
+        }
+        for _ in 0..(settle_s / self.period_s).ceil() as u64 {
+            self.period()?;
+        }
+        Ok(())
+    }
+
+    /// Average raw volts and known lengths at the current position.
+    fn sample(&mut self, reference: &mut dyn ReferenceLengths, k: usize, n: usize) -> Result<([f64; LEGS], [f64; LEGS]), String> {
+        reference.begin(k, n, self.setpoint[0]);
+        let periods = (AVERAGE_S / self.period_s).ceil().max(1.0) as u64;
+        let mut sum_v = [0.0; LEGS];
+        let mut sum_y = [0.0; LEGS];
+        let mut got = 0u64;
+        let mut waited = 0u64;
+        while got < periods {
+            self.period().map_err(|r| r.to_string())?;
+            if let Some(y) = reference.poll()? {
+                for i in 0..LEGS {
+                    sum_v[i] += self.readings.lvdt_v[i];
+                    sum_y[i] += y[i];
+                }
+                got += 1;
+            }
+            waited += 1;
+            if waited > (3600.0 / self.period_s) as u64 {
+                return Err("no reference measurement within an hour".into());
+            }
+        }
+        let n = got as f64;
+        Ok((sum_v.map(|s| s / n), sum_y.map(|s| s / n)))
+    }
+}
+
+/// Run the calibration on `rig` with the previous calibration `cal0`; return
+/// the new record (not yet written).
+pub fn calibrate_on<R: Rig>(
+    cfg: &RigConfig,
+    rig: R,
+    cal0: &Calibration,
+    reference: &mut dyn ReferenceLengths,
+    log: &mut dyn FnMut(&str),
+) -> Result<CalibrationRecord, String> {
+    let period_s = rig.period_s();
+    let c = &cfg.calibration;
+    let mut sup = Supervisor::new(cfg.supervisor.clone(), period_s);
+    let configured = Configured::new(rig).map_err(|(_, e)| format!("making the outputs safe: {e}"))?;
+    let mut calibrating = configured.start_calibration().map_err(|f| f.reason().to_string())?;
+    let mut r = Readings::default();
+    calibrating.read(&mut r).map_err(|e| e.to_string())?;
+    check_against_readings(cfg, cal0, &r).map_err(|e| format!("{e} (the previous calibration is too far off to move the legs with it)"))?;
+    let mut inactive = calibrating.accept().map_err(|f| f.reason().to_string())?;
+    for _ in 0..(0.2 / period_s).ceil() as u64 {
+        inactive.read(&mut r).map_err(|e| e.to_string())?;
+        inactive.wait_next_period().map_err(|e| e.to_string())?;
+    }
+    let mut legs = [0.0; LEGS];
+    cal0.lvdt.apply(&r.lvdt_v, &mut legs);
+    let active = inactive.activate().map_err(|f| f.reason().to_string())?;
+    let mut m = Mover {
+        active,
+        cal: cal0,
+        sup: &mut sup,
+        readings: r,
+        legs,
+        setpoint: legs,
+        period_s,
+    };
+    let targets = sweep_targets(cfg.supervisor.leg_length_range_m, c.stroke_margin_m, c.points);
+    let mid = 0.5 * (cfg.supervisor.leg_length_range_m[0] + cfg.supervisor.leg_length_range_m[1]);
+    let mut calibrator = Calibrator::new(c.tolerance_rms_m, c.max_repeats);
+    // All legs to a common length first (mid-stroke), slowly.
+    let result: Result<(), String> = (|| {
+        m.move_to(mid, c.move_speed_m_per_s, c.settle_s).map_err(|r| r.to_string())?;
+        loop {
+            let mut sweep: Sweep = Default::default();
+            for (k, &t) in targets.iter().enumerate() {
+                m.move_to(t, c.move_speed_m_per_s, c.settle_s).map_err(|r| r.to_string())?;
+                let (v, y) = m.sample(reference, k, targets.len())?;
+                for leg in 0..LEGS {
+                    sweep.0[leg].push(v[leg]);
+                    sweep.1[leg].push(y[leg]);
+                }
+            }
+            let pending = calibrator.pending();
+            match calibrator.record_sweep(&sweep.0, &sweep.1) {
+                Ok(true) => {
+                    log(&format!("sweep {}: all legs within tolerance", calibrator.sweeps()));
+                    break;
+                }
+                Ok(false) => log(&format!(
+                    "sweep {}: legs {:?} over tolerance, repeating (were pending: {:?})",
+                    calibrator.sweeps(),
+                    calibrator.pending().iter().map(|l| l + 1).collect::<Vec<_>>(),
+                    pending.iter().map(|l| l + 1).collect::<Vec<_>>()
+                )),
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+        m.move_to(mid, c.move_speed_m_per_s, 0.0).map_err(|r| r.to_string())?;
+        Ok(())
+    })();
+    let active = m.active;
+    match result {
+        Ok(()) => {
+            active.deactivate().map_err(|f| f.reason().to_string())?;
+        }
+        Err(e) => {
+            let f = active.trip(FaultReason::Operator);
+            return Err(format!("calibration aborted, platform stopped ({}): {e}", f.reason()));
+        }
+    }
+    let fits = calibrator.fits().ok_or("no fits")?;
+    Ok(CalibrationRecord {
+        created_utc: rfc3339_utc(SystemTime::now()),
+        source: "afc-rig calibrate".into(),
+        gain_m_per_v: fits.map(|f| f.gain),
+        offset_m: fits.map(|f| f.offset),
+        residual_rms_m: fits.map(|f| f.residual_rms),
+        force_n_per_a: cal0.hall.force_n_per_a,
+        offset_a: cal0.hall.offset_a,
+    })
+}
+
+/// `afc-rig calibrate`.
+pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
+    use anyhow::Context;
+    let cfg = RigConfig::load(&opts.rig)?;
+    // The geometry is checked even though heave needs none of it: a wrong
+    // geometry file would be caught before anything moves.
+    PlatformConfig::load(opts.configs.join("geometry.toml"))?;
+    let cal0 = match Calibration::load(&cfg.calibration.file) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("afc-rig calibrate: no usable previous calibration ({e}); moving with the nominal one");
+            Calibration::nominal()
+        }
+    };
+    let mut reference: Box<dyn ReferenceLengths> = match cfg.calibration.reference {
+        ReferenceKind::Iio => Box::new(IioReference::open(&cfg).context("opening the reference transducers")?),
+        ReferenceKind::Prompt => Box::new(PromptReference::default()),
+    };
+    let io = open_io(&cfg)?;
+    let clock = open_clock(&cfg)?;
+    let rt = crate::rt::apply(&cfg.realtime)?;
+    for r in &rt.refused {
+        eprintln!("afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}");
+    }
+    let rig = HwRig::new(io, clock);
+    let rec = calibrate_on(&cfg, rig, &cal0, reference.as_mut(), &mut |s| eprintln!("afc-rig calibrate: {s}"));
+    let _ = crate::rt::leave_realtime();
+    let rec = rec.map_err(|e| anyhow::anyhow!(e))?;
+    let path = out.map(Path::to_path_buf).unwrap_or_else(|| cfg.calibration.file.clone());
+    write_atomic(&path, &rec.to_toml())?;
+    // Read it back through the controller's own loader.
+    Calibration::load(&path).with_context(|| format!("the file just written, {}, does not load", path.display()))?;
+    let mut s = format!("afc-rig calibrate: wrote {}\n", path.display());
+    for leg in 0..LEGS {
+        s.push_str(&format!(
+            "  leg {}: a = {:.6} m/V, b = {:.5} m, residual {:.3} mm RMS\n",
+            leg + 1,
+            rec.gain_m_per_v[leg],
+            rec.offset_m[leg],
+            rec.residual_rms_m[leg] * 1e3
+        ));
+    }
+    Ok(s)
+}
