@@ -9,6 +9,8 @@ mod sim_plot;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod kin;
+
 /// The project's tasks.
 #[derive(Parser)]
 #[command(name = "cargo xtask", version, about)]
@@ -21,11 +23,14 @@ struct Cli {
 enum Task {
     /// Run the paper's controller comparison in simulation.
     Sim(sim::SimArgs),
+    /// Kinematics of the platform: ik, fk, jacobian, workspace.
+    Kin(kin::KinArgs),
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
         Task::Sim(args) => sim::run(args),
+        Task::Kin(args) => kin::run(args),
     }
 }
