@@ -35,7 +35,9 @@ pub struct HwRig {
 
 impl std::fmt::Debug for HwRig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("HwRig").field("period_s", &self.clock.period_s()).finish_non_exhaustive()
+        f.debug_struct("HwRig")
+            .field("period_s", &self.clock.period_s())
+            .finish_non_exhaustive()
     }
 }
 
@@ -81,14 +83,20 @@ impl TimeBase for HwRig {
 pub fn open_io(cfg: &RigConfig) -> anyhow::Result<Box<dyn RigIo>> {
     use anyhow::Context;
     Ok(match cfg.backend {
-        Backend::Iio => Box::new(IioRig::open(cfg).with_context(|| format!("opening the IIO rig of {}", cfg.path.display()))?),
+        Backend::Iio => Box::new(
+            IioRig::open(cfg)
+                .with_context(|| format!("opening the IIO rig of {}", cfg.path.display()))?,
+        ),
         Backend::Spi => {
             let enable = open_line(&cfg.gpio.valve_enable, "afc-rig valve enable")?;
             let hb = match &cfg.gpio.heartbeat {
                 Some(l) => Some(open_line(l, "afc-rig heartbeat")?),
                 None => None,
             };
-            Box::new(crate::spi_rig::open(cfg, enable, hb).with_context(|| format!("opening the SPI rig of {}", cfg.path.display()))?)
+            Box::new(
+                crate::spi_rig::open(cfg, enable, hb)
+                    .with_context(|| format!("opening the SPI rig of {}", cfg.path.display()))?,
+            )
         }
     })
 }
@@ -138,19 +146,28 @@ pub enum CalibrationRefused {
 
 /// Load the calibration the config names (the controller's own loader) and
 /// check its age.
-pub fn load_calibration(cfg: &RigConfig, now: SystemTime) -> Result<Calibration, CalibrationRefused> {
+pub fn load_calibration(
+    cfg: &RigConfig,
+    now: SystemTime,
+) -> Result<Calibration, CalibrationRefused> {
     let path = &cfg.calibration.file;
     let cal = Calibration::load(path)?;
-    check_age(&cal.created_utc, now, cfg.calibration.max_age_s).map_err(|source| CalibrationRefused::Age {
-        path: path.clone(),
-        source,
+    check_age(&cal.created_utc, now, cfg.calibration.max_age_s).map_err(|source| {
+        CalibrationRefused::Age {
+            path: path.clone(),
+            source,
+        }
     })?;
     Ok(cal)
 }
 
 /// Check live LVDT readings against a calibration: every leg inside the
 /// stroke (with 5 mm of slack for the end-stop cushions).
-pub fn check_against_readings(cfg: &RigConfig, cal: &Calibration, r: &Readings) -> Result<(), CalibrationRefused> {
+pub fn check_against_readings(
+    cfg: &RigConfig,
+    cal: &Calibration,
+    r: &Readings,
+) -> Result<(), CalibrationRefused> {
     let [min, max] = cfg.supervisor.leg_length_range_m;
     let mut legs = [0.0; LEGS];
     cal.lvdt.apply(&r.lvdt_v, &mut legs);
@@ -202,8 +219,17 @@ pub fn log_header() -> Vec<String> {
         }
     }
     for g in [
-        "leg_ref_m", "leg_true_m", "leg_meas_m", "leg_err_mm", "force_n", "force_desired_n", "valve_v",
-        "valve_requested_v", "u_a_v", "u_f_v", "fuzzy",
+        "leg_ref_m",
+        "leg_true_m",
+        "leg_meas_m",
+        "leg_err_mm",
+        "force_n",
+        "force_desired_n",
+        "valve_v",
+        "valve_requested_v",
+        "u_a_v",
+        "u_f_v",
+        "fuzzy",
     ] {
         for i in 1..=LEGS {
             h.push(format!("{g}_{i}"));
@@ -218,7 +244,18 @@ pub fn log_header() -> Vec<String> {
     for i in 1..=LEGS {
         h.push(format!("hall_a_{i}"));
     }
-    h.extend(["tick", "state", "phase", "late_us", "missed", "fk_residual_mm", "trip"].map(String::from));
+    h.extend(
+        [
+            "tick",
+            "state",
+            "phase",
+            "late_us",
+            "missed",
+            "fk_residual_mm",
+            "trip",
+        ]
+        .map(String::from),
+    );
     h
 }
 
@@ -272,19 +309,24 @@ impl CycleLog {
         writeln!(w, "# controller = {}", meta.controller)?;
         writeln!(w, "# period_s = {}", meta.period_s)?;
         writeln!(w, "# configs = {}", meta.configs.display())?;
-        writeln!(w, "# true_* and leg_true_* columns: the estimate and the measured legs (a rig has no truth)")?;
+        writeln!(
+            w,
+            "# true_* and leg_true_* columns: the estimate and the measured legs (a rig has no truth)"
+        )?;
         writeln!(w, "{}", log_header().join(","))?;
         // 2 s of records at 1 kHz: the writer has slack for a slow disk.
         let (tx, rx): (SyncSender<CycleRecord>, Receiver<CycleRecord>) = sync_channel(2048);
-        let thread = std::thread::Builder::new().name("afc-rig-log".into()).spawn(move || {
-            let mut n = 0u64;
-            for r in rx {
-                writeln!(w, "{}", log_line(&r))?;
-                n += 1;
-            }
-            w.flush()?;
-            Ok(n)
-        })?;
+        let thread = std::thread::Builder::new()
+            .name("afc-rig-log".into())
+            .spawn(move || {
+                let mut n = 0u64;
+                for r in rx {
+                    writeln!(w, "{}", log_line(&r))?;
+                    n += 1;
+                }
+                w.flush()?;
+                Ok(n)
+            })?;
         Ok(CycleLog {
             tx: Some(tx),
             thread: Some(thread),
@@ -297,7 +339,9 @@ impl CycleLog {
         if let Some(tx) = &self.tx {
             match tx.try_send(*r) {
                 Ok(()) => {}
-                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => self.dropped += 1,
+                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                    self.dropped += 1
+                }
             }
         }
     }
@@ -306,7 +350,9 @@ impl CycleLog {
     pub fn finish(mut self) -> std::io::Result<(u64, u64)> {
         drop(self.tx.take());
         let n = match self.thread.take() {
-            Some(t) => t.join().map_err(|_| std::io::Error::other("log thread panicked"))??,
+            Some(t) => t
+                .join()
+                .map_err(|_| std::io::Error::other("log thread panicked"))??,
             None => 0,
         };
         Ok((n, self.dropped))
@@ -374,8 +420,14 @@ pub struct Prepared {
 pub fn prepare(opts: &RunOptions, now: SystemTime) -> anyhow::Result<Prepared> {
     use anyhow::Context;
     let rig = RigConfig::load(&opts.rig)?;
-    let mut setup = Setup::load(&opts.configs).with_context(|| format!("loading the controller configs from {}", opts.configs.display()))?;
-    setup.calibration = load_calibration(&rig, now).context("the loop refuses to start on this calibration")?;
+    let mut setup = Setup::load(&opts.configs).with_context(|| {
+        format!(
+            "loading the controller configs from {}",
+            opts.configs.display()
+        )
+    })?;
+    setup.calibration =
+        load_calibration(&rig, now).context("the loop refuses to start on this calibration")?;
     let mut scenario = resolve_scenario(&opts.configs, &opts.scenario)?;
     if (scenario.period_s - rig.realtime.period_s).abs() > 1e-12 {
         anyhow::bail!(
@@ -395,11 +447,20 @@ pub fn prepare(opts: &RunOptions, now: SystemTime) -> anyhow::Result<Prepared> {
         .geometry()
         .inverse_kinematics_in_stroke(&park)
         .map_err(|e| anyhow::anyhow!("{}: supervisor.park_position_m / park_attitude_deg: the park pose is not reachable: {e}", rig.path.display()))?;
-    Ok(Prepared { setup, scenario, rig })
+    Ok(Prepared {
+        setup,
+        scenario,
+        rig,
+    })
 }
 
 /// Run the supervised loop on `rig` (already opened) with prepared configs.
-pub fn run_on<R: hal_traits::Rig>(p: &Prepared, opts: &RunOptions, rig: R, rt: Option<RtReport>) -> anyhow::Result<RunOutcome> {
+pub fn run_on<R: hal_traits::Rig>(
+    p: &Prepared,
+    opts: &RunOptions,
+    rig: R,
+    rt: Option<RtReport>,
+) -> anyhow::Result<RunOutcome> {
     let error = p.setup.model_error(p.scenario.model_error_fraction);
     let period = p.rig.realtime.period_s;
     let mut controller = p.setup.controller(opts.controller, period, &error)?;
@@ -413,7 +474,8 @@ pub fn run_on<R: hal_traits::Rig>(p: &Prepared, opts: &RunOptions, rig: R, rt: O
         configs: std::fs::canonicalize(&opts.configs).unwrap_or_else(|_| opts.configs.clone()),
     };
     let mut log = CycleLog::start(opts.log.as_deref(), &meta)?;
-    let configured = Configured::new(rig).map_err(|(_, e)| anyhow::anyhow!("making the outputs safe at start: {e}"))?;
+    let configured = Configured::new(rig)
+        .map_err(|(_, e)| anyhow::anyhow!("making the outputs safe at start: {e}"))?;
     let mut calibrating = configured
         .start_calibration()
         .map_err(|f| anyhow::anyhow!("fault before calibration: {}", f.reason()))?;
@@ -434,7 +496,10 @@ pub fn run_on<R: hal_traits::Rig>(p: &Prepared, opts: &RunOptions, rig: R, rt: O
     // Warm start the estimator at the pose the legs give.
     let mut legs = [0.0; LEGS];
     p.setup.calibration.lvdt.apply(&r.lvdt_v, &mut legs);
-    if let Ok((pose, _)) = estimator.forward_kinematics(&stewart_kin::Vector6::from(legs), &p.setup.geometry().home()) {
+    if let Ok((pose, _)) = estimator.forward_kinematics(
+        &stewart_kin::Vector6::from(legs),
+        &p.setup.geometry().home(),
+    ) {
         estimator.reset(pose);
     }
     let mut parts = LoopParts {
@@ -450,9 +515,14 @@ pub fn run_on<R: hal_traits::Rig>(p: &Prepared, opts: &RunOptions, rig: R, rt: O
         scenario_periods: p.scenario.periods(),
         park_at_end: opts.park_at_end,
     };
-    let (_after, report) = crate::runner::run(inactive, &mut parts, &plan, &mut |rec| log.push(rec));
+    let (_after, report) =
+        crate::runner::run(inactive, &mut parts, &plan, &mut |rec| log.push(rec));
     let counts = log.finish()?;
-    Ok(RunOutcome { report, rt, log: counts })
+    Ok(RunOutcome {
+        report,
+        rt,
+        log: counts,
+    })
 }
 
 /// `afc-rig run`: open the rig the config names and run.
@@ -535,7 +605,10 @@ impl ValveOutputs for SharedPaced {
         self.inner.lock().map_err(|_| poisoned())?.write_valves(cmd)
     }
     fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        self.inner.lock().map_err(|_| poisoned())?.set_valve_enable(enabled)
+        self.inner
+            .lock()
+            .map_err(|_| poisoned())?
+            .set_valve_enable(enabled)
     }
     fn heartbeat(&mut self) -> Result<(), HalError> {
         self.inner.lock().map_err(|_| poisoned())?.heartbeat()
@@ -546,7 +619,10 @@ impl TimeBase for SharedPaced {
         self.inner.lock().map(|p| p.period_s()).unwrap_or(0.001)
     }
     fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        self.inner.lock().map_err(|_| poisoned())?.wait_next_period()
+        self.inner
+            .lock()
+            .map_err(|_| poisoned())?
+            .wait_next_period()
     }
 }
 fn poisoned() -> HalError {
@@ -590,7 +666,14 @@ pub fn dry_run(opts: &RunOptions, duration_s: f64) -> anyhow::Result<DryRun> {
         park_at_end: false,
         ..opts.clone()
     };
-    let outcome = run_on(&p, &o, SharedPaced { inner: shared.clone() }, Some(rt));
+    let outcome = run_on(
+        &p,
+        &o,
+        SharedPaced {
+            inner: shared.clone(),
+        },
+        Some(rt),
+    );
     let _ = crate::rt::leave_realtime();
     let outcome = outcome?;
     let g = shared.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
@@ -614,7 +697,8 @@ pub fn describe_ending(e: &Ending) -> String {
             "FAULT at period {trip_period}: {reason} ({}{})",
             match stop {
                 crate::supervisor::StopKind::Ramp => "controlled stop: ramp to park",
-                crate::supervisor::StopKind::Hold => "controlled stop: valves nulled at once, cylinders locked",
+                crate::supervisor::StopKind::Hold =>
+                    "controlled stop: valves nulled at once, cylinders locked",
             },
             if *parked { ", park reached" } else { "" }
         ),
@@ -653,11 +737,13 @@ pub fn serve_sim(
     prepare_only: bool,
 ) -> anyhow::Result<u64> {
     use anyhow::Context;
-    let shipped = std::fs::read_to_string(&opts.rig).with_context(|| format!("reading {}", opts.rig.display()))?;
+    let shipped = std::fs::read_to_string(&opts.rig)
+        .with_context(|| format!("reading {}", opts.rig.display()))?;
     std::fs::create_dir_all(tree).with_context(|| format!("creating {}", tree.display()))?;
     let tree = std::fs::canonicalize(tree)?;
     let shipped_cfg = RigConfig::from_str(&shipped, &opts.rig)?;
-    let cal = std::fs::canonicalize(&shipped_cfg.calibration.file).unwrap_or(shipped_cfg.calibration.file.clone());
+    let cal = std::fs::canonicalize(&shipped_cfg.calibration.file)
+        .unwrap_or(shipped_cfg.calibration.file.clone());
     let text = crate::simtree::hil_rig_toml(&shipped, &tree.join("sys"), &cal)?;
     let rig_path = tree.join("rig.toml");
     std::fs::write(&rig_path, &text).with_context(|| format!("writing {}", rig_path.display()))?;

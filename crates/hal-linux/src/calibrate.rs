@@ -32,10 +32,13 @@ use crate::iio::{IioError, IioInput, find_device};
 use crate::lifecycle::{Active, Configured, Readings};
 use crate::supervisor::{FaultReason, Observation, Supervisor};
 
-/// Proportional gain of the calibration mover, V per m of leg error.
-const KP_V_PER_M: f64 = 300.0;
+/// Proportional gain of the calibration mover, V per m of leg error. With the
+/// nominal valve (about 0.15 m/s per volt unloaded) the position loop crosses
+/// over near 15 rad/s, well below the first hydraulic modes (60+ rad/s): a
+/// stiffer gain (300 V/m was tried) rings on them.
+const KP_V_PER_M: f64 = 100.0;
 /// Largest valve command the mover uses, V.
-const U_MAX_V: f64 = 3.0;
+const U_MAX_V: f64 = 5.0;
 /// Averaging window at each position, s.
 const AVERAGE_S: f64 = 0.2;
 
@@ -61,13 +64,20 @@ impl IioReference {
         let iio = cfg.iio.as_ref().ok_or(IioError::NoSection)?;
         let mut inputs = Vec::new();
         for (leg, c) in cfg.calibration.reference_channels.iter().enumerate() {
-            let r = iio.devices.get(&c.device).ok_or_else(|| IioError::DeviceNotFound {
-                device: c.device.clone(),
-                wanted: "an entry in [iio.devices]".into(),
-                root: iio.sysfs_root.clone(),
-            })?;
+            let r = iio
+                .devices
+                .get(&c.device)
+                .ok_or_else(|| IioError::DeviceNotFound {
+                    device: c.device.clone(),
+                    wanted: "an entry in [iio.devices]".into(),
+                    root: iio.sysfs_root.clone(),
+                })?;
             let dir = find_device(&iio.sysfs_root, &c.device, r)?;
-            inputs.push(IioInput::open(&dir, c.channel, hal_traits::Channel::leg(hal_traits::ChannelKind::Lvdt, leg))?);
+            inputs.push(IioInput::open(
+                &dir,
+                c.channel,
+                hal_traits::Channel::leg(hal_traits::ChannelKind::Lvdt, leg),
+            )?);
         }
         Ok(IioReference {
             inputs,
@@ -82,7 +92,11 @@ impl ReferenceLengths for IioReference {
     fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String> {
         let mut out = [0.0; LEGS];
         for (o, i) in out.iter_mut().zip(self.inputs.iter()) {
-            *o = self.m_per_v * i.read_mv().map_err(|e| format!("reference transducer: {e}"))? * 1e-3 + self.offset_m;
+            *o = self.m_per_v
+                * i.read_mv()
+                    .map_err(|e| format!("reference transducer: {e}"))?
+                * 1e-3
+                + self.offset_m;
         }
         Ok(Some(out))
     }
@@ -122,9 +136,15 @@ impl ReferenceLengths for PromptReference {
     fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String> {
         match self.rx.try_recv() {
             Ok(line) => {
-                let v: Vec<f64> = line.split_whitespace().filter_map(|t| t.parse().ok()).collect();
+                let v: Vec<f64> = line
+                    .split_whitespace()
+                    .filter_map(|t| t.parse().ok())
+                    .collect();
                 if v.len() != LEGS || !v.iter().all(|x| x.is_finite()) {
-                    eprintln!("afc-rig calibrate: expected six numbers (mm), got {:?}; again:", line.trim());
+                    eprintln!(
+                        "afc-rig calibrate: expected six numbers (mm), got {:?}; again:",
+                        line.trim()
+                    );
                     return Ok(None);
                 }
                 let mut out = [0.0; LEGS];
@@ -134,7 +154,9 @@ impl ReferenceLengths for PromptReference {
                 Ok(Some(out))
             }
             Err(std::sync::mpsc::TryRecvError::Empty) => Ok(None),
-            Err(std::sync::mpsc::TryRecvError::Disconnected) => Err("standard input closed before the measurements were typed".into()),
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                Err("standard input closed before the measurements were typed".into())
+            }
         }
     }
 }
@@ -145,6 +167,8 @@ type Sweep = ([Vec<f64>; LEGS], [Vec<f64>; LEGS]);
 
 struct Mover<'a, R: Rig> {
     active: Active<R>,
+    nominal: &'a afc::NominalActuator,
+    velocity: [f64; LEGS],
     cal: &'a Calibration,
     sup: &'a mut Supervisor,
     readings: Readings,
@@ -156,7 +180,9 @@ struct Mover<'a, R: Rig> {
 impl<R: Rig> Mover<'_, R> {
     /// One period: read, supervise, P law toward the set point, write, wait.
     fn period(&mut self) -> Result<(), FaultReason> {
-        self.active.read(&mut self.readings).map_err(FaultReason::Hardware)?;
+        self.active
+            .read(&mut self.readings)
+            .map_err(FaultReason::Hardware)?;
         self.cal.lvdt.apply(&self.readings.lvdt_v, &mut self.legs);
         let mut force = [0.0; LEGS];
         self.cal.hall.apply(&self.readings.hall_a, &mut force);
@@ -172,12 +198,23 @@ impl<R: Rig> Mover<'_, R> {
         };
         self.sup.check(&obs)?;
         let mut u = [0.0; LEGS];
-        for ((u, sp), y) in u.iter_mut().zip(self.setpoint.iter()).zip(self.legs.iter()) {
-            *u = (KP_V_PER_M * (sp - y)).clamp(-U_MAX_V, U_MAX_V);
+        for (i, u) in u.iter_mut().enumerate() {
+            // Flow the set point's motion needs (nominal valve model, unloaded
+            // leg: feeding the measured force in here closes a force path
+            // that rings), plus P.
+            let ff = self
+                .nominal
+                .velocity_feedforward_v(self.legs[i], self.velocity[i], 0.0);
+            let ff = if ff.is_finite() { ff } else { 0.0 };
+            *u = (ff + KP_V_PER_M * (self.setpoint[i] - self.legs[i])).clamp(-U_MAX_V, U_MAX_V);
         }
         let cmd = ValveCommand::new(u).map_err(FaultReason::Hardware)?;
-        self.active.write_valves(&cmd).map_err(FaultReason::Hardware)?;
-        self.active.wait_next_period().map_err(FaultReason::Hardware)?;
+        self.active
+            .write_valves(&cmd)
+            .map_err(FaultReason::Hardware)?;
+        self.active
+            .wait_next_period()
+            .map_err(FaultReason::Hardware)?;
         Ok(())
     }
 
@@ -186,13 +223,15 @@ impl<R: Rig> Mover<'_, R> {
         let step = speed * self.period_s;
         loop {
             let mut done = true;
-            for sp in self.setpoint.iter_mut() {
+            for (sp, v) in self.setpoint.iter_mut().zip(self.velocity.iter_mut()) {
                 let d = target - *sp;
                 if d.abs() > step {
                     *sp += step * d.signum();
+                    *v = speed * d.signum();
                     done = false;
                 } else {
                     *sp = target;
+                    *v = 0.0;
                 }
             }
             self.period()?;
@@ -207,7 +246,12 @@ impl<R: Rig> Mover<'_, R> {
     }
 
     /// Average raw volts and known lengths at the current position.
-    fn sample(&mut self, reference: &mut dyn ReferenceLengths, k: usize, n: usize) -> Result<([f64; LEGS], [f64; LEGS]), String> {
+    fn sample(
+        &mut self,
+        reference: &mut dyn ReferenceLengths,
+        k: usize,
+        n: usize,
+    ) -> Result<([f64; LEGS], [f64; LEGS]), String> {
         reference.begin(k, n, self.setpoint[0]);
         let periods = (AVERAGE_S / self.period_s).ceil().max(1.0) as u64;
         let mut sum_v = [0.0; LEGS];
@@ -239,17 +283,23 @@ pub fn calibrate_on<R: Rig>(
     cfg: &RigConfig,
     rig: R,
     cal0: &Calibration,
+    nominal: &afc::NominalActuator,
     reference: &mut dyn ReferenceLengths,
     log: &mut dyn FnMut(&str),
 ) -> Result<CalibrationRecord, String> {
     let period_s = rig.period_s();
     let c = &cfg.calibration;
     let mut sup = Supervisor::new(cfg.supervisor.clone(), period_s);
-    let configured = Configured::new(rig).map_err(|(_, e)| format!("making the outputs safe: {e}"))?;
-    let mut calibrating = configured.start_calibration().map_err(|f| f.reason().to_string())?;
+    let configured =
+        Configured::new(rig).map_err(|(_, e)| format!("making the outputs safe: {e}"))?;
+    let mut calibrating = configured
+        .start_calibration()
+        .map_err(|f| f.reason().to_string())?;
     let mut r = Readings::default();
     calibrating.read(&mut r).map_err(|e| e.to_string())?;
-    check_against_readings(cfg, cal0, &r).map_err(|e| format!("{e} (the previous calibration is too far off to move the legs with it)"))?;
+    check_against_readings(cfg, cal0, &r).map_err(|e| {
+        format!("{e} (the previous calibration is too far off to move the legs with it)")
+    })?;
     let mut inactive = calibrating.accept().map_err(|f| f.reason().to_string())?;
     for _ in 0..(0.2 / period_s).ceil() as u64 {
         inactive.read(&mut r).map_err(|e| e.to_string())?;
@@ -260,6 +310,8 @@ pub fn calibrate_on<R: Rig>(
     let active = inactive.activate().map_err(|f| f.reason().to_string())?;
     let mut m = Mover {
         active,
+        nominal,
+        velocity: [0.0; LEGS],
         cal: cal0,
         sup: &mut sup,
         readings: r,
@@ -267,16 +319,22 @@ pub fn calibrate_on<R: Rig>(
         setpoint: legs,
         period_s,
     };
-    let targets = sweep_targets(cfg.supervisor.leg_length_range_m, c.stroke_margin_m, c.points);
+    let targets = sweep_targets(
+        cfg.supervisor.leg_length_range_m,
+        c.stroke_margin_m,
+        c.points,
+    );
     let mid = 0.5 * (cfg.supervisor.leg_length_range_m[0] + cfg.supervisor.leg_length_range_m[1]);
     let mut calibrator = Calibrator::new(c.tolerance_rms_m, c.max_repeats);
     // All legs to a common length first (mid-stroke), slowly.
     let result: Result<(), String> = (|| {
-        m.move_to(mid, c.move_speed_m_per_s, c.settle_s).map_err(|r| r.to_string())?;
+        m.move_to(mid, c.move_speed_m_per_s, c.settle_s)
+            .map_err(|r| r.to_string())?;
         loop {
             let mut sweep: Sweep = Default::default();
             for (k, &t) in targets.iter().enumerate() {
-                m.move_to(t, c.move_speed_m_per_s, c.settle_s).map_err(|r| r.to_string())?;
+                m.move_to(t, c.move_speed_m_per_s, c.settle_s)
+                    .map_err(|r| r.to_string())?;
                 let (v, y) = m.sample(reference, k, targets.len())?;
                 for leg in 0..LEGS {
                     sweep.0[leg].push(v[leg]);
@@ -286,19 +344,27 @@ pub fn calibrate_on<R: Rig>(
             let pending = calibrator.pending();
             match calibrator.record_sweep(&sweep.0, &sweep.1) {
                 Ok(true) => {
-                    log(&format!("sweep {}: all legs within tolerance", calibrator.sweeps()));
+                    log(&format!(
+                        "sweep {}: all legs within tolerance",
+                        calibrator.sweeps()
+                    ));
                     break;
                 }
                 Ok(false) => log(&format!(
                     "sweep {}: legs {:?} over tolerance, repeating (were pending: {:?})",
                     calibrator.sweeps(),
-                    calibrator.pending().iter().map(|l| l + 1).collect::<Vec<_>>(),
+                    calibrator
+                        .pending()
+                        .iter()
+                        .map(|l| l + 1)
+                        .collect::<Vec<_>>(),
                     pending.iter().map(|l| l + 1).collect::<Vec<_>>()
                 )),
                 Err(e) => return Err(e.to_string()),
             }
         }
-        m.move_to(mid, c.move_speed_m_per_s, 0.0).map_err(|r| r.to_string())?;
+        m.move_to(mid, c.move_speed_m_per_s, 0.0)
+            .map_err(|r| r.to_string())?;
         Ok(())
     })();
     let active = m.active;
@@ -308,7 +374,10 @@ pub fn calibrate_on<R: Rig>(
         }
         Err(e) => {
             let f = active.trip(FaultReason::Operator);
-            return Err(format!("calibration aborted, platform stopped ({}): {e}", f.reason()));
+            return Err(format!(
+                "calibration aborted, platform stopped ({}): {e}",
+                f.reason()
+            ));
         }
     }
     let fits = calibrator.fits().ok_or("no fits")?;
@@ -329,16 +398,22 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
     let cfg = RigConfig::load(&opts.rig)?;
     // The geometry is checked even though heave needs none of it: a wrong
     // geometry file would be caught before anything moves.
-    PlatformConfig::load(opts.configs.join("geometry.toml"))?;
+    let platform = PlatformConfig::load(opts.configs.join("geometry.toml"))?;
+    let hydraulics = hydraulic_model::load_params(opts.configs.join("hydraulics.toml"))?;
+    let nominal = afc::NominalActuator::new(hydraulics, platform.geometry.stroke().min_length_m);
     let cal0 = match Calibration::load(&cfg.calibration.file) {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("afc-rig calibrate: no usable previous calibration ({e}); moving with the nominal one");
+            eprintln!(
+                "afc-rig calibrate: no usable previous calibration ({e}); moving with the nominal one"
+            );
             Calibration::nominal()
         }
     };
     let mut reference: Box<dyn ReferenceLengths> = match cfg.calibration.reference {
-        ReferenceKind::Iio => Box::new(IioReference::open(&cfg).context("opening the reference transducers")?),
+        ReferenceKind::Iio => {
+            Box::new(IioReference::open(&cfg).context("opening the reference transducers")?)
+        }
         ReferenceKind::Prompt => Box::new(PromptReference::default()),
     };
     let io = open_io(&cfg)?;
@@ -348,13 +423,18 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         eprintln!("afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}");
     }
     let rig = HwRig::new(io, clock);
-    let rec = calibrate_on(&cfg, rig, &cal0, reference.as_mut(), &mut |s| eprintln!("afc-rig calibrate: {s}"));
+    let rec = calibrate_on(&cfg, rig, &cal0, &nominal, reference.as_mut(), &mut |s| {
+        eprintln!("afc-rig calibrate: {s}")
+    });
     let _ = crate::rt::leave_realtime();
     let rec = rec.map_err(|e| anyhow::anyhow!(e))?;
-    let path = out.map(Path::to_path_buf).unwrap_or_else(|| cfg.calibration.file.clone());
+    let path = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| cfg.calibration.file.clone());
     write_atomic(&path, &rec.to_toml())?;
     // Read it back through the controller's own loader.
-    Calibration::load(&path).with_context(|| format!("the file just written, {}, does not load", path.display()))?;
+    Calibration::load(&path)
+        .with_context(|| format!("the file just written, {}, does not load", path.display()))?;
     let mut s = format!("afc-rig calibrate: wrote {}\n", path.display());
     for leg in 0..LEGS {
         s.push_str(&format!(

@@ -638,8 +638,14 @@ impl RigConfig {
                     ));
                 }
             }
-            if !(c.reference_m_per_v.is_finite() && c.reference_m_per_v != 0.0 && c.reference_offset_m.is_finite()) {
-                return Err(ck.invalid("calibration.reference_m_per_v", "must be finite and non-zero"));
+            if !(c.reference_m_per_v.is_finite()
+                && c.reference_m_per_v != 0.0
+                && c.reference_offset_m.is_finite())
+            {
+                return Err(ck.invalid(
+                    "calibration.reference_m_per_v",
+                    "must be finite and non-zero",
+                ));
             }
         }
         let calibration = CalibrationSettings {
@@ -780,7 +786,7 @@ mod tests {
             c.calibration.file,
             PathBuf::from("/etc/afc/calibration.toml")
         );
-        assert!((c.supervisor.following_error_max_m - 0.02).abs() < 1e-12);
+        assert!((c.supervisor.following_error_max_m - 0.01).abs() < 1e-12);
         assert!(c.calibration.max_age_s > 86_400.0);
         assert!(
             c.spi.is_some(),

@@ -31,6 +31,10 @@ extern crate std;
 pub mod drivers;
 
 #[cfg(feature = "std")]
+pub mod app;
+#[cfg(feature = "std")]
+pub mod calibrate;
+#[cfg(feature = "std")]
 pub mod calibration;
 #[cfg(feature = "std")]
 pub mod config;
@@ -54,7 +58,3 @@ pub mod spi_rig;
 pub mod supervisor;
 #[cfg(feature = "std")]
 pub mod tomlspan;
-#[cfg(feature = "std")]
-pub mod app;
-#[cfg(feature = "std")]
-pub mod calibrate;

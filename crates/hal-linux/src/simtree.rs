@@ -251,7 +251,11 @@ impl SimServer {
             let dir = device_dir(&root, k, r);
             std::fs::create_dir_all(&dir).map_err(io(format!("creating {}", dir.display())))?;
             let is_dac = cfg.legs.iter().any(|l| l.valve.device == *name);
-            let is_ref = cfg.calibration.reference_channels.iter().any(|c| c.device == *name);
+            let is_ref = cfg
+                .calibration
+                .reference_channels
+                .iter()
+                .any(|c| c.device == *name);
             let w = |f: &str, v: &str| {
                 std::fs::write(dir.join(f), v)
                     .map_err(io(format!("writing {}", dir.join(f).display())))
@@ -324,7 +328,10 @@ impl SimServer {
         }
         let mut ref_files = Vec::new();
         for c in &cfg.calibration.reference_channels {
-            let d = dirs.get(&c.device).cloned().ok_or_else(|| ServeError::Config(format!("no device `{}`", c.device)))?;
+            let d = dirs
+                .get(&c.device)
+                .cloned()
+                .ok_or_else(|| ServeError::Config(format!("no device `{}`", c.device)))?;
             ref_files.push(open_rw(d.join(format!("in_voltage{}_raw", c.channel)))?);
         }
         let ref_m_per_v = cfg.calibration.reference_m_per_v;
@@ -532,10 +539,15 @@ impl SimServer {
         let mut b = [0u8; 1];
         while n < max_periods {
             match stream.read(&mut b) {
-                Ok(0) => break,
+                Ok(0) | Err(_) => {
+                    // The loop is gone: step once more so the trace shows what
+                    // it left on the outputs (a stopped loop must leave them safe).
+                    if let Ok(row) = self.step() {
+                        self.trace.push(row);
+                    }
+                    break;
+                }
                 Ok(_) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                Err(_) => break,
             }
             let reply = match self.step() {
                 Ok(row) => {
@@ -767,7 +779,8 @@ mod tests {
         let n = server.serve(Duration::from_secs(5), 1000).unwrap();
         assert_eq!(h.join().unwrap(), 50);
         assert_eq!(n, 50);
-        assert_eq!(server.trace.len(), 50);
-        assert_eq!(server.sim().tick(), 50);
+        // One more step after the loop disconnected, to show what it left.
+        assert_eq!(server.trace.len(), 51);
+        assert_eq!(server.sim().tick(), 51);
     }
 }

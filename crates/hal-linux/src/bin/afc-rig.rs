@@ -19,7 +19,11 @@ use hal_linux::app::{self, RunOptions};
 use hal_linux::runner::Ending;
 
 #[derive(Parser)]
-#[command(name = "afc-rig", version, about = "Run the adaptive fuzzy controller on a hydraulic Stewart platform rig")]
+#[command(
+    name = "afc-rig",
+    version,
+    about = "Run the adaptive fuzzy controller on a hydraulic Stewart platform rig"
+)]
 struct Cli {
     /// Run the loop against the simulated plant in real time and print the
     /// wake-up latency histogram (like cyclictest).
@@ -94,8 +98,12 @@ enum Cmd {
 }
 
 fn options(c: &Common) -> Result<RunOptions> {
-    let controller = afc::ControllerKind::from_name(&c.controller)
-        .with_context(|| format!("--controller {}: expected afc, adaptive or pid", c.controller))?;
+    let controller = afc::ControllerKind::from_name(&c.controller).with_context(|| {
+        format!(
+            "--controller {}: expected afc, adaptive or pid",
+            c.controller
+        )
+    })?;
     Ok(RunOptions {
         configs: c.configs.clone(),
         rig: c.rig.clone().unwrap_or_else(|| c.configs.join("rig.toml")),
@@ -124,7 +132,9 @@ fn report_run(out: &app::RunOutcome) -> ExitCode {
             eprintln!("afc-rig: real-time: {a}");
         }
         for r in &rt.refused {
-            eprintln!("afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}");
+            eprintln!(
+                "afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}"
+            );
         }
     }
     let r = &out.report;
@@ -153,7 +163,9 @@ fn real_main() -> Result<ExitCode> {
         return Ok(code);
     }
     match cli.cmd {
-        None => anyhow::bail!("nothing to do: give a command (run, calibrate, serve-sim) or --dry-run; see --help"),
+        None => anyhow::bail!(
+            "nothing to do: give a command (run, calibrate, serve-sim) or --dry-run; see --help"
+        ),
         Some(Cmd::Run {
             log,
             hold_at_end,
@@ -186,11 +198,16 @@ fn real_main() -> Result<ExitCode> {
                     .with_context(|| format!("--inject {s}: expected KIND:LEG@T_S"))?;
                 let i = hal_linux::simtree::Injection::parse(what)
                     .with_context(|| format!("--inject {s}: unknown fault or leg (lvdt-stuck, lvdt-nan, dac-error, supply-lost; legs 1..6)"))?;
-                let t: f64 = at.parse().with_context(|| format!("--inject {s}: time `{at}` is not a number"))?;
+                let t: f64 = at
+                    .parse()
+                    .with_context(|| format!("--inject {s}: time `{at}` is not a number"))?;
                 inj.push((t, i));
             }
             let n = app::serve_sim(&opts, &tree, start_at_scenario, &inj, max_s, prepare_only)?;
-            eprintln!("afc-rig serve-sim: served {n} periods; trace in {}", tree.join("truth.csv").display());
+            eprintln!(
+                "afc-rig serve-sim: served {n} periods; trace in {}",
+                tree.join("truth.csv").display()
+            );
             Ok(ExitCode::SUCCESS)
         }
     }

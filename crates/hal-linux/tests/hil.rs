@@ -1,0 +1,483 @@
+//! Hardware in the loop, without hardware: the unmodified `afc-rig` binary runs
+//! against the simulated plant served as a fake IIO sysfs tree by a second
+//! `afc-rig serve-sim` process, in lock-step.
+//!
+//! - calibration against the plant recovers its true LVDT gains and offsets;
+//! - `paper-sine-1ms` through the binary tracks as the in-process simulation
+//!   (`afc::control_loop::run` on `hal_sim::SimRig`, what `cargo xtask sim` runs);
+//! - injected faults (LVDT stuck, LVDT NaN, DAC write error, supply lost) trip
+//!   the supervisor into a stop with the right reason, and the outputs go safe
+//!   in the period after the trip;
+//! - no valve command outside +-10 V at any time (read back from the tree).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant, SystemTime};
+
+use afc::{Calibration, ControllerKind, NoObserver, Setup};
+use hal_sim::{PlantConfig, SimRig};
+use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use stewart_kin::Pose;
+
+const BIN: &str = env!("CARGO_BIN_EXE_afc-rig");
+
+fn configs() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs"))
+}
+
+struct Hil {
+    dir: tempfile::TempDir,
+}
+
+impl Hil {
+    /// A work directory with a fresh nominal calibration and a rig.toml using it.
+    fn new() -> Hil {
+        let dir = tempfile::tempdir().unwrap();
+        let nominal = std::fs::read_to_string(configs().join("calibration.toml")).unwrap();
+        let now = hal_linux::calibration::rfc3339_utc(SystemTime::now());
+        let fresh: String = nominal
+            .lines()
+            .map(|l| {
+                if l.starts_with("created_utc") {
+                    format!("created_utc = \"{now}\"")
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        std::fs::write(dir.path().join("calibration.toml"), fresh + "\n").unwrap();
+        let mut rig: toml::Table =
+            toml::from_str(&std::fs::read_to_string(configs().join("rig.toml")).unwrap()).unwrap();
+        let cal = rig["calibration"].as_table_mut().unwrap();
+        cal.insert(
+            "file".into(),
+            toml::Value::String(dir.path().join("calibration.toml").display().to_string()),
+        );
+        // Keep the test short: faster moves, shorter settling.
+        cal.insert("move_speed_m_per_s".into(), toml::Value::Float(0.1));
+        cal.insert("settle_s".into(), toml::Value::Float(0.3));
+        cal.insert("points".into(), toml::Value::Integer(5));
+        std::fs::write(dir.path().join("rig.toml"), toml::to_string(&rig).unwrap()).unwrap();
+        Hil { dir }
+    }
+
+    fn path(&self, p: &str) -> PathBuf {
+        self.dir.path().join(p)
+    }
+
+    /// Start the plant server; returns once its tree and socket exist.
+    fn serve(&self, start_at_scenario: bool, inject: &[&str]) -> Child {
+        let mut c = Command::new(BIN);
+        c.arg("serve-sim")
+            .arg("--configs")
+            .arg(configs())
+            .arg("--rig")
+            .arg(self.path("rig.toml"))
+            .arg("--tree")
+            .arg(self.path("tree"))
+            .args(["--scenario", "paper-sine-1ms", "--max-s", "120"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        if start_at_scenario {
+            c.arg("--start-at-scenario");
+        }
+        for i in inject {
+            c.args(["--inject", i]);
+        }
+        let child = c.spawn().unwrap();
+        let sock = self.path("tree/sys/lockstep.sock");
+        let t = Instant::now();
+        while !(sock.exists() && self.path("tree/rig.toml").exists()) {
+            assert!(
+                t.elapsed() < Duration::from_secs(30),
+                "serve-sim did not come up"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        child
+    }
+
+    fn afc_rig(&self, args: &[&str]) -> Output {
+        Command::new(BIN)
+            .args(args)
+            .arg("--configs")
+            .arg(configs())
+            .arg("--rig")
+            .arg(self.path("tree/rig.toml"))
+            .output()
+            .unwrap()
+    }
+}
+
+fn finish(mut server: Child) {
+    let t = Instant::now();
+    loop {
+        if let Some(s) = server.try_wait().unwrap() {
+            assert!(s.success(), "serve-sim failed: {s}");
+            return;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "serve-sim did not finish"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// A CSV (lines starting with `#` skipped) as a header index and rows.
+struct Csv {
+    head: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Csv {
+    fn read(p: &Path) -> Csv {
+        let text = std::fs::read_to_string(p).unwrap();
+        let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+        let head = lines.next().unwrap().split(',').map(String::from).collect();
+        let rows = lines.map(split_csv).collect();
+        Csv { head, rows }
+    }
+    fn col(&self, name: &str) -> usize {
+        self.head
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name}"))
+    }
+    fn f(&self, row: &[String], name: &str) -> f64 {
+        row[self.col(name)].parse().unwrap()
+    }
+}
+
+fn split_csv(l: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut q = false;
+    for c in l.chars() {
+        match c {
+            '"' => q = !q,
+            ',' if !q => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+/// Every valve command the plant saw is within +-10 V (plus one DAC code).
+fn assert_valves_in_range(truth: &Csv) {
+    let lsb = 20.0 / 65536.0;
+    for r in &truth.rows {
+        for i in 1..=LEGS {
+            let v = truth.f(r, &format!("valve_v_{i}"));
+            assert!(v.abs() <= 10.0 + lsb, "tick {}: valve {i} at {v} V", r[0]);
+        }
+    }
+}
+
+#[test]
+fn calibration_recovers_the_plants_true_lvdt_law() {
+    let h = Hil::new();
+    let server = h.serve(false, &[]);
+    let before = std::fs::read_to_string(h.path("calibration.toml")).unwrap();
+    let out = h.afc_rig(&[
+        "calibrate",
+        "--out",
+        h.path("calibration.toml").to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "calibrate failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    finish(server);
+    // The previous file is kept.
+    assert_eq!(
+        std::fs::read_to_string(h.path("calibration.toml.prev")).unwrap(),
+        before
+    );
+    let cal = Calibration::load(h.path("calibration.toml")).unwrap();
+    assert_eq!(cal.source, "afc-rig calibrate");
+    let truth = PlantConfig::load(configs().join("plant.toml")).unwrap();
+    for leg in 0..LEGS {
+        let (a, b) = (cal.lvdt.gain_m_per_v[leg], cal.lvdt.offset_m[leg]);
+        let (ta, tb) = (truth.lvdt.gain_m_per_v[leg], truth.lvdt.offset_m[leg]);
+        // The nominal file is off by up to 3 mm and 1 %; the fit must land
+        // within 0.05 % of the gain and 0.1 mm of the offset.
+        assert!(
+            (a - ta).abs() < 5e-4 * ta,
+            "leg {}: a = {a}, true {ta}",
+            leg + 1
+        );
+        assert!((b - tb).abs() < 1e-4, "leg {}: b = {b}, true {tb}", leg + 1);
+        assert!(
+            cal.lvdt_residual_rms_m[leg] < 1e-4,
+            "leg {} residual",
+            leg + 1
+        );
+    }
+    let trace = Csv::read(&h.path("tree/truth.csv"));
+    assert_valves_in_range(&trace);
+    eprintln!("{stdout}");
+}
+
+/// What `cargo xtask sim` does for one run, with the plant's truth recorded.
+struct Truth {
+    inner: SimRig,
+    legs: Vec<[f64; LEGS]>,
+}
+impl LegSensors for Truth {
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.legs.push(self.inner.plant().legs().lengths_m);
+        self.inner.read_lvdt_v(out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.inner.read_hall_a(out)
+    }
+}
+impl ValveOutputs for Truth {
+    fn write_valves(&mut self, c: &ValveCommand) -> Result<(), HalError> {
+        self.inner.write_valves(c)
+    }
+    fn set_valve_enable(&mut self, e: bool) -> Result<(), HalError> {
+        self.inner.set_valve_enable(e)
+    }
+}
+impl TimeBase for Truth {
+    fn period_s(&self) -> f64 {
+        self.inner.period_s()
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.inner.wait_next_period()
+    }
+}
+
+struct Obs {
+    ref_legs: Vec<[f64; LEGS]>,
+}
+impl afc::Observer for Obs {
+    fn observe(&mut self, r: &afc::Record<'_>) {
+        self.ref_legs.push(r.reference.leg_length_m.into());
+    }
+}
+
+fn in_process_paper_sine_rms_mm(cal: &Calibration) -> f64 {
+    let mut setup = Setup::load(configs()).unwrap();
+    setup.calibration = cal.clone();
+    let scenario = afc::Scenario::load(configs().join("scenarios/paper-sine-1ms.toml")).unwrap();
+    let mut reference = setup.reference(&scenario).unwrap();
+    let (q0, _, _) = reference.pose_at(0.0).unwrap();
+    let mut sim = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
+    sim.set_period_s(scenario.period_s).unwrap();
+    let mut rig = Truth {
+        inner: sim,
+        legs: Vec::new(),
+    };
+    let error = setup.model_error(scenario.model_error_fraction);
+    let mut c = setup
+        .controller(ControllerKind::Afc, scenario.period_s, &error)
+        .unwrap();
+    let mut est = setup.estimator(scenario.period_s).unwrap();
+    let settings = setup.loop_settings(scenario.periods());
+    let mut obs = Obs {
+        ref_legs: Vec::new(),
+    };
+    afc::control_loop::run(
+        &mut rig,
+        &mut c,
+        &mut est,
+        &mut reference,
+        &settings,
+        &mut obs,
+    )
+    .unwrap();
+    let _ = NoObserver;
+    let (mut ss, mut n) = (0.0, 0);
+    for (t, d) in rig.legs.iter().zip(obs.ref_legs.iter()) {
+        for i in 0..LEGS {
+            ss += (t[i] - d[i]).powi(2);
+            n += 1;
+        }
+    }
+    (ss / n as f64).sqrt() * 1e3
+}
+
+#[test]
+fn paper_sine_through_the_binary_tracks_like_the_simulation() {
+    let h = Hil::new();
+    let server = h.serve(true, &[]);
+    let log = h.path("run.csv");
+    let out = h.afc_rig(&[
+        "run",
+        "--scenario",
+        "paper-sine-1ms",
+        "--hold-at-end",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    finish(server);
+    assert!(
+        out.status.success(),
+        "run failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = Csv::read(&log);
+    let truth = Csv::read(&h.path("tree/truth.csv"));
+    assert_valves_in_range(&truth);
+    // Join on the tick: the loop's record of tick k saw the plant after step k.
+    let mut true_legs = std::collections::HashMap::new();
+    for r in &truth.rows {
+        let k: u64 = r[0].parse().unwrap();
+        true_legs.insert(
+            k,
+            (1..=LEGS)
+                .map(|i| truth.f(r, &format!("true_leg_m_{i}")))
+                .collect::<Vec<_>>(),
+        );
+    }
+    let (mut ss, mut n) = (0.0, 0);
+    for r in &log.rows {
+        if r[log.col("phase")] != "2" {
+            continue;
+        }
+        let k: u64 = r[log.col("tick")].parse().unwrap();
+        let Some(t) = true_legs.get(&k) else {
+            continue;
+        };
+        for i in 1..=LEGS {
+            ss += (t[i - 1] - log.f(r, &format!("leg_ref_m_{i}"))).powi(2);
+            n += 1;
+        }
+    }
+    assert!(n >= 6 * 9_990, "scenario samples: {n}");
+    let hil = (ss / n as f64).sqrt() * 1e3;
+    let cal = Calibration::load(h.path("calibration.toml")).unwrap();
+    let sim = in_process_paper_sine_rms_mm(&cal);
+    eprintln!(
+        "paper-sine-1ms, afc, true leg error RMS: binary on the fake IIO tree {hil:.3} mm, in-process simulation {sim:.3} mm"
+    );
+    // Same controller, same plant, same seed: the tree adds a second 16-bit
+    // quantisation and 0.5 s of settling with the valves null before the start.
+    assert!(
+        (hil - sim).abs() < 0.05 * sim + 0.05,
+        "HIL {hil:.3} mm vs sim {sim:.3} mm"
+    );
+}
+
+/// Run paper-sine with a fault injected at plant time `at_s`; return the
+/// trip's log row index data: (trip tick, reason text, log, truth).
+fn faulted_run(inject: &str) -> (u64, String, Csv, Csv, String) {
+    let h = Hil::new();
+    let server = h.serve(true, &[inject]);
+    let log = h.path("run.csv");
+    let out = h.afc_rig(&[
+        "run",
+        "--scenario",
+        "paper-sine-1ms",
+        "--hold-at-end",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    finish(server);
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "expected a supervisor stop: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = Csv::read(&log);
+    let truth = Csv::read(&h.path("tree/truth.csv"));
+    let trip = log.col("trip");
+    let row = log
+        .rows
+        .iter()
+        .find(|r| !r[trip].is_empty())
+        .expect("a trip in the log");
+    let k: u64 = row[log.col("tick")].parse().unwrap();
+    (k, row[trip].clone(), log, truth, stdout)
+}
+
+/// After the trip at tick `k`, the plant sees the outputs safe (enable off
+/// or every valve null) from step `k + 1` on, for a hold; and the enable off
+/// at the end in every case.
+fn assert_safe_after(truth: &Csv, k: u64, hold: bool) {
+    assert_valves_in_range(truth);
+    let mut seen = false;
+    for r in &truth.rows {
+        let tick: u64 = r[0].parse().unwrap();
+        if tick <= k {
+            continue;
+        }
+        if hold {
+            let en = truth.f(r, "enabled") != 0.0;
+            let null = (1..=LEGS).all(|i| truth.f(r, &format!("valve_v_{i}")).abs() < 1e-3);
+            assert!(
+                !en || null,
+                "tick {tick}: outputs not safe after the trip at {k}"
+            );
+        }
+        seen = true;
+    }
+    assert!(seen, "no plant step after the trip");
+    let last = truth.rows.last().unwrap();
+    assert_eq!(truth.f(last, "enabled"), 0.0, "enable still on at the end");
+}
+
+// Injections at plant time 2.5 s = scenario time 2.0 s (after 0.5 s of settling).
+const AT: f64 = 2.5;
+const AT_TICK: u64 = 2500;
+
+#[test]
+fn lvdt_nan_trips_at_once() {
+    let (k, reason, _log, truth, out) = faulted_run(&format!("lvdt-nan:3@{AT}"));
+    assert!(
+        reason.contains("LVDT channel of leg 3") && reason.contains("malformed"),
+        "{reason}"
+    );
+    assert!(out.contains("valves nulled at once"), "{out}");
+    // Served at step 2500, read by the loop at its tick 2500: the same period.
+    assert_eq!(k, AT_TICK, "trip tick");
+    assert_safe_after(&truth, k, true);
+}
+
+#[test]
+fn dac_write_error_trips_at_once() {
+    let (k, reason, _log, truth, _) = faulted_run(&format!("dac-error:4@{AT}"));
+    assert!(
+        reason.contains("writing the valve channel of leg 4 failed"),
+        "{reason}"
+    );
+    assert_eq!(k, AT_TICK, "trip tick");
+    assert_safe_after(&truth, k, true);
+}
+
+#[test]
+fn lvdt_stuck_trips_after_the_identical_count() {
+    let (k, reason, _log, truth, _) = faulted_run(&format!("lvdt-stuck:2@{AT}"));
+    assert!(reason.contains("LVDT of leg 2 is stuck"), "{reason}");
+    let latency = k - AT_TICK;
+    eprintln!("LVDT stuck: tripped {latency} periods after the injection");
+    // Identical readings are only evidence once the valve is commanded; the
+    // count is STUCK_IDENTICAL_SAMPLES.
+    assert!(
+        latency <= u64::from(hal_linux::supervisor::STUCK_IDENTICAL_SAMPLES) + 60,
+        "{latency}"
+    );
+    assert_safe_after(&truth, k, true);
+}
+
+#[test]
+fn supply_loss_trips_a_controlled_stop() {
+    let (k, reason, _log, truth, out) = faulted_run(&format!("supply-lost:5@{AT}"));
+    let latency = k - AT_TICK;
+    eprintln!(
+        "supply lost on leg 5: tripped {latency} periods after the injection: {reason}\n{out}"
+    );
+    assert!(reason.contains("leg 5"), "{reason}");
+    assert!(latency < 1000, "{latency}");
+    assert_safe_after(&truth, k, false);
+}
