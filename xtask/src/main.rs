@@ -9,7 +9,9 @@ mod sim_plot;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod deploy;
 mod kin;
+mod plot;
 
 /// The project's tasks.
 #[derive(Parser)]
@@ -25,6 +27,10 @@ enum Task {
     Sim(sim::SimArgs),
     /// Kinematics of the platform: ik, fk, jacobian, workspace.
     Kin(kin::KinArgs),
+    /// Draw an `afc-rig` per-cycle log with the simulation's plots.
+    Plot(plot::PlotArgs),
+    /// Build the rig archive (binary, configs, systemd unit, install script); `--host` installs it.
+    Deploy(deploy::DeployArgs),
 }
 
 fn main() -> Result<()> {
@@ -32,5 +38,7 @@ fn main() -> Result<()> {
     match cli.task {
         Task::Sim(args) => sim::run(args),
         Task::Kin(args) => kin::run(args),
+        Task::Plot(args) => plot::run(args),
+        Task::Deploy(args) => deploy::run(args),
     }
 }

@@ -537,8 +537,8 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<RunOutcome> {
     out
 }
 
-/// A paced simulation: the plant advances one period, then the real-time
-/// clock sleeps to the deadline. What `--dry-run` runs.
+/// A paced simulation: the real-time clock sleeps to the deadline, then the
+/// plant advances as many periods as really passed. What `--dry-run` runs.
 #[derive(Debug)]
 pub struct PacedSim {
     /// The plant.
@@ -571,8 +571,13 @@ impl TimeBase for PacedSim {
         self.clock.period_s()
     }
     fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        self.sim.wait_next_period()?;
-        self.clock.wait_next_period()
+        // Sleep to the deadline, then let the plant catch up with real time:
+        // one period, plus any the loop missed (a real plant keeps moving).
+        let t = self.clock.wait_next_period()?;
+        for _ in 0..=t.missed {
+            self.sim.wait_next_period()?;
+        }
+        Ok(t)
     }
 }
 
@@ -633,12 +638,16 @@ fn poisoned() -> HalError {
 
 /// `afc-rig --dry-run`: the loop against the simulated plant at the rig's
 /// period in real time, with the real-time settings applied (refusals
-/// reported, never fatal here), for `duration_s`.
+/// reported, never fatal here), for `duration_s`. Missed deadlines are
+/// counted, not tripped on.
 pub fn dry_run(opts: &RunOptions, duration_s: f64) -> anyhow::Result<DryRun> {
     // The dry run needs no rig and ignores the calibration's age: it uses the
     // plant's own configs.
     let mut rig_cfg = RigConfig::load(&opts.rig)?;
     rig_cfg.realtime.allow_unprivileged = true;
+    // The dry run measures timing: missed deadlines are counted and reported,
+    // not tripped on (every other check stays).
+    rig_cfg.supervisor.deadline_misses_max = u32::MAX;
     let mut setup = Setup::load(&opts.configs)?;
     if let Ok(c) = Calibration::load(&rig_cfg.calibration.file) {
         setup.calibration = c;
@@ -676,6 +685,20 @@ pub fn dry_run(opts: &RunOptions, duration_s: f64) -> anyhow::Result<DryRun> {
     );
     let _ = crate::rt::leave_realtime();
     let outcome = outcome?;
+    // If the supervisor stopped the loop early, keep the clock running (valves
+    // null, plant stepping) to the end of the minute, so the latency figures
+    // always cover the whole dry run.
+    let total = (duration_s / p.rig.realtime.period_s).round() as u64;
+    let mut rest = SharedPaced {
+        inner: shared.clone(),
+    };
+    let mut lv = [0.0; LEGS];
+    let mut done = outcome.report.periods + outcome.report.missed_periods;
+    while done < total {
+        let t = rest.wait_next_period()?;
+        let _ = rest.read_lvdt_v(&mut lv);
+        done += 1 + u64::from(t.missed);
+    }
     let g = shared.lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
     Ok(DryRun {
         outcome,

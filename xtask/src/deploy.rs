@@ -1,0 +1,273 @@
+//! `cargo xtask deploy [--target TRIPLE] [--out DIR] [--host USER@HOST]`: one
+//! archive with everything a rig PC needs: the release `afc-rig` binary, the
+//! configs, a systemd unit with the real-time and memory-lock limits, udev
+//! rules for the converters and GPIO, and an install script. `--host` copies
+//! it over with scp and runs the install script over ssh (sudo).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+/// Options of `cargo xtask deploy`.
+#[derive(Args, Debug, Clone)]
+pub struct DeployArgs {
+    /// Target triple to build for (default: this machine's); needs the target's
+    /// standard library (`rustup target add`) and a linker for it.
+    #[arg(long)]
+    pub target: Option<String>,
+    /// Output directory (default target/deploy/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Copy the archive to this host and install it there (ssh/scp, sudo).
+    #[arg(long, value_name = "USER@HOST")]
+    pub host: Option<String>,
+    /// Config directory to ship.
+    #[arg(long, default_value = "configs")]
+    pub configs: PathBuf,
+    /// Use this already built binary instead of building.
+    #[arg(long)]
+    pub binary: Option<PathBuf>,
+}
+
+/// The systemd unit. `Restart=no` on purpose: after a supervisor stop the
+/// platform stays in its fault until a person restarts the service.
+pub const UNIT: &str = "\
+[Unit]
+Description=afc-rig: hydraulic Stewart platform control loop (adaptive fuzzy controller)
+Documentation=file:///opt/afc-rig/README-rig.md
+After=local-fs.target
+
+[Service]
+Type=simple
+User=afc-rig
+Group=afc-rig
+WorkingDirectory=/var/lib/afc-rig
+ExecStart=/opt/afc-rig/bin/afc-rig run --configs /etc/afc-rig --log /var/log/afc-rig/run.csv
+# A fault latches: never restart automatically, a person resets by starting again.
+Restart=no
+# Real time: SCHED_FIFO priorities and locked memory for the loop thread.
+LimitRTPRIO=99
+LimitMEMLOCK=infinity
+AmbientCapabilities=CAP_SYS_NICE CAP_IPC_LOCK
+CapabilityBoundingSet=CAP_SYS_NICE CAP_IPC_LOCK
+NoNewPrivileges=yes
+ProtectSystem=strict
+ReadWritePaths=/var/log/afc-rig /var/lib/afc-rig /etc/afc-rig /sys/bus/iio/devices /sys/devices
+ProtectHome=yes
+PrivateTmp=yes
+
+[Install]
+WantedBy=multi-user.target
+";
+
+/// udev rules: the converters, spidev and GPIO chips to the `afc-rig` group.
+pub const UDEV: &str = "\
+# afc-rig: let the service user reach the rig's converters and GPIO lines.
+SUBSYSTEM==\"gpio\", KERNEL==\"gpiochip*\", GROUP=\"afc-rig\", MODE=\"0660\"
+SUBSYSTEM==\"spidev\", KERNEL==\"spidev*\", GROUP=\"afc-rig\", MODE=\"0660\"
+SUBSYSTEM==\"iio\", ACTION==\"add\", RUN+=\"/bin/sh -c 'chgrp -R afc-rig /sys%p; chmod -R g+w /sys%p'\"
+";
+
+/// The install script (run as root on the rig PC from the unpacked archive).
+pub const INSTALL: &str = r#"#!/bin/sh
+# Install afc-rig from this directory. Run as root: sudo ./install.sh
+set -eu
+here=$(cd "$(dirname "$0")" && pwd)
+getent group afc-rig >/dev/null || groupadd --system afc-rig
+id -u afc-rig >/dev/null 2>&1 || useradd --system --gid afc-rig --home-dir /var/lib/afc-rig --shell /usr/sbin/nologin afc-rig
+install -d -m 0755 /opt/afc-rig/bin
+install -m 0755 "$here/bin/afc-rig" /opt/afc-rig/bin/afc-rig
+install -m 0644 "$here/README-rig.md" /opt/afc-rig/README-rig.md
+install -d -o afc-rig -g afc-rig -m 0755 /var/lib/afc-rig /var/log/afc-rig
+install -d -m 0755 /etc/afc-rig /etc/afc-rig/scenarios
+# Configs: never overwrite what the rig already has (its rig.toml and its
+# calibration are its own); new versions land beside them as *.new.
+for f in "$here"/configs/*.toml "$here"/configs/scenarios/*.toml; do
+    rel=${f#"$here"/configs/}
+    dst=/etc/afc-rig/$rel
+    if [ -e "$dst" ]; then
+        cmp -s "$f" "$dst" || install -m 0644 "$f" "$dst.new"
+    else
+        install -m 0644 "$f" "$dst"
+    fi
+done
+chown afc-rig:afc-rig /etc/afc-rig /etc/afc-rig/calibration.toml 2>/dev/null || true
+install -m 0644 "$here/systemd/afc-rig.service" /etc/systemd/system/afc-rig.service
+install -m 0644 "$here/udev/60-afc-rig.rules" /etc/udev/rules.d/60-afc-rig.rules
+udevadm control --reload-rules 2>/dev/null && udevadm trigger 2>/dev/null || true
+systemctl daemon-reload 2>/dev/null || true
+echo "installed. Next: edit /etc/afc-rig/rig.toml, run"
+echo "  sudo -u afc-rig /opt/afc-rig/bin/afc-rig --dry-run --configs /etc/afc-rig"
+echo "  sudo -u afc-rig /opt/afc-rig/bin/afc-rig calibrate --configs /etc/afc-rig"
+echo "then: sudo systemctl start afc-rig   (journalctl -u afc-rig -f)"
+"#;
+
+/// Lay out the deployment directory `stage` from a built binary and a config
+/// directory. Returns the files written (relative paths).
+pub fn stage(stage: &Path, binary: &Path, configs: &Path, readme: &str) -> Result<Vec<PathBuf>> {
+    if stage.exists() {
+        std::fs::remove_dir_all(stage).with_context(|| format!("clearing {}", stage.display()))?;
+    }
+    let mut files = Vec::new();
+    let mut put = |rel: &str, bytes: &[u8], exec: bool| -> Result<()> {
+        let p = stage.join(rel);
+        if let Some(d) = p.parent() {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        }
+        std::fs::write(&p, bytes).with_context(|| format!("writing {}", p.display()))?;
+        if exec {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755))?;
+        }
+        files.push(PathBuf::from(rel));
+        Ok(())
+    };
+    let bin = std::fs::read(binary)
+        .with_context(|| format!("reading the binary {}", binary.display()))?;
+    put("bin/afc-rig", &bin, true)?;
+    put("systemd/afc-rig.service", UNIT.as_bytes(), false)?;
+    put("udev/60-afc-rig.rules", UDEV.as_bytes(), false)?;
+    put("install.sh", INSTALL.as_bytes(), true)?;
+    put("README-rig.md", readme.as_bytes(), false)?;
+    for sub in ["", "scenarios"] {
+        let dir = configs.join(sub);
+        let mut names: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .with_context(|| format!("reading {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        names.sort();
+        for p in names {
+            let rel = Path::new("configs")
+                .join(sub)
+                .join(p.file_name().unwrap_or_default());
+            let bytes = std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
+            put(&rel.to_string_lossy(), &bytes, false)?;
+        }
+    }
+    Ok(files)
+}
+
+fn run_cmd(c: &mut Command) -> Result<()> {
+    let what = format!("{c:?}");
+    let s = c.status().with_context(|| format!("starting {what}"))?;
+    if !s.success() {
+        bail!("{what} failed ({s})");
+    }
+    Ok(())
+}
+
+fn readme_section() -> String {
+    let readme = std::fs::read_to_string("README.md").unwrap_or_default();
+    match readme.find("## Running on a rig") {
+        Some(i) => {
+            let rest = &readme[i..];
+            let end = rest[3..].find("\n## ").map(|e| e + 3).unwrap_or(rest.len());
+            rest[..end].to_string()
+        }
+        None => "See docs/rig.md in the source tree.\n".into(),
+    }
+}
+
+/// Entry point.
+pub fn run(args: DeployArgs) -> Result<()> {
+    let target = args.target.clone();
+    let binary = match &args.binary {
+        Some(b) => b.clone(),
+        None => {
+            let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+            c.args(["build", "--release", "-p", "hal-linux", "--bin", "afc-rig"]);
+            if let Some(t) = &target {
+                c.args(["--target", t]);
+            }
+            run_cmd(&mut c)?;
+            match &target {
+                Some(t) => PathBuf::from("target").join(t).join("release/afc-rig"),
+                None => PathBuf::from("target/release/afc-rig"),
+            }
+        }
+    };
+    let triple = target.unwrap_or_else(|| format!("{}-linux", std::env::consts::ARCH));
+    let version = env!("CARGO_PKG_VERSION");
+    let name = format!("afc-rig-{version}-{triple}");
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("target/deploy"));
+    let dir = out.join(&name);
+    let files = stage(&dir, &binary, &args.configs, &readme_section())?;
+    let archive = out.join(format!("{name}.tar.gz"));
+    run_cmd(
+        Command::new("tar")
+            .arg("-czf")
+            .arg(&archive)
+            .arg("-C")
+            .arg(&out)
+            .arg(&name),
+    )?;
+    println!("{} ({} files):", archive.display(), files.len());
+    for f in &files {
+        println!("  {name}/{}", f.display());
+    }
+    if let Some(host) = &args.host {
+        let remote = format!("/tmp/{name}.tar.gz");
+        run_cmd(
+            Command::new("scp")
+                .arg(&archive)
+                .arg(format!("{host}:{remote}")),
+        )?;
+        run_cmd(Command::new("ssh").arg(host).arg(format!(
+            "set -e; cd /tmp && tar -xzf {remote} && sudo /tmp/{name}/install.sh"
+        )))?;
+        println!("installed on {host}");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stage_lays_out_everything_a_rig_needs() {
+        let d = tempfile::tempdir().unwrap();
+        let bin = d.path().join("fake-afc-rig");
+        std::fs::write(&bin, b"#!/bin/sh\n").unwrap();
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let files = stage(&d.path().join("stage"), &bin, &configs, "readme").unwrap();
+        for f in [
+            "bin/afc-rig",
+            "install.sh",
+            "systemd/afc-rig.service",
+            "udev/60-afc-rig.rules",
+            "configs/rig.toml",
+            "configs/calibration.toml",
+            "configs/geometry.toml",
+            "configs/scenarios/paper-sine-1ms.toml",
+        ] {
+            assert!(
+                files.iter().any(|p| p == Path::new(f)),
+                "{f} missing: {files:?}"
+            );
+            assert!(d.path().join("stage").join(f).exists());
+        }
+        // The unit carries the RT and memlock limits and does not restart after a fault.
+        assert!(UNIT.contains("LimitRTPRIO=99") && UNIT.contains("LimitMEMLOCK=infinity"));
+        assert!(UNIT.contains("Restart=no"));
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(d.path().join("stage/install.sh"))
+            .unwrap()
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o111, 0o111);
+        // The install script is valid sh.
+        let ok = Command::new("sh")
+            .arg("-n")
+            .arg(d.path().join("stage/install.sh"))
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    }
+}
