@@ -10,7 +10,9 @@ mod sim_plot;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod deploy;
 mod kin;
+mod plot;
 
 /// The project's tasks.
 #[derive(Parser)]
@@ -28,6 +30,10 @@ enum Task {
     Kin(kin::KinArgs),
     /// Fuzzy systems: evaluate, export (FLL, .fis), draw control surfaces.
     Fuzzy(fuzzy::FuzzyArgs),
+    /// Draw an `afc-rig` per-cycle log with the simulation's plots.
+    Plot(plot::PlotArgs),
+    /// Build the rig archive (binary, configs, systemd unit, install script); `--host` installs it.
+    Deploy(deploy::DeployArgs),
 }
 
 fn main() -> Result<()> {
@@ -36,5 +42,7 @@ fn main() -> Result<()> {
         Task::Sim(args) => sim::run(args),
         Task::Kin(args) => kin::run(args),
         Task::Fuzzy(args) => fuzzy::run(args),
+        Task::Plot(args) => plot::run(args),
+        Task::Deploy(args) => deploy::run(args),
     }
 }
