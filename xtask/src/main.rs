@@ -3,13 +3,16 @@
 //! The alias in `.cargo/config.toml` runs this binary in the release profile, so
 //! simulations and numerics never run in a debug build.
 
+mod fuzzy;
 mod sim;
 mod sim_plot;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod deploy;
 mod kin;
+mod plot;
 
 /// The project's tasks.
 #[derive(Parser)]
@@ -25,6 +28,12 @@ enum Task {
     Sim(sim::SimArgs),
     /// Kinematics of the platform: ik, fk, jacobian, workspace.
     Kin(kin::KinArgs),
+    /// Fuzzy systems: evaluate, export (FLL, .fis), draw control surfaces.
+    Fuzzy(fuzzy::FuzzyArgs),
+    /// Draw an `afc-rig` per-cycle log with the simulation's plots.
+    Plot(plot::PlotArgs),
+    /// Build the rig archive (binary, configs, systemd unit, install script); `--host` installs it.
+    Deploy(deploy::DeployArgs),
 }
 
 fn main() -> Result<()> {
@@ -32,5 +41,8 @@ fn main() -> Result<()> {
     match cli.task {
         Task::Sim(args) => sim::run(args),
         Task::Kin(args) => kin::run(args),
+        Task::Fuzzy(args) => fuzzy::run(args),
+        Task::Plot(args) => plot::run(args),
+        Task::Deploy(args) => deploy::run(args),
     }
 }

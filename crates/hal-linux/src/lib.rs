@@ -31,6 +31,10 @@ extern crate std;
 pub mod drivers;
 
 #[cfg(feature = "std")]
+pub mod app;
+#[cfg(feature = "std")]
+pub mod calibrate;
+#[cfg(feature = "std")]
 pub mod calibration;
 #[cfg(feature = "std")]
 pub mod config;
