@@ -54,7 +54,7 @@ fn bad_values_name_key_and_line() {
         PlantConfig::from_toml_str(&t, "p.toml")
             .unwrap_err()
             .to_string()
-            .contains("unstable")
+            .contains("not supported")
     );
     let t = text().replace("force_source = \"net\"", "force_source = \"current\"");
     assert!(
