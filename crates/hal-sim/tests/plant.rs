@@ -498,3 +498,31 @@ fn stiffness_guard_keeps_the_stiffest_point_stable() {
         "plain RK4 2e-4 did not ring: {j_plain}"
     );
 }
+
+mod random_poses {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        /// Anywhere in a box of the workspace, the at-rest constructor gives a
+        /// plant that does not accelerate, and its forces are (J L)^-T G.
+        #[test]
+        fn at_rest_anywhere(
+            x in -0.08f64..0.08, y in -0.08f64..0.08, z in 1.0f64..1.35,
+            roll in -0.1f64..0.1, pitch in -0.1f64..0.1, yaw in -0.15f64..0.15,
+        ) {
+            let pose = Pose::new(x, y, z, roll, pitch, yaw);
+            let mut plant = shipped_plant_at(&pose);
+            let d = plant.state_derivative();
+            prop_assert!(d.velocity.amax() < 1e-8 && d.angular_velocity.amax() < 1e-8, "{:?}", d);
+            let g = gravity_by_differences(&mut plant, &pose);
+            let f = forces_from_generalized(&pose, &g);
+            let out = plant.legs().outputs;
+            for i in 0..6 {
+                prop_assert!((out[i].force_n - f[i]).abs() < 1e-3, "leg {}: {} vs {}", i, out[i].force_n, f[i]);
+            }
+        }
+    }
+}
