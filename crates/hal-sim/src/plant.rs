@@ -198,6 +198,8 @@ pub struct PlantSnapshot {
     pub leg_lengths_m: [f64; LEGS],
     /// Leg length rates, m/s.
     pub leg_rates_mps: [f64; LEGS],
+    /// Strokes `|l| - l_min`, m (0 fully retracted; outside `[0, S]` in a cushion).
+    pub stroke_m: [f64; LEGS],
     /// Cap-side pressures, Pa.
     pub p1_pa: [f64; LEGS],
     /// Rod-side pressures, Pa.
@@ -965,6 +967,11 @@ impl Plant {
         self.eval(&self.state, &self.command_v).deriv
     }
 
+    /// Strokes `|l| - l_min` of the six legs at the current state, m.
+    pub fn strokes_m(&self) -> [f64; LEGS] {
+        self.legs().lengths_m.map(|l| l - self.min_length_m)
+    }
+
     /// Leg lengths, rates and forces at the current state.
     pub fn legs(&self) -> LegReadout {
         self.eval(&self.state, &self.command_v).readout
@@ -1023,6 +1030,7 @@ impl Plant {
             pose_rates: [qd[0], qd[1], qd[2], qd[3], qd[4], qd[5]],
             leg_lengths_m: legs.lengths_m,
             leg_rates_mps: legs.rates_mps,
+            stroke_m: legs.lengths_m.map(|l| l - self.min_length_m),
             p1_pa: [0.0; LEGS],
             p2_pa: [0.0; LEGS],
             spool: [0.0; LEGS],

@@ -24,9 +24,16 @@ fn pose_lengths_and_rates_agree_with_stewart_kin() {
     assert!((q - pose.to_vector()).amax() < 1e-12, "{q:?}");
     let ik = pf.geometry.inverse_kinematics(&pose).unwrap();
     let legs = plant.legs();
+    let strokes = plant.strokes_m();
+    let snap = plant.snapshot();
     for i in 0..6 {
         assert!((legs.lengths_m[i] - ik.lengths_m[i]).abs() < 1e-12);
+        assert!((strokes[i] - (ik.lengths_m[i] - 1.0)).abs() < 1e-12);
+        assert_eq!(snap.stroke_m[i], strokes[i]);
+        assert_eq!(snap.leg_lengths_m[i], legs.lengths_m[i]);
+        assert_eq!(snap.p1_pa[i], plant.state().legs[i].p1_pa);
     }
+    assert!((snap.pose[2] - pose.position_m.z).abs() < 1e-12);
     // Rates: l_dot = J L q_dot.
     let q_dot = vec6([0.05, -0.02, 0.1, 0.2, -0.1, 0.15]);
     let mut st = state_from_pose(&pose, &q_dot, plant.state().legs);
