@@ -41,6 +41,24 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    // The estimator alone: warm-started forward kinematics (stewart-kin),
+    // J L at the solution, the alpha-beta-gamma filter; the input pays one IK.
+    let mut est = setup.estimator(period).expect("estimator");
+    let mut e = Estimate::default();
+    let home = geometry.home();
+    let mut k = 0u64;
+    group.bench_function("estimator_update_six_legs", |b| {
+        b.iter(|| {
+            k += 1;
+            let t = (k % 200) as f64 * period;
+            let dz = 0.05 * (std::f64::consts::TAU * 0.5 * t).sin();
+            let pose = Pose::new(0.0, 0.0, home.position_m.z + dz, 0.0, 0.0, 0.0);
+            let legs = geometry.leg_lengths(&pose).expect("ik");
+            est.update(black_box(&legs), &Vector6::repeat(400.0), None, &mut e)
+                .expect("estimate");
+            black_box(&e);
+        })
+    });
     group.finish();
 }
 

@@ -1,11 +1,15 @@
 //! The state estimate from measurements only (SPEC 4.1): `q_hat` by
-//! warm-started Newton-Raphson forward kinematics of the calibrated leg
-//! lengths, `q_dot_hat` by a position-only tracker on `q_hat`
-//! ([`adaptive::AlphaBetaGamma`] by default; see `docs/controller.md` for why
-//! and for its lag and noise).
+//! warm-started forward kinematics of the calibrated leg lengths
+//! ([`stewart_kin::Geometry::forward_kinematics`]: Newton-Raphson with the
+//! analytic `J L`, Levenberg-Marquardt fallback), `q_dot_hat` by a
+//! position-only tracker on `q_hat` ([`adaptive::AlphaBetaGamma`] by default;
+//! see `docs/controller.md` for why and for its lag and noise).
+//!
+//! Forward-kinematics failures become [`ControlError`] variants a supervisor
+//! can act on (see [`fk_control_error`]).
 
 use adaptive::{AlphaBeta, AlphaBetaGamma};
-use stewart_kin::{Geometry, KinError, Pose, Vector6};
+use stewart_kin::{FkError, FkOptions, Geometry, KinError, Pose, Vector6};
 
 use crate::settings::{EstimatorSettings, VelocityFilter};
 use crate::types::{ControlError, Estimate};
@@ -16,33 +20,115 @@ enum Tracker {
     Abg(AlphaBetaGamma<6>),
 }
 
+impl Tracker {
+    fn new(settings: &EstimatorSettings, period_s: f64) -> Result<Self, adaptive::AdaptiveError> {
+        let bw = settings.velocity_bandwidth_rad_s;
+        Ok(match settings.velocity_filter {
+            VelocityFilter::AlphaBeta => Tracker::Ab(AlphaBeta::new(period_s, bw)?),
+            VelocityFilter::AlphaBetaGamma => Tracker::Abg(AlphaBetaGamma::new(period_s, bw)?),
+        })
+    }
+
+    fn period_s(&self) -> f64 {
+        match self {
+            Tracker::Ab(f) => f.period_s(),
+            Tracker::Abg(f) => f.period_s(),
+        }
+    }
+}
+
+/// Why a [`StateEstimator`] could not be built.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum EstimatorError {
+    /// The velocity filter refused its period or bandwidth.
+    #[error("velocity filter: {0}")]
+    Filter(#[from] adaptive::AdaptiveError),
+    /// The forward-kinematics settings are unusable (tolerance, iteration cap),
+    /// or the home pose cannot be recovered from its own leg lengths.
+    #[error("forward kinematics (estimator.fk_tolerance_m / fk_max_iterations): {0}")]
+    ForwardKinematics(FkError),
+    /// The home pose has no inverse kinematics.
+    #[error("home pose: {0}")]
+    Home(#[from] KinError),
+}
+
+/// Map a forward-kinematics failure on the measured legs `legs_m` to the
+/// controller's error, by what a supervisor can do about it:
+///
+/// - NaN or infinity in the lengths: [`ControlError::NonFiniteLegLength`]
+///   naming the first bad leg (a sensor or calibration fault);
+/// - lengths that fit no pose ([`FkError::is_no_pose`]: a stalled fit,
+///   an impossible pair of legs, a non-positive length):
+///   [`ControlError::NoPose`] naming the leg with the worst misfit (the
+///   largest residual, or the first of the impossible pair): the feedback is
+///   wrong;
+/// - the iteration cap reached while still improving:
+///   [`ControlError::ForwardKinematics`] (numerical; the lengths may be valid);
+/// - unusable options or a non-finite warm start:
+///   [`ControlError::EstimatorState`] (a configuration or program fault,
+///   not the plant).
+pub fn fk_control_error(error: FkError, legs_m: &Vector6) -> ControlError {
+    match error {
+        FkError::NonFinite {
+            what: "leg lengths",
+        } => ControlError::NonFiniteLegLength {
+            leg: legs_m.iter().position(|v| !v.is_finite()).unwrap_or(0),
+        },
+        FkError::NoPose { leg, .. } | FkError::NonPositiveLength { leg, .. } => {
+            ControlError::NoPose { leg, cause: error }
+        }
+        FkError::IncompatibleLegs { first, .. } => ControlError::NoPose {
+            leg: first,
+            cause: error,
+        },
+        FkError::NotConverged {
+            iterations,
+            residual_m,
+            tolerance_m,
+        } => ControlError::ForwardKinematics {
+            iterations: iterations as usize,
+            residual_m,
+            tolerance_m,
+        },
+        FkError::NonFinite { .. } | FkError::InvalidOptions { .. } => {
+            ControlError::EstimatorState { cause: error }
+        }
+    }
+}
+
 /// Forward kinematics plus velocity filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateEstimator {
     geometry: Geometry,
     settings: EstimatorSettings,
+    fk: FkOptions,
     tracker: Tracker,
     last_pose: Pose,
 }
 
 impl StateEstimator {
     /// An estimator for `geometry` at control period `period_s`; forward
-    /// kinematics starts from the home pose.
+    /// kinematics starts from the home pose. The forward-kinematics settings
+    /// are checked here (by solving the home pose from its own legs), so that
+    /// a bad tolerance is a setup error, not a failure in the loop.
     pub fn new(
         geometry: Geometry,
         settings: EstimatorSettings,
         period_s: f64,
-    ) -> Result<Self, adaptive::AdaptiveError> {
-        let bw = settings.velocity_bandwidth_rad_s;
-        let tracker = match settings.velocity_filter {
-            VelocityFilter::AlphaBeta => Tracker::Ab(AlphaBeta::new(period_s, bw)?),
-            VelocityFilter::AlphaBetaGamma => Tracker::Abg(AlphaBetaGamma::new(period_s, bw)?),
-        };
+    ) -> Result<Self, EstimatorError> {
+        let tracker = Tracker::new(&settings, period_s)?;
+        let fk = settings.fk_options();
+        let home = geometry.home();
+        let home_legs = geometry.leg_lengths(&home)?;
+        geometry
+            .forward_kinematics(&home_legs, &home, &fk)
+            .map_err(EstimatorError::ForwardKinematics)?;
         Ok(Self {
             geometry,
             settings,
+            fk,
             tracker,
-            last_pose: geometry.home(),
+            last_pose: home,
         })
     }
 
@@ -51,64 +137,35 @@ impl StateEstimator {
         &self.geometry
     }
 
-    /// Forget the filter state and warm start (the next sample re-initialises).
+    /// The forward-kinematics options in use.
+    pub fn fk_options(&self) -> &FkOptions {
+        &self.fk
+    }
+
+    /// Forget the filter state and warm start from `warm_start` (the next
+    /// sample re-initialises the filter).
     pub fn reset(&mut self, warm_start: Pose) {
         self.last_pose = warm_start;
-        let fresh = Self::new(self.geometry, self.settings, self.period_s());
-        if let Ok(f) = fresh {
-            self.tracker = f.tracker;
+        if let Ok(fresh) = Tracker::new(&self.settings, self.tracker.period_s()) {
+            self.tracker = fresh;
         }
     }
 
-    fn period_s(&self) -> f64 {
-        match &self.tracker {
-            Tracker::Ab(f) => f.period_s(),
-            Tracker::Abg(f) => f.period_s(),
-        }
-    }
-
-    /// Newton-Raphson forward kinematics from the last pose:
-    /// `q <- q + (J L)^-1 (l_meas - l(q))`. Returns the pose and iterations.
+    /// Forward kinematics of `legs_m` from `start` (no state changes): the
+    /// pose, its `J L`, the iterations and the residual, or the mapped error
+    /// ([`fk_control_error`]).
     pub fn forward_kinematics(
         &self,
         legs_m: &Vector6,
         start: &Pose,
-    ) -> Result<(Pose, usize), ControlError> {
-        if !legs_m.iter().all(|v| v.is_finite()) {
-            return Err(KinError::NonFinite {
-                what: "leg lengths",
-            }
-            .into());
-        }
-        let mut q = start.to_vector();
-        let mut residual = f64::INFINITY;
-        for it in 0..self.settings.fk_max_iterations {
-            let pose = Pose::from_vector(&q);
-            let legs = self.geometry.inverse_kinematics(&pose)?;
-            let r = legs_m - legs.lengths_m;
-            residual = r.amax();
-            if residual <= self.settings.fk_tolerance_m {
-                return Ok((pose, it));
-            }
-            let dq = legs.jacobian_l().lu().solve(&r).ok_or(KinError::Singular {
-                condition: f64::INFINITY,
-                limit: self.geometry.max_condition_number(),
-            })?;
-            q += dq;
-        }
-        let pose = Pose::from_vector(&q);
-        let legs = self.geometry.inverse_kinematics(&pose)?;
-        let final_residual = (legs_m - legs.lengths_m).amax();
-        if final_residual <= self.settings.fk_tolerance_m {
-            return Ok((pose, self.settings.fk_max_iterations));
-        }
-        Err(ControlError::ForwardKinematics {
-            iterations: self.settings.fk_max_iterations,
-            residual_m: residual.min(final_residual),
-        })
+    ) -> Result<stewart_kin::FkSolution, ControlError> {
+        self.geometry
+            .forward_kinematics(legs_m, start, &self.fk)
+            .map_err(|e| fk_control_error(e, legs_m))
     }
 
-    /// One sample: calibrated leg lengths and forces in, estimate out.
+    /// One sample: calibrated leg lengths and forces in, estimate out. On an
+    /// error the warm start and the filter are left as they were.
     pub fn update(
         &mut self,
         leg_length_m: &Vector6,
@@ -116,15 +173,14 @@ impl StateEstimator {
         pressures_pa: Option<[(f64, f64); 6]>,
         out: &mut Estimate,
     ) -> Result<(), ControlError> {
-        let (pose, iterations) = self.forward_kinematics(leg_length_m, &self.last_pose)?;
-        self.last_pose = pose;
-        let q = pose.to_vector();
+        let sol = self.forward_kinematics(leg_length_m, &self.last_pose)?;
+        self.last_pose = sol.pose;
+        let q = sol.pose.to_vector();
         let (_, q_dot) = match &mut self.tracker {
             Tracker::Ab(f) => f.update(&q),
             Tracker::Abg(f) => f.update(&q),
         };
-        let legs = self.geometry.inverse_kinematics(&pose)?;
-        let jl = legs.jacobian_l();
+        let jl = sol.legs.jacobian_l();
         out.q = q;
         out.q_dot = q_dot;
         out.leg_length_m = *leg_length_m;
@@ -132,7 +188,8 @@ impl StateEstimator {
         out.leg_force_n = *leg_force_n;
         out.pressures_pa = pressures_pa;
         out.jl = jl;
-        out.fk_iterations = iterations;
+        out.fk_iterations = sol.iterations as usize;
+        out.fk_residual_m = sol.residual_m;
         Ok(())
     }
 }

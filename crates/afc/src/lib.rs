@@ -12,8 +12,9 @@
 //! - [`AdaptiveFuzzy::adaptive`]: the paper's baseline, the same without `u_f`;
 //! - [`Pid`]: per-leg PID on leg length with velocity feed-forward.
 //!
-//! [`StateEstimator`] makes `q_hat` (warm-started Newton forward kinematics of
-//! the calibrated legs) and `q_dot_hat` (position-only tracker);
+//! [`StateEstimator`] makes `q_hat` (warm-started forward kinematics of the
+//! calibrated legs, `stewart-kin`'s, its failures mapped to [`ControlError`]s
+//! a supervisor can act on) and `q_dot_hat` (position-only tracker);
 //! [`ReferenceGenerator`] samples a scenario's [`Trajectory`] and refuses one
 //! that leaves the workspace. [`control_loop::run`] is the one loop, written
 //! only against `hal_traits::Rig`, with an [`Observer`] hook for logging.
@@ -60,7 +61,7 @@ pub use calibration::{Calibration, HallCalibration};
 pub use config::ConfigError;
 pub use control_loop::{LoopError, LoopSettings, LoopSummary, NoObserver, Observer, Record};
 pub use controllers::{AdaptiveFuzzy, Controller, Pid};
-pub use estimator::StateEstimator;
+pub use estimator::{EstimatorError, StateEstimator, fk_control_error};
 #[cfg(feature = "std")]
 pub use scenario::{Scenario, ScenarioKind};
 pub use settings::*;

@@ -24,14 +24,25 @@ pub enum VelocityFilter {
 /// State estimation: forward kinematics and velocity filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorSettings {
-    /// Newton-Raphson tolerance on leg lengths, m.
+    /// Forward-kinematics tolerance on every leg-length residual, m (at least
+    /// `1e-13`; see [`stewart_kin::FkOptions`]).
     pub fk_tolerance_m: f64,
-    /// Newton-Raphson iteration cap.
+    /// Forward-kinematics iteration cap (Jacobian evaluations).
     pub fk_max_iterations: usize,
     /// Which tracker.
     pub velocity_filter: VelocityFilter,
     /// Its bandwidth, rad/s.
     pub velocity_bandwidth_rad_s: f64,
+}
+
+impl EstimatorSettings {
+    /// The forward-kinematics options these settings ask for.
+    pub fn fk_options(&self) -> stewart_kin::FkOptions {
+        stewart_kin::FkOptions {
+            tolerance_m: self.fk_tolerance_m,
+            max_iterations: u32::try_from(self.fk_max_iterations).unwrap_or(u32::MAX),
+        }
+    }
 }
 
 /// Which leg velocity the actuator law uses to compensate the motion term

@@ -36,6 +36,9 @@ pub enum SetupError {
     /// A gain or filter setting the controllers refuse.
     #[error("configs/controller.toml: {0}")]
     Adaptive(#[from] adaptive::AdaptiveError),
+    /// An estimator setting (velocity filter, forward kinematics) refused.
+    #[error("configs/controller.toml [estimator]: {0}")]
+    Estimator(#[from] crate::estimator::EstimatorError),
 }
 
 /// Everything the controllers are built from.
@@ -180,12 +183,7 @@ impl Setup {
     /// The reference generator of `scenario`, checked against the workspace
     /// over its whole duration (refused with the time and the leg).
     pub fn reference(&self, scenario: &Scenario) -> Result<ReferenceGenerator, ScenarioRefused> {
-        let fk = self
-            .estimator(scenario.period_s)
-            .map_err(|e| ScenarioRefused {
-                scenario: scenario.name.clone(),
-                reason: e.to_string(),
-            })?;
+        let fk = self.settings.estimator.fk_options();
         let mut r = ReferenceGenerator::new(scenario.trajectory, *self.geometry(), fk);
         r.check_workspace(scenario.duration_s, scenario.period_s)
             .map_err(|e| ScenarioRefused {

@@ -1,9 +1,9 @@
 //! Reference trajectories of the scenarios (SPEC section 5), sampled without
 //! allocation, and the check that a reference stays inside the workspace.
 
-use stewart_kin::{Geometry, KinError, Pose, Vector6};
+use stewart_kin::{FkOptions, Geometry, KinError, Pose, Vector6};
 
-use crate::estimator::StateEstimator;
+use crate::estimator::fk_control_error;
 use crate::types::{ControlError, ReferenceSample};
 
 /// A desired motion of the platform.
@@ -49,14 +49,14 @@ pub enum Trajectory {
 pub struct ReferenceGenerator {
     trajectory: Trajectory,
     geometry: Geometry,
-    fk: StateEstimator,
+    fk: FkOptions,
     last_pose: Pose,
 }
 
 impl ReferenceGenerator {
-    /// A generator for `trajectory` on `geometry`. `fk` supplies the forward
-    /// kinematics used by [`Trajectory::LegSine`].
-    pub fn new(trajectory: Trajectory, geometry: Geometry, fk: StateEstimator) -> Self {
+    /// A generator for `trajectory` on `geometry`. `fk` are the options of the
+    /// forward kinematics used by [`Trajectory::LegSine`].
+    pub fn new(trajectory: Trajectory, geometry: Geometry, fk: FkOptions) -> Self {
         Self {
             trajectory,
             geometry,
@@ -71,11 +71,13 @@ impl ReferenceGenerator {
     }
 
     fn legs_pose(&mut self, legs: f64) -> Result<Vector6, ControlError> {
-        let (pose, _) = self
-            .fk
-            .forward_kinematics(&Vector6::repeat(legs), &self.last_pose)?;
-        self.last_pose = pose;
-        Ok(pose.to_vector())
+        let lengths = Vector6::repeat(legs);
+        let sol = self
+            .geometry
+            .forward_kinematics(&lengths, &self.last_pose, &self.fk)
+            .map_err(|e| fk_control_error(e, &lengths))?;
+        self.last_pose = sol.pose;
+        Ok(sol.pose.to_vector())
     }
 
     /// The pose `q`, `q_dot`, `q_ddot` at `t_s`.

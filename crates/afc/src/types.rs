@@ -23,8 +23,10 @@ pub struct Estimate {
     pub pressures_pa: Option<[(f64, f64); LEGS]>,
     /// `J L` at `q_hat`.
     pub jl: Matrix6,
-    /// Newton iterations the forward kinematics took.
+    /// Iterations (Jacobian evaluations) the forward kinematics took.
     pub fk_iterations: usize,
+    /// Largest leg-length residual of the forward-kinematics solution, m.
+    pub fk_residual_m: f64,
 }
 
 impl Default for Estimate {
@@ -38,6 +40,7 @@ impl Default for Estimate {
             pressures_pa: None,
             jl: Matrix6::identity(),
             fk_iterations: 0,
+            fk_residual_m: 0.0,
         }
     }
 }
@@ -146,15 +149,52 @@ pub enum ControlError {
     /// The kinematics refused a pose (singular, out of stroke, NaN).
     #[error("kinematics: {0}")]
     Kinematics(#[from] stewart_kin::KinError),
-    /// Forward kinematics did not converge on the measured legs.
+    /// A calibrated leg length is NaN or infinite: the LVDT channel or its
+    /// calibration is broken. The feedback cannot be trusted: hold.
+    #[error("leg {} length is not finite (LVDT or its calibration)", .leg + 1)]
+    NonFiniteLegLength {
+        /// The first such leg, 0-based.
+        leg: usize,
+    },
+    /// The measured leg lengths fit no pose of the platform (the forward
+    /// kinematics stalled with a residual, two legs cannot both have their
+    /// lengths, or a length is not positive): at least one LVDT, its wiring
+    /// or its calibration is wrong, or the platform is not the configured
+    /// one. The feedback cannot be trusted: hold, do not retry.
+    #[error("the measured leg lengths fit no pose (worst misfit on leg {}): {cause}", .leg + 1)]
+    NoPose {
+        /// Where to look first, 0-based: the leg with the largest residual at
+        /// the best fit, or the first leg of an impossible pair. A hint, not a
+        /// diagnosis: the best fit spreads one bad length over its
+        /// neighbours (with leg 2 read 1 m long, the largest misfit was on
+        /// leg 1).
+        leg: usize,
+        /// The forward kinematics' own account (names both legs of an
+        /// impossible pair, and the residual).
+        cause: stewart_kin::FkError,
+    },
+    /// Forward kinematics reached its iteration cap while still improving:
+    /// a numerical failure on lengths that may well be valid (e.g. a jump
+    /// from the warm start larger than the cap allows). Hold; a cold start
+    /// ([`crate::StateEstimator::reset`] to a known pose) may recover.
     #[error(
-        "forward kinematics did not converge in {iterations} iterations (leg residual {residual_m:.3e} m)"
+        "forward kinematics did not converge in {iterations} iterations (leg residual {residual_m:.3e} m, tolerance {tolerance_m:.1e} m)"
     )]
     ForwardKinematics {
         /// Iterations spent.
         iterations: usize,
-        /// Largest leg-length residual, m.
+        /// Largest leg-length residual reached, m.
         residual_m: f64,
+        /// The tolerance asked for, m.
+        tolerance_m: f64,
+    },
+    /// The estimator itself is unusable (forward-kinematics options refused,
+    /// or a non-finite warm start given to [`crate::StateEstimator::reset`]):
+    /// a configuration or program fault, not the plant.
+    #[error("state estimator: {cause}")]
+    EstimatorState {
+        /// The forward kinematics' refusal.
+        cause: stewart_kin::FkError,
     },
     /// The adaptive law refused its input.
     #[error("adaptive law: {0}")]
