@@ -556,6 +556,8 @@ pub fn run(args: SimArgs) -> Result<()> {
         runs.push(d);
     }
     let mut plots = Vec::new();
+    let mut truth = [0.0; 10];
+    truth.copy_from_slice(setup.platform.payload.theta.as_slice());
     if !args.no_plots {
         for s in &scenarios {
             let these: Vec<&RunData> = runs
@@ -563,7 +565,7 @@ pub fn run(args: SimArgs) -> Result<()> {
                 .filter(|r| r.metrics.scenario == s.name)
                 .collect();
             let dir = out.join(&s.name);
-            plots.extend(sim_plot::plot_scenario(&dir, s, &these)?);
+            plots.extend(sim_plot::plot_scenario(&dir, s, &these, &truth)?);
         }
     }
     let all: Vec<&Metrics> = runs.iter().map(|r| &r.metrics).collect();
@@ -577,13 +579,14 @@ pub fn run(args: SimArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
+        "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
         "scenario",
         "ctl",
         "T s",
-        "err",
+        "model",
         "leg rms",
         "leg max",
+        "meas rms",
         "pos rms",
         "pos max",
         "att rms",
@@ -596,7 +599,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     );
     println!(
         "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
-        "", "", "", "", "mm", "mm", "mm", "mm", "mm", "mrad", "mrad", "s", "s", "", "V", "frac"
+        "", "", "", "error", "mm", "mm", "mm", "mm", "mm", "mrad", "mrad", "s", "s", "", "V", "frac"
     );
     for m in &all {
         println!(

@@ -1,14 +1,25 @@
-//! Plots of `cargo xtask sim` (SVG, plotters, a font shipped in xtask/assets/:
-//! no system fonts).
+//! Plots of `cargo xtask sim`: every figure is written twice, as SVG and as
+//! PNG (plotters' bitmap backend), with the font shipped in `xtask/assets/`
+//! compiled in (no system fonts).
+//!
+//! Per scenario, AFC against adaptive against PID on one figure:
+//! - `comparison.{svg,png}`: sine scenarios: leg 1 desired vs measured
+//!   length, leg 1 error, the error over all six legs, leg 1 valve command;
+//!   step scenarios: the heave step (reference vs true, 10 %/90 % marks),
+//!   the heave near its target with the 2 % band, leg 1 valve command, all
+//!   zoomed on the step.
+//! - `estimates.{svg,png}` (afc and adaptive): mass, inertia and first-moment
+//!   estimates against the plant's payload, and AFC's `u_a` and `u_f` on leg 1.
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use afc::Scenario;
+use afc::{Scenario, Trajectory};
 use anyhow::{Context, Result, anyhow};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::sim::RunData;
+use crate::sim::{Row, RunData};
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
@@ -20,171 +31,638 @@ fn register_font() {
     });
 }
 
+const BLACK_REF: RGBColor = RGBColor(0, 0, 0);
+const GREY: RGBColor = RGBColor(120, 120, 120);
+
 fn colour(controller: &str) -> RGBColor {
     match controller {
-        "afc" => RGBColor(200, 30, 30),
-        "adaptive" => RGBColor(30, 80, 200),
-        _ => RGBColor(20, 150, 60),
+        "afc" => RGBColor(214, 39, 40),
+        "adaptive" => RGBColor(31, 119, 180),
+        _ => RGBColor(44, 160, 44),
     }
 }
 
-fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
+/// Draw order: PID first, AFC last (on top).
+fn draw_rank(controller: &str) -> u8 {
+    match controller {
+        "pid" => 0,
+        "adaptive" => 1,
+        _ => 2,
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Dash {
+    Solid,
+    Dashed,
+    Dotted,
+}
+
+struct Line {
+    name: Option<String>,
+    pts: Vec<(f64, f64)>,
+    colour: RGBColor,
+    width: u32,
+    dash: Dash,
+    /// Whether the y range is fitted to this line.
+    fit: bool,
+}
+
+impl Line {
+    fn new(name: impl Into<String>, pts: Vec<(f64, f64)>, colour: RGBColor) -> Self {
+        Self {
+            name: Some(name.into()),
+            pts,
+            colour,
+            width: 2,
+            dash: Dash::Solid,
+            fit: true,
+        }
+    }
+    fn dash(mut self, d: Dash) -> Self {
+        self.dash = d;
+        self
+    }
+    fn width(mut self, w: u32) -> Self {
+        self.width = w;
+        self
+    }
+    fn unnamed(mut self) -> Self {
+        self.name = None;
+        self
+    }
+    fn no_fit(mut self) -> Self {
+        self.fit = false;
+        self
+    }
+}
+
+struct Panel {
+    title: String,
+    y_desc: String,
+    x: Option<(f64, f64)>,
+    y: Option<(f64, f64)>,
+    /// Ignore samples before this time when fitting the y range (start-up).
+    fit_from_s: f64,
+    /// Extra room above the data for the legend, as a fraction of its span.
+    headroom: f64,
+    lines: Vec<Line>,
+    legend: SeriesLabelPosition,
+}
+
+impl Panel {
+    fn new(title: impl Into<String>, y_desc: impl Into<String>) -> Self {
+        Self {
+            title: title.into(),
+            y_desc: y_desc.into(),
+            x: None,
+            y: None,
+            fit_from_s: f64::NEG_INFINITY,
+            headroom: 0.0,
+            lines: vec![],
+            legend: SeriesLabelPosition::UpperRight,
+        }
+    }
+}
+
+struct Figure {
+    stem: &'static str,
+    title: String,
+    size: (u32, u32),
+    panels: Vec<Panel>,
+}
+
+fn span(values: impl Iterator<Item = f64>, pad_frac: f64) -> Option<(f64, f64)> {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);
         hi = hi.max(v);
     }
     if !lo.is_finite() {
-        return (-1.0, 1.0);
+        return None;
     }
-    let pad = ((hi - lo) * 0.05).max(1e-9);
-    (lo - pad, hi + pad)
+    let pad = ((hi - lo) * pad_frac).max(1e-9 + 1e-6 * hi.abs().max(lo.abs()));
+    Some((lo - pad, hi + pad))
 }
 
-type Series<'a> = (&'a str, Vec<(f64, f64)>, RGBColor);
+fn draw_err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow!("drawing a plot: {e}")
+}
 
-fn panel(
-    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
-    title: &str,
-    y_desc: &str,
-    series: &[Series<'_>],
-) -> Result<()> {
-    let (x0, x1) = span(series.iter().flat_map(|s| s.1.iter().map(|p| p.0)));
-    let (y0, y1) = span(series.iter().flat_map(|s| s.1.iter().map(|p| p.1)));
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<()> {
+    let (x0, x1) =
+        p.x.or_else(|| span(p.lines.iter().flat_map(|l| l.pts.iter().map(|q| q.0)), 0.0))
+            .unwrap_or((0.0, 1.0));
+    let in_x = |q: &&(f64, f64)| q.0 >= x0 && q.0 <= x1 && q.0 >= p.fit_from_s;
+    let (y0, y1) =
+        p.y.or_else(|| {
+            span(
+                p.lines
+                    .iter()
+                    .filter(|l| l.fit)
+                    .flat_map(|l| l.pts.iter().filter(in_x).map(|q| q.1)),
+                0.08,
+            )
+            .map(|(lo, hi)| (lo, hi + p.headroom * (hi - lo)))
+        })
+        .unwrap_or((-1.0, 1.0));
     let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 16))
-        .margin(8)
-        .x_label_area_size(28)
-        .y_label_area_size(60)
+        .caption(&p.title, ("sans-serif", 19))
+        .margin_left(10)
+        .margin_right(20)
+        .margin_top(6)
+        .margin_bottom(4)
+        .x_label_area_size(42)
+        .y_label_area_size(72)
         .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(draw_err)?;
     chart
         .configure_mesh()
-        .x_desc("t, s")
-        .y_desc(y_desc)
-        .label_style(("sans-serif", 12))
+        .x_desc("time, s")
+        .y_desc(&p.y_desc)
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
         .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    for (name, pts, c) in series {
-        let c = *c;
-        chart
-            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(1)))
-            .map_err(|e| anyhow!("{e}"))?
-            .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+        .map_err(draw_err)?;
+    let mut any_label = false;
+    for l in &p.lines {
+        let style = ShapeStyle::from(&l.colour).stroke_width(l.width);
+        let pts = l.pts.iter().copied().filter(|q| q.0 >= x0 && q.0 <= x1);
+        let drawn = match l.dash {
+            Dash::Solid => chart.draw_series(LineSeries::new(pts, style)),
+            Dash::Dashed => chart.draw_series(DashedLineSeries::new(pts, 9, 6, style)),
+            Dash::Dotted => chart.draw_series(DashedLineSeries::new(pts, 2, 4, style)),
+        }
+        .map_err(draw_err)?;
+        if let Some(name) = &l.name {
+            any_label = true;
+            let (c, w, d) = (l.colour, l.width, l.dash);
+            drawn.label(name.as_str()).legend(move |(x, y)| {
+                let s = ShapeStyle::from(&c).stroke_width(w.max(2));
+                // Five segments of the line's own pattern across 26 px
+                // (unused ones collapse onto the first).
+                let (on, off) = match d {
+                    Dash::Solid => (26, 0),
+                    Dash::Dashed => (8, 4),
+                    Dash::Dotted => (2, 4),
+                };
+                let seg = |k: i32| {
+                    let x0 = k * (on + off);
+                    if x0 < 26 {
+                        vec![(x0, 0), ((x0 + on).min(26), 0)]
+                    } else {
+                        vec![(0, 0), (on.min(26), 0)]
+                    }
+                };
+                EmptyElement::at((x, y))
+                    + PathElement::new(seg(0), s)
+                    + PathElement::new(seg(1), s)
+                    + PathElement::new(seg(2), s)
+                    + PathElement::new(seg(3), s)
+                    + PathElement::new(seg(4), s)
+            });
+        }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 12))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+    if any_label {
+        chart
+            .configure_series_labels()
+            .position(p.legend.clone())
+            .margin(8)
+            .background_style(WHITE.mix(0.9))
+            .border_style(GREY)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(draw_err)?;
+    }
     Ok(())
 }
 
-/// Draw the comparison figures of one scenario into `dir`; returns their paths.
-pub fn plot_scenario(dir: &Path, scenario: &Scenario, runs: &[&RunData]) -> Result<Vec<PathBuf>> {
+fn render<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<()> {
+    root.fill(&WHITE).map_err(draw_err)?;
+    let root = root
+        .titled(&fig.title, ("sans-serif", 22))
+        .map_err(draw_err)?;
+    let areas = root.split_evenly((fig.panels.len(), 1));
+    for (a, p) in areas.iter().zip(&fig.panels) {
+        draw_panel(a, p)?;
+    }
+    root.present().map_err(draw_err)?;
+    Ok(())
+}
+
+/// Write `fig` as `<stem>.svg` and `<stem>.png` in `dir`.
+fn save(dir: &Path, fig: &Figure) -> Result<Vec<PathBuf>> {
+    let svg = dir.join(format!("{}.svg", fig.stem));
+    render(SVGBackend::new(&svg, fig.size).into_drawing_area(), fig)
+        .with_context(|| format!("writing {}", svg.display()))?;
+    let png = dir.join(format!("{}.png", fig.stem));
+    let (w, h) = fig.size;
+    let mut rgb = vec![0u8; 3 * w as usize * h as usize];
+    render(
+        BitMapBackend::with_buffer(&mut rgb, fig.size).into_drawing_area(),
+        fig,
+    )
+    .with_context(|| format!("drawing {}", png.display()))?;
+    write_palette_png(&png, &rgb, fig.size)
+        .with_context(|| format!("writing {}", png.display()))?;
+    Ok(vec![svg, png])
+}
+
+/// Write an RGB buffer as an 8-bit indexed PNG: the 256 most frequent
+/// colours form the palette (a plot has a few line colours plus the
+/// anti-aliased shades of its text), every other pixel takes the nearest
+/// palette colour. About a fifth of the size of the RGB encoding.
+fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> {
+    use std::collections::HashMap;
+    let mut count: HashMap<[u8; 3], u64> = HashMap::new();
+    for px in rgb.chunks_exact(3) {
+        *count.entry([px[0], px[1], px[2]]).or_default() += 1;
+    }
+    let mut by_freq: Vec<([u8; 3], u64)> = count.into_iter().collect();
+    by_freq.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    let palette: Vec<[u8; 3]> = by_freq.iter().take(256).map(|c| c.0).collect();
+    let mut index: HashMap<[u8; 3], u8> = palette
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (*c, i as u8))
+        .collect();
+    let nearest = |c: [u8; 3]| -> u8 {
+        let d = |p: &[u8; 3]| -> i32 {
+            (0..3)
+                .map(|k| (i32::from(p[k]) - i32::from(c[k])).pow(2))
+                .sum()
+        };
+        let best = (0..palette.len())
+            .min_by_key(|&i| d(&palette[i]))
+            .unwrap_or(0);
+        best as u8
+    };
+    let mut data = Vec::with_capacity(rgb.len() / 3);
+    for px in rgb.chunks_exact(3) {
+        let c = [px[0], px[1], px[2]];
+        let i = match index.get(&c) {
+            Some(i) => *i,
+            None => {
+                let i = nearest(c);
+                index.insert(c, i);
+                i
+            }
+        };
+        data.push(i);
+    }
+    let file = std::fs::File::create(path)?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Indexed);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_palette(palette.concat());
+    enc.set_compression(png::Compression::Best);
+    enc.set_filter(png::FilterType::NoFilter);
+    let mut writer = enc.write_header()?;
+    writer.write_image_data(&data)?;
+    writer.finish()?;
+    Ok(())
+}
+
+/// At most about `max` points, by keeping the min and max of each bucket
+/// (peaks survive).
+fn decimate(pts: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
+    if pts.len() <= max || max < 4 {
+        return pts;
+    }
+    let bucket = pts.len().div_ceil(max / 2);
+    let mut out = Vec::with_capacity(max + 2);
+    for chunk in pts.chunks(bucket) {
+        let (mut lo, mut hi) = (0, 0);
+        for (i, p) in chunk.iter().enumerate() {
+            if p.1 < chunk[lo].1 {
+                lo = i;
+            }
+            if p.1 > chunk[hi].1 {
+                hi = i;
+            }
+        }
+        let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        out.push(chunk[a]);
+        if b != a {
+            out.push(chunk[b]);
+        }
+    }
+    out
+}
+
+fn series(run: &RunData, f: impl Fn(&Row) -> f64) -> Vec<(f64, f64)> {
+    decimate(run.rows.iter().map(|r| (r.t_s, f(r))).collect(), 2400)
+}
+
+fn controller_lines(runs: &[&RunData], f: impl Fn(&Row) -> f64 + Copy, width: u32) -> Vec<Line> {
+    runs.iter()
+        .map(|r| {
+            let c = r.metrics.controller.as_str();
+            Line::new(c, series(r, f), colour(c)).width(width)
+        })
+        .collect()
+}
+
+fn hline(value: f64, x: (f64, f64), colour: RGBColor, dash: Dash) -> Line {
+    Line::new("", vec![(x.0, value), (x.1, value)], colour)
+        .unnamed()
+        .dash(dash)
+        .width(1)
+        .no_fit()
+}
+
+fn t_range(runs: &[&RunData]) -> (f64, f64) {
+    let t1 = runs
+        .iter()
+        .filter_map(|r| r.rows.last())
+        .map(|r| r.t_s)
+        .fold(0.0, f64::max);
+    (0.0, t1.max(1e-3))
+}
+
+fn valve_panel(runs: &[&RunData], x: (f64, f64), title: &str, width: u32) -> Panel {
+    let mut p = Panel::new(title, "valve command, V");
+    p.x = Some(x);
+    p.lines = controller_lines(runs, |r| r.u_v[0], width);
+    let peak = p
+        .lines
+        .iter()
+        .flat_map(|l| l.pts.iter().filter(|q| q.0 >= x.0 && q.0 <= x.1))
+        .map(|q| q.1.abs())
+        .fold(0.0, f64::max);
+    if peak > 6.0 {
+        // Show the +-10 V limits when the commands come near them.
+        for v in [-10.0, 10.0] {
+            p.lines.push(hline(v, x, GREY, Dash::Dashed));
+        }
+        p.y = Some((-11.0, 11.0));
+    }
+    p
+}
+
+fn sine_comparison(scenario: &Scenario, runs: &[&RunData]) -> Figure {
+    let x = t_range(runs);
+    let mut track = Panel::new(
+        "Tracking, leg 1: desired and measured (calibrated LVDT) length",
+        "leg 1 length, m",
+    );
+    track.x = Some(x);
+    track
+        .lines
+        .push(Line::new("desired", series(runs[0], |r| r.l_d[0]), BLACK_REF).width(3));
+    track
+        .lines
+        .extend(controller_lines(runs, |r| r.l_meas[0], 1));
+    track.headroom = 0.45;
+    track.legend = SeriesLabelPosition::UpperRight;
+
+    let mut err = Panel::new(
+        "Leg 1 error: measured minus desired (what feedback can remove)",
+        "leg 1 error, mm",
+    );
+    err.x = Some(x);
+    err.fit_from_s = 0.3;
+    err.lines = controller_lines(runs, |r| (r.l_meas[0] - r.l_d[0]) * 1e3, 2);
+    err.lines.push(hline(0.0, x, GREY, Dash::Solid));
+    err.headroom = 0.3;
+
+    let mut all = Panel::new(
+        "All six legs: RMS over the legs of the measured error",
+        "leg error RMS, mm",
+    );
+    all.x = Some(x);
+    all.fit_from_s = 0.3;
+    all.lines = controller_lines(
+        runs,
+        |r| {
+            let s: f64 = (0..6).map(|i| (r.l_meas[i] - r.l_d[i]).powi(2)).sum();
+            (s / 6.0).sqrt() * 1e3
+        },
+        2,
+    );
+    all.headroom = 0.3;
+    all.legend = SeriesLabelPosition::UpperRight;
+
+    let valve = valve_panel(runs, x, "Leg 1 valve command (after the +-10 V clamp)", 1);
+    Figure {
+        stem: "comparison",
+        title: format!(
+            "{}: afc vs adaptive vs pid, {} % model error, {} s period",
+            scenario.name,
+            fmt_pct(runs[0].metrics.model_error),
+            scenario.period_s
+        ),
+        size: (1100, 1300),
+        panels: vec![track, err, all, valve],
+    }
+}
+
+fn fmt_pct(fraction: f64) -> String {
+    format!("{:.0}", fraction * 100.0)
+}
+
+fn step_comparison(
+    scenario: &Scenario,
+    runs: &[&RunData],
+    axis: usize,
+    z0: f64,
+    z1: f64,
+    at_s: f64,
+) -> Figure {
+    let (_, t_end) = t_range(runs);
+    let x = (at_s - 0.1, (at_s + 1.2).min(t_end));
+    let dz = z1 - z0;
+    let unit = if axis < 3 { ("m", 1.0) } else { ("rad", 1.0) };
+    let axis_name = ["x", "y", "z (heave)", "roll", "pitch", "yaw"][axis];
+
+    let mut step = Panel::new(
+        format!(
+            "Step of {axis_name}: reference and true pose ({:.0} -> {:.0} {}); dotted: 10 % and 90 %",
+            z0 * 100.0,
+            z1 * 100.0,
+            if axis < 3 { "cm" } else { "x 0.01 rad" }
+        ),
+        format!("{axis_name}, {}", unit.0),
+    );
+    step.x = Some(x);
+    step.lines.push(
+        Line::new("reference", series(runs[0], |r| r.q_d[axis]), BLACK_REF)
+            .width(2)
+            .dash(Dash::Dashed),
+    );
+    step.lines
+        .extend(controller_lines(runs, |r| r.q_true[axis] * unit.1, 2));
+    for f in [0.1, 0.9] {
+        step.lines.push(hline(z0 + f * dz, x, GREY, Dash::Dotted));
+    }
+    step.legend = SeriesLabelPosition::LowerRight;
+
+    let band_mm = 0.02 * dz.abs() * 1e3;
+    let mut near = Panel::new(
+        format!("Settling: {axis_name} minus its target; dashed: the 2 % band (+-{band_mm:.0} mm)"),
+        format!("{axis_name} - target, mm"),
+    );
+    near.x = Some(x);
+    near.y = Some((-4.0 * band_mm, 2.5 * band_mm));
+    near.lines = controller_lines(runs, |r| (r.q_true[axis] - z1) * 1e3, 2);
+    for v in [-band_mm, band_mm] {
+        near.lines.push(hline(v, x, GREY, Dash::Dashed));
+    }
+    near.lines.push(hline(0.0, x, GREY, Dash::Solid));
+    near.legend = SeriesLabelPosition::LowerRight;
+
+    let valve = valve_panel(
+        runs,
+        x,
+        "Leg 1 valve command (after the +-10 V clamp): the step is flow-limited",
+        2,
+    );
+    Figure {
+        stem: "comparison",
+        title: format!(
+            "{}: afc vs adaptive vs pid, {} % model error, {} s period",
+            scenario.name,
+            fmt_pct(runs[0].metrics.model_error),
+            scenario.period_s
+        ),
+        size: (1100, 1050),
+        panels: vec![step, near, valve],
+    }
+}
+
+fn estimates(scenario: &Scenario, runs: &[&RunData], truth: &[f64; 10]) -> Option<Figure> {
+    let adaptive: Vec<&RunData> = runs
+        .iter()
+        .copied()
+        .filter(|r| r.metrics.controller != "pid")
+        .collect();
+    if adaptive.is_empty() {
+        return None;
+    }
+    let x = t_range(&adaptive);
+    let mut mass = Panel::new(
+        "Mass estimate (theta_hat[0]); dashed: the plant's payload",
+        "mass, kg",
+    );
+    mass.x = Some(x);
+    mass.lines = controller_lines(&adaptive, |r| r.theta[0], 2);
+    mass.lines.push(
+        Line::new(
+            format!("true {:.0} kg", truth[0]),
+            vec![(x.0, truth[0]), (x.1, truth[0])],
+            BLACK_REF,
+        )
+        .dash(Dash::Dashed)
+        .width(2),
+    );
+    mass.legend = SeriesLabelPosition::LowerRight;
+
+    // Inertia diagonal: Ixx solid, Izz dashed; truths in grey.
+    let mut inertia = Panel::new(
+        "Inertia estimates about the platform origin: Ixx (solid), Izz (dashed); grey: true",
+        "inertia, kg m^2",
+    );
+    inertia.x = Some(x);
+    for r in &adaptive {
+        let c = r.metrics.controller.as_str();
+        inertia
+            .lines
+            .push(Line::new(format!("{c} Ixx"), series(r, |w| w.theta[4]), colour(c)).width(2));
+        inertia.lines.push(
+            Line::new(format!("{c} Izz"), series(r, |w| w.theta[9]), colour(c))
+                .width(2)
+                .dash(Dash::Dashed),
+        );
+    }
+    for (k, d, n) in [(4, Dash::Solid, "Ixx"), (9, Dash::Dashed, "Izz")] {
+        let mut l = hline(truth[k], x, GREY, d).width(2);
+        l.name = Some(format!("true {n} {:.1}", truth[k]));
+        l.fit = true;
+        inertia.lines.push(l);
+    }
+    inertia.legend = SeriesLabelPosition::MiddleRight;
+
+    let mut moments = Panel::new(
+        "First-moment estimates m c: x (solid), y (dashed), z (dotted); true 0 for a centred payload",
+        "m c, kg m",
+    );
+    moments.x = Some(x);
+    for r in &adaptive {
+        let c = r.metrics.controller.as_str();
+        for (k, d, n) in [
+            (1, Dash::Solid, "x"),
+            (2, Dash::Dashed, "y"),
+            (3, Dash::Dotted, "z"),
+        ] {
+            moments.lines.push(
+                Line::new(format!("{c} m c{n}"), series(r, |w| w.theta[k]), colour(c))
+                    .width(2)
+                    .dash(d),
+            );
+        }
+    }
+    moments.legend = SeriesLabelPosition::UpperLeft;
+
+    let mut fuzzy = Panel::new(
+        "AFC, leg 1: actuator-law command u_a and fuzzy correction u_f",
+        "command, V",
+    );
+    fuzzy.x = Some(x);
+    fuzzy.fit_from_s = 0.3;
+    if let Some(a) = adaptive.iter().find(|r| r.metrics.controller == "afc") {
+        fuzzy
+            .lines
+            .push(Line::new("u_a", series(a, |w| w.u_a_v[0]), GREY).width(1));
+        fuzzy
+            .lines
+            .push(Line::new("u_f", series(a, |w| w.u_f_v[0]), colour("afc")).width(2));
+    }
+    let mut panels = vec![mass, inertia, moments];
+    if !fuzzy.lines.is_empty() {
+        panels.push(fuzzy);
+    }
+    Some(Figure {
+        stem: "estimates",
+        title: format!(
+            "{}: inertial estimates (initial model {} % off the payload) and the fuzzy term",
+            scenario.name,
+            fmt_pct(adaptive[0].metrics.model_error)
+        ),
+        size: (1100, 300 * panels.len() as u32 + 60),
+        panels,
+    })
+}
+
+/// Draw the figures of one scenario into `dir` (SVG and PNG); returns their
+/// paths. `truth` is the plant's payload `theta` (for the estimates figure).
+pub fn plot_scenario(
+    dir: &Path,
+    scenario: &Scenario,
+    runs: &[&RunData],
+    truth: &[f64; 10],
+) -> Result<Vec<PathBuf>> {
     if runs.is_empty() {
         return Ok(vec![]);
     }
     register_font();
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut out = Vec::new();
+    let mut runs: Vec<&RunData> = runs.to_vec();
+    runs.sort_by_key(|r| draw_rank(&r.metrics.controller));
 
-    // Tracking, error and valve command of leg 1, every controller on one figure.
-    let path = dir.join("comparison.svg");
-    {
-        let root = SVGBackend::new(&path, (1100, 1000)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-        let areas = root.split_evenly((3, 1));
-        let mut track: Vec<Series<'_>> = vec![(
-            "reference",
-            runs[0].rows.iter().map(|r| (r.t_s, r.l_d[0])).collect(),
-            RGBColor(0, 0, 0),
-        )];
-        for r in runs {
-            track.push((
-                r.metrics.controller.as_str(),
-                r.rows.iter().map(|x| (x.t_s, x.l_true[0])).collect(),
-                colour(&r.metrics.controller),
-            ));
+    let comparison = match scenario.trajectory {
+        Trajectory::Step { from, to, at_s } => {
+            let axis = (0..6)
+                .max_by(|&a, &b| (to[a] - from[a]).abs().total_cmp(&(to[b] - from[b]).abs()))
+                .unwrap_or(2);
+            step_comparison(scenario, &runs, axis, from[axis], to[axis], at_s)
         }
-        panel(
-            &areas[0],
-            &format!(
-                "{}: leg 1 length (true), {} s period",
-                scenario.name, scenario.period_s
-            ),
-            "leg 1, m",
-            &track,
-        )?;
-        let err: Vec<Series<'_>> = runs
-            .iter()
-            .map(|r| {
-                (
-                    r.metrics.controller.as_str(),
-                    r.rows
-                        .iter()
-                        .map(|x| (x.t_s, (x.l_true[0] - x.l_d[0]) * 1e3))
-                        .collect(),
-                    colour(&r.metrics.controller),
-                )
-            })
-            .collect();
-        panel(&areas[1], "leg 1 error, true minus desired", "mm", &err)?;
-        let valve: Vec<Series<'_>> = runs
-            .iter()
-            .map(|r| {
-                (
-                    r.metrics.controller.as_str(),
-                    r.rows.iter().map(|x| (x.t_s, x.u_v[0])).collect(),
-                    colour(&r.metrics.controller),
-                )
-            })
-            .collect();
-        panel(&areas[2], "leg 1 valve command", "V", &valve)?;
-        root.present().map_err(|e| anyhow!("{e}"))?;
-    }
-    out.push(path);
-
-    // Parameter estimates (mass and Izz) and the fuzzy correction.
-    let adaptive_runs: Vec<&&RunData> = runs
-        .iter()
-        .filter(|r| r.metrics.controller != "pid")
-        .collect();
-    if !adaptive_runs.is_empty() {
-        let path = dir.join("estimates.svg");
-        {
-            let root = SVGBackend::new(&path, (1100, 700)).into_drawing_area();
-            root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-            let areas = root.split_evenly((2, 1));
-            let mass: Vec<Series<'_>> = adaptive_runs
-                .iter()
-                .map(|r| {
-                    (
-                        r.metrics.controller.as_str(),
-                        r.rows.iter().map(|x| (x.t_s, x.theta[0])).collect(),
-                        colour(&r.metrics.controller),
-                    )
-                })
-                .collect();
-            panel(&areas[0], "mass estimate theta_hat[0]", "kg", &mass)?;
-            let uf: Vec<Series<'_>> = adaptive_runs
-                .iter()
-                .map(|r| {
-                    (
-                        r.metrics.controller.as_str(),
-                        r.rows.iter().map(|x| (x.t_s, x.u_f_v[0])).collect(),
-                        colour(&r.metrics.controller),
-                    )
-                })
-                .collect();
-            panel(&areas[1], "leg 1 fuzzy correction u_f", "V", &uf)?;
-            root.present().map_err(|e| anyhow!("{e}"))?;
-        }
-        out.push(path);
+        _ => sine_comparison(scenario, &runs),
+    };
+    let mut out = save(dir, &comparison)?;
+    if let Some(fig) = estimates(scenario, &runs, truth) {
+        out.extend(save(dir, &fig)?);
     }
     Ok(out)
 }
