@@ -542,32 +542,38 @@ pub fn run(args: SimArgs) -> Result<()> {
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
 
-    let mut runs = Vec::new();
-    for r in results {
-        let mut d = r?;
-        let dir = out.join(&d.metrics.scenario).join(&d.metrics.controller);
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        write_csv(&dir.join("timeseries.csv"), &d.rows)?;
-        d.metrics.dir = dir.display().to_string();
-        std::fs::write(
-            dir.join("summary.json"),
-            serde_json::to_string_pretty(&d.metrics)?,
-        )?;
-        runs.push(d);
-    }
-    let mut plots = Vec::new();
+    // Files of each run, then the plots of each scenario, in parallel.
+    let mut runs: Vec<RunData> = results.into_iter().collect::<Result<_>>()?;
+    runs.par_iter_mut()
+        .map(|d| -> Result<()> {
+            let dir = out.join(&d.metrics.scenario).join(&d.metrics.controller);
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("creating {}", dir.display()))?;
+            write_csv(&dir.join("timeseries.csv"), &d.rows)?;
+            d.metrics.dir = dir.display().to_string();
+            let summary = dir.join("summary.json");
+            std::fs::write(&summary, serde_json::to_string_pretty(&d.metrics)?)
+                .with_context(|| format!("writing {}", summary.display()))?;
+            Ok(())
+        })
+        .collect::<Result<()>>()?;
     let mut truth = [0.0; 10];
     truth.copy_from_slice(setup.platform.payload.theta.as_slice());
-    if !args.no_plots {
-        for s in &scenarios {
-            let these: Vec<&RunData> = runs
-                .iter()
-                .filter(|r| r.metrics.scenario == s.name)
-                .collect();
-            let dir = out.join(&s.name);
-            plots.extend(sim_plot::plot_scenario(&dir, s, &these, &truth)?);
-        }
-    }
+    let plots: Vec<PathBuf> = if args.no_plots {
+        vec![]
+    } else {
+        let per_scenario: Vec<Vec<PathBuf>> = scenarios
+            .par_iter()
+            .map(|s| {
+                let these: Vec<&RunData> = runs
+                    .iter()
+                    .filter(|r| r.metrics.scenario == s.name)
+                    .collect();
+                sim_plot::plot_scenario(&out.join(&s.name), s, &these, &truth)
+            })
+            .collect::<Result<_>>()?;
+        per_scenario.into_iter().flatten().collect()
+    };
     let all: Vec<&Metrics> = runs.iter().map(|r| &r.metrics).collect();
     std::fs::write(
         out.join("summary.json"),

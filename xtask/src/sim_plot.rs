@@ -276,9 +276,23 @@ fn save(dir: &Path, fig: &Figure) -> Result<Vec<PathBuf>> {
 /// palette colour. About a fifth of the size of the RGB encoding.
 fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> {
     use std::collections::HashMap;
+    // Runs of one colour (mostly white) are counted without a lookup.
     let mut count: HashMap<[u8; 3], u64> = HashMap::new();
+    let mut run: Option<([u8; 3], u64)> = None;
     for px in rgb.chunks_exact(3) {
-        *count.entry([px[0], px[1], px[2]]).or_default() += 1;
+        let c = [px[0], px[1], px[2]];
+        match &mut run {
+            Some((rc, n)) if *rc == c => *n += 1,
+            _ => {
+                if let Some((rc, n)) = run {
+                    *count.entry(rc).or_default() += n;
+                }
+                run = Some((c, 1));
+            }
+        }
+    }
+    if let Some((rc, n)) = run {
+        *count.entry(rc).or_default() += n;
     }
     let mut by_freq: Vec<([u8; 3], u64)> = count.into_iter().collect();
     by_freq.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
@@ -300,16 +314,21 @@ fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> 
         best as u8
     };
     let mut data = Vec::with_capacity(rgb.len() / 3);
+    let mut last: Option<([u8; 3], u8)> = None;
     for px in rgb.chunks_exact(3) {
         let c = [px[0], px[1], px[2]];
-        let i = match index.get(&c) {
-            Some(i) => *i,
-            None => {
-                let i = nearest(c);
-                index.insert(c, i);
-                i
-            }
+        let i = match last {
+            Some((lc, li)) if lc == c => li,
+            _ => match index.get(&c) {
+                Some(i) => *i,
+                None => {
+                    let i = nearest(c);
+                    index.insert(c, i);
+                    i
+                }
+            },
         };
+        last = Some((c, i));
         data.push(i);
     }
     let file = std::fs::File::create(path)?;
@@ -660,9 +679,12 @@ pub fn plot_scenario(
         }
         _ => sine_comparison(scenario, &runs),
     };
-    let mut out = save(dir, &comparison)?;
-    if let Some(fig) = estimates(scenario, &runs, truth) {
-        out.extend(save(dir, &fig)?);
-    }
+    let estimates = estimates(scenario, &runs, truth);
+    let (a, b) = rayon::join(
+        || save(dir, &comparison),
+        || estimates.as_ref().map(|f| save(dir, f)).transpose(),
+    );
+    let mut out = a?;
+    out.extend(b?.unwrap_or_default());
     Ok(out)
 }

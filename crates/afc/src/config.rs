@@ -175,10 +175,14 @@ impl Ctx<'_> {
     }
     fn sign(&self, key: &str, v: &F) -> Result<f64, ConfigError> {
         let x = *v.get_ref();
-        if x == 1.0 || x == -1.0 {
+        if x == 1.0 || x == -1.0 || x == 0.0 {
             Ok(x)
         } else {
-            self.err(key, Some(v.span()), format!("{x} must be 1 or -1"))
+            self.err(
+                key,
+                Some(v.span()),
+                format!("{x} must be 1, -1 or 0 (0: no error on this parameter)"),
+            )
         }
     }
     fn range(&self, key: &str, v: &Spanned<[f64; 2]>) -> Result<(f64, f64), ConfigError> {

@@ -108,7 +108,8 @@ pub struct PidSettings {
 pub struct ModelError {
     /// The fraction, e.g. 0.2.
     pub fraction: f64,
-    /// Sign applied to the ten inertial parameters.
+    /// Sign applied to the ten inertial parameters (each sign is 1, -1, or 0
+    /// for no error on that parameter).
     pub inertial_sign: f64,
     /// Sign applied to the bulk modulus.
     pub bulk_modulus_sign: f64,
