@@ -9,6 +9,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use adaptive::RegressorSource;
 use afc::{
     ControlOutput, ControllerKind, Estimate, Observer, Record, ReferenceSample, Scenario,
     ScenarioKind, Setup,
@@ -51,6 +52,11 @@ pub struct SimArgs {
     /// Skip the plots (faster).
     #[arg(long)]
     pub no_plots: bool,
+    /// Where the adaptive law evaluates its regressor (overrides
+    /// `[adaptive] regressor` of controller.toml): `estimated` (the paper's
+    /// (14)) or `desired` (Sadegh-Horowitz, no noise-driven parameter drift).
+    #[arg(long, value_name = "estimated|desired")]
+    pub regressor: Option<String>,
 }
 
 /// One logged period.
@@ -208,6 +214,8 @@ pub struct Metrics {
     pub valve_rms_v: f64,
     /// Fraction of leg-samples at the +-10 V limit.
     pub saturation_fraction: f64,
+    /// Where the adaptive law evaluated its regressor (`estimated`, `desired`).
+    pub regressor: String,
     /// Whether the run finished (false: the loop stopped on an error).
     pub completed: bool,
     /// The error that stopped it.
@@ -375,6 +383,7 @@ pub fn metrics(
         } else {
             sat as f64 / u_n as f64
         },
+        regressor: String::new(),
         completed: true,
         error: None,
         wall_s: 0.0,
@@ -478,8 +487,22 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 
 /// Entry point.
 pub fn run(args: SimArgs) -> Result<()> {
-    let setup = Setup::load(&args.configs)
+    let mut setup = Setup::load(&args.configs)
         .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
+    match args.regressor.as_deref() {
+        None => {}
+        Some("estimated") => setup.settings.adaptive.regressor = RegressorSource::Estimated,
+        Some("desired") => {
+            setup.settings.adaptive.regressor = RegressorSource::Desired {
+                window: setup.settings.adaptive.regressor_window,
+            }
+        }
+        Some(other) => bail!("--regressor `{other}`: expected estimated or desired"),
+    }
+    let regressor = match setup.settings.adaptive.regressor {
+        RegressorSource::Estimated => "estimated",
+        RegressorSource::Desired { .. } => "desired",
+    };
     let names = if args.scenarios.is_empty() {
         vec!["paper-sine".to_string(), "paper-step".to_string()]
     } else {
@@ -533,7 +556,10 @@ pub fn run(args: SimArgs) -> Result<()> {
                 .model_error
                 .or(s.model_error_fraction)
                 .unwrap_or(setup.settings.model_error.fraction);
-            let r = run_one(&setup, s, k, me);
+            let r = run_one(&setup, s, k, me).map(|mut d| {
+                d.metrics.regressor = regressor.into();
+                d
+            });
             bar.inc(1);
             bar.set_message(format!("{} / {}", s.name, k));
             r
@@ -547,8 +573,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     runs.par_iter_mut()
         .map(|d| -> Result<()> {
             let dir = out.join(&d.metrics.scenario).join(&d.metrics.controller);
-            std::fs::create_dir_all(&dir)
-                .with_context(|| format!("creating {}", dir.display()))?;
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
             write_csv(&dir.join("timeseries.csv"), &d.rows)?;
             d.metrics.dir = dir.display().to_string();
             let summary = dir.join("summary.json");
@@ -584,6 +609,16 @@ pub fn run(args: SimArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&all)?);
         return Ok(());
     }
+    if regressor == "desired" {
+        println!(
+            "adaptive law (afc, adaptive): regressor at the reference (Sadegh-Horowitz), adapting while |e| <= {}",
+            setup.settings.adaptive.regressor_window
+        );
+    } else {
+        println!(
+            "adaptive law (afc, adaptive): regressor at the estimate (the paper's (14); --regressor desired for the drift-free variant)"
+        );
+    }
     println!(
         "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
         "scenario",
@@ -605,7 +640,22 @@ pub fn run(args: SimArgs) -> Result<()> {
     );
     println!(
         "{:<16} {:<9} {:>7} {:>6} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6}",
-        "", "", "", "error", "mm", "mm", "mm", "mm", "mm", "mrad", "mrad", "s", "s", "", "V", "frac"
+        "",
+        "",
+        "",
+        "error",
+        "mm",
+        "mm",
+        "mm",
+        "mm",
+        "mm",
+        "mrad",
+        "mrad",
+        "s",
+        "s",
+        "",
+        "V",
+        "frac"
     );
     for m in &all {
         println!(

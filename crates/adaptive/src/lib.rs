@@ -10,7 +10,9 @@
 //!   adaptation `theta_hat_dot = -Gamma Y^T s` (15) discretised at the control
 //!   period, projected after every update onto a [`Projection`]'s set
 //!   ([`BoxBounds`], or [`InertialBounds`] for rigid bodies: mass > 0, inertia
-//!   positive definite), with a pause input for saturated actuators (no wind-up);
+//!   positive definite), with a pause input for saturated actuators (no wind-up),
+//!   and the regressor at the estimate (the paper) or at the reference
+//!   ([`RegressorSource::Desired`], Sadegh-Horowitz, immune to noise pumping);
 //! - [`PlatformModel`]: the Stewart platform's rigid body through the
 //!   `stewart-kin` regressor (ten inertial parameters);
 //! - [`AlphaBeta`]: the velocity estimate from position samples only (the paper
@@ -66,7 +68,7 @@ pub use model::LinearInParameters;
 pub use platform::PlatformModel;
 pub use projection::{BoxBounds, INERTIAL_PARAMS, InertialBounds, Projection};
 pub use slotine_li::{
-    AdaptiveGains, AdaptiveOutput, Reference, SlotineLi, StateEstimate, StepError,
+    AdaptiveGains, AdaptiveOutput, Reference, RegressorSource, SlotineLi, StateEstimate, StepError,
 };
 pub use velocity::{AlphaBeta, AlphaBetaGamma, velocity_response};
 

@@ -60,6 +60,33 @@ impl<const N: usize, const P: usize> AdaptiveGains<N, P> {
     }
 }
 
+/// Where the regressor of (14)-(15) is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum RegressorSource {
+    /// `Y(q_hat, q_dot_hat, q_dot_r, q_ddot_r)`: Slotine-Li as the paper
+    /// writes (14)-(15). The regressor and `s` then share the velocity
+    /// estimate's noise (`q_ddot_r = q_ddot_d - Lambda (q_dot_hat - q_dot_d)`),
+    /// so `Y^T s` holds sign-definite products such as `-Lambda e_dot^2`: noise
+    /// and chatter pump the estimate (the inertia terms upwards) even when the
+    /// model is exact.
+    #[default]
+    Estimated,
+    /// `Y(q_d, q_dot_d, q_dot_d, q_ddot_d)`: the desired compensation
+    /// adaptation law (Sadegh and Horowitz, 1990). The regressor depends on the
+    /// reference only, so it is noise-free and uncorrelated with the
+    /// measurement noise in `s`; the estimate no longer drifts with it. The
+    /// price is that `Y theta_hat` is the feed-forward of the desired motion,
+    /// not of the measured one (the `-K_D s` feedback is unchanged), and that it
+    /// describes the plant only near the reference: the estimate is updated only
+    /// while the position error `|e|` (Euclidean norm, m and rad mixed) is at
+    /// most `window` (a step reference is far from the platform until it has
+    /// arrived).
+    Desired {
+        /// Largest `|e|` at which the estimate is updated.
+        window: f64,
+    },
+}
+
 /// What the desired trajectory is at this sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reference<const N: usize> {
@@ -125,7 +152,8 @@ pub enum StepError<E: core::fmt::Debug + core::fmt::Display> {
 /// Per sample (period `T`):
 /// - `e = q_hat - q_d` (11), `q_dot_r = q_dot_d - Lambda e` (12),
 ///   `s = q_dot_hat - q_dot_r` (13), `q_ddot_r = q_ddot_d - Lambda (q_dot_hat - q_dot_d)`;
-/// - `tau_d = Y(q_hat, q_dot_hat, q_dot_r, q_ddot_r) theta_hat - K_D s` (14);
+/// - `tau_d = Y(q_hat, q_dot_hat, q_dot_r, q_ddot_r) theta_hat - K_D s` (14)
+///   (or `Y(q_d, q_dot_d, q_dot_d, q_ddot_d)`, see [`RegressorSource`]);
 /// - `theta_hat <- Proj(theta_hat - T Gamma Y^T s)`, the forward-Euler
 ///   discretisation of (15) followed by the projection; skipped when the caller
 ///   pauses adaptation (a saturated actuator: the force asked for is not the
@@ -142,6 +170,7 @@ pub struct SlotineLi<const N: usize, const P: usize> {
     y: SMatrix<f64, N, P>,
     s: SVector<f64, N>,
     pending: bool,
+    regressor: RegressorSource,
 }
 
 impl<const N: usize, const P: usize> SlotineLi<N, P> {
@@ -166,7 +195,20 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
             y: SMatrix::zeros(),
             s: SVector::zeros(),
             pending: false,
+            regressor: RegressorSource::Estimated,
         })
+    }
+
+    /// The same controller with its regressor evaluated at `source`
+    /// ([`RegressorSource::Estimated`] unless set).
+    pub fn with_regressor(mut self, source: RegressorSource) -> Self {
+        self.regressor = source;
+        self
+    }
+
+    /// Where the regressor is evaluated.
+    pub fn regressor_source(&self) -> RegressorSource {
+        self.regressor
     }
 
     /// The current estimate `theta_hat`.
@@ -236,9 +278,19 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         let s = state.q_dot - q_dot_r;
 
         let mut y = SMatrix::<f64, N, P>::zeros();
-        model
-            .regressor(&state.q, &state.q_dot, &q_dot_r, &q_ddot_r, &mut y)
-            .map_err(StepError::Model)?;
+        match self.regressor {
+            RegressorSource::Estimated => {
+                model.regressor(&state.q, &state.q_dot, &q_dot_r, &q_ddot_r, &mut y)
+            }
+            RegressorSource::Desired { .. } => model.regressor(
+                &reference.q,
+                &reference.q_dot,
+                &reference.q_dot,
+                &reference.q_ddot,
+                &mut y,
+            ),
+        }
+        .map_err(StepError::Model)?;
         let tau_model = y * self.theta_hat;
         let tau_d = tau_model - self.gains.kd.component_mul(&s);
         if tau_d.iter().any(|v| !v.is_finite()) {
@@ -246,7 +298,12 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         }
         self.y = y;
         self.s = s;
-        self.pending = true;
+        // Outside the Sadegh-Horowitz window the regressor does not describe
+        // the plant: no update from this sample.
+        self.pending = match self.regressor {
+            RegressorSource::Desired { window } => e.norm() <= window,
+            RegressorSource::Estimated => true,
+        };
         Ok(AdaptiveOutput {
             tau_d,
             tau_model,
@@ -261,7 +318,8 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
     /// The adaptation half of a sample, (15): `theta_hat <- Proj(theta_hat - T
     /// Gamma Y^T s)` with the regressor and `s` of the last successful
     /// [`SlotineLi::control`]. Does nothing (returns false) when paused, inside
-    /// the dead zone, when no control step is pending, or when the update is not
+    /// the dead zone, when no control step is pending (or it was outside the
+    /// window of [`RegressorSource::Desired`]), or when the update is not
     /// finite. Returns whether the estimate was updated.
     pub fn adapt(&mut self, projection: &impl Projection<P>, pause_adaptation: bool) -> bool {
         if !core::mem::replace(&mut self.pending, false) {

@@ -5,8 +5,8 @@
 //! with the force held between samples (zero-order hold), as on the platform.
 
 use adaptive::{
-    AdaptiveGains, AlphaBetaGamma, BoxBounds, LinearInParameters, Projection, Reference, SlotineLi,
-    StateEstimate,
+    AdaptiveGains, AlphaBetaGamma, BoxBounds, LinearInParameters, Projection, Reference,
+    RegressorSource, SlotineLi, StateEstimate,
 };
 use nalgebra::{SMatrix, Vector1, Vector3};
 
@@ -93,9 +93,32 @@ struct Run {
 /// Simulate `seconds`; `sat` clamps |u|; `pause_on_sat` pauses adaptation then;
 /// `noise_m` adds position noise and uses the alpha-beta velocity estimate.
 fn run(seconds: f64, sat: f64, pause_on_sat: bool, noise_m: f64) -> Run {
+    run_with(
+        seconds,
+        sat,
+        pause_on_sat,
+        noise_m,
+        RegressorSource::Estimated,
+        Vector3::new(1.0, 0.0, 0.0),
+        reference,
+    )
+}
+
+/// [`run`] with the regressor source, the initial estimate and the reference.
+fn run_with(
+    seconds: f64,
+    sat: f64,
+    pause_on_sat: bool,
+    noise_m: f64,
+    source: RegressorSource,
+    theta0: Vector3<f64>,
+    reference: fn(f64) -> Reference<1>,
+) -> Run {
     let period = 0.01;
     let proj = bounds();
-    let mut ctl = SlotineLi::new(gains(), period, Vector3::new(1.0, 0.0, 0.0), &proj).unwrap();
+    let mut ctl = SlotineLi::new(gains(), period, theta0, &proj)
+        .unwrap()
+        .with_regressor(source);
     let mut filt = AlphaBetaGamma::<1>::new(period, 130.0).unwrap();
     let mut noise = Noise(0x9E37_79B9_7F4A_7C15);
     let mut x = [0.0, 0.0];
@@ -216,4 +239,106 @@ fn non_finite_input_is_refused_and_state_kept() {
         .unwrap_err();
     assert_eq!(e.to_string(), "q_hat[0] is not finite");
     assert_eq!(*ctl.theta_hat(), before);
+}
+
+#[test]
+fn desired_regressor_converges_too() {
+    let r = run_with(
+        30.0,
+        f64::INFINITY,
+        false,
+        0.0,
+        RegressorSource::Desired {
+            window: f64::INFINITY,
+        },
+        Vector3::new(1.0, 0.0, 0.0),
+        reference,
+    );
+    let first = rms(&r.err[..300]);
+    let last = rms(&r.err[r.err.len() - 300..]);
+    println!("desired regressor: |e| RMS first 3 s {first:.2e} m, last 3 s {last:.2e} m");
+    assert!(last < 0.2 * first, "first {first}, last {last}");
+    let th = r.theta.last().unwrap();
+    // The load and the mass are identified from the reference's excitation.
+    assert!(
+        (th[2] - TRUE_THETA[2]).abs() < 0.1 * TRUE_THETA[2],
+        "{th:?}"
+    );
+    assert!(
+        (th[0] - TRUE_THETA[0]).abs() < 0.25 * TRUE_THETA[0],
+        "{th:?}"
+    );
+}
+
+fn hold(_t: f64) -> Reference<1> {
+    Reference {
+        q: Vector1::new(0.0),
+        q_dot: Vector1::new(0.0),
+        q_ddot: Vector1::new(0.0),
+    }
+}
+
+/// Holding still with noisy position: nothing excites the mass, so a sound
+/// law leaves its estimate alone. With the regressor at the estimate,
+/// `Y_m s = q_ddot_r s` contains `-Lambda e_dot^2`, whose mean is negative
+/// whatever the noise, and (15) integrates it: the mass estimate climbs. With
+/// the regressor at the reference (`Y_m = q_ddot_d = 0`) it cannot.
+#[test]
+fn velocity_noise_pumps_the_mass_estimate_only_with_the_estimated_regressor() {
+    let theta0 = Vector3::new(TRUE_THETA[0], TRUE_THETA[1], TRUE_THETA[2]);
+    let est = run_with(
+        60.0,
+        f64::INFINITY,
+        false,
+        2e-4,
+        RegressorSource::Estimated,
+        theta0,
+        hold,
+    );
+    let des = run_with(
+        60.0,
+        f64::INFINITY,
+        false,
+        2e-4,
+        RegressorSource::Desired {
+            window: f64::INFINITY,
+        },
+        theta0,
+        hold,
+    );
+    let (m_est, m_des) = (est.theta.last().unwrap()[0], des.theta.last().unwrap()[0]);
+    println!(
+        "mass estimate after 60 s holding still: estimated regressor {m_est:.3} kg, desired {m_des:.3} kg (true {})",
+        TRUE_THETA[0]
+    );
+    assert!(m_est > 1.3 * TRUE_THETA[0], "{m_est}");
+    assert_eq!(m_des, TRUE_THETA[0]);
+}
+
+/// Outside its window the desired-regressor law does not adapt: a start 0.3 m
+/// away from the reference (window 0.05 m) leaves the estimate untouched until
+/// the error is inside the window.
+#[test]
+fn desired_regressor_adapts_only_inside_its_window() {
+    fn far(t: f64) -> Reference<1> {
+        let mut r = reference(t);
+        r.q[0] += 0.3;
+        r
+    }
+    let theta0 = Vector3::new(1.0, 0.0, 0.0);
+    let r = run_with(
+        5.0,
+        f64::INFINITY,
+        false,
+        0.0,
+        RegressorSource::Desired { window: 0.05 },
+        theta0,
+        far,
+    );
+    let first_inside = r.err.iter().position(|e| *e <= 0.05).unwrap();
+    assert!(first_inside > 5, "{first_inside}");
+    for th in &r.theta[..first_inside] {
+        assert_eq!(*th, theta0);
+    }
+    assert_ne!(*r.theta.last().unwrap(), theta0);
 }

@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::string::{String, ToString};
 
-use adaptive::{AdaptiveGains, BoxBounds, InertialBounds};
+use adaptive::{AdaptiveGains, BoxBounds, InertialBounds, RegressorSource};
 use nalgebra::{SVector, Vector6};
 use serde::Deserialize;
 use toml::Spanned;
@@ -107,6 +107,8 @@ struct RawAdaptive {
     kd: Spanned<[f64; 6]>,
     gamma: Spanned<[f64; 10]>,
     adaptation_deadzone: F,
+    regressor: Option<Spanned<String>>,
+    regressor_window: Option<F>,
     bounds: RawBounds,
 }
 
@@ -269,6 +271,26 @@ impl ControllerSettings {
             };
             return c.err("adaptive", Some(span), err);
         }
+        let regressor_window = match &a.regressor_window {
+            None => DEFAULT_REGRESSOR_WINDOW,
+            Some(w) => c.positive("adaptive.regressor_window", w)?,
+        };
+        let regressor = match &a.regressor {
+            None => RegressorSource::Estimated,
+            Some(r) => match r.get_ref().as_str() {
+                "estimated" => RegressorSource::Estimated,
+                "desired" => RegressorSource::Desired {
+                    window: regressor_window,
+                },
+                other => {
+                    return c.err(
+                        "adaptive.regressor",
+                        Some(r.span()),
+                        format!("`{other}`: expected \"estimated\" or \"desired\""),
+                    );
+                }
+            },
+        };
         let b = &a.bounds;
         let (m_lo, m_hi) = c.range("adaptive.bounds.mass_kg", &b.mass_kg)?;
         let (h_lo, h_hi) = c.range("adaptive.bounds.first_moment_kg_m", &b.first_moment_kg_m)?;
@@ -371,7 +393,12 @@ impl ControllerSettings {
         Ok(Self {
             force_source,
             estimator,
-            adaptive: AdaptiveSettings { gains, bounds },
+            adaptive: AdaptiveSettings {
+                gains,
+                bounds,
+                regressor,
+                regressor_window,
+            },
             actuator,
             fuzzy,
             pid,
@@ -418,6 +445,16 @@ mod tests {
                 "inertial_sign = -1.0",
                 "inertial_sign = 0.5",
                 "model_error.inertial_sign",
+            ),
+            (
+                "regressor = \"estimated\"",
+                "regressor = \"measured\"",
+                "adaptive.regressor",
+            ),
+            (
+                "regressor_window = 0.01",
+                "regressor_window = -0.01",
+                "adaptive.regressor_window",
             ),
         ] {
             assert!(text.contains(from), "shipped config lacks `{from}`");

@@ -74,7 +74,8 @@ impl AdaptiveFuzzy {
     ) -> Result<Self, adaptive::AdaptiveError> {
         Ok(Self {
             kind: ControllerKind::Adaptive,
-            law: SlotineLi::new(settings.gains, period_s, theta0, &settings.bounds)?,
+            law: SlotineLi::new(settings.gains, period_s, theta0, &settings.bounds)?
+                .with_regressor(settings.regressor),
             model: PlatformModel { gravity_m_s2 },
             bounds: settings.bounds,
             nominal,

@@ -1,7 +1,7 @@
 //! The controllers' settings as plain data (no_std). `configs/controller.toml`
 //! fills them through [`crate::config`] (feature `std`).
 
-use adaptive::{AdaptiveGains, InertialBounds};
+use adaptive::{AdaptiveGains, InertialBounds, RegressorSource};
 
 /// Where the controller's leg force measurement comes from (SPEC section 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -152,7 +152,17 @@ pub struct AdaptiveSettings {
     pub gains: AdaptiveGains<6, 10>,
     /// Projection set.
     pub bounds: InertialBounds,
+    /// Where the regressor is evaluated: at the estimate (the paper's (14),
+    /// the default) or at the reference (Sadegh-Horowitz; see
+    /// `docs/controller.md`, "Parameter drift").
+    pub regressor: RegressorSource,
+    /// The window of [`RegressorSource::Desired`] (`|e|`, m and rad mixed),
+    /// also when `regressor` is the estimate (for switching variants).
+    pub regressor_window: f64,
 }
+
+/// `regressor_window` when the config does not give one: 10 mm (or 10 mrad).
+pub const DEFAULT_REGRESSOR_WINDOW: f64 = 0.01;
 
 /// Everything in `configs/controller.toml`.
 #[derive(Debug, Clone, Copy, PartialEq)]

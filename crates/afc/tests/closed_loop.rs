@@ -183,3 +183,38 @@ fn scenario_leaving_the_workspace_is_refused_with_time_and_leg() {
     assert!(e.contains("t = "), "{e}");
     assert!(e.contains("leg "), "{e}");
 }
+
+/// The Sadegh-Horowitz variant (`[adaptive] regressor = "desired"`): the
+/// regressor at the reference cannot be pumped by velocity noise and chatter,
+/// so AFC's mass estimate stays near the payload instead of running to its
+/// bound, and AFC tracks better; the baseline is unchanged.
+#[test]
+fn desired_regressor_keeps_the_afc_estimate_and_improves_its_tracking() {
+    let mut setup = Setup::load(configs()).unwrap();
+    let s = paper_sine();
+    let afc_paper = run(&setup, &s, ControllerKind::Afc, 0.2, false);
+    setup.settings.adaptive.regressor = adaptive::RegressorSource::Desired { window: 0.01 };
+    let afc = run(&setup, &s, ControllerKind::Afc, 0.2, false);
+    let ada = run(&setup, &s, ControllerKind::Adaptive, 0.2, false);
+    let (a0, a, b) = (leg_rms_mm(&afc_paper), leg_rms_mm(&afc), leg_rms_mm(&ada));
+    let mass = |log: &Log| {
+        log.outputs
+            .iter()
+            .map(|o| o.theta_hat[0])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), m| {
+                (lo.min(m), hi.max(m))
+            })
+    };
+    let (m_lo, m_hi) = mass(&afc);
+    println!(
+        "paper-sine, 20 %: afc {a0:.3} mm (paper's regressor), {a:.3} mm (desired); adaptive {b:.3} mm; ratio {:.2}; afc mass estimate {m_lo:.0}..{m_hi:.0} kg (paper's regressor: up to {:.0} kg)",
+        b / a,
+        mass(&afc_paper).1
+    );
+    // Measured: 1.697 -> 1.536 mm, ratio 2.63, mass 149..205 kg (the paper's
+    // regressor: up to the 500 kg bound).
+    assert!(a < 0.95 * a0, "{a} vs {a0}");
+    assert!(b / a > 2.3, "afc {a} mm, adaptive {b} mm");
+    assert!(m_lo > 120.0 && m_hi < 300.0, "{m_lo}..{m_hi}");
+    assert!(afc.theta_in_bounds);
+}
