@@ -795,3 +795,80 @@ pub fn serve_sim(
     server.write_trace(&tree.join("truth.csv"))?;
     Ok(n)
 }
+
+/// `afc-rig check`: open the rig, check the calibration, then stay in
+/// `Inactive` (valves null, enable off) for `duration_s` with the supervisor
+/// running, and report per leg what the channels read. Nothing moves.
+pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
+    let p = prepare(opts, SystemTime::now())?;
+    let io = open_io(&p.rig)?;
+    let clock = open_clock(&p.rig)?;
+    let rig = HwRig::new(io, clock);
+    let period = p.rig.realtime.period_s;
+    let configured =
+        Configured::new(rig).map_err(|(_, e)| anyhow::anyhow!("making the outputs safe: {e}"))?;
+    let mut cal = configured
+        .start_calibration()
+        .map_err(|f| anyhow::anyhow!("fault: {}", f.reason()))?;
+    let mut r = Readings::default();
+    cal.read(&mut r).map_err(|e| anyhow::anyhow!("{e}"))?;
+    check_against_readings(&p.rig, &p.setup.calibration, &r)?;
+    let mut inactive = cal
+        .accept()
+        .map_err(|f| anyhow::anyhow!("fault: {}", f.reason()))?;
+    let mut sup = Supervisor::new(p.rig.supervisor.clone(), period);
+    let mut lo = [f64::INFINITY; LEGS];
+    let mut hi = [f64::NEG_INFINITY; LEGS];
+    let mut flo = [f64::INFINITY; LEGS];
+    let mut fhi = [f64::NEG_INFINITY; LEGS];
+    let mut tick = Tick::default();
+    for _ in 0..((duration_s / period).ceil() as u64).max(1) {
+        let mut legs = [0.0; LEGS];
+        let mut force = [0.0; LEGS];
+        let res = inactive
+            .read(&mut r)
+            .map_err(FaultReason::Hardware)
+            .and_then(|_| {
+                p.setup.calibration.lvdt.apply(&r.lvdt_v, &mut legs);
+                p.setup.calibration.hall.apply(&r.hall_a, &mut force);
+                sup.check(&crate::supervisor::Observation {
+                    tick,
+                    lvdt_v: r.lvdt_v,
+                    leg_length_m: legs,
+                    hall_a: r.hall_a,
+                    leg_force_n: force,
+                    desired_length_m: None,
+                    last_command_v: [0.0; LEGS],
+                    fk_residual_m: None,
+                })
+            });
+        if let Err(reason) = res {
+            let f = inactive.trip(reason);
+            anyhow::bail!("check failed: {}", f.reason());
+        }
+        for i in 0..LEGS {
+            lo[i] = lo[i].min(legs[i]);
+            hi[i] = hi[i].max(legs[i]);
+            flo[i] = flo[i].min(force[i]);
+            fhi[i] = fhi[i].max(force[i]);
+        }
+        tick = inactive
+            .wait_next_period()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let mut s = format!(
+        "afc-rig check: {} s in Inactive (valves null, enable off), supervisor quiet\n",
+        duration_s
+    );
+    for i in 0..LEGS {
+        s.push_str(&format!(
+            "  leg {}: length {:.4} .. {:.4} m, Hall force {:.0} .. {:.0} N\n",
+            i + 1,
+            lo[i],
+            hi[i],
+            flo[i],
+            fhi[i]
+        ));
+    }
+    Ok(s)
+}

@@ -481,3 +481,65 @@ fn supply_loss_trips_a_controlled_stop() {
     assert!(latency < 1000, "{latency}");
     assert_safe_after(&truth, k, false);
 }
+
+#[test]
+fn check_reads_every_leg_and_never_enables() {
+    let h = Hil::new();
+    let server = h.serve(false, &[]);
+    let out = h.afc_rig(&["check", "--duration-s", "0.3"]);
+    finish(server);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for leg in 1..=LEGS {
+        assert!(
+            stdout.contains(&format!("leg {leg}: length 1.28")),
+            "{stdout}"
+        );
+    }
+    let truth = Csv::read(&h.path("tree/truth.csv"));
+    assert!(truth.rows.len() >= 300);
+    assert!(
+        truth.rows.iter().all(|r| truth.f(r, "enabled") == 0.0),
+        "the enable went on during a check"
+    );
+}
+
+#[test]
+fn a_stale_calibration_is_refused_before_anything_moves() {
+    let h = Hil::new();
+    let text = std::fs::read_to_string(h.path("calibration.toml")).unwrap();
+    let old: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("created_utc") {
+                "created_utc = \"2020-01-01T00:00:00Z\"".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(h.path("calibration.toml"), old).unwrap();
+    let server = h.serve(false, &[]);
+    let out = h.afc_rig(&["run", "--scenario", "paper-sine-1ms"]);
+    // The loop never connected: stop the server.
+    let mut server = server;
+    let _ = server.kill();
+    let _ = server.wait();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("refuses to start") && stderr.contains("days old"),
+        "{stderr}"
+    );
+    // Missing file: said so.
+    std::fs::remove_file(h.path("calibration.toml")).unwrap();
+    let out = h.afc_rig(&["run", "--scenario", "paper-sine-1ms"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("calibration file not found"), "{stderr}");
+}

@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! afc-rig run        [--configs DIR] [--rig FILE] [--scenario NAME] [--controller afc|adaptive|pid] [--log FILE]
+//! afc-rig check      [--configs DIR] [--rig FILE] [--duration-s 2]
 //! afc-rig calibrate  [--configs DIR] [--rig FILE] [--out FILE]
 //! afc-rig --dry-run  [--configs DIR] [--rig FILE] [--duration-s 60]
 //! afc-rig serve-sim  --tree DIR [--configs DIR] [--scenario NAME] [--inject KIND:LEG@T_S]...
@@ -70,6 +71,12 @@ enum Cmd {
         /// Override the scenario's duration, s.
         #[arg(long)]
         duration_s: Option<f64>,
+    },
+    /// Read every channel with the valves off (Inactive) and report; nothing moves.
+    Check {
+        /// How long, s.
+        #[arg(long, default_value_t = 2.0)]
+        duration_s: f64,
     },
     /// Calibrate the LVDTs (y = a x + b per leg) and write the calibration file.
     Calibrate {
@@ -178,6 +185,10 @@ fn real_main() -> Result<ExitCode> {
             opts.duration_s = duration_s;
             let out = app::run(&opts)?;
             Ok(report_run(&out))
+        }
+        Some(Cmd::Check { duration_s }) => {
+            print!("{}", app::check(&opts, duration_s)?);
+            Ok(ExitCode::SUCCESS)
         }
         Some(Cmd::Calibrate { out }) => {
             let rep = hal_linux::calibrate::run(&opts, out.as_deref())?;

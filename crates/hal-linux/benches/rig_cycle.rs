@@ -1,0 +1,56 @@
+//! What the rig adds to each control period: the supervisor's checks, and one
+//! IIO sysfs cycle (12 channel reads, 6 valve writes) on a file tree.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use hal_linux::config::RigConfig;
+use hal_linux::gpio::MockLine;
+use hal_linux::iio::IioRig;
+use hal_linux::supervisor::{Observation, Supervisor, tests_support};
+use hal_traits::{LEGS, LegSensors, ValveCommand, ValveOutputs};
+use std::hint::black_box;
+
+fn supervisor(c: &mut Criterion) {
+    let mut s = Supervisor::new(tests_support::limits(), 0.001);
+    let mut k = 0u64;
+    c.bench_function("supervisor_check", |b| {
+        b.iter(|| {
+            k += 1;
+            let t = k as f64 * 1e-3;
+            let mut o = Observation::at_rest(1.3 + 0.1 * (3.0 * t).sin());
+            o.lvdt_v[0] += 1e-6 * (k % 7) as f64;
+            o.desired_length_m = Some(o.leg_length_m);
+            o.tick.index = k;
+            black_box(s.check(black_box(&o)).is_ok())
+        })
+    });
+}
+
+fn iio_cycle(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let configs = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+    let shipped = std::fs::read_to_string(format!("{configs}/rig.toml")).unwrap();
+    let text = hal_linux::simtree::hil_rig_toml(
+        &shipped,
+        &dir.path().join("sys"),
+        std::path::Path::new(&format!("{configs}/calibration.toml")),
+    )
+    .unwrap();
+    let cfg = RigConfig::from_str(&text, &dir.path().join("rig.toml")).unwrap();
+    let sim = hal_sim::SimRig::from_config_dir(configs, None).unwrap();
+    let _server = hal_linux::simtree::SimServer::new(sim, &cfg).unwrap();
+    let mut rig = IioRig::open_with_lines(&cfg, Box::new(MockLine::default()), None).unwrap();
+    let cmd = ValveCommand::new([1.0, -1.0, 0.5, -0.5, 0.25, -0.25]).unwrap();
+    let mut v = [0.0; LEGS];
+    let mut a = [0.0; LEGS];
+    c.bench_function("iio_cycle_12_reads_6_writes", |b| {
+        b.iter(|| {
+            rig.read_lvdt_v(&mut v).unwrap();
+            rig.read_hall_a(&mut a).unwrap();
+            rig.write_valves(black_box(&cmd)).unwrap();
+            black_box((v[0], a[0]))
+        })
+    });
+}
+
+criterion_group!(benches, supervisor, iio_cycle);
+criterion_main!(benches);
