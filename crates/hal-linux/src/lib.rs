@@ -1,14 +1,27 @@
 //! # hal-linux: the rig side of the control stack
 //!
 //! What a rig PC needs to run the project's control loop against real LVDT, Hall
-//! and valve hardware, all behind [`hal_traits`]:
+//! and valve hardware, all behind [`hal_traits`], and the `afc-rig` binary:
 //!
 //! - [`drivers`]: `no_std` SPI drivers on embedded-hal 1.0 for a TI ADS8688 ADC
-//!   and an AD5754 +-10 V DAC (the only part that builds without `std`).
+//!   and an AD5754 +-10 V DAC (the only part that builds without `std`:
+//!   `cargo build -p hal-linux --no-default-features`);
+//! - [`spi_rig`] and [`iio`]: the two backends (direct SPI, Linux IIO sysfs),
+//!   chosen in `configs/rig.toml` ([`config`]); [`gpio`] for the valve enable
+//!   and the watchdog heartbeat;
+//! - [`rt`]: SCHED_FIFO, locked memory, CPU affinity and the absolute-deadline
+//!   clock; [`lifecycle`]: the states as types (no valve command outside
+//!   `Active`); [`supervisor`]: the safety checks and latched fault reasons;
+//!   [`runner`]: the supervised loop over `afc`'s controller;
+//! - [`calibration`] and [`calibrate`]: the paper's Section 7 line fit and the
+//!   procedure, with the atomic writer of `configs/calibration.toml`;
+//! - [`simtree`]: the simulated plant served as a fake IIO tree in lock-step,
+//!   for hardware-in-the-loop tests of the unmodified binary; [`app`]: what
+//!   the binary does.
 //!
 //! Nothing here assumes the hardware is present: the drivers are tested byte for
 //! byte against embedded-hal-mock, the IIO backend against a fake sysfs tree, and
-//! the whole binary against the simulated plant.
+//! the whole binary against the simulated plant. See `docs/rig.md`.
 //!
 //! ```
 //! use hal_linux::drivers::ad5754::{Ad5754, Coding};

@@ -381,6 +381,10 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         }
     };
     parts.controller.reset();
+    tracing::info!(
+        approach_s = approach.duration_s(),
+        "valves enabled: approach, then the scenario"
+    );
     let t0 = tick.t_s;
     let scenario_start = t0 + approach.duration_s();
     let scenario_end = scenario_start + plan.scenario_periods as f64 * period_s;
@@ -441,6 +445,8 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             }
         };
         if let Some(reason) = trip {
+            // Rare (once per trip): the subscriber is non-blocking, off this thread.
+            tracing::warn!(period = report.periods, t_s = now, %reason, "supervisor trip");
             let hold = reason.stop_kind() == StopKind::Hold || stop.is_some();
             let ramp = if hold {
                 None
@@ -765,5 +771,57 @@ fn record(
         output: *out,
         fk_residual_m: fk,
         trip,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn geometry() -> Geometry {
+        stewart_kin::PlatformConfig::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/geometry.toml"
+        ))
+        .unwrap()
+        .geometry
+    }
+
+    #[test]
+    fn ramp_ends_where_asked_with_zero_velocity_and_consistent_derivatives() {
+        let g = geometry();
+        let from = Vector6::new(0.0, 0.0, 1.17, 0.0, 0.0, 0.0);
+        let to = Vector6::new(0.02, -0.01, 0.95, 0.01, 0.0, -0.02);
+        let r = PoseRamp::new(&g, &from, &to, 0.05).unwrap();
+        // Slowest leg at 0.05 m/s on average, times 1.5 for the smoothstep's peak.
+        let a = g.leg_lengths(&Pose::from_vector(&from)).unwrap();
+        let b = g.leg_lengths(&Pose::from_vector(&to)).unwrap();
+        assert!((r.duration_s() - 1.5 * (b - a).amax() / 0.05).abs() < 1e-9);
+        let (q0, v0, _) = r.at(0.0);
+        let (q1, v1, _) = r.at(r.duration_s());
+        assert!((q0 - from).amax() < 1e-12 && (q1 - to).amax() < 1e-12);
+        assert!(v0.amax() == 0.0 && v1.amax() == 0.0);
+        // Velocity and acceleration are the derivatives of the pose (central differences).
+        let h = 1e-5;
+        for k in 1..10 {
+            let t = r.duration_s() * k as f64 / 10.0;
+            let (qm, vm, _) = r.at(t - h);
+            let (qp, vp, _) = r.at(t + h);
+            let (_, v, a) = r.at(t);
+            assert!(((qp - qm) / (2.0 * h) - v).amax() < 1e-6, "velocity at {t}");
+            assert!(
+                ((vp - vm) / (2.0 * h) - a).amax() < 1e-4,
+                "acceleration at {t}"
+            );
+        }
+        // The peak leg speed stays near the asked speed.
+        let mut peak = 0.0f64;
+        let mut sample = ReferenceSample::default();
+        for k in 0..=100 {
+            r.sample(&g, r.duration_s() * k as f64 / 100.0, &mut sample)
+                .unwrap();
+            peak = peak.max(sample.leg_rate_mps.amax());
+        }
+        assert!(peak <= 0.05 * 1.05 && peak > 0.04, "{peak}");
     }
 }

@@ -162,6 +162,16 @@ fn report_run(out: &app::RunOutcome) -> ExitCode {
 
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
+    // Messages go through a non-blocking writer: the real-time thread hands
+    // them to a logging thread and never waits on the terminal or journal.
+    let (writer, _guard) = tracing_appender::non_blocking(std::io::stderr());
+    tracing_subscriber::fmt()
+        .with_writer(writer)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("AFC_RIG_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
     let mut opts = options(&cli.common)?;
     if cli.dry_run {
         let d = app::dry_run(&opts, cli.duration_s)?;
