@@ -3,6 +3,7 @@
 //! The alias in `.cargo/config.toml` runs this binary in the release profile, so
 //! simulations and numerics never run in a debug build.
 
+mod fuzzy;
 mod sim;
 mod sim_plot;
 
@@ -27,6 +28,8 @@ enum Task {
     Sim(sim::SimArgs),
     /// Kinematics of the platform: ik, fk, jacobian, workspace.
     Kin(kin::KinArgs),
+    /// Fuzzy systems: evaluate, export (FLL, .fis), draw control surfaces.
+    Fuzzy(fuzzy::FuzzyArgs),
     /// Draw an `afc-rig` per-cycle log with the simulation's plots.
     Plot(plot::PlotArgs),
     /// Build the rig archive (binary, configs, systemd unit, install script); `--host` installs it.
@@ -38,6 +41,7 @@ fn main() -> Result<()> {
     match cli.task {
         Task::Sim(args) => sim::run(args),
         Task::Kin(args) => kin::run(args),
+        Task::Fuzzy(args) => fuzzy::run(args),
         Task::Plot(args) => plot::run(args),
         Task::Deploy(args) => deploy::run(args),
     }

@@ -24,9 +24,16 @@ fn pose_lengths_and_rates_agree_with_stewart_kin() {
     assert!((q - pose.to_vector()).amax() < 1e-12, "{q:?}");
     let ik = pf.geometry.inverse_kinematics(&pose).unwrap();
     let legs = plant.legs();
+    let strokes = plant.strokes_m();
+    let snap = plant.snapshot();
     for i in 0..6 {
         assert!((legs.lengths_m[i] - ik.lengths_m[i]).abs() < 1e-12);
+        assert!((strokes[i] - (ik.lengths_m[i] - 1.0)).abs() < 1e-12);
+        assert_eq!(snap.stroke_m[i], strokes[i]);
+        assert_eq!(snap.leg_lengths_m[i], legs.lengths_m[i]);
+        assert_eq!(snap.p1_pa[i], plant.state().legs[i].p1_pa);
     }
+    assert!((snap.pose[2] - pose.position_m.z).abs() < 1e-12);
     // Rates: l_dot = J L q_dot.
     let q_dot = vec6([0.05, -0.02, 0.1, 0.2, -0.1, 0.15]);
     let mut st = state_from_pose(&pose, &q_dot, plant.state().legs);
@@ -419,4 +426,110 @@ fn unreachable_or_unholdable_poses_are_refused() {
         matches!(e, PlantError::Invalid { key: "step_s", .. }),
         "{e}"
     );
+}
+
+#[test]
+fn default_guarded_step_converges_over_2_s() {
+    let pc = plant_config();
+    assert_eq!(pc.step_s, 2e-4);
+    let default = open_loop_run(pc.step_s, 2.0);
+    let fine = open_loop_run(2.5e-5, 2.0);
+    let (dq, dp, dx) = max_differences(&default, &fine);
+    eprintln!("2e-4 (guarded) vs 2.5e-5: pose {dq:.3e}, pressure {dp:.3e} Pa, spool {dx:.3e}");
+    // Stated tolerances for the default step (docs/plant.md): 0.1 um / 0.1 urad,
+    // 50 Pa, 1e-6 of full opening.
+    assert!(dq < 1e-7 && dp < 50.0 && dx < 1e-6, "{dq:e} {dp:e} {dx:e}");
+}
+
+/// Park the platform on its retracted end stops with the valves fully open
+/// downwards: the cap chambers drain into the laminar band around the return
+/// pressure, at the smallest volume: the plant's stiffest point
+/// (lambda about 2.3e4 1/s). Returns the largest step-to-step jump of any cap
+/// pressure over the last 0.1 s, and lambda there.
+fn stall_jitter(step_s: f64, guard: f64) -> (f64, f64) {
+    let pf = platform();
+    let pc = plant_config();
+    let bottom = Pose::new(0.0, 0.0, 0.90, 0.0, 0.0, 0.0);
+    let mut plant = Plant::at_rest(
+        &pf.geometry,
+        pf.gravity_m_s2,
+        &pf.payload,
+        &hal_sim::leg_hydraulics(&datasheet(), &pc),
+        &pc.legs,
+        step_s,
+        &bottom,
+    )
+    .unwrap();
+    plant.set_stiffness_limit(guard).unwrap();
+    plant.set_valve_commands_v(&[-10.0; 6]).unwrap();
+    let n = (0.5 / step_s).round() as usize;
+    let tail = (0.1 / step_s).round() as usize;
+    let mut prev = plant.state().legs.map(|l| l.p1_pa);
+    let mut jump: f64 = 0.0;
+    let mut lambda: f64 = 0.0;
+    for k in 0..n {
+        if plant.step().is_err() {
+            return (f64::INFINITY, lambda);
+        }
+        let now = plant.state().legs.map(|l| l.p1_pa);
+        if k >= n - tail {
+            for i in 0..6 {
+                jump = jump.max((now[i] - prev[i]).abs());
+            }
+            lambda = lambda.max(plant.stiffest_rate_1_s());
+        }
+        prev = now;
+    }
+    (jump, lambda)
+}
+
+#[test]
+fn stiffness_guard_keeps_the_stiffest_point_stable() {
+    let (j_ref, lambda) = stall_jitter(1e-4, f64::INFINITY);
+    let (j_plain, _) = stall_jitter(2e-4, f64::INFINITY);
+    let (j_guard, _) = stall_jitter(2e-4, 2.5);
+    eprintln!(
+        "lambda {lambda:.3e} 1/s; P1 jitter: RK4 1e-4 {j_ref:.3e} Pa, RK4 2e-4 {j_plain:.3e} Pa, guarded 2e-4 {j_guard:.3e} Pa"
+    );
+    assert!(lambda > 1.5e4, "not at the stiff point: {lambda}");
+    assert!(
+        lambda * 2e-4 > 2.785,
+        "plain RK4 at 2e-4 must be beyond its stability limit here"
+    );
+    // Settled on the stops: pressures still. Plain RK4 beyond its limit rings
+    // inside the laminar band instead.
+    assert!(j_ref < 10.0, "{j_ref}");
+    assert!(j_guard < 10.0, "{j_guard}");
+    assert!(
+        j_plain > 100.0 * j_guard.max(1.0),
+        "plain RK4 2e-4 did not ring: {j_plain}"
+    );
+}
+
+mod random_poses {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        /// Anywhere in a box of the workspace, the at-rest constructor gives a
+        /// plant that does not accelerate, and its forces are (J L)^-T G.
+        #[test]
+        fn at_rest_anywhere(
+            x in -0.08f64..0.08, y in -0.08f64..0.08, z in 1.0f64..1.35,
+            roll in -0.1f64..0.1, pitch in -0.1f64..0.1, yaw in -0.15f64..0.15,
+        ) {
+            let pose = Pose::new(x, y, z, roll, pitch, yaw);
+            let mut plant = shipped_plant_at(&pose);
+            let d = plant.state_derivative();
+            prop_assert!(d.velocity.amax() < 1e-8 && d.angular_velocity.amax() < 1e-8, "{:?}", d);
+            let g = gravity_by_differences(&mut plant, &pose);
+            let f = forces_from_generalized(&pose, &g);
+            let out = plant.legs().outputs;
+            for i in 0..6 {
+                prop_assert!((out[i].force_n - f[i]).abs() < 1e-3, "leg {}: {} vs {}", i, out[i].force_n, f[i]);
+            }
+        }
+    }
 }
