@@ -326,8 +326,7 @@ fn surface(
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     // Text needs a font: the embedded DejaVu Sans, never a system font.
-    plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
-        .map_err(|_| anyhow::anyhow!("the embedded DejaVu Sans font did not load"))?;
+    crate::font::register()?;
 
     let fixed: Vec<String> = names
         .iter()

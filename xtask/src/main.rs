@@ -3,6 +3,7 @@
 //! The alias in `.cargo/config.toml` runs this binary in the release profile, so
 //! simulations and numerics never run in a debug build.
 
+mod font;
 mod fuzzy;
 mod sim;
 mod sim_plot;

@@ -167,7 +167,14 @@ pub fn run(args: PlotArgs) -> Result<()> {
     m.completed = true;
     let run = RunData { rows, metrics: m };
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.log));
-    let files = crate::sim_plot::plot_scenario(&out, &scenario, &[&run])?;
+    // On a rig the payload's truth is unknown: the estimates are drawn against
+    // the nominal payload of geometry.toml.
+    let geometry = configs.join("geometry.toml");
+    let platform = stewart_kin::PlatformConfig::load(&geometry)
+        .with_context(|| format!("loading the nominal payload from {}", geometry.display()))?;
+    let mut nominal = [0.0; 10];
+    nominal.copy_from_slice(platform.payload.theta.as_slice());
+    let files = crate::sim_plot::plot_scenario(&out, &scenario, &[&run], &nominal)?;
     println!(
         "{}: {} scenario periods, measured leg error RMS {:.3} mm, max {:.3} mm",
         args.log.display(),

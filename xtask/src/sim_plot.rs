@@ -1,6 +1,6 @@
 //! Plots of `cargo xtask sim`: every figure is written twice, as SVG and as
-//! PNG (plotters' bitmap backend), with the font shipped in `xtask/assets/`
-//! compiled in (no system fonts).
+//! PNG (plotters' bitmap backend), with DejaVu Sans from the `dejavu` crate
+//! compiled in (no system fonts; see `font.rs`).
 //!
 //! Per scenario, AFC against adaptive against PID on one figure:
 //! - `comparison.{svg,png}`: sine scenarios: leg 1 desired vs measured
@@ -12,7 +12,6 @@
 //!   estimates against the plant's payload, and AFC's `u_a` and `u_f` on leg 1.
 
 use std::path::{Path, PathBuf};
-use std::sync::Once;
 
 use afc::{Scenario, Trajectory};
 use anyhow::{Context, Result, anyhow};
@@ -20,16 +19,6 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::sim::{Row, RunData};
-
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-static REGISTER: Once = Once::new();
-
-fn register_font() {
-    REGISTER.call_once(|| {
-        // The font is compiled in; a failure here would be a corrupt asset.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    });
-}
 
 const BLACK_REF: RGBColor = RGBColor(0, 0, 0);
 const GREY: RGBColor = RGBColor(120, 120, 120);
@@ -665,7 +654,7 @@ pub fn plot_scenario(
     if runs.is_empty() {
         return Ok(vec![]);
     }
-    register_font();
+    crate::font::register()?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut runs: Vec<&RunData> = runs.to_vec();
     runs.sort_by_key(|r| draw_rank(&r.metrics.controller));
