@@ -57,6 +57,11 @@ pub struct SimArgs {
     /// (14)) or `desired` (Sadegh-Horowitz, no noise-driven parameter drift).
     #[arg(long, value_name = "estimated|desired")]
     pub regressor: Option<String>,
+    /// Estimate each leg's valve flow gain online in afc and adaptive (the
+    /// variant of `[actuator.flow_gain_adaptation]`, with its settings from
+    /// controller.toml, or memory 2 s, 0.01 m/s, bounds [0.5, 2] if absent).
+    #[arg(long)]
+    pub flow_gain_adaptation: bool,
 }
 
 /// One logged period.
@@ -92,6 +97,8 @@ pub struct Row {
     pub fuzzy: [f64; 6],
     /// theta_hat.
     pub theta: [f64; 10],
+    /// Flow-gain estimate Kq / Kq_nominal per leg (1 when not estimated).
+    pub flow_gain: [f64; 6],
 }
 
 /// The rig wrapped so that the plant's truth is sampled with each sensor read.
@@ -160,6 +167,7 @@ fn row(tick: &Tick, e: &Estimate, r: &ReferenceSample, o: &ControlOutput) -> Row
         u_f_v: o.u_f_v,
         fuzzy: o.fuzzy_magnitude,
         theta,
+        flow_gain: o.flow_gain_scale,
     }
 }
 
@@ -230,6 +238,8 @@ pub struct Metrics {
 pub struct RunData {
     /// Logged periods.
     pub rows: Vec<Row>,
+    /// The plant's true flow gain over the controller's nominal one, per leg.
+    pub flow_gain_truth: [f64; 6],
     /// Metrics.
     pub metrics: Metrics,
 }
@@ -253,6 +263,10 @@ pub fn run_one(
         .with_context(|| format!("building the simulated plant from {}", setup.dir.display()))?;
     sim.set_period_s(period)
         .with_context(|| format!("control period {period} s"))?;
+    let mut flow_gain_truth = sim.config().hydraulics_per_leg.flow_gain_scale;
+    for r in &mut flow_gain_truth {
+        *r /= error.flow_gain_factor();
+    }
     let periods = scenario.periods();
     let mut rig = TruthRig {
         inner: sim,
@@ -285,7 +299,11 @@ pub fn run_one(
     metrics.completed = completed;
     metrics.error = err;
     metrics.wall_s = start.elapsed().as_secs_f64();
-    Ok(RunData { rows, metrics })
+    Ok(RunData {
+        rows,
+        flow_gain_truth,
+        metrics,
+    })
 }
 
 fn rms(sum_sq: f64, n: usize) -> f64 {
@@ -413,6 +431,7 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
         "u_a_v",
         "u_f_v",
         "fuzzy",
+        "flow_gain_scale",
     ] {
         for i in 1..=6 {
             header.push(format!("{g}_{i}"));
@@ -438,6 +457,7 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
         v.extend(r.u_a_v);
         v.extend(r.u_f_v);
         v.extend(r.fuzzy);
+        v.extend(r.flow_gain);
         v.extend(r.theta);
         let s: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
         writeln!(w, "{}", s.join(","))?;
@@ -498,6 +518,19 @@ pub fn run(args: SimArgs) -> Result<()> {
             }
         }
         Some(other) => bail!("--regressor `{other}`: expected estimated or desired"),
+    }
+    if args.flow_gain_adaptation {
+        let fg = setup
+            .settings
+            .actuator
+            .flow_gain
+            .get_or_insert(afc::FlowGainSettings {
+                enabled: true,
+                memory_s: 2.0,
+                min_speed_mps: 0.01,
+                scale_bounds: (0.5, 2.0),
+            });
+        fg.enabled = true;
     }
     let regressor = match setup.settings.adaptive.regressor {
         RegressorSource::Estimated => "estimated",

@@ -639,6 +639,26 @@ fn estimates(scenario: &Scenario, runs: &[&RunData], truth: &[f64; 10]) -> Optio
             .push(Line::new("u_f", series(a, |w| w.u_f_v[0]), colour("afc")).width(2));
     }
     let mut panels = vec![mass, inertia, moments];
+    if adaptive
+        .iter()
+        .any(|r| r.rows.iter().any(|w| w.flow_gain[0] != 1.0))
+    {
+        let mut kq = Panel::new(
+            format!(
+                "Flow-gain estimate Kq / Kq_nominal, leg 1 (variant); dashed: true {:.3}",
+                adaptive[0].flow_gain_truth[0]
+            ),
+            "Kq / Kq_nominal",
+        );
+        kq.x = Some(x);
+        kq.lines = controller_lines(&adaptive, |w| w.flow_gain[0], 2);
+        let t = adaptive[0].flow_gain_truth[0];
+        let mut l = hline(t, x, BLACK_REF, Dash::Dashed).width(2);
+        l.fit = true;
+        kq.lines.push(l);
+        kq.legend = SeriesLabelPosition::LowerRight;
+        panels.push(kq);
+    }
     if !fuzzy.lines.is_empty() {
         panels.push(fuzzy);
     }

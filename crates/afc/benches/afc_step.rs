@@ -14,14 +14,26 @@ fn bench(c: &mut Criterion) {
     let err = setup.model_error(None);
     let geometry = *setup.geometry();
     let mut group = c.benchmark_group("afc");
-    for kind in ControllerKind::ALL {
+    // The variants (desired regressor, flow-gain fit) on top of the paper's AFC.
+    let mut variant = setup.clone();
+    variant.settings.adaptive.regressor = adaptive::RegressorSource::Desired { window: 0.01 };
+    if let Some(fg) = &mut variant.settings.actuator.flow_gain {
+        fg.enabled = true;
+    }
+    let cases = [
+        ("afc", &setup, ControllerKind::Afc),
+        ("adaptive", &setup, ControllerKind::Adaptive),
+        ("pid", &setup, ControllerKind::Pid),
+        ("afc_variants", &variant, ControllerKind::Afc),
+    ];
+    for (name, setup, kind) in cases {
         let mut ctl = setup.controller(kind, period, &err).expect("controller");
         let mut est = setup.estimator(period).expect("estimator");
         let mut e = Estimate::default();
         let mut out = ControlOutput::default();
         let home = geometry.home();
         let mut k = 0u64;
-        group.bench_function(format!("{kind}_full_step_six_legs"), |b| {
+        group.bench_function(format!("{name}_full_step_six_legs"), |b| {
             b.iter(|| {
                 // A pose 10 ms further along a 0.5 Hz heave sine each time.
                 k += 1;

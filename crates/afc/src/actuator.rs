@@ -82,6 +82,14 @@ impl NominalActuator {
         &self.params
     }
 
+    /// The same leg with its valve flow gain scaled by `scale` (the flow-gain
+    /// estimate of [`crate::FlowGainEstimator`]).
+    pub fn with_flow_gain_scale(&self, scale: f64) -> Self {
+        let mut params = self.params;
+        params.valve.flow_gain_m3_s_per_sqrt_pa *= scale;
+        Self { params, ..*self }
+    }
+
     /// Stroke (m) of a leg length, clamped to the cylinder's travel.
     pub fn stroke_m(&self, leg_length_m: f64) -> f64 {
         (leg_length_m - self.min_length_m).clamp(0.0, self.params.cylinder.stroke_m)
@@ -201,6 +209,7 @@ mod tests {
             force_gain_per_s: 40.0,
             motion_velocity: MotionVelocity::Measured,
             force_rate_feedforward: true,
+            flow_gain: None,
         };
         let (p1, p2) = rest_pressures_pa(&p, 500.0, &p.supply);
         let inp = LegActuatorInput {
@@ -249,6 +258,7 @@ mod tests {
             force_gain_per_s: 40.0,
             motion_velocity: MotionVelocity::Desired,
             force_rate_feedforward: true,
+            flow_gain: None,
         };
         let inp = LegActuatorInput {
             force_n: f64::NAN,

@@ -9,6 +9,7 @@ use nalgebra::{SVector, Vector6};
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::flow_gain::FlowGainSettings;
 use crate::settings::*;
 
 /// A configuration file refused: which file, which key, on which line, and why.
@@ -129,6 +130,16 @@ struct RawActuator {
     motion_velocity: Spanned<String>,
     motion_velocity_blend: Option<F>,
     force_rate_feedforward: bool,
+    flow_gain_adaptation: Option<RawFlowGain>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFlowGain {
+    enabled: bool,
+    memory_s: F,
+    min_speed_mps: F,
+    scale_bounds: Spanned<[f64; 2]>,
 }
 
 #[derive(Deserialize)]
@@ -351,10 +362,45 @@ impl ControllerSettings {
                 );
             }
         };
+        let flow_gain = match &act.flow_gain_adaptation {
+            None => None,
+            Some(fg) => {
+                let memory_s =
+                    c.positive("actuator.flow_gain_adaptation.memory_s", &fg.memory_s)?;
+                if memory_s < 0.05 {
+                    return c.err(
+                        "actuator.flow_gain_adaptation.memory_s",
+                        Some(fg.memory_s.span()),
+                        format!("{memory_s} s: must be at least 0.05 s"),
+                    );
+                }
+                let (lo, hi) = c.range(
+                    "actuator.flow_gain_adaptation.scale_bounds",
+                    &fg.scale_bounds,
+                )?;
+                if !(lo > 0.0 && lo <= 1.0 && hi >= 1.0) {
+                    return c.err(
+                        "actuator.flow_gain_adaptation.scale_bounds",
+                        Some(fg.scale_bounds.span()),
+                        format!("[{lo}, {hi}]: need 0 < lower <= 1 <= upper"),
+                    );
+                }
+                Some(FlowGainSettings {
+                    enabled: fg.enabled,
+                    memory_s,
+                    min_speed_mps: c.non_negative(
+                        "actuator.flow_gain_adaptation.min_speed_mps",
+                        &fg.min_speed_mps,
+                    )?,
+                    scale_bounds: (lo, hi),
+                })
+            }
+        };
         let actuator = ActuatorSettings {
             force_gain_per_s: c.positive("actuator.force_gain_per_s", &act.force_gain_per_s)?,
             motion_velocity,
             force_rate_feedforward: act.force_rate_feedforward,
+            flow_gain,
         };
 
         let f = &raw.fuzzy;

@@ -8,6 +8,7 @@ use nalgebra::SVector;
 use stewart_kin::{Vector6, leg_forces_from_generalized};
 
 use crate::actuator::{LegActuatorInput, NominalActuator};
+use crate::flow_gain::FlowGainEstimator;
 use crate::settings::{ActuatorSettings, AdaptiveSettings, FuzzyTermSettings, PidSettings};
 use crate::types::{ControlError, ControlOutput, ControllerKind, Estimate, ReferenceSample};
 
@@ -60,6 +61,7 @@ pub struct AdaptiveFuzzy {
     fuzzy: Option<(SixLegTuner, FuzzyTermSettings)>,
     period_s: f64,
     prev_force_desired_n: Option<Vector6>,
+    flow_gain: Option<FlowGainEstimator>,
 }
 
 impl AdaptiveFuzzy {
@@ -83,6 +85,16 @@ impl AdaptiveFuzzy {
             fuzzy: None,
             period_s,
             prev_force_desired_n: None,
+            flow_gain: match actuator.flow_gain {
+                Some(fg) if fg.enabled => Some(FlowGainEstimator::new(fg, period_s).ok_or(
+                    adaptive::AdaptiveError::BadGain {
+                        gain: "actuator.flow_gain_adaptation (memory_s > period, 0 < lo <= 1 <= hi)",
+                        index: 0,
+                        value: fg.memory_s,
+                    },
+                )?),
+                _ => None,
+            },
         })
     }
 
@@ -129,6 +141,9 @@ impl Controller for AdaptiveFuzzy {
         if let Some((tuner, _)) = &mut self.fuzzy {
             tuner.reset();
         }
+        if let Some(fg) = &mut self.flow_gain {
+            fg.reset();
+        }
     }
 
     fn step(
@@ -157,7 +172,15 @@ impl Controller for AdaptiveFuzzy {
         };
         self.prev_force_desired_n = Some(f_d);
 
-        // Step 5: the actuator law per leg.
+        // Step 5: the actuator law per leg (on a nominal leg whose flow gain
+        // is the estimate, in the flow-gain variant).
+        let mut flow_gain_scale = [1.0; LEGS];
+        if let Some(fg) = &mut self.flow_gain {
+            let rates: [f64; LEGS] = est.leg_rate_mps.into();
+            let forces: [f64; LEGS] = est.leg_force_n.into();
+            fg.update(&self.nominal, &rates, &forces);
+            flow_gain_scale = *fg.scale();
+        }
         let leg_rate_reference = est.jl * law.q_dot_r;
         let mut u = [0.0; LEGS];
         let mut saturated = [false; LEGS];
@@ -172,7 +195,13 @@ impl Controller for AdaptiveFuzzy {
                 force_desired_rate_n_per_s: f_d_rate[leg],
                 pressures_pa: est.pressures_pa.map(|p| p[leg]),
             };
-            let a = self.nominal.control(&self.actuator, &inp);
+            let a = if self.flow_gain.is_some() {
+                self.nominal
+                    .with_flow_gain_scale(flow_gain_scale[leg])
+                    .control(&self.actuator, &inp)
+            } else {
+                self.nominal.control(&self.actuator, &inp)
+            };
             out.u_a_v[leg] = a.command_v;
             saturated[leg] = a.saturated;
             u[leg] = a.command_v;
@@ -208,6 +237,10 @@ impl Controller for AdaptiveFuzzy {
         out.requested_v = u;
         out.command =
             ValveCommand::new(u).map_err(|_| ControlError::NonFiniteCommand { leg: 0 })?;
+        if let Some(fg) = &mut self.flow_gain {
+            fg.record_command(out.command.volts());
+        }
+        out.flow_gain_scale = flow_gain_scale;
         for leg in 0..LEGS {
             saturated[leg] |= u[leg].abs() >= VALVE_LIMIT_V;
         }

@@ -47,6 +47,7 @@ mod config;
 pub mod control_loop;
 mod controllers;
 mod estimator;
+mod flow_gain;
 #[cfg(feature = "std")]
 mod scenario;
 mod settings;
@@ -62,6 +63,7 @@ pub use config::ConfigError;
 pub use control_loop::{LoopError, LoopSettings, LoopSummary, NoObserver, Observer, Record};
 pub use controllers::{AdaptiveFuzzy, Controller, Pid};
 pub use estimator::{EstimatorError, StateEstimator, fk_control_error};
+pub use flow_gain::{FlowGainEstimator, FlowGainSettings};
 #[cfg(feature = "std")]
 pub use scenario::{Scenario, ScenarioKind};
 pub use settings::*;

@@ -72,6 +72,9 @@ pub struct ActuatorSettings {
     pub motion_velocity: MotionVelocity,
     /// Include `F_d_dot` (backward difference of the desired leg force).
     pub force_rate_feedforward: bool,
+    /// Estimate each leg's valve flow gain online (a variant; `None` or not
+    /// `enabled` = the paper's nominal `Kq`; see [`crate::FlowGainEstimator`]).
+    pub flow_gain: Option<crate::FlowGainSettings>,
 }
 
 /// The fuzzy correction `u_f = k_f F_i sat(sigma_i / sigma_ref)` (SPEC 4.4).

@@ -123,6 +123,8 @@ pub struct ControlOutput {
     pub theta_hat: SVector<f64, 10>,
     /// Whether the estimate was updated this period.
     pub adapted: bool,
+    /// Flow-gain estimate `Kq / Kq_nominal` per leg (1 when not estimated).
+    pub flow_gain_scale: [f64; LEGS],
 }
 
 impl Default for ControlOutput {
@@ -138,6 +140,7 @@ impl Default for ControlOutput {
             force_desired_n: Vector6::zeros(),
             theta_hat: SVector::zeros(),
             adapted: false,
+            flow_gain_scale: [1.0; LEGS],
         }
     }
 }

@@ -218,3 +218,47 @@ fn desired_regressor_keeps_the_afc_estimate_and_improves_its_tracking() {
     assert!(m_lo > 120.0 && m_hi < 300.0, "{m_lo}..{m_hi}");
     assert!(afc.theta_in_bounds);
 }
+
+/// Both variants together (`regressor = "desired"` and
+/// `[actuator.flow_gain_adaptation] enabled = true`): the flow-gain fit finds
+/// each leg's true `Kq / Kq_nominal` (1.25 times the plant's per-leg spread)
+/// and removes most of the error the 20 % Kq error caused, for afc and
+/// adaptive alike.
+#[test]
+fn flow_gain_fit_finds_each_legs_valve_and_cuts_the_error() {
+    let mut setup = Setup::load(configs()).unwrap();
+    setup.settings.adaptive.regressor = adaptive::RegressorSource::Desired { window: 0.01 };
+    if let Some(fg) = &mut setup.settings.actuator.flow_gain {
+        fg.enabled = true;
+    }
+    let s = paper_sine();
+    let afc = run(&setup, &s, ControllerKind::Afc, 0.2, false);
+    let ada = run(&setup, &s, ControllerKind::Adaptive, 0.2, false);
+    let plant = hal_sim::PlantConfig::load(configs().join("plant.toml")).unwrap();
+    let flow_factor = setup.model_error(Some(0.2)).flow_gain_factor();
+    let last = afc.outputs.last().unwrap().flow_gain_scale;
+    for (leg, (got, scale)) in last
+        .iter()
+        .zip(plant.hydraulics_per_leg.flow_gain_scale)
+        .enumerate()
+    {
+        let truth = scale / flow_factor;
+        println!("leg {}: Kq/Kq_nominal {got:.4}, true {truth:.4}", leg + 1);
+        assert!((got / truth - 1.0).abs() < 0.04, "leg {}", leg + 1);
+    }
+    let (a, b) = (leg_rms_mm(&afc), leg_rms_mm(&ada));
+    println!("flow-gain fit + desired regressor: afc {a:.3} mm, adaptive {b:.3} mm");
+    // Measured 0.386 and 0.966 mm (without the variants 1.697 and 4.041).
+    assert!(a < 0.6, "{a}");
+    assert!(b < 1.5, "{b}");
+    assert!(b / a > 2.0, "{a} {b}");
+    for log in [&afc, &ada] {
+        assert!(log.theta_in_bounds);
+        assert!(
+            log.commands
+                .iter()
+                .flatten()
+                .all(|v| v.abs() <= VALVE_LIMIT_V)
+        );
+    }
+}
