@@ -16,7 +16,9 @@
 //! covariance capped (no blow-up while the leg stands still) and `rho` kept
 //! inside bounds. The actuator law then inverts a nominal model whose flow
 //! gain is `rho_hat Kq_nominal`. It neglects oil compressibility and leakage in
-//! the continuity (both zero-mean or tiny over a motion cycle).
+//! the continuity (both zero-mean or tiny over a motion cycle). The pressures
+//! are always the force-based estimate, also with the `pressure` force source
+//! (measured pressures would be better there; not done).
 
 use hal_traits::LEGS;
 use hydraulic_model::valve_flows_m3_s;
