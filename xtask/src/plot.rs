@@ -130,6 +130,9 @@ pub fn run(args: PlotArgs) -> Result<()> {
             u_f_v: six(&uf)?,
             fuzzy: six(&fz)?,
             theta: th,
+            // The rig log carries no flow-gain fit: 1 is the nominal gain, and
+            // the plots draw the fit only when it moved.
+            flow_gain: [1.0; 6],
         });
     }
     if rows.is_empty() {
@@ -165,7 +168,11 @@ pub fn run(args: PlotArgs) -> Result<()> {
     let model_error = scenario.model_error_fraction.unwrap_or(0.0);
     let mut m = metrics(&rows, &scenario, kind, model_error);
     m.completed = true;
-    let run = RunData { rows, metrics: m };
+    let run = RunData {
+        rows,
+        metrics: m,
+        flow_gain_truth: [1.0; 6],
+    };
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.log));
     // On a rig the payload's truth is unknown: the estimates are drawn against
     // the nominal payload of geometry.toml.
