@@ -16,8 +16,11 @@
 //! calibrated legs, `stewart-kin`'s, its failures mapped to [`ControlError`]s
 //! a supervisor can act on) and `q_dot_hat` (position-only tracker);
 //! [`ReferenceGenerator`] samples a scenario's [`Trajectory`] and refuses one
-//! that leaves the workspace. [`control_loop::run`] is the one loop, written
-//! only against `hal_traits::Rig`, with an [`Observer`] hook for logging.
+//! that leaves the workspace. [`ControlLoop`] is the one control loop's
+//! period, written only against `hal_traits` (`sense`: read, calibrate,
+//! estimate; `act`: control, write the valves); [`control_loop::run`] loops
+//! over it with an [`Observer`] hook for logging (the simulation), and the rig
+//! binary (`hal-linux`) calls the same two methods under its supervisor.
 //! With feature `std`: the loaders of `configs/controller.toml`
 //! ([`ControllerSettings::load`]), `configs/calibration.toml`
 //! ([`Calibration::load`]) and `configs/scenarios/*.toml` ([`Scenario::load`]).
@@ -59,7 +62,9 @@ pub use actuator::{LegActuatorInput, LegActuatorOutput, NominalActuator};
 pub use calibration::{Calibration, HallCalibration};
 #[cfg(feature = "std")]
 pub use config::ConfigError;
-pub use control_loop::{LoopError, LoopSettings, LoopSummary, NoObserver, Observer, Record};
+pub use control_loop::{
+    ControlLoop, LoopError, LoopSettings, LoopSummary, NoObserver, Observer, Record, Sensed,
+};
 pub use controllers::{AdaptiveFuzzy, Controller, Pid};
 pub use estimator::{EstimatorError, StateEstimator, fk_control_error};
 #[cfg(feature = "std")]

@@ -112,6 +112,12 @@ macro_rules! sensing {
             pub fn read(&mut self, out: &mut Readings) -> Result<(), HalError> {
                 read(&mut self.rig, out)
             }
+            /// The sensors alone, as a [`LegSensors`] for `afc`'s
+            /// [`ControlLoop::sense`](afc::control_loop::ControlLoop::sense):
+            /// no valve output is reachable through it.
+            pub fn sensors(&mut self) -> Sensors<'_, R> {
+                Sensors { rig: &mut self.rig }
+            }
             /// Wait for the next period (and toggle the watchdog heartbeat).
             pub fn wait_next_period(&mut self) -> Result<Tick, HalError> {
                 let t = self.rig.wait_next_period()?;
@@ -133,6 +139,26 @@ macro_rules! sensing {
             }
         }
     };
+}
+
+/// A borrow of a state's sensors that implements [`LegSensors`] and nothing
+/// else: how the sensing half of `afc`'s control loop reads the rig in a state
+/// where valves must stay null.
+#[derive(Debug)]
+pub struct Sensors<'a, R> {
+    rig: &'a mut R,
+}
+
+impl<R: Rig> LegSensors for Sensors<'_, R> {
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.rig.read_lvdt_v(out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.rig.read_hall_a(out)
+    }
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        self.rig.read_chamber_pressures_pa(out)
+    }
 }
 
 /// Hardware open, outputs safe.

@@ -1,9 +1,15 @@
 //! The supervised control loop of the rig.
 //!
-//! It runs the `afc` crate's controller, state estimator and reference
-//! generator period by period (the same building blocks `afc::control_loop::run`
-//! uses), with the [`Supervisor`] between the estimate and the valves and the
-//! [`lifecycle`](crate::lifecycle) types around the rig:
+//! Each period's work is `afc`'s one control loop, [`afc::control_loop::ControlLoop`]
+//! (the piece `afc::control_loop::run`, and so `cargo xtask sim`, loops over):
+//! [`ControlLoop::sense`] reads, checks, calibrates and estimates, and
+//! [`ControlLoop::act`] runs the controller and writes the valves. This module
+//! adds what a rig needs around it: the [`Supervisor`] between the two halves
+//! (it sees every period's readings and the reference before anything is
+//! written), the choice of reference (approach ramp, scenario, park ramp), and
+//! the [`lifecycle`](crate::lifecycle) types around the rig: `sense` reads
+//! through [`Inactive::sensors`] or [`Active::rig`], `act` is only ever given
+//! an [`Active::rig`], so no command reaches a valve outside `Active`.
 //!
 //! 1. `Inactive` for a settling time: sensors read, estimate warmed up,
 //!    supervisor running, valves null, enable off.
@@ -22,14 +28,15 @@
 //! Each period produces a [`CycleRecord`] handed to a sink that must not block
 //! (the binary's sink is a bounded channel to a logging thread).
 
+use afc::control_loop::{ControlLoop, Sensed};
 use afc::{
-    Calibration, ControlOutput, Controller, Estimate, ReferenceGenerator, ReferenceSample,
-    StateEstimator,
+    Calibration, ControlError, ControlOutput, Controller, Estimate, ForceSource, LoopError,
+    LoopSettings, ReferenceGenerator, ReferenceSample, StateEstimator,
 };
-use hal_traits::{LEGS, Rig, Tick, ValveCommand};
+use hal_traits::{FaultKind, HalError, LEGS, LegSensors, Rig, Tick, ValveCommand};
 use stewart_kin::{Geometry, Pose, Vector6};
 
-use crate::lifecycle::{Active, Fault, Inactive, Readings, StateName};
+use crate::lifecycle::{Active, Fault, Inactive, StateName};
 use crate::supervisor::{FaultReason, Observation, StopKind, Supervisor};
 
 /// A smooth pose ramp (C1 smoothstep in pose coordinates) from `from` to `to`
@@ -245,75 +252,37 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
     let limits = parts.supervisor.limits().clone();
     let park = Vector6::from(limits.park_pose);
     let period_s = inactive.period_s();
-    let mut readings = Readings::default();
-    let mut legs = [0.0; LEGS];
-    let mut force = [0.0; LEGS];
-    let mut est = Estimate::default();
+    let settings = LoopSettings {
+        lvdt: parts.calibration.lvdt,
+        hall: parts.calibration.hall,
+        force_source: ForceSource::Hall,
+        areas_m2: (0.0, 0.0),
+        periods: plan.scenario_periods,
+    };
+    // The period's buffers: readings, calibrated values, estimate, output.
+    let mut cycle = ControlLoop::new();
     let mut reference = ReferenceSample::default();
-    let mut out = ControlOutput::default();
     let mut tick = Tick::default();
     parts.supervisor.clear_history();
-
-    // Everything a period computes from the sensors; errors are fault reasons.
-    let sense = |readings: &Readings,
-                 legs: &mut [f64; LEGS],
-                 force: &mut [f64; LEGS],
-                 est: &mut Estimate,
-                 parts: &mut LoopParts<'_, C>|
-     -> Result<f64, FaultReason> {
-        parts.calibration.lvdt.apply(&readings.lvdt_v, legs);
-        parts.calibration.hall.apply(&readings.hall_a, force);
-        let legs_v = Vector6::from(*legs);
-        if !legs.iter().all(|v| v.is_finite()) || !force.iter().all(|v| v.is_finite()) {
-            // Let the supervisor name the channel.
-            return Ok(f64::NAN);
-        }
-        match parts
-            .estimator
-            .update(&legs_v, &Vector6::from(*force), None, est)
-        {
-            Ok(()) => {}
-            Err(afc::ControlError::ForwardKinematics { residual_m, .. }) => {
-                return Err(FaultReason::FkResidual {
-                    residual_m,
-                    max_m: parts.supervisor.limits().fk_residual_max_m,
-                });
-            }
-            Err(_) => {
-                return Err(FaultReason::FkResidual {
-                    residual_m: f64::INFINITY,
-                    max_m: parts.supervisor.limits().fk_residual_max_m,
-                });
-            }
-        }
-        let fk = parts
-            .geometry
-            .leg_lengths(&Pose::from_vector(&est.q))
-            .map(|l| (l - legs_v).amax())
-            .unwrap_or(f64::INFINITY);
-        Ok(fk)
-    };
 
     // 1. Settle in Inactive.
     let mut inactive = inactive;
     let settle_periods = (plan.settle_s / period_s).ceil() as u64;
     for _ in 0..settle_periods.max(1) {
-        let r = inactive
-            .read(&mut readings)
-            .map_err(FaultReason::Hardware)
-            .and_then(|_| sense(&readings, &mut legs, &mut force, &mut est, parts))
-            .and_then(|fk| {
-                parts.supervisor.check(&observation(
-                    &tick,
-                    &readings,
-                    &legs,
-                    &force,
-                    None,
-                    &[0.0; LEGS],
-                    fk,
-                ))?;
-                Ok(fk)
-            });
+        let r = sense(
+            &mut cycle,
+            &mut inactive.sensors(),
+            &settings,
+            parts,
+            report.periods,
+            tick.t_s,
+        )
+        .and_then(|fk| {
+            parts
+                .supervisor
+                .check(&observation(&tick, cycle.sensed(), None, &[0.0; LEGS], fk))?;
+            Ok(fk)
+        });
         let fk = match r {
             Ok(fk) => fk,
             Err(reason) => {
@@ -322,18 +291,17 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 return (After::Fault(f), report);
             }
         };
-        out = ControlOutput::default();
-        reference.leg_length_m = Vector6::from(legs);
-        reference.q = est.q;
+        let sensed = cycle.sensed();
+        reference.leg_length_m = Vector6::from(sensed.leg_length_m);
+        reference.q = sensed.estimate.q;
         sink(&record(
             &tick,
             -1.0,
             StateName::Inactive,
             Phase::Settling,
-            &readings,
-            &est,
+            sensed,
             &reference,
-            &out,
+            &ControlOutput::default(),
             fk,
             None,
         ));
@@ -363,7 +331,12 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             return (After::Fault(f), report);
         }
     };
-    let approach = PoseRamp::new(&parts.geometry, &est.q, &q_start, limits.park_speed_m_per_s);
+    let approach = PoseRamp::new(
+        &parts.geometry,
+        &cycle.sensed().estimate.q,
+        &q_start,
+        limits.park_speed_m_per_s,
+    );
     let approach = match approach {
         Ok(a) => a,
         Err(_) => {
@@ -395,10 +368,14 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
     loop {
         let now = tick.t_s;
         // Read and estimate.
-        let sensed = active
-            .read(&mut readings)
-            .map_err(FaultReason::Hardware)
-            .and_then(|_| sense(&readings, &mut legs, &mut force, &mut est, parts));
+        let sensed = sense(
+            &mut cycle,
+            &mut active.rig(),
+            &settings,
+            parts,
+            report.periods,
+            now,
+        );
         // Which reference this period.
         let phase;
         let ref_result: Result<(), FaultReason> = if let Some(s) = &stop {
@@ -427,9 +404,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             let desired: [f64; LEGS] = reference.leg_length_m.into();
             parts.supervisor.check(&observation(
                 &tick,
-                &readings,
-                &legs,
-                &force,
+                cycle.sensed(),
                 Some(desired),
                 active.last_command().volts(),
                 fk,
@@ -451,7 +426,13 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             let ramp = if hold {
                 None
             } else {
-                PoseRamp::new(&parts.geometry, &est.q, &park, limits.park_speed_m_per_s).ok()
+                PoseRamp::new(
+                    &parts.geometry,
+                    &cycle.sensed().estimate.q,
+                    &park,
+                    limits.park_speed_m_per_s,
+                )
+                .ok()
             };
             match ramp {
                 Some(ramp) => {
@@ -473,8 +454,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                             &mut report,
                             sink,
                             &tick,
-                            &readings,
-                            &est,
+                            cycle.sensed(),
                             &reference,
                         );
                     }
@@ -490,8 +470,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         now - scenario_start,
                         StateName::Fault,
                         Phase::Fault,
-                        &readings,
-                        &est,
+                        cycle.sensed(),
                         &reference,
                         &ControlOutput::default(),
                         fk,
@@ -507,16 +486,23 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         &mut report,
                         &mut |_| {},
                         &tick,
-                        &readings,
-                        &est,
+                        cycle.sensed(),
                         &reference,
                     );
                 }
             }
         }
-        // Control and write.
-        let stepped = parts.controller.step(&est, &reference, &mut out);
-        if stepped.is_err() {
+        // Control and write (only ever through `Active`).
+        let acted = cycle
+            .act(
+                &mut active.rig(),
+                &mut *parts.controller,
+                &reference,
+                report.periods,
+                now,
+            )
+            .map(|_| ());
+        if let Err(LoopError::Control { .. }) = acted {
             let reason = FaultReason::Software("controller step");
             let first = stop.as_ref().map_or(reason, |s| s.reason);
             let period = stop.as_ref().map_or(report.periods, |s| s.period);
@@ -529,12 +515,11 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 &mut report,
                 sink,
                 &tick,
-                &readings,
-                &est,
+                cycle.sensed(),
                 &reference,
             );
         }
-        if let Err(e) = active.write_valves(&out.command) {
+        if let Err(LoopError::Hal { error: e, .. }) = acted {
             let reason = FaultReason::Hardware(e);
             let first = stop.as_ref().map_or(reason, |s| s.reason);
             let period = stop.as_ref().map_or(report.periods, |s| s.period);
@@ -543,10 +528,9 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 now - scenario_start,
                 StateName::Fault,
                 Phase::Fault,
-                &readings,
-                &est,
+                cycle.sensed(),
                 &reference,
-                &out,
+                cycle.output(),
                 fk,
                 Some(reason),
             ));
@@ -560,8 +544,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 &mut report,
                 &mut |_| {},
                 &tick,
-                &readings,
-                &est,
+                cycle.sensed(),
                 &reference,
             );
         }
@@ -574,10 +557,9 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             } else {
                 phase
             },
-            &readings,
-            &est,
+            cycle.sensed(),
             &reference,
-            &out,
+            cycle.output(),
             fk,
             trip,
         ));
@@ -587,7 +569,12 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         if let Some(s) = &stop {
             let elapsed = now - s.started_s;
             let done = elapsed >= s.ramp.duration_s()
-                && at_pose(&parts.geometry, &legs, &park, limits.park_tolerance_m);
+                && at_pose(
+                    &parts.geometry,
+                    &cycle.sensed().leg_length_m,
+                    &park,
+                    limits.park_tolerance_m,
+                );
             if done || elapsed > s.ramp.duration_s() + limits.park_timeout_s {
                 let (reason, period) = (s.reason, s.period);
                 return finish_fault(
@@ -599,15 +586,19 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                     &mut report,
                     &mut |_| {},
                     &tick,
-                    &readings,
-                    &est,
+                    cycle.sensed(),
                     &reference,
                 );
             }
         } else if let Some(p) = &parking {
             let elapsed = now - park_start;
             let done = elapsed >= p.duration_s()
-                && at_pose(&parts.geometry, &legs, &park, limits.park_tolerance_m);
+                && at_pose(
+                    &parts.geometry,
+                    &cycle.sensed().leg_length_m,
+                    &park,
+                    limits.park_tolerance_m,
+                );
             if done || elapsed > p.duration_s() + limits.park_timeout_s {
                 return match active.deactivate() {
                     Ok(i) => (After::Inactive(i), report),
@@ -627,7 +618,8 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                     }
                 };
             }
-            match PoseRamp::new(&parts.geometry, &est.q, &park, limits.park_speed_m_per_s) {
+            let q = cycle.sensed().estimate.q;
+            match PoseRamp::new(&parts.geometry, &q, &park, limits.park_speed_m_per_s) {
                 Ok(p) => {
                     parking = Some(p);
                     park_start = now + period_s;
@@ -660,12 +652,61 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                     &mut report,
                     &mut |_| {},
                     &tick,
-                    &readings,
-                    &est,
+                    cycle.sensed(),
                     &reference,
                 );
             }
         }
+    }
+}
+
+/// One period's sensing: `afc`'s [`ControlLoop::sense`], its errors turned
+/// into fault reasons. Returns the FK residual, m, or NaN when a reading is
+/// not finite (the supervisor then names the channel from `cycle.sensed()`).
+fn sense<S: LegSensors, C: Controller + ?Sized>(
+    cycle: &mut ControlLoop,
+    sensors: &mut S,
+    settings: &LoopSettings,
+    parts: &mut LoopParts<'_, C>,
+    period: u64,
+    t_s: f64,
+) -> Result<f64, FaultReason> {
+    let max_m = parts.supervisor.limits().fk_residual_max_m;
+    match cycle.sense(sensors, settings, &mut *parts.estimator, period, t_s) {
+        Ok(s) => {
+            let legs = Vector6::from(s.leg_length_m);
+            Ok(parts
+                .geometry
+                .leg_lengths(&Pose::from_vector(&s.estimate.q))
+                .map(|l| (l - legs).amax())
+                .unwrap_or(f64::INFINITY))
+        }
+        Err(LoopError::Hal {
+            error:
+                error @ HalError::Read {
+                    fault: FaultKind::NotFinite,
+                    ..
+                },
+            ..
+        }) => {
+            let s = cycle.sensed();
+            let finite = |v: &[f64; LEGS]| v.iter().all(|x| x.is_finite());
+            if finite(&s.leg_length_m) && finite(&s.leg_force_n) {
+                Err(FaultReason::Hardware(error))
+            } else {
+                // Let the supervisor name the channel.
+                Ok(f64::NAN)
+            }
+        }
+        Err(LoopError::Hal { error, .. }) => Err(FaultReason::Hardware(error)),
+        Err(LoopError::Control {
+            error: ControlError::ForwardKinematics { residual_m, .. },
+            ..
+        }) => Err(FaultReason::FkResidual { residual_m, max_m }),
+        Err(LoopError::Control { .. }) => Err(FaultReason::FkResidual {
+            residual_m: f64::INFINITY,
+            max_m,
+        }),
     }
 }
 
@@ -688,8 +729,7 @@ fn finish_fault<R: Rig>(
     report: &mut RunReport,
     sink: &mut dyn FnMut(&CycleRecord),
     tick: &Tick,
-    readings: &Readings,
-    est: &Estimate,
+    sensed: &Sensed,
     reference: &ReferenceSample,
 ) -> (After<R>, RunReport) {
     active.begin_stop(reason);
@@ -699,8 +739,7 @@ fn finish_fault<R: Rig>(
         f64::NAN,
         StateName::Fault,
         Phase::Fault,
-        readings,
-        est,
+        sensed,
         reference,
         &ControlOutput::default(),
         f64::NAN,
@@ -727,19 +766,17 @@ fn at_pose(geometry: &Geometry, legs: &[f64; LEGS], pose: &Vector6, tol_m: f64) 
 
 fn observation(
     tick: &Tick,
-    r: &Readings,
-    legs: &[f64; LEGS],
-    force: &[f64; LEGS],
+    s: &Sensed,
     desired: Option<[f64; LEGS]>,
     last_command: &[f64; LEGS],
     fk: f64,
 ) -> Observation {
     Observation {
         tick: *tick,
-        lvdt_v: r.lvdt_v,
-        leg_length_m: *legs,
-        hall_a: r.hall_a,
-        leg_force_n: *force,
+        lvdt_v: s.lvdt_v,
+        leg_length_m: s.leg_length_m,
+        hall_a: s.hall_a,
+        leg_force_n: s.leg_force_n,
         desired_length_m: desired,
         last_command_v: *last_command,
         fk_residual_m: if fk.is_nan() { None } else { Some(fk) },
@@ -752,8 +789,7 @@ fn record(
     t_scenario_s: f64,
     state: StateName,
     phase: Phase,
-    r: &Readings,
-    est: &Estimate,
+    s: &Sensed,
     reference: &ReferenceSample,
     out: &ControlOutput,
     fk: f64,
@@ -764,9 +800,9 @@ fn record(
         t_scenario_s,
         state,
         phase,
-        lvdt_v: r.lvdt_v,
-        hall_a: r.hall_a,
-        estimate: *est,
+        lvdt_v: s.lvdt_v,
+        hall_a: s.hall_a,
+        estimate: s.estimate,
         reference: *reference,
         output: *out,
         fk_residual_m: fk,

@@ -1,0 +1,179 @@
+//! `ControlLoop`, the period shared by `control_loop::run` (the simulation)
+//! and the rig's supervised loop: stepping it by hand is `run`, bit for bit;
+//! a non-finite reading names its channel with every channel already read;
+//! `act` writes exactly the controller's command.
+
+use afc::control_loop::{self, ControlLoop, Observer, Record};
+use afc::{ControlOutput, ControllerKind, LoopError, ReferenceSample, Setup};
+use hal_sim::SimRig;
+use hal_traits::{
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, TimeBase, ValveCommand,
+    ValveOutputs,
+};
+use stewart_kin::Pose;
+
+fn configs() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+struct Parts {
+    setup: Setup,
+    scenario: afc::Scenario,
+}
+
+fn parts() -> Parts {
+    let setup = Setup::load(configs()).unwrap();
+    let scenario = afc::Scenario::load(configs().join("scenarios/paper-sine.toml")).unwrap();
+    Parts { setup, scenario }
+}
+
+fn rig(p: &Parts, reference: &mut afc::ReferenceGenerator) -> SimRig {
+    let (q0, _, _) = reference.pose_at(0.0).unwrap();
+    let mut rig = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
+    rig.set_period_s(p.scenario.period_s).unwrap();
+    rig
+}
+
+#[derive(Default)]
+struct Keep(Vec<([f64; LEGS], ControlOutput)>);
+
+impl Observer for Keep {
+    fn observe(&mut self, r: &Record<'_>) {
+        self.0.push((*r.lvdt_v, *r.output));
+    }
+}
+
+#[test]
+fn stepping_the_period_by_hand_is_run_to_the_bit() {
+    const N: u64 = 200;
+    let p = parts();
+    let s = &p.setup;
+    let err = s.model_error(None);
+    let settings = s.loop_settings(N);
+
+    let mut reference = s.reference(&p.scenario).unwrap();
+    let mut sim = rig(&p, &mut reference);
+    let mut ctl = s
+        .controller(ControllerKind::Afc, p.scenario.period_s, &err)
+        .unwrap();
+    let mut est = s.estimator(p.scenario.period_s).unwrap();
+    let mut kept = Keep::default();
+    control_loop::run(
+        &mut sim,
+        &mut ctl,
+        &mut est,
+        &mut reference,
+        &settings,
+        &mut kept,
+    )
+    .unwrap();
+
+    let mut reference = s.reference(&p.scenario).unwrap();
+    let mut sim = rig(&p, &mut reference);
+    let mut ctl = s
+        .controller(ControllerKind::Afc, p.scenario.period_s, &err)
+        .unwrap();
+    let mut est = s.estimator(p.scenario.period_s).unwrap();
+    sim.write_valves(&ValveCommand::NULL).unwrap();
+    sim.set_valve_enable(true).unwrap();
+    afc::Controller::reset(&mut ctl);
+    let mut cycle = ControlLoop::new();
+    let mut sample = ReferenceSample::default();
+    let mut t_s = 0.0;
+    for period in 0..N {
+        cycle
+            .sense(&mut sim, &settings, &mut est, period, t_s)
+            .unwrap();
+        reference.sample(t_s, &mut sample).unwrap();
+        let out = *cycle.act(&mut sim, &mut ctl, &sample, period, t_s).unwrap();
+        let (lvdt, expected) = &kept.0[period as usize];
+        assert_eq!(&cycle.sensed().lvdt_v, lvdt, "period {period}: readings");
+        assert_eq!(&out, expected, "period {period}: output");
+        t_s = sim.wait_next_period().unwrap().t_s;
+    }
+    // The comparison is not vacuous: the controller moved the valves.
+    let moved = kept.0.iter().map(|(_, o)| o.command.volts()[0].abs());
+    assert!(moved.fold(0.0, f64::max) > 0.1);
+}
+
+/// Hall of leg 3 reads NaN; valves recorded.
+struct Faulty {
+    sim: SimRig,
+    written: Vec<ValveCommand>,
+}
+
+impl LegSensors for Faulty {
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.sim.read_lvdt_v(out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.sim.read_hall_a(out)?;
+        out[2] = f64::NAN;
+        Ok(())
+    }
+}
+
+impl ValveOutputs for Faulty {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        self.written.push(*cmd);
+        Ok(())
+    }
+    fn set_valve_enable(&mut self, _enabled: bool) -> Result<(), HalError> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_nan_reading_names_its_channel_and_act_writes_the_controllers_command() {
+    let p = parts();
+    let s = &p.setup;
+    let settings = s.loop_settings(1);
+    let mut reference = s.reference(&p.scenario).unwrap();
+    let mut f = Faulty {
+        sim: rig(&p, &mut reference),
+        written: Vec::new(),
+    };
+    let mut est = s.estimator(p.scenario.period_s).unwrap();
+    let mut cycle = ControlLoop::new();
+    let err = cycle
+        .sense(&mut f, &settings, &mut est, 7, 0.07)
+        .unwrap_err();
+    assert_eq!(
+        err,
+        LoopError::Hal {
+            period: 7,
+            error: HalError::Read {
+                channel: Channel::leg(ChannelKind::Hall, 2),
+                fault: FaultKind::NotFinite,
+            },
+        }
+    );
+    // Every channel was read before the check: the LVDTs are there (the
+    // platform sits near mid-stroke: within a few volts of 0).
+    let sensed = cycle.sensed();
+    assert!(
+        sensed
+            .lvdt_v
+            .iter()
+            .all(|v| v.is_finite() && v.abs() < 10.0)
+    );
+    assert!(sensed.lvdt_v.iter().any(|v| *v != 0.0));
+    assert!(sensed.leg_length_m.iter().all(|l| (1.0..1.6).contains(l)));
+    assert!(sensed.leg_force_n[2].is_nan());
+
+    // With the NaN gone, sense and act: the written command is the output's.
+    let mut ctl = s
+        .controller(
+            ControllerKind::Afc,
+            p.scenario.period_s,
+            &s.model_error(None),
+        )
+        .unwrap();
+    let mut sample = ReferenceSample::default();
+    reference.sample(0.0, &mut sample).unwrap();
+    cycle
+        .sense(&mut f.sim, &settings, &mut est, 0, 0.0)
+        .unwrap();
+    let out = *cycle.act(&mut f, &mut ctl, &sample, 0, 0.0).unwrap();
+    assert_eq!(f.written, vec![out.command]);
+}
