@@ -1,0 +1,374 @@
+//! Diagnostics for TOML configuration files, shared by every crate that loads one.
+//!
+//! A refused file is reported as one [`ConfigError`]: which file, which line (and
+//! column, when a byte offset is known), which dotted key (`legs.max_length_m`),
+//! and the reason in words a person can act on. Three kinds of refusal are told
+//! apart by [`ErrorKind`]: the file could not be read, the text is not TOML or does
+//! not fit the expected shape (from [`toml::de::Error`] and its span), or a value
+//! parsed but is not acceptable.
+//!
+//! [`Ctx`] holds a file's name and text and builds errors from `toml::Spanned`
+//! values; [`line_col`] turns a byte offset into a 1-based line and column;
+//! [`read_file`] reads a file, reporting I/O failures the same way.
+//!
+//! ```
+//! use config_diag::{Ctx, ErrorKind};
+//! use serde::Deserialize;
+//! use toml::Spanned;
+//!
+//! #[derive(Deserialize)]
+//! struct Raw {
+//!     pump: Pump,
+//! }
+//! #[derive(Deserialize)]
+//! struct Pump {
+//!     pressure_bar: Spanned<f64>,
+//! }
+//!
+//! let text = "[pump]\npressure_bar = -3.0\n";
+//! let ctx = Ctx::new("pump.toml", text);
+//! let raw: Raw = ctx.parse().map_err(|e| e.to_string()).unwrap();
+//! let p = &raw.pump.pressure_bar;
+//! let e = ctx.invalid("pump.pressure_bar", p, "must be greater than zero");
+//! assert_eq!(e.kind, ErrorKind::Invalid);
+//! assert_eq!((e.line, e.column), (Some(2), Some(16)));
+//! assert_eq!(
+//!     e.to_string(),
+//!     "pump.toml:2:16: key `pump.pressure_bar`: must be greater than zero"
+//! );
+//!
+//! // A shape error from the parser: the key and line are recovered from its span.
+//! let e = Ctx::new("pump.toml", "[pump]\npressure_bar = \"high\"\n")
+//!     .parse::<Raw>()
+//!     .err()
+//!     .unwrap();
+//! assert_eq!(e.kind, ErrorKind::Parse);
+//! assert_eq!((e.key.as_str(), e.line), ("pump.pressure_bar", Some(2)));
+//! ```
+
+use std::fmt::Display;
+use std::ops::Range;
+use std::path::Path;
+
+use toml::Spanned;
+
+/// What kind of refusal a [`ConfigError`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// The file could not be read (the OS error's kind).
+    Io(std::io::ErrorKind),
+    /// Not valid TOML, or a key missing, unknown or of the wrong type.
+    Parse,
+    /// A value that parsed but is not acceptable.
+    Invalid,
+}
+
+/// A configuration file refused: which file, where, which key and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "{file}{}{}: {}{reason}",
+    .line.map(|l| format!(":{l}")).unwrap_or_default(),
+    .line.and(*.column).map(|c| format!(":{c}")).unwrap_or_default(),
+    if .key.is_empty() { String::new() } else { format!("key `{}`: ", .key) }
+)]
+pub struct ConfigError {
+    /// What kind of refusal.
+    pub kind: ErrorKind,
+    /// The file (or the name given for a string).
+    pub file: String,
+    /// 1-based line of the offending text, when known.
+    pub line: Option<usize>,
+    /// 1-based column (in characters) of the offending text, when known.
+    pub column: Option<usize>,
+    /// Dotted key path, e.g. `base.radius_m` (empty when the whole file is at fault).
+    pub key: String,
+    /// What is wrong, in words a person can act on.
+    pub reason: String,
+}
+
+impl ConfigError {
+    /// An error about the whole file or a key whose position is unknown.
+    pub fn new(kind: ErrorKind, file: impl Into<String>, key: &str, reason: impl Display) -> Self {
+        Self {
+            kind,
+            file: file.into(),
+            line: None,
+            column: None,
+            key: key.to_string(),
+            reason: reason.to_string(),
+        }
+    }
+}
+
+/// 1-based (line, column) of a byte offset in `text`. Lines end at `\n` (a
+/// `\r` before it belongs to the line it ends); the column counts characters.
+/// Offsets past the end are clamped to the end; an offset inside a multi-byte
+/// character points at that character.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let bytes = text.as_bytes();
+    let before = bytes.get(..offset).unwrap_or(bytes);
+    let line_start = before
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |p| p + 1);
+    let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let is_char_start = |b: &u8| b & 0xC0 != 0x80;
+    let starts_before = before
+        .get(line_start..)
+        .unwrap_or_default()
+        .iter()
+        .filter(|b| is_char_start(b))
+        .count();
+    // Inside a character, its lead byte was counted already.
+    let inside = bytes.get(before.len()).is_some_and(|b| !is_char_start(b));
+    (line, starts_before + usize::from(!inside))
+}
+
+/// 1-based line of a byte offset in `text` (see [`line_col`]).
+pub fn line_of(text: &str, offset: usize) -> usize {
+    line_col(text, offset).0
+}
+
+/// The dotted key at a byte offset: the last `[table]` / `[[table]]` header
+/// before it joined to the `key =` on or before its line. For errors the TOML
+/// parser reports by position only. Empty when no key precedes the offset.
+pub fn key_at(text: &str, offset: usize) -> String {
+    let mut table = String::new();
+    let mut key = String::new();
+    let mut start = 0;
+    for line in text.split_inclusive('\n') {
+        let end = start + line.len();
+        let trimmed = line.trim();
+        if trimmed.starts_with('[') {
+            table = trimmed
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string();
+            key.clear();
+        } else if !trimmed.starts_with('#') {
+            if let Some((k, _)) = trimmed.split_once('=') {
+                key = k.trim().to_string();
+            }
+        }
+        if offset < end {
+            break;
+        }
+        start = end;
+    }
+    match (table.is_empty(), key.is_empty()) {
+        (true, _) => key,
+        (false, true) => table,
+        (false, false) => format!("{table}.{key}"),
+    }
+}
+
+/// Reads a config file to a string; a failure is an [`ErrorKind::Io`] error
+/// naming the file.
+pub fn read_file(path: impl AsRef<Path>) -> Result<String, ConfigError> {
+    let path = path.as_ref();
+    std::fs::read_to_string(path).map_err(|e| {
+        ConfigError::new(
+            ErrorKind::Io(e.kind()),
+            path.display().to_string(),
+            "",
+            format!("cannot read the file: {e}"),
+        )
+    })
+}
+
+/// One file being checked: its name (for messages) and its text (to turn
+/// spans into lines and columns).
+#[derive(Debug, Clone, Copy)]
+pub struct Ctx<'a> {
+    /// The file's name, as it appears in errors.
+    pub file: &'a str,
+    /// The file's text.
+    pub text: &'a str,
+}
+
+impl<'a> Ctx<'a> {
+    /// A context for the file named `file` holding `text`.
+    pub fn new(file: &'a str, text: &'a str) -> Self {
+        Self { file, text }
+    }
+
+    /// An error of `kind` at `key`, located at the start of `span` when given.
+    pub fn error(
+        &self,
+        kind: ErrorKind,
+        key: &str,
+        span: Option<Range<usize>>,
+        reason: impl Display,
+    ) -> ConfigError {
+        let (line, column) = match span {
+            Some(s) => {
+                let (l, c) = line_col(self.text, s.start);
+                (Some(l), Some(c))
+            }
+            None => (None, None),
+        };
+        ConfigError {
+            kind,
+            file: self.file.to_string(),
+            line,
+            column,
+            key: key.to_string(),
+            reason: reason.to_string(),
+        }
+    }
+
+    /// An [`ErrorKind::Invalid`] error at `key`, located at `span` when given.
+    pub fn invalid_at(
+        &self,
+        key: &str,
+        span: Option<Range<usize>>,
+        reason: impl Display,
+    ) -> ConfigError {
+        self.error(ErrorKind::Invalid, key, span, reason)
+    }
+
+    /// An [`ErrorKind::Invalid`] error for the value `v` of `key`.
+    pub fn invalid<T>(&self, key: &str, v: &Spanned<T>, reason: impl Display) -> ConfigError {
+        self.invalid_at(key, Some(v.span()), reason)
+    }
+
+    /// `Err` of [`Ctx::invalid_at`], for `return ctx.err(...)`.
+    pub fn err<T>(
+        &self,
+        key: &str,
+        span: Option<Range<usize>>,
+        reason: impl Display,
+    ) -> Result<T, ConfigError> {
+        Err(self.invalid_at(key, span, reason))
+    }
+
+    /// The [`ErrorKind::Parse`] error for a parser error on this file's text:
+    /// its span gives line, column and (via [`key_at`]) the key.
+    pub fn toml_error(&self, e: &toml::de::Error) -> ConfigError {
+        let span = e.span();
+        let key = span
+            .as_ref()
+            .map(|s| key_at(self.text, s.start))
+            .unwrap_or_default();
+        self.error(ErrorKind::Parse, &key, span, e.message().trim())
+    }
+
+    /// Deserializes this file's text, mapping parser errors with [`Ctx::toml_error`].
+    pub fn parse<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
+        toml::from_str(self.text).map_err(|e| self.toml_error(&e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_and_last_line() {
+        let t = "a = 1\nb = 22\nc = 333";
+        assert_eq!(line_col(t, 0), (1, 1));
+        assert_eq!(line_col(t, 4), (1, 5));
+        // The '\n' ending line 1 is on line 1.
+        assert_eq!(line_col(t, 5), (1, 6));
+        assert_eq!(line_col(t, 6), (2, 1));
+        let c = t.find("333").unwrap();
+        assert_eq!(line_col(t, c), (3, 5));
+        // End of text and past it: last line, after its last character.
+        assert_eq!(line_col(t, t.len()), (3, 8));
+        assert_eq!(line_col(t, t.len() + 100), (3, 8));
+        assert_eq!(line_col("", 0), (1, 1));
+        // A trailing newline opens a new (empty) line.
+        assert_eq!(line_col("x\n", 2), (2, 1));
+    }
+
+    #[test]
+    fn crlf_lines_and_columns() {
+        let t = "a = 1\r\n[t]\r\nb = 2\r\n";
+        let b = t.find('b').unwrap();
+        assert_eq!(line_col(t, b), (3, 1));
+        assert_eq!(line_col(t, b + 4), (3, 5));
+        // The '\r' belongs to the line it ends.
+        assert_eq!(line_col(t, t.find('\r').unwrap()), (1, 6));
+        assert_eq!(key_at(t, b + 4), "t.b");
+    }
+
+    #[test]
+    fn columns_count_characters() {
+        let t = "name = \"é€\" # ok\nx = 1";
+        let o = t.find('#').unwrap();
+        assert_eq!(line_col(t, o), (1, 13));
+        // Inside a multi-byte character: that character's column.
+        let e = t.find('€').unwrap();
+        assert_eq!(line_col(t, e + 1), line_col(t, e));
+    }
+
+    #[test]
+    fn key_at_finds_table_and_key() {
+        let text = "a = 1\n[base]\n# z = comment\nradius_m = 0.8\nz_m = x\n[[legs]]\n";
+        assert_eq!(key_at(text, text.find('x').unwrap()), "base.z_m");
+        assert_eq!(key_at(text, 2), "a");
+        assert_eq!(key_at(text, text.find("[base]").unwrap() + 2), "base");
+        assert_eq!(key_at(text, text.len() - 2), "legs");
+        assert_eq!(key_at("", 0), "");
+    }
+
+    #[derive(serde::Deserialize, Debug)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Raw {
+        t: T,
+    }
+    #[derive(serde::Deserialize, Debug)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct T {
+        x: Spanned<f64>,
+    }
+
+    #[test]
+    fn parser_errors_carry_file_line_key() {
+        let text = "# head\n[t]\nx = \"one\"\n";
+        let e = Ctx::new("f.toml", text).parse::<Raw>().unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Parse);
+        assert_eq!(e.file, "f.toml");
+        assert_eq!(e.line, Some(3));
+        assert_eq!(e.key, "t.x");
+        assert!(e.to_string().starts_with("f.toml:3:"), "{e}");
+        let e = Ctx::new("f.toml", "[t]\nx = 1.0\ny = 2\n")
+            .parse::<Raw>()
+            .unwrap_err();
+        assert_eq!(e.line, Some(3));
+        assert!(e.reason.contains('y'), "{e}");
+        let e = Ctx::new("f.toml", "[t\n").parse::<Raw>().unwrap_err();
+        assert_eq!((e.kind, e.line), (ErrorKind::Parse, Some(1)));
+    }
+
+    #[test]
+    fn invalid_values_and_display() {
+        let text = "[t]\r\nx = -1.0\r\n";
+        let ctx = Ctx::new("f.toml", text);
+        let raw: Raw = ctx.parse().unwrap();
+        let e = ctx.invalid("t.x", &raw.t.x, "must be positive");
+        assert_eq!((e.line, e.column), (Some(2), Some(5)));
+        assert_eq!(e.to_string(), "f.toml:2:5: key `t.x`: must be positive");
+        let e: Result<(), _> = ctx.err("t", None, "missing");
+        assert_eq!(e.unwrap_err().to_string(), "f.toml: key `t`: missing");
+        let e = ConfigError::new(ErrorKind::Invalid, "g.toml", "", "empty");
+        assert_eq!(e.to_string(), "g.toml: empty");
+    }
+
+    #[test]
+    fn read_file_names_the_file() {
+        let e = read_file("/nonexistent/dir/x.toml").unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Io(std::io::ErrorKind::NotFound));
+        assert_eq!(e.file, "/nonexistent/dir/x.toml");
+        assert!(
+            e.to_string()
+                .starts_with("/nonexistent/dir/x.toml: cannot read"),
+            "{e}"
+        );
+    }
+}
