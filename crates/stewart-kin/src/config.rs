@@ -8,6 +8,7 @@ use std::vec::Vec;
 
 use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
+use config_diag::Ctx;
 use toml::Spanned;
 
 use crate::geometry::{JointCircle, JointSet, Pairing, pair_platform_joints};
@@ -16,23 +17,7 @@ use crate::{Geometry, GeometryError, InertialParams, LEGS, LegStroke, Pose};
 /// Standard gravity, m/s^2: used when `gravity_m_s2` is absent from the file.
 pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 
-/// A configuration file refused: which file, which key, on which line, and why.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error(
-    "{file}{}: {}{reason}",
-    .line.map(|l| format!(":{l}")).unwrap_or_default(),
-    if .key.is_empty() { String::new() } else { format!("key `{}`: ", .key) }
-)]
-pub struct ConfigError {
-    /// The file (or the name given to [`PlatformConfig::from_toml_str`]).
-    pub file: String,
-    /// Dotted key path, e.g. `base.radius_m` (empty when the whole file is at fault).
-    pub key: String,
-    /// 1-based line of the offending value, when known.
-    pub line: Option<usize>,
-    /// What is wrong, in words a person can act on.
-    pub reason: String,
-}
+pub use config_diag::ConfigError;
 
 /// Everything `configs/geometry.toml` holds: the validated geometry, the
 /// nominal rigid body (platform + payload) and gravity.
@@ -101,78 +86,12 @@ struct RawPayload {
     inertia_about_com_kg_m2: Spanned<[[f64; 3]; 3]>,
 }
 
-/// Builds errors that carry the file name and turn byte offsets into lines.
-struct Ctx<'a> {
-    file: &'a str,
-    text: &'a str,
-}
-
-impl Ctx<'_> {
-    fn err<T>(
-        &self,
-        key: &str,
-        span: Option<core::ops::Range<usize>>,
-        reason: impl ToString,
-    ) -> Result<T, ConfigError> {
-        Err(ConfigError {
-            file: self.file.to_string(),
-            key: key.to_string(),
-            line: span.map(|s| line_of(self.text, s.start)),
-            reason: reason.to_string(),
-        })
-    }
-}
-
-fn line_of(text: &str, offset: usize) -> usize {
-    text.as_bytes()
-        .iter()
-        .take(offset)
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
-}
-
-/// The dotted key at a byte offset: the last `[table]` header before it and the
-/// `key =` on its line, for errors the TOML parser reports by position only.
-fn key_at(text: &str, offset: usize) -> String {
-    let mut table = String::new();
-    let mut key = String::new();
-    let mut start = 0;
-    for line in text.split_inclusive('\n') {
-        let end = start + line.len();
-        let trimmed = line.trim();
-        if trimmed.starts_with('[') {
-            table = trimmed
-                .trim_start_matches('[')
-                .split(']')
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_string();
-            key.clear();
-        } else if let Some((k, _)) = trimmed.split_once('=') {
-            if !trimmed.starts_with('#') {
-                key = k.trim().to_string();
-            }
-        }
-        if offset < end {
-            break;
-        }
-        start = end;
-    }
-    match (table.is_empty(), key.is_empty()) {
-        (true, _) => key,
-        (false, true) => table,
-        (false, false) => format!("{table}.{key}"),
-    }
-}
-
 const DEG: f64 = core::f64::consts::PI / 180.0;
 
 impl PlatformConfig {
     /// Parses and validates the text of a geometry file; `file` names it in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let ctx = Ctx { file, text };
+        let ctx = Ctx::new(file, text);
         let raw = parse(&ctx)?;
         let geometry = build_geometry(&ctx, &raw)?;
         let Some(payload) = &raw.payload else {
@@ -233,7 +152,7 @@ impl PlatformConfig {
     /// Reads and validates a geometry file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let text = read(path)?;
+        let text = config_diag::read_file(path)?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -248,7 +167,7 @@ impl Geometry {
     /// `[base]`, `[platform]`, `[legs]`, `[home]`); `file` names it in errors.
     /// The `[payload]` table, if present, is parsed but not required.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let ctx = Ctx { file, text };
+        let ctx = Ctx::new(file, text);
         let raw = parse(&ctx)?;
         let geometry = build_geometry(&ctx, &raw)?;
         if let Some(p) = &raw.payload {
@@ -260,29 +179,13 @@ impl Geometry {
     /// Reads and validates the geometry part of a geometry file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let text = read(path)?;
+        let text = config_diag::read_file(path)?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 }
 
-fn read(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|e| ConfigError {
-        file: path.display().to_string(),
-        key: String::new(),
-        line: None,
-        reason: format!("cannot read the file: {e}"),
-    })
-}
-
 fn parse(ctx: &Ctx<'_>) -> Result<RawFile, ConfigError> {
-    toml::from_str::<RawFile>(ctx.text).or_else(|e| {
-        let span = e.span();
-        let key = span
-            .clone()
-            .map(|s| key_at(ctx.text, s.start))
-            .unwrap_or_default();
-        ctx.err(&key, span, e.message())
-    })
+    ctx.parse()
 }
 
 fn finite(ctx: &Ctx<'_>, key: &str, v: &Spanned<f64>) -> Result<f64, ConfigError> {
@@ -487,12 +390,7 @@ fn build_geometry(ctx: &Ctx<'_>, raw: &RawFile) -> Result<Geometry, ConfigError>
         if let GeometryError::Home(crate::KinError::Singular { .. }) = e {
             reason.push_str(": the legs cannot hold the platform in every direction at home (check the joint layout)");
         }
-        ConfigError {
-            file: ctx.file.to_string(),
-            key,
-            line: span.map(|s| line_of(ctx.text, s.start)),
-            reason,
-        }
+        ctx.invalid_at(&key, span, reason)
     };
     let platform = pair_platform_joints(pairing, &base, &platform).map_err(refuse)?;
     Geometry::new(base, platform, stroke, home, max_condition_number).map_err(refuse)
@@ -528,18 +426,4 @@ fn build_payload(ctx: &Ctx<'_>, raw: &RawPayload) -> Result<InertialParams, Conf
         return ctx.err(key, span, e);
     }
     Ok(params)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn key_at_finds_table_and_key() {
-        let text = "a = 1\n[base]\nradius_m = 0.8\nz_m = x\n";
-        let off = text.find("x").unwrap();
-        assert_eq!(key_at(text, off), "base.z_m");
-        assert_eq!(key_at(text, 2), "a");
-        assert_eq!(line_of(text, off), 4);
-    }
 }
