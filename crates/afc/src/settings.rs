@@ -1,7 +1,7 @@
 //! The controllers' settings as plain data (no_std). `configs/controller.toml`
 //! fills them through [`crate::config`] (feature `std`).
 
-use adaptive::{AdaptiveGains, InertialBounds};
+use adaptive::{AdaptiveGains, InertialBounds, RegressorSource};
 
 /// Where the controller's leg force measurement comes from (SPEC section 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,14 +24,25 @@ pub enum VelocityFilter {
 /// State estimation: forward kinematics and velocity filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorSettings {
-    /// Newton-Raphson tolerance on leg lengths, m.
+    /// Forward-kinematics tolerance on every leg-length residual, m (at least
+    /// `1e-13`; see [`stewart_kin::FkOptions`]).
     pub fk_tolerance_m: f64,
-    /// Newton-Raphson iteration cap.
+    /// Forward-kinematics iteration cap (Jacobian evaluations).
     pub fk_max_iterations: usize,
     /// Which tracker.
     pub velocity_filter: VelocityFilter,
     /// Its bandwidth, rad/s.
     pub velocity_bandwidth_rad_s: f64,
+}
+
+impl EstimatorSettings {
+    /// The forward-kinematics options these settings ask for.
+    pub fn fk_options(&self) -> stewart_kin::FkOptions {
+        stewart_kin::FkOptions {
+            tolerance_m: self.fk_tolerance_m,
+            max_iterations: u32::try_from(self.fk_max_iterations).unwrap_or(u32::MAX),
+        }
+    }
 }
 
 /// Which leg velocity the actuator law uses to compensate the motion term
@@ -97,7 +108,8 @@ pub struct PidSettings {
 pub struct ModelError {
     /// The fraction, e.g. 0.2.
     pub fraction: f64,
-    /// Sign applied to the ten inertial parameters.
+    /// Sign applied to the ten inertial parameters (each sign is 1, -1, or 0
+    /// for no error on that parameter).
     pub inertial_sign: f64,
     /// Sign applied to the bulk modulus.
     pub bulk_modulus_sign: f64,
@@ -140,7 +152,17 @@ pub struct AdaptiveSettings {
     pub gains: AdaptiveGains<6, 10>,
     /// Projection set.
     pub bounds: InertialBounds,
+    /// Where the regressor is evaluated: at the estimate (the paper's (14),
+    /// the default) or at the reference (Sadegh-Horowitz; see
+    /// `docs/controller.md`, "Parameter drift").
+    pub regressor: RegressorSource,
+    /// The window of [`RegressorSource::Desired`] (`|e|`, m and rad mixed),
+    /// also when `regressor` is the estimate (for switching variants).
+    pub regressor_window: f64,
 }
+
+/// `regressor_window` when the config does not give one: 10 mm (or 10 mrad).
+pub const DEFAULT_REGRESSOR_WINDOW: f64 = 0.01;
 
 /// Everything in `configs/controller.toml`.
 #[derive(Debug, Clone, Copy, PartialEq)]
