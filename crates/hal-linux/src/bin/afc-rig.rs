@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! afc-rig run        [--configs DIR] [--rig FILE] [--scenario NAME] [--controller afc|adaptive|pid] [--log FILE]
+//! afc-rig check      [--configs DIR] [--rig FILE] [--duration-s 2]
 //! afc-rig calibrate  [--configs DIR] [--rig FILE] [--out FILE]
 //! afc-rig --dry-run  [--configs DIR] [--rig FILE] [--duration-s 60]
 //! afc-rig serve-sim  --tree DIR [--configs DIR] [--scenario NAME] [--inject KIND:LEG@T_S]...
@@ -70,6 +71,12 @@ enum Cmd {
         /// Override the scenario's duration, s.
         #[arg(long)]
         duration_s: Option<f64>,
+    },
+    /// Read every channel with the valves off (Inactive) and report; nothing moves.
+    Check {
+        /// How long, s.
+        #[arg(long, default_value_t = 2.0)]
+        duration_s: f64,
     },
     /// Calibrate the LVDTs (y = a x + b per leg) and write the calibration file.
     Calibrate {
@@ -155,6 +162,16 @@ fn report_run(out: &app::RunOutcome) -> ExitCode {
 
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
+    // Messages go through a non-blocking writer: the real-time thread hands
+    // them to a logging thread and never waits on the terminal or journal.
+    let (writer, _guard) = tracing_appender::non_blocking(std::io::stderr());
+    tracing_subscriber::fmt()
+        .with_writer(writer)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("AFC_RIG_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
     let mut opts = options(&cli.common)?;
     if cli.dry_run {
         let d = app::dry_run(&opts, cli.duration_s)?;
@@ -178,6 +195,10 @@ fn real_main() -> Result<ExitCode> {
             opts.duration_s = duration_s;
             let out = app::run(&opts)?;
             Ok(report_run(&out))
+        }
+        Some(Cmd::Check { duration_s }) => {
+            print!("{}", app::check(&opts, duration_s)?);
+            Ok(ExitCode::SUCCESS)
         }
         Some(Cmd::Calibrate { out }) => {
             let rep = hal_linux::calibrate::run(&opts, out.as_deref())?;
