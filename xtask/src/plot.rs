@@ -167,7 +167,17 @@ pub fn run(args: PlotArgs) -> Result<()> {
     m.completed = true;
     let run = RunData { rows, metrics: m };
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.log));
-    let files = crate::sim_plot::plot_scenario(&out, &scenario, &[&run])?;
+    // The estimates are drawn against the nominal payload of geometry.toml.
+    let platform =
+        stewart_kin::PlatformConfig::load(configs.join("geometry.toml")).with_context(|| {
+            format!(
+                "loading geometry.toml from {} (use --configs)",
+                configs.display()
+            )
+        })?;
+    let mut truth = [0.0; 10];
+    truth.copy_from_slice(platform.payload.theta.as_slice());
+    let files = crate::sim_plot::plot_scenario(&out, &scenario, &[&run], &truth)?;
     println!(
         "{}: {} scenario periods, measured leg error RMS {:.3} mm, max {:.3} mm",
         args.log.display(),

@@ -496,11 +496,11 @@ pub fn run_on<R: hal_traits::Rig>(
     // Warm start the estimator at the pose the legs give.
     let mut legs = [0.0; LEGS];
     p.setup.calibration.lvdt.apply(&r.lvdt_v, &mut legs);
-    if let Ok((pose, _)) = estimator.forward_kinematics(
+    if let Ok(fk) = estimator.forward_kinematics(
         &stewart_kin::Vector6::from(legs),
         &p.setup.geometry().home(),
     ) {
-        estimator.reset(pose);
+        estimator.reset(fk.pose);
     }
     let mut parts = LoopParts {
         controller: &mut controller,

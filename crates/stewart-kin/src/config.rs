@@ -6,9 +6,9 @@ use std::path::Path;
 use std::string::{String, ToString};
 use std::vec::Vec;
 
+use config_diag::Ctx;
 use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
-use config_diag::Ctx;
 use toml::Spanned;
 
 use crate::geometry::{JointCircle, JointSet, Pairing, pair_platform_joints};
