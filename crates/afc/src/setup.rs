@@ -24,12 +24,9 @@ pub enum SetupError {
     /// `controller.toml`, `calibration.toml` or a scenario.
     #[error(transparent)]
     Config(#[from] ConfigError),
-    /// `geometry.toml`.
+    /// `geometry.toml` or `hydraulics.toml` (both report through `config-diag`).
     #[error(transparent)]
     Geometry(#[from] stewart_kin::ConfigError),
-    /// `hydraulics.toml`.
-    #[error(transparent)]
-    Hydraulics(#[from] hydraulic_model::ConfigError),
     /// `fuzzy_tuner.toml`.
     #[error(transparent)]
     Fuzzy(#[from] fuzzy::ConfigError),

@@ -2,54 +2,15 @@
 
 use std::path::Path;
 
+use config_diag::Ctx;
 use serde::Deserialize;
 use toml::Spanned;
 
 use crate::LEGS;
 
-/// Why a plant config (or the set of configs the plant needs) was refused.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The file.
-        file: String,
-        /// The OS error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// Not valid TOML, or a key missing, unknown or of the wrong type.
-    #[error("{file}:{line}:{column}: {message}")]
-    Parse {
-        /// The file.
-        file: String,
-        /// 1-based line (0 if unknown).
-        line: usize,
-        /// 1-based column (0 if unknown).
-        column: usize,
-        /// What the parser said.
-        message: String,
-    },
-    /// A value that is not meaningful.
-    #[error("{file}:{line}: key `{key}`: {reason}")]
-    Invalid {
-        /// The file.
-        file: String,
-        /// 1-based line of the value.
-        line: usize,
-        /// The key, as `table.key` (with `[i]` for one leg's entry, 0-based).
-        key: String,
-        /// Why it is refused.
-        reason: String,
-    },
-    /// `configs/hydraulics.toml` was refused.
-    #[error(transparent)]
-    Hydraulics(#[from] hydraulic_model::ConfigError),
-    /// `configs/geometry.toml` was refused.
-    #[error(transparent)]
-    Geometry(#[from] stewart_kin::ConfigError),
-}
+/// Why a plant config (or a geometry or hydraulics file the plant needs) was
+/// refused: the shared config diagnostic, naming file, line, key and reason.
+pub use config_diag::ConfigError;
 
 /// The moving parts of one leg that the controller does not model. Each is a
 /// slender body on the leg axis: its mass, where its centre of mass sits on the
@@ -232,16 +193,8 @@ impl PlantConfig {
 
     /// Parse and validate plant TOML text (`file` is used in messages only).
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let raw: RawFile = toml::from_str(text).map_err(|e| {
-            let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
-            ConfigError::Parse {
-                file: file.to_owned(),
-                line,
-                column,
-                message: e.message().to_owned(),
-            }
-        })?;
-        let ck = Ck { file, text };
+        let ck = Ck(Ctx::new(file, text));
+        let raw: RawFile = ck.0.parse()?;
         let step_s = ck.positive("integrator.step_s", &raw.integrator.step_s)?;
         if step_s > 1e-3 {
             return Err(ck.invalid(
@@ -356,12 +309,8 @@ impl PlantConfig {
     /// Read, parse and validate a plant config file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            file: file.clone(),
-            source,
-        })?;
-        Self::from_toml_str(&text, &file)
+        let text = config_diag::read_file(path)?;
+        Self::from_toml_str(&text, &path.display().to_string())
     }
 }
 
@@ -456,29 +405,11 @@ struct RawNoise {
     seed: Spanned<u64>,
 }
 
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let col = before
-        .rfind('\n')
-        .map_or(before.len(), |p| before.len() - p - 1)
-        + 1;
-    (line, col)
-}
-
-struct Ck<'a> {
-    file: &'a str,
-    text: &'a str,
-}
+struct Ck<'a>(Ctx<'a>);
 
 impl Ck<'_> {
     fn invalid(&self, key: &str, span: core::ops::Range<usize>, reason: &str) -> ConfigError {
-        ConfigError::Invalid {
-            file: self.file.to_owned(),
-            line: line_col(self.text, span.start).0,
-            key: key.to_owned(),
-            reason: reason.to_owned(),
-        }
+        self.0.invalid_at(key, Some(span), reason)
     }
 
     fn check(

@@ -169,10 +169,8 @@ impl SimRig {
     /// pose if `None`).
     pub fn from_config_dir(dir: impl AsRef<Path>, pose: Option<&Pose>) -> Result<Self, SimError> {
         let dir = dir.as_ref();
-        let platform =
-            PlatformConfig::load(dir.join("geometry.toml")).map_err(ConfigError::from)?;
-        let hydraulics =
-            hydraulic_model::load_params(dir.join("hydraulics.toml")).map_err(ConfigError::from)?;
+        let platform = PlatformConfig::load(dir.join("geometry.toml"))?;
+        let hydraulics = hydraulic_model::load_params(dir.join("hydraulics.toml"))?;
         let config = PlantConfig::load(dir.join("plant.toml"))?;
         let home = platform.geometry.home();
         let plant =

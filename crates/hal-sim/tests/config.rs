@@ -5,7 +5,8 @@
 mod common;
 
 use common::CONFIGS;
-use hal_sim::{ConfigError, HallForceSource, PlantConfig, substeps};
+use config_diag::ErrorKind;
+use hal_sim::{HallForceSource, PlantConfig, substeps};
 
 fn text() -> String {
     std::fs::read_to_string(format!("{CONFIGS}/plant.toml")).unwrap()
@@ -36,16 +37,10 @@ fn shipped_plant_toml() {
 fn bad_values_name_key_and_line() {
     let t = text().replace("noise_rms_v = 0.001", "noise_rms_v = -0.001");
     let e = PlantConfig::from_toml_str(&t, "p.toml").unwrap_err();
-    match &e {
-        ConfigError::Invalid {
-            file, line, key, ..
-        } => {
-            assert_eq!(file, "p.toml");
-            assert_eq!(key, "lvdt.noise_rms_v");
-            assert_eq!(*line, line_of(&t, "noise_rms_v"));
-        }
-        other => panic!("{other:?}"),
-    }
+    assert_eq!(e.kind, ErrorKind::Invalid, "{e:?}");
+    assert_eq!(e.file, "p.toml");
+    assert_eq!(e.key, "lvdt.noise_rms_v");
+    assert_eq!(e.line, Some(line_of(&t, "noise_rms_v")));
     let t = text().replace("control_period_s = 0.01", "control_period_s = 0.01005");
     let e = PlantConfig::from_toml_str(&t, "p.toml").unwrap_err();
     assert!(e.to_string().contains("integrator.control_period_s"), "{e}");
@@ -78,15 +73,14 @@ fn bad_values_name_key_and_line() {
         "leakage_scale = [1.0, 1.2, 0.8, 1.1, 0.9, 1.0]",
         "leakage_scale = [1.0, 1.2, 0.8, 1.1, 0.9]",
     );
-    match PlantConfig::from_toml_str(&t, "p.toml").unwrap_err() {
-        ConfigError::Parse { line, .. } => assert_eq!(line, line_of(&t, "leakage_scale")),
-        other => panic!("{other:?}"),
-    }
+    let e = PlantConfig::from_toml_str(&t, "p.toml").unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Parse, "{e:?}");
+    assert_eq!(e.line, Some(line_of(&t, "leakage_scale")));
     let t = text().replace("seed = 20050704", "seed = 20050704\nmystery = 1");
-    assert!(matches!(
-        PlantConfig::from_toml_str(&t, "p.toml").unwrap_err(),
-        ConfigError::Parse { .. }
-    ));
+    assert_eq!(
+        PlantConfig::from_toml_str(&t, "p.toml").unwrap_err().kind,
+        ErrorKind::Parse
+    );
 }
 
 #[test]

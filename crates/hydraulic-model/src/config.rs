@@ -7,50 +7,13 @@
 
 use std::path::Path;
 
+use config_diag::{Ctx, ErrorKind};
 use serde::Deserialize;
 use toml::Spanned;
 
 use crate::params::{ActuatorParams, Cylinder, EndStops, Friction, Oil, Supply, Valve};
 
-/// Why a hydraulics config was refused.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        /// The file.
-        file: String,
-        /// The OS error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The file is not valid TOML, or a key is missing, unknown or of the wrong type.
-    #[error("{file}:{line}:{column}: {message}")]
-    Parse {
-        /// The file.
-        file: String,
-        /// 1-based line (0 if unknown).
-        line: usize,
-        /// 1-based column (0 if unknown).
-        column: usize,
-        /// What the parser said.
-        message: String,
-    },
-    /// A key has a value that is not physically meaningful.
-    #[error("{file}:{line}: key `{key}` = {value}: {reason}")]
-    Invalid {
-        /// The file.
-        file: String,
-        /// 1-based line of the value.
-        line: usize,
-        /// The key, as `table.key`.
-        key: String,
-        /// The offending value.
-        value: f64,
-        /// Why it is refused.
-        reason: String,
-    },
-}
+pub use config_diag::ConfigError;
 
 type V = Spanned<f64>;
 
@@ -127,21 +90,7 @@ struct RawEndStops {
     damping_ramp_mm: V,
 }
 
-/// 1-based (line, column) of a byte offset.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let col = before
-        .rfind('\n')
-        .map_or(before.len(), |p| before.len() - p - 1)
-        + 1;
-    (line, col)
-}
-
-struct Checker<'a> {
-    file: &'a str,
-    text: &'a str,
-}
+struct Checker<'a>(Ctx<'a>);
 
 enum Rule {
     Positive,
@@ -150,14 +99,9 @@ enum Rule {
 }
 
 impl Checker<'_> {
-    fn invalid(&self, key: &str, v: &V, reason: impl Into<String>) -> ConfigError {
-        ConfigError::Invalid {
-            file: self.file.to_owned(),
-            line: line_col(self.text, v.span().start).0,
-            key: key.to_owned(),
-            value: *v.get_ref(),
-            reason: reason.into(),
-        }
+    fn invalid(&self, key: &str, v: &V, reason: &str) -> ConfigError {
+        self.0
+            .invalid(key, v, format!("value {}: {reason}", v.get_ref()))
     }
 
     fn get(&self, key: &str, v: &V, rule: Rule) -> Result<f64, ConfigError> {
@@ -179,16 +123,8 @@ const L_PER_MIN: f64 = 1.0e-3 / 60.0;
 /// Parse and validate hydraulics TOML text. `file` is only used in error
 /// messages (pass the path it came from).
 pub fn params_from_toml_str(text: &str, file: &str) -> Result<ActuatorParams, ConfigError> {
-    let raw: RawFile = toml::from_str(text).map_err(|e| {
-        let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
-        ConfigError::Parse {
-            file: file.to_owned(),
-            line,
-            column,
-            message: e.message().to_owned(),
-        }
-    })?;
-    let ck = Checker { file, text };
+    let ck = Checker(Ctx::new(file, text));
+    let raw: RawFile = ck.0.parse()?;
     use Rule::*;
 
     let c = &raw.cylinder;
@@ -372,11 +308,13 @@ pub fn params_from_toml_str(text: &str, file: &str) -> Result<ActuatorParams, Co
         end_stops,
     };
     // Every key was checked above; this catches anything a future field adds.
-    params.validate().map_err(|e| ConfigError::Parse {
-        file: file.to_owned(),
-        line: 0,
-        column: 0,
-        message: format!("derived parameter `{}` {}", e.key, e.reason),
+    params.validate().map_err(|e| {
+        ConfigError::new(
+            ErrorKind::Invalid,
+            file,
+            "",
+            format!("derived parameter `{}` {}", e.key, e.reason),
+        )
     })?;
     Ok(params)
 }
@@ -384,10 +322,6 @@ pub fn params_from_toml_str(text: &str, file: &str) -> Result<ActuatorParams, Co
 /// Read, parse and validate a hydraulics config file.
 pub fn load_params(path: impl AsRef<Path>) -> Result<ActuatorParams, ConfigError> {
     let path = path.as_ref();
-    let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        file: file.clone(),
-        source,
-    })?;
-    params_from_toml_str(&text, &file)
+    let text = config_diag::read_file(path)?;
+    params_from_toml_str(&text, &path.display().to_string())
 }

@@ -1,7 +1,8 @@
 //! `configs/hydraulics.toml`: the shipped file loads to the reference leg, and
 //! bad files are refused with file, key, line and reason.
 
-use hydraulic_model::{ActuatorParams, ConfigError, load_params, params_from_toml_str};
+use config_diag::ErrorKind;
+use hydraulic_model::{ActuatorParams, load_params, params_from_toml_str};
 
 const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/hydraulics.toml");
 
@@ -71,21 +72,11 @@ fn line_of(text: &str, needle: &str) -> usize {
 fn negative_value_names_key_and_line() {
     let text = shipped_text().replace("bore_mm = 32.0", "bore_mm = -32.0");
     let e = params_from_toml_str(&text, "h.toml").unwrap_err();
-    match &e {
-        ConfigError::Invalid {
-            file,
-            line,
-            key,
-            reason,
-            ..
-        } => {
-            assert_eq!(file, "h.toml");
-            assert_eq!(key, "cylinder.bore_mm");
-            assert_eq!(*line, line_of(&text, "bore_mm"));
-            assert!(reason.contains("greater than zero"));
-        }
-        other => panic!("wrong error {other:?}"),
-    }
+    assert_eq!(e.kind, ErrorKind::Invalid, "wrong error {e:?}");
+    assert_eq!(e.file, "h.toml");
+    assert_eq!(e.key, "cylinder.bore_mm");
+    assert_eq!(e.line, Some(line_of(&text, "bore_mm")));
+    assert!(e.reason.contains("greater than zero"));
     let msg = e.to_string();
     assert!(
         msg.starts_with("h.toml:") && msg.contains("cylinder.bore_mm"),
@@ -98,14 +89,14 @@ fn cross_checks() {
     let text = shipped_text().replace("rod_mm = 20.0", "rod_mm = 40.0");
     let e = params_from_toml_str(&text, "h.toml").unwrap_err();
     assert!(
-        matches!(&e, ConfigError::Invalid { key, .. } if key == "cylinder.rod_mm"),
+        e.kind == ErrorKind::Invalid && e.key == "cylinder.rod_mm",
         "{e}"
     );
 
     let text = shipped_text().replace("return_pressure_bar = 2.0", "return_pressure_bar = 150.0");
     let e = params_from_toml_str(&text, "h.toml").unwrap_err();
     assert!(
-        matches!(&e, ConfigError::Invalid { key, .. } if key == "supply.return_pressure_bar"),
+        e.kind == ErrorKind::Invalid && e.key == "supply.return_pressure_bar",
         "{e}"
     );
 
@@ -115,14 +106,16 @@ fn cross_checks() {
     );
     let e = params_from_toml_str(&text, "h.toml").unwrap_err();
     assert!(
-        matches!(&e, ConfigError::Invalid { key, .. } if key == "valve.discharge_coefficient"),
+        e.kind == ErrorKind::Invalid && e.key == "valve.discharge_coefficient",
         "{e}"
     );
 
     let text = shipped_text().replace("bulk_modulus_bar = 7000.0", "bulk_modulus_bar = nan");
     let e = params_from_toml_str(&text, "h.toml").unwrap_err();
     assert!(
-        matches!(&e, ConfigError::Invalid { key, reason, .. } if key == "oil.bulk_modulus_bar" && reason.contains("finite")),
+        e.kind == ErrorKind::Invalid
+            && e.key == "oil.bulk_modulus_bar"
+            && e.reason.contains("finite"),
         "{e}"
     );
 }
@@ -132,28 +125,24 @@ fn missing_unknown_and_malformed_keys() {
     let text = shipped_text().replace("stroke_mm = 600.0", "");
     let e = params_from_toml_str(&text, "h.toml").unwrap_err();
     assert!(
-        matches!(&e, ConfigError::Parse { message, .. } if message.contains("stroke_mm")),
+        e.kind == ErrorKind::Parse && e.reason.contains("stroke_mm"),
         "{e}"
     );
 
     let text = shipped_text().replace("stroke_mm = 600.0", "stroke_m = 0.6");
     let e = params_from_toml_str(&text, "h.toml").unwrap_err();
-    match &e {
-        ConfigError::Parse { line, message, .. } => {
-            assert!(message.contains("stroke_m"), "{message}");
-            assert_eq!(*line, line_of(&text, "stroke_m"));
-        }
-        other => panic!("{other:?}"),
-    }
+    assert_eq!(e.kind, ErrorKind::Parse, "{e:?}");
+    assert!(e.reason.contains("stroke_m"), "{}", e.reason);
+    assert_eq!(e.line, Some(line_of(&text, "stroke_m")));
 
     let text = shipped_text().replace("coulomb_n = 50.0", "coulomb_n = \"fifty\"");
     let e = params_from_toml_str(&text, "h.toml").unwrap_err();
     assert!(
-        matches!(&e, ConfigError::Parse { line, .. } if *line == line_of(&text, "coulomb_n")),
+        e.kind == ErrorKind::Parse && e.line == Some(line_of(&text, "coulomb_n")),
         "{e}"
     );
 
     let e = load_params("/nonexistent/hydraulics.toml").unwrap_err();
-    assert!(matches!(e, ConfigError::Io { .. }));
+    assert!(matches!(e.kind, ErrorKind::Io(_)), "{e:?}");
     assert!(e.to_string().contains("/nonexistent/hydraulics.toml"));
 }
