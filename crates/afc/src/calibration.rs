@@ -70,7 +70,8 @@ impl Calibration {
 #[cfg(feature = "std")]
 mod loader {
     use super::*;
-    use crate::config::{ConfigError, Ctx};
+    use crate::config::{ConfigError, Ctx, read_file};
+    use config_diag::ErrorKind;
     use serde::Deserialize;
     use std::path::Path;
     use std::string::String;
@@ -110,25 +111,22 @@ mod loader {
         /// the nominal file"), a malformed one with its line and key.
         pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
             let path = path.as_ref();
-            let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-                file: path.display().to_string(),
-                key: String::new(),
-                line: None,
-                reason: if e.kind() == std::io::ErrorKind::NotFound {
-                    "calibration file not found: run `afc-rig calibrate` on the rig, or \
-                     start from the nominal configs/calibration.toml"
-                        .into()
-                } else {
-                    format!("cannot read the calibration file: {e}")
-                },
+            let text = read_file(path).map_err(|mut e| {
+                if e.kind == ErrorKind::Io(std::io::ErrorKind::NotFound) {
+                    e.reason =
+                        "calibration file not found: run `afc-rig calibrate` on the rig, or \
+                                start from the nominal configs/calibration.toml"
+                            .into();
+                }
+                e
             })?;
             Self::from_toml_str(&text, &path.display().to_string())
         }
 
         /// Parse and validate calibration text; `file` names it in errors.
         pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
-            let ctx = Ctx { file, text };
-            let raw: RawFile = ctx.parse(text)?;
+            let ctx = Ctx::new(file, text);
+            let raw: RawFile = ctx.parse()?;
             if raw.created_utc.get_ref().trim().is_empty()
                 || !looks_like_rfc3339(raw.created_utc.get_ref())
             {
@@ -287,7 +285,7 @@ offset_a = [0, 0, 0, 0, 0, 0]
                         "offset_m = [1.30, 1.30, 1.30, 1.30, 1.30, 1.30]",
                         "offset_m = [1.3]",
                     ),
-                    "cal.toml:6: invalid length 1",
+                    "cal.toml:6:12: key `lvdt.offset_m`: invalid length 1",
                 ),
                 (
                     GOOD.replace("2026-12-12T00:00:00Z", "yesterday"),

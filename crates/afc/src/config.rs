@@ -11,71 +11,8 @@ use toml::Spanned;
 
 use crate::settings::*;
 
-/// A configuration file refused: which file, which key, on which line, and why.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{file}{}: {}{reason}", .line.map(|l| format!(":{l}")).unwrap_or_default(), if .key.is_empty() { String::new() } else { format!("key `{}`: ", .key) })]
-pub struct ConfigError {
-    /// The file (or the name given to a `from_toml_str`).
-    pub file: String,
-    /// Dotted key path, e.g. `adaptive.kd` (empty when the whole file is at fault).
-    pub key: String,
-    /// 1-based line of the offending value, when known.
-    pub line: Option<usize>,
-    /// What is wrong, in words a person can act on.
-    pub reason: String,
-}
-
-/// Builds errors that carry the file name and turn byte offsets into lines.
-pub(crate) struct Ctx<'a> {
-    pub(crate) file: &'a str,
-    pub(crate) text: &'a str,
-}
-
-impl Ctx<'_> {
-    pub(crate) fn err<T>(
-        &self,
-        key: &str,
-        span: Option<core::ops::Range<usize>>,
-        reason: impl ToString,
-    ) -> Result<T, ConfigError> {
-        Err(ConfigError {
-            file: self.file.to_string(),
-            key: key.to_string(),
-            line: span.map(|s| line_of(self.text, s.start)),
-            reason: reason.to_string(),
-        })
-    }
-
-    pub(crate) fn parse<T: serde::de::DeserializeOwned>(
-        &self,
-        text: &str,
-    ) -> Result<T, ConfigError> {
-        toml::from_str(text).map_err(|e| ConfigError {
-            file: self.file.to_string(),
-            key: String::new(),
-            line: e.span().map(|s| line_of(self.text, s.start)),
-            reason: e.message().trim().to_string(),
-        })
-    }
-}
-
-pub(crate) fn line_of(text: &str, offset: usize) -> usize {
-    text.as_bytes()
-        .iter()
-        .take(offset)
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
-}
-
-pub(crate) fn read_file(path: &Path, what: &str) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|e| ConfigError {
-        file: path.display().to_string(),
-        key: String::new(),
-        line: None,
-        reason: format!("cannot read the {what}: {e}"),
-    })
-}
+pub use config_diag::ConfigError;
+pub(crate) use config_diag::{Ctx, read_file};
 
 type F = Spanned<f64>;
 
@@ -158,7 +95,15 @@ struct RawModelError {
     flow_gain_sign: F,
 }
 
-impl Ctx<'_> {
+/// The value checks `controller.toml` needs, on the shared [`Ctx`].
+trait Checks {
+    fn positive(&self, key: &str, v: &F) -> Result<f64, ConfigError>;
+    fn non_negative(&self, key: &str, v: &F) -> Result<f64, ConfigError>;
+    fn sign(&self, key: &str, v: &F) -> Result<f64, ConfigError>;
+    fn range(&self, key: &str, v: &Spanned<[f64; 2]>) -> Result<(f64, f64), ConfigError>;
+}
+
+impl Checks for Ctx<'_> {
     fn positive(&self, key: &str, v: &F) -> Result<f64, ConfigError> {
         let x = *v.get_ref();
         if x.is_finite() && x > 0.0 {
@@ -205,14 +150,14 @@ impl ControllerSettings {
     /// Load and validate `configs/controller.toml` (or any path).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let text = read_file(path, "controller config")?;
+        let text = read_file(path)?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
     /// Parse and validate controller settings; `file` names the text in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let c = Ctx { file, text };
-        let raw: RawFile = c.parse(text)?;
+        let c = Ctx::new(file, text);
+        let raw: RawFile = c.parse()?;
 
         let force_source = match raw.force_source.get_ref().as_str() {
             "hall" => ForceSource::Hall,

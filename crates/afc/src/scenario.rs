@@ -106,14 +106,14 @@ impl Scenario {
     /// Load and validate a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let text = read_file(path, "scenario file")?;
+        let text = read_file(path)?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
     /// Parse and validate scenario text; `file` names it in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let c = Ctx { file, text };
-        let raw: RawFile = c.parse(text)?;
+        let c = Ctx::new(file, text);
+        let raw: RawFile = c.parse()?;
         let period_s = *raw.period_s.get_ref();
         if !(period_s.is_finite() && period_s > 0.0 && period_s <= 0.1) {
             return c.err(

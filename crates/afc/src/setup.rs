@@ -21,12 +21,10 @@ use crate::types::{ControlError, ControlOutput, ControllerKind, Estimate, Refere
 /// Why the controllers could not be built from the configs.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
-    /// `controller.toml`, `calibration.toml` or a scenario.
+    /// `controller.toml`, `calibration.toml`, a scenario, `geometry.toml` or
+    /// `hydraulics.toml` (all report through `config-diag`).
     #[error(transparent)]
     Config(#[from] ConfigError),
-    /// `geometry.toml` or `hydraulics.toml` (both report through `config-diag`).
-    #[error(transparent)]
-    Geometry(#[from] stewart_kin::ConfigError),
     /// `fuzzy_tuner.toml`.
     #[error(transparent)]
     Fuzzy(#[from] fuzzy::ConfigError),
