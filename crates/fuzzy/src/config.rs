@@ -93,12 +93,7 @@ pub(crate) struct Source<'a> {
 
 impl Source<'_> {
     pub(crate) fn line_of(&self, offset: usize) -> usize {
-        let end = offset.min(self.text.len());
-        self.text.as_bytes()[..end]
-            .iter()
-            .filter(|b| **b == b'\n')
-            .count()
-            + 1
+        config_diag::line_of(self.text, offset)
     }
 
     pub(crate) fn error(
@@ -987,11 +982,11 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
 }
 
 fn read(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|e| ConfigError {
-        file: path.display().to_string(),
+    config_diag::read_file(path).map_err(|e| ConfigError {
+        file: e.file,
         line: None,
         kind: ConfigErrorKind::Io,
-        message: format!("cannot read: {e}"),
+        message: e.reason,
     })
 }
 
