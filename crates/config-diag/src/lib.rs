@@ -148,10 +148,10 @@ pub fn key_at(text: &str, offset: usize) -> String {
                 .trim()
                 .to_string();
             key.clear();
-        } else if !trimmed.starts_with('#') {
-            if let Some((k, _)) = trimmed.split_once('=') {
-                key = k.trim().to_string();
-            }
+        } else if !trimmed.starts_with('#')
+            && let Some((k, _)) = trimmed.split_once('=')
+        {
+            key = k.trim().to_string();
         }
         if offset < end {
             break;

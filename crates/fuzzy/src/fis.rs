@@ -384,14 +384,14 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
         }
 
         let get = |key: &str| system.iter().find(|(k, _, _)| k == key);
-        if let Some((_, ty, line)) = get("Type") {
-            if ty != "sugeno" {
-                return Err(src.error(
-                    Some(*line),
-                    K::Unsupported,
-                    format!("Type='{ty}': only Takagi-Sugeno ('sugeno') systems are supported"),
-                ));
-            }
+        if let Some((_, ty, line)) = get("Type")
+            && ty != "sugeno"
+        {
+            return Err(src.error(
+                Some(*line),
+                K::Unsupported,
+                format!("Type='{ty}': only Takagi-Sugeno ('sugeno') systems are supported"),
+            ));
         }
         let conjunction = match get("AndMethod") {
             None => Conjunction::Product,

@@ -323,7 +323,7 @@ impl SimRig {
                 Some(SensorFault::Spike {
                     amplitude,
                     every_ticks,
-                }) if tick % u64::from(every_ticks.max(1)) == 0 => x += amplitude,
+                }) if tick.is_multiple_of(u64::from(every_ticks.max(1))) => x += amplitude,
                 Some(SensorFault::Offset(o)) => x += o,
                 _ => {}
             }
