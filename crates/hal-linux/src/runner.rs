@@ -703,6 +703,16 @@ fn sense<S: LegSensors, C: Controller + ?Sized>(
             error: ControlError::ForwardKinematics { residual_m, .. },
             ..
         }) => Err(FaultReason::FkResidual { residual_m, max_m }),
+        // The legs fit no pose: report the best fit's residual where the
+        // forward kinematics has one (an impossible leg pair has none).
+        Err(LoopError::Control {
+            error:
+                ControlError::NoPose {
+                    cause: stewart_kin::FkError::NoPose { residual_m, .. },
+                    ..
+                },
+            ..
+        }) => Err(FaultReason::FkResidual { residual_m, max_m }),
         Err(LoopError::Control { .. }) => Err(FaultReason::FkResidual {
             residual_m: f64::INFINITY,
             max_m,
