@@ -392,6 +392,25 @@ pub struct Engine<
     constant_y: [[f64; NT]; NO],
     /// Whether any consequent is linear.
     has_linear: bool,
+    /// Dense-grid fast path (see [`Grid`]), rebuilt by every builder call.
+    grid: Grid<NR>,
+}
+
+/// Dense rule grid for three-input, one-output, product, constant-consequent
+/// systems whose rules all mention every input (the tuner's 5 x 3 x 3 shape).
+///
+/// Cell `(i, j, k)` (index `(i n_1 + j) n_2 + k`) holds the summed weights
+/// `w` and weighted values `wy` of the rules on terms `(i, j, k)` (zero where
+/// no rule is). Then (24) and (23) factor:
+/// `sum(w y) = sum_i mu_0i sum_jk (mu_1j mu_2k) wy_ijk`, the same for `sum(w)`,
+/// a fixed number of multiply-adds with no data-dependent branch. The terms
+/// are the rule sums of the general path in another order (equal to rounding).
+#[derive(Clone, Debug)]
+struct Grid<const NR: usize> {
+    enabled: bool,
+    n: [usize; 3],
+    w: [f64; NR],
+    wy: [f64; NR],
 }
 
 impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const NW: usize>
@@ -424,7 +443,142 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             compiled: [[Compiled::ZERO; NT]; NI],
             constant_y: [[0.0; NT]; NO],
             has_linear: false,
+            grid: Grid {
+                enabled: false,
+                n: [0; 3],
+                w: [0.0; NR],
+                wy: [0.0; NR],
+            },
         })
+    }
+
+    /// Recomputes the dense-grid fast path after a builder change.
+    fn rebuild_grid(&mut self) {
+        let g = &mut self.grid;
+        g.enabled = false;
+        g.w = [0.0; NR];
+        g.wy = [0.0; NR];
+        let n = [0usize, 1, 2].map(|i| self.inputs.get(i).map_or(0, |v| v.n_terms));
+        g.n = n;
+        let [n0, n1, n2] = n;
+        let shape_ok = self.conjunction == Conjunction::Product
+            && !self.has_linear
+            && self.n_inputs == 3
+            && self.n_outputs == 1
+            && n0 * n1 * n2 <= NR;
+        if !shape_ok {
+            return;
+        }
+        // Every input: piecewise-linear terms in order of support, at most two
+        // adjacent ones active anywhere (supports of terms t and t + 2 apart).
+        for var in self.inputs.iter().take(3) {
+            if var.n_terms < 2 {
+                return;
+            }
+            let mut supports = [(0.0f64, 0.0f64); NT];
+            for (s, m) in supports.iter_mut().zip(var.terms.iter().take(var.n_terms)) {
+                *s = match *m {
+                    Membership::Trapezoid { a, d, .. } => (a, d),
+                    Membership::Triangle { a, c, .. } => (a, c),
+                    _ => return,
+                };
+            }
+            let supports = supports.get(..var.n_terms).unwrap_or(&[]);
+            let ordered = supports
+                .windows(2)
+                .all(|p| matches!(p, [s, t] if s.0 <= t.0 && s.1 <= t.1));
+            // A vertical edge reaches 1e-300 beyond its corner: keep a margin.
+            let apart = supports
+                .windows(3)
+                .all(|p| matches!(p, [s, _, u] if u.0 - s.1 > 1e-200));
+            if !(ordered && apart) {
+                return;
+            }
+        }
+        let Some(y) = self.constant_y.first() else {
+            return;
+        };
+        for rule in self.rules.iter().take(self.n_rules) {
+            let (Some(&i), Some(&j), Some(&k)) = (
+                rule.antecedent.first(),
+                rule.antecedent.get(1),
+                rule.antecedent.get(2),
+            ) else {
+                return;
+            };
+            if i == NONE || j == NONE || k == NONE {
+                return;
+            }
+            let Some(c) = rule.consequent.first() else {
+                return;
+            };
+            // A rule without a conclusion contributes nothing.
+            let Some(&y_c) = y.get(usize::from(*c)) else {
+                continue;
+            };
+            let cell = (usize::from(i) * n1 + usize::from(j)) * n2 + usize::from(k);
+            if let (Some(w), Some(wy)) = (g.w.get_mut(cell), g.wy.get_mut(cell)) {
+                *w += rule.weight;
+                *wy += rule.weight * y_c;
+            } else {
+                return;
+            }
+        }
+        g.enabled = true;
+    }
+
+    /// Memberships of input `i`'s terms at `v` into `mu_i`, and the base term
+    /// `b` such that every active term is `b` or `b + 1` (grid path only).
+    #[inline(always)]
+    fn grid_input(&self, i: usize, v: f64, mu_i: &mut [f64; NT]) -> usize {
+        let n = self.grid.n.get(i).copied().unwrap_or(0);
+        let mut lo = n;
+        if let Some(compiled_i) = self.compiled.get(i) {
+            for (term, m) in compiled_i.iter().zip(mu_i.iter_mut()).take(n) {
+                *m = term.degree(v);
+            }
+            // Leading inactive terms, counted without a branch.
+            let mut all_zero = 1usize;
+            lo = 0;
+            for m in mu_i.iter().take(n) {
+                all_zero &= usize::from(*m <= 0.0);
+                lo += all_zero;
+            }
+        }
+        lo.min(n.saturating_sub(2))
+    }
+
+    /// `(sum(w y), sum(w))` on the dense grid: the 2 x 2 x 2 cells around the
+    /// base terms `b` (every other cell has a zero membership factor).
+    #[inline(always)]
+    fn grid_sums(&self, mu: &[[f64; NT]; 3], b: [usize; 3]) -> (f64, f64) {
+        let g = &self.grid;
+        let [_, n1, n2] = g.n;
+        let [mu0, mu1, mu2] = mu;
+        let m = |mu_i: &[f64; NT], t: usize| mu_i.get(t).copied().unwrap_or(0.0);
+        let mut num = 0.0;
+        let mut den = 0.0;
+        for di in 0..2 {
+            let i = b[0] + di;
+            let m0 = m(mu0, i);
+            let mut n_i = 0.0;
+            let mut d_i = 0.0;
+            for dj in 0..2 {
+                let j = b[1] + dj;
+                let m1 = m(mu1, j);
+                let row = (i * n1 + j) * n2 + b[2];
+                let m20 = m(mu2, b[2]);
+                let m21 = m(mu2, b[2] + 1);
+                let (w0, wy0) = (g.w.get(row), g.wy.get(row));
+                let (w1, wy1) = (g.w.get(row + 1), g.wy.get(row + 1));
+                let c = |x: Option<&f64>| x.copied().unwrap_or(0.0);
+                n_i += m1 * (m20 * c(wy0) + m21 * c(wy1));
+                d_i += m1 * (m20 * c(w0) + m21 * c(w1));
+            }
+            num += m0 * n_i;
+            den += m0 * d_i;
+        }
+        (num, den)
     }
 
     /// The system's name.
@@ -506,6 +660,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             set_bit(dont_care, r);
         }
         self.n_inputs += 1;
+        self.rebuild_grid();
         Ok(index)
     }
 
@@ -553,6 +708,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             *slot = Compiled::new(&membership);
         }
         var.n_terms += 1;
+        self.rebuild_grid();
         Ok(index)
     }
 
@@ -591,6 +747,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             ..OutputVariable::UNUSED
         };
         self.n_outputs += 1;
+        self.rebuild_grid();
         Ok(index)
     }
 
@@ -651,6 +808,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             OutputTerm::Linear { .. } => self.has_linear = true,
         }
         var.n_terms += 1;
+        self.rebuild_grid();
         Ok(index)
     }
 
@@ -733,6 +891,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
         }
         set_bit(&mut self.present, index);
         self.n_rules += 1;
+        self.rebuild_grid();
         Ok(index)
     }
 
@@ -759,6 +918,32 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
                 got: outputs.len(),
             });
         }
+        if self.grid.enabled {
+            let mut mu = [[0.0f64; NT]; 3];
+            let mut base = [0usize; 3];
+            for (i, ((var, &raw), (mu_i, b))) in self
+                .inputs
+                .iter()
+                .zip(inputs)
+                .zip(mu.iter_mut().zip(base.iter_mut()))
+                .enumerate()
+            {
+                *b = self.grid_input(i, var.accept(raw)?, mu_i);
+            }
+            let (n, d) = self.grid_sums(&mu, base);
+            if let (Some(out), Some(var)) = (outputs.first_mut(), self.outputs.first()) {
+                *out = if d > 0.0 {
+                    match self.defuzzifier {
+                        Defuzzifier::WeightedAverage => n / d,
+                        Defuzzifier::WeightedSum => n,
+                    }
+                } else {
+                    var.default
+                };
+            }
+            return Ok(());
+        }
+
         // Memberships once per input; the active rule set is the AND over inputs
         // of (rules not mentioning the input | rules on a term with mu > 0).
         let mut x = [0.0f64; NI];
