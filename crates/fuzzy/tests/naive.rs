@@ -3,6 +3,7 @@
 
 mod common;
 use common::*;
+use fuzzy::{Conjunction, Defuzzifier, Membership};
 
 #[test]
 fn random_systems_match_naive_evaluator() {
@@ -113,4 +114,102 @@ fn wrong_lengths_are_errors() {
             got: 2
         })
     ));
+}
+
+/// Random systems of the tuner's shape (three inputs, product, one output of
+/// constants, every rule on all three inputs), whose terms are trapezoids with
+/// at most two adjacent ones active, so the engine's dense-grid path is taken:
+/// random term counts, vertical edges, open shoulders, missing and duplicated
+/// rules, random weights, both defuzzifiers.
+#[test]
+fn grid_shaped_systems_match_naive_evaluator() {
+    let mut rng = Rng::new(0x6A1D_5EED);
+    let mut checked = 0usize;
+    for _ in 0..200 {
+        let mut inputs = Vec::new();
+        for _ in 0..3 {
+            let n = 2 + rng.below(5);
+            let mut q: Vec<f64> = (0..2 * n).map(|_| rng.range(-1.2, 1.2)).collect();
+            q.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let terms: Vec<Membership> = (0..n)
+                .map(|t| {
+                    let (mut a, b, c, mut d) = (
+                        if t == 0 { q[0] } else { q[2 * t - 1] },
+                        q[2 * t],
+                        q[2 * t + 1],
+                        if t + 1 == n {
+                            q[2 * t + 1]
+                        } else {
+                            q[2 * t + 2]
+                        },
+                    );
+                    let mut b = if rng.below(5) == 0 { a } else { b };
+                    let mut c = if rng.below(5) == 0 { d } else { c };
+                    if t == 0 && rng.below(2) == 0 {
+                        a = f64::NEG_INFINITY;
+                        b = f64::NEG_INFINITY;
+                    }
+                    if t + 1 == n && rng.below(2) == 0 {
+                        c = f64::INFINITY;
+                        d = f64::INFINITY;
+                    }
+                    Membership::Trapezoid { a, b, c, d }
+                })
+                .collect();
+            inputs.push((-1.0, 1.0, rng.below(4) != 0, terms));
+        }
+        let outputs = vec![(
+            0.0,
+            1.0,
+            rng.range(0.0, 1.0),
+            (0..3)
+                .map(|_| (vec![0.0; 3], rng.range(-2.0, 2.0)))
+                .collect(),
+        )];
+        let mut rules = Vec::new();
+        for i in 0..inputs[0].3.len() {
+            for j in 0..inputs[1].3.len() {
+                for k in 0..inputs[2].3.len() {
+                    for _ in 0..[0, 1, 1, 1, 2][rng.below(5)] {
+                        let cons = Some(rng.below(3));
+                        let weight = if rng.below(2) == 0 { 1.0 } else { rng.unit() };
+                        rules.push((vec![Some(i), Some(j), Some(k)], vec![cons], weight));
+                    }
+                }
+            }
+        }
+        if rules.is_empty() {
+            continue;
+        }
+        let desc = Desc {
+            conjunction: Conjunction::Product,
+            defuzzifier: if rng.below(3) == 0 {
+                Defuzzifier::WeightedSum
+            } else {
+                Defuzzifier::WeightedAverage
+            },
+            inputs,
+            outputs,
+            rules,
+        };
+        let engine = build(&desc);
+        for _ in 0..200 {
+            let x = random_inputs(&mut rng, &desc);
+            let expected = naive_eval(&desc, &x);
+            let got = engine.evaluate_one(&x);
+            match expected {
+                None => assert!(got.is_err(), "engine accepted {x:?}"),
+                Some(want) => {
+                    let got = got.unwrap_or_else(|e| panic!("engine refused {x:?}: {e}"));
+                    assert!(
+                        close(got, want[0], 1e-12),
+                        "engine {got} vs naive {} at {x:?}\n{desc:?}",
+                        want[0]
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 20_000, "checked {checked}");
 }
