@@ -69,6 +69,9 @@ pub struct ErrorWindow {
     len: usize,
     head: usize,
     sum: [f64; 3],
+    /// `1 / len` (0 while empty), updated when `len` changes, so a mean is
+    /// three multiplications.
+    inv_len: f64,
 }
 
 impl ErrorWindow {
@@ -85,6 +88,7 @@ impl ErrorWindow {
             len: 0,
             head: 0,
             sum: [0.0; 3],
+            inv_len: 0.0,
         })
     }
 
@@ -108,6 +112,7 @@ impl ErrorWindow {
         self.len = 0;
         self.head = 0;
         self.sum = [0.0; 3];
+        self.inv_len = 0.0;
     }
 
     /// Pushes `[e_pos, e_vel, e_torque]`, dropping the oldest sample once full.
@@ -127,11 +132,18 @@ impl ErrorWindow {
                 });
             }
         }
+        self.push_finite(sample);
+        Ok(())
+    }
+
+    /// [`ErrorWindow::push`] for a sample already checked finite.
+    #[inline]
+    fn push_finite(&mut self, sample: [f64; 3]) {
         let n = self.n;
         let Some(slot) = self.samples.get_mut(self.head) else {
             // Unreachable by construction (head < n <= capacity); stay defined.
             self.clear();
-            return Ok(());
+            return;
         };
         if self.len == n {
             for (s, old) in self.sum.iter_mut().zip(slot.iter()) {
@@ -139,6 +151,7 @@ impl ErrorWindow {
             }
         } else {
             self.len += 1;
+            self.inv_len = 1.0 / self.len as f64;
         }
         *slot = sample;
         for (s, new) in self.sum.iter_mut().zip(sample.iter()) {
@@ -156,7 +169,6 @@ impl ErrorWindow {
             }
             self.sum = sum;
         }
-        Ok(())
     }
 
     /// The means `[e_q, e_qdot, e_tau]` of (8)-(10) over the samples held (all
@@ -165,7 +177,7 @@ impl ErrorWindow {
         if self.len == 0 {
             return None;
         }
-        let inv = 1.0 / self.len as f64;
+        let inv = self.inv_len;
         Some([self.sum[0] * inv, self.sum[1] * inv, self.sum[2] * inv])
     }
 }
@@ -425,8 +437,14 @@ impl SixLegTuner {
                 }
             }
         }
-        for (leg, window) in self.windows.iter_mut().enumerate() {
-            window.push([e_pos_m[leg], e_vel_m_per_s[leg], e_torque_n[leg]])?;
+        for (((window, &p), &v), &t) in self
+            .windows
+            .iter_mut()
+            .zip(e_pos_m)
+            .zip(e_vel_m_per_s)
+            .zip(e_torque_n)
+        {
+            window.push_finite([p, v, t]);
         }
         Ok(())
     }
