@@ -393,7 +393,7 @@ pub struct Engine<
     /// Whether any consequent is linear.
     has_linear: bool,
     /// Dense-grid fast path (see [`Grid`]), rebuilt by every builder call.
-    grid: Grid<NR>,
+    grid: Grid<NT, NR>,
 }
 
 /// Dense rule grid for three-input, one-output, product, constant-consequent
@@ -406,9 +406,11 @@ pub struct Engine<
 /// a fixed number of multiply-adds with no data-dependent branch. The terms
 /// are the rule sums of the general path in another order (equal to rounding).
 #[derive(Clone, Debug)]
-struct Grid<const NR: usize> {
+struct Grid<const NT: usize, const NR: usize> {
     enabled: bool,
     n: [usize; 3],
+    /// The inputs' terms as `[a, ra, rb, d, fd, fb]` of [`Compiled::Linear`].
+    lin: [[[f64; 6]; NT]; 3],
     w: [f64; NR],
     wy: [f64; NR],
 }
@@ -446,6 +448,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             grid: Grid {
                 enabled: false,
                 n: [0; 3],
+                lin: [[[0.0; 6]; NT]; 3],
                 w: [0.0; NR],
                 wy: [0.0; NR],
             },
@@ -495,6 +498,21 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
                 return;
             }
         }
+        for (lin_i, compiled_i) in g.lin.iter_mut().zip(self.compiled.iter()) {
+            for (l, c) in lin_i.iter_mut().zip(compiled_i.iter()) {
+                *l = match *c {
+                    Compiled::Linear {
+                        a,
+                        ra,
+                        rb,
+                        d,
+                        fd,
+                        fb,
+                    } => [a, ra, rb, d, fd, fb],
+                    _ => return,
+                };
+            }
+        }
         let Some(y) = self.constant_y.first() else {
             return;
         };
@@ -532,14 +550,16 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
     #[inline(always)]
     fn grid_input(&self, i: usize, v: f64, mu_i: &mut [f64; NT]) -> usize {
         let n = self.grid.n.get(i).copied().unwrap_or(0);
-        let mut lo = n;
-        if let Some(compiled_i) = self.compiled.get(i) {
-            for (term, m) in compiled_i.iter().zip(mu_i.iter_mut()).take(n) {
-                *m = term.degree(v);
+        let mut lo = 0;
+        if let Some(lin_i) = self.grid.lin.get(i) {
+            for (&[a, ra, rb, d, fd, fb], m) in lin_i.iter().zip(mu_i.iter_mut()).take(n) {
+                // The formula of `Compiled::degree`, without the dispatch.
+                let rise = (v - a) * ra + rb;
+                let fall = (d - v) * fd + fb;
+                *m = rise.min(fall).clamp(0.0, 1.0);
             }
             // Leading inactive terms, counted without a branch.
             let mut all_zero = 1usize;
-            lo = 0;
             for m in mu_i.iter().take(n) {
                 all_zero &= usize::from(*m <= 0.0);
                 lo += all_zero;
