@@ -362,7 +362,11 @@ impl Compiled {
 ///
 /// Evaluation computes each input's memberships once, forms the set of rules
 /// whose premises are all non-zero with a bitmask per term (so only active
-/// rules are visited), and combines them with (24) and (23).
+/// rules are visited), and combines them with (24) and (23). Systems of the
+/// tuner's shape (three inputs, product, one output of constants, every rule
+/// on all three inputs, trapezoids/triangles with at most two adjacent terms
+/// active anywhere) take a branch-free path instead that sums the 2 x 2 x 2
+/// rule cells around the active terms (same result up to addition order).
 #[derive(Clone, Debug)]
 pub struct Engine<
     const NI: usize,
