@@ -1006,6 +1006,16 @@ pub fn load_tuner_toml(
     Ok((engine, settings))
 }
 
+/// A tuner that the engine refuses to build from a loaded system.
+fn tuner_shape_error(file: &str, e: impl core::fmt::Display) -> ConfigError {
+    ConfigError {
+        file: file.to_string(),
+        line: None,
+        kind: ConfigErrorKind::TunerShape,
+        message: e.to_string(),
+    }
+}
+
 impl Tuner {
     /// A one-leg tuner from TOML text (`configs/fuzzy_tuner.toml`'s format).
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
@@ -1014,12 +1024,7 @@ impl Tuner {
     /// As [`Tuner::from_toml_str`], naming the file `file` in errors.
     pub fn from_toml_named(text: &str, file: &str) -> Result<Self, ConfigError> {
         let (engine, settings) = load_tuner_toml(text, file)?;
-        Tuner::new(engine, settings).map_err(|e| ConfigError {
-            file: file.to_string(),
-            line: None,
-            kind: ConfigErrorKind::TunerShape,
-            message: e.to_string(),
-        })
+        Tuner::new(engine, settings).map_err(|e| tuner_shape_error(file, e))
     }
     /// A one-leg tuner from a TOML file.
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
@@ -1036,12 +1041,7 @@ impl SixLegTuner {
     /// As [`SixLegTuner::from_toml_str`], naming the file `file` in errors.
     pub fn from_toml_named(text: &str, file: &str) -> Result<Self, ConfigError> {
         let (engine, settings) = load_tuner_toml(text, file)?;
-        SixLegTuner::new(engine, settings).map_err(|e| ConfigError {
-            file: file.to_string(),
-            line: None,
-            kind: ConfigErrorKind::TunerShape,
-            message: e.to_string(),
-        })
+        SixLegTuner::new(engine, settings).map_err(|e| tuner_shape_error(file, e))
     }
     /// A six-leg tuner from a TOML file.
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
