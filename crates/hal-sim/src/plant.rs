@@ -886,6 +886,12 @@ impl Plant {
         &self.supply_lost
     }
 
+    /// The pressure at each leg's valve P port now, Pa: the supply pressure,
+    /// or the return pressure on a leg that has lost its supply.
+    pub fn supply_pressures_pa(&self) -> [f64; LEGS] {
+        self.supply.map(|s| s.supply_pa)
+    }
+
     /// Integrator step, s.
     pub fn step_s(&self) -> f64 {
         self.step_s

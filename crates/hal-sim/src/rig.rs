@@ -111,11 +111,13 @@ pub struct SimRig {
     lvdt: [SensorChannel; LEGS],
     hall: [SensorChannel; LEGS],
     pressure: [(f64, f64); LEGS],
+    supply: [f64; LEGS],
     lvdt_alpha: f64,
     hall_alpha: f64,
     rng_lvdt: ChaCha8Rng,
     rng_hall: ChaCha8Rng,
     rng_pressure: ChaCha8Rng,
+    rng_supply: ChaCha8Rng,
     heartbeats: u64,
     last_plant_error: Option<PlantError>,
 }
@@ -146,9 +148,11 @@ impl SimRig {
             lvdt: [SensorChannel::default(); LEGS],
             hall: [SensorChannel::default(); LEGS],
             pressure: [(0.0, 0.0); LEGS],
+            supply: [0.0; LEGS],
             rng_lvdt: ChaCha8Rng::seed_from_u64(seed ^ 0x4C56_4454_0000_0001),
             rng_hall: ChaCha8Rng::seed_from_u64(seed ^ 0x4841_4C4C_0000_0002),
             rng_pressure: ChaCha8Rng::seed_from_u64(seed ^ 0x5052_4553_0000_0003),
+            rng_supply: ChaCha8Rng::seed_from_u64(seed ^ 0x5355_5050_0000_0004),
             heartbeats: 0,
             last_plant_error: None,
         };
@@ -279,7 +283,11 @@ impl SimRig {
                 leg,
             });
         }
+        let before = self.plant.supply_pressures_pa()[leg];
         self.plant.set_supply_lost(leg, lost);
+        // A transducer at the P port sees the drop at once: move the latched
+        // reading with it (same noise sample, so the streams stay aligned).
+        self.supply[leg] += self.plant.supply_pressures_pa()[leg] - before;
         Ok(())
     }
 
@@ -348,6 +356,11 @@ impl SimRig {
             let n2 = sd * gaussian(&mut self.rng_pressure);
             self.pressure[i] = (l.p1_pa + n1, l.p2_pa + n2);
         }
+        // Supply transducers at the P ports: the same noise, their own stream.
+        let ps = self.plant.supply_pressures_pa();
+        for (s, p) in self.supply.iter_mut().zip(ps) {
+            *s = p + sd * gaussian(&mut self.rng_supply);
+        }
     }
 
     fn read(
@@ -384,6 +397,14 @@ impl LegSensors for SimRig {
     /// True chamber pressures plus transducer noise, latched at the tick.
     fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
         *out = self.pressure;
+        Ok(())
+    }
+
+    /// The pressure at each valve's P port (supply, or return once the leg's
+    /// supply is lost) plus transducer noise, latched at the tick. The
+    /// transducer is taken as fast against the control period.
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        *out = self.supply;
         Ok(())
     }
 }

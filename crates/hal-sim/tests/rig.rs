@@ -331,6 +331,35 @@ fn lost_supply_leg_cannot_push() {
 }
 
 #[test]
+fn supply_transducers_read_the_p_port_and_see_a_loss_at_once() {
+    let mut r = rig();
+    let sup = hydraulic_model::load_params(format!("{CONFIGS}/hydraulics.toml"))
+        .unwrap()
+        .supply;
+    let mut p = [0.0; LEGS];
+    r.read_supply_pressures_pa(&mut p).unwrap();
+    for v in p {
+        // plant.toml: 0.05 bar rms noise; 1 bar is 20 sigma.
+        assert!(
+            (v - sup.supply_pa).abs() < 1e5,
+            "{v} Pa vs {}",
+            sup.supply_pa
+        );
+    }
+    r.set_supply_lost(4, true).unwrap();
+    // No period has passed: the latched reading already shows the loss.
+    r.read_supply_pressures_pa(&mut p).unwrap();
+    assert!((p[4] - sup.return_pa).abs() < 1e5, "{} Pa", p[4]);
+    assert!((p[3] - sup.supply_pa).abs() < 1e5);
+    r.wait_next_period().unwrap();
+    r.read_supply_pressures_pa(&mut p).unwrap();
+    assert!((p[4] - sup.return_pa).abs() < 1e5, "{} Pa", p[4]);
+    r.set_supply_lost(4, false).unwrap();
+    r.read_supply_pressures_pa(&mut p).unwrap();
+    assert!((p[4] - sup.supply_pa).abs() < 1e5, "{} Pa", p[4]);
+}
+
+#[test]
 fn a_diverging_plant_is_stopped_and_reported() {
     let mut r = rig();
     let mut st = *r.plant().state();

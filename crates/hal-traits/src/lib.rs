@@ -60,6 +60,9 @@ pub enum ChannelKind {
     Lvdt,
     /// Hall current sensor on the valve driver (amperes).
     Hall,
+    /// Supply pressure transducer at a valve's P port (pascals), on rigs
+    /// that have one.
+    Supply,
     /// Valve command output (volts).
     Valve,
     /// Valve-enable / interlock output.
@@ -75,6 +78,7 @@ impl core::fmt::Display for ChannelKind {
         f.write_str(match self {
             ChannelKind::Lvdt => "LVDT",
             ChannelKind::Hall => "Hall",
+            ChannelKind::Supply => "supply pressure",
             ChannelKind::Valve => "valve",
             ChannelKind::Enable => "valve enable",
             ChannelKind::Heartbeat => "heartbeat",
@@ -274,6 +278,16 @@ pub trait LegSensors {
     fn read_chamber_pressures_pa(&mut self, _out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
         Err(HalError::Read {
             channel: Channel::global(ChannelKind::Hall),
+            fault: FaultKind::Unsupported,
+        })
+    }
+
+    /// Read the supply pressure at each leg's valve P port, pascals (gauge),
+    /// for rigs with supply transducers. Several legs may share one
+    /// transducer (a manifold). The default says the backend has none.
+    fn read_supply_pressures_pa(&mut self, _out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        Err(HalError::Read {
+            channel: Channel::global(ChannelKind::Supply),
             fault: FaultKind::Unsupported,
         })
     }
