@@ -10,7 +10,9 @@ use hal_traits::{LEGS, LegSensors, ValveCommand, ValveOutputs};
 use std::hint::black_box;
 
 fn supervisor(c: &mut Criterion) {
-    let mut s = Supervisor::new(tests_support::limits(), 0.001);
+    let mut limits = tests_support::limits();
+    limits.supply_range_pa = Some([70e5, 160e5]);
+    let mut s = Supervisor::new(limits, 0.001);
     let mut k = 0u64;
     c.bench_function("supervisor_check", |b| {
         b.iter(|| {
@@ -19,6 +21,7 @@ fn supervisor(c: &mut Criterion) {
             let mut o = Observation::at_rest(1.3 + 0.1 * (3.0 * t).sin());
             o.lvdt_v[0] += 1e-6 * (k % 7) as f64;
             o.desired_length_m = Some(o.leg_length_m);
+            o.supply_pa = Some([100e5 + (k % 5) as f64; LEGS]);
             o.tick.index = k;
             black_box(s.check(black_box(&o)).is_ok())
         })

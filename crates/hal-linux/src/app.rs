@@ -58,6 +58,9 @@ impl LegSensors for HwRig {
     fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
         self.io.read_chamber_pressures_pa(out)
     }
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.io.read_supply_pressures_pa(out)
+    }
 }
 impl ValveOutputs for HwRig {
     fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
@@ -554,6 +557,9 @@ impl LegSensors for PacedSim {
     fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
         self.sim.read_hall_a(out)
     }
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.sim.read_supply_pressures_pa(out)
+    }
 }
 impl ValveOutputs for PacedSim {
     fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
@@ -603,6 +609,12 @@ impl LegSensors for SharedPaced {
     }
     fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
         self.inner.lock().map_err(|_| poisoned())?.read_hall_a(out)
+    }
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.inner
+            .lock()
+            .map_err(|_| poisoned())?
+            .read_supply_pressures_pa(out)
     }
 }
 impl ValveOutputs for SharedPaced {
@@ -840,6 +852,7 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
                     desired_length_m: None,
                     last_command_v: [0.0; LEGS],
                     fk_residual_m: None,
+                    supply_pa: r.supply_pa,
                 })
             });
         if let Err(reason) = res {

@@ -195,6 +195,7 @@ impl<R: Rig> Mover<'_, R> {
             desired_length_m: Some(self.setpoint),
             last_command_v: *self.active.last_command().volts(),
             fk_residual_m: None,
+            supply_pa: self.readings.supply_pa,
         };
         self.sup.check(&obs)?;
         let mut u = [0.0; LEGS];

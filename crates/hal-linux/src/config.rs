@@ -298,6 +298,11 @@ pub struct SupervisorLimits {
     pub park_tolerance_m: f64,
     /// Give up ramping and cut the valves after this long, s.
     pub park_timeout_s: f64,
+    /// Plausible supply pressure at each P port, `[min, max]` Pa: below, the
+    /// leg's supply is lost; above, the transducer or the relief valve has
+    /// failed. `None`: the rig has no supply transducers
+    /// (`[supply_pressure].range_bar`).
+    pub supply_range_pa: Option<[f64; 2]>,
 }
 
 /// Where `afc-rig calibrate` gets the known leg lengths from.
@@ -376,6 +381,39 @@ struct RigToml {
     realtime: RealtimeConfig,
     supervisor: SupervisorToml,
     calibration: CalibrationToml,
+    #[serde(default)]
+    supply_pressure: Option<SupplyPressureToml>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SupplyPressureToml {
+    channels: Vec<ChannelRef>,
+    bar_per_v: f64,
+    #[serde(default)]
+    zero_v: f64,
+    range_bar: [f64; 2],
+}
+
+/// `[supply_pressure]`: a pressure transducer at each valve's P port. Optional:
+/// a rig without them finds a lost supply only through its effects on the
+/// motion (docs/rig.md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SupplyPressureConfig {
+    /// One input per leg, leg 1 first. Legs fed by one manifold may share a
+    /// transducer (the same channel repeated).
+    pub channels: [ChannelRef; LEGS],
+    /// Transducer sensitivity, Pa per volt.
+    pub pa_per_v: f64,
+    /// Transducer output at zero gauge pressure, V.
+    pub zero_v: f64,
+}
+
+impl SupplyPressureConfig {
+    /// Gauge pressure, Pa, from the transducer's output volts.
+    pub fn pressure_pa(&self, volts: f64) -> f64 {
+        (volts - self.zero_v) * self.pa_per_v
+    }
 }
 
 /// A checked `rig.toml`.
@@ -399,6 +437,8 @@ pub struct RigConfig {
     pub supervisor: SupervisorLimits,
     /// Calibration settings.
     pub calibration: CalibrationSettings,
+    /// Supply pressure transducers, if the rig has them.
+    pub supply_pressure: Option<SupplyPressureConfig>,
 }
 
 impl RigConfig {
@@ -603,7 +643,15 @@ impl RigConfig {
             return Err(ck.invalid("realtime.priority", "SCHED_FIFO priorities are 1..=99"));
         }
 
-        let supervisor = check_supervisor(&ck, &raw.supervisor)?;
+        let mut supervisor = check_supervisor(&ck, &raw.supervisor)?;
+        let supply_pressure = match &raw.supply_pressure {
+            Some(sp) => {
+                let (cfg, range) = check_supply(&ck, &raw, sp)?;
+                supervisor.supply_range_pa = Some(range);
+                Some(cfg)
+            }
+            None => None,
+        };
 
         let c = &raw.calibration;
         let pos = |key: &str, v: f64| -> Result<f64, ConfigError> {
@@ -692,6 +740,7 @@ impl RigConfig {
             realtime: rt,
             supervisor,
             calibration,
+            supply_pressure,
         })
     }
 }
@@ -759,7 +808,119 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
         park_speed_m_per_s: pos("supervisor.park_speed_m_per_s", s.park_speed_m_per_s)?,
         park_tolerance_m: pos("supervisor.park_tolerance_mm", s.park_tolerance_mm)? * 1e-3,
         park_timeout_s: pos("supervisor.park_timeout_s", s.park_timeout_s)?,
+        supply_range_pa: None,
     })
+}
+
+/// `[supply_pressure]`, checked against the backend's devices and the legs'
+/// inputs.
+fn check_supply(
+    ck: &Checker<'_>,
+    raw: &RigToml,
+    sp: &SupplyPressureToml,
+) -> Result<(SupplyPressureConfig, [f64; 2]), ConfigError> {
+    if sp.channels.len() != LEGS {
+        return Err(ck.invalid(
+            "supply_pressure.channels",
+            format!(
+                "one channel per leg, {LEGS} in all (repeat a channel for legs sharing a transducer); found {}",
+                sp.channels.len()
+            ),
+        ));
+    }
+    for (i, c) in sp.channels.iter().enumerate() {
+        let key = format!("supply_pressure.channels[{i}]");
+        match raw.backend {
+            Backend::Iio => {
+                if !raw
+                    .iio
+                    .as_ref()
+                    .is_some_and(|d| d.devices.contains_key(&c.device))
+                {
+                    return Err(ck.invalid(
+                        &format!("{key}.device"),
+                        format!("leg {}: no device `{}` in [iio.devices]", i + 1, c.device),
+                    ));
+                }
+            }
+            Backend::Spi => {
+                let dev = raw.spi.as_ref().and_then(|s| s.devices.get(&c.device));
+                match dev {
+                    None => {
+                        return Err(ck.invalid(
+                            &format!("{key}.device"),
+                            format!("leg {}: no device `{}` in [spi.devices]", i + 1, c.device),
+                        ));
+                    }
+                    Some(d) if !d.is_adc() => {
+                        return Err(ck.invalid(
+                            &format!("{key}.device"),
+                            format!(
+                                "leg {}: a pressure transducer needs an ADC (ads8688), `{}` is not one",
+                                i + 1,
+                                c.device
+                            ),
+                        ));
+                    }
+                    Some(d) if c.channel >= d.channels() => {
+                        return Err(ck.invalid(
+                            &format!("{key}.channel"),
+                            format!(
+                                "leg {}: `{}` has channels 0..{}, not {}",
+                                i + 1,
+                                c.device,
+                                d.channels() - 1,
+                                c.channel
+                            ),
+                        ));
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
+        for (j, leg) in raw.legs.iter().enumerate() {
+            for (what, other) in [("lvdt", &leg.lvdt), ("hall", &leg.hall)] {
+                if other == c {
+                    return Err(ck.invalid(
+                        &format!("{key}.channel"),
+                        format!(
+                            "leg {}'s supply transducer uses {} channel {}, already leg {}'s {what}",
+                            i + 1,
+                            c.device,
+                            c.channel,
+                            j + 1
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    if !(sp.bar_per_v.is_finite() && sp.bar_per_v != 0.0) {
+        return Err(ck.invalid("supply_pressure.bar_per_v", "must be finite and non-zero"));
+    }
+    if !sp.zero_v.is_finite() {
+        return Err(ck.invalid("supply_pressure.zero_v", "must be finite"));
+    }
+    let r = sp.range_bar;
+    if !(r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[0] < r[1]) {
+        return Err(ck.invalid(
+            "supply_pressure.range_bar",
+            format!("needs [min, max] with 0 < min < max, got {r:?}"),
+        ));
+    }
+    let channels: [ChannelRef; LEGS] = sp
+        .channels
+        .clone()
+        .try_into()
+        .map_err(|_| ck.invalid("supply_pressure.channels", "expected six channels"))?;
+    Ok((
+        SupplyPressureConfig {
+            channels,
+            pa_per_v: sp.bar_per_v * 1e5,
+            zero_v: sp.zero_v,
+        },
+        [r[0] * 1e5, r[1] * 1e5],
+    ))
 }
 
 #[cfg(test)]

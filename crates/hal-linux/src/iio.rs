@@ -369,6 +369,7 @@ pub struct IioRig {
     hall: [IioInput; LEGS],
     hall_v_per_a: [f64; LEGS],
     valves: [IioOutput; LEGS],
+    supply: Option<([IioInput; LEGS], crate::config::SupplyPressureConfig)>,
     enable: Box<dyn DigitalOutput>,
     heartbeat: Option<Box<dyn DigitalOutput>>,
     beat: bool,
@@ -443,11 +444,26 @@ impl IioRig {
             Ok(a) => a,
             Err(_) => unreachable!("six legs are pushed above"),
         };
+        let supply = match &cfg.supply_pressure {
+            Some(sp) => {
+                let mut inputs = Vec::with_capacity(LEGS);
+                for (i, c) in sp.channels.iter().enumerate() {
+                    inputs.push(IioInput::open(
+                        &dev(&c.device)?,
+                        c.channel,
+                        Channel::leg(ChannelKind::Supply, i),
+                    )?);
+                }
+                Some((arr(inputs), sp.clone()))
+            }
+            None => None,
+        };
         let mut rig = IioRig {
             lvdt: arr(lvdt),
             hall: arr(hall),
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
             valves,
+            supply,
             enable,
             heartbeat,
             beat: false,
@@ -480,6 +496,19 @@ impl LegSensors for IioRig {
             .zip(self.hall_v_per_a.iter())
         {
             *o = ch.read_mv()? * 1e-3 / k;
+        }
+        Ok(())
+    }
+
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        let Some((inputs, sp)) = &self.supply else {
+            return Err(HalError::Read {
+                channel: Channel::global(ChannelKind::Supply),
+                fault: FaultKind::Unsupported,
+            });
+        };
+        for (o, ch) in out.iter_mut().zip(inputs.iter()) {
+            *o = sp.pressure_pa(ch.read_mv()? * 1e-3);
         }
         Ok(())
     }
@@ -536,6 +565,13 @@ mod tests {
                 fs::write(d.join(format!("in_voltage{n}_raw")), "32768\n").unwrap();
             }
         }
+        // Supply transducers on a unipolar 0..10.24 V ADS8688.
+        let d = mk("iio:device4", "ads8688", "supply");
+        fs::write(d.join("in_voltage_scale"), "0.156250000\n").unwrap();
+        fs::write(d.join("in_voltage_offset"), "0\n").unwrap();
+        for n in 0..8 {
+            fs::write(d.join(format!("in_voltage{n}_raw")), "25600\n").unwrap();
+        }
         for (dev, label) in [("iio:device2", "valves"), ("iio:device3", "valves2")] {
             let d = mk(dev, "ad5755", label);
             for n in 0..4 {
@@ -591,6 +627,34 @@ mod tests {
         rig.read_hall_a(&mut v).unwrap();
         // hall_v_per_a = 1: -10.24 V -> -10.24 A.
         assert!((v[3] + 10.24).abs() < 1e-12, "{v:?}");
+        // Supply: 25600 codes x 0.15625 mV = 4 V = 100 bar at 25 bar/V; leg 5
+        // (channel 4) reads 640 codes = 0.1 V = 2.5 bar.
+        fs::write(d.path().join("iio:device4/in_voltage4_raw"), "640\n").unwrap();
+        rig.read_supply_pressures_pa(&mut v).unwrap();
+        for (i, p) in v.iter().enumerate() {
+            let want = if i == 4 { 2.5e5 } else { 100e5 };
+            assert!((p - want).abs() < 1e-6, "{v:?}");
+        }
+    }
+
+    #[test]
+    fn without_supply_transducers_the_backend_says_so() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        let mut cfg = config(d.path());
+        cfg.supply_pressure = None;
+        let mut rig = IioRig::open_with_lines(&cfg, Box::new(MockLine::default()), None).unwrap();
+        let mut v = [0.0; LEGS];
+        assert!(matches!(
+            rig.read_supply_pressures_pa(&mut v),
+            Err(HalError::Read {
+                fault: FaultKind::Unsupported,
+                ..
+            })
+        ));
+        assert_eq!(crate::lifecycle::read_supply(&mut rig).unwrap(), None);
+        let (mut rig, _, _) = open(d.path());
+        assert!(crate::lifecycle::read_supply(&mut rig).unwrap().is_some());
     }
 
     #[test]
@@ -730,7 +794,7 @@ mod tests {
             e.contains("dac_valves_2") && e.contains("label = \"valves2\""),
             "{e}"
         );
-        // Two ADS8688: the name is ambiguous.
+        // Three ADS8688: the name is ambiguous.
         let e = find_device(
             d.path(),
             "adc",
@@ -742,7 +806,7 @@ mod tests {
         )
         .unwrap_err()
         .to_string();
-        assert!(e.contains("matches 2 devices"), "{e}");
+        assert!(e.contains("matches 3 devices"), "{e}");
     }
 
     #[test]

@@ -48,7 +48,9 @@
 //! assert!(!log.lock().unwrap().enabled);
 //! ```
 
-use hal_traits::{HalError, LEGS, LegSensors, Rig, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_traits::{
+    FaultKind, HalError, LEGS, LegSensors, Rig, Tick, TimeBase, ValveCommand, ValveOutputs,
+};
 
 use crate::supervisor::FaultReason;
 
@@ -98,11 +100,31 @@ pub struct Readings {
     pub lvdt_v: [f64; LEGS],
     /// Hall currents, A.
     pub hall_a: [f64; LEGS],
+    /// Supply pressures at the valves' P ports, Pa (`None`: the rig has no
+    /// supply transducers).
+    pub supply_pa: Option<[f64; LEGS]>,
 }
 
 fn read<R: LegSensors>(rig: &mut R, out: &mut Readings) -> Result<(), HalError> {
     rig.read_lvdt_v(&mut out.lvdt_v)?;
-    rig.read_hall_a(&mut out.hall_a)
+    rig.read_hall_a(&mut out.hall_a)?;
+    out.supply_pa = read_supply(rig)?;
+    Ok(())
+}
+
+/// The supply pressures if the rig has transducers (`None` when the backend
+/// says it has none: [`FaultKind::Unsupported`]); any other failure is an error.
+/// The supervisor refuses a `None` when its config lists transducers.
+pub fn read_supply<R: LegSensors + ?Sized>(rig: &mut R) -> Result<Option<[f64; LEGS]>, HalError> {
+    let mut p = [0.0; LEGS];
+    match rig.read_supply_pressures_pa(&mut p) {
+        Ok(()) => Ok(Some(p)),
+        Err(HalError::Read {
+            fault: FaultKind::Unsupported,
+            ..
+        }) => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 macro_rules! sensing {
@@ -158,6 +180,9 @@ impl<R: Rig> LegSensors for Sensors<'_, R> {
     }
     fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
         self.rig.read_chamber_pressures_pa(out)
+    }
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.rig.read_supply_pressures_pa(out)
     }
 }
 
@@ -317,6 +342,9 @@ impl<R: Rig> LegSensors for ActiveRig<'_, R> {
     }
     fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
         self.active.rig.read_chamber_pressures_pa(out)
+    }
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.active.rig.read_supply_pressures_pa(out)
     }
 }
 

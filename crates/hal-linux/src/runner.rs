@@ -36,7 +36,7 @@ use afc::{
 use hal_traits::{FaultKind, HalError, LEGS, LegSensors, Rig, Tick, ValveCommand};
 use stewart_kin::{Geometry, Pose, Vector6};
 
-use crate::lifecycle::{Active, Fault, Inactive, StateName};
+use crate::lifecycle::{Active, Fault, Inactive, StateName, read_supply};
 use crate::supervisor::{FaultReason, Observation, StopKind, Supervisor};
 
 /// A smooth pose ramp (C1 smoothstep in pose coordinates) from `from` to `to`
@@ -278,9 +278,15 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             tick.t_s,
         )
         .and_then(|fk| {
-            parts
-                .supervisor
-                .check(&observation(&tick, cycle.sensed(), None, &[0.0; LEGS], fk))?;
+            let supply = read_supply(&mut inactive.sensors()).map_err(FaultReason::Hardware)?;
+            parts.supervisor.check(&observation(
+                &tick,
+                cycle.sensed(),
+                None,
+                &[0.0; LEGS],
+                fk,
+                supply,
+            ))?;
             Ok(fk)
         });
         let fk = match r {
@@ -400,6 +406,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 .map_err(|_| FaultReason::Software("scenario reference"))
         };
         let checked = sensed.and_then(|fk| {
+            let supply = read_supply(&mut active.rig()).map_err(FaultReason::Hardware)?;
             ref_result?;
             let desired: [f64; LEGS] = reference.leg_length_m.into();
             parts.supervisor.check(&observation(
@@ -408,6 +415,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 Some(desired),
                 active.last_command().volts(),
                 fk,
+                supply,
             ))?;
             Ok(fk)
         });
@@ -780,6 +788,7 @@ fn observation(
     desired: Option<[f64; LEGS]>,
     last_command: &[f64; LEGS],
     fk: f64,
+    supply_pa: Option<[f64; LEGS]>,
 ) -> Observation {
     Observation {
         tick: *tick,
@@ -790,6 +799,7 @@ fn observation(
         desired_length_m: desired,
         last_command_v: *last_command,
         fk_residual_m: if fk.is_nan() { None } else { Some(fk) },
+        supply_pa,
     }
 }
 

@@ -205,6 +205,8 @@ pub struct SimServer {
     lvdt_files: Vec<File>,
     hall_files: Vec<File>,
     hall_v_per_a: [f64; LEGS],
+    supply_files: Vec<File>,
+    supply: Option<crate::config::SupplyPressureConfig>,
     ref_files: Vec<File>,
     ref_m_per_v: f64,
     ref_offset_m: f64,
@@ -334,6 +336,18 @@ impl SimServer {
                 .ok_or_else(|| ServeError::Config(format!("no device `{}`", c.device)))?;
             ref_files.push(open_rw(d.join(format!("in_voltage{}_raw", c.channel)))?);
         }
+        // Supply transducers: one file per leg; legs sharing a channel get
+        // the same file (the served value is then the last leg's).
+        let mut supply_files = Vec::new();
+        if let Some(sp) = &cfg.supply_pressure {
+            for c in &sp.channels {
+                let d = dirs
+                    .get(&c.device)
+                    .cloned()
+                    .ok_or_else(|| ServeError::Config(format!("no device `{}`", c.device)))?;
+                supply_files.push(open_rw(d.join(format!("in_voltage{}_raw", c.channel)))?);
+            }
+        }
         let ref_m_per_v = cfg.calibration.reference_m_per_v;
         let ref_offset_m = cfg.calibration.reference_offset_m;
         let gpio_file = |l: &GpioLine| -> Result<PathBuf, ServeError> {
@@ -362,6 +376,8 @@ impl SimServer {
             lvdt_files,
             hall_files,
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
+            supply_files,
+            supply: cfg.supply_pressure.clone(),
             ref_files,
             ref_m_per_v,
             ref_offset_m,
@@ -413,6 +429,19 @@ impl SimServer {
                 f64::NAN
             };
             write_code(&self.hall_files[leg], h * 1e3)?;
+        }
+        if let Some(sp) = &self.supply {
+            let mut p = [0.0; LEGS];
+            let ok = self.sim.read_supply_pressures_pa(&mut p).is_ok();
+            for (f, pa) in self.supply_files.iter().zip(p) {
+                // The transducer's output volts for this pressure.
+                let v = if ok {
+                    pa / sp.pa_per_v + sp.zero_v
+                } else {
+                    f64::NAN
+                };
+                write_code(f, v * 1e3)?;
+            }
         }
         let truth = self.sim.plant().legs().lengths_m;
         for (f, y) in self.ref_files.iter().zip(truth.iter()) {

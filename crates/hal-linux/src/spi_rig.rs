@@ -52,6 +52,8 @@ pub struct SpiRig<S> {
     dacs: Vec<ad5754::Ad5754<S>>,
     lvdt_plan: Vec<ReadPlan>,
     hall_plan: Vec<ReadPlan>,
+    supply_plan: Vec<ReadPlan>,
+    supply: Option<config::SupplyPressureConfig>,
     valve_map: [(usize, ad5754::Channel); LEGS],
     hall_v_per_a: [f64; LEGS],
     enable: Box<dyn DigitalOutput>,
@@ -98,11 +100,16 @@ where
         let mut dac_names: Vec<String> = Vec::new();
         let mut adcs = Vec::new();
         let mut dacs = Vec::new();
+        let supply_channels: &[config::ChannelRef] = match &cfg.supply_pressure {
+            Some(sp) => &sp.channels,
+            None => &[],
+        };
         // Only the devices some leg uses are brought up.
         let used = |name: &str| {
             cfg.legs
                 .iter()
                 .any(|l| l.lvdt.device == name || l.hall.device == name || l.valve.device == name)
+                || supply_channels.iter().any(|c| c.device == name)
         };
         for (name, d) in &spi.devices {
             if !used(name) {
@@ -120,7 +127,7 @@ where
                     let mut adc = ads8688::Ads8688::with_reference(bus, *vref_v);
                     let range: ads8688::Range = (*range).into();
                     for (i, l) in cfg.legs.iter().enumerate() {
-                        for c in [&l.lvdt, &l.hall] {
+                        for c in [&l.lvdt, &l.hall].into_iter().chain(supply_channels.get(i)) {
                             if c.device == *name {
                                 adc.set_range(c.channel as u8, range).map_err(|e| {
                                     SpiSetupError::Device {
@@ -157,10 +164,13 @@ where
         let plan = |kind: ChannelKind| -> Vec<ReadPlan> {
             let mut plans: Vec<ReadPlan> = Vec::new();
             for (leg, l) in cfg.legs.iter().enumerate() {
-                let c = if kind == ChannelKind::Lvdt {
-                    &l.lvdt
-                } else {
-                    &l.hall
+                let c = match kind {
+                    ChannelKind::Lvdt => &l.lvdt,
+                    ChannelKind::Supply => match supply_channels.get(leg) {
+                        Some(c) => c,
+                        None => continue,
+                    },
+                    _ => &l.hall,
                 };
                 let Some(adc) = index(&adc_names, &c.device) else {
                     continue;
@@ -186,6 +196,7 @@ where
         };
         let lvdt_plan = plan(ChannelKind::Lvdt);
         let hall_plan = plan(ChannelKind::Hall);
+        let supply_plan = plan(ChannelKind::Supply);
         let mut valve_map = [(0usize, ad5754::Channel::A); LEGS];
         for (leg, l) in cfg.legs.iter().enumerate() {
             let dac = index(&dac_names, &l.valve.device).ok_or_else(|| SpiSetupError::Device {
@@ -205,6 +216,8 @@ where
             dacs,
             lvdt_plan,
             hall_plan,
+            supply_plan,
+            supply: cfg.supply_pressure.clone(),
             valve_map,
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
             enable,
@@ -219,10 +232,10 @@ where
     }
 
     fn read_kind(&mut self, kind: ChannelKind, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        let plans = if kind == ChannelKind::Lvdt {
-            &mut self.lvdt_plan
-        } else {
-            &mut self.hall_plan
+        let plans = match kind {
+            ChannelKind::Lvdt => &mut self.lvdt_plan,
+            ChannelKind::Supply => &mut self.supply_plan,
+            _ => &mut self.hall_plan,
         };
         for p in plans.iter_mut() {
             let first_leg = p.legs.first().copied().unwrap_or(0);
@@ -241,10 +254,12 @@ where
             for ((&leg, &ch), &code) in p.legs.iter().zip(p.channels.iter()).zip(p.codes.iter()) {
                 let v = adc.raw_to_volts(ch, code);
                 if let Some(o) = out.get_mut(leg) {
-                    *o = if kind == ChannelKind::Hall {
-                        v / self.hall_v_per_a.get(leg).copied().unwrap_or(1.0)
-                    } else {
-                        v
+                    *o = match (kind, &self.supply) {
+                        (ChannelKind::Hall, _) => {
+                            v / self.hall_v_per_a.get(leg).copied().unwrap_or(1.0)
+                        }
+                        (ChannelKind::Supply, Some(sp)) => sp.pressure_pa(v),
+                        _ => v,
                     };
                 }
             }
@@ -263,6 +278,15 @@ where
     }
     fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
         self.read_kind(ChannelKind::Hall, out)
+    }
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        if self.supply.is_none() {
+            return Err(HalError::Read {
+                channel: Channel::global(ChannelKind::Supply),
+                fault: FaultKind::Unsupported,
+            });
+        }
+        self.read_kind(ChannelKind::Supply, out)
     }
 }
 
@@ -415,9 +439,31 @@ mod tests {
     }
     /// Range setup of channels 0..5 to +-10.24 V, echo correct.
     fn adc_setup() -> Vec<T<u8>> {
+        adc_setup_range(0x00)
+    }
+    /// Range setup of channels 0..5 to range code `r`, echo correct.
+    fn adc_setup_range(r: u8) -> Vec<T<u8>> {
         (0..6u8)
-            .flat_map(|ch| tx(&[(&[(0x05 + ch) << 1 | 1, 0x00, 0x00], &[0, 0, 0x00])]))
+            .flat_map(|ch| tx(&[(&[(0x05 + ch) << 1 | 1, r, 0x00], &[0, 0, r])]))
             .collect()
+    }
+    /// One pipelined burst of channels 0..5 giving `codes` (one frame late).
+    fn burst(codes: [u16; 6]) -> Vec<T<u8>> {
+        let mut v = Vec::new();
+        for k in 0..=6usize {
+            let cmd = if k < 6 {
+                (0xC000u16 + 0x400 * k as u16).to_be_bytes()
+            } else {
+                [0, 0]
+            };
+            let res = if k == 0 {
+                [0, 0]
+            } else {
+                codes[k - 1].to_be_bytes()
+            };
+            v.extend(tx(&[(&[cmd[0], cmd[1], 0, 0], &[0, 0, res[0], res[1]])]));
+        }
+        v
     }
     fn dac_init() -> Vec<T<u8>> {
         let mut s = Vec::new();
@@ -437,25 +483,12 @@ mod tests {
     fn reads_and_writes_through_the_drivers() {
         let mut lvdt = adc_setup();
         // One pipelined burst of channels 0..5: results one frame late.
-        let codes: [u16; 6] = [0x8000, 0xC000, 0x4000, 0x0000, 0xFFFF, 0x8001];
-        let mut frames: Vec<(Vec<u8>, Vec<u8>)> = Vec::new();
-        for k in 0..=6usize {
-            let cmd = if k < 6 {
-                (0xC000u16 + 0x400 * k as u16).to_be_bytes()
-            } else {
-                [0, 0]
-            };
-            let res = if k == 0 {
-                [0, 0]
-            } else {
-                codes[k - 1].to_be_bytes()
-            };
-            frames.push((vec![cmd[0], cmd[1], 0, 0], vec![0, 0, res[0], res[1]]));
-        }
-        for (t, r) in &frames {
-            lvdt.extend(tx(&[(t, r)]));
-        }
+        lvdt.extend(burst([0x8000, 0xC000, 0x4000, 0x0000, 0xFFFF, 0x8001]));
         let hall = adc_setup();
+        // Supply transducers on 0..10.24 V (range code 0x05): 25600 codes
+        // are 4.000 V = 100 bar at 25 bar/V; 1024 codes 0.16 V = 4 bar.
+        let mut supply = adc_setup_range(0x05);
+        supply.extend(burst([25600, 25600, 25600, 25600, 1024, 0]));
         let mut dac1 = dac_init();
         // Legs 1..4 on dac_valves A..D: +10, -10, +5, 0 V (two's complement), LOAD.
         for (ch, code) in [(0u8, 0x7FFFu16), (1, 0x8000), (2, 0x4000), (3, 0x0000)] {
@@ -473,6 +506,7 @@ mod tests {
         let devices = vec![
             ("adc_lvdt".to_string(), Mock::new(&lvdt)),
             ("adc_hall".to_string(), Mock::new(&hall)),
+            ("adc_supply".to_string(), Mock::new(&supply)),
             ("dac_valves".to_string(), Mock::new(&dac1)),
             ("dac_valves_2".to_string(), Mock::new(&dac2)),
         ];
@@ -492,6 +526,12 @@ mod tests {
         let expect = [0.0, 5.12, -5.12, -10.24, 10.24 - lsb, lsb];
         for (a, b) in v.iter().zip(expect.iter()) {
             assert!((a - b).abs() < 1e-12, "{v:?}");
+        }
+        let mut p = [0.0; LEGS];
+        rig.read_supply_pressures_pa(&mut p).unwrap();
+        let expect = [100e5, 100e5, 100e5, 100e5, 4e5, 0.0];
+        for (a, b) in p.iter().zip(expect.iter()) {
+            assert!((a - b).abs() < 1e-6, "{p:?}");
         }
         rig.write_valves(&ValveCommand::new([10.0, -10.0, 5.0, 0.0, -2.5, 0.0]).unwrap())
             .unwrap();

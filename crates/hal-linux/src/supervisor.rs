@@ -10,6 +10,7 @@
 //! | hardware | a read or write of a channel failed | hold |
 //! | NaN | an LVDT or Hall reading is not finite | hold |
 //! | range | a raw LVDT voltage or Hall current is outside its plausible band | hold |
+//! | supply pressure | a valve's P-port pressure is below `[supply_pressure].range_bar` (supply lost) or above it (transducer or relief fault); only on rigs with supply transducers | hold |
 //! | rate of change | a leg length moved more than `max_leg_speed * T + noise` in one period | hold |
 //! | stuck | an LVDT gives the identical value `stuck_identical_samples` times running, or stays inside its noise band for `stuck_window_s` while its valve is commanded harder than `stuck_min_command_v` | hold |
 //! | force | `|F|` from the Hall channel exceeds `force_max_n` | hold |
@@ -37,7 +38,7 @@
 //! assert!(matches!(sup.check(&obs), Err(FaultReason::NotFinite { leg: 2, .. })));
 //! ```
 
-use hal_traits::{ChannelKind, HalError, LEGS, Tick};
+use hal_traits::{Channel, ChannelKind, FaultKind, HalError, LEGS, Tick};
 
 use crate::config::SupervisorLimits;
 
@@ -78,6 +79,21 @@ pub enum FaultReason {
         min: f64,
         /// Band maximum.
         max: f64,
+    },
+    /// A valve's supply pressure is outside its plausible band: below it the
+    /// leg has lost its supply (it can no longer be steered; at null its
+    /// trapped oil still holds it), above it the transducer or the relief
+    /// valve has failed.
+    #[error("leg {} supply pressure {:.1} bar is {} {:.1} bar{}", leg + 1, pressure_pa * 1e-5, if *lost { "below" } else { "above" }, limit_pa * 1e-5, if *lost { ": supply lost" } else { ": transducer or relief valve fault" })]
+    SupplyPressure {
+        /// The leg.
+        leg: usize,
+        /// The reading, Pa.
+        pressure_pa: f64,
+        /// The bound it crossed, Pa.
+        limit_pa: f64,
+        /// Below the band (true) or above it.
+        lost: bool,
     },
     /// A leg length jumped faster than the leg can move.
     #[error("leg {} length changed by {:.2} mm in one period (at most {:.2} mm possible)", leg + 1, delta_m * 1e3, max_m * 1e3)]
@@ -194,6 +210,8 @@ pub struct Observation {
     pub last_command_v: [f64; LEGS],
     /// Forward-kinematics residual, m (None: not computed; infinite: failed).
     pub fk_residual_m: Option<f64>,
+    /// Supply pressure at each valve's P port, Pa (None: no transducers).
+    pub supply_pa: Option<[f64; LEGS]>,
 }
 
 impl Observation {
@@ -209,6 +227,7 @@ impl Observation {
             desired_length_m: None,
             last_command_v: [0.0; LEGS],
             fk_residual_m: None,
+            supply_pa: None,
         }
     }
 }
@@ -309,6 +328,33 @@ impl Supervisor {
                     min: l.hall_range_a[0],
                     max: l.hall_range_a[1],
                 });
+            }
+        }
+        if l.supply_range_pa.is_some() && o.supply_pa.is_none() {
+            // The config lists transducers but the backend gave no reading.
+            return Err(FaultReason::Hardware(HalError::Read {
+                channel: Channel::global(ChannelKind::Supply),
+                fault: FaultKind::Missing,
+            }));
+        }
+        if let Some(p) = o.supply_pa {
+            for (leg, &pa) in p.iter().enumerate() {
+                if !pa.is_finite() {
+                    return Err(FaultReason::NotFinite {
+                        kind: ChannelKind::Supply,
+                        leg,
+                    });
+                }
+                if let Some([lo, hi]) = l.supply_range_pa
+                    && !(lo..=hi).contains(&pa)
+                {
+                    return Err(FaultReason::SupplyPressure {
+                        leg,
+                        pressure_pa: pa,
+                        limit_pa: if pa < lo { lo } else { hi },
+                        lost: pa < lo,
+                    });
+                }
             }
         }
         // Elapsed time since the last observation (missed periods count).
@@ -473,6 +519,9 @@ pub mod tests_support {
             park_speed_m_per_s: 0.05,
             park_tolerance_m: 0.005,
             park_timeout_s: 20.0,
+            // No supply transducers: the tests of that check set the
+            // shipped [supply_pressure] band themselves.
+            supply_range_pa: None,
         }
     }
 }
@@ -531,6 +580,78 @@ mod tests {
         let e = s.check(&o).unwrap_err();
         assert_eq!(e.to_string(), "LVDT reading of leg 1 is not finite");
         assert_eq!(e.stop_kind(), StopKind::Hold);
+    }
+
+    #[test]
+    fn supply_pressure_below_or_above_its_band_trips_a_hold_in_that_period() {
+        let sup = || {
+            let mut l = tests_support::limits();
+            l.supply_range_pa = Some([70e5, 160e5]);
+            Supervisor::new(l, T)
+        };
+        let mut s = sup();
+        let healthy = |k| {
+            let mut o = moving(k);
+            o.supply_pa = Some([100e5; LEGS]);
+            o
+        };
+        for k in 0..100 {
+            s.check(&healthy(k)).unwrap();
+        }
+        // The P port of leg 5 falls to the return pressure (2 bar).
+        let mut o = healthy(100);
+        o.supply_pa.as_mut().unwrap()[4] = 2e5;
+        let e = s.check(&o).unwrap_err();
+        assert_eq!(
+            e,
+            FaultReason::SupplyPressure {
+                leg: 4,
+                pressure_pa: 2e5,
+                limit_pa: 70e5,
+                lost: true
+            }
+        );
+        assert_eq!(e.stop_kind(), StopKind::Hold);
+        assert_eq!(
+            e.to_string(),
+            "leg 5 supply pressure 2.0 bar is below 70.0 bar: supply lost"
+        );
+        // Just inside the band passes; above it is a sensor or relief fault.
+        let mut s = sup();
+        let mut o = healthy(0);
+        o.supply_pa.as_mut().unwrap()[1] = 70e5;
+        s.check(&o).unwrap();
+        let mut o = healthy(1);
+        o.supply_pa.as_mut().unwrap()[1] = 170e5;
+        assert!(matches!(
+            s.check(&o),
+            Err(FaultReason::SupplyPressure {
+                leg: 1,
+                lost: false,
+                ..
+            })
+        ));
+        let mut o = healthy(2);
+        o.supply_pa.as_mut().unwrap()[5] = f64::NAN;
+        assert_eq!(
+            s.check(&o),
+            Err(FaultReason::NotFinite {
+                kind: ChannelKind::Supply,
+                leg: 5
+            })
+        );
+        // Transducers in the config but no reading: refused, not ignored.
+        let mut s = sup();
+        assert_eq!(
+            s.check(&moving(0)),
+            Err(FaultReason::Hardware(HalError::Read {
+                channel: Channel::global(ChannelKind::Supply),
+                fault: FaultKind::Missing
+            }))
+        );
+        // No transducers in the config: nothing to check.
+        let mut s = Supervisor::new(tests_support::limits(), T);
+        s.check(&moving(0)).unwrap();
     }
 
     #[test]

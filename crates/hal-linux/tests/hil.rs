@@ -32,6 +32,11 @@ struct Hil {
 impl Hil {
     /// A work directory with a fresh nominal calibration and a rig.toml using it.
     fn new() -> Hil {
+        Self::with(|_| {})
+    }
+
+    /// As [`Hil::new`], with `edit` applied to the shipped rig.toml first.
+    fn with(edit: impl FnOnce(&mut toml::Table)) -> Hil {
         let dir = tempfile::tempdir().unwrap();
         let nominal = std::fs::read_to_string(configs().join("calibration.toml")).unwrap();
         let now = hal_linux::calibration::rfc3339_utc(SystemTime::now());
@@ -49,6 +54,7 @@ impl Hil {
         std::fs::write(dir.path().join("calibration.toml"), fresh + "\n").unwrap();
         let mut rig: toml::Table =
             toml::from_str(&std::fs::read_to_string(configs().join("rig.toml")).unwrap()).unwrap();
+        edit(&mut rig);
         let cal = rig["calibration"].as_table_mut().unwrap();
         cal.insert(
             "file".into(),
@@ -370,7 +376,10 @@ fn paper_sine_through_the_binary_tracks_like_the_simulation() {
 /// Run paper-sine with a fault injected at plant time `at_s`; return the
 /// trip's log row index data: (trip tick, reason text, log, truth).
 fn faulted_run(inject: &str) -> (u64, String, Csv, Csv, String) {
-    let h = Hil::new();
+    faulted_run_on(Hil::new(), inject)
+}
+
+fn faulted_run_on(h: Hil, inject: &str) -> (u64, String, Csv, Csv, String) {
     let server = h.serve(true, &[inject]);
     let log = h.path("run.csv");
     let out = h.afc_rig(&[
@@ -471,14 +480,35 @@ fn lvdt_stuck_trips_after_the_identical_count() {
 }
 
 #[test]
-fn supply_loss_trips_a_controlled_stop() {
+fn supply_loss_trips_at_once_on_the_supply_transducer() {
     let (k, reason, _log, truth, out) = faulted_run(&format!("supply-lost:5@{AT}"));
+    assert!(
+        reason.contains("leg 5 supply pressure") && reason.contains("supply lost"),
+        "{reason}"
+    );
+    // The P port falls at the injection; the transducer reads it that period.
+    assert_eq!(k, AT_TICK, "trip tick");
+    // Nothing steers a leg without supply: hold (null at once, trapped oil
+    // holds the leg), not a ramp on five legs.
+    assert!(out.contains("valves nulled at once"), "{out}");
+    assert_safe_after(&truth, k, true);
+}
+
+#[test]
+fn supply_loss_without_transducers_is_found_late_by_its_effects() {
+    // The paper's sensor set (LVDT + Hall only): no [supply_pressure].
+    let h = Hil::with(|t| {
+        t.remove("supply_pressure");
+    });
+    let (k, reason, _log, truth, out) = faulted_run_on(h, &format!("supply-lost:5@{AT}"));
     let latency = k - AT_TICK;
     eprintln!(
-        "supply lost on leg 5: tripped {latency} periods after the injection: {reason}\n{out}"
+        "supply lost on leg 5, no supply transducers: tripped {latency} periods after the injection: {reason}"
     );
-    assert!(reason.contains("leg 5"), "{reason}");
-    assert!(latency < 1000, "{latency}");
+    assert!(reason.contains("leg 5"), "{reason}\n{out}");
+    // Measured: 61 periods, by the following-error limit (docs/rig.md). What
+    // is asserted is that it is found at all, within 0.2 s, and safely.
+    assert!(latency > 1 && latency < 200, "{latency}");
     assert_safe_after(&truth, k, false);
 }
 
