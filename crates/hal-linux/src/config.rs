@@ -1049,6 +1049,78 @@ mod tests {
     }
 
     #[test]
+    fn supply_transducers_load_in_si_and_bad_ones_are_refused() {
+        let c = load(&shipped()).unwrap();
+        let sp = c.supply_pressure.as_ref().unwrap();
+        assert_eq!(sp.pa_per_v, 25e5);
+        assert!((sp.pressure_pa(4.0) - 100e5).abs() < 1e-6);
+        assert_eq!(c.supervisor.supply_range_pa, Some([70e5, 160e5]));
+        // Optional: without the section, no transducers and no band.
+        let start = shipped().find("[supply_pressure]").unwrap();
+        let end = shipped().find("# Character-device GPIO").unwrap();
+        let mut t = shipped();
+        t.replace_range(start..end, "");
+        let c = load(&t).unwrap();
+        assert!(c.supply_pressure.is_none() && c.supervisor.supply_range_pa.is_none());
+
+        let err = |t: &str| load(t).unwrap_err().to_string();
+        let t = shipped().replacen("    { device = \"adc_supply\", channel = 5 },\n", "", 1);
+        let e = err(&t);
+        assert!(
+            e.contains("supply_pressure.channels") && e.contains("found 5"),
+            "{e}"
+        );
+        let t = shipped().replacen(
+            "{ device = \"adc_supply\", channel = 2 }",
+            "{ device = \"adc_lvdt\", channel = 4 }",
+            1,
+        );
+        let e = err(&t);
+        assert!(e.contains("already leg 5's lvdt"), "{e}");
+        let t = shipped().replacen(
+            "{ device = \"adc_supply\", channel = 2 }",
+            "{ device = \"adc_suply\", channel = 2 }",
+            1,
+        );
+        assert!(err(&t).contains("leg 3: no device `adc_suply`"));
+        let t = shipped().replacen("range_bar = [70.0, 160.0]", "range_bar = [0.0, 160.0]", 1);
+        let e = err(&t);
+        assert!(
+            e.contains("supply_pressure.range_bar") && e.contains("0 < min < max"),
+            "{e}"
+        );
+        let t = shipped().replacen("bar_per_v = 25.0", "bar_per_v = 0.0", 1);
+        assert!(err(&t).contains("supply_pressure.bar_per_v"));
+        // Legs sharing one manifold transducer: allowed.
+        let mut t = shipped();
+        for ch in 1..6 {
+            t = t.replacen(
+                &format!("{{ device = \"adc_supply\", channel = {ch} }}"),
+                "{ device = \"adc_supply\", channel = 0 }",
+                1,
+            );
+        }
+        assert!(load(&t).is_ok());
+        // On SPI, a transducer on a DAC is refused.
+        let t = shipped()
+            .replacen("backend = \"iio\"", "backend = \"spi\"", 1)
+            .replacen(
+                "{ device = \"adc_supply\", channel = 0 }",
+                "{ device = \"dac_valves\", channel = 0 }",
+                1,
+            );
+        let e = err(&t);
+        let line = 1 + t
+            .lines()
+            .position(|l| l.trim() == "{ device = \"dac_valves\", channel = 0 },")
+            .unwrap();
+        assert!(
+            e.contains("needs an ADC") && e.contains(&format!("rig.toml:{line}:")),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn missing_file_says_so() {
         let e = RigConfig::load(Path::new("/nonexistent/rig.toml"))
             .unwrap_err()
