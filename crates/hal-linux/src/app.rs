@@ -833,6 +833,8 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     let mut hi = [f64::NEG_INFINITY; LEGS];
     let mut flo = [f64::INFINITY; LEGS];
     let mut fhi = [f64::NEG_INFINITY; LEGS];
+    let mut plo = [f64::INFINITY; LEGS];
+    let mut phi = [f64::NEG_INFINITY; LEGS];
     let mut tick = Tick::default();
     for _ in 0..((duration_s / period).ceil() as u64).max(1) {
         let mut legs = [0.0; LEGS];
@@ -864,6 +866,10 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
             hi[i] = hi[i].max(legs[i]);
             flo[i] = flo[i].min(force[i]);
             fhi[i] = fhi[i].max(force[i]);
+            if let Some(p) = r.supply_pa {
+                plo[i] = plo[i].min(p[i]);
+                phi[i] = phi[i].max(p[i]);
+            }
         }
         tick = inactive
             .wait_next_period()
@@ -875,13 +881,21 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     );
     for i in 0..LEGS {
         s.push_str(&format!(
-            "  leg {}: length {:.4} .. {:.4} m, Hall force {:.0} .. {:.0} N\n",
+            "  leg {}: length {:.4} .. {:.4} m, Hall force {:.0} .. {:.0} N",
             i + 1,
             lo[i],
             hi[i],
             flo[i],
             fhi[i]
         ));
+        if plo[i].is_finite() {
+            s.push_str(&format!(
+                ", supply {:.1} .. {:.1} bar",
+                plo[i] * 1e-5,
+                phi[i] * 1e-5
+            ));
+        }
+        s.push('\n');
     }
     Ok(s)
 }

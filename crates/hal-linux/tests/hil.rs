@@ -530,6 +530,12 @@ fn check_reads_every_leg_and_never_enables() {
             "{stdout}"
         );
     }
+    // The served P-port pressure is 100 bar with 0.05 bar noise.
+    assert_eq!(
+        stdout.matches("supply 99.").count() + stdout.matches("supply 100.").count(),
+        LEGS,
+        "{stdout}"
+    );
     let truth = Csv::read(&h.path("tree/truth.csv"));
     assert!(truth.rows.len() >= 300);
     assert!(
