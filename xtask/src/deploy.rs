@@ -73,31 +73,44 @@ SUBSYSTEM==\"iio\", ACTION==\"add\", RUN+=\"/bin/sh -c 'chgrp -R afc-rig /sys%p;
 /// The install script (run as root on the rig PC from the unpacked archive).
 pub const INSTALL: &str = r#"#!/bin/sh
 # Install afc-rig from this directory. Run as root: sudo ./install.sh
+# DESTDIR=/some/dir ./install.sh stages the same tree under /some/dir without
+# root: no service user, no ownership, no udev or systemd reload.
 set -eu
 here=$(cd "$(dirname "$0")" && pwd)
-getent group afc-rig >/dev/null || groupadd --system afc-rig
-id -u afc-rig >/dev/null 2>&1 || useradd --system --gid afc-rig --home-dir /var/lib/afc-rig --shell /usr/sbin/nologin afc-rig
-install -d -m 0755 /opt/afc-rig/bin
-install -m 0755 "$here/bin/afc-rig" /opt/afc-rig/bin/afc-rig
-install -m 0644 "$here/README-rig.md" /opt/afc-rig/README-rig.md
-install -d -o afc-rig -g afc-rig -m 0755 /var/lib/afc-rig /var/log/afc-rig
-install -d -m 0755 /etc/afc-rig /etc/afc-rig/scenarios
+root=${DESTDIR:-}
+if [ -z "$root" ]; then
+    getent group afc-rig >/dev/null || groupadd --system afc-rig
+    id -u afc-rig >/dev/null 2>&1 || useradd --system --gid afc-rig --home-dir /var/lib/afc-rig --shell /usr/sbin/nologin afc-rig
+    owner="-o afc-rig -g afc-rig"
+else
+    echo "staging under DESTDIR=$root (no user, no ownership, no reloads)"
+    owner=""
+fi
+install -d -m 0755 "$root/opt/afc-rig/bin"
+install -m 0755 "$here/bin/afc-rig" "$root/opt/afc-rig/bin/afc-rig"
+install -m 0644 "$here/README-rig.md" "$root/opt/afc-rig/README-rig.md"
+# shellcheck disable=SC2086 # $owner is two options or nothing
+install -d $owner -m 0755 "$root/var/lib/afc-rig" "$root/var/log/afc-rig"
+install -d -m 0755 "$root/etc/afc-rig" "$root/etc/afc-rig/scenarios"
 # Configs: never overwrite what the rig already has (its rig.toml and its
 # calibration are its own); new versions land beside them as *.new.
 for f in "$here"/configs/*.toml "$here"/configs/scenarios/*.toml; do
     rel=${f#"$here"/configs/}
-    dst=/etc/afc-rig/$rel
+    dst=$root/etc/afc-rig/$rel
     if [ -e "$dst" ]; then
         cmp -s "$f" "$dst" || install -m 0644 "$f" "$dst.new"
     else
         install -m 0644 "$f" "$dst"
     fi
 done
-chown afc-rig:afc-rig /etc/afc-rig /etc/afc-rig/calibration.toml 2>/dev/null || true
-install -m 0644 "$here/systemd/afc-rig.service" /etc/systemd/system/afc-rig.service
-install -m 0644 "$here/udev/60-afc-rig.rules" /etc/udev/rules.d/60-afc-rig.rules
-udevadm control --reload-rules 2>/dev/null && udevadm trigger 2>/dev/null || true
-systemctl daemon-reload 2>/dev/null || true
+install -d -m 0755 "$root/etc/systemd/system" "$root/etc/udev/rules.d"
+install -m 0644 "$here/systemd/afc-rig.service" "$root/etc/systemd/system/afc-rig.service"
+install -m 0644 "$here/udev/60-afc-rig.rules" "$root/etc/udev/rules.d/60-afc-rig.rules"
+if [ -z "$root" ]; then
+    chown afc-rig:afc-rig /etc/afc-rig /etc/afc-rig/calibration.toml 2>/dev/null || true
+    udevadm control --reload-rules 2>/dev/null && udevadm trigger 2>/dev/null || true
+    systemctl daemon-reload 2>/dev/null || true
+fi
 echo "installed. Next: edit /etc/afc-rig/rig.toml, run"
 echo "  sudo -u afc-rig /opt/afc-rig/bin/afc-rig --dry-run --configs /etc/afc-rig"
 echo "  sudo -u afc-rig /opt/afc-rig/bin/afc-rig calibrate --configs /etc/afc-rig"
