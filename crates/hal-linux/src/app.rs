@@ -247,6 +247,9 @@ pub fn log_header() -> Vec<String> {
     for i in 1..=LEGS {
         h.push(format!("hall_a_{i}"));
     }
+    for i in 1..=LEGS {
+        h.push(format!("supply_bar_{i}"));
+    }
     h.extend(
         [
             "tick",
@@ -284,6 +287,7 @@ fn log_line(r: &CycleRecord) -> String {
     v.extend(o.theta_hat.iter());
     v.extend(r.lvdt_v.iter());
     v.extend(r.hall_a.iter());
+    v.extend(r.supply_pa.iter().map(|p| p * 1e-5));
     let mut s: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
     s.push(r.tick.index.to_string());
     s.push(format!("{}", r.state).replace(' ', "_"));

@@ -160,6 +160,18 @@ pub struct CycleRecord {
     pub fk_residual_m: f64,
     /// The trip of this period, if any.
     pub trip: Option<FaultReason>,
+    /// Supply pressures at the valves' P ports, Pa (NaN: not read or no
+    /// transducers).
+    pub supply_pa: [f64; LEGS],
+}
+
+impl CycleRecord {
+    fn with_supply(mut self, supply_pa: Option<[f64; LEGS]>) -> Self {
+        if let Some(p) = supply_pa {
+            self.supply_pa = p;
+        }
+        self
+    }
 }
 
 /// How the run ended.
@@ -268,7 +280,10 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
     // 1. Settle in Inactive.
     let mut inactive = inactive;
     let settle_periods = (plan.settle_s / period_s).ceil() as u64;
+    // This period's supply pressures, for the log.
+    let mut supply_now: Option<[f64; LEGS]>;
     for _ in 0..settle_periods.max(1) {
+        supply_now = None;
         let r = sense(
             &mut cycle,
             &mut inactive.sensors(),
@@ -279,6 +294,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         )
         .and_then(|fk| {
             let supply = read_supply(&mut inactive.sensors()).map_err(FaultReason::Hardware)?;
+            supply_now = supply;
             parts.supervisor.check(&observation(
                 &tick,
                 cycle.sensed(),
@@ -300,17 +316,20 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         let sensed = cycle.sensed();
         reference.leg_length_m = Vector6::from(sensed.leg_length_m);
         reference.q = sensed.estimate.q;
-        sink(&record(
-            &tick,
-            -1.0,
-            StateName::Inactive,
-            Phase::Settling,
-            sensed,
-            &reference,
-            &ControlOutput::default(),
-            fk,
-            None,
-        ));
+        sink(
+            &record(
+                &tick,
+                -1.0,
+                StateName::Inactive,
+                Phase::Settling,
+                sensed,
+                &reference,
+                &ControlOutput::default(),
+                fk,
+                None,
+            )
+            .with_supply(supply_now),
+        );
         report.periods += 1;
         match inactive.wait_next_period() {
             Ok(t) => {
@@ -373,6 +392,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
 
     loop {
         let now = tick.t_s;
+        supply_now = None;
         // Read and estimate.
         let sensed = sense(
             &mut cycle,
@@ -407,6 +427,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         };
         let checked = sensed.and_then(|fk| {
             let supply = read_supply(&mut active.rig()).map_err(FaultReason::Hardware)?;
+            supply_now = supply;
             ref_result?;
             let desired: [f64; LEGS] = reference.leg_length_m.into();
             parts.supervisor.check(&observation(
@@ -473,17 +494,20 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         None => (reason, StopKind::Hold, report.periods),
                     };
                     let _ = active.write_valves(&ValveCommand::NULL);
-                    sink(&record(
-                        &tick,
-                        now - scenario_start,
-                        StateName::Fault,
-                        Phase::Fault,
-                        cycle.sensed(),
-                        &reference,
-                        &ControlOutput::default(),
-                        fk,
-                        Some(reason),
-                    ));
+                    sink(
+                        &record(
+                            &tick,
+                            now - scenario_start,
+                            StateName::Fault,
+                            Phase::Fault,
+                            cycle.sensed(),
+                            &reference,
+                            &ControlOutput::default(),
+                            fk,
+                            Some(reason),
+                        )
+                        .with_supply(supply_now),
+                    );
                     report.periods += 1;
                     return finish_fault(
                         active,
@@ -531,17 +555,20 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             let reason = FaultReason::Hardware(e);
             let first = stop.as_ref().map_or(reason, |s| s.reason);
             let period = stop.as_ref().map_or(report.periods, |s| s.period);
-            sink(&record(
-                &tick,
-                now - scenario_start,
-                StateName::Fault,
-                Phase::Fault,
-                cycle.sensed(),
-                &reference,
-                cycle.output(),
-                fk,
-                Some(reason),
-            ));
+            sink(
+                &record(
+                    &tick,
+                    now - scenario_start,
+                    StateName::Fault,
+                    Phase::Fault,
+                    cycle.sensed(),
+                    &reference,
+                    cycle.output(),
+                    fk,
+                    Some(reason),
+                )
+                .with_supply(supply_now),
+            );
             report.periods += 1;
             return finish_fault(
                 active,
@@ -556,21 +583,24 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 &reference,
             );
         }
-        sink(&record(
-            &tick,
-            now - scenario_start,
-            active.name(),
-            if stop.is_some() {
-                Phase::Stopping
-            } else {
-                phase
-            },
-            cycle.sensed(),
-            &reference,
-            cycle.output(),
-            fk,
-            trip,
-        ));
+        sink(
+            &record(
+                &tick,
+                now - scenario_start,
+                active.name(),
+                if stop.is_some() {
+                    Phase::Stopping
+                } else {
+                    phase
+                },
+                cycle.sensed(),
+                &reference,
+                cycle.output(),
+                fk,
+                trip,
+            )
+            .with_supply(supply_now),
+        );
         report.periods += 1;
 
         // End conditions.
@@ -827,6 +857,7 @@ fn record(
         output: *out,
         fk_residual_m: fk,
         trip,
+        supply_pa: [f64::NAN; LEGS],
     }
 }
 
