@@ -249,6 +249,9 @@ struct SupervisorToml {
     stuck_window_s: f64,
     lvdt_noise_band_mm: f64,
     stuck_min_command_v: f64,
+    lvdt_noise_rms_mm: f64,
+    stuck_max_decel_m_per_s2: f64,
+    stuck_false_alarm_per_sample: f64,
     following_error_max_mm: f64,
     soft_end_stop_mm: f64,
     force_max_n: f64,
@@ -280,6 +283,15 @@ pub struct SupervisorLimits {
     pub lvdt_noise_band_m: f64,
     /// Stuck sensor: only checked when |valve command| exceeds this, V.
     pub stuck_min_command_v: f64,
+    /// White noise of one LVDT sample, as leg length, m rms (the stuck
+    /// detector's likelihood model: see [`crate::supervisor`]).
+    pub lvdt_noise_rms_m: f64,
+    /// Largest deceleration of a leg the stuck detector assumes between its
+    /// last moving readings and the present, m/s^2.
+    pub stuck_max_decel_m_per_s2: f64,
+    /// Stuck detector: false-alarm probability per leg and sample on a live
+    /// sensor; the evidence threshold is `ln(1 / p)` nats.
+    pub stuck_false_alarm_per_sample: f64,
     /// Largest tolerated leg following error, m.
     pub following_error_max_m: f64,
     /// Width of the soft end-stop zone inside each end stop, m.
@@ -696,6 +708,19 @@ impl RigConfig {
     }
 }
 
+/// A false-alarm probability per sample: in (0, 1e-3] (above, a 1 kHz loop
+/// would trip about once a second on a healthy sensor).
+fn false_alarm(ck: &Checker<'_>, key: &str, p: f64) -> Result<f64, ConfigError> {
+    if p.is_finite() && p > 0.0 && p <= 1e-3 {
+        Ok(p)
+    } else {
+        Err(ck.invalid(
+            key,
+            format!("must be a probability in (0, 1e-3], got {p}"),
+        ))
+    }
+}
+
 fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLimits, ConfigError> {
     let range = |key: &str, r: [f64; 2]| -> Result<[f64; 2], ConfigError> {
         if r[0].is_finite() && r[1].is_finite() && r[0] < r[1] {
@@ -747,6 +772,16 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
         stuck_window_s: pos("supervisor.stuck_window_s", s.stuck_window_s)?,
         lvdt_noise_band_m: pos("supervisor.lvdt_noise_band_mm", s.lvdt_noise_band_mm)? * 1e-3,
         stuck_min_command_v: pos("supervisor.stuck_min_command_v", s.stuck_min_command_v)?,
+        lvdt_noise_rms_m: pos("supervisor.lvdt_noise_rms_mm", s.lvdt_noise_rms_mm)? * 1e-3,
+        stuck_max_decel_m_per_s2: pos(
+            "supervisor.stuck_max_decel_m_per_s2",
+            s.stuck_max_decel_m_per_s2,
+        )?,
+        stuck_false_alarm_per_sample: false_alarm(
+            ck,
+            "supervisor.stuck_false_alarm_per_sample",
+            s.stuck_false_alarm_per_sample,
+        )?,
         following_error_max_m: pos(
             "supervisor.following_error_max_mm",
             s.following_error_max_mm,

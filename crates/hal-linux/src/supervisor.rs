@@ -90,12 +90,19 @@ pub enum FaultReason {
         max_m: f64,
     },
     /// An LVDT does not move although it should.
-    #[error("LVDT of leg {} is stuck: {}", leg + 1, if *identical { "identical readings" } else { "no motion under a hard valve command" })]
+    #[error("LVDT of leg {} is stuck: {}", leg + 1, StuckEvidence(self))]
     Stuck {
         /// The leg.
         leg: usize,
         /// Tripped on identical readings (true) or on no motion while commanded.
         identical: bool,
+        /// Identical readings in a row at the trip (0 for the commanded-window rule).
+        periods: u32,
+        /// |leg speed| over the readings before the identical run, m/s
+        /// (0 when there was no motion evidence).
+        speed_m_per_s: f64,
+        /// Accumulated evidence "frozen vs live", nats (0: not the evidence rule).
+        evidence_nats: f64,
     },
     /// |force| beyond what the cylinder can produce.
     #[error("leg {} force {force_n:.0} N is implausible (|F| <= {max_n:.0} N)", leg + 1)]
@@ -175,6 +182,39 @@ impl FaultReason {
     }
 }
 
+/// Formats the evidence of a [`FaultReason::Stuck`] (no allocation).
+struct StuckEvidence<'a>(&'a FaultReason);
+
+impl core::fmt::Display for StuckEvidence<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let FaultReason::Stuck {
+            identical,
+            periods,
+            speed_m_per_s,
+            evidence_nats,
+            ..
+        } = *self.0
+        else {
+            return Ok(());
+        };
+        if !identical {
+            write!(f, "no motion under a hard valve command")
+        } else if evidence_nats > 0.0 {
+            write!(
+                f,
+                "identical readings for {periods} periods while the leg was last seen moving at {:.0} mm/s (evidence {evidence_nats:.1} nats)",
+                speed_m_per_s * 1e3
+            )
+        } else {
+            write!(
+                f,
+                "identical readings for {periods} periods (at-rest rule, last seen moving at {:.0} mm/s)",
+                speed_m_per_s * 1e3
+            )
+        }
+    }
+}
+
 /// What the supervisor looks at in one period. All arrays are per leg.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Observation {
@@ -217,17 +257,147 @@ impl Observation {
 struct LegHistory {
     last_length_m: f64,
     last_raw_v: f64,
-    identical: u32,
+    stuck: StuckTracker,
     window_min_m: f64,
     window_max_m: f64,
     window_s: f64,
     velocity_m_per_s: f64,
 }
 
-/// Largest identical LVDT readings in a row before "stuck". A live LVDT on a
-/// 16-bit converter has at least an LSB of noise, so a run this long at 1 kHz
-/// means the value is frozen (a dead driver, a stale file, a hung ADC).
+/// Identical LVDT readings in a row that trip "stuck" without any motion
+/// evidence (the at-rest rule). A live LVDT at rest repeats its code with
+/// probability p <= LSB / (sqrt(2 pi) sigma) per sample (0.125 for 1 mV rms
+/// on a 0.3125 mV LSB); 25 in a row is p^25 <= 1e-12 for any p <= 0.33, i.e.
+/// for noise down to 0.38 mV rms, 2.6 times below the shipped figure
+/// (1e-12 with p = 0.125 alone would need 14).
 pub const STUCK_IDENTICAL_SAMPLES: u32 = 25;
+
+/// Samples kept per leg for the stuck detector's velocity window (the
+/// window is at most `STUCK_RING - 1` periods).
+const STUCK_RING: usize = 32;
+
+/// Per leg: the recent leg lengths and the current run of identical readings.
+#[derive(Debug, Clone, Copy, Default)]
+struct StuckTracker {
+    length_m: [f64; STUCK_RING],
+    time_s: [f64; STUCK_RING],
+    /// Index of the newest sample.
+    head: usize,
+    /// Samples stored (up to `STUCK_RING`).
+    filled: usize,
+    /// Time of the newest sample since the history began, s.
+    now_s: f64,
+    /// Identical readings in a row (the first repeat counts 1).
+    identical: u32,
+    /// Time of the run's first reading (the one that repeats), s.
+    run_start_s: f64,
+    /// |speed| over the window before the run, m/s.
+    run_speed_m_per_s: f64,
+    /// Lower bound of the speed at `run_start_s`, m/s (may be negative: none).
+    run_speed_floor_m_per_s: f64,
+    /// Sum of -ln P(identical | live) over the run, nats.
+    evidence_nats: f64,
+}
+
+impl StuckTracker {
+    fn start(y: f64) -> Self {
+        let mut t = StuckTracker::default();
+        t.push(y);
+        t
+    }
+
+    fn push(&mut self, y: f64) {
+        self.head = (self.head + 1) % STUCK_RING;
+        if let (Some(l), Some(t)) = (
+            self.length_m.get_mut(self.head),
+            self.time_s.get_mut(self.head),
+        ) {
+            *l = y;
+            *t = self.now_s;
+        }
+        self.filled = (self.filled + 1).min(STUCK_RING);
+    }
+
+    /// The newest sample and the one `back` samples before it.
+    fn span(&self, back: usize) -> Option<((f64, f64), (f64, f64))> {
+        if back == 0 || back >= self.filled {
+            return None;
+        }
+        let old = (self.head + STUCK_RING - back) % STUCK_RING;
+        Some((
+            (*self.length_m.get(self.head)?, *self.time_s.get(self.head)?),
+            (*self.length_m.get(old)?, *self.time_s.get(old)?),
+        ))
+    }
+}
+
+/// The stuck detector's statistics, fixed when the supervisor is built.
+#[derive(Debug, Clone, Copy)]
+struct StuckModel {
+    /// Velocity window, periods.
+    window: usize,
+    /// Gaussian quantile of the velocity margin: exp(-z^2 / 2) = P_fa.
+    z_velocity: f64,
+    /// sqrt(2) x one sample's noise, m (noise of a difference of two samples).
+    sigma_d_m: f64,
+    /// One sample's noise, m.
+    sigma_m: f64,
+    /// Dead band before a displacement is evidence, m (`lvdt_noise_band`).
+    band_m: f64,
+    /// Deceleration bound, m/s^2.
+    decel_m_per_s2: f64,
+    /// Trip threshold ln(1 / P_fa), nats.
+    threshold_nats: f64,
+}
+
+impl StuckModel {
+    fn new(l: &SupervisorLimits, period_s: f64) -> Self {
+        let threshold_nats = (1.0 / l.stuck_false_alarm_per_sample).ln();
+        let z_velocity = (2.0 * threshold_nats).sqrt();
+        let sigma_m = l.lvdt_noise_rms_m;
+        let decel = l.stuck_max_decel_m_per_s2;
+        // Window length minimising the speed margin z sqrt(2) sigma / L + a L / 2.
+        let best_s = (2.0 * core::f64::consts::SQRT_2 * z_velocity * sigma_m / decel).sqrt();
+        let periods = (best_s / period_s).round();
+        let window = if periods.is_finite() && periods >= 1.0 {
+            (periods as usize).min(STUCK_RING - 1)
+        } else {
+            1
+        };
+        StuckModel {
+            window,
+            z_velocity,
+            sigma_d_m: core::f64::consts::SQRT_2 * sigma_m,
+            sigma_m,
+            band_m: l.lvdt_noise_band_m,
+            decel_m_per_s2: decel,
+            threshold_nats,
+        }
+    }
+
+    /// Lower bound of the speed at the end of a window of length `window_s`
+    /// over which the leg moved `delta_m`: |v| less the noise of the
+    /// difference (at the false-alarm quantile) and the deceleration over
+    /// half the window (the mean speed over a window is at most `a L / 2`
+    /// above the speed at its end).
+    fn speed_floor(&self, delta_m: f64, window_s: f64) -> f64 {
+        let speed = (delta_m / window_s).abs();
+        speed
+            - self.z_velocity * core::f64::consts::SQRT_2 * self.sigma_m / window_s
+            - 0.5 * self.decel_m_per_s2 * window_s
+    }
+
+    /// -ln of the bound on P(identical reading | live) when the leg moved at
+    /// least `d_m` in the period: P <= 1/2 exp(-z^2/2), z = (d - band) / sigma_d.
+    fn nats(&self, d_m: f64) -> f64 {
+        if d_m > self.band_m {
+            let z = (d_m - self.band_m) / self.sigma_d_m;
+            0.5 * z * z + core::f64::consts::LN_2
+        } else {
+            0.0
+        }
+    }
+}
 
 /// The soft end-stop check looks at a filtered leg velocity (first order,
 /// this time constant, s) so that LVDT noise does not trip it.
@@ -241,6 +411,7 @@ const END_STOP_CREEP_M_PER_S: f64 = 0.02;
 pub struct Supervisor {
     limits: SupervisorLimits,
     period_s: f64,
+    stuck: StuckModel,
     legs: [LegHistory; LEGS],
     primed: bool,
     deadline_streak: u32,
@@ -250,6 +421,7 @@ impl Supervisor {
     /// A supervisor for a loop of period `period_s`.
     pub fn new(limits: SupervisorLimits, period_s: f64) -> Self {
         Supervisor {
+            stuck: StuckModel::new(&limits, period_s),
             limits,
             period_s,
             legs: [LegHistory::default(); LEGS],
@@ -261,6 +433,37 @@ impl Supervisor {
     /// The limits in force.
     pub fn limits(&self) -> &SupervisorLimits {
         &self.limits
+    }
+
+    /// The stuck detector's velocity window, periods (chosen to minimise the
+    /// speed margin; see the module doc).
+    pub fn stuck_velocity_window_periods(&self) -> usize {
+        self.stuck.window
+    }
+
+    /// The stuck detector's trip threshold ln(1 / P_fa), nats.
+    pub fn stuck_threshold_nats(&self) -> f64 {
+        self.stuck.threshold_nats
+    }
+
+    /// The number of identical readings after which a frozen LVDT trips, for
+    /// a leg that moved at a steady `speed_m_per_s` (noise-free) before the
+    /// freeze, with a full velocity window: what the detector predicts (at
+    /// most [`STUCK_IDENTICAL_SAMPLES`], the at-rest rule).
+    pub fn stuck_trip_periods(&self, speed_m_per_s: f64) -> u32 {
+        let m = &self.stuck;
+        let t = self.period_s;
+        let window_s = m.window as f64 * t;
+        let floor = m.speed_floor(speed_m_per_s * window_s, window_s);
+        let mut nats = 0.0;
+        for k in 1..STUCK_IDENTICAL_SAMPLES {
+            let s = floor - m.decel_m_per_s2 * k as f64 * t;
+            nats += m.nats(s.max(0.0) * t);
+            if nats >= m.threshold_nats {
+                return k;
+            }
+        }
+        STUCK_IDENTICAL_SAMPLES
     }
 
     /// Forget the history (after a reset, or when the loop restarts): the
@@ -334,11 +537,35 @@ impl Supervisor {
             let raw = o.lvdt_v[leg];
             let h = &mut self.legs[leg];
             if self.primed {
-                h.identical = if raw == h.last_raw_v {
-                    h.identical.saturating_add(1)
+                let m = &self.stuck;
+                let st = &mut h.stuck;
+                st.now_s += dt;
+                if raw == h.last_raw_v {
+                    if st.identical == 0 {
+                        // A run begins: the motion evidence is the window that
+                        // ends at the reading which now repeats.
+                        let back = m.window.min(st.filled.saturating_sub(1));
+                        let (speed, floor) = match st.span(back) {
+                            Some(((y0, t0), (y1, t1))) if t0 > t1 => {
+                                let w = t0 - t1;
+                                ((y0 - y1).abs() / w, m.speed_floor(y0 - y1, w))
+                            }
+                            _ => (0.0, 0.0),
+                        };
+                        st.run_start_s = st.now_s - dt;
+                        st.run_speed_m_per_s = speed;
+                        st.run_speed_floor_m_per_s = floor;
+                        st.evidence_nats = 0.0;
+                    }
+                    st.identical = st.identical.saturating_add(1);
+                    let s = st.run_speed_floor_m_per_s
+                        - m.decel_m_per_s2 * (st.now_s - st.run_start_s);
+                    st.evidence_nats += m.nats(s.max(0.0) * dt);
                 } else {
-                    0
-                };
+                    st.identical = 0;
+                    st.evidence_nats = 0.0;
+                }
+                st.push(y);
                 let v = (y - h.last_length_m) / dt;
                 h.velocity_m_per_s += alpha * (v - h.velocity_m_per_s);
                 let hard = o.last_command_v[leg].abs() >= l.stuck_min_command_v;
@@ -357,7 +584,7 @@ impl Supervisor {
                 *h = LegHistory {
                     last_length_m: y,
                     last_raw_v: raw,
-                    identical: 0,
+                    stuck: StuckTracker::start(y),
                     window_min_m: y,
                     window_max_m: y,
                     window_s: 0.0,
@@ -369,16 +596,24 @@ impl Supervisor {
         }
         self.primed = true;
         for (leg, h) in self.legs.iter().enumerate() {
-            if h.identical >= STUCK_IDENTICAL_SAMPLES {
+            let st = &h.stuck;
+            let evidence = st.evidence_nats >= self.stuck.threshold_nats;
+            if evidence || st.identical >= STUCK_IDENTICAL_SAMPLES {
                 return Err(FaultReason::Stuck {
                     leg,
                     identical: true,
+                    periods: st.identical,
+                    speed_m_per_s: st.run_speed_m_per_s,
+                    evidence_nats: if evidence { st.evidence_nats } else { 0.0 },
                 });
             }
             if h.window_s >= l.stuck_window_s {
                 return Err(FaultReason::Stuck {
                     leg,
                     identical: false,
+                    periods: 0,
+                    speed_m_per_s: 0.0,
+                    evidence_nats: 0.0,
                 });
             }
         }
@@ -464,6 +699,9 @@ pub mod tests_support {
             lvdt_noise_band_m: 5e-5,
             stuck_window_s: 0.05,
             stuck_min_command_v: 3.0,
+            lvdt_noise_rms_m: 3e-5,
+            stuck_max_decel_m_per_s2: 5.0,
+            stuck_false_alarm_per_sample: 1e-12,
             following_error_max_m: 0.02,
             soft_end_stop_m: 0.01,
             force_max_n: 12000.0,
@@ -596,15 +834,24 @@ mod tests {
     fn identical_readings_trip_stuck_after_the_count() {
         let mut s = sup();
         let o = Observation::at_rest(1.3);
+        // The first observation primes; then 24 repeats pass.
         for _ in 0..STUCK_IDENTICAL_SAMPLES {
             s.check(&o).unwrap();
         }
+        let e = s.check(&o).unwrap_err();
         assert_eq!(
-            s.check(&o),
-            Err(FaultReason::Stuck {
+            e,
+            FaultReason::Stuck {
                 leg: 0,
-                identical: true
-            })
+                identical: true,
+                periods: STUCK_IDENTICAL_SAMPLES,
+                speed_m_per_s: 0.0,
+                evidence_nats: 0.0,
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "LVDT of leg 1 is stuck: identical readings for 25 periods (at-rest rule, last seen moving at 0 mm/s)"
         );
     }
 
@@ -628,15 +875,220 @@ mod tests {
             k += 1;
         }
         let (k, e) = tripped.unwrap();
-        assert_eq!(
-            e,
-            FaultReason::Stuck {
-                leg: 5,
-                identical: false
-            }
+        assert!(
+            matches!(
+                e,
+                FaultReason::Stuck {
+                    leg: 5,
+                    identical: false,
+                    ..
+                }
+            ),
+            "{e}"
         );
         // 50 ms window at 1 ms.
         assert!((49..=51).contains(&k), "{k}");
+    }
+
+
+    /// The stuck formula written out again, independently of `StuckModel`:
+    /// identical readings needed at a steady `speed` before the freeze.
+    fn predicted_stuck_periods(l: &SupervisorLimits, period_s: f64, speed: f64) -> u32 {
+        let thr = (1.0 / l.stuck_false_alarm_per_sample).ln();
+        let z = (2.0 * thr).sqrt();
+        let sig = l.lvdt_noise_rms_m;
+        let a = l.stuck_max_decel_m_per_s2;
+        let m = ((2.0 * 2f64.sqrt() * z * sig / a).sqrt() / period_s)
+            .round()
+            .clamp(1.0, 31.0);
+        let w = m * period_s;
+        let floor = speed - z * 2f64.sqrt() * sig / w - a * w / 2.0;
+        let mut nats = 0.0;
+        for k in 1..STUCK_IDENTICAL_SAMPLES {
+            let d = (floor - a * k as f64 * period_s).max(0.0) * period_s;
+            if d > l.lvdt_noise_band_m {
+                let zd = (d - l.lvdt_noise_band_m) / (2f64.sqrt() * sig);
+                nats += zd * zd / 2.0 + 2f64.ln();
+            }
+            if nats >= thr {
+                return k;
+            }
+        }
+        STUCK_IDENTICAL_SAMPLES
+    }
+
+    /// Leg 1 ramps at `speed`, the other legs hold with readings that change
+    /// every period; leg 1's LVDT freezes after `freeze_at` periods. Returns
+    /// the number of frozen readings seen when the supervisor trips, and why.
+    fn freeze_while_ramping(period_s: f64, speed: f64, freeze_at: u64) -> (u64, FaultReason) {
+        let mut s = Supervisor::new(tests_support::limits(), period_s);
+        let mut frozen = None;
+        for k in 0..freeze_at + 100 {
+            let mut o = Observation::at_rest(1.3);
+            o.tick.index = k;
+            o.leg_length_m[0] = 1.2 + speed * k as f64 * period_s;
+            o.lvdt_v = o.leg_length_m.map(|y| (y - 1.3) / 0.03 + 1e-6 * (k % 2) as f64);
+            if k >= freeze_at {
+                let (v, y) = *frozen.get_or_insert((o.lvdt_v[0], o.leg_length_m[0]));
+                o.lvdt_v[0] = v;
+                o.leg_length_m[0] = y;
+            }
+            if let Err(e) = s.check(&o) {
+                // The reading at `freeze_at` is the one that repeats.
+                return (k - freeze_at, e);
+            }
+        }
+        panic!("no trip");
+    }
+
+    #[test]
+    fn frozen_reading_at_0_3_m_per_s_trips_in_the_predicted_periods_at_1khz() {
+        let l = tests_support::limits();
+        let s = Supervisor::new(l.clone(), T);
+        let want = predicted_stuck_periods(&l, T, 0.3);
+        assert_eq!(s.stuck_trip_periods(0.3), want);
+        assert!(want <= 3, "{want}");
+        let (n, e) = freeze_while_ramping(T, 0.3, 200);
+        assert_eq!(n, u64::from(want), "{e}");
+        let FaultReason::Stuck {
+            leg: 0,
+            identical: true,
+            periods,
+            speed_m_per_s,
+            evidence_nats,
+        } = e
+        else {
+            panic!("{e}")
+        };
+        assert_eq!(u64::from(periods), n);
+        assert!((speed_m_per_s - 0.3).abs() < 1e-6, "{speed_m_per_s}");
+        assert!(evidence_nats >= s.stuck_threshold_nats());
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with("LVDT of leg 1 is stuck: identical readings for 3 periods while the leg was last seen moving at 300 mm/s"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn at_100_hz_one_period_suffices_from_0_15_m_per_s_not_at_0_05() {
+        let l = tests_support::limits();
+        let t = 0.01;
+        let s = Supervisor::new(l.clone(), t);
+        assert_eq!(s.stuck_velocity_window_periods(), 1);
+        // 0.2 m/s: 2 mm per period, one frozen reading is enough.
+        assert_eq!(predicted_stuck_periods(&l, t, 0.2), 1);
+        assert_eq!(s.stuck_trip_periods(0.2), 1);
+        let (n, e) = freeze_while_ramping(t, 0.2, 50);
+        assert_eq!(n, 1, "{e}");
+        // 0.05 m/s: the speed seen over the last 10 ms, less its noise
+        // (31 mm/s at the false-alarm quantile) and 15 ms at 5 m/s^2, proves
+        // no motion: only the at-rest rule is left.
+        assert_eq!(predicted_stuck_periods(&l, t, 0.05), STUCK_IDENTICAL_SAMPLES);
+        let (n, e) = freeze_while_ramping(t, 0.05, 50);
+        assert_eq!(n, u64::from(STUCK_IDENTICAL_SAMPLES), "{e}");
+        assert!(
+            matches!(e, FaultReason::Stuck { evidence_nats, .. } if evidence_nats == 0.0),
+            "{e}"
+        );
+        // The speed from which one period suffices at 100 Hz.
+        let v1 = (1..=1000)
+            .map(|i| i as f64 * 1e-3)
+            .find(|&v| s.stuck_trip_periods(v) == 1)
+            .unwrap();
+        assert!((0.1..0.2).contains(&v1), "{v1}");
+    }
+
+    /// splitmix64 -> standard normal (Box-Muller), seeded.
+    struct Gauss(u64);
+    impl Gauss {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn next(&mut self) -> f64 {
+            let u1 = self.uniform().max(1e-300);
+            let u2 = self.uniform();
+            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        }
+    }
+
+    #[test]
+    fn live_noisy_lvdts_never_trip_stuck_in_a_minute() {
+        // 1 mV rms white noise, 16-bit +-10.24 V converter, 60 s at 1 kHz.
+        // Legs 1-3 at rest, legs 4-6 in a 0.5 Hz 0.1 m sine (0.31 m/s, 0.99
+        // m/s^2 peaks) at three phases.
+        let lsb = 20.48 / 65536.0;
+        let mut s = sup();
+        let mut g = Gauss(20_050_704);
+        let (mut max_nats, mut repeats, mut longest) = (0.0f64, 0u64, 0u32);
+        for k in 0..60_000u64 {
+            let t = k as f64 * T;
+            let mut o = Observation::at_rest(1.3);
+            o.tick.index = k;
+            for leg in 0..LEGS {
+                let y = if leg < 3 {
+                    1.25 + 0.01 * leg as f64
+                } else {
+                    1.3 + 0.1 * (std::f64::consts::PI * t + leg as f64).sin()
+                };
+                let v = ((y - 1.3) / 0.03 + 1e-3 * g.next()) / lsb;
+                o.lvdt_v[leg] = v.round() * lsb;
+                o.leg_length_m[leg] = 0.03 * o.lvdt_v[leg] + 1.3;
+            }
+            if let Err(e) = s.check(&o) {
+                panic!("tripped at {t:.3} s: {e}");
+            }
+            for h in &s.legs {
+                max_nats = max_nats.max(h.stuck.evidence_nats);
+                longest = longest.max(h.stuck.identical);
+                repeats += u64::from(h.stuck.identical > 0);
+            }
+        }
+        eprintln!(
+            "live LVDTs, 60 s: {repeats} repeated readings, longest run {longest}, most evidence {max_nats:.2} nats (trip at {:.1})",
+            s.stuck_threshold_nats()
+        );
+        // The signal does repeat (at rest ~12 % of samples): the test sees runs.
+        assert!(repeats > 10_000, "{repeats}");
+    }
+
+    #[test]
+    fn a_live_leg_braking_at_the_bound_then_resting_does_not_trip() {
+        // Stop-and-go at 5 m/s^2 (the shipped bound) between 0 and 0.3 m/s,
+        // with 1 mV noise, 16-bit quantised: each stop is a chance for a
+        // stale speed to be taken as motion.
+        let lsb = 20.48 / 65536.0;
+        let a = tests_support::limits().stuck_max_decel_m_per_s2;
+        let mut s = sup();
+        let mut g = Gauss(7);
+        let (mut y, mut v) = (1.2, 0.0f64);
+        let cycle = 0.06 + 0.06 + 0.05; // accelerate, brake, rest (s)
+        for k in 0..20_000u64 {
+            let n = (k as f64 * T / cycle).floor();
+            let tc = k as f64 * T - n * cycle;
+            let acc = if tc < 0.06 { a } else if tc < 0.12 { -a } else { 0.0 };
+            v = (v + acc * T).max(0.0);
+            if tc >= 0.12 {
+                v = 0.0;
+            }
+            // Out and back: 18 mm per move.
+            y += if n % 2.0 == 0.0 { v * T } else { -v * T };
+            let mut o = Observation::at_rest(1.3);
+            o.tick.index = k;
+            for leg in 0..LEGS {
+                let yl = if leg == 0 { y } else { 1.3 };
+                let x = ((yl - 1.3) / 0.03 + 1e-3 * g.next()) / lsb;
+                o.lvdt_v[leg] = x.round() * lsb;
+                o.leg_length_m[leg] = 0.03 * o.lvdt_v[leg] + 1.3;
+            }
+            if let Err(e) = s.check(&o) {
+                panic!("tripped at tick {k}: {e}");
+            }
+        }
     }
 
     #[test]
