@@ -923,7 +923,7 @@ mod tests {
     fn freeze_while_ramping(period_s: f64, speed: f64, freeze_at: u64) -> (u64, FaultReason) {
         let mut s = Supervisor::new(tests_support::limits(), period_s);
         let mut frozen = None;
-        for k in 0..freeze_at + 100 {
+        for k in 0..freeze_at + 30 {
             let mut o = Observation::at_rest(1.3);
             o.tick.index = k;
             o.leg_length_m[0] = 1.2 + speed * k as f64 * period_s;
@@ -935,7 +935,8 @@ mod tests {
             }
             if let Err(e) = s.check(&o) {
                 // The reading at `freeze_at` is the one that repeats.
-                return (k - freeze_at, e);
+                let n = k.checked_sub(freeze_at);
+                return (n.unwrap_or_else(|| panic!("tripped before the freeze: {e}")), e);
             }
         }
         panic!("no trip");
@@ -997,6 +998,37 @@ mod tests {
             .find(|&v| s.stuck_trip_periods(v) == 1)
             .unwrap();
         assert!((0.1..0.2).contains(&v1), "{v1}");
+    }
+
+    #[test]
+    fn trip_periods_follow_the_formula_over_speed_at_1khz_and_100hz() {
+        let l = tests_support::limits();
+        for t in [T, 0.01] {
+            let s = Supervisor::new(l.clone(), t);
+            let mut last = u32::MAX;
+            for i in 1..=100 {
+                let v = 0.01 * i as f64;
+                let n = s.stuck_trip_periods(v);
+                assert_eq!(n, predicted_stuck_periods(&l, t, v), "T = {t}, v = {v}");
+                // Faster is never slower to detect.
+                assert!(n <= last, "T = {t}, v = {v}");
+                last = n;
+            }
+            let table: Vec<String> = [0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5, 1.0]
+                .iter()
+                .map(|&v| format!("{v} m/s: {}", s.stuck_trip_periods(v)))
+                .collect();
+            eprintln!(
+                "T = {t} s, window {} periods: {}",
+                s.stuck_velocity_window_periods(),
+                table.join(", ")
+            );
+            // The simulated freeze agrees with the prediction at a few speeds.
+            for v in [0.1, 0.2, 0.5, 1.0] {
+                let (n, e) = freeze_while_ramping(t, v, 25);
+                assert_eq!(n, u64::from(s.stuck_trip_periods(v)), "T = {t}, v = {v}: {e}");
+            }
+        }
     }
 
     /// splitmix64 -> standard normal (Box-Muller), seeded.
