@@ -456,16 +456,39 @@ fn dac_write_error_trips_at_once() {
 }
 
 #[test]
-fn lvdt_stuck_trips_after_the_identical_count() {
-    let (k, reason, _log, truth, _) = faulted_run(&format!("lvdt-stuck:2@{AT}"));
+fn lvdt_stuck_trips_when_the_evidence_predicts() {
+    let (k, reason, log, truth, _) = faulted_run(&format!("lvdt-stuck:2@{AT}"));
     assert!(reason.contains("LVDT of leg 2 is stuck"), "{reason}");
     let latency = k - AT_TICK;
-    eprintln!("LVDT stuck: tripped {latency} periods after the injection");
-    // Identical readings are only evidence once the valve is commanded; the
-    // count is STUCK_IDENTICAL_SAMPLES.
+    // The detector's own figures for this loop (shipped limits, 1 kHz).
+    let rig = hal_linux::config::RigConfig::load(&configs().join("rig.toml")).unwrap();
+    let sup = hal_linux::supervisor::Supervisor::new(rig.supervisor.clone(), 0.001);
+    // The speed it saw: leg 2 measured over the velocity window before the
+    // freeze (the reading served at tick AT_TICK is the one that stays; it
+    // first repeats at AT_TICK + 1, so a latency of n periods is n identical readings).
+    let m = sup.stuck_velocity_window_periods() as u64;
+    let meas = |tick: u64| {
+        let r = log
+            .rows
+            .iter()
+            .find(|r| r[log.col("tick")] == tick.to_string())
+            .unwrap();
+        log.f(r, "leg_meas_m_2")
+    };
+    let speed = (meas(AT_TICK) - meas(AT_TICK - m)) / (m as f64 * 0.001);
+    let want = sup.stuck_trip_periods(speed.abs());
+    eprintln!(
+        "LVDT stuck at scenario 2.0 s: leg 2 seen at {:.0} mm/s over {m} periods; tripped {latency} periods after the injection (predicted {want}): {reason}",
+        speed * 1e3,
+    );
+    // paper-sine: 0.1 pi = 314 mm/s at this instant.
+    assert!((speed - 0.314).abs() < 0.02, "{speed}");
+    assert!(want <= 3, "{want}");
+    // The trip comes with the predicted identical reading, not later.
+    assert_eq!(latency, u64::from(want), "{reason}");
     assert!(
-        latency <= u64::from(hal_linux::supervisor::STUCK_IDENTICAL_SAMPLES) + 60,
-        "{latency}"
+        reason.contains(&format!("identical readings for {want} periods")),
+        "{reason}"
     );
     assert_safe_after(&truth, k, true);
 }
