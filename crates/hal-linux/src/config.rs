@@ -714,10 +714,7 @@ fn false_alarm(ck: &Checker<'_>, key: &str, p: f64) -> Result<f64, ConfigError> 
     if p.is_finite() && p > 0.0 && p <= 1e-3 {
         Ok(p)
     } else {
-        Err(ck.invalid(
-            key,
-            format!("must be a probability in (0, 1e-3], got {p}"),
-        ))
+        Err(ck.invalid(key, format!("must be a probability in (0, 1e-3], got {p}")))
     }
 }
 

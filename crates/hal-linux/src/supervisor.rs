@@ -11,7 +11,7 @@
 //! | NaN | an LVDT or Hall reading is not finite | hold |
 //! | range | a raw LVDT voltage or Hall current is outside its plausible band | hold |
 //! | rate of change | a leg length moved more than `max_leg_speed * T + noise` in one period | hold |
-//! | stuck | an LVDT gives the identical value `stuck_identical_samples` times running, or stays inside its noise band for `stuck_window_s` while its valve is commanded harder than `stuck_min_command_v` | hold |
+//! | stuck | during a run of bit-identical LVDT readings the evidence "frozen vs live" reaches `ln(1 / stuck_false_alarm_per_sample)` (below), or the run reaches [`STUCK_IDENTICAL_SAMPLES`] (at rest), or the reading stays inside its noise band for `stuck_window_s` while its valve is commanded harder than `stuck_min_command_v` | hold |
 //! | force | `|F|` from the Hall channel exceeds `force_max_n` | hold |
 //! | FK residual | forward kinematics cannot explain the six lengths to `fk_residual_max` | hold |
 //! | soft end stop | a leg is inside the end-stop zone and still moving into it, or the reference asks for a length inside the zone | ramp |
@@ -23,6 +23,66 @@
 //! stays where it is), then valve enable off. *Ramp* means the feedback is good
 //! and the platform is driven to the park pose at `park_speed` before the
 //! valves are nulled and the enable dropped.
+//!
+//! ## Stuck LVDT: evidence, not a count
+//!
+//! A frozen converter (hung ADC, dead driver, stale file) repeats its last
+//! code forever; a live one repeats it only by chance. During a run of
+//! bit-identical raw readings on a leg the supervisor adds, per sample, the
+//! log-likelihood ratio `-ln P(identical | live)` (frozen: P = 1) and resets
+//! the sum on any change (impossible when frozen). It trips when the sum
+//! reaches `ln(1 / P_fa)`, `P_fa = stuck_false_alarm_per_sample` (1e-12:
+//! 27.6 nats).
+//!
+//! *Live likelihood.* With white noise sigma (`lvdt_noise_rms_mm`) per
+//! sample, two consecutive readings of a leg that moved `d` in the period are
+//! identical only if the noise difference (rms `sigma_d = sqrt(2) sigma`)
+//! cancels the motion to within the quantisation step, bounded here by
+//! `lvdt_noise_band_mm` (0.05 mm, 5 LSB of the 16-bit converter): P <=
+//! Phi(-z) <= 1/2 exp(-z^2/2), z = (d - band) / sigma_d, i.e. `z^2/2 + ln 2`
+//! nats per sample; z <= 0 gives nothing. The noise differences of
+//! consecutive pairs are negatively correlated (-1/2), so by Slepian's
+//! inequality the product of the per-sample bounds bounds the run.
+//!
+//! *Motion evidence* `d`, conservative, from what the LVDT itself showed
+//! before the run (not the reference: a reference does not prove motion):
+//! the mean speed `|v_w|` over the last `M` periods that end at the reading
+//! which then repeats, less (1) its noise at the same false-alarm quantile,
+//! `z_v sqrt(2) sigma / L` with `exp(-z_v^2/2) = P_fa` (7.4 sigma), (2) the
+//! lag of a mean over a window of length `L = M T` if the leg decelerates at
+//! up to `a = stuck_max_decel_m_per_s2`: `a L / 2`, and (3) the deceleration
+//! since: `a t`. `d` is that speed floor at the end of the period times T
+//! (0 once it reaches 0). `M` minimises (1) + (2): `L = sqrt(2 sqrt(2) z_v
+//! sigma / a)`, 10.9 ms for the shipped figures (11 periods at 1 kHz, 1 at
+//! 100 Hz), at most 31 periods. The deceleration bound is an assumption about
+//! the machine, not a law: a hydraulic leg can brake much harder (full supply
+//! on ~40 kg is ~200 m/s^2); 5 m/s^2 is five times paper-sine's 0.99 m/s^2
+//! peak. A leg braking harder than `a` to a standstill within a few periods
+//! could false-trip a live sensor: a hold, the safe side.
+//!
+//! *False alarms.* At most `P_fa` from the likelihood and `P_fa` from the
+//! velocity margin per leg and sample: 2e-12 x 6 legs x 1000 /s = 1.2e-8 per
+//! second at 1 kHz, one false trip in 2.6 years of continuous running.
+//!
+//! *At rest there is no motion evidence*, and a frozen reading is
+//! indistinguishable from a live one until chance would have changed it: a
+//! live LVDT at rest repeats its code with probability p <= LSB / (sqrt(2 pi)
+//! sigma) = 0.125 per sample, so the at-rest rule trips on
+//! [`STUCK_IDENTICAL_SAMPLES`] = 25 identical readings (p^25 <= 1e-12 for p up
+//! to 0.33, i.e. with noise down to 0.38 mV rms): 25 ms at 1 kHz, 250 ms at
+//! 100 Hz, whatever the speed was.
+//!
+//! Identical readings at the trip, from [`Supervisor::stuck_trip_periods`]
+//! (steady speed before the freeze; the first repeat is 1 period after the
+//! freeze, so this is also the latency in periods):
+//!
+//! | speed before the freeze | 0.05 | 0.1 | 0.15 | 0.2 | 0.25 | 0.3 | 0.5 | 1.0 m/s |
+//! |---|---|---|---|---|---|---|---|---|
+//! | 1 kHz | 25 | 25 | 25 | 25 | 6 | 3 | 1 | 1 |
+//! | 100 Hz | 25 | 25 | 1 | 1 | 1 | 1 | 1 | 1 |
+//!
+//! Evidence starts at 0.20 m/s at 1 kHz (one period from 0.42 m/s) and at
+//! 0.14 m/s at 100 Hz (one period from there on).
 //!
 //! The supervisor allocates nothing and never panics; it is called from the
 //! real-time loop.
@@ -558,8 +618,8 @@ impl Supervisor {
                         st.evidence_nats = 0.0;
                     }
                     st.identical = st.identical.saturating_add(1);
-                    let s = st.run_speed_floor_m_per_s
-                        - m.decel_m_per_s2 * (st.now_s - st.run_start_s);
+                    let s =
+                        st.run_speed_floor_m_per_s - m.decel_m_per_s2 * (st.now_s - st.run_start_s);
                     st.evidence_nats += m.nats(s.max(0.0) * dt);
                 } else {
                     st.identical = 0;
@@ -890,7 +950,6 @@ mod tests {
         assert!((49..=51).contains(&k), "{k}");
     }
 
-
     /// The stuck formula written out again, independently of `StuckModel`:
     /// identical readings needed at a steady `speed` before the freeze.
     fn predicted_stuck_periods(l: &SupervisorLimits, period_s: f64, speed: f64) -> u32 {
@@ -927,7 +986,9 @@ mod tests {
             let mut o = Observation::at_rest(1.3);
             o.tick.index = k;
             o.leg_length_m[0] = 1.2 + speed * k as f64 * period_s;
-            o.lvdt_v = o.leg_length_m.map(|y| (y - 1.3) / 0.03 + 1e-6 * (k % 2) as f64);
+            o.lvdt_v = o
+                .leg_length_m
+                .map(|y| (y - 1.3) / 0.03 + 1e-6 * (k % 2) as f64);
             if k >= freeze_at {
                 let (v, y) = *frozen.get_or_insert((o.lvdt_v[0], o.leg_length_m[0]));
                 o.lvdt_v[0] = v;
@@ -936,7 +997,10 @@ mod tests {
             if let Err(e) = s.check(&o) {
                 // The reading at `freeze_at` is the one that repeats.
                 let n = k.checked_sub(freeze_at);
-                return (n.unwrap_or_else(|| panic!("tripped before the freeze: {e}")), e);
+                return (
+                    n.unwrap_or_else(|| panic!("tripped before the freeze: {e}")),
+                    e,
+                );
             }
         }
         panic!("no trip");
@@ -985,7 +1049,10 @@ mod tests {
         // 0.05 m/s: the speed seen over the last 10 ms, less its noise
         // (31 mm/s at the false-alarm quantile) and 15 ms at 5 m/s^2, proves
         // no motion: only the at-rest rule is left.
-        assert_eq!(predicted_stuck_periods(&l, t, 0.05), STUCK_IDENTICAL_SAMPLES);
+        assert_eq!(
+            predicted_stuck_periods(&l, t, 0.05),
+            STUCK_IDENTICAL_SAMPLES
+        );
         let (n, e) = freeze_while_ramping(t, 0.05, 50);
         assert_eq!(n, u64::from(STUCK_IDENTICAL_SAMPLES), "{e}");
         assert!(
@@ -1026,7 +1093,11 @@ mod tests {
             // The simulated freeze agrees with the prediction at a few speeds.
             for v in [0.1, 0.2, 0.5, 1.0] {
                 let (n, e) = freeze_while_ramping(t, v, 25);
-                assert_eq!(n, u64::from(s.stuck_trip_periods(v)), "T = {t}, v = {v}: {e}");
+                assert_eq!(
+                    n,
+                    u64::from(s.stuck_trip_periods(v)),
+                    "T = {t}, v = {v}: {e}"
+                );
             }
         }
     }
@@ -1102,7 +1173,13 @@ mod tests {
         for k in 0..20_000u64 {
             let n = (k as f64 * T / cycle).floor();
             let tc = k as f64 * T - n * cycle;
-            let acc = if tc < 0.06 { a } else if tc < 0.12 { -a } else { 0.0 };
+            let acc = if tc < 0.06 {
+                a
+            } else if tc < 0.12 {
+                -a
+            } else {
+                0.0
+            };
             v = (v + acc * T).max(0.0);
             if tc >= 0.12 {
                 v = 0.0;
