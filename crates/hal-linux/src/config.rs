@@ -842,6 +842,48 @@ mod tests {
     }
 
     #[test]
+    fn stuck_detector_keys_convert_and_refuse_bad_values_with_the_line() {
+        let c = load(&shipped()).unwrap();
+        assert!((c.supervisor.lvdt_noise_rms_m - 3e-5).abs() < 1e-15);
+        assert_eq!(c.supervisor.stuck_max_decel_m_per_s2, 5.0);
+        assert_eq!(c.supervisor.stuck_false_alarm_per_sample, 1e-12);
+        for (from, to, key) in [
+            (
+                "stuck_false_alarm_per_sample = 1e-12",
+                "stuck_false_alarm_per_sample = 0.5",
+                "supervisor.stuck_false_alarm_per_sample",
+            ),
+            (
+                "stuck_false_alarm_per_sample = 1e-12",
+                "stuck_false_alarm_per_sample = 0.0",
+                "supervisor.stuck_false_alarm_per_sample",
+            ),
+            (
+                "lvdt_noise_rms_mm = 0.03",
+                "lvdt_noise_rms_mm = -0.03",
+                "supervisor.lvdt_noise_rms_mm",
+            ),
+            (
+                "stuck_max_decel_m_per_s2 = 5.0",
+                "stuck_max_decel_m_per_s2 = 0.0",
+                "supervisor.stuck_max_decel_m_per_s2",
+            ),
+        ] {
+            let text = shipped();
+            let at = text.find(from).unwrap();
+            let t = text.replacen(from, to, 1);
+            let want_line = text[..at].matches('\n').count() + 1;
+            match load(&t).unwrap_err() {
+                ConfigError::Invalid { key: k, line, .. } => {
+                    assert_eq!(k, key);
+                    assert_eq!(line, Some(want_line), "{key}");
+                }
+                e => panic!("{key}: {e}"),
+            }
+        }
+    }
+
+    #[test]
     fn unknown_key_is_refused() {
         let t = shipped().replacen("priority = 80", "priority = 80\npriorty = 81", 1);
         let e = load(&t).unwrap_err().to_string();
