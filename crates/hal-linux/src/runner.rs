@@ -479,7 +479,6 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                             reason,
                             StopKind::Hold,
                             report.periods,
-                            false,
                             &mut report,
                             sink,
                             &tick,
@@ -495,32 +494,19 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                     };
                     let _ = active.write_valves(&ValveCommand::NULL);
                     sink(
-                        &record(
+                        &fault_record(
                             &tick,
                             now - scenario_start,
-                            StateName::Fault,
-                            Phase::Fault,
                             cycle.sensed(),
                             &reference,
                             &ControlOutput::default(),
                             fk,
-                            Some(reason),
+                            reason,
                         )
                         .with_supply(supply_now),
                     );
                     report.periods += 1;
-                    return finish_fault(
-                        active,
-                        first,
-                        kind,
-                        period,
-                        false,
-                        &mut report,
-                        &mut |_| {},
-                        &tick,
-                        cycle.sensed(),
-                        &reference,
-                    );
+                    return end_fault(active, first, kind, period, false, &mut report);
                 }
             }
         }
@@ -543,7 +529,6 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 first,
                 StopKind::Hold,
                 period,
-                false,
                 &mut report,
                 sink,
                 &tick,
@@ -556,32 +541,19 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             let first = stop.as_ref().map_or(reason, |s| s.reason);
             let period = stop.as_ref().map_or(report.periods, |s| s.period);
             sink(
-                &record(
+                &fault_record(
                     &tick,
                     now - scenario_start,
-                    StateName::Fault,
-                    Phase::Fault,
                     cycle.sensed(),
                     &reference,
                     cycle.output(),
                     fk,
-                    Some(reason),
+                    reason,
                 )
                 .with_supply(supply_now),
             );
             report.periods += 1;
-            return finish_fault(
-                active,
-                first,
-                StopKind::Hold,
-                period,
-                false,
-                &mut report,
-                &mut |_| {},
-                &tick,
-                cycle.sensed(),
-                &reference,
-            );
+            return end_fault(active, first, StopKind::Hold, period, false, &mut report);
         }
         sink(
             &record(
@@ -615,18 +587,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 );
             if done || elapsed > s.ramp.duration_s() + limits.park_timeout_s {
                 let (reason, period) = (s.reason, s.period);
-                return finish_fault(
-                    active,
-                    reason,
-                    StopKind::Ramp,
-                    period,
-                    done,
-                    &mut report,
-                    &mut |_| {},
-                    &tick,
-                    cycle.sensed(),
-                    &reference,
-                );
+                return end_fault(active, reason, StopKind::Ramp, period, done, &mut report);
             }
         } else if let Some(p) = &parking {
             let elapsed = now - park_start;
@@ -681,18 +642,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 let reason = FaultReason::Hardware(e);
                 let first = stop.as_ref().map_or(reason, |s| s.reason);
                 let period = stop.as_ref().map_or(report.periods, |s| s.period);
-                return finish_fault(
-                    active,
-                    first,
-                    StopKind::Hold,
-                    period,
-                    false,
-                    &mut report,
-                    &mut |_| {},
-                    &tick,
-                    cycle.sensed(),
-                    &reference,
-                );
+                return end_fault(active, first, StopKind::Hold, period, false, &mut report);
             }
         }
     }
@@ -767,32 +717,45 @@ fn faulted(reason: FaultReason, period: u64) -> Ending {
     }
 }
 
+/// [`end_fault`], then log the fault row of this period (no scenario time,
+/// no output).
 #[allow(clippy::too_many_arguments)]
 fn finish_fault<R: Rig>(
-    mut active: Active<R>,
+    active: Active<R>,
     reason: FaultReason,
     stop: StopKind,
     trip_period: u64,
-    parked: bool,
     report: &mut RunReport,
     sink: &mut dyn FnMut(&CycleRecord),
     tick: &Tick,
     sensed: &Sensed,
     reference: &ReferenceSample,
 ) -> (After<R>, RunReport) {
-    active.begin_stop(reason);
-    let f = active.stopped();
-    sink(&record(
+    // Outputs safe first, then the log.
+    let ended = end_fault(active, reason, stop, trip_period, false, report);
+    sink(&fault_record(
         tick,
         f64::NAN,
-        StateName::Fault,
-        Phase::Fault,
         sensed,
         reference,
         &ControlOutput::default(),
         f64::NAN,
-        Some(reason),
+        reason,
     ));
+    ended
+}
+
+/// The stop is over: latch `reason` (the first trip) and report how it ended.
+fn end_fault<R: Rig>(
+    mut active: Active<R>,
+    reason: FaultReason,
+    stop: StopKind,
+    trip_period: u64,
+    parked: bool,
+    report: &mut RunReport,
+) -> (After<R>, RunReport) {
+    active.begin_stop(reason);
+    let f = active.stopped();
     report.ending = Ending::Faulted {
         reason,
         stop,
@@ -800,6 +763,29 @@ fn finish_fault<R: Rig>(
         parked,
     };
     (After::Fault(f), *report)
+}
+
+/// The log row of a period that ends in `Fault`.
+fn fault_record(
+    tick: &Tick,
+    t_scenario_s: f64,
+    sensed: &Sensed,
+    reference: &ReferenceSample,
+    out: &ControlOutput,
+    fk: f64,
+    reason: FaultReason,
+) -> CycleRecord {
+    record(
+        tick,
+        t_scenario_s,
+        StateName::Fault,
+        Phase::Fault,
+        sensed,
+        reference,
+        out,
+        fk,
+        Some(reason),
+    )
 }
 
 fn at_pose(geometry: &Geometry, legs: &[f64; LEGS], pose: &Vector6, tol_m: f64) -> bool {
