@@ -493,67 +493,11 @@ impl RigConfig {
                         ));
                     }
                 }
-                for (i, leg) in raw.legs.iter().enumerate() {
-                    for (what, c) in [
-                        ("lvdt", &leg.lvdt),
-                        ("hall", &leg.hall),
-                        ("valve", &leg.valve),
-                    ] {
-                        if !iio.devices.contains_key(&c.device) {
-                            return Err(ck.invalid(
-                                &format!("legs[{i}].{what}.device"),
-                                format!("leg {}: no device `{}` in [iio.devices]", i + 1, c.device),
-                            ));
-                        }
-                    }
-                }
             }
             Backend::Spi => {
                 let spi = raw.spi.as_ref().ok_or_else(|| {
                     ck.invalid("backend", "backend = \"spi\" needs a [spi] section")
                 })?;
-                for (i, leg) in raw.legs.iter().enumerate() {
-                    for (what, c, want_adc) in [
-                        ("lvdt", &leg.lvdt, true),
-                        ("hall", &leg.hall, true),
-                        ("valve", &leg.valve, false),
-                    ] {
-                        let key = format!("legs[{i}].{what}");
-                        let Some(dev) = spi.devices.get(&c.device) else {
-                            return Err(ck.invalid(
-                                &format!("{key}.device"),
-                                format!("leg {}: no device `{}` in [spi.devices]", i + 1, c.device),
-                            ));
-                        };
-                        if dev.is_adc() != want_adc {
-                            return Err(ck.invalid(
-                                &format!("{key}.device"),
-                                format!(
-                                    "leg {}: {what} needs {}, `{}` is not one",
-                                    i + 1,
-                                    if want_adc {
-                                        "an ADC (ads8688)"
-                                    } else {
-                                        "a DAC (ad5754)"
-                                    },
-                                    c.device
-                                ),
-                            ));
-                        }
-                        if c.channel >= dev.channels() {
-                            return Err(ck.invalid(
-                                &format!("{key}.channel"),
-                                format!(
-                                    "leg {}: `{}` has channels 0..{}, not {}",
-                                    i + 1,
-                                    c.device,
-                                    dev.channels() - 1,
-                                    c.channel
-                                ),
-                            ));
-                        }
-                    }
-                }
                 for (name, d) in &spi.devices {
                     let (hz, vref) = match d {
                         SpiDevice::Ads8688 {
@@ -578,6 +522,24 @@ impl RigConfig {
                         );
                     }
                 }
+            }
+        }
+
+        for (i, leg) in raw.legs.iter().enumerate() {
+            for (what, c, want_adc) in [
+                ("lvdt", &leg.lvdt, true),
+                ("hall", &leg.hall, true),
+                ("valve", &leg.valve, false),
+            ] {
+                check_channel(
+                    &ck,
+                    &raw,
+                    &format!("legs[{i}].{what}"),
+                    i,
+                    what,
+                    c,
+                    want_adc,
+                )?;
             }
         }
 
@@ -844,6 +806,66 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
     })
 }
 
+/// A channel `c` (at `key`, of leg `leg`, a `what`) names a device of the
+/// backend's section; on SPI also the right kind (ADC for inputs, DAC for
+/// outputs) and a channel the device has.
+fn check_channel(
+    ck: &Checker<'_>,
+    raw: &RigToml,
+    key: &str,
+    leg: usize,
+    what: &str,
+    c: &ChannelRef,
+    want_adc: bool,
+) -> Result<(), ConfigError> {
+    let leg = leg + 1;
+    match raw.backend {
+        Backend::Iio => {
+            if !raw
+                .iio
+                .as_ref()
+                .is_some_and(|d| d.devices.contains_key(&c.device))
+            {
+                return Err(ck.invalid(
+                    &format!("{key}.device"),
+                    format!("leg {leg}: no device `{}` in [iio.devices]", c.device),
+                ));
+            }
+        }
+        Backend::Spi => {
+            let Some(dev) = raw.spi.as_ref().and_then(|s| s.devices.get(&c.device)) else {
+                return Err(ck.invalid(
+                    &format!("{key}.device"),
+                    format!("leg {leg}: no device `{}` in [spi.devices]", c.device),
+                ));
+            };
+            if dev.is_adc() != want_adc {
+                let kind = if want_adc {
+                    "an ADC (ads8688)"
+                } else {
+                    "a DAC (ad5754)"
+                };
+                return Err(ck.invalid(
+                    &format!("{key}.device"),
+                    format!("leg {leg}: {what} needs {kind}, `{}` is not one", c.device),
+                ));
+            }
+            if c.channel >= dev.channels() {
+                return Err(ck.invalid(
+                    &format!("{key}.channel"),
+                    format!(
+                        "leg {leg}: `{}` has channels 0..{}, not {}",
+                        c.device,
+                        dev.channels() - 1,
+                        c.channel
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// `[supply_pressure]`, checked against the backend's devices and the legs'
 /// inputs.
 fn check_supply(
@@ -862,54 +884,7 @@ fn check_supply(
     }
     for (i, c) in sp.channels.iter().enumerate() {
         let key = format!("supply_pressure.channels[{i}]");
-        match raw.backend {
-            Backend::Iio => {
-                if !raw
-                    .iio
-                    .as_ref()
-                    .is_some_and(|d| d.devices.contains_key(&c.device))
-                {
-                    return Err(ck.invalid(
-                        &format!("{key}.device"),
-                        format!("leg {}: no device `{}` in [iio.devices]", i + 1, c.device),
-                    ));
-                }
-            }
-            Backend::Spi => {
-                let dev = raw.spi.as_ref().and_then(|s| s.devices.get(&c.device));
-                match dev {
-                    None => {
-                        return Err(ck.invalid(
-                            &format!("{key}.device"),
-                            format!("leg {}: no device `{}` in [spi.devices]", i + 1, c.device),
-                        ));
-                    }
-                    Some(d) if !d.is_adc() => {
-                        return Err(ck.invalid(
-                            &format!("{key}.device"),
-                            format!(
-                                "leg {}: a pressure transducer needs an ADC (ads8688), `{}` is not one",
-                                i + 1,
-                                c.device
-                            ),
-                        ));
-                    }
-                    Some(d) if c.channel >= d.channels() => {
-                        return Err(ck.invalid(
-                            &format!("{key}.channel"),
-                            format!(
-                                "leg {}: `{}` has channels 0..{}, not {}",
-                                i + 1,
-                                c.device,
-                                d.channels() - 1,
-                                c.channel
-                            ),
-                        ));
-                    }
-                    Some(_) => {}
-                }
-            }
-        }
+        check_channel(ck, raw, &key, i, "supply transducer", c, true)?;
         for (j, leg) in raw.legs.iter().enumerate() {
             for (what, other) in [("lvdt", &leg.lvdt), ("hall", &leg.hall)] {
                 if other == c {
