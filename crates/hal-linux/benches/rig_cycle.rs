@@ -1,5 +1,6 @@
 //! What the rig adds to each control period: the supervisor's checks, and one
-//! IIO sysfs cycle (12 channel reads, 6 valve writes) on a file tree.
+//! IIO sysfs cycle (12 channel reads, 6 valve writes; 18 reads with the
+//! supply transducers) on a file tree.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hal_linux::config::RigConfig;
@@ -19,11 +20,18 @@ fn supervisor(c: &mut Criterion) {
             k += 1;
             let t = k as f64 * 1e-3;
             let mut o = Observation::at_rest(1.3 + 0.1 * (3.0 * t).sin());
-            o.lvdt_v[0] += 1e-6 * (k % 7) as f64;
+            // Every reading changes (as live ones do), so no check trips and
+            // all of them run.
+            for (i, v) in o.lvdt_v.iter_mut().enumerate() {
+                *v += 1e-4 * ((k * 7 + i as u64 * 3) % 11) as f64;
+            }
+            o.leg_length_m = o.lvdt_v.map(|v| 0.03 * v + 1.3);
             o.desired_length_m = Some(o.leg_length_m);
             o.supply_pa = Some([100e5 + (k % 5) as f64; LEGS]);
             o.tick.index = k;
-            black_box(s.check(black_box(&o)).is_ok())
+            let ok = s.check(black_box(&o)).is_ok();
+            assert!(ok, "the bench's observation tripped the supervisor");
+            black_box(ok)
         })
     });
 }
@@ -51,6 +59,17 @@ fn iio_cycle(c: &mut Criterion) {
             rig.read_hall_a(&mut a).unwrap();
             rig.write_valves(black_box(&cmd)).unwrap();
             black_box((v[0], a[0]))
+        })
+    });
+    // With the six supply transducers of the shipped rig.toml.
+    let mut p = [0.0; LEGS];
+    c.bench_function("iio_cycle_18_reads_6_writes", |b| {
+        b.iter(|| {
+            rig.read_lvdt_v(&mut v).unwrap();
+            rig.read_hall_a(&mut a).unwrap();
+            rig.read_supply_pressures_pa(&mut p).unwrap();
+            rig.write_valves(black_box(&cmd)).unwrap();
+            black_box((v[0], a[0], p[0]))
         })
     });
 }
