@@ -20,7 +20,8 @@
 //! method allocates.
 
 use hal_traits::{
-    ChannelKind, HalError, LEGS, LegSensors, Rig, Tick, ValveCommand, ValveOutputs, check_finite,
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Rig, Tick, ValveCommand,
+    ValveOutputs, check_finite,
 };
 use stewart_kin::Vector6;
 
@@ -202,6 +203,16 @@ impl ControlLoop {
         }
         check_finite(ChannelKind::Lvdt, &s.lvdt_v).map_err(hal)?;
         check_finite(ChannelKind::Hall, &s.hall_a).map_err(hal)?;
+        if use_pressures {
+            for (leg, (p1, p2)) in s.pressures_pa.iter().enumerate() {
+                if !(p1.is_finite() && p2.is_finite()) {
+                    return Err(hal(HalError::Read {
+                        channel: Channel::leg(ChannelKind::Pressure, leg),
+                        fault: FaultKind::NotFinite,
+                    }));
+                }
+            }
+        }
 
         // Estimate.
         estimator

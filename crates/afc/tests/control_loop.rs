@@ -177,3 +177,51 @@ fn a_nan_reading_names_its_channel_and_act_writes_the_controllers_command() {
     let out = *cycle.act(&mut f, &mut ctl, &sample, 0, 0.0).unwrap();
     assert_eq!(f.written, vec![out.command]);
 }
+
+/// Chamber pressures with a NaN on leg 5's rod side.
+struct NanPressure(SimRig);
+
+impl LegSensors for NanPressure {
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.0.read_lvdt_v(out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.0.read_hall_a(out)
+    }
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        self.0.read_chamber_pressures_pa(out)?;
+        out[4].1 = f64::NAN;
+        Ok(())
+    }
+}
+
+#[test]
+fn with_the_pressure_force_source_a_nan_pressure_names_its_leg() {
+    let p = parts();
+    let s = &p.setup;
+    let mut settings = s.loop_settings(1);
+    let mut reference = s.reference(&p.scenario).unwrap();
+    let mut est = s.estimator(p.scenario.period_s).unwrap();
+    let mut cycle = ControlLoop::new();
+    // Hall source: the pressures are not read, so the NaN cannot matter.
+    let mut r = NanPressure(rig(&p, &mut reference));
+    cycle.sense(&mut r, &settings, &mut est, 0, 0.0).unwrap();
+    settings.force_source = afc::ForceSource::Pressure;
+    let err = cycle
+        .sense(&mut r, &settings, &mut est, 3, 0.03)
+        .unwrap_err();
+    assert_eq!(
+        err,
+        LoopError::Hal {
+            period: 3,
+            error: HalError::Read {
+                channel: Channel::leg(ChannelKind::Pressure, 4),
+                fault: FaultKind::NotFinite,
+            },
+        }
+    );
+    assert_eq!(
+        err.to_string(),
+        "at period 3: reading the chamber pressure channel of leg 5 failed: reading is not finite"
+    );
+}

@@ -63,6 +63,9 @@ pub enum ChannelKind {
     /// Supply pressure transducer at a valve's P port (pascals), on rigs
     /// that have one.
     Supply,
+    /// Chamber pressure transducers of a cylinder (pascals), on rigs that
+    /// have them.
+    Pressure,
     /// Valve command output (volts).
     Valve,
     /// Valve-enable / interlock output.
@@ -79,6 +82,7 @@ impl core::fmt::Display for ChannelKind {
             ChannelKind::Lvdt => "LVDT",
             ChannelKind::Hall => "Hall",
             ChannelKind::Supply => "supply pressure",
+            ChannelKind::Pressure => "chamber pressure",
             ChannelKind::Valve => "valve",
             ChannelKind::Enable => "valve enable",
             ChannelKind::Heartbeat => "heartbeat",
@@ -277,7 +281,7 @@ pub trait LegSensors {
     /// have pressure transducers. The default says the backend has none.
     fn read_chamber_pressures_pa(&mut self, _out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
         Err(HalError::Read {
-            channel: Channel::global(ChannelKind::Hall),
+            channel: Channel::global(ChannelKind::Pressure),
             fault: FaultKind::Unsupported,
         })
     }
