@@ -449,6 +449,15 @@ pub fn prepare(opts: &RunOptions, now: SystemTime) -> anyhow::Result<Prepared> {
     if let Some(d) = opts.duration_s {
         scenario.duration_s = d;
     }
+    if setup.loop_settings(0).force_source == afc::ForceSource::Pressure
+        && rig.chamber_pressure.is_none()
+    {
+        anyhow::bail!(
+            "{}: force_source = \"pressure\" takes the leg force from chamber pressure transducers, but {} has no [chamber_pressure] section: add the transducers' channels there, or set force_source = \"hall\"",
+            opts.configs.join("controller.toml").display(),
+            rig.path.display()
+        );
+    }
     let park = Pose::from_vector(&stewart_kin::Vector6::from(rig.supervisor.park_pose));
     setup
         .geometry()
@@ -516,6 +525,8 @@ pub fn run_on<R: hal_traits::Rig>(
         calibration: &p.setup.calibration,
         geometry: *p.setup.geometry(),
         supervisor: &mut supervisor,
+        force_source: p.setup.loop_settings(0).force_source,
+        areas_m2: p.setup.loop_settings(0).areas_m2,
     };
     let plan = RunPlan {
         settle_s: opts.settle_s,
@@ -859,6 +870,7 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
                     last_command_v: [0.0; LEGS],
                     fk_residual_m: None,
                     supply_pa: r.supply_pa,
+                    chamber_pa: r.chamber_pa,
                 })
             });
         if let Err(reason) = res {

@@ -196,6 +196,7 @@ impl<R: Rig> Mover<'_, R> {
             last_command_v: *self.active.last_command().volts(),
             fk_residual_m: None,
             supply_pa: self.readings.supply_pa,
+            chamber_pa: self.readings.chamber_pa,
         };
         self.sup.check(&obs)?;
         let mut u = [0.0; LEGS];

@@ -315,6 +315,9 @@ pub struct SupervisorLimits {
     /// failed. `None`: the rig has no supply transducers
     /// (`[supply_pressure].range_bar`).
     pub supply_range_pa: Option<[f64; 2]>,
+    /// Plausible chamber pressure, `[min, max]` Pa (beyond: transducer
+    /// fault). `None`: no chamber transducers (`[chamber_pressure].range_bar`).
+    pub chamber_range_pa: Option<[f64; 2]>,
 }
 
 /// Where `afc-rig calibrate` gets the known leg lengths from.
@@ -395,6 +398,8 @@ struct RigToml {
     calibration: CalibrationToml,
     #[serde(default)]
     supply_pressure: Option<SupplyPressureToml>,
+    #[serde(default)]
+    chamber_pressure: Option<ChamberPressureToml>,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -407,6 +412,39 @@ struct SupplyPressureToml {
     range_bar: [f64; 2],
 }
 
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChamberPressureToml {
+    cap: Vec<ChannelRef>,
+    rod: Vec<ChannelRef>,
+    bar_per_v: f64,
+    #[serde(default)]
+    zero_v: f64,
+    range_bar: [f64; 2],
+}
+
+/// A pressure transducer's law: gauge pressure `(volts - zero_v) * pa_per_v`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PressureTransducer {
+    /// Sensitivity, Pa per volt.
+    pub pa_per_v: f64,
+    /// Output at zero gauge pressure, V.
+    pub zero_v: f64,
+}
+
+impl PressureTransducer {
+    /// Gauge pressure, Pa, from the transducer's output volts.
+    pub fn pressure_pa(&self, volts: f64) -> f64 {
+        (volts - self.zero_v) * self.pa_per_v
+    }
+
+    /// The output volts for a gauge pressure (what a simulated transducer
+    /// serves).
+    pub fn volts(&self, pressure_pa: f64) -> f64 {
+        pressure_pa / self.pa_per_v + self.zero_v
+    }
+}
+
 /// `[supply_pressure]`: a pressure transducer at each valve's P port. Optional:
 /// a rig without them finds a lost supply only through its effects on the
 /// motion (docs/rig.md).
@@ -415,17 +453,22 @@ pub struct SupplyPressureConfig {
     /// One input per leg, leg 1 first. Legs fed by one manifold may share a
     /// transducer (the same channel repeated).
     pub channels: [ChannelRef; LEGS],
-    /// Transducer sensitivity, Pa per volt.
-    pub pa_per_v: f64,
-    /// Transducer output at zero gauge pressure, V.
-    pub zero_v: f64,
+    /// The transducers' law.
+    pub transducer: PressureTransducer,
 }
 
-impl SupplyPressureConfig {
-    /// Gauge pressure, Pa, from the transducer's output volts.
-    pub fn pressure_pa(&self, volts: f64) -> f64 {
-        (volts - self.zero_v) * self.pa_per_v
-    }
+/// `[chamber_pressure]`: transducers on both chambers of each cylinder.
+/// Optional; `force_source = "pressure"` in `controller.toml` needs them
+/// (the leg force is then `A1 P1 - A2 P2`, and the actuator loop uses the
+/// measured pressures instead of estimating them from the force).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChamberPressureConfig {
+    /// Cap-side (P1) inputs, leg 1 first.
+    pub cap: [ChannelRef; LEGS],
+    /// Rod-side (P2) inputs, leg 1 first.
+    pub rod: [ChannelRef; LEGS],
+    /// The transducers' law.
+    pub transducer: PressureTransducer,
 }
 
 /// A checked `rig.toml`.
@@ -451,6 +494,8 @@ pub struct RigConfig {
     pub calibration: CalibrationSettings,
     /// Supply pressure transducers, if the rig has them.
     pub supply_pressure: Option<SupplyPressureConfig>,
+    /// Chamber pressure transducers, if the rig has them.
+    pub chamber_pressure: Option<ChamberPressureConfig>,
 }
 
 impl RigConfig {
@@ -618,14 +663,11 @@ impl RigConfig {
         }
 
         let mut supervisor = check_supervisor(&ck, &raw.supervisor)?;
-        let supply_pressure = match &raw.supply_pressure {
-            Some(sp) => {
-                let (cfg, range) = check_supply(&ck, &raw, sp)?;
-                supervisor.supply_range_pa = Some(range);
-                Some(cfg)
-            }
-            None => None,
-        };
+        let (supply, chamber) = check_pressures(&ck, &raw)?;
+        supervisor.supply_range_pa = supply.as_ref().map(|s| s.1);
+        supervisor.chamber_range_pa = chamber.as_ref().map(|c| c.1);
+        let supply_pressure = supply.map(|s| s.0);
+        let chamber_pressure = chamber.map(|c| c.0);
 
         let c = &raw.calibration;
         let pos = |key: &str, v: f64| -> Result<f64, ConfigError> {
@@ -715,6 +757,7 @@ impl RigConfig {
             supervisor,
             calibration,
             supply_pressure,
+            chamber_pressure,
         })
     }
 }
@@ -803,6 +846,7 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
         park_tolerance_m: pos("supervisor.park_tolerance_mm", s.park_tolerance_mm)? * 1e-3,
         park_timeout_s: pos("supervisor.park_timeout_s", s.park_timeout_s)?,
         supply_range_pa: None,
+        chamber_range_pa: None,
     })
 }
 
@@ -866,68 +910,193 @@ fn check_channel(
     Ok(())
 }
 
-/// `[supply_pressure]`, checked against the backend's devices and the legs'
-/// inputs.
-fn check_supply(
+/// Six input channels of `section.name` (a per-leg list of transducers):
+/// known devices, ADC inputs, none on a leg's LVDT or Hall input nor on one in
+/// `taken`; repeats within the list only if `shared_ok`. The checked inputs
+/// are added to `taken`.
+#[allow(clippy::too_many_arguments)]
+fn check_inputs(
     ck: &Checker<'_>,
     raw: &RigToml,
-    sp: &SupplyPressureToml,
-) -> Result<(SupplyPressureConfig, [f64; 2]), ConfigError> {
-    if sp.channels.len() != LEGS {
+    section: &str,
+    name: &str,
+    what: &str,
+    list: &[ChannelRef],
+    shared_ok: bool,
+    taken: &mut Vec<(ChannelRef, String)>,
+) -> Result<[ChannelRef; LEGS], ConfigError> {
+    let key = format!("{section}.{name}");
+    if list.len() != LEGS {
+        let hint = if shared_ok {
+            " (repeat a channel for legs sharing a transducer)"
+        } else {
+            ""
+        };
         return Err(ck.invalid(
-            "supply_pressure.channels",
+            &key,
             format!(
-                "one channel per leg, {LEGS} in all (repeat a channel for legs sharing a transducer); found {}",
-                sp.channels.len()
+                "one channel per leg, {LEGS} in all{hint}; found {}",
+                list.len()
             ),
         ));
     }
-    for (i, c) in sp.channels.iter().enumerate() {
-        let key = format!("supply_pressure.channels[{i}]");
-        check_channel(ck, raw, &key, i, "supply transducer", c, true)?;
-        for (j, leg) in raw.legs.iter().enumerate() {
-            for (what, other) in [("lvdt", &leg.lvdt), ("hall", &leg.hall)] {
-                if other == c {
-                    return Err(ck.invalid(
-                        &format!("{key}.channel"),
-                        format!(
-                            "leg {}'s supply transducer uses {} channel {}, already leg {}'s {what}",
-                            i + 1,
-                            c.device,
-                            c.channel,
-                            j + 1
-                        ),
-                    ));
-                }
+    let mut mine: Vec<(ChannelRef, String)> = Vec::new();
+    for (i, c) in list.iter().enumerate() {
+        let ckey = format!("{key}[{i}]");
+        check_channel(ck, raw, &ckey, i, what, c, true)?;
+        let here = format!("leg {}'s {what}", i + 1);
+        let legs = raw.legs.iter().enumerate().flat_map(|(j, l)| {
+            [
+                (&l.lvdt, format!("leg {}'s lvdt", j + 1)),
+                (&l.hall, format!("leg {}'s hall", j + 1)),
+            ]
+        });
+        let others = taken.iter().map(|(r, w)| (r, w.clone()));
+        let repeats = mine
+            .iter()
+            .filter(|_| !shared_ok)
+            .map(|(r, w)| (r, w.clone()));
+        for (other, who) in legs.chain(others).chain(repeats) {
+            if other == c {
+                return Err(ck.invalid(
+                    &format!("{ckey}.channel"),
+                    format!(
+                        "{here} uses {} channel {}, already {who}",
+                        c.device, c.channel
+                    ),
+                ));
             }
         }
+        mine.push((c.clone(), here));
     }
-    if !(sp.bar_per_v.is_finite() && sp.bar_per_v != 0.0) {
-        return Err(ck.invalid("supply_pressure.bar_per_v", "must be finite and non-zero"));
-    }
-    if !sp.zero_v.is_finite() {
-        return Err(ck.invalid("supply_pressure.zero_v", "must be finite"));
-    }
-    let r = sp.range_bar;
-    if !(r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[0] < r[1]) {
+    taken.extend(mine);
+    list.to_vec()
+        .try_into()
+        .map_err(|_| ck.invalid(&key, "expected six channels"))
+}
+
+/// A section's transducer law and plausible band (`min_positive`: the band
+/// must lie above zero gauge).
+fn check_transducer(
+    ck: &Checker<'_>,
+    section: &str,
+    bar_per_v: f64,
+    zero_v: f64,
+    range_bar: [f64; 2],
+    min_positive: bool,
+) -> Result<(PressureTransducer, [f64; 2]), ConfigError> {
+    if !(bar_per_v.is_finite() && bar_per_v != 0.0) {
         return Err(ck.invalid(
-            "supply_pressure.range_bar",
-            format!("needs [min, max] with 0 < min < max, got {r:?}"),
+            &format!("{section}.bar_per_v"),
+            "must be finite and non-zero",
         ));
     }
-    let channels: [ChannelRef; LEGS] = sp
-        .channels
-        .clone()
-        .try_into()
-        .map_err(|_| ck.invalid("supply_pressure.channels", "expected six channels"))?;
+    if !zero_v.is_finite() {
+        return Err(ck.invalid(&format!("{section}.zero_v"), "must be finite"));
+    }
+    let r = range_bar;
+    let ordered = r[0].is_finite() && r[1].is_finite() && r[0] < r[1];
+    if !ordered || (min_positive && r[0] <= 0.0) {
+        let want = if min_positive {
+            "0 < min < max"
+        } else {
+            "min < max"
+        };
+        return Err(ck.invalid(
+            &format!("{section}.range_bar"),
+            format!("needs [min, max] with {want}, got {r:?}"),
+        ));
+    }
     Ok((
-        SupplyPressureConfig {
-            channels,
-            pa_per_v: sp.bar_per_v * 1e5,
-            zero_v: sp.zero_v,
+        PressureTransducer {
+            pa_per_v: bar_per_v * 1e5,
+            zero_v,
         },
         [r[0] * 1e5, r[1] * 1e5],
     ))
+}
+
+/// `[supply_pressure]` and `[chamber_pressure]`, checked against the backend's
+/// devices, the legs' inputs and each other.
+#[allow(clippy::type_complexity)]
+fn check_pressures(
+    ck: &Checker<'_>,
+    raw: &RigToml,
+) -> Result<
+    (
+        Option<(SupplyPressureConfig, [f64; 2])>,
+        Option<(ChamberPressureConfig, [f64; 2])>,
+    ),
+    ConfigError,
+> {
+    let mut taken = Vec::new();
+    let supply = match &raw.supply_pressure {
+        Some(sp) => {
+            let channels = check_inputs(
+                ck,
+                raw,
+                "supply_pressure",
+                "channels",
+                "supply transducer",
+                &sp.channels,
+                true,
+                &mut taken,
+            )?;
+            let (transducer, band) = check_transducer(
+                ck,
+                "supply_pressure",
+                sp.bar_per_v,
+                sp.zero_v,
+                sp.range_bar,
+                true,
+            )?;
+            Some((
+                SupplyPressureConfig {
+                    channels,
+                    transducer,
+                },
+                band,
+            ))
+        }
+        None => None,
+    };
+    let chamber = match &raw.chamber_pressure {
+        Some(cp) => {
+            let sec = "chamber_pressure";
+            let cap = check_inputs(
+                ck,
+                raw,
+                sec,
+                "cap",
+                "cap-side transducer",
+                &cp.cap,
+                false,
+                &mut taken,
+            )?;
+            let rod = check_inputs(
+                ck,
+                raw,
+                sec,
+                "rod",
+                "rod-side transducer",
+                &cp.rod,
+                false,
+                &mut taken,
+            )?;
+            let (transducer, band) =
+                check_transducer(ck, sec, cp.bar_per_v, cp.zero_v, cp.range_bar, false)?;
+            Some((
+                ChamberPressureConfig {
+                    cap,
+                    rod,
+                    transducer,
+                },
+                band,
+            ))
+        }
+        None => None,
+    };
+    Ok((supply, chamber))
 }
 
 #[cfg(test)]
@@ -1101,8 +1270,9 @@ mod tests {
     fn supply_transducers_load_in_si_and_bad_ones_are_refused() {
         let c = load(&shipped()).unwrap();
         let sp = c.supply_pressure.as_ref().unwrap();
-        assert_eq!(sp.pa_per_v, 25e5);
-        assert!((sp.pressure_pa(4.0) - 100e5).abs() < 1e-6);
+        assert_eq!(sp.transducer.pa_per_v, 25e5);
+        assert!((sp.transducer.pressure_pa(4.0) - 100e5).abs() < 1e-6);
+        assert!((sp.transducer.volts(100e5) - 4.0).abs() < 1e-12);
         assert_eq!(c.supervisor.supply_range_pa, Some([70e5, 160e5]));
         // Optional: without the section, no transducers and no band.
         let start = shipped().find("[supply_pressure]").unwrap();
@@ -1166,6 +1336,58 @@ mod tests {
         assert!(
             e.contains("needs an ADC") && e.contains(&format!("rig.toml:{line}:")),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn chamber_transducers_load_and_may_not_share_channels() {
+        let section = |cap_dev: &str, rod_dev: &str| {
+            let list = |d: &str| {
+                (0..6)
+                    .map(|c| format!("{{ device = \"{d}\", channel = {c} }}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            shipped().replacen(
+                "adc_supply = { label = \"supply\" }\n",
+                "adc_supply = { label = \"supply\" }\nadc_cap = { label = \"cap\" }\nadc_rod = { label = \"rod\" }\n",
+                1,
+            ) + &format!(
+                "\n[chamber_pressure]\ncap = [{}]\nrod = [{}]\nbar_per_v = 25.0\nrange_bar = [-1.0, 200.0]\n",
+                list(cap_dev),
+                list(rod_dev)
+            )
+        };
+        let c = load(&section("adc_cap", "adc_rod")).unwrap();
+        let cp = c.chamber_pressure.as_ref().unwrap();
+        assert_eq!(cp.rod[3].device, "adc_rod");
+        assert_eq!(cp.rod[3].channel, 3);
+        assert_eq!(c.supervisor.chamber_range_pa, Some([-1e5, 200e5]));
+        assert!(load(&shipped()).unwrap().chamber_pressure.is_none());
+        // Cap and rod on the same inputs: refused, naming both.
+        let e = load(&section("adc_cap", "adc_cap"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("chamber_pressure.rod[0].channel")
+                && e.contains("leg 1's rod-side transducer uses adc_cap channel 0, already leg 1's cap-side transducer"),
+            "{e}"
+        );
+        // On the supply transducers' inputs: refused.
+        let e = load(&section("adc_supply", "adc_rod"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("already leg 1's supply transducer"), "{e}");
+        // The band may start below zero but must be ordered.
+        // (The appended section is the last `range_bar` in the text.)
+        let mut t = section("adc_cap", "adc_rod");
+        let at = t.rfind("range_bar = [-1.0, 200.0]").unwrap();
+        t.replace_range(at.., "range_bar = [200.0, -1.0]\n");
+        assert!(
+            load(&t)
+                .unwrap_err()
+                .to_string()
+                .contains("chamber_pressure.range_bar")
         );
     }
 

@@ -370,9 +370,17 @@ pub struct IioRig {
     hall_v_per_a: [f64; LEGS],
     valves: [IioOutput; LEGS],
     supply: Option<([IioInput; LEGS], crate::config::SupplyPressureConfig)>,
+    chamber: Option<ChamberInputs>,
     enable: Box<dyn DigitalOutput>,
     heartbeat: Option<Box<dyn DigitalOutput>>,
     beat: bool,
+}
+
+/// The chamber transducers: cap side, rod side, their law.
+struct ChamberInputs {
+    cap: [IioInput; LEGS],
+    rod: [IioInput; LEGS],
+    transducer: crate::config::PressureTransducer,
 }
 
 impl std::fmt::Debug for IioRig {
@@ -458,12 +466,34 @@ impl IioRig {
             }
             None => None,
         };
+        let chamber = match &cfg.chamber_pressure {
+            Some(cp) => {
+                let open_all = |list: &[crate::config::ChannelRef; LEGS]| {
+                    let mut inputs = Vec::with_capacity(LEGS);
+                    for (i, c) in list.iter().enumerate() {
+                        inputs.push(IioInput::open(
+                            &dev(&c.device)?,
+                            c.channel,
+                            Channel::leg(ChannelKind::Pressure, i),
+                        )?);
+                    }
+                    Ok::<_, IioError>(arr(inputs))
+                };
+                Some(ChamberInputs {
+                    cap: open_all(&cp.cap)?,
+                    rod: open_all(&cp.rod)?,
+                    transducer: cp.transducer,
+                })
+            }
+            None => None,
+        };
         let mut rig = IioRig {
             lvdt: arr(lvdt),
             hall: arr(hall),
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
             valves,
             supply,
+            chamber,
             enable,
             heartbeat,
             beat: false,
@@ -500,6 +530,23 @@ impl LegSensors for IioRig {
         Ok(())
     }
 
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        let Some(c) = &self.chamber else {
+            return Err(HalError::Read {
+                channel: Channel::global(ChannelKind::Pressure),
+                fault: FaultKind::Unsupported,
+            });
+        };
+        let t = c.transducer;
+        for ((o, cap), rod) in out.iter_mut().zip(c.cap.iter()).zip(c.rod.iter()) {
+            *o = (
+                t.pressure_pa(cap.read_mv()? * 1e-3),
+                t.pressure_pa(rod.read_mv()? * 1e-3),
+            );
+        }
+        Ok(())
+    }
+
     fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
         let Some((inputs, sp)) = &self.supply else {
             return Err(HalError::Read {
@@ -508,7 +555,7 @@ impl LegSensors for IioRig {
             });
         };
         for (o, ch) in out.iter_mut().zip(inputs.iter()) {
-            *o = sp.pressure_pa(ch.read_mv()? * 1e-3);
+            *o = sp.transducer.pressure_pa(ch.read_mv()? * 1e-3);
         }
         Ok(())
     }

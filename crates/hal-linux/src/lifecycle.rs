@@ -103,13 +103,29 @@ pub struct Readings {
     /// Supply pressures at the valves' P ports, Pa (`None`: the rig has no
     /// supply transducers).
     pub supply_pa: Option<[f64; LEGS]>,
+    /// Chamber pressures `(P1, P2)`, Pa (`None`: no chamber transducers).
+    pub chamber_pa: Option<[(f64, f64); LEGS]>,
 }
 
 fn read<R: LegSensors>(rig: &mut R, out: &mut Readings) -> Result<(), HalError> {
     rig.read_lvdt_v(&mut out.lvdt_v)?;
     rig.read_hall_a(&mut out.hall_a)?;
     out.supply_pa = read_supply(rig)?;
+    out.chamber_pa = read_chamber(rig)?;
     Ok(())
+}
+
+/// `Ok(true)` for a reading, `Ok(false)` when the backend says it has no such
+/// channels ([`FaultKind::Unsupported`]), else the error.
+fn fitted(r: Result<(), HalError>) -> Result<bool, HalError> {
+    match r {
+        Ok(()) => Ok(true),
+        Err(HalError::Read {
+            fault: FaultKind::Unsupported,
+            ..
+        }) => Ok(false),
+        Err(e) => Err(e),
+    }
 }
 
 /// The supply pressures if the rig has transducers (`None` when the backend
@@ -117,14 +133,15 @@ fn read<R: LegSensors>(rig: &mut R, out: &mut Readings) -> Result<(), HalError> 
 /// The supervisor refuses a `None` when its config lists transducers.
 pub fn read_supply<R: LegSensors + ?Sized>(rig: &mut R) -> Result<Option<[f64; LEGS]>, HalError> {
     let mut p = [0.0; LEGS];
-    match rig.read_supply_pressures_pa(&mut p) {
-        Ok(()) => Ok(Some(p)),
-        Err(HalError::Read {
-            fault: FaultKind::Unsupported,
-            ..
-        }) => Ok(None),
-        Err(e) => Err(e),
-    }
+    Ok(fitted(rig.read_supply_pressures_pa(&mut p))?.then_some(p))
+}
+
+/// The chamber pressures if the rig has transducers, as [`read_supply`].
+pub fn read_chamber<R: LegSensors + ?Sized>(
+    rig: &mut R,
+) -> Result<Option<[(f64, f64); LEGS]>, HalError> {
+    let mut p = [(0.0, 0.0); LEGS];
+    Ok(fitted(rig.read_chamber_pressures_pa(&mut p))?.then_some(p))
 }
 
 macro_rules! sensing {

@@ -36,7 +36,7 @@ use afc::{
 use hal_traits::{FaultKind, HalError, LEGS, LegSensors, Rig, Tick, ValveCommand};
 use stewart_kin::{Geometry, Pose, Vector6};
 
-use crate::lifecycle::{Active, Fault, Inactive, StateName, read_supply};
+use crate::lifecycle::{Active, Fault, Inactive, StateName, read_chamber, read_supply};
 use crate::supervisor::{FaultReason, Observation, StopKind, Supervisor};
 
 /// A smooth pose ramp (C1 smoothstep in pose coordinates) from `from` to `to`
@@ -228,6 +228,11 @@ pub struct LoopParts<'a, C: Controller + ?Sized> {
     pub geometry: Geometry,
     /// The supervisor.
     pub supervisor: &'a mut Supervisor,
+    /// Where the leg force comes from (`controller.toml`): the Hall channel,
+    /// or the chamber pressures (the rig must have `[chamber_pressure]`).
+    pub force_source: ForceSource,
+    /// Cylinder areas `(A1, A2)`, m^2, for the pressure force source.
+    pub areas_m2: (f64, f64),
 }
 
 /// Timing of the run.
@@ -267,8 +272,8 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
     let settings = LoopSettings {
         lvdt: parts.calibration.lvdt,
         hall: parts.calibration.hall,
-        force_source: ForceSource::Hall,
-        areas_m2: (0.0, 0.0),
+        force_source: parts.force_source,
+        areas_m2: parts.areas_m2,
         periods: plan.scenario_periods,
     };
     // The period's buffers: readings, calibrated values, estimate, output.
@@ -280,6 +285,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
     // 1. Settle in Inactive.
     let mut inactive = inactive;
     let settle_periods = (plan.settle_s / period_s).ceil() as u64;
+    let pressure_source = parts.force_source == ForceSource::Pressure;
     // This period's supply pressures, for the log.
     let mut supply_now: Option<[f64; LEGS]>;
     for _ in 0..settle_periods.max(1) {
@@ -295,6 +301,8 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         .and_then(|fk| {
             let supply = read_supply(&mut inactive.sensors()).map_err(FaultReason::Hardware)?;
             supply_now = supply;
+            let chamber =
+                chamber_pressures(&mut inactive.sensors(), cycle.sensed(), pressure_source)?;
             parts.supervisor.check(&observation(
                 &tick,
                 cycle.sensed(),
@@ -302,6 +310,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 &[0.0; LEGS],
                 fk,
                 supply,
+                chamber,
             ))?;
             Ok(fk)
         });
@@ -428,6 +437,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         let checked = sensed.and_then(|fk| {
             let supply = read_supply(&mut active.rig()).map_err(FaultReason::Hardware)?;
             supply_now = supply;
+            let chamber = chamber_pressures(&mut active.rig(), cycle.sensed(), pressure_source)?;
             ref_result?;
             let desired: [f64; LEGS] = reference.leg_length_m.into();
             parts.supervisor.check(&observation(
@@ -437,6 +447,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 active.last_command().volts(),
                 fk,
                 supply,
+                chamber,
             ))?;
             Ok(fk)
         });
@@ -805,6 +816,7 @@ fn observation(
     last_command: &[f64; LEGS],
     fk: f64,
     supply_pa: Option<[f64; LEGS]>,
+    chamber_pa: Option<[(f64, f64); LEGS]>,
 ) -> Observation {
     Observation {
         tick: *tick,
@@ -816,6 +828,21 @@ fn observation(
         last_command_v: *last_command,
         fk_residual_m: if fk.is_nan() { None } else { Some(fk) },
         supply_pa,
+        chamber_pa,
+    }
+}
+
+/// The chamber pressures for the supervisor: those `sense` read for the
+/// pressure force source, else a read of their own if the rig has them.
+fn chamber_pressures<S: LegSensors>(
+    sensors: &mut S,
+    sensed: &Sensed,
+    pressure_source: bool,
+) -> Result<Option<[(f64, f64); LEGS]>, FaultReason> {
+    if pressure_source {
+        Ok(Some(sensed.pressures_pa))
+    } else {
+        read_chamber(sensors).map_err(FaultReason::Hardware)
     }
 }
 

@@ -207,6 +207,8 @@ pub struct SimServer {
     hall_v_per_a: [f64; LEGS],
     supply_files: Vec<File>,
     supply: Option<crate::config::SupplyPressureConfig>,
+    chamber_files: Vec<(File, File)>,
+    chamber: Option<crate::config::PressureTransducer>,
     ref_files: Vec<File>,
     ref_m_per_v: f64,
     ref_offset_m: f64,
@@ -348,6 +350,19 @@ impl SimServer {
                 supply_files.push(open_rw(d.join(format!("in_voltage{}_raw", c.channel)))?);
             }
         }
+        let mut chamber_files = Vec::new();
+        if let Some(cp) = &cfg.chamber_pressure {
+            let file = |c: &crate::config::ChannelRef| {
+                let d = dirs
+                    .get(&c.device)
+                    .cloned()
+                    .ok_or_else(|| ServeError::Config(format!("no device `{}`", c.device)))?;
+                open_rw(d.join(format!("in_voltage{}_raw", c.channel)))
+            };
+            for (cap, rod) in cp.cap.iter().zip(cp.rod.iter()) {
+                chamber_files.push((file(cap)?, file(rod)?));
+            }
+        }
         let ref_m_per_v = cfg.calibration.reference_m_per_v;
         let ref_offset_m = cfg.calibration.reference_offset_m;
         let gpio_file = |l: &GpioLine| -> Result<PathBuf, ServeError> {
@@ -378,6 +393,8 @@ impl SimServer {
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
             supply_files,
             supply: cfg.supply_pressure.clone(),
+            chamber_files,
+            chamber: cfg.chamber_pressure.as_ref().map(|c| c.transducer),
             ref_files,
             ref_m_per_v,
             ref_offset_m,
@@ -436,11 +453,20 @@ impl SimServer {
             for (f, pa) in self.supply_files.iter().zip(p) {
                 // The transducer's output volts for this pressure.
                 let v = if ok {
-                    pa / sp.pa_per_v + sp.zero_v
+                    sp.transducer.volts(pa)
                 } else {
                     f64::NAN
                 };
                 write_code(f, v * 1e3)?;
+            }
+        }
+        if let Some(t) = self.chamber {
+            let mut p = [(0.0, 0.0); LEGS];
+            let ok = self.sim.read_chamber_pressures_pa(&mut p).is_ok();
+            for ((cap, rod), (p1, p2)) in self.chamber_files.iter().zip(p) {
+                let v = |pa: f64| if ok { t.volts(pa) } else { f64::NAN };
+                write_code(cap, v(p1) * 1e3)?;
+                write_code(rod, v(p2) * 1e3)?;
             }
         }
         let truth = self.sim.plant().legs().lengths_m;

@@ -38,6 +38,48 @@ pub enum SpiSetupError {
     Gpio(#[from] GpioError),
 }
 
+/// The per-leg inputs, in the order of `SpiRig::plans`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Input {
+    Lvdt = 0,
+    Hall = 1,
+    Supply = 2,
+    Cap = 3,
+    Rod = 4,
+}
+
+impl Input {
+    const ALL: [Input; 5] = [
+        Input::Lvdt,
+        Input::Hall,
+        Input::Supply,
+        Input::Cap,
+        Input::Rod,
+    ];
+
+    /// The channel kind errors name.
+    fn kind(self) -> ChannelKind {
+        match self {
+            Input::Lvdt => ChannelKind::Lvdt,
+            Input::Hall => ChannelKind::Hall,
+            Input::Supply => ChannelKind::Supply,
+            Input::Cap | Input::Rod => ChannelKind::Pressure,
+        }
+    }
+
+    /// This input's channel on leg `leg`, if the rig has it.
+    fn channel(self, cfg: &RigConfig, leg: usize) -> Option<&config::ChannelRef> {
+        let l = cfg.legs.get(leg)?;
+        match self {
+            Input::Lvdt => Some(&l.lvdt),
+            Input::Hall => Some(&l.hall),
+            Input::Supply => cfg.supply_pressure.as_ref()?.channels.get(leg),
+            Input::Cap => cfg.chamber_pressure.as_ref()?.cap.get(leg),
+            Input::Rod => cfg.chamber_pressure.as_ref()?.rod.get(leg),
+        }
+    }
+}
+
 #[derive(Debug)]
 struct ReadPlan {
     adc: usize,
@@ -50,10 +92,10 @@ struct ReadPlan {
 pub struct SpiRig<S> {
     adcs: Vec<ads8688::Ads8688<S>>,
     dacs: Vec<ad5754::Ad5754<S>>,
-    lvdt_plan: Vec<ReadPlan>,
-    hall_plan: Vec<ReadPlan>,
-    supply_plan: Vec<ReadPlan>,
-    supply: Option<config::SupplyPressureConfig>,
+    /// Read bursts per [`Input`] (indexed by it).
+    plans: [Vec<ReadPlan>; 5],
+    supply: Option<config::PressureTransducer>,
+    chamber: Option<config::PressureTransducer>,
     valve_map: [(usize, ad5754::Channel); LEGS],
     hall_v_per_a: [f64; LEGS],
     enable: Box<dyn DigitalOutput>,
@@ -100,16 +142,16 @@ where
         let mut dac_names: Vec<String> = Vec::new();
         let mut adcs = Vec::new();
         let mut dacs = Vec::new();
-        let supply_channels: &[config::ChannelRef] = match &cfg.supply_pressure {
-            Some(sp) => &sp.channels,
-            None => &[],
+        let inputs = |leg: usize| {
+            Input::ALL
+                .into_iter()
+                .filter_map(move |i| i.channel(cfg, leg))
         };
         // Only the devices some leg uses are brought up.
         let used = |name: &str| {
-            cfg.legs
-                .iter()
-                .any(|l| l.lvdt.device == name || l.hall.device == name || l.valve.device == name)
-                || supply_channels.iter().any(|c| c.device == name)
+            (0..LEGS).any(|leg| {
+                inputs(leg).any(|c| c.device == name) || cfg.legs[leg].valve.device == name
+            })
         };
         for (name, d) in &spi.devices {
             if !used(name) {
@@ -126,8 +168,8 @@ where
                 config::SpiDevice::Ads8688 { range, vref_v, .. } => {
                     let mut adc = ads8688::Ads8688::with_reference(bus, *vref_v);
                     let range: ads8688::Range = (*range).into();
-                    for (i, l) in cfg.legs.iter().enumerate() {
-                        for c in [&l.lvdt, &l.hall].into_iter().chain(supply_channels.get(i)) {
+                    for i in 0..LEGS {
+                        for c in inputs(i) {
                             if c.device == *name {
                                 adc.set_range(c.channel as u8, range).map_err(|e| {
                                     SpiSetupError::Device {
@@ -161,16 +203,11 @@ where
             }
         }
         let index = |names: &[String], n: &str| names.iter().position(|x| x == n);
-        let plan = |kind: ChannelKind| -> Vec<ReadPlan> {
+        let plan = |input: Input| -> Vec<ReadPlan> {
             let mut plans: Vec<ReadPlan> = Vec::new();
-            for (leg, l) in cfg.legs.iter().enumerate() {
-                let c = match kind {
-                    ChannelKind::Lvdt => &l.lvdt,
-                    ChannelKind::Supply => match supply_channels.get(leg) {
-                        Some(c) => c,
-                        None => continue,
-                    },
-                    _ => &l.hall,
+            for leg in 0..LEGS {
+                let Some(c) = input.channel(cfg, leg) else {
+                    continue;
                 };
                 let Some(adc) = index(&adc_names, &c.device) else {
                     continue;
@@ -194,9 +231,7 @@ where
             }
             plans
         };
-        let lvdt_plan = plan(ChannelKind::Lvdt);
-        let hall_plan = plan(ChannelKind::Hall);
-        let supply_plan = plan(ChannelKind::Supply);
+        let plans = Input::ALL.map(plan);
         let mut valve_map = [(0usize, ad5754::Channel::A); LEGS];
         for (leg, l) in cfg.legs.iter().enumerate() {
             let dac = index(&dac_names, &l.valve.device).ok_or_else(|| SpiSetupError::Device {
@@ -214,10 +249,9 @@ where
         Ok(SpiRig {
             adcs,
             dacs,
-            lvdt_plan,
-            hall_plan,
-            supply_plan,
-            supply: cfg.supply_pressure.clone(),
+            plans,
+            supply: cfg.supply_pressure.as_ref().map(|s| s.transducer),
+            chamber: cfg.chamber_pressure.as_ref().map(|c| c.transducer),
             valve_map,
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
             enable,
@@ -231,11 +265,14 @@ where
         (self.adcs, self.dacs)
     }
 
-    fn read_kind(&mut self, kind: ChannelKind, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        let plans = match kind {
-            ChannelKind::Lvdt => &mut self.lvdt_plan,
-            ChannelKind::Supply => &mut self.supply_plan,
-            _ => &mut self.hall_plan,
+    /// One input's volts on every leg that has it.
+    fn read_volts(&mut self, input: Input, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        let kind = input.kind();
+        let Some(plans) = self.plans.get_mut(input as usize) else {
+            return Err(HalError::Read {
+                channel: Channel::global(kind),
+                fault: FaultKind::Missing,
+            });
         };
         for p in plans.iter_mut() {
             let first_leg = p.legs.first().copied().unwrap_or(0);
@@ -252,19 +289,19 @@ where
                     fault: adc_fault(&e),
                 })?;
             for ((&leg, &ch), &code) in p.legs.iter().zip(p.channels.iter()).zip(p.codes.iter()) {
-                let v = adc.raw_to_volts(ch, code);
                 if let Some(o) = out.get_mut(leg) {
-                    *o = match (kind, &self.supply) {
-                        (ChannelKind::Hall, _) => {
-                            v / self.hall_v_per_a.get(leg).copied().unwrap_or(1.0)
-                        }
-                        (ChannelKind::Supply, Some(sp)) => sp.pressure_pa(v),
-                        _ => v,
-                    };
+                    *o = adc.raw_to_volts(ch, code);
                 }
             }
         }
         Ok(())
+    }
+}
+
+fn unsupported(kind: ChannelKind) -> HalError {
+    HalError::Read {
+        channel: Channel::global(kind),
+        fault: FaultKind::Unsupported,
     }
 }
 
@@ -274,19 +311,33 @@ where
     E: core::fmt::Debug,
 {
     fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.read_kind(ChannelKind::Lvdt, out)
+        self.read_volts(Input::Lvdt, out)
     }
     fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.read_kind(ChannelKind::Hall, out)
+        self.read_volts(Input::Hall, out)?;
+        for (o, k) in out.iter_mut().zip(self.hall_v_per_a.iter()) {
+            *o /= k;
+        }
+        Ok(())
     }
     fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        if self.supply.is_none() {
-            return Err(HalError::Read {
-                channel: Channel::global(ChannelKind::Supply),
-                fault: FaultKind::Unsupported,
-            });
+        let t = self.supply.ok_or(unsupported(ChannelKind::Supply))?;
+        self.read_volts(Input::Supply, out)?;
+        for o in out.iter_mut() {
+            *o = t.pressure_pa(*o);
         }
-        self.read_kind(ChannelKind::Supply, out)
+        Ok(())
+    }
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        let t = self.chamber.ok_or(unsupported(ChannelKind::Pressure))?;
+        let mut cap = [0.0; LEGS];
+        let mut rod = [0.0; LEGS];
+        self.read_volts(Input::Cap, &mut cap)?;
+        self.read_volts(Input::Rod, &mut rod)?;
+        for ((o, c), r) in out.iter_mut().zip(cap).zip(rod) {
+            *o = (t.pressure_pa(c), t.pressure_pa(r));
+        }
+        Ok(())
     }
 }
 

@@ -10,6 +10,7 @@
 //! | hardware | a read or write of a channel failed | hold |
 //! | NaN | an LVDT or Hall reading is not finite | hold |
 //! | range | a raw LVDT voltage or Hall current is outside its plausible band | hold |
+//! | chamber pressure | a cap- or rod-side pressure is not finite or outside `[chamber_pressure].range_bar` (transducer fault); only on rigs with chamber transducers | hold |
 //! | supply pressure | a valve's P-port pressure is below `[supply_pressure].range_bar` (supply lost) or above it (transducer or relief fault); only on rigs with supply transducers | hold |
 //! | rate of change | a leg length moved more than `max_leg_speed * T + noise` in one period | hold |
 //! | stuck | during a run of bit-identical LVDT readings the evidence "frozen vs live" reaches `ln(1 / stuck_false_alarm_per_sample)` (below), or the run reaches [`STUCK_IDENTICAL_SAMPLES`] (at rest), or the reading stays inside its noise band for `stuck_window_s` while its valve is commanded harder than `stuck_min_command_v` | hold |
@@ -154,6 +155,19 @@ pub enum FaultReason {
         limit_pa: f64,
         /// Below the band (true) or above it.
         lost: bool,
+    },
+    /// A chamber pressure is outside what the hydraulics can produce: the
+    /// transducer (or its wiring) has failed.
+    #[error("leg {} {} pressure {:.1} bar is outside [{:.1}, {:.1}] bar: transducer fault", leg + 1, if *rod { "rod-side" } else { "cap-side" }, pressure_pa * 1e-5, range_pa[0] * 1e-5, range_pa[1] * 1e-5)]
+    ChamberPressure {
+        /// The leg.
+        leg: usize,
+        /// Rod side (true) or cap side.
+        rod: bool,
+        /// The reading, Pa.
+        pressure_pa: f64,
+        /// The plausible band, Pa.
+        range_pa: [f64; 2],
     },
     /// A leg length jumped faster than the leg can move.
     #[error("leg {} length changed by {:.2} mm in one period (at most {:.2} mm possible)", leg + 1, delta_m * 1e3, max_m * 1e3)]
@@ -312,6 +326,8 @@ pub struct Observation {
     pub fk_residual_m: Option<f64>,
     /// Supply pressure at each valve's P port, Pa (None: no transducers).
     pub supply_pa: Option<[f64; LEGS]>,
+    /// Chamber pressures `(P1, P2)`, Pa (None: no transducers).
+    pub chamber_pa: Option<[(f64, f64); LEGS]>,
 }
 
 impl Observation {
@@ -328,6 +344,7 @@ impl Observation {
             last_command_v: [0.0; LEGS],
             fk_residual_m: None,
             supply_pa: None,
+            chamber_pa: None,
         }
     }
 }
@@ -620,6 +637,34 @@ impl Supervisor {
                 }
             }
         }
+        if l.chamber_range_pa.is_some() && o.chamber_pa.is_none() {
+            return Err(FaultReason::Hardware(HalError::Read {
+                channel: Channel::global(ChannelKind::Pressure),
+                fault: FaultKind::Missing,
+            }));
+        }
+        if let Some(p) = o.chamber_pa {
+            for (leg, &(p1, p2)) in p.iter().enumerate() {
+                for (rod, pa) in [(false, p1), (true, p2)] {
+                    if !pa.is_finite() {
+                        return Err(FaultReason::NotFinite {
+                            kind: ChannelKind::Pressure,
+                            leg,
+                        });
+                    }
+                    if let Some(range_pa) = l.chamber_range_pa
+                        && !(range_pa[0]..=range_pa[1]).contains(&pa)
+                    {
+                        return Err(FaultReason::ChamberPressure {
+                            leg,
+                            rod,
+                            pressure_pa: pa,
+                            range_pa,
+                        });
+                    }
+                }
+            }
+        }
         // Elapsed time since the last observation (missed periods count).
         let dt = self.period_s * (1.0 + f64::from(o.tick.missed));
         if self.primed {
@@ -820,6 +865,7 @@ pub mod tests_support {
             // No supply transducers: the tests of that check set the
             // shipped [supply_pressure] band themselves.
             supply_range_pa: None,
+            chamber_range_pa: None,
         }
     }
 }
@@ -950,6 +996,47 @@ mod tests {
         // No transducers in the config: nothing to check.
         let mut s = Supervisor::new(tests_support::limits(), T);
         s.check(&moving(0)).unwrap();
+    }
+
+    #[test]
+    fn chamber_pressures_are_checked_when_fitted() {
+        let mut l = tests_support::limits();
+        l.chamber_range_pa = Some([-1e5, 200e5]);
+        let mut s = Supervisor::new(l, T);
+        let with = |k, p: [(f64, f64); LEGS]| {
+            let mut o = moving(k);
+            o.chamber_pa = Some(p);
+            o
+        };
+        let healthy = [(40e5, 60e5); LEGS];
+        for k in 0..50 {
+            s.check(&with(k, healthy)).unwrap();
+        }
+        let mut p = healthy;
+        p[2].1 = 230e5;
+        let e = s.check(&with(50, p)).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "leg 3 rod-side pressure 230.0 bar is outside [-1.0, 200.0] bar: transducer fault"
+        );
+        assert_eq!(e.stop_kind(), StopKind::Hold);
+        let mut p = healthy;
+        p[0].0 = f64::NAN;
+        assert_eq!(
+            s.check(&with(51, p)),
+            Err(FaultReason::NotFinite {
+                kind: ChannelKind::Pressure,
+                leg: 0
+            })
+        );
+        // Fitted but not read: refused.
+        assert!(matches!(
+            s.check(&moving(52)),
+            Err(FaultReason::Hardware(HalError::Read {
+                fault: FaultKind::Missing,
+                ..
+            }))
+        ));
     }
 
     #[test]

@@ -27,6 +27,9 @@ fn configs() -> PathBuf {
 
 struct Hil {
     dir: tempfile::TempDir,
+    /// The controller configs the run uses (the shipped ones unless a test
+    /// edits a copy).
+    configs: PathBuf,
 }
 
 impl Hil {
@@ -65,7 +68,55 @@ impl Hil {
         cal.insert("settle_s".into(), toml::Value::Float(0.3));
         cal.insert("points".into(), toml::Value::Integer(5));
         std::fs::write(dir.path().join("rig.toml"), toml::to_string(&rig).unwrap()).unwrap();
-        Hil { dir }
+        Hil {
+            dir,
+            configs: configs(),
+        }
+    }
+
+    /// A rig with chamber pressure transducers (two more ADCs) and the
+    /// controller on `force_source = "pressure"` (a copy of the configs).
+    fn with_chamber_pressures() -> Hil {
+        let mut h = Self::with(|t| {
+            let devs = t["iio"]["devices"].as_table_mut().unwrap();
+            for (name, label) in [("adc_cap", "cap"), ("adc_rod", "rod")] {
+                let mut d = toml::Table::new();
+                d.insert("label".into(), toml::Value::String(label.into()));
+                devs.insert(name.into(), toml::Value::Table(d));
+            }
+            let list = |dev: &str| {
+                toml::Value::Array(
+                    (0..LEGS as i64)
+                        .map(|c| {
+                            let mut m = toml::Table::new();
+                            m.insert("device".into(), toml::Value::String(dev.into()));
+                            m.insert("channel".into(), toml::Value::Integer(c));
+                            toml::Value::Table(m)
+                        })
+                        .collect(),
+                )
+            };
+            let mut cp = toml::Table::new();
+            cp.insert("cap".into(), list("adc_cap"));
+            cp.insert("rod".into(), list("adc_rod"));
+            cp.insert("bar_per_v".into(), toml::Value::Float(25.0));
+            cp.insert(
+                "range_bar".into(),
+                toml::Value::Array(vec![toml::Value::Float(-1.0), toml::Value::Float(200.0)]),
+            );
+            t.insert("chamber_pressure".into(), toml::Value::Table(cp));
+        });
+        let dst = h.path("configs");
+        copy_dir(&configs(), &dst);
+        let c = std::fs::read_to_string(dst.join("controller.toml")).unwrap();
+        assert!(c.contains("force_source = \"hall\""));
+        std::fs::write(
+            dst.join("controller.toml"),
+            c.replacen("force_source = \"hall\"", "force_source = \"pressure\"", 1),
+        )
+        .unwrap();
+        h.configs = dst;
+        h
     }
 
     fn path(&self, p: &str) -> PathBuf {
@@ -77,7 +128,7 @@ impl Hil {
         let mut c = Command::new(BIN);
         c.arg("serve-sim")
             .arg("--configs")
-            .arg(configs())
+            .arg(&self.configs)
             .arg("--rig")
             .arg(self.path("rig.toml"))
             .arg("--tree")
@@ -108,7 +159,7 @@ impl Hil {
         Command::new(BIN)
             .args(args)
             .arg("--configs")
-            .arg(configs())
+            .arg(&self.configs)
             .arg("--rig")
             .arg(self.path("tree/rig.toml"))
             .output()
@@ -242,6 +293,9 @@ impl LegSensors for Truth {
     fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
         self.inner.read_hall_a(out)
     }
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        self.inner.read_chamber_pressures_pa(out)
+    }
 }
 impl ValveOutputs for Truth {
     fn write_valves(&mut self, c: &ValveCommand) -> Result<(), HalError> {
@@ -269,13 +323,25 @@ impl afc::Observer for Obs {
     }
 }
 
-fn in_process_paper_sine_rms_mm(cal: &Calibration) -> f64 {
-    let mut setup = Setup::load(configs()).unwrap();
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+fn in_process_paper_sine_rms_mm(cal: &Calibration, configs: &Path) -> f64 {
+    let mut setup = Setup::load(configs).unwrap();
     setup.calibration = cal.clone();
-    let scenario = afc::Scenario::load(configs().join("scenarios/paper-sine-1ms.toml")).unwrap();
+    let scenario = afc::Scenario::load(configs.join("scenarios/paper-sine-1ms.toml")).unwrap();
     let mut reference = setup.reference(&scenario).unwrap();
     let (q0, _, _) = reference.pose_at(0.0).unwrap();
-    let mut sim = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
+    let mut sim = SimRig::from_config_dir(configs, Some(&Pose::from_vector(&q0))).unwrap();
     sim.set_period_s(scenario.period_s).unwrap();
     let mut rig = Truth {
         inner: sim,
@@ -312,7 +378,64 @@ fn in_process_paper_sine_rms_mm(cal: &Calibration) -> f64 {
 
 #[test]
 fn paper_sine_through_the_binary_tracks_like_the_simulation() {
-    let h = Hil::new();
+    let (hil, sim) = paper_sine_hil_and_sim_rms_mm(Hil::new());
+    eprintln!(
+        "paper-sine-1ms, afc, true leg error RMS: binary on the fake IIO tree {hil:.3} mm, in-process simulation {sim:.3} mm"
+    );
+    // Same controller, same plant, same seed: the tree adds a second 16-bit
+    // quantisation and 0.5 s of settling with the valves null before the start.
+    assert!(
+        (hil - sim).abs() < 0.05 * sim + 0.05,
+        "HIL {hil:.3} mm vs sim {sim:.3} mm"
+    );
+}
+
+#[test]
+fn with_chamber_pressures_the_binary_runs_the_pressure_force_source() {
+    let (hil, sim) = paper_sine_hil_and_sim_rms_mm(Hil::with_chamber_pressures());
+    let (hall, _) = {
+        // The Hall figure of the test above, for the comparison printed.
+        let h = Hil::new();
+        paper_sine_hil_and_sim_rms_mm(h)
+    };
+    eprintln!(
+        "paper-sine-1ms, afc, force_source = pressure: binary {hil:.3} mm, in-process {sim:.3} mm (Hall source through the binary: {hall:.3} mm)"
+    );
+    assert!(
+        (hil - sim).abs() < 0.05 * sim + 0.05,
+        "HIL {hil:.3} mm vs sim {sim:.3} mm"
+    );
+    // Measured pressures change the actuator loop: the run is not the Hall one.
+    assert!(
+        (hil - hall).abs() > 1e-3,
+        "pressure {hil} mm = Hall {hall} mm"
+    );
+}
+
+#[test]
+fn the_pressure_force_source_without_chamber_transducers_is_refused() {
+    let h = Hil::with_chamber_pressures();
+    // The controller asks for pressures; the rig.toml has none.
+    let rig = std::fs::read_to_string(h.path("rig.toml")).unwrap();
+    let mut t: toml::Table = toml::from_str(&rig).unwrap();
+    t.remove("chamber_pressure");
+    std::fs::write(h.path("rig.toml"), toml::to_string(&t).unwrap()).unwrap();
+    let mut server = h.serve(false, &[]);
+    let out = h.afc_rig(&["run", "--scenario", "paper-sine-1ms"]);
+    let _ = server.kill();
+    let _ = server.wait();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("force_source = \"pressure\"")
+            && err.contains("no [chamber_pressure] section"),
+        "{err}"
+    );
+}
+
+/// paper-sine-1ms through the binary on `h`'s tree and in process on the
+/// same configs: true leg error RMS, mm, (binary, in process).
+fn paper_sine_hil_and_sim_rms_mm(h: Hil) -> (f64, f64) {
     let server = h.serve(true, &[]);
     let log = h.path("run.csv");
     let out = h.afc_rig(&[
@@ -361,16 +484,7 @@ fn paper_sine_through_the_binary_tracks_like_the_simulation() {
     assert!(n >= 6 * 9_990, "scenario samples: {n}");
     let hil = (ss / n as f64).sqrt() * 1e3;
     let cal = Calibration::load(h.path("calibration.toml")).unwrap();
-    let sim = in_process_paper_sine_rms_mm(&cal);
-    eprintln!(
-        "paper-sine-1ms, afc, true leg error RMS: binary on the fake IIO tree {hil:.3} mm, in-process simulation {sim:.3} mm"
-    );
-    // Same controller, same plant, same seed: the tree adds a second 16-bit
-    // quantisation and 0.5 s of settling with the valves null before the start.
-    assert!(
-        (hil - sim).abs() < 0.05 * sim + 0.05,
-        "HIL {hil:.3} mm vs sim {sim:.3} mm"
-    );
+    (hil, in_process_paper_sine_rms_mm(&cal, &h.configs))
 }
 
 /// Run paper-sine with a fault injected at plant time `at_s`; return the
