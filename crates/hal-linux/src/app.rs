@@ -5,6 +5,7 @@
 
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, SystemTime};
 
@@ -46,6 +47,50 @@ impl HwRig {
     pub fn new(io: Box<dyn RigIo>, clock: Box<dyn TimeBase + Send>) -> Self {
         HwRig { io, clock }
     }
+}
+
+/// However the process leaves a rig (normal end, error, panic unwinding), the
+/// outputs are made safe: every valve null, enable off. (A `SIGKILL` skips
+/// this; the systemd unit's `ExecStopPost=afc-rig safe` and the external
+/// watchdog cover that.)
+impl Drop for HwRig {
+    fn drop(&mut self) {
+        let _ = self.io.write_valves(&ValveCommand::NULL);
+        let _ = self.io.set_valve_enable(false);
+    }
+}
+
+/// Set by `SIGTERM`, `SIGINT` or `SIGHUP` once [`install_stop_signals`] ran:
+/// the supervised loop then makes an operator stop (ramp to park, valves
+/// null, enable off) and the process exits.
+pub static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
+
+/// Route `SIGTERM` (systemd's stop), `SIGINT` (Ctrl-C) and `SIGHUP` to
+/// [`STOP_REQUESTED`] instead of killing the process mid-period.
+pub fn install_stop_signals() -> anyhow::Result<&'static AtomicBool> {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    for sig in [SIGTERM, SIGINT, SIGHUP] {
+        signal_hook::flag::register(sig, &STOP_REQUESTED)
+            .map_err(|e| anyhow::anyhow!("installing the handler of signal {sig}: {e}"))?;
+    }
+    Ok(&STOP_REQUESTED)
+}
+
+/// `afc-rig safe`: open the rig (which nulls every valve and drops the
+/// enable), and close it again. What the systemd unit runs after the service
+/// stopped, however it stopped.
+pub fn make_outputs_safe(opts: &RunOptions) -> anyhow::Result<String> {
+    let rig = RigConfig::load(&opts.rig)?;
+    // Opening already nulls and disables; say it again and check the answer.
+    let mut io = open_io(&rig)?;
+    io.write_valves(&ValveCommand::NULL)
+        .map_err(|e| anyhow::anyhow!("nulling the valves: {e}"))?;
+    io.set_valve_enable(false)
+        .map_err(|e| anyhow::anyhow!("switching the valve enable off: {e}"))?;
+    Ok(format!(
+        "afc-rig safe: {}: every valve written null, valve enable off",
+        rig.path.display()
+    ))
 }
 
 impl LegSensors for HwRig {
@@ -300,8 +345,14 @@ fn log_line(r: &CycleRecord) -> String {
 }
 
 impl CycleLog {
-    /// Start the writer thread on `path` (None: records are discarded).
-    pub fn start(path: Option<&Path>, meta: &LogMeta) -> std::io::Result<CycleLog> {
+    /// Start the writer thread on `path` (None: records are discarded). The
+    /// thread leaves real-time scheduling and `loop_cpu` (it is spawned by
+    /// the real-time thread and would inherit both).
+    pub fn start(
+        path: Option<&Path>,
+        meta: &LogMeta,
+        loop_cpu: Option<usize>,
+    ) -> std::io::Result<CycleLog> {
         let Some(path) = path else {
             return Ok(CycleLog {
                 tx: None,
@@ -326,6 +377,9 @@ impl CycleLog {
         let thread = std::thread::Builder::new()
             .name("afc-rig-log".into())
             .spawn(move || {
+                if let Err(e) = crate::rt::demote_current_thread(loop_cpu) {
+                    tracing::warn!(%e, "the log writer could not leave real-time scheduling");
+                }
                 let mut n = 0u64;
                 for r in rx {
                     writeln!(w, "{}", log_line(&r))?;
@@ -385,6 +439,8 @@ pub struct RunOptions {
     pub settle_s: f64,
     /// Scenario duration override, s.
     pub duration_s: Option<f64>,
+    /// Set from a signal handler: make an operator stop.
+    pub stop_request: Option<&'static AtomicBool>,
 }
 
 /// How a run went, for the binary's exit code and message.
@@ -489,7 +545,7 @@ pub fn run_on<R: hal_traits::Rig>(
         period_s: period,
         configs: std::fs::canonicalize(&opts.configs).unwrap_or_else(|_| opts.configs.clone()),
     };
-    let mut log = CycleLog::start(opts.log.as_deref(), &meta)?;
+    let mut log = CycleLog::start(opts.log.as_deref(), &meta, p.rig.realtime.cpu)?;
     let configured = Configured::new(rig)
         .map_err(|(_, e)| anyhow::anyhow!("making the outputs safe at start: {e}"))?;
     let mut calibrating = configured
@@ -527,6 +583,7 @@ pub fn run_on<R: hal_traits::Rig>(
         supervisor: &mut supervisor,
         force_source: p.setup.loop_settings(0).force_source,
         areas_m2: p.setup.loop_settings(0).areas_m2,
+        stop_request: opts.stop_request,
     };
     let plan = RunPlan {
         settle_s: opts.settle_s,
@@ -851,7 +908,12 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     let mut plo = [f64::INFINITY; LEGS];
     let mut phi = [f64::NEG_INFINITY; LEGS];
     let mut tick = Tick::default();
+    let mut interrupted = false;
     for _ in 0..((duration_s / period).ceil() as u64).max(1) {
+        if STOP_REQUESTED.load(std::sync::atomic::Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
         let mut legs = [0.0; LEGS];
         let mut force = [0.0; LEGS];
         let res = inactive
@@ -892,8 +954,13 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
             .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     let mut s = format!(
-        "afc-rig check: {} s in Inactive (valves null, enable off), supervisor quiet\n",
-        duration_s
+        "afc-rig check: {} s in Inactive (valves null, enable off), supervisor quiet{}\n",
+        duration_s,
+        if interrupted {
+            " (interrupted by a signal: the figures cover the periods read)"
+        } else {
+            ""
+        }
     );
     for i in 0..LEGS {
         s.push_str(&format!(

@@ -175,11 +175,18 @@ struct Mover<'a, R: Rig> {
     legs: [f64; LEGS],
     setpoint: [f64; LEGS],
     period_s: f64,
+    /// The last period's tick (missed periods and lateness for the supervisor).
+    tick: hal_traits::Tick,
 }
 
 impl<R: Rig> Mover<'_, R> {
     /// One period: read, supervise, P law toward the set point, write, wait.
     fn period(&mut self) -> Result<(), FaultReason> {
+        // A signal (systemd stop, Ctrl-C) aborts the calibration: the trip
+        // holds the platform and nothing is written.
+        if crate::app::STOP_REQUESTED.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(FaultReason::Operator);
+        }
         self.active
             .read(&mut self.readings)
             .map_err(FaultReason::Hardware)?;
@@ -187,7 +194,7 @@ impl<R: Rig> Mover<'_, R> {
         let mut force = [0.0; LEGS];
         self.cal.hall.apply(&self.readings.hall_a, &mut force);
         let obs = Observation {
-            tick: hal_traits::Tick::default(),
+            tick: self.tick,
             lvdt_v: self.readings.lvdt_v,
             leg_length_m: self.legs,
             hall_a: self.readings.hall_a,
@@ -214,7 +221,8 @@ impl<R: Rig> Mover<'_, R> {
         self.active
             .write_valves(&cmd)
             .map_err(FaultReason::Hardware)?;
-        self.active
+        self.tick = self
+            .active
             .wait_next_period()
             .map_err(FaultReason::Hardware)?;
         Ok(())
@@ -320,6 +328,7 @@ pub fn calibrate_on<R: Rig>(
         legs,
         setpoint: legs,
         period_s,
+        tick: hal_traits::Tick::default(),
     };
     let targets = sweep_targets(
         cfg.supervisor.leg_length_range_m,

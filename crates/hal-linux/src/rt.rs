@@ -68,6 +68,37 @@ pub fn leave_realtime() -> Result<(), std::io::Error> {
     sys::set_other()
 }
 
+/// For a helper thread spawned by the real-time thread (it inherits
+/// SCHED_FIFO and the CPU pin): back to normal scheduling, and allowed on
+/// every online CPU but `avoid_cpu` (the loop's) when there is another.
+/// Best effort: what fails is returned, the thread runs on regardless.
+pub fn demote_current_thread(avoid_cpu: Option<usize>) -> Result<(), String> {
+    let mut errors = Vec::new();
+    if let Err(e) = sys::set_other() {
+        errors.push(format!("SCHED_OTHER: {e}"));
+    }
+    let online = nix::unistd::sysconf(nix::unistd::SysconfVar::_NPROCESSORS_ONLN)
+        .ok()
+        .flatten()
+        .and_then(|n| usize::try_from(n).ok())
+        .unwrap_or(1);
+    let mut set = nix::sched::CpuSet::new();
+    let mut any = false;
+    for cpu in (0..online).filter(|c| Some(*c) != avoid_cpu || online == 1) {
+        if set.set(cpu).is_ok() {
+            any = true;
+        }
+    }
+    if any && let Err(e) = nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set) {
+        errors.push(format!("affinity: {e}"));
+    }
+    if errors.is_empty() {
+        Ok(())
+    } else {
+        Err(errors.join("; "))
+    }
+}
+
 /// One real-time step that could not be applied.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RtRefusal {
@@ -320,6 +351,39 @@ impl TimeBase for RtClock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_demoted_helper_thread_leaves_the_loops_cpu() {
+        let me = nix::unistd::Pid::from_raw(0);
+        let online = nix::unistd::sysconf(nix::unistd::SysconfVar::_NPROCESSORS_ONLN)
+            .unwrap()
+            .unwrap() as usize;
+        let cpus = move |set: &nix::sched::CpuSet| {
+            (0..online)
+                .filter(|c| set.is_set(*c).unwrap_or(false))
+                .collect::<Vec<_>>()
+        };
+        // The CPUs this process may use (a container may restrict them).
+        let before = cpus(&nix::sched::sched_getaffinity(me).unwrap());
+        let loop_cpu = before[0];
+        let after = std::thread::spawn(move || {
+            // Pinned like the loop thread's children are.
+            let mut one = nix::sched::CpuSet::new();
+            one.set(loop_cpu).unwrap();
+            nix::sched::sched_setaffinity(me, &one).unwrap();
+            // SCHED_OTHER needs no privilege: only the affinity could fail.
+            demote_current_thread(Some(loop_cpu)).unwrap();
+            cpus(&nix::sched::sched_getaffinity(me).unwrap())
+        })
+        .join()
+        .unwrap();
+        if before.len() > 1 {
+            let want: Vec<usize> = before.iter().copied().filter(|c| *c != loop_cpu).collect();
+            assert_eq!(after, want);
+        } else {
+            assert_eq!(after, before);
+        }
+    }
 
     #[test]
     fn periods_advance_and_latency_is_recorded() {

@@ -28,6 +28,8 @@
 //! Each period produces a [`CycleRecord`] handed to a sink that must not block
 //! (the binary's sink is a bounded channel to a logging thread).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use afc::control_loop::{ControlLoop, Sensed};
 use afc::{
     Calibration, ControlError, ControlOutput, Controller, Estimate, ForceSource, LoopError,
@@ -233,6 +235,13 @@ pub struct LoopParts<'a, C: Controller + ?Sized> {
     pub force_source: ForceSource,
     /// Cylinder areas `(A1, A2)`, m^2, for the pressure force source.
     pub areas_m2: (f64, f64),
+    /// An operator stop request (set from a signal handler): checked every
+    /// period; a set flag trips [`FaultReason::Operator`] (ramp to park).
+    pub stop_request: Option<&'a AtomicBool>,
+}
+
+fn stop_requested(flag: Option<&AtomicBool>) -> bool {
+    flag.is_some_and(|f| f.load(Ordering::Relaxed))
 }
 
 /// Timing of the run.
@@ -299,6 +308,9 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             tick.t_s,
         )
         .and_then(|fk| {
+            if stop_requested(parts.stop_request) {
+                return Err(FaultReason::Operator);
+            }
             let supply = read_supply(&mut inactive.sensors()).map_err(FaultReason::Hardware)?;
             supply_now = supply;
             let chamber =
@@ -449,6 +461,9 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 supply,
                 chamber,
             ))?;
+            if stop.is_none() && stop_requested(parts.stop_request) {
+                return Err(FaultReason::Operator);
+            }
             Ok(fk)
         });
         let mut trip = None;
@@ -460,8 +475,11 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             }
         };
         if let Some(reason) = trip {
-            // Rare (once per trip): the subscriber is non-blocking, off this thread.
-            tracing::warn!(period = report.periods, t_s = now, %reason, "supervisor trip");
+            // Rare (once per trip), and only after the outputs are made safe:
+            // the message is formatted on this thread, written off it.
+            let warn = |period: u64| {
+                tracing::warn!(period, t_s = now, %reason, "supervisor trip");
+            };
             let hold = reason.stop_kind() == StopKind::Hold || stop.is_some();
             let ramp = if hold {
                 None
@@ -483,6 +501,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         started_s: now,
                         period: report.periods,
                     });
+                    warn(report.periods);
                     // Re-sample: this period already tracks the park ramp.
                     if ramp.sample(&parts.geometry, 0.0, &mut reference).is_err() {
                         return finish_fault(
@@ -504,6 +523,10 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         None => (reason, StopKind::Hold, report.periods),
                     };
                     let _ = active.write_valves(&ValveCommand::NULL);
+                    let trip_period = report.periods;
+                    report.periods += 1;
+                    let ended = end_fault(active, first, kind, period, false, &mut report);
+                    warn(trip_period);
                     sink(
                         &fault_record(
                             &tick,
@@ -516,8 +539,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         )
                         .with_supply(supply_now),
                     );
-                    report.periods += 1;
-                    return end_fault(active, first, kind, period, false, &mut report);
+                    return ended;
                 }
             }
         }

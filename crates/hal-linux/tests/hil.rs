@@ -716,3 +716,119 @@ fn a_stale_calibration_is_refused_before_anything_moves() {
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("calibration file not found"), "{stderr}");
 }
+
+#[test]
+fn sigterm_makes_an_operator_stop_ramped_to_park() {
+    let h = Hil::new();
+    let server = h.serve(true, &[]);
+    let log = h.path("run.csv");
+    let child = Command::new(BIN)
+        .args(["run", "--scenario", "paper-sine-1ms", "--log"])
+        .arg(&log)
+        .arg("--configs")
+        .arg(&h.configs)
+        .arg("--rig")
+        .arg(h.path("tree/rig.toml"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the scenario runs (the log has scenario rows), then stop
+    // the service the way systemd does.
+    let t = Instant::now();
+    loop {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        if text.lines().filter(|l| l.contains(",2,")).count() > 500 {
+            break;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the scenario never started"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+    let out = child.wait_with_output().unwrap();
+    finish(server);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(2), "{stdout}");
+    assert!(
+        stdout.contains("stop requested by the operator")
+            && stdout.contains("ramp to park, park reached"),
+        "{stdout}"
+    );
+    let truth = Csv::read(&h.path("tree/truth.csv"));
+    assert_valves_in_range(&truth);
+    let last = truth.rows.last().unwrap();
+    assert_eq!(truth.f(last, "enabled"), 0.0, "enable still on at the end");
+    // Parked: the legs at the park pose's lengths.
+    let geometry = stewart_kin::PlatformConfig::load(configs().join("geometry.toml"))
+        .unwrap()
+        .geometry;
+    let park = geometry
+        .leg_lengths(&Pose::from_vector(&stewart_kin::Vector6::new(
+            0.0, 0.0, 0.95, 0.0, 0.0, 0.0,
+        )))
+        .unwrap();
+    for i in 0..LEGS {
+        let l = truth.f(last, &format!("true_leg_m_{}", i + 1));
+        // rig.toml: park_tolerance_mm = 5, plus the LVDT calibration error.
+        assert!(
+            (l - park[i]).abs() < 0.009,
+            "leg {}: {l} vs {}",
+            i + 1,
+            park[i]
+        );
+    }
+}
+
+#[test]
+fn afc_rig_safe_nulls_every_valve_and_drops_the_enable() {
+    let h = Hil::new();
+    let mut server = h.serve(false, &[]);
+    let rig = hal_linux::config::RigConfig::load(&h.path("tree/rig.toml")).unwrap();
+    // Leave the outputs live, as a killed process would.
+    let cfg = rig.iio.as_ref().unwrap();
+    let dev_dir = |name: &str| {
+        let label = cfg.devices[name].label.clone().unwrap();
+        std::fs::read_dir(&cfg.sysfs_root)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| std::fs::read_to_string(p.join("label")).is_ok_and(|l| l.trim() == label))
+            .unwrap()
+    };
+    let valve_file = |leg: usize| {
+        let c = &rig.legs[leg].valve;
+        dev_dir(&c.device).join(format!("out_voltage{}_raw", c.channel))
+    };
+    for leg in 0..LEGS {
+        std::fs::write(valve_file(leg), "50000\n").unwrap();
+    }
+    let enable = h.path("tree/sys/gpio/valve_enable");
+    std::fs::write(&enable, "1\n").unwrap();
+    let out = h.afc_rig(&["safe"]);
+    let _ = server.kill();
+    let _ = server.wait();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("every valve written null"), "{stdout}");
+    for leg in 0..LEGS {
+        let raw = std::fs::read_to_string(valve_file(leg)).unwrap();
+        // Null is 32768 codes (offset -32768).
+        assert_eq!(raw.trim(), "32768", "leg {}", leg + 1);
+    }
+    assert!(
+        std::fs::read_to_string(&enable)
+            .unwrap()
+            .trim_start()
+            .starts_with('0')
+    );
+}

@@ -6,10 +6,12 @@
 //! afc-rig calibrate  [--configs DIR] [--rig FILE] [--out FILE]
 //! afc-rig --dry-run  [--configs DIR] [--rig FILE] [--duration-s 60]
 //! afc-rig serve-sim  --tree DIR [--configs DIR] [--scenario NAME] [--inject KIND:LEG@T_S]...
+//! afc-rig safe       [--configs DIR] [--rig FILE]
 //! ```
 //!
 //! Exit codes: 0 done, 1 refused to start (config, calibration, hardware),
-//! 2 the supervisor stopped the platform (the reason is printed).
+//! 2 the supervisor stopped the platform (the reason is printed; `SIGTERM`,
+//! `SIGINT` or `SIGHUP` make an operator stop: ramp to park, then exit 2).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -84,6 +86,9 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Null every valve and switch the valve enable off, then exit (what the
+    /// systemd unit runs after the service stops, however it stopped).
+    Safe,
     /// Serve the simulated plant as a fake IIO sysfs tree (hardware in the loop).
     ServeSim {
         /// The tree's directory (created); `DIR/rig.toml` is the config to run against it.
@@ -120,6 +125,7 @@ fn options(c: &Common) -> Result<RunOptions> {
         park_at_end: true,
         settle_s: 0.5,
         duration_s: None,
+        stop_request: None,
     })
 }
 
@@ -173,6 +179,9 @@ fn real_main() -> Result<ExitCode> {
         )
         .init();
     let mut opts = options(&cli.common)?;
+    if !matches!(cli.cmd, Some(Cmd::ServeSim { .. })) {
+        opts.stop_request = Some(app::install_stop_signals()?);
+    }
     if cli.dry_run {
         let d = app::dry_run(&opts, cli.duration_s)?;
         let code = report_run(&d.outcome);
@@ -195,6 +204,10 @@ fn real_main() -> Result<ExitCode> {
             opts.duration_s = duration_s;
             let out = app::run(&opts)?;
             Ok(report_run(&out))
+        }
+        Some(Cmd::Safe) => {
+            println!("{}", app::make_outputs_safe(&opts)?);
+            Ok(ExitCode::SUCCESS)
         }
         Some(Cmd::Check { duration_s }) => {
             print!("{}", app::check(&opts, duration_s)?);
