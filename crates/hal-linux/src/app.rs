@@ -933,6 +933,7 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
                     fk_residual_m: None,
                     supply_pa: r.supply_pa,
                     chamber_pa: r.chamber_pa,
+                    stopping: false,
                 })
             });
         if let Err(reason) = res {

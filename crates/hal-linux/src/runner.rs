@@ -323,6 +323,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 fk,
                 supply,
                 chamber,
+                false,
             ))?;
             Ok(fk)
         });
@@ -460,6 +461,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 fk,
                 supply,
                 chamber,
+                stop.is_some(),
             ))?;
             if stop.is_none() && stop_requested(parts.stop_request) {
                 return Err(FaultReason::Operator);
@@ -839,6 +841,7 @@ fn observation(
     fk: f64,
     supply_pa: Option<[f64; LEGS]>,
     chamber_pa: Option<[(f64, f64); LEGS]>,
+    stopping: bool,
 ) -> Observation {
     Observation {
         tick: *tick,
@@ -851,6 +854,7 @@ fn observation(
         fk_residual_m: if fk.is_nan() { None } else { Some(fk) },
         supply_pa,
         chamber_pa,
+        stopping,
     }
 }
 

@@ -16,7 +16,7 @@
 //! | stuck | during a run of bit-identical LVDT readings the evidence "frozen vs live" reaches `ln(1 / stuck_false_alarm_per_sample)` (below), or the run reaches [`STUCK_IDENTICAL_SAMPLES`] (at rest), or the reading stays inside its noise band for `stuck_window_s` while its valve is commanded harder than `stuck_min_command_v` | hold |
 //! | force | `|F|` from the Hall channel exceeds `force_max_n` | hold |
 //! | FK residual | forward kinematics cannot explain the six lengths to `fk_residual_max` | hold |
-//! | soft end stop | a leg is inside the end-stop zone and still moving into it, or the reference asks for a length inside the zone | ramp |
+//! | soft end stop | a leg is inside the end-stop zone and still moving into it (hold: lock it before the mechanical stop), or the reference asks for a length inside the zone (ramp; during a stop the park ramp may start in the zone and is not checked) | hold / ramp |
 //! | following error | `|l - l_d| > following_error_max` on a leg | ramp |
 //! | deadlines | `deadline_misses_max` consecutive periods were missed | ramp |
 //!
@@ -263,7 +263,12 @@ impl FaultReason {
     /// How to stop for this reason.
     pub fn stop_kind(&self) -> StopKind {
         match self {
-            FaultReason::SoftEndStop { .. }
+            // A leg moving into its end stop is locked at once (nulled
+            // spools stop it within the zone); a reference that would go
+            // there is steered away from.
+            FaultReason::SoftEndStop {
+                reference: true, ..
+            }
             | FaultReason::FollowingError { .. }
             | FaultReason::DeadlineMisses { .. }
             | FaultReason::Operator => StopKind::Ramp,
@@ -328,6 +333,10 @@ pub struct Observation {
     pub supply_pa: Option<[f64; LEGS]>,
     /// Chamber pressures `(P1, P2)`, Pa (None: no transducers).
     pub chamber_pa: Option<[(f64, f64); LEGS]>,
+    /// The loop is making a controlled stop: the reference is the ramp to
+    /// the park pose, which may start inside a soft end-stop zone (it leads
+    /// out), so the reference-in-zone check is not applied.
+    pub stopping: bool,
 }
 
 impl Observation {
@@ -345,6 +354,7 @@ impl Observation {
             fk_residual_m: None,
             supply_pa: None,
             chamber_pa: None,
+            stopping: false,
         }
     }
 }
@@ -802,7 +812,7 @@ impl Supervisor {
         }
         if let Some(d) = o.desired_length_m {
             for (leg, &yd) in d.iter().enumerate() {
-                if !(lo..=hi).contains(&yd) {
+                if !o.stopping && !(lo..=hi).contains(&yd) {
                     return Err(FaultReason::SoftEndStop {
                         leg,
                         length_m: yd,
@@ -1486,20 +1496,33 @@ mod tests {
             "{e}"
         );
         assert!(k < 20, "{k}");
-        // A reference in the zone trips at once.
+        // Moving in: hold (lock the leg), not a ramp that starts in the zone.
+        assert_eq!(e.stop_kind(), StopKind::Hold);
+        // A reference in the zone trips at once, and is ramped away from.
         let mut s = sup();
         let mut o = Observation::at_rest(1.3);
         let mut d = [1.3; LEGS];
         d[5] = 1.595;
         o.desired_length_m = Some(d);
+        let e = s.check(&o).unwrap_err();
         assert!(matches!(
-            s.check(&o),
-            Err(FaultReason::SoftEndStop {
+            e,
+            FaultReason::SoftEndStop {
                 leg: 5,
                 reference: true,
                 ..
-            })
+            }
         ));
+        assert_eq!(e.stop_kind(), StopKind::Ramp);
+        // During that stop the ramp starts where the platform is, possibly in
+        // the zone: not a second trip (which would turn the ramp into a hold).
+        let mut s = sup();
+        let mut o = Observation::at_rest(1.595);
+        o.desired_length_m = Some([1.595; LEGS]);
+        o.stopping = true;
+        s.check(&o).unwrap();
+        o.stopping = false;
+        assert!(s.check(&o).is_err());
     }
 
     #[test]
