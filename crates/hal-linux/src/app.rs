@@ -441,6 +441,11 @@ pub struct RunOptions {
     pub duration_s: Option<f64>,
     /// Set from a signal handler: make an operator stop.
     pub stop_request: Option<&'static AtomicBool>,
+    /// Deliberate model error in the controller's nominal model (the
+    /// simulation studies' "20 %"), as a fraction. `None`: none, the
+    /// datasheet as it is, which is what a rig runs; `controller.toml`'s
+    /// `[model_error]` and a scenario's fraction are not applied to a rig.
+    pub model_error_fraction: Option<f64>,
 }
 
 /// How a run went, for the binary's exit code and message.
@@ -533,7 +538,9 @@ pub fn run_on<R: hal_traits::Rig>(
     rig: R,
     rt: Option<RtReport>,
 ) -> anyhow::Result<RunOutcome> {
-    let error = p.setup.model_error(p.scenario.model_error_fraction);
+    let error = p
+        .setup
+        .model_error(Some(opts.model_error_fraction.unwrap_or(0.0)));
     let period = p.rig.realtime.period_s;
     let mut controller = p.setup.controller(opts.controller, period, &error)?;
     let mut estimator = p.setup.estimator(period)?;

@@ -315,16 +315,11 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             supply_now = supply;
             let chamber =
                 chamber_pressures(&mut inactive.sensors(), cycle.sensed(), pressure_source)?;
-            parts.supervisor.check(&observation(
-                &tick,
-                cycle.sensed(),
-                None,
-                &[0.0; LEGS],
-                fk,
-                supply,
-                chamber,
-                false,
-            ))?;
+            parts.supervisor.check(&Observation {
+                supply_pa: supply,
+                chamber_pa: chamber,
+                ..observation(&tick, cycle.sensed(), fk)
+            })?;
             Ok(fk)
         });
         let fk = match r {
@@ -453,16 +448,14 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             let chamber = chamber_pressures(&mut active.rig(), cycle.sensed(), pressure_source)?;
             ref_result?;
             let desired: [f64; LEGS] = reference.leg_length_m.into();
-            parts.supervisor.check(&observation(
-                &tick,
-                cycle.sensed(),
-                Some(desired),
-                active.last_command().volts(),
-                fk,
-                supply,
-                chamber,
-                stop.is_some(),
-            ))?;
+            parts.supervisor.check(&Observation {
+                desired_length_m: Some(desired),
+                last_command_v: *active.last_command().volts(),
+                supply_pa: supply,
+                chamber_pa: chamber,
+                stopping: stop.is_some(),
+                ..observation(&tick, cycle.sensed(), fk)
+            })?;
             if stop.is_none() && stop_requested(parts.stop_request) {
                 return Err(FaultReason::Operator);
             }
@@ -833,28 +826,21 @@ fn at_pose(geometry: &Geometry, legs: &[f64; LEGS], pose: &Vector6, tol_m: f64) 
     }
 }
 
-fn observation(
-    tick: &Tick,
-    s: &Sensed,
-    desired: Option<[f64; LEGS]>,
-    last_command: &[f64; LEGS],
-    fk: f64,
-    supply_pa: Option<[f64; LEGS]>,
-    chamber_pa: Option<[(f64, f64); LEGS]>,
-    stopping: bool,
-) -> Observation {
+/// What the supervisor sees of a period's readings: no reference, no last
+/// command, no extra transducers (the call sites add theirs).
+fn observation(tick: &Tick, s: &Sensed, fk: f64) -> Observation {
     Observation {
         tick: *tick,
         lvdt_v: s.lvdt_v,
         leg_length_m: s.leg_length_m,
         hall_a: s.hall_a,
         leg_force_n: s.leg_force_n,
-        desired_length_m: desired,
-        last_command_v: *last_command,
+        desired_length_m: None,
+        last_command_v: [0.0; LEGS],
         fk_residual_m: if fk.is_nan() { None } else { Some(fk) },
-        supply_pa,
-        chamber_pa,
-        stopping,
+        supply_pa: None,
+        chamber_pa: None,
+        stopping: false,
     }
 }
 

@@ -155,9 +155,18 @@ impl Hil {
         child
     }
 
+    /// Run the binary; `run` gets `--model-error 0.2`, the fraction
+    /// `cargo xtask sim` and the in-process comparison use (a rig runs with
+    /// none).
     fn afc_rig(&self, args: &[&str]) -> Output {
+        let sim_error: &[&str] = if args.first() == Some(&"run") {
+            &["--model-error", "0.2"]
+        } else {
+            &[]
+        };
         Command::new(BIN)
             .args(args)
+            .args(sim_error)
             .arg("--configs")
             .arg(&self.configs)
             .arg("--rig")

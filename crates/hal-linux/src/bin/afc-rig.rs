@@ -55,6 +55,11 @@ struct Common {
     /// Controller: afc, adaptive or pid.
     #[arg(long, global = true, default_value = "afc")]
     controller: String,
+    /// Give the controller's nominal model this deliberate error (fraction,
+    /// e.g. 0.2 for the simulation studies' 20 %); default none: a rig runs
+    /// on the datasheet values.
+    #[arg(long, global = true, value_name = "FRACTION")]
+    model_error: Option<f64>,
 }
 
 #[derive(Subcommand)]
@@ -126,6 +131,7 @@ fn options(c: &Common) -> Result<RunOptions> {
         settle_s: 0.5,
         duration_s: None,
         stop_request: None,
+        model_error_fraction: c.model_error,
     })
 }
 
