@@ -60,6 +60,9 @@ impl Drop for HwRig {
     }
 }
 
+/// `source` of the calibration file shipped with the software.
+pub const NOMINAL_SOURCE: &str = "nominal";
+
 /// Set by `SIGTERM`, `SIGINT` or `SIGHUP` once [`install_stop_signals`] ran:
 /// the supervised loop then makes an operator stop (ramp to park, valves
 /// null, enable off) and the process exits.
@@ -610,6 +613,14 @@ pub fn run_on<R: hal_traits::Rig>(
 /// `afc-rig run`: open the rig the config names and run.
 pub fn run(opts: &RunOptions) -> anyhow::Result<RunOutcome> {
     let p = prepare(opts, SystemTime::now())?;
+    // The shipped file is a datasheet guess, dated when it was written: fine
+    // for the simulated tree, never for a real rig.
+    if p.setup.calibration.source == NOMINAL_SOURCE && p.rig.realtime.lockstep_socket.is_none() {
+        anyhow::bail!(
+            "{}: this is the nominal calibration shipped with the software (source = \"nominal\"), not a measured one: run `afc-rig calibrate` on this rig first (`afc-rig check` works without it)",
+            p.rig.calibration.file.display()
+        );
+    }
     let io = open_io(&p.rig)?;
     let clock = open_clock(&p.rig)?;
     let rt = crate::rt::apply(&p.rig.realtime)?;
@@ -961,7 +972,11 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
             .wait_next_period()
             .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
-    let mut s = format!(
+    let mut s = String::new();
+    if p.setup.calibration.source == NOMINAL_SOURCE {
+        s.push_str("afc-rig check: NOTE: lengths and forces through the nominal calibration (not measured yet: `afc-rig calibrate`)\n");
+    }
+    s += &format!(
         "afc-rig check: {} s in Inactive (valves null, enable off), supervisor quiet{}\n",
         duration_s,
         if interrupted {

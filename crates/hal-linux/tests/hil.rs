@@ -841,3 +841,24 @@ fn afc_rig_safe_nulls_every_valve_and_drops_the_enable() {
             .starts_with('0')
     );
 }
+
+#[test]
+fn a_real_rig_refuses_the_nominal_calibration() {
+    // The shipped rig.toml (real IIO devices, no lock-step simulator) with the
+    // shipped nominal calibration, freshly dated.
+    let h = Hil::new();
+    let out = Command::new(BIN)
+        .args(["run", "--scenario", "paper-sine-1ms", "--configs"])
+        .arg(configs())
+        .arg("--rig")
+        .arg(h.path("rig.toml"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("nominal calibration shipped with the software")
+            && err.contains("afc-rig calibrate"),
+        "{err}"
+    );
+}
