@@ -17,15 +17,16 @@ pub struct DeployArgs {
     /// standard library (`rustup target add`) and a linker for it.
     #[arg(long)]
     pub target: Option<String>,
-    /// Output directory (default target/deploy/).
+    /// Output directory (default: `deploy/` in the workspace's target
+    /// directory, `CARGO_TARGET_DIR` if set).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Copy the archive to this host and install it there (ssh/scp, sudo).
     #[arg(long, value_name = "USER@HOST")]
     pub host: Option<String>,
-    /// Config directory to ship.
-    #[arg(long, default_value = "configs")]
-    pub configs: PathBuf,
+    /// Config directory to ship (default: the workspace's `configs/`).
+    #[arg(long)]
+    pub configs: Option<PathBuf>,
     /// Use this already built binary instead of building.
     #[arg(long)]
     pub binary: Option<PathBuf>,
@@ -172,12 +173,43 @@ fn run_cmd(c: &mut Command) -> Result<()> {
     Ok(())
 }
 
-fn readme_section() -> String {
-    let readme = std::fs::read_to_string("README.md").unwrap_or_default();
+/// The workspace root: the parent of xtask's own manifest directory, so the
+/// task finds the tree wherever it is started from.
+pub fn workspace_root() -> PathBuf {
+    let xtask = Path::new(env!("CARGO_MANIFEST_DIR"));
+    xtask.parent().unwrap_or(xtask).to_path_buf()
+}
+
+/// Where cargo puts the build: `CARGO_TARGET_DIR` (`target_dir_env`) if set
+/// and not empty, a relative one taken from the workspace root (the build runs
+/// there), else `target/` in the workspace root.
+pub fn target_dir(workspace: &Path, target_dir_env: Option<std::ffi::OsString>) -> PathBuf {
+    match target_dir_env.filter(|v| !v.is_empty()) {
+        Some(v) => workspace.join(PathBuf::from(v)),
+        None => workspace.join("target"),
+    }
+}
+
+/// The release binary's path in `target` for `triple` (None: the host).
+pub fn built_binary(target: &Path, triple: Option<&str>) -> PathBuf {
+    match triple {
+        Some(t) => target.join(t).join("release/afc-rig"),
+        None => target.join("release/afc-rig"),
+    }
+}
+
+/// The README's "Running on a rig" section, shipped as README-rig.md.
+fn readme_section(workspace: &Path) -> String {
+    let readme = std::fs::read_to_string(workspace.join("README.md")).unwrap_or_default();
+    section(&readme)
+}
+
+fn section(readme: &str) -> String {
     match readme.find("## Running on a rig") {
         Some(i) => {
             let rest = &readme[i..];
-            let end = rest[3..].find("\n## ").map(|e| e + 3).unwrap_or(rest.len());
+            // Up to and with the newline before the next `## ` heading.
+            let end = rest[3..].find("\n## ").map(|e| e + 4).unwrap_or(rest.len());
             rest[..end].to_string()
         }
         None => "See docs/rig.md in the source tree.\n".into(),
@@ -187,30 +219,36 @@ fn readme_section() -> String {
 /// Entry point.
 pub fn run(args: DeployArgs) -> Result<()> {
     let target = args.target.clone();
+    let workspace = workspace_root();
+    let target_root = target_dir(&workspace, std::env::var_os("CARGO_TARGET_DIR"));
     let binary = match &args.binary {
         Some(b) => b.clone(),
         None => {
             let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-            c.args(["build", "--release", "-p", "hal-linux", "--bin", "afc-rig"]);
+            // From the workspace root, so a relative CARGO_TARGET_DIR means
+            // the same directory to cargo as to `target_dir`.
+            c.current_dir(&workspace)
+                .args(["build", "--release", "-p", "hal-linux", "--bin", "afc-rig"]);
             if let Some(t) = &target {
                 c.args(["--target", t]);
             }
             run_cmd(&mut c)?;
-            match &target {
-                Some(t) => PathBuf::from("target").join(t).join("release/afc-rig"),
-                None => PathBuf::from("target/release/afc-rig"),
-            }
+            built_binary(&target_root, target.as_deref())
         }
     };
+    let configs = args
+        .configs
+        .clone()
+        .unwrap_or_else(|| workspace.join("configs"));
     let triple = target.unwrap_or_else(|| format!("{}-linux", std::env::consts::ARCH));
     let version = env!("CARGO_PKG_VERSION");
     let name = format!("afc-rig-{version}-{triple}");
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from("target/deploy"));
+        .unwrap_or_else(|| target_root.join("deploy"));
     let dir = out.join(&name);
-    let files = stage(&dir, &binary, &args.configs, &readme_section())?;
+    let files = stage(&dir, &binary, &configs, &readme_section(&workspace))?;
     let archive = out.join(format!("{name}.tar.gz"));
     run_cmd(
         Command::new("tar")
@@ -242,6 +280,46 @@ pub fn run(args: DeployArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn target_dir_honours_cargo_target_dir() {
+        let ws = Path::new("/src/afc");
+        assert_eq!(target_dir(ws, None), Path::new("/src/afc/target"));
+        assert_eq!(
+            target_dir(ws, Some("".into())),
+            Path::new("/src/afc/target")
+        );
+        assert_eq!(
+            target_dir(ws, Some("/scratch/t".into())),
+            Path::new("/scratch/t")
+        );
+        assert_eq!(
+            target_dir(ws, Some("build/t".into())),
+            Path::new("/src/afc/build/t")
+        );
+        assert_eq!(
+            built_binary(Path::new("/t"), Some("aarch64-unknown-linux-gnu")),
+            Path::new("/t/aarch64-unknown-linux-gnu/release/afc-rig")
+        );
+        assert_eq!(
+            built_binary(Path::new("/t"), None),
+            Path::new("/t/release/afc-rig")
+        );
+    }
+
+    #[test]
+    fn the_readme_section_comes_from_the_workspace_root() {
+        assert!(workspace_root().join("Cargo.toml").is_file());
+        assert!(workspace_root().join("xtask").is_dir());
+        let s = readme_section(&workspace_root());
+        assert!(s.starts_with("## Running on a rig"), "{s}");
+        assert!(!s[3..].contains("\n## "), "one section only: {s}");
+        assert_eq!(
+            section("# T\n## A\na\n## Running on a rig\nr\n## B\nb\n"),
+            "## Running on a rig\nr\n"
+        );
+        assert!(section("no such section").contains("docs/rig.md"));
+    }
 
     #[test]
     fn stage_lays_out_everything_a_rig_needs() {

@@ -183,3 +183,66 @@ fn a_failing_remote_install_fails_the_deploy_and_says_which_step() {
     assert!(err.contains("ssh") && err.contains("failed"), "{err}");
     assert!(!r.root.join("opt/afc-rig/bin/afc-rig").exists());
 }
+
+/// Started outside the tree (as `cargo xtask` may be, from any directory of
+/// the workspace) with a `CARGO_TARGET_DIR` elsewhere: the build runs in the
+/// workspace root, the binary is taken from that target directory, and the
+/// configs and README section come from the workspace, not the current
+/// directory. `cargo` is a stand-in that "builds" where real cargo would put
+/// the binary (`$CARGO_TARGET_DIR/release/afc-rig`) and records where it ran.
+#[test]
+fn deploy_from_another_directory_honours_cargo_target_dir() {
+    let d = tempfile::tempdir().unwrap();
+    let cwd = d.path().join("elsewhere");
+    let target = d.path().join("tgt");
+    std::fs::create_dir_all(&cwd).unwrap();
+    script(
+        d.path(),
+        "cargo",
+        r#"pwd > "$FAKE_CARGO_LOG"
+echo "$*" >> "$FAKE_CARGO_LOG"
+mkdir -p "$CARGO_TARGET_DIR/release"
+printf '#!/bin/sh\necho built afc-rig\n' > "$CARGO_TARGET_DIR/release/afc-rig""#,
+    );
+    let cargo_log = d.path().join("cargo.log");
+    let out = Command::new(XTASK)
+        .current_dir(&cwd)
+        .env("CARGO", d.path().join("cargo"))
+        .env("CARGO_TARGET_DIR", &target)
+        .env("FAKE_CARGO_LOG", &cargo_log)
+        .arg("deploy")
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
+    let calls = std::fs::read_to_string(&cargo_log).unwrap();
+    let ran_in = Path::new(calls.lines().next().unwrap()).canonicalize().unwrap();
+    assert_eq!(ran_in, repo().canonicalize().unwrap(), "{calls}");
+    assert!(calls.contains("build --release -p hal-linux --bin afc-rig"), "{calls}");
+    // Default output: deploy/ in the target directory.
+    let staged: Vec<PathBuf> = std::fs::read_dir(target.join("deploy"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .collect();
+    assert_eq!(staged.len(), 1, "{staged:?}");
+    let s = &staged[0];
+    assert_eq!(
+        std::fs::read(s.join("bin/afc-rig")).unwrap(),
+        std::fs::read(target.join("release/afc-rig")).unwrap()
+    );
+    let readme = std::fs::read_to_string(s.join("README-rig.md")).unwrap();
+    assert!(readme.starts_with("## Running on a rig"), "{readme}");
+    assert_eq!(
+        std::fs::read_to_string(s.join("configs/rig.toml")).unwrap(),
+        std::fs::read_to_string(repo().join("configs/rig.toml")).unwrap()
+    );
+    assert!(
+        !cwd.join("target").exists(),
+        "nothing written in the current directory"
+    );
+}

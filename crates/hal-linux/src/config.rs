@@ -1266,6 +1266,18 @@ mod tests {
         assert!(load(&t).unwrap_err().to_string().contains("at least 3"));
     }
 
+    /// `supervisor::tests_support::limits()` says it holds the shipped
+    /// values: it does, but for the supply and chamber bands (None there, so
+    /// tests that do not build an observation with pressures do not trip).
+    #[test]
+    fn test_limits_are_the_shipped_ones() {
+        let mut shipped = load(&shipped()).unwrap().supervisor;
+        assert_eq!(shipped.supply_range_pa, Some([70e5, 160e5]));
+        assert_eq!(shipped.chamber_range_pa, None);
+        shipped.supply_range_pa = None;
+        assert_eq!(crate::supervisor::tests_support::limits(), shipped);
+    }
+
     #[test]
     fn supply_transducers_load_in_si_and_bad_ones_are_refused() {
         let c = load(&shipped()).unwrap();

@@ -80,6 +80,27 @@ pub enum IioError {
         /// What it holds.
         text: String,
     },
+    /// A scale attribute is not a finite, non-zero number: every reading
+    /// would be 0, infinite or NaN, every output code saturated.
+    #[error("{channel}: {} holds {value}, not a usable scale (must be finite and non-zero)", path.display())]
+    BadScale {
+        /// The channel it belongs to.
+        channel: Channel,
+        /// The file.
+        path: PathBuf,
+        /// What it holds.
+        value: f64,
+    },
+    /// An offset attribute is not a finite number.
+    #[error("{channel}: {} holds {value}, not a usable offset (must be finite)", path.display())]
+    BadOffset {
+        /// The channel it belongs to.
+        channel: Channel,
+        /// The file.
+        path: PathBuf,
+        /// What it holds.
+        value: f64,
+    },
     /// The config has no `[iio]` section.
     #[error("the config selects the IIO backend but has no [iio] section")]
     NoSection,
@@ -172,7 +193,19 @@ fn scale_offset(
         shared.exists().then_some(shared)
     };
     let scale = match pick("scale") {
-        Some(p) => read_number(channel, &p)?,
+        Some(p) => {
+            let value = read_number(channel, &p)?;
+            // 0 or not finite: every reading 0 / NaN, every output code
+            // saturated (`raw_for_mv` divides by it).
+            if !(value.is_finite() && value != 0.0) {
+                return Err(IioError::BadScale {
+                    channel,
+                    path: p,
+                    value,
+                });
+            }
+            value
+        }
         None => {
             return Err(IioError::Attribute {
                 channel,
@@ -185,7 +218,17 @@ fn scale_offset(
         }
     };
     let offset = match pick("offset") {
-        Some(p) => read_number(channel, &p)?,
+        Some(p) => {
+            let value = read_number(channel, &p)?;
+            if !value.is_finite() {
+                return Err(IioError::BadOffset {
+                    channel,
+                    path: p,
+                    value,
+                });
+            }
+            value
+        }
         None => 0.0,
     };
     Ok((scale, offset))
@@ -498,14 +541,19 @@ impl IioRig {
             heartbeat,
             beat: false,
         };
-        // Valves to null before anything else can happen.
+        // Valves to null before anything else can happen: every channel,
+        // even after one fails; the first failure is reported.
+        let mut first = Ok(());
         for v in &rig.valves {
-            v.write_mv(0.0).map_err(|_| IioError::Attribute {
-                channel: v.channel,
-                path: PathBuf::from(format!("out_voltage_raw of {}", v.channel)),
-                source: std::io::Error::other("cannot write null command"),
-            })?;
+            if v.write_mv(0.0).is_err() && first.is_ok() {
+                first = Err(IioError::Attribute {
+                    channel: v.channel,
+                    path: PathBuf::from(format!("out_voltage_raw of {}", v.channel)),
+                    source: std::io::Error::other("cannot write null command"),
+                });
+            }
         }
+        first?;
         rig.beat = false;
         Ok(rig)
     }
@@ -562,11 +610,18 @@ impl LegSensors for IioRig {
 }
 
 impl ValveOutputs for IioRig {
+    /// Every channel is written even when one fails, so a null command
+    /// (`make_safe`) still reaches the legs wired after a broken one; the
+    /// first failure is returned.
     fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        let mut first = Ok(());
         for (v, ch) in cmd.volts().iter().zip(self.valves.iter()) {
-            ch.write_mv(v * 1e3)?;
+            let r = ch.write_mv(v * 1e3);
+            if first.is_ok() {
+                first = r;
+            }
         }
-        Ok(())
+        first
     }
 
     fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
@@ -810,6 +865,124 @@ mod tests {
                 fault: FaultKind::Bus
             }
         );
+    }
+
+    #[test]
+    fn a_failing_channel_does_not_stop_the_later_ones() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        let (mut rig, _, _) = open(d.path());
+        let raw = |dev: &str, n: u32| {
+            parse_raw(
+                fs::read_to_string(d.path().join(format!("{dev}/out_voltage{n}_raw")))
+                    .unwrap()
+                    .as_bytes(),
+            )
+        };
+        rig.write_valves(&ValveCommand::new([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).unwrap())
+            .unwrap();
+        assert_ne!(raw("iio:device3", 0), Some(32768));
+        assert_ne!(raw("iio:device3", 1), Some(32768));
+        // Leg 4's DAC channel (dac_valves channel 3) goes away, as the
+        // simulated tree's `dac-error:4` does it.
+        let p = d.path().join("iio:device2/out_voltage3_raw");
+        fs::remove_file(&p).unwrap();
+        fs::create_dir(&p).unwrap();
+        let e = rig.write_valves(&ValveCommand::NULL).unwrap_err();
+        assert_eq!(
+            e,
+            HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 3),
+                fault: FaultKind::Bus
+            }
+        );
+        // Every other leg, before and after the failing one, reads null.
+        for (dev, n) in [
+            ("iio:device2", 0),
+            ("iio:device2", 1),
+            ("iio:device2", 2),
+            ("iio:device3", 0),
+            ("iio:device3", 1),
+        ] {
+            assert_eq!(raw(dev, n), Some(32768), "{dev} channel {n}");
+        }
+        // And a second failure later on: the first one is reported.
+        let p = d.path().join("iio:device3/out_voltage1_raw");
+        fs::remove_file(&p).unwrap();
+        fs::create_dir(&p).unwrap();
+        let e = rig
+            .write_valves(&ValveCommand::new([1.0; 6]).unwrap())
+            .unwrap_err();
+        assert_eq!(
+            e,
+            HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 3),
+                fault: FaultKind::Bus
+            }
+        );
+        assert_ne!(raw("iio:device3", 0), Some(32768));
+    }
+
+    /// A scale file holding `text` (shared by the LVDT ADC) refused at open.
+    fn bad_attribute(file: &str, text: &str) -> String {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        fs::write(d.path().join("iio:device0").join(file), text).unwrap();
+        IioRig::open_with_lines(&config(d.path()), Box::new(MockLine::default()), None)
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn non_finite_or_zero_scale_and_non_finite_offset_are_refused() {
+        for text in ["nan\n", "inf\n", "-inf\n", "0\n", "-0.0\n", "0.000\n"] {
+            let e = bad_attribute("in_voltage_scale", text);
+            assert!(
+                e.contains("LVDT channel of leg 1")
+                    && e.contains("iio:device0/in_voltage_scale")
+                    && e.contains("not a usable scale"),
+                "{text:?}: {e}"
+            );
+        }
+        for text in ["nan\n", "inf\n", "-inf\n"] {
+            let e = bad_attribute("in_voltage_offset", text);
+            assert!(
+                e.contains("LVDT channel of leg 1")
+                    && e.contains("iio:device0/in_voltage_offset")
+                    && e.contains("not a usable offset"),
+                "{text:?}: {e}"
+            );
+        }
+        // A per-channel output scale too, and the open of an input alone.
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        fs::write(d.path().join("iio:device3/out_voltage1_scale"), "NaN\n").unwrap();
+        let e = IioRig::open_with_lines(&config(d.path()), Box::new(MockLine::default()), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("valve channel of leg 6") && e.contains("out_voltage1_scale"),
+            "{e}"
+        );
+        fs::write(d.path().join("iio:device0/in_voltage_scale"), "0\n").unwrap();
+        let e = IioInput::open(
+            &d.path().join("iio:device0"),
+            2,
+            Channel::leg(ChannelKind::Lvdt, 2),
+        )
+        .unwrap_err();
+        assert!(matches!(e, IioError::BadScale { .. }), "{e}");
+        // A negative scale is a real (inverting) one, and an offset of 0 is fine.
+        fs::write(d.path().join("iio:device0/in_voltage_scale"), "-0.3125\n").unwrap();
+        fs::write(d.path().join("iio:device0/in_voltage_offset"), "0\n").unwrap();
+        fs::write(d.path().join("iio:device0/in_voltage2_raw"), "100\n").unwrap();
+        let ch = IioInput::open(
+            &d.path().join("iio:device0"),
+            2,
+            Channel::leg(ChannelKind::Lvdt, 2),
+        )
+        .unwrap();
+        assert!((ch.read_mv().unwrap() + 31.25).abs() < 1e-12);
     }
 
     #[test]

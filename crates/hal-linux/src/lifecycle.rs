@@ -22,12 +22,14 @@
 //! compile. Entering `Inactive`, `Calibrating` or `Fault` writes the null
 //! command and switches the enable off, in that order.
 //!
-//! ```compile_fail
-//! # use hal_linux::lifecycle::*;
-//! # fn f<R: hal_traits::Rig>(mut s: Inactive<R>) {
-//! // Inactive has no way to write a valve command:
-//! s.write_valves(&hal_traits::ValveCommand::NULL);
-//! # }
+//! ```compile_fail,E0599
+//! // Everything a valve write needs is in scope (the trait too), so the one
+//! // error is that `Inactive` has no way to write a valve command:
+//! use hal_linux::lifecycle::Inactive;
+//! use hal_traits::{Rig, ValveCommand, ValveOutputs};
+//! fn f<R: Rig>(mut s: Inactive<R>) {
+//!     let _ = s.write_valves(&ValveCommand::NULL);
+//! }
 //! ```
 //!
 //! ```

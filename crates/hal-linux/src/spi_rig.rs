@@ -346,14 +346,25 @@ where
     S: SpiDevice<Error = E>,
     E: core::fmt::Debug,
 {
+    /// Every channel is written and every DAC `LOAD`ed even when a transfer
+    /// fails, so a null command (`make_safe`) still reaches every leg the
+    /// failure does not block; the first failure is returned.
     fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        let mut first = Ok(());
+        let mut keep = |r: Result<(), HalError>| {
+            if first.is_ok() {
+                first = r;
+            }
+        };
         for (leg, (&(dac, ch), &v)) in self.valve_map.iter().zip(cmd.volts().iter()).enumerate() {
             let err = HalError::Write {
                 channel: Channel::leg(ChannelKind::Valve, leg),
                 fault: FaultKind::Bus,
             };
-            let d = self.dacs.get_mut(dac).ok_or(err)?;
-            d.write_volts(ch, v).map_err(|_| err)?;
+            keep(match self.dacs.get_mut(dac) {
+                Some(d) => d.write_volts(ch, v).map_err(|_| err),
+                None => Err(err),
+            });
         }
         for (i, d) in self.dacs.iter_mut().enumerate() {
             let leg = self
@@ -361,12 +372,12 @@ where
                 .iter()
                 .position(|(dac, _)| *dac == i)
                 .unwrap_or(0);
-            d.load().map_err(|_| HalError::Write {
+            keep(d.load().map_err(|_| HalError::Write {
                 channel: Channel::leg(ChannelKind::Valve, leg),
                 fault: FaultKind::Bus,
-            })?;
+            }));
         }
-        Ok(())
+        first
     }
 
     fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
@@ -594,6 +605,82 @@ mod tests {
         }
         for d in dacs {
             d.destroy().done();
+        }
+    }
+
+    #[test]
+    fn a_failing_dac_write_does_not_stop_the_other_channels_or_load() {
+        use crate::drivers::testutil::FlakySpi;
+        let code = |ch: u8, c: u16| {
+            let [h, l] = c.to_be_bytes();
+            w([ch, h, l])
+        };
+        let load = || w([0x1D, 0, 0]);
+        let mut dac1 = dac_init();
+        // First write_valves(null): leg 2's write (channel B, the second
+        // transaction) fails; A, C, D are still written and LOADed.
+        for ch in [0u8, 2, 3] {
+            dac1.extend(code(ch, 0));
+        }
+        dac1.extend(load());
+        // Second write_valves(+5 V): all four writes go through; the LOAD
+        // fails (not in the list).
+        for ch in 0..4u8 {
+            dac1.extend(code(ch, 0x4000));
+        }
+        let mut dac2 = dac_init();
+        // Legs 5, 6: written and LOADed both times.
+        for c in [0u16, 0x4000] {
+            dac2.extend(code(0, c));
+            dac2.extend(code(1, c));
+            dac2.extend(load());
+        }
+        let hall = adc_setup();
+        let devices = vec![
+            ("adc_lvdt".to_string(), FlakySpi::new(Mock::new(&adc_setup()))),
+            ("adc_hall".to_string(), FlakySpi::new(Mock::new(&hall))),
+            (
+                "adc_supply".to_string(),
+                FlakySpi::new(Mock::new(&adc_setup_range(0x05))),
+            ),
+            ("dac_valves".to_string(), FlakySpi::new(Mock::new(&dac1))),
+            ("dac_valves_2".to_string(), FlakySpi::new(Mock::new(&dac2))),
+        ];
+        let arm = devices[3].1.arm();
+        let mut rig = SpiRig::new(
+            &cfg(),
+            devices,
+            Box::new(MockLine::default()),
+            None,
+            &mut NoopDelay::new(),
+        )
+        .unwrap();
+        *arm.lock().unwrap() = Some(1);
+        assert_eq!(
+            rig.write_valves(&ValveCommand::NULL),
+            Err(HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 1),
+                fault: FaultKind::Bus
+            })
+        );
+        assert_eq!(*arm.lock().unwrap(), None, "the failure happened");
+        // A failing LOAD on the first DAC names its first leg; the second
+        // DAC is still LOADed.
+        *arm.lock().unwrap() = Some(4);
+        assert_eq!(
+            rig.write_valves(&ValveCommand::new([5.0; 6]).unwrap()),
+            Err(HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 0),
+                fault: FaultKind::Bus
+            })
+        );
+        assert_eq!(*arm.lock().unwrap(), None, "the failure happened");
+        let (adcs, dacs) = rig.destroy();
+        for a in adcs {
+            a.destroy().into_inner().done();
+        }
+        for d in dacs {
+            d.destroy().into_inner().done();
         }
     }
 

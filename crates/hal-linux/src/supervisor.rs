@@ -837,7 +837,9 @@ impl Supervisor {
 
 #[doc(hidden)]
 pub mod tests_support {
-    //! Limits for examples and tests (the shipped `configs/rig.toml` values).
+    //! Limits for examples and tests: the shipped `configs/rig.toml` values
+    //! (held to that by `config::tests::test_limits_are_the_shipped_ones`),
+    //! except the supply and chamber pressure bands, left `None` here.
     use crate::config::SupervisorLimits;
 
     /// The shipped limits.
@@ -853,7 +855,7 @@ pub mod tests_support {
             lvdt_noise_rms_m: 3e-5,
             stuck_max_decel_m_per_s2: 5.0,
             stuck_false_alarm_per_sample: 1e-12,
-            following_error_max_m: 0.02,
+            following_error_max_m: 0.01,
             soft_end_stop_m: 0.01,
             force_max_n: 12000.0,
             fk_residual_max_m: 0.001,

@@ -258,6 +258,21 @@ fn calibration_recovers_the_plants_true_lvdt_law() {
     let cal = Calibration::load(h.path("calibration.toml")).unwrap();
     assert_eq!(cal.source, "afc-rig calibrate");
     let truth = PlantConfig::load(configs().join("plant.toml")).unwrap();
+    // The measured figures (docs/rig.md quotes them beside the bounds below).
+    let (mut da, mut db, mut res) = (0.0f64, 0.0f64, [0.0f64, 0.0]);
+    res[0] = f64::INFINITY;
+    for leg in 0..LEGS {
+        da = da.max((cal.lvdt.gain_m_per_v[leg] - truth.lvdt.gain_m_per_v[leg]).abs());
+        db = db.max((cal.lvdt.offset_m[leg] - truth.lvdt.offset_m[leg]).abs());
+        res[0] = res[0].min(cal.lvdt_residual_rms_m[leg]);
+        res[1] = res[1].max(cal.lvdt_residual_rms_m[leg]);
+    }
+    eprintln!(
+        "calibration vs plant.toml truth, worst leg: |a - a_true| = {da:.3e} m/V, |b - b_true| = {:.4} mm; residuals {:.4}-{:.4} mm RMS",
+        db * 1e3,
+        res[0] * 1e3,
+        res[1] * 1e3
+    );
     for leg in 0..LEGS {
         let (a, b) = (cal.lvdt.gain_m_per_v[leg], cal.lvdt.offset_m[leg]);
         let (ta, tb) = (truth.lvdt.gain_m_per_v[leg], truth.lvdt.offset_m[leg]);
@@ -576,6 +591,26 @@ fn dac_write_error_trips_at_once() {
     );
     assert_eq!(k, AT_TICK, "trip tick");
     assert_safe_after(&truth, k, true);
+    // Not just "enable off": the null command reaches every channel the
+    // failed one does not block, those wired after it included (the enable
+    // may be an interlock the amplifiers do not see).
+    let mut steps = 0;
+    for r in &truth.rows {
+        let tick: u64 = r[0].parse().unwrap();
+        if tick <= k {
+            continue;
+        }
+        assert_eq!(truth.f(r, "valve_ok_4"), 0.0, "tick {tick}: leg 4's DAC is back");
+        for i in (1..=LEGS).filter(|&i| i != 4) {
+            let v = truth.f(r, &format!("valve_v_{i}"));
+            assert!(
+                v.abs() < 1e-3,
+                "tick {tick}: leg {i} at {v} V after the trip at {k}"
+            );
+        }
+        steps += 1;
+    }
+    assert!(steps > 0, "no plant step after the trip");
 }
 
 #[test]
