@@ -6,7 +6,9 @@
 //! (`in_voltageN_scale`, `in_voltageN_offset`) or shared by the type
 //! (`in_voltage_scale`, `in_voltage_offset`). The value in millivolts is
 //! `(raw + offset) * scale`; a missing offset is 0, a missing scale is an error
-//! (the raw number alone means nothing). Outputs are the same with `out_`,
+//! (the raw number alone means nothing), and so is a scale that is not a
+//! finite, non-zero number or an offset that is not finite (checked when the
+//! channel is opened, naming the file). Outputs are the same with `out_`,
 //! written as `raw = value / scale - offset`, rounded.
 //!
 //! Each attribute file is opened once; a cycle reads each input with one
