@@ -28,6 +28,8 @@
 //! Each period produces a [`CycleRecord`] handed to a sink that must not block
 //! (the binary's sink is a bounded channel to a logging thread).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use afc::control_loop::{ControlLoop, Sensed};
 use afc::{
     Calibration, ControlError, ControlOutput, Controller, Estimate, ForceSource, LoopError,
@@ -233,6 +235,13 @@ pub struct LoopParts<'a, C: Controller + ?Sized> {
     pub force_source: ForceSource,
     /// Cylinder areas `(A1, A2)`, m^2, for the pressure force source.
     pub areas_m2: (f64, f64),
+    /// An operator stop request (set from a signal handler): checked every
+    /// period; a set flag trips [`FaultReason::Operator`] (ramp to park).
+    pub stop_request: Option<&'a AtomicBool>,
+}
+
+fn stop_requested(flag: Option<&AtomicBool>) -> bool {
+    flag.is_some_and(|f| f.load(Ordering::Relaxed))
 }
 
 /// Timing of the run.
@@ -299,19 +308,18 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             tick.t_s,
         )
         .and_then(|fk| {
+            if stop_requested(parts.stop_request) {
+                return Err(FaultReason::Operator);
+            }
             let supply = read_supply(&mut inactive.sensors()).map_err(FaultReason::Hardware)?;
             supply_now = supply;
             let chamber =
                 chamber_pressures(&mut inactive.sensors(), cycle.sensed(), pressure_source)?;
-            parts.supervisor.check(&observation(
-                &tick,
-                cycle.sensed(),
-                None,
-                &[0.0; LEGS],
-                fk,
-                supply,
-                chamber,
-            ))?;
+            parts.supervisor.check(&Observation {
+                supply_pa: supply,
+                chamber_pa: chamber,
+                ..observation(&tick, cycle.sensed(), fk)
+            })?;
             Ok(fk)
         });
         let fk = match r {
@@ -440,15 +448,17 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             let chamber = chamber_pressures(&mut active.rig(), cycle.sensed(), pressure_source)?;
             ref_result?;
             let desired: [f64; LEGS] = reference.leg_length_m.into();
-            parts.supervisor.check(&observation(
-                &tick,
-                cycle.sensed(),
-                Some(desired),
-                active.last_command().volts(),
-                fk,
-                supply,
-                chamber,
-            ))?;
+            parts.supervisor.check(&Observation {
+                desired_length_m: Some(desired),
+                last_command_v: *active.last_command().volts(),
+                supply_pa: supply,
+                chamber_pa: chamber,
+                stopping: stop.is_some(),
+                ..observation(&tick, cycle.sensed(), fk)
+            })?;
+            if stop.is_none() && stop_requested(parts.stop_request) {
+                return Err(FaultReason::Operator);
+            }
             Ok(fk)
         });
         let mut trip = None;
@@ -460,8 +470,11 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             }
         };
         if let Some(reason) = trip {
-            // Rare (once per trip): the subscriber is non-blocking, off this thread.
-            tracing::warn!(period = report.periods, t_s = now, %reason, "supervisor trip");
+            // Rare (once per trip), and only after the outputs are made safe:
+            // the message is formatted on this thread, written off it.
+            let warn = |period: u64| {
+                tracing::warn!(period, t_s = now, %reason, "supervisor trip");
+            };
             let hold = reason.stop_kind() == StopKind::Hold || stop.is_some();
             let ramp = if hold {
                 None
@@ -483,6 +496,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         started_s: now,
                         period: report.periods,
                     });
+                    warn(report.periods);
                     // Re-sample: this period already tracks the park ramp.
                     if ramp.sample(&parts.geometry, 0.0, &mut reference).is_err() {
                         return finish_fault(
@@ -504,6 +518,10 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         None => (reason, StopKind::Hold, report.periods),
                     };
                     let _ = active.write_valves(&ValveCommand::NULL);
+                    let trip_period = report.periods;
+                    report.periods += 1;
+                    let ended = end_fault(active, first, kind, period, false, &mut report);
+                    warn(trip_period);
                     sink(
                         &fault_record(
                             &tick,
@@ -516,8 +534,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                         )
                         .with_supply(supply_now),
                     );
-                    report.periods += 1;
-                    return end_fault(active, first, kind, period, false, &mut report);
+                    return ended;
                 }
             }
         }
@@ -809,26 +826,21 @@ fn at_pose(geometry: &Geometry, legs: &[f64; LEGS], pose: &Vector6, tol_m: f64) 
     }
 }
 
-fn observation(
-    tick: &Tick,
-    s: &Sensed,
-    desired: Option<[f64; LEGS]>,
-    last_command: &[f64; LEGS],
-    fk: f64,
-    supply_pa: Option<[f64; LEGS]>,
-    chamber_pa: Option<[(f64, f64); LEGS]>,
-) -> Observation {
+/// What the supervisor sees of a period's readings: no reference, no last
+/// command, no extra transducers (the call sites add theirs).
+fn observation(tick: &Tick, s: &Sensed, fk: f64) -> Observation {
     Observation {
         tick: *tick,
         lvdt_v: s.lvdt_v,
         leg_length_m: s.leg_length_m,
         hall_a: s.hall_a,
         leg_force_n: s.leg_force_n,
-        desired_length_m: desired,
-        last_command_v: *last_command,
+        desired_length_m: None,
+        last_command_v: [0.0; LEGS],
         fk_residual_m: if fk.is_nan() { None } else { Some(fk) },
-        supply_pa,
-        chamber_pa,
+        supply_pa: None,
+        chamber_pa: None,
+        stopping: false,
     }
 }
 
