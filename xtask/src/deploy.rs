@@ -46,6 +46,8 @@ User=afc-rig
 Group=afc-rig
 WorkingDirectory=/var/lib/afc-rig
 ExecStart=/opt/afc-rig/bin/afc-rig run --configs /etc/afc-rig --log /var/log/afc-rig/run.csv
+# However the loop ended (stop, fault, crash, kill): every valve null, enable off.
+ExecStopPost=/opt/afc-rig/bin/afc-rig safe --configs /etc/afc-rig
 # A fault latches: never restart automatically, a person resets by starting again.
 Restart=no
 # Real time: SCHED_FIFO priorities and locked memory for the loop thread.
@@ -347,6 +349,8 @@ mod tests {
         // The unit carries the RT and memlock limits and does not restart after a fault.
         assert!(UNIT.contains("LimitRTPRIO=99") && UNIT.contains("LimitMEMLOCK=infinity"));
         assert!(UNIT.contains("Restart=no"));
+        // After any stop, the outputs are made safe by the binary's `safe`.
+        assert!(UNIT.contains("\nExecStopPost=/opt/afc-rig/bin/afc-rig safe --configs /etc/afc-rig\n"));
         use std::os::unix::fs::PermissionsExt;
         let mode = std::fs::metadata(d.path().join("stage/install.sh"))
             .unwrap()

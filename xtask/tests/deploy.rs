@@ -147,6 +147,10 @@ fn deploy_to_a_host_installs_the_tree_and_keeps_the_rigs_own_configs() {
     assert!(etc.join("scenarios/paper-sine-1ms.toml").exists());
     let unit = std::fs::read_to_string(root.join("etc/systemd/system/afc-rig.service")).unwrap();
     assert!(unit.contains("LimitRTPRIO=99") && unit.contains("LimitMEMLOCK=infinity"));
+    assert!(
+        unit.contains("ExecStopPost=/opt/afc-rig/bin/afc-rig safe --configs /etc/afc-rig"),
+        "{unit}"
+    );
     assert!(root.join("etc/udev/rules.d/60-afc-rig.rules").exists());
     assert!(root.join("var/lib/afc-rig").is_dir() && root.join("var/log/afc-rig").is_dir());
     assert!(root.join("opt/afc-rig/README-rig.md").exists());
