@@ -229,8 +229,14 @@ pub fn run(args: DeployArgs) -> Result<()> {
             let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
             // From the workspace root, so a relative CARGO_TARGET_DIR means
             // the same directory to cargo as to `target_dir`.
-            c.current_dir(&workspace)
-                .args(["build", "--release", "-p", "hal-linux", "--bin", "afc-rig"]);
+            c.current_dir(&workspace).args([
+                "build",
+                "--release",
+                "-p",
+                "hal-linux",
+                "--bin",
+                "afc-rig",
+            ]);
             if let Some(t) = &target {
                 c.args(["--target", t]);
             }
@@ -350,7 +356,9 @@ mod tests {
         assert!(UNIT.contains("LimitRTPRIO=99") && UNIT.contains("LimitMEMLOCK=infinity"));
         assert!(UNIT.contains("Restart=no"));
         // After any stop, the outputs are made safe by the binary's `safe`.
-        assert!(UNIT.contains("\nExecStopPost=/opt/afc-rig/bin/afc-rig safe --configs /etc/afc-rig\n"));
+        assert!(
+            UNIT.contains("\nExecStopPost=/opt/afc-rig/bin/afc-rig safe --configs /etc/afc-rig\n")
+        );
         use std::os::unix::fs::PermissionsExt;
         let mode = std::fs::metadata(d.path().join("stage/install.sh"))
             .unwrap()

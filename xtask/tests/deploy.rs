@@ -224,9 +224,14 @@ printf '#!/bin/sh\necho built afc-rig\n' > "$CARGO_TARGET_DIR/release/afc-rig""#
     );
     assert!(out.status.success(), "{text}");
     let calls = std::fs::read_to_string(&cargo_log).unwrap();
-    let ran_in = Path::new(calls.lines().next().unwrap()).canonicalize().unwrap();
+    let ran_in = Path::new(calls.lines().next().unwrap())
+        .canonicalize()
+        .unwrap();
     assert_eq!(ran_in, repo().canonicalize().unwrap(), "{calls}");
-    assert!(calls.contains("build --release -p hal-linux --bin afc-rig"), "{calls}");
+    assert!(
+        calls.contains("build --release -p hal-linux --bin afc-rig"),
+        "{calls}"
+    );
     // Default output: deploy/ in the target directory.
     let staged: Vec<PathBuf> = std::fs::read_dir(target.join("deploy"))
         .unwrap()

@@ -637,7 +637,10 @@ mod tests {
         }
         let hall = adc_setup();
         let devices = vec![
-            ("adc_lvdt".to_string(), FlakySpi::new(Mock::new(&adc_setup()))),
+            (
+                "adc_lvdt".to_string(),
+                FlakySpi::new(Mock::new(&adc_setup())),
+            ),
             ("adc_hall".to_string(), FlakySpi::new(Mock::new(&hall))),
             (
                 "adc_supply".to_string(),

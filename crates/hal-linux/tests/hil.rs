@@ -609,7 +609,11 @@ fn dac_write_error_trips_at_once() {
         if tick <= k {
             continue;
         }
-        assert_eq!(truth.f(r, "valve_ok_4"), 0.0, "tick {tick}: leg 4's DAC is back");
+        assert_eq!(
+            truth.f(r, "valve_ok_4"),
+            0.0,
+            "tick {tick}: leg 4's DAC is back"
+        );
         for i in (1..=LEGS).filter(|&i| i != 4) {
             let v = truth.f(r, &format!("valve_v_{i}"));
             assert!(
