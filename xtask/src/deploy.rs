@@ -45,7 +45,14 @@ Type=simple
 User=afc-rig
 Group=afc-rig
 WorkingDirectory=/var/lib/afc-rig
-ExecStart=/opt/afc-rig/bin/afc-rig run --configs /etc/afc-rig --log /var/log/afc-rig/run.csv
+# The scenario to run: change it with `systemctl edit afc-rig` (an ExecStart override).
+ExecStart=/opt/afc-rig/bin/afc-rig run --configs /etc/afc-rig --scenario paper-sine-1ms --log /var/log/afc-rig/run.csv
+# `systemctl stop` sends SIGTERM: the loop makes an operator stop (ramp to the
+# park pose at park_speed, then null and enable off). The ramp over the whole
+# stroke at 0.05 m/s takes 12 s, park_timeout_s adds 20 s: give it 60 s before
+# SIGKILL (after which ExecStopPost still nulls the outputs).
+KillSignal=SIGTERM
+TimeoutStopSec=60
 # However the loop ended (stop, fault, crash, kill): every valve null, enable off.
 ExecStopPost=/opt/afc-rig/bin/afc-rig safe --configs /etc/afc-rig
 # A fault latches: never restart automatically, a person resets by starting again.
@@ -355,6 +362,8 @@ mod tests {
         // The unit carries the RT and memlock limits and does not restart after a fault.
         assert!(UNIT.contains("LimitRTPRIO=99") && UNIT.contains("LimitMEMLOCK=infinity"));
         assert!(UNIT.contains("Restart=no"));
+        // systemd's stop is the loop's operator stop, with time to park.
+        assert!(UNIT.contains("KillSignal=SIGTERM") && UNIT.contains("TimeoutStopSec=60"));
         // After any stop, the outputs are made safe by the binary's `safe`.
         assert!(
             UNIT.contains("\nExecStopPost=/opt/afc-rig/bin/afc-rig safe --configs /etc/afc-rig\n")
