@@ -165,6 +165,51 @@ pub fn key_at(text: &str, offset: usize) -> String {
     }
 }
 
+/// The span of a dotted key path such as `legs[2].lvdt.channel` in `text`:
+/// of the key itself if present, else of its deepest parent that is (for
+/// checks made after parsing, which know the key but not its position).
+/// `None` if the text does not parse or nothing of the path is there.
+pub fn span_of_key(text: &str, key: &str) -> Option<Range<usize>> {
+    use toml::de::{DeTable, DeValue};
+    enum Seg<'k> {
+        Key(&'k str),
+        Index(usize),
+    }
+    let mut segs = Vec::new();
+    for part in key.split('.') {
+        let (name, mut rest) = part.split_at(part.find('[').unwrap_or(part.len()));
+        if !name.is_empty() {
+            segs.push(Seg::Key(name));
+        }
+        while let Some(stripped) = rest.strip_prefix('[') {
+            let close = stripped.find(']').unwrap_or(stripped.len());
+            if let Ok(i) = stripped[..close].parse() {
+                segs.push(Seg::Index(i));
+            }
+            rest = stripped.get(close + 1..).unwrap_or("");
+        }
+    }
+    let root = DeTable::parse(text).ok()?;
+    let mut span = None;
+    let mut table: Option<&DeTable<'_>> = Some(root.get_ref());
+    let mut value: Option<&DeValue<'_>> = None;
+    for seg in &segs {
+        let next = match (seg, table, value) {
+            (Seg::Key(k), Some(t), _) => t.get_key_value(*k).map(|(key, v)| (key.span(), v)),
+            (Seg::Index(i), _, Some(DeValue::Array(a))) => a.get(*i).map(|v| (v.span(), v)),
+            _ => None,
+        };
+        let Some((s, v)) = next else { break };
+        span = Some(s);
+        value = Some(v.get_ref());
+        table = match v.get_ref() {
+            DeValue::Table(t) => Some(t),
+            _ => None,
+        };
+    }
+    span
+}
+
 /// Reads a config file to a string; a failure is an [`ErrorKind::Io`] error
 /// naming the file.
 pub fn read_file(path: impl AsRef<Path>) -> Result<String, ConfigError> {
@@ -233,6 +278,12 @@ impl<'a> Ctx<'a> {
     /// An [`ErrorKind::Invalid`] error for the value `v` of `key`.
     pub fn invalid<T>(&self, key: &str, v: &Spanned<T>, reason: impl Display) -> ConfigError {
         self.invalid_at(key, Some(v.span()), reason)
+    }
+
+    /// An [`ErrorKind::Invalid`] error at `key`, located where the key (or
+    /// its deepest parent present) stands in the text ([`span_of_key`]).
+    pub fn invalid_key(&self, key: &str, reason: impl Display) -> ConfigError {
+        self.invalid_at(key, span_of_key(self.text, key), reason)
     }
 
     /// `Err` of [`Ctx::invalid_at`], for `return ctx.err(...)`.
@@ -358,6 +409,22 @@ mod tests {
         assert_eq!(e.unwrap_err().to_string(), "f.toml: key `t`: missing");
         let e = ConfigError::new(ErrorKind::Invalid, "g.toml", "", "empty");
         assert_eq!(e.to_string(), "g.toml: empty");
+    }
+
+    #[test]
+    fn key_paths_are_found_in_tables_and_arrays() {
+        const TEXT: &str = "a = 1\n[t]\nx = 2\n\n[[legs]]\nc = 1\n[[legs]]\nc = { d = 3 }\n";
+        let line = |k: &str| span_of_key(TEXT, k).map(|s| line_of(TEXT, s.start));
+        assert_eq!(line("a"), Some(1));
+        assert_eq!(line("t.x"), Some(3));
+        assert_eq!(line("legs[0].c"), Some(6));
+        assert_eq!(line("legs[1].c.d"), Some(8));
+        // A missing key falls back to its parent.
+        assert_eq!(line("t.missing"), Some(2));
+        assert_eq!(line("nothing"), None);
+        assert_eq!(span_of_key("not toml [", "a"), None);
+        let e = Ctx::new("f.toml", TEXT).invalid_key("legs[1].c.d", "too deep");
+        assert_eq!(e.to_string(), "f.toml:8:7: key `legs[1].c.d`: too deep");
     }
 
     #[test]

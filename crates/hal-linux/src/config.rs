@@ -21,7 +21,8 @@ use std::path::{Path, PathBuf};
 use hal_traits::LEGS;
 use serde::Deserialize;
 
-use crate::tomlspan::{Checker, ConfigError, read};
+pub use config_diag::ConfigError;
+use config_diag::{Ctx as Checker, read_file};
 
 /// Which I/O backend drives the converters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -501,7 +502,7 @@ pub struct RigConfig {
 impl RigConfig {
     /// Read and check `path`.
     pub fn load(path: &Path) -> Result<RigConfig, ConfigError> {
-        let text = read(path)?;
+        let text = read_file(path)?;
         Self::from_str(&text, path)
     }
 
@@ -509,7 +510,8 @@ impl RigConfig {
     /// relative paths).
     #[allow(clippy::should_implement_trait)]
     pub fn from_str(text: &str, path: &Path) -> Result<RigConfig, ConfigError> {
-        let ck = Checker { path, text };
+        let file = path.display().to_string();
+        let ck = Checker::new(&file, text);
         let raw: RigToml = ck.parse()?;
         let base = path.parent().unwrap_or(Path::new("."));
         let resolve = |p: &Path| -> PathBuf {
@@ -524,7 +526,7 @@ impl RigConfig {
         match raw.backend {
             Backend::Iio => {
                 let iio = raw.iio.as_ref().ok_or_else(|| {
-                    ck.invalid("backend", "backend = \"iio\" needs an [iio] section")
+                    ck.invalid_key("backend", "backend = \"iio\" needs an [iio] section")
                 })?;
                 for (name, d) in &iio.devices {
                     let n = [d.name.is_some(), d.label.is_some(), d.path.is_some()]
@@ -532,7 +534,7 @@ impl RigConfig {
                         .filter(|b| **b)
                         .count();
                     if n != 1 {
-                        return Err(ck.invalid(
+                        return Err(ck.invalid_key(
                             &format!("iio.devices.{name}"),
                             "give exactly one of `name`, `label` or `path`",
                         ));
@@ -541,7 +543,7 @@ impl RigConfig {
             }
             Backend::Spi => {
                 let spi = raw.spi.as_ref().ok_or_else(|| {
-                    ck.invalid("backend", "backend = \"spi\" needs a [spi] section")
+                    ck.invalid_key("backend", "backend = \"spi\" needs a [spi] section")
                 })?;
                 for (name, d) in &spi.devices {
                     let (hz, vref) = match d {
@@ -557,13 +559,14 @@ impl RigConfig {
                         } => (*max_speed_hz, *vref_v),
                     };
                     if hz == 0 {
-                        return Err(
-                            ck.invalid(&format!("spi.devices.{name}.max_speed_hz"), "must be > 0")
-                        );
+                        return Err(ck.invalid_key(
+                            &format!("spi.devices.{name}.max_speed_hz"),
+                            "must be > 0",
+                        ));
                     }
                     if !(vref.is_finite() && vref > 0.0) {
                         return Err(
-                            ck.invalid(&format!("spi.devices.{name}.vref_v"), "must be > 0")
+                            ck.invalid_key(&format!("spi.devices.{name}.vref_v"), "must be > 0")
                         );
                     }
                 }
@@ -590,7 +593,7 @@ impl RigConfig {
 
         // Exactly six legs, no channel used twice.
         if raw.legs.len() != LEGS {
-            return Err(ck.invalid(
+            return Err(ck.invalid_key(
                 "legs",
                 format!(
                     "a Stewart platform has {LEGS} legs; found {} [[legs]] entries",
@@ -608,7 +611,7 @@ impl RigConfig {
                 let here = format!("leg {} {what}", i + 1);
                 if let Some(prev) = seen.insert((c.device.clone(), c.channel, input), here.clone())
                 {
-                    return Err(ck.invalid(
+                    return Err(ck.invalid_key(
                         &format!("legs[{i}].{what}.channel"),
                         format!(
                             "{here} uses {} channel {}, already used by {prev}",
@@ -618,7 +621,7 @@ impl RigConfig {
                 }
             }
             if !(leg.hall_v_per_a.is_finite() && leg.hall_v_per_a != 0.0) {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     &format!("legs[{i}].hall_v_per_a"),
                     "must be finite and non-zero",
                 ));
@@ -628,7 +631,7 @@ impl RigConfig {
             .legs
             .clone()
             .try_into()
-            .map_err(|_| ck.invalid("legs", "expected six legs"))?;
+            .map_err(|_| ck.invalid_key("legs", "expected six legs"))?;
 
         // GPIO.
         let fix = |l: &GpioLine| -> GpioLine {
@@ -656,10 +659,10 @@ impl RigConfig {
         let mut rt = raw.realtime.clone();
         rt.lockstep_socket = rt.lockstep_socket.as_deref().map(resolve);
         if !(rt.period_s.is_finite() && rt.period_s > 0.0 && rt.period_s <= 1.0) {
-            return Err(ck.invalid("realtime.period_s", "must be in (0, 1] s"));
+            return Err(ck.invalid_key("realtime.period_s", "must be in (0, 1] s"));
         }
         if !(1..=99).contains(&rt.priority) {
-            return Err(ck.invalid("realtime.priority", "SCHED_FIFO priorities are 1..=99"));
+            return Err(ck.invalid_key("realtime.priority", "SCHED_FIFO priorities are 1..=99"));
         }
 
         let mut supervisor = check_supervisor(&ck, &raw.supervisor)?;
@@ -674,21 +677,21 @@ impl RigConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(v)
             } else {
-                Err(ck.invalid(key, format!("must be a positive number, got {v}")))
+                Err(ck.invalid_key(key, format!("must be a positive number, got {v}")))
             }
         };
         if c.points < 3 {
-            return Err(ck.invalid(
+            return Err(ck.invalid_key(
                 "calibration.points",
                 "a line fit with a residual needs at least 3 positions",
             ));
         }
         if c.max_repeats == 0 {
-            return Err(ck.invalid("calibration.max_repeats", "must be at least 1"));
+            return Err(ck.invalid_key("calibration.max_repeats", "must be at least 1"));
         }
         if c.reference == ReferenceKind::Iio {
             if c.reference_channels.len() != LEGS {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     "calibration.reference_channels",
                     format!("reference = \"iio\" needs one channel per leg, {LEGS} in all"),
                 ));
@@ -696,7 +699,7 @@ impl RigConfig {
             let known = raw.iio.as_ref().map(|i| &i.devices);
             for (i, r) in c.reference_channels.iter().enumerate() {
                 if !known.is_some_and(|d| d.contains_key(&r.device)) {
-                    return Err(ck.invalid(
+                    return Err(ck.invalid_key(
                         &format!("calibration.reference_channels[{i}].device"),
                         format!("leg {}: no device `{}` in [iio.devices]", i + 1, r.device),
                     ));
@@ -706,7 +709,7 @@ impl RigConfig {
                 && c.reference_m_per_v != 0.0
                 && c.reference_offset_m.is_finite())
             {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     "calibration.reference_m_per_v",
                     "must be finite and non-zero",
                 ));
@@ -725,18 +728,18 @@ impl RigConfig {
             settle_s: if c.settle_s.is_finite() && c.settle_s >= 0.0 {
                 c.settle_s
             } else {
-                return Err(ck.invalid("calibration.settle_s", "must be >= 0"));
+                return Err(ck.invalid_key("calibration.settle_s", "must be >= 0"));
             },
             move_speed_m_per_s: pos("calibration.move_speed_m_per_s", c.move_speed_m_per_s)?,
             stroke_margin_m: if c.stroke_margin_mm.is_finite() && c.stroke_margin_mm >= 0.0 {
                 c.stroke_margin_mm * 1e-3
             } else {
-                return Err(ck.invalid("calibration.stroke_margin_mm", "must be >= 0"));
+                return Err(ck.invalid_key("calibration.stroke_margin_mm", "must be >= 0"));
             },
         };
         let stroke = supervisor.leg_length_range_m[1] - supervisor.leg_length_range_m[0];
         if 2.0 * calibration.stroke_margin_m >= stroke {
-            return Err(ck.invalid(
+            return Err(ck.invalid_key(
                 "calibration.stroke_margin_mm",
                 "the margins leave no stroke to calibrate over",
             ));
@@ -768,7 +771,7 @@ fn false_alarm(ck: &Checker<'_>, key: &str, p: f64) -> Result<f64, ConfigError> 
     if p.is_finite() && p > 0.0 && p <= 1e-3 {
         Ok(p)
     } else {
-        Err(ck.invalid(key, format!("must be a probability in (0, 1e-3], got {p}")))
+        Err(ck.invalid_key(key, format!("must be a probability in (0, 1e-3], got {p}")))
     }
 }
 
@@ -777,26 +780,26 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
         if r[0].is_finite() && r[1].is_finite() && r[0] < r[1] {
             Ok(r)
         } else {
-            Err(ck.invalid(key, format!("needs [min, max] with min < max, got {r:?}")))
+            Err(ck.invalid_key(key, format!("needs [min, max] with min < max, got {r:?}")))
         }
     };
     let pos = |key: &str, v: f64| -> Result<f64, ConfigError> {
         if v.is_finite() && v > 0.0 {
             Ok(v)
         } else {
-            Err(ck.invalid(key, format!("must be a positive number, got {v}")))
+            Err(ck.invalid_key(key, format!("must be a positive number, got {v}")))
         }
     };
     let legs = range("supervisor.leg_length_range_m", s.leg_length_range_m)?;
     let soft = pos("supervisor.soft_end_stop_mm", s.soft_end_stop_mm)? * 1e-3;
     if 2.0 * soft >= legs[1] - legs[0] {
-        return Err(ck.invalid(
+        return Err(ck.invalid_key(
             "supervisor.soft_end_stop_mm",
             "the soft end-stop zones cover the whole stroke",
         ));
     }
     if s.deadline_misses_max == 0 {
-        return Err(ck.invalid("supervisor.deadline_misses_max", "must be at least 1"));
+        return Err(ck.invalid_key("supervisor.deadline_misses_max", "must be at least 1"));
     }
     for (i, v) in s
         .park_position_m
@@ -810,7 +813,7 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
             } else {
                 "supervisor.park_attitude_deg"
             };
-            return Err(ck.invalid(key, "must be finite"));
+            return Err(ck.invalid_key(key, "must be finite"));
         }
     }
     let d = s.park_attitude_deg.map(f64::to_radians);
@@ -870,7 +873,7 @@ fn check_channel(
                 .as_ref()
                 .is_some_and(|d| d.devices.contains_key(&c.device))
             {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     &format!("{key}.device"),
                     format!("leg {leg}: no device `{}` in [iio.devices]", c.device),
                 ));
@@ -878,7 +881,7 @@ fn check_channel(
         }
         Backend::Spi => {
             let Some(dev) = raw.spi.as_ref().and_then(|s| s.devices.get(&c.device)) else {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     &format!("{key}.device"),
                     format!("leg {leg}: no device `{}` in [spi.devices]", c.device),
                 ));
@@ -889,13 +892,13 @@ fn check_channel(
                 } else {
                     "a DAC (ad5754)"
                 };
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     &format!("{key}.device"),
                     format!("leg {leg}: {what} needs {kind}, `{}` is not one", c.device),
                 ));
             }
             if c.channel >= dev.channels() {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     &format!("{key}.channel"),
                     format!(
                         "leg {leg}: `{}` has channels 0..{}, not {}",
@@ -932,7 +935,7 @@ fn check_inputs(
         } else {
             ""
         };
-        return Err(ck.invalid(
+        return Err(ck.invalid_key(
             &key,
             format!(
                 "one channel per leg, {LEGS} in all{hint}; found {}",
@@ -958,7 +961,7 @@ fn check_inputs(
             .map(|(r, w)| (r, w.clone()));
         for (other, who) in legs.chain(others).chain(repeats) {
             if other == c {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     &format!("{ckey}.channel"),
                     format!(
                         "{here} uses {} channel {}, already {who}",
@@ -972,7 +975,7 @@ fn check_inputs(
     taken.extend(mine);
     list.to_vec()
         .try_into()
-        .map_err(|_| ck.invalid(&key, "expected six channels"))
+        .map_err(|_| ck.invalid_key(&key, "expected six channels"))
 }
 
 /// A section's transducer law and plausible band (`min_positive`: the band
@@ -986,13 +989,13 @@ fn check_transducer(
     min_positive: bool,
 ) -> Result<(PressureTransducer, [f64; 2]), ConfigError> {
     if !(bar_per_v.is_finite() && bar_per_v != 0.0) {
-        return Err(ck.invalid(
+        return Err(ck.invalid_key(
             &format!("{section}.bar_per_v"),
             "must be finite and non-zero",
         ));
     }
     if !zero_v.is_finite() {
-        return Err(ck.invalid(&format!("{section}.zero_v"), "must be finite"));
+        return Err(ck.invalid_key(&format!("{section}.zero_v"), "must be finite"));
     }
     let r = range_bar;
     let ordered = r[0].is_finite() && r[1].is_finite() && r[0] < r[1];
@@ -1002,7 +1005,7 @@ fn check_transducer(
         } else {
             "min < max"
         };
-        return Err(ck.invalid(
+        return Err(ck.invalid_key(
             &format!("{section}.range_bar"),
             format!("needs [min, max] with {want}, got {r:?}"),
         ));
@@ -1102,6 +1105,7 @@ fn check_pressures(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use config_diag::ErrorKind;
 
     fn shipped() -> String {
         std::fs::read_to_string(concat!(
@@ -1141,9 +1145,19 @@ mod tests {
     #[test]
     fn syntax_error_names_line() {
         let t = shipped().replacen("priority = 80", "priority = = 80", 1);
-        let e = load(&t).unwrap_err().to_string();
-        assert!(e.contains("/etc/afc/rig.toml"), "{e}");
-        assert!(e.contains("line"), "{e}");
+        let line = 1 + t
+            .lines()
+            .position(|l| l.starts_with("priority = = 80"))
+            .unwrap();
+        let e = load(&t).unwrap_err();
+        assert_eq!(e.kind, config_diag::ErrorKind::Parse);
+        assert_eq!(e.line, Some(line));
+        assert_eq!(e.key, "realtime.priority");
+        assert!(
+            e.to_string()
+                .starts_with(&format!("/etc/afc/rig.toml:{line}:")),
+            "{e}"
+        );
     }
 
     #[test]
@@ -1178,13 +1192,10 @@ mod tests {
             let at = text.find(from).unwrap();
             let t = text.replacen(from, to, 1);
             let want_line = text[..at].matches('\n').count() + 1;
-            match load(&t).unwrap_err() {
-                ConfigError::Invalid { key: k, line, .. } => {
-                    assert_eq!(k, key);
-                    assert_eq!(line, Some(want_line), "{key}");
-                }
-                e => panic!("{key}: {e}"),
-            }
+            let e = load(&t).unwrap_err();
+            assert_eq!(e.kind, ErrorKind::Invalid, "{key}: {e}");
+            assert_eq!(e.key, key);
+            assert_eq!(e.line, Some(want_line), "{key}");
         }
     }
 
@@ -1208,16 +1219,10 @@ mod tests {
         let t = format!("{head}{tail}");
         let err = load(&t).unwrap_err();
         let expected_line = t[..idx + line_start].matches('\n').count() + 1;
-        match &err {
-            ConfigError::Invalid {
-                key, line, reason, ..
-            } => {
-                assert_eq!(key, "legs[2].valve.channel");
-                assert_eq!(*line, Some(expected_line), "{err}");
-                assert!(reason.contains("leg 3"), "{reason}");
-            }
-            other => panic!("{other}"),
-        }
+        assert_eq!(err.kind, ErrorKind::Invalid, "{err}");
+        assert_eq!(err.key, "legs[2].valve.channel");
+        assert_eq!(err.line, Some(expected_line), "{err}");
+        assert!(err.reason.contains("leg 3"), "{}", err.reason);
     }
 
     #[test]
@@ -1408,6 +1413,9 @@ mod tests {
         let e = RigConfig::load(Path::new("/nonexistent/rig.toml"))
             .unwrap_err()
             .to_string();
-        assert!(e.contains("cannot read /nonexistent/rig.toml"), "{e}");
+        assert!(
+            e.starts_with("/nonexistent/rig.toml: cannot read the file"),
+            "{e}"
+        );
     }
 }

@@ -69,5 +69,3 @@ pub mod simtree;
 pub mod spi_rig;
 #[cfg(feature = "std")]
 pub mod supervisor;
-#[cfg(feature = "std")]
-pub mod tomlspan;
