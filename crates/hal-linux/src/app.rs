@@ -925,6 +925,13 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     let mut fhi = [f64::NEG_INFINITY; LEGS];
     let mut plo = [f64::INFINITY; LEGS];
     let mut phi = [f64::NEG_INFINITY; LEGS];
+    // LVDT noise at rest and how often a reading repeats the previous code:
+    // what the stuck detector assumes. The noise comes from the differences
+    // of consecutive readings (sigma^2 = E[dx^2] / 2 for white noise), which
+    // a slow drift (a leg settling on its leakage) barely touches.
+    let mut noise = [(0u64, 0.0f64); LEGS];
+    let mut repeats = [0u64; LEGS];
+    let mut last_raw = [f64::NAN; LEGS];
     let mut tick = Tick::default();
     let mut interrupted = false;
     for _ in 0..((duration_s / period).ceil() as u64).max(1) {
@@ -967,6 +974,14 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
                 plo[i] = plo[i].min(p[i]);
                 phi[i] = phi[i].max(p[i]);
             }
+            let x = r.lvdt_v[i];
+            if last_raw[i].is_finite() {
+                let (n, ss) = &mut noise[i];
+                *n += 1;
+                *ss += (x - last_raw[i]).powi(2);
+                repeats[i] += u64::from(x == last_raw[i]);
+            }
+            last_raw[i] = x;
         }
         tick = inactive
             .wait_next_period()
@@ -1001,7 +1016,51 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
                 phi[i] * 1e-5
             ));
         }
-        s.push('\n');
+        let (sd_v, repeat) = lvdt_noise(noise[i], repeats[i]);
+        let gain = p.setup.calibration.lvdt.gain_m_per_v[i].abs();
+        s.push_str(&format!(
+            ", LVDT noise {:.2} mV rms ({:.3} mm), code repeats {:.0} %\n",
+            sd_v * 1e3,
+            sd_v * gain * 1e3,
+            repeat * 100.0
+        ));
+    }
+    // What the stuck detector assumes (docs/rig.md, "Stuck LVDT").
+    let sup_limits = &p.rig.supervisor;
+    for i in 0..LEGS {
+        let (sd_v, repeat) = lvdt_noise(noise[i], repeats[i]);
+        let sd_m = sd_v * p.setup.calibration.lvdt.gain_m_per_v[i].abs();
+        if repeat > STUCK_REST_REPEAT_MAX {
+            s.push_str(&format!(
+                "afc-rig check: WARNING: leg {}'s LVDT repeats its code in {:.0} % of the samples at rest; the stuck detector's at-rest rule (25 identical readings) assumes at most {:.0} %: a live sensor this quiet can trip it\n",
+                i + 1,
+                repeat * 100.0,
+                STUCK_REST_REPEAT_MAX * 100.0
+            ));
+        }
+        if sd_m > sup_limits.lvdt_noise_rms_m * 1.2 {
+            s.push_str(&format!(
+                "afc-rig check: WARNING: leg {}'s LVDT noise {:.3} mm rms is above supervisor.lvdt_noise_rms_mm = {:.3}: the stuck evidence would be overstated; raise the key to at least {:.3}\n",
+                i + 1,
+                sd_m * 1e3,
+                sup_limits.lvdt_noise_rms_m * 1e3,
+                sd_m * 1e3
+            ));
+        }
     }
     Ok(s)
+}
+
+/// The at-rest repeat fraction the stuck detector's at-rest rule is built
+/// for (25 identical readings: p^25 <= 1e-12 for p <= 0.33).
+pub const STUCK_REST_REPEAT_MAX: f64 = 0.33;
+
+/// (white-noise standard deviation, V; fraction of readings repeating the
+/// previous code) from `n` consecutive differences with squares summing to
+/// `ss`, and the repeat count.
+fn lvdt_noise((n, ss): (u64, f64), repeats: u64) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    ((ss / (2 * n) as f64).sqrt(), repeats as f64 / n as f64)
 }

@@ -715,6 +715,30 @@ fn check_reads_every_leg_and_never_enables() {
             "{stdout}"
         );
     }
+    // The plant's LVDTs have 1 mV rms of white noise on a 0.3125 mV LSB:
+    // check measures it, and how often a code repeats (about 9 %).
+    for line in stdout.lines().filter(|l| l.contains("LVDT noise")) {
+        let mv: f64 = line
+            .split("LVDT noise ")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .unwrap()
+            .parse()
+            .unwrap();
+        // 300 readings: the estimate itself scatters by about 5 % (3 s of
+        // check gives 1.00-1.04 mV on the six legs).
+        assert!((0.85..1.2).contains(&mv), "{line}");
+        let pct: f64 = line
+            .split("code repeats ")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!((3.0..20.0).contains(&pct), "{line}");
+    }
+    assert_eq!(stdout.matches("LVDT noise").count(), LEGS, "{stdout}");
+    assert!(!stdout.contains("WARNING"), "{stdout}");
     // The served P-port pressure is 100 bar with 0.05 bar noise.
     assert_eq!(
         stdout.matches("supply 99.").count() + stdout.matches("supply 100.").count(),
@@ -878,6 +902,28 @@ fn afc_rig_safe_nulls_every_valve_and_drops_the_enable() {
             .unwrap()
             .trim_start()
             .starts_with('0')
+    );
+}
+
+#[test]
+fn check_warns_when_the_lvdt_noise_is_above_what_the_stuck_detector_assumes() {
+    let h = Hil::with(|t| {
+        t["supervisor"]
+            .as_table_mut()
+            .unwrap()
+            .insert("lvdt_noise_rms_mm".into(), toml::Value::Float(0.01));
+    });
+    let server = h.serve(false, &[]);
+    let out = h.afc_rig(&["check", "--duration-s", "0.3"]);
+    finish(server);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert_eq!(
+        stdout
+            .matches("is above supervisor.lvdt_noise_rms_mm = 0.010")
+            .count(),
+        LEGS,
+        "{stdout}"
     );
 }
 
