@@ -548,7 +548,8 @@ pub fn run_on<R: hal_traits::Rig>(
     let mut controller = p.setup.controller(opts.controller, period, &error)?;
     let mut estimator = p.setup.estimator(period)?;
     let mut reference = p.setup.reference(&p.scenario)?;
-    let mut supervisor = Supervisor::new(p.rig.supervisor.clone(), period);
+    let mut supervisor =
+        Supervisor::new(p.rig.supervisor.clone(), period).with_hydraulics(p.setup.hydraulics);
     let meta = LogMeta {
         scenario: p.scenario.name.clone(),
         controller: opts.controller.name().into(),

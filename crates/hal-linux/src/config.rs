@@ -262,6 +262,36 @@ struct SupervisorToml {
     park_speed_m_per_s: f64,
     park_tolerance_mm: f64,
     park_timeout_s: f64,
+    #[serde(default)]
+    supply_residual: Option<SupplyResidualToml>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SupplyResidualToml {
+    threshold_nats: f64,
+    window_periods: u32,
+    model_error: f64,
+    hall_bandwidth_hz: f64,
+    hall_noise_rms_n: f64,
+}
+
+/// The supply-loss residual check (see [`crate::supervisor`], "Supply loss
+/// without transducers"): `[supervisor.supply_residual]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupplyResidualLimits {
+    /// Trip when the log-likelihood ratio "supply lost vs healthy" over the
+    /// window reaches this, nats.
+    pub threshold_nats: f64,
+    /// Window of the residual, periods (1..=32).
+    pub window_periods: usize,
+    /// Relative error of the nominal valve model assumed healthy (flow gain,
+    /// pressure estimate), fraction of the summed valve term.
+    pub model_error_fraction: f64,
+    /// Bandwidth of the Hall channel's first-order low-pass, Hz.
+    pub hall_bandwidth_hz: f64,
+    /// Noise of one leg-force sample after undoing that low-pass, N rms.
+    pub hall_noise_rms_n: f64,
 }
 
 /// The supervisor's limits, SI.
@@ -318,6 +348,9 @@ pub struct SupervisorLimits {
     /// Plausible chamber pressure, `[min, max]` Pa (beyond: transducer
     /// fault). `None`: no chamber transducers (`[chamber_pressure].range_bar`).
     pub chamber_range_pa: Option<[f64; 2]>,
+    /// The model-based supply-loss check for rigs without supply
+    /// transducers (`None`: off).
+    pub supply_residual: Option<SupplyResidualLimits>,
 }
 
 /// Where `afc-rig calibrate` gets the known leg lengths from.
@@ -815,6 +848,39 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
     }
     let d = s.park_attitude_deg.map(f64::to_radians);
     let p = s.park_position_m;
+    let supply_residual = match &s.supply_residual {
+        None => None,
+        Some(r) => {
+            if r.window_periods == 0 || r.window_periods > 32 {
+                return Err(ck.invalid(
+                    "supervisor.supply_residual.window_periods",
+                    format!("must be 1..=32, got {}", r.window_periods),
+                ));
+            }
+            if !(r.model_error.is_finite() && r.model_error >= 0.0) {
+                return Err(ck.invalid(
+                    "supervisor.supply_residual.model_error",
+                    format!("must be a fraction >= 0, got {}", r.model_error),
+                ));
+            }
+            Some(SupplyResidualLimits {
+                threshold_nats: pos(
+                    "supervisor.supply_residual.threshold_nats",
+                    r.threshold_nats,
+                )?,
+                window_periods: r.window_periods as usize,
+                model_error_fraction: r.model_error,
+                hall_bandwidth_hz: pos(
+                    "supervisor.supply_residual.hall_bandwidth_hz",
+                    r.hall_bandwidth_hz,
+                )?,
+                hall_noise_rms_n: pos(
+                    "supervisor.supply_residual.hall_noise_rms_n",
+                    r.hall_noise_rms_n,
+                )?,
+            })
+        }
+    };
     Ok(SupervisorLimits {
         lvdt_range_v: range("supervisor.lvdt_range_v", s.lvdt_range_v)?,
         hall_range_a: range("supervisor.hall_range_a", s.hall_range_a)?,
@@ -847,6 +913,7 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
         park_timeout_s: pos("supervisor.park_timeout_s", s.park_timeout_s)?,
         supply_range_pa: None,
         chamber_range_pa: None,
+        supply_residual,
     })
 }
 

@@ -101,7 +101,11 @@
 
 use hal_traits::{Channel, ChannelKind, FaultKind, HalError, LEGS, Tick};
 
-use crate::config::SupervisorLimits;
+use hydraulic_model::{
+    ActuatorParams, Decomposition, PressureEstimate, Supply, pressures_from_force,
+};
+
+use crate::config::{SupervisorLimits, SupplyResidualLimits};
 
 /// How the platform is stopped after a trip.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -155,6 +159,22 @@ pub enum FaultReason {
         limit_pa: f64,
         /// Below the band (true) or above it.
         lost: bool,
+    },
+    /// Without supply transducers: the leg force has fallen short of what the
+    /// nominal hydraulic model predicts for the commands written, the way it
+    /// does when the valve's P port is at return pressure.
+    #[error("leg {} force changed {:.0} N against the nominal model over {periods} periods ({:.0} N if the P port were at return pressure; evidence {evidence_nats:.1} nats): supply lost?", leg + 1, residual_n, expected_n)]
+    SupplyLost {
+        /// The leg.
+        leg: usize,
+        /// Measured minus predicted force change over the window, N.
+        residual_n: f64,
+        /// The same, predicted for a lost supply, N.
+        expected_n: f64,
+        /// Window, periods.
+        periods: u32,
+        /// Log-likelihood ratio "supply lost vs healthy", nats.
+        evidence_nats: f64,
     },
     /// A chamber pressure is outside what the hydraulics can produce: the
     /// transducer (or its wiring) has failed.
@@ -521,6 +541,7 @@ pub struct Supervisor {
     legs: [LegHistory; LEGS],
     primed: bool,
     deadline_streak: u32,
+    residual: Option<SupplyResidual>,
 }
 
 impl Supervisor {
@@ -533,7 +554,32 @@ impl Supervisor {
             legs: [LegHistory::default(); LEGS],
             primed: false,
             deadline_streak: 0,
+            residual: None,
         }
+    }
+
+    /// Give the supervisor the nominal hydraulic model (the controller's
+    /// `configs/hydraulics.toml`, without any deliberate model error): this
+    /// turns on the supply-loss residual check when the limits ask for it
+    /// (`[supervisor.supply_residual]`); without it, or on a rig with supply
+    /// transducers, the check is off.
+    pub fn with_hydraulics(mut self, params: ActuatorParams) -> Self {
+        self.residual = match (self.limits.supply_residual, self.limits.supply_range_pa) {
+            (Some(r), None) => Some(SupplyResidual::new(
+                params,
+                r,
+                self.limits.lvdt_noise_rms_m,
+                self.limits.leg_length_range_m[0],
+                self.period_s,
+            )),
+            _ => None,
+        };
+        self
+    }
+
+    /// Whether the supply-loss residual check runs.
+    pub fn supply_residual_active(&self) -> bool {
+        self.residual.is_some()
     }
 
     /// The limits in force.
@@ -578,6 +624,9 @@ impl Supervisor {
         self.primed = false;
         self.deadline_streak = 0;
         self.legs = [LegHistory::default(); LEGS];
+        if let Some(r) = &mut self.residual {
+            r.clear();
+        }
     }
 
     /// Check one period. The first failing check wins.
@@ -796,6 +845,9 @@ impl Supervisor {
                 max_m: l.fk_residual_max_m,
             });
         }
+        if let Some(r) = &mut self.residual {
+            r.update(o)?;
+        }
         let lo = l.leg_length_range_m[0] + l.soft_end_stop_m;
         let hi = l.leg_length_range_m[1] - l.soft_end_stop_m;
         for (leg, h) in self.legs.iter().enumerate() {
@@ -845,6 +897,250 @@ impl Supervisor {
     }
 }
 
+/// The LVDT noise the residual assumes is this many times
+/// `lvdt_noise_rms_mm` (margin for quantisation, the demodulator's lag and the
+/// stiffness's error).
+const RESIDUAL_LVDT_NOISE_MARGIN: f64 = 1.3;
+
+/// Longest residual window, periods.
+const RESIDUAL_RING: usize = 32;
+
+/// Per leg: the nominal spool state, the last readings and the window.
+#[derive(Debug, Clone, Copy)]
+struct ResidualLeg {
+    spool: f64,
+    spool_rate: f64,
+    length_m: f64,
+    hall_force_n: f64,
+    net_force_n: f64,
+    /// Per period: measured minus nominal force change, N.
+    residual_n: [f64; RESIDUAL_RING],
+    /// Per period: lost-supply minus nominal force change, N.
+    signature_n: [f64; RESIDUAL_RING],
+    /// Per period: |nominal valve term| x T, N.
+    valve_n: [f64; RESIDUAL_RING],
+}
+
+impl Default for ResidualLeg {
+    fn default() -> Self {
+        ResidualLeg {
+            spool: 0.0,
+            spool_rate: 0.0,
+            length_m: 0.0,
+            hall_force_n: 0.0,
+            net_force_n: 0.0,
+            residual_n: [0.0; RESIDUAL_RING],
+            signature_n: [0.0; RESIDUAL_RING],
+            valve_n: [0.0; RESIDUAL_RING],
+        }
+    }
+}
+
+/// The supply-loss residual: see the module doc, "Supply loss without
+/// transducers".
+#[derive(Debug, Clone)]
+struct SupplyResidual {
+    params: ActuatorParams,
+    lost: Supply,
+    limits: SupplyResidualLimits,
+    lvdt_noise_m: f64,
+    min_length_m: f64,
+    period_s: f64,
+    /// Hall low-pass over one period: `H_k = H_{k-1} + alpha (F - H_{k-1})`.
+    hall_alpha: f64,
+    /// Exact zero-order-hold discretisation of the nominal spool (second
+    /// order): `[x, x'] <- phi [x, x'] + gamma x_ref`.
+    phi: [[f64; 2]; 2],
+    gamma: [f64; 2],
+    legs: [ResidualLeg; LEGS],
+    /// Periods stored in the window (up to its length); 0: not primed.
+    filled: usize,
+    head: usize,
+}
+
+/// `exp(A h)` for the spool's augmented 3x3 system, by Taylor series with
+/// scaling and squaring (no allocation, no panics).
+fn spool_transition(wn: f64, zeta: f64, h: f64) -> ([[f64; 2]; 2], [f64; 2]) {
+    let a = [
+        [0.0, 1.0, 0.0],
+        [-wn * wn, -2.0 * zeta * wn, wn * wn],
+        [0.0, 0.0, 0.0],
+    ];
+    let mut squarings = 0u32;
+    let mut step = h;
+    while step * wn > 0.05 && squarings < 60 {
+        step *= 0.5;
+        squarings += 1;
+    }
+    let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let mul = |x: &[[f64; 3]; 3], y: &[[f64; 3]; 3]| {
+        let mut z = [[0.0; 3]; 3];
+        for (zi, xi) in z.iter_mut().zip(x.iter()) {
+            for (j, zij) in zi.iter_mut().enumerate() {
+                *zij = xi.iter().zip(y.iter()).map(|(xl, yl)| xl * yl[j]).sum();
+            }
+        }
+        z
+    };
+    let mut m = id;
+    let mut term = id;
+    for k in 1..12 {
+        term = mul(&term, &a);
+        let f = step / k as f64;
+        for row in term.iter_mut() {
+            for v in row.iter_mut() {
+                *v *= f;
+            }
+        }
+        for (mr, tr) in m.iter_mut().zip(term.iter()) {
+            for (mv, tv) in mr.iter_mut().zip(tr.iter()) {
+                *mv += tv;
+            }
+        }
+    }
+    for _ in 0..squarings {
+        m = mul(&m, &m);
+    }
+    ([[m[0][0], m[0][1]], [m[1][0], m[1][1]]], [m[0][2], m[1][2]])
+}
+
+impl SupplyResidual {
+    fn new(
+        params: ActuatorParams,
+        limits: SupplyResidualLimits,
+        lvdt_noise_m: f64,
+        min_length_m: f64,
+        period_s: f64,
+    ) -> Self {
+        let (phi, gamma) = spool_transition(
+            params.valve.spool_natural_frequency_rad_s,
+            params.valve.spool_damping_ratio,
+            period_s,
+        );
+        let tau = 1.0 / (2.0 * core::f64::consts::PI * limits.hall_bandwidth_hz);
+        SupplyResidual {
+            lost: Supply {
+                supply_pa: params.supply.return_pa,
+                return_pa: params.supply.return_pa,
+            },
+            params,
+            limits: SupplyResidualLimits {
+                window_periods: limits.window_periods.clamp(1, RESIDUAL_RING),
+                ..limits
+            },
+            lvdt_noise_m: RESIDUAL_LVDT_NOISE_MARGIN * lvdt_noise_m,
+            min_length_m,
+            period_s,
+            hall_alpha: 1.0 - (-period_s / tau).exp(),
+            phi,
+            gamma,
+            legs: [ResidualLeg::default(); LEGS],
+            filled: 0,
+            head: 0,
+        }
+    }
+
+    fn clear(&mut self) {
+        self.filled = 0;
+    }
+
+    /// One period: readings now, the command written last period.
+    fn update(&mut self, o: &Observation) -> Result<(), FaultReason> {
+        // A missed period breaks the one-period prediction: start again.
+        if self.filled == 0 || o.tick.missed > 0 {
+            for (i, l) in self.legs.iter_mut().enumerate() {
+                l.spool = 0.0;
+                l.spool_rate = 0.0;
+                l.length_m = o.leg_length_m[i];
+                l.hall_force_n = o.leg_force_n[i];
+                l.net_force_n = o.leg_force_n[i];
+            }
+            self.filled = 1;
+            self.head = 0;
+            return Ok(());
+        }
+        let n = self.limits.window_periods;
+        self.head = (self.head + 1) % RESIDUAL_RING;
+        self.filled = (self.filled + 1).min(n + 1);
+        let p = &self.params;
+        let t = self.period_s;
+        let sup = &p.supply;
+        let mut worst: Option<FaultReason> = None;
+        let mut worst_nats = self.limits.threshold_nats;
+        for (i, l) in self.legs.iter_mut().enumerate() {
+            let x_ref = o.last_command_v[i] / p.valve.command_full_scale_v;
+            let x0 = l.spool;
+            l.spool = self.phi[0][0] * x0 + self.phi[0][1] * l.spool_rate + self.gamma[0] * x_ref;
+            l.spool_rate =
+                self.phi[1][0] * x0 + self.phi[1][1] * l.spool_rate + self.gamma[1] * x_ref;
+            let x = 0.5 * (x0 + l.spool);
+            // The net force, the Hall low-pass undone.
+            let hall = o.leg_force_n[i];
+            let net = l.hall_force_n + (hall - l.hall_force_n) / self.hall_alpha;
+            let mode = if x > 0.0 {
+                PressureEstimate::Extending
+            } else {
+                PressureEstimate::Retracting
+            };
+            let (p1, p2) = pressures_from_force(p, l.net_force_n, sup, mode);
+            let (p1, p2) = (
+                p1.clamp(sup.return_pa, sup.supply_pa),
+                p2.clamp(sup.return_pa, sup.supply_pa),
+            );
+            let y = o.leg_length_m[i];
+            let stroke =
+                (0.5 * (y + l.length_m) - self.min_length_m).clamp(0.0, p.cylinder.stroke_m);
+            let rate = (y - l.length_m) / t;
+            let nominal = Decomposition::new(p, stroke, rate, x, p1, p2, sup);
+            let lost = Decomposition::new(p, stroke, rate, x, p1, p2, &self.lost);
+            let d_nominal = nominal.force_rate_n_per_s() * t;
+            let d_lost = lost.force_rate_n_per_s() * t;
+            // Hydraulic stiffness, for the LVDT noise through the motion term.
+            let stiffness = p.hydraulic_stiffness_n_per_m(stroke);
+            let slot = self.head;
+            if let (Some(r), Some(s), Some(v)) = (
+                l.residual_n.get_mut(slot),
+                l.signature_n.get_mut(slot),
+                l.valve_n.get_mut(slot),
+            ) {
+                *r = (net - l.net_force_n) - d_nominal;
+                *s = d_lost - d_nominal;
+                *v = (nominal.gamma2 * nominal.g0 * t).abs();
+            }
+            l.length_m = y;
+            l.hall_force_n = hall;
+            l.net_force_n = net;
+            if self.filled <= n {
+                continue;
+            }
+            let (mut r, mut s, mut v) = (0.0, 0.0, 0.0);
+            for back in 0..n {
+                let j = (slot + RESIDUAL_RING - back) % RESIDUAL_RING;
+                r += l.residual_n.get(j).copied().unwrap_or(0.0);
+                s += l.signature_n.get(j).copied().unwrap_or(0.0);
+                v += l.valve_n.get(j).copied().unwrap_or(0.0);
+            }
+            let noise_n = stiffness * core::f64::consts::SQRT_2 * self.lvdt_noise_m;
+            let model_n = self.limits.model_error_fraction * v;
+            let var = noise_n * noise_n
+                + self.limits.hall_noise_rms_n * self.limits.hall_noise_rms_n
+                + model_n * model_n;
+            let nats = (r * s - 0.5 * s * s) / var;
+            if nats.is_finite() && nats >= worst_nats {
+                worst_nats = nats;
+                worst = Some(FaultReason::SupplyLost {
+                    leg: i,
+                    residual_n: r,
+                    expected_n: s,
+                    periods: n as u32,
+                    evidence_nats: nats,
+                });
+            }
+        }
+        worst.map_or(Ok(()), Err)
+    }
+}
+
 #[doc(hidden)]
 pub mod tests_support {
     //! Limits for examples and tests: the shipped `configs/rig.toml` values
@@ -878,6 +1174,13 @@ pub mod tests_support {
             // shipped [supply_pressure] band themselves.
             supply_range_pa: None,
             chamber_range_pa: None,
+            supply_residual: Some(crate::config::SupplyResidualLimits {
+                threshold_nats: 15.0,
+                window_periods: 5,
+                model_error_fraction: 0.1,
+                hall_bandwidth_hz: 100.0,
+                hall_noise_rms_n: 35.0,
+            }),
         }
     }
 }

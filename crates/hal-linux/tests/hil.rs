@@ -680,7 +680,7 @@ fn supply_loss_trips_at_once_on_the_supply_transducer() {
 }
 
 #[test]
-fn supply_loss_without_transducers_is_found_late_by_its_effects() {
+fn supply_loss_without_transducers_is_found_by_the_force_residual() {
     // The paper's sensor set (LVDT + Hall only): no [supply_pressure].
     let h = Hil::with(|t| {
         t.remove("supply_pressure");
@@ -690,11 +690,15 @@ fn supply_loss_without_transducers_is_found_late_by_its_effects() {
     eprintln!(
         "supply lost on leg 5, no supply transducers: tripped {latency} periods after the injection: {reason}"
     );
-    assert!(reason.contains("leg 5"), "{reason}\n{out}");
-    // Measured: 61 periods, by the following-error limit (docs/rig.md). What
-    // is asserted is that it is found at all, within 0.2 s, and safely.
-    assert!(latency > 1 && latency < 200, "{latency}");
-    assert_safe_after(&truth, k, false);
+    // The model-based residual ([supervisor.supply_residual]) finds it, held,
+    // well before the following-error limit would (61 periods without it).
+    assert!(
+        reason.contains("leg 5 force") && reason.contains("supply lost?"),
+        "{reason}\n{out}"
+    );
+    assert!(out.contains("valves nulled at once"), "{out}");
+    assert!(latency >= 1 && latency <= 10, "{latency}");
+    assert_safe_after(&truth, k, true);
 }
 
 #[test]

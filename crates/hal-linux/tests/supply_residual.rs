@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use afc::{ControllerKind, Setup};
 use hal_sim::SimRig;
 use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
-use hydraulic_model::{ActuatorParams, Decomposition, PressureEstimate, Supply, pressures_from_force};
+use hydraulic_model::{
+    ActuatorParams, Decomposition, PressureEstimate, Supply, pressures_from_force,
+};
 use stewart_kin::Pose;
 
 fn configs() -> PathBuf {
@@ -70,7 +72,12 @@ impl afc::Observer for Rec {
     }
 }
 
-fn run(scenario: &str, model_error: Option<f64>, periods: u64, fault: Option<(usize, u64)>) -> (Rec, ActuatorParams) {
+fn run(
+    scenario: &str,
+    model_error: Option<f64>,
+    periods: u64,
+    fault: Option<(usize, u64)>,
+) -> (Rec, ActuatorParams) {
     let c = configs();
     let setup = Setup::load(&c).unwrap();
     let mut scen = afc::Scenario::load(c.join(format!("scenarios/{scenario}.toml"))).unwrap();
@@ -83,7 +90,9 @@ fn run(scenario: &str, model_error: Option<f64>, periods: u64, fault: Option<(us
     sim.set_period_s(scen.period_s).unwrap();
     let mut rig = Faulty { inner: sim, fault };
     let error = setup.model_error(scen.model_error_fraction);
-    let mut ctl = setup.controller(ControllerKind::Afc, scen.period_s, &error).unwrap();
+    let mut ctl = setup
+        .controller(ControllerKind::Afc, scen.period_s, &error)
+        .unwrap();
     let mut est = setup.estimator(scen.period_s).unwrap();
     let settings = setup.loop_settings(periods.min(scen.periods()));
     let mut rec = Rec {
@@ -91,7 +100,15 @@ fn run(scenario: &str, model_error: Option<f64>, periods: u64, fault: Option<(us
         hall: Some(settings.hall),
         ..Default::default()
     };
-    afc::control_loop::run(&mut rig, &mut ctl, &mut est, &mut reference, &settings, &mut rec).unwrap();
+    afc::control_loop::run(
+        &mut rig,
+        &mut ctl,
+        &mut est,
+        &mut reference,
+        &settings,
+        &mut rec,
+    )
+    .unwrap();
     (rec, setup.hydraulics)
 }
 
@@ -122,7 +139,11 @@ impl Model {
         let wn = p.valve.spool_natural_frequency_rad_s;
         let z = p.valve.spool_damping_ratio;
         // 3x3 augmented expm by Taylor with scaling and squaring.
-        let a = [[0.0, 1.0, 0.0], [-wn * wn, -2.0 * z * wn, wn * wn], [0.0, 0.0, 0.0]];
+        let a = [
+            [0.0, 1.0, 0.0],
+            [-wn * wn, -2.0 * z * wn, wn * wn],
+            [0.0, 0.0, 0.0],
+        ];
         let mut s = 0u32;
         let mut h = t;
         while h * wn > 0.05 {
@@ -178,17 +199,31 @@ impl Model {
 
     /// Period k: readings y, F (Hall), the command written last period.
     /// Returns per leg (measured dF_net, nominal predicted dF, lost-supply dF, valve term nominal).
-    fn step(&mut self, y: &[f64; LEGS], hall: &[f64; LEGS], u_last: &[f64; LEGS]) -> Option<[(f64, f64, f64, f64, f64); LEGS]> {
+    fn step(
+        &mut self,
+        y: &[f64; LEGS],
+        hall: &[f64; LEGS],
+        u_last: &[f64; LEGS],
+    ) -> Option<[(f64, f64, f64, f64, f64); LEGS]> {
         let mut out = [(0.0, 0.0, 0.0, 0.0, 0.0); LEGS];
         if !self.primed {
             for i in 0..LEGS {
-                self.legs[i] = LegRes { x: 0.0, xd: 0.0, y: y[i], h: hall[i], fnet: hall[i] };
+                self.legs[i] = LegRes {
+                    x: 0.0,
+                    xd: 0.0,
+                    y: y[i],
+                    h: hall[i],
+                    fnet: hall[i],
+                };
             }
             self.primed = true;
             return None;
         }
         let p = &self.p;
-        let lost = Supply { supply_pa: p.supply.return_pa, return_pa: p.supply.return_pa };
+        let lost = Supply {
+            supply_pa: p.supply.return_pa,
+            return_pa: p.supply.return_pa,
+        };
         for i in 0..LEGS {
             let l = &mut self.legs[i];
             let xref = u_last[i] / p.valve.command_full_scale_v;
@@ -199,9 +234,16 @@ impl Model {
             l.xd = xd1;
             let xm = 0.5 * (x0 + x1);
             let fnet = l.h + (hall[i] - l.h) / self.alpha;
-            let mode = if xm > 0.0 { PressureEstimate::Extending } else { PressureEstimate::Retracting };
+            let mode = if xm > 0.0 {
+                PressureEstimate::Extending
+            } else {
+                PressureEstimate::Retracting
+            };
             let (p1, p2) = pressures_from_force(p, l.fnet, &p.supply, mode);
-            let (p1, p2) = (p1.clamp(p.supply.return_pa, p.supply.supply_pa), p2.clamp(p.supply.return_pa, p.supply.supply_pa));
+            let (p1, p2) = (
+                p1.clamp(p.supply.return_pa, p.supply.supply_pa),
+                p2.clamp(p.supply.return_pa, p.supply.supply_pa),
+            );
             let ds = y[i] - l.y;
             let s = (0.5 * (y[i] + l.y) - self.lmin).clamp(0.0, p.cylinder.stroke_m);
             let nom = Decomposition::new(p, s, 0.0, xm, p1, p2, &p.supply);
@@ -211,7 +253,13 @@ impl Model {
             let dnom = dmotion + self.t * (nom.gamma1 * nom.leakage + nom.gamma2 * nom.g0);
             let dbad = dmotion + self.t * (bad.gamma1 * bad.leakage + bad.gamma2 * bad.g0);
             let kh = -motion.gamma1 * motion.f0 / (ds / self.t);
-            out[i] = (fnet - l.fnet, dnom, dbad, self.t * nom.gamma2 * nom.g0, if kh.is_finite() { kh } else { 2.4e6 });
+            out[i] = (
+                fnet - l.fnet,
+                dnom,
+                dbad,
+                self.t * nom.gamma2 * nom.g0,
+                if kh.is_finite() { kh } else { 2.4e6 },
+            );
             l.fnet = fnet;
             l.h = hall[i];
             l.y = y[i];
@@ -234,7 +282,11 @@ fn residuals(rec: &Rec, p: ActuatorParams) -> Vec<[(f64, f64, f64, f64); LEGS]> 
     v
 }
 
-fn window_stats(res: &[[(f64, f64, f64, f64); LEGS]], n: usize, from: usize) -> (f64, f64, usize, usize) {
+fn window_stats(
+    res: &[[(f64, f64, f64, f64); LEGS]],
+    n: usize,
+    from: usize,
+) -> (f64, f64, usize, usize) {
     // max |R|, max of projection of R on sign(S) normalised by |S|...
     let mut max_abs = 0.0f64;
     let mut max_proj = f64::MIN;
@@ -259,7 +311,14 @@ fn window_stats(res: &[[(f64, f64, f64, f64); LEGS]], n: usize, from: usize) -> 
 }
 
 /// LLR over a window of n periods: (R S - S^2/2) / (sn^2 + (c sum|valve|)^2).
-fn llr(res: &[[(f64, f64, f64, f64); LEGS]], k: usize, leg: usize, n: usize, sn: f64, c: f64) -> f64 {
+fn llr(
+    res: &[[(f64, f64, f64, f64); LEGS]],
+    k: usize,
+    leg: usize,
+    n: usize,
+    sn: f64,
+    c: f64,
+) -> f64 {
     let (mut r, mut s, mut v) = (0.0, 0.0, 0.0);
     for j in k + 1 - n..=k {
         r += res[j][leg].0;
@@ -288,14 +347,15 @@ fn explore() {
         (format!("{sc} me {me}"), residuals(&rec, p))
     })
     .collect();
-    let faults: Vec<(usize, u64, Vec<[(f64, f64, f64, f64); LEGS]>)> = [2000u64, 2250, 2500, 2750, 3000, 3500]
-        .iter()
-        .flat_map(|&at| (0..LEGS).map(move |leg| (leg, at)))
-        .map(|(leg, at)| {
-            let (rec, p) = run("paper-sine-1ms", Some(0.0), at + 200, Some((leg, at)));
-            (leg, at, residuals(&rec, p))
-        })
-        .collect();
+    let faults: Vec<(usize, u64, Vec<[(f64, f64, f64, f64); LEGS]>)> =
+        [2000u64, 2250, 2500, 2750, 3000, 3500]
+            .iter()
+            .flat_map(|&at| (0..LEGS).map(move |leg| (leg, at)))
+            .map(|(leg, at)| {
+                let (rec, p) = run("paper-sine-1ms", Some(0.0), at + 200, Some((leg, at)));
+                (leg, at, residuals(&rec, p))
+            })
+            .collect();
     {
         let res = &healthy[4].1;
         let (n, sn, c) = (10usize, 1.0, 0.05);
@@ -303,10 +363,17 @@ fn explore() {
         for k in n + 1..res.len() {
             for leg in 0..LEGS {
                 let v = llr(res, k, leg, n, sn, c);
-                if v > best.0 { best = (v, k, leg); }
+                if v > best.0 {
+                    best = (v, k, leg);
+                }
             }
         }
-        eprintln!("step max llr {:.1} at k={} leg {}", best.0, best.1, best.2 + 1);
+        eprintln!(
+            "step max llr {:.1} at k={} leg {}",
+            best.0,
+            best.1,
+            best.2 + 1
+        );
         for k in best.1 - 12..best.1 + 3 {
             let (e, s, v, _) = res[k][best.2];
             eprintln!("  k={k} e={e:.0} sig={s:.0} valve={v:.0}");
