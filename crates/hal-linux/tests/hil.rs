@@ -697,7 +697,7 @@ fn supply_loss_without_transducers_is_found_by_the_force_residual() {
         "{reason}\n{out}"
     );
     assert!(out.contains("valves nulled at once"), "{out}");
-    assert!(latency >= 1 && latency <= 10, "{latency}");
+    assert!((1..=10).contains(&latency), "{latency}");
     assert_safe_after(&truth, k, true);
 }
 

@@ -1,5 +1,10 @@
 //! Study: does a model-based force residual find a lost supply without
-//! pressure transducers (LVDT + Hall only)? Exploratory version.
+//! pressure transducers (LVDT + Hall only)? The detector shipped in
+//! `supervisor.rs` (`[supervisor.supply_residual]`) is this one; figures in
+//! docs/rig.md "Supply loss". The test prints the healthy maxima and fault
+//! latencies for several windows and error models, and asserts the shipped
+//! choice (N = 5, 1.3 x LVDT noise, 10 % model error) separates them.
+#![allow(clippy::needless_range_loop, clippy::type_complexity)]
 
 use std::path::PathBuf;
 
@@ -282,34 +287,6 @@ fn residuals(rec: &Rec, p: ActuatorParams) -> Vec<[(f64, f64, f64, f64); LEGS]> 
     v
 }
 
-fn window_stats(
-    res: &[[(f64, f64, f64, f64); LEGS]],
-    n: usize,
-    from: usize,
-) -> (f64, f64, usize, usize) {
-    // max |R|, max of projection of R on sign(S) normalised by |S|...
-    let mut max_abs = 0.0f64;
-    let mut max_proj = f64::MIN;
-    let (mut kk, mut ll) = (0, 0);
-    for k in from.max(n)..res.len() {
-        for leg in 0..LEGS {
-            let (mut r, mut s) = (0.0, 0.0);
-            for j in k + 1 - n..=k {
-                r += res[j][leg].0;
-                s += res[j][leg].1;
-            }
-            if r.abs() > max_abs {
-                max_abs = r.abs();
-                kk = k;
-                ll = leg;
-            }
-            let proj = r * s.signum();
-            max_proj = max_proj.max(proj);
-        }
-    }
-    (max_abs, max_proj, kk, ll)
-}
-
 /// LLR over a window of n periods: (R S - S^2/2) / (sn^2 + (c sum|valve|)^2).
 fn llr(
     res: &[[(f64, f64, f64, f64); LEGS]],
@@ -332,7 +309,7 @@ fn llr(
 }
 
 #[test]
-fn explore() {
+fn force_residual_separates_supply_loss_from_healthy_runs() {
     let healthy: Vec<(String, Vec<[(f64, f64, f64, f64); LEGS]>)> = [
         ("paper-sine-1ms", 0.0),
         ("paper-sine-1ms", 0.2),
@@ -411,6 +388,20 @@ fn explore() {
                 };
             }
             eprintln!("{line}");
+            if n == 5 && sn == 1.3 && c == 0.1 {
+                // The shipped choice: healthy below the 15-nat threshold with
+                // a margin, every loss in motion found within 10 periods.
+                assert!(hmax < 0.6 * 15.0, "healthy max {hmax}");
+                for (leg, at, res) in &faults {
+                    let first = (*at as usize..res.len())
+                        .find(|&k| (0..LEGS).any(|l| llr(res, k, l, n, sn, c) > 15.0));
+                    let k = first.unwrap_or(usize::MAX);
+                    if [2000, 2250, 2750, 3000].contains(at) {
+                        assert!(k - *at as usize <= 10, "leg {} at {at}: {k}", leg + 1);
+                        assert!(llr(res, k, *leg, n, sn, c) > 15.0);
+                    }
+                }
+            }
         }
     }
 }
