@@ -855,13 +855,13 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
         None => None,
         Some(r) => {
             if r.window_periods == 0 || r.window_periods > 32 {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     "supervisor.supply_residual.window_periods",
                     format!("must be 1..=32, got {}", r.window_periods),
                 ));
             }
             if !(r.model_error.is_finite() && r.model_error >= 0.0) {
-                return Err(ck.invalid(
+                return Err(ck.invalid_key(
                     "supervisor.supply_residual.model_error",
                     format!("must be a fraction >= 0, got {}", r.model_error),
                 ));
