@@ -1031,13 +1031,26 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     for i in 0..LEGS {
         let (sd_v, repeat) = lvdt_noise(noise[i], repeats[i]);
         let sd_m = sd_v * p.setup.calibration.lvdt.gain_m_per_v[i].abs();
-        if repeat > STUCK_REST_REPEAT_MAX {
+        // How many identical readings in a row a live sensor this quiet
+        // reaches with probability P_fa: ln P_fa / ln p, with p taken at its
+        // upper 3-sigma bound from the readings counted.
+        let n = noise[i].0.max(1) as f64;
+        let p_hi = (repeat + 3.0 * (repeat * (1.0 - repeat) / n).sqrt() + 1.0 / n).min(1.0);
+        if p_hi >= 1.0 {
             s.push_str(&format!(
-                "afc-rig check: WARNING: leg {}'s LVDT repeats its code in {:.0} % of the samples at rest; the stuck detector's at-rest rule (25 identical readings) assumes at most {:.0} %: a live sensor this quiet can trip it\n",
-                i + 1,
-                repeat * 100.0,
-                STUCK_REST_REPEAT_MAX * 100.0
+                "afc-rig check: WARNING: leg {}'s LVDT reading never changed: stuck, disconnected, or without noise to tell a live reading from a frozen one\n",
+                i + 1
             ));
+        } else {
+            let needed = (sup_limits.stuck_false_alarm_per_sample.ln() / p_hi.ln()).ceil();
+            if f64::from(sup_limits.stuck_rest_identical_samples) < needed {
+                s.push_str(&format!(
+                    "afc-rig check: WARNING: leg {}'s LVDT repeats its code in {:.0} % of the readings at rest: a live sensor this quiet reaches supervisor.stuck_rest_identical_samples = {} by chance; set it to at least {needed:.0}\n",
+                    i + 1,
+                    repeat * 100.0,
+                    sup_limits.stuck_rest_identical_samples
+                ));
+            }
         }
         if sd_m > sup_limits.lvdt_noise_rms_m * 1.2 {
             s.push_str(&format!(
@@ -1051,10 +1064,6 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     }
     Ok(s)
 }
-
-/// The at-rest repeat fraction the stuck detector's at-rest rule is built
-/// for (25 identical readings: p^25 <= 1e-12 for p <= 0.33).
-pub const STUCK_REST_REPEAT_MAX: f64 = 0.33;
 
 /// (white-noise standard deviation, V; fraction of readings repeating the
 /// previous code) from `n` consecutive differences with squares summing to

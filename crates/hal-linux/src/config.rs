@@ -253,6 +253,8 @@ struct SupervisorToml {
     lvdt_noise_rms_mm: f64,
     stuck_max_decel_m_per_s2: f64,
     stuck_false_alarm_per_sample: f64,
+    #[serde(default = "stuck_rest_default")]
+    stuck_rest_identical_samples: u32,
     following_error_max_mm: f64,
     soft_end_stop_mm: f64,
     force_max_n: f64,
@@ -323,6 +325,10 @@ pub struct SupervisorLimits {
     /// Stuck detector: false-alarm probability per leg and sample on a live
     /// sensor; the evidence threshold is `ln(1 / p)` nats.
     pub stuck_false_alarm_per_sample: f64,
+    /// Stuck detector, at rest (no motion evidence): this many identical
+    /// readings in a row trip (`afc-rig check` says how many the rig's
+    /// sensors need).
+    pub stuck_rest_identical_samples: u32,
     /// Largest tolerated leg following error, m.
     pub following_error_max_m: f64,
     /// Width of the soft end-stop zone inside each end stop, m.
@@ -808,6 +814,10 @@ fn false_alarm(ck: &Checker<'_>, key: &str, p: f64) -> Result<f64, ConfigError> 
     }
 }
 
+fn stuck_rest_default() -> u32 {
+    crate::supervisor::STUCK_IDENTICAL_SAMPLES
+}
+
 fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLimits, ConfigError> {
     let range = |key: &str, r: [f64; 2]| -> Result<[f64; 2], ConfigError> {
         if r[0].is_finite() && r[1].is_finite() && r[0] < r[1] {
@@ -902,6 +912,14 @@ fn check_supervisor(ck: &Checker<'_>, s: &SupervisorToml) -> Result<SupervisorLi
             "supervisor.stuck_false_alarm_per_sample",
             s.stuck_false_alarm_per_sample,
         )?,
+        stuck_rest_identical_samples: if s.stuck_rest_identical_samples >= 2 {
+            s.stuck_rest_identical_samples
+        } else {
+            return Err(ck.invalid_key(
+                "supervisor.stuck_rest_identical_samples",
+                "must be at least 2 (one repeat happens by chance all the time)",
+            ));
+        },
         following_error_max_m: pos(
             "supervisor.following_error_max_mm",
             s.following_error_max_mm,

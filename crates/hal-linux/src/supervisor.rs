@@ -13,7 +13,7 @@
 //! | chamber pressure | a cap- or rod-side pressure is not finite or outside `[chamber_pressure].range_bar` (transducer fault); only on rigs with chamber transducers | hold |
 //! | supply pressure | a valve's P-port pressure is below `[supply_pressure].range_bar` (supply lost) or above it (transducer or relief fault); only on rigs with supply transducers | hold |
 //! | rate of change | a leg length moved more than `max_leg_speed * T + noise` in one period | hold |
-//! | stuck | during a run of bit-identical LVDT readings the evidence "frozen vs live" reaches `ln(1 / stuck_false_alarm_per_sample)` (below), or the run reaches [`STUCK_IDENTICAL_SAMPLES`] (at rest), or the reading stays inside its noise band for `stuck_window_s` while its valve is commanded harder than `stuck_min_command_v` | hold |
+//! | stuck | during a run of bit-identical LVDT readings the evidence "frozen vs live" reaches `ln(1 / stuck_false_alarm_per_sample)` (below), or the run reaches `stuck_rest_identical_samples` (default [`STUCK_IDENTICAL_SAMPLES`]; at rest), or the reading stays inside its noise band for `stuck_window_s` while its valve is commanded harder than `stuck_min_command_v` | hold |
 //! | force | `|F|` from the Hall channel exceeds `force_max_n` | hold |
 //! | FK residual | forward kinematics cannot explain the six lengths to `fk_residual_max` | hold |
 //! | soft end stop | a leg is inside the end-stop zone and still moving into it (hold: lock it before the mechanical stop), or the reference asks for a length inside the zone (ramp; during a stop the park ramp may start in the zone and is not checked) | hold / ramp |
@@ -395,7 +395,9 @@ struct LegHistory {
 /// probability p <= LSB / (sqrt(2 pi) sigma) per sample (0.125 for 1 mV rms
 /// on a 0.3125 mV LSB); 25 in a row is p^25 <= 1e-12 for any p <= 0.33, i.e.
 /// for noise down to 0.38 mV rms, 2.6 times below the shipped figure
-/// (1e-12 with p = 0.125 alone would need 14).
+/// (1e-12 with p = 0.125 alone would need 14). The default of
+/// `supervisor.stuck_rest_identical_samples`; `afc-rig check` measures p and
+/// says how many a quieter sensor needs: `ln P_fa / ln p`.
 pub const STUCK_IDENTICAL_SAMPLES: u32 = 25;
 
 /// Samples kept per leg for the stuck detector's velocity window (the
@@ -601,21 +603,22 @@ impl Supervisor {
     /// The number of identical readings after which a frozen LVDT trips, for
     /// a leg that moved at a steady `speed_m_per_s` (noise-free) before the
     /// freeze, with a full velocity window: what the detector predicts (at
-    /// most [`STUCK_IDENTICAL_SAMPLES`], the at-rest rule).
+    /// most `stuck_rest_identical_samples`, the at-rest rule).
     pub fn stuck_trip_periods(&self, speed_m_per_s: f64) -> u32 {
         let m = &self.stuck;
         let t = self.period_s;
         let window_s = m.window as f64 * t;
         let floor = m.speed_floor(speed_m_per_s * window_s, window_s);
+        let rest = self.limits.stuck_rest_identical_samples;
         let mut nats = 0.0;
-        for k in 1..STUCK_IDENTICAL_SAMPLES {
+        for k in 1..rest {
             let s = floor - m.decel_m_per_s2 * k as f64 * t;
             nats += m.nats(s.max(0.0) * t);
             if nats >= m.threshold_nats {
                 return k;
             }
         }
-        STUCK_IDENTICAL_SAMPLES
+        rest
     }
 
     /// Forget the history (after a reset, or when the loop restarts): the
@@ -808,7 +811,7 @@ impl Supervisor {
         for (leg, h) in self.legs.iter().enumerate() {
             let st = &h.stuck;
             let evidence = st.evidence_nats >= self.stuck.threshold_nats;
-            if evidence || st.identical >= STUCK_IDENTICAL_SAMPLES {
+            if evidence || st.identical >= l.stuck_rest_identical_samples {
                 return Err(FaultReason::Stuck {
                     leg,
                     identical: true,
@@ -1161,6 +1164,7 @@ pub mod tests_support {
             lvdt_noise_rms_m: 3e-5,
             stuck_max_decel_m_per_s2: 5.0,
             stuck_false_alarm_per_sample: 1e-12,
+            stuck_rest_identical_samples: super::STUCK_IDENTICAL_SAMPLES,
             following_error_max_m: 0.01,
             soft_end_stop_m: 0.01,
             force_max_n: 12000.0,
@@ -1411,6 +1415,22 @@ mod tests {
         let mut n = Observation::at_rest(1.3 + 0.005);
         n.tick.missed = 2; // 3 ms elapsed: 6 mm possible
         s.check(&n).unwrap();
+    }
+
+    #[test]
+    fn the_at_rest_count_is_the_configured_one() {
+        let mut l = tests_support::limits();
+        l.stuck_rest_identical_samples = 60;
+        let mut s = Supervisor::new(l, T);
+        let o = Observation::at_rest(1.3);
+        for _ in 0..60 {
+            s.check(&o).unwrap();
+        }
+        assert!(matches!(
+            s.check(&o),
+            Err(FaultReason::Stuck { periods: 60, .. })
+        ));
+        assert_eq!(s.stuck_trip_periods(0.0), 60);
     }
 
     #[test]

@@ -912,10 +912,13 @@ fn afc_rig_safe_nulls_every_valve_and_drops_the_enable() {
 #[test]
 fn check_warns_when_the_lvdt_noise_is_above_what_the_stuck_detector_assumes() {
     let h = Hil::with(|t| {
-        t["supervisor"]
-            .as_table_mut()
-            .unwrap()
-            .insert("lvdt_noise_rms_mm".into(), toml::Value::Float(0.01));
+        let sup = t["supervisor"].as_table_mut().unwrap();
+        sup.insert("lvdt_noise_rms_mm".into(), toml::Value::Float(0.01));
+        // 8-9 % repeats at rest: 5 identical readings happen by chance.
+        sup.insert(
+            "stuck_rest_identical_samples".into(),
+            toml::Value::Integer(5),
+        );
     });
     let server = h.serve(false, &[]);
     let out = h.afc_rig(&["check", "--duration-s", "0.3"]);
@@ -929,6 +932,20 @@ fn check_warns_when_the_lvdt_noise_is_above_what_the_stuck_detector_assumes() {
         LEGS,
         "{stdout}"
     );
+    // ln(1e-12) / ln(p) with p at its upper bound (about 0.14 over 300
+    // readings): 14-16.
+    let needed: Vec<u32> = stuck_advice(&stdout);
+    assert_eq!(needed.len(), LEGS, "{stdout}");
+    assert!(needed.iter().all(|n| (12..=20).contains(n)), "{needed:?}");
+}
+
+/// The "set it to at least N" figures of check's at-rest stuck warnings.
+fn stuck_advice(stdout: &str) -> Vec<u32> {
+    stdout
+        .lines()
+        .filter(|l| l.contains("stuck_rest_identical_samples = "))
+        .filter_map(|l| l.rsplit("at least ").next()?.trim().parse().ok())
+        .collect()
 }
 
 #[test]
