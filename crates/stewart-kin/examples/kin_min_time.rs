@@ -1,6 +1,6 @@
 //! Uncontended timing of the per-step computations: the minimum over 2000
 //! batches of 100 calls, for a shared machine where criterion's estimates are
-//! inflated by other processes. `cargo run --profile bench -p stewart-kin --example min_time`.
+//! inflated by other processes. `cargo run --profile bench -p stewart-kin --example kin_min_time`.
 
 use std::hint::black_box;
 use std::time::Instant;

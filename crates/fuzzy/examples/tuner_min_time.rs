@@ -3,7 +3,7 @@
 //! Criterion reports means and medians, which on a machine shared by several
 //! builds measure the contention as much as the code. The minimum over many
 //! short batches is the cost when the core was ours. Run with
-//! `cargo run --profile bench -p fuzzy --example min_time`.
+//! `cargo run --profile bench -p fuzzy --example tuner_min_time`.
 
 use std::hint::black_box;
 use std::time::Instant;
