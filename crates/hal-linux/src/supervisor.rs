@@ -2116,7 +2116,10 @@ mod supply_residual_tests {
             assert!((at..=at + 5).contains(&k), "tripped at {k}");
             assert!(evidence_nats >= threshold());
             // The force fell, as the lost-supply model predicts.
-            assert!(residual_n < 0.0 && expected_n < 0.0, "{residual_n} {expected_n}");
+            assert!(
+                residual_n < 0.0 && expected_n < 0.0,
+                "{residual_n} {expected_n}"
+            );
             assert_eq!(reason.stop_kind(), StopKind::Hold);
             assert!(reason.to_string().contains("supply lost?"), "{reason}");
             // The diagnostic shows the same evidence; the other legs none.
@@ -2163,7 +2166,11 @@ mod supply_residual_tests {
         let plain = Supervisor::new(shipped(), T);
         assert!(!plain.supply_residual_active());
         assert!(plain.supply_residual_evidence_nats().is_none());
-        assert!(Supervisor::new(shipped(), T).with_hydraulics(p).supply_residual_active());
+        assert!(
+            Supervisor::new(shipped(), T)
+                .with_hydraulics(p)
+                .supply_residual_active()
+        );
         let mut with_transducers = shipped();
         with_transducers.supply_range_pa = Some([70e5, 160e5]);
         let s = Supervisor::new(with_transducers, T).with_hydraulics(p);

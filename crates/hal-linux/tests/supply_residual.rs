@@ -1,20 +1,33 @@
-//! Study: does a model-based force residual find a lost supply without
-//! pressure transducers (LVDT + Hall only)? The detector shipped in
-//! `supervisor.rs` (`[supervisor.supply_residual]`) is this one; figures in
-//! docs/rig.md "Supply loss". The test prints the healthy maxima and fault
-//! latencies for several windows and error models, and asserts the shipped
-//! choice (N = 5, 1.3 x LVDT noise, 10 % model error) separates them.
-#![allow(clippy::needless_range_loop, clippy::type_complexity)]
+//! Study: does the supervisor's supply-loss force residual
+//! (`[supervisor.supply_residual]`, `Supervisor::with_hydraulics`) find a lost
+//! supply without pressure transducers (LVDT + Hall only), and stay quiet on
+//! healthy runs? Figures in docs/rig.md "Supply loss".
+//!
+//! What is measured is the production code: the in-process simulation
+//! (`afc::control_loop::run` on `hal_sim::SimRig`, the AFC controller, 1 kHz)
+//! feeds, every period, the same [`Observation`] the rig runner builds
+//! (`runner.rs`, active loop: raw LVDT and Hall readings, lengths and forces
+//! through the calibration, the reference's leg lengths, the command written
+//! *last* period, the FK residual) to a bank of real [`Supervisor`]s, one per
+//! detector setting (window N, valve-model error fraction c; the 1.3 x LVDT
+//! noise margin is a constant of the code and is not varied). Their
+//! per-leg evidence is read with `Supervisor::supply_residual_evidence_nats`,
+//! their trips from `Supervisor::check`.
+//!
+//! The supervisor does not latch: after a trip (e.g. the following-error
+//! limit on paper-step's 0.5 m step) the observations keep coming, as if the
+//! run went on, so the residual is measured over the whole run; such other
+//! trips are counted and printed.
+#![allow(clippy::type_complexity)]
 
 use std::path::PathBuf;
 
 use afc::{ControllerKind, Setup};
+use hal_linux::config::SupplyResidualLimits;
+use hal_linux::supervisor::{FaultReason, Observation, Supervisor, tests_support};
 use hal_sim::SimRig;
 use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
-use hydraulic_model::{
-    ActuatorParams, Decomposition, PressureEstimate, Supply, pressures_from_force,
-};
-use stewart_kin::Pose;
+use stewart_kin::{Geometry, Pose, Vector6};
 
 fn configs() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs"))
@@ -56,39 +69,135 @@ impl TimeBase for Faulty {
     }
 }
 
-/// Per period: calibrated lengths, calibrated Hall forces, command written.
-#[derive(Default)]
-struct Rec {
-    y: Vec<[f64; LEGS]>,
-    f: Vec<[f64; LEGS]>,
-    u: Vec<[f64; LEGS]>,
-    lvdt: hal_traits::LvdtCalibration,
-    hall: Option<afc::HallCalibration>,
+/// The detector settings studied: (window N, model error fraction c).
+const SETTINGS: [(usize, f64); 6] = [
+    (5, 0.05),
+    (5, 0.1),
+    (10, 0.05),
+    (10, 0.1),
+    (20, 0.05),
+    (20, 0.1),
+];
+
+/// The shipped one (configs/rig.toml): N = 5, c = 0.1.
+const SHIPPED: usize = 1;
+
+/// The shipped limits with the residual's window and model error replaced.
+fn limits(n: usize, c: f64) -> hal_linux::config::SupervisorLimits {
+    let mut l = tests_support::limits();
+    let r = l.supply_residual.unwrap();
+    l.supply_residual = Some(SupplyResidualLimits {
+        window_periods: n,
+        model_error_fraction: c,
+        ..r
+    });
+    l
 }
-impl afc::Observer for Rec {
+
+/// What one supervisor of the bank saw in a run.
+#[derive(Clone, Debug, Default)]
+struct Seen {
+    /// Largest evidence before the fault (whole run if none), nats, period, leg.
+    max_nats: (f64, u64, usize),
+    /// `SupplyLost` trips before the fault (whole run if none): (period, leg).
+    false_trips: Vec<(u64, usize)>,
+    /// Periods some other check tripped.
+    other_trips: u64,
+    /// The first other trip's message.
+    first_other: Option<String>,
+    /// From the fault on, per period: the evidence (None: window not full).
+    after: Vec<Option<[f64; LEGS]>>,
+    /// First `SupplyLost` trip from the fault on: (period after the fault, leg).
+    trip: Option<(u64, usize)>,
+}
+
+/// Observer that drives the supervisor bank with the runner's observations.
+struct Bank {
+    lvdt: hal_traits::LvdtCalibration,
+    hall: afc::HallCalibration,
+    geometry: Geometry,
+    sups: Vec<Supervisor>,
+    seen: Vec<Seen>,
+    last_command_v: [f64; LEGS],
+    fault_at: Option<u64>,
+}
+
+impl afc::Observer for Bank {
     fn observe(&mut self, r: &afc::Record<'_>) {
-        let mut y = [0.0; LEGS];
-        self.lvdt.apply(r.lvdt_v, &mut y);
-        let mut f = [0.0; LEGS];
-        self.hall.as_ref().unwrap().apply(r.hall_a, &mut f);
-        self.y.push(y);
-        self.f.push(f);
-        self.u.push(*r.output.command.volts());
+        let mut leg_length_m = [0.0; LEGS];
+        self.lvdt.apply(r.lvdt_v, &mut leg_length_m);
+        let mut leg_force_n = [0.0; LEGS];
+        self.hall.apply(r.hall_a, &mut leg_force_n);
+        // The runner's FK residual: the estimate's legs against the readings.
+        let fk = self
+            .geometry
+            .leg_lengths(&Pose::from_vector(&r.estimate.q))
+            .map(|l| (l - Vector6::from(leg_length_m)).amax())
+            .unwrap_or(f64::INFINITY);
+        let o = Observation {
+            tick: r.tick,
+            lvdt_v: *r.lvdt_v,
+            leg_length_m,
+            hall_a: *r.hall_a,
+            leg_force_n,
+            desired_length_m: Some(r.reference.leg_length_m.into()),
+            last_command_v: self.last_command_v,
+            fk_residual_m: Some(fk),
+            supply_pa: None,
+            chamber_pa: None,
+            stopping: false,
+        };
+        let k = r.tick.index;
+        let after_fault = self.fault_at.map(|at| k.checked_sub(at));
+        for (s, seen) in self.sups.iter_mut().zip(self.seen.iter_mut()) {
+            let result = s.check(&o);
+            let evidence = s.supply_residual_evidence_nats();
+            match after_fault {
+                Some(Some(d)) => {
+                    seen.after.push(evidence);
+                    if let (Err(FaultReason::SupplyLost { leg, .. }), None) = (result, seen.trip) {
+                        seen.trip = Some((d, leg));
+                    }
+                }
+                _ => {
+                    if let Some(e) = evidence {
+                        for (leg, &v) in e.iter().enumerate() {
+                            if v > seen.max_nats.0 {
+                                seen.max_nats = (v, k, leg);
+                            }
+                        }
+                    }
+                    if let Err(FaultReason::SupplyLost { leg, .. }) = result {
+                        seen.false_trips.push((k, leg));
+                    }
+                }
+            }
+            match result {
+                Ok(()) | Err(FaultReason::SupplyLost { .. }) => {}
+                Err(e) => {
+                    seen.other_trips += 1;
+                    if seen.first_other.is_none() {
+                        seen.first_other = Some(format!("period {k}: {e}"));
+                    }
+                }
+            }
+        }
+        self.last_command_v = *r.output.command.volts();
     }
 }
 
+/// Run `scenario` (with the controller's deliberate model error), up to
+/// `periods`, leg `fault.0`'s supply lost at tick `fault.1`.
 fn run(
+    setup: &Setup,
     scenario: &str,
-    model_error: Option<f64>,
+    model_error: f64,
     periods: u64,
     fault: Option<(usize, u64)>,
-) -> (Rec, ActuatorParams) {
+) -> Vec<Seen> {
     let c = configs();
-    let setup = Setup::load(&c).unwrap();
     let mut scen = afc::Scenario::load(c.join(format!("scenarios/{scenario}.toml"))).unwrap();
-    if let Some(m) = model_error {
-        scen.model_error_fraction = Some(m);
-    }
+    scen.model_error_fraction = Some(model_error);
     let mut reference = setup.reference(&scen).unwrap();
     let (q0, _, _) = reference.pose_at(0.0).unwrap();
     let mut sim = SimRig::from_config_dir(&c, Some(&Pose::from_vector(&q0))).unwrap();
@@ -100,10 +209,29 @@ fn run(
         .unwrap();
     let mut est = setup.estimator(scen.period_s).unwrap();
     let settings = setup.loop_settings(periods.min(scen.periods()));
-    let mut rec = Rec {
+    // The supervisor gets the nominal model, never the deliberate error (as
+    // app.rs: `with_hydraulics(p.setup.hydraulics)`).
+    let sups: Vec<Supervisor> = SETTINGS
+        .iter()
+        .map(|&(n, c)| {
+            Supervisor::new(limits(n, c), scen.period_s).with_hydraulics(setup.hydraulics)
+        })
+        .collect();
+    assert!(sups.iter().all(Supervisor::supply_residual_active));
+    let mut bank = Bank {
         lvdt: settings.lvdt,
-        hall: Some(settings.hall),
-        ..Default::default()
+        hall: settings.hall,
+        geometry: *setup.geometry(),
+        seen: vec![
+            Seen {
+                max_nats: (f64::MIN, 0, 0),
+                ..Default::default()
+            };
+            sups.len()
+        ],
+        sups,
+        last_command_v: [0.0; LEGS],
+        fault_at: fault.map(|f| f.1),
     };
     afc::control_loop::run(
         &mut rig,
@@ -111,297 +239,158 @@ fn run(
         &mut est,
         &mut reference,
         &settings,
-        &mut rec,
+        &mut bank,
     )
     .unwrap();
-    (rec, setup.hydraulics)
+    bank.seen
 }
 
-/// Per leg: the nominal spool model and the last readings.
-#[derive(Clone, Copy, Default)]
-struct LegRes {
-    x: f64,
-    xd: f64,
-    y: f64,
-    h: f64,
-    fnet: f64,
-}
-
-struct Model {
-    p: ActuatorParams,
-    t: f64,
-    lmin: f64,
-    alpha: f64,
-    /// spool ZOH discretisation: [x, xd]' = phi [x, xd]' + gam * xref
-    phi: [[f64; 2]; 2],
-    gam: [f64; 2],
-    legs: [LegRes; LEGS],
-    primed: bool,
-}
-
-impl Model {
-    fn new(p: ActuatorParams, t: f64) -> Self {
-        let wn = p.valve.spool_natural_frequency_rad_s;
-        let z = p.valve.spool_damping_ratio;
-        // 3x3 augmented expm by Taylor with scaling and squaring.
-        let a = [
-            [0.0, 1.0, 0.0],
-            [-wn * wn, -2.0 * z * wn, wn * wn],
-            [0.0, 0.0, 0.0],
-        ];
-        let mut s = 0u32;
-        let mut h = t;
-        while h * wn > 0.05 {
-            h *= 0.5;
-            s += 1;
-        }
-        let mut m = [[0.0; 3]; 3];
-        let mut term = [[0.0; 3]; 3];
-        for i in 0..3 {
-            term[i][i] = 1.0;
-            m[i][i] = 1.0;
-        }
-        for k in 1..12 {
-            let mut n = [[0.0; 3]; 3];
-            for i in 0..3 {
-                for j in 0..3 {
-                    for l in 0..3 {
-                        n[i][j] += term[i][l] * a[l][j] * h;
-                    }
-                    n[i][j] /= k as f64;
-                }
-            }
-            term = n;
-            for i in 0..3 {
-                for j in 0..3 {
-                    m[i][j] += term[i][j];
-                }
-            }
-        }
-        for _ in 0..s {
-            let mut n = [[0.0; 3]; 3];
-            for i in 0..3 {
-                for j in 0..3 {
-                    for l in 0..3 {
-                        n[i][j] += m[i][l] * m[l][j];
-                    }
-                }
-            }
-            m = n;
-        }
-        let hall_tau = 1.0 / (2.0 * std::f64::consts::PI * 100.0);
-        Model {
-            p,
-            t,
-            lmin: 1.0,
-            alpha: 1.0 - (-t / hall_tau).exp(),
-            phi: [[m[0][0], m[0][1]], [m[1][0], m[1][1]]],
-            gam: [m[0][2], m[1][2]],
-            legs: [LegRes::default(); LEGS],
-            primed: false,
-        }
-    }
-
-    /// Period k: readings y, F (Hall), the command written last period.
-    /// Returns per leg (measured dF_net, nominal predicted dF, lost-supply dF, valve term nominal).
-    fn step(
-        &mut self,
-        y: &[f64; LEGS],
-        hall: &[f64; LEGS],
-        u_last: &[f64; LEGS],
-    ) -> Option<[(f64, f64, f64, f64, f64); LEGS]> {
-        let mut out = [(0.0, 0.0, 0.0, 0.0, 0.0); LEGS];
-        if !self.primed {
-            for i in 0..LEGS {
-                self.legs[i] = LegRes {
-                    x: 0.0,
-                    xd: 0.0,
-                    y: y[i],
-                    h: hall[i],
-                    fnet: hall[i],
-                };
-            }
-            self.primed = true;
-            return None;
-        }
-        let p = &self.p;
-        let lost = Supply {
-            supply_pa: p.supply.return_pa,
-            return_pa: p.supply.return_pa,
-        };
-        for i in 0..LEGS {
-            let l = &mut self.legs[i];
-            let xref = u_last[i] / p.valve.command_full_scale_v;
-            let x0 = l.x;
-            let x1 = self.phi[0][0] * l.x + self.phi[0][1] * l.xd + self.gam[0] * xref;
-            let xd1 = self.phi[1][0] * l.x + self.phi[1][1] * l.xd + self.gam[1] * xref;
-            l.x = x1;
-            l.xd = xd1;
-            let xm = 0.5 * (x0 + x1);
-            let fnet = l.h + (hall[i] - l.h) / self.alpha;
-            let mode = if xm > 0.0 {
-                PressureEstimate::Extending
-            } else {
-                PressureEstimate::Retracting
-            };
-            let (p1, p2) = pressures_from_force(p, l.fnet, &p.supply, mode);
-            let (p1, p2) = (
-                p1.clamp(p.supply.return_pa, p.supply.supply_pa),
-                p2.clamp(p.supply.return_pa, p.supply.supply_pa),
-            );
-            let ds = y[i] - l.y;
-            let s = (0.5 * (y[i] + l.y) - self.lmin).clamp(0.0, p.cylinder.stroke_m);
-            let nom = Decomposition::new(p, s, 0.0, xm, p1, p2, &p.supply);
-            let bad = Decomposition::new(p, s, 0.0, xm, p1, p2, &lost);
-            let motion = Decomposition::new(p, s, ds / self.t, 0.0, p1, p2, &p.supply);
-            let dmotion = motion.gamma1 * motion.f0 * self.t;
-            let dnom = dmotion + self.t * (nom.gamma1 * nom.leakage + nom.gamma2 * nom.g0);
-            let dbad = dmotion + self.t * (bad.gamma1 * bad.leakage + bad.gamma2 * bad.g0);
-            let kh = -motion.gamma1 * motion.f0 / (ds / self.t);
-            out[i] = (
-                fnet - l.fnet,
-                dnom,
-                dbad,
-                self.t * nom.gamma2 * nom.g0,
-                if kh.is_finite() { kh } else { 2.4e6 },
-            );
-            l.fnet = fnet;
-            l.h = hall[i];
-            l.y = y[i];
-        }
-        Some(out)
-    }
-}
-
-/// Per-period residual series for every leg: (e = meas - nom, sig = lost - nom, valve).
-fn residuals(rec: &Rec, p: ActuatorParams) -> Vec<[(f64, f64, f64, f64); LEGS]> {
-    let mut m = Model::new(p, 0.001);
-    let mut v = Vec::new();
-    for k in 0..rec.y.len() {
-        let u_last = if k == 0 { [0.0; LEGS] } else { rec.u[k - 1] };
-        match m.step(&rec.y[k], &rec.f[k], &u_last) {
-            None => v.push([(0.0, 0.0, 0.0, 2.4e6); LEGS]),
-            Some(o) => v.push(o.map(|(d, n, b, vt, kh)| (d - n, b - n, vt, kh))),
-        }
-    }
-    v
-}
-
-/// LLR over a window of n periods: (R S - S^2/2) / (sn^2 + (c sum|valve|)^2).
-fn llr(
-    res: &[[(f64, f64, f64, f64); LEGS]],
-    k: usize,
-    leg: usize,
-    n: usize,
-    sn: f64,
-    c: f64,
-) -> f64 {
-    let (mut r, mut s, mut v) = (0.0, 0.0, 0.0);
-    for j in k + 1 - n..=k {
-        r += res[j][leg].0;
-        s += res[j][leg].1;
-        v += res[j][leg].2.abs();
-    }
-    // sn: LVDT noise multiplier on sqrt(2) 30 um through K_h, plus Hall 35 N.
-    let kh = res[k][leg].3;
-    let noise = (kh * sn * 2f64.sqrt() * 30e-6).powi(2) + 35.0f64.powi(2);
-    (r * s - 0.5 * s * s) / (noise + (c * v) * (c * v))
+/// First period from the fault on whose evidence on some leg exceeds `thr`:
+/// (periods after the fault, the leg with the most evidence).
+fn first_over(after: &[Option<[f64; LEGS]>], thr: f64) -> Option<(u64, usize)> {
+    after.iter().enumerate().find_map(|(d, e)| {
+        let e = (*e)?;
+        let (leg, &v) = e
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .max_by(|a, b| a.1.total_cmp(b.1))?;
+        (v >= thr).then_some((d as u64, leg))
+    })
 }
 
 #[test]
-fn force_residual_separates_supply_loss_from_healthy_runs() {
-    let healthy: Vec<(String, Vec<[(f64, f64, f64, f64); LEGS]>)> = [
+fn the_supervisors_force_residual_separates_supply_loss_from_healthy_runs() {
+    let setup = Setup::load(configs()).unwrap();
+    let threshold = tests_support::limits()
+        .supply_residual
+        .unwrap()
+        .threshold_nats;
+    let healthy_runs = [
         ("paper-sine-1ms", 0.0),
         ("paper-sine-1ms", 0.2),
         ("multi-axis-1ms", 0.0),
         ("multi-axis-1ms", 0.2),
         ("paper-step-1ms", 0.0),
         ("paper-step-1ms", 0.2),
-    ]
-    .iter()
-    .map(|&(sc, me)| {
-        let (rec, p) = run(sc, Some(me), 10_000, None);
-        (format!("{sc} me {me}"), residuals(&rec, p))
-    })
-    .collect();
-    let faults: Vec<(usize, u64, Vec<[(f64, f64, f64, f64); LEGS]>)> =
-        [2000u64, 2250, 2500, 2750, 3000, 3500]
-            .iter()
-            .flat_map(|&at| (0..LEGS).map(move |leg| (leg, at)))
-            .map(|(leg, at)| {
-                let (rec, p) = run("paper-sine-1ms", Some(0.0), at + 200, Some((leg, at)));
-                (leg, at, residuals(&rec, p))
-            })
-            .collect();
-    {
-        let res = &healthy[4].1;
-        let (n, sn, c) = (10usize, 1.0, 0.05);
-        let mut best = (f64::MIN, 0, 0);
-        for k in n + 1..res.len() {
-            for leg in 0..LEGS {
-                let v = llr(res, k, leg, n, sn, c);
-                if v > best.0 {
-                    best = (v, k, leg);
-                }
-            }
+    ];
+    let healthy: Vec<(String, Vec<Seen>)> = healthy_runs
+        .iter()
+        .map(|&(sc, me)| (format!("{sc} me {me}"), run(&setup, sc, me, 10_000, None)))
+        .collect();
+    let fault_times = [2000u64, 2250, 2500, 2750, 3000, 3500];
+    let tail = 200;
+    let faults: Vec<(usize, u64, Vec<Seen>)> = fault_times
+        .iter()
+        .flat_map(|&at| (0..LEGS).map(move |leg| (leg, at)))
+        .map(|(leg, at)| {
+            (
+                leg,
+                at,
+                run(&setup, "paper-sine-1ms", 0.0, at + tail, Some((leg, at))),
+            )
+        })
+        .collect();
+
+    for (j, &(n, c)) in SETTINGS.iter().enumerate() {
+        let shipped = if j == SHIPPED { " (shipped)" } else { "" };
+        eprintln!("N = {n}, c = {c}{shipped}:");
+        let mut hmax = f64::MIN;
+        for (name, seen) in &healthy {
+            let s = &seen[j];
+            hmax = hmax.max(s.max_nats.0);
+            eprintln!(
+                "  healthy {name}: max {:.1} nats (period {}, leg {}); SupplyLost trips {}; other trips {}{}",
+                s.max_nats.0,
+                s.max_nats.1,
+                s.max_nats.2 + 1,
+                s.false_trips.len(),
+                s.other_trips,
+                s.first_other
+                    .as_ref()
+                    .map(|m| format!(", first {m}"))
+                    .unwrap_or_default(),
+            );
         }
-        eprintln!(
-            "step max llr {:.1} at k={} leg {}",
-            best.0,
-            best.1,
-            best.2 + 1
-        );
-        for k in best.1 - 12..best.1 + 3 {
-            let (e, s, v, _) = res[k][best.2];
-            eprintln!("  k={k} e={e:.0} sig={s:.0} valve={v:.0}");
+        // The fault runs before the fault are healthy too.
+        let pre = faults
+            .iter()
+            .map(|f| f.2[j].max_nats.0)
+            .fold(f64::MIN, f64::max);
+        eprintln!("  fault runs before the fault: max {pre:.1} nats");
+        hmax = hmax.max(pre);
+        let thr2 = 2.0 * hmax.max(1.0);
+        eprintln!("  healthy max {hmax:.1} nats; latency (periods) by loss time, legs 1-6:");
+        for &at in &fault_times {
+            let fmt = |lat: Option<(u64, usize)>, leg: usize| match lat {
+                Some((d, l)) if l == leg => format!("{d}"),
+                Some((d, l)) => format!("{d}WRONG(leg {})", l + 1),
+                None => "-".into(),
+            };
+            let (mut a, mut b) = (String::new(), String::new());
+            for (leg, _, seen) in faults.iter().filter(|f| f.1 == at) {
+                a += &format!(" {}", fmt(seen[j].trip, *leg));
+                b += &format!(" {}", fmt(first_over(&seen[j].after, thr2), *leg));
+            }
+            eprintln!(
+                "    t = {:.2} s: trip at {threshold} nats:{a} | at 2 x healthy max ({thr2:.1}):{b}",
+                at as f64 * 1e-3
+            );
         }
     }
-    for n in [5usize, 10, 20] {
-        for (sn, c) in [(1.0, 0.05), (1.0, 0.1), (1.3, 0.05), (1.3, 0.1)] {
-            let mut line = format!("N={n} sn={sn} c={c}:");
-            let mut hmax = 0.0f64;
-            for (name, res) in &healthy {
-                let mut m = f64::MIN;
-                for k in n + 1..res.len() {
-                    for leg in 0..LEGS {
-                        m = m.max(llr(res, k, leg, n, sn, c));
-                    }
-                }
-                hmax = hmax.max(m);
-                line += &format!(" [{name}] {m:.1}");
-            }
-            line += &format!(" | healthy max {hmax:.1} | fault latency at thr = 2x:");
-            let thr = 2.0 * hmax.max(1.0);
-            for (leg, at, res) in &faults {
-                let mut lat = None;
-                for k in *at as usize..res.len() {
-                    if (0..LEGS).any(|l| llr(res, k, l, n, sn, c) > thr) {
-                        let which = (0..LEGS).find(|&l| llr(res, k, l, n, sn, c) > thr).unwrap();
-                        lat = Some((k - *at as usize, which == *leg));
-                        break;
-                    }
-                }
-                line += &match lat {
-                    Some((d, true)) => format!(" {}@{at}:{d}", leg + 1),
-                    Some((d, false)) => format!(" {}@{at}:{d}WRONG", leg + 1),
-                    None => format!(" {}@{at}:-", leg + 1),
-                };
-            }
-            eprintln!("{line}");
-            if n == 5 && sn == 1.3 && c == 0.1 {
-                // The shipped choice: healthy below the 15-nat threshold with
-                // a margin, every loss in motion found within 10 periods.
-                assert!(hmax < 0.6 * 15.0, "healthy max {hmax}");
-                for (leg, at, res) in &faults {
-                    let first = (*at as usize..res.len())
-                        .find(|&k| (0..LEGS).any(|l| llr(res, k, l, n, sn, c) > 15.0));
-                    let k = first.unwrap_or(usize::MAX);
-                    if [2000, 2250, 2750, 3000].contains(at) {
-                        assert!(k - *at as usize <= 10, "leg {} at {at}: {k}", leg + 1);
-                        assert!(llr(res, k, *leg, n, sn, c) > 15.0);
-                    }
-                }
-            }
+
+    // The shipped setting, asserted.
+    let j = SHIPPED;
+    for (name, seen) in &healthy {
+        let s = &seen[j];
+        assert!(
+            s.false_trips.is_empty(),
+            "{name}: false trips {:?}",
+            s.false_trips
+        );
+        // Stated bound: healthy evidence below 0.6 x the threshold.
+        assert!(s.max_nats.0 < 0.6 * threshold, "{name}: {:?}", s.max_nats);
+    }
+    for (leg, at, seen) in &faults {
+        let s = &seen[j];
+        assert!(
+            s.false_trips.is_empty(),
+            "leg {} at {at}: before the fault {:?}",
+            leg + 1,
+            s.false_trips
+        );
+        assert!(
+            s.max_nats.0 < 0.6 * threshold,
+            "leg {} at {at}: before the fault {:?}",
+            leg + 1,
+            s.max_nats
+        );
+        // The accessor and the trip agree: the trip is the first period the
+        // evidence reaches the threshold, on the leg with the most.
+        assert_eq!(
+            s.trip,
+            first_over(&s.after, threshold),
+            "leg {} at {at}",
+            leg + 1
+        );
+        let (d, l) = s
+            .trip
+            .unwrap_or_else(|| panic!("leg {} lost at {at}: not found in {tail} periods", leg + 1));
+        // Never the wrong leg.
+        assert_eq!(
+            l,
+            *leg,
+            "leg {} lost at {at}: tripped leg {}",
+            leg + 1,
+            l + 1
+        );
+        // In motion (not at a turning point): within 10 periods.
+        if [2000, 2250, 2750, 3000].contains(at) {
+            assert!(d <= 10, "leg {} lost at {at}: {d} periods", leg + 1);
+        } else {
+            // At a turning point (valve near null): when the controller
+            // opens it again, within 60 periods (measured 33-46).
+            assert!(d <= 60, "leg {} lost at {at}: {d} periods", leg + 1);
         }
     }
 }
