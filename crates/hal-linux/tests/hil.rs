@@ -125,6 +125,11 @@ impl Hil {
 
     /// Start the plant server; returns once its tree and socket exist.
     fn serve(&self, start_at_scenario: bool, inject: &[&str]) -> Child {
+        self.serve_scenario("paper-sine-1ms", start_at_scenario, inject)
+    }
+
+    /// As [`Hil::serve`], for `scenario` (its start pose).
+    fn serve_scenario(&self, scenario: &str, start_at_scenario: bool, inject: &[&str]) -> Child {
         let mut c = Command::new(BIN);
         c.arg("serve-sim")
             .arg("--configs")
@@ -133,7 +138,7 @@ impl Hil {
             .arg(self.path("rig.toml"))
             .arg("--tree")
             .arg(self.path("tree"))
-            .args(["--scenario", "paper-sine-1ms", "--max-s", "120"])
+            .args(["--scenario", scenario, "--max-s", "120"])
             .stdout(Stdio::null())
             .stderr(Stdio::piped());
         if start_at_scenario {
@@ -699,6 +704,61 @@ fn supply_loss_without_transducers_is_found_by_the_force_residual() {
     assert!(out.contains("valves nulled at once"), "{out}");
     assert!((1..=10).contains(&latency), "{latency}");
     assert_safe_after(&truth, k, true);
+}
+
+#[test]
+fn without_supply_transducers_the_force_residual_does_not_trip_healthy_runs() {
+    for scenario in ["paper-sine-1ms", "multi-axis-1ms"] {
+        // The paper's sensor set, as the fault test above: the residual on.
+        let h = Hil::with(|t| {
+            t.remove("supply_pressure");
+        });
+        let rig = hal_linux::config::RigConfig::load(&h.path("rig.toml")).unwrap();
+        let setup = Setup::load(&h.configs).unwrap();
+        assert!(
+            hal_linux::supervisor::Supervisor::new(rig.supervisor.clone(), 0.001)
+                .with_hydraulics(setup.hydraulics)
+                .supply_residual_active(),
+            "the residual is not on in this rig.toml"
+        );
+        let server = h.serve_scenario(scenario, true, &[]);
+        let log = h.path("run.csv");
+        let out = h.afc_rig(&[
+            "run",
+            "--scenario",
+            scenario,
+            "--hold-at-end",
+            "--log",
+            log.to_str().unwrap(),
+        ]);
+        finish(server);
+        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{scenario}: a false alarm? {stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let log = Csv::read(&log);
+        let trip = log.col("trip");
+        assert!(
+            log.rows.iter().all(|r| r[trip].is_empty()),
+            "{scenario}: a trip in the log"
+        );
+        let scenario_rows = log
+            .rows
+            .iter()
+            .filter(|r| r[log.col("phase")] == "2")
+            .count();
+        eprintln!(
+            "{scenario} through the binary, supply residual on, no fault: exit 0, {scenario_rows} scenario periods, no trip"
+        );
+        // Ran to completion: the whole 10 s scenario.
+        assert!(
+            scenario_rows >= 9_990,
+            "{scenario}: {scenario_rows} periods"
+        );
+    }
 }
 
 #[test]
