@@ -70,13 +70,14 @@ impl TimeBase for Faulty {
 }
 
 /// The detector settings studied: (window N, model error fraction c).
-const SETTINGS: [(usize, f64); 6] = [
+const SETTINGS: [(usize, f64); 7] = [
     (5, 0.05),
     (5, 0.1),
     (10, 0.05),
     (10, 0.1),
     (20, 0.05),
     (20, 0.1),
+    (5, 0.2),
 ];
 
 /// The shipped one (configs/rig.toml): N = 5, c = 0.1.
