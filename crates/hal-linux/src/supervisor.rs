@@ -951,8 +951,8 @@ impl Default for ResidualLeg {
     }
 }
 
-/// The supply-loss residual: see the module doc, "Supply loss without
-/// transducers".
+/// The supply-loss residual (`[supervisor.supply_residual]`): the method and
+/// its figures are in docs/rig.md, "Supply loss".
 #[derive(Debug, Clone)]
 struct SupplyResidual {
     params: ActuatorParams,
@@ -2015,6 +2015,9 @@ mod supply_residual_tests {
         }
     }
 
+    /// One period: the check's result and the evidence after it.
+    type Period = (Result<(), FaultReason>, Option<[f64; LEGS]>);
+
     /// Six legs extending at 50 mm/s under +2 V (below the stuck detector's
     /// hard-command figure), leg `lost`'s supply gone from period `at` on.
     /// Returns the supervisor's result and evidence for each period.
@@ -2023,7 +2026,7 @@ mod supply_residual_tests {
         lost: Option<(usize, u64)>,
         periods: u64,
         missed_at: Option<u64>,
-    ) -> Vec<(Result<(), FaultReason>, Option<[f64; LEGS]>)> {
+    ) -> Vec<Period> {
         let u = 2.0;
         let mut legs: Vec<Leg> = (0..LEGS).map(|_| Leg::new(0.2, 0.05, u)).collect();
         let p = ActuatorParams::reference();

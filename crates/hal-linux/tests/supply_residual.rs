@@ -18,7 +18,6 @@
 //! limit on paper-step's 0.5 m step) the observations keep coming, as if the
 //! run went on, so the residual is measured over the whole run; such other
 //! trips are counted and printed.
-#![allow(clippy::type_complexity)]
 
 use std::path::PathBuf;
 
