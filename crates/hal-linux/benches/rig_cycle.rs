@@ -36,6 +36,31 @@ fn supervisor(c: &mut Criterion) {
     });
 }
 
+fn supervisor_with_supply_residual(c: &mut Criterion) {
+    // A rig without supply transducers: the force residual runs too.
+    let configs = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+    let params = hydraulic_model::load_params(format!("{configs}/hydraulics.toml")).unwrap();
+    let mut s = Supervisor::new(tests_support::limits(), 0.001).with_hydraulics(params);
+    assert!(s.supply_residual_active());
+    let mut k = 0u64;
+    c.bench_function("supervisor_check_with_supply_residual", |b| {
+        b.iter(|| {
+            k += 1;
+            let t = k as f64 * 1e-3;
+            let mut o = Observation::at_rest(1.3 + 0.1 * (3.0 * t).sin());
+            for (i, v) in o.lvdt_v.iter_mut().enumerate() {
+                *v += 1e-4 * ((k * 7 + i as u64 * 3) % 11) as f64;
+            }
+            o.leg_length_m = o.lvdt_v.map(|v| 0.03 * v + 1.3);
+            o.leg_force_n = [400.0; LEGS];
+            o.last_command_v = [1.0 * (3.0 * t).cos(); LEGS];
+            o.desired_length_m = Some(o.leg_length_m);
+            o.tick.index = k;
+            black_box(s.check(black_box(&o)).is_ok())
+        })
+    });
+}
+
 fn iio_cycle(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let configs = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
@@ -74,5 +99,10 @@ fn iio_cycle(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, supervisor, iio_cycle);
+criterion_group!(
+    benches,
+    supervisor,
+    supervisor_with_supply_residual,
+    iio_cycle
+);
 criterion_main!(benches);
