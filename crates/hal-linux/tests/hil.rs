@@ -967,6 +967,24 @@ fn afc_rig_safe_nulls_every_valve_and_drops_the_enable() {
             .trim_start()
             .starts_with('0')
     );
+    // An input device gone (maybe what stopped the run): the outputs are
+    // still made safe, since `safe` touches the outputs only.
+    std::fs::remove_dir_all(dev_dir("adc_hall")).unwrap();
+    for leg in 0..LEGS {
+        std::fs::write(valve_file(leg), "50000\n").unwrap();
+    }
+    std::fs::write(&enable, "1\n").unwrap();
+    let out = h.afc_rig(&["safe"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for leg in 0..LEGS {
+        let raw = std::fs::read_to_string(valve_file(leg)).unwrap();
+        assert_eq!(raw.trim(), "32768", "leg {}", leg + 1);
+    }
+    assert!(std::fs::read_to_string(&enable).unwrap().starts_with('0'));
 }
 
 #[test]
