@@ -596,8 +596,18 @@ pub fn run_on<R: hal_traits::Rig>(
     let mut controller = p.setup.controller(opts.controller, period, &error)?;
     let mut estimator = p.setup.estimator(period)?;
     let mut reference = p.setup.reference(&p.scenario)?;
-    let mut supervisor =
-        Supervisor::new(p.rig.supervisor.clone(), period).with_hydraulics(p.setup.hydraulics);
+    let mut supervisor = {
+        let s = Supervisor::new(p.rig.supervisor.clone(), period);
+        // The residual models the Hall channel (its low-pass undone). With
+        // the pressure force source the leg force is A1 P1 - A2 P2 instead,
+        // so the residual stays off (a supply loss without supply
+        // transducers is then found by the following error only).
+        if p.setup.loop_settings(0).force_source == afc::ForceSource::Hall {
+            s.with_hydraulics(p.setup.hydraulics)
+        } else {
+            s
+        }
+    };
     let meta = LogMeta {
         scenario: p.scenario.name.clone(),
         controller: opts.controller.name().into(),
@@ -1007,7 +1017,7 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
                     fk_residual_m: None,
                     supply_pa: r.supply_pa,
                     chamber_pa: r.chamber_pa,
-                    stopping: false,
+                    ramp_from_measured: false,
                 })
             });
         if let Err(reason) = res {

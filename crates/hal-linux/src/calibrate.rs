@@ -204,7 +204,7 @@ impl<R: Rig> Mover<'_, R> {
             fk_residual_m: None,
             supply_pa: self.readings.supply_pa,
             chamber_pa: self.readings.chamber_pa,
-            stopping: false,
+            ramp_from_measured: false,
         };
         self.sup.check(&obs)?;
         let mut u = [0.0; LEGS];

@@ -453,7 +453,10 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 last_command_v: *active.last_command().volts(),
                 supply_pa: supply,
                 chamber_pa: chamber,
-                stopping: stop.is_some(),
+                // The approach, the park ramp and a stop's ramp start where the
+                // platform is, possibly inside a soft end-stop zone.
+                ramp_from_measured: stop.is_some()
+                    || matches!(phase, Phase::Approach | Phase::Parking),
                 ..observation(&tick, cycle.sensed(), fk)
             })?;
             if stop.is_none() && stop_requested(parts.stop_request) {
@@ -568,6 +571,11 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             let reason = FaultReason::Hardware(e);
             let first = stop.as_ref().map_or(reason, |s| s.reason);
             let period = stop.as_ref().map_or(report.periods, |s| s.period);
+            let trip_period = report.periods;
+            report.periods += 1;
+            // Outputs safe first, then the message and the log row.
+            let ended = end_fault(active, first, StopKind::Hold, period, false, &mut report);
+            tracing::warn!(period = trip_period, t_s = now, %reason, "valve write failed");
             sink(
                 &fault_record(
                     &tick,
@@ -580,8 +588,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                 )
                 .with_supply(supply_now),
             );
-            report.periods += 1;
-            return end_fault(active, first, StopKind::Hold, period, false, &mut report);
+            return ended;
         }
         sink(
             &record(
@@ -736,10 +743,13 @@ fn sense<S: LegSensors, C: Controller + ?Sized>(
     }
 }
 
+/// A fault where no ramp runs (before activation, or when leaving `Active`
+/// failed): the outputs were made safe at once, whatever the reason's usual
+/// stop would be.
 fn faulted(reason: FaultReason, period: u64) -> Ending {
     Ending::Faulted {
         reason,
-        stop: reason.stop_kind(),
+        stop: StopKind::Hold,
         trip_period: period,
         parked: false,
     }
@@ -840,7 +850,7 @@ fn observation(tick: &Tick, s: &Sensed, fk: f64) -> Observation {
         fk_residual_m: if fk.is_nan() { None } else { Some(fk) },
         supply_pa: None,
         chamber_pa: None,
-        stopping: false,
+        ramp_from_measured: false,
     }
 }
 

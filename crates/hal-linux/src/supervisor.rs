@@ -354,10 +354,12 @@ pub struct Observation {
     pub supply_pa: Option<[f64; LEGS]>,
     /// Chamber pressures `(P1, P2)`, Pa (None: no transducers).
     pub chamber_pa: Option<[(f64, f64); LEGS]>,
-    /// The loop is making a controlled stop: the reference is the ramp to
-    /// the park pose, which may start inside a soft end-stop zone (it leads
-    /// out), so the reference-in-zone check is not applied.
-    pub stopping: bool,
+    /// The reference is a ramp that starts at the measured pose (the
+    /// approach to the scenario, the park ramp, a controlled stop): it may
+    /// start inside a soft end-stop zone (the platform resting on its end
+    /// stops, a stop tripped in the zone) and leads out, so the
+    /// reference-in-zone check is not applied; the measured-leg check is.
+    pub ramp_from_measured: bool,
 }
 
 impl Observation {
@@ -375,7 +377,7 @@ impl Observation {
             fk_residual_m: None,
             supply_pa: None,
             chamber_pa: None,
-            stopping: false,
+            ramp_from_measured: false,
         }
     }
 }
@@ -883,7 +885,7 @@ impl Supervisor {
         }
         if let Some(d) = o.desired_length_m {
             for (leg, &yd) in d.iter().enumerate() {
-                if !o.stopping && !(lo..=hi).contains(&yd) {
+                if !o.ramp_from_measured && !(lo..=hi).contains(&yd) {
                     return Err(FaultReason::SoftEndStop {
                         leg,
                         length_m: yd,
@@ -1872,9 +1874,9 @@ mod tests {
         let mut s = sup();
         let mut o = Observation::at_rest(1.595);
         o.desired_length_m = Some([1.595; LEGS]);
-        o.stopping = true;
+        o.ramp_from_measured = true;
         s.check(&o).unwrap();
-        o.stopping = false;
+        o.ramp_from_measured = false;
         assert!(s.check(&o).is_err());
     }
 

@@ -145,7 +145,7 @@ impl afc::Observer for Bank {
             fk_residual_m: Some(fk),
             supply_pa: None,
             chamber_pa: None,
-            stopping: false,
+            ramp_from_measured: false,
         };
         let k = r.tick.index;
         let after_fault = self.fault_at.map(|at| k.checked_sub(at));
