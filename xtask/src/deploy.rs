@@ -48,9 +48,10 @@ WorkingDirectory=/var/lib/afc-rig
 # The scenario to run: change it with `systemctl edit afc-rig` (an ExecStart override).
 ExecStart=/opt/afc-rig/bin/afc-rig run --configs /etc/afc-rig --scenario paper-sine-1ms --log /var/log/afc-rig/run.csv
 # `systemctl stop` sends SIGTERM: the loop makes an operator stop (ramp to the
-# park pose at park_speed, then null and enable off). The ramp over the whole
-# stroke at 0.05 m/s takes 12 s, park_timeout_s adds 20 s: give it 60 s before
-# SIGKILL (after which ExecStopPost still nulls the outputs).
+# park pose, then null and enable off). The ramp over the whole 0.6 m stroke
+# at park_speed 0.05 m/s takes 18 s (a smoothstep ramp peaks at 1.5 x its mean
+# speed), park_timeout_s adds 20 s: give it 60 s before SIGKILL (after which
+# ExecStopPost still nulls the outputs).
 KillSignal=SIGTERM
 TimeoutStopSec=60
 # However the loop ended (stop, fault, crash, kill): every valve null, enable off.

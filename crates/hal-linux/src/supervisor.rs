@@ -10,14 +10,14 @@
 //! | hardware | a read or write of a channel failed | hold |
 //! | NaN | an LVDT or Hall reading is not finite | hold |
 //! | range | a raw LVDT voltage or Hall current is outside its plausible band | hold |
-//! | chamber pressure | a cap- or rod-side pressure is not finite or outside `[chamber_pressure].range_bar` (transducer fault); only on rigs with chamber transducers | hold |
 //! | supply pressure | a valve's P-port pressure is below `[supply_pressure].range_bar` (supply lost) or above it (transducer or relief fault); only on rigs with supply transducers | hold |
+//! | chamber pressure | a cap- or rod-side pressure is not finite or outside `[chamber_pressure].range_bar` (transducer fault); only on rigs with chamber transducers | hold |
 //! | rate of change | a leg length moved more than `max_leg_speed * T + noise` in one period | hold |
 //! | stuck | during a run of bit-identical LVDT readings the evidence "frozen vs live" reaches `ln(1 / stuck_false_alarm_per_sample)` (below), or the run reaches `stuck_rest_identical_samples` (default [`STUCK_IDENTICAL_SAMPLES`]; at rest), or the reading stays inside its noise band for `stuck_window_s` while its valve is commanded harder than `stuck_min_command_v` | hold |
 //! | force | `|F|` from the Hall channel exceeds `force_max_n` | hold |
 //! | FK residual | forward kinematics cannot explain the six lengths to `fk_residual_max` | hold |
 //! | supply residual | without supply transducers (`[supervisor.supply_residual]`): over the last 5 periods a leg's force has fallen short of the nominal model's prediction for the commands written the way a P port at return pressure would make it, at 15 nats of evidence | hold |
-//! | soft end stop | a leg is inside the end-stop zone and still moving into it (hold: lock it before the mechanical stop), or the reference asks for a length inside the zone (ramp; during a stop the park ramp may start in the zone and is not checked) | hold / ramp |
+//! | soft end stop | a leg is inside the end-stop zone and still moving into it (hold: lock it before the mechanical stop), or the reference asks for a length inside the zone (ramp; the approach, the park ramp and a stop's ramp start at the measured pose, possibly in the zone, and are not checked) | hold / ramp |
 //! | following error | `|l - l_d| > following_error_max` on a leg | ramp |
 //! | deadlines | `deadline_misses_max` consecutive periods were missed | ramp |
 //!
