@@ -1641,6 +1641,21 @@ mod tests {
     }
 
     #[test]
+    fn the_documented_latency_table_holds() {
+        // docs/rig.md and the module doc: 1 kHz and 100 Hz rows.
+        let l = tests_support::limits();
+        let speeds = [0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.5, 1.0];
+        for (t, want) in [
+            (T, [25, 25, 25, 25, 6, 3, 1, 1]),
+            (0.01, [25, 25, 1, 1, 1, 1, 1, 1]),
+        ] {
+            let s = Supervisor::new(l.clone(), t);
+            let got: Vec<u32> = speeds.iter().map(|&v| s.stuck_trip_periods(v)).collect();
+            assert_eq!(got, want, "T = {t}");
+        }
+    }
+
+    #[test]
     fn trip_periods_follow_the_formula_over_speed_at_1khz_and_100hz() {
         let l = tests_support::limits();
         for t in [T, 0.01] {

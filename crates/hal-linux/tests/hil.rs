@@ -871,10 +871,22 @@ fn sigterm_makes_an_operator_stop_ramped_to_park() {
         .unwrap();
     // Wait until the scenario runs (the log has scenario rows), then stop
     // the service the way systemd does.
+    // Scenario rows: the `phase` column is 2.
+    let scenario_rows = |text: &str| {
+        let mut rows = text.lines().filter(|l| !l.starts_with('#'));
+        let Some(phase) = rows
+            .next()
+            .and_then(|h| h.split(',').position(|c| c == "phase"))
+        else {
+            return 0;
+        };
+        rows.filter(|r| r.split(',').nth(phase) == Some("2"))
+            .count()
+    };
     let t = Instant::now();
     loop {
         let text = std::fs::read_to_string(&log).unwrap_or_default();
-        if text.lines().filter(|l| l.contains(",2,")).count() > 500 {
+        if scenario_rows(&text) > 500 {
             break;
         }
         assert!(
