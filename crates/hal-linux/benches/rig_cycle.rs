@@ -10,6 +10,20 @@ use hal_linux::supervisor::{Observation, Supervisor, tests_support};
 use hal_traits::{LEGS, LegSensors, ValveCommand, ValveOutputs};
 use std::hint::black_box;
 
+/// Period `k` of a slow heave in which every reading changes (as live ones
+/// do), so no check trips and all of them run.
+fn moving(k: u64) -> Observation {
+    let t = k as f64 * 1e-3;
+    let mut o = Observation::at_rest(1.3 + 0.1 * (3.0 * t).sin());
+    for (i, v) in o.lvdt_v.iter_mut().enumerate() {
+        *v += 1e-4 * ((k * 7 + i as u64 * 3) % 11) as f64;
+    }
+    o.leg_length_m = o.lvdt_v.map(|v| 0.03 * v + 1.3);
+    o.desired_length_m = Some(o.leg_length_m);
+    o.tick.index = k;
+    o
+}
+
 fn supervisor(c: &mut Criterion) {
     let mut limits = tests_support::limits();
     limits.supply_range_pa = Some([70e5, 160e5]);
@@ -18,17 +32,8 @@ fn supervisor(c: &mut Criterion) {
     c.bench_function("supervisor_check", |b| {
         b.iter(|| {
             k += 1;
-            let t = k as f64 * 1e-3;
-            let mut o = Observation::at_rest(1.3 + 0.1 * (3.0 * t).sin());
-            // Every reading changes (as live ones do), so no check trips and
-            // all of them run.
-            for (i, v) in o.lvdt_v.iter_mut().enumerate() {
-                *v += 1e-4 * ((k * 7 + i as u64 * 3) % 11) as f64;
-            }
-            o.leg_length_m = o.lvdt_v.map(|v| 0.03 * v + 1.3);
-            o.desired_length_m = Some(o.leg_length_m);
+            let mut o = moving(k);
             o.supply_pa = Some([100e5 + (k % 5) as f64; LEGS]);
-            o.tick.index = k;
             let ok = s.check(black_box(&o)).is_ok();
             assert!(ok, "the bench's observation tripped the supervisor");
             black_box(ok)
@@ -46,16 +51,9 @@ fn supervisor_with_supply_residual(c: &mut Criterion) {
     c.bench_function("supervisor_check_with_supply_residual", |b| {
         b.iter(|| {
             k += 1;
-            let t = k as f64 * 1e-3;
-            let mut o = Observation::at_rest(1.3 + 0.1 * (3.0 * t).sin());
-            for (i, v) in o.lvdt_v.iter_mut().enumerate() {
-                *v += 1e-4 * ((k * 7 + i as u64 * 3) % 11) as f64;
-            }
-            o.leg_length_m = o.lvdt_v.map(|v| 0.03 * v + 1.3);
+            let mut o = moving(k);
             o.leg_force_n = [400.0; LEGS];
-            o.last_command_v = [1.0 * (3.0 * t).cos(); LEGS];
-            o.desired_length_m = Some(o.leg_length_m);
-            o.tick.index = k;
+            o.last_command_v = [(3e-3 * k as f64).cos(); LEGS];
             black_box(s.check(black_box(&o)).is_ok())
         })
     });

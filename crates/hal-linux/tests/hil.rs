@@ -160,6 +160,24 @@ impl Hil {
         child
     }
 
+    /// Serve `scenario` (plant starting at its first pose, `inject`ed faults)
+    /// and run it through the binary, holding at the end, with the per-cycle
+    /// log at `run.csv` in the work directory.
+    fn run_logged(&self, scenario: &str, inject: &[&str]) -> Output {
+        let server = self.serve_scenario(scenario, true, inject);
+        let log = self.path("run.csv");
+        let out = self.afc_rig(&[
+            "run",
+            "--scenario",
+            scenario,
+            "--hold-at-end",
+            "--log",
+            log.to_str().unwrap(),
+        ]);
+        finish(server);
+        out
+    }
+
     /// Run the binary; `run` gets `--model-error 0.2`, the fraction
     /// `cargo xtask sim` and the in-process comparison use (a rig runs with
     /// none).
@@ -465,18 +483,9 @@ fn the_pressure_force_source_without_chamber_transducers_is_refused() {
 /// paper-sine-1ms through the binary on `h`'s tree and in process on the
 /// same configs: true leg error RMS, mm, (binary, in process).
 fn paper_sine_hil_and_sim_rms_mm(h: Hil) -> (f64, f64) {
-    let server = h.serve(true, &[]);
+    let out = h.run_logged("paper-sine-1ms", &[]);
     let log = h.path("run.csv");
-    let out = h.afc_rig(&[
-        "run",
-        "--scenario",
-        "paper-sine-1ms",
-        "--hold-at-end",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    finish(server);
     assert!(
         out.status.success(),
         "run failed: {stdout}\n{}",
@@ -523,17 +532,8 @@ fn faulted_run(inject: &str) -> (u64, String, Csv, Csv, String) {
 }
 
 fn faulted_run_on(h: Hil, inject: &str) -> (u64, String, Csv, Csv, String) {
-    let server = h.serve(true, &[inject]);
+    let out = h.run_logged("paper-sine-1ms", &[inject]);
     let log = h.path("run.csv");
-    let out = h.afc_rig(&[
-        "run",
-        "--scenario",
-        "paper-sine-1ms",
-        "--hold-at-end",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
-    finish(server);
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     assert_eq!(
         out.status.code(),
@@ -721,17 +721,8 @@ fn without_supply_transducers_the_force_residual_does_not_trip_healthy_runs() {
                 .supply_residual_active(),
             "the residual is not on in this rig.toml"
         );
-        let server = h.serve_scenario(scenario, true, &[]);
+        let out = h.run_logged(scenario, &[]);
         let log = h.path("run.csv");
-        let out = h.afc_rig(&[
-            "run",
-            "--scenario",
-            scenario,
-            "--hold-at-end",
-            "--log",
-            log.to_str().unwrap(),
-        ]);
-        finish(server);
         let stdout = String::from_utf8_lossy(&out.stdout).to_string();
         assert_eq!(
             out.status.code(),
