@@ -27,6 +27,60 @@ pub trait DigitalOutput: Send {
     fn describe(&self) -> String;
 }
 
+/// The rig's two digital safety outputs, as both I/O backends drive them:
+/// the valve enable (interlock) and the optional watchdog heartbeat, toggled
+/// once per period.
+pub struct SafetyLines {
+    enable: Box<dyn DigitalOutput>,
+    heartbeat: Option<Box<dyn DigitalOutput>>,
+    beat: bool,
+}
+
+impl SafetyLines {
+    /// Take the lines; the enable is driven off first (an error if it cannot
+    /// be: nothing may run then).
+    pub fn new(
+        mut enable: Box<dyn DigitalOutput>,
+        heartbeat: Option<Box<dyn DigitalOutput>>,
+    ) -> Result<Self, GpioError> {
+        enable.set(false)?;
+        Ok(SafetyLines {
+            enable,
+            heartbeat,
+            beat: false,
+        })
+    }
+
+    /// The enable line, for messages.
+    pub fn describe(&self) -> String {
+        self.enable.describe()
+    }
+
+    /// Drive the valve enable (`hal_traits::ValveOutputs::set_valve_enable`).
+    pub fn set_enable(&mut self, enabled: bool) -> Result<(), hal_traits::HalError> {
+        self.enable
+            .set(enabled)
+            .map_err(|_| write_error(hal_traits::ChannelKind::Enable))
+    }
+
+    /// Toggle the heartbeat, if there is one (`ValveOutputs::heartbeat`).
+    pub fn heartbeat(&mut self) -> Result<(), hal_traits::HalError> {
+        if let Some(h) = self.heartbeat.as_mut() {
+            self.beat = !self.beat;
+            h.set(self.beat)
+                .map_err(|_| write_error(hal_traits::ChannelKind::Heartbeat))?;
+        }
+        Ok(())
+    }
+}
+
+fn write_error(kind: hal_traits::ChannelKind) -> hal_traits::HalError {
+    hal_traits::HalError::Write {
+        channel: hal_traits::Channel::global(kind),
+        fault: hal_traits::FaultKind::Bus,
+    }
+}
+
 /// A GPIO line could not be opened or driven.
 #[derive(Debug, thiserror::Error)]
 pub enum GpioError {

@@ -35,7 +35,7 @@ use hal_traits::{
 };
 
 use crate::config::{IioConfig, IioDeviceRef, RigConfig};
-use crate::gpio::{DigitalOutput, GpioError, open_line};
+use crate::gpio::{DigitalOutput, GpioError, SafetyLines, open_line};
 
 /// Setting up the IIO backend failed.
 #[derive(Debug, thiserror::Error)]
@@ -416,9 +416,7 @@ pub struct IioRig {
     valves: [IioOutput; LEGS],
     supply: Option<([IioInput; LEGS], crate::config::SupplyPressureConfig)>,
     chamber: Option<ChamberInputs>,
-    enable: Box<dyn DigitalOutput>,
-    heartbeat: Option<Box<dyn DigitalOutput>>,
-    beat: bool,
+    lines: SafetyLines,
 }
 
 /// The chamber transducers: cap side, rod side, their law.
@@ -431,7 +429,7 @@ struct ChamberInputs {
 impl std::fmt::Debug for IioRig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("IioRig")
-            .field("enable", &self.enable.describe())
+            .field("enable", &self.lines.describe())
             .finish_non_exhaustive()
     }
 }
@@ -451,10 +449,10 @@ impl IioRig {
     /// As [`IioRig::open`], with the digital outputs supplied (tests).
     pub fn open_with_lines(
         cfg: &RigConfig,
-        mut enable: Box<dyn DigitalOutput>,
+        enable: Box<dyn DigitalOutput>,
         heartbeat: Option<Box<dyn DigitalOutput>>,
     ) -> Result<IioRig, IioError> {
-        enable.set(false)?;
+        let lines = SafetyLines::new(enable, heartbeat)?;
         let iio: &IioConfig = cfg.iio.as_ref().ok_or(IioError::NoSection)?;
         let dev = |name: &str| -> Result<PathBuf, IioError> {
             let r = iio
@@ -532,16 +530,14 @@ impl IioRig {
             }
             None => None,
         };
-        let mut rig = IioRig {
+        let rig = IioRig {
             lvdt: arr(lvdt),
             hall: arr(hall),
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
             valves,
             supply,
             chamber,
-            enable,
-            heartbeat,
-            beat: false,
+            lines,
         };
         // Valves to null before anything else can happen: every channel,
         // even after one fails; the first failure is reported.
@@ -556,7 +552,6 @@ impl IioRig {
             }
         }
         first?;
-        rig.beat = false;
         Ok(rig)
     }
 }
@@ -627,21 +622,11 @@ impl ValveOutputs for IioRig {
     }
 
     fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        self.enable.set(enabled).map_err(|_| HalError::Write {
-            channel: Channel::global(ChannelKind::Enable),
-            fault: FaultKind::Bus,
-        })
+        self.lines.set_enable(enabled)
     }
 
     fn heartbeat(&mut self) -> Result<(), HalError> {
-        if let Some(h) = self.heartbeat.as_mut() {
-            self.beat = !self.beat;
-            h.set(self.beat).map_err(|_| HalError::Write {
-                channel: Channel::global(ChannelKind::Heartbeat),
-                fault: FaultKind::Bus,
-            })?;
-        }
-        Ok(())
+        self.lines.heartbeat()
     }
 }
 

@@ -17,7 +17,7 @@ use hal_traits::{
 
 use crate::config::{self, RigConfig};
 use crate::drivers::{ad5754, ads8688};
-use crate::gpio::{DigitalOutput, GpioError};
+use crate::gpio::{DigitalOutput, GpioError, SafetyLines};
 
 /// Setting up the SPI backend failed.
 #[derive(Debug, thiserror::Error)]
@@ -98,9 +98,7 @@ pub struct SpiRig<S> {
     chamber: Option<config::PressureTransducer>,
     valve_map: [(usize, ad5754::Channel); LEGS],
     hall_v_per_a: [f64; LEGS],
-    enable: Box<dyn DigitalOutput>,
-    heartbeat: Option<Box<dyn DigitalOutput>>,
-    beat: bool,
+    lines: SafetyLines,
 }
 
 impl<S> std::fmt::Debug for SpiRig<S> {
@@ -132,11 +130,11 @@ where
     pub fn new(
         cfg: &RigConfig,
         mut devices: Vec<(String, S)>,
-        mut enable: Box<dyn DigitalOutput>,
+        enable: Box<dyn DigitalOutput>,
         heartbeat: Option<Box<dyn DigitalOutput>>,
         delay: &mut impl DelayNs,
     ) -> Result<Self, SpiSetupError> {
-        enable.set(false)?;
+        let lines = SafetyLines::new(enable, heartbeat)?;
         let spi = cfg.spi.as_ref().ok_or(SpiSetupError::NoSection)?;
         let mut adc_names: Vec<String> = Vec::new();
         let mut dac_names: Vec<String> = Vec::new();
@@ -254,9 +252,7 @@ where
             chamber: cfg.chamber_pressure.as_ref().map(|c| c.transducer),
             valve_map,
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
-            enable,
-            heartbeat,
-            beat: false,
+            lines,
         })
     }
 
@@ -381,21 +377,11 @@ where
     }
 
     fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        self.enable.set(enabled).map_err(|_| HalError::Write {
-            channel: Channel::global(ChannelKind::Enable),
-            fault: FaultKind::Bus,
-        })
+        self.lines.set_enable(enabled)
     }
 
     fn heartbeat(&mut self) -> Result<(), HalError> {
-        if let Some(h) = self.heartbeat.as_mut() {
-            self.beat = !self.beat;
-            h.set(self.beat).map_err(|_| HalError::Write {
-                channel: Channel::global(ChannelKind::Heartbeat),
-                fault: FaultKind::Bus,
-            })?;
-        }
-        Ok(())
+        self.lines.heartbeat()
     }
 }
 
