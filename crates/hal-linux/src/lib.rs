@@ -6,13 +6,15 @@
 //! - [`drivers`]: `no_std` SPI drivers on embedded-hal 1.0 for a TI ADS8688 ADC
 //!   and an AD5754 +-10 V DAC (the only part that builds without `std`:
 //!   `cargo build -p hal-linux --no-default-features`);
-//! - [`spi_rig`] and [`iio`]: the two backends (direct SPI, Linux IIO sysfs),
-//!   chosen in `configs/rig.toml` ([`config`]); [`gpio`] for the valve enable
-//!   and the watchdog heartbeat;
+//! - [`spi_rig`] and [`iio`]: the two backends (direct SPI, Linux IIO sysfs)
+//!   for the LVDT, Hall and valve channels and the optional supply and
+//!   chamber pressure transducers, chosen in `configs/rig.toml` ([`config`]);
+//!   [`gpio`] for the valve enable and the watchdog heartbeat;
 //! - [`rt`]: SCHED_FIFO, locked memory, CPU affinity and the absolute-deadline
 //!   clock; [`lifecycle`]: the states as types (no valve command outside
 //!   `Active`); [`supervisor`]: the safety checks and latched fault reasons;
-//!   [`runner`]: the supervised loop over `afc`'s controller;
+//!   [`runner`]: the supervised loop over `afc`'s controller, with the
+//!   operator stop on `SIGTERM`;
 //! - [`calibration`] and [`calibrate`]: the paper's Section 7 line fit and the
 //!   procedure, with the atomic writer of `configs/calibration.toml`;
 //! - [`simtree`]: the simulated plant served as a fake IIO tree in lock-step,
