@@ -207,6 +207,14 @@ pub struct RunReport {
     pub max_late_s: f64,
 }
 
+impl RunReport {
+    /// Count a period boundary's missed periods and lateness.
+    fn count_tick(&mut self, t: &Tick) {
+        self.missed_periods += u64::from(t.missed);
+        self.max_late_s = self.max_late_s.max(t.late_s);
+    }
+}
+
 /// The machine after a run: `Inactive` (normal end) or `Fault`.
 #[derive(Debug)]
 pub enum After<R> {
@@ -351,8 +359,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         match inactive.wait_next_period() {
             Ok(t) => {
                 tick = t;
-                report.missed_periods += u64::from(t.missed);
-                report.max_late_s = report.max_late_s.max(t.late_s);
+                report.count_tick(&t);
             }
             Err(e) => {
                 let reason = FaultReason::Hardware(e);
@@ -516,14 +523,12 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
                     }
                 }
                 None => {
-                    let (first, kind, period) = match &stop {
-                        Some(s) => (s.reason, StopKind::Hold, s.period),
-                        None => (reason, StopKind::Hold, report.periods),
-                    };
+                    let (first, period) = first_trip(stop.as_ref(), reason, report.periods);
                     let _ = active.write_valves(&ValveCommand::NULL);
                     let trip_period = report.periods;
                     report.periods += 1;
-                    let ended = end_fault(active, first, kind, period, false, &mut report);
+                    let ended =
+                        end_fault(active, first, StopKind::Hold, period, false, &mut report);
                     warn(trip_period);
                     sink(
                         &fault_record(
@@ -553,8 +558,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             .map(|_| ());
         if let Err(LoopError::Control { .. }) = acted {
             let reason = FaultReason::Software("controller step");
-            let first = stop.as_ref().map_or(reason, |s| s.reason);
-            let period = stop.as_ref().map_or(report.periods, |s| s.period);
+            let (first, period) = first_trip(stop.as_ref(), reason, report.periods);
             return finish_fault(
                 active,
                 first,
@@ -569,8 +573,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         }
         if let Err(LoopError::Hal { error: e, .. }) = acted {
             let reason = FaultReason::Hardware(e);
-            let first = stop.as_ref().map_or(reason, |s| s.reason);
-            let period = stop.as_ref().map_or(report.periods, |s| s.period);
+            let (first, period) = first_trip(stop.as_ref(), reason, report.periods);
             let trip_period = report.periods;
             report.periods += 1;
             // Outputs safe first, then the message and the log row.
@@ -670,13 +673,11 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         match active.wait_next_period() {
             Ok(t) => {
                 tick = t;
-                report.missed_periods += u64::from(t.missed);
-                report.max_late_s = report.max_late_s.max(t.late_s);
+                report.count_tick(&t);
             }
             Err(e) => {
                 let reason = FaultReason::Hardware(e);
-                let first = stop.as_ref().map_or(reason, |s| s.reason);
-                let period = stop.as_ref().map_or(report.periods, |s| s.period);
+                let (first, period) = first_trip(stop.as_ref(), reason, report.periods);
                 return end_fault(active, first, StopKind::Hold, period, false, &mut report);
             }
         }
@@ -741,6 +742,12 @@ fn sense<S: LegSensors, C: Controller + ?Sized>(
             max_m,
         }),
     }
+}
+
+/// The reason and period a fault latches: the first trip's if a
+/// controlled stop was already running, else `reason` at `period`.
+fn first_trip(stop: Option<&Stop>, reason: FaultReason, period: u64) -> (FaultReason, u64) {
+    stop.map_or((reason, period), |s| (s.reason, s.period))
 }
 
 /// A fault where no ramp runs (before activation, or when leaving `Active`

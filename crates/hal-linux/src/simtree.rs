@@ -748,8 +748,8 @@ mod tests {
         assert_eq!(Injection::parse("bogus:1"), None);
     }
 
-    #[test]
-    fn the_iio_backend_reads_the_plant_through_the_tree() {
+    /// A work directory and the shipped rig.toml pointed at a tree in it.
+    fn tree_config() -> (tempfile::TempDir, RigConfig) {
         let d = tempfile::tempdir().unwrap();
         let shipped = std::fs::read_to_string(configs().join("rig.toml")).unwrap();
         let text = hil_rig_toml(
@@ -759,6 +759,12 @@ mod tests {
         )
         .unwrap();
         let cfg = RigConfig::from_str(&text, &d.path().join("rig.toml")).unwrap();
+        (d, cfg)
+    }
+
+    #[test]
+    fn the_iio_backend_reads_the_plant_through_the_tree() {
+        let (_dir, cfg) = tree_config(); // the directory lives to the end of the test
         let sim = SimRig::from_config_dir(configs(), None).unwrap();
         let truth = sim.plant().legs().lengths_m;
         let gains = sim.config().lvdt.gain_m_per_v;
@@ -811,15 +817,7 @@ mod tests {
 
     #[test]
     fn lockstep_round_trip() {
-        let d = tempfile::tempdir().unwrap();
-        let shipped = std::fs::read_to_string(configs().join("rig.toml")).unwrap();
-        let text = hil_rig_toml(
-            &shipped,
-            &d.path().join("tree"),
-            &configs().join("calibration.toml"),
-        )
-        .unwrap();
-        let cfg = RigConfig::from_str(&text, &d.path().join("rig.toml")).unwrap();
+        let (_dir, cfg) = tree_config(); // the directory lives to the end of the test
         let sim = SimRig::from_config_dir(configs(), None).unwrap();
         let mut server = SimServer::new(sim, &cfg).unwrap();
         let sock = cfg.realtime.lockstep_socket.clone().unwrap();
