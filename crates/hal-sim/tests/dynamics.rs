@@ -6,10 +6,10 @@
 mod common;
 
 use common::*;
-use hal_sim::{LegMasses, Plant, state_from_pose};
-use hydraulic_model::LegState;
+use hal_sim::{LegMasses, Plant, PlantState, state_from_pose};
+use hydraulic_model::{ActuatorParams, LegState};
 use nalgebra::{Matrix3, Vector3};
-use stewart_kin::{InertialParams, Pose, RigidBody, Vector6};
+use stewart_kin::{InertialParams, PlatformConfig, Pose, RigidBody, Vector6};
 
 fn off_centre_body() -> InertialParams {
     InertialParams::from_mass_com_inertia(
@@ -105,6 +105,28 @@ fn leg_points(pose: &Pose, lm: &LegMasses) -> Vec<(f64, Vector3<f64>)> {
     pts
 }
 
+/// The same state with the leg parts `lm` and without any (massless legs).
+fn with_and_without_leg_parts(
+    pf: &PlatformConfig,
+    hyd: &[ActuatorParams; 6],
+    lm: &LegMasses,
+    st: PlantState,
+) -> (Plant, Plant) {
+    let plant = |legs: &LegMasses| {
+        Plant::from_state(
+            &pf.geometry,
+            pf.gravity_m_s2,
+            &pf.payload,
+            hyd,
+            legs,
+            1e-4,
+            st,
+        )
+        .unwrap()
+    };
+    (plant(lm), plant(&LegMasses::NONE))
+}
+
 #[test]
 fn leg_parts_energy_matches_point_masses() {
     let pf = platform();
@@ -113,26 +135,7 @@ fn leg_parts_energy_matches_point_masses() {
     let pose = tilted();
     let q_dot = Vector6::from([0.1, -0.05, 0.2, 0.3, -0.2, 0.4]);
     let st = state_from_pose(&pose, &q_dot, some_legs());
-    let with = Plant::from_state(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &hyd,
-        &lm,
-        1e-4,
-        st,
-    )
-    .unwrap();
-    let without = Plant::from_state(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &hyd,
-        &LegMasses::NONE,
-        1e-4,
-        st,
-    )
-    .unwrap();
+    let (with, without) = with_and_without_leg_parts(&pf, &hyd, &lm, st);
     let (ew, eo) = (with.energy(), without.energy());
     // Point masses: velocities by central differences along q_dot.
     let h = 1e-6;
@@ -174,26 +177,7 @@ fn leg_parts_generalized_gravity_and_inertia_follow_their_energy() {
     // finite-difference noise (about 1e-3 N against 500 N).
     let q_dot = Vector6::from([0.6, -0.4, 0.9, 1.2, -0.9, 1.5]);
     let st = state_from_pose(&pose, &q_dot, some_legs());
-    let with = Plant::from_state(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &hyd,
-        &lm,
-        1e-4,
-        st,
-    )
-    .unwrap();
-    let without = Plant::from_state(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &hyd,
-        &LegMasses::NONE,
-        1e-4,
-        st,
-    )
-    .unwrap();
+    let (with, without) = with_and_without_leg_parts(&pf, &hyd, &lm, st);
     // Euler accelerations of the plant with leg parts.
     let to_q_ddot = |p: &Plant| {
         let xi = p.twist_rate();
