@@ -1,8 +1,9 @@
 //! Issue 12's criterion: a 0.45 m heave step commanded through the jerk-limited
 //! shaper (`motion::Shaper`, limits of `configs/shaping.toml`) in closed loop on the
-//! simulated plant with the AFC at the paper's 20 % model error: it reaches the
-//! target with no valve saturation and no overshoot beyond 1 mm, in about the time
-//! the limits allow; the same step raw (the paper's) saturates the valves. The
+//! simulated plant with the AFC: it reaches the target with no valve saturation
+//! and no overshoot beyond 1 mm, in about the time the limits allow, whenever the
+//! controller knows its valves (identified, or fitted online at the paper's 20 %
+//! model error); the same step raw (the paper's) saturates the valves. The
 //! loop is composed here (sense, reference, act, as `control_loop::run` does) since
 //! `run` takes the built-in scenarios only. Figures: docs/motion.md, docs/results.md.
 
@@ -20,16 +21,46 @@ const FROM_Z: f64 = 0.92;
 const TO_Z: f64 = 1.37;
 const AT_S: f64 = 0.5;
 
+/// What the controller knows of its valves.
+#[derive(Clone, Copy, PartialEq)]
+enum Setting {
+    /// `configs/tuned/`: identified valve gains, tuned gains (the users').
+    Users,
+    /// The paper's: the datasheet flow gain, believed 20 % low.
+    Paper,
+    /// The paper's 20 % error with the online flow-gain fit
+    /// (`[actuator.flow_gain_adaptation] enabled`).
+    PaperFitted,
+}
+
+impl Setting {
+    fn name(self) -> &'static str {
+        match self {
+            Setting::Users => "users' setting (identified valves, tuned)",
+            Setting::Paper => "paper's setting (20 % model error)",
+            Setting::PaperFitted => "paper's setting with the flow-gain fit",
+        }
+    }
+}
+
 /// One closed-loop run of the step; `shaped` passes the target through the shaper.
 /// Returns the measured heave (FK of the calibrated legs) per period and whether
 /// any leg's command saturated.
-fn run(shaped: bool, users: bool) -> (Vec<f64>, bool, f64) {
+fn run(shaped: bool, setting: Setting) -> (Vec<f64>, bool, f64) {
     let mut setup = Setup::load(configs()).unwrap();
-    if users {
-        setup.settings =
-            afc::ControllerSettings::load(configs().join("tuned/controller.toml")).unwrap();
-        setup.calibration =
-            afc::Calibration::load(configs().join("tuned/calibration.toml")).unwrap();
+    match setting {
+        Setting::Users => {
+            setup.settings =
+                afc::ControllerSettings::load(configs().join("tuned/controller.toml")).unwrap();
+            setup.calibration =
+                afc::Calibration::load(configs().join("tuned/calibration.toml")).unwrap();
+        }
+        Setting::Paper => {}
+        Setting::PaperFitted => {
+            let fit = setup.settings.actuator.flow_gain.as_mut();
+            fit.expect("controller.toml has [actuator.flow_gain_adaptation]")
+                .enabled = true;
+        }
     }
     let mut scenario = Scenario::load(configs().join("scenarios/paper-step-1ms.toml")).unwrap();
     scenario.duration_s = 2.5;
@@ -100,17 +131,13 @@ fn step_figures(z: &[f64], dt: f64) -> (f64, f64, f64) {
 }
 
 /// Runs shaped and raw in one setting; prints and returns the figures.
-fn figures(users: bool) -> [(f64, f64, f64, bool); 2] {
+fn figures(setting: Setting) -> [(f64, f64, f64, bool); 2] {
     let dt = 1e-3;
-    let (zs, sat_s, leg_rate) = run(true, users);
-    let (zr, sat_r, _) = run(false, users);
+    let (zs, sat_s, leg_rate) = run(true, setting);
+    let (zr, sat_r, _) = run(false, setting);
     let (rise_s, settle_s, over_s) = step_figures(&zs, dt);
     let (rise_r, settle_r, over_r) = step_figures(&zr, dt);
-    let name = if users {
-        "users' setting (identified valves, tuned)"
-    } else {
-        "paper's setting (20 % model error)"
-    };
+    let name = setting.name();
     println!(
         "0.45 m heave step, AFC, {name}, 1 ms: shaped rise {rise_s:.3} s, settle (1 mm) {settle_s:.3} s, \
          overshoot {:.3} mm, saturated {sat_s}, peak leg rate {leg_rate:.3} m/s; \
@@ -129,13 +156,12 @@ fn limits_allow_s() -> f64 {
     rest_to_rest_time_s(TO_Z - FROM_Z, &cfg.pose[2])
 }
 
-/// The criterion, in the setting a user runs (`configs/tuned/`: identified valve
-/// gains, tuned gains): no saturation, overshoot <= 1 mm, settled into +-1 mm in
-/// the time the limits allow (the reference's own 0.725 s; +-1 mm is reached a
-/// little before the reference ends). The raw step saturates.
-#[test]
-fn shaped_heave_step_meets_the_criterion_in_the_users_setting() {
-    let [(rise, settle, over, sat), (_, _, _, sat_raw)] = figures(true);
+/// The criterion: no saturation, overshoot <= 1 mm, settled into +-1 mm in the
+/// time the limits allow (the reference's own 0.725 s; +-1 mm is reached a
+/// little before the reference ends), rise that of the reference. The raw step
+/// saturates.
+fn assert_criterion(setting: Setting) {
+    let [(rise, settle, over, sat), (_, _, _, sat_raw)] = figures(setting);
     let t_lim = limits_allow_s();
     assert!(!sat, "the shaped step saturated a valve");
     assert!(over <= 1e-3, "shaped overshoot {over} m");
@@ -154,13 +180,28 @@ fn shaped_heave_step_meets_the_criterion_in_the_users_setting() {
     assert!(sat_raw, "the raw step should saturate");
 }
 
-/// In the paper's setting (the controller believes the flow gain 20 % low) the
-/// AFC leads the shaped reference by ~5 mm at cruise and overshoots ~1.9 mm at the
-/// end: no saturation, but the 1 mm criterion is not met (docs/motion.md). The
-/// bound below is the measured value with margin, so that it cannot grow unseen.
+/// In the setting a user runs on a rig (`configs/tuned/`: identified valve
+/// gains, tuned gains).
 #[test]
-fn shaped_heave_step_in_the_papers_setting_does_not_saturate() {
-    let [(_, settle, over, sat), (_, _, _, sat_raw)] = figures(false);
+fn shaped_heave_step_meets_the_criterion_in_the_users_setting() {
+    assert_criterion(Setting::Users);
+}
+
+/// At the paper's 20 % model error, with the controller's online flow-gain fit:
+/// the fit removes the feed-forward's lead before the end of the cruise.
+#[test]
+fn shaped_heave_step_meets_the_criterion_with_the_flow_gain_fit() {
+    assert_criterion(Setting::PaperFitted);
+}
+
+/// With the datasheet valve alone (believed 20 % low, nothing identified or
+/// fitted) the AFC leads the shaped reference by ~5 mm at cruise and overshoots
+/// ~1.9 mm at the end: no saturation, but the 1 mm criterion is not met
+/// (docs/motion.md). The bound is the measured value with margin, so that it
+/// cannot grow unseen.
+#[test]
+fn shaped_heave_step_on_the_datasheet_alone_does_not_saturate() {
+    let [(_, settle, over, sat), (_, _, _, sat_raw)] = figures(Setting::Paper);
     assert!(!sat, "the shaped step saturated a valve");
     assert!(over <= 2.5e-3, "shaped overshoot {over} m");
     assert!(settle <= limits_allow_s() + 0.1, "settled at {settle} s");
