@@ -170,8 +170,10 @@ impl ReferenceLengths for PromptReference {
 /// Why the moves stopped: a supervisor trip (or a failed channel), or
 /// something else (the reference, the fit). The one reason the report gives.
 #[derive(Debug)]
-enum Abort {
+pub(crate) enum Abort {
+    /// A supervisor trip or a failed channel.
     Trip(FaultReason),
+    /// Anything else, with its message.
     Other(String),
 }
 
@@ -191,17 +193,45 @@ impl From<String> for Abort {
 /// volts and known lengths at each position.
 type Sweep = ([Vec<f64>; LEGS], [Vec<f64>; LEGS]);
 
-struct Mover<'a, R: Rig> {
-    active: Active<R>,
+/// The calibration's position mover: a P law per leg on a ramped set point,
+/// under the supervisor (also used by `afc-rig identify` to reach its rest
+/// position).
+pub(crate) struct Mover<'a, R: Rig> {
+    pub(crate) active: Active<R>,
     nominal: &'a afc::NominalActuator,
-    velocity: [f64; LEGS],
-    settings: LoopSettings,
-    sup: &'a mut Supervisor,
+    pub(crate) velocity: [f64; LEGS],
+    pub(crate) settings: LoopSettings,
+    pub(crate) sup: &'a mut Supervisor,
     /// The period's reading (its tick: missed periods and lateness for the
     /// supervisor).
-    reading: Reading,
-    setpoint: [f64; LEGS],
-    period_s: f64,
+    pub(crate) reading: Reading,
+    pub(crate) setpoint: [f64; LEGS],
+    pub(crate) period_s: f64,
+}
+
+impl<'a, R: Rig> Mover<'a, R> {
+    /// A mover at rest on the legs of `reading` (its tick reset).
+    pub(crate) fn new(
+        active: Active<R>,
+        nominal: &'a afc::NominalActuator,
+        settings: LoopSettings,
+        sup: &'a mut Supervisor,
+        mut reading: Reading,
+        period_s: f64,
+    ) -> Self {
+        let setpoint = reading.leg_length_m;
+        reading.tick = hal_traits::Tick::default();
+        Mover {
+            active,
+            nominal,
+            velocity: [0.0; LEGS],
+            settings,
+            sup,
+            reading,
+            setpoint,
+            period_s,
+        }
+    }
 }
 
 impl<R: Rig> Mover<'_, R> {
@@ -249,7 +279,12 @@ impl<R: Rig> Mover<'_, R> {
 
     /// Ramp the set point to `target` at `speed` (accelerating and braking
     /// at [`ACCEL_M_PER_S2`]: no velocity step), then hold `settle_s`.
-    fn move_to(&mut self, target: f64, speed: f64, settle_s: f64) -> Result<(), FaultReason> {
+    pub(crate) fn move_to(
+        &mut self,
+        target: f64,
+        speed: f64,
+        settle_s: f64,
+    ) -> Result<(), FaultReason> {
         let dt = self.period_s;
         loop {
             let mut done = true;
@@ -368,7 +403,7 @@ fn sweep<R: Rig>(
 /// `Configured -> Calibrating -> Inactive` (the previous calibration checked
 /// against the live legs, 0.2 s of readings) `-> Active`; returns the last
 /// reading.
-fn activate<R: Rig>(
+pub(crate) fn activate<R: Rig>(
     cfg: &RigConfig,
     rig: R,
     cal0: &Calibration,
@@ -411,19 +446,8 @@ pub fn calibrate_on<R: Rig>(
     let mut sup = Supervisor::new(cfg.supervisor.clone(), period_s);
     crate::needs::check(rig.capabilities(), cfg, None).map_err(|e| e.to_string())?;
     let settings = sensing_settings(cal0);
-    let (active, mut r) = activate(cfg, rig, cal0, &settings)?;
-    let legs = r.leg_length_m;
-    r.tick = hal_traits::Tick::default();
-    let mut m = Mover {
-        active,
-        nominal,
-        velocity: [0.0; LEGS],
-        settings,
-        sup: &mut sup,
-        reading: r,
-        setpoint: legs,
-        period_s,
-    };
+    let (active, r) = activate(cfg, rig, cal0, &settings)?;
+    let mut m = Mover::new(active, nominal, settings, &mut sup, r, period_s);
     let mut calibrator = Calibrator::new(c.tolerance_rms_m, c.max_repeats);
     let result = sweep(&mut m, cfg, &mut calibrator, reference, log);
     let active = m.active;

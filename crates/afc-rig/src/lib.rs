@@ -38,6 +38,7 @@ pub mod calibrate;
 pub mod calibration;
 pub mod cycle_log;
 pub mod host;
+pub mod identify;
 pub mod needs;
 pub mod runner;
 pub mod simtree;

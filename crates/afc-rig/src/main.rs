@@ -115,6 +115,15 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Identify every leg's valve flow gain (both directions), null offset
+    /// and deadband from short voltage steps at mid-stroke, under the
+    /// supervisor, and write them into the calibration file's `[valve]`
+    /// section (needs calibrated LVDTs: run `calibrate` first).
+    Identify {
+        /// Where to write (default: the file rig.toml names).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Null every valve and switch the valve enable off, then exit (what the
     /// systemd unit runs after the service stops, however it stopped).
     Safe,
@@ -257,6 +266,11 @@ fn real_main() -> Result<ExitCode> {
         }
         Some(Cmd::Calibrate { out }) => {
             let rep = app::calibrate::run(&opts, out.as_deref())?;
+            println!("{rep}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Cmd::Identify { out }) => {
+            let rep = app::identify::run(&opts, out.as_deref())?;
             println!("{rep}");
             Ok(ExitCode::SUCCESS)
         }

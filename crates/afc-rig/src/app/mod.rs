@@ -8,6 +8,7 @@ pub mod check;
 pub mod common;
 pub mod dry_run;
 pub mod hw;
+pub mod identify;
 pub mod run;
 pub mod safe;
 pub mod serve_sim;
