@@ -211,26 +211,8 @@ fn a6(v: &Vector6) -> [f64; 6] {
 }
 
 pub(crate) fn row(tick: &Tick, e: &Estimate, r: &ReferenceSample, o: &ControlOutput) -> Row {
-    let mut theta = [0.0; 10];
-    theta.copy_from_slice(o.theta_hat.as_slice());
-    Row {
-        t_s: tick.t_s,
-        reference: a6(&r.q),
-        estimate: a6(&e.q),
-        leg_ref_m: a6(&r.leg_length_m),
-        leg_meas_m: a6(&e.leg_length_m),
-        force_n: a6(&e.leg_force_n),
-        force_desired_n: a6(&o.force_desired_n),
-        valve_v: *o.command.volts(),
-        valve_requested_v: o.requested_v,
-        u_a_v: o.u_a_v,
-        u_f_v: o.u_f_v,
-        fuzzy: o.fuzzy_magnitude,
-        flow_gain_scale: o.flow_gain_scale,
-        theta,
-        // Filled from the plant after the run.
-        ext: Truth::default(),
-    }
+    // The truth is filled from the plant after the run.
+    Row::from_period(tick.t_s, r, e, o, Truth::default())
 }
 
 /// Logs into a buffer reserved before the run: no allocation in the loop.

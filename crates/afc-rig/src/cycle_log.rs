@@ -25,47 +25,25 @@ pub struct CycleLog {
     dropped: u64,
 }
 
-fn a6(v: &stewart_kin::Vector6) -> [f64; 6] {
-    [v[0], v[1], v[2], v[3], v[4], v[5]]
-}
-
 /// One period in the run-log schema (on the writer thread: it allocates).
 pub fn rig_record(r: &CycleRecord) -> Record<RigChannels> {
-    let e = &r.reading.estimate;
-    let o = &r.output;
-    let mut theta = [0.0; 10];
-    theta.copy_from_slice(o.theta_hat.as_slice());
     let tick = &r.reading.tick;
     let supply = r.reading.supply_pa;
-    Record {
-        t_s: r.t_scenario_s,
-        reference: a6(&r.reference.q),
-        estimate: a6(&e.q),
-        leg_ref_m: a6(&r.reference.leg_length_m),
-        leg_meas_m: a6(&e.leg_length_m),
-        force_n: a6(&e.leg_force_n),
-        force_desired_n: a6(&o.force_desired_n),
-        valve_v: *o.command.volts(),
-        valve_requested_v: o.requested_v,
-        u_a_v: o.u_a_v,
-        u_f_v: o.u_f_v,
-        fuzzy: o.fuzzy_magnitude,
-        flow_gain_scale: o.flow_gain_scale,
-        theta,
-        ext: RigChannels {
-            lvdt_v: r.reading.lvdt_v,
-            hall_a: r.reading.hall_a,
-            supply_bar: core::array::from_fn(|i| supply.map(|p| p[i] * 1e-5)),
-            tick: tick.index,
-            t_loop_s: tick.t_s,
-            state: r.state.to_string(),
-            phase: r.phase.code(),
-            late_us: tick.late_s * 1e6,
-            missed: u64::from(tick.missed),
-            fk_residual_mm: r.reading.fk_residual_m.unwrap_or(f64::NAN) * 1e3,
-            trip: r.trip.map(|t| t.to_string()),
-        },
-    }
+    let ext = RigChannels {
+        lvdt_v: r.reading.lvdt_v,
+        hall_a: r.reading.hall_a,
+        supply_bar: core::array::from_fn(|i| supply.map(|p| p[i] * 1e-5)),
+        tick: tick.index,
+        t_loop_s: tick.t_s,
+        state: r.state.to_string(),
+        phase: r.phase.code(),
+        late_us: tick.late_s * 1e6,
+        missed: u64::from(tick.missed),
+        fk_residual_mm: r.reading.fk_residual_m.unwrap_or(f64::NAN) * 1e3,
+        trip: r.trip.map(|t| t.to_string()),
+    };
+    let e = &r.reading.estimate;
+    Record::from_period(r.t_scenario_s, &r.reference, e, &r.output, ext)
 }
 
 /// The writer thread's files.

@@ -46,6 +46,38 @@ pub struct Record<X> {
     pub ext: X,
 }
 
+impl<X> Record<X> {
+    /// The common record of one period, as both the simulation and the rig
+    /// log it: `t_s`, the reference sample, the controller's estimate and
+    /// output; `ext` is the side's own part.
+    pub fn from_period(
+        t_s: f64,
+        r: &afc::ReferenceSample,
+        e: &afc::Estimate,
+        o: &afc::ControlOutput,
+        ext: X,
+    ) -> Self {
+        let a6 = |v: &stewart_kin::Vector6| -> [f64; 6] { core::array::from_fn(|i| v[i]) };
+        Record {
+            t_s,
+            reference: a6(&r.q),
+            estimate: a6(&e.q),
+            leg_ref_m: a6(&r.leg_length_m),
+            leg_meas_m: a6(&e.leg_length_m),
+            force_n: a6(&e.leg_force_n),
+            force_desired_n: a6(&o.force_desired_n),
+            valve_v: *o.command.volts(),
+            valve_requested_v: o.requested_v,
+            u_a_v: o.u_a_v,
+            u_f_v: o.u_f_v,
+            fuzzy: o.fuzzy_magnitude,
+            flow_gain_scale: o.flow_gain_scale,
+            theta: core::array::from_fn(|i| o.theta_hat[i]),
+            ext,
+        }
+    }
+}
+
 /// What a simulation knows and a rig cannot: the plant's truth.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Truth {
