@@ -431,6 +431,31 @@ pub(crate) fn activate<R: Rig>(
     Ok((active, r))
 }
 
+/// The end of a procedure that moved the platform (`aborted`: "calibration
+/// aborted", "identification aborted"): `Active -> Inactive` when it
+/// succeeded; otherwise the platform stopped, a trip's own reason latched and
+/// reported, anything else a software fault (`aborted`) with its message.
+pub(crate) fn end_procedure<R: Rig, T>(
+    active: Active<R>,
+    result: Result<T, Abort>,
+    aborted: &'static str,
+) -> Result<T, String> {
+    match result {
+        Ok(t) => {
+            active.deactivate().map_err(|f| f.reason().to_string())?;
+            Ok(t)
+        }
+        Err(Abort::Trip(r)) => {
+            let f = active.trip(r);
+            Err(format!("{aborted}, platform stopped: {}", f.reason()))
+        }
+        Err(Abort::Other(e)) => {
+            let _ = active.trip(FaultReason::Software(aborted));
+            Err(format!("{aborted}, platform stopped: {e}"))
+        }
+    }
+}
+
 /// Run the calibration on `rig` with the previous calibration `cal0`; return
 /// the new record (not yet written).
 pub fn calibrate_on<R: Rig>(
@@ -450,25 +475,7 @@ pub fn calibrate_on<R: Rig>(
     let mut m = Mover::new(active, nominal, settings, &mut sup, r, period_s);
     let mut calibrator = Calibrator::new(c.tolerance_rms_m, c.max_repeats);
     let result = sweep(&mut m, cfg, &mut calibrator, reference, log);
-    let active = m.active;
-    match result {
-        Ok(()) => {
-            active.deactivate().map_err(|f| f.reason().to_string())?;
-        }
-        // The trip's own reason is latched and reported; anything else
-        // stops the platform as a software fault with its message.
-        Err(Abort::Trip(r)) => {
-            let f = active.trip(r);
-            return Err(format!(
-                "calibration aborted, platform stopped: {}",
-                f.reason()
-            ));
-        }
-        Err(Abort::Other(e)) => {
-            let _ = active.trip(FaultReason::Software("calibration aborted"));
-            return Err(format!("calibration aborted, platform stopped: {e}"));
-        }
-    }
+    end_procedure(m.active, result, "calibration aborted")?;
     let fits = calibrator.fits().ok_or("no fits")?;
     Ok(CalibrationRecord {
         created_utc: rfc3339_utc(SystemTime::now()),

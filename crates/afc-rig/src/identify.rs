@@ -26,7 +26,7 @@ use hal_traits::{
 };
 
 use crate::app::common::sensing_settings;
-use crate::calibrate::{Abort, Mover, activate};
+use crate::calibrate::{Abort, Mover, activate, end_procedure};
 use crate::calibration::{CalibrationRecord, rfc3339_utc};
 use crate::supervisor::{Demand, FaultReason, Supervisor};
 use hal_traits::Rig;
@@ -131,24 +131,7 @@ pub fn identify_on<R: Rig>(
     let (active, r) = activate(cfg, rig, cal, &sensing)?;
     let mut m = Mover::new(active, datasheet, sensing, &mut sup, r, period_s);
     let result = steps(&mut m, cfg, cal, datasheet, settings, log);
-    let active = m.active;
-    let id = match result {
-        Ok(id) => {
-            active.deactivate().map_err(|f| f.reason().to_string())?;
-            id
-        }
-        Err(Abort::Trip(r)) => {
-            let f = active.trip(r);
-            return Err(format!(
-                "identification aborted, platform stopped: {}",
-                f.reason()
-            ));
-        }
-        Err(Abort::Other(e)) => {
-            let _ = active.trip(FaultReason::Software("identification aborted"));
-            return Err(format!("identification aborted, platform stopped: {e}"));
-        }
-    };
+    let id = end_procedure(m.active, result, "identification aborted")?;
     let rec = CalibrationRecord {
         created_utc: rfc3339_utc(SystemTime::now()),
         source: "afc-rig identify".into(),

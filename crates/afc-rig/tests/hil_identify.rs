@@ -9,10 +9,9 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Output};
 
-use common::{BIN, configs, workdir};
+use common::{BIN, configs, serve_injecting, workdir};
 
 /// The plant's valves against the datasheet's (the rig believes 1 / 1.25).
 const PLANT_OVER_DATASHEET: f64 = 1.25;
@@ -66,36 +65,6 @@ fn calibrated(dir: &Path, plant: &Path) {
     std::fs::write(&path, toml::to_string(&cal).unwrap()).unwrap();
 }
 
-/// Serve the plant of `plant` for `dir`'s rig.toml, with `--inject` arguments.
-fn serve(dir: &Path, plant: &Path, inject: &[&str]) -> Child {
-    let mut cmd = Command::new(BIN);
-    cmd.arg("serve-sim")
-        .arg("--configs")
-        .arg(plant)
-        .arg("--rig")
-        .arg(dir.join("rig.toml"))
-        .arg("--tree")
-        .arg(dir.join("tree"))
-        .args(["--max-s", "120"]);
-    for i in inject {
-        cmd.args(["--inject", i]);
-    }
-    let child = cmd
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let t = Instant::now();
-    while !(dir.join("tree/sys/lockstep.sock").exists() && dir.join("tree/rig.toml").exists()) {
-        assert!(
-            t.elapsed() < Duration::from_secs(30),
-            "serve-sim did not come up"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child
-}
-
 fn identify(dir: &Path, out: &Path) -> Output {
     Command::new(BIN)
         .arg("identify")
@@ -113,7 +82,7 @@ fn run_against(inject: &[&str]) -> (tempfile::TempDir, Output, [f64; 6]) {
     let dir = workdir();
     let (plant, scale) = plant_configs(dir.path());
     calibrated(dir.path(), &plant);
-    let mut server = serve(dir.path(), &plant, inject);
+    let mut server = serve_injecting(dir.path(), &plant, inject);
     let out = identify(dir.path(), &dir.path().join("identified.toml"));
     let _ = server.kill();
     let _ = server.wait();

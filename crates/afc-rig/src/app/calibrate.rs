@@ -8,7 +8,7 @@ use hal_traits::LEGS;
 use stewart_kin::PlatformConfig;
 
 use super::common::RunOptions;
-use super::hw::{HwRig, open_clock, open_io};
+use super::hw::open_procedure_rig;
 use crate::calibrate::{IioReference, PromptReference, ReferenceLengths, calibrate_on};
 use crate::calibration::write_atomic;
 use hal_linux::config::{ReferenceKind, RigConfig};
@@ -38,13 +38,7 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         }
         ReferenceKind::Prompt => Box::new(PromptReference::default()),
     };
-    let io = open_io(&cfg)?;
-    let clock = open_clock(&cfg)?;
-    let rt = hal_linux::rt::apply(&cfg.realtime)?;
-    for r in &rt.refused {
-        eprintln!("afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}");
-    }
-    let rig = HwRig::new(io, clock);
+    let rig = open_procedure_rig(&cfg)?;
     let rec = calibrate_on(&cfg, rig, &cal0, &nominal, reference.as_mut(), &mut |s| {
         eprintln!("afc-rig calibrate: {s}")
     });

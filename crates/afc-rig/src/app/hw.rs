@@ -119,3 +119,15 @@ pub fn open_clock(cfg: &RigConfig) -> anyhow::Result<Box<dyn TimeBase + Send>> {
         None => Box::new(RtClock::new(cfg.realtime.period_s)),
     })
 }
+
+/// The rig a procedure moves (`calibrate`, `identify`): I/O and clock opened,
+/// the real-time settings applied (what was refused is warned about).
+pub fn open_procedure_rig(cfg: &RigConfig) -> anyhow::Result<HwRig> {
+    let io = open_io(cfg)?;
+    let clock = open_clock(cfg)?;
+    let rt = hal_linux::rt::apply(&cfg.realtime)?;
+    for r in &rt.refused {
+        eprintln!("afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}");
+    }
+    Ok(HwRig::new(io, clock))
+}

@@ -10,7 +10,7 @@ use hal_traits::LEGS;
 use stewart_kin::PlatformConfig;
 
 use super::common::{NOMINAL_SOURCE, RunOptions, load_calibration};
-use super::hw::{HwRig, open_clock, open_io};
+use super::hw::open_procedure_rig;
 use crate::calibration::write_atomic;
 use crate::identify::identify_on;
 use hal_linux::config::RigConfig;
@@ -35,13 +35,7 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
             cfg.calibration.file.display()
         );
     }
-    let io = open_io(&cfg)?;
-    let clock = open_clock(&cfg)?;
-    let rt = hal_linux::rt::apply(&cfg.realtime)?;
-    for r in &rt.refused {
-        eprintln!("afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}");
-    }
-    let rig = HwRig::new(io, clock);
+    let rig = open_procedure_rig(&cfg)?;
     let settings = afc::ValveIdSettings::default();
     let res = identify_on(&cfg, rig, &cal, &datasheet, &settings, &mut |s| {
         eprintln!("afc-rig identify: {s}")

@@ -44,15 +44,24 @@ pub fn workdir() -> tempfile::TempDir {
 /// Serve the plant for `dir`'s rig.toml with the configs of `configs`;
 /// returns once the tree and its socket are up.
 pub fn serve(dir: &Path, configs: &Path) -> Child {
-    let child = Command::new(BIN)
-        .arg("serve-sim")
+    serve_injecting(dir, configs, &[])
+}
+
+/// [`serve`] with `--inject KIND:LEG@T_S` faults.
+pub fn serve_injecting(dir: &Path, configs: &Path, inject: &[&str]) -> Child {
+    let mut cmd = Command::new(BIN);
+    cmd.arg("serve-sim")
         .arg("--configs")
         .arg(configs)
         .arg("--rig")
         .arg(dir.join("rig.toml"))
         .arg("--tree")
         .arg(dir.join("tree"))
-        .args(["--max-s", "120"])
+        .args(["--max-s", "120"]);
+    for i in inject {
+        cmd.args(["--inject", i]);
+    }
+    let child = cmd
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
