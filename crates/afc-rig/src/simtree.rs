@@ -4,10 +4,12 @@
 //! The tree mimics the kernel's: `iio:deviceN/` directories with `name`,
 //! `label`, `in_voltageN_raw` + shared `in_voltage_scale` / `in_voltage_offset`
 //! (an ADS8688 on +-10.24 V: 0.3125 mV per code, offset -32768) and
-//! `out_voltageN_raw` + `_scale` / `_offset` (a 16-bit +-10 V DAC), plus two
-//! files for the valve-enable and heartbeat lines. The rig binary runs against
-//! it unmodified; only its `rig.toml` differs (see [`hil_rig_toml`]): the
-//! sysfs root, the GPIO lines as files, and `realtime.lockstep_socket`.
+//! `out_voltageN_raw` + `_scale` / `_offset` (a 16-bit +-10 V DAC), plus
+//! files for the valve-enable and heartbeat lines and, when `rig.toml` has
+//! `gpio.arm`, the arm input (`gpio/arm`, created `0`: open; writing `1`
+//! closes it). The rig binary runs against it unmodified; only its
+//! `rig.toml` differs (see [`hil_rig_toml`]): the sysfs root, the GPIO lines
+//! as files, and `realtime.lockstep_socket`.
 //!
 //! Lock-step protocol on a Unix stream socket: at each period boundary the
 //! loop's [`LockstepClock`] sends one byte; the server reads the valve and
@@ -167,6 +169,11 @@ pub fn hil_rig_toml(shipped: &str, tree: &Path, calibration: &Path) -> Result<St
     };
     gpio.insert("valve_enable".into(), file(tree.join("gpio/valve_enable")));
     gpio.insert("heartbeat".into(), file(tree.join("gpio/heartbeat")));
+    // The rig's arm input, if it has one: a file the test or the operator
+    // writes ("1" armed), created open.
+    if gpio.contains_key("arm") {
+        gpio.insert("arm".into(), file(tree.join("gpio/arm")));
+    }
     let rt = t
         .get_mut("realtime")
         .and_then(|v| v.as_table_mut())
@@ -377,8 +384,8 @@ fn open_channels(
     })
 }
 
-/// The GPIO line files (valve enable, heartbeat) written low; returns the
-/// enable's path.
+/// The GPIO line files (valve enable, heartbeat, the arm input if any)
+/// written low (the arm open: disarmed); returns the enable's path.
 fn write_gpio_lines(cfg: &RigConfig) -> Result<PathBuf, ServeError> {
     let gpio_file = |l: &GpioLine| -> Result<PathBuf, ServeError> {
         match l {
@@ -391,6 +398,13 @@ fn write_gpio_lines(cfg: &RigConfig) -> Result<PathBuf, ServeError> {
     let enable_path = gpio_file(&cfg.gpio.valve_enable)?;
     for p in std::iter::once(enable_path.clone())
         .chain(cfg.gpio.heartbeat.as_ref().map(gpio_file).transpose()?)
+        .chain(
+            cfg.gpio
+                .arm
+                .as_ref()
+                .map(|a| gpio_file(&a.line))
+                .transpose()?,
+        )
     {
         if let Some(dir) = p.parent() {
             std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
@@ -802,6 +816,18 @@ mod tests {
         .unwrap();
         let cfg = RigConfig::from_str(&text, &d.path().join("rig.toml")).unwrap();
         (d, cfg)
+    }
+
+    /// The shipped rig's arm input becomes a file of the tree, created open.
+    #[test]
+    fn the_arm_input_is_a_file_of_the_tree_created_open() {
+        let (dir, cfg) = tree_config();
+        let arm = cfg.gpio.arm.as_ref().expect("the shipped rig has gpio.arm");
+        let path = dir.path().join("tree/gpio/arm");
+        assert_eq!(arm.line, GpioLine::File { file: path.clone() });
+        let sim = SimRig::from_config_dir(configs(), None).unwrap();
+        let _server = SimServer::new(sim, &cfg).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "0\n");
     }
 
     #[test]

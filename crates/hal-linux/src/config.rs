@@ -249,7 +249,7 @@ pub struct SpiConfig {
     pub devices: BTreeMap<String, SpiDevice>,
 }
 
-/// A digital output line.
+/// A digital line (an output, or the arm input).
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(untagged, deny_unknown_fields)]
 pub enum GpioLine {
@@ -259,26 +259,56 @@ pub enum GpioLine {
         chip: PathBuf,
         /// The line offset on the chip.
         line: u32,
-        /// The line is active low (enable = physical low).
+        /// The line is active low (enable on, or armed, = physical low).
         #[serde(default)]
         active_low: bool,
     },
-    /// A file written with `0` / `1` (the simulated rig, or a test).
+    /// A file of `0` / `1` (the simulated rig, or a test): an output writes
+    /// it, the arm input reads it (`1` = armed).
     File {
         /// The file.
         file: PathBuf,
     },
 }
 
-/// `[gpio]`.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+/// `[gpio]` as written.
+#[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct GpioToml {
+    valve_enable: GpioLine,
+    #[serde(default)]
+    heartbeat: Option<GpioLine>,
+    #[serde(default)]
+    arm: Option<GpioLine>,
+    arm_debounce_periods: Option<Int<1, 10_000>>,
+}
+
+/// The default of `gpio.arm_debounce_periods`: 20 periods (20 ms at the
+/// shipped 1 kHz), longer than a key switch's or relay contact's bounce
+/// (a few ms), short against an operator's hand.
+pub const ARM_DEBOUNCE_PERIODS: u32 = 20;
+
+/// The local arm input (`gpio.arm`): a key switch or the hydraulics-ready
+/// contact, active (closed) = armed. The host's engage is refused unless it
+/// is active; opening it while engaged is an operator stop.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ArmLine {
+    /// The input line (a file of `0` / `1` in the simulated tree).
+    pub line: GpioLine,
+    /// Consecutive periods a new reading must agree before it counts
+    /// (`gpio.arm_debounce_periods`).
+    pub debounce_periods: u32,
+}
+
+/// `[gpio]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GpioConfig {
     /// The valve-enable / interlock output (on = valves may move).
     pub valve_enable: GpioLine,
     /// The external watchdog's heartbeat input, toggled once per period.
-    #[serde(default)]
     pub heartbeat: Option<GpioLine>,
+    /// The local arm input, if the rig has one wired (`gpio.arm`).
+    pub arm: Option<ArmLine>,
 }
 
 /// `[realtime]`.
@@ -501,7 +531,7 @@ struct RigToml {
     #[serde(default)]
     spi: Option<SpiConfig>,
     legs: Vec<LegChannels>,
-    gpio: GpioConfig,
+    gpio: GpioToml,
     realtime: RealtimeConfig,
     supervisor: SupervisorToml,
     calibration: CalibrationToml,
@@ -640,6 +670,10 @@ impl RigConfig {
         let gpio = GpioConfig {
             valve_enable: fix(&raw.gpio.valve_enable),
             heartbeat: raw.gpio.heartbeat.as_ref().map(fix),
+            arm: check_arm(&ck, &raw.gpio)?.map(|a| ArmLine {
+                line: fix(&a.line),
+                ..a
+            }),
         };
         let mut rt = raw.realtime.clone();
         rt.lockstep_socket = rt.lockstep_socket.as_deref().map(resolve);
@@ -746,6 +780,47 @@ fn check_legs(ck: &Checker<'_>, raw: &RigToml) -> Result<[LegChannels; LEGS], Co
         .map_err(|_| ck.invalid_key("legs", "expected six legs"))
 }
 
+/// `gpio.arm` and its debounce: a debounce only with an arm line, the arm
+/// line not one of the outputs.
+fn check_arm(ck: &Checker<'_>, g: &GpioToml) -> Result<Option<ArmLine>, ConfigError> {
+    let Some(line) = &g.arm else {
+        return match g.arm_debounce_periods {
+            Some(_) => Err(ck.invalid_key(
+                "gpio.arm_debounce_periods",
+                "debounces the arm input, but there is no gpio.arm: add the arm line or remove this key",
+            )),
+            None => Ok(None),
+        };
+    };
+    let same = |a: &GpioLine, b: &GpioLine| match (a, b) {
+        (
+            GpioLine::Cdev { chip, line, .. },
+            GpioLine::Cdev {
+                chip: c, line: l, ..
+            },
+        ) => chip.file_name() == c.file_name() && line == l,
+        (GpioLine::File { file }, GpioLine::File { file: f }) => file == f,
+        _ => false,
+    };
+    for (name, out) in [
+        ("gpio.valve_enable", Some(&g.valve_enable)),
+        ("gpio.heartbeat", g.heartbeat.as_ref()),
+    ] {
+        if out.is_some_and(|o| same(o, line)) {
+            return Err(ck.invalid_key(
+                "gpio.arm",
+                format!("the arm input is the same line as {name} (an output): wire it to a line of its own"),
+            ));
+        }
+    }
+    Ok(Some(ArmLine {
+        line: line.clone(),
+        debounce_periods: g
+            .arm_debounce_periods
+            .map_or(ARM_DEBOUNCE_PERIODS, |n| n.get() as u32),
+    }))
+}
+
 /// `realtime.lockstep_socket` replaces the real-time clock with a simulated
 /// plant's: it is for the simulated tree (`afc-rig serve-sim` writes it with
 /// the IIO backend and file GPIO lines). A config that drives hardware (the
@@ -763,6 +838,14 @@ fn check_lockstep_is_simulated(
         Some("gpio.valve_enable is a GPIO chip line")
     } else if matches!(gpio.heartbeat, Some(GpioLine::Cdev { .. })) {
         Some("gpio.heartbeat is a GPIO chip line")
+    } else if matches!(
+        gpio.arm,
+        Some(ArmLine {
+            line: GpioLine::Cdev { .. },
+            ..
+        })
+    ) {
+        Some("gpio.arm is a GPIO chip line")
     } else {
         None
     };
@@ -1172,6 +1255,14 @@ mod tests {
                 "heartbeat = { file = \"gpio/heartbeat\" }",
                 1,
             );
+        // The arm input a chip line: refused too.
+        let e = load(&sim).unwrap_err().to_string();
+        assert!(e.contains("gpio.arm is a GPIO chip line"), "{e}");
+        let sim = sim.replacen(
+            "arm = { chip = \"/dev/gpiochip0\", line = 22, active_low = true }",
+            "arm = { file = \"gpio/arm\" }",
+            1,
+        );
         let c = load(&sim).unwrap();
         assert_eq!(
             c.realtime.lockstep_socket,
@@ -1184,6 +1275,93 @@ mod tests {
             1,
         );
         assert!(load(&half).is_err());
+    }
+
+    /// `gpio.arm`: the shipped line and debounce, the default debounce, a
+    /// file line resolved, and every refusal naming its key and line.
+    #[test]
+    fn the_arm_input_loads_debounced_and_bad_values_are_refused_with_the_line() {
+        let c = load(&shipped()).unwrap();
+        let arm = c
+            .gpio
+            .arm
+            .as_ref()
+            .expect("the shipped rig has an arm line");
+        assert_eq!(
+            arm.line,
+            GpioLine::Cdev {
+                chip: PathBuf::from("/dev/gpiochip0"),
+                line: 22,
+                active_low: true
+            }
+        );
+        assert_eq!(arm.debounce_periods, 20);
+        let arm_line = "arm = { chip = \"/dev/gpiochip0\", line = 22, active_low = true }";
+        let t = shipped().replacen("arm_debounce_periods = 20\n", "", 1);
+        assert_eq!(
+            load(&t).unwrap().gpio.arm.unwrap().debounce_periods,
+            ARM_DEBOUNCE_PERIODS
+        );
+        let t = shipped().replacen(arm_line, "arm = { file = \"gpio/arm\" }", 1);
+        assert_eq!(
+            load(&t).unwrap().gpio.arm.unwrap().line,
+            GpioLine::File {
+                file: PathBuf::from("/etc/afc/gpio/arm")
+            }
+        );
+        // Without the line (and its debounce): no arm input.
+        let t = shipped()
+            .replacen(&format!("{arm_line}\n"), "", 1)
+            .replacen("arm_debounce_periods = 20\n", "", 1);
+        assert!(load(&t).unwrap().gpio.arm.is_none());
+        let line_of =
+            |t: &str, start: &str| 1 + t.lines().position(|l| l.starts_with(start)).unwrap();
+        for (from, to, key, kind) in [
+            (
+                "arm_debounce_periods = 20",
+                "arm_debounce_periods = 0",
+                "gpio.arm_debounce_periods",
+                ErrorKind::Invalid,
+            ),
+            (
+                "arm_debounce_periods = 20",
+                "arm_debounce_periods = 1.5",
+                "gpio.arm_debounce_periods",
+                ErrorKind::Parse,
+            ),
+            (
+                arm_line,
+                "arm = { chip = \"/dev/gpiochip0\", line = 17 }",
+                "gpio.arm",
+                ErrorKind::Invalid,
+            ),
+            (
+                arm_line,
+                "arm = { chip = \"/dev/gpiochip0\", line = -22 }",
+                "gpio.arm",
+                ErrorKind::Parse,
+            ),
+            (
+                arm_line,
+                "# no arm line",
+                "gpio.arm_debounce_periods",
+                ErrorKind::Invalid,
+            ),
+        ] {
+            let t = shipped().replacen(from, to, 1);
+            let e = load(&t).unwrap_err();
+            assert_eq!((e.kind, e.key.as_str()), (kind, key), "{to}: {e}");
+            let at = if key == "gpio.arm" {
+                "arm ="
+            } else {
+                "arm_debounce"
+            };
+            assert_eq!(e.line, Some(line_of(&t, at)), "{to}: {e}");
+        }
+        // The same line as the valve enable: named.
+        let t = shipped().replacen(arm_line, "arm = { chip = \"gpiochip0\", line = 17 }", 1);
+        let e = load(&t).unwrap_err().to_string();
+        assert!(e.contains("same line as gpio.valve_enable"), "{e}");
     }
 
     #[test]

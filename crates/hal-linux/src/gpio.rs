@@ -1,6 +1,7 @@
-//! Digital outputs (valve enable, watchdog heartbeat) behind one small trait,
-//! so the rest of the crate never knows whether a line is a character-device
-//! GPIO, a file of the simulated rig, or a test double.
+//! Digital outputs (valve enable, watchdog heartbeat) and inputs (the local
+//! arm, [`crate::arm`]) behind two small traits, so the rest of the crate
+//! never knows whether a line is a character-device GPIO, a file of the
+//! simulated rig, or a test double.
 //!
 //! ```
 //! use hal_linux::gpio::{DigitalOutput, MockLine};
@@ -129,11 +130,7 @@ impl CdevLine {
         active_low: bool,
         consumer: &str,
     ) -> Result<Self, GpioError> {
-        let chip = if chip.is_absolute() {
-            chip.to_path_buf()
-        } else {
-            Path::new("/dev").join(chip)
-        };
+        let chip = chip_path(chip);
         let mut b = gpiocdev::Request::builder();
         b.on_chip(&chip)
             .with_consumer(consumer)
@@ -274,6 +271,176 @@ impl DigitalOutput for MockLine {
     }
 }
 
+/// A digital input line read once per period. `read` answers *active*
+/// (polarity is the implementation's business) and neither allocates nor
+/// blocks; a failure is a [`ReadFault`] (`Copy`, no message to format).
+pub trait DigitalInput: Send {
+    /// Read the line.
+    fn read(&mut self) -> Result<bool, ReadFault>;
+    /// What the line is, for messages.
+    fn describe(&self) -> String;
+}
+
+/// Why reading an input line failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ReadFault {
+    /// The OS refused the read (a file line).
+    #[error("the read failed ({0})")]
+    Io(std::io::ErrorKind),
+    /// A file line holds neither `0` nor `1` (its first byte; empty: `None`).
+    #[error("the file holds {0:?}, not 0 or 1")]
+    NotABit(Option<u8>),
+    /// The GPIO character device refused the read.
+    #[error("the GPIO character device refused the read")]
+    Cdev,
+}
+
+/// One input line of a GPIO character device (`/dev/gpiochipN`).
+pub struct CdevInput {
+    request: gpiocdev::Request,
+    line: u32,
+    chip: PathBuf,
+}
+
+impl CdevInput {
+    /// Request `line` on `chip` as an input (`active_low`: physical low reads
+    /// active).
+    pub fn open(
+        chip: &Path,
+        line: u32,
+        active_low: bool,
+        consumer: &str,
+    ) -> Result<Self, GpioError> {
+        let chip = chip_path(chip);
+        let mut b = gpiocdev::Request::builder();
+        b.on_chip(&chip)
+            .with_consumer(consumer)
+            .with_line(line)
+            .as_input();
+        if active_low {
+            b.as_active_low();
+        }
+        let request = b.request().map_err(|e| GpioError::Request {
+            chip: chip.clone(),
+            line,
+            message: e.to_string(),
+        })?;
+        Ok(CdevInput {
+            request,
+            line,
+            chip,
+        })
+    }
+}
+
+impl DigitalInput for CdevInput {
+    fn read(&mut self) -> Result<bool, ReadFault> {
+        match self.request.value(self.line) {
+            Ok(v) => Ok(v == gpiocdev::line::Value::Active),
+            Err(_) => Err(ReadFault::Cdev),
+        }
+    }
+    fn describe(&self) -> String {
+        format!("GPIO {} line {}", self.chip.display(), self.line)
+    }
+}
+
+/// An input that is a file holding `0` or `1` (the simulated rig's tree; a
+/// legacy sysfs GPIO `value` file works the same way), read in place at
+/// offset 0 into a stack buffer.
+pub struct FileInput {
+    file: File,
+    path: PathBuf,
+}
+
+impl FileInput {
+    /// Open the file for reading (it must exist: the simulated tree or the
+    /// kernel made it).
+    pub fn open(path: &Path) -> Result<Self, GpioError> {
+        let file = File::open(path).map_err(|source| GpioError::File {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(FileInput {
+            file,
+            path: path.to_path_buf(),
+        })
+    }
+}
+
+impl DigitalInput for FileInput {
+    fn read(&mut self) -> Result<bool, ReadFault> {
+        let mut b = [0u8; 1];
+        match self.file.read_at(&mut b, 0) {
+            Ok(0) => Err(ReadFault::NotABit(None)),
+            Ok(_) => match b[0] {
+                b'0' => Ok(false),
+                b'1' => Ok(true),
+                other => Err(ReadFault::NotABit(Some(other))),
+            },
+            Err(e) => Err(ReadFault::Io(e.kind())),
+        }
+    }
+    fn describe(&self) -> String {
+        format!("GPIO file {}", self.path.display())
+    }
+}
+
+/// A test double of an input: answers what it is told (a value or a fault).
+#[derive(Debug, Clone)]
+pub struct MockInput {
+    inner: Arc<Mutex<Result<bool, ReadFault>>>,
+}
+
+impl Default for MockInput {
+    fn default() -> Self {
+        MockInput {
+            inner: Arc::new(Mutex::new(Ok(false))),
+        }
+    }
+}
+
+impl MockInput {
+    /// What every following `read` answers.
+    pub fn answer(&self, r: Result<bool, ReadFault>) {
+        if let Ok(mut s) = self.inner.lock() {
+            *s = r;
+        }
+    }
+}
+
+impl DigitalInput for MockInput {
+    fn read(&mut self) -> Result<bool, ReadFault> {
+        self.inner
+            .lock()
+            .map_or(Err(ReadFault::Io(std::io::ErrorKind::Other)), |s| *s)
+    }
+    fn describe(&self) -> String {
+        "mock input".into()
+    }
+}
+
+/// A chip given by name (`gpiochip0`) is under `/dev`.
+fn chip_path(chip: &Path) -> PathBuf {
+    if chip.is_absolute() {
+        chip.to_path_buf()
+    } else {
+        Path::new("/dev").join(chip)
+    }
+}
+
+/// Open the input line a config names.
+pub fn open_input(line: &GpioLine, consumer: &str) -> Result<Box<dyn DigitalInput>, GpioError> {
+    Ok(match line {
+        GpioLine::Cdev {
+            chip,
+            line,
+            active_low,
+        } => Box::new(CdevInput::open(chip, *line, *active_low, consumer)?),
+        GpioLine::File { file } => Box::new(FileInput::open(file)?),
+    })
+}
+
 /// Open the line a config names.
 pub fn open_line(line: &GpioLine, consumer: &str) -> Result<Box<dyn DigitalOutput>, GpioError> {
     Ok(match line {
@@ -310,6 +477,34 @@ mod tests {
             .to_string();
         assert!(
             e.contains("/nonexistent/gpiochip9") && e.contains("line 3"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn file_input_reads_the_bit_in_place_and_refuses_anything_else() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("arm");
+        assert!(FileInput::open(&p).is_err(), "a missing file is refused");
+        std::fs::write(&p, "0\n").unwrap();
+        let mut l = FileInput::open(&p).unwrap();
+        assert_eq!(l.read(), Ok(false));
+        std::fs::write(&p, "1\n").unwrap();
+        assert_eq!(l.read(), Ok(true));
+        std::fs::write(&p, "x\n").unwrap();
+        assert_eq!(l.read(), Err(ReadFault::NotABit(Some(b'x'))));
+        std::fs::write(&p, "").unwrap();
+        assert_eq!(l.read(), Err(ReadFault::NotABit(None)));
+    }
+
+    #[test]
+    fn missing_input_chip_is_a_clear_error() {
+        let e = CdevInput::open(Path::new("/nonexistent/gpiochip9"), 22, true, "test")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("/nonexistent/gpiochip9") && e.contains("line 22"),
             "{e}"
         );
     }

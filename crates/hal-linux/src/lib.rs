@@ -9,7 +9,7 @@
 //!   `spi-converters` drivers, Linux IIO sysfs) for the LVDT, Hall and valve
 //!   channels and the optional supply and chamber pressure transducers, chosen
 //!   in `configs/rig.toml` ([`config`]); [`gpio`] for the valve enable and the
-//!   watchdog heartbeat;
+//!   watchdog heartbeat; [`arm`] for the debounced local arm input;
 //! - [`rt`]: SCHED_FIFO, locked memory, CPU affinity and the absolute-deadline
 //!   clock;
 //! - [`lifecycle`]: the states as types (no valve command outside `Active`),
@@ -47,6 +47,7 @@
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+pub mod arm;
 pub mod config;
 pub mod gpio;
 pub mod iio;
