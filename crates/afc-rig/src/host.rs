@@ -11,11 +11,20 @@
 //! runner decides what the rig does. The status datagram carries the runner's
 //! phase, not the session's. Nothing here allocates or blocks per period: the
 //! socket is non-blocking, the buffers are the link's fixed arrays.
+//!
+//! The session's local arm ([`LocalArm`]) is given to it every period before
+//! its watchdog: the rig's arm input (`rig.toml` `gpio.arm`, read debounced
+//! by [`hal_linux::arm::ArmInput`], one GPIO read a period) when the rig has
+//! one, otherwise the operator's `--arm` flag. A disarm while engaged latches
+//! [`Fault::Disarmed`], which [`HostStream::request`] answers as
+//! [`Request::Disarmed`]: the runner's operator stop.
 
 use std::io::ErrorKind;
 use std::net::SocketAddr;
 
 use afc::{ControlError, Reference, ReferenceSample, ShapedSource};
+use hal_linux::arm::ArmInput;
+use hal_linux::gpio::ReadFault;
 use host_link::{
     Auth, Counters, Fault, HostConfig, Key, LinkError, Phase, Session, Status, UdpLink,
 };
@@ -39,10 +48,46 @@ pub enum Request {
     /// The watchdog latched "host lost" (no valid setpoint for
     /// `session.watchdog_ms` while engaged or holding).
     Lost,
+    /// The local arm opened while engaged or holding (the session latched
+    /// [`Fault::Disarmed`]): an operator stop.
+    Disarmed,
     /// The controller's own fault is latched in the session
     /// ([`HostStream::latch_controller_fault`]): the runner is stopping.
     Stopping,
 }
+
+/// Where the session's local arm comes from: part of the stream's type, so a
+/// rig with an arm input is never armed by anything else.
+#[derive(Debug)]
+pub enum LocalArm {
+    /// The operator's `--arm` at start (a rig without `gpio.arm`: the
+    /// simulated tree, development): the same every period.
+    Flag(bool),
+    /// The rig's arm input (`gpio.arm`), read debounced every period.
+    Input(ArmInput),
+}
+
+impl LocalArm {
+    /// This period's arm (one read of the input, if it is one).
+    fn poll(&mut self) -> bool {
+        match self {
+            LocalArm::Flag(armed) => *armed,
+            LocalArm::Input(input) => input.poll(),
+        }
+    }
+}
+
+/// The arm input's failed reads, for the log (see [`HostStream::arm_report`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ArmReport {
+    /// Failed reads since the start.
+    pub read_errors: u64,
+    /// The last one's fault.
+    pub fault: ReadFault,
+}
+
+/// At most one arm report this often, s (like the link's stranger reports).
+const ARM_REPORT_INTERVAL_S: f64 = 1.0;
 
 /// The controller's end of a host session on the rig (see the module doc).
 #[derive(Debug)]
@@ -57,7 +102,10 @@ pub struct HostStream {
     /// A failed status send, reported by the next [`HostStream::poll`].
     send_failed: Option<ErrorKind>,
     /// The local arm, given to the session each period.
-    armed: bool,
+    arm: LocalArm,
+    /// Failed arm reads already reported, and when the next report may go.
+    arm_errors_reported: u64,
+    next_arm_report_s: f64,
 }
 
 impl HostStream {
@@ -65,14 +113,14 @@ impl HostStream {
     /// datagrams read only from `cfg.hosts`, sealed with `key`) and start a
     /// session idle at `park`, the pose the shaper starts from at rest (the
     /// approach ramp's end), shaped under `limits` at `period_s`, setpoints
-    /// and shaped poses checked by `check`. `armed` is the local arm: without
-    /// it the host's engage is refused and reported to the host.
+    /// and shaped poses checked by `check`. `arm` is the local arm: while it
+    /// is not armed the host's engage is refused and reported to the host.
     #[allow(clippy::too_many_arguments)]
     pub fn bind(
         addr: SocketAddr,
         cfg: &HostConfig,
         key: Key,
-        armed: bool,
+        mut arm: LocalArm,
         limits: [AxisLimits; 6],
         check: WorkspaceCheck,
         park: &Vector6,
@@ -81,7 +129,7 @@ impl HostStream {
         let link = UdpLink::bind(addr, &cfg.allowed_interfaces, &cfg.hosts, &key)?;
         let auth = Auth::with_os_seed(key).map_err(|e| HostError::Seed(e.to_string()))?;
         let mut session = Session::new(cfg.session, limits, check, *park, *park, auth);
-        session.set_armed(armed, 0.0);
+        session.set_armed(arm.poll(), 0.0);
         let shaped = ShapedSource::new(session, check, limits, period_s, park)?;
         Ok(Self {
             link,
@@ -92,7 +140,28 @@ impl HostStream {
             next_status_s: 0.0,
             status_sequence: 0,
             send_failed: None,
-            armed,
+            arm,
+            arm_errors_reported: 0,
+            next_arm_report_s: 0.0,
+        })
+    }
+
+    /// The arm input's failed reads since the last report, at most one
+    /// report a second (`None`: none new, or no arm input): for the caller
+    /// to log off the control step. Each failed read counted as disarmed.
+    pub fn arm_report(&mut self, now_s: f64) -> Option<ArmReport> {
+        let LocalArm::Input(input) = &self.arm else {
+            return None;
+        };
+        let n = input.read_errors();
+        if n == self.arm_errors_reported || now_s < self.next_arm_report_s {
+            return None;
+        }
+        self.arm_errors_reported = n;
+        self.next_arm_report_s = now_s + ARM_REPORT_INTERVAL_S;
+        input.last_fault().map(|fault| ArmReport {
+            read_errors: n,
+            fault,
         })
     }
 
@@ -118,8 +187,8 @@ impl HostStream {
         self.watchdog_s
     }
 
-    /// How long the controlled stop after "host lost" holds before its park
-    /// ramp, s (`session.hold_s`).
+    /// How long the controlled stop after "host lost" or a local disarm
+    /// holds before its park ramp, s (`session.hold_s`).
     pub fn hold_s(&self) -> f64 {
         self.hold_s
     }
@@ -142,7 +211,7 @@ impl HostStream {
             .map_err(|e| link_kind(&e))?;
         let state = *self.shaped.state();
         let session = self.shaped.source_mut();
-        session.set_armed(self.armed, now_s);
+        session.set_armed(self.arm.poll(), now_s);
         session.tick(now_s, &state);
         Ok(())
     }
@@ -158,6 +227,7 @@ impl HostStream {
             Phase::Parking => Request::Park,
             Phase::FaultHolding | Phase::FaultParking | Phase::Faulted => match s.fault() {
                 Some(Fault::HostLost) => Request::Lost,
+                Some(Fault::Disarmed) => Request::Disarmed,
                 _ => Request::Stopping,
             },
         }

@@ -10,9 +10,12 @@
 //! ```
 //!
 //! Exit codes: 0 done, 1 refused to start (config, calibration, hardware),
-//! 2 the supervisor stopped the platform (the reason is printed; `SIGTERM`,
-//! `SIGINT` or `SIGHUP` make an operator stop: ramp to park, then exit 2; a
-//! lost host in `run --host` is such a stop too).
+//! 2 the platform was stopped before it was done: a fault (the reason is
+//! printed after "FAULT"; a lost host in `run --host` is one) or an operator
+//! stop (printed after "OPERATOR STOP": `SIGTERM`, `SIGINT` or `SIGHUP`, or
+//! in `run --host` the rig's arm input, `rig.toml` `gpio.arm`, opened while
+//! engaged), both the controlled stop: ramp to park (a lost host's and a
+//! disarm's after a hold), then exit 2.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -97,9 +100,11 @@ enum Cmd {
         /// park (exit 0) or in a fault (a lost host: exit 2).
         #[arg(long, value_name = "ADDR")]
         host: Option<Option<std::net::SocketAddr>>,
-        /// With --host: the local arm, given by the operator who starts the
-        /// run (without it the host's engage is refused and reported to the
-        /// host; a rig.toml arm input is not wired yet: docs/host-protocol.md).
+        /// With --host on a rig without an arm input (rig.toml gpio.arm: the
+        /// simulated tree, development): the local arm, given by the operator
+        /// who starts the run (without it the host's engage is refused and
+        /// reported to the host). Refused when rig.toml has gpio.arm: that
+        /// input alone arms the platform (docs/host-protocol.md).
         #[arg(long, requires = "host")]
         arm: bool,
     },

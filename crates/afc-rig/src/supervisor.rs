@@ -280,6 +280,13 @@ pub enum FaultReason {
     /// An operator stop.
     #[error("stop requested by the operator")]
     Operator,
+    /// An operator stop by the rig's arm input (`rig.toml` `gpio.arm`): it
+    /// opened while the host's stream was engaged or holding (the session
+    /// latched `Fault::Disarmed`).
+    #[error(
+        "operator stop (local disarm): the arm input opened while the host's stream was engaged"
+    )]
+    LocalDisarm,
     /// The host stream's watchdog: no valid setpoint for `watchdog_s` while
     /// engaged or holding (`configs/host.toml` `session.watchdog_ms`).
     #[error("host lost: no valid setpoint for more than {:.0} ms (watchdog)", watchdog_s * 1e3)]
@@ -318,6 +325,14 @@ impl FaultReason {
         }
     }
 
+    /// Whether this is an operator's stop (a stop signal, or the arm input
+    /// opened), not a fault of the rig, the host or the software: reported
+    /// as such (`afc-rig run`'s "OPERATOR STOP"), with the same controlled
+    /// stop and exit code.
+    pub fn is_operator_stop(&self) -> bool {
+        matches!(self, FaultReason::Operator | FaultReason::LocalDisarm)
+    }
+
     /// How to stop for this reason.
     pub fn stop_kind(&self) -> StopKind {
         match self {
@@ -330,6 +345,7 @@ impl FaultReason {
             | FaultReason::FollowingError { .. }
             | FaultReason::DeadlineMisses { .. }
             | FaultReason::Operator
+            | FaultReason::LocalDisarm
             // Nothing is wrong with the platform: park it.
             | FaultReason::HostLost { .. }
             | FaultReason::HostLink { .. } => StopKind::Ramp,

@@ -120,8 +120,9 @@ pub struct RunOptions {
     /// Follow a host stream instead of the scenario: `Some(None)` listens
     /// on `configs/host.toml` `udp.bind`, `Some(Some(addr))` on `addr`.
     pub host: Option<Option<std::net::SocketAddr>>,
-    /// The local arm of a host stream (`--arm`): without it the host's
-    /// engage is refused.
+    /// The local arm of a host stream (`--arm`) on a rig without an arm
+    /// input (`rig.toml` `gpio.arm`; with one, `--arm` is refused): without
+    /// it the host's engage is refused.
     pub arm: bool,
 }
 
@@ -165,8 +166,33 @@ pub struct HostPlan {
     pub park: stewart_kin::Vector6,
     /// The key the host's datagrams are sealed with (`[auth]`).
     pub key: host_link::Key,
-    /// The local arm (`--arm`).
-    pub armed: bool,
+    /// Where the local arm comes from.
+    pub arm: ArmSource,
+}
+
+/// Where a host run's local arm comes from (opened by [`HostPlan::bind`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ArmSource {
+    /// `--arm` (or not) on a rig without an arm input.
+    Flag(bool),
+    /// The rig's arm input, `rig.toml` `gpio.arm`.
+    Line(hal_linux::config::ArmLine),
+}
+
+impl ArmSource {
+    /// The arm of `rig` run with the `--arm` flag `flag`: its arm input
+    /// (`gpio.arm`) when it has one, and then `--arm` is refused (a second
+    /// arm that could override the key switch would be no arm at all).
+    pub fn choose(rig: &RigConfig, flag: bool) -> anyhow::Result<Self> {
+        match (&rig.gpio.arm, flag) {
+            (Some(_), true) => anyhow::bail!(
+                "--arm: {} wires an arm input (gpio.arm), and it alone arms the platform: close the key switch (or the hydraulics-ready contact) instead and run without --arm (--arm is for a rig without gpio.arm)",
+                rig.path.display()
+            ),
+            (Some(line), false) => Ok(ArmSource::Line(line.clone())),
+            (None, flag) => Ok(ArmSource::Flag(flag)),
+        }
+    }
 }
 
 impl HostPlan {
@@ -177,7 +203,7 @@ impl HostPlan {
         geometry: &stewart_kin::Geometry,
         addr: Option<std::net::SocketAddr>,
         park: stewart_kin::Vector6,
-        armed: bool,
+        arm: ArmSource,
     ) -> anyhow::Result<Self> {
         use anyhow::Context;
         let (limits, check, config) = shaping(configs, geometry)?;
@@ -201,18 +227,39 @@ impl HostPlan {
             limits,
             park,
             key,
-            armed,
+            arm,
         })
     }
 
     /// Bind the socket and start the session shaped at `period_s`.
     pub fn bind(&self, period_s: f64) -> anyhow::Result<crate::host::HostStream> {
+        use crate::host::LocalArm;
         use anyhow::Context;
+        let (arm, says) = match &self.arm {
+            ArmSource::Flag(true) => (
+                LocalArm::Flag(true),
+                "armed locally (--arm): the host may engage".to_string(),
+            ),
+            ArmSource::Flag(false) => (
+                LocalArm::Flag(false),
+                "NOT armed (no --arm): the host's engage will be refused".to_string(),
+            ),
+            ArmSource::Line(line) => {
+                let input = hal_linux::arm::ArmInput::open(line, "afc-rig arm")
+                    .context("opening the arm input (rig.toml gpio.arm)")?;
+                let says = format!(
+                    "the local arm is {} (rig.toml gpio.arm, debounced over {} periods): the host may engage only while it is closed; opening it while engaged is an operator stop",
+                    input.describe(),
+                    line.debounce_periods
+                );
+                (LocalArm::Input(input), says)
+            }
+        };
         let stream = crate::host::HostStream::bind(
             self.addr,
             &self.config,
             self.key.clone(),
-            self.armed,
+            arm,
             self.limits,
             self.check,
             &self.park,
@@ -224,14 +271,7 @@ impl HostPlan {
                 "afc-rig: WARNING: UNAUTHENTICATED host link (configs/host.toml auth.mode = \"none\"): any process on this machine can command motion; loopback only"
             );
         }
-        eprintln!(
-            "afc-rig: {}",
-            if self.armed {
-                "armed locally (--arm): the host may engage"
-            } else {
-                "NOT armed (no --arm): the host's engage will be refused"
-            }
-        );
+        eprintln!("afc-rig: {says}");
         Ok(stream)
     }
 }
@@ -335,7 +375,8 @@ pub fn prepare(opts: &RunOptions, now: SystemTime) -> anyhow::Result<Prepared> {
             (s, Some(plan), None)
         }
         (None, Some(addr)) => {
-            let plan = HostPlan::load(&opts.configs, setup.geometry(), addr, park_pose, opts.arm)?;
+            let arm = ArmSource::choose(&rig, opts.arm)?;
+            let plan = HostPlan::load(&opts.configs, setup.geometry(), addr, park_pose, arm)?;
             let s = host_scenario(&plan, rig.realtime.period_s);
             (s, None, Some(plan))
         }

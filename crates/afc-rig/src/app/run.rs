@@ -182,7 +182,9 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<RunOutcome> {
     out
 }
 
-/// One line saying how a run ended.
+/// One line saying how a run ended: completed, an operator stop ("OPERATOR
+/// STOP", a stop signal or the arm input opened) or a fault ("FAULT"), the
+/// reason and how the platform was stopped.
 pub fn describe_ending(e: &Ending) -> String {
     match e {
         Ending::Completed => "completed".into(),
@@ -192,7 +194,12 @@ pub fn describe_ending(e: &Ending) -> String {
             trip_period,
             parked,
         } => format!(
-            "FAULT at period {trip_period}: {reason} ({}{})",
+            "{} at period {trip_period}: {reason} ({}{})",
+            if reason.is_operator_stop() {
+                "OPERATOR STOP"
+            } else {
+                "FAULT"
+            },
             match stop {
                 crate::supervisor::StopKind::Ramp => "controlled stop: ramp to park",
                 crate::supervisor::StopKind::Hold =>

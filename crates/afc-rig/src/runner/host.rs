@@ -1,7 +1,11 @@
 //! The runner's part of a host stream ([`Source::Host`]): the socket drained
 //! and the watchdog ticked each period (a lost host or a failed socket is a
-//! trip like any other), the host's requests made transitions of the
-//! runner's [`Mode`], and the status datagrams carrying the runner's phase.
+//! trip like any other; the local arm opened while engaged is an operator
+//! stop, [`FaultReason::LocalDisarm`]), the host's requests made transitions
+//! of the runner's [`Mode`], and the status datagrams carrying the runner's
+//! phase. After the status, at most once a second each, the link's stranger
+//! reports and the arm input's failed reads are logged: after the period's
+//! valve write, never between its read and its write.
 
 use host_link::{Fault, Phase as HostPhase};
 
@@ -26,6 +30,7 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             Request::Lost => Err(FaultReason::HostLost {
                 watchdog_s: h.watchdog_s(),
             }),
+            Request::Disarmed => Err(FaultReason::LocalDisarm),
             _ => Ok(()),
         }
     }
@@ -74,11 +79,14 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
 
     /// A controlled stop for `reason` starts at `now`: the session is told
     /// (a controller fault of its own latched; its watchdog is off from then
-    /// on), and the hold before the park ramp is returned: a lost host's
-    /// (`session.hold_s`), none for the supervisor's other reasons.
+    /// on), and the hold before the park ramp is returned: a lost host's or
+    /// a local disarm's (`session.hold_s`; the session latched its own fault
+    /// for those), none for the supervisor's other reasons.
     pub(super) fn stop_hold_s(&mut self, reason: FaultReason, now: f64) -> f64 {
         match (&mut self.parts.source, reason) {
-            (Source::Host(h), FaultReason::HostLost { .. }) => h.hold_s(),
+            (Source::Host(h), FaultReason::HostLost { .. } | FaultReason::LocalDisarm) => {
+                h.hold_s()
+            }
             (Source::Host(h), _) => {
                 h.latch_controller_fault(now);
                 0.0
@@ -95,6 +103,7 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
         let (phase, fault) = mode.host_phase(now);
         if let Source::Host(h) = &mut self.parts.source {
             h.status(now, phase, fault, &r.estimate.q, &r.leg_length_m, false);
+            log_reports(h, now);
         }
     }
 
@@ -143,7 +152,36 @@ impl Mode {
 fn host_fault(reason: FaultReason) -> Fault {
     match reason {
         FaultReason::HostLost { .. } => Fault::HostLost,
+        FaultReason::LocalDisarm => Fault::Disarmed,
         _ => Fault::Controller,
+    }
+}
+
+/// Log what the stream has to report at `now` (each rate-limited to one a
+/// second by the stream): a source that is not a host, failed arm reads.
+fn log_reports(h: &mut crate::host::HostStream, now: f64) {
+    if let Some(r) = h.strangers(now) {
+        match r.source {
+            Some(from) => tracing::warn!(
+                t_s = now,
+                %from,
+                dropped = r.count,
+                "host-link: datagrams from a source that is not a configured host (configs/host.toml udp.hosts) dropped unread"
+            ),
+            None => tracing::warn!(
+                t_s = now,
+                dropped = r.count,
+                "host-link: datagrams from further unlisted sources dropped unread"
+            ),
+        }
+    }
+    if let Some(a) = h.arm_report(now) {
+        tracing::warn!(
+            t_s = now,
+            read_errors = a.read_errors,
+            last = %a.fault,
+            "the arm input (rig.toml gpio.arm) could not be read: each failed read counts as disarmed"
+        );
     }
 }
 
@@ -183,6 +221,16 @@ mod tests {
         assert_eq!(
             stop(FaultReason::Operator).host_phase(11.0),
             (HostPhase::FaultParking, Some(Fault::Controller))
+        );
+        // A local disarm's stop tells the host the session's own fault.
+        assert_eq!(
+            stop(FaultReason::LocalDisarm).host_phase(10.2),
+            (HostPhase::FaultHolding, Some(Fault::Disarmed))
+        );
+        assert!(FaultReason::LocalDisarm.is_operator_stop() && !lost.is_operator_stop());
+        assert_eq!(
+            FaultReason::LocalDisarm.stop_kind(),
+            crate::supervisor::StopKind::Ramp
         );
         assert_eq!(Mode::Hold.host_phase(0.0), (HostPhase::Holding, None));
         assert_eq!(
