@@ -5,6 +5,13 @@
 //! tracked); in another the host falls silent: "host lost", the controlled
 //! stop (hold, then the park ramp), the exit code of a fault.
 //!
+//! The local arm: the shipped rig.toml wires an arm input (`gpio.arm`), which
+//! the simulated tree makes a file (`tree/sys/gpio/arm`, "1" closed) the test
+//! writes. With it open the host's engage is refused and reported (armed bit
+//! clear, the `not_armed` counter), nothing moves; opening it while tracking
+//! is the operator stop (hold, park ramp, "OPERATOR STOP"). The silent-host
+//! session runs on a rig.toml without `gpio.arm`, armed by `--arm`.
+//!
 //! The lock-step plant runs as fast as the loop, not in real time, so the
 //! host paces itself on the controller's clock: one setpoint per status
 //! datagram (the test's copy of `configs/host.toml` sets `udp.status_rate_hz`
@@ -90,6 +97,8 @@ enum Then {
     Park,
     /// Send nothing more (keep listening).
     FallSilent,
+    /// Open the rig's arm input (write "0" to its file) and keep streaming.
+    Disarm,
 }
 
 /// What the host saw.
@@ -98,12 +107,34 @@ struct HostSide {
     statuses: Vec<Status>,
     /// Controller time of the status answered by the last setpoint sent, s.
     last_setpoint_at_s: f64,
+    /// Controller time of the status after which the arm was opened, s.
+    disarmed_at_s: Option<f64>,
+}
+
+/// How the rig is armed in a session.
+#[derive(Clone, Copy, PartialEq)]
+enum Arm {
+    /// A rig.toml without `gpio.arm`, run with `--arm`.
+    Flag,
+    /// The arm input of the shipped rig.toml (a file of the tree), closed
+    /// or open at the start.
+    Input { closed: bool },
+}
+
+/// Close (`true`) or open the tree's arm input: its file rewritten in place
+/// at offset 0, as a GPIO value file changes (a truncating write could be
+/// read empty: a read fault, which disarms at once).
+fn write_arm(file: &Path, closed: bool) {
+    use std::os::unix::fs::FileExt;
+    let f = std::fs::OpenOptions::new().write(true).open(file).unwrap();
+    f.write_at(if closed { b"1\n" } else { b"0\n" }, 0).unwrap();
 }
 
 /// The host: engage, stream `host_pose` one setpoint per status until the
-/// controller's clock reaches `until_s`, then `then`; returns when the
-/// controller's last status (idle or faulted) arrives or it goes quiet.
-fn host(rig: SocketAddr, until_s: f64, then: Then) -> HostSide {
+/// controller's clock reaches `until_s`, then `then` (`arm_file`: the
+/// tree's arm input); returns when the controller's last status (idle or
+/// faulted) arrives or it goes quiet.
+fn host(rig: SocketAddr, until_s: f64, then: Then, arm_file: &Path) -> HostSide {
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
@@ -159,6 +190,13 @@ fn host(rig: SocketAddr, until_s: f64, then: Then) -> HostSide {
             (true, _) => send(HostCommand::Engage, next_us, &mut side, t),
             (false, Then::Park) => send(HostCommand::Park, next_us, &mut side, t),
             (false, Then::FallSilent) => {}
+            (false, Then::Disarm) => {
+                if side.disarmed_at_s.is_none() {
+                    write_arm(arm_file, false);
+                    side.disarmed_at_s = Some(t);
+                }
+                send(HostCommand::Engage, next_us, &mut side, t);
+            }
         }
     }
 }
@@ -201,14 +239,34 @@ struct Session {
     wall_s: f64,
 }
 
-fn session(until_s: f64, then: Then) -> Session {
+/// A session armed by `arm`, the host's side played by `drive` (given the
+/// rig's address, the tree's arm file and the rig's process id).
+fn session(arm: Arm, drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide) -> Session {
     let start = Instant::now();
     let dir = workdir();
     let cfg = host_configs(dir.path());
+    if arm == Arm::Flag {
+        let path = dir.path().join("rig.toml");
+        let mut rig: toml::Table =
+            toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let gpio = rig["gpio"].as_table_mut().unwrap();
+        gpio.remove("arm");
+        gpio.remove("arm_debounce_periods");
+        std::fs::write(&path, toml::to_string(&rig).unwrap()).unwrap();
+    }
     let mut server = serve(dir.path(), &cfg);
+    let arm_file = dir.path().join("tree/sys/gpio/arm");
+    if arm == (Arm::Input { closed: true }) {
+        write_arm(&arm_file, true);
+    }
     let mut rig = Command::new(BIN)
         .arg("run")
-        .args(["--host", "127.0.0.1:0", "--arm"])
+        .args(["--host", "127.0.0.1:0"])
+        .args(if arm == Arm::Flag {
+            &["--arm"][..]
+        } else {
+            &[]
+        })
         .arg("--log")
         .arg(dir.path().join("run.csv"))
         .args(["--model-error", "0.2", "--settle-s", "0.2"])
@@ -237,7 +295,7 @@ fn session(until_s: f64, then: Then) -> Session {
     let addr = rx
         .recv_timeout(Duration::from_secs(60))
         .expect("the rig did not say where it listens");
-    let host_side = host(addr, until_s, then);
+    let host_side = drive(addr, &arm_file, rig.id());
     let out = rig.wait_with_output().unwrap();
     let stderr = reader.join().unwrap();
     let _ = server.kill();
@@ -275,7 +333,9 @@ fn leg_rms_mm(log: &Log, rows: &[&Vec<f64>]) -> f64 {
 
 #[test]
 fn a_host_engages_streams_a_sine_and_parks_through_the_binary() {
-    let s = session(16.0, Then::Park);
+    let s = session(Arm::Input { closed: true }, |a, arm, _| {
+        host(a, 16.0, Then::Park, arm)
+    });
     let stdout = String::from_utf8_lossy(&s.out.stdout);
     assert_eq!(s.out.status.code(), Some(0), "{stdout}\n{}", s.stderr);
     assert!(stdout.contains("completed"), "{stdout}");
@@ -339,7 +399,14 @@ fn a_host_engages_streams_a_sine_and_parks_through_the_binary() {
     assert!(phases.contains(&Phase::Engaged) && phases.contains(&Phase::Parking));
     let last = s.host.statuses.last().unwrap();
     assert_eq!((last.phase, last.fault), (Phase::Idle, None));
-    assert_eq!(last.counters.accepted, last.last_accepted.unwrap() + 1);
+    // Every setpoint accepted, but for engages in the arm input's first
+    // debounce periods (the rig starts disarmed until the closed input has
+    // agreed for gpio.arm_debounce_periods).
+    assert_eq!(
+        last.counters.accepted + last.counters.not_armed,
+        last.last_accepted.unwrap() + 1
+    );
+    assert!(last.counters.not_armed <= 2, "{:?}", last.counters);
     assert_eq!(
         last.counters.malformed + last.counters.too_fast + last.counters.out_of_order,
         0
@@ -348,7 +415,7 @@ fn a_host_engages_streams_a_sine_and_parks_through_the_binary() {
 
 #[test]
 fn a_silent_host_is_lost_the_platform_stops_and_the_exit_code_is_a_faults() {
-    let s = session(9.0, Then::FallSilent);
+    let s = session(Arm::Flag, |a, arm, _| host(a, 9.0, Then::FallSilent, arm));
     let stdout = String::from_utf8_lossy(&s.out.stdout);
     assert_eq!(s.out.status.code(), Some(2), "{stdout}\n{}", s.stderr);
     assert!(stdout.contains("host lost"), "{stdout}");
@@ -426,5 +493,236 @@ fn a_silent_host_is_lost_the_platform_stops_and_the_exit_code_is_a_faults() {
             .statuses
             .iter()
             .any(|st| st.phase == Phase::FaultParking)
+    );
+}
+
+/// The host of a session on an open arm: engages once per status until the
+/// controller's clock passes `until_s` (and sends one datagram from
+/// 127.0.0.2, a stranger), then stops the rig as systemd does (`SIGTERM`)
+/// and listens until its last status.
+fn refused_host(rig: SocketAddr, until_s: f64, pid: u32) -> HostSide {
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let stranger = UdpSocket::bind("127.0.0.2:0").expect("a second loopback address");
+    let id = start_session(&sock, rig);
+    let mut side = HostSide::default();
+    let (mut seq, mut stopped) = (0u32, false);
+    let mut send = |host_us: u64| {
+        let sp = Setpoint {
+            session_id: id,
+            sequence: seq,
+            host_time_us: host_us,
+            mode: Mode::Pose,
+            command: HostCommand::Engage,
+            values: host_pose(0.0),
+        };
+        seq += 1;
+        let mut bytes = [0u8; codec::SETPOINT_LEN];
+        codec::encode_setpoint(&sp, &key(), &mut bytes);
+        sock.send_to(&bytes, rig).unwrap();
+        if seq == 5 {
+            stranger.send_to(&bytes, rig).unwrap();
+        }
+    };
+    let mut retry_us = 1;
+    send(retry_us);
+    let mut buf = [0u8; 512];
+    let quiet = Instant::now();
+    while quiet.elapsed() < Duration::from_secs(30) {
+        let Ok(n) = sock.recv(&mut buf) else {
+            if side.statuses.is_empty() {
+                retry_us += 1;
+                send(retry_us);
+            }
+            continue;
+        };
+        let Ok(FromController::Status(st)) = codec::decode_from_controller(&buf[..n], &key())
+        else {
+            continue;
+        };
+        side.statuses.push(st);
+        if st.phase == Phase::Faulted {
+            break;
+        }
+        if past(&st, until_s) {
+            if !stopped {
+                nix::sys::signal::kill(
+                    nix::unistd::Pid::from_raw(pid as i32),
+                    nix::sys::signal::Signal::SIGTERM,
+                )
+                .unwrap();
+                stopped = true;
+            }
+        } else {
+            send(st.controller_time_us + (1e6 / HOST_RATE_HZ) as u64);
+        }
+    }
+    side
+}
+
+#[test]
+fn an_engage_without_the_arm_input_closed_is_refused_reported_and_nothing_moves() {
+    let s = session(Arm::Input { closed: false }, |a, _, pid| {
+        refused_host(a, 1.5, pid)
+    });
+    let stdout = String::from_utf8_lossy(&s.out.stdout);
+    // The SIGTERM while waiting: an operator stop, before anything moved.
+    assert_eq!(s.out.status.code(), Some(2), "{stdout}\n{}", s.stderr);
+    assert!(
+        stdout.contains("OPERATOR STOP") && stdout.contains("stop requested by the operator"),
+        "{stdout}"
+    );
+    assert!(s.stderr.contains("rig.toml gpio.arm"), "{}", s.stderr);
+    // Reported to the host: every status idle, not armed, the refusals counted.
+    let st = &s.host.statuses;
+    assert!(st.len() > 20, "{} statuses", st.len());
+    assert!(st.iter().all(|x| !x.armed), "a status said armed");
+    let before_stop: Vec<&Status> = st.iter().filter(|x| x.phase != Phase::Faulted).collect();
+    assert!(before_stop.iter().all(|x| x.phase == Phase::Idle));
+    let last = st.last().unwrap();
+    assert_eq!(last.counters.accepted, 0, "{:?}", last.counters);
+    assert!(
+        last.counters.not_armed as usize >= before_stop.len(),
+        "{:?} after {} statuses",
+        last.counters,
+        before_stop.len()
+    );
+    // The rig logged the stranger once, off the control step.
+    assert!(
+        s.stderr.contains("not a configured host") && s.stderr.contains("127.0.0.2"),
+        "{}",
+        s.stderr
+    );
+    assert_eq!(
+        s.stderr.matches("not a configured host").count(),
+        1,
+        "{}",
+        s.stderr
+    );
+    // Nothing moved: settling rows only, the reference never left the
+    // measured pose's neighbourhood.
+    let log = &s.log;
+    let phase = log.col("phase");
+    assert!(log.rows.iter().all(|r| r[phase] == 0.0 || r[phase] == 5.0));
+    let z = log.col("est_z_m");
+    let (lo, hi) = log
+        .rows
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), r| (a.min(r[z]), b.max(r[z])));
+    eprintln!(
+        "afc-rig run --host, arm open: {} statuses, {} engages refused (not armed), estimated heave {lo:.5}..{hi:.5} m; wall {:.1} s",
+        st.len(),
+        last.counters.not_armed,
+        s.wall_s
+    );
+    assert!(hi - lo < 1e-3, "the platform moved {} m", hi - lo);
+}
+
+#[test]
+fn opening_the_arm_input_while_tracking_is_an_operator_stop_hold_then_park() {
+    let s = session(Arm::Input { closed: true }, |a, arm, _| {
+        // (the approach from the plant's start to the park pose takes the
+        // first 6 s)
+        host(a, 7.5, Then::Disarm, arm)
+    });
+    let stdout = String::from_utf8_lossy(&s.out.stdout);
+    assert_eq!(s.out.status.code(), Some(2), "{stdout}\n{}", s.stderr);
+    assert!(
+        stdout.contains("OPERATOR STOP")
+            && stdout.contains("operator stop (local disarm)")
+            && stdout.contains("park reached"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("FAULT"), "{stdout}");
+    assert!(s.log_text.contains("local disarm"), "the log's trip row");
+    assert!(
+        !s.stderr.contains("could not be read"),
+        "the arm input failed a read: {}",
+        s.stderr
+    );
+    let log = &s.log;
+    let (t, phase, z) = (log.col("t_loop_s"), log.col("phase"), log.col("ref_z_m"));
+    let tracked = log.rows.iter().filter(|r| r[phase] == 2.0).count();
+    assert!(
+        tracked > 1000,
+        "tracked {tracked} periods before the disarm"
+    );
+    let first_stop = log
+        .rows
+        .iter()
+        .position(|r| r[phase] == 4.0)
+        .expect("no controlled stop in the log");
+    let t_trip = log.rows[first_stop][t];
+    let opened = s.host.disarmed_at_s.expect("the host never opened the arm");
+    let reaction = t_trip - opened;
+    let hold_s = s.config.session.hold_s;
+    let held: Vec<f64> = log.rows[first_stop..]
+        .iter()
+        .take_while(|r| r[t] < t_trip + hold_s - 0.05)
+        .map(|r| r[z])
+        .collect();
+    let spread = held.iter().fold(0.0_f64, |a, v| a.max((v - held[0]).abs()));
+    let end_z = log.rows.last().unwrap()[z];
+    eprintln!(
+        "afc-rig run --host, arm opened after the status at {opened:.3} s: operator stop at {t_trip:.3} s ({:.0} ms, debounce rig.toml gpio.arm_debounce_periods); hold spread {:.3} mm over {} periods; reference at the end z {end_z:.4} m; wall {:.1} s",
+        reaction * 1e3,
+        spread * 1e3,
+        held.len(),
+        s.wall_s
+    );
+    // Not before the debounce (20 periods of 1 ms), and soon after.
+    assert!(
+        (0.02..0.5).contains(&reaction),
+        "the stop came {reaction} s after the arm opened"
+    );
+    assert!(
+        held.len() as f64 > (hold_s - 0.1) * 1e3 && spread < 1e-9,
+        "{} {spread}",
+        held.len()
+    );
+    assert!(
+        (end_z - park_z_m()).abs() < 1e-3,
+        "the stop ended at z {end_z}"
+    );
+    let last = s.host.statuses.last().unwrap();
+    assert_eq!(
+        (last.phase, last.fault, last.armed),
+        (Phase::Faulted, Some(Fault::Disarmed), false)
+    );
+    assert!(
+        s.host
+            .statuses
+            .iter()
+            .any(|st| st.phase == Phase::FaultHolding)
+    );
+    assert!(
+        s.host
+            .statuses
+            .iter()
+            .any(|st| st.phase == Phase::FaultParking)
+    );
+}
+
+/// A rig.toml with an arm input and `--arm`: refused before anything is
+/// touched (exit 1), saying the input alone arms.
+#[test]
+fn arm_on_the_command_line_is_refused_when_rig_toml_wires_an_arm_input() {
+    let dir = workdir();
+    let cfg = host_configs(dir.path());
+    let out = Command::new(BIN)
+        .arg("run")
+        .args(["--host", "127.0.0.1:0", "--arm"])
+        .arg("--configs")
+        .arg(&cfg)
+        .arg("--rig")
+        .arg(dir.path().join("rig.toml"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("--arm") && stderr.contains("gpio.arm") && !stderr.contains("listening"),
+        "{stderr}"
     );
 }
