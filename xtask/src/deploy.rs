@@ -108,9 +108,11 @@ WorkingDirectory=/var/lib/afc-rig
 #   ExecStart=
 #   ExecStart=/opt/afc-rig/bin/afc-rig run --configs /etc/afc-rig --host --log /var/log/afc-rig/run.csv
 #   Restart=on-success
-# (host mode; or `--scenario NAME` and Restart=no). Host mode without `--arm`
-# never engages (the host's engage is refused): add `--arm` to arm the service
-# whenever it runs, until the rig's arm input is wired (docs/host-protocol.md).
+# (host mode; or `--scenario NAME` and Restart=no). Host mode is armed by the
+# rig's arm input (rig.toml gpio.arm, the key switch): the host's engage is
+# refused while it is open, and opening it while engaged is an operator stop
+# (exit 2). On a rig without gpio.arm host mode never engages unless `--arm`
+# arms the service whenever it runs (docs/host-protocol.md).
 ExecStart=/opt/afc-rig/bin/afc-rig run --configs /etc/afc-rig {exec} --log /var/log/afc-rig/run.csv
 # `systemctl stop` sends SIGTERM: the loop makes an operator stop (ramp to the
 # park pose, then null and enable off). The ramp over the whole 0.6 m stroke
