@@ -12,7 +12,8 @@
 //! reference ([`LoopParts::source`]: an [`afc::Reference`] pulled once per
 //! period, the built-in scenarios or a shaped trajectory file; or a host
 //! stream, [`HostStream`], whose commands are this machine's transitions:
-//! engage activates, hold, park ends the run, a lost host is a trip), the
+//! engage activates, hold, park ends the run, a lost host is a trip, the
+//! local arm opened while engaged an operator stop), the
 //! ramp to park at the end, or after a *ramp* trip the controlled stop to
 //! park. Every fault, from any phase, leaves through one
 //! function ([`Run::fault_end`]): outputs safe first, then the report and the
