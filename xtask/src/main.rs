@@ -4,9 +4,6 @@
 //! simulations and numerics never run in a debug build.
 
 mod accept;
-mod accept_analysis;
-mod accept_input;
-mod accept_report;
 mod font;
 mod fuzzy;
 mod sim;

@@ -1,26 +1,66 @@
-//! `cargo xtask accept`'s outputs: `report.json` (every figure), `report.md`
+//! The acceptance tests' outputs: `report.json` (every figure), `report.md`
 //! (the tables and the plots), Bode plots as SVG (plotters, the embedded
-//! DejaVu font), and the summary printed.
+//! DejaVu font), and the summary printed; headed by where the figures come
+//! from ([`Origin`]).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, anyhow};
 use plotters::prelude::*;
 
-use crate::accept::{ControllerReport, Mode};
+use crate::Error;
+use crate::figures::{AxisBode, ControllerReport, Mode};
+
+type Result<T> = std::result::Result<T, Error>;
+
+/// Where the figures come from: the report's heading and notes, the
+/// summary's last line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Origin {
+    /// What ran the tests, in the title: `simulated platform`, `rig ...`.
+    pub platform: String,
+    /// The command, as the report names it.
+    pub command: String,
+    /// How the input's seconds were spent, in the summary: `simulated`.
+    pub time_word: String,
+    /// Where the report is, in the summary.
+    pub report_hint: String,
+    /// Paragraphs after the heading (what the figures mean here).
+    pub notes: Vec<String>,
+}
+
+impl Origin {
+    /// `cargo xtask accept` on the simulated platform.
+    pub fn simulation() -> Self {
+        Self {
+            platform: "simulated platform".into(),
+            command: "cargo xtask accept".into(),
+            time_word: "simulated".into(),
+            report_hint: "target/accept/report.md (or --out)".into(),
+            notes: vec![],
+        }
+    }
+}
 
 fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("> last dwell".into(), |x| format!("{x:.digits$}"))
 }
 
-fn axis<'a>(r: &'a ControllerReport, name: &str) -> Option<&'a crate::accept::AxisBode> {
+fn axis<'a>(r: &'a ControllerReport, name: &str) -> Option<&'a AxisBode> {
     r.bode.iter().find(|b| b.axis == name)
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Write `report.json` and `report.md` into `out`.
 pub fn write(
     out: &Path,
+    origin: &Origin,
     reports: &[ControllerReport],
     modes: &[Mode],
     failures: &[String],
@@ -31,18 +71,22 @@ pub fn write(
     let body = serde_json::json!({
         "controllers": reports, "platform_modes": modes, "failures": failures, "wall_s": wall_s
     });
-    std::fs::write(&json, serde_json::to_string_pretty(&body)?)
-        .with_context(|| format!("writing {}", json.display()))?;
+    std::fs::write(&json, serde_json::to_string_pretty(&body)?).map_err(io(&json))?;
     let mut md = String::new();
     writeln!(
         md,
-        "# Motion-system acceptance tests (simulated platform)\n"
+        "# Motion-system acceptance tests ({})\n",
+        origin.platform
     )?;
     writeln!(
         md,
-        "`cargo xtask accept`: {} controllers, {wall_s:.1} s wall. Definitions: docs/acceptance.md.\n",
+        "`{}`: {} controllers, {wall_s:.1} s wall. Definitions: docs/acceptance.md.\n",
+        origin.command,
         reports.len()
     )?;
+    for n in &origin.notes {
+        writeln!(md, "{n}\n")?;
+    }
     if !failures.is_empty() {
         writeln!(md, "**Tests that could not run:**\n")?;
         for f in failures {
@@ -50,11 +94,13 @@ pub fn write(
         }
         writeln!(md)?;
     }
-    writeln!(
-        md,
-        "Platform modes on the oil columns at home (valves closed, linearised): {}\n",
-        mode_list(modes)
-    )?;
+    if !modes.is_empty() {
+        writeln!(
+            md,
+            "Platform modes on the oil columns at home (valves closed, linearised): {}\n",
+            mode_list(modes)
+        )?;
+    }
     writeln!(
         md,
         "## Frequency response (sine dwells, measured over commanded)\n"
@@ -78,6 +124,7 @@ pub fn write(
             )?;
         }
     }
+    shaped_table(&mut md, reports)?;
     writeln!(
         md,
         "\n## Turn-around bump, leg balance, repeatability, transport delay\n"
@@ -125,7 +172,10 @@ pub fn write(
             )
         });
         let d = r.delay.as_ref().map_or("-".into(), |d| {
-            format!("{} / {}", opt(d.delay_ms, 1), opt(d.half_ms, 1))
+            let shaped = d
+                .shaped_delay_ms
+                .map_or(String::new(), |s| format!(" (shaped reference: {s:.1})"));
+            format!("{} / {}{shaped}", opt(d.delay_ms, 1), opt(d.half_ms, 1))
         });
         writeln!(md, "| {} | {lb} | {rp} | {d} |", r.controller)?;
     }
@@ -138,7 +188,43 @@ pub fn write(
         writeln!(md, "![{name}]({name})\n")?;
     }
     let path = out.join("report.md");
-    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    std::fs::write(&path, md).map_err(io(&path))?;
+    Ok(())
+}
+
+/// The shaper's share of a shaped input's Bode data (a rig's): per axis and
+/// dwell, the shaped reference over the command, gain dB / phase deg.
+fn shaped_table(md: &mut String, reports: &[ControllerReport]) -> Result<()> {
+    let rows: Vec<(&str, &AxisBode, &Vec<f64>, &Vec<f64>)> = reports
+        .iter()
+        .flat_map(|r| r.bode.iter().map(move |b| (r.controller.as_str(), b)))
+        .filter_map(|(c, b)| {
+            Some((
+                c,
+                b,
+                b.shaped_gain_db.as_ref()?,
+                b.shaped_phase_deg.as_ref()?,
+            ))
+        })
+        .collect();
+    if rows.is_empty() {
+        return Ok(());
+    }
+    writeln!(
+        md,
+        "\nThe shaper's share (shaped reference over command, gain dB / phase deg; dwell amplitude, m or rad):\n"
+    )?;
+    for (c, b, g, p) in rows {
+        let cells: Vec<String> = (0..b.f_hz.len().min(g.len()).min(p.len()))
+            .map(|k| {
+                format!(
+                    "{} Hz ({:.2e}): {:.2} / {:.1}",
+                    b.f_hz[k], b.amplitude[k], g[k], p[k]
+                )
+            })
+            .collect();
+        writeln!(md, "- {c} {}: {}", b.axis, cells.join("; "))?;
+    }
     Ok(())
 }
 
@@ -151,11 +237,13 @@ fn mode_list(modes: &[Mode]) -> String {
 }
 
 /// Print the summary table.
-pub fn print_summary(reports: &[ControllerReport], modes: &[Mode], wall_s: f64) {
-    println!(
-        "platform modes on the oil columns at home: {}",
-        mode_list(modes)
-    );
+pub fn print_summary(origin: &Origin, reports: &[ControllerReport], modes: &[Mode], wall_s: f64) {
+    if !modes.is_empty() {
+        println!(
+            "platform modes on the oil columns at home: {}",
+            mode_list(modes)
+        );
+    }
     println!(
         "{:<9} | {:>22} | {:>22} | {:>16} | {:>13} | {:>15} | {:>9}",
         "ctl",
@@ -201,7 +289,8 @@ pub fn print_summary(reports: &[ControllerReport], modes: &[Mode], wall_s: f64) 
     }
     let sim: f64 = reports.iter().map(|r| r.simulated_s).sum();
     println!(
-        "{sim:.0} s simulated in {wall_s:.1} s wall; report: target/accept/report.md (or --out)"
+        "{sim:.0} s {} in {wall_s:.1} s wall; report: {}",
+        origin.time_word, origin.report_hint
     );
 }
 
@@ -216,20 +305,21 @@ fn colour(k: usize) -> RGBColor {
     ][k % 6]
 }
 
-fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
-    anyhow!("drawing a Bode plot: {e}")
+fn perr<E: std::fmt::Display>(path: &Path, e: E) -> Error {
+    Error::Plot {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
 }
 
 /// One Bode figure: gain and phase against log frequency, one line per curve.
-fn bode_figure(
-    path: &Path,
-    title: &str,
-    curves: &[(String, &crate::accept::AxisBode)],
-) -> Result<()> {
+fn bode_figure(path: &Path, title: &str, curves: &[(String, &AxisBode)]) -> Result<()> {
     crate::font::register()?;
     let root = SVGBackend::new(path, (1000, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let root = root.titled(title, ("sans-serif", 22)).map_err(err)?;
+    root.fill(&WHITE).map_err(|e| perr(path, e))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| perr(path, e))?;
     let (top, bottom) = root.split_vertically(390);
     let f_lo = 0.08;
     let f_hi = curves
@@ -264,7 +354,7 @@ fn bode_figure(
             .x_label_area_size(40)
             .y_label_area_size(64)
             .build_cartesian_2d((f_lo..f_hi).log_scale(), y0..y1)
-            .map_err(err)?;
+            .map_err(|e| perr(path, e))?;
         chart
             .configure_mesh()
             .x_desc("frequency, Hz")
@@ -273,7 +363,7 @@ fn bode_figure(
             .axis_desc_style(("sans-serif", 15))
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
-            .map_err(err)?;
+            .map_err(|e| perr(path, e))?;
         let level = if is_gain { -3.0 } else { -90.0 };
         chart
             .draw_series(DashedLineSeries::new(
@@ -282,7 +372,7 @@ fn bode_figure(
                 4,
                 ShapeStyle::from(&RGBColor(120, 120, 120)).stroke_width(1),
             ))
-            .map_err(err)?;
+            .map_err(|e| perr(path, e))?;
         for (k, (name, b)) in curves.iter().enumerate() {
             let ys = if is_gain { &b.gain_db } else { &b.phase_deg };
             let pts: Vec<(f64, f64)> = b.f_hz.iter().copied().zip(ys.iter().copied()).collect();
@@ -292,7 +382,7 @@ fn bode_figure(
                     pts.clone(),
                     ShapeStyle::from(&c).stroke_width(2),
                 ))
-                .map_err(err)?
+                .map_err(|e| perr(path, e))?
                 .label(name.as_str())
                 .legend(move |(x, y)| {
                     PathElement::new(
@@ -302,7 +392,7 @@ fn bode_figure(
                 });
             chart
                 .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
-                .map_err(err)?;
+                .map_err(|e| perr(path, e))?;
         }
         chart
             .configure_series_labels()
@@ -311,9 +401,9 @@ fn bode_figure(
             .border_style(RGBColor(120, 120, 120))
             .label_font(("sans-serif", 14))
             .draw()
-            .map_err(err)?;
+            .map_err(|e| perr(path, e))?;
     }
-    root.present().map_err(err)?;
+    root.present().map_err(|e| perr(path, e))?;
     Ok(())
 }
 
@@ -322,7 +412,7 @@ fn bode_figure(
 pub fn plots(out: &Path, reports: &[ControllerReport]) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for name in ["z", "x", "roll", "yaw"] {
-        let curves: Vec<(String, &crate::accept::AxisBode)> = reports
+        let curves: Vec<(String, &AxisBode)> = reports
             .iter()
             .filter_map(|r| axis(r, name).map(|b| (r.controller.clone(), b)))
             .collect();
@@ -334,12 +424,11 @@ pub fn plots(out: &Path, reports: &[ControllerReport]) -> Result<Vec<PathBuf>> {
             &p,
             &format!("Frequency response, {name}: measured over commanded"),
             &curves,
-        )
-        .with_context(|| format!("writing {}", p.display()))?;
+        )?;
         files.push(p);
     }
     for r in reports {
-        let curves: Vec<(String, &crate::accept::AxisBode)> =
+        let curves: Vec<(String, &AxisBode)> =
             r.bode.iter().map(|b| (b.axis.to_string(), b)).collect();
         if curves.is_empty() {
             continue;
@@ -352,8 +441,7 @@ pub fn plots(out: &Path, reports: &[ControllerReport]) -> Result<Vec<PathBuf>> {
                 r.controller, r.period_s
             ),
             &curves,
-        )
-        .with_context(|| format!("writing {}", p.display()))?;
+        )?;
         files.push(p);
     }
     Ok(files)

@@ -1,8 +1,10 @@
 //! The acceptance tests' commanded motions, as offsets from the home pose with
 //! exact first and second derivatives: sine dwells faded in and out (a C2
 //! quintic envelope, so the reference starts and ends at rest), steps, and one
-//! multi-axis excursion played twice. Amplitudes and lengths are the
-//! constants below; `docs/acceptance.md` says why.
+//! multi-axis excursion played twice. The dwell amplitudes follow an
+//! [`Envelope`]: the simulated platform's ([`Envelope::SIM`], the constants
+//! below) or one also capped by a rig's shaping limits
+//! ([`Envelope::within_shaping`]); `docs/acceptance.md` says why.
 
 use std::f64::consts::TAU;
 
@@ -25,16 +27,79 @@ pub const DWELL_HZ: [f64; 13] = [
 /// Rest before the first motion, s (the estimator's filters settle).
 pub const REST_S: f64 = 1.0;
 
-/// The amplitude of a dwell at `f_hz` on `axis` (0-2 m, 3-5 rad): constant
-/// amplitude, then constant velocity, then constant acceleration.
+/// The caps on one axis's dwell: amplitude, peak velocity, acceleration and
+/// jerk of the sine (m or rad, per s, s^2, s^3).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct AxisEnvelope {
+    /// Largest amplitude.
+    pub amplitude: f64,
+    /// Largest peak velocity `A w`.
+    pub velocity: f64,
+    /// Largest peak acceleration `A w^2`.
+    pub acceleration: f64,
+    /// Largest peak jerk `A w^3` (infinite: no cap; not written to JSON).
+    #[serde(skip_serializing_if = "is_infinite")]
+    pub jerk: f64,
+}
+
+fn is_infinite(x: &f64) -> bool {
+    x.is_infinite()
+}
+
+const TRANS: AxisEnvelope = AxisEnvelope {
+    amplitude: TRANS_AMP_M,
+    velocity: TRANS_VEL_MPS,
+    acceleration: TRANS_ACC_MPS2,
+    jerk: f64::INFINITY,
+};
+const ROT: AxisEnvelope = AxisEnvelope {
+    amplitude: ROT_AMP_RAD,
+    velocity: ROT_VEL_RAD_S,
+    acceleration: ROT_ACC_RAD_S2,
+    jerk: f64::INFINITY,
+};
+
+/// The dwell caps of the six pose axes (x, y, z, roll, pitch, yaw).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Envelope(pub [AxisEnvelope; 6]);
+
+impl Envelope {
+    /// The simulated platform's: the constants of this module, no jerk cap.
+    pub const SIM: Envelope = Envelope([TRANS, TRANS, TRANS, ROT, ROT, ROT]);
+
+    /// This envelope also kept to `margin` (e.g. 0.8) of a shaper's limits
+    /// per axis (velocity, acceleration, jerk), so that the shaper passes the
+    /// dwells through instead of clipping them: a dwell beyond its jerk limit
+    /// would come out of the shaper smaller and distorted.
+    pub fn within_shaping(&self, limits: &[[f64; 3]; 6], margin: f64) -> Envelope {
+        Envelope(core::array::from_fn(|k| {
+            let (e, [v, a, j]) = (self.0[k], limits[k]);
+            AxisEnvelope {
+                amplitude: e.amplitude,
+                velocity: e.velocity.min(margin * v),
+                acceleration: e.acceleration.min(margin * a),
+                jerk: e.jerk.min(margin * j),
+            }
+        }))
+    }
+
+    /// The amplitude of a dwell at `f_hz` on `axis`: constant amplitude,
+    /// then constant velocity, acceleration, jerk as the frequency grows.
+    pub fn amplitude(&self, axis: usize, f_hz: f64) -> f64 {
+        let w = TAU * f_hz;
+        let e = self.0[axis.min(5)];
+        e.amplitude
+            .min(e.velocity / w)
+            .min(e.acceleration / (w * w))
+            .min(e.jerk / (w * w * w))
+    }
+}
+
+/// The amplitude of a dwell at `f_hz` on `axis` (0-2 m, 3-5 rad) on the
+/// simulated platform ([`Envelope::SIM`]): constant amplitude, then constant
+/// velocity, then constant acceleration.
 pub fn dwell_amplitude(axis: usize, f_hz: f64) -> f64 {
-    let w = TAU * f_hz;
-    let (a, v, acc) = if axis < 3 {
-        (TRANS_AMP_M, TRANS_VEL_MPS, TRANS_ACC_MPS2)
-    } else {
-        (ROT_AMP_RAD, ROT_VEL_RAD_S, ROT_ACC_RAD_S2)
-    };
-    a.min(v / w).min(acc / (w * w))
+    Envelope::SIM.amplitude(axis, f_hz)
 }
 
 /// `e(u)` of the quintic smoothstep and its first two derivatives in `u`.
@@ -145,12 +210,13 @@ pub enum Input {
 }
 
 impl Input {
-    /// The swept sine dwells of one axis, from [`REST_S`] on; and its length.
-    pub fn sweep(axis: usize) -> (Self, f64) {
+    /// The swept sine dwells of one axis, from [`REST_S`] on, with the
+    /// amplitudes of `envelope`; and its length.
+    pub fn sweep(axis: usize, envelope: &Envelope) -> (Self, f64) {
         let mut t = REST_S;
         let mut d = Vec::new();
         for f in DWELL_HZ {
-            let dw = Dwell::new(axis, f, dwell_amplitude(axis, f), t, 1.0);
+            let dw = Dwell::new(axis, f, envelope.amplitude(axis, f), t, 1.0);
             t = dw.end_s();
             d.push(dw);
         }
@@ -213,6 +279,23 @@ mod tests {
                 let w = TAU * f;
                 let a = dwell_amplitude(axis, f);
                 assert!(a * w <= 0.1 + 1e-12 && a * w * w <= 2.0 + 1e-12 && a <= 0.02);
+            }
+        }
+    }
+
+    #[test]
+    fn a_shaping_envelope_caps_the_jerk_of_the_fast_dwells_only() {
+        let lim = [[0.75, 10.0, 200.0]; 6];
+        let e = Envelope::SIM.within_shaping(&lim, 0.8);
+        for f in DWELL_HZ {
+            let w = TAU * f;
+            let a = e.amplitude(2, f);
+            assert!(a * w * w * w <= 160.0 * (1.0 + 1e-12), "{f} Hz");
+            // Below 160 / 2 / (2 pi) Hz the acceleration cap binds first.
+            if w * 2.0 < 160.0 {
+                assert_eq!(a, dwell_amplitude(2, f), "{f} Hz");
+            } else {
+                assert!(a < dwell_amplitude(2, f), "{f} Hz");
             }
         }
     }
