@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! afc-rig run        [--configs DIR] [--rig FILE] [--scenario NAME | --motion FILE | --host [ADDR]] [--controller afc|adaptive|pid|backstepping] [--log FILE] [--mcap FILE]
+//! afc-rig accept     [--configs DIR] [--rig FILE] [--controller NAME] [--tests LIST] [--out DIR]
 //! afc-rig check      [--configs DIR] [--rig FILE] [--duration-s 2]
 //! afc-rig calibrate  [--configs DIR] [--rig FILE] [--out FILE]
 //! afc-rig --dry-run  [--configs DIR] [--rig FILE] [--duration-s 60]
@@ -103,6 +104,28 @@ enum Cmd {
         #[arg(long, requires = "host")]
         arm: bool,
     },
+    /// The motion-system acceptance tests of `cargo xtask accept` on the rig
+    /// (docs/acceptance.md): each test one supervised run (settle, approach
+    /// to home, the shaped test input, park); report.md and report.json in
+    /// --out. Exit 1 if a test could not run, 2 if a run stopped on a fault.
+    Accept {
+        /// Comma-separated tests: sweeps, sweep-AXIS (x y z roll pitch yaw),
+        /// turnaround, balance, repeatability, delay (default: all).
+        #[arg(long, default_value = "sweeps,turnaround,repeatability,delay")]
+        tests: String,
+        /// Output directory.
+        #[arg(long, default_value = "accept")]
+        out: PathBuf,
+        /// Skip the Bode plots.
+        #[arg(long)]
+        no_plots: bool,
+        /// Also write each test's recording (per period) as `<out>/<test>.csv`.
+        #[arg(long)]
+        traces: bool,
+        /// Inactive settling before each test's activation, s.
+        #[arg(long, default_value_t = 0.5)]
+        settle_s: f64,
+    },
     /// Read every channel with the valves off (Inactive) and report; nothing moves.
     Check {
         /// How long, s.
@@ -200,6 +223,22 @@ fn report_run(out: &app::run::RunOutcome) -> ExitCode {
     }
 }
 
+fn report_accept(out: &app::accept::AcceptOutcome) -> ExitCode {
+    for f in &out.failures {
+        eprintln!("afc-rig accept: test did not run: {f}");
+    }
+    if let Some(f) = &out.fault {
+        eprintln!("afc-rig accept: {f}; the tests after it did not run");
+        return ExitCode::from(2);
+    }
+    if out.failures.is_empty() {
+        println!("afc-rig accept: report: {}", out.report_md.display());
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
 fn real_main() -> Result<ExitCode> {
     let cli = Cli::parse();
     // Messages go through a non-blocking writer: the real-time thread hands
@@ -246,6 +285,22 @@ fn real_main() -> Result<ExitCode> {
             opts.duration_s = duration_s;
             let out = app::run::run(&opts)?;
             Ok(report_run(&out))
+        }
+        Some(Cmd::Accept {
+            tests,
+            out,
+            no_plots,
+            traces,
+            settle_s,
+        }) => {
+            opts.settle_s = settle_s;
+            let a = app::accept::AcceptOptions {
+                tests: motion_accept::plan::select(&tests).context("--tests")?,
+                out,
+                no_plots,
+                traces,
+            };
+            Ok(report_accept(&app::accept::accept(&opts, &a)?))
         }
         Some(Cmd::Safe) => {
             println!("{}", app::safe::make_outputs_safe(&opts)?);

@@ -128,7 +128,7 @@ pub struct RunOptions {
 /// The pose shaping limits (`configs/shaping.toml` `[pose.*]`) and the host
 /// config (`configs/host.toml`, whose `motion.workspace_margin_mm` is every
 /// motion source's workspace margin) of `configs`.
-fn shaping(
+pub(crate) fn shaping(
     configs: &Path,
     geometry: &stewart_kin::Geometry,
 ) -> anyhow::Result<(

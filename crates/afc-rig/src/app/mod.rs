@@ -3,6 +3,7 @@
 //! loaded and checked before the rig is touched, the stop signals) and [`hw`]
 //! opens the rig a `rig.toml` describes.
 
+pub mod accept;
 pub mod calibrate;
 pub mod check;
 pub mod common;

@@ -30,7 +30,7 @@ pub struct RunOutcome {
 /// models the Hall channel (its low-pass undone), so with the pressure force
 /// source (`A1 P1 - A2 P2`) it stays off (a supply loss without supply
 /// transducers is then found by the following error only).
-fn supervisor_for(p: &Prepared, force_source: afc::ForceSource) -> Supervisor {
+pub(crate) fn supervisor_for(p: &Prepared, force_source: afc::ForceSource) -> Supervisor {
     let s = Supervisor::new(p.rig.supervisor.clone(), p.rig.realtime.period_s);
     if force_source == afc::ForceSource::Hall {
         s.with_hydraulics(p.setup.hydraulics)
@@ -42,7 +42,10 @@ fn supervisor_for(p: &Prepared, force_source: afc::ForceSource) -> Supervisor {
 /// `Configured -> Calibrating -> Inactive`: the calibration (loaded and
 /// checked for age) checked against what the legs read now; returns that
 /// reading too.
-fn calibrated<R: hal_traits::Rig>(p: &Prepared, rig: R) -> anyhow::Result<(Inactive<R>, Reading)> {
+pub(crate) fn calibrated<R: hal_traits::Rig>(
+    p: &Prepared,
+    rig: R,
+) -> anyhow::Result<(Inactive<R>, Reading)> {
     let configured = Configured::new(rig)
         .map_err(|(_, e)| anyhow::anyhow!("making the outputs safe at start: {e}"))?;
     let mut calibrating = configured
