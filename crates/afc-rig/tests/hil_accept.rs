@@ -74,7 +74,10 @@ fn accept_runs_the_delay_and_balance_tests_on_the_simulated_rig() {
         "{turn}"
     );
     assert!(peak > 0.8 * ideal && peak < 2.0 * ideal, "{turn}");
-    assert!(turn["filtered_g"]["at_reversal"].as_f64().unwrap() < 0.15, "{turn}");
+    assert!(
+        turn["filtered_g"]["at_reversal"].as_f64().unwrap() < 0.15,
+        "{turn}"
+    );
 }
 
 #[test]
