@@ -11,7 +11,7 @@ use std::path::Path;
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::engine::{Conjunction, Defuzzifier, Engine, OutOfRange};
+use crate::engine::{Conjunction, Defuzzifier, Engine, InputVariable, OutOfRange, OutputVariable};
 use crate::error::FuzzyError;
 use crate::membership::{Membership, OutputTerm};
 use crate::tuner::{SixLegTuner, Tuner, TunerEngine, TunerSettings};
@@ -715,6 +715,48 @@ fn parse_rule_text<
     })
 }
 
+/// Where a rule table's errors point: the file, and the table's title that
+/// prefixes every message.
+struct TableErrors<'a> {
+    src: &'a Source<'a>,
+    title: String,
+}
+
+impl TableErrors<'_> {
+    /// An error on `line`, its message prefixed with the table's title.
+    fn at(&self, line: usize, kind: ConfigErrorKind, message: String) -> ConfigError {
+        self.src
+            .error(Some(line), kind, format!("{}: {message}", self.title))
+    }
+}
+
+/// What every rule of one table shares: the `when` premises, the output
+/// variable (index, name, terms) and the weight, and the engine's variable
+/// counts.
+struct TableShared<'e, const NI: usize, const NT: usize> {
+    fixed: Vec<(usize, usize)>,
+    output: usize,
+    output_name: &'e str,
+    out_var: &'e OutputVariable<NI, NT>,
+    weight: f64,
+    n_inputs: usize,
+    n_outputs: usize,
+}
+
+/// A rule table's header resolved: the row and column input variables and
+/// the column terms in the order written (`columns` is the header's text
+/// right of `|`).
+struct TableHeader<'h, 'e, const NT: usize> {
+    line: usize,
+    row_name: &'h str,
+    columns: &'h str,
+    row_var: usize,
+    col_var: usize,
+    row_input: &'e InputVariable<NT>,
+    col_terms: Vec<usize>,
+}
+
+/// Parses one `[[rule_table]]` into pending rules, one per filled cell.
 fn parse_table<
     const NI: usize,
     const NO: usize,
@@ -734,21 +776,53 @@ fn parse_table<
         .title
         .clone()
         .unwrap_or_else(|| format!("rule table on line {table_line}"));
-    let fail_at = |line: usize, kind, message: String| {
-        src.error(Some(line), kind, format!("{title}: {message}"))
+    let errs = TableErrors { src, title };
+    let shared = table_shared(&errs, engine, t)?;
+    let (base_line, mut lines) = table_lines(src, t);
+    let Some((header_line, header)) = lines.next() else {
+        return Err(errs.at(base_line, K::MissingRow, "the table is empty".into()));
     };
+    let head = table_header(&errs, engine, &shared.fixed, header_line, header)?;
+    let mut rows_seen = Vec::new();
+    for (line, row) in lines {
+        table_row(&errs, &shared, &head, line, row, &mut rows_seen, pending)?;
+    }
+    for (k, (name, _)) in head.row_input.terms().enumerate() {
+        if !rows_seen.contains(&k) {
+            return Err(errs.at(
+                head.line,
+                K::MissingRow,
+                format!("no row for term `{name}` of input `{}`", head.row_name),
+            ));
+        }
+    }
+    Ok(())
+}
 
-    // Fixed premises.
+/// A table's `when` premises, its `then` output and its weight.
+fn table_shared<
+    'e,
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    errs: &TableErrors<'_>,
+    engine: &'e Engine<NI, NO, NT, NR, NW>,
+    t: &'e RawTable,
+) -> Result<TableShared<'e, NI, NT>, ConfigError> {
+    use ConfigErrorKind as K;
+    let src = errs.src;
     let mut fixed = Vec::new();
     if let Some(when) = &t.when {
         let line = src.line_of(when.span().start);
         fixed = parse_clauses(engine, when.get_ref(), false)
-            .map_err(|(k, m)| fail_at(line, k, format!("when = \"{}\": {m}", when.get_ref())))?;
+            .map_err(|(k, m)| errs.at(line, k, format!("when = \"{}\": {m}", when.get_ref())))?;
     }
-    // Output.
     let then_line = src.line_of(t.then.span().start);
     let output = engine.output_index(t.then.get_ref()).ok_or_else(|| {
-        fail_at(
+        errs.at(
             then_line,
             K::UnknownVariable,
             format!("then: no output variable `{}`", t.then.get_ref()),
@@ -757,39 +831,67 @@ fn parse_table<
     let out_var = engine
         .outputs()
         .get(output)
-        .ok_or_else(|| fail_at(then_line, K::UnknownVariable, "then: no such output".into()))?;
-    let weight = t.weight.map_or(1.0, |w| w.get());
+        .ok_or_else(|| errs.at(then_line, K::UnknownVariable, "then: no such output".into()))?;
+    Ok(TableShared {
+        fixed,
+        output,
+        output_name: t.then.get_ref(),
+        out_var,
+        weight: t.weight.map_or(1.0, |w| w.get()),
+        n_inputs: engine.inputs().len(),
+        n_outputs: engine.outputs().len(),
+    })
+}
 
-    // The table text. A multi-line string's first line follows its opening quotes.
+/// The table text's first line number and its non-empty, non-comment lines,
+/// trimmed, with their line numbers. A multi-line string's first line follows
+/// its opening quotes.
+fn table_lines<'t>(
+    src: &Source<'_>,
+    t: &'t RawTable,
+) -> (usize, impl Iterator<Item = (usize, &'t str)>) {
     let start = t.table.span().start;
     let multiline = src
         .text
         .get(start..)
         .is_some_and(|s| s.starts_with("'''") || s.starts_with("\"\"\""));
     let base_line = src.line_of(start) + usize::from(multiline);
-    let mut lines = t
+    let lines = t
         .table
         .get_ref()
         .lines()
         .enumerate()
-        .map(|(k, l)| (base_line + k, l.trim()))
+        .map(move |(k, l)| (base_line + k, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let Some((header_line, header)) = lines.next() else {
-        return Err(fail_at(
-            base_line,
-            K::MissingRow,
-            "the table is empty".into(),
-        ));
-    };
+    (base_line, lines)
+}
+
+/// Resolves the header `row_variable \ column_variable | term term ...`.
+fn table_header<
+    'h,
+    'e,
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    errs: &TableErrors<'_>,
+    engine: &'e Engine<NI, NO, NT, NR, NW>,
+    fixed: &[(usize, usize)],
+    header_line: usize,
+    header: &'h str,
+) -> Result<TableHeader<'h, 'e, NT>, ConfigError> {
+    use ConfigErrorKind as K;
     let Some((corner, columns)) = header.split_once('|') else {
-        return Err(fail_at(
+        return Err(errs.at(
             header_line,
             K::RuleSyntax,
             "the header must read `row_variable \\ column_variable | term term ...`".into(),
         ));
     };
     let Some((row_name, col_name)) = corner.split_once('\\') else {
-        return Err(fail_at(
+        return Err(errs.at(
             header_line,
             K::RuleSyntax,
             "the header's left part must read `row_variable \\ column_variable`".into(),
@@ -798,7 +900,7 @@ fn parse_table<
     let (row_name, col_name) = (row_name.trim(), col_name.trim());
     let find_input = |name: &str| {
         engine.input_index(name).ok_or_else(|| {
-            fail_at(
+            errs.at(
                 header_line,
                 K::UnknownVariable,
                 format!("no input variable `{name}`"),
@@ -808,7 +910,7 @@ fn parse_table<
     let row_var = find_input(row_name)?;
     let col_var = find_input(col_name)?;
     if row_var == col_var || fixed.iter().any(|(i, _)| *i == row_var || *i == col_var) {
-        return Err(fail_at(
+        return Err(errs.at(
             header_line,
             K::RuleSyntax,
             "the row variable, the column variable and the `when` variables must all differ".into(),
@@ -817,23 +919,41 @@ fn parse_table<
     let (Some(row_input), Some(col_input)) =
         (engine.inputs().get(row_var), engine.inputs().get(col_var))
     else {
-        return Err(fail_at(
-            header_line,
-            K::UnknownVariable,
-            "no such input".into(),
-        ));
+        return Err(errs.at(header_line, K::UnknownVariable, "no such input".into()));
     };
+    let col_terms = column_terms(errs, col_input, col_name, columns, header_line)?;
+    Ok(TableHeader {
+        line: header_line,
+        row_name,
+        columns,
+        row_var,
+        col_var,
+        row_input,
+        col_terms,
+    })
+}
+
+/// The header's column labels as term indices of the column variable: each
+/// a term, none twice, every term present.
+fn column_terms<const NT: usize>(
+    errs: &TableErrors<'_>,
+    col_input: &InputVariable<NT>,
+    col_name: &str,
+    columns: &str,
+    header_line: usize,
+) -> Result<Vec<usize>, ConfigError> {
+    use ConfigErrorKind as K;
     let mut col_terms = Vec::new();
     for name in columns.split_whitespace() {
         let index = col_input.term_index(name).ok_or_else(|| {
-            fail_at(
+            errs.at(
                 header_line,
                 K::UnknownTerm,
                 format!("column `{name}`: input `{col_name}` has no term `{name}`"),
             )
         })?;
         if col_terms.contains(&index) {
-            return Err(fail_at(
+            return Err(errs.at(
                 header_line,
                 K::DuplicateName,
                 format!("column `{name}` appears twice"),
@@ -843,116 +963,157 @@ fn parse_table<
     }
     for (k, (name, _)) in col_input.terms().enumerate() {
         if !col_terms.contains(&k) {
-            return Err(fail_at(
+            return Err(errs.at(
                 header_line,
                 K::MissingColumn,
                 format!("no column for term `{name}` of input `{col_name}`"),
             ));
         }
     }
-    let mut rows_seen = Vec::new();
-    for (line, row) in lines {
-        let Some((label, cells)) = row.split_once('|') else {
-            return Err(fail_at(
-                line,
-                K::RuleSyntax,
-                format!("row `{row}` must read `term | cell cell ...`"),
-            ));
-        };
-        let label = label.trim();
-        let row_term = row_input.term_index(label).ok_or_else(|| {
-            fail_at(
+    Ok(col_terms)
+}
+
+/// One row `term | cell cell ...`: checks the label (a term, not seen
+/// before) and the cell count, then appends a rule for every cell but `-`.
+fn table_row<const NI: usize, const NT: usize>(
+    errs: &TableErrors<'_>,
+    shared: &TableShared<'_, NI, NT>,
+    head: &TableHeader<'_, '_, NT>,
+    line: usize,
+    row: &str,
+    rows_seen: &mut Vec<usize>,
+    pending: &mut Vec<PendingRule>,
+) -> Result<(), ConfigError> {
+    use ConfigErrorKind as K;
+    let Some((label, cells)) = row.split_once('|') else {
+        return Err(errs.at(
+            line,
+            K::RuleSyntax,
+            format!("row `{row}` must read `term | cell cell ...`"),
+        ));
+    };
+    let label = label.trim();
+    let row_term = head.row_input.term_index(label).ok_or_else(|| {
+        errs.at(
+            line,
+            K::UnknownTerm,
+            format!(
+                "row `{label}`: input `{}` has no term `{label}`",
+                head.row_name
+            ),
+        )
+    })?;
+    if rows_seen.contains(&row_term) {
+        return Err(errs.at(
+            line,
+            K::DuplicateName,
+            format!("row `{label}` appears twice"),
+        ));
+    }
+    rows_seen.push(row_term);
+    let cells: Vec<&str> = cells.split_whitespace().collect();
+    cell_count(errs, head, line, label, &cells)?;
+    for (cell, (&col_term, col_label)) in cells
+        .iter()
+        .zip(head.col_terms.iter().zip(head.columns.split_whitespace()))
+    {
+        if *cell == "-" {
+            continue; // explicitly no rule for this cell
+        }
+        let out_term = shared.out_var.term_index(cell).ok_or_else(|| {
+            errs.at(
                 line,
                 K::UnknownTerm,
-                format!("row `{label}`: input `{row_name}` has no term `{label}`"),
+                format!(
+                    "row `{label}`, column `{col_label}`: output `{}` has no term `{cell}`",
+                    shared.output_name
+                ),
             )
         })?;
-        if rows_seen.contains(&row_term) {
-            return Err(fail_at(
-                line,
-                K::DuplicateName,
-                format!("row `{label}` appears twice"),
-            ));
-        }
-        rows_seen.push(row_term);
-        let cells: Vec<&str> = cells.split_whitespace().collect();
-        if cells.len() < col_terms.len() {
-            let missing: Vec<String> = columns
-                .split_whitespace()
-                .skip(cells.len())
-                .map(|c| format!("`{c}`"))
-                .collect();
-            return Err(fail_at(
-                line,
-                K::MissingCell,
-                format!(
-                    "row `{label}` has {} cells for {} columns: missing the cell(s) under {}",
-                    cells.len(),
-                    col_terms.len(),
-                    missing.join(", ")
-                ),
-            ));
-        }
-        if cells.len() > col_terms.len() {
-            return Err(fail_at(
-                line,
-                K::ExtraCell,
-                format!(
-                    "row `{label}` has {} cells for {} columns",
-                    cells.len(),
-                    col_terms.len()
-                ),
-            ));
-        }
-        for (cell, (&col_term, col_label)) in cells
-            .iter()
-            .zip(col_terms.iter().zip(columns.split_whitespace()))
-        {
-            if *cell == "-" {
-                continue; // explicitly no rule for this cell
-            }
-            let out_term = out_var.term_index(cell).ok_or_else(|| {
-                fail_at(
-                    line,
-                    K::UnknownTerm,
-                    format!(
-                        "row `{label}`, column `{col_label}`: output `{}` has no term `{cell}`",
-                        t.then.get_ref()
-                    ),
-                )
-            })?;
-            let mut antecedent = vec![None; engine.inputs().len()];
-            for (i, term) in fixed
-                .iter()
-                .copied()
-                .chain([(row_var, row_term), (col_var, col_term)])
-            {
-                if let Some(slot) = antecedent.get_mut(i) {
-                    *slot = Some(term);
-                }
-            }
-            let mut consequent = vec![None; engine.outputs().len()];
-            if let Some(slot) = consequent.get_mut(output) {
-                *slot = Some(out_term);
-            }
-            pending.push(PendingRule {
-                antecedent,
-                consequent,
-                weight,
-                line,
-            });
-        }
-    }
-    for (k, (name, _)) in row_input.terms().enumerate() {
-        if !rows_seen.contains(&k) {
-            return Err(fail_at(
-                header_line,
-                K::MissingRow,
-                format!("no row for term `{name}` of input `{row_name}`"),
-            ));
-        }
+        pending.push(cell_rule(
+            shared,
+            head,
+            (row_term, col_term),
+            out_term,
+            line,
+        ));
     }
     Ok(())
+}
+
+/// Refuses a row with fewer cells (naming the columns left empty) or more
+/// cells than the table has columns.
+fn cell_count<const NT: usize>(
+    errs: &TableErrors<'_>,
+    head: &TableHeader<'_, '_, NT>,
+    line: usize,
+    label: &str,
+    cells: &[&str],
+) -> Result<(), ConfigError> {
+    use ConfigErrorKind as K;
+    let n_cols = head.col_terms.len();
+    if cells.len() < n_cols {
+        let missing: Vec<String> = head
+            .columns
+            .split_whitespace()
+            .skip(cells.len())
+            .map(|c| format!("`{c}`"))
+            .collect();
+        return Err(errs.at(
+            line,
+            K::MissingCell,
+            format!(
+                "row `{label}` has {} cells for {} columns: missing the cell(s) under {}",
+                cells.len(),
+                n_cols,
+                missing.join(", ")
+            ),
+        ));
+    }
+    if cells.len() > n_cols {
+        return Err(errs.at(
+            line,
+            K::ExtraCell,
+            format!(
+                "row `{label}` has {} cells for {} columns",
+                cells.len(),
+                n_cols
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The rule of one cell: the `when` premises, the row and column terms
+/// (`(row_term, col_term)`), and the cell's output term.
+fn cell_rule<const NI: usize, const NT: usize>(
+    shared: &TableShared<'_, NI, NT>,
+    head: &TableHeader<'_, '_, NT>,
+    (row_term, col_term): (usize, usize),
+    out_term: usize,
+    line: usize,
+) -> PendingRule {
+    let mut antecedent = vec![None; shared.n_inputs];
+    for (i, term) in shared
+        .fixed
+        .iter()
+        .copied()
+        .chain([(head.row_var, row_term), (head.col_var, col_term)])
+    {
+        if let Some(slot) = antecedent.get_mut(i) {
+            *slot = Some(term);
+        }
+    }
+    let mut consequent = vec![None; shared.n_outputs];
+    if let Some(slot) = consequent.get_mut(shared.output) {
+        *slot = Some(out_term);
+    }
+    PendingRule {
+        antecedent,
+        consequent,
+        weight: shared.weight,
+        line,
+    }
 }
 
 fn tuner_settings(src: &Source<'_>, raw: &RawFile) -> Result<TunerSettings, ConfigError> {
