@@ -284,12 +284,49 @@ struct PendingRule {
     line: usize,
 }
 
+/// Builds the engine from the parsed file: system options, inputs, outputs,
+/// then the rules (text rules first, then the tables').
 fn build<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const NW: usize>(
     src: &Source<'_>,
     raw: &RawFile,
 ) -> Result<Engine<NI, NO, NT, NR, NW>, ConfigError> {
-    use ConfigErrorKind as K;
     let sys = raw.system.get_ref();
+    let (conjunction, defuzzifier) = system_options(src, sys)?;
+    let mut engine =
+        Engine::<NI, NO, NT, NR, NW>::new(sys.name.get_ref(), conjunction, defuzzifier).map_err(
+            |e| {
+                src.at(
+                    &sys.name,
+                    kind_of(&e),
+                    format!("system name `{}`: {e}", sys.name.get_ref()),
+                )
+            },
+        )?;
+    for input in &raw.input {
+        add_input(src, &mut engine, input.get_ref())?;
+    }
+    for output in &raw.output {
+        add_output(src, &mut engine, output.get_ref())?;
+    }
+
+    let mut pending = Vec::new();
+    for rule in &raw.rules {
+        let line = src.line_of(rule.span().start);
+        pending.push(parse_rule_text(src, &engine, rule.get_ref(), line)?);
+    }
+    for table in &raw.rule_table {
+        parse_table(src, &engine, table, &mut pending)?;
+    }
+    add_rules(src, &mut engine, &pending)?;
+    Ok(engine)
+}
+
+/// The `[system]` table's conjunction and defuzzifier.
+fn system_options(
+    src: &Source<'_>,
+    sys: &RawSystem,
+) -> Result<(Conjunction, Defuzzifier), ConfigError> {
+    use ConfigErrorKind as K;
     let conjunction = match sys.conjunction.get_ref().as_str() {
         "product" => Conjunction::Product,
         "minimum" => Conjunction::Minimum,
@@ -314,100 +351,120 @@ fn build<const NI: usize, const NO: usize, const NT: usize, const NR: usize, con
             ));
         }
     };
-    let mut engine =
-        Engine::<NI, NO, NT, NR, NW>::new(sys.name.get_ref(), conjunction, defuzzifier).map_err(
-            |e| {
-                src.at(
-                    &sys.name,
-                    kind_of(&e),
-                    format!("system name `{}`: {e}", sys.name.get_ref()),
-                )
-            },
-        )?;
+    Ok((conjunction, defuzzifier))
+}
 
-    for input in &raw.input {
-        let inp = input.get_ref();
-        let name = inp.name.get_ref();
-        let (min, max) = range_of(src, &inp.range, "input", name)?;
-        let policy = match inp.out_of_range.as_ref().map(|s| s.get_ref().as_str()) {
-            None | Some("clamp") => OutOfRange::Clamp,
-            Some("refuse") => OutOfRange::Refuse,
-            Some(other) => {
-                let at = inp.out_of_range.as_ref().unwrap_or(&inp.name);
-                return Err(src.at(
-                    at,
-                    K::InvalidValue,
-                    format!(
-                        "input `{name}`: out_of_range `{other}` is not one of \"clamp\", \"refuse\""
-                    ),
-                ));
-            }
-        };
-        let index = engine
-            .add_input(name, min, max, policy)
-            .map_err(|e| src.at(&inp.name, kind_of(&e), format!("input `{name}`: {e}")))?;
-        for term in &inp.terms {
-            let t = term.get_ref();
-            let tname = t.name.get_ref();
-            let membership = membership_of(src, term, name, (min, max))?;
-            engine
-                .add_input_term(index, tname, membership)
-                .map_err(|e| {
-                    let message = match e {
-                        FuzzyError::DuplicateName { .. } => {
-                            format!("input `{name}`: duplicate term name `{tname}`")
-                        }
-                        FuzzyError::InvalidMembership { .. } => e.to_string(),
-                        _ => format!("input `{name}`, term `{tname}`: {e}"),
-                    };
-                    src.at(term, kind_of(&e), message)
-                })?;
+/// Adds one `[[input]]` (range, out-of-range policy, terms) to the engine.
+fn add_input<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    src: &Source<'_>,
+    engine: &mut Engine<NI, NO, NT, NR, NW>,
+    inp: &RawInput,
+) -> Result<(), ConfigError> {
+    use ConfigErrorKind as K;
+    let name = inp.name.get_ref();
+    let (min, max) = range_of(src, &inp.range, "input", name)?;
+    let policy = match inp.out_of_range.as_ref().map(|s| s.get_ref().as_str()) {
+        None | Some("clamp") => OutOfRange::Clamp,
+        Some("refuse") => OutOfRange::Refuse,
+        Some(other) => {
+            let at = inp.out_of_range.as_ref().unwrap_or(&inp.name);
+            return Err(src.at(
+                at,
+                K::InvalidValue,
+                format!(
+                    "input `{name}`: out_of_range `{other}` is not one of \"clamp\", \"refuse\""
+                ),
+            ));
         }
+    };
+    let index = engine
+        .add_input(name, min, max, policy)
+        .map_err(|e| src.at(&inp.name, kind_of(&e), format!("input `{name}`: {e}")))?;
+    for term in &inp.terms {
+        let t = term.get_ref();
+        let tname = t.name.get_ref();
+        let membership = membership_of(src, term, name, (min, max))?;
+        engine
+            .add_input_term(index, tname, membership)
+            .map_err(|e| {
+                let message = match e {
+                    FuzzyError::DuplicateName { .. } => {
+                        format!("input `{name}`: duplicate term name `{tname}`")
+                    }
+                    FuzzyError::InvalidMembership { .. } => e.to_string(),
+                    _ => format!("input `{name}`, term `{tname}`: {e}"),
+                };
+                src.at(term, kind_of(&e), message)
+            })?;
     }
-    for output in &raw.output {
-        let out = output.get_ref();
-        let name = out.name.get_ref();
-        let (min, max) = range_of(src, &out.range, "output", name)?;
-        let index = engine
-            .add_output(name, min, max, *out.default.get_ref())
-            .map_err(|e| src.at(&out.name, kind_of(&e), format!("output `{name}`: {e}")))?;
-        for term in &out.terms {
-            let t = term.get_ref();
-            let tname = t.name.get_ref();
-            let consequent = output_term_of(src, term, name, engine.inputs().len())?;
-            engine
-                .add_output_term(index, tname, consequent)
-                .map_err(|e| {
-                    let message = match e {
-                        FuzzyError::DuplicateName { .. } => {
-                            format!("output `{name}`: duplicate term name `{tname}`")
-                        }
-                        FuzzyError::InvalidOutputTerm { .. } => e.to_string(),
-                        _ => format!("output `{name}`, term `{tname}`: {e}"),
-                    };
-                    src.at(term, kind_of(&e), message)
-                })?;
-        }
-    }
+    Ok(())
+}
 
-    let mut pending = Vec::new();
-    for rule in &raw.rules {
-        let line = src.line_of(rule.span().start);
-        pending.push(parse_rule_text(src, &engine, rule.get_ref(), line)?);
+/// Adds one `[[output]]` (range, default, consequent terms) to the engine.
+fn add_output<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    src: &Source<'_>,
+    engine: &mut Engine<NI, NO, NT, NR, NW>,
+    out: &RawOutput,
+) -> Result<(), ConfigError> {
+    let name = out.name.get_ref();
+    let (min, max) = range_of(src, &out.range, "output", name)?;
+    let index = engine
+        .add_output(name, min, max, *out.default.get_ref())
+        .map_err(|e| src.at(&out.name, kind_of(&e), format!("output `{name}`: {e}")))?;
+    for term in &out.terms {
+        let t = term.get_ref();
+        let tname = t.name.get_ref();
+        let consequent = output_term_of(src, term, name, engine.inputs().len())?;
+        engine
+            .add_output_term(index, tname, consequent)
+            .map_err(|e| {
+                let message = match e {
+                    FuzzyError::DuplicateName { .. } => {
+                        format!("output `{name}`: duplicate term name `{tname}`")
+                    }
+                    FuzzyError::InvalidOutputTerm { .. } => e.to_string(),
+                    _ => format!("output `{name}`, term `{tname}`: {e}"),
+                };
+                src.at(term, kind_of(&e), message)
+            })?;
     }
-    for table in &raw.rule_table {
-        parse_table(src, &engine, table, &mut pending)?;
-    }
+    Ok(())
+}
 
+/// Adds the pending rules in order, refusing a premise given twice (naming
+/// the line of the first).
+fn add_rules<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    src: &Source<'_>,
+    engine: &mut Engine<NI, NO, NT, NR, NW>,
+    pending: &[PendingRule],
+) -> Result<(), ConfigError> {
     let mut seen: HashMap<Vec<Option<usize>>, usize> = HashMap::new();
-    for rule in &pending {
+    for rule in pending {
         if let Some(first) = seen.insert(rule.antecedent.clone(), rule.line) {
             return Err(src.error(
                 Some(rule.line),
-                K::DuplicateRule,
+                ConfigErrorKind::DuplicateRule,
                 format!(
                     "rule `{}` has the same premise as the rule on line {first}",
-                    describe_premise(&engine, &rule.antecedent)
+                    describe_premise(engine, &rule.antecedent)
                 ),
             ));
         }
@@ -415,7 +472,7 @@ fn build<const NI: usize, const NO: usize, const NT: usize, const NR: usize, con
             .add_rule(&rule.antecedent, &rule.consequent, rule.weight)
             .map_err(|e| src.error(Some(rule.line), kind_of(&e), format!("{e}")))?;
     }
-    Ok(engine)
+    Ok(())
 }
 
 fn describe_premise<
