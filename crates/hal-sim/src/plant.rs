@@ -291,6 +291,91 @@ struct Eval {
     readout: LegReadout,
 }
 
+/// The six legs' geometry at a state, in {B}: joint arms `a_i = R p_i`, unit
+/// axes `n_i`, platform-joint velocities `u_i`, lengths, their inverses and
+/// rates.
+struct LegGeometry {
+    arm: [Vector3<f64>; LEGS],
+    n: [Vector3<f64>; LEGS],
+    u: [Vector3<f64>; LEGS],
+    len: [f64; LEGS],
+    inv_len: [f64; LEGS],
+    rate: [f64; LEGS],
+}
+
+/// The equations of motion being accumulated: the generalized force
+/// `[force; torque]`, and the mass matrix kept as the lower triangle of plain
+/// arrays, `[[(m + sum mu) I, -[s]x], [[s]x, I_O + sum mu (|a|^2 I - a a^T)]]`
+/// with `s = m c + sum mu a` (`mass`, `s_vec`, `br`), plus the legs' rank-1
+/// terms (`a`).
+struct Dynamics {
+    force: Vector3<f64>,
+    torque: Vector3<f64>,
+    mass: f64,
+    s_vec: Vector3<f64>,
+    br: [f64; 6],
+    a: [[f64; 6]; 6],
+}
+
+impl Dynamics {
+    /// Adds a leg's mass: `mu_p` (a point mass at the joint `arm`) plus
+    /// `k j j^T` (`k = mu_a - mu_p`, `j` the leg's Jacobian row).
+    #[inline(always)]
+    fn add_leg_mass(&mut self, arm: &Vector3<f64>, j: &[f64; 6], mu_p: f64, k: f64) {
+        self.mass += mu_p;
+        self.s_vec += arm * mu_p;
+        let a2 = arm.norm_squared();
+        let br = &mut self.br;
+        br[0] += mu_p * (a2 - arm.x * arm.x);
+        br[1] -= mu_p * arm.y * arm.x;
+        br[2] += mu_p * (a2 - arm.y * arm.y);
+        br[3] -= mu_p * arm.z * arm.x;
+        br[4] -= mu_p * arm.z * arm.y;
+        br[5] += mu_p * (a2 - arm.z * arm.z);
+        for r_ in 0..6 {
+            let kj = k * j[r_];
+            for c_ in 0..=r_ {
+                self.a[r_][c_] += kj * j[c_];
+            }
+        }
+    }
+
+    /// Assembles the mass matrix and solves for the accelerations
+    /// `[v_dot; w_dot]` (all NaN if the matrix is not positive definite).
+    #[inline(always)]
+    fn accelerations(self) -> [f64; 6] {
+        let Dynamics {
+            force,
+            torque,
+            mass,
+            s_vec,
+            br,
+            mut a,
+        } = self;
+        a[0][0] += mass;
+        a[1][1] += mass;
+        a[2][2] += mass;
+        // Lower-left block [s]x (rows: angular, columns: linear).
+        a[3][1] -= s_vec.z;
+        a[3][2] += s_vec.y;
+        a[4][0] += s_vec.z;
+        a[4][2] -= s_vec.x;
+        a[5][0] -= s_vec.y;
+        a[5][1] += s_vec.x;
+        a[3][3] += br[0];
+        a[4][3] += br[1];
+        a[4][4] += br[2];
+        a[5][3] += br[3];
+        a[5][4] += br[4];
+        a[5][5] += br[5];
+        let mut acc = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
+        if !ldlt_solve6(&mut a, &mut acc) {
+            acc = [f64::NAN; 6];
+        }
+        acc
+    }
+}
+
 /// The simulated platform's physics (no sensors: see [`crate::SimRig`]).
 #[derive(Debug, Clone)]
 pub struct Plant {
@@ -590,140 +675,36 @@ impl Plant {
     /// Written for speed (it runs four times per step): the legs' geometry,
     /// hydraulics and force/mass terms are three short loops, so the six legs'
     /// independent square roots and divisions overlap; the leg masses enter the
-    /// mass matrix as point-mass blocks plus rank-1 updates.
+    /// mass matrix as point-mass blocks plus rank-1 updates. The helpers are
+    /// inlined and work on fixed-size arrays (no allocation).
     #[inline(always)]
     fn eval(&self, x: &PlantState, cmd: &[f64; LEGS]) -> Eval {
         let r = rotation(&x.orientation);
         let w = x.angular_velocity_rad_s;
-        let v = x.velocity_mps;
-        let g = self.gravity_m_s2;
-        let m = self.mass_kg;
-        let ez = Vector3::z();
-
-        // Geometry of the six legs.
-        let mut arm = [Vector3::zeros(); LEGS];
-        let mut n = [Vector3::zeros(); LEGS];
-        let mut u = [Vector3::zeros(); LEGS];
-        let mut len = [0.0; LEGS];
-        let mut inv_len = [0.0; LEGS];
-        let mut rate = [0.0; LEGS];
-        for i in 0..LEGS {
-            arm[i] = r * self.platform_joints_m[i];
-            let lv = x.position_m + arm[i] - self.base_joints_m[i];
-            len[i] = lv.norm();
-            inv_len[i] = 1.0 / len[i];
-            n[i] = lv * inv_len[i];
-            u[i] = v + w.cross(&arm[i]);
-            rate[i] = n[i].dot(&u[i]);
-        }
-
-        // Hydraulics.
-        let mut readout = LegReadout::default();
-        let mut legs_d = [LegStateDerivative::default(); LEGS];
-        for i in 0..LEGS {
-            let (d, out) = self.models[i].derivatives(
-                &x.legs[i],
-                len[i] - self.min_length_m,
-                rate[i],
-                cmd[i],
-                &self.supply[i],
-            );
-            legs_d[i] = d;
-            readout.outputs[i] = out;
-        }
-        readout.lengths_m = len;
-        readout.rates_mps = rate;
-
-        // Platform: spatial inertia about its origin in {B}, bias and gravity.
-        // The mass matrix is kept as the lower triangle of plain arrays:
-        // [[(m + sum mu) I, -[s]x], [[s]x, I_O + sum mu (|a|^2 I - a a^T)]]
-        // with s = m c + sum mu a, plus the rank-1 terms of the legs.
-        let c = r * self.com_p_m;
-        let io = r * self.inertia_origin_p * r.transpose();
-        let mc = c * m;
-        let mut force = -ez * (m * g) - w.cross(&w.cross(&mc));
-        let mut torque = -mc.cross(&ez) * g - w.cross(&(io * w));
-        let mut mass = m;
-        let mut s_vec = mc;
-        let mut br = [
-            io[(0, 0)],
-            io[(1, 0)],
-            io[(1, 1)],
-            io[(2, 0)],
-            io[(2, 1)],
-            io[(2, 2)],
-        ];
-        let mut a = [[0.0f64; 6]; 6];
-
+        let geo = self.leg_geometry(x, &r);
+        let (legs_d, readout) = self.leg_flows(x, &geo, cmd);
+        let mut dynamics = self.platform_dynamics(x, &r);
         let lm = &self.moments;
         let with_mass = !lm.is_zero();
-        let m2b2 = lm.m2 + lm.b2;
         for i in 0..LEGS {
-            let (n, arm, f) = (n[i], arm[i], readout.outputs[i].force_n);
+            let (n, arm, f) = (geo.n[i], geo.arm[i], readout.outputs[i].force_n);
             let jr = arm.cross(&n);
-            force += n * f;
-            torque += jr * f;
+            dynamics.force += n * f;
+            dynamics.torque += jr * f;
             if with_mass {
-                let (l, il, ldot) = (len[i], inv_len[i], rate[i]);
-                let e = (u[i] - n * ldot) * il;
-                // w x (w x a) = w (w . a) - a |w|^2
-                let kap = w * w.dot(&arm) - arm * w.norm_squared();
-                let nk = n.dot(&kap);
-                let e2 = e.norm_squared();
-                let pk = kap - n * nk;
-                let pez = ez - n * n.z;
-                let mu_p = lm.m0 - 2.0 * lm.m1 * il + m2b2 * il * il;
-                let sig1 = lm.m0 - (lm.m1 - lm.b1) * il;
-                let sige = 2.0 * ldot * (lm.m1 * il - m2b2 * il * il);
-                let sign = lm.m0 * (l * e2 + nk + g * n.z) - e2 * (lm.m0 * l - lm.m1);
-                let h = n * sign + e * sige + pk * mu_p + pez * (g * sig1);
-                force -= h;
-                torque -= arm.cross(&h);
-                // Mass matrix: mu_p (a point mass at the joint) + (mu_a - mu_p) j j^T.
-                mass += mu_p;
-                s_vec += arm * mu_p;
-                let a2 = arm.norm_squared();
-                br[0] += mu_p * (a2 - arm.x * arm.x);
-                br[1] -= mu_p * arm.y * arm.x;
-                br[2] += mu_p * (a2 - arm.y * arm.y);
-                br[3] -= mu_p * arm.z * arm.x;
-                br[4] -= mu_p * arm.z * arm.y;
-                br[5] += mu_p * (a2 - arm.z * arm.z);
-                let k = lm.m0 - mu_p;
+                let (h, mu_p) = self.leg_bias(&geo, i, &w);
+                dynamics.force -= h;
+                dynamics.torque -= arm.cross(&h);
                 let j = [n.x, n.y, n.z, jr.x, jr.y, jr.z];
-                for r_ in 0..6 {
-                    let kj = k * j[r_];
-                    for c_ in 0..=r_ {
-                        a[r_][c_] += kj * j[c_];
-                    }
-                }
+                dynamics.add_leg_mass(&arm, &j, mu_p, lm.m0 - mu_p);
             }
         }
-        a[0][0] += mass;
-        a[1][1] += mass;
-        a[2][2] += mass;
-        // Lower-left block [s]x (rows: angular, columns: linear).
-        a[3][1] -= s_vec.z;
-        a[3][2] += s_vec.y;
-        a[4][0] += s_vec.z;
-        a[4][2] -= s_vec.x;
-        a[5][0] -= s_vec.y;
-        a[5][1] += s_vec.x;
-        a[3][3] += br[0];
-        a[4][3] += br[1];
-        a[4][4] += br[2];
-        a[5][3] += br[3];
-        a[5][4] += br[4];
-        a[5][5] += br[5];
-        let mut acc = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
-        if !ldlt_solve6(&mut a, &mut acc) {
-            acc = [f64::NAN; 6];
-        }
+        let acc = dynamics.accelerations();
         let q = x.orientation;
         let wq = Quaternion::new(0.0, w.x, w.y, w.z);
         Eval {
             deriv: StateDerivative {
-                position: v,
+                position: x.velocity_mps,
                 orientation: wq * q * 0.5,
                 velocity: Vector3::new(acc[0], acc[1], acc[2]),
                 angular_velocity: Vector3::new(acc[3], acc[4], acc[5]),
@@ -731,6 +712,112 @@ impl Plant {
             },
             readout,
         }
+    }
+
+    /// The six legs' geometry at `x` (`r` its rotation).
+    #[inline(always)]
+    fn leg_geometry(&self, x: &PlantState, r: &Matrix3<f64>) -> LegGeometry {
+        let w = x.angular_velocity_rad_s;
+        let v = x.velocity_mps;
+        let mut geo = LegGeometry {
+            arm: [Vector3::zeros(); LEGS],
+            n: [Vector3::zeros(); LEGS],
+            u: [Vector3::zeros(); LEGS],
+            len: [0.0; LEGS],
+            inv_len: [0.0; LEGS],
+            rate: [0.0; LEGS],
+        };
+        for i in 0..LEGS {
+            geo.arm[i] = r * self.platform_joints_m[i];
+            let lv = x.position_m + geo.arm[i] - self.base_joints_m[i];
+            geo.len[i] = lv.norm();
+            geo.inv_len[i] = 1.0 / geo.len[i];
+            geo.n[i] = lv * geo.inv_len[i];
+            geo.u[i] = v + w.cross(&geo.arm[i]);
+            geo.rate[i] = geo.n[i].dot(&geo.u[i]);
+        }
+        geo
+    }
+
+    /// The legs' hydraulic derivatives and outputs (forces, flows) at `x`
+    /// with spool commands `cmd`, and the readout of lengths and rates.
+    #[inline(always)]
+    fn leg_flows(
+        &self,
+        x: &PlantState,
+        geo: &LegGeometry,
+        cmd: &[f64; LEGS],
+    ) -> ([LegStateDerivative; LEGS], LegReadout) {
+        let mut readout = LegReadout::default();
+        let mut legs_d = [LegStateDerivative::default(); LEGS];
+        for i in 0..LEGS {
+            let (d, out) = self.models[i].derivatives(
+                &x.legs[i],
+                geo.len[i] - self.min_length_m,
+                geo.rate[i],
+                cmd[i],
+                &self.supply[i],
+            );
+            legs_d[i] = d;
+            readout.outputs[i] = out;
+        }
+        readout.lengths_m = geo.len;
+        readout.rates_mps = geo.rate;
+        (legs_d, readout)
+    }
+
+    /// The rigid platform alone (`r` its rotation): spatial inertia about its
+    /// origin in {B}, bias and gravity.
+    #[inline(always)]
+    fn platform_dynamics(&self, x: &PlantState, r: &Matrix3<f64>) -> Dynamics {
+        let w = x.angular_velocity_rad_s;
+        let g = self.gravity_m_s2;
+        let m = self.mass_kg;
+        let ez = Vector3::z();
+        let c = r * self.com_p_m;
+        let io = r * self.inertia_origin_p * r.transpose();
+        let mc = c * m;
+        Dynamics {
+            force: -ez * (m * g) - w.cross(&w.cross(&mc)),
+            torque: -mc.cross(&ez) * g - w.cross(&(io * w)),
+            mass: m,
+            s_vec: mc,
+            br: [
+                io[(0, 0)],
+                io[(1, 0)],
+                io[(1, 1)],
+                io[(2, 0)],
+                io[(2, 1)],
+                io[(2, 2)],
+            ],
+            a: [[0.0f64; 6]; 6],
+        }
+    }
+
+    /// Leg `i`'s moving parts (`w` the angular velocity): the velocity-product
+    /// and gravity force `h_i` at the platform joint, and the point mass
+    /// `mu_p` they add there.
+    #[inline(always)]
+    fn leg_bias(&self, geo: &LegGeometry, i: usize, w: &Vector3<f64>) -> (Vector3<f64>, f64) {
+        let lm = &self.moments;
+        let g = self.gravity_m_s2;
+        let ez = Vector3::z();
+        let m2b2 = lm.m2 + lm.b2;
+        let (n, arm) = (geo.n[i], geo.arm[i]);
+        let (l, il, ldot) = (geo.len[i], geo.inv_len[i], geo.rate[i]);
+        let e = (geo.u[i] - n * ldot) * il;
+        // w x (w x a) = w (w . a) - a |w|^2
+        let kap = w * w.dot(&arm) - arm * w.norm_squared();
+        let nk = n.dot(&kap);
+        let e2 = e.norm_squared();
+        let pk = kap - n * nk;
+        let pez = ez - n * n.z;
+        let mu_p = lm.m0 - 2.0 * lm.m1 * il + m2b2 * il * il;
+        let sig1 = lm.m0 - (lm.m1 - lm.b1) * il;
+        let sige = 2.0 * ldot * (lm.m1 * il - m2b2 * il * il);
+        let sign = lm.m0 * (l * e2 + nk + g * n.z) - e2 * (lm.m0 * l - lm.m1);
+        let h = n * sign + e * sige + pk * mu_p + pez * (g * sig1);
+        (h, mu_p)
     }
 
     /// The fastest decay rate of the hydraulics at the current state, 1/s: over
