@@ -209,6 +209,374 @@ fn parse_numbers(v: &str) -> Option<Vec<f64>> {
         .collect()
 }
 
+/// Which section of a `.fis` file the reader is in.
+#[derive(Clone, Copy, PartialEq)]
+enum Section {
+    None,
+    System,
+    Input,
+    Output,
+    Rules,
+}
+
+/// A `.fis` file as read, before any check of meaning: the `[System]` keys
+/// (key, value, line), the variables' sections and the rule lines (text, line).
+#[derive(Default)]
+struct FisFile {
+    system: Vec<(String, String, usize)>,
+    inputs: Vec<VarSection>,
+    outputs: Vec<VarSection>,
+    rules: Vec<(String, usize)>,
+}
+
+impl FisFile {
+    /// The `[System]` entry for `key`, if given.
+    fn system_key(&self, key: &str) -> Option<&(String, String, usize)> {
+        self.system.iter().find(|(k, _, _)| k == key)
+    }
+}
+
+/// Reads `.fis` text into its sections (comments and blank lines skipped).
+fn read_fis(src: &Source<'_>) -> Result<FisFile, ConfigError> {
+    use ConfigErrorKind as K;
+    let mut fis = FisFile::default();
+    let mut section = Section::None;
+    for (k, raw_line) in src.text.lines().enumerate() {
+        let line_no = k + 1;
+        let line = raw_line.trim();
+        if line.is_empty() || line.starts_with('%') || line.starts_with('#') {
+            continue;
+        }
+        if line.starts_with('[') && line.ends_with(']') {
+            section = section_head(src, &mut fis, line, line_no)?;
+            continue;
+        }
+        match section {
+            Section::None => {
+                return Err(src.error(
+                    Some(line_no),
+                    K::Syntax,
+                    "text before the [System] section",
+                ));
+            }
+            Section::Rules => fis.rules.push((line.to_string(), line_no)),
+            Section::System => {
+                let (key, value) = key_value(src, line, line_no)?;
+                fis.system
+                    .push((key.trim().to_string(), unquote(value).to_string(), line_no));
+            }
+            Section::Input | Section::Output => {
+                let var = if section == Section::Input {
+                    fis.inputs.last_mut()
+                } else {
+                    fis.outputs.last_mut()
+                };
+                let Some(var) = var else {
+                    return Err(src.error(
+                        Some(line_no),
+                        K::Syntax,
+                        "key outside a variable section",
+                    ));
+                };
+                variable_key(src, var, line, line_no)?;
+            }
+        }
+    }
+    Ok(fis)
+}
+
+/// A section header `[System]`, `[InputN]`, `[OutputN]` or `[Rules]`: the
+/// section it opens (a variable's sections must come in order 1, 2, ...).
+fn section_head(
+    src: &Source<'_>,
+    fis: &mut FisFile,
+    line: &str,
+    line_no: usize,
+) -> Result<Section, ConfigError> {
+    let head = &line[1..line.len() - 1];
+    if head == "System" {
+        Ok(Section::System)
+    } else if head == "Rules" {
+        Ok(Section::Rules)
+    } else if let Some(n) = head.strip_prefix("Input") {
+        open_variable(src, &mut fis.inputs, "Input", n, line, line_no)?;
+        Ok(Section::Input)
+    } else if let Some(n) = head.strip_prefix("Output") {
+        open_variable(src, &mut fis.outputs, "Output", n, line, line_no)?;
+        Ok(Section::Output)
+    } else {
+        Err(src.error(
+            Some(line_no),
+            ConfigErrorKind::Syntax,
+            format!("unknown section `{line}`"),
+        ))
+    }
+}
+
+/// Starts the section of variable number `n` (text after `Input`/`Output`,
+/// `what`): it must be the next in order.
+fn open_variable(
+    src: &Source<'_>,
+    vars: &mut Vec<VarSection>,
+    what: &str,
+    n: &str,
+    line: &str,
+    line_no: usize,
+) -> Result<(), ConfigError> {
+    use ConfigErrorKind as K;
+    let index: usize = n
+        .parse()
+        .map_err(|_| src.error(Some(line_no), K::Syntax, format!("bad section `{line}`")))?;
+    if index != vars.len() + 1 {
+        return Err(src.error(
+            Some(line_no),
+            K::Syntax,
+            format!(
+                "section `{line}` out of order (expected [{what}{}])",
+                vars.len() + 1
+            ),
+        ));
+    }
+    vars.push(VarSection {
+        line: line_no,
+        ..Default::default()
+    });
+    Ok(())
+}
+
+/// Splits `key=value` (both untrimmed).
+fn key_value<'l>(
+    src: &Source<'_>,
+    line: &'l str,
+    line_no: usize,
+) -> Result<(&'l str, &'l str), ConfigError> {
+    line.split_once('=').ok_or_else(|| {
+        src.error(
+            Some(line_no),
+            ConfigErrorKind::Syntax,
+            format!("expected key=value, found `{line}`"),
+        )
+    })
+}
+
+/// One `key=value` line of an input or output section: `Name`, `Range` or
+/// `MFk` (others are skipped).
+fn variable_key(
+    src: &Source<'_>,
+    var: &mut VarSection,
+    line: &str,
+    line_no: usize,
+) -> Result<(), ConfigError> {
+    let (key, value) = key_value(src, line, line_no)?;
+    let key = key.trim();
+    match key {
+        "Name" => var.name = Some(unquote(value).to_string()),
+        "Range" => {
+            let r = parse_numbers(value).unwrap_or_default();
+            let [min, max] = r.as_slice() else {
+                return Err(src.error(
+                    Some(line_no),
+                    ConfigErrorKind::InvalidRange,
+                    format!("Range `{}` is not [min max]", value.trim()),
+                ));
+            };
+            var.range = Some((*min, *max));
+        }
+        "NumMFs" => {}
+        _ if key.starts_with("MF") => var.mfs.push(mf_line(src, value, line, line_no)?),
+        _ => {} // other keys (e.g. NumMFs) carry nothing we need
+    }
+    Ok(())
+}
+
+/// The value of `MFk='name':'type',[params]`.
+fn mf_line(
+    src: &Source<'_>,
+    value: &str,
+    line: &str,
+    line_no: usize,
+) -> Result<MfLine, ConfigError> {
+    use ConfigErrorKind as K;
+    let malformed = || {
+        src.error(
+            Some(line_no),
+            K::Syntax,
+            format!("expected MFk='name':'type',[params], found `{line}`"),
+        )
+    };
+    let (name_part, rest) = value.split_once(':').ok_or_else(malformed)?;
+    let (kind_part, params) = rest.split_once(',').ok_or_else(malformed)?;
+    let params = parse_numbers(params).ok_or_else(|| {
+        src.error(
+            Some(line_no),
+            K::Syntax,
+            format!("bad parameter list `{}`", params.trim()),
+        )
+    })?;
+    Ok(MfLine {
+        name: unquote(name_part).to_string(),
+        kind: unquote(kind_part).to_string(),
+        params,
+        line: line_no,
+    })
+}
+
+/// The `[System]` section's conjunction and defuzzifier (refusing a
+/// non-Sugeno `Type`).
+fn fis_options(src: &Source<'_>, fis: &FisFile) -> Result<(Conjunction, Defuzzifier), ConfigError> {
+    use ConfigErrorKind as K;
+    if let Some((_, ty, line)) = fis.system_key("Type")
+        && ty != "sugeno"
+    {
+        return Err(src.error(
+            Some(*line),
+            K::Unsupported,
+            format!("Type='{ty}': only Takagi-Sugeno ('sugeno') systems are supported"),
+        ));
+    }
+    let conjunction = match fis.system_key("AndMethod") {
+        None => Conjunction::Product,
+        Some((_, m, _)) if m == "prod" => Conjunction::Product,
+        Some((_, m, _)) if m == "min" => Conjunction::Minimum,
+        Some((_, m, line)) => {
+            return Err(src.error(
+                Some(*line),
+                K::Unsupported,
+                format!("AndMethod='{m}': only 'prod' and 'min' are supported"),
+            ));
+        }
+    };
+    let defuzzifier = match fis.system_key("DefuzzMethod") {
+        None => Defuzzifier::WeightedAverage,
+        Some((_, m, _)) if m == "wtaver" => Defuzzifier::WeightedAverage,
+        Some((_, m, _)) if m == "wtsum" => Defuzzifier::WeightedSum,
+        Some((_, m, line)) => {
+            return Err(src.error(
+                Some(*line),
+                K::Unsupported,
+                format!("DefuzzMethod='{m}': only 'wtaver' and 'wtsum' are supported"),
+            ));
+        }
+    };
+    Ok((conjunction, defuzzifier))
+}
+
+/// An input membership line as a [`Membership`] (MATLAB's parameter orders).
+fn fis_membership(
+    mf: &MfLine,
+    src: &Source<'_>,
+    vname: &str,
+    tname: &str,
+) -> Result<Membership, ConfigError> {
+    use ConfigErrorKind as K;
+    Ok(match (mf.kind.as_str(), mf.params.as_slice()) {
+        ("trapmf", [a, b, c, d]) => Membership::Trapezoid {
+            a: *a,
+            b: *b,
+            c: *c,
+            d: *d,
+        },
+        ("trimf", [a, b, c]) => Membership::Triangle {
+            a: *a,
+            b: *b,
+            c: *c,
+        },
+        ("gaussmf", [sigma, mean]) => Membership::Gaussian {
+            mean: *mean,
+            sigma: *sigma,
+        },
+        ("gbellmf", [width, slope, center]) => Membership::Bell {
+            center: *center,
+            width: *width,
+            slope: *slope,
+        },
+        (kind @ ("trapmf" | "trimf" | "gaussmf" | "gbellmf"), p) => {
+            return Err(src.error(
+                Some(mf.line),
+                K::InvalidMembership,
+                format!(
+                    "input `{vname}`, term `{tname}`: wrong number of parameters for {kind}: {}",
+                    p.len()
+                ),
+            ));
+        }
+        (kind, _) => {
+            return Err(src.error(Some(mf.line), K::Unsupported, format!("input `{vname}`, term `{tname}`: membership type '{kind}' is not supported (trapmf, trimf, gaussmf, gbellmf)")));
+        }
+    })
+}
+
+/// An output membership line as a Sugeno consequent (`constant` or `linear`
+/// over `n_inputs` inputs).
+fn fis_output_term<const NI: usize>(
+    mf: &MfLine,
+    src: &Source<'_>,
+    vname: &str,
+    tname: &str,
+    n_inputs: usize,
+) -> Result<OutputTerm<NI>, ConfigError> {
+    use ConfigErrorKind as K;
+    Ok(match (mf.kind.as_str(), mf.params.as_slice()) {
+        ("constant", [c]) => OutputTerm::Constant(*c),
+        ("linear", p) if p.len() == n_inputs + 1 => {
+            let mut coefficients = [0.0; NI];
+            for (slot, c) in coefficients.iter_mut().zip(p.iter().take(n_inputs)) {
+                *slot = *c;
+            }
+            OutputTerm::Linear {
+                coefficients,
+                constant: p.last().copied().unwrap_or(0.0),
+            }
+        }
+        (kind @ ("constant" | "linear"), p) => {
+            return Err(src.error(
+                Some(mf.line),
+                K::InvalidValue,
+                format!(
+                    "output `{vname}`, term `{tname}`: wrong number of parameters for {kind}: {}",
+                    p.len()
+                ),
+            ));
+        }
+        (kind, _) => {
+            return Err(src.error(Some(mf.line), K::Unsupported, format!("output `{vname}`, term `{tname}`: '{kind}' is not a Sugeno consequent (constant, linear)")));
+        }
+    })
+}
+
+/// A rule's premise or conclusion part, `n` indices (1-based, 0 = absent;
+/// fuzzylite writes `1.000`), as term indices.
+fn rule_indices(
+    src: &Source<'_>,
+    (text, line): (&str, usize),
+    part: &str,
+    n: usize,
+) -> Result<Vec<Option<usize>>, ConfigError> {
+    use ConfigErrorKind as K;
+    let bad = |m: String| src.error(Some(line), K::RuleSyntax, format!("rule `{text}`: {m}"));
+    let v: Vec<i64> = part
+        .split_whitespace()
+        .map(|t| match t.parse::<f64>() {
+            Ok(v) if v.fract() == 0.0 && v.abs() < 1e9 => Ok(v as i64),
+            _ => Err(bad(format!("`{t}` is not an integer"))),
+        })
+        .collect::<Result<_, _>>()?;
+    if v.len() != n {
+        return Err(bad(format!("expected {n} indices, found {}", v.len())));
+    }
+    v.into_iter()
+        .map(|t| match t {
+            0 => Ok(None),
+            t if t > 0 => Ok(Some((t - 1) as usize)),
+            _ => Err(src.error(
+                Some(line),
+                K::Unsupported,
+                format!("rule `{text}`: negated terms (NOT) are not supported"),
+            )),
+        })
+        .collect()
+}
+
 impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const NW: usize>
     Engine<NI, NO, NT, NR, NW>
 {
@@ -219,382 +587,151 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
     /// when no rule fires). Names that are not identifiers get `_` for each
     /// other character. Errors name `file` and the line.
     pub fn from_fis_named(text: &str, file: &str) -> Result<Self, ConfigError> {
-        use ConfigErrorKind as K;
         let src = Source { file, text };
-        let mut system: Vec<(String, String, usize)> = Vec::new();
-        let mut inputs: Vec<VarSection> = Vec::new();
-        let mut outputs: Vec<VarSection> = Vec::new();
-        let mut rules: Vec<(String, usize)> = Vec::new();
-        #[derive(Clone, Copy, PartialEq)]
-        enum Section {
-            None,
-            System,
-            Input,
-            Output,
-            Rules,
-        }
-        let mut section = Section::None;
-        for (k, raw_line) in text.lines().enumerate() {
-            let line_no = k + 1;
-            let line = raw_line.trim();
-            if line.is_empty() || line.starts_with('%') || line.starts_with('#') {
-                continue;
-            }
-            if line.starts_with('[') && line.ends_with(']') {
-                let head = &line[1..line.len() - 1];
-                section = if head == "System" {
-                    Section::System
-                } else if head == "Rules" {
-                    Section::Rules
-                } else if let Some(n) = head.strip_prefix("Input") {
-                    let index: usize = n.parse().map_err(|_| {
-                        src.error(Some(line_no), K::Syntax, format!("bad section `{line}`"))
-                    })?;
-                    if index != inputs.len() + 1 {
-                        return Err(src.error(
-                            Some(line_no),
-                            K::Syntax,
-                            format!(
-                                "section `{line}` out of order (expected [Input{}])",
-                                inputs.len() + 1
-                            ),
-                        ));
-                    }
-                    inputs.push(VarSection {
-                        line: line_no,
-                        ..Default::default()
-                    });
-                    Section::Input
-                } else if let Some(n) = head.strip_prefix("Output") {
-                    let index: usize = n.parse().map_err(|_| {
-                        src.error(Some(line_no), K::Syntax, format!("bad section `{line}`"))
-                    })?;
-                    if index != outputs.len() + 1 {
-                        return Err(src.error(
-                            Some(line_no),
-                            K::Syntax,
-                            format!(
-                                "section `{line}` out of order (expected [Output{}])",
-                                outputs.len() + 1
-                            ),
-                        ));
-                    }
-                    outputs.push(VarSection {
-                        line: line_no,
-                        ..Default::default()
-                    });
-                    Section::Output
-                } else {
-                    return Err(src.error(
-                        Some(line_no),
-                        K::Syntax,
-                        format!("unknown section `{line}`"),
-                    ));
-                };
-                continue;
-            }
-            match section {
-                Section::None => {
-                    return Err(src.error(
-                        Some(line_no),
-                        K::Syntax,
-                        "text before the [System] section",
-                    ));
-                }
-                Section::Rules => rules.push((line.to_string(), line_no)),
-                Section::System => {
-                    let (key, value) = line.split_once('=').ok_or_else(|| {
-                        src.error(
-                            Some(line_no),
-                            K::Syntax,
-                            format!("expected key=value, found `{line}`"),
-                        )
-                    })?;
-                    system.push((key.trim().to_string(), unquote(value).to_string(), line_no));
-                }
-                Section::Input | Section::Output => {
-                    let var = if section == Section::Input {
-                        inputs.last_mut()
-                    } else {
-                        outputs.last_mut()
-                    };
-                    let Some(var) = var else {
-                        return Err(src.error(
-                            Some(line_no),
-                            K::Syntax,
-                            "key outside a variable section",
-                        ));
-                    };
-                    let (key, value) = line.split_once('=').ok_or_else(|| {
-                        src.error(
-                            Some(line_no),
-                            K::Syntax,
-                            format!("expected key=value, found `{line}`"),
-                        )
-                    })?;
-                    let key = key.trim();
-                    match key {
-                        "Name" => var.name = Some(unquote(value).to_string()),
-                        "Range" => {
-                            let r = parse_numbers(value).unwrap_or_default();
-                            let [min, max] = r.as_slice() else {
-                                return Err(src.error(
-                                    Some(line_no),
-                                    K::InvalidRange,
-                                    format!("Range `{}` is not [min max]", value.trim()),
-                                ));
-                            };
-                            var.range = Some((*min, *max));
-                        }
-                        "NumMFs" => {}
-                        _ if key.starts_with("MF") => {
-                            // MFk='name':'type',[params]
-                            let (name_part, rest) = value.split_once(':').ok_or_else(|| {
-                                src.error(
-                                    Some(line_no),
-                                    K::Syntax,
-                                    format!("expected MFk='name':'type',[params], found `{line}`"),
-                                )
-                            })?;
-                            let (kind_part, params) = rest.split_once(',').ok_or_else(|| {
-                                src.error(
-                                    Some(line_no),
-                                    K::Syntax,
-                                    format!("expected MFk='name':'type',[params], found `{line}`"),
-                                )
-                            })?;
-                            let params = parse_numbers(params).ok_or_else(|| {
-                                src.error(
-                                    Some(line_no),
-                                    K::Syntax,
-                                    format!("bad parameter list `{}`", params.trim()),
-                                )
-                            })?;
-                            var.mfs.push(MfLine {
-                                name: unquote(name_part).to_string(),
-                                kind: unquote(kind_part).to_string(),
-                                params,
-                                line: line_no,
-                            });
-                        }
-                        _ => {} // other keys (e.g. NumMFs) carry nothing we need
-                    }
-                }
-            }
-        }
-
-        let get = |key: &str| system.iter().find(|(k, _, _)| k == key);
-        if let Some((_, ty, line)) = get("Type")
-            && ty != "sugeno"
-        {
-            return Err(src.error(
-                Some(*line),
-                K::Unsupported,
-                format!("Type='{ty}': only Takagi-Sugeno ('sugeno') systems are supported"),
-            ));
-        }
-        let conjunction = match get("AndMethod") {
-            None => Conjunction::Product,
-            Some((_, m, _)) if m == "prod" => Conjunction::Product,
-            Some((_, m, _)) if m == "min" => Conjunction::Minimum,
-            Some((_, m, line)) => {
-                return Err(src.error(
-                    Some(*line),
-                    K::Unsupported,
-                    format!("AndMethod='{m}': only 'prod' and 'min' are supported"),
-                ));
-            }
-        };
-        let defuzzifier = match get("DefuzzMethod") {
-            None => Defuzzifier::WeightedAverage,
-            Some((_, m, _)) if m == "wtaver" => Defuzzifier::WeightedAverage,
-            Some((_, m, _)) if m == "wtsum" => Defuzzifier::WeightedSum,
-            Some((_, m, line)) => {
-                return Err(src.error(
-                    Some(*line),
-                    K::Unsupported,
-                    format!("DefuzzMethod='{m}': only 'wtaver' and 'wtsum' are supported"),
-                ));
-            }
-        };
-        let name = sanitize(get("Name").map_or("imported", |(_, v, _)| v.as_str()));
+        let fis = read_fis(&src)?;
+        let (conjunction, defuzzifier) = fis_options(&src, &fis)?;
+        let name = sanitize(
+            fis.system_key("Name")
+                .map_or("imported", |(_, v, _)| v.as_str()),
+        );
         let mut engine = Engine::new(&name, conjunction, defuzzifier).map_err(|e| {
             src.error(
-                get("Name").map(|(_, _, l)| *l),
+                fis.system_key("Name").map(|(_, _, l)| *l),
                 kind_of(&e),
                 format!("system name: {e}"),
             )
         })?;
-
-        for (i, var) in inputs.iter().enumerate() {
-            let vname = sanitize(var.name.as_deref().unwrap_or(&format!("input{}", i + 1)));
-            let (min, max) = var.range.ok_or_else(|| {
-                src.error(
-                    Some(var.line),
-                    K::InvalidRange,
-                    format!("input `{vname}` has no Range"),
-                )
-            })?;
-            let index = engine
-                .add_input(&vname, min, max, OutOfRange::Clamp)
-                .map_err(|e| {
-                    src.error(Some(var.line), kind_of(&e), format!("input `{vname}`: {e}"))
-                })?;
-            for mf in &var.mfs {
-                let tname = sanitize(&mf.name);
-                let m = match (mf.kind.as_str(), mf.params.as_slice()) {
-                    ("trapmf", [a, b, c, d]) => Membership::Trapezoid {
-                        a: *a,
-                        b: *b,
-                        c: *c,
-                        d: *d,
-                    },
-                    ("trimf", [a, b, c]) => Membership::Triangle {
-                        a: *a,
-                        b: *b,
-                        c: *c,
-                    },
-                    ("gaussmf", [sigma, mean]) => Membership::Gaussian {
-                        mean: *mean,
-                        sigma: *sigma,
-                    },
-                    ("gbellmf", [width, slope, center]) => Membership::Bell {
-                        center: *center,
-                        width: *width,
-                        slope: *slope,
-                    },
-                    (kind @ ("trapmf" | "trimf" | "gaussmf" | "gbellmf"), p) => {
-                        return Err(src.error(Some(mf.line), K::InvalidMembership, format!("input `{vname}`, term `{tname}`: wrong number of parameters for {kind}: {}", p.len())));
-                    }
-                    (kind, _) => {
-                        return Err(src.error(Some(mf.line), K::Unsupported, format!("input `{vname}`, term `{tname}`: membership type '{kind}' is not supported (trapmf, trimf, gaussmf, gbellmf)")));
-                    }
-                };
-                engine.add_input_term(index, &tname, m).map_err(|e| {
-                    src.error(
-                        Some(mf.line),
-                        kind_of(&e),
-                        term_message(&e, "input", &vname, &tname),
-                    )
-                })?;
-            }
+        for (i, var) in fis.inputs.iter().enumerate() {
+            engine.add_fis_input(&src, i, var)?;
         }
-        let n_inputs = inputs.len();
-        for (o, var) in outputs.iter().enumerate() {
-            let vname = sanitize(var.name.as_deref().unwrap_or(&format!("output{}", o + 1)));
-            let (min, max) = var.range.ok_or_else(|| {
-                src.error(
-                    Some(var.line),
-                    K::InvalidRange,
-                    format!("output `{vname}` has no Range"),
-                )
-            })?;
-            let index = engine
-                .add_output(&vname, min, max, 0.5 * (min + max))
-                .map_err(|e| {
-                    src.error(
-                        Some(var.line),
-                        kind_of(&e),
-                        format!("output `{vname}`: {e}"),
-                    )
-                })?;
-            for mf in &var.mfs {
-                let tname = sanitize(&mf.name);
-                let term = match (mf.kind.as_str(), mf.params.as_slice()) {
-                    ("constant", [c]) => OutputTerm::Constant(*c),
-                    ("linear", p) if p.len() == n_inputs + 1 => {
-                        let mut coefficients = [0.0; NI];
-                        for (slot, c) in coefficients.iter_mut().zip(p.iter().take(n_inputs)) {
-                            *slot = *c;
-                        }
-                        OutputTerm::Linear {
-                            coefficients,
-                            constant: p.last().copied().unwrap_or(0.0),
-                        }
-                    }
-                    (kind @ ("constant" | "linear"), p) => {
-                        return Err(src.error(Some(mf.line), K::InvalidValue, format!("output `{vname}`, term `{tname}`: wrong number of parameters for {kind}: {}", p.len())));
-                    }
-                    (kind, _) => {
-                        return Err(src.error(Some(mf.line), K::Unsupported, format!("output `{vname}`, term `{tname}`: '{kind}' is not a Sugeno consequent (constant, linear)")));
-                    }
-                };
-                engine.add_output_term(index, &tname, term).map_err(|e| {
-                    src.error(
-                        Some(mf.line),
-                        kind_of(&e),
-                        term_message(&e, "output", &vname, &tname),
-                    )
-                })?;
-            }
+        let n_inputs = fis.inputs.len();
+        for (o, var) in fis.outputs.iter().enumerate() {
+            engine.add_fis_output(&src, o, var, n_inputs)?;
         }
-        let n_outputs = outputs.len();
-        for (text, line) in &rules {
-            // "a b c, y (w) : 1"
-            let bad =
-                |m: String| src.error(Some(*line), K::RuleSyntax, format!("rule `{text}`: {m}"));
-            let (body, connection) = text
-                .split_once(':')
-                .ok_or_else(|| bad("missing `: connection`".into()))?;
-            if connection.trim().parse::<f64>() != Ok(1.0) {
-                return Err(src.error(
-                    Some(*line),
-                    K::Unsupported,
-                    format!("rule `{text}`: only AND rules (connection 1) are supported"),
-                ));
-            }
-            let (body, weight) = match body.split_once('(') {
-                Some((b, w)) => {
-                    let w = w.trim().trim_end_matches(')').trim();
-                    (
-                        b,
-                        w.parse::<f64>()
-                            .map_err(|_| bad(format!("weight `{w}` is not a number")))?,
-                    )
-                }
-                None => (body, 1.0),
-            };
-            let (ant, cons) = body
-                .split_once(',')
-                .ok_or_else(|| bad("missing `,` between premise and conclusion".into()))?;
-            let parse_indices = |part: &str, n: usize| -> Result<Vec<Option<usize>>, ConfigError> {
-                // fuzzylite writes `1.000`: integral decimals are indices.
-                let v: Vec<i64> = part
-                    .split_whitespace()
-                    .map(|t| match t.parse::<f64>() {
-                        Ok(v) if v.fract() == 0.0 && v.abs() < 1e9 => Ok(v as i64),
-                        _ => Err(bad(format!("`{t}` is not an integer"))),
-                    })
-                    .collect::<Result<_, _>>()?;
-                if v.len() != n {
-                    return Err(bad(format!("expected {n} indices, found {}", v.len())));
-                }
-                v.into_iter()
-                    .map(|t| match t {
-                        0 => Ok(None),
-                        t if t > 0 => Ok(Some((t - 1) as usize)),
-                        _ => Err(src.error(
-                            Some(*line),
-                            K::Unsupported,
-                            format!("rule `{text}`: negated terms (NOT) are not supported"),
-                        )),
-                    })
-                    .collect()
-            };
-            let antecedent = parse_indices(ant, n_inputs)?;
-            let consequent = parse_indices(cons, n_outputs)?;
-            engine
-                .add_rule(&antecedent, &consequent, weight)
-                .map_err(|e| {
-                    let kind = if matches!(e, crate::FuzzyError::Capacity { .. }) {
-                        K::Capacity
-                    } else {
-                        K::UnknownTerm
-                    };
-                    src.error(Some(*line), kind, format!("rule `{text}`: {e}"))
-                })?;
+        let n_outputs = fis.outputs.len();
+        for (text, line) in &fis.rules {
+            engine.add_fis_rule(&src, (text, *line), (n_inputs, n_outputs))?;
         }
         Ok(engine)
+    }
+
+    /// Adds input number `i` (0-based) of a `.fis` file, clamping out of range.
+    fn add_fis_input(
+        &mut self,
+        src: &Source<'_>,
+        i: usize,
+        var: &VarSection,
+    ) -> Result<(), ConfigError> {
+        let vname = sanitize(var.name.as_deref().unwrap_or(&format!("input{}", i + 1)));
+        let (min, max) = var.range.ok_or_else(|| {
+            src.error(
+                Some(var.line),
+                ConfigErrorKind::InvalidRange,
+                format!("input `{vname}` has no Range"),
+            )
+        })?;
+        let index = self
+            .add_input(&vname, min, max, OutOfRange::Clamp)
+            .map_err(|e| src.error(Some(var.line), kind_of(&e), format!("input `{vname}`: {e}")))?;
+        for mf in &var.mfs {
+            let tname = sanitize(&mf.name);
+            let m = fis_membership(mf, src, &vname, &tname)?;
+            self.add_input_term(index, &tname, m).map_err(|e| {
+                src.error(
+                    Some(mf.line),
+                    kind_of(&e),
+                    term_message(&e, "input", &vname, &tname),
+                )
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Adds output number `o` (0-based) of a `.fis` file, its default the
+    /// middle of its range.
+    fn add_fis_output(
+        &mut self,
+        src: &Source<'_>,
+        o: usize,
+        var: &VarSection,
+        n_inputs: usize,
+    ) -> Result<(), ConfigError> {
+        let vname = sanitize(var.name.as_deref().unwrap_or(&format!("output{}", o + 1)));
+        let (min, max) = var.range.ok_or_else(|| {
+            src.error(
+                Some(var.line),
+                ConfigErrorKind::InvalidRange,
+                format!("output `{vname}` has no Range"),
+            )
+        })?;
+        let index = self
+            .add_output(&vname, min, max, 0.5 * (min + max))
+            .map_err(|e| {
+                src.error(
+                    Some(var.line),
+                    kind_of(&e),
+                    format!("output `{vname}`: {e}"),
+                )
+            })?;
+        for mf in &var.mfs {
+            let tname = sanitize(&mf.name);
+            let term = fis_output_term::<NI>(mf, src, &vname, &tname, n_inputs)?;
+            self.add_output_term(index, &tname, term).map_err(|e| {
+                src.error(
+                    Some(mf.line),
+                    kind_of(&e),
+                    term_message(&e, "output", &vname, &tname),
+                )
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Adds one `.fis` rule line `a b c, y (w) : 1` (AND rules only).
+    fn add_fis_rule(
+        &mut self,
+        src: &Source<'_>,
+        (text, line): (&str, usize),
+        (n_inputs, n_outputs): (usize, usize),
+    ) -> Result<(), ConfigError> {
+        use ConfigErrorKind as K;
+        let bad = |m: String| src.error(Some(line), K::RuleSyntax, format!("rule `{text}`: {m}"));
+        let (body, connection) = text
+            .split_once(':')
+            .ok_or_else(|| bad("missing `: connection`".into()))?;
+        if connection.trim().parse::<f64>() != Ok(1.0) {
+            return Err(src.error(
+                Some(line),
+                K::Unsupported,
+                format!("rule `{text}`: only AND rules (connection 1) are supported"),
+            ));
+        }
+        let (body, weight) = match body.split_once('(') {
+            Some((b, w)) => {
+                let w = w.trim().trim_end_matches(')').trim();
+                (
+                    b,
+                    w.parse::<f64>()
+                        .map_err(|_| bad(format!("weight `{w}` is not a number")))?,
+                )
+            }
+            None => (body, 1.0),
+        };
+        let (ant, cons) = body
+            .split_once(',')
+            .ok_or_else(|| bad("missing `,` between premise and conclusion".into()))?;
+        let antecedent = rule_indices(src, (text, line), ant, n_inputs)?;
+        let consequent = rule_indices(src, (text, line), cons, n_outputs)?;
+        self.add_rule(&antecedent, &consequent, weight)
+            .map_err(|e| {
+                let kind = if matches!(e, crate::FuzzyError::Capacity { .. }) {
+                    K::Capacity
+                } else {
+                    K::UnknownTerm
+                };
+                src.error(Some(line), kind, format!("rule `{text}`: {e}"))
+            })?;
+        Ok(())
     }
 
     /// Imports a `.fis` system from text (errors name the file as `<string>`).
