@@ -361,16 +361,6 @@ fn line(
 ) -> Result<(), (K, String)> {
     let syn = |m: String| Err((K::Syntax, m));
     let unsupported = |m: String| Err((K::Unsupported, m));
-    let range = |v: &str| -> Result<(f64, f64), (K, String)> {
-        let r: Vec<f64> = v.split_whitespace().filter_map(parse_num).collect();
-        match r.as_slice() {
-            [a, b] if a <= b => Ok((*a, *b)),
-            _ => Err((
-                K::InvalidRange,
-                format!("range `{v}` must be two numbers min <= max"),
-            )),
-        }
-    };
     match (key, *at) {
         ("Engine", _) => p.name = identifier(value),
         ("InputVariable", _) => {
@@ -402,32 +392,15 @@ fn line(
         }
         ("range", In::Input) => {
             if let Some(v) = p.inputs.last_mut() {
-                v.range = range(value)?
+                v.range = range_of(value)?
             }
         }
         ("range", In::Output) => {
             if let Some(v) = p.outputs.last_mut() {
-                v.range = range(value)?
+                v.range = range_of(value)?
             }
         }
-        ("lock-range", In::Input | In::Output) => {
-            let lock = match value {
-                "true" => true,
-                "false" => false,
-                _ => return syn(format!("lock-range `{value}` is not true or false")),
-            };
-            if *at == In::Input {
-                if let Some(v) = p.inputs.last_mut() {
-                    v.policy = if lock {
-                        RangePolicy::Clamp
-                    } else {
-                        RangePolicy::Extend
-                    }
-                }
-            } else if let Some(v) = p.outputs.last_mut() {
-                v.clamp = lock
-            }
-        }
+        ("lock-range", In::Input | In::Output) => lock_range(p, *at, value)?,
         ("lock-valid" | "lock-previous", In::Output) if value == "false" => {}
         ("lock-previous", _) => {
             return unsupported(format!("`lock-previous: {value}` is not supported"));
@@ -438,111 +411,9 @@ fn line(
                 "aggregation `{value}`: only Takagi-Sugeno outputs (`aggregation: none`) are supported"
             ));
         }
-        ("defuzzifier", In::Output) => {
-            let mut words = value.split_whitespace();
-            let d = match words.next() {
-                Some("WeightedAverage") => Defuzzifier::WeightedAverage,
-                Some("WeightedSum") => Defuzzifier::WeightedSum,
-                _ => {
-                    return unsupported(format!(
-                        "defuzzifier `{value}`: only WeightedAverage and WeightedSum (Takagi-Sugeno) are supported"
-                    ));
-                }
-            };
-            if let Some(kind) = words
-                .next()
-                .filter(|w| !matches!(*w, "Automatic" | "TakagiSugeno"))
-            {
-                return unsupported(format!(
-                    "defuzzifier type `{kind}`: only Takagi-Sugeno is supported"
-                ));
-            }
-            match p.defuzz {
-                Some(old) if old != d => {
-                    return unsupported(
-                        "outputs with different defuzzifiers are not supported".into(),
-                    );
-                }
-                _ => p.defuzz = Some(d),
-            }
-        }
-        ("default", In::Output) => {
-            let d = parse_num(value).ok_or((
-                K::InvalidValue,
-                format!("default `{value}` is not a number"),
-            ))?;
-            if d.is_infinite() {
-                return Err((
-                    K::InvalidValue,
-                    format!("default `{value}` must be finite or nan"),
-                ));
-            }
-            if let Some(v) = p.outputs.last_mut() {
-                v.default = d
-            }
-        }
-        ("term", In::Input | In::Output) => {
-            let mut w = value.split_whitespace();
-            let (Some(name), Some(kind)) = (w.next(), w.next()) else {
-                return syn(format!("term `{value}`: expected `name Type parameters`"));
-            };
-            let params: Vec<f64> = w
-                .map(|t| {
-                    parse_num(t).ok_or((
-                        K::InvalidValue,
-                        format!("term `{name}`: `{t}` is not a number"),
-                    ))
-                })
-                .collect::<Result<_, _>>()?;
-            if *at == In::Input {
-                let Some(v) = p.inputs.last_mut() else {
-                    return syn("term outside a variable".into());
-                };
-                let shape = shape_of(kind, &params).map_err(|m| {
-                    (
-                        K::InvalidMembership,
-                        format!("input `{}`, term `{name}`: {m}", v.name),
-                    )
-                })?;
-                v.terms.push((identifier(name), shape));
-            } else {
-                let n_in = p.inputs.len();
-                let Some(v) = p.outputs.last_mut() else {
-                    return syn("term outside a variable".into());
-                };
-                let bad = |m: String| {
-                    (
-                        K::InvalidValue,
-                        format!("output `{}`, term `{name}`: {m}", v.name),
-                    )
-                };
-                if params.iter().any(|x| !x.is_finite()) {
-                    return Err(bad("parameters must be finite".into()));
-                }
-                let c = match (kind, params.len()) {
-                    ("Constant", 1) => Consequent::Constant(params[0]),
-                    ("Linear", l) if l == n_in + 1 => {
-                        Consequent::Linear(params[..n_in].to_vec(), params[n_in])
-                    }
-                    ("Linear", l) if l == n_in => Consequent::Linear(params.clone(), 0.0),
-                    ("Constant" | "Linear", l) => {
-                        return Err(bad(format!(
-                            "wrong number of parameters for {kind}: {l} (Linear takes one per input, then the constant)"
-                        )));
-                    }
-                    _ => {
-                        return Err((
-                            K::Unsupported,
-                            format!(
-                                "output `{}`, term `{name}`: `{kind}` is not a Takagi-Sugeno consequent (Constant, Linear)",
-                                v.name
-                            ),
-                        ));
-                    }
-                };
-                v.terms.push((identifier(name), c));
-            }
-        }
+        ("defuzzifier", In::Output) => defuzzifier(p, value)?,
+        ("default", In::Output) => output_default(p, value)?,
+        ("term", In::Input | In::Output) => term(p, *at, value)?,
         ("conjunction", In::Rules) => set(
             &mut p.and,
             norm(&FLL_TNORMS, value).map_err(|m| (K::Unsupported, format!("conjunction {m}")))?,
@@ -560,6 +431,176 @@ fn line(
         (k, _) => return syn(format!("unexpected key `{k}` here")),
     }
     Ok(())
+}
+
+/// A `range: min max` value (`min <= max`).
+fn range_of(v: &str) -> Result<(f64, f64), (K, String)> {
+    let r: Vec<f64> = v.split_whitespace().filter_map(parse_num).collect();
+    match r.as_slice() {
+        [a, b] if a <= b => Ok((*a, *b)),
+        _ => Err((
+            K::InvalidRange,
+            format!("range `{v}` must be two numbers min <= max"),
+        )),
+    }
+}
+
+/// `lock-range: true|false` of the current input (clamp or extend) or
+/// output (clamp or not).
+fn lock_range(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
+    let lock = match value {
+        "true" => true,
+        "false" => false,
+        _ => {
+            return Err((
+                K::Syntax,
+                format!("lock-range `{value}` is not true or false"),
+            ));
+        }
+    };
+    if at == In::Input {
+        if let Some(v) = p.inputs.last_mut() {
+            v.policy = if lock {
+                RangePolicy::Clamp
+            } else {
+                RangePolicy::Extend
+            }
+        }
+    } else if let Some(v) = p.outputs.last_mut() {
+        v.clamp = lock
+    }
+    Ok(())
+}
+
+/// An output's `defuzzifier: WeightedAverage|WeightedSum [TakagiSugeno]`;
+/// every output must use the same.
+fn defuzzifier(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
+    let mut words = value.split_whitespace();
+    let d = match words.next() {
+        Some("WeightedAverage") => Defuzzifier::WeightedAverage,
+        Some("WeightedSum") => Defuzzifier::WeightedSum,
+        _ => {
+            return Err((
+                K::Unsupported,
+                format!(
+                    "defuzzifier `{value}`: only WeightedAverage and WeightedSum (Takagi-Sugeno) are supported"
+                ),
+            ));
+        }
+    };
+    if let Some(kind) = words
+        .next()
+        .filter(|w| !matches!(*w, "Automatic" | "TakagiSugeno"))
+    {
+        return Err((
+            K::Unsupported,
+            format!("defuzzifier type `{kind}`: only Takagi-Sugeno is supported"),
+        ));
+    }
+    match p.defuzz {
+        Some(old) if old != d => Err((
+            K::Unsupported,
+            "outputs with different defuzzifiers are not supported".into(),
+        )),
+        _ => {
+            p.defuzz = Some(d);
+            Ok(())
+        }
+    }
+}
+
+/// An output's `default: value` (a number or nan, not infinite).
+fn output_default(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
+    let d = parse_num(value).ok_or((
+        K::InvalidValue,
+        format!("default `{value}` is not a number"),
+    ))?;
+    if d.is_infinite() {
+        return Err((
+            K::InvalidValue,
+            format!("default `{value}` must be finite or nan"),
+        ));
+    }
+    if let Some(v) = p.outputs.last_mut() {
+        v.default = d
+    }
+    Ok(())
+}
+
+/// A `term: name Type parameters` line of the current input (a shape) or
+/// output (a Takagi-Sugeno consequent).
+fn term(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
+    let mut w = value.split_whitespace();
+    let (Some(name), Some(kind)) = (w.next(), w.next()) else {
+        return Err((
+            K::Syntax,
+            format!("term `{value}`: expected `name Type parameters`"),
+        ));
+    };
+    let params: Vec<f64> = w
+        .map(|t| {
+            parse_num(t).ok_or((
+                K::InvalidValue,
+                format!("term `{name}`: `{t}` is not a number"),
+            ))
+        })
+        .collect::<Result<_, _>>()?;
+    if at == In::Input {
+        let Some(v) = p.inputs.last_mut() else {
+            return Err((K::Syntax, "term outside a variable".into()));
+        };
+        let shape = shape_of(kind, &params).map_err(|m| {
+            (
+                K::InvalidMembership,
+                format!("input `{}`, term `{name}`: {m}", v.name),
+            )
+        })?;
+        v.terms.push((identifier(name), shape));
+    } else {
+        let n_in = p.inputs.len();
+        let Some(v) = p.outputs.last_mut() else {
+            return Err((K::Syntax, "term outside a variable".into()));
+        };
+        let c = consequent_of(&v.name, name, kind, &params, n_in)?;
+        v.terms.push((identifier(name), c));
+    }
+    Ok(())
+}
+
+/// Output `var`'s term `name` of type `kind` (`Constant`, or `Linear` with
+/// one coefficient per input of `n_in` and an optional constant).
+fn consequent_of(
+    var: &str,
+    name: &str,
+    kind: &str,
+    params: &[f64],
+    n_in: usize,
+) -> Result<Consequent, (K, String)> {
+    let bad = |m: String| {
+        (
+            K::InvalidValue,
+            format!("output `{var}`, term `{name}`: {m}"),
+        )
+    };
+    if params.iter().any(|x| !x.is_finite()) {
+        return Err(bad("parameters must be finite".into()));
+    }
+    match (kind, params.len()) {
+        ("Constant", 1) => Ok(Consequent::Constant(params[0])),
+        ("Linear", l) if l == n_in + 1 => {
+            Ok(Consequent::Linear(params[..n_in].to_vec(), params[n_in]))
+        }
+        ("Linear", l) if l == n_in => Ok(Consequent::Linear(params.to_vec(), 0.0)),
+        ("Constant" | "Linear", l) => Err(bad(format!(
+            "wrong number of parameters for {kind}: {l} (Linear takes one per input, then the constant)"
+        ))),
+        _ => Err((
+            K::Unsupported,
+            format!(
+                "output `{var}`, term `{name}`: `{kind}` is not a Takagi-Sugeno consequent (Constant, Linear)"
+            ),
+        )),
+    }
 }
 
 fn set<T: PartialEq + Copy>(slot: &mut Option<T>, v: Option<T>) -> Result<(), (K, String)> {
