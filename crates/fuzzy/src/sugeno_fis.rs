@@ -614,6 +614,149 @@ fn method<T: Copy>(
         })
 }
 
+/// The sections `[{prefix}1]`, `[{prefix}2]`, ... in file order, refused when
+/// out of order.
+fn numbered<'s>(
+    src: &Source<'_>,
+    secs: &'s [Section],
+    prefix: &str,
+) -> Result<Vec<&'s Section>, ConfigError> {
+    let list: Vec<&Section> = secs
+        .iter()
+        .filter(|s| s.head.starts_with(prefix) && s.head[prefix.len()..].parse::<usize>().is_ok())
+        .collect();
+    for (k, s) in list.iter().enumerate() {
+        if s.head != format!("{prefix}{}", k + 1) {
+            return Err(src.error(
+                Some(s.line),
+                K::Syntax,
+                format!(
+                    "section [{}] out of order (expected [{prefix}{}])",
+                    s.head,
+                    k + 1
+                ),
+            ));
+        }
+    }
+    Ok(list)
+}
+
+/// Refuses a section other than `[System]`, `[Rules]`, `[InputN]`, `[OutputN]`.
+fn known_sections(src: &Source<'_>, secs: &[Section]) -> Result<(), ConfigError> {
+    if let Some(s) = secs.iter().find(|s| {
+        !(s.head == "System"
+            || s.head == "Rules"
+            || ["Input", "Output"].iter().any(|p| {
+                s.head
+                    .strip_prefix(p)
+                    .is_some_and(|n| n.parse::<usize>().is_ok())
+            }))
+    }) {
+        return Err(src.error(
+            Some(s.line),
+            K::Syntax,
+            format!("unknown section [{}]", s.head),
+        ));
+    }
+    Ok(())
+}
+
+/// The `[InputN]` sections as inputs (evaluated out of range as given).
+fn fis_inputs(src: &Source<'_>, secs: &[Section]) -> Result<Vec<SugenoInput>, ConfigError> {
+    let mut inputs = Vec::new();
+    for sec in numbered(src, secs, "Input")? {
+        let v = variable(src, sec, "input")?;
+        let mut terms = Vec::new();
+        for (n, kind, p, line) in &v.mfs {
+            let shape = shape_of(kind, p).map_err(|m| {
+                src.error(
+                    Some(*line),
+                    K::InvalidMembership,
+                    format!("input `{}`, term `{n}`: {m}", v.name),
+                )
+            })?;
+            terms.push((n.clone(), shape));
+        }
+        inputs.push(SugenoInput {
+            name: v.name,
+            range: v.range,
+            policy: RangePolicy::Extend,
+            terms,
+        });
+    }
+    Ok(inputs)
+}
+
+/// The `[OutputN]` sections as outputs over `n_inputs` inputs, each's default
+/// the middle of its range (MATLAB's no-rule value; NaN for an infinite range).
+fn fis_outputs(
+    src: &Source<'_>,
+    secs: &[Section],
+    n_inputs: usize,
+) -> Result<Vec<SugenoOutput>, ConfigError> {
+    let mut outputs = Vec::new();
+    for sec in numbered(src, secs, "Output")? {
+        let v = variable(src, sec, "output")?;
+        let mut terms = Vec::new();
+        for (n, kind, p, line) in &v.mfs {
+            let c = consequent(src, (v.name.as_str(), n.as_str()), kind, p, *line, n_inputs)?;
+            terms.push((n.clone(), c));
+        }
+        let mid = 0.5 * (v.range.0 + v.range.1);
+        let mid = if mid.is_finite() { mid } else { f64::NAN };
+        outputs.push(SugenoOutput {
+            name: v.name,
+            range: v.range,
+            default: mid,
+            clamp: false,
+            terms,
+        });
+    }
+    Ok(outputs)
+}
+
+/// Output term `(var, n)` of type `kind` with parameters `p` (on `line`) as a
+/// Sugeno consequent: `constant` or `linear` (one per input, then the constant).
+fn consequent(
+    src: &Source<'_>,
+    (var, n): (&str, &str),
+    kind: &str,
+    p: &[f64],
+    line: usize,
+    n_inputs: usize,
+) -> Result<Consequent, ConfigError> {
+    let bad = |m: String| {
+        src.error(
+            Some(line),
+            K::InvalidValue,
+            format!("output `{var}`, term `{n}`: {m}"),
+        )
+    };
+    let c = match (kind, p) {
+        ("constant", [c]) => Consequent::Constant(*c),
+        ("linear", p) if p.len() == n_inputs + 1 => {
+            Consequent::Linear(p[..n_inputs].to_vec(), p.last().copied().unwrap_or(0.0))
+        }
+        ("constant" | "linear", p) => {
+            return Err(bad(format!(
+                "wrong number of parameters for {kind}: {} (linear takes one per input, then the constant)",
+                p.len()
+            )));
+        }
+        _ => return Err(src.error(
+            Some(line),
+            K::Unsupported,
+            format!(
+                "output `{var}`, term `{n}`: '{kind}' is not a Sugeno consequent (constant, linear)"
+            ),
+        )),
+    };
+    if p.iter().any(|x| !x.is_finite()) {
+        return Err(bad("parameters must be finite".into()));
+    }
+    Ok(c)
+}
+
 impl SugenoSystem {
     /// Reads a `.fis` system (MATLAB, Octave or fuzzylite dialect); errors
     /// name `file` and the line. Mamdani systems are refused. Inputs evaluate
@@ -644,100 +787,9 @@ impl SugenoSystem {
             ],
             Defuzzifier::WeightedAverage,
         )?;
-        let numbered = |prefix: &str| -> Result<Vec<&Section>, ConfigError> {
-            let list: Vec<&Section> = secs
-                .iter()
-                .filter(|s| {
-                    s.head.starts_with(prefix) && s.head[prefix.len()..].parse::<usize>().is_ok()
-                })
-                .collect();
-            for (k, s) in list.iter().enumerate() {
-                if s.head != format!("{prefix}{}", k + 1) {
-                    return Err(src.error(
-                        Some(s.line),
-                        K::Syntax,
-                        format!(
-                            "section [{}] out of order (expected [{prefix}{}])",
-                            s.head,
-                            k + 1
-                        ),
-                    ));
-                }
-            }
-            Ok(list)
-        };
-        if let Some(s) = secs.iter().find(|s| {
-            !(s.head == "System"
-                || s.head == "Rules"
-                || ["Input", "Output"].iter().any(|p| {
-                    s.head
-                        .strip_prefix(p)
-                        .is_some_and(|n| n.parse::<usize>().is_ok())
-                }))
-        }) {
-            return Err(src.error(
-                Some(s.line),
-                K::Syntax,
-                format!("unknown section [{}]", s.head),
-            ));
-        }
-        let mut inputs = Vec::new();
-        for sec in numbered("Input")? {
-            let v = variable(&src, sec, "input")?;
-            let mut terms = Vec::new();
-            for (n, kind, p, line) in &v.mfs {
-                let shape = shape_of(kind, p).map_err(|m| {
-                    src.error(
-                        Some(*line),
-                        K::InvalidMembership,
-                        format!("input `{}`, term `{n}`: {m}", v.name),
-                    )
-                })?;
-                terms.push((n.clone(), shape));
-            }
-            inputs.push(SugenoInput {
-                name: v.name,
-                range: v.range,
-                policy: RangePolicy::Extend,
-                terms,
-            });
-        }
-        let mut outputs = Vec::new();
-        for sec in numbered("Output")? {
-            let v = variable(&src, sec, "output")?;
-            let mut terms = Vec::new();
-            for (n, kind, p, line) in &v.mfs {
-                let bad = |m: String| {
-                    src.error(
-                        Some(*line),
-                        K::InvalidValue,
-                        format!("output `{}`, term `{n}`: {m}", v.name),
-                    )
-                };
-                let c = match (kind.as_str(), p.as_slice()) {
-                    ("constant", [c]) => Consequent::Constant(*c),
-                    ("linear", p) if p.len() == inputs.len() + 1 => {
-                        Consequent::Linear(p[..inputs.len()].to_vec(), p.last().copied().unwrap_or(0.0))
-                    }
-                    ("constant" | "linear", p) => return Err(bad(format!("wrong number of parameters for {kind}: {} (linear takes one per input, then the constant)", p.len()))),
-                    _ => return Err(src.error(Some(*line), K::Unsupported, format!("output `{}`, term `{n}`: '{kind}' is not a Sugeno consequent (constant, linear)", v.name))),
-                };
-                if p.iter().any(|x| !x.is_finite()) {
-                    return Err(bad("parameters must be finite".into()));
-                }
-                terms.push((n.clone(), c));
-            }
-            // MATLAB's no-rule value; NaN for an infinite range.
-            let mid = 0.5 * (v.range.0 + v.range.1);
-            let mid = if mid.is_finite() { mid } else { f64::NAN };
-            outputs.push(SugenoOutput {
-                name: v.name,
-                range: v.range,
-                default: mid,
-                clamp: false,
-                terms,
-            });
-        }
+        known_sections(&src, &secs)?;
+        let inputs = fis_inputs(&src, &secs)?;
+        let outputs = fis_outputs(&src, &secs, inputs.len())?;
         let mut rules = Vec::new();
         for sec in secs.iter().filter(|s| s.head == "Rules") {
             for e in &sec.entries {
