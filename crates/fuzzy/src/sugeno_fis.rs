@@ -220,6 +220,16 @@ fn join(v: &[f64]) -> String {
 /// output clamping (import: none). Infinite trapezoid shoulders are written
 /// as corners one range width beyond the range (same degrees on the range).
 pub fn sugeno_to_fis(sys: &SugenoSystem) -> String {
+    let mut s = String::new();
+    write_fis_system(&mut s, sys);
+    write_fis_inputs(&mut s, sys);
+    write_fis_outputs(&mut s, sys);
+    write_fis_rules(&mut s, sys);
+    s
+}
+
+/// The `[System]` section: name, counts, norms and defuzzifier.
+fn write_fis_system(s: &mut String, sys: &SugenoSystem) {
     let and = FIS_TNORMS
         .iter()
         .find(|e| e.1 == sys.and_norm())
@@ -232,7 +242,6 @@ pub fn sugeno_to_fis(sys: &SugenoSystem) -> String {
         Defuzzifier::WeightedAverage => "wtaver",
         Defuzzifier::WeightedSum => "wtsum",
     };
-    let mut s = String::new();
     let _ = writeln!(
         s,
         "[System]\nName='{}'\nType='sugeno'\nVersion=2.0",
@@ -249,6 +258,10 @@ pub fn sugeno_to_fis(sys: &SugenoSystem) -> String {
         s,
         "AndMethod='{and}'\nOrMethod='{or}'\nImpMethod='prod'\nAggMethod='sum'\nDefuzzMethod='{defuzz}'"
     );
+}
+
+/// The `[InputN]` sections (infinite trapezoid shoulders made finite).
+fn write_fis_inputs(s: &mut String, sys: &SugenoSystem) {
     for (i, v) in sys.inputs().iter().enumerate() {
         let (min, max) = v.range;
         let _ = writeln!(
@@ -273,6 +286,10 @@ pub fn sugeno_to_fis(sys: &SugenoSystem) -> String {
             let _ = writeln!(s, "MF{}='{t}':'{kind}',[{}]", k + 1, join(&p));
         }
     }
+}
+
+/// The `[OutputN]` sections (`constant` and `linear` consequents).
+fn write_fis_outputs(s: &mut String, sys: &SugenoSystem) {
     for (o, v) in sys.outputs().iter().enumerate() {
         let _ = writeln!(
             s,
@@ -295,6 +312,11 @@ pub fn sugeno_to_fis(sys: &SugenoSystem) -> String {
             let _ = writeln!(s, "MF{}='{t}':'{kind}',[{}]", k + 1, join(&p));
         }
     }
+}
+
+/// The `[Rules]` section: term indices (1-based, 0 absent, negative for
+/// NOT), weight and connection (1 AND, 2 OR).
+fn write_fis_rules(s: &mut String, sys: &SugenoSystem) {
     let _ = writeln!(s, "\n[Rules]");
     for r in sys.rules() {
         let ant: Vec<String> = r
@@ -323,7 +345,6 @@ pub fn sugeno_to_fis(sys: &SugenoSystem) -> String {
             num(r.weight)
         );
     }
-    s
 }
 
 struct Entry {
