@@ -214,6 +214,14 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
 pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "Engine: {}", sys.name());
+    write_fll_inputs(&mut s, sys);
+    write_fll_outputs(&mut s, sys);
+    write_fll_rules(&mut s, sys);
+    s
+}
+
+/// The `InputVariable:` blocks (range, lock-range, terms).
+fn write_fll_inputs(s: &mut String, sys: &SugenoSystem) {
     for v in sys.inputs() {
         let _ = writeln!(
             s,
@@ -234,6 +242,11 @@ pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
             let _ = writeln!(s, "  term: {t} {}", fll_term(shape));
         }
     }
+}
+
+/// The `OutputVariable:` blocks (Takagi-Sugeno: no aggregation, the
+/// system's defuzzifier, default, `Constant` / `Linear` terms).
+fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
     let defuzz = match sys.defuzzifier() {
         Defuzzifier::WeightedAverage => "WeightedAverage",
         Defuzzifier::WeightedSum => "WeightedSum",
@@ -268,6 +281,11 @@ pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
             }
         }
     }
+}
+
+/// The `RuleBlock:` (norms, then one `rule:` line per rule with its weight
+/// when not 1).
+fn write_fll_rules(s: &mut String, sys: &SugenoSystem) {
     let and = FLL_TNORMS
         .iter()
         .find(|e| e.1 == sys.and_norm())
@@ -311,7 +329,6 @@ pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
         }
         let _ = writeln!(s, "{line}");
     }
-    s
 }
 
 #[derive(Default)]
