@@ -25,6 +25,45 @@ pub fn to_fll<
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "Engine: {}", engine.name());
+    write_inputs(&mut s, engine);
+    write_outputs(&mut s, engine);
+    write_rules(&mut s, engine);
+    s
+}
+
+/// A membership as an FLL term's type and parameters.
+fn fll_membership(m: &Membership) -> String {
+    match *m {
+        Membership::Trapezoid { a, b, c, d } => {
+            format!("Trapezoid {} {} {} {}", num(a), num(b), num(c), num(d))
+        }
+        Membership::Triangle { a, b, c } => {
+            format!("Triangle {} {} {}", num(a), num(b), num(c))
+        }
+        Membership::Gaussian { mean, sigma } => {
+            format!("Gaussian {} {}", num(mean), num(sigma))
+        }
+        Membership::Bell {
+            center,
+            width,
+            slope,
+        } => {
+            format!("Bell {} {} {}", num(center), num(width), num(slope))
+        }
+    }
+}
+
+/// The `InputVariable:` blocks (open shoulders made finite).
+fn write_inputs<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    s: &mut String,
+    engine: &Engine<NI, NO, NT, NR, NW>,
+) {
     for var in engine.inputs() {
         let (min, max) = var.range();
         let _ = writeln!(s, "InputVariable: {}", var.name());
@@ -37,27 +76,22 @@ pub fn to_fll<
         );
         for (name, m) in var.terms() {
             let m = finite_membership(m, min, max);
-            let term = match m {
-                Membership::Trapezoid { a, b, c, d } => {
-                    format!("Trapezoid {} {} {} {}", num(a), num(b), num(c), num(d))
-                }
-                Membership::Triangle { a, b, c } => {
-                    format!("Triangle {} {} {}", num(a), num(b), num(c))
-                }
-                Membership::Gaussian { mean, sigma } => {
-                    format!("Gaussian {} {}", num(mean), num(sigma))
-                }
-                Membership::Bell {
-                    center,
-                    width,
-                    slope,
-                } => {
-                    format!("Bell {} {} {}", num(center), num(width), num(slope))
-                }
-            };
-            let _ = writeln!(s, "  term: {name} {term}");
+            let _ = writeln!(s, "  term: {name} {}", fll_membership(&m));
         }
     }
+}
+
+/// The `OutputVariable:` blocks (`Constant` / `Linear` terms).
+fn write_outputs<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    s: &mut String,
+    engine: &Engine<NI, NO, NT, NR, NW>,
+) {
     let defuzzifier = match engine.defuzzifier() {
         Defuzzifier::WeightedAverage => "WeightedAverage",
         Defuzzifier::WeightedSum => "WeightedSum",
@@ -91,6 +125,20 @@ pub fn to_fll<
             }
         }
     }
+}
+
+/// The `RuleBlock:` (the conjunction, then one `rule:` line per rule with
+/// its weight when not 1).
+fn write_rules<
+    const NI: usize,
+    const NO: usize,
+    const NT: usize,
+    const NR: usize,
+    const NW: usize,
+>(
+    s: &mut String,
+    engine: &Engine<NI, NO, NT, NR, NW>,
+) {
     let _ = writeln!(s, "RuleBlock: rules");
     let _ = writeln!(s, "  enabled: true");
     let conjunction = match engine.conjunction() {
@@ -132,5 +180,4 @@ pub fn to_fll<
         }
         let _ = writeln!(s, "{line}");
     }
-    s
 }
