@@ -634,6 +634,8 @@ fn set<T: PartialEq + Copy>(slot: &mut Option<T>, v: Option<T>) -> Result<(), (K
     }
 }
 
+/// One `rule:` value `if ... then ... [with w]` as a rule over `inputs`
+/// and `outputs`.
 fn rule(
     text: &str,
     inputs: &[SugenoInput],
@@ -659,6 +661,27 @@ fn rule(
             "parentheses in a premise are not supported".into(),
         ));
     }
+    let (premises, connective) = premises_of(ante, inputs)?;
+    let conclusions = conclusions_of(cons, outputs)?;
+    if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
+        return Err((K::InvalidValue, format!("weight {weight} is not in [0, 1]")));
+    }
+    Ok(SugenoRule {
+        premises,
+        conclusions,
+        weight,
+        connective: connective.unwrap_or(Connective::And),
+    })
+}
+
+/// One optional premise per input, and the premise's connective (`None` for
+/// a single clause).
+type PremisesOf = (Vec<Option<Premise>>, Option<Connective>);
+
+/// A premise `x is [not] A (and|or) y is [not] B ...` as one optional
+/// premise per input, and its connective (`None` for a single clause).
+fn premises_of(ante: &str, inputs: &[SugenoInput]) -> Result<PremisesOf, (K, String)> {
+    let syn = |m: &str| Err((K::RuleSyntax, m.to_string()));
     let words: Vec<&str> = ante.split_whitespace().collect();
     let mut premises = vec![None; inputs.len()];
     let mut connective = None;
@@ -676,24 +699,7 @@ fn rule(
             return syn("a premise lacks its term");
         };
         k += 1;
-        let (i, v) = inputs
-            .iter()
-            .enumerate()
-            .find(|(_, v)| v.name == *var)
-            .ok_or((K::UnknownVariable, format!("no input `{var}`")))?;
-        let t = v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
-            if matches!(*term, "very" | "somewhat" | "extremely" | "seldom" | "any") {
-                (
-                    K::Unsupported,
-                    format!("hedge `{term}` is not supported (only `not`)"),
-                )
-            } else {
-                (
-                    K::UnknownTerm,
-                    format!("input `{var}` has no term `{term}`"),
-                )
-            }
-        })?;
+        let (i, t) = input_term(inputs, var, term)?;
         match premises.get_mut(i) {
             Some(slot @ None) => *slot = Some(Premise { term: t, negated }),
             _ => {
@@ -718,11 +724,47 @@ fn rule(
         connective = Some(c);
         k += 1;
     }
+    Ok((premises, connective))
+}
+
+/// Input `var`'s index and its term `term`'s index (a hedge word is refused
+/// as unsupported).
+fn input_term(
+    inputs: &[SugenoInput],
+    var: &str,
+    term: &str,
+) -> Result<(usize, usize), (K, String)> {
+    let (i, v) = inputs
+        .iter()
+        .enumerate()
+        .find(|(_, v)| v.name == *var)
+        .ok_or((K::UnknownVariable, format!("no input `{var}`")))?;
+    let t = v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
+        if matches!(term, "very" | "somewhat" | "extremely" | "seldom" | "any") {
+            (
+                K::Unsupported,
+                format!("hedge `{term}` is not supported (only `not`)"),
+            )
+        } else {
+            (
+                K::UnknownTerm,
+                format!("input `{var}` has no term `{term}`"),
+            )
+        }
+    })?;
+    Ok((i, t))
+}
+
+/// A conclusion `y is A and z is B ...` as one optional term per output.
+fn conclusions_of(cons: &str, outputs: &[SugenoOutput]) -> Result<Vec<Option<usize>>, (K, String)> {
     let mut conclusions = vec![None; outputs.len()];
     for part in cons.split(" and ") {
         let w: Vec<&str> = part.split_whitespace().collect();
         let [var, "is", term] = w.as_slice() else {
-            return syn("a conclusion is `output is term`");
+            return Err((
+                K::RuleSyntax,
+                "a conclusion is `output is term`".to_string(),
+            ));
         };
         let (o, v) = outputs
             .iter()
@@ -737,15 +779,7 @@ fn rule(
             *slot = Some(t);
         }
     }
-    if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
-        return Err((K::InvalidValue, format!("weight {weight} is not in [0, 1]")));
-    }
-    Ok(SugenoRule {
-        premises,
-        conclusions,
-        weight,
-        connective: connective.unwrap_or(Connective::And),
-    })
+    Ok(conclusions)
 }
 
 impl SugenoSystem {
