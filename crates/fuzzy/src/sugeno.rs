@@ -354,6 +354,8 @@ impl SugenoSystem {
         ))
     }
 
+    /// Builds the evaluation data (flat shapes, rule ranges, premise bit
+    /// masks, the engine form when one fits) of a checked system.
     fn compile(
         name: &str,
         and: TNorm,
@@ -375,52 +377,8 @@ impl SugenoSystem {
             y_offset.push(n_y);
             n_y += v.terms.len();
         }
-        let mut hot_rules = Vec::with_capacity(rules.len());
-        let mut flat_premises = Vec::new();
-        let mut flat_conclusions = Vec::new();
-        for r in &rules {
-            let (p0, c0) = (flat_premises.len(), flat_conclusions.len());
-            for (i, p) in r.premises.iter().enumerate() {
-                if let (Some(p), Some(off)) = (p, mu_offset.get(i)) {
-                    flat_premises.push((off + p.term, p.negated));
-                }
-            }
-            for (o, c) in r.conclusions.iter().enumerate() {
-                if let (Some(t), Some(off)) = (c, y_offset.get(o)) {
-                    flat_conclusions.push((o, off + t));
-                }
-            }
-            hot_rules.push(HotRule {
-                premises: p0..flat_premises.len(),
-                conclusions: c0..flat_conclusions.len(),
-                weight: r.weight,
-                or: r.connective == Connective::Or,
-            });
-        }
-        let words = rules.len().div_ceil(64).max(1);
-        let mut pos_masks = vec![0u64; shapes.len() * words];
-        let mut neg_masks = vec![0u64; shapes.len() * words];
-        let mut dont_care = vec![0u64; inputs.len() * words];
-        let mut present = vec![0u64; words];
-        for (r, rule) in rules.iter().enumerate() {
-            let (w, bit) = (r / 64, 1u64 << (r % 64));
-            present[w] |= bit;
-            for (i, p) in rule.premises.iter().enumerate() {
-                match (rule.connective, p) {
-                    (Connective::And, Some(p)) => {
-                        let k = mu_offset[i] + p.term;
-                        let masks = if p.negated {
-                            &mut neg_masks
-                        } else {
-                            &mut pos_masks
-                        };
-                        masks[k * words + w] |= bit;
-                    }
-                    _ => dont_care[i * words + w] |= bit,
-                }
-            }
-        }
-        let has_negated = neg_masks.iter().any(|&m| m != 0);
+        let flat = FlatRules::new(&rules, &mu_offset, &y_offset);
+        let masks = RuleMasks::new(&rules, &mu_offset, shapes.len(), inputs.len());
         let y_const: Vec<f64> = outputs
             .iter()
             .flat_map(|v| v.terms.iter())
@@ -436,12 +394,12 @@ impl SugenoSystem {
         let fast = engine_form(name, and, defuzzifier, &inputs, &outputs, &rules);
         SugenoSystem {
             fast,
-            words,
-            pos_masks,
-            neg_masks,
-            has_negated,
-            dont_care,
-            present,
+            words: masks.words,
+            pos_masks: masks.pos,
+            neg_masks: masks.neg,
+            has_negated: masks.has_negated,
+            dont_care: masks.dont_care,
+            present: masks.present,
             name: name.to_string(),
             and,
             or,
@@ -451,11 +409,11 @@ impl SugenoSystem {
             rules,
             mu_offset,
             shapes,
-            hot_rules,
+            hot_rules: flat.hot_rules,
             y_const,
             has_linear,
-            flat_premises,
-            flat_conclusions,
+            flat_premises: flat.premises,
+            flat_conclusions: flat.conclusions,
         }
     }
 
@@ -924,6 +882,98 @@ struct HotRule {
     conclusions: core::ops::Range<usize>,
     weight: f64,
     or: bool,
+}
+
+/// The rules as ranges into flat lists of premises (shape index, negated)
+/// and conclusions (output, output-term index).
+struct FlatRules {
+    hot_rules: Vec<HotRule>,
+    premises: Vec<(usize, bool)>,
+    conclusions: Vec<(usize, usize)>,
+}
+
+impl FlatRules {
+    /// Flattens `rules` (`mu_offset`, `y_offset`: each input's first shape and
+    /// each output's first term in the flat lists).
+    fn new(rules: &[SugenoRule], mu_offset: &[usize], y_offset: &[usize]) -> Self {
+        let mut hot_rules = Vec::with_capacity(rules.len());
+        let mut flat_premises = Vec::new();
+        let mut flat_conclusions = Vec::new();
+        for r in rules {
+            let (p0, c0) = (flat_premises.len(), flat_conclusions.len());
+            for (i, p) in r.premises.iter().enumerate() {
+                if let (Some(p), Some(off)) = (p, mu_offset.get(i)) {
+                    flat_premises.push((off + p.term, p.negated));
+                }
+            }
+            for (o, c) in r.conclusions.iter().enumerate() {
+                if let (Some(t), Some(off)) = (c, y_offset.get(o)) {
+                    flat_conclusions.push((o, off + t));
+                }
+            }
+            hot_rules.push(HotRule {
+                premises: p0..flat_premises.len(),
+                conclusions: c0..flat_conclusions.len(),
+                weight: r.weight,
+                or: r.connective == Connective::Or,
+            });
+        }
+        FlatRules {
+            hot_rules,
+            premises: flat_premises,
+            conclusions: flat_conclusions,
+        }
+    }
+}
+
+/// Per shape and per input, which rules (one bit each, `words` 64-bit words)
+/// need the shape, its negation, or do not care about the input (OR rules
+/// and absent premises); `present` marks the existing rules.
+struct RuleMasks {
+    words: usize,
+    pos: Vec<u64>,
+    neg: Vec<u64>,
+    has_negated: bool,
+    dont_care: Vec<u64>,
+    present: Vec<u64>,
+}
+
+impl RuleMasks {
+    /// The masks of `rules` over `n_shapes` shapes and `n_inputs` inputs.
+    fn new(rules: &[SugenoRule], mu_offset: &[usize], n_shapes: usize, n_inputs: usize) -> Self {
+        let words = rules.len().div_ceil(64).max(1);
+        let mut pos_masks = vec![0u64; n_shapes * words];
+        let mut neg_masks = vec![0u64; n_shapes * words];
+        let mut dont_care = vec![0u64; n_inputs * words];
+        let mut present = vec![0u64; words];
+        for (r, rule) in rules.iter().enumerate() {
+            let (w, bit) = (r / 64, 1u64 << (r % 64));
+            present[w] |= bit;
+            for (i, p) in rule.premises.iter().enumerate() {
+                match (rule.connective, p) {
+                    (Connective::And, Some(p)) => {
+                        let k = mu_offset[i] + p.term;
+                        let masks = if p.negated {
+                            &mut neg_masks
+                        } else {
+                            &mut pos_masks
+                        };
+                        masks[k * words + w] |= bit;
+                    }
+                    _ => dont_care[i * words + w] |= bit,
+                }
+            }
+        }
+        let has_negated = neg_masks.iter().any(|&m| m != 0);
+        RuleMasks {
+            words,
+            pos: pos_masks,
+            neg: neg_masks,
+            has_negated,
+            dont_care,
+            present,
+        }
+    }
 }
 
 fn accept(i: usize, var: &SugenoInput, raw: f64) -> Result<f64, SugenoError> {
