@@ -76,8 +76,21 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
             Err(format!("{kind} takes {n} parameters, found {}", p.len()))
         }
     };
+    let Some((n, shape)) = fis_shape_of(kind, p) else {
+        return Err(format!(
+            "membership type '{kind}' is not supported (trapmf, trimf, gaussmf, gauss2mf, gbellmf, sigmf, dsigmf, psigmf, smf, zmf, pimf, rampmf, rectmf)"
+        ));
+    };
+    want(n)?;
+    shape.validate().map_err(|e| e.reason().to_string())?;
+    Ok(shape)
+}
+
+/// A `.fis` membership type's parameter count and shape from the parameters
+/// `p` (MATLAB's orders; NaN for a missing one); `None` for an unknown type.
+fn fis_shape_of(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
     let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
-    let (n, shape) = match kind {
+    Some(match kind {
         "trapmf" => (
             4,
             Shape::Trapezoid {
@@ -169,15 +182,8 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
                 end: at(1),
             },
         ),
-        _ => {
-            return Err(format!(
-                "membership type '{kind}' is not supported (trapmf, trimf, gaussmf, gauss2mf, gbellmf, sigmf, dsigmf, psigmf, smf, zmf, pimf, rampmf, rectmf)"
-            ));
-        }
-    };
-    want(n)?;
-    shape.validate().map_err(|e| e.reason().to_string())?;
-    Ok(shape)
+        _ => return None,
+    })
 }
 
 /// Turns a name into an identifier (other characters become `_`), any length.

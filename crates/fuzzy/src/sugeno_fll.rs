@@ -79,9 +79,45 @@ fn fll_term(s: &Shape) -> String {
     format!("{kind} {}", p.join(" "))
 }
 
+/// The shape of an FLL term type, `Err` with the reason (an optional height
+/// of 1 is accepted).
 fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
     let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
-    let (n, shape) = match kind {
+    let Some((n, shape)) = fll_shape(kind, p) else {
+        return Err(format!(
+            "term type `{kind}` is not supported (Trapezoid, Triangle, Gaussian, GaussianProduct, Bell, Sigmoid, SigmoidDifference, SigmoidProduct, SShape, ZShape, PiShape, Ramp, Rectangle)"
+        ));
+    };
+    // fuzzylite 6+ allows an optional height as the last parameter.
+    match p.len() {
+        l if l == n => {}
+        l if l == n + 1 && p.last() == Some(&1.0) => {}
+        l if l == n + 1 => {
+            return Err(format!(
+                "a height other than 1 ({}) is not supported",
+                fnum(at(n))
+            ));
+        }
+        l => return Err(format!("{kind} takes {n} parameters, found {l}")),
+    }
+    shape.validate().map_err(|e| e.reason().to_string())?;
+    // fuzzylite steps at `start` where MATLAB (this crate) steps at the
+    // midpoint: refuse rather than guess.
+    if let Shape::SShape { a, b } | Shape::ZShape { a, b } | Shape::PiShape { a, b, .. } = shape
+        && a > b
+    {
+        return Err(format!(
+            "{kind} with start > end is evaluated differently by fuzzylite and MATLAB: swap the parameters and use the mirrored shape"
+        ));
+    }
+    Ok(shape)
+}
+
+/// An FLL term type's parameter count and shape from the parameters `p`
+/// (NaN for a missing one); `None` for an unknown type.
+fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
+    let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
+    Some(match kind {
         "Trapezoid" => (
             4,
             Shape::Trapezoid {
@@ -173,35 +209,8 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
                 end: at(1),
             },
         ),
-        _ => {
-            return Err(format!(
-                "term type `{kind}` is not supported (Trapezoid, Triangle, Gaussian, GaussianProduct, Bell, Sigmoid, SigmoidDifference, SigmoidProduct, SShape, ZShape, PiShape, Ramp, Rectangle)"
-            ));
-        }
-    };
-    // fuzzylite 6+ allows an optional height as the last parameter.
-    match p.len() {
-        l if l == n => {}
-        l if l == n + 1 && p.last() == Some(&1.0) => {}
-        l if l == n + 1 => {
-            return Err(format!(
-                "a height other than 1 ({}) is not supported",
-                fnum(at(n))
-            ));
-        }
-        l => return Err(format!("{kind} takes {n} parameters, found {l}")),
-    }
-    shape.validate().map_err(|e| e.reason().to_string())?;
-    // fuzzylite steps at `start` where MATLAB (this crate) steps at the
-    // midpoint: refuse rather than guess.
-    if let Shape::SShape { a, b } | Shape::ZShape { a, b } | Shape::PiShape { a, b, .. } = shape
-        && a > b
-    {
-        return Err(format!(
-            "{kind} with start > end is evaluated differently by fuzzylite and MATLAB: swap the parameters and use the mirrored shape"
-        ));
-    }
-    Ok(shape)
+        _ => return None,
+    })
 }
 
 /// The system as fuzzylite FLL text (fuzzylite 6 / 7 layout).
