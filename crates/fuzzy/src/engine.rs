@@ -943,35 +943,70 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
             });
         }
         if self.grid.enabled {
-            let mut mu = [[0.0f64; NT]; 3];
-            let mut base = [0usize; 3];
-            for (i, ((var, &raw), (mu_i, b))) in self
-                .inputs
-                .iter()
-                .zip(inputs)
-                .zip(mu.iter_mut().zip(base.iter_mut()))
-                .enumerate()
-            {
-                *b = self.grid_input(i, var.accept(raw)?, mu_i);
-            }
-            let (n, d) = self.grid_sums(&mu, base);
-            if let (Some(out), Some(var)) = (outputs.first_mut(), self.outputs.first()) {
-                *out = if d > 0.0 {
-                    match self.defuzzifier {
-                        Defuzzifier::WeightedAverage => n / d,
-                        Defuzzifier::WeightedSum => n,
-                    }
-                } else {
-                    var.default
-                };
-            }
-            return Ok(());
+            return self.evaluate_grid(inputs, outputs);
         }
-
-        // Memberships once per input; the active rule set is the AND over inputs
-        // of (rules not mentioning the input | rules on a term with mu > 0).
         let mut x = [0.0f64; NI];
         let mut mu = [[0.0f64; NT]; NI];
+        let active = self.memberships(inputs, &mut x, &mut mu)?;
+        let mut linear_y = [[0.0f64; NT]; NO];
+        let y = self.consequent_values(&x, &mut linear_y);
+        let (num, den) = self.rule_sums(&active, &mu, y);
+        for ((out, var), (n, d)) in outputs
+            .iter_mut()
+            .zip(self.outputs.iter())
+            .zip(num.iter().zip(den.iter()))
+        {
+            *out = self.defuzzify(*n, *d, var.default);
+        }
+        Ok(())
+    }
+
+    /// `n / d` or `n` (the defuzzifier), or `default` when no rule fired
+    /// (`d` not positive).
+    #[inline(always)]
+    fn defuzzify(&self, n: f64, d: f64, default: f64) -> f64 {
+        if d > 0.0 {
+            match self.defuzzifier {
+                Defuzzifier::WeightedAverage => n / d,
+                Defuzzifier::WeightedSum => n,
+            }
+        } else {
+            default
+        }
+    }
+
+    /// [`Engine::evaluate`] of a grid-shaped system (inputs and outputs
+    /// already counted).
+    #[inline(always)]
+    fn evaluate_grid(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<(), FuzzyError> {
+        let mut mu = [[0.0f64; NT]; 3];
+        let mut base = [0usize; 3];
+        for (i, ((var, &raw), (mu_i, b))) in self
+            .inputs
+            .iter()
+            .zip(inputs)
+            .zip(mu.iter_mut().zip(base.iter_mut()))
+            .enumerate()
+        {
+            *b = self.grid_input(i, var.accept(raw)?, mu_i);
+        }
+        let (n, d) = self.grid_sums(&mu, base);
+        if let (Some(out), Some(var)) = (outputs.first_mut(), self.outputs.first()) {
+            *out = self.defuzzify(n, d, var.default);
+        }
+        Ok(())
+    }
+
+    /// Checks and clamps the inputs into `x`, their memberships into `mu`
+    /// (once per input), and returns the active rule set: the AND over inputs
+    /// of (rules not mentioning the input | rules on a term with mu > 0).
+    #[inline(always)]
+    fn memberships(
+        &self,
+        inputs: &[f64],
+        x: &mut [f64; NI],
+        mu: &mut [[f64; NT]; NI],
+    ) -> Result<RuleSet<NW>, FuzzyError> {
         let mut active = self.present;
         for (((((var, &raw), xi), mu_i), compiled_i), (masks_i, dont_care_i)) in self
             .inputs
@@ -1003,35 +1038,52 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
                 *a &= *b;
             }
         }
+        Ok(active)
+    }
 
-        // Consequent values: constants are stored; linear terms depend on x.
-        let mut linear_y = [[0.0f64; NT]; NO];
-        let y: &[[f64; NT]; NO] = if self.has_linear {
-            for ((var, y_o), c_o) in self
-                .outputs
+    /// The consequent values: the stored constants, or (with linear terms)
+    /// every term's value at `x`, written into `linear_y`.
+    #[inline(always)]
+    fn consequent_values<'a>(
+        &'a self,
+        x: &[f64; NI],
+        linear_y: &'a mut [[f64; NT]; NO],
+    ) -> &'a [[f64; NT]; NO] {
+        if !self.has_linear {
+            return &self.constant_y;
+        }
+        for ((var, y_o), c_o) in self
+            .outputs
+            .iter()
+            .take(self.n_outputs)
+            .zip(linear_y.iter_mut())
+            .zip(self.constant_y.iter())
+        {
+            for ((term, y_t), c_t) in var
+                .terms
                 .iter()
-                .take(self.n_outputs)
-                .zip(linear_y.iter_mut())
-                .zip(self.constant_y.iter())
+                .take(var.n_terms)
+                .zip(y_o.iter_mut())
+                .zip(c_o.iter())
             {
-                for ((term, y_t), c_t) in var
-                    .terms
-                    .iter()
-                    .take(var.n_terms)
-                    .zip(y_o.iter_mut())
-                    .zip(c_o.iter())
-                {
-                    *y_t = match term {
-                        OutputTerm::Constant(_) => *c_t,
-                        linear => linear.value(&x),
-                    };
-                }
+                *y_t = match term {
+                    OutputTerm::Constant(_) => *c_t,
+                    linear => linear.value(x),
+                };
             }
-            &linear_y
-        } else {
-            &self.constant_y
-        };
+        }
+        linear_y
+    }
 
+    /// Per output, `sum(w y)` and `sum(w)` over the active rules concluding
+    /// on it (`w` the rule's weight times the conjunction of its premises).
+    #[inline(always)]
+    fn rule_sums(
+        &self,
+        active: &RuleSet<NW>,
+        mu: &[[f64; NT]; NI],
+        y: &[[f64; NT]; NO],
+    ) -> ([f64; NO], [f64; NO]) {
         let mut num = [0.0f64; NO];
         let mut den = [0.0f64; NO];
         let n_inputs = self.n_inputs;
@@ -1068,21 +1120,7 @@ impl<const NI: usize, const NO: usize, const NT: usize, const NR: usize, const N
                 }
             }
         }
-        for ((out, var), (n, d)) in outputs
-            .iter_mut()
-            .zip(self.outputs.iter())
-            .zip(num.iter().zip(den.iter()))
-        {
-            *out = if *d > 0.0 {
-                match self.defuzzifier {
-                    Defuzzifier::WeightedAverage => n / d,
-                    Defuzzifier::WeightedSum => *n,
-                }
-            } else {
-                var.default
-            };
-        }
-        Ok(())
+        (num, den)
     }
 
     /// Evaluates a single-output system and returns its output (see
