@@ -79,9 +79,45 @@ fn fll_term(s: &Shape) -> String {
     format!("{kind} {}", p.join(" "))
 }
 
+/// The shape of an FLL term type, `Err` with the reason (an optional height
+/// of 1 is accepted).
 fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
     let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
-    let (n, shape) = match kind {
+    let Some((n, shape)) = fll_shape(kind, p) else {
+        return Err(format!(
+            "term type `{kind}` is not supported (Trapezoid, Triangle, Gaussian, GaussianProduct, Bell, Sigmoid, SigmoidDifference, SigmoidProduct, SShape, ZShape, PiShape, Ramp, Rectangle)"
+        ));
+    };
+    // fuzzylite 6+ allows an optional height as the last parameter.
+    match p.len() {
+        l if l == n => {}
+        l if l == n + 1 && p.last() == Some(&1.0) => {}
+        l if l == n + 1 => {
+            return Err(format!(
+                "a height other than 1 ({}) is not supported",
+                fnum(at(n))
+            ));
+        }
+        l => return Err(format!("{kind} takes {n} parameters, found {l}")),
+    }
+    shape.validate().map_err(|e| e.reason().to_string())?;
+    // fuzzylite steps at `start` where MATLAB (this crate) steps at the
+    // midpoint: refuse rather than guess.
+    if let Shape::SShape { a, b } | Shape::ZShape { a, b } | Shape::PiShape { a, b, .. } = shape
+        && a > b
+    {
+        return Err(format!(
+            "{kind} with start > end is evaluated differently by fuzzylite and MATLAB: swap the parameters and use the mirrored shape"
+        ));
+    }
+    Ok(shape)
+}
+
+/// An FLL term type's parameter count and shape from the parameters `p`
+/// (NaN for a missing one); `None` for an unknown type.
+fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
+    let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
+    Some(match kind {
         "Trapezoid" => (
             4,
             Shape::Trapezoid {
@@ -173,35 +209,8 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
                 end: at(1),
             },
         ),
-        _ => {
-            return Err(format!(
-                "term type `{kind}` is not supported (Trapezoid, Triangle, Gaussian, GaussianProduct, Bell, Sigmoid, SigmoidDifference, SigmoidProduct, SShape, ZShape, PiShape, Ramp, Rectangle)"
-            ));
-        }
-    };
-    // fuzzylite 6+ allows an optional height as the last parameter.
-    match p.len() {
-        l if l == n => {}
-        l if l == n + 1 && p.last() == Some(&1.0) => {}
-        l if l == n + 1 => {
-            return Err(format!(
-                "a height other than 1 ({}) is not supported",
-                fnum(at(n))
-            ));
-        }
-        l => return Err(format!("{kind} takes {n} parameters, found {l}")),
-    }
-    shape.validate().map_err(|e| e.reason().to_string())?;
-    // fuzzylite steps at `start` where MATLAB (this crate) steps at the
-    // midpoint: refuse rather than guess.
-    if let Shape::SShape { a, b } | Shape::ZShape { a, b } | Shape::PiShape { a, b, .. } = shape
-        && a > b
-    {
-        return Err(format!(
-            "{kind} with start > end is evaluated differently by fuzzylite and MATLAB: swap the parameters and use the mirrored shape"
-        ));
-    }
-    Ok(shape)
+        _ => return None,
+    })
 }
 
 /// The system as fuzzylite FLL text (fuzzylite 6 / 7 layout).
@@ -214,6 +223,14 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
 pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "Engine: {}", sys.name());
+    write_fll_inputs(&mut s, sys);
+    write_fll_outputs(&mut s, sys);
+    write_fll_rules(&mut s, sys);
+    s
+}
+
+/// The `InputVariable:` blocks (range, lock-range, terms).
+fn write_fll_inputs(s: &mut String, sys: &SugenoSystem) {
     for v in sys.inputs() {
         let _ = writeln!(
             s,
@@ -234,6 +251,11 @@ pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
             let _ = writeln!(s, "  term: {t} {}", fll_term(shape));
         }
     }
+}
+
+/// The `OutputVariable:` blocks (Takagi-Sugeno: no aggregation, the
+/// system's defuzzifier, default, `Constant` / `Linear` terms).
+fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
     let defuzz = match sys.defuzzifier() {
         Defuzzifier::WeightedAverage => "WeightedAverage",
         Defuzzifier::WeightedSum => "WeightedSum",
@@ -268,6 +290,11 @@ pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
             }
         }
     }
+}
+
+/// The `RuleBlock:` (norms, then one `rule:` line per rule with its weight
+/// when not 1).
+fn write_fll_rules(s: &mut String, sys: &SugenoSystem) {
     let and = FLL_TNORMS
         .iter()
         .find(|e| e.1 == sys.and_norm())
@@ -311,7 +338,6 @@ pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
         }
         let _ = writeln!(s, "{line}");
     }
-    s
 }
 
 #[derive(Default)]
@@ -361,16 +387,6 @@ fn line(
 ) -> Result<(), (K, String)> {
     let syn = |m: String| Err((K::Syntax, m));
     let unsupported = |m: String| Err((K::Unsupported, m));
-    let range = |v: &str| -> Result<(f64, f64), (K, String)> {
-        let r: Vec<f64> = v.split_whitespace().filter_map(parse_num).collect();
-        match r.as_slice() {
-            [a, b] if a <= b => Ok((*a, *b)),
-            _ => Err((
-                K::InvalidRange,
-                format!("range `{v}` must be two numbers min <= max"),
-            )),
-        }
-    };
     match (key, *at) {
         ("Engine", _) => p.name = identifier(value),
         ("InputVariable", _) => {
@@ -402,32 +418,15 @@ fn line(
         }
         ("range", In::Input) => {
             if let Some(v) = p.inputs.last_mut() {
-                v.range = range(value)?
+                v.range = range_of(value)?
             }
         }
         ("range", In::Output) => {
             if let Some(v) = p.outputs.last_mut() {
-                v.range = range(value)?
+                v.range = range_of(value)?
             }
         }
-        ("lock-range", In::Input | In::Output) => {
-            let lock = match value {
-                "true" => true,
-                "false" => false,
-                _ => return syn(format!("lock-range `{value}` is not true or false")),
-            };
-            if *at == In::Input {
-                if let Some(v) = p.inputs.last_mut() {
-                    v.policy = if lock {
-                        RangePolicy::Clamp
-                    } else {
-                        RangePolicy::Extend
-                    }
-                }
-            } else if let Some(v) = p.outputs.last_mut() {
-                v.clamp = lock
-            }
-        }
+        ("lock-range", In::Input | In::Output) => lock_range(p, *at, value)?,
         ("lock-valid" | "lock-previous", In::Output) if value == "false" => {}
         ("lock-previous", _) => {
             return unsupported(format!("`lock-previous: {value}` is not supported"));
@@ -438,111 +437,9 @@ fn line(
                 "aggregation `{value}`: only Takagi-Sugeno outputs (`aggregation: none`) are supported"
             ));
         }
-        ("defuzzifier", In::Output) => {
-            let mut words = value.split_whitespace();
-            let d = match words.next() {
-                Some("WeightedAverage") => Defuzzifier::WeightedAverage,
-                Some("WeightedSum") => Defuzzifier::WeightedSum,
-                _ => {
-                    return unsupported(format!(
-                        "defuzzifier `{value}`: only WeightedAverage and WeightedSum (Takagi-Sugeno) are supported"
-                    ));
-                }
-            };
-            if let Some(kind) = words
-                .next()
-                .filter(|w| !matches!(*w, "Automatic" | "TakagiSugeno"))
-            {
-                return unsupported(format!(
-                    "defuzzifier type `{kind}`: only Takagi-Sugeno is supported"
-                ));
-            }
-            match p.defuzz {
-                Some(old) if old != d => {
-                    return unsupported(
-                        "outputs with different defuzzifiers are not supported".into(),
-                    );
-                }
-                _ => p.defuzz = Some(d),
-            }
-        }
-        ("default", In::Output) => {
-            let d = parse_num(value).ok_or((
-                K::InvalidValue,
-                format!("default `{value}` is not a number"),
-            ))?;
-            if d.is_infinite() {
-                return Err((
-                    K::InvalidValue,
-                    format!("default `{value}` must be finite or nan"),
-                ));
-            }
-            if let Some(v) = p.outputs.last_mut() {
-                v.default = d
-            }
-        }
-        ("term", In::Input | In::Output) => {
-            let mut w = value.split_whitespace();
-            let (Some(name), Some(kind)) = (w.next(), w.next()) else {
-                return syn(format!("term `{value}`: expected `name Type parameters`"));
-            };
-            let params: Vec<f64> = w
-                .map(|t| {
-                    parse_num(t).ok_or((
-                        K::InvalidValue,
-                        format!("term `{name}`: `{t}` is not a number"),
-                    ))
-                })
-                .collect::<Result<_, _>>()?;
-            if *at == In::Input {
-                let Some(v) = p.inputs.last_mut() else {
-                    return syn("term outside a variable".into());
-                };
-                let shape = shape_of(kind, &params).map_err(|m| {
-                    (
-                        K::InvalidMembership,
-                        format!("input `{}`, term `{name}`: {m}", v.name),
-                    )
-                })?;
-                v.terms.push((identifier(name), shape));
-            } else {
-                let n_in = p.inputs.len();
-                let Some(v) = p.outputs.last_mut() else {
-                    return syn("term outside a variable".into());
-                };
-                let bad = |m: String| {
-                    (
-                        K::InvalidValue,
-                        format!("output `{}`, term `{name}`: {m}", v.name),
-                    )
-                };
-                if params.iter().any(|x| !x.is_finite()) {
-                    return Err(bad("parameters must be finite".into()));
-                }
-                let c = match (kind, params.len()) {
-                    ("Constant", 1) => Consequent::Constant(params[0]),
-                    ("Linear", l) if l == n_in + 1 => {
-                        Consequent::Linear(params[..n_in].to_vec(), params[n_in])
-                    }
-                    ("Linear", l) if l == n_in => Consequent::Linear(params.clone(), 0.0),
-                    ("Constant" | "Linear", l) => {
-                        return Err(bad(format!(
-                            "wrong number of parameters for {kind}: {l} (Linear takes one per input, then the constant)"
-                        )));
-                    }
-                    _ => {
-                        return Err((
-                            K::Unsupported,
-                            format!(
-                                "output `{}`, term `{name}`: `{kind}` is not a Takagi-Sugeno consequent (Constant, Linear)",
-                                v.name
-                            ),
-                        ));
-                    }
-                };
-                v.terms.push((identifier(name), c));
-            }
-        }
+        ("defuzzifier", In::Output) => defuzzifier(p, value)?,
+        ("default", In::Output) => output_default(p, value)?,
+        ("term", In::Input | In::Output) => term(p, *at, value)?,
         ("conjunction", In::Rules) => set(
             &mut p.and,
             norm(&FLL_TNORMS, value).map_err(|m| (K::Unsupported, format!("conjunction {m}")))?,
@@ -562,6 +459,176 @@ fn line(
     Ok(())
 }
 
+/// A `range: min max` value (`min <= max`).
+fn range_of(v: &str) -> Result<(f64, f64), (K, String)> {
+    let r: Vec<f64> = v.split_whitespace().filter_map(parse_num).collect();
+    match r.as_slice() {
+        [a, b] if a <= b => Ok((*a, *b)),
+        _ => Err((
+            K::InvalidRange,
+            format!("range `{v}` must be two numbers min <= max"),
+        )),
+    }
+}
+
+/// `lock-range: true|false` of the current input (clamp or extend) or
+/// output (clamp or not).
+fn lock_range(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
+    let lock = match value {
+        "true" => true,
+        "false" => false,
+        _ => {
+            return Err((
+                K::Syntax,
+                format!("lock-range `{value}` is not true or false"),
+            ));
+        }
+    };
+    if at == In::Input {
+        if let Some(v) = p.inputs.last_mut() {
+            v.policy = if lock {
+                RangePolicy::Clamp
+            } else {
+                RangePolicy::Extend
+            }
+        }
+    } else if let Some(v) = p.outputs.last_mut() {
+        v.clamp = lock
+    }
+    Ok(())
+}
+
+/// An output's `defuzzifier: WeightedAverage|WeightedSum [TakagiSugeno]`;
+/// every output must use the same.
+fn defuzzifier(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
+    let mut words = value.split_whitespace();
+    let d = match words.next() {
+        Some("WeightedAverage") => Defuzzifier::WeightedAverage,
+        Some("WeightedSum") => Defuzzifier::WeightedSum,
+        _ => {
+            return Err((
+                K::Unsupported,
+                format!(
+                    "defuzzifier `{value}`: only WeightedAverage and WeightedSum (Takagi-Sugeno) are supported"
+                ),
+            ));
+        }
+    };
+    if let Some(kind) = words
+        .next()
+        .filter(|w| !matches!(*w, "Automatic" | "TakagiSugeno"))
+    {
+        return Err((
+            K::Unsupported,
+            format!("defuzzifier type `{kind}`: only Takagi-Sugeno is supported"),
+        ));
+    }
+    match p.defuzz {
+        Some(old) if old != d => Err((
+            K::Unsupported,
+            "outputs with different defuzzifiers are not supported".into(),
+        )),
+        _ => {
+            p.defuzz = Some(d);
+            Ok(())
+        }
+    }
+}
+
+/// An output's `default: value` (a number or nan, not infinite).
+fn output_default(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
+    let d = parse_num(value).ok_or((
+        K::InvalidValue,
+        format!("default `{value}` is not a number"),
+    ))?;
+    if d.is_infinite() {
+        return Err((
+            K::InvalidValue,
+            format!("default `{value}` must be finite or nan"),
+        ));
+    }
+    if let Some(v) = p.outputs.last_mut() {
+        v.default = d
+    }
+    Ok(())
+}
+
+/// A `term: name Type parameters` line of the current input (a shape) or
+/// output (a Takagi-Sugeno consequent).
+fn term(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
+    let mut w = value.split_whitespace();
+    let (Some(name), Some(kind)) = (w.next(), w.next()) else {
+        return Err((
+            K::Syntax,
+            format!("term `{value}`: expected `name Type parameters`"),
+        ));
+    };
+    let params: Vec<f64> = w
+        .map(|t| {
+            parse_num(t).ok_or((
+                K::InvalidValue,
+                format!("term `{name}`: `{t}` is not a number"),
+            ))
+        })
+        .collect::<Result<_, _>>()?;
+    if at == In::Input {
+        let Some(v) = p.inputs.last_mut() else {
+            return Err((K::Syntax, "term outside a variable".into()));
+        };
+        let shape = shape_of(kind, &params).map_err(|m| {
+            (
+                K::InvalidMembership,
+                format!("input `{}`, term `{name}`: {m}", v.name),
+            )
+        })?;
+        v.terms.push((identifier(name), shape));
+    } else {
+        let n_in = p.inputs.len();
+        let Some(v) = p.outputs.last_mut() else {
+            return Err((K::Syntax, "term outside a variable".into()));
+        };
+        let c = consequent_of(&v.name, name, kind, &params, n_in)?;
+        v.terms.push((identifier(name), c));
+    }
+    Ok(())
+}
+
+/// Output `var`'s term `name` of type `kind` (`Constant`, or `Linear` with
+/// one coefficient per input of `n_in` and an optional constant).
+fn consequent_of(
+    var: &str,
+    name: &str,
+    kind: &str,
+    params: &[f64],
+    n_in: usize,
+) -> Result<Consequent, (K, String)> {
+    let bad = |m: String| {
+        (
+            K::InvalidValue,
+            format!("output `{var}`, term `{name}`: {m}"),
+        )
+    };
+    if params.iter().any(|x| !x.is_finite()) {
+        return Err(bad("parameters must be finite".into()));
+    }
+    match (kind, params.len()) {
+        ("Constant", 1) => Ok(Consequent::Constant(params[0])),
+        ("Linear", l) if l == n_in + 1 => {
+            Ok(Consequent::Linear(params[..n_in].to_vec(), params[n_in]))
+        }
+        ("Linear", l) if l == n_in => Ok(Consequent::Linear(params.to_vec(), 0.0)),
+        ("Constant" | "Linear", l) => Err(bad(format!(
+            "wrong number of parameters for {kind}: {l} (Linear takes one per input, then the constant)"
+        ))),
+        _ => Err((
+            K::Unsupported,
+            format!(
+                "output `{var}`, term `{name}`: `{kind}` is not a Takagi-Sugeno consequent (Constant, Linear)"
+            ),
+        )),
+    }
+}
+
 fn set<T: PartialEq + Copy>(slot: &mut Option<T>, v: Option<T>) -> Result<(), (K, String)> {
     match (*slot, v) {
         (Some(a), Some(b)) if a != b => Err((
@@ -576,6 +643,8 @@ fn set<T: PartialEq + Copy>(slot: &mut Option<T>, v: Option<T>) -> Result<(), (K
     }
 }
 
+/// One `rule:` value `if ... then ... [with w]` as a rule over `inputs`
+/// and `outputs`.
 fn rule(
     text: &str,
     inputs: &[SugenoInput],
@@ -601,6 +670,27 @@ fn rule(
             "parentheses in a premise are not supported".into(),
         ));
     }
+    let (premises, connective) = premises_of(ante, inputs)?;
+    let conclusions = conclusions_of(cons, outputs)?;
+    if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
+        return Err((K::InvalidValue, format!("weight {weight} is not in [0, 1]")));
+    }
+    Ok(SugenoRule {
+        premises,
+        conclusions,
+        weight,
+        connective: connective.unwrap_or(Connective::And),
+    })
+}
+
+/// One optional premise per input, and the premise's connective (`None` for
+/// a single clause).
+type PremisesOf = (Vec<Option<Premise>>, Option<Connective>);
+
+/// A premise `x is [not] A (and|or) y is [not] B ...` as one optional
+/// premise per input, and its connective (`None` for a single clause).
+fn premises_of(ante: &str, inputs: &[SugenoInput]) -> Result<PremisesOf, (K, String)> {
+    let syn = |m: &str| Err((K::RuleSyntax, m.to_string()));
     let words: Vec<&str> = ante.split_whitespace().collect();
     let mut premises = vec![None; inputs.len()];
     let mut connective = None;
@@ -618,24 +708,7 @@ fn rule(
             return syn("a premise lacks its term");
         };
         k += 1;
-        let (i, v) = inputs
-            .iter()
-            .enumerate()
-            .find(|(_, v)| v.name == *var)
-            .ok_or((K::UnknownVariable, format!("no input `{var}`")))?;
-        let t = v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
-            if matches!(*term, "very" | "somewhat" | "extremely" | "seldom" | "any") {
-                (
-                    K::Unsupported,
-                    format!("hedge `{term}` is not supported (only `not`)"),
-                )
-            } else {
-                (
-                    K::UnknownTerm,
-                    format!("input `{var}` has no term `{term}`"),
-                )
-            }
-        })?;
+        let (i, t) = input_term(inputs, var, term)?;
         match premises.get_mut(i) {
             Some(slot @ None) => *slot = Some(Premise { term: t, negated }),
             _ => {
@@ -660,11 +733,47 @@ fn rule(
         connective = Some(c);
         k += 1;
     }
+    Ok((premises, connective))
+}
+
+/// Input `var`'s index and its term `term`'s index (a hedge word is refused
+/// as unsupported).
+fn input_term(
+    inputs: &[SugenoInput],
+    var: &str,
+    term: &str,
+) -> Result<(usize, usize), (K, String)> {
+    let (i, v) = inputs
+        .iter()
+        .enumerate()
+        .find(|(_, v)| v.name == *var)
+        .ok_or((K::UnknownVariable, format!("no input `{var}`")))?;
+    let t = v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
+        if matches!(term, "very" | "somewhat" | "extremely" | "seldom" | "any") {
+            (
+                K::Unsupported,
+                format!("hedge `{term}` is not supported (only `not`)"),
+            )
+        } else {
+            (
+                K::UnknownTerm,
+                format!("input `{var}` has no term `{term}`"),
+            )
+        }
+    })?;
+    Ok((i, t))
+}
+
+/// A conclusion `y is A and z is B ...` as one optional term per output.
+fn conclusions_of(cons: &str, outputs: &[SugenoOutput]) -> Result<Vec<Option<usize>>, (K, String)> {
     let mut conclusions = vec![None; outputs.len()];
     for part in cons.split(" and ") {
         let w: Vec<&str> = part.split_whitespace().collect();
         let [var, "is", term] = w.as_slice() else {
-            return syn("a conclusion is `output is term`");
+            return Err((
+                K::RuleSyntax,
+                "a conclusion is `output is term`".to_string(),
+            ));
         };
         let (o, v) = outputs
             .iter()
@@ -679,15 +788,7 @@ fn rule(
             *slot = Some(t);
         }
     }
-    if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
-        return Err((K::InvalidValue, format!("weight {weight} is not in [0, 1]")));
-    }
-    Ok(SugenoRule {
-        premises,
-        conclusions,
-        weight,
-        connective: connective.unwrap_or(Connective::And),
-    })
+    Ok(conclusions)
 }
 
 impl SugenoSystem {
