@@ -27,7 +27,7 @@ use std::process::{Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use common::{BIN, Log, configs, serve, workdir};
+use common::{BIN, Log, configs, copy_dir, serve, workdir};
 use host_link::codec::{self, Command as HostCommand, FromController, Key, Mode, Setpoint, Start};
 use host_link::{Fault, Phase, Status};
 
@@ -68,17 +68,11 @@ fn host_configs(dir: &Path) -> PathBuf {
     to
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let p = e.path();
-        if p.is_dir() {
-            copy_dir(&p, &to.join(e.file_name()));
-        } else {
-            std::fs::copy(&p, to.join(e.file_name())).unwrap();
-        }
-    }
+/// The controlled stop as the host saw it: a fault-holding status, then a
+/// fault-parking one, among `statuses`.
+fn assert_held_then_parked(statuses: &[Status]) {
+    assert!(statuses.iter().any(|st| st.phase == Phase::FaultHolding));
+    assert!(statuses.iter().any(|st| st.phase == Phase::FaultParking));
 }
 
 /// The host's motion at its time `t_s`: heave +-30 mm about 1.17 m at
@@ -482,18 +476,7 @@ fn a_silent_host_is_lost_the_platform_stops_and_the_exit_code_is_a_faults() {
         (last.phase, last.fault),
         (Phase::Faulted, Some(Fault::HostLost))
     );
-    assert!(
-        s.host
-            .statuses
-            .iter()
-            .any(|st| st.phase == Phase::FaultHolding)
-    );
-    assert!(
-        s.host
-            .statuses
-            .iter()
-            .any(|st| st.phase == Phase::FaultParking)
-    );
+    assert_held_then_parked(&s.host.statuses);
 }
 
 /// The host of a session on an open arm: engages once per status until the
@@ -690,18 +673,7 @@ fn opening_the_arm_input_while_tracking_is_an_operator_stop_hold_then_park() {
         (last.phase, last.fault, last.armed),
         (Phase::Faulted, Some(Fault::Disarmed), false)
     );
-    assert!(
-        s.host
-            .statuses
-            .iter()
-            .any(|st| st.phase == Phase::FaultHolding)
-    );
-    assert!(
-        s.host
-            .statuses
-            .iter()
-            .any(|st| st.phase == Phase::FaultParking)
-    );
+    assert_held_then_parked(&s.host.statuses);
 }
 
 /// A rig.toml with an arm input and `--arm`: refused before anything is

@@ -11,7 +11,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use common::{BIN, configs, serve_injecting, workdir};
+use common::{BIN, configs, copy_dir, serve_injecting, workdir};
 
 /// The plant's valves against the datasheet's (the rig believes 1 / 1.25).
 const PLANT_OVER_DATASHEET: f64 = 1.25;
@@ -36,19 +36,6 @@ fn plant_configs(dir: &Path) -> (PathBuf, [f64; 6]) {
     );
     std::fs::write(&path, toml::to_string(&plant).unwrap()).unwrap();
     (out, scale.try_into().unwrap())
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let dest = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &dest);
-        } else {
-            std::fs::copy(e.path(), dest).unwrap();
-        }
-    }
 }
 
 /// The calibration a `calibrate` run would leave: the plant's true LVDT law

@@ -41,6 +41,21 @@ pub fn workdir() -> tempfile::TempDir {
     dir
 }
 
+/// Copy the directory `from` (recursively) to `to`, e.g. the shipped
+/// configs into a test's own copy to edit.
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let p = e.path();
+        if p.is_dir() {
+            copy_dir(&p, &to.join(e.file_name()));
+        } else {
+            std::fs::copy(&p, to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
 /// Serve the plant for `dir`'s rig.toml with the configs of `configs`;
 /// returns once the tree and its socket are up.
 pub fn serve(dir: &Path, configs: &Path) -> Child {
