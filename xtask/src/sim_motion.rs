@@ -299,6 +299,12 @@ fn run_host(args: &SimArgs, setup: &Setup) -> Result<HostRun> {
     let (mut link, key) = open_link(args, &cfg, addr)?;
     let auth = Auth::with_os_seed(key).context("a random session seed from the OS")?;
     let mut session = Session::new(cfg.session, shaping.limits, shaping.check, park, park, auth);
+    if let Some(params) = cfg.washout()? {
+        let home = setup.geometry().home().to_vector();
+        let washout = washout::ClassicalWashout::new(params, period, home)
+            .context("the host's cueing mode (configs/host.toml cueing.washout)")?;
+        session = session.with_cueing(washout);
+    }
     session.set_armed(args.arm, 0.0);
     let mut shaped = shaping.shape(session, period, &park)?;
     let scenario = pseudo_scenario(

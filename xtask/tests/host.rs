@@ -14,7 +14,10 @@
 //! - a gap longer than the watchdog ends in the latched "host lost" fault, a
 //!   controlled stop at the park pose, and exit code 2;
 //! - the Python example host (standard library only) drives a session to its
-//!   park, when python3 is installed.
+//!   park, when python3 is installed;
+//! - in the cueing mode (setpoint mode 2), a held surge specific force
+//!   becomes the washout's steady pitch tilt `-asin(scale f_x / g)` on the
+//!   simulated platform's truth.
 //!
 //! Each session runs in real time (about 5 s of wall time, sleeping).
 
@@ -389,6 +392,64 @@ fn a_gap_longer_than_the_watchdog_latches_host_lost_and_parks_with_exit_2() {
     assert!(summary.contains("host lost"), "{summary}");
 }
 
+/// A cue setpoint (mode 2): the vehicle's surge specific force `fx` at 1 g.
+fn surge_cue(id: u64, seq: u32, t: f64, fx: f64) -> [u8; codec::SETPOINT_LEN] {
+    let mut b = [0u8; codec::SETPOINT_LEN];
+    codec::encode_setpoint(
+        &Setpoint {
+            session_id: id,
+            sequence: seq,
+            host_time_us: (t * 1e6).round() as u64,
+            mode: Mode::Cues,
+            command: HostCommand::Engage,
+            values: [fx, 0.0, 9.80665, 0.0, 0.0, 0.0],
+        },
+        &key(),
+        &mut b,
+    );
+    b
+}
+
+#[test]
+fn a_streamed_surge_cue_tilts_the_platform_to_the_washouts_steady_pitch() {
+    let dir = tempfile::tempdir().unwrap();
+    let fx = 2.0;
+    let sim = spawn_sim(dir.path(), true);
+    let last = host(sim.addr, 600, true, |id, k| {
+        let t = f64::from(k) / RATE_HZ;
+        vec![(0, surge_cue(id, k, t, fx).to_vec())]
+    });
+    assert_eq!(finish(sim.child), 0);
+    assert_eq!((last.phase, last.fault), (Phase::Idle, None));
+    assert_eq!(last.counters.dropped(), 0, "{:?}", last.counters);
+    let washout = washout::WashoutParams::load(configs().join("washout.toml")).unwrap();
+    let tilt = washout.tilt.unwrap();
+    let want = -(washout.translational[0].scale * fx / 9.80665).asin();
+    let (_, rows) =
+        run_log::read_csv::<run_log::Truth>(&dir.path().join("host/afc/timeseries.csv")).unwrap();
+    let pitch: Vec<f64> = rows.iter().map(|r| r.ext.pose[4]).collect();
+    let deepest = pitch.iter().copied().fold(0.0, f64::min);
+    eprintln!(
+        "surge cue {fx} m/s^2: platform pitch {:.2} mrad, washout's steady tilt {:.2} mrad",
+        deepest * 1e3,
+        want * 1e3
+    );
+    assert!(
+        (deepest - want).abs() < 3e-3,
+        "pitch {deepest} vs {want} rad"
+    );
+    // Reached as a tilt, at about the rate limit (the shaped reference's
+    // rate, through the controller): the true pitch takes at least the time
+    // the rate limit allows.
+    let first = pitch.iter().position(|p| p.abs() > 1e-3).unwrap();
+    let reached = pitch.iter().position(|p| *p < 0.95 * want).unwrap();
+    let took_s = (rows[reached].t_s - rows[first].t_s).max(0.0);
+    assert!(
+        took_s >= 0.9 * (0.95 * want.abs() - 1e-3) / tilt.rate_limit_rad_s,
+        "tilted in {took_s} s"
+    );
+}
+
 #[test]
 fn the_python_example_host_drives_a_session_to_its_park() {
     let Ok(v) = Command::new("python3").arg("--version").output() else {
@@ -396,27 +457,37 @@ fn the_python_example_host_drives_a_session_to_its_park() {
         return;
     };
     assert!(v.status.success());
-    let dir = tempfile::tempdir().unwrap();
-    let sim = spawn_sim(dir.path(), true);
     let example =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../crates/host-link/examples/host.py");
-    let out = Command::new("python3")
-        .arg(example)
-        .arg(sim.addr.to_string())
-        .arg("--key")
-        .arg(dir.path().join("host.key"))
-        .args(["--seconds", "2", "--centre-z", "1.0"])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout} {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(stdout.contains("parked"), "{stdout}");
-    assert!(stdout.contains("'malformed': 0, 'bad_mac': 0"), "{stdout}");
-    assert_eq!(finish(sim.child), 0);
+    // A heave sine in pose mode, then a surge cue in the cueing mode.
+    for (name, motion) in [
+        ("pose", ["--centre-z", "1.0"]),
+        ("cues", ["--cue-surge", "2"]),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let sim = spawn_sim(dir.path(), true);
+        let out = Command::new("python3")
+            .arg(&example)
+            .arg(sim.addr.to_string())
+            .arg("--key")
+            .arg(dir.path().join("host.key"))
+            .args(["--seconds", "2"])
+            .args(motion)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{name}: {stdout} {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(stdout.contains("parked"), "{name}: {stdout}");
+        assert!(
+            stdout.contains("'accepted': ") && stdout.contains("'malformed': 0, 'bad_mac': 0"),
+            "{name}: {stdout}"
+        );
+        assert_eq!(finish(sim.child), 0, "{name}");
+    }
 }
 
 #[test]

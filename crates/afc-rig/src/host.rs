@@ -30,6 +30,7 @@ use host_link::{
 };
 use motion::{AxisLimits, WorkspaceCheck};
 use stewart_kin::Vector6;
+use washout::{ClassicalWashout, WashoutError, WashoutParams};
 
 /// What the host's stream asks of the rig this period (the session's phase,
 /// read by the runner's state machine).
@@ -115,6 +116,8 @@ impl HostStream {
     /// approach ramp's end), shaped under `limits` at `period_s`, setpoints
     /// and shaped poses checked by `check`. `arm` is the local arm: while it
     /// is not armed the host's engage is refused and reported to the host.
+    /// `cueing`: the washout of the host's cueing mode (`cueing.washout`),
+    /// neutral at the geometry's home pose (`None`: cue setpoints dropped).
     #[allow(clippy::too_many_arguments)]
     pub fn bind(
         addr: SocketAddr,
@@ -125,10 +128,15 @@ impl HostStream {
         check: WorkspaceCheck,
         park: &Vector6,
         period_s: f64,
+        cueing: Option<WashoutParams>,
     ) -> Result<Self, HostError> {
         let link = UdpLink::bind(addr, &cfg.allowed_interfaces, &cfg.hosts, &key)?;
         let auth = Auth::with_os_seed(key).map_err(|e| HostError::Seed(e.to_string()))?;
         let mut session = Session::new(cfg.session, limits, check, *park, *park, auth);
+        if let Some(params) = cueing {
+            let home = check.geometry().home().to_vector();
+            session = session.with_cueing(ClassicalWashout::new(params, period_s, home)?);
+        }
         session.set_armed(arm.poll(), 0.0);
         let shaped = ShapedSource::new(session, check, limits, period_s, park)?;
         Ok(Self {
@@ -306,4 +314,7 @@ pub enum HostError {
     /// No random session seed from the OS.
     #[error("a random session seed from the OS: {0}")]
     Seed(String),
+    /// The washout of the cueing mode refused its parameters or period.
+    #[error("the host's cueing mode (configs/host.toml cueing.washout): {0}")]
+    Washout(#[from] WashoutError),
 }

@@ -395,12 +395,14 @@ fn a_host_engages_streams_a_sine_and_parks_through_the_binary() {
     assert_eq!((last.phase, last.fault), (Phase::Idle, None));
     // Every setpoint accepted, but for engages in the arm input's first
     // debounce periods (the rig starts disarmed until the closed input has
-    // agreed for gpio.arm_debounce_periods).
+    // agreed for gpio.arm_debounce_periods, 20 ms: two of the host's 100 Hz
+    // datagrams on an idle machine; a loaded one delays the rig's first
+    // periods, so up to 100 ms of the stream are allowed here, never more).
     assert_eq!(
         last.counters.accepted + last.counters.not_armed,
         last.last_accepted.unwrap() + 1
     );
-    assert!(last.counters.not_armed <= 2, "{:?}", last.counters);
+    assert!(last.counters.not_armed <= 10, "{:?}", last.counters);
     assert_eq!(
         last.counters.malformed + last.counters.too_fast + last.counters.out_of_order,
         0

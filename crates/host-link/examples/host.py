@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """A minimal host for the platform's host protocol (docs/host-protocol.md),
-standard library only: start a session, stream a heave sine at a fixed rate,
-then park, printing the controller's status. Adapt setpoint_at() to your own
-motion.
+standard library only: start a session, stream a heave sine at a fixed rate
+(or, with --cue-surge, a held surge cue in the cueing mode, which the
+controller's washout turns into a tilt), then park, printing the controller's
+status. Adapt setpoint_at() to your own motion.
 
     cargo xtask sim --host 127.0.0.1:7400 --arm &
     python3 crates/host-link/examples/host.py 127.0.0.1:7400 --key configs/host.key --seconds 10
@@ -27,7 +28,8 @@ import time
 MAGIC, VERSION = b"SPHL", 2
 SETPOINT_KIND, STATUS_KIND, START_KIND, ACK_KIND = 1, 2, 3, 4
 ENGAGE, HOLD, PARK, RESET = 1, 2, 3, 4
-POSE, LEGS = 0, 1
+POSE, LEGS, CUES = 0, 1, 2
+G = 9.80665  # m/s^2: a vehicle at rest feels the specific force (0, 0, G)
 PHASES = ["idle", "engaged", "holding", "parking", "fault-holding", "fault-parking", "faulted"]
 FAULTS = {0: None, 1: "host lost", 2: "controller", 3: "disarmed"}
 COUNTERS = ["accepted", "malformed", "bad_mac", "wrong_version", "bad_session", "duplicate",
@@ -113,9 +115,13 @@ def setpoint(key, session_id, seq, t_us, command, values, mode=POSE):
 
 
 def setpoint_at(args, t):
-    """The pose to send at t seconds: your motion goes here."""
+    """The mode and values to send at t seconds: your motion goes here. A pose
+    (POSE), or the vehicle's specific force (m/s^2) and angular rate (rad/s)
+    in the vehicle frame (CUES)."""
+    if args.cue_surge is not None:
+        return CUES, (args.cue_surge, 0.0, G, 0.0, 0.0, 0.0)
     z = args.centre_z + args.amplitude * math.sin(2 * math.pi * args.frequency * t)
-    return (0.0, 0.0, z, 0.0, 0.0, 0.0)
+    return POSE, (0.0, 0.0, z, 0.0, 0.0, 0.0)
 
 
 def main():
@@ -130,6 +136,8 @@ def main():
     p.add_argument("--amplitude", type=float, default=0.05, help="heave amplitude, m")
     p.add_argument("--frequency", type=float, default=0.5, help="Hz")
     p.add_argument("--centre-z", type=float, default=1.17, help="heave centre, m")
+    p.add_argument("--cue-surge", type=float, default=None,
+                   help="cueing mode: the vehicle's surge specific force, m/s^2, held at 1 g")
     args = p.parse_args()
     key = bytes(KEY_LEN) if args.unauthenticated else load_key(args.key)
     host, port = args.controller.rsplit(":", 1)
@@ -145,8 +153,9 @@ def main():
     while True:
         t = seq * dt
         park = t > args.seconds
-        values = setpoint_at(args, min(t, args.seconds))
-        sock.sendto(setpoint(key, session_id, seq, t_us0 + int(t * 1e6), PARK if park else ENGAGE, values), dest)
+        mode, values = setpoint_at(args, min(t, args.seconds))
+        sock.sendto(setpoint(key, session_id, seq, t_us0 + int(t * 1e6), PARK if park else ENGAGE,
+                             values, mode), dest)
         seq += 1
         while True:
             try:

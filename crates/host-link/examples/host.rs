@@ -1,6 +1,7 @@
 //! A minimal host: start a session (docs/host-protocol.md), stream a heave
-//! sine to the controller at a fixed rate, then park, printing the
-//! controller's status. Adapt `setpoint_at` to your own motion.
+//! sine to the controller at a fixed rate (or, with `--cue-surge`, a held
+//! surge cue in the cueing mode), then park, printing the controller's
+//! status. Adapt `setpoint_at` to your own motion.
 //!
 //! ```text
 //! cargo xtask sim --host 127.0.0.1:7400 --arm &      # the simulated platform, armed
@@ -10,7 +11,9 @@
 //! Options: `--key FILE` (the pre-shared key; `--unauthenticated` instead
 //! for a controller in the loopback development mode), `--rate HZ` (100),
 //! `--seconds S` (10), `--amplitude M` (0.05), `--frequency HZ` (0.5),
-//! `--centre-z M` (1.17). Exits 0 when the controller reports idle after the
+//! `--centre-z M` (1.17), `--cue-surge MPS2` (cueing mode: the vehicle's
+//! surge specific force, held, at 1 g; the controller's washout turns it
+//! into a tilt). Exits 0 when the controller reports idle after the
 //! park, 2 when it reports a latched fault, 3 when it refuses to engage
 //! because it is not armed locally, 1 on an error.
 
@@ -29,13 +32,14 @@ struct Options {
     amplitude_m: f64,
     frequency_hz: f64,
     centre_z_m: f64,
+    cue_surge_mps2: Option<f64>,
 }
 
 fn options() -> Result<Options, String> {
     let mut args = std::env::args().skip(1);
     let controller = args
         .next()
-        .ok_or("usage: host CONTROLLER_ADDR (--key FILE | --unauthenticated) [--rate HZ] [--seconds S] [--amplitude M] [--frequency HZ] [--centre-z M]")?
+        .ok_or("usage: host CONTROLLER_ADDR (--key FILE | --unauthenticated) [--rate HZ] [--seconds S] [--amplitude M] [--frequency HZ] [--centre-z M] [--cue-surge MPS2]")?
         .parse()
         .map_err(|e| format!("controller address: {e}"))?;
     let mut key = None;
@@ -47,6 +51,7 @@ fn options() -> Result<Options, String> {
         amplitude_m: 0.05,
         frequency_hz: 0.5,
         centre_z_m: 1.17,
+        cue_surge_mps2: None,
     };
     while let Some(k) = args.next() {
         if k == "--unauthenticated" {
@@ -69,6 +74,7 @@ fn options() -> Result<Options, String> {
             "--amplitude" => o.amplitude_m = v,
             "--frequency" => o.frequency_hz = v,
             "--centre-z" => o.centre_z_m = v,
+            "--cue-surge" => o.cue_surge_mps2 = Some(v),
             _ => return Err(format!("unknown option {k}")),
         }
     }
@@ -108,10 +114,18 @@ fn start_session(o: &Options, socket: &UdpSocket, clock: Instant) -> Result<u64,
     ))
 }
 
-/// The pose to send at `t` s: your motion goes here.
-fn setpoint_at(o: &Options, t: f64) -> [f64; 6] {
+/// Standard gravity, m/s^2: the specific force of a vehicle at rest is
+/// `(0, 0, G)`.
+const G: f64 = 9.80665;
+
+/// The setpoint to send at `t` s: your motion goes here. A pose (mode 0), or
+/// in the cueing mode (mode 2) the vehicle's specific force and angular rate.
+fn setpoint_at(o: &Options, t: f64) -> (Mode, [f64; 6]) {
+    if let Some(fx) = o.cue_surge_mps2 {
+        return (Mode::Cues, [fx, 0.0, G, 0.0, 0.0, 0.0]);
+    }
     let z = o.centre_z_m + o.amplitude_m * (std::f64::consts::TAU * o.frequency_hz * t).sin();
-    [0.0, 0.0, z, 0.0, 0.0, 0.0]
+    (Mode::Pose, [0.0, 0.0, z, 0.0, 0.0, 0.0])
 }
 
 fn main() -> ExitCode {
@@ -145,13 +159,14 @@ fn run() -> Result<ExitCode, String> {
     for k in 0u32.. {
         let t = f64::from(k) * dt;
         let park = t > o.seconds;
+        let (mode, values) = setpoint_at(&o, t.min(o.seconds));
         let sp = Setpoint {
             session_id,
             sequence: k,
             host_time_us: t0_us + (t * 1e6) as u64,
-            mode: Mode::Pose,
+            mode,
             command: if park { Command::Park } else { Command::Engage },
-            values: setpoint_at(&o, t.min(o.seconds)),
+            values,
         };
         codec::encode_setpoint(&sp, &o.key, &mut buf);
         socket

@@ -117,6 +117,13 @@ pub enum Mode {
     Pose = 0,
     /// Six leg lengths, m (turned into a pose by forward kinematics).
     Legs = 1,
+    /// The vehicle's cue at the motion reference point, in the vehicle frame
+    /// (x forward, y left, z up): specific force `f_x, f_y, f_z` (m/s^2,
+    /// gravity included: `0, 0, 9.81` at rest) and angular velocity `p, q,
+    /// r` (rad/s). The controller turns it into a pose with its classical
+    /// washout (`configs/washout.toml`); a controller without one
+    /// (`configs/host.toml` `[cueing]` absent) drops it as malformed.
+    Cues = 2,
 }
 
 /// The state the host asks for; sent with every setpoint (level, not edge:
@@ -167,11 +174,11 @@ pub struct Setpoint {
     pub sequence: u32,
     /// The host's clock when it sent the datagram, us (must increase).
     pub host_time_us: u64,
-    /// Pose or legs.
+    /// Pose, legs or cues.
     pub mode: Mode,
     /// The requested state.
     pub command: Command,
-    /// Pose (m, rad) or leg lengths (m).
+    /// Pose (m, rad), leg lengths (m), or the cue (m/s^2, rad/s).
     pub values: [f64; 6],
 }
 
@@ -230,7 +237,8 @@ pub struct Counters {
     /// Accepted setpoints.
     pub accepted: u32,
     /// Wrong length, magic, kind, flags, mode, command, reserved bytes,
-    /// non-finite values, or a host time not after the last accepted one.
+    /// non-finite values, a host time not after the last accepted one, or
+    /// a cue setpoint to a controller without a washout.
     pub malformed: u32,
     /// A wrong or missing authentication tag (a wrong key, a changed byte).
     pub bad_mac: u32,
@@ -528,6 +536,7 @@ fn decode_setpoint(b: &[u8; SETPOINT_LEN]) -> Result<Setpoint, DecodeError> {
     let mode = match b[28] {
         0 => Mode::Pose,
         1 => Mode::Legs,
+        2 => Mode::Cues,
         _ => return Err(DecodeError::Field("mode")),
     };
     let command = match b[29] {

@@ -63,6 +63,10 @@ pub struct HostConfig {
     /// Margin of every motion source (host setpoints, file rows) to both
     /// stroke ends, m (`motion.workspace_margin_mm`).
     pub workspace_margin_m: f64,
+    /// The washout of the host's cueing mode (`cueing.washout`, relative to
+    /// the config file's directory; `None`: no `[cueing]`, and cue setpoints
+    /// are dropped).
+    pub cueing_washout: Option<PathBuf>,
 }
 
 #[derive(Deserialize)]
@@ -72,6 +76,13 @@ struct Raw {
     auth: RawAuth,
     session: RawSession,
     motion: RawMotion,
+    cueing: Option<RawCueing>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCueing {
+    washout: Spanned<String>,
 }
 
 #[derive(Deserialize)]
@@ -124,8 +135,17 @@ impl HostConfig {
         }
     }
 
+    /// The washout parameters of the cueing mode, loaded from
+    /// `cueing.washout` (`None` without `[cueing]`).
+    pub fn washout(&self) -> Result<Option<washout::WashoutParams>, ConfigError> {
+        self.cueing_washout
+            .as_ref()
+            .map(washout::WashoutParams::load)
+            .transpose()
+    }
+
     /// Parse and check `text` (named `file` in errors; a relative
-    /// `auth.key_file` is taken from `file`'s directory).
+    /// `auth.key_file` or `cueing.washout` is taken from `file`'s directory).
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
         let ctx = Ctx::new(file, text);
         let raw: Raw = ctx.parse()?;
@@ -165,6 +185,18 @@ impl HostConfig {
                 ));
             }
         }
+        let dir = Path::new(file).parent().unwrap_or(Path::new(""));
+        let cueing_washout = match &raw.cueing {
+            None => None,
+            Some(c) if c.washout.get_ref().is_empty() => {
+                return Err(ctx.invalid(
+                    "cueing.washout",
+                    &c.washout,
+                    "empty: name the washout's config (e.g. washout.toml), or remove [cueing]",
+                ));
+            }
+            Some(c) => Some(dir.join(c.washout.get_ref())),
+        };
         let s = &raw.session;
         Ok(Self {
             bind,
@@ -180,6 +212,7 @@ impl HostConfig {
                 max_age_s: s.max_age_ms.get() * 1e-3,
             },
             workspace_margin_m: raw.motion.workspace_margin_mm.get() * 1e-3,
+            cueing_washout,
         })
     }
 }

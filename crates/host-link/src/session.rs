@@ -23,11 +23,15 @@
 //! [`LinkSettings::hold_s`], then the park ramp). The session is itself the
 //! [`MotionSource`]: its target is the host's pose, the hold pose or the park
 //! pose by phase, at rest; a [`afc`-style shaper](motion::Shaper) downstream
-//! turns it into a reference the cylinders can follow. Nothing here allocates
-//! or blocks.
+//! turns it into a reference the cylinders can follow. A session given a
+//! washout ([`Session::with_cueing`]) also takes the host's cueing mode
+//! ([`Mode::Cues`]: specific force and angular rate): the last accepted cue is
+//! held and stepped through the washout once per [`Session::tick`], and the
+//! washout's pose is the target. Nothing here allocates or blocks.
 
 use motion::{AxisLimits, AxisState, MotionError, MotionSample, MotionSource, WorkspaceCheck};
 use stewart_kin::{FkOptions, Pose, Vector6};
+use washout::{ClassicalWashout, VehicleCue};
 
 use crate::codec::{
     Ack, Command, Counters, DecodeError, Fault, FromHost, Key, Mode, Phase, Setpoint, Start,
@@ -149,6 +153,10 @@ pub enum Dropped {
     /// authentic and in order; only its command is refused).
     #[error("engage refused: not armed locally")]
     NotArmed,
+    /// A cue setpoint ([`Mode::Cues`]) to a session without a washout
+    /// (counted as malformed).
+    #[error("a cue setpoint, but this controller has no washout (configs/host.toml [cueing])")]
+    NoCueing,
 }
 
 /// What an authentic datagram did.
@@ -156,7 +164,8 @@ pub enum Dropped {
 pub enum Received {
     /// A session start began a new session: send this ack to its sender.
     Started(Ack),
-    /// A setpoint was accepted (values as a pose, legs solved).
+    /// A setpoint was accepted (values as a pose, legs solved; a cue's as
+    /// they came).
     Setpoint(Setpoint),
 }
 
@@ -182,6 +191,18 @@ impl Freshness {
         self.reference_us = self.allowed_us(now_s).min(delay_us);
         self.at_s = now_s;
     }
+}
+
+/// The host's cueing mode: the washout (a fresh copy to restart from, and
+/// the running one), the cue followed (held until the next; `None` while the
+/// session is not engaged on cues), and the washout's last pose that passed
+/// the workspace check.
+#[derive(Debug, Clone)]
+struct Cued {
+    fresh: ClassicalWashout,
+    running: ClassicalWashout,
+    cue: Option<VehicleCue>,
+    target: Vector6,
 }
 
 /// The controller's side of one host link (see the module doc).
@@ -210,6 +231,7 @@ pub struct Session {
     hold: Vector6,
     idle: Vector6,
     engaged_once: bool,
+    cueing: Option<Cued>,
 }
 
 impl Session {
@@ -250,7 +272,34 @@ impl Session {
             hold: start,
             idle: start,
             engaged_once: false,
+            cueing: None,
         }
+    }
+
+    /// This session with the host's cueing mode: a cue setpoint's specific
+    /// force and angular rate go through `washout` (built with the control
+    /// period: it is stepped once per [`Session::tick`]), restarted at its
+    /// neutral pose at every engage on cues. Without it, cue setpoints are
+    /// dropped ([`Dropped::NoCueing`]).
+    pub fn with_cueing(mut self, washout: ClassicalWashout) -> Self {
+        self.cueing = Some(Cued {
+            target: washout.last().pose,
+            running: washout.clone(),
+            fresh: washout,
+            cue: None,
+        });
+        self
+    }
+
+    /// The running washout of the cueing mode (`None`: the session has none).
+    pub fn washout(&self) -> Option<&ClassicalWashout> {
+        self.cueing.as_ref().map(|c| &c.running)
+    }
+
+    /// Whether the session is engaged on the host's cues (its target is the
+    /// washout's pose).
+    pub fn following_cues(&self) -> bool {
+        self.phase == Phase::Engaged && self.cueing.as_ref().is_some_and(|c| c.cue.is_some())
     }
 
     /// Phase.
@@ -346,6 +395,7 @@ impl Session {
             Dropped::Workspace(_) => &mut c.out_of_workspace,
             Dropped::TooFast { .. } => &mut c.too_fast,
             Dropped::NotArmed => &mut c.not_armed,
+            Dropped::NoCueing => &mut c.malformed,
         };
         *n = n.wrapping_add(1);
     }
@@ -367,6 +417,9 @@ impl Session {
         self.last_sequence = None;
         self.last_time_us = 0;
         self.last_pose = None;
+        if let Some(c) = &mut self.cueing {
+            c.cue = None;
+        }
         self.fresh = Freshness {
             reference_us: Freshness::delay_us(st.host_time_us, now_s),
             at_s: now_s,
@@ -436,6 +489,7 @@ impl Session {
         let pose = match s.mode {
             Mode::Pose => vector(&s.values),
             Mode::Legs => self.legs_pose(&s)?,
+            Mode::Cues => return self.cue_setpoint(s),
         };
         let t_s = s.host_time_us as f64 * 1e-6;
         let sample = MotionSample {
@@ -455,9 +509,61 @@ impl Session {
             }
         }
         self.last_pose = Some((s.host_time_us, pose));
+        if let Some(c) = &mut self.cueing {
+            c.cue = None;
+        }
         s.mode = Mode::Pose;
         s.values = core::array::from_fn(|k| pose[k]);
         Ok(s)
+    }
+
+    /// An engage on cues: held for the washout, which restarts at its
+    /// neutral pose unless the session is already engaged on cues. The
+    /// values were checked finite by the decoder; the washout scales and
+    /// clamps them (`configs/washout.toml` `scale`, `limit_*`).
+    fn cue_setpoint(&mut self, s: Setpoint) -> Result<Setpoint, Dropped> {
+        let engaged = self.phase == Phase::Engaged;
+        let c = self.cueing.as_mut().ok_or(Dropped::NoCueing)?;
+        if c.cue.is_none() || !engaged {
+            c.running = c.fresh.clone();
+            c.target = c.fresh.last().pose;
+        }
+        let v = &s.values;
+        c.cue = Some(VehicleCue {
+            specific_force_mps2: [v[0], v[1], v[2]],
+            angular_velocity_rad_s: [v[3], v[4], v[5]],
+        });
+        // A later pose setpoint's speed check starts afresh.
+        self.last_pose = None;
+        Ok(s)
+    }
+
+    /// Engaged on cues: the washout one period on the held cue. Its pose is
+    /// the target while it passes the workspace check; beyond, the last one
+    /// that did stays the target and each such period counts as out of
+    /// workspace. A washout that fails (a singular attitude) latches
+    /// [`Fault::Controller`].
+    fn step_cueing(&mut self, now_s: f64) {
+        let Some(c) = self.cueing.as_mut() else {
+            return;
+        };
+        let Some(cue) = c.cue else {
+            return;
+        };
+        let Ok(out) = c.running.step(&cue) else {
+            self.latch(Fault::Controller, now_s);
+            return;
+        };
+        let at_rest = MotionSample {
+            pose: out.pose,
+            velocity: Vector6::zeros(),
+            acceleration: Vector6::zeros(),
+        };
+        if self.check.check(now_s, &at_rest).is_ok() {
+            c.target = out.pose;
+        } else {
+            self.counters.out_of_workspace = self.counters.out_of_workspace.wrapping_add(1);
+        }
     }
 
     fn legs_pose(&self, s: &Setpoint) -> Result<Vector6, Dropped> {
@@ -502,6 +608,8 @@ impl Session {
         }
         if phase == Phase::Engaged {
             self.engaged_once = true;
+        } else if let Some(c) = &mut self.cueing {
+            c.cue = None;
         }
         self.phase = phase;
         self.since_s = now_s;
@@ -518,7 +626,8 @@ impl Session {
 
     /// Once per period, before the reference is sampled: the watchdog, the
     /// hold pose (from `shaped`, the shaper's state after the last period),
-    /// the end of the hold and of the park ramp.
+    /// the end of the hold and of the park ramp; engaged on cues, one step
+    /// of the washout.
     pub fn tick(&mut self, now_s: f64, shaped: &[AxisState; 6]) {
         let active = matches!(self.phase, Phase::Engaged | Phase::Holding);
         if active && now_s - self.last_valid_s > self.settings.watchdog_s {
@@ -539,6 +648,7 @@ impl Session {
         match self.phase {
             Phase::Parking if parked => self.enter(Phase::Idle, now_s),
             Phase::FaultParking if parked => self.enter(Phase::Faulted, now_s),
+            Phase::Engaged => self.step_cueing(now_s),
             _ => {}
         }
     }
@@ -547,7 +657,10 @@ impl Session {
     pub fn target(&self) -> Vector6 {
         match self.phase {
             Phase::Idle => self.idle,
-            Phase::Engaged => self.last_pose.map_or(self.hold, |(_, p)| p),
+            Phase::Engaged => match &self.cueing {
+                Some(c) if c.cue.is_some() => c.target,
+                _ => self.last_pose.map_or(self.hold, |(_, p)| p),
+            },
             Phase::Holding | Phase::FaultHolding => self.hold,
             Phase::Parking | Phase::FaultParking | Phase::Faulted => self.park,
         }

@@ -166,6 +166,9 @@ pub struct HostPlan {
     pub park: stewart_kin::Vector6,
     /// The key the host's datagrams are sealed with (`[auth]`).
     pub key: host_link::Key,
+    /// The washout of the host's cueing mode (`cueing.washout`; `None`:
+    /// cue setpoints are dropped).
+    pub cueing: Option<washout::WashoutParams>,
     /// Where the local arm comes from.
     pub arm: ArmSource,
 }
@@ -220,8 +223,12 @@ impl HostPlan {
                 "the park pose (rig.toml supervisor.park_position_m / park_attitude_deg) is outside the host stream's workspace (configs/host.toml motion.workspace_margin_mm): {e}"
             )
         })?;
+        let cueing = config.washout().with_context(
+            || "the washout of the host's cueing mode (configs/host.toml cueing.washout)",
+        )?;
         Ok(Self {
             addr: addr.unwrap_or(config.bind),
+            cueing,
             config,
             check,
             limits,
@@ -264,6 +271,7 @@ impl HostPlan {
             self.check,
             &self.park,
             period_s,
+            self.cueing,
         )
         .with_context(|| format!("afc-rig run --host {}", self.addr))?;
         if !stream.authenticated() {
