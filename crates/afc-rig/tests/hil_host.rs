@@ -3,7 +3,8 @@
 //! speaking docs/host-protocol.md through host-link's codec: one session
 //! engages, streams a heave-and-roll sine at 100 Hz and parks (exit 0,
 //! tracked); in another the host falls silent: "host lost", the controlled
-//! stop (hold, then the park ramp), the exit code of a fault.
+//! stop (hold, then the park ramp), the exit code of a fault. In the cueing
+//! mode (setpoint mode 2) a held surge cue becomes the washout's steady pitch.
 //!
 //! The local arm: the shipped rig.toml wires an arm input (`gpio.arm`), which
 //! the simulated tree makes a file (`tree/sys/gpio/arm`, "1" closed) the test
@@ -84,6 +85,27 @@ fn host_pose(t_s: f64) -> [f64; 6] {
     [0.0, 0.0, z, roll, 0.0, 0.0]
 }
 
+/// The host's motion as setpoints: a mode and its six values at `t_s`.
+type Motion = fn(f64) -> (Mode, [f64; 6]);
+
+fn pose_motion(t_s: f64) -> (Mode, [f64; 6]) {
+    (Mode::Pose, host_pose(t_s))
+}
+
+/// The surge specific force of [`surge_cue`], m/s^2.
+const SURGE_MPS2: f64 = 2.0;
+
+/// Until this host time the surge cue is held; then the vehicle is at rest
+/// (1 g, no rates), and the washout brings the platform back to neutral
+/// before the host parks (at 14 s).
+const SURGE_END_S: f64 = 8.0;
+
+/// The cueing mode: a held surge specific force at 1 g, then rest.
+fn surge_cue(t_s: f64) -> (Mode, [f64; 6]) {
+    let fx = if t_s < SURGE_END_S { SURGE_MPS2 } else { 0.0 };
+    (Mode::Cues, [fx, 0.0, 9.80665, 0.0, 0.0, 0.0])
+}
+
 /// What the host does after the controller's clock passes `until_s`.
 #[derive(Clone, Copy)]
 enum Then {
@@ -129,6 +151,17 @@ fn write_arm(file: &Path, closed: bool) {
 /// tree's arm input); returns when the controller's last status (idle or
 /// faulted) arrives or it goes quiet.
 fn host(rig: SocketAddr, until_s: f64, then: Then, arm_file: &Path) -> HostSide {
+    host_with(rig, until_s, then, arm_file, pose_motion)
+}
+
+/// [`host`] streaming `motion` instead of `host_pose`.
+fn host_with(
+    rig: SocketAddr,
+    until_s: f64,
+    then: Then,
+    arm_file: &Path,
+    motion: Motion,
+) -> HostSide {
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
@@ -139,13 +172,14 @@ fn host(rig: SocketAddr, until_s: f64, then: Then, arm_file: &Path) -> HostSide 
     let mut send = |command: HostCommand, host_us: u64, side: &mut HostSide, t_s: f64| {
         let host_us = host_us.max(last_host_us + 1);
         last_host_us = host_us;
+        let (mode, values) = motion(host_us as f64 * 1e-6);
         let sp = Setpoint {
             session_id: id,
             sequence: seq,
             host_time_us: host_us,
-            mode: Mode::Pose,
+            mode,
             command,
-            values: host_pose(host_us as f64 * 1e-6),
+            values,
         };
         seq += 1;
         let mut bytes = [0u8; codec::SETPOINT_LEN];
@@ -407,6 +441,47 @@ fn a_host_engages_streams_a_sine_and_parks_through_the_binary() {
         last.counters.malformed + last.counters.too_fast + last.counters.out_of_order,
         0
     );
+}
+
+#[test]
+fn a_surge_cue_stream_pitches_the_rig_to_the_washouts_steady_tilt() {
+    let s = session(Arm::Input { closed: true }, |a, arm, _| {
+        host_with(a, 14.0, Then::Park, arm, surge_cue)
+    });
+    let stdout = String::from_utf8_lossy(&s.out.stdout);
+    assert_eq!(s.out.status.code(), Some(0), "{stdout}\n{}", s.stderr);
+    let last = s.host.statuses.last().unwrap();
+    assert_eq!((last.phase, last.fault), (Phase::Idle, None));
+    assert_eq!(
+        last.counters.malformed + last.counters.out_of_workspace,
+        0,
+        "{:?}",
+        last.counters
+    );
+    let washout = washout::WashoutParams::load(configs().join("washout.toml")).unwrap();
+    let want = -(washout.translational[0].scale * SURGE_MPS2 / 9.80665).asin();
+    let log = &s.log;
+    let (phase, pitch, est) = (
+        log.col("phase"),
+        log.col("ref_pitch_rad"),
+        log.col("est_pitch_rad"),
+    );
+    let track: Vec<&Vec<f64>> = log.rows.iter().filter(|r| r[phase] == 2.0).collect();
+    let deepest = |c: usize| track.iter().fold(0.0_f64, |a, r| a.min(r[c]));
+    let (reference, measured) = (deepest(pitch), deepest(est));
+    // Back at rest before the park: level again.
+    let end = track.last().unwrap();
+    assert!(end[pitch].abs() < 2e-3, "pitch {} at the park", end[pitch]);
+    eprintln!(
+        "afc-rig run --host, cueing: surge {SURGE_MPS2} m/s^2; reference pitch {:.2} mrad, measured {:.2} mrad, the washout's steady tilt {:.2} mrad",
+        reference * 1e3,
+        measured * 1e3,
+        want * 1e3
+    );
+    assert!((reference - want).abs() < 1e-3, "{reference} vs {want}");
+    // The measured pitch: the controller's tracking plus the LVDTs' error on
+    // the nominal calibration (up to 3 mm per leg: a few mrad of attitude).
+    assert!((measured - want).abs() < 6e-3, "{measured} vs {want}");
 }
 
 #[test]
