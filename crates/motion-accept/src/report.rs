@@ -57,6 +57,24 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     }
 }
 
+/// The frequency-response table reports gain and phase at the dwell nearest
+/// this, Hz (the "at least 20 Hz").
+const REPORT_HZ: f64 = 20.0;
+
+/// The dwell of `b` nearest `f_hz`: its frequency, gain (dB) and phase
+/// (deg); NaN without dwells.
+fn nearest_dwell(b: &AxisBode, f_hz: f64) -> (f64, f64, f64) {
+    let k = (0..b.f_hz.len()).min_by(|&i, &j| {
+        (b.f_hz[i] - f_hz)
+            .abs()
+            .total_cmp(&(b.f_hz[j] - f_hz).abs())
+    });
+    match k {
+        Some(k) => (b.f_hz[k], b.gain_db[k], b.phase_deg[k]),
+        None => (f64::NAN, f64::NAN, f64::NAN),
+    }
+}
+
 /// Write `report.json` and `report.md` into `out`.
 pub fn write(
     out: &Path,
@@ -101,30 +119,54 @@ pub fn write(
             mode_list(modes)
         )?;
     }
+    frequency_table(&mut md, reports)?;
+    shaped_table(&mut md, reports)?;
+    events_tables(&mut md, reports)?;
+    writeln!(md, "\n## Plots\n")?;
+    for p in plots {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        writeln!(md, "![{name}]({name})\n")?;
+    }
+    let path = out.join("report.md");
+    std::fs::write(&path, md).map_err(io(&path))?;
+    Ok(())
+}
+
+/// The frequency-response table: per controller and axis, the -3 dB and
+/// -90 deg frequencies and the gain and phase at the dwell nearest
+/// [`REPORT_HZ`].
+fn frequency_table(md: &mut String, reports: &[ControllerReport]) -> Result<()> {
     writeln!(
         md,
         "## Frequency response (sine dwells, measured over commanded)\n"
     )?;
     writeln!(
         md,
-        "| controller | axis | -3 dB, Hz | -90 deg, Hz | gain at 20 Hz, dB | phase at 20 Hz, deg |"
+        "| controller | axis | -3 dB, Hz | -90 deg, Hz | dwell near {REPORT_HZ} Hz, Hz | gain there, dB | phase there, deg |"
     )?;
-    writeln!(md, "|---|---|---|---|---|---|")?;
+    writeln!(md, "|---|---|---|---|---|---|---|")?;
     for r in reports {
         for b in &r.bode {
+            let (f, gain, phase) = nearest_dwell(b, REPORT_HZ);
             writeln!(
                 md,
-                "| {} | {} | {} | {} | {:.2} | {:.1} |",
+                "| {} | {} | {} | {} | {f:.1} | {gain:.2} | {phase:.1} |",
                 r.controller,
                 b.axis,
                 opt(b.bandwidth_3db_hz, 2),
                 opt(b.f_90deg_hz, 2),
-                b.gain_db.last().copied().unwrap_or(f64::NAN),
-                b.phase_deg.last().copied().unwrap_or(f64::NAN)
             )?;
         }
     }
-    shaped_table(&mut md, reports)?;
+    Ok(())
+}
+
+/// The tables of the turn-around bump, leg balance, repeatability and
+/// transport delay.
+fn events_tables(md: &mut String, reports: &[ControllerReport]) -> Result<()> {
     writeln!(
         md,
         "\n## Turn-around bump, leg balance, repeatability, transport delay\n"
@@ -179,16 +221,6 @@ pub fn write(
         });
         writeln!(md, "| {} | {lb} | {rp} | {d} |", r.controller)?;
     }
-    writeln!(md, "\n## Plots\n")?;
-    for p in plots {
-        let name = p
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        writeln!(md, "![{name}]({name})\n")?;
-    }
-    let path = out.join("report.md");
-    std::fs::write(&path, md).map_err(io(&path))?;
     Ok(())
 }
 
