@@ -478,3 +478,35 @@ pub fn plots(out: &Path, reports: &[ControllerReport]) -> Result<Vec<PathBuf>> {
     }
     Ok(files)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bode(f_hz: Vec<f64>) -> AxisBode {
+        let n = f_hz.len();
+        AxisBode {
+            axis: "z",
+            gain_db: (0..n).map(|k| -(k as f64)).collect(),
+            phase_deg: (0..n).map(|k| -10.0 * k as f64).collect(),
+            amplitude: vec![0.001; n],
+            residual: vec![0.0; n],
+            f_hz,
+            bandwidth_3db_hz: None,
+            f_90deg_hz: None,
+            shaped_gain_db: None,
+            shaped_phase_deg: None,
+        }
+    }
+
+    #[test]
+    fn the_table_reads_the_dwell_nearest_20_hz_not_the_last() {
+        let b = bode(vec![10.0, 14.0, 20.0, 28.0, 40.0]);
+        assert_eq!(nearest_dwell(&b, REPORT_HZ), (20.0, -2.0, -20.0));
+        // Without a 20 Hz dwell, the nearest one, named.
+        let b = bode(vec![10.0, 18.0, 40.0]);
+        assert_eq!(nearest_dwell(&b, REPORT_HZ), (18.0, -1.0, -10.0));
+        let (f, g, p) = nearest_dwell(&bode(vec![]), REPORT_HZ);
+        assert!(f.is_nan() && g.is_nan() && p.is_nan());
+    }
+}
