@@ -611,13 +611,9 @@ fn calibrate_setup(setup: &mut Setup, configs: &Path) -> Result<String> {
     ))
 }
 
-/// Entry point.
-pub fn run(args: SimArgs) -> Result<()> {
-    if let Some(file) = &args.cueing {
-        return crate::sim_cueing::run(&args, file);
-    }
-    let mut setup = Setup::load(&args.configs)
-        .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
+/// The command line's overrides of the loaded configs: another controller
+/// config or calibration, the regressor, the flow-gain fit.
+fn apply_overrides(args: &SimArgs, setup: &mut Setup) -> Result<()> {
     if let Some(p) = &args.controller_config {
         setup.settings = afc::ControllerSettings::load(p)
             .with_context(|| format!("loading the controller config {}", p.display()))?;
@@ -626,7 +622,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         setup.calibration = afc::Calibration::load(p)
             .with_context(|| format!("loading the calibration {}", p.display()))?;
     }
-    check_valve_pair(&args, &setup)?;
+    check_valve_pair(args, setup)?;
     match args.regressor.as_deref() {
         None => {}
         Some("estimated") => setup.settings.adaptive.regressor = RegressorSource::Estimated,
@@ -650,26 +646,13 @@ pub fn run(args: SimArgs) -> Result<()> {
             });
         fg.enabled = true;
     }
-    let calibration_note = if args.calibrate {
-        Some(calibrate_setup(&mut setup, &args.configs)?)
-    } else {
-        None
-    };
-    let regressor = match setup.settings.adaptive.regressor {
-        RegressorSource::Estimated => "estimated",
-        RegressorSource::Desired { .. } => "desired",
-    };
-    if args.motion.is_some() || args.host.is_some() {
-        return crate::sim_motion::run(&args, setup, calibration_note, regressor);
-    }
-    let shaping = if args.shape {
-        Some(crate::sim_motion::Shaping::load(
-            &args.configs,
-            setup.geometry(),
-        )?)
-    } else {
-        None
-    };
+    Ok(())
+}
+
+/// The scenarios named on the command line (paper-sine and paper-step by
+/// default) with `--period` and `--duration` applied, each refused before
+/// anything runs if its reference leaves the workspace.
+fn load_scenarios(args: &SimArgs, setup: &Setup) -> Result<Vec<Scenario>> {
     let names = if args.scenarios.is_empty() {
         vec!["paper-sine".to_string(), "paper-step".to_string()]
     } else {
@@ -694,13 +677,19 @@ pub fn run(args: SimArgs) -> Result<()> {
             .map_err(|e| refuse_reference(&path, e))?;
         scenarios.push(s);
     }
-    let kinds: Vec<ControllerKind> = match args.controller.as_str() {
-        "all" => ControllerKind::ALL.to_vec(),
-        n => vec![ControllerKind::from_name(n).with_context(|| {
-            let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-            format!("--controller `{n}`: expected {} or all", names.join(", "))
-        })?],
-    };
+    Ok(scenarios)
+}
+
+/// Every scenario with every controller, in parallel, with a progress bar;
+/// the runs in order and the wall time, s.
+fn run_jobs(
+    args: &SimArgs,
+    setup: &Setup,
+    scenarios: &[Scenario],
+    kinds: &[ControllerKind],
+    shaping: Option<&crate::sim_motion::Shaping>,
+    regressor: &str,
+) -> (Vec<Result<RunData>>, f64) {
     let jobs: Vec<(usize, ControllerKind)> = (0..scenarios.len())
         .flat_map(|i| kinds.iter().map(move |&k| (i, k)))
         .collect();
@@ -723,7 +712,7 @@ pub fn run(args: SimArgs) -> Result<()> {
                 .model_error
                 .or(s.model_error_fraction)
                 .unwrap_or(setup.settings.model_error.fraction);
-            let r = run_one_with(&setup, s, k, me, shaping.as_ref()).map(|mut d| {
+            let r = run_one_with(setup, s, k, me, shaping).map(|mut d| {
                 d.metrics.regressor = regressor.into();
                 d
             });
@@ -735,26 +724,61 @@ pub fn run(args: SimArgs) -> Result<()> {
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
 
+    (results, wall)
+}
+
+/// Entry point.
+pub fn run(args: SimArgs) -> Result<()> {
+    if let Some(file) = &args.cueing {
+        return crate::sim_cueing::run(&args, file);
+    }
+    let mut setup = Setup::load(&args.configs)
+        .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
+    apply_overrides(&args, &mut setup)?;
+    let calibration_note = if args.calibrate {
+        Some(calibrate_setup(&mut setup, &args.configs)?)
+    } else {
+        None
+    };
+    let regressor = match setup.settings.adaptive.regressor {
+        RegressorSource::Estimated => "estimated",
+        RegressorSource::Desired { .. } => "desired",
+    };
+    if args.motion.is_some() || args.host.is_some() {
+        return crate::sim_motion::run(&args, setup, calibration_note, regressor);
+    }
+    let shaping = if args.shape {
+        Some(crate::sim_motion::Shaping::load(
+            &args.configs,
+            setup.geometry(),
+        )?)
+    } else {
+        None
+    };
+    let scenarios = load_scenarios(&args, &setup)?;
+    let kinds: Vec<ControllerKind> = match args.controller.as_str() {
+        "all" => ControllerKind::ALL.to_vec(),
+        n => vec![ControllerKind::from_name(n).with_context(|| {
+            let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+            format!("--controller `{n}`: expected {} or all", names.join(", "))
+        })?],
+    };
+    let (results, wall) = run_jobs(
+        &args,
+        &setup,
+        &scenarios,
+        &kinds,
+        shaping.as_ref(),
+        regressor,
+    );
     let runs: Vec<RunData> = results.into_iter().collect::<Result<_>>()?;
     let notes: Vec<String> = calibration_note.into_iter().collect();
     finish(&args, &setup, &scenarios, runs, wall, regressor, &notes)
 }
 
-/// Files of each run, the plots of each scenario, the summary and the table.
-pub(crate) fn finish(
-    args: &SimArgs,
-    setup: &Setup,
-    scenarios: &[Scenario],
-    mut runs: Vec<RunData>,
-    wall: f64,
-    regressor: &str,
-    notes: &[String],
-) -> Result<()> {
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("target/sim"));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+/// Each run's logs and `summary.json` under `out/<scenario>/<controller>/`
+/// (the run's metrics learn their directory).
+fn write_runs(args: &SimArgs, out: &Path, runs: &mut [RunData]) -> Result<()> {
     runs.par_iter_mut()
         .map(|d| -> Result<()> {
             let dir = out.join(&d.metrics.scenario).join(&d.metrics.controller);
@@ -773,33 +797,12 @@ pub(crate) fn finish(
             Ok(())
         })
         .collect::<Result<()>>()?;
-    let mut truth = [0.0; 10];
-    truth.copy_from_slice(setup.platform.payload.theta.as_slice());
-    let plots: Vec<PathBuf> = if args.no_plots {
-        vec![]
-    } else {
-        let per_scenario: Vec<Vec<PathBuf>> = scenarios
-            .par_iter()
-            .map(|s| {
-                let these: Vec<&RunData> = runs
-                    .iter()
-                    .filter(|r| r.metrics.scenario == s.name)
-                    .collect();
-                sim_plot::plot_scenario(&out.join(&s.name), s, &these, &truth)
-            })
-            .collect::<Result<_>>()?;
-        per_scenario.into_iter().flatten().collect()
-    };
-    let all: Vec<&Metrics> = runs.iter().map(|r| &r.metrics).collect();
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&all)?,
-    )?;
+    Ok(())
+}
 
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&all)?);
-        return all_completed(&all);
-    }
+/// The notes, the adaptive law in use, and the table of every run's
+/// metrics, on standard output.
+fn print_table(setup: &Setup, all: &[&Metrics], regressor: &str, notes: &[String]) {
     for note in notes {
         println!("{note}");
     }
@@ -851,7 +854,7 @@ pub(crate) fn finish(
         "V",
         "frac"
     );
-    for m in &all {
+    for m in all {
         println!(
             "{:<16} {:<12} {:>7} {:>6} | {:>8.3} {:>8.3} {:>8.3} | {:>8.3} {:>8.3} {:>8.3} {:>8.3} | {:>6} {:>6} {:>6} | {:>6.2} {:>6.3}{}",
             m.scenario,
@@ -878,6 +881,52 @@ pub(crate) fn finish(
             }
         );
     }
+}
+
+/// Files of each run, the plots of each scenario, the summary and the table.
+pub(crate) fn finish(
+    args: &SimArgs,
+    setup: &Setup,
+    scenarios: &[Scenario],
+    mut runs: Vec<RunData>,
+    wall: f64,
+    regressor: &str,
+    notes: &[String],
+) -> Result<()> {
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("target/sim"));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    write_runs(args, &out, &mut runs)?;
+    let mut truth = [0.0; 10];
+    truth.copy_from_slice(setup.platform.payload.theta.as_slice());
+    let plots: Vec<PathBuf> = if args.no_plots {
+        vec![]
+    } else {
+        let per_scenario: Vec<Vec<PathBuf>> = scenarios
+            .par_iter()
+            .map(|s| {
+                let these: Vec<&RunData> = runs
+                    .iter()
+                    .filter(|r| r.metrics.scenario == s.name)
+                    .collect();
+                sim_plot::plot_scenario(&out.join(&s.name), s, &these, &truth)
+            })
+            .collect::<Result<_>>()?;
+        per_scenario.into_iter().flatten().collect()
+    };
+    let all: Vec<&Metrics> = runs.iter().map(|r| &r.metrics).collect();
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&all)?,
+    )?;
+
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&all)?);
+        return all_completed(&all);
+    }
+    print_table(setup, &all, regressor, notes);
     println!(
         "\n{} runs in {wall:.2} s wall. Files: {}/<scenario>/<controller>/{{timeseries.csv,summary.json{}}}, {}/summary.json",
         all.len(),
