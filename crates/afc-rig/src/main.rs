@@ -275,7 +275,12 @@ fn real_main() -> Result<ExitCode> {
         print!("{}", app::dry_run::latency_report(&d));
         return Ok(code);
     }
-    match cli.cmd {
+    dispatch(cli.cmd, opts)
+}
+
+/// Run the subcommand `cmd` with the common options `opts`; its exit code.
+fn dispatch(cmd: Option<Cmd>, mut opts: RunOptions) -> Result<ExitCode> {
+    match cmd {
         None => anyhow::bail!(
             "nothing to do: give a command (run, calibrate, serve-sim) or --dry-run; see --help"
         ),
