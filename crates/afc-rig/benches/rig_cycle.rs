@@ -5,7 +5,7 @@
 
 use afc_rig::supervisor::Supervisor;
 use afc_rig::supervisor::tests_support::{self, Observation};
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use hal_linux::config::RigConfig;
 use hal_linux::gpio::MockLine;
 use hal_linux::iio::IioRig;
@@ -31,15 +31,25 @@ fn supervisor(c: &mut Criterion) {
     limits.supply_range_pa = Some([70e5, 160e5]);
     let mut s = Supervisor::new(limits, 0.001);
     let mut k = 0u64;
+    // The period's reading is built outside the timed part (`iter_batched_ref`,
+    // the routine borrows it: no copy of the reading is timed either):
+    // the figure is the check's alone.
     c.bench_function("supervisor_check", |b| {
-        b.iter(|| {
-            k += 1;
-            let mut o = moving(k);
-            o.supply_pa = Some([100e5 + (k % 5) as f64; LEGS]);
-            let ok = s.check(black_box(&o.reading), &o.demand()).is_ok();
-            assert!(ok, "the bench's observation tripped the supervisor");
-            black_box(ok)
-        })
+        b.iter_batched_ref(
+            || {
+                k += 1;
+                let mut o = moving(k);
+                o.supply_pa = Some([100e5 + (k % 5) as f64; LEGS]);
+                let d = o.demand();
+                (o, d)
+            },
+            |(o, d)| {
+                let ok = s.check(black_box(&o.reading), d).is_ok();
+                assert!(ok, "the bench's observation tripped the supervisor");
+                black_box(ok)
+            },
+            BatchSize::SmallInput,
+        )
     });
 }
 
@@ -51,13 +61,18 @@ fn supervisor_with_supply_residual(c: &mut Criterion) {
     assert!(s.supply_residual_active());
     let mut k = 0u64;
     c.bench_function("supervisor_check_with_supply_residual", |b| {
-        b.iter(|| {
-            k += 1;
-            let mut o = moving(k);
-            o.leg_force_n = [400.0; LEGS];
-            o.last_command_v = [(3e-3 * k as f64).cos(); LEGS];
-            black_box(s.check(black_box(&o.reading), &o.demand()).is_ok())
-        })
+        b.iter_batched_ref(
+            || {
+                k += 1;
+                let mut o = moving(k);
+                o.leg_force_n = [400.0; LEGS];
+                o.last_command_v = [(3e-3 * k as f64).cos(); LEGS];
+                let d = o.demand();
+                (o, d)
+            },
+            |(o, d)| black_box(s.check(black_box(&o.reading), d).is_ok()),
+            BatchSize::SmallInput,
+        )
     });
 }
 
