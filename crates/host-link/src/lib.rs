@@ -7,7 +7,7 @@
 //!
 //! - [`codec`] (`no_std`, no allocation): the session start and its ack, the
 //!   setpoint datagram (session id, sequence number, host timestamp, mode
-//!   pose or legs, six values, command engage / hold / park / reset) and the
+//!   pose, legs or cues, six values, command engage / hold / park / reset) and the
 //!   status datagram (phase, latched fault, local arm, last accepted
 //!   sequence, counters, measured pose and legs), fixed little-endian
 //!   layouts, each sealed with an HMAC-SHA-256 tag of the pre-shared [`Key`];
@@ -19,7 +19,9 @@
 //!   the host's commands drive, the watchdog that latches "host lost" and
 //!   makes the controlled stop (hold, then park); the session is the
 //!   [`motion::MotionSource`] whose target a shaper (`afc::ShapedSource`)
-//!   turns into the controller's reference;
+//!   turns into the controller's reference; with a washout
+//!   ([`Session::with_cueing`]) it takes the cueing mode, the vehicle's cue
+//!   stepped through the classical washout each period;
 //! - [`UdpLink`] (feature `std`): the non-blocking socket, bound to loopback
 //!   unless the config allows an interface, reading only the configured
 //!   hosts; [`load_key`] reads the key file (refused when others can read
