@@ -413,26 +413,7 @@ impl Kin {
             axes.push((*name, k, minus, minus_reason, plus, plus_reason));
         }
         let stroke = g.stroke();
-        let reason_text = |r: &Option<KinError>| match r {
-            Some(KinError::OutOfStroke { leg, length_m, .. })
-                if *length_m > stroke.max_length_m =>
-            {
-                format!(
-                    "leg {} fully extended ({:.3} m)",
-                    leg + 1,
-                    stroke.max_length_m
-                )
-            }
-            Some(KinError::OutOfStroke { leg, .. }) => {
-                format!(
-                    "leg {} fully retracted ({:.3} m)",
-                    leg + 1,
-                    stroke.min_length_m
-                )
-            }
-            Some(e) => e.to_string(),
-            None => "no limit within the search range".to_string(),
-        };
+        let reason_text = |r: &Option<KinError>| limit_text(&stroke, r);
         if self.json {
             let out = json!({
                 "heave_at_zero_attitude": {
@@ -454,24 +435,38 @@ impl Kin {
             emit(&(serde_json::to_string_pretty(&out)? + "\n"))?;
             return Ok(());
         }
+        let heave = (z_min, z_max, &down_reason, &up_reason);
+        emit(&self.workspace_text(heave, &home, &axes, &stroke)?)
+    }
+
+    /// `kin workspace`'s text: the heave range at zero attitude and the
+    /// per-axis limits from home, each with what stopped it.
+    fn workspace_text(
+        &self,
+        (z_min, z_max, down_reason, up_reason): (f64, f64, &Option<KinError>, &Option<KinError>),
+        home: &Pose,
+        axes: &[AxisLimit],
+        stroke: &stewart_kin::LegStroke,
+    ) -> Result<String> {
+        let reason_text = |r: &Option<KinError>| limit_text(stroke, r);
         let mut o = String::new();
         writeln!(
             o,
             "heave at zero attitude: z {z_min:.4} m to {z_max:.4} m ({:.1} mm)",
             (z_max - z_min) * 1e3
         )?;
-        writeln!(o, "  low end:  {}", reason_text(&down_reason))?;
-        writeln!(o, "  high end: {}", reason_text(&up_reason))?;
+        writeln!(o, "  low end:  {}", reason_text(down_reason))?;
+        writeln!(o, "  high end: {}", reason_text(up_reason))?;
         writeln!(
             o,
             "from home ({}), one axis at a time:",
-            self.pose_text(&home)
+            self.pose_text(home)
         )?;
         writeln!(
             o,
             "axis        negative        positive   limited by (negative | positive)"
         )?;
-        for (name, k, minus, mr, plus, pr) in &axes {
+        for (name, k, minus, mr, plus, pr) in axes {
             let (scale, unit) = if *k < 3 {
                 (1e3, "mm")
             } else if self.rad {
@@ -479,28 +474,7 @@ impl Kin {
             } else {
                 (1.0f64.to_degrees(), "deg")
             };
-            let who = |r: &Option<KinError>| match r {
-                Some(KinError::OutOfStroke {
-                    leg,
-                    length_m,
-                    max_length_m,
-                    ..
-                }) => {
-                    format!(
-                        "leg {} {}",
-                        leg + 1,
-                        if length_m > max_length_m {
-                            "long"
-                        } else {
-                            "short"
-                        }
-                    )
-                }
-                Some(KinError::Singular { .. }) => "singular".to_string(),
-                Some(KinError::EulerSingularity { .. }) => "Euler singularity".to_string(),
-                Some(e) => e.to_string(),
-                None => "search range".to_string(),
-            };
+            let who = limit_word;
             writeln!(
                 o,
                 "{name:<6} {:>10.3} {unit:<3} {:>10.3} {unit:<3}  {} | {}",
@@ -510,7 +484,67 @@ impl Kin {
                 who(pr)
             )?;
         }
-        emit(&o)
+        Ok(o)
+    }
+}
+
+/// One axis's reach from home: name, index, negative and positive extent
+/// (m or rad) and what stopped each.
+type AxisLimit = (
+    &'static str,
+    usize,
+    f64,
+    Option<KinError>,
+    f64,
+    Option<KinError>,
+);
+
+/// What stopped a workspace search, in words (the JSON's and the heave
+/// line's form): which leg reached which end of `stroke`.
+fn limit_text(stroke: &stewart_kin::LegStroke, r: &Option<KinError>) -> String {
+    match r {
+        Some(KinError::OutOfStroke { leg, length_m, .. }) if *length_m > stroke.max_length_m => {
+            format!(
+                "leg {} fully extended ({:.3} m)",
+                leg + 1,
+                stroke.max_length_m
+            )
+        }
+        Some(KinError::OutOfStroke { leg, .. }) => {
+            format!(
+                "leg {} fully retracted ({:.3} m)",
+                leg + 1,
+                stroke.min_length_m
+            )
+        }
+        Some(e) => e.to_string(),
+        None => "no limit within the search range".to_string(),
+    }
+}
+
+/// What stopped a workspace search, short (the per-axis table's form).
+fn limit_word(r: &Option<KinError>) -> String {
+    match r {
+        Some(KinError::OutOfStroke {
+            leg,
+            length_m,
+            max_length_m,
+            ..
+        }) => {
+            format!(
+                "leg {} {}",
+                leg + 1,
+                if length_m > max_length_m {
+                    "long"
+                } else {
+                    "short"
+                }
+            )
+        }
+        Some(KinError::Singular { .. }) => "singular".to_string(),
+        Some(KinError::EulerSingularity { .. }) => "Euler singularity".to_string(),
+        Some(e) => e.to_string(),
+        None => "search range".to_string(),
     }
 }
 
