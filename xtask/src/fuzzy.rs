@@ -313,8 +313,6 @@ fn surface(
     resolution: usize,
     output: Option<PathBuf>,
 ) -> Result<()> {
-    use plotters::prelude::*;
-
     let system = load(path)?;
     let names: Vec<String> = system
         .inputs()
@@ -349,55 +347,14 @@ fn surface(
     if !(2..=400).contains(&resolution) {
         bail!("--resolution must be in 2..=400");
     }
-    // Base point: the middle of every range, then the --fix values.
-    let mut base: Vec<f64> = system
-        .inputs()
-        .iter()
-        .map(|v| {
-            let (min, max) = v.range();
-            0.5 * (min + max)
-        })
-        .collect();
-    for f in fix {
-        let (name, value) = f
-            .split_once('=')
-            .with_context(|| format!("--fix `{f}` must read name=value"))?;
-        let i = find(name.trim())?;
-        base[i] = value
-            .trim()
-            .parse()
-            .with_context(|| format!("--fix `{f}`: `{value}` is not a number"))?;
-    }
+    let base = base_point(&system, fix, &find)?;
     let (x_min, x_max) = system.inputs()[xi].range();
     let (y_min, y_max) = system.inputs()[yi].range();
-    let step =
-        |min: f64, max: f64, k: usize| min + (max - min) * k as f64 / (resolution - 1) as f64;
-    let mut out = vec![0.0; system.outputs().len()];
-    let mut grid = vec![vec![0.0; resolution]; resolution];
-    let (mut z_min, mut z_max) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (i, row) in grid.iter_mut().enumerate() {
-        for (j, cell) in row.iter_mut().enumerate() {
-            let mut x = base.clone();
-            x[xi] = step(x_min, x_max, i);
-            x[yi] = step(y_min, y_max, j);
-            system
-                .evaluate(&x, &mut out)
-                .with_context(|| format!("evaluating at {x:?}"))?;
-            *cell = out[oi];
-            z_min = z_min.min(out[oi]);
-            z_max = z_max.max(out[oi]);
-        }
-    }
+    let (grid, z_min, z_max) = surface_grid(&system, &base, (xi, yi, oi), resolution)?;
     let (o_min, o_max) = system.outputs()[oi].range();
     let (z_lo, z_hi) = (z_min.min(o_min), z_max.max(o_max));
 
-    let file = output.unwrap_or_else(|| {
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        PathBuf::from(format!("target/fuzzy/surface-{stem}-{x_name}-{y_name}.png"))
-    });
+    let file = output.unwrap_or_else(|| default_surface_file(path, x_name, y_name));
     if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -419,31 +376,110 @@ fn surface(
             format!(" ({})", fixed.join(", "))
         }
     );
-    let plot = SurfacePlot {
-        caption,
-        x_name: x_name.to_string(),
-        y_name: y_name.to_string(),
-        out_name: out_name.clone(),
-        x_range: (x_min, x_max),
-        y_range: (y_min, y_max),
-        z_range: (z_lo, z_hi),
-        grid,
-    };
-    let is_svg = file
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
-    let size = (960, 640);
-    if is_svg {
-        plot.draw(SVGBackend::new(&file, size).into_drawing_area())
-    } else {
-        plot.draw(BitMapBackend::new(&file, size).into_drawing_area())
-    }
-    .with_context(|| format!("drawing {}", file.display()))?;
+    draw_surface(
+        &file,
+        SurfacePlot {
+            caption,
+            x_name: x_name.to_string(),
+            y_name: y_name.to_string(),
+            out_name: out_name.clone(),
+            x_range: (x_min, x_max),
+            y_range: (y_min, y_max),
+            z_range: (z_lo, z_hi),
+            grid,
+        },
+    )?;
     eprintln!(
         "wrote {} ({resolution} x {resolution} points, {out_name} in [{z_min:.4}, {z_max:.4}])",
         file.display()
     );
     Ok(())
+}
+
+/// Draw `plot` into `file`: SVG for a `.svg` name, a bitmap otherwise.
+fn draw_surface(file: &Path, plot: SurfacePlot) -> Result<()> {
+    use plotters::prelude::*;
+
+    let is_svg = file
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+    let size = (960, 640);
+    if is_svg {
+        plot.draw(SVGBackend::new(file, size).into_drawing_area())
+    } else {
+        plot.draw(BitMapBackend::new(file, size).into_drawing_area())
+    }
+    .with_context(|| format!("drawing {}", file.display()))
+}
+
+/// The surface's base point: the middle of every input's range, then the
+/// `--fix name=value` values (`find` names an input's index).
+fn base_point(
+    system: &::fuzzy::System,
+    fix: &[String],
+    find: &dyn Fn(&str) -> Result<usize>,
+) -> Result<Vec<f64>> {
+    let mut base: Vec<f64> = system
+        .inputs()
+        .iter()
+        .map(|v| {
+            let (min, max) = v.range();
+            0.5 * (min + max)
+        })
+        .collect();
+    for f in fix {
+        let (name, value) = f
+            .split_once('=')
+            .with_context(|| format!("--fix `{f}` must read name=value"))?;
+        let i = find(name.trim())?;
+        base[i] = value
+            .trim()
+            .parse()
+            .with_context(|| format!("--fix `{f}`: `{value}` is not a number"))?;
+    }
+    Ok(base)
+}
+
+/// `target/fuzzy/surface-<stem>-<x>-<y>.png`, the surface's file unless
+/// `--output` names one.
+fn default_surface_file(path: &Path, x_name: &str, y_name: &str) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    PathBuf::from(format!("target/fuzzy/surface-{stem}-{x_name}-{y_name}.png"))
+}
+
+/// Output `oi` of `system` on a `resolution` x `resolution` grid over the
+/// ranges of inputs `xi` (rows) and `yi` (columns), the others at `base`;
+/// the grid and its smallest and largest value.
+fn surface_grid(
+    system: &::fuzzy::System,
+    base: &[f64],
+    (xi, yi, oi): (usize, usize, usize),
+    resolution: usize,
+) -> Result<(Vec<Vec<f64>>, f64, f64)> {
+    let (x_min, x_max) = system.inputs()[xi].range();
+    let (y_min, y_max) = system.inputs()[yi].range();
+    let step =
+        |min: f64, max: f64, k: usize| min + (max - min) * k as f64 / (resolution - 1) as f64;
+    let mut out = vec![0.0; system.outputs().len()];
+    let mut grid = vec![vec![0.0; resolution]; resolution];
+    let (mut z_min, mut z_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (i, row) in grid.iter_mut().enumerate() {
+        for (j, cell) in row.iter_mut().enumerate() {
+            let mut x = base.to_vec();
+            x[xi] = step(x_min, x_max, i);
+            x[yi] = step(y_min, y_max, j);
+            system
+                .evaluate(&x, &mut out)
+                .with_context(|| format!("evaluating at {x:?}"))?;
+            *cell = out[oi];
+            z_min = z_min.min(out[oi]);
+            z_max = z_max.max(out[oi]);
+        }
+    }
+    Ok((grid, z_min, z_max))
 }
 
 /// Everything needed to draw one surface.
