@@ -576,12 +576,41 @@ fn estimates<X: Extension>(
         return None;
     }
     let x = t_range(&adaptive);
+    let mut panels = vec![
+        mass_panel(&adaptive, x, truth),
+        inertia_panel(&adaptive, x, truth),
+        moments_panel(&adaptive, x),
+    ];
+    if adaptive
+        .iter()
+        .any(|r| r.rows.iter().any(|w| w.flow_gain_scale[0] != 1.0))
+    {
+        panels.push(flow_gain_panel(&adaptive, x));
+    }
+    let fuzzy = fuzzy_panel(&adaptive, x);
+    if !fuzzy.lines.is_empty() {
+        panels.push(fuzzy);
+    }
+    Some(Figure {
+        stem: "estimates",
+        title: format!(
+            "{}: inertial estimates (initial model {} % off the payload) and the fuzzy term",
+            scenario.name,
+            fmt_pct(adaptive[0].metrics.model_error)
+        ),
+        size: (1100, 300 * panels.len() as u32 + 60),
+        panels,
+    })
+}
+
+/// The mass estimate of each adaptive controller against the plant's payload.
+fn mass_panel<X: Extension>(adaptive: &[&RunData<X>], x: (f64, f64), truth: &[f64; 10]) -> Panel {
     let mut mass = Panel::new(
         "Mass estimate (theta_hat[0]); dashed: the plant's payload",
         "mass, kg",
     );
     mass.x = Some(x);
-    mass.lines = controller_lines(&adaptive, |r| r.theta[0], 2);
+    mass.lines = controller_lines(adaptive, |r| r.theta[0], 2);
     mass.lines.push(
         Line::new(
             format!("true {:.0} kg", truth[0]),
@@ -593,13 +622,22 @@ fn estimates<X: Extension>(
     );
     mass.legend = SeriesLabelPosition::LowerRight;
 
-    // Inertia diagonal: Ixx solid, Izz dashed; truths in grey.
+    mass
+}
+
+/// The inertia diagonal's estimates (Ixx, Izz) against the truth.
+fn inertia_panel<X: Extension>(
+    adaptive: &[&RunData<X>],
+    x: (f64, f64),
+    truth: &[f64; 10],
+) -> Panel {
+    // Ixx solid, Izz dashed; truths in grey.
     let mut inertia = Panel::new(
         "Inertia estimates about the platform origin: Ixx (solid), Izz (dashed); grey: true",
         "inertia, kg m^2",
     );
     inertia.x = Some(x);
-    for r in &adaptive {
+    for r in adaptive {
         let c = r.metrics.controller.as_str();
         inertia
             .lines
@@ -618,12 +656,17 @@ fn estimates<X: Extension>(
     }
     inertia.legend = SeriesLabelPosition::MiddleRight;
 
+    inertia
+}
+
+/// The first-moment estimates `m c` (x, y, z).
+fn moments_panel<X: Extension>(adaptive: &[&RunData<X>], x: (f64, f64)) -> Panel {
     let mut moments = Panel::new(
         "First-moment estimates m c: x (solid), y (dashed), z (dotted); true 0 for a centred payload",
         "m c, kg m",
     );
     moments.x = Some(x);
-    for r in &adaptive {
+    for r in adaptive {
         let c = r.metrics.controller.as_str();
         for (k, d, n) in [
             (1, Dash::Solid, "x"),
@@ -639,6 +682,12 @@ fn estimates<X: Extension>(
     }
     moments.legend = SeriesLabelPosition::UpperLeft;
 
+    moments
+}
+
+/// The AFC's leg-1 actuator-law command and fuzzy correction (empty without
+/// an AFC run).
+fn fuzzy_panel<X: Extension>(adaptive: &[&RunData<X>], x: (f64, f64)) -> Panel {
     let mut fuzzy = Panel::new(
         "AFC, leg 1: actuator-law command u_a and fuzzy correction u_f",
         "command, V",
@@ -653,40 +702,26 @@ fn estimates<X: Extension>(
             .lines
             .push(Line::new("u_f", series(a, |w| w.u_f_v[0]), colour("afc")).width(2));
     }
-    let mut panels = vec![mass, inertia, moments];
-    if adaptive
-        .iter()
-        .any(|r| r.rows.iter().any(|w| w.flow_gain_scale[0] != 1.0))
-    {
-        let mut kq = Panel::new(
-            format!(
-                "Flow-gain estimate Kq / Kq_nominal, leg 1 (variant); dashed: true {:.3}",
-                adaptive[0].flow_gain_truth[0]
-            ),
-            "Kq / Kq_nominal",
-        );
-        kq.x = Some(x);
-        kq.lines = controller_lines(&adaptive, |w| w.flow_gain_scale[0], 2);
-        let t = adaptive[0].flow_gain_truth[0];
-        let mut l = hline(t, x, BLACK_REF, Dash::Dashed).width(2);
-        l.fit = true;
-        kq.lines.push(l);
-        kq.legend = SeriesLabelPosition::LowerRight;
-        panels.push(kq);
-    }
-    if !fuzzy.lines.is_empty() {
-        panels.push(fuzzy);
-    }
-    Some(Figure {
-        stem: "estimates",
-        title: format!(
-            "{}: inertial estimates (initial model {} % off the payload) and the fuzzy term",
-            scenario.name,
-            fmt_pct(adaptive[0].metrics.model_error)
+    fuzzy
+}
+
+/// The flow-gain fit's leg-1 estimate against the truth (the variant).
+fn flow_gain_panel<X: Extension>(adaptive: &[&RunData<X>], x: (f64, f64)) -> Panel {
+    let mut kq = Panel::new(
+        format!(
+            "Flow-gain estimate Kq / Kq_nominal, leg 1 (variant); dashed: true {:.3}",
+            adaptive[0].flow_gain_truth[0]
         ),
-        size: (1100, 300 * panels.len() as u32 + 60),
-        panels,
-    })
+        "Kq / Kq_nominal",
+    );
+    kq.x = Some(x);
+    kq.lines = controller_lines(adaptive, |w| w.flow_gain_scale[0], 2);
+    let t = adaptive[0].flow_gain_truth[0];
+    let mut l = hline(t, x, BLACK_REF, Dash::Dashed).width(2);
+    l.fit = true;
+    kq.lines.push(l);
+    kq.legend = SeriesLabelPosition::LowerRight;
+    kq
 }
 
 /// Draw the figures of one scenario into `dir` (SVG and PNG); returns their
