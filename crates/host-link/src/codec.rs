@@ -122,7 +122,8 @@ pub enum Mode {
     /// gravity included: `0, 0, 9.81` at rest) and angular velocity `p, q,
     /// r` (rad/s). The controller turns it into a pose with its classical
     /// washout (`configs/washout.toml`); a controller without one
-    /// (`configs/host.toml` `[cueing]` absent) drops it as malformed.
+    /// (`configs/host.toml` `[cueing]` absent) drops a cue engage as
+    /// malformed (a cue hold, park or reset uses no values and is taken).
     Cues = 2,
 }
 
@@ -238,7 +239,7 @@ pub struct Counters {
     pub accepted: u32,
     /// Wrong length, magic, kind, flags, mode, command, reserved bytes,
     /// non-finite values, a host time not after the last accepted one, or
-    /// a cue setpoint to a controller without a washout.
+    /// a cue engage to a controller without a washout.
     pub malformed: u32,
     /// A wrong or missing authentication tag (a wrong key, a changed byte).
     pub bad_mac: u32,
