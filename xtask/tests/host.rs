@@ -158,15 +158,29 @@ fn encode_with(
     command: HostCommand,
     z: f64,
 ) -> [u8; codec::SETPOINT_LEN] {
+    let values = [0.0, 0.0, z, 0.0, 0.0, 0.0];
+    seal(key, id, seq, t, command, Mode::Pose, values)
+}
+
+/// A setpoint of session `id` at host time `t` s, sealed with `key`.
+fn seal(
+    key: &Key,
+    id: u64,
+    seq: u32,
+    t: f64,
+    command: HostCommand,
+    mode: Mode,
+    values: [f64; 6],
+) -> [u8; codec::SETPOINT_LEN] {
     let mut b = [0u8; codec::SETPOINT_LEN];
     codec::encode_setpoint(
         &Setpoint {
             session_id: id,
             sequence: seq,
             host_time_us: (t * 1e6).round() as u64,
-            mode: Mode::Pose,
+            mode,
             command,
-            values: [0.0, 0.0, z, 0.0, 0.0, 0.0],
+            values,
         },
         key,
         &mut b,
@@ -394,20 +408,8 @@ fn a_gap_longer_than_the_watchdog_latches_host_lost_and_parks_with_exit_2() {
 
 /// A cue setpoint (mode 2): the vehicle's surge specific force `fx` at 1 g.
 fn surge_cue(id: u64, seq: u32, t: f64, fx: f64) -> [u8; codec::SETPOINT_LEN] {
-    let mut b = [0u8; codec::SETPOINT_LEN];
-    codec::encode_setpoint(
-        &Setpoint {
-            session_id: id,
-            sequence: seq,
-            host_time_us: (t * 1e6).round() as u64,
-            mode: Mode::Cues,
-            command: HostCommand::Engage,
-            values: [fx, 0.0, 9.80665, 0.0, 0.0, 0.0],
-        },
-        &key(),
-        &mut b,
-    );
-    b
+    let values = [fx, 0.0, 9.80665, 0.0, 0.0, 0.0];
+    seal(&key(), id, seq, t, HostCommand::Engage, Mode::Cues, values)
 }
 
 #[test]

@@ -492,12 +492,9 @@ impl Session {
             Mode::Cues => return self.cue_setpoint(s),
         };
         let t_s = s.host_time_us as f64 * 1e-6;
-        let sample = MotionSample {
-            pose,
-            velocity: Vector6::zeros(),
-            acceleration: Vector6::zeros(),
-        };
-        self.check.check(t_s, &sample).map_err(Dropped::Workspace)?;
+        self.check
+            .check(t_s, &resting(pose))
+            .map_err(Dropped::Workspace)?;
         if let Some((t_us, prev)) = self.last_pose {
             let dt = s.host_time_us.saturating_sub(t_us) as f64 * 1e-6;
             for axis in 0..6 {
@@ -554,12 +551,7 @@ impl Session {
             self.latch(Fault::Controller, now_s);
             return;
         };
-        let at_rest = MotionSample {
-            pose: out.pose,
-            velocity: Vector6::zeros(),
-            acceleration: Vector6::zeros(),
-        };
-        if self.check.check(now_s, &at_rest).is_ok() {
+        if self.check.check(now_s, &resting(out.pose)).is_ok() {
             c.target = out.pose;
         } else {
             self.counters.out_of_workspace = self.counters.out_of_workspace.wrapping_add(1);
@@ -703,10 +695,16 @@ impl MotionSource for Session {
         if !t_s.is_finite() {
             return Err(MotionError::NonFinite { t_s, what: "time" });
         }
-        Ok(MotionSample {
-            pose: self.target(),
-            velocity: Vector6::zeros(),
-            acceleration: Vector6::zeros(),
-        })
+        Ok(resting(self.target()))
+    }
+}
+
+/// `pose` at rest: what a setpoint, the washout's pose for the workspace
+/// check, and the session's target are as motion samples.
+fn resting(pose: Vector6) -> MotionSample {
+    MotionSample {
+        pose,
+        velocity: Vector6::zeros(),
+        acceleration: Vector6::zeros(),
     }
 }

@@ -7,10 +7,10 @@
 
 mod common;
 
-use common::{SESSION_ID, datagram, home, key, new_session, session};
-use host_link::codec::{self, Command, Mode, Setpoint};
+use common::{SESSION_ID, at_rest, datagram, home, key, new_session, seal, session};
+use host_link::codec::{Command, Mode};
 use host_link::{Dropped, Fault, Phase, Session};
-use motion::{AxisState, MotionSource, Shaper};
+use motion::{MotionSource, Shaper};
 use stewart_kin::Vector6;
 use washout::{ClassicalWashout, VehicleCue, WashoutParams};
 
@@ -43,27 +43,17 @@ fn surge(fx: f64) -> VehicleCue {
 
 fn cue_datagram(sequence: u32, t_s: f64, command: Command, cue: &VehicleCue) -> Vec<u8> {
     let (f, w) = (cue.specific_force_mps2, cue.angular_velocity_rad_s);
-    let mut b = [0u8; codec::SETPOINT_LEN];
-    codec::encode_setpoint(
-        &Setpoint {
-            session_id: SESSION_ID,
-            sequence,
-            host_time_us: (t_s * 1e6).round() as u64,
-            mode: Mode::Cues,
-            command,
-            values: [f[0], f[1], f[2], w[0], w[1], w[2]],
-        },
+    let values = [f[0], f[1], f[2], w[0], w[1], w[2]];
+    seal(
+        SESSION_ID,
         &key(),
-        &mut b,
-    );
-    b.to_vec()
-}
-
-fn at_rest(p: &Vector6) -> [AxisState; 6] {
-    core::array::from_fn(|k| AxisState {
-        position: p[k],
-        ..AxisState::default()
-    })
+        sequence,
+        t_s,
+        command,
+        Mode::Cues,
+        values,
+    )
+    .to_vec()
 }
 
 /// Stream `cue` as engage setpoints, one per period, from period `k0` for

@@ -6,19 +6,12 @@
 mod common;
 
 use common::{
-    SESSION_ID, datagram, datagram_with, home, key, new_session, park, session, start_datagram,
+    SESSION_ID, at_rest, datagram, datagram_with, home, key, new_session, park, session,
+    start_datagram,
 };
 use host_link::codec::{self, Command};
 use host_link::{Dropped, Fault, Phase, Received, StartRefusal};
-use motion::AxisState;
 use stewart_kin::Vector6;
-
-fn at_rest(p: &Vector6) -> [AxisState; 6] {
-    core::array::from_fn(|k| AxisState {
-        position: p[k],
-        ..AxisState::default()
-    })
-}
 
 fn up(dz: f64) -> Vector6 {
     let mut p = home();

@@ -5,18 +5,11 @@
 
 mod common;
 
-use common::{SESSION_ID, datagram, home, key, park, session};
+use common::{SESSION_ID, at_rest, datagram, home, key, park, session};
 use host_link::codec::{self, Command, Mode, Setpoint};
 use host_link::{Dropped, Fault, Phase};
-use motion::{AxisLimits, AxisState, MotionSource, Shaper};
+use motion::{AxisLimits, MotionSource, Shaper};
 use stewart_kin::Vector6;
-
-fn at_rest(p: &Vector6) -> [AxisState; 6] {
-    core::array::from_fn(|k| AxisState {
-        position: p[k],
-        ..AxisState::default()
-    })
-}
 
 fn up(dz: f64) -> Vector6 {
     let mut p = home();

@@ -107,18 +107,40 @@ pub fn datagram_with(
     command: Command,
     pose: &Vector6,
 ) -> [u8; codec::SETPOINT_LEN] {
+    let values = core::array::from_fn(|k| pose[k]);
+    seal(session_id, key, sequence, t_s, command, Mode::Pose, values)
+}
+
+/// A setpoint of `mode` with `values`, sealed with `key`.
+pub fn seal(
+    session_id: u64,
+    key: &Key,
+    sequence: u32,
+    t_s: f64,
+    command: Command,
+    mode: Mode,
+    values: [f64; 6],
+) -> [u8; codec::SETPOINT_LEN] {
     let mut b = [0u8; codec::SETPOINT_LEN];
     codec::encode_setpoint(
         &Setpoint {
             session_id,
             sequence,
             host_time_us: (t_s * 1e6).round() as u64,
-            mode: Mode::Pose,
+            mode,
             command,
-            values: core::array::from_fn(|k| pose[k]),
+            values,
         },
         key,
         &mut b,
     );
     b
+}
+
+/// The shaper's state resting at `p` (for [`Session::tick`]).
+pub fn at_rest(p: &Vector6) -> [motion::AxisState; 6] {
+    core::array::from_fn(|k| motion::AxisState {
+        position: p[k],
+        ..motion::AxisState::default()
+    })
 }
