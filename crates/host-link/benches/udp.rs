@@ -2,11 +2,17 @@
 //! (HMAC-SHA-256) + decode + filter one setpoint (the session's whole
 //! `receive`), the tag alone, a forged datagram's refusal, and one host round
 //! on loopback (a setpoint sent, received, authenticated, decoded and
-//! filtered into the session, a sealed status sent back and received).
+//! filtered into the session, a sealed status sent back and received). Under
+//! flood: a burst of strangers and bad tags through the receive thread (per
+//! datagram, sender and thread running in parallel), and the control step's
+//! `poll` while a flood of 100,000 datagrams/s runs (the per-period cost).
 
 use std::net::{SocketAddr, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
-use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use host_link::codec::{self, Command, Key, Mode, Setpoint, Start};
 use host_link::{Auth, LinkSettings, Received, Session, UdpLink};
 use motion::{AxisLimits, WorkspaceCheck};
@@ -134,5 +140,76 @@ fn bench(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, bench);
+/// A datagram of session `id` with a wrong tag.
+fn forged(id: u64, home: &stewart_kin::Vector6) -> [u8; codec::SETPOINT_LEN] {
+    let mut d = datagram(id, 1, home);
+    d[40] ^= 1;
+    d
+}
+
+fn bench_flood(c: &mut Criterion) {
+    let (mut s, id, home) = session();
+    let link_at = |s: &str| -> SocketAddr { s.parse().expect("addr") };
+    let mut link = UdpLink::bind(
+        link_at("127.0.0.1:0"),
+        &[],
+        &[link_at("127.0.0.1:0")],
+        &key(),
+    )
+    .expect("bind");
+    let to = link.local_addr();
+    let host = UdpSocket::bind(link_at("127.0.0.1:0")).expect("bind");
+    let stranger = UdpSocket::bind(link_at("127.0.0.2:0")).expect("127.0.0.2");
+    let bad = forged(id, &home);
+    const BURST: u64 = 256;
+    let mut g = c.benchmark_group("flood");
+    g.throughput(Throughput::Elements(BURST));
+    g.bench_function(
+        "receive thread: a burst of strangers and bad tags, per datagram",
+        |b| {
+            b.iter_custom(|iters| {
+                let start = Instant::now();
+                for _ in 0..iters {
+                    for k in 0..BURST {
+                        let from = if k % 2 == 0 { &stranger } else { &host };
+                        from.send_to(&bad, to).expect("send");
+                    }
+                    let mut read = 0;
+                    while read < BURST as usize {
+                        read += link.poll(&mut s, 0.0).expect("poll").received;
+                    }
+                }
+                start.elapsed()
+            })
+        },
+    );
+    g.finish();
+    // A flood of 100,000 datagrams/s (strangers and bad tags, half each)
+    // from a thread, while the control step polls.
+    let stop = Arc::new(AtomicBool::new(false));
+    let flood = {
+        let (stop, host, stranger) = (stop.clone(), host.try_clone().expect("clone"), stranger);
+        std::thread::spawn(move || {
+            let start = Instant::now();
+            let mut sent = 0u64;
+            while !stop.load(Ordering::Relaxed) {
+                let due = (start.elapsed().as_secs_f64() * 100_000.0) as u64;
+                while sent < due {
+                    let from = if sent % 2 == 0 { &stranger } else { &host };
+                    let _ = from.send_to(&bad, to);
+                    sent += 1;
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        })
+    };
+    c.bench_function(
+        "poll under a flood of 100,000 datagrams/s (one period's work)",
+        |b| b.iter(|| link.poll(&mut s, 0.0).expect("poll")),
+    );
+    stop.store(true, Ordering::Relaxed);
+    let _ = flood.join();
+}
+
+criterion_group!(benches, bench, bench_flood);
 criterion_main!(benches);

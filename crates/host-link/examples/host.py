@@ -43,11 +43,23 @@ TAG_LEN, KEY_LEN = 32, 32
 
 
 def load_key(path):
-    """The key file's 32 bytes; refused when its group or others can access it."""
-    mode = stat.S_IMODE(os.stat(path).st_mode)
-    if mode & 0o077:
-        sys.exit(f"host key {path}: mode {mode:03o} gives its group or others access; chmod 600 {path}")
-    with open(path, "rb") as f:
+    """The key file's 32 bytes; refused when it is a symbolic link, another
+    user owns it, or its group or others can access it."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError as e:
+        if os.path.islink(path):
+            sys.exit(f"host key {path}: a symbolic link; name the key file itself")
+        sys.exit(f"host key {path}: {e.strerror}")
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            sys.exit(f"host key {path}: not a regular file")
+        if st.st_uid != os.geteuid():
+            sys.exit(f"host key {path}: owned by uid {st.st_uid}, not by this user (uid {os.geteuid()})")
+        mode = stat.S_IMODE(st.st_mode)
+        if mode & 0o077:
+            sys.exit(f"host key {path}: mode {mode:03o} gives its group or others access; chmod 600 {path}")
         key = f.read(KEY_LEN + 1)
     if len(key) != KEY_LEN:
         sys.exit(f"host key {path}: {len(key)} bytes, expected exactly {KEY_LEN} raw bytes")

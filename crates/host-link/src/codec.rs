@@ -320,6 +320,37 @@ impl Counters {
     pub fn dropped(&self) -> u64 {
         self.to_array()[1..].iter().map(|&c| u64::from(c)).sum()
     }
+
+    /// The counters' names, in the status's order (the field names, the
+    /// names `docs/host-protocol.md` and the example hosts use).
+    pub const NAMES: [&'static str; Self::N] = [
+        "accepted",
+        "malformed",
+        "bad_mac",
+        "wrong_version",
+        "bad_session",
+        "duplicate",
+        "out_of_order",
+        "stale",
+        "out_of_workspace",
+        "too_fast",
+        "not_armed",
+        "stranger",
+    ];
+}
+
+impl core::fmt::Display for Counters {
+    /// `accepted N, dropped M (malformed a, bad_mac b, ...)`: every counter
+    /// by its name.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let a = self.to_array();
+        write!(f, "accepted {}, dropped {} (", a[0], self.dropped())?;
+        for (k, (name, n)) in Self::NAMES.iter().zip(a).enumerate().skip(1) {
+            let sep = if k == 1 { "" } else { ", " };
+            write!(f, "{sep}{name} {n}")?;
+        }
+        write!(f, ")")
+    }
 }
 
 /// A status datagram (controller to host).

@@ -1,11 +1,14 @@
 //! The pre-shared key file (feature `std`): exactly [`KEY_LEN`] raw bytes
 //! (`head -c 32 /dev/urandom > host.key && chmod 600 host.key`), a regular
-//! file that neither its group nor others may read or write (a key others
-//! can read authenticates nobody; one they can write lets them choose it).
-//! The key's bytes never appear in an error, a log or a `Debug`.
+//! file, not a symbolic link, owned by the user the controller runs as,
+//! that neither its group nor others may read or write (a key others can
+//! read authenticates nobody; one they can write lets them choose it; a
+//! symlink's target, or a file another user owns, is one whose mode that
+//! user can change). The key's bytes never appear in an error, a log or a
+//! `Debug`.
 
 use std::io::Read;
-use std::os::unix::fs::PermissionsExt;
+use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
 use crate::codec::{KEY_LEN, Key};
@@ -26,6 +29,27 @@ pub enum KeyError {
     NotAFile {
         /// The file.
         path: PathBuf,
+    },
+    /// A symbolic link (refused unfollowed: its target's mode and owner are
+    /// not the link's).
+    #[error(
+        "host key {path}: a symbolic link; name the key file itself in auth.key_file (or --key)"
+    )]
+    Symlink {
+        /// The link.
+        path: PathBuf,
+    },
+    /// Owned by another user than the one the controller runs as.
+    #[error(
+        "host key {path}: owned by uid {owner}, not by the user this runs as (uid {user}); `chown {user} {path}`"
+    )]
+    Owner {
+        /// The file.
+        path: PathBuf,
+        /// The file's owner.
+        owner: u32,
+        /// The effective user of this process.
+        user: u32,
     },
     /// Group or others have access.
     #[error(
@@ -49,19 +73,41 @@ pub enum KeyError {
     },
 }
 
-/// Load the key in `path`, refusing a file its group or others can access
-/// and one that is not exactly [`KEY_LEN`] bytes.
+/// Load the key in `path`, refusing a symbolic link, a file another user
+/// owns, one its group or others can access and one that is not exactly
+/// [`KEY_LEN`] bytes.
 pub fn load_key(path: impl AsRef<Path>) -> Result<Key, KeyError> {
     let path = path.as_ref();
     let io = |source| KeyError::Io {
         path: path.to_owned(),
         source,
     };
-    let mut file = std::fs::File::open(path).map_err(io)?;
+    // O_NOFOLLOW: the link itself is refused (ELOOP), checked on the file
+    // opened, not on a name that could be swapped between check and open.
+    let opened = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(path);
+    let mut file = match opened {
+        Err(e) if e.raw_os_error() == Some(libc::ELOOP) => {
+            return Err(KeyError::Symlink {
+                path: path.to_owned(),
+            });
+        }
+        r => r.map_err(io)?,
+    };
     let meta = file.metadata().map_err(io)?;
     if !meta.is_file() {
         return Err(KeyError::NotAFile {
             path: path.to_owned(),
+        });
+    }
+    let user = crate::sys::effective_uid();
+    if meta.uid() != user {
+        return Err(KeyError::Owner {
+            path: path.to_owned(),
+            owner: meta.uid(),
+            user,
         });
     }
     let mode = meta.permissions().mode() & 0o777;

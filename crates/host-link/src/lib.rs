@@ -22,9 +22,10 @@
 //!   turns into the controller's reference; with a washout
 //!   ([`Session::with_cueing`]) it takes the cueing mode, the vehicle's cue
 //!   stepped through the classical washout each period;
-//! - [`UdpLink`] (feature `std`): the non-blocking socket, bound to loopback
-//!   unless the config allows an interface, reading only the configured
-//!   hosts; [`load_key`] reads the key file (refused when others can read
+//! - [`UdpLink`] (feature `std`): the socket, bound to loopback unless the
+//!   config allows an interface, drained by a receive thread that passes on
+//!   only the configured hosts' authentic datagrams (a flood from anyone
+//!   never crowds out the genuine stream); [`load_key`] reads the key file (refused when others can read
 //!   it); [`HostConfig`] loads `configs/host.toml`.
 //!
 //! Why a crate of its own rather than a module of `motion`: it is a wire
@@ -70,6 +71,8 @@ mod config;
 mod key_file;
 mod session;
 #[cfg(feature = "std")]
+mod sys;
+#[cfg(feature = "std")]
 mod udp;
 
 pub use codec::{Ack, Command, Counters, Fault, Key, Mode, Phase, Setpoint, Start, Status};
@@ -80,5 +83,6 @@ pub use key_file::{KeyError, load_key};
 pub use session::{Auth, CLOCK_CREEP, Dropped, LinkSettings, Received, Session, StartRefusal};
 #[cfg(feature = "std")]
 pub use udp::{
-    LinkError, MAX_PER_POLL, Polled, STRANGER_REPORT_INTERVAL_S, StrangerReport, Strangers, UdpLink,
+    LinkError, MAILBOX, Polled, RECEIVE_BUFFER_BYTES, STRANGER_REPORT_INTERVAL_S, StrangerReport,
+    Strangers, UdpLink,
 };

@@ -6,12 +6,16 @@
 //! session's [`Key`] and drops (and counts) what must never reach the
 //! controller: malformed, a wrong tag, wrong version, a setpoint of no
 //! current session, duplicate, out of order (serial-number arithmetic on the
-//! wrapping sequence), stale (older by the controller's clock than
-//! [`LinkSettings::max_age_s`], against a reference delay learned from the
-//! stream), out of the workspace ([`WorkspaceCheck`]), faster than the
+//! wrapping sequence), stale (a transit delay more than
+//! [`LinkSettings::max_age_s`] from a reference delay learned from the
+//! stream, either way: held back, or dated ahead by a host clock that
+//! jumped), out of the workspace ([`WorkspaceCheck`]), faster than the
 //! shaping limits by more than a tolerance. A session start (a host's start
-//! or restart) gets a fresh session id that every setpoint must carry, so
-//! nothing recorded from an earlier session is accepted again. An accepted
+//! or restart) is acknowledged with a fresh session id that every setpoint
+//! must carry, so nothing recorded from an earlier session is accepted
+//! again; the new session begins only with its first fresh setpoint (the ack
+//! is the challenge, the setpoint the answer), so a replayed start, however
+//! many starts came since, begins nothing and ends nothing. An accepted
 //! datagram's command is a transition of the phase machine
 //! (`docs/host-protocol.md` has the table); an engage is refused unless the
 //! owner has armed the session locally ([`Session::set_armed`], each period:
@@ -53,9 +57,9 @@ pub struct LinkSettings {
     /// Parked: every shaped axis within this of the park pose (m or rad)
     /// and slower than this per second.
     pub park_tolerance: f64,
-    /// The replay window: a setpoint whose transit delay (controller clock
-    /// minus host timestamp) exceeds the stream's reference delay by more
-    /// than this is dropped as stale, s.
+    /// The freshness window: a setpoint whose transit delay (controller
+    /// clock minus host timestamp) differs from the stream's reference delay
+    /// by more than this, either way, is dropped as stale, s.
     pub max_age_s: f64,
 }
 
@@ -136,6 +140,13 @@ pub enum Dropped {
         /// Delay beyond the reference, us.
         age_us: i64,
     },
+    /// Dated further ahead of the stream than the freshness window allows
+    /// (a host clock that jumped forward; counted as stale).
+    #[error("dated {lead_us} us ahead of the stream's delay (a host clock jump: start anew)")]
+    Ahead {
+        /// Delay below the reference, us.
+        lead_us: i64,
+    },
     /// Out of the workspace or its margin (or legs that fit no pose).
     #[error("setpoint out of the workspace: {0}")]
     Workspace(MotionError),
@@ -162,7 +173,9 @@ pub enum Dropped {
 /// What an authentic datagram did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Received {
-    /// A session start began a new session: send this ack to its sender.
+    /// A session start was accepted: send this ack to its sender. The
+    /// session it names begins with its first authentic, fresh setpoint
+    /// (until then the current session, if any, goes on).
     Started(Ack),
     /// A setpoint was accepted (values as a pose, legs solved; a cue's as
     /// they came).
@@ -191,6 +204,35 @@ impl Freshness {
         self.reference_us = self.allowed_us(now_s).min(delay_us);
         self.at_s = now_s;
     }
+
+    /// The freshness window: a transit delay more than `max_age_s` above
+    /// the allowed reference is stale (held back, or replayed late); more
+    /// than `max_age_s` below it, the datagram is dated ahead of the stream
+    /// (a host clock that jumped forward). Either is dropped and never
+    /// moves the reference.
+    fn check(&self, delay_us: i64, now_s: f64, max_age_s: f64) -> Result<(), Dropped> {
+        let window_us = max_age_s * 1e6;
+        let age_us = delay_us.saturating_sub(self.allowed_us(now_s));
+        if age_us as f64 > window_us {
+            return Err(Dropped::Stale { age_us });
+        }
+        if -(age_us as f64) > window_us {
+            return Err(Dropped::Ahead {
+                lead_us: age_us.saturating_neg(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A session start accepted and acknowledged, not yet confirmed: it becomes
+/// the session only when an authentic setpoint carrying its id arrives,
+/// fresh against the start's timestamp (a replayed start's ack goes to a
+/// host that ignores it, so nobody confirms it, and the live session stays).
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    session_id: u64,
+    fresh: Freshness,
 }
 
 /// The host's cueing mode: the washout (a fresh copy to restart from, and
@@ -220,6 +262,7 @@ pub struct Session {
     session_id: u64,
     starts: u64,
     nonces: [Option<u64>; NONCES],
+    pending: Option<Pending>,
     fresh: Freshness,
     last_sequence: Option<u32>,
     last_time_us: u64,
@@ -231,6 +274,9 @@ pub struct Session {
     hold: Vector6,
     idle: Vector6,
     engaged_once: bool,
+    /// A park accepted while idle (the host's end of a session that never
+    /// engaged, or ended idle).
+    parked_idle: bool,
     cueing: Option<Cued>,
 }
 
@@ -259,6 +305,7 @@ impl Session {
             session_id: 0,
             starts: 0,
             nonces: [None; NONCES],
+            pending: None,
             fresh: Freshness {
                 reference_us: 0,
                 at_s: 0.0,
@@ -272,6 +319,7 @@ impl Session {
             hold: start,
             idle: start,
             engaged_once: false,
+            parked_idle: false,
             cueing: None,
         }
     }
@@ -362,9 +410,23 @@ impl Session {
     }
 
     /// Whether the platform's motion under this session has ended (idle
-    /// after a park, or parked with a fault latched).
+    /// after a park, a park before any engage included, or parked with a
+    /// fault latched).
     pub fn stopped(&self) -> bool {
-        self.phase == Phase::Faulted || (self.phase == Phase::Idle && self.engaged_once)
+        self.phase == Phase::Faulted
+            || (self.phase == Phase::Idle && (self.engaged_once || self.parked_idle))
+    }
+
+    /// Datagrams the transport refused before they reached the session (its
+    /// receive thread's address filter and tag check): added to the
+    /// session's counters (`stranger`, `malformed`, `bad_mac`,
+    /// `wrong_version`; the others are the session's own and are ignored).
+    pub fn count_refused(&mut self, refused: &Counters) {
+        let c = &mut self.counters;
+        c.stranger = c.stranger.wrapping_add(refused.stranger);
+        c.malformed = c.malformed.wrapping_add(refused.malformed);
+        c.bad_mac = c.bad_mac.wrapping_add(refused.bad_mac);
+        c.wrong_version = c.wrong_version.wrapping_add(refused.wrong_version);
     }
 
     /// Authenticate and decode `bytes` received at `now_s` (the controller's
@@ -391,7 +453,7 @@ impl Session {
             Dropped::Duplicate(_) => &mut c.duplicate,
             Dropped::OutOfOrder { .. } => &mut c.out_of_order,
             Dropped::TimeNotIncreasing(_) => &mut c.malformed,
-            Dropped::Stale { .. } => &mut c.stale,
+            Dropped::Stale { .. } | Dropped::Ahead { .. } => &mut c.stale,
             Dropped::Workspace(_) => &mut c.out_of_workspace,
             Dropped::TooFast { .. } => &mut c.too_fast,
             Dropped::NotArmed => &mut c.not_armed,
@@ -409,29 +471,54 @@ impl Session {
         }
         self.nonces[(self.starts % NONCES as u64) as usize] = Some(st.host_nonce);
         self.starts = self.starts.wrapping_add(1);
-        self.session_id = self.auth.session_seed.wrapping_add(self.starts);
-        if self.session_id == 0 {
+        let mut id = self.auth.session_seed.wrapping_add(self.starts);
+        if id == 0 {
             self.starts = self.starts.wrapping_add(1);
-            self.session_id = self.auth.session_seed.wrapping_add(self.starts);
+            id = self.auth.session_seed.wrapping_add(self.starts);
         }
-        self.last_sequence = None;
-        self.last_time_us = 0;
-        self.last_pose = None;
-        if let Some(c) = &mut self.cueing {
-            c.cue = None;
-        }
-        self.fresh = Freshness {
-            reference_us: Freshness::delay_us(st.host_time_us, now_s),
-            at_s: now_s,
-        };
+        // Pending until its first setpoint: a replayed start, however old,
+        // names a session nobody sends to, and replaces nothing.
+        self.pending = Some(Pending {
+            session_id: id,
+            fresh: Freshness {
+                reference_us: Freshness::delay_us(st.host_time_us, now_s),
+                at_s: now_s,
+            },
+        });
         Ok(Ack {
             host_nonce: st.host_nonce,
-            session_id: self.session_id,
+            session_id: id,
             controller_time_us: (now_s.max(0.0) * 1e6) as u64,
         })
     }
 
+    /// A setpoint of the pending start's session: it begins that session if
+    /// it is fresh against the start's timestamp (the same window as every
+    /// setpoint's) and the platform is not engaged or holding.
+    fn confirm(&mut self, s: &Setpoint, now_s: f64) -> Result<(), Dropped> {
+        let Some(p) = self.pending.filter(|p| p.session_id == s.session_id) else {
+            return Ok(());
+        };
+        if matches!(self.phase, Phase::Engaged | Phase::Holding) {
+            return Err(Dropped::Start(StartRefusal::Active));
+        }
+        let delay_us = Freshness::delay_us(s.host_time_us, now_s);
+        p.fresh.check(delay_us, now_s, self.settings.max_age_s)?;
+        self.pending = None;
+        self.session_id = p.session_id;
+        self.fresh = p.fresh;
+        self.last_sequence = None;
+        self.last_time_us = 0;
+        self.last_pose = None;
+        self.parked_idle = false;
+        if let Some(c) = &mut self.cueing {
+            c.cue = None;
+        }
+        Ok(())
+    }
+
     fn setpoint(&mut self, s: Setpoint, now_s: f64) -> Result<Setpoint, Dropped> {
+        self.confirm(&s, now_s)?;
         let delay_us = self.in_order(&s, now_s)?;
         let s = self.feasible(s)?;
         // Authentic, of this session, in order, fresh: the replay checks
@@ -445,6 +532,9 @@ impl Session {
         self.counters.accepted = self.counters.accepted.wrapping_add(1);
         self.last_valid_s = now_s;
         let next = self.next(s.command);
+        if s.command == Command::Park && next == Phase::Idle {
+            self.parked_idle = true;
+        }
         if next != self.phase {
             self.enter(next, now_s);
         }
@@ -473,10 +563,7 @@ impl Session {
             }
         }
         let delay_us = Freshness::delay_us(s.host_time_us, now_s);
-        let age_us = delay_us.saturating_sub(self.fresh.allowed_us(now_s));
-        if age_us as f64 > self.settings.max_age_s * 1e6 {
-            return Err(Dropped::Stale { age_us });
-        }
+        self.fresh.check(delay_us, now_s, self.settings.max_age_s)?;
         Ok(delay_us)
     }
 

@@ -1,21 +1,53 @@
-//! The UDP transport (feature `std`): a non-blocking socket, bound to
-//! loopback unless the config allows an interface, that drains the datagrams
-//! waiting each period into a [`Session`], answers a session start with its
-//! ack, and sends status to the host of the last authentic, fresh datagram
-//! only. A datagram from an address that is not a configured host is
-//! dropped before anything in it is read, counted, and noted in
-//! [`Strangers`] for the owner to log off the control step. Fixed buffers:
-//! nothing is allocated per datagram.
+//! The UDP transport (feature `std`): a socket, bound to loopback unless the
+//! config allows an interface, drained by a receive thread of its own, and
+//! the control step's [`UdpLink::poll`] that hands the authentic datagrams
+//! to a [`Session`], answers a session start with its ack, and sends status
+//! to the host of the last authentic, fresh datagram only.
+//!
+//! Why a thread: a flood (from any source, or with bad tags from a host's
+//! own address) must never push the genuine setpoints out of the kernel's
+//! receive queue. The thread reads every datagram as it arrives (blocking
+//! reads, at normal priority, never the control loop's real-time one): a
+//! datagram from an address that is not a configured host is dropped
+//! unread, counted and noted in [`Strangers`]; one that fails the tag or
+//! the layout is counted; only an authentic one is put in a fixed mailbox
+//! ([`MAILBOX`] datagrams; when full, the oldest goes). So the queue's
+//! length is set by the thread's speed (about a microsecond per datagram),
+//! not by the control period, and a period's work is the mailbox: at most
+//! [`MAILBOX`] authentic datagrams, whatever the flood. A socket connected
+//! to one host would let the kernel drop strangers, but `udp.hosts` may name
+//! several hosts, or any port of one, and a forged source or a bad-tag flood
+//! from a host's own address passes any address filter. The receive buffer
+//! is asked for [`RECEIVE_BUFFER_BYTES`] (the kernel caps it at
+//! `net.core.rmem_max`): it covers the thread's scheduling gaps. Fixed
+//! buffers: nothing is allocated per datagram.
 
 use std::io::ErrorKind;
 use std::net::{IpAddr, SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::Duration;
 
-use crate::codec::{ACK_LEN, Key, MAX_LEN, STATUS_LEN, Status, encode_ack, encode_status};
+use crate::codec::{
+    ACK_LEN, Counters, Key, MAX_LEN, STATUS_LEN, Status, decode_from_host, encode_ack,
+    encode_status,
+};
 use crate::session::{Dropped, Received, Session};
+use crate::sys;
 
-/// At most this many datagrams are read per [`UdpLink::poll`] (a flood cannot
-/// hold the period); the rest wait for the next period.
-pub const MAX_PER_POLL: usize = 64;
+/// At most this many authentic datagrams wait between two
+/// [`UdpLink::poll`]s (when full, the oldest is overwritten and counted in
+/// [`Polled::overwritten`]): a host at 6.4 kHz on a 10 ms period fits.
+pub const MAILBOX: usize = 64;
+
+/// The socket's receive buffer asked of the kernel, bytes (`SO_RCVBUF`; the
+/// kernel caps it at `net.core.rmem_max`, [`UdpLink::receive_buffer_bytes`]
+/// says what it granted).
+pub const RECEIVE_BUFFER_BYTES: usize = 4 << 20;
+
+/// How often the receive thread looks whether its link was dropped.
+const STOP_CHECK: Duration = Duration::from_millis(20);
 
 /// Why the link failed.
 #[derive(Debug, thiserror::Error)]
@@ -49,7 +81,8 @@ pub enum LinkError {
     },
 }
 
-/// What one [`UdpLink::poll`] read.
+/// What one [`UdpLink::poll`] took: the datagrams the receive thread read
+/// since the last poll.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Polled {
     /// Datagrams read.
@@ -60,6 +93,10 @@ pub struct Polled {
     pub started: usize,
     /// Of those, from addresses that are not configured hosts (unread).
     pub strangers: usize,
+    /// Of those, authentic datagrams overwritten in the full mailbox before
+    /// the poll (never a stranger's or a bad tag's: only authentic
+    /// datagrams enter it).
+    pub overwritten: usize,
 }
 
 /// How many stranger sources are remembered for the log.
@@ -134,25 +171,86 @@ impl Strangers {
     }
 }
 
+/// One authentic datagram in the mailbox.
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    bytes: [u8; MAX_LEN],
+    len: usize,
+    from: SocketAddr,
+}
+
+const EMPTY: Slot = Slot {
+    bytes: [0; MAX_LEN],
+    len: 0,
+    from: SocketAddr::new(IpAddr::V4(std::net::Ipv4Addr::UNSPECIFIED), 0),
+};
+
+/// What the receive thread hands over (under the mutex): the mailbox ring,
+/// the counts since the last poll, the stranger table, a socket failure.
+#[derive(Debug)]
+struct Inbox {
+    ring: [Slot; MAILBOX],
+    head: usize,
+    len: usize,
+    received: usize,
+    strangers_read: usize,
+    overwritten: usize,
+    refused: Counters,
+    strangers: Strangers,
+    failed: Option<std::io::Error>,
+}
+
+impl Inbox {
+    fn push(&mut self, bytes: &[u8], from: SocketAddr) {
+        if self.len == MAILBOX {
+            self.head = (self.head + 1) % MAILBOX;
+            self.len -= 1;
+            self.overwritten += 1;
+        }
+        let slot = &mut self.ring[(self.head + self.len) % MAILBOX];
+        slot.bytes[..bytes.len()].copy_from_slice(bytes);
+        slot.len = bytes.len();
+        slot.from = from;
+        self.len += 1;
+    }
+}
+
+#[derive(Debug)]
+struct Shared {
+    inbox: Mutex<Inbox>,
+    stop: AtomicBool,
+}
+
+impl Shared {
+    /// The inbox (a panic elsewhere never poisons the link: its data stays
+    /// consistent, every update is a few assignments).
+    fn inbox(&self) -> MutexGuard<'_, Inbox> {
+        self.inbox.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
 /// The controller's UDP endpoint.
 #[derive(Debug)]
 pub struct UdpLink {
     socket: UdpSocket,
     addr: SocketAddr,
-    hosts: Vec<SocketAddr>,
+    receive_buffer_bytes: usize,
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<()>>,
     peer: Option<SocketAddr>,
-    strangers: Strangers,
-    rx: [u8; MAX_LEN + 1],
+    overwritten: u64,
+    batch: Box<[Slot; MAILBOX]>,
     tx: [u8; STATUS_LEN],
     ack: [u8; ACK_LEN],
 }
 
 impl UdpLink {
-    /// Bind `addr` (non-blocking), reading datagrams from `hosts` only
-    /// (port 0: any port of that IP). A non-loopback address is refused
-    /// unless its IP is in `allowed` (the config's
+    /// Bind `addr`, reading datagrams from `hosts` only (port 0: any port of
+    /// that IP), and start the receive thread. A non-loopback address is
+    /// refused unless its IP is in `allowed` (the config's
     /// `udp.allowed_interfaces`); with [`Key::unauthenticated`], the address
-    /// and every host must be loopback.
+    /// and every host must be loopback. `key` is the session's: the thread
+    /// passes on only datagrams that carry its tag.
     pub fn bind(
         addr: SocketAddr,
         allowed: &[IpAddr],
@@ -173,29 +271,53 @@ impl UdpLink {
         }
         let io = |source| LinkError::Io { addr, source };
         let socket = UdpSocket::bind(addr).map_err(io)?;
-        socket.set_nonblocking(true).map_err(io)?;
+        let receive_buffer_bytes =
+            sys::set_receive_buffer(&socket, RECEIVE_BUFFER_BYTES).map_err(io)?;
+        socket.set_read_timeout(Some(STOP_CHECK)).map_err(io)?;
         let addr = socket.local_addr().map_err(io)?;
+        let shared = Arc::new(Shared {
+            inbox: Mutex::new(Inbox {
+                ring: [EMPTY; MAILBOX],
+                head: 0,
+                len: 0,
+                received: 0,
+                strangers_read: 0,
+                overwritten: 0,
+                refused: Counters::default(),
+                strangers: Strangers::default(),
+                failed: None,
+            }),
+            stop: AtomicBool::new(false),
+        });
+        let reader = Reader {
+            socket: socket.try_clone().map_err(io)?,
+            key: key.clone(),
+            hosts: hosts.to_vec(),
+            shared: shared.clone(),
+        };
+        let thread = std::thread::Builder::new()
+            .name("host-link-rx".into())
+            .spawn(move || reader.run())
+            .map_err(io)?;
         Ok(Self {
             socket,
             addr,
-            hosts: hosts.to_vec(),
+            receive_buffer_bytes,
+            shared,
+            thread: Some(thread),
             peer: None,
-            strangers: Strangers::default(),
-            rx: [0; MAX_LEN + 1],
+            overwritten: 0,
+            batch: Box::new([EMPTY; MAILBOX]),
             tx: [0; STATUS_LEN],
             ack: [0; ACK_LEN],
         })
     }
 
-    /// The sources of refused datagrams, for the owner's log.
-    pub fn strangers_mut(&mut self) -> &mut Strangers {
-        &mut self.strangers
-    }
-
-    fn is_host(&self, from: SocketAddr) -> bool {
-        self.hosts
-            .iter()
-            .any(|h| h.ip() == from.ip() && (h.port() == 0 || h.port() == from.port()))
+    /// The next stranger source not yet reported, at most one report per
+    /// [`STRANGER_REPORT_INTERVAL_S`] of `now_s` (see
+    /// [`Strangers::take_report`]): for the owner to log off the control step.
+    pub fn take_stranger_report(&mut self, now_s: f64) -> Option<StrangerReport> {
+        self.shared.inbox().strangers.take_report(now_s)
     }
 
     /// The bound address (the port the OS chose for port 0).
@@ -203,54 +325,73 @@ impl UdpLink {
         self.addr
     }
 
+    /// The socket's receive buffer the kernel granted, bytes (what
+    /// `getsockopt(SO_RCVBUF)` reports: twice the usable size on Linux).
+    pub fn receive_buffer_bytes(&self) -> usize {
+        self.receive_buffer_bytes
+    }
+
+    /// Authentic datagrams overwritten in the full mailbox since the bind.
+    pub fn overwritten(&self) -> u64 {
+        self.overwritten
+    }
+
     /// The sender of the last authentic, fresh datagram (where status goes).
     pub fn peer(&self) -> Option<SocketAddr> {
         self.peer
     }
 
-    /// Read the datagrams waiting (at most [`MAX_PER_POLL`]) into `session`
-    /// at `now_s`. A datagram longer than any of the protocol's is read
-    /// truncated and refused as malformed by its length; one from an address
-    /// that is not a host is not read at all.
+    /// Hand the authentic datagrams the receive thread collected since the
+    /// last poll (at most [`MAILBOX`]) to `session` at `now_s`, with the
+    /// counts of what the thread refused (strangers, malformed, bad tag,
+    /// wrong version). Never waits for a datagram; the mutex is held for a
+    /// copy of the mailbox only.
     pub fn poll(&mut self, session: &mut Session, now_s: f64) -> Result<Polled, LinkError> {
-        let mut p = Polled::default();
-        while p.received < MAX_PER_POLL {
-            match self.socket.recv_from(&mut self.rx) {
-                Ok((n, from)) => {
-                    p.received += 1;
-                    if !self.is_host(from) {
-                        p.strangers += 1;
-                        self.strangers.note(from);
-                        session.count_stranger();
-                        continue;
-                    }
-                    let len = n.min(self.rx.len());
-                    match session.receive(&self.rx[..len], now_s) {
-                        Ok(Received::Setpoint(_)) => {
-                            p.accepted += 1;
-                            self.peer = Some(from);
-                        }
-                        // Authentic and fresh: the host hears why.
-                        Err(Dropped::NotArmed) => self.peer = Some(from),
-                        Ok(Received::Started(ack)) => {
-                            p.started += 1;
-                            self.peer = Some(from);
-                            encode_ack(&ack, session.key(), &mut self.ack);
-                            self.send(from, true)?;
-                        }
-                        Err(_) => {}
-                    }
+        let (n, mut p) = {
+            let mut inbox = self.shared.inbox();
+            if let Some(source) = inbox.failed.take() {
+                return Err(LinkError::Io {
+                    addr: self.addr,
+                    source,
+                });
+            }
+            let n = inbox.len;
+            for k in 0..n {
+                self.batch[k] = inbox.ring[(inbox.head + k) % MAILBOX];
+            }
+            let p = Polled {
+                received: inbox.received,
+                strangers: inbox.strangers_read,
+                overwritten: inbox.overwritten,
+                ..Polled::default()
+            };
+            session.count_refused(&inbox.refused);
+            inbox.refused = Counters::default();
+            inbox.head = 0;
+            inbox.len = 0;
+            inbox.received = 0;
+            inbox.strangers_read = 0;
+            inbox.overwritten = 0;
+            (n, p)
+        };
+        self.overwritten += p.overwritten as u64;
+        for k in 0..n {
+            let Slot { bytes, len, from } = self.batch[k];
+            match session.receive(&bytes[..len], now_s) {
+                Ok(Received::Setpoint(_)) => {
+                    p.accepted += 1;
+                    self.peer = Some(from);
                 }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                // A previous status to a closed port (ICMP) surfaces here on
-                // some systems: not this datagram's fault, keep reading.
-                Err(e) if e.kind() == ErrorKind::ConnectionReset => continue,
-                Err(source) => {
-                    return Err(LinkError::Io {
-                        addr: self.addr,
-                        source,
-                    });
+                // Authentic and fresh: the host hears why.
+                Err(Dropped::NotArmed) => self.peer = Some(from),
+                // The ack goes to the start's sender; the status follows
+                // once the new session's first setpoint came.
+                Ok(Received::Started(ack)) => {
+                    p.started += 1;
+                    encode_ack(&ack, session.key(), &mut self.ack);
+                    self.send(from, true)?;
                 }
+                Err(_) => {}
             }
         }
         Ok(p)
@@ -286,5 +427,75 @@ impl UdpLink {
         };
         encode_status(status, key, &mut self.tx);
         self.send(peer, false)
+    }
+}
+
+impl Drop for UdpLink {
+    /// Stop the receive thread (it sees the flag within [`STOP_CHECK`]).
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// The receive thread's part: its handle on the socket, the key and hosts
+/// it filters by, the inbox it fills.
+struct Reader {
+    socket: UdpSocket,
+    key: Key,
+    hosts: Vec<SocketAddr>,
+    shared: Arc<Shared>,
+}
+
+impl Reader {
+    fn is_host(&self, from: SocketAddr) -> bool {
+        self.hosts
+            .iter()
+            .any(|h| h.ip() == from.ip() && (h.port() == 0 || h.port() == from.port()))
+    }
+
+    /// Read until the link is dropped or the socket fails: each datagram
+    /// filtered (address, then layout and tag), the authentic ones to the
+    /// mailbox. A datagram longer than any of the protocol's is read
+    /// truncated and refused as malformed by its length.
+    fn run(self) {
+        // Never the control loop's real-time priority (a thread inherits
+        // its creator's): a flood must not take the loop's CPU.
+        let _ = sys::normal_priority();
+        let mut rx = [0u8; MAX_LEN + 1];
+        while !self.shared.stop.load(Ordering::Relaxed) {
+            let (n, from) = match self.socket.recv_from(&mut rx) {
+                Ok(got) => got,
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                    continue;
+                }
+                // A previous status to a closed port (ICMP) surfaces here on
+                // some systems: not this datagram's fault, keep reading.
+                Err(e) if e.kind() == ErrorKind::ConnectionReset => continue,
+                Err(e) => {
+                    self.shared.inbox().failed = Some(e);
+                    return;
+                }
+            };
+            let bytes = &rx[..n.min(rx.len())];
+            let verdict = if !self.is_host(from) {
+                None
+            } else {
+                Some(decode_from_host(bytes, &self.key).map(|_| ()))
+            };
+            let mut inbox = self.shared.inbox();
+            inbox.received += 1;
+            match verdict {
+                None => {
+                    inbox.strangers_read += 1;
+                    inbox.refused.stranger = inbox.refused.stranger.wrapping_add(1);
+                    inbox.strangers.note(from);
+                }
+                Some(Ok(())) => inbox.push(bytes, from),
+                Some(Err(e)) => e.count(&mut inbox.refused),
+            }
+        }
     }
 }

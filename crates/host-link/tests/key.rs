@@ -60,3 +60,26 @@ fn a_key_file_others_can_read_or_of_the_wrong_length_is_refused() {
         assert_eq!(codec::decode_from_host(&b, &key), Ok(FromHost::Start(st)));
     }
 }
+
+#[test]
+fn a_symlink_to_a_good_key_file_and_a_file_another_user_owns_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let secret = [0x5a; codec::KEY_LEN];
+    let good = write(dir.path(), "good.key", &secret, 0o600);
+    assert!(load_key(&good).is_ok());
+    let link = dir.path().join("link.key");
+    std::os::unix::fs::symlink(&good, &link).unwrap();
+    let e = load_key(&link).unwrap_err();
+    assert!(matches!(e, KeyError::Symlink { .. }), "{e}");
+    assert!(e.to_string().contains("link.key"), "{e}");
+    // Another owner: only a privileged test can make that file.
+    let theirs = write(dir.path(), "theirs.key", &secret, 0o600);
+    match std::os::unix::fs::chown(&theirs, Some(65534), None) {
+        Ok(()) => {
+            let e = load_key(&theirs).unwrap_err();
+            assert!(matches!(e, KeyError::Owner { owner: 65534, .. }), "{e}");
+            assert!(e.to_string().contains("chown"), "{e}");
+        }
+        Err(e) => eprintln!("not privileged ({e}): the owner check is not exercised here"),
+    }
+}

@@ -121,10 +121,14 @@ fn a_host_restart_is_a_new_session_and_nothing_of_the_old_one_comes_back() {
         panic!("start refused")
     };
     assert_eq!((ack.host_nonce, ack.session_id), (3, SESSION_ID + 1));
-    assert_eq!(s.last_accepted(), None);
+    // The new session begins with its first setpoint.
+    assert_eq!((s.session_id(), s.last_accepted()), (SESSION_ID, Some(103)));
     let new = |k: u32, t: f64| datagram_with(ack.session_id, &key(), k, t, Command::Park, &up(0.0));
     s.receive(&new(0, 0.001), 0.071).unwrap();
-    assert_eq!(s.last_accepted(), Some(0));
+    assert_eq!(
+        (s.session_id(), s.last_accepted()),
+        (SESSION_ID + 1, Some(0))
+    );
     // The old session's datagrams, replayed, and a replayed start.
     for d in &old {
         assert!(matches!(s.receive(d, 0.08), Err(Dropped::Session { .. })));
@@ -212,4 +216,136 @@ fn forged_and_damaged_datagrams_never_reach_the_controller() {
     assert_eq!(s.target(), up(0.002));
     let c = s.counters();
     assert_eq!((c.bad_mac, c.malformed, c.accepted), (3, 1, 2));
+}
+
+/// The host's datagrams of a session `id` at host time = controller time `t`.
+fn of(id: u64, k: u32, t: f64, c: Command, p: &Vector6) -> [u8; codec::SETPOINT_LEN] {
+    datagram_with(id, &key(), k, t, c, p)
+}
+
+#[test]
+fn a_start_replayed_after_twenty_newer_starts_replaces_nothing() {
+    let mut s = new_session();
+    s.set_armed(true, 0.0);
+    // The host starts 21 sessions (each begun by its first setpoint, a park
+    // in idle); the recording of the first start is kept.
+    let first = start_datagram(1, 0.0, &key());
+    let mut id = 0;
+    for n in 1..=21u64 {
+        let t = n as f64 * 0.1;
+        let start = if n == 1 {
+            first
+        } else {
+            start_datagram(n, t, &key())
+        };
+        let Ok(Received::Started(ack)) = s.receive(&start, t) else {
+            panic!("start {n} refused")
+        };
+        id = ack.session_id;
+        s.receive(&of(id, 0, t + 0.001, Command::Park, &home()), t + 0.001)
+            .unwrap();
+        assert_eq!(s.session_id(), id);
+    }
+    // The first start replayed (its nonce long forgotten): acknowledged to
+    // its sender under a new id nobody sends to; the session goes on.
+    let Ok(Received::Started(replayed)) = s.receive(&first, 2.2) else {
+        panic!("the replay is acknowledged")
+    };
+    assert_ne!(replayed.session_id, id);
+    assert_eq!(s.session_id(), id);
+    s.receive(&of(id, 1, 2.21, Command::Engage, &up(0.01)), 2.21)
+        .unwrap();
+    assert_eq!((s.phase(), s.target()), (Phase::Engaged, up(0.01)));
+    // Replayed again mid-motion: refused, the motion goes on.
+    assert_eq!(
+        s.receive(&first, 2.22),
+        Err(Dropped::Start(StartRefusal::Active))
+    );
+    for k in 2..30u32 {
+        let t = 2.21 + f64::from(k - 1) * 0.01;
+        s.receive(&of(id, k, t, Command::Engage, &up(0.01)), t)
+            .unwrap();
+        s.tick(t, &at_rest(&up(0.01)));
+    }
+    assert_eq!(
+        (s.phase(), s.fault(), s.session_id()),
+        (Phase::Engaged, None, id)
+    );
+    // Even the replayed start's own id cannot be used by a recording: the
+    // first session's setpoints are of another session.
+    assert!(matches!(
+        s.receive(&of(SESSION_ID, 5, 2.6, Command::Engage, &up(0.0)), 2.6),
+        Err(Dropped::Session { .. })
+    ));
+}
+
+#[test]
+fn a_start_dated_ten_seconds_back_begins_no_session_and_stops_nothing() {
+    let mut s = session();
+    let mut t = 20.0;
+    s.receive(&datagram(0, t, Command::Engage, &up(0.01)), t)
+        .unwrap();
+    // Engaged: refused outright.
+    assert_eq!(
+        s.receive(&start_datagram(50, t - 10.0, &key()), t + 0.005),
+        Err(Dropped::Start(StartRefusal::Active))
+    );
+    // Parked and idle: acknowledged, but a setpoint of its session on the
+    // host's true clock is 10 s ahead of the start's: dropped (counted
+    // stale), the session is not replaced.
+    s.receive(&datagram(1, t + 0.01, Command::Park, &up(0.0)), t + 0.01)
+        .unwrap();
+    s.tick(t + 0.02, &at_rest(&park()));
+    assert_eq!(s.phase(), Phase::Idle);
+    t += 0.03;
+    let Ok(Received::Started(ack)) = s.receive(&start_datagram(51, t - 10.0, &key()), t) else {
+        panic!("acknowledged")
+    };
+    assert!(matches!(
+        s.receive(&of(ack.session_id, 0, t + 0.01, Command::Engage, &up(0.02)), t + 0.01),
+        Err(Dropped::Ahead { lead_us }) if (9_990_000..=10_000_100).contains(&lead_us)
+    ));
+    assert_eq!(s.counters().stale, 1);
+    assert_eq!((s.session_id(), s.phase()), (SESSION_ID, Phase::Idle));
+    // The current session's host engages again as before.
+    s.receive(&datagram(2, t + 0.02, Command::Engage, &up(0.02)), t + 0.02)
+        .unwrap();
+    assert_eq!((s.phase(), s.target()), (Phase::Engaged, up(0.02)));
+}
+
+#[test]
+fn a_setpoint_dated_five_seconds_ahead_mid_motion_is_dropped_and_poisons_nothing() {
+    let mut s = session();
+    let mut last = 0.0;
+    for k in 0..300u32 {
+        let t = 1.0 + f64::from(k) * 0.01;
+        let z = 0.02 * (f64::from(k) * 0.05).sin();
+        s.receive(&datagram(2 * k, t, Command::Engage, &up(z)), t)
+            .unwrap();
+        if k == 100 {
+            // One authentic setpoint from a host clock 5 s ahead, newer in
+            // sequence: dropped, counted stale, nothing else moves.
+            assert!(matches!(
+                s.receive(&datagram(2 * k + 1, t + 5.0, Command::Engage, &up(0.0)), t + 0.001),
+                Err(Dropped::Ahead { lead_us }) if (4_990_000..=5_000_100).contains(&lead_us)
+            ));
+            assert_eq!(s.target(), up(z));
+        }
+        s.tick(t + 0.005, &at_rest(&up(z)));
+        last = t;
+    }
+    let c = s.counters();
+    assert_eq!((c.accepted, c.stale, c.malformed), (300, 1, 0));
+    assert_eq!((s.phase(), s.fault()), (Phase::Engaged, None));
+    assert_eq!(s.last_host_time_us(), (last * 1e6).round() as u64);
+}
+
+#[test]
+fn a_park_before_any_engage_ends_the_session() {
+    let mut s = session();
+    assert!(!s.stopped());
+    s.receive(&datagram(0, 0.01, Command::Park, &home()), 0.01)
+        .unwrap();
+    assert_eq!(s.phase(), Phase::Idle);
+    assert!(s.stopped());
 }

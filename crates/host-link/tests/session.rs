@@ -23,25 +23,25 @@ fn duplicates_reordering_and_sequence_wrap_are_told_apart() {
     let t0 = 1.0;
     let seq0 = u32::MAX - 1; // wraps after the next one
     assert!(
-        s.receive(&datagram(seq0, t0, Command::Engage, &up(0.0)), 0.0)
+        s.receive(&datagram(seq0, t0, Command::Engage, &up(0.0)), 1.0)
             .is_ok()
     );
     assert!(
         s.receive(
             &datagram(seq0.wrapping_add(2), t0 + 0.02, Command::Engage, &up(0.002)),
-            0.02
+            1.02
         )
         .is_ok()
     );
     assert_eq!(s.last_accepted(), Some(0));
     assert_eq!(
-        s.receive(&datagram(0, t0 + 0.02, Command::Engage, &up(0.002)), 0.021),
+        s.receive(&datagram(0, t0 + 0.02, Command::Engage, &up(0.002)), 1.021),
         Err(Dropped::Duplicate(0))
     );
     assert!(matches!(
         s.receive(
             &datagram(seq0.wrapping_add(1), t0 + 0.01, Command::Engage, &up(0.001)),
-            0.022
+            1.022
         ),
         Err(Dropped::OutOfOrder {
             sequence: u32::MAX,
@@ -50,7 +50,7 @@ fn duplicates_reordering_and_sequence_wrap_are_told_apart() {
     ));
     // A newer sequence with an older host time is malformed.
     assert!(matches!(
-        s.receive(&datagram(1, t0 + 0.015, Command::Engage, &up(0.001)), 0.023),
+        s.receive(&datagram(1, t0 + 0.015, Command::Engage, &up(0.001)), 1.023),
         Err(Dropped::TimeNotIncreasing(_))
     ));
     let c = s.counters();
@@ -70,26 +70,26 @@ fn out_of_workspace_and_too_fast_setpoints_never_become_the_target() {
     );
     // 0.4 m up: beyond the stroke.
     assert!(matches!(
-        s.receive(&datagram(2, 1.0, Command::Engage, &up(0.4)), 0.01),
+        s.receive(&datagram(2, 1.0, Command::Engage, &up(0.4)), 1.0),
         Err(Dropped::Workspace(_))
     ));
     assert!(
-        s.receive(&datagram(3, 1.0, Command::Engage, &up(0.0)), 0.011)
+        s.receive(&datagram(3, 1.0, Command::Engage, &up(0.0)), 1.001)
             .is_ok()
     );
     // 20 mm in 10 ms = 2 m/s: above 0.75 m/s x 1.5.
     assert!(matches!(
-        s.receive(&datagram(4, 1.01, Command::Engage, &up(0.02)), 0.02),
+        s.receive(&datagram(4, 1.01, Command::Engage, &up(0.02)), 1.01),
         Err(Dropped::TooFast { axis: 2, .. })
     ));
     // 9.9 mm over the 20 ms since the last accepted one: 0.5 m/s.
     assert!(
-        s.receive(&datagram(5, 1.02, Command::Engage, &up(0.0099)), 0.03)
+        s.receive(&datagram(5, 1.02, Command::Engage, &up(0.0099)), 1.02)
             .is_ok()
     );
     // 10 mm in 10 ms = 1.0 m/s: within the 50 % tolerance.
     assert!(
-        s.receive(&datagram(6, 1.03, Command::Engage, &up(0.0199)), 0.04)
+        s.receive(&datagram(6, 1.03, Command::Engage, &up(0.0199)), 1.03)
             .is_ok()
     );
     let c = s.counters();
@@ -136,7 +136,7 @@ fn leg_mode_setpoints_become_poses_by_forward_kinematics() {
         &key(),
         &mut b,
     );
-    assert!(matches!(s.receive(&b, 0.1), Err(Dropped::Workspace(_))));
+    assert!(matches!(s.receive(&b, 1.0), Err(Dropped::Workspace(_))));
 }
 
 #[test]

@@ -127,6 +127,13 @@ fn a_session_start_is_acknowledged_to_its_host_with_the_tag() {
     // Sealed with the key: another key refuses it.
     let other = Key::new(&[1; codec::KEY_LEN]);
     assert!(codec::decode_from_controller(&rx[..n], &other).is_err());
+    // The status goes to the host once its session began: at its first setpoint.
+    assert_eq!(link.peer(), None);
+    s.set_armed(true, 0.0);
+    let d = datagram(0, 0.001, Command::Park, &home());
+    host.send_to(&d, link.local_addr()).unwrap();
+    assert_eq!(drain(&mut link, &mut s, 1, 0.001), 1);
+    assert_eq!(s.session_id(), SESSION_ID);
     assert_eq!(link.peer(), Some(host.local_addr().unwrap()));
 }
 
@@ -215,12 +222,12 @@ fn strangers_forgeries_and_replays_are_dropped_while_the_host_keeps_tracking() {
         "status reached the stranger"
     );
     // The stranger is reported once for the log, then not again.
-    let r = link.strangers_mut().take_report(100.0).unwrap();
+    let r = link.take_stranger_report(100.0).unwrap();
     assert_eq!(
         (r.source, r.count),
         (Some(stranger.local_addr().unwrap()), 20)
     );
-    assert_eq!(link.strangers_mut().take_report(200.0), None);
+    assert_eq!(link.take_stranger_report(200.0), None);
 }
 
 #[test]
