@@ -14,9 +14,10 @@
 //! phases, watchdog), arms it with `--arm` (the rig's arm input's stand-in),
 //! answers with sealed status at `udp.status_rate_hz`, logs each stranger
 //! source once (between periods), and ends when the host has parked (exit
-//! 0), when a fault is latched and the controlled stop has parked the
-//! platform (exit 2, the rig binary's fault code), or at `--duration` (an
-//! error, exit 1).
+//! 0, a park before any engage included), when a fault is latched and the
+//! controlled stop has parked the platform (exit 2, the rig binary's fault
+//! code), or at `--duration` (an error, exit 1); at the end it reports the
+//! link's counters and the periods it missed in real time.
 
 use std::net::SocketAddr;
 use std::path::Path;
@@ -329,6 +330,9 @@ fn run_host(args: &SimArgs, setup: &Setup) -> Result<HostRun> {
         watchdog: Duration::from_secs_f64(cfg.session.watchdog_s),
         as_fast: args.as_fast,
         duration_s: duration,
+        period_s: period,
+        missed: 0,
+        max_late_s: 0.0,
     };
     let mut controller = setup.controller(kind, period, &error)?;
     let mut estimator = setup.estimator(period)?;
@@ -356,7 +360,11 @@ fn run_host(args: &SimArgs, setup: &Setup) -> Result<HostRun> {
         shaped.source(),
         &ending,
         rows.last().map_or(0.0, |r| r.t_s),
+        (drive.missed, drive.max_late_s),
     );
+    // The end of the session on standard error too, where the start-up
+    // lines went (a host's operator reads one stream).
+    eprintln!("host-link: {note}");
     let data = RunData {
         rows,
         flow_gain_truth: [1.0; 6],
@@ -388,11 +396,18 @@ fn open_link(args: &SimArgs, cfg: &HostConfig, addr: SocketAddr) -> Result<(UdpL
     Ok((link, key))
 }
 
-/// The run's note: how the session ended and what the receiver counted.
-fn session_note(link: &UdpLink, s: &Session, ending: &Ending, t_s: f64) -> String {
-    let c = s.counters();
+/// The run's note: how the session ended, what the receiver counted (each
+/// counter by its name), the link's receive buffer and mailbox, and the
+/// periods the simulation missed in real time.
+fn session_note(
+    link: &UdpLink,
+    s: &Session,
+    ending: &Ending,
+    t_s: f64,
+    (missed, late_s): (u64, f64),
+) -> String {
     format!(
-        "host session on {}{}: ended {:?} in phase {:?}, fault {:?}, {:.2} s simulated; datagrams accepted {}, dropped {} (strangers {}, malformed {}, bad tag {}, wrong version {}, bad session {}, duplicate {}, out of order {}, stale {}, out of workspace {}, too fast {}, engage not armed {})",
+        "host session on {}{}: ended {:?} in phase {:?}, fault {:?}, {:.2} s simulated, {missed} periods missed (worst {:.2} ms late); datagrams {}; link: receive buffer {} KiB, {} authentic datagrams overwritten in the mailbox",
         link.local_addr(),
         if s.key().authenticates() {
             ", authenticated"
@@ -403,19 +418,10 @@ fn session_note(link: &UdpLink, s: &Session, ending: &Ending, t_s: f64) -> Strin
         s.phase(),
         s.fault(),
         t_s,
-        c.accepted,
-        c.dropped(),
-        c.stranger,
-        c.malformed,
-        c.bad_mac,
-        c.wrong_version,
-        c.bad_session,
-        c.duplicate,
-        c.out_of_order,
-        c.stale,
-        c.out_of_workspace,
-        c.too_fast,
-        c.not_armed
+        late_s * 1e3,
+        s.counters(),
+        link.receive_buffer_bytes() / 1024,
+        link.overwritten(),
     )
 }
 
@@ -428,6 +434,11 @@ struct Drive {
     watchdog: Duration,
     as_fast: bool,
     duration_s: f64,
+    period_s: f64,
+    /// Real time: periods begun more than a period after their wall-clock
+    /// time (the simulation fell behind), and the worst lateness, s.
+    missed: u64,
+    max_late_s: f64,
 }
 
 impl Drive {
@@ -518,7 +529,7 @@ impl Drive {
                 next_status_s += self.status_period_s;
             }
             // Between periods, rate-limited: each stranger source once.
-            if let Some(r) = link.strangers_mut().take_report(now) {
+            if let Some(r) = link.take_stranger_report(now) {
                 match r.source {
                     Some(a) => eprintln!(
                         "host-link: dropped {} datagram(s) from {a}: not a configured host (configs/host.toml udp.hosts)",
@@ -553,7 +564,7 @@ impl Drive {
     /// host's clock runs with it even when the simulation lags and catches
     /// up), as fast the simulated time.
     fn pace(
-        &self,
+        &mut self,
         link: &mut UdpLink,
         session: &mut Session,
         t: f64,
@@ -575,8 +586,15 @@ impl Drive {
         };
         if !self.as_fast {
             let due = wall0 + Duration::from_secs_f64(t);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
+            match due.checked_duration_since(Instant::now()) {
+                Some(wait) => std::thread::sleep(wait),
+                None => {
+                    let late_s = due.elapsed().as_secs_f64();
+                    self.max_late_s = self.max_late_s.max(late_s);
+                    if late_s > self.period_s {
+                        self.missed += 1;
+                    }
+                }
             }
             return poll(session, link, origin);
         }

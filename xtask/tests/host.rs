@@ -19,6 +19,12 @@
 //!   becomes the washout's steady pitch tilt `-asin(scale f_x / g)` on the
 //!   simulated platform's truth.
 //!
+//! - a flood at line rate (30,000 datagrams/s from 127.0.0.2 and 30,000/s
+//!   with bad tags from the host's own address and port) during a 100 Hz
+//!   sine, at the 10 ms and the 1 ms period: no host lost, at least 95 % of
+//!   the genuine setpoints accepted, the simulation's periods kept;
+//! - a park before any engage ends the session: exit 0.
+//!
 //! Each session runs in real time (about 5 s of wall time, sleeping).
 
 use std::io::{BufRead, BufReader};
@@ -26,6 +32,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -64,6 +71,11 @@ struct Sim {
 /// The sim listening on an ephemeral loopback port with the tests' key,
 /// armed unless `arm` is false, writing to `out`.
 fn spawn_sim(out: &Path, arm: bool) -> Sim {
+    spawn_sim_with(out, arm, &[])
+}
+
+/// [`spawn_sim`] with more arguments (`--period`).
+fn spawn_sim_with(out: &Path, arm: bool, extra: &[&str]) -> Sim {
     std::fs::create_dir_all(out).unwrap();
     let mut cmd = Command::new(XTASK);
     cmd.args([
@@ -80,7 +92,8 @@ fn spawn_sim(out: &Path, arm: bool) -> Sim {
     .arg(key_file(out))
     .arg("--out")
     .arg(out)
-    .args(["--duration", "60"]);
+    .args(["--duration", "60"])
+    .args(extra);
     if arm {
         cmd.arg("--arm");
     }
@@ -529,4 +542,217 @@ fn without_the_local_arm_the_hosts_engage_is_refused_and_reported() {
     assert_eq!((last.counters.accepted, last.counters.stale), (0, 0));
     let log = sim.log.lock().unwrap();
     assert!(log.iter().any(|l| l.contains("NOT armed")), "{log:?}");
+}
+
+/// Send `datagram` from `sock` to `to` at `rate_hz` (in bursts each
+/// millisecond) until `stop`: the count sent and the seconds it took.
+fn flood(
+    sock: UdpSocket,
+    to: SocketAddr,
+    datagram: Vec<u8>,
+    rate_hz: f64,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<(u64, f64)> {
+    std::thread::spawn(move || {
+        let start = Instant::now();
+        let mut sent = 0u64;
+        while !stop.load(Ordering::Relaxed) {
+            let due = (start.elapsed().as_secs_f64() * rate_hz) as u64;
+            while sent < due {
+                // A full queue (ENOBUFS/EAGAIN) is a datagram not sent.
+                if sock.send_to(&datagram, to).is_ok() {
+                    sent += 1;
+                } else {
+                    break;
+                }
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        (sent, start.elapsed().as_secs_f64())
+    })
+}
+
+/// What the end-of-session line on the sim's standard error says: periods
+/// missed, and the worst lateness, ms.
+fn missed_periods(log: &[String]) -> (u64, f64) {
+    let line = log
+        .iter()
+        .find(|l| l.contains("periods missed"))
+        .unwrap_or_else(|| panic!("no end-of-session line: {log:?}"));
+    let before = line.split(" periods missed").next().unwrap();
+    let missed = before.rsplit(' ').next().unwrap().parse().unwrap();
+    let worst = line.split("(worst ").nth(1).unwrap();
+    (missed, worst.split(' ').next().unwrap().parse().unwrap())
+}
+
+/// A 100 Hz sine of `slots` setpoints with two floods running from slot 50
+/// for `flood_s`: strangers from 127.0.0.2 and setpoints of the session
+/// sealed with another key from the host's own socket, each at
+/// `rate_hz`. The last status, the floods' (sent, seconds), the parks sent.
+fn flooded_host(
+    to: SocketAddr,
+    slots: u32,
+    flood_s: f64,
+    rate_hz: f64,
+) -> (Status, [(u64, f64); 2], u32) {
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_nonblocking(true).unwrap();
+    let id = start_session(&sock, to);
+    let other = Key::new(&[0x3d; codec::KEY_LEN]);
+    let forged = encode_with(&other, id, 7, 0.07, HostCommand::Engage, PARK_Z + 0.1).to_vec();
+    let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut floods = Vec::new();
+    let start = Instant::now();
+    let dt = 1.0 / RATE_HZ;
+    let mut last: Option<Status> = None;
+    let mut rx = [0u8; 512];
+    for k in 0.. {
+        let t = f64::from(k) * dt;
+        if k == 50 {
+            floods.push(flood(
+                stranger.try_clone().unwrap(),
+                to,
+                forged.clone(),
+                rate_hz,
+                stop.clone(),
+            ));
+            floods.push(flood(
+                sock.try_clone().unwrap(),
+                to,
+                forged.clone(),
+                rate_hz,
+                stop.clone(),
+            ));
+        }
+        if k == 50 + (flood_s * RATE_HZ) as u32 {
+            stop.store(true, Ordering::Relaxed);
+        }
+        let d = if k < slots {
+            sine(id, k)
+        } else {
+            encode(id, k, t, HostCommand::Park, PARK_Z)
+        };
+        // After the park the sim may be gone (a refused port): not an error.
+        let _ = sock.send_to(&d, to);
+        while let Ok(n) = sock.recv(&mut rx) {
+            if let Some(s) = status_of(&rx[..n]) {
+                last = Some(s);
+            }
+        }
+        if let Some(s) =
+            last.filter(|s| k > slots && matches!(s.phase, Phase::Idle | Phase::Faulted))
+        {
+            stop.store(true, Ordering::Relaxed);
+            let sent: Vec<(u64, f64)> = floods.into_iter().map(|h| h.join().unwrap()).collect();
+            return (s, [sent[0], sent[1]], k - slots);
+        }
+        assert!(
+            t < f64::from(slots) * dt + 20.0,
+            "no end of session: {last:?}"
+        );
+        let due = start + Duration::from_secs_f64(t + dt);
+        if let Some(w) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(w);
+        }
+    }
+    unreachable!()
+}
+
+#[test]
+fn a_flood_at_line_rate_from_anyone_stops_no_session_at_10_and_1_ms() {
+    // Each flood's rate: 60,000 datagrams/s together.
+    const RATE: f64 = 30_000.0;
+    const SLOTS: u32 = 300;
+    for period in ["0.01", "0.001"] {
+        let dir = tempfile::tempdir().unwrap();
+        let sim = spawn_sim_with(dir.path(), true, &["--period", period]);
+        let (last, sent, parks) = flooded_host(sim.addr, SLOTS, 2.0, RATE);
+        let code = finish(sim.child);
+        let log = sim.log.lock().unwrap().clone();
+        let c = last.counters;
+        let rates: Vec<f64> = sent.iter().map(|(n, s)| *n as f64 / s).collect();
+        let (missed, worst_ms) = missed_periods(&log);
+        eprintln!(
+            "period {period} s: floods {:.0} and {:.0} datagrams/s ({} and {} sent); genuine accepted {} of {SLOTS} (+ {parks} parks sent); counters {c:?}; {missed} periods missed",
+            rates[0], rates[1], sent[0].0, sent[1].0, c.accepted
+        );
+        eprintln!("period {period} s: worst lateness {worst_ms} ms");
+        assert_eq!(code, 0, "period {period}: {log:?}");
+        assert_eq!(
+            (last.phase, last.fault),
+            (Phase::Idle, None),
+            "period {period}"
+        );
+        // The floods ran at line rate (one core's worth, together), and
+        // reached the link (what the kernel dropped on a loaded machine
+        // never reached the counters).
+        let total: f64 = rates.iter().sum();
+        assert!(
+            total >= 50_000.0,
+            "period {period}: the floods reached only {rates:?} datagrams/s"
+        );
+        assert!(
+            u64::from(c.stranger) >= sent[0].0 / 2,
+            "period {period}: {c:?}"
+        );
+        assert!(
+            u64::from(c.bad_mac) >= sent[1].0 / 2,
+            "period {period}: {c:?}"
+        );
+        // The genuine stream through it: at least 95 % of the sine's setpoints.
+        let sine_accepted = c.accepted.saturating_sub(parks);
+        assert!(
+            f64::from(sine_accepted) >= 0.95 * f64::from(SLOTS),
+            "period {period}: {c:?}"
+        );
+        assert_eq!(
+            (c.stale, c.malformed, c.bad_session),
+            (0, 0, 0),
+            "period {period}: {c:?}"
+        );
+        // The period kept: never behind its wall clock by a quarter of the
+        // watchdog (200 ms); at 10 ms, behind by more than a period in at
+        // most 1 % of the periods. (At 1 ms the simulation itself, not the
+        // link, misses periods on a loaded two-core machine, flood or not:
+        // docs/performance.md, "Host link under flood".)
+        assert!(worst_ms < 50.0, "period {period}: {worst_ms} ms late");
+        if period == "0.01" {
+            let periods = (f64::from(SLOTS) / RATE_HZ / 0.01) as u64;
+            assert!(
+                missed * 100 <= periods,
+                "period {period}: {missed} of {periods} missed"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_park_before_any_engage_ends_the_session_with_exit_0() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = spawn_sim(dir.path(), true);
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_nonblocking(true).unwrap();
+    let id = start_session(&sock, sim.addr);
+    let started = Instant::now();
+    for k in 0..20u32 {
+        let t = f64::from(k) / RATE_HZ;
+        // The sim ends at the first park: later sends may be refused.
+        let _ = sock.send_to(&encode(id, k, t, HostCommand::Park, PARK_Z), sim.addr);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(finish(sim.child), 0);
+    assert!(
+        started.elapsed() < Duration::from_secs(10),
+        "it ended at the park, not at --duration"
+    );
+    let log = sim.log.lock().unwrap();
+    let end = log
+        .iter()
+        .find(|l| l.contains("periods missed"))
+        .expect("the end-of-session line");
+    assert!(
+        end.contains("ended Parked") && end.contains("accepted "),
+        "{end}"
+    );
 }
