@@ -3,14 +3,15 @@
 //! shaping ([`afc::ShapedSource`], `configs/shaping.toml` pose limits) as
 //! `cargo xtask sim --host`.
 //!
-//! [`HostStream`] owns the non-blocking [`UdpLink`] and the shaped session.
+//! [`HostStream`] owns the [`UdpLink`] (its receive thread drains the
+//! socket) and the shaped session.
 //! The runner calls [`HostStream::poll`] once per period (drain the socket
 //! into the session's filters, tick its watchdog) and reads what the host
 //! asked for with [`HostStream::request`]; the runner's state machine makes
 //! that a transition (`runner`'s `Mode`): the session filters and decodes, the
 //! runner decides what the rig does. The status datagram carries the runner's
 //! phase, not the session's. Nothing here allocates or blocks per period: the
-//! socket is non-blocking, the buffers are the link's fixed arrays.
+//! link's receive thread reads the socket, the buffers are fixed arrays.
 //!
 //! The session's local arm ([`LocalArm`]) is given to it every period before
 //! its watchdog: the rig's arm input (`rig.toml` `gpio.arm`, read debounced
@@ -182,7 +183,7 @@ impl HostStream {
     /// The sources that are not hosts seen since the last report, at most
     /// one report a second: for the caller to log off the control step.
     pub fn strangers(&mut self, now_s: f64) -> Option<host_link::StrangerReport> {
-        self.link.strangers_mut().take_report(now_s)
+        self.link.take_stranger_report(now_s)
     }
 
     /// The bound address (the port the OS chose for port 0).
@@ -206,10 +207,17 @@ impl HostStream {
         self.shaped.source().counters()
     }
 
-    /// Once per period at `now_s`, before the reference: the datagrams
-    /// waiting (at most [`host_link::MAX_PER_POLL`]) into the session's
-    /// filters, then its watchdog and phase ends. Non-blocking. An error
-    /// is the socket's (this poll's, or the last status send's).
+    /// The link's receive buffer as granted, bytes, and the authentic
+    /// datagrams its full mailbox overwrote (for the end-of-run report).
+    pub fn link_figures(&self) -> (usize, u64) {
+        (self.link.receive_buffer_bytes(), self.link.overwritten())
+    }
+
+    /// Once per period at `now_s`, before the reference: the authentic
+    /// datagrams the link's receive thread collected (at most
+    /// [`host_link::MAILBOX`]) into the session's filters, then its watchdog
+    /// and phase ends. Never waits for a datagram. An error is the socket's
+    /// (the receive thread's, or the last status send's).
     pub fn poll(&mut self, now_s: f64) -> Result<(), ErrorKind> {
         if let Some(kind) = self.send_failed.take() {
             return Err(kind);

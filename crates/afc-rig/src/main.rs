@@ -231,6 +231,9 @@ fn report_run(out: &app::run::RunOutcome) -> ExitCode {
         out.log.0,
         out.log.1
     );
+    if let Some(link) = &out.host_link {
+        println!("afc-rig: host-link: {link}");
+    }
     match r.ending {
         Ending::Completed => ExitCode::SUCCESS,
         Ending::Faulted { .. } => ExitCode::from(2),

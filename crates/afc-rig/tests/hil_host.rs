@@ -166,7 +166,7 @@ fn host_with(
     sock.set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
     let mut side = HostSide::default();
-    let id = start_session(&sock, rig);
+    let (id, t0_us) = start_session(&sock, rig);
     let mut seq = 0u32;
     let mut last_host_us = 0u64;
     let mut send = |command: HostCommand, host_us: u64, side: &mut HostSide, t_s: f64| {
@@ -188,7 +188,7 @@ fn host_with(
         side.last_setpoint_at_s = t_s;
     };
     // The first setpoint (the controller answers only a host it accepted).
-    send(HostCommand::Engage, 1, &mut side, 0.0);
+    send(HostCommand::Engage, t0_us, &mut side, 0.0);
     let mut buf = [0u8; 512];
     let mut quiet = Instant::now();
     loop {
@@ -197,7 +197,7 @@ fn host_with(
             Err(_) if quiet.elapsed() > Duration::from_secs(20) => return side,
             Err(_) => {
                 if side.statuses.is_empty() {
-                    send(HostCommand::Engage, 1, &mut side, 0.0);
+                    send(HostCommand::Engage, t0_us, &mut side, 0.0);
                 }
                 continue;
             }
@@ -230,14 +230,19 @@ fn host_with(
 }
 
 /// The session start: a fresh nonce until the rig's ack (it listens only
-/// after settling); the session id to seal setpoints with.
-fn start_session(sock: &UdpSocket, rig: SocketAddr) -> u64 {
+/// after settling). The host's clock is the controller's (it paces itself
+/// on the status), which it learns from the first ack: a second start dated
+/// by it begins the session. The session id to seal setpoints with, and the
+/// controller's time of that ack, us (the host's clock for its first
+/// setpoint).
+fn start_session(sock: &UdpSocket, rig: SocketAddr) -> (u64, u64) {
     let mut rx = [0u8; 512];
+    let mut host_time_us = None;
     for nonce in 1..=600u64 {
         let mut b = [0u8; codec::START_LEN];
         let st = Start {
             host_nonce: nonce,
-            host_time_us: 0,
+            host_time_us: host_time_us.unwrap_or(0),
         };
         codec::encode_start(&st, &key(), &mut b);
         sock.send_to(&b, rig).unwrap();
@@ -245,7 +250,10 @@ fn start_session(sock: &UdpSocket, rig: SocketAddr) -> u64 {
             && let Ok(FromController::Ack(a)) = codec::decode_from_controller(&rx[..n], &key())
             && a.host_nonce == nonce
         {
-            return a.session_id;
+            match host_time_us {
+                None => host_time_us = Some(a.controller_time_us),
+                Some(_) => return (a.session_id, a.controller_time_us),
+            }
         }
     }
     panic!("no session ack from the rig");
@@ -565,7 +573,7 @@ fn refused_host(rig: SocketAddr, until_s: f64, pid: u32) -> HostSide {
     sock.set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
     let stranger = UdpSocket::bind("127.0.0.2:0").expect("a second loopback address");
-    let id = start_session(&sock, rig);
+    let (id, t0_us) = start_session(&sock, rig);
     let mut side = HostSide::default();
     let (mut seq, mut stopped) = (0u32, false);
     let mut send = |host_us: u64| {
@@ -585,7 +593,7 @@ fn refused_host(rig: SocketAddr, until_s: f64, pid: u32) -> HostSide {
             stranger.send_to(&bytes, rig).unwrap();
         }
     };
-    let mut retry_us = 1;
+    let mut retry_us = t0_us;
     send(retry_us);
     let mut buf = [0u8; 512];
     let quiet = Instant::now();
@@ -773,5 +781,78 @@ fn arm_on_the_command_line_is_refused_when_rig_toml_wires_an_arm_input() {
     assert!(
         stderr.contains("--arm") && stderr.contains("gpio.arm") && !stderr.contains("listening"),
         "{stderr}"
+    );
+}
+
+/// A host that starts a session and parks at once, never engaging: the
+/// statuses it saw until the controller's last (idle) or 20 s of quiet.
+fn parking_host(rig: SocketAddr) -> HostSide {
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let (id, t0_us) = start_session(&sock, rig);
+    let mut side = HostSide::default();
+    let mut buf = [0u8; 512];
+    let quiet = Instant::now();
+    for seq in 0u32.. {
+        let sp = Setpoint {
+            session_id: id,
+            sequence: seq,
+            host_time_us: t0_us + u64::from(seq),
+            mode: Mode::Pose,
+            command: HostCommand::Park,
+            values: host_pose(0.0),
+        };
+        let mut bytes = [0u8; codec::SETPOINT_LEN];
+        codec::encode_setpoint(&sp, &key(), &mut bytes);
+        // The rig ends at the park: a later send may be refused.
+        let _ = sock.send_to(&bytes, rig);
+        if let Ok(n) = sock.recv(&mut buf)
+            && let Ok(FromController::Status(st)) = codec::decode_from_controller(&buf[..n], &key())
+        {
+            side.statuses.push(st);
+            if st.phase == Phase::Idle || st.phase == Phase::Faulted {
+                break;
+            }
+        }
+        if quiet.elapsed() > Duration::from_secs(20) {
+            break;
+        }
+    }
+    side
+}
+
+#[test]
+fn a_park_before_any_engage_ends_the_run_with_exit_0_and_its_counters() {
+    let s = session(Arm::Flag, |a, _, _| parking_host(a));
+    let stdout = String::from_utf8_lossy(&s.out.stdout);
+    assert_eq!(s.out.status.code(), Some(0), "{stdout}\n{}", s.stderr);
+    assert!(
+        stdout.contains("completed") && stdout.contains("missed"),
+        "{stdout}"
+    );
+    let last = s.host.statuses.last().expect("a status");
+    assert_eq!((last.phase, last.fault), (Phase::Idle, None));
+    assert!(last.counters.accepted >= 1, "{:?}", last.counters);
+    // The link's counters, each by its name, at the end of the run.
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("host-link: datagrams accepted"))
+        .unwrap_or_else(|| panic!("no counters line: {stdout}"));
+    assert!(
+        line.contains("bad_mac 0") && line.contains("stranger 0"),
+        "{line}"
+    );
+    // Nothing moved: the valves never came on (settling rows only).
+    let phase = s.log.col("phase");
+    assert!(
+        s.log
+            .rows
+            .iter()
+            .all(|r| r[phase] == 0.0 || r[phase] == 5.0)
+    );
+    eprintln!(
+        "afc-rig run --host, a park before any engage: {line}; wall {:.1} s",
+        s.wall_s
     );
 }

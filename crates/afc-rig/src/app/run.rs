@@ -24,6 +24,9 @@ pub struct RunOutcome {
     pub rt: Option<RtReport>,
     /// Log records written and dropped.
     pub log: (u64, u64),
+    /// With `--host`: the link's counters (each by its name), its receive
+    /// buffer and the authentic datagrams its mailbox overwrote.
+    pub host_link: Option<String>,
 }
 
 /// The supervisor of a run with `force_source`: the supply-loss residual
@@ -84,16 +87,13 @@ pub fn run_on<R: hal_traits::Rig>(
     let mut estimator = p.setup.estimator(period)?;
     let mut scenario_reference;
     let mut file_reference;
-    let mut host_stream;
+    let mut host_stream = None;
     let source = match (&p.motion, &p.host) {
         (_, Some(plan)) => {
-            host_stream = plan.bind(period)?;
+            let stream = host_stream.insert(plan.bind(period)?);
             // Before anything else is touched: a host (or a test) waits for it.
-            eprintln!(
-                "afc-rig: host-link: listening on {}",
-                host_stream.local_addr()
-            );
-            Source::Host(&mut host_stream)
+            eprintln!("afc-rig: host-link: listening on {}", stream.local_addr());
+            Source::Host(stream)
         }
         (Some(plan), None) => {
             let (shaped, q0) = plan.reference(period)?;
@@ -158,10 +158,19 @@ pub fn run_on<R: hal_traits::Rig>(
     let (_after, report) =
         crate::runner::run(inactive, &mut parts, &plan, &mut |rec| log.push(rec));
     let counts = log.finish()?;
+    let host_link = host_stream.as_ref().map(|h| {
+        let (buffer, overwritten) = h.link_figures();
+        format!(
+            "datagrams {}; receive buffer {} KiB, {overwritten} authentic datagrams overwritten in the mailbox",
+            h.counters(),
+            buffer / 1024
+        )
+    });
     Ok(RunOutcome {
         report,
         rt,
         log: counts,
+        host_link,
     })
 }
 
