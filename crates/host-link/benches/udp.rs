@@ -174,8 +174,11 @@ fn bench_flood(c: &mut Criterion) {
                         let from = if k % 2 == 0 { &stranger } else { &host };
                         from.send_to(&bad, to).expect("send");
                     }
+                    // Polled every 100 us, as a 10 kHz loop would (a tight
+                    // loop of polls would contend for the mailbox's mutex).
                     let mut read = 0;
                     while read < BURST as usize {
+                        std::thread::sleep(Duration::from_micros(100));
                         read += link.poll(&mut s, 0.0).expect("poll").received;
                     }
                 }
