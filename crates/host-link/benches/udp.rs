@@ -171,7 +171,11 @@ fn bench_flood(c: &mut Criterion) {
                 let start = Instant::now();
                 for _ in 0..iters {
                     for k in 0..BURST {
-                        let from = if k % 2 == 0 { &stranger } else { &host };
+                        let from = if k.is_multiple_of(2) {
+                            &stranger
+                        } else {
+                            &host
+                        };
                         from.send_to(&bad, to).expect("send");
                     }
                     // Polled every 100 us, as a 10 kHz loop would (a tight
@@ -198,7 +202,11 @@ fn bench_flood(c: &mut Criterion) {
             while !stop.load(Ordering::Relaxed) {
                 let due = (start.elapsed().as_secs_f64() * 100_000.0) as u64;
                 while sent < due {
-                    let from = if sent % 2 == 0 { &stranger } else { &host };
+                    let from = if sent.is_multiple_of(2) {
+                        &stranger
+                    } else {
+                        &host
+                    };
                     let _ = from.send_to(&bad, to);
                     sent += 1;
                 }
