@@ -13,6 +13,11 @@ over all bytes before it. --unauthenticated uses the published all-zero key of
 a controller in the loopback development mode. Exits 0 when the controller
 reports idle after the park, 2 on a latched fault, 3 when the controller
 refuses to engage because it is not armed locally, 1 on an error.
+
+The host's clock is time.monotonic() (it never jumps), one clock for the start
+and every setpoint. A host on a clock that can jump must send a new start after
+a jump: the controller drops every datagram dated outside its freshness window
+(session.max_age_ms) as stale.
 """
 import argparse
 import hashlib

@@ -16,6 +16,11 @@
 //! into a tilt). Exits 0 when the controller reports idle after the
 //! park, 2 when it reports a latched fault, 3 when it refuses to engage
 //! because it is not armed locally, 1 on an error.
+//!
+//! The host's clock is `Instant` (monotonic: it never jumps), one clock for
+//! the start and every setpoint. A host on a clock that can jump must send
+//! a new start after a jump: the controller drops every datagram dated
+//! outside its freshness window (`session.max_age_ms`) as stale.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::process::ExitCode;

@@ -25,8 +25,9 @@
 //! - [`UdpLink`] (feature `std`): the socket, bound to loopback unless the
 //!   config allows an interface, drained by a receive thread that passes on
 //!   only the configured hosts' authentic datagrams (a flood from anyone
-//!   never crowds out the genuine stream); [`load_key`] reads the key file (refused when others can read
-//!   it); [`HostConfig`] loads `configs/host.toml`.
+//!   never crowds out the genuine stream); [`load_key`] reads the key file
+//!   (refused when it is a symbolic link, another user owns it, or others
+//!   can read it); [`HostConfig`] loads `configs/host.toml`.
 //!
 //! Why a crate of its own rather than a module of `motion`: it is a wire
 //! format and a transport with its own dependencies (HMAC, sockets, config),
