@@ -4,8 +4,9 @@
 //! dropped and counted while the genuine stream keeps tracking, status goes
 //! back to the authenticated host only and carries the tag, a non-loopback
 //! address is refused unless allowed (always in the unauthenticated mode),
-//! and nothing is allocated per datagram (counted by a global allocator
-//! wrapper).
+//! a burst of 4,000 strangers and bad tags ahead of a genuine setpoint does
+//! not crowd it out (the receive thread drains them), and nothing is
+//! allocated per datagram (counted by a global allocator wrapper).
 #![allow(unsafe_code)] // the counting allocator
 
 mod common;
@@ -64,18 +65,19 @@ fn status_of(bytes: &[u8], key: &Key) -> Option<Status> {
     }
 }
 
-/// Poll until `n` datagrams were read (loopback delivers within
-/// microseconds); the setpoints accepted.
+/// Poll until the receive thread has read `n` datagrams (at most 2 s); the
+/// setpoints accepted.
 fn drain(link: &mut UdpLink, s: &mut Session, n: usize, t: f64) -> usize {
     let (mut read, mut accepted) = (0, 0);
-    for _ in 0..200_000 {
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(2);
+    while std::time::Instant::now() < until {
         let p = link.poll(s, t).unwrap();
         read += p.received;
         accepted += p.accepted;
         if read >= n {
             break;
         }
-        std::hint::spin_loop();
+        std::thread::yield_now();
     }
     assert_eq!(read, n, "datagrams read");
     accepted
@@ -249,12 +251,13 @@ fn setpoints_in_status_out_and_no_allocation_per_datagram() {
         let mut got = 0;
         let mut sent = false;
         let a0 = ALLOCS.load(Ordering::Relaxed);
-        for _ in 0..100_000 {
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(2);
+        while std::time::Instant::now() < until {
             got += link.poll(s, t).unwrap().accepted;
             if got > 0 {
                 break;
             }
-            std::hint::spin_loop();
+            std::thread::yield_now();
         }
         if got == 1 {
             let st = s.status(seq, t, &p, &p);
@@ -289,4 +292,49 @@ fn setpoints_in_status_out_and_no_allocation_per_datagram() {
     assert_eq!((p.received, p.accepted), (1, 0));
     assert_eq!(s.counters().malformed, 1);
     assert_eq!(link.peer(), Some(host.local_addr().unwrap()));
+}
+
+#[test]
+fn a_burst_of_strangers_and_bad_tags_never_crowds_out_the_genuine_setpoint() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let mut link = link();
+    let to = link.local_addr();
+    let host = UdpSocket::bind(loopback()).unwrap();
+    let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
+    let mut s = session();
+    let mut forged = datagram(1, 0.01, Command::Engage, &home());
+    forged[40] ^= 1;
+    // 2,000 of each, then the genuine setpoint behind them, all before the
+    // first poll: the receive thread drains them as they come (a read of 64
+    // per period would leave them all in the kernel's queue, where the
+    // genuine one is dropped once the queue is full).
+    for _ in 0..2000 {
+        stranger.send_to(&forged, to).unwrap();
+        host.send_to(&forged, to).unwrap();
+    }
+    host.send_to(&datagram(1, 0.01, Command::Engage, &home()), to)
+        .unwrap();
+    let mut got = host_link::Polled::default();
+    for _ in 0..2000 {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        let p = link.poll(&mut s, 0.01).unwrap();
+        got.received += p.received;
+        got.accepted += p.accepted;
+        if got.accepted == 1 {
+            break;
+        }
+    }
+    assert_eq!(got.accepted, 1, "the genuine setpoint: {:?}", s.counters());
+    let c = s.counters();
+    assert_eq!(s.target(), home());
+    assert_eq!(
+        (c.accepted, c.stranger + c.bad_mac),
+        (1, got.received as u32 - 1)
+    );
+    eprintln!(
+        "{} of 4,000 flood datagrams read before the genuine one",
+        got.received - 1
+    );
+    assert_eq!(link.overwritten(), 0);
+    assert!(link.receive_buffer_bytes() > 0);
 }
