@@ -17,6 +17,11 @@
 //! host paces itself on the controller's clock: one setpoint per status
 //! datagram (the test's copy of `configs/host.toml` sets `udp.status_rate_hz`
 //! to the host's 100 Hz), stamped 10 ms ahead of the status's controller time.
+//! Its clock is thus the controller's, which it learns from a first session
+//! ack: a second start dated by it begins the session (a start dated by
+//! another clock than the setpoints' would leave them outside the freshness
+//! window). A host that parks before any engage ends the run: exit 0, the
+//! link's counters by name at the end.
 
 mod common;
 
