@@ -23,7 +23,10 @@
 //!   with bad tags from the host's own address and port) during a 100 Hz
 //!   sine, at the 10 ms and the 1 ms period: no host lost, at least 95 % of
 //!   the genuine setpoints accepted, the simulation's periods kept;
-//! - a park before any engage ends the session: exit 0.
+//! - a park before any engage ends the session: exit 0;
+//! - a start replayed after twenty newer starts (idle) and again mid-motion,
+//!   a start dated 10 s back and one authentic setpoint dated 5 s ahead
+//!   mid-motion: none replaces the session or stops the platform.
 //!
 //! Each session runs in real time (about 5 s of wall time, sleeping).
 
@@ -755,4 +758,120 @@ fn a_park_before_any_engage_ends_the_session_with_exit_0() {
         end.contains("ended Parked") && end.contains("accepted "),
         "{end}"
     );
+}
+
+/// A session start with `nonce` dated `host_time_us`, sent until its ack:
+/// the datagram (for a replay) and the session id.
+fn start_at(sock: &UdpSocket, to: SocketAddr, nonce: u64, host_time_us: u64) -> (Vec<u8>, u64) {
+    let mut b = [0u8; codec::START_LEN];
+    let st = Start {
+        host_nonce: nonce,
+        host_time_us,
+    };
+    codec::encode_start(&st, &key(), &mut b);
+    let mut rx = [0u8; 512];
+    for _ in 0..50 {
+        sock.send_to(&b, to).unwrap();
+        let until = Instant::now() + Duration::from_millis(100);
+        while Instant::now() < until {
+            if let Ok(n) = sock.recv(&mut rx)
+                && let Ok(FromController::Ack(a)) = codec::decode_from_controller(&rx[..n], &key())
+                && a.host_nonce == nonce
+            {
+                return (b.to_vec(), a.session_id);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    panic!("no ack of start {nonce}");
+}
+
+#[test]
+fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = spawn_sim(dir.path(), true);
+    let to = sim.addr;
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_nonblocking(true).unwrap();
+    // Another port of the host's address: a configured host, for the replays.
+    let replayer = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let clock = Instant::now();
+    let host_s = || clock.elapsed().as_secs_f64();
+    // Twenty-one sessions begun (each by a hold in idle); the first start kept.
+    let (mut first, mut id, mut seq) = (Vec::new(), 0, 0u32);
+    for n in 1..=21u64 {
+        let (d, got) = start_at(&sock, to, n, (host_s() * 1e6) as u64);
+        if n == 1 {
+            first = d;
+        }
+        id = got;
+        sock.send_to(&encode(id, seq, host_s(), HostCommand::Hold, PARK_Z), to)
+            .unwrap();
+        seq += 1;
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // Idle: the first start replayed (acknowledged to the replayer, begins nothing).
+    replayer.send_to(&first, to).unwrap();
+    std::thread::sleep(Duration::from_millis(30));
+    let mut rx = [0u8; 512];
+    let mut last: Option<Status> = None;
+    let start = Instant::now();
+    for k in 0..200u32 {
+        let t = host_s();
+        sock.send_to(&encode(id, seq, t, HostCommand::Engage, sine_z(t)), to)
+            .unwrap();
+        seq += 1;
+        if k == 100 {
+            // Mid-motion: one authentic setpoint dated 5 s ahead, a start
+            // dated 10 s back, the first start replayed again.
+            let ahead = encode(id, seq, t + 5.0, HostCommand::Engage, PARK_Z + 0.04);
+            sock.send_to(&ahead, to).unwrap();
+            seq += 1;
+            let back = ((t - 10.0).max(0.0) * 1e6) as u64;
+            let mut b = [0u8; codec::START_LEN];
+            let st = Start {
+                host_nonce: 99,
+                host_time_us: back,
+            };
+            codec::encode_start(&st, &key(), &mut b);
+            sock.send_to(&b, to).unwrap();
+            replayer.send_to(&first, to).unwrap();
+        }
+        while let Ok(n) = sock.recv(&mut rx) {
+            last = status_of(&rx[..n]).or(last);
+        }
+        let due = start + Duration::from_secs_f64(f64::from(k + 1) / RATE_HZ);
+        if let Some(w) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(w);
+        }
+    }
+    let mid = last.expect("statuses while engaged");
+    assert_eq!(
+        (mid.phase, mid.fault, mid.session_id),
+        (Phase::Engaged, None, id)
+    );
+    // Park, until the controller says idle.
+    for _ in 0..1000 {
+        let _ = sock.send_to(&encode(id, seq, host_s(), HostCommand::Park, PARK_Z), to);
+        seq += 1;
+        while let Ok(n) = sock.recv(&mut rx) {
+            last = status_of(&rx[..n]).or(last);
+        }
+        if last.is_some_and(|s| s.phase == Phase::Idle) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(finish(sim.child), 0);
+    let last = last.unwrap();
+    assert_eq!(
+        (last.phase, last.fault, last.session_id),
+        (Phase::Idle, None, id)
+    );
+    let c = last.counters;
+    eprintln!("replays and clock jumps: {c:?}");
+    // The start dated back and the second replay refused (engaged); the
+    // setpoint dated ahead dropped as stale; the sine followed.
+    assert_eq!((c.bad_session, c.stale, c.malformed), (2, 1, 0), "{c:?}");
+    assert!(c.accepted >= 21 + 190, "{c:?}");
 }
