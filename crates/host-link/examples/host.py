@@ -13,6 +13,11 @@ over all bytes before it. --unauthenticated uses the published all-zero key of
 a controller in the loopback development mode. Exits 0 when the controller
 reports idle after the park, 2 on a latched fault, 3 when the controller
 refuses to engage because it is not armed locally, 1 on an error.
+
+The host's clock is time.monotonic() (it never jumps), one clock for the start
+and every setpoint. A host on a clock that can jump must send a new start after
+a jump: the controller drops every datagram dated outside its freshness window
+(session.max_age_ms) as stale.
 """
 import argparse
 import hashlib
@@ -43,11 +48,23 @@ TAG_LEN, KEY_LEN = 32, 32
 
 
 def load_key(path):
-    """The key file's 32 bytes; refused when its group or others can access it."""
-    mode = stat.S_IMODE(os.stat(path).st_mode)
-    if mode & 0o077:
-        sys.exit(f"host key {path}: mode {mode:03o} gives its group or others access; chmod 600 {path}")
-    with open(path, "rb") as f:
+    """The key file's 32 bytes; refused when it is a symbolic link, another
+    user owns it, or its group or others can access it."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError as e:
+        if os.path.islink(path):
+            sys.exit(f"host key {path}: a symbolic link; name the key file itself")
+        sys.exit(f"host key {path}: {e.strerror}")
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            sys.exit(f"host key {path}: not a regular file")
+        if st.st_uid != os.geteuid():
+            sys.exit(f"host key {path}: owned by uid {st.st_uid}, not by this user (uid {os.geteuid()})")
+        mode = stat.S_IMODE(st.st_mode)
+        if mode & 0o077:
+            sys.exit(f"host key {path}: mode {mode:03o} gives its group or others access; chmod 600 {path}")
         key = f.read(KEY_LEN + 1)
     if len(key) != KEY_LEN:
         sys.exit(f"host key {path}: {len(key)} bytes, expected exactly {KEY_LEN} raw bytes")
