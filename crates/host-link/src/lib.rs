@@ -2,7 +2,7 @@
 //!
 //! A motion simulator's host (a flight or driving simulator) streams
 //! setpoints at 50-500 Hz; the controller answers with its status. This crate
-//! is both ends' shared part (issues 12 and 16; the layout is in
+//! is both ends' shared part (the layout is in
 //! `docs/host-protocol.md`):
 //!
 //! - [`codec`] (`no_std`, no allocation): the session start and its ack, the
