@@ -3,7 +3,8 @@
 //!
 //! Each draw of `configs/sweep.toml` ([`crate::sweep_config`]) builds one
 //! plant per scenario and runs every chosen controller on it (the same draw
-//! for all), in parallel over (draw, scenario) with rayon. The per-draw table
+//! for all), in parallel over (draw, scenario) with rayon; a calibrated
+//! sweep calibrates each draw's plant once, for all its scenarios. The per-draw table
 //! (`draws.csv`), the plan (`manifest.json`) and the summary (`summary.json`,
 //! also printed) go to the output directory, with the plots of
 //! [`crate::sweep_plot`]. `--shard K/N` runs the draws `k` with
@@ -190,6 +191,10 @@ pub struct Plan {
     pub rig: Option<hal_linux::config::RigConfig>,
     /// Wall time spent calibrating, ns (summed over threads).
     pub calibration_ns: std::sync::atomic::AtomicU64,
+    /// Each draw's calibration, made once and shared by its scenarios and
+    /// controllers (index: the draw; the calibration plant rests at home at
+    /// rig.toml's period, so it depends on the draw only).
+    calibrations: Vec<std::sync::OnceLock<Result<afc::Calibration, String>>>,
 }
 
 impl Plan {
@@ -242,7 +247,6 @@ impl Plan {
         };
         Ok(Plan {
             manifest,
-            config,
             setup,
             plant,
             scenarios,
@@ -253,6 +257,10 @@ impl Plan {
                 None
             },
             calibration_ns: Default::default(),
+            calibrations: (0..config.draws)
+                .map(|_| std::sync::OnceLock::new())
+                .collect(),
+            config,
         })
     }
 
@@ -297,6 +305,35 @@ impl Plan {
         Ok(sim)
     }
 
+    /// Draw `k`'s calibration (`d` the draw, `setup` its controllers' setup):
+    /// the procedure of `afc-rig calibrate` on the drawn plant at rest at
+    /// home, run once per draw (the first scenario to ask runs it, the others
+    /// wait for it and share the result: the same plant truth gives the same
+    /// calibration). Without `rig` (not calibrated) it is `setup`'s own.
+    fn calibration(&self, k: u64, d: &Draw, setup: &Setup) -> Result<afc::Calibration, String> {
+        let Some(cfg) = &self.rig else {
+            return Ok(setup.calibration.clone());
+        };
+        let make = || {
+            let t0 = Instant::now();
+            let home = self.setup.platform.geometry.home();
+            let c = self
+                .plant(d, &home, cfg.realtime.period_s)
+                .and_then(|cal_sim| crate::sim_calibrate::calibrate_sim(setup, cfg, cal_sim))
+                .map(|c| c.calibration)
+                .map_err(|e| format!("calibration: {e:#}"));
+            self.calibration_ns.fetch_add(
+                t0.elapsed().as_nanos() as u64,
+                std::sync::atomic::Ordering::Relaxed,
+            );
+            c
+        };
+        match self.calibrations.get(k as usize) {
+            Some(cell) => cell.get_or_init(make).clone(),
+            None => make(),
+        }
+    }
+
     /// Every controller on scenario `si` of draw `k`: one record each.
     pub fn run_draw(&self, k: u64, si: usize) -> Vec<Record> {
         let d = self.config.draw(k);
@@ -309,19 +346,10 @@ impl Plan {
             .map_err(|e| anyhow::anyhow!("plant: {e:#}"));
         let mut setup = self.controller_setup(&d);
         let plant = plant.and_then(|sim| {
-            if let Some(cfg) = &self.rig {
-                let t0 = Instant::now();
-                let home = self.setup.platform.geometry.home();
-                let c = self
-                    .plant(&d, &home, cfg.realtime.period_s)
-                    .and_then(|cal_sim| crate::sim_calibrate::calibrate_sim(&setup, cfg, cal_sim));
-                self.calibration_ns.fetch_add(
-                    t0.elapsed().as_nanos() as u64,
-                    std::sync::atomic::Ordering::Relaxed,
-                );
-                setup.calibration = c
-                    .map_err(|e| anyhow::anyhow!("calibration: {e:#}"))?
-                    .calibration;
+            if self.rig.is_some() {
+                setup.calibration = self
+                    .calibration(k, &d, &setup)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
             }
             Ok(sim)
         });
@@ -466,13 +494,13 @@ pub fn run(args: SweepArgs) -> Result<()> {
             rayon::current_num_threads()
         );
         if plan.rig.is_some() {
-            let n = plan.manifest.shard_draws().count() * plan.scenarios.len();
+            let n = plan.manifest.shard_draws().count();
             let cal = plan
                 .calibration_ns
                 .load(std::sync::atomic::Ordering::Relaxed) as f64
                 * 1e-9;
             println!(
-                "calibration (afc-rig calibrate on each drawn plant, per draw and scenario; --no-calibrate to skip): {cal:.1} s over threads, {:.2} s per draw-scenario",
+                "calibration (afc-rig calibrate on each drawn plant, once per draw for all its scenarios and controllers; --no-calibrate to skip): {cal:.1} s over threads, {:.2} s per draw",
                 cal / n.max(1) as f64
             );
         }

@@ -141,6 +141,19 @@ impl PlantState {
         })
     }
 
+    /// The sum of all components: finite if (and, short of overflow, only
+    /// if) every component is.
+    #[inline]
+    fn sum(&self) -> f64 {
+        let body = self.position_m.sum()
+            + self.orientation.coords.sum()
+            + self.velocity_mps.sum()
+            + self.angular_velocity_rad_s.sum();
+        self.legs.iter().fold(body, |acc, l| {
+            acc + l.spool_pos + l.spool_vel + l.p1_pa + l.p2_pa
+        })
+    }
+
     fn add_scaled(&self, d: &StateDerivative, h: f64) -> PlantState {
         let mut legs = self.legs;
         for (l, dl) in legs.iter_mut().zip(d.legs.iter()) {
@@ -304,24 +317,26 @@ struct LegGeometry {
 }
 
 /// The equations of motion being accumulated: the generalized force
-/// `[force; torque]`, and the mass matrix kept as the lower triangle of plain
-/// arrays, `[[(m + sum mu) I, -[s]x], [[s]x, I_O + sum mu (|a|^2 I - a a^T)]]`
+/// `[force; torque]`, and the mass matrix as its parts,
+/// `[[(m + sum mu) I, -[s]x], [[s]x, I_O + sum mu (|a|^2 I - a a^T)]]`
 /// with `s = m c + sum mu a` (`mass`, `s_vec`, `br`), plus the legs' rank-1
-/// terms (`a`).
+/// terms `k_i j_i j_i^T` (`kj`: the rows `k_i j_i`, `j`: the rows `j_i`),
+/// assembled only once all legs are in.
 struct Dynamics {
     force: Vector3<f64>,
     torque: Vector3<f64>,
     mass: f64,
     s_vec: Vector3<f64>,
     br: [f64; 6],
-    a: [[f64; 6]; 6],
+    kj: [[f64; 6]; LEGS],
+    j: [[f64; 6]; LEGS],
 }
 
 impl Dynamics {
     /// Adds a leg's mass: `mu_p` (a point mass at the joint `arm`) plus
     /// `k j j^T` (`k = mu_a - mu_p`, `j` the leg's Jacobian row).
     #[inline(always)]
-    fn add_leg_mass(&mut self, arm: &Vector3<f64>, j: &[f64; 6], mu_p: f64, k: f64) {
+    fn add_leg_mass(&mut self, leg: usize, arm: &Vector3<f64>, j: &[f64; 6], mu_p: f64, k: f64) {
         self.mass += mu_p;
         self.s_vec += arm * mu_p;
         let a2 = arm.norm_squared();
@@ -332,26 +347,29 @@ impl Dynamics {
         br[3] -= mu_p * arm.z * arm.x;
         br[4] -= mu_p * arm.z * arm.y;
         br[5] += mu_p * (a2 - arm.z * arm.z);
-        for r_ in 0..6 {
-            let kj = k * j[r_];
-            for c_ in 0..=r_ {
-                self.a[r_][c_] += kj * j[c_];
-            }
-        }
+        self.kj[leg] = j.map(|v| k * v);
+        self.j[leg] = *j;
     }
 
-    /// Assembles the mass matrix and solves for the accelerations
-    /// `[v_dot; w_dot]` (all NaN if the matrix is not positive definite).
+    /// Assembles the mass matrix (its lower triangle; the legs' rank-1 terms
+    /// summed leg by leg, in leg order, when `with_legs`) and solves for the
+    /// accelerations `[v_dot; w_dot]` (all NaN if the matrix is not positive
+    /// definite).
     #[inline(always)]
-    fn accelerations(self) -> [f64; 6] {
-        let Dynamics {
-            force,
-            torque,
-            mass,
-            s_vec,
-            br,
-            mut a,
-        } = self;
+    fn accelerations(&self, with_legs: bool) -> [f64; 6] {
+        let mut a = [[0.0f64; 6]; 6];
+        if with_legs {
+            for (r_, row) in a.iter_mut().enumerate() {
+                for (c_, v) in row.iter_mut().enumerate().take(r_ + 1) {
+                    let mut sum = 0.0;
+                    for i in 0..LEGS {
+                        sum += self.kj[i][r_] * self.j[i][c_];
+                    }
+                    *v = sum;
+                }
+            }
+        }
+        let (mass, s_vec, br) = (self.mass, self.s_vec, &self.br);
         a[0][0] += mass;
         a[1][1] += mass;
         a[2][2] += mass;
@@ -368,7 +386,8 @@ impl Dynamics {
         a[5][3] += br[3];
         a[5][4] += br[4];
         a[5][5] += br[5];
-        let mut acc = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
+        let (f, t) = (self.force, self.torque);
+        let mut acc = [f.x, f.y, f.z, t.x, t.y, t.z];
         if !ldlt_solve6(&mut a, &mut acc) {
             acc = [f64::NAN; 6];
         }
@@ -411,11 +430,14 @@ pub const DEFAULT_STIFFNESS_LIMIT: f64 = 2.5;
 /// Solve `A x = b` for a symmetric positive definite 6x6 `A` given by its lower
 /// triangle (`a[row][col]`, `col <= row`), in place by `L D L^T` (no square
 /// roots): `b` becomes `x`, `a` holds the unit-lower factor. Returns `false`
-/// (leaving garbage) if a pivot is not positive or not finite.
-#[inline]
+/// (leaving garbage) if a pivot is not positive or not finite. The pivots are
+/// checked once at the end (a bad one only spoils numbers, which are then
+/// thrown away), so the elimination runs without a branch.
+#[inline(always)]
 fn ldlt_solve6(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> bool {
     let mut inv_d = [0.0; 6];
     let mut dd = [0.0; 6];
+    let mut ok = true;
     for j in 0..6 {
         let mut v = [0.0; 6];
         let mut d = a[j][j];
@@ -423,9 +445,7 @@ fn ldlt_solve6(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> bool {
             v[k] = a[j][k] * dd[k];
             d -= a[j][k] * v[k];
         }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
+        ok &= d > 0.0 && d < f64::INFINITY;
         let inv = 1.0 / d;
         dd[j] = d;
         inv_d[j] = inv;
@@ -454,7 +474,7 @@ fn ldlt_solve6(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> bool {
         }
         b[i] = s;
     }
-    true
+    ok
 }
 
 /// Rotation matrix of a (not necessarily unit) quaternion: exactly orthogonal.
@@ -696,10 +716,10 @@ impl Plant {
                 dynamics.force -= h;
                 dynamics.torque -= arm.cross(&h);
                 let j = [n.x, n.y, n.z, jr.x, jr.y, jr.z];
-                dynamics.add_leg_mass(&arm, &j, mu_p, lm.m0 - mu_p);
+                dynamics.add_leg_mass(i, &arm, &j, mu_p, lm.m0 - mu_p);
             }
         }
-        let acc = dynamics.accelerations();
+        let acc = dynamics.accelerations(with_mass);
         let q = x.orientation;
         let wq = Quaternion::new(0.0, w.x, w.y, w.z);
         Eval {
@@ -790,7 +810,8 @@ impl Plant {
                 io[(2, 1)],
                 io[(2, 2)],
             ],
-            a: [[0.0f64; 6]; 6],
+            kj: [[0.0; 6]; LEGS],
+            j: [[0.0; 6]; LEGS],
         }
     }
 
@@ -945,7 +966,12 @@ impl Plant {
             let k1 = self.eval(&x, &cmd).deriv;
             x = self.rk4(&x, &k1, hs, &cmd);
         }
-        if let Some((state, leg)) = x.first_non_finite() {
+        // One sum is finite when every state is (the states are far from
+        // overflow); only then is the search for the culprit needed.
+        if let Some((state, leg)) = (!x.sum().is_finite())
+            .then(|| x.first_non_finite())
+            .flatten()
+        {
             return Err(PlantError::Diverged {
                 time_s: self.time_s(),
                 state,

@@ -95,8 +95,9 @@ impl LegModel {
     }
 
     /// Time derivative of the leg's state and its forces: exactly the model
-    /// documented at [`crate::derivatives`].
-    #[inline]
+    /// documented at [`crate::derivatives`]. Inlined into the caller (a
+    /// plant's stage evaluation), which then keeps its outputs in registers.
+    #[inline(always)]
     pub fn derivatives(
         &self,
         state: &LegState,
