@@ -245,6 +245,65 @@ fn lossless_energy_is_conserved_over_10_s() {
     }
 }
 
+/// The heave mode on the oil columns against Merritt's formula: at home,
+/// valves closed (spools and commands at null), no losses, no leg parts, a
+/// small heave kick rings at `sqrt(K / m) / (2 pi)` with the oil-column
+/// stiffness `K = sum_i beta (A1^2 / V1 + A2^2 / V2) n_z,i^2` of the six legs
+/// projected on heave (the geometric stiffness of the static leg forces,
+/// about 1e-4 of it, is neglected) and `m` the platform's mass. The
+/// frequency is measured from the zero crossings of the heave velocity over
+/// 1 s at 1e-4 s.
+#[test]
+fn heave_oil_column_mode_is_merritts() {
+    let pose = home();
+    let hyd = lossless();
+    let pf = platform();
+    let mut plant = plant_at(&pose, &hyd, &LegMasses::NONE, 1e-4);
+    let g = &pf.geometry;
+    let mut k_heave = 0.0;
+    for i in 0..6 {
+        let lv = pose.position_m + pose.rotation_base_from_platform() * g.platform_joints_m()[i]
+            - g.base_joints_m()[i];
+        let l = lv.norm();
+        let nz = lv.z / l;
+        k_heave += hyd.hydraulic_stiffness_n_per_m(l - g.stroke().min_length_m) * nz * nz;
+    }
+    let merritt_hz = (k_heave / pf.payload.mass_kg()).sqrt() / std::f64::consts::TAU;
+    let mut legs = plant.state().legs;
+    for l in legs.iter_mut() {
+        l.spool_pos = 0.0;
+        l.spool_vel = 0.0;
+    }
+    let kick = vec6([0.0, 0.0, 1e-3, 0.0, 0.0, 0.0]);
+    plant
+        .set_state(state_from_pose(&pose, &kick, legs))
+        .unwrap();
+    plant.set_valve_commands_v(&[0.0; 6]).unwrap();
+    let h = plant.step_s();
+    let mut crossings = Vec::new();
+    let mut prev = plant.state().velocity_mps.z;
+    for k in 1..=10_000 {
+        plant.step().unwrap();
+        let v = plant.state().velocity_mps.z;
+        if prev.signum() != v.signum() {
+            // Linear interpolation of the crossing within the step.
+            crossings.push((k as f64 - v / (v - prev)) * h);
+        }
+        prev = v;
+    }
+    let n = crossings.len();
+    assert!(n > 20, "only {n} zero crossings: the platform did not ring");
+    let measured_hz = (n - 1) as f64 / (2.0 * (crossings[n - 1] - crossings[0]));
+    let rel = measured_hz / merritt_hz - 1.0;
+    eprintln!(
+        "heave oil-column mode: {measured_hz:.3} Hz, Merritt {merritt_hz:.3} Hz ({rel:+.2e})"
+    );
+    assert!(
+        rel.abs() < 5e-3,
+        "{measured_hz} Hz vs Merritt's {merritt_hz} Hz"
+    );
+}
+
 #[test]
 fn with_losses_energy_only_decreases() {
     let pose = tilted();
