@@ -73,6 +73,8 @@ mod fis;
 #[cfg(feature = "std")]
 mod fll;
 #[cfg(feature = "std")]
+mod mamdani;
+#[cfg(feature = "std")]
 mod sugeno;
 #[cfg(feature = "std")]
 mod sugeno_fis;
@@ -85,7 +87,7 @@ pub use engine::{
 pub use error::{FuzzyError, TunerQuantity};
 pub use membership::{Membership, MembershipError, OutputTerm};
 pub use name::{MAX_NAME_LEN, Name, NameError};
-pub use shape::{SNorm, Shape, TNorm};
+pub use shape::{Hedge, Hedges, MAX_DISCRETE_POINTS, SNorm, Shape, TNorm};
 pub use tuner::{
     ErrorWindow, LEGS, MAX_WINDOW_SAMPLES, SixLegTuner, TUNER_INPUT_NAMES, Tuner, TunerCore,
     TunerEngine, TunerSettings,
@@ -97,6 +99,8 @@ pub use config::{ConfigError, ConfigErrorKind, STRING_LABEL, load_tuner_toml};
 pub use fis::to_fis;
 #[cfg(feature = "std")]
 pub use fll::to_fll;
+#[cfg(feature = "std")]
+pub use mamdani::{FALLBACK_RESOLUTION, Integral, Mamdani};
 #[cfg(feature = "std")]
 pub use sugeno::{
     Connective, Consequent, InvalidSystem, Premise, RangePolicy, SugenoError, SugenoInput,

@@ -131,6 +131,63 @@ pub enum Shape {
         /// Right edge.
         end: f64,
     },
+    /// fuzzylite `Spike` (`spikemf`): `exp(-|10 (x - center) / width|)`.
+    Spike {
+        /// Peak.
+        center: f64,
+        /// Width, `> 0`.
+        width: f64,
+    },
+    /// fuzzylite `Cosine` (`cosinemf`): `(1 + cos(2 pi (x - center) / width)) / 2`
+    /// on `[center - width/2, center + width/2]`, else 0.
+    Cosine {
+        /// Peak.
+        center: f64,
+        /// Support width, `> 0`.
+        width: f64,
+    },
+    /// fuzzylite `Concave` (`concavemf`): increasing when `inflection <= end`,
+    /// `(end - inflection) / (2 end - inflection - x)` below `end`, 1 from
+    /// `end`; decreasing (the mirror) when `inflection > end`.
+    Concave {
+        /// Where the degree is 0.5.
+        inflection: f64,
+        /// Where the degree reaches 1.
+        end: f64,
+    },
+    /// fuzzylite `Discrete` (`discretemf`): points `(x_k, y_k)` with
+    /// increasing `x`, linear between them, `y_0` below `x_0` and the last `y`
+    /// beyond the last `x`. Build it with [`Shape::discrete`].
+    Discrete {
+        /// Points used (`2..=MAX_DISCRETE_POINTS`).
+        n: usize,
+        /// `x_0, y_0, x_1, y_1, ...`; unused slots are 0.
+        xy: [f64; 2 * MAX_DISCRETE_POINTS],
+    },
+}
+
+/// Most points a [`Shape::Discrete`] holds (kept inline so that a shape is
+/// `Copy` and evaluation never touches the heap).
+pub const MAX_DISCRETE_POINTS: usize = 8;
+
+/// Linear interpolation between `points`, constant beyond the ends.
+fn discrete(mut points: impl Iterator<Item = (f64, f64)>, x: f64) -> f64 {
+    let Some(mut prev) = points.next() else {
+        return 0.0;
+    };
+    if x <= prev.0 {
+        return prev.1;
+    }
+    for p in points {
+        if x <= p.0 {
+            if p.0 == prev.0 {
+                return p.1;
+            }
+            return prev.1 + (p.1 - prev.1) * (x - prev.0) / (p.0 - prev.0);
+        }
+        prev = p;
+    }
+    prev.1
 }
 
 fn sigmoid(slope: f64, center: f64, x: f64) -> f64 {
@@ -174,6 +231,28 @@ fn z_shape(a: f64, b: f64, x: f64) -> f64 {
 }
 
 impl Shape {
+    /// A [`Shape::Discrete`] from `x_0, y_0, x_1, y_1, ...`; `None` for an
+    /// odd count, fewer than 2 or more than [`MAX_DISCRETE_POINTS`] points.
+    pub fn discrete(xy: &[f64]) -> Option<Shape> {
+        let n = xy.len() / 2;
+        if xy.len() % 2 != 0 || !(2..=MAX_DISCRETE_POINTS).contains(&n) {
+            return None;
+        }
+        let mut out = [0.0; 2 * MAX_DISCRETE_POINTS];
+        out.iter_mut().zip(xy).for_each(|(o, v)| *o = *v);
+        Some(Shape::Discrete { n, xy: out })
+    }
+
+    /// The points of a [`Shape::Discrete`] as `(x, y)` pairs (empty for
+    /// other shapes).
+    pub fn points(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let (n, xy): (usize, &[f64]) = match self {
+            Shape::Discrete { n, xy } => (*n, xy),
+            _ => (0, &[]),
+        };
+        xy.chunks_exact(2).take(n).map(|p| (p[0], p[1]))
+    }
+
     /// Checks the parameters: all finite (but trapezoid shoulders), corners
     /// ordered for trapezoids and triangles, widths positive for Gaussians and
     /// bells, `a <= b` and `c <= d` for [`Shape::PiShape`], `start <= end` for
@@ -229,6 +308,22 @@ impl Shape {
             Shape::PiShape { a, b, c, d } => finite(&[a, b, c, d]).and(ordered(a <= b && c <= d)),
             Shape::Ramp { start, end } => finite(&[start, end]),
             Shape::Rectangle { start, end } => finite(&[start, end]).and(ordered(start <= end)),
+            Shape::Spike { center, width } | Shape::Cosine { center, width } => {
+                finite(&[center, width]).and(positive(&[width]))
+            }
+            Shape::Concave { inflection, end } => {
+                finite(&[inflection, end]).and(ordered(inflection != end))
+            }
+            Shape::Discrete { n, xy } => {
+                let used = xy.get(..2 * n).unwrap_or(&[]);
+                let xs_ordered = self
+                    .points()
+                    .zip(self.points().skip(1))
+                    .all(|(p, q)| p.0 <= q.0);
+                finite(used).and(ordered(
+                    (2..=MAX_DISCRETE_POINTS).contains(&n) && xs_ordered,
+                ))
+            }
         }
     }
 
@@ -286,6 +381,92 @@ impl Shape {
                     0.0
                 }
             }
+            Shape::Spike { center, width } => Float::exp(-Float::abs(10.0 / width * (x - center))),
+            Shape::Cosine { center, width } => {
+                if x < center - 0.5 * width || x > center + 0.5 * width {
+                    0.0
+                } else {
+                    0.5 * (1.0 + Float::cos(2.0 / width * core::f64::consts::PI * (x - center)))
+                }
+            }
+            Shape::Discrete { .. } => discrete(self.points(), x),
+            Shape::Concave { inflection, end } => {
+                if inflection <= end && x < end {
+                    (end - inflection) / (2.0 * end - inflection - x)
+                } else if inflection > end && x > end {
+                    (inflection - end) / (inflection - 2.0 * end + x)
+                } else {
+                    1.0
+                }
+            }
+        }
+    }
+}
+
+impl Shape {
+    /// Whether the shape is piecewise linear between [`Shape::corners`]
+    /// (and constant outside them).
+    pub fn is_piecewise_linear(&self) -> bool {
+        matches!(
+            self,
+            Shape::Trapezoid { .. }
+                | Shape::Triangle { .. }
+                | Shape::Ramp { .. }
+                | Shape::Rectangle { .. }
+                | Shape::Discrete { .. }
+        )
+    }
+
+    /// The corners of a piecewise-linear shape in increasing order, and how
+    /// many slots are used (0 for other shapes).
+    pub fn corners(&self) -> ([f64; MAX_DISCRETE_POINTS], usize) {
+        let mut c = [0.0; MAX_DISCRETE_POINTS];
+        let list: &[f64] = match *self {
+            Shape::Trapezoid { a, b, c, d } => &[a, b, c, d],
+            Shape::Triangle { a, b, c } => &[a, b, c],
+            Shape::Ramp { start, end } => &[start.min(end), start.max(end)],
+            Shape::Rectangle { start, end } => &[start, end],
+            Shape::Discrete { .. } => {
+                let mut n = 0;
+                for ((x, _), slot) in self.points().zip(c.iter_mut()) {
+                    *slot = x;
+                    n += 1;
+                }
+                return (c, n);
+            }
+            _ => &[],
+        };
+        c.iter_mut().zip(list).for_each(|(o, v)| *o = *v);
+        (c, list.len())
+    }
+
+    /// An interval outside which the degree is exactly 0 (infinite ends
+    /// where the shape never reaches 0).
+    pub fn support(&self) -> (f64, f64) {
+        const ALL: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
+        match *self {
+            Shape::Trapezoid { a, d, .. } => (a, d),
+            Shape::Triangle { a, c, .. } => (a, c),
+            Shape::Rectangle { start, end } => (start, end),
+            Shape::Ramp { start, end } if start < end => (start, f64::INFINITY),
+            Shape::Ramp { start, end } if start > end => (f64::NEG_INFINITY, start),
+            Shape::SShape { a, b } if a < b => (a, f64::INFINITY),
+            Shape::ZShape { a, b } if a < b => (f64::NEG_INFINITY, b),
+            Shape::PiShape { a, b, c, d } if a < b && c < d => (a, d),
+            Shape::Cosine { center, width } => (center - 0.5 * width, center + 0.5 * width),
+            Shape::Discrete { .. } => {
+                let first = self.points().next().unwrap_or((0.0, 0.0));
+                let last = self.points().last().unwrap_or((0.0, 0.0));
+                (
+                    if first.1 == 0.0 {
+                        first.0
+                    } else {
+                        f64::NEG_INFINITY
+                    },
+                    if last.1 == 0.0 { last.0 } else { f64::INFINITY },
+                )
+            }
+            _ => ALL,
         }
     }
 }
@@ -424,5 +605,96 @@ impl SNorm {
             SNorm::NormalizedSum => (a + b) / (a + b).max(1.0),
             SNorm::UnboundedSum => a + b,
         }
+    }
+}
+
+/// A linguistic hedge on a premise, fuzzylite's definitions (`docs/fuzzy.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Hedge {
+    /// `sqrt(mu / 2)` up to 0.5, then `1 - sqrt((1 - mu) / 2)` (`seldom`).
+    Seldom,
+    /// `sqrt(mu)` (`somewhat`).
+    Somewhat,
+    /// `mu^2` (`very`).
+    Very,
+    /// `2 mu^2` up to 0.5, then `1 - 2 (1 - mu)^2` (`extremely`).
+    Extremely,
+    /// 1 whatever the degree (`any`).
+    Any,
+}
+
+impl Hedge {
+    /// Every hedge with its fuzzylite word.
+    pub const WORDS: [(&'static str, Hedge); 5] = [
+        ("seldom", Hedge::Seldom),
+        ("somewhat", Hedge::Somewhat),
+        ("very", Hedge::Very),
+        ("extremely", Hedge::Extremely),
+        ("any", Hedge::Any),
+    ];
+
+    /// The hedged degree.
+    #[inline]
+    pub fn apply(self, mu: f64) -> f64 {
+        match self {
+            Hedge::Seldom if mu <= 0.5 => Float::sqrt(0.5 * mu),
+            Hedge::Seldom => 1.0 - Float::sqrt(0.5 * (1.0 - mu)),
+            Hedge::Somewhat => Float::sqrt(mu),
+            Hedge::Very => mu * mu,
+            Hedge::Extremely if mu <= 0.5 => 2.0 * mu * mu,
+            Hedge::Extremely => 1.0 - 2.0 * (1.0 - mu) * (1.0 - mu),
+            Hedge::Any => 1.0,
+        }
+    }
+
+    /// The hedge's word in FLL rules.
+    pub fn word(self) -> &'static str {
+        Hedge::WORDS
+            .iter()
+            .find(|(_, h)| *h == self)
+            .map_or("any", |(w, _)| w)
+    }
+}
+
+/// Up to three hedges on one premise, outermost first (`very somewhat A`
+/// is `very(somewhat(A))`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Hedges([Option<Hedge>; 3]);
+
+impl Hedges {
+    /// No hedge.
+    pub const NONE: Hedges = Hedges([None; 3]);
+
+    /// The hedges `list` (outermost first), `None` if more than three.
+    pub fn new(list: &[Hedge]) -> Option<Hedges> {
+        let mut out = [None; 3];
+        if list.len() > out.len() {
+            return None;
+        }
+        for (o, h) in out.iter_mut().zip(list) {
+            *o = Some(*h);
+        }
+        Some(Hedges(out))
+    }
+
+    /// The hedges, outermost first.
+    pub fn iter(&self) -> impl Iterator<Item = Hedge> + '_ {
+        self.0.iter().flatten().copied()
+    }
+
+    /// Whether there is none.
+    pub fn is_empty(&self) -> bool {
+        self.0.iter().all(Option::is_none)
+    }
+
+    /// Whether `any` makes the premise 1 regardless of its term.
+    pub fn has_any(&self) -> bool {
+        self.iter().any(|h| h == Hedge::Any)
+    }
+
+    /// The hedged degree, innermost hedge first.
+    #[inline]
+    pub fn apply(&self, mu: f64) -> f64 {
+        self.0.iter().rev().flatten().fold(mu, |m, h| h.apply(m))
     }
 }

@@ -11,9 +11,10 @@
 
 use crate::System;
 use crate::engine::{Compiled, Conjunction, Defuzzifier, Engine, OutOfRange};
+use crate::mamdani::{self, Activated, Mamdani, Scratch};
 use crate::membership::Membership;
 use crate::membership::{MembershipError, OutputTerm};
-use crate::shape::{SNorm, Shape, TNorm};
+use crate::shape::{Hedges, SNorm, Shape, TNorm};
 
 /// What an input of a [`SugenoSystem`] does with a value outside its range.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -47,6 +48,8 @@ pub enum Consequent {
     Constant(f64),
     /// First order: one coefficient per input, then the constant.
     Linear(Vec<f64>, f64),
+    /// A fuzzy set over the output's range (Mamdani systems only).
+    Set(Shape),
 }
 
 /// An output variable of a [`SugenoSystem`].
@@ -72,6 +75,8 @@ pub struct Premise {
     pub term: usize,
     /// `not`: the degree is `1 - mu`.
     pub negated: bool,
+    /// Hedges applied to `mu` before the negation.
+    pub hedges: Hedges,
 }
 
 /// How a rule's premises combine.
@@ -179,6 +184,13 @@ pub struct Workspace {
     /// Candidate rules (bitmask) and one input's accumulator.
     active: Vec<u64>,
     acc: Vec<u64>,
+    /// Mamdani: per output term, its aggregated activation (maximum
+    /// aggregation), or per conclusion `(term, strength)` in rule order.
+    term_degree: Vec<f64>,
+    fired: Vec<(usize, f64)>,
+    /// Mamdani: one output's activated terms.
+    list: Vec<Activated>,
+    scratch: Scratch,
 }
 
 /// A Takagi-Sugeno system of any size, built from validated parts or read
@@ -226,7 +238,7 @@ pub struct SugenoSystem {
     /// The consequents when all are constants (`has_linear` false).
     y_const: Vec<f64>,
     has_linear: bool,
-    flat_premises: Vec<(usize, bool)>,
+    flat_premises: Vec<(usize, bool, Hedges)>,
     flat_conclusions: Vec<(usize, usize)>,
     /// Rule bitmasks, `words` 64-bit words each: `pos_masks[k]` the AND rules
     /// with the premise "term k" (candidates only if `mu_k > 0`), `neg_masks[k]`
@@ -241,6 +253,11 @@ pub struct SugenoSystem {
     /// The same system in [`System`]'s compiled form when it fits exactly
     /// (see [`SugenoSystem::uses_engine`]); `None`: the general path.
     fast: Option<EngineForm>,
+    /// Mamdani inference (outputs of [`Consequent::Set`] terms); `None`:
+    /// Takagi-Sugeno.
+    mamdani: Option<Mamdani>,
+    /// Per output, the offset of its first term in the flat term list.
+    y_offset: Vec<usize>,
 }
 
 impl PartialEq for SugenoSystem {
@@ -253,6 +270,7 @@ impl PartialEq for SugenoSystem {
             && self.inputs == other.inputs
             && self.outputs == other.outputs
             && self.rules == other.rules
+            && self.mamdani == other.mamdani
     }
 }
 
@@ -297,6 +315,52 @@ impl SugenoSystem {
         outputs: Vec<SugenoOutput>,
         rules: Vec<SugenoRule>,
     ) -> Result<Self, InvalidSystem> {
+        let mut sys = Self::checked(name, and, or, defuzzifier, inputs, outputs, rules, false)?;
+        sys.mamdani = None;
+        Ok(sys)
+    }
+
+    /// Builds a Mamdani system: as [`SugenoSystem::new`], but every output
+    /// term is a [`Consequent::Set`] (checked as a shape), combined per
+    /// `mamdani`.
+    pub fn new_mamdani(
+        name: &str,
+        and: TNorm,
+        or: SNorm,
+        mamdani: Mamdani,
+        inputs: Vec<SugenoInput>,
+        outputs: Vec<SugenoOutput>,
+        rules: Vec<SugenoRule>,
+    ) -> Result<Self, InvalidSystem> {
+        if mamdani.resolution == Some(0) {
+            return Err(InvalidSystem("a resolution must be at least 1".into()));
+        }
+        let mut sys = Self::checked(
+            name,
+            and,
+            or,
+            Defuzzifier::WeightedAverage,
+            inputs,
+            outputs,
+            rules,
+            true,
+        )?;
+        sys.fast = None;
+        sys.mamdani = Some(mamdani);
+        Ok(sys)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn checked(
+        name: &str,
+        and: TNorm,
+        or: SNorm,
+        defuzzifier: Defuzzifier,
+        inputs: Vec<SugenoInput>,
+        outputs: Vec<SugenoOutput>,
+        rules: Vec<SugenoRule>,
+        sets: bool,
+    ) -> Result<Self, InvalidSystem> {
         check_unique(
             "variables",
             inputs
@@ -323,7 +387,26 @@ impl SugenoSystem {
                 v.terms.iter().map(|t| t.0.as_str()),
             )?;
             for (t, c) in &v.terms {
+                if let Consequent::Set(shape) = c {
+                    if !sets {
+                        return Err(InvalidSystem(format!(
+                            "output `{}`, term `{t}`: a fuzzy set in a Takagi-Sugeno system",
+                            v.name
+                        )));
+                    }
+                    shape.validate().map_err(|e| {
+                        InvalidSystem(format!("output `{}`, term `{t}`: {}", v.name, e.reason()))
+                    })?;
+                    continue;
+                }
+                if sets {
+                    return Err(InvalidSystem(format!(
+                        "output `{}`, term `{t}`: a Mamdani output's terms are fuzzy sets",
+                        v.name
+                    )));
+                }
                 let ok = match c {
+                    Consequent::Set(_) => true,
                     Consequent::Constant(k) => k.is_finite(),
                     Consequent::Linear(cs, k) => {
                         cs.len() == inputs.len()
@@ -384,7 +467,7 @@ impl SugenoSystem {
             .flat_map(|v| v.terms.iter())
             .map(|(_, c)| match c {
                 Consequent::Constant(k) => *k,
-                Consequent::Linear(..) => 0.0,
+                Consequent::Linear(..) | Consequent::Set(_) => 0.0,
             })
             .collect();
         let has_linear = outputs
@@ -394,6 +477,8 @@ impl SugenoSystem {
         let fast = engine_form(name, and, defuzzifier, &inputs, &outputs, &rules);
         SugenoSystem {
             fast,
+            mamdani: None,
+            y_offset,
             words: masks.words,
             pos_masks: masks.pos,
             neg_masks: masks.neg,
@@ -481,6 +566,7 @@ impl SugenoSystem {
                         r.antecedent(i).map(|term| Premise {
                             term,
                             negated: false,
+                            hedges: Hedges::NONE,
                         })
                     })
                     .collect(),
@@ -564,7 +650,28 @@ impl SugenoSystem {
             den: vec![0.0; self.outputs.len()],
             active: vec![0; self.words],
             acc: vec![0; self.words],
+            term_degree: vec![0.0; self.n_consequents()],
+            fired: Vec::with_capacity(self.flat_conclusions.len()),
+            list: Vec::with_capacity(self.list_capacity()),
+            scratch: Scratch::new(
+                self.mamdani.map_or(0, |m| m.samples()),
+                self.list_capacity(),
+            ),
         }
+    }
+
+    /// Most activated terms one Mamdani output can have at once.
+    fn list_capacity(&self) -> usize {
+        if self.mamdani.is_none() {
+            0
+        } else {
+            self.n_consequents().max(self.flat_conclusions.len())
+        }
+    }
+
+    /// The Mamdani settings, `None` for a Takagi-Sugeno system.
+    pub fn mamdani(&self) -> Option<&Mamdani> {
+        self.mamdani.as_ref()
     }
 
     fn n_consequents(&self) -> usize {
@@ -606,6 +713,8 @@ impl SugenoSystem {
             || ws.den.len() != self.outputs.len()
             || ws.active.len() != self.words
             || ws.acc.len() != self.words
+            || ws.term_degree.len() != self.n_consequents()
+            || ws.list.capacity() < self.list_capacity()
         {
             return Err(SugenoError::Workspace);
         }
@@ -627,6 +736,10 @@ impl SugenoSystem {
             *x = accept(i, var, raw)?;
         }
         self.degrees(ws);
+        if let Some(m) = &self.mamdani {
+            self.infer_mamdani(m, outputs, ws);
+            return Ok(());
+        }
         if self.has_linear {
             self.consequents(ws);
         }
@@ -713,6 +826,7 @@ impl SugenoSystem {
                     Consequent::Linear(cs, c0) => {
                         cs.iter().zip(&ws.x).fold(*c0, |acc, (a, x)| acc + a * x)
                     }
+                    Consequent::Set(_) => 0.0,
                 };
                 if let Some(slot) = ws.y.get_mut(k) {
                     *slot = v;
@@ -740,28 +854,108 @@ impl SugenoSystem {
         }
     }
 
+    /// Mamdani: the fired rules' strengths per conclusion, then each
+    /// output's activated terms defuzzified (NaN: the output's default).
+    fn infer_mamdani(&self, m: &Mamdani, outputs: &mut [f64], ws: &mut Workspace) {
+        let merge = m.aggregation == SNorm::Maximum;
+        ws.term_degree.iter_mut().for_each(|v| *v = 0.0);
+        ws.fired.clear();
+        for (word_index, &word) in ws.active.iter().enumerate() {
+            let mut bits = word;
+            while bits != 0 {
+                let r = word_index * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let Some(rule) = self.hot_rules.get(r) else {
+                    continue;
+                };
+                let w = rule.weight * self.strength(rule, &ws.mu);
+                if !(w > 0.0) {
+                    continue;
+                }
+                for &(_, k) in self
+                    .flat_conclusions
+                    .get(rule.conclusions.clone())
+                    .unwrap_or(&[])
+                {
+                    if merge {
+                        if let Some(d) = ws.term_degree.get_mut(k) {
+                            *d = d.max(w);
+                        }
+                    } else if ws.fired.len() < ws.fired.capacity() {
+                        ws.fired.push((k, w));
+                    }
+                }
+            }
+        }
+        for (o, (out, var)) in outputs.iter_mut().zip(&self.outputs).enumerate() {
+            let start = self.y_offset.get(o).copied().unwrap_or(0);
+            let end = start + var.terms.len();
+            ws.list.clear();
+            let shape_of = |k: usize| match var.terms.get(k.wrapping_sub(start)) {
+                Some((_, Consequent::Set(s))) => Some(*s),
+                _ => None,
+            };
+            if merge {
+                for (t, (_, c)) in var.terms.iter().enumerate() {
+                    let degree = ws.term_degree.get(start + t).copied().unwrap_or(0.0);
+                    if let (Consequent::Set(shape), true) = (c, degree > 0.0) {
+                        ws.list.push(Activated {
+                            shape: *shape,
+                            degree,
+                        });
+                    }
+                }
+            } else {
+                for &(k, degree) in ws.fired.iter().filter(|(k, _)| (start..end).contains(k)) {
+                    if let (Some(shape), true) = (shape_of(k), ws.list.len() < ws.list.capacity()) {
+                        ws.list.push(Activated { shape, degree });
+                    }
+                }
+            }
+            let v = mamdani::defuzzify(m, &ws.list, var.range, &mut ws.scratch);
+            *out = if v.is_nan() {
+                var.default
+            } else if var.clamp {
+                v.clamp(var.range.0, var.range.1)
+            } else {
+                v
+            };
+        }
+    }
+
+    /// A rule's firing strength: its premises by the T-norm (AND) or
+    /// S-norm (OR), a negated premise contributing `1 - mu`.
     #[inline]
-    fn fire_rule(&self, r: usize, mu: &[f64], y: &[f64], num: &mut [f64], den: &mut [f64]) {
-        let Some(rule) = self.hot_rules.get(r) else {
-            return;
-        };
+    fn strength(&self, rule: &HotRule, mu: &[f64]) -> f64 {
         let premises = self
             .flat_premises
             .get(rule.premises.clone())
             .unwrap_or(&[])
             .iter()
-            .map(|&(k, neg)| {
+            .map(|&(k, neg, hedges)| {
                 let m = mu.get(k).copied().unwrap_or(0.0);
+                let m = if hedges.is_empty() {
+                    m
+                } else {
+                    hedges.apply(m)
+                };
                 if neg { 1.0 - m } else { m }
             });
         // The two MATLAB norms without the generic dispatch per premise.
-        let strength = match (rule.or, self.and) {
+        match (rule.or, self.and) {
             (false, TNorm::Product) => premises.fold(1.0, |acc, m| acc * m),
             (false, TNorm::Minimum) => premises.fold(1.0, f64::min),
             (false, t) => premises.fold(1.0, |acc, m| t.apply(acc, m)),
             (true, _) => premises.fold(0.0, |acc, m| self.or.apply(acc, m)),
+        }
+    }
+
+    #[inline]
+    fn fire_rule(&self, r: usize, mu: &[f64], y: &[f64], num: &mut [f64], den: &mut [f64]) {
+        let Some(rule) = self.hot_rules.get(r) else {
+            return;
         };
-        let w = rule.weight * strength;
+        let w = rule.weight * self.strength(rule, mu);
         if w <= 0.0 {
             return;
         }
@@ -826,7 +1020,11 @@ fn engine_form(
         _ => return None,
     };
     let and_only = rules.iter().all(|r| {
-        r.connective == Connective::And && r.premises.iter().flatten().all(|p| !p.negated)
+        r.connective == Connective::And
+            && r.premises
+                .iter()
+                .flatten()
+                .all(|p| !p.negated && p.hedges.is_empty())
     });
     if !and_only || outputs.iter().any(|o| o.clamp) {
         return None;
@@ -853,6 +1051,7 @@ fn engine_form(
         for (t, c) in &v.terms {
             let term = match c {
                 Consequent::Constant(k) => OutputTerm::Constant(*k),
+                Consequent::Set(_) => return None,
                 Consequent::Linear(cs, k) => {
                     let mut coefficients = [0.0; 8];
                     if cs.len() > coefficients.len() {
@@ -888,7 +1087,7 @@ struct HotRule {
 /// and conclusions (output, output-term index).
 struct FlatRules {
     hot_rules: Vec<HotRule>,
-    premises: Vec<(usize, bool)>,
+    premises: Vec<(usize, bool, Hedges)>,
     conclusions: Vec<(usize, usize)>,
 }
 
@@ -903,7 +1102,7 @@ impl FlatRules {
             let (p0, c0) = (flat_premises.len(), flat_conclusions.len());
             for (i, p) in r.premises.iter().enumerate() {
                 if let (Some(p), Some(off)) = (p, mu_offset.get(i)) {
-                    flat_premises.push((off + p.term, p.negated));
+                    flat_premises.push((off + p.term, p.negated, p.hedges));
                 }
             }
             for (o, c) in r.conclusions.iter().enumerate() {
@@ -951,7 +1150,8 @@ impl RuleMasks {
             present[w] |= bit;
             for (i, p) in rule.premises.iter().enumerate() {
                 match (rule.connective, p) {
-                    (Connective::And, Some(p)) => {
+                    // `any` holds whatever the degree: no constraint.
+                    (Connective::And, Some(p)) if !p.hedges.has_any() => {
                         let k = mu_offset[i] + p.term;
                         let masks = if p.negated {
                             &mut neg_masks

@@ -9,7 +9,8 @@ use std::path::Path;
 use crate::config::{ConfigError, ConfigErrorKind as K, STRING_LABEL, Source};
 use crate::engine::Defuzzifier;
 use crate::fis::num;
-use crate::shape::{SNorm, Shape, TNorm};
+use crate::mamdani::{Integral, Mamdani};
+use crate::shape::{Hedge, Hedges, SNorm, Shape, TNorm};
 use crate::sugeno::{
     Connective, Consequent, Premise, RangePolicy, SugenoInput, SugenoOutput, SugenoRule,
     SugenoSystem,
@@ -39,6 +40,15 @@ pub(crate) const FIS_SNORMS: [(&str, SNorm); 9] = [
     ("sum", SNorm::UnboundedSum),
 ];
 
+/// `(FIS name, defuzzifier)` of Mamdani systems.
+const FIS_INTEGRALS: [(&str, Integral); 5] = [
+    ("centroid", Integral::Centroid),
+    ("bisector", Integral::Bisector),
+    ("mom", Integral::MeanOfMaximum),
+    ("som", Integral::SmallestOfMaximum),
+    ("lom", Integral::LargestOfMaximum),
+];
+
 /// The `.fis` type name and parameters of a shape, in MATLAB's order.
 pub(crate) fn fis_shape(s: &Shape) -> (&'static str, Vec<f64>) {
     match *s {
@@ -64,21 +74,38 @@ pub(crate) fn fis_shape(s: &Shape) -> (&'static str, Vec<f64>) {
         Shape::PiShape { a, b, c, d } => ("pimf", vec![a, b, c, d]),
         Shape::Ramp { start, end } => ("rampmf", vec![start, end]),
         Shape::Rectangle { start, end } => ("rectmf", vec![start, end]),
+        Shape::Spike { center, width } => ("spikemf", vec![center, width]),
+        Shape::Cosine { center, width } => ("cosinemf", vec![center, width]),
+        Shape::Concave { inflection, end } => ("concavemf", vec![inflection, end]),
+        Shape::Discrete { .. } => ("discretemf", s.points().flat_map(|(x, y)| [x, y]).collect()),
     }
 }
 
 /// The shape of a `.fis` membership type, `Err` with the reason.
 fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
+    // Older MATLAB versions padded parameter lists with zeros (a gbellmf
+    // written as four numbers): trailing zeros beyond the count are dropped.
     let want = |n: usize| {
-        if p.len() == n {
+        let padded = p.len() > n && p.iter().skip(n).all(|v| *v == 0.0);
+        if p.len() == n || padded {
             Ok(())
         } else {
             Err(format!("{kind} takes {n} parameters, found {}", p.len()))
         }
     };
+    if kind == "discretemf" {
+        let shape = Shape::discrete(p).ok_or_else(|| {
+            format!(
+                "discretemf takes pairs x y, 2 to {} of them",
+                crate::shape::MAX_DISCRETE_POINTS
+            )
+        })?;
+        shape.validate().map_err(|e| e.reason().to_string())?;
+        return Ok(shape);
+    }
     let Some((n, shape)) = fis_shape_of(kind, p) else {
         return Err(format!(
-            "membership type '{kind}' is not supported (trapmf, trimf, gaussmf, gauss2mf, gbellmf, sigmf, dsigmf, psigmf, smf, zmf, pimf, rampmf, rectmf)"
+            "membership type '{kind}' is not supported (trapmf, trimf, gaussmf, gauss2mf, gbellmf, sigmf, dsigmf, psigmf, smf, zmf, pimf, rampmf, rectmf, spikemf, cosinemf, concavemf)"
         ));
     };
     want(n)?;
@@ -182,6 +209,27 @@ fn fis_shape_of(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 end: at(1),
             },
         ),
+        "spikemf" => (
+            2,
+            Shape::Spike {
+                center: at(0),
+                width: at(1),
+            },
+        ),
+        "cosinemf" => (
+            2,
+            Shape::Cosine {
+                center: at(0),
+                width: at(1),
+            },
+        ),
+        "concavemf" => (
+            2,
+            Shape::Concave {
+                inflection: at(0),
+                end: at(1),
+            },
+        ),
         _ => return None,
     })
 }
@@ -248,9 +296,27 @@ fn write_fis_system(s: &mut String, sys: &SugenoSystem) {
         Defuzzifier::WeightedAverage => "wtaver",
         Defuzzifier::WeightedSum => "wtsum",
     };
+    let (kind, imp, agg, defuzz) = match sys.mamdani() {
+        Some(m) => (
+            "mamdani",
+            FIS_TNORMS
+                .iter()
+                .find(|e| e.1 == m.implication)
+                .map_or("min", |e| e.0),
+            FIS_SNORMS
+                .iter()
+                .find(|e| e.1 == m.aggregation)
+                .map_or("max", |e| e.0),
+            FIS_INTEGRALS
+                .iter()
+                .find(|e| e.1 == m.integral)
+                .map_or("centroid", |e| e.0),
+        ),
+        None => ("sugeno", "prod", "sum", defuzz),
+    };
     let _ = writeln!(
         s,
-        "[System]\nName='{}'\nType='sugeno'\nVersion=2.0",
+        "[System]\nName='{}'\nType='{kind}'\nVersion=2.0",
         sys.name()
     );
     let _ = writeln!(
@@ -262,7 +328,7 @@ fn write_fis_system(s: &mut String, sys: &SugenoSystem) {
     );
     let _ = writeln!(
         s,
-        "AndMethod='{and}'\nOrMethod='{or}'\nImpMethod='prod'\nAggMethod='sum'\nDefuzzMethod='{defuzz}'"
+        "AndMethod='{and}'\nOrMethod='{or}'\nImpMethod='{imp}'\nAggMethod='{agg}'\nDefuzzMethod='{defuzz}'"
     );
 }
 
@@ -314,6 +380,7 @@ fn write_fis_outputs(s: &mut String, sys: &SugenoSystem) {
                     p.push(*c0);
                     ("linear", p)
                 }
+                Consequent::Set(shape) => fis_shape(shape),
             };
             let _ = writeln!(s, "MF{}='{t}':'{kind}',[{}]", k + 1, join(&p));
         }
@@ -330,8 +397,10 @@ fn write_fis_rules(s: &mut String, sys: &SugenoSystem) {
             .iter()
             .map(|p| match p {
                 None => "0".to_string(),
-                Some(p) if p.negated => format!("-{}", p.term + 1),
-                Some(p) => (p.term + 1).to_string(),
+                Some(p) => {
+                    let code = (p.term + 1) as f64 + hedge_code(&p.hedges);
+                    format!("{}{}", if p.negated { "-" } else { "" }, num(code))
+                }
             })
             .collect();
         let cons: Vec<String> = r
@@ -463,8 +532,7 @@ fn variable(src: &Source<'_>, sec: &Section, what: &str) -> Result<Var, ConfigEr
                         ),
                     )
                 };
-                let (n, rest) = e.value.split_once("':").ok_or_else(bad)?;
-                let (kind, params) = rest.split_once(',').ok_or_else(bad)?;
+                let (n, kind, params) = mf_value(&e.value).ok_or_else(bad)?;
                 let params = numbers(params).ok_or_else(|| {
                     src.error(
                         Some(e.line),
@@ -472,12 +540,7 @@ fn variable(src: &Source<'_>, sec: &Section, what: &str) -> Result<Var, ConfigEr
                         format!("bad parameter list `{}`", params.trim()),
                     )
                 })?;
-                mfs.push((
-                    identifier(unquote(n)),
-                    unquote(kind).to_string(),
-                    params,
-                    e.line,
-                ));
+                mfs.push((identifier(n), kind.to_string(), params, e.line));
             }
             _ => {}
         }
@@ -500,6 +563,60 @@ fn variable(src: &Source<'_>, sec: &Section, what: &str) -> Result<Var, ConfigEr
         ));
     }
     Ok(Var { name, range, mfs })
+}
+
+/// An MF value `'name':'type',[params]`, with any spacing around `:` and
+/// `,` (Octave writes `'Low' : 'trapmf', [...]`).
+fn mf_value(v: &str) -> Option<(&str, &str, &str)> {
+    let rest = v.trim().strip_prefix('\'')?;
+    let (name, rest) = rest.split_once('\'')?;
+    let rest = rest.trim_start().strip_prefix(':')?.trim_start();
+    let (kind, rest) = rest.strip_prefix('\'')?.split_once('\'')?;
+    let params = rest.trim_start().strip_prefix(',')?;
+    Some((name, kind, params))
+}
+
+/// fuzzylite's hedge codes: the fractional part of a premise index.
+const FIS_HEDGES: [(f64, &[Hedge]); 6] = [
+    (0.01, &[Hedge::Seldom]),
+    (0.05, &[Hedge::Somewhat]),
+    (0.2, &[Hedge::Very]),
+    (0.3, &[Hedge::Extremely]),
+    (0.4, &[Hedge::Very, Hedge::Very]),
+    (0.99, &[Hedge::Any]),
+];
+
+/// A premise code `[-]k[.hh]`: term index `k` (0: absent), negation, hedges.
+fn premise_code(token: &str) -> Result<(i64, Hedges), String> {
+    let v: f64 = token
+        .parse()
+        .map_err(|_| format!("`{token}` is not a number"))?;
+    if !v.is_finite() {
+        return Err(format!("`{token}` is not a finite number"));
+    }
+    let whole = v.abs().floor();
+    let frac = v.abs() - whole;
+    let hedges = if frac < 1e-6 {
+        Hedges::NONE
+    } else {
+        let (_, list) = FIS_HEDGES
+            .iter()
+            .find(|(code, _)| (frac - code).abs() < 1e-6)
+            .ok_or_else(|| {
+                format!("`{token}`: no hedge has the code {frac:.2} (.01 seldom, .05 somewhat, .2 very, .3 extremely, .4 very very, .99 any)")
+            })?;
+        Hedges::new(list).unwrap_or_default()
+    };
+    Ok((whole as i64 * if v < 0.0 { -1 } else { 1 }, hedges))
+}
+
+/// The `.fis` code of a premise's hedges (0 when none is expressible).
+fn hedge_code(h: &Hedges) -> f64 {
+    let list: Vec<Hedge> = h.iter().collect();
+    FIS_HEDGES
+        .iter()
+        .find(|(_, l)| *l == list.as_slice())
+        .map_or(0.0, |(c, _)| *c)
 }
 
 /// A rule index: integral (decimals such as `1.000` accepted), `Err` with the
@@ -571,14 +688,32 @@ fn rule(
         }
         Ok(v)
     };
-    let premises = tokens(ant, inputs.len())?
+    let codes = ant
+        .split_whitespace()
+        .map(premise_code)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|m| bad(K::RuleSyntax, m))?;
+    if codes.len() != inputs.len() {
+        return Err(bad(
+            K::RuleSyntax,
+            format!("expected {} indices, found {}", inputs.len(), codes.len()),
+        ));
+    }
+    let premises = codes
         .into_iter()
         .zip(inputs)
-        .map(|(t, var)| match t {
+        .map(|((t, hedges), var)| match t {
+            // `any` written on term 0 still names the input.
+            0 if hedges.has_any() && !var.terms.is_empty() => Ok(Some(Premise {
+                term: 0,
+                negated: false,
+                hedges,
+            })),
             0 => Ok(None),
             t if t.unsigned_abs() as usize <= var.terms.len() => Ok(Some(Premise {
                 term: t.unsigned_abs() as usize - 1,
                 negated: t < 0,
+                hedges,
             })),
             t => Err(bad(
                 K::UnknownTerm,
@@ -627,6 +762,10 @@ fn method<T: Copy>(
         return Ok(default);
     };
     let v = unquote(&e.value);
+    // Octave and older tools write `AndMethod=''` for an unused method.
+    if v.is_empty() {
+        return Ok(default);
+    }
     table
         .iter()
         .find(|(n, _)| *n == v)
@@ -720,13 +859,24 @@ fn fis_outputs(
     src: &Source<'_>,
     secs: &[Section],
     n_inputs: usize,
+    mamdani: bool,
 ) -> Result<Vec<SugenoOutput>, ConfigError> {
     let mut outputs = Vec::new();
     for sec in numbered(src, secs, "Output")? {
         let v = variable(src, sec, "output")?;
         let mut terms = Vec::new();
         for (n, kind, p, line) in &v.mfs {
-            let c = consequent(src, (v.name.as_str(), n.as_str()), kind, p, *line, n_inputs)?;
+            let c = if mamdani {
+                Consequent::Set(shape_of(kind, p).map_err(|m| {
+                    src.error(
+                        Some(*line),
+                        K::InvalidMembership,
+                        format!("output `{}`, term `{n}`: {m}", v.name),
+                    )
+                })?)
+            } else {
+                consequent(src, (v.name.as_str(), n.as_str()), kind, p, *line, n_inputs)?
+            };
             terms.push((n.clone(), c));
         }
         let mid = 0.5 * (v.range.0 + v.range.1);
@@ -797,26 +947,23 @@ impl SugenoSystem {
             .find(|s| s.head == "System")
             .ok_or_else(|| src.error(None, K::Syntax, "no [System] section"))?;
         let get = |key: &str| sys.entries.iter().find(|e| e.key == key);
-        if let Some(e) = get("Type")
-            && unquote(&e.value) != "sugeno"
-        {
-            return Err(src.error(Some(e.line), K::Unsupported, format!("Type='{}': only Takagi-Sugeno ('sugeno') systems are supported (no centroid defuzzification)", unquote(&e.value))));
-        }
+        // MATLAB's default type is Mamdani.
+        let mamdani = match get("Type").map(|e| (unquote(&e.value), e.line)) {
+            None | Some(("mamdani", _)) => true,
+            Some(("sugeno", _)) => false,
+            Some((other, line)) => {
+                return Err(src.error(
+                    Some(line),
+                    K::Unsupported,
+                    format!("Type='{other}': only 'mamdani' and 'sugeno' systems are supported"),
+                ));
+            }
+        };
         let and = method(&src, sys, "AndMethod", &FIS_TNORMS, TNorm::Minimum)?;
         let or = method(&src, sys, "OrMethod", &FIS_SNORMS, SNorm::Maximum)?;
-        let defuzz = method(
-            &src,
-            sys,
-            "DefuzzMethod",
-            &[
-                ("wtaver", Defuzzifier::WeightedAverage),
-                ("wtsum", Defuzzifier::WeightedSum),
-            ],
-            Defuzzifier::WeightedAverage,
-        )?;
         known_sections(&src, &secs)?;
         let inputs = fis_inputs(&src, &secs)?;
-        let outputs = fis_outputs(&src, &secs, inputs.len())?;
+        let outputs = fis_outputs(&src, &secs, inputs.len(), mamdani)?;
         let mut rules = Vec::new();
         for sec in secs.iter().filter(|s| s.head == "Rules") {
             for e in &sec.entries {
@@ -824,8 +971,34 @@ impl SugenoSystem {
             }
         }
         let name = identifier(get("Name").map_or("imported", |e| unquote(&e.value)));
-        SugenoSystem::new(&name, and, or, defuzz, inputs, outputs, rules)
-            .map_err(|e| src.error(Some(sys.line), K::InvalidValue, e.0))
+        let built = if mamdani {
+            let m = Mamdani {
+                implication: method(&src, sys, "ImpMethod", &FIS_TNORMS, TNorm::Minimum)?,
+                aggregation: method(&src, sys, "AggMethod", &FIS_SNORMS, SNorm::Maximum)?,
+                integral: method(
+                    &src,
+                    sys,
+                    "DefuzzMethod",
+                    &FIS_INTEGRALS,
+                    Integral::Centroid,
+                )?,
+                resolution: None,
+            };
+            SugenoSystem::new_mamdani(&name, and, or, m, inputs, outputs, rules)
+        } else {
+            let defuzz = method(
+                &src,
+                sys,
+                "DefuzzMethod",
+                &[
+                    ("wtaver", Defuzzifier::WeightedAverage),
+                    ("wtsum", Defuzzifier::WeightedSum),
+                ],
+                Defuzzifier::WeightedAverage,
+            )?;
+            SugenoSystem::new(&name, and, or, defuzz, inputs, outputs, rules)
+        };
+        built.map_err(|e| src.error(Some(sys.line), K::InvalidValue, e.0))
     }
 
     /// Reads `.fis` text (errors name the file as `<string>`).

@@ -8,7 +8,8 @@ use std::path::Path;
 use crate::config::{ConfigError, ConfigErrorKind as K, STRING_LABEL, Source};
 use crate::engine::Defuzzifier;
 use crate::fis::num;
-use crate::shape::{SNorm, Shape, TNorm};
+use crate::mamdani::{Integral, Mamdani};
+use crate::shape::{Hedge, Hedges, SNorm, Shape, TNorm};
 use crate::sugeno::{
     Connective, Consequent, Premise, RangePolicy, SugenoInput, SugenoOutput, SugenoRule,
     SugenoSystem,
@@ -35,6 +36,14 @@ const FLL_SNORMS: [(&str, SNorm); 9] = [
     ("NilpotentMaximum", SNorm::NilpotentMaximum),
     ("NormalizedSum", SNorm::NormalizedSum),
     ("UnboundedSum", SNorm::UnboundedSum),
+];
+
+const FLL_INTEGRALS: [(&str, Integral); 5] = [
+    ("Centroid", Integral::Centroid),
+    ("Bisector", Integral::Bisector),
+    ("MeanOfMaximum", Integral::MeanOfMaximum),
+    ("SmallestOfMaximum", Integral::SmallestOfMaximum),
+    ("LargestOfMaximum", Integral::LargestOfMaximum),
 ];
 
 /// fuzzylite's number spelling: `nan`, `inf`, `-inf`, else shortest round-trip.
@@ -74,6 +83,10 @@ fn fll_term(s: &Shape) -> String {
         Shape::PiShape { a, b, c, d } => ("PiShape", vec![a, b, c, d]),
         Shape::Ramp { start, end } => ("Ramp", vec![start, end]),
         Shape::Rectangle { start, end } => ("Rectangle", vec![start, end]),
+        Shape::Spike { center, width } => ("Spike", vec![center, width]),
+        Shape::Cosine { center, width } => ("Cosine", vec![center, width]),
+        Shape::Concave { inflection, end } => ("Concave", vec![inflection, end]),
+        Shape::Discrete { .. } => ("Discrete", s.points().flat_map(|(x, y)| [x, y]).collect()),
     };
     let p: Vec<String> = p.into_iter().map(fnum).collect();
     format!("{kind} {}", p.join(" "))
@@ -83,9 +96,19 @@ fn fll_term(s: &Shape) -> String {
 /// of 1 is accepted).
 fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
     let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
+    if kind == "Discrete" {
+        let shape = Shape::discrete(p).ok_or_else(|| {
+            format!(
+                "Discrete takes pairs x y, 2 to {} of them",
+                crate::shape::MAX_DISCRETE_POINTS
+            )
+        })?;
+        shape.validate().map_err(|e| e.reason().to_string())?;
+        return Ok(shape);
+    }
     let Some((n, shape)) = fll_shape(kind, p) else {
         return Err(format!(
-            "term type `{kind}` is not supported (Trapezoid, Triangle, Gaussian, GaussianProduct, Bell, Sigmoid, SigmoidDifference, SigmoidProduct, SShape, ZShape, PiShape, Ramp, Rectangle)"
+            "term type `{kind}` is not supported (Trapezoid, Triangle, Gaussian, GaussianProduct, Bell, Sigmoid, SigmoidDifference, SigmoidProduct, SShape, ZShape, PiShape, Ramp, Rectangle, Spike, Cosine, Concave)"
         ));
     };
     // fuzzylite 6+ allows an optional height as the last parameter.
@@ -209,6 +232,27 @@ fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 end: at(1),
             },
         ),
+        "Spike" => (
+            2,
+            Shape::Spike {
+                center: at(0),
+                width: at(1),
+            },
+        ),
+        "Cosine" => (
+            2,
+            Shape::Cosine {
+                center: at(0),
+                width: at(1),
+            },
+        ),
+        "Concave" => (
+            2,
+            Shape::Concave {
+                inflection: at(0),
+                end: at(1),
+            },
+        ),
         _ => return None,
     })
 }
@@ -260,6 +304,24 @@ fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
         Defuzzifier::WeightedAverage => "WeightedAverage",
         Defuzzifier::WeightedSum => "WeightedSum",
     };
+    let (aggregation, defuzz) = match sys.mamdani() {
+        Some(m) => {
+            let agg = FLL_SNORMS
+                .iter()
+                .find(|e| e.1 == m.aggregation)
+                .map_or("Maximum", |e| e.0);
+            let integral = FLL_INTEGRALS
+                .iter()
+                .find(|e| e.1 == m.integral)
+                .map_or("Centroid", |e| e.0);
+            let d = match m.resolution {
+                Some(n) => format!("{integral} {n}"),
+                None => integral.to_string(),
+            };
+            (agg, d)
+        }
+        None => ("none", defuzz.to_string()),
+    };
     for v in sys.outputs() {
         let _ = writeln!(
             s,
@@ -271,7 +333,7 @@ fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
         );
         let _ = writeln!(
             s,
-            "  aggregation: none\n  defuzzifier: {defuzz}\n  default: {}\n  lock-previous: false",
+            "  aggregation: {aggregation}\n  defuzzifier: {defuzz}\n  default: {}\n  lock-previous: false",
             fnum(v.default)
         );
         for (t, c) in &v.terms {
@@ -286,6 +348,9 @@ fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
                         .map(|x| fnum(*x))
                         .collect();
                     let _ = writeln!(s, "  term: {t} Linear {}", p.join(" "));
+                }
+                Consequent::Set(shape) => {
+                    let _ = writeln!(s, "  term: {t} {}", fll_term(shape));
                 }
             }
         }
@@ -303,9 +368,15 @@ fn write_fll_rules(s: &mut String, sys: &SugenoSystem) {
         .iter()
         .find(|e| e.1 == sys.or_norm())
         .map_or("Maximum", |e| e.0);
+    let implication = sys.mamdani().map_or("none", |m| {
+        FLL_TNORMS
+            .iter()
+            .find(|e| e.1 == m.implication)
+            .map_or("Minimum", |e| e.0)
+    });
     let _ = writeln!(
         s,
-        "RuleBlock: rules\n  enabled: true\n  conjunction: {and}\n  disjunction: {or}\n  implication: none\n  activation: General"
+        "RuleBlock: rules\n  enabled: true\n  conjunction: {and}\n  disjunction: {or}\n  implication: {implication}\n  activation: General"
     );
     for r in sys.rules() {
         let props: Vec<String> = r
@@ -315,11 +386,15 @@ fn write_fll_rules(s: &mut String, sys: &SugenoSystem) {
             .filter_map(|(p, v)| {
                 let p = p.as_ref()?;
                 let t = &v.terms.get(p.term)?.0;
-                Some(format!(
-                    "{} is {}{t}",
-                    v.name,
-                    if p.negated { "not " } else { "" }
-                ))
+                let mut words = String::new();
+                if p.negated {
+                    words.push_str("not ");
+                }
+                for h in p.hedges.iter() {
+                    words.push_str(h.word());
+                    words.push(' ');
+                }
+                Some(format!("{} is {words}{t}", v.name))
             })
             .collect();
         let concl: Vec<String> = r
@@ -346,6 +421,9 @@ struct Parsed {
     and: Option<TNorm>,
     or: Option<SNorm>,
     defuzz: Option<Defuzzifier>,
+    integral: Option<(Integral, Option<usize>)>,
+    aggregation: Option<SNorm>,
+    implication: Option<TNorm>,
     inputs: Vec<SugenoInput>,
     outputs: Vec<SugenoOutput>,
     rules: Vec<(String, usize)>,
@@ -431,12 +509,10 @@ fn line(
         ("lock-previous", _) => {
             return unsupported(format!("`lock-previous: {value}` is not supported"));
         }
-        ("aggregation", In::Output) if value == "none" => {}
-        ("aggregation", _) => {
-            return unsupported(format!(
-                "aggregation `{value}`: only Takagi-Sugeno outputs (`aggregation: none`) are supported"
-            ));
-        }
+        ("aggregation", In::Output) => set(
+            &mut p.aggregation,
+            norm(&FLL_SNORMS, value).map_err(|m| (K::Unsupported, format!("aggregation {m}")))?,
+        )?,
         ("defuzzifier", In::Output) => defuzzifier(p, value)?,
         ("default", In::Output) => output_default(p, value)?,
         ("term", In::Input | In::Output) => term(p, *at, value)?,
@@ -448,7 +524,10 @@ fn line(
             &mut p.or,
             norm(&FLL_SNORMS, value).map_err(|m| (K::Unsupported, format!("disjunction {m}")))?,
         )?,
-        ("implication", In::Rules) => {} // unused by Takagi-Sugeno outputs
+        ("implication", In::Rules) => set(
+            &mut p.implication,
+            norm(&FLL_TNORMS, value).map_err(|m| (K::Unsupported, format!("implication {m}")))?,
+        )?,
         ("activation", In::Rules) if value == "General" || value.is_empty() => {}
         ("activation", In::Rules) => {
             return unsupported(format!("activation `{value}`: only General is supported"));
@@ -502,6 +581,33 @@ fn lock_range(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
 /// every output must use the same.
 fn defuzzifier(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
     let mut words = value.split_whitespace();
+    if let Some(&(_, integral)) = FLL_INTEGRALS
+        .iter()
+        .find(|e| Some(e.0) == value.split_whitespace().next())
+    {
+        let resolution = match words.nth(1) {
+            None => None,
+            Some(w) => match w.parse::<usize>() {
+                Ok(n) if n > 0 => Some(n),
+                _ => {
+                    return Err((
+                        K::InvalidValue,
+                        format!("defuzzifier `{value}`: the resolution must be a positive integer"),
+                    ));
+                }
+            },
+        };
+        return match p.integral {
+            Some(old) if old != (integral, resolution) => Err((
+                K::Unsupported,
+                "outputs with different defuzzifiers are not supported".into(),
+            )),
+            _ => {
+                p.integral = Some((integral, resolution));
+                Ok(())
+            }
+        };
+    }
     let d = match words.next() {
         Some("WeightedAverage") => Defuzzifier::WeightedAverage,
         Some("WeightedSum") => Defuzzifier::WeightedSum,
@@ -509,7 +615,7 @@ fn defuzzifier(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
             return Err((
                 K::Unsupported,
                 format!(
-                    "defuzzifier `{value}`: only WeightedAverage and WeightedSum (Takagi-Sugeno) are supported"
+                    "defuzzifier `{value}`: not supported (WeightedAverage, WeightedSum, Centroid, Bisector, MeanOfMaximum, SmallestOfMaximum, LargestOfMaximum)"
                 ),
             ));
         }
@@ -587,7 +693,16 @@ fn term(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
         let Some(v) = p.outputs.last_mut() else {
             return Err((K::Syntax, "term outside a variable".into()));
         };
-        let c = consequent_of(&v.name, name, kind, &params, n_in)?;
+        let c = if matches!(kind, "Constant" | "Linear") {
+            consequent_of(&v.name, name, kind, &params, n_in)?
+        } else {
+            Consequent::Set(shape_of(kind, &params).map_err(|m| {
+                (
+                    K::InvalidMembership,
+                    format!("output `{}`, term `{name}`: {m}", v.name),
+                )
+            })?)
+        };
         v.terms.push((identifier(name), c));
     }
     Ok(())
@@ -704,13 +819,36 @@ fn premises_of(ante: &str, inputs: &[SugenoInput]) -> Result<PremisesOf, (K, Str
         if negated {
             k += 1;
         }
-        let Some(term) = words.get(k) else {
-            return syn("a premise lacks its term");
+        let mut list = Vec::new();
+        while let Some(h) = words
+            .get(k)
+            .and_then(|w| Hedge::WORDS.iter().find(|(n, _)| n == w))
+        {
+            list.push(h.1);
+            k += 1;
+        }
+        let hedges = Hedges::new(&list).ok_or((
+            K::Unsupported,
+            "more than three hedges on one premise".to_string(),
+        ))?;
+        let term = match words.get(k).copied() {
+            // `x is any`: the hedge stands alone; any term will do.
+            None | Some("and" | "or") if hedges.has_any() => "",
+            None => return syn("a premise lacks its term"),
+            Some(t) => {
+                k += 1;
+                t
+            }
         };
-        k += 1;
-        let (i, t) = input_term(inputs, var, term)?;
+        let (i, t) = input_term(inputs, var, term, hedges.has_any())?;
         match premises.get_mut(i) {
-            Some(slot @ None) => *slot = Some(Premise { term: t, negated }),
+            Some(slot @ None) => {
+                *slot = Some(Premise {
+                    term: t,
+                    negated,
+                    hedges,
+                })
+            }
             _ => {
                 return Err((
                     K::Unsupported,
@@ -742,24 +880,25 @@ fn input_term(
     inputs: &[SugenoInput],
     var: &str,
     term: &str,
+    any: bool,
 ) -> Result<(usize, usize), (K, String)> {
     let (i, v) = inputs
         .iter()
         .enumerate()
         .find(|(_, v)| v.name == *var)
         .ok_or((K::UnknownVariable, format!("no input `{var}`")))?;
-    let t = v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
-        if matches!(term, "very" | "somewhat" | "extremely" | "seldom" | "any") {
-            (
-                K::Unsupported,
-                format!("hedge `{term}` is not supported (only `not`)"),
-            )
+    if any && term.is_empty() {
+        return if v.terms.is_empty() {
+            Err((K::UnknownTerm, format!("input `{var}` has no terms")))
         } else {
-            (
-                K::UnknownTerm,
-                format!("input `{var}` has no term `{term}`"),
-            )
-        }
+            Ok((i, 0))
+        };
+    }
+    let t = v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
+        (
+            K::UnknownTerm,
+            format!("input `{var}` has no term `{term}`"),
+        )
     })?;
     Ok((i, t))
 }
@@ -824,16 +963,29 @@ impl SugenoSystem {
                 src.error(Some(*line_no), kind, format!("rule `{text}`: {m}"))
             })?);
         }
-        SugenoSystem::new(
-            &p.name,
-            p.and.unwrap_or(TNorm::Minimum),
-            p.or.unwrap_or(SNorm::Maximum),
-            p.defuzz.unwrap_or(Defuzzifier::WeightedAverage),
-            p.inputs,
-            p.outputs,
-            rules,
-        )
-        .map_err(|e| src.error(None, K::InvalidValue, e.0))
+        let and = p.and.unwrap_or(TNorm::Minimum);
+        let or = p.or.unwrap_or(SNorm::Maximum);
+        let built = match p.integral {
+            Some((integral, resolution)) => {
+                let m = Mamdani {
+                    implication: p.implication.unwrap_or(TNorm::Minimum),
+                    aggregation: p.aggregation.unwrap_or(SNorm::Maximum),
+                    integral,
+                    resolution,
+                };
+                SugenoSystem::new_mamdani(&p.name, and, or, m, p.inputs, p.outputs, rules)
+            }
+            None => SugenoSystem::new(
+                &p.name,
+                and,
+                or,
+                p.defuzz.unwrap_or(Defuzzifier::WeightedAverage),
+                p.inputs,
+                p.outputs,
+                rules,
+            ),
+        };
+        built.map_err(|e| src.error(None, K::InvalidValue, e.0))
     }
 
     /// Reads FLL text (errors name the file as `<string>`).

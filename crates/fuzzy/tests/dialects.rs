@@ -243,17 +243,17 @@ fn refusals_name_the_line_and_reason() {
     ))
     .unwrap();
     let cases = [
-        // Octave writes hedges as fractional indices (`%.2f`).
+        // Hedges are fractional indices (`1.20` very); `.70` is none.
         (
             "1 0, 3 1 (1) : 1",
-            "1.20 0, 3 1 (1) : 1",
-            "hedges",
+            "1.70 0, 3 1 (1) : 1",
+            "no hedge",
             ConfigErrorKind::RuleSyntax,
         ),
         (
             "Type='sugeno'",
-            "Type='mamdani'",
-            "Takagi-Sugeno",
+            "Type='tsukamoto'",
+            "'mamdani' and 'sugeno'",
             ConfigErrorKind::Unsupported,
         ),
         (
@@ -285,10 +285,10 @@ fn refusals_name_the_line_and_reason() {
     let fll = "Engine: e\nInputVariable: x\n  range: 0 1\n  term: a SShape 0.8 0.2\n";
     let err = SugenoSystem::from_fll_str(fll).unwrap_err();
     assert_eq!(err.line, Some(4), "{err}");
-    let fll = "Engine: e\nInputVariable: x\n  range: 0 1\n  term: a Ramp 0 1\nOutputVariable: y\n  range: 0 1\n  term: b Constant 1\nRuleBlock: r\n  rule: if x is very a then y is b\n";
+    let fll = "Engine: e\nInputVariable: x\n  range: 0 1\n  term: a Ramp 0 1\nOutputVariable: y\n  range: 0 1\n  term: b Constant 1\nRuleBlock: r\n  rule: if x is very a and x is a then y is b\n";
     let err = SugenoSystem::from_fll_str(fll).unwrap_err();
     assert!(
-        err.line == Some(9) && err.to_string().contains("hedge `very`"),
+        err.line == Some(9) && err.to_string().contains("appears twice"),
         "{err}"
     );
 }

@@ -102,7 +102,11 @@ fn output(default: f64, clamp: bool) -> SugenoOutput {
 
 fn rule(term: usize, negated: bool, connective: Connective) -> SugenoRule {
     SugenoRule {
-        premises: vec![Some(Premise { term, negated })],
+        premises: vec![Some(Premise {
+            term,
+            negated,
+            hedges: fuzzy::Hedges::NONE,
+        })],
         conclusions: vec![Some(term)],
         weight: 1.0,
         connective,

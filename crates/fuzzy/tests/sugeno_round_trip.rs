@@ -9,9 +9,24 @@
 mod common;
 use common::{Rng, TUNER_TOML};
 use fuzzy::{
-    Connective, Consequent, Defuzzifier, Premise, RangePolicy, SNorm, Shape, SugenoInput,
-    SugenoOutput, SugenoRule, SugenoSystem, TNorm,
+    Connective, Consequent, Defuzzifier, Hedge, Hedges, Premise, RangePolicy, SNorm, Shape,
+    SugenoInput, SugenoOutput, SugenoRule, SugenoSystem, TNorm,
 };
+
+/// A hedge list both formats write (`.fis` as fuzzylite's codes), none
+/// half the time.
+fn hedges(rng: &mut Rng) -> Hedges {
+    let list: &[Hedge] = match rng.below(12) {
+        0 => &[Hedge::Very],
+        1 => &[Hedge::Somewhat],
+        2 => &[Hedge::Seldom],
+        3 => &[Hedge::Extremely],
+        4 => &[Hedge::Very, Hedge::Very],
+        5 => &[Hedge::Any],
+        _ => &[],
+    };
+    Hedges::new(list).unwrap()
+}
 
 const TNORMS: [TNorm; 7] = [
     TNorm::Minimum,
@@ -211,6 +226,7 @@ fn random_system(rng: &mut Rng, format: Format) -> SugenoSystem {
                 (rng.below(3) > 0).then(|| Premise {
                     term: rng.below(v.terms.len()),
                     negated: rng.below(4) == 0,
+                    hedges: hedges(rng),
                 })
             })
             .collect();
@@ -218,6 +234,7 @@ fn random_system(rng: &mut Rng, format: Format) -> SugenoSystem {
             premises[0] = Some(Premise {
                 term: 0,
                 negated: false,
+                hedges: Hedges::NONE,
             });
         }
         let mut conclusions: Vec<Option<usize>> = outputs
@@ -330,7 +347,7 @@ fn naive(sys: &SugenoSystem, x: &[f64]) -> Vec<f64> {
                         .zip(&x)
                         .filter_map(|((p, v), &x)| {
                             let p = (*p)?;
-                            let m = v.terms[p.term].1.degree(x);
+                            let m = p.hedges.apply(v.terms[p.term].1.degree(x));
                             Some(if p.negated { 1.0 - m } else { m })
                         });
                 let s = match r.connective {
@@ -342,6 +359,7 @@ fn naive(sys: &SugenoSystem, x: &[f64]) -> Vec<f64> {
                     Consequent::Linear(cs, c0) => {
                         c0 + cs.iter().zip(&x).map(|(c, x)| c * x).sum::<f64>()
                     }
+                    Consequent::Set(_) => unreachable!("Takagi-Sugeno systems only"),
                 };
                 num += r.weight * s * y;
                 den += r.weight * s;

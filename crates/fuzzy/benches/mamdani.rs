@@ -1,0 +1,97 @@
+//! A 45-rule Mamdani system: the paper tuner's inputs and rules with its
+//! four output singletons made triangles (half-width 1/3) on [0, 1], minimum
+//! implication, maximum aggregation, centroid. `resolution_200` samples 200
+//! midpoints (FLL `Centroid 200`); `exact` integrates the piecewise-linear
+//! aggregated set exactly (a `.fis` file, no resolution). Target: <= 1 us
+//! at resolution 200, varied inputs.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use fuzzy::{Consequent, Integral, Mamdani, SNorm, Shape, SugenoOutput, SugenoSystem, TNorm};
+
+const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+
+fn inputs(n: usize) -> Vec<[f64; 3]> {
+    let mut s = 0x1234_5678_9abc_def0u64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
+        .collect()
+}
+
+fn mamdani(resolution: Option<usize>) -> SugenoSystem {
+    let engine = fuzzy::TunerEngine::from_toml_str(TUNER_TOML).expect("tuner config");
+    let ts = SugenoSystem::from_engine(&engine);
+    let outputs = ts
+        .outputs()
+        .iter()
+        .map(|o| SugenoOutput {
+            terms: o
+                .terms
+                .iter()
+                .map(|(n, c)| {
+                    let Consequent::Constant(k) = c else {
+                        panic!("the tuner has constants")
+                    };
+                    let w = 1.0 / 3.0;
+                    (
+                        n.clone(),
+                        Consequent::Set(Shape::Triangle {
+                            a: k - w,
+                            b: *k,
+                            c: k + w,
+                        }),
+                    )
+                })
+                .collect(),
+            ..o.clone()
+        })
+        .collect();
+    let m = Mamdani {
+        implication: TNorm::Minimum,
+        aggregation: SNorm::Maximum,
+        integral: Integral::Centroid,
+        resolution,
+    };
+    SugenoSystem::new_mamdani(
+        "tuner_mamdani",
+        TNorm::Minimum,
+        SNorm::Maximum,
+        m,
+        ts.inputs().to_vec(),
+        outputs,
+        ts.rules().to_vec(),
+    )
+    .expect("mamdani system")
+}
+
+fn bench(c: &mut Criterion) {
+    let xs = inputs(4096);
+    let mut g = c.benchmark_group("mamdani_45_rules");
+    for (label, resolution) in [
+        ("centroid_resolution_200", Some(200)),
+        ("centroid_exact", None),
+    ] {
+        let sys = mamdani(resolution);
+        let mut ws = sys.workspace();
+        let mut out = [0.0];
+        g.bench_function(label, |b| {
+            let mut k = 0usize;
+            b.iter(|| {
+                k = (k + 1) & 4095;
+                sys.evaluate(black_box(&xs[k]), &mut out, &mut ws).ok();
+                out[0]
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
