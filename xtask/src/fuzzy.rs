@@ -154,11 +154,11 @@ fn format_outputs(values: &[f64]) -> String {
         .join(",")
 }
 
-/// A system to evaluate: `.fis` / `.fll` files open as a `SugenoSystem`
+/// A system to evaluate: `.fis` / `.fll` files open as a `FuzzySystem`
 /// (sized from the file, every MATLAB / fuzzylite feature), TOML as `System`.
 enum Loaded {
     Engine(Box<::fuzzy::System>),
-    File(Box<(::fuzzy::SugenoSystem, ::fuzzy::Workspace)>),
+    File(Box<(::fuzzy::FuzzySystem, ::fuzzy::Workspace)>),
 }
 
 fn is_interchange(path: &Path) -> bool {
@@ -169,7 +169,7 @@ fn is_interchange(path: &Path) -> bool {
 impl Loaded {
     fn open(path: &Path) -> Result<Self> {
         if is_interchange(path) {
-            let sys = ::fuzzy::SugenoSystem::from_file(path)
+            let sys = ::fuzzy::FuzzySystem::from_file(path)
                 .with_context(|| format!("cannot load the fuzzy system {}", path.display()))?;
             let ws = sys.workspace();
             Ok(Loaded::File(Box::new((sys, ws))))
@@ -196,10 +196,10 @@ impl Loaded {
                 let (s, ws) = &mut **f;
                 let name = |i: usize| s.inputs().get(i).map_or("?", |v| v.name.as_str());
                 s.evaluate(x, out, ws).map_err(|e| match e {
-                    ::fuzzy::SugenoError::NotANumber { input } => {
+                    ::fuzzy::EvalError::NotANumber { input } => {
                         anyhow::anyhow!("input `{}` is NaN", name(input))
                     }
-                    ::fuzzy::SugenoError::OutOfRange { input, value } => anyhow::anyhow!(
+                    ::fuzzy::EvalError::OutOfRange { input, value } => anyhow::anyhow!(
                         "input `{}` = {value} is outside its range (refused, or infinite)",
                         name(input)
                     ),
@@ -258,8 +258,8 @@ fn export(path: &Path, format: Format, output: Option<&Path>) -> Result<()> {
             bail!("{} did not open as a .fis / .fll system", path.display());
         };
         let text = match format {
-            Format::Fll => ::fuzzy::sugeno_to_fll(&f.0),
-            Format::Fis => ::fuzzy::sugeno_to_fis(&f.0),
+            Format::Fll => ::fuzzy::system_to_fll(&f.0),
+            Format::Fis => ::fuzzy::system_to_fis(&f.0),
         };
         return write_export(text, output);
     }

@@ -1,7 +1,7 @@
 //! A general system (not the tuner's shape): the const-generic `System` and
-//! the file-sized `SugenoSystem` on the same rules, and the tuner through
-//! `SugenoSystem`. Issue 15: general systems no slower than before per active
-//! rule. `SugenoSystem` runs these through the engine's compiled form
+//! the file-sized `FuzzySystem` on the same rules, and the tuner through
+//! `FuzzySystem`. Issue 15: general systems no slower than before per active
+//! rule. `FuzzySystem` runs these through the engine's compiled form
 //! (`uses_engine`); `*_general_path` is the same system forced onto the
 //! file-sized path (`with_general_path`), what it cost before. The mean
 //! number of active rules is printed once.
@@ -9,7 +9,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use fuzzy::{Conjunction, Defuzzifier, Membership, OutOfRange, OutputTerm, SugenoSystem, System};
+use fuzzy::{Conjunction, Defuzzifier, FuzzySystem, Membership, OutOfRange, OutputTerm, System};
 
 const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
 
@@ -76,7 +76,7 @@ fn general() -> Box<System> {
 
 fn bench(c: &mut Criterion) {
     let engine = general();
-    let sugeno = SugenoSystem::from_engine(engine.as_ref());
+    let sugeno = FuzzySystem::from_engine(engine.as_ref());
     assert!(sugeno.uses_engine());
     let sugeno_general = sugeno.clone().with_general_path();
     let mut next = xorshift(42);
@@ -137,8 +137,11 @@ fn bench(c: &mut Criterion) {
     });
     g.finish();
 
-    let tuner = fuzzy::TunerEngine::from_toml_str(TUNER_TOML).expect("tuner");
-    let tuner_sugeno = SugenoSystem::from_engine(&tuner);
+    let tuner_sugeno = fuzzy::Tuner::from_toml_str(TUNER_TOML)
+        .expect("tuner")
+        .core()
+        .system()
+        .clone();
     let tuner_general = tuner_sugeno.clone().with_general_path();
     let mut next = xorshift(0x1234_5678_9abc_def0);
     let ts: Vec<[f64; 3]> = (0..4096)

@@ -8,7 +8,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use fuzzy::{Consequent, Integral, Mamdani, SNorm, Shape, SugenoOutput, SugenoSystem, TNorm};
+use fuzzy::{Consequent, FuzzySystem, Integral, Mamdani, Output, SNorm, Shape, TNorm};
 
 const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
 
@@ -25,13 +25,16 @@ fn inputs(n: usize) -> Vec<[f64; 3]> {
         .collect()
 }
 
-fn mamdani(resolution: Option<usize>) -> SugenoSystem {
-    let engine = fuzzy::TunerEngine::from_toml_str(TUNER_TOML).expect("tuner config");
-    let ts = SugenoSystem::from_engine(&engine);
+fn mamdani(resolution: Option<usize>) -> FuzzySystem {
+    let ts = fuzzy::Tuner::from_toml_str(TUNER_TOML)
+        .expect("tuner config")
+        .core()
+        .system()
+        .clone();
     let outputs = ts
         .outputs()
         .iter()
-        .map(|o| SugenoOutput {
+        .map(|o| Output {
             terms: o
                 .terms
                 .iter()
@@ -59,7 +62,7 @@ fn mamdani(resolution: Option<usize>) -> SugenoSystem {
         integral: Integral::Centroid,
         resolution,
     };
-    SugenoSystem::new_mamdani(
+    FuzzySystem::new_mamdani(
         "tuner_mamdani",
         TNorm::Minimum,
         SNorm::Maximum,

@@ -1,7 +1,8 @@
 //! The 45-rule tuner: one evaluation, and the six-leg tuner with its windows.
 //!
-//! Targets (issue 4): <= 50 ns per evaluation, <= 400 ns for six legs with
-//! windows; fuzzylite 7.0 takes 3.6-4.0 us per evaluation of this shape.
+//! The tuner's `FuzzySystem` through its compiled dense grid
+//! (`TunerCore::evaluate`), and the six-leg tuner with its windows. Figures
+//! and the comparison with fuzzylite are in `docs/performance.md`.
 
 use std::hint::black_box;
 
@@ -26,19 +27,23 @@ fn inputs(n: usize) -> Vec<[f64; 3]> {
 }
 
 fn bench(c: &mut Criterion) {
-    let engine = fuzzy::TunerEngine::from_toml_str(TUNER_TOML).expect("tuner config");
+    // The paper's system as a `FuzzySystem`, through its compiled grid.
+    let tuner = fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner config");
+    let core = tuner.core();
+    assert!(core.uses_grid(), "the paper's tuner runs its compiled grid");
+    let mut ws = core.workspace();
     let xs = inputs(4096);
 
     let mut g = c.benchmark_group("tuner_45_rules");
     g.bench_function("evaluate_fixed_point", |b| {
         let x = [0.25, -0.6, 0.25];
-        b.iter(|| engine.evaluate_one(black_box(&x)))
+        b.iter(|| core.evaluate(black_box(&x), &mut ws))
     });
     g.bench_function("evaluate_varied_inputs", |b| {
         let mut k = 0usize;
         b.iter(|| {
             k = (k + 1) & 4095;
-            engine.evaluate_one(black_box(&xs[k]))
+            core.evaluate(black_box(&xs[k]), &mut ws)
         })
     });
     g.finish();

@@ -11,7 +11,9 @@ use std::time::Instant;
 const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
 
 fn main() {
-    let engine = fuzzy::TunerEngine::from_toml_str(TUNER_TOML).expect("tuner config");
+    let tuner = fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner config");
+    let core = tuner.core();
+    let mut ws = core.workspace();
     let mut six = fuzzy::SixLegTuner::from_toml_str(TUNER_TOML).expect("tuner config");
     let mut s = 0x1234_5678_9abc_def0u64;
     let mut next = move || {
@@ -27,12 +29,12 @@ fn main() {
     for _ in 0..2000 {
         let t = Instant::now();
         for _ in 0..1000 {
-            black_box(engine.evaluate_one(black_box(&[0.25, -0.6, 0.25])).ok());
+            black_box(core.evaluate(black_box(&[0.25, -0.6, 0.25]), &mut ws).ok());
         }
         fixed = fixed.min(t.elapsed().as_nanos() as f64 / 1000.0);
         let t = Instant::now();
         for x in xs.iter().take(1000) {
-            black_box(engine.evaluate_one(black_box(x)).ok());
+            black_box(core.evaluate(black_box(x), &mut ws).ok());
         }
         varied = varied.min(t.elapsed().as_nanos() as f64 / 1000.0);
         let t = Instant::now();

@@ -13,6 +13,7 @@
 
 use num_traits::Float;
 
+use crate::engine::Defuzzifier;
 use crate::shape::{Shape, TNorm};
 use crate::system::{Connective, Consequent, FuzzySystem, RangePolicy};
 
@@ -27,8 +28,15 @@ use crate::system::{Connective, Consequent, FuzzySystem, RangePolicy};
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Compiled {
     Linear([f64; 6]),
-    Gaussian { mean: f64, inv_sigma: f64 },
-    Bell { center: f64, inv_width: f64, two_slope: f64 },
+    Gaussian {
+        mean: f64,
+        inv_sigma: f64,
+    },
+    Bell {
+        center: f64,
+        inv_width: f64,
+        two_slope: f64,
+    },
 }
 
 impl Compiled {
@@ -138,7 +146,7 @@ impl Grid {
             w: [0.0; GRID_CELLS],
             wy: [0.0; GRID_CELLS],
             default: out.default,
-            weighted_sum: sys.weighted_sum(),
+            weighted_sum: sys.defuzzifier() == Defuzzifier::WeightedSum,
         };
         for (k, var) in [i0, i1, i2].into_iter().enumerate() {
             g.range[k] = match var.policy {
@@ -164,7 +172,9 @@ impl Grid {
                 return None;
             };
             if r.connective != Connective::And
-                || [p0, p1, p2].iter().any(|p| p.negated || !p.hedges.is_empty())
+                || [p0, p1, p2]
+                    .iter()
+                    .any(|p| p.negated || !p.hedges.is_empty())
             {
                 return None;
             }

@@ -14,7 +14,8 @@ use toml::Spanned;
 use crate::engine::{Conjunction, Defuzzifier, Engine, InputVariable, OutOfRange, OutputVariable};
 use crate::error::FuzzyError;
 use crate::membership::{Membership, OutputTerm};
-use crate::tuner::{SixLegTuner, Tuner, TunerEngine, TunerSettings};
+use crate::system::FuzzySystem;
+use crate::tuner::{SixLegTuner, Tuner, TunerSettings};
 
 /// What kind of problem a [`ConfigError`] reports (for programs; people read
 /// the message).
@@ -136,7 +137,7 @@ pub(crate) fn kind_of(e: &FuzzyError) -> ConfigErrorKind {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawFile {
-    system: Spanned<RawSystem>,
+    system: Option<Spanned<RawSystem>>,
     #[serde(default)]
     input: Vec<Spanned<RawInput>>,
     #[serde(default)]
@@ -217,6 +218,9 @@ struct RawTuner {
     position_scale_m: config_diag::Q<PositionScaleM>,
     velocity_scale_m_per_s: config_diag::Q<VelocityScaleMS>,
     torque_scale_n: config_diag::Q<ForceScaleN>,
+    /// A `.fis` / `.fll` file holding the tuner's system (relative to the
+    /// TOML file), in place of `[system]`, the variables and the rules.
+    system_file: Option<Spanned<String>>,
 }
 
 config_diag::plausible! {
@@ -290,7 +294,10 @@ fn build<const NI: usize, const NO: usize, const NT: usize, const NR: usize, con
     src: &Source<'_>,
     raw: &RawFile,
 ) -> Result<Engine<NI, NO, NT, NR, NW>, ConfigError> {
-    let sys = raw.system.get_ref();
+    let Some(sys) = &raw.system else {
+        return Err(src.error(Some(1), ConfigErrorKind::Syntax, "missing [system] table"));
+    };
+    let sys = sys.get_ref();
     let (conjunction, defuzzifier) = system_options(src, sys)?;
     let mut engine =
         Engine::<NI, NO, NT, NR, NW>::new(sys.name.get_ref(), conjunction, defuzzifier).map_err(
@@ -1225,18 +1232,54 @@ fn read(path: &Path) -> Result<String, ConfigError> {
 
 /// Loads the tuner's system and its `[tuner]` settings from TOML text, checking
 /// that the system has the tuner's shape (see [`crate::TunerCore::new`]).
+///
+/// With `[tuner] system_file`, the system is read from that `.fis` / `.fll`
+/// file (relative to `base`, the TOML file's directory, if given), and the
+/// TOML holds only the `[tuner]` table.
 pub fn load_tuner_toml(
     text: &str,
     file: &str,
-) -> Result<(TunerEngine, TunerSettings), ConfigError> {
+    base: Option<&Path>,
+) -> Result<(FuzzySystem, TunerSettings), ConfigError> {
     let src = Source { file, text };
     let raw = parse_raw(&src)?;
-    let engine: TunerEngine = build(&src, &raw)?;
     let settings = tuner_settings(&src, &raw)?;
-    // Shape check (names, one output, singletons in [0, 1]).
-    crate::tuner::TunerCore::new(engine.clone(), settings)
-        .map_err(|e| src.at(&raw.system, ConfigErrorKind::TunerShape, e.to_string()))?;
-    Ok((engine, settings))
+    let system_file = raw
+        .tuner
+        .as_ref()
+        .and_then(|t| t.get_ref().system_file.as_ref());
+    let system = match system_file {
+        Some(f) => {
+            let defined_here = raw.system.is_some()
+                || !raw.input.is_empty()
+                || !raw.output.is_empty()
+                || !raw.rules.is_empty()
+                || !raw.rule_table.is_empty();
+            if defined_here {
+                return Err(src.at(
+                    f,
+                    ConfigErrorKind::TunerShape,
+                    "[tuner] system_file replaces [system], [[input]], [[output]] and the rules: remove them, or the key",
+                ));
+            }
+            let path = base.map_or_else(
+                || Path::new(f.get_ref()).to_path_buf(),
+                |d| d.join(f.get_ref()),
+            );
+            FuzzySystem::from_file(&path)?
+        }
+        None => FuzzySystem::from_engine(&build::<3, 1, 8, 64, 1>(&src, &raw)?),
+    };
+    // Shape check (names, one output, terms in [0, 1]).
+    crate::tuner::TunerCore::new(system.clone(), settings).map_err(|e| {
+        let line = match (system_file, &raw.system) {
+            (Some(f), _) => Some(src.line_of(f.span().start)),
+            (None, Some(s)) => Some(src.line_of(s.span().start)),
+            (None, None) => None,
+        };
+        src.error(line, ConfigErrorKind::TunerShape, e.to_string())
+    })?;
+    Ok((system, settings))
 }
 
 /// A tuner that the engine refuses to build from a loaded system.
@@ -1256,13 +1299,16 @@ impl Tuner {
     }
     /// As [`Tuner::from_toml_str`], naming the file `file` in errors.
     pub fn from_toml_named(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let (engine, settings) = load_tuner_toml(text, file)?;
-        Tuner::new(engine, settings).map_err(|e| tuner_shape_error(file, e))
+        let (system, settings) = load_tuner_toml(text, file, None)?;
+        Tuner::new(system, settings).map_err(|e| tuner_shape_error(file, e))
     }
-    /// A one-leg tuner from a TOML file.
+    /// A one-leg tuner from a TOML file (a `system_file` is
+    /// relative to its directory).
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        Self::from_toml_named(&read(path)?, &path.display().to_string())
+        let file = path.display().to_string();
+        let (system, settings) = load_tuner_toml(&read(path)?, &file, path.parent())?;
+        Tuner::new(system, settings).map_err(|e| tuner_shape_error(&file, e))
     }
 }
 
@@ -1273,12 +1319,15 @@ impl SixLegTuner {
     }
     /// As [`SixLegTuner::from_toml_str`], naming the file `file` in errors.
     pub fn from_toml_named(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let (engine, settings) = load_tuner_toml(text, file)?;
-        SixLegTuner::new(engine, settings).map_err(|e| tuner_shape_error(file, e))
+        let (system, settings) = load_tuner_toml(text, file, None)?;
+        SixLegTuner::new(system, settings).map_err(|e| tuner_shape_error(file, e))
     }
-    /// A six-leg tuner from a TOML file.
+    /// A six-leg tuner from a TOML file (a `system_file` is
+    /// relative to its directory).
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        Self::from_toml_named(&read(path)?, &path.display().to_string())
+        let file = path.display().to_string();
+        let (system, settings) = load_tuner_toml(&read(path)?, &file, path.parent())?;
+        SixLegTuner::new(system, settings).map_err(|e| tuner_shape_error(&file, e))
     }
 }

@@ -172,4 +172,10 @@ pub enum FuzzyError {
         /// Why.
         reason: &'static str,
     },
+    /// A system refused its inputs during evaluation.
+    #[error("evaluation: {reason}")]
+    Evaluation {
+        /// Why.
+        reason: &'static str,
+    },
 }

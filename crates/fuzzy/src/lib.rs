@@ -21,7 +21,7 @@
 //!   the file, line, variable, term, rule or cell ([`ConfigError`]); export to
 //!   fuzzylite's FLL ([`to_fll`]) and MATLAB's `.fis` ([`to_fis`]), import of
 //!   `.fis` ([`Engine::from_fis_str`]).
-//! - [`SugenoSystem`] (`std`): a Takagi-Sugeno system sized from its file,
+//! - [`FuzzySystem`] (`std`): a Takagi-Sugeno system sized from its file,
 //!   for opening what MATLAB, Octave and fuzzylite write (`.fis` and FLL):
 //!   every membership function they offer for Sugeno systems ([`Shape`]),
 //!   any [`TNorm`] / [`SNorm`], AND and OR rules, negated premises, a NaN
@@ -59,11 +59,16 @@
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+extern crate alloc;
+
+mod compiled;
 mod engine;
 mod error;
+mod mamdani;
 mod membership;
 mod name;
 mod shape;
+mod system;
 mod tuner;
 
 #[cfg(feature = "std")]
@@ -73,21 +78,22 @@ mod fis;
 #[cfg(feature = "std")]
 mod fll;
 #[cfg(feature = "std")]
-mod mamdani;
+mod system_fis;
 #[cfg(feature = "std")]
-mod sugeno;
-#[cfg(feature = "std")]
-mod sugeno_fis;
-#[cfg(feature = "std")]
-mod sugeno_fll;
+mod system_fll;
 
 pub use engine::{
     Conjunction, Defuzzifier, Engine, InputVariable, OutOfRange, OutputVariable, Rule,
 };
 pub use error::{FuzzyError, TunerQuantity};
+pub use mamdani::{FALLBACK_RESOLUTION, Integral, Mamdani};
 pub use membership::{Membership, MembershipError, OutputTerm};
 pub use name::{MAX_NAME_LEN, Name, NameError};
 pub use shape::{Hedge, Hedges, MAX_DISCRETE_POINTS, SNorm, Shape, TNorm};
+pub use system::{
+    Connective, Consequent, EvalError, FuzzySystem, Input, InvalidSystem, Output, Premise,
+    RangePolicy, SystemRule, Workspace,
+};
 pub use tuner::{
     ErrorWindow, LEGS, MAX_WINDOW_SAMPLES, SixLegTuner, TUNER_INPUT_NAMES, Tuner, TunerCore,
     TunerEngine, TunerSettings,
@@ -100,16 +106,9 @@ pub use fis::to_fis;
 #[cfg(feature = "std")]
 pub use fll::to_fll;
 #[cfg(feature = "std")]
-pub use mamdani::{FALLBACK_RESOLUTION, Integral, Mamdani};
+pub use system_fis::system_to_fis;
 #[cfg(feature = "std")]
-pub use sugeno::{
-    Connective, Consequent, InvalidSystem, Premise, RangePolicy, SugenoError, SugenoInput,
-    SugenoOutput, SugenoRule, SugenoSystem, Workspace,
-};
-#[cfg(feature = "std")]
-pub use sugeno_fis::sugeno_to_fis;
-#[cfg(feature = "std")]
-pub use sugeno_fll::sugeno_to_fll;
+pub use system_fll::system_to_fll;
 
 /// A general-purpose engine size for systems loaded from files (the xtask,
 /// imports): up to 8 inputs, 4 outputs, 16 terms per variable, 512 rules.

@@ -13,6 +13,9 @@
 //!
 //! Everything here works on slices the caller sized once: no allocation.
 
+use alloc::vec;
+use alloc::vec::Vec;
+
 use num_traits::Float;
 
 use crate::shape::{MAX_DISCRETE_POINTS, SNorm, Shape, TNorm};

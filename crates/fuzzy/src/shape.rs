@@ -1,6 +1,6 @@
 //! Every membership function MATLAB's Fuzzy Logic Toolbox and fuzzylite offer
 //! for the inputs of a Takagi-Sugeno system, and the T-norms and S-norms that
-//! combine them. Used by [`SugenoSystem`](crate::SugenoSystem) (files) and
+//! combine them. Used by [`FuzzySystem`](crate::FuzzySystem) (files) and
 //! tested against the defining formulas in `tests/shapes.rs`; the formulas and
 //! their edge cases are in `docs/fuzzy.md`.
 

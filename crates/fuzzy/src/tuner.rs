@@ -1,11 +1,17 @@
 //! The paper's fuzzy tuner (Section 5, Definition 1, Tables 1-3) with the
 //! windowed inputs (8)-(10), for one leg ([`Tuner`]) or six ([`SixLegTuner`]).
+//!
+//! The tuner's system is a [`FuzzySystem`] like any other (the paper's 45
+//! rules from `configs/fuzzy_tuner.toml`, or a `.fis` / `.fll` file, either
+//! type). A system of the paper's shape runs through its compiled dense grid
+//! ([`TunerCore::uses_grid`]); any other through [`FuzzySystem::evaluate`].
 
 use num_traits::Float;
 
+use crate::compiled::Grid;
 use crate::engine::Engine;
 use crate::error::{FuzzyError, TunerQuantity};
-use crate::membership::OutputTerm;
+use crate::system::{Consequent, FuzzySystem, Workspace};
 
 /// Number of legs of the platform.
 pub const LEGS: usize = 6;
@@ -13,8 +19,8 @@ pub const LEGS: usize = 6;
 /// Largest window length `n` of (8)-(10) that the fixed ring buffer holds.
 pub const MAX_WINDOW_SAMPLES: usize = 64;
 
-/// The engine size the tuner uses: 3 inputs, 1 output, up to 8 terms per
-/// variable, up to 64 rules (the paper's tuner has 5 x 3 x 3 = 45).
+/// The builder size of a tuner read from TOML: 3 inputs, 1 output, up to 8
+/// terms per variable, up to 64 rules (the paper's tuner has 5 x 3 x 3 = 45).
 pub type TunerEngine = Engine<3, 1, 8, 64, 1>;
 
 /// Names the tuner requires of its system's inputs, in the order
@@ -182,52 +188,59 @@ impl ErrorWindow {
     }
 }
 
-/// The shared, read-only part of a tuner: the engine, the settings and where
-/// each of the three quantities enters the engine.
+/// The shared, read-only part of a tuner: the system, its compiled grid
+/// when it has the paper's shape, the settings and where each of the three
+/// quantities enters the system.
 #[derive(Clone, Debug)]
 pub struct TunerCore {
-    engine: TunerEngine,
+    system: FuzzySystem,
+    grid: Option<Grid>,
     settings: TunerSettings,
-    /// `slot[k]`: engine input index of quantity k (position, velocity, torque).
+    /// `slot[k]`: system input index of quantity k (position, velocity, torque).
     slot: [usize; 3],
     /// Reciprocal scales, 1/m, s/m, 1/N.
     inv_scale: [f64; 3],
 }
 
 impl TunerCore {
-    /// Checks that `engine` has the tuner's shape: inputs named
-    /// [`TUNER_INPUT_NAMES`] (any order), exactly one output, whose terms are all
-    /// constants in `[0, 1]` and whose default lies in `[0, 1]`.
-    pub fn new(engine: TunerEngine, settings: TunerSettings) -> Result<Self, FuzzyError> {
+    /// Checks that `system` has the tuner's shape: inputs named
+    /// [`TUNER_INPUT_NAMES`] (any order), exactly one output whose default
+    /// lies in `[0, 1]` and whose terms are constants in `[0, 1]`
+    /// (Takagi-Sugeno) or sets on a range inside `[0, 1]` (Mamdani).
+    pub fn new(system: FuzzySystem, settings: TunerSettings) -> Result<Self, FuzzyError> {
         settings.validate()?;
-        if engine.inputs().len() != 3 {
-            return Err(FuzzyError::InvalidTunerSettings {
-                reason: "the tuner system needs exactly three inputs: position_error, velocity_error, torque_error",
-            });
+        let shape = |reason| Err(FuzzyError::InvalidTunerSettings { reason });
+        if system.inputs().len() != 3 {
+            return shape(
+                "the tuner system needs exactly three inputs: position_error, velocity_error, torque_error",
+            );
         }
         let mut slot = [0usize; 3];
         for (s, name) in slot.iter_mut().zip(TUNER_INPUT_NAMES) {
-            *s = engine
-                .input_index(name)
-                .ok_or(FuzzyError::InvalidTunerSettings {
-                    reason: "the tuner system needs inputs named position_error, velocity_error, torque_error",
-                })?;
+            let Some(i) = system.inputs().iter().position(|v| v.name == name) else {
+                return shape(
+                    "the tuner system needs inputs named position_error, velocity_error, torque_error",
+                );
+            };
+            *s = i;
         }
-        let [output] = engine.outputs() else {
-            return Err(FuzzyError::InvalidTunerSettings {
-                reason: "the tuner system needs exactly one output",
-            });
+        let [output] = system.outputs() else {
+            return shape("the tuner system needs exactly one output");
         };
-        let singletons_ok = output
-            .terms()
-            .all(|(_, t)| matches!(t, OutputTerm::Constant(v) if (0.0..=1.0).contains(v)));
-        if !singletons_ok || !(0.0..=1.0).contains(&output.default_value()) {
-            return Err(FuzzyError::InvalidTunerSettings {
-                reason: "the tuner output's terms must be constants (singletons) in [0, 1], and its default in [0, 1]",
-            });
+        let unit = |v: f64| (0.0..=1.0).contains(&v);
+        let terms_ok = output.terms.iter().all(|(_, t)| match t {
+            Consequent::Constant(v) => unit(*v),
+            Consequent::Set(_) => unit(output.range.0) && unit(output.range.1),
+            Consequent::Linear(..) => false,
+        });
+        if !terms_ok || !unit(output.default) {
+            return shape(
+                "the tuner output's terms must be constants (singletons) in [0, 1] or fuzzy sets on a range inside [0, 1], and its default in [0, 1]",
+            );
         }
         Ok(TunerCore {
-            engine,
+            grid: Grid::new(&system),
+            system,
             settings,
             slot,
             inv_scale: [
@@ -239,13 +252,43 @@ impl TunerCore {
     }
 
     /// The fuzzy system.
-    pub fn engine(&self) -> &TunerEngine {
-        &self.engine
+    pub fn system(&self) -> &FuzzySystem {
+        &self.system
+    }
+
+    /// Whether evaluation runs the compiled dense grid (the paper's shape:
+    /// three inputs, product, constant outputs, trapezoid / triangle terms,
+    /// every rule on all three inputs) rather than the general evaluator.
+    pub fn uses_grid(&self) -> bool {
+        self.grid.is_some()
+    }
+
+    /// Scratch storage for the general evaluator (make once per tuner).
+    pub fn workspace(&self) -> Workspace {
+        self.system.workspace()
     }
 
     /// The settings.
     pub fn settings(&self) -> &TunerSettings {
         &self.settings
+    }
+
+    /// The system's output for normalised inputs `x` in the system's input
+    /// order (what [`TunerCore::evaluate_mean`] computes after normalising).
+    #[inline]
+    pub fn evaluate(&self, x: &[f64; 3], ws: &mut Workspace) -> Result<f64, FuzzyError> {
+        if let Some(grid) = &self.grid {
+            return grid.evaluate(x).map_err(|_| FuzzyError::Evaluation {
+                reason: "a tuner input is NaN",
+            });
+        }
+        let mut out = [0.0];
+        self.system
+            .evaluate(x, &mut out, ws)
+            .map_err(|_| FuzzyError::Evaluation {
+                reason: "the tuner system refused its inputs",
+            })?;
+        Ok(out[0])
     }
 
     /// The normalised engine inputs for windowed means `[e_q, e_qdot, e_tau]`:
@@ -261,7 +304,12 @@ impl TunerCore {
 
     /// `F in [0, 1]` for windowed means `[e_q, e_qdot, e_tau]` (Definition 1).
     #[inline]
-    pub fn evaluate_mean(&self, mean: [f64; 3], leg_number: usize) -> Result<f64, FuzzyError> {
+    pub fn evaluate_mean(
+        &self,
+        mean: [f64; 3],
+        leg_number: usize,
+        ws: &mut Workspace,
+    ) -> Result<f64, FuzzyError> {
         const QUANTITIES: [TunerQuantity; 3] = [
             TunerQuantity::Position,
             TunerQuantity::Velocity,
@@ -282,9 +330,9 @@ impl TunerCore {
                 *xi = *value;
             }
         }
-        let f = self.engine.evaluate_one(&x)?;
-        // The weighted average of singletons in [0, 1] lies in [0, 1]; the clamp
-        // only removes rounding at the last ulp and guards the contract.
+        let f = self.evaluate(&x, ws)?;
+        // Singletons or sets in [0, 1] defuzzify into [0, 1]; the clamp only
+        // removes rounding at the last ulp and guards the contract.
         Ok(f.clamp(0.0, 1.0))
     }
 }
@@ -304,14 +352,16 @@ impl TunerCore {
 pub struct Tuner {
     core: TunerCore,
     window: ErrorWindow,
+    ws: Workspace,
 }
 
 impl Tuner {
     /// A tuner from a validated system and settings.
-    pub fn new(engine: TunerEngine, settings: TunerSettings) -> Result<Self, FuzzyError> {
-        let core = TunerCore::new(engine, settings)?;
+    pub fn new(system: FuzzySystem, settings: TunerSettings) -> Result<Self, FuzzyError> {
+        let core = TunerCore::new(system, settings)?;
         let window = ErrorWindow::new(settings.window_samples)?;
-        Ok(Tuner { core, window })
+        let ws = core.workspace();
+        Ok(Tuner { core, window, ws })
     }
 
     /// The shared part (engine, settings).
@@ -338,12 +388,12 @@ impl Tuner {
     }
 
     /// `F in [0, 1]` for the current window.
-    pub fn output(&self) -> Result<f64, FuzzyError> {
+    pub fn output(&mut self) -> Result<f64, FuzzyError> {
         let mean = self
             .window
             .mean()
             .ok_or(FuzzyError::EmptyWindow { leg_number: 1 })?;
-        self.core.evaluate_mean(mean, 1)
+        self.core.evaluate_mean(mean, 1, &mut self.ws)
     }
 
     /// The normalised inputs `[e_q / s_q, e_qdot / s_qdot, |e_tau| / s_tau]` the
@@ -363,14 +413,16 @@ impl Tuner {
 pub struct SixLegTuner {
     core: TunerCore,
     windows: [ErrorWindow; LEGS],
+    ws: Workspace,
 }
 
 impl SixLegTuner {
     /// Six tuners from one validated system and settings.
-    pub fn new(engine: TunerEngine, settings: TunerSettings) -> Result<Self, FuzzyError> {
-        let core = TunerCore::new(engine, settings)?;
+    pub fn new(system: FuzzySystem, settings: TunerSettings) -> Result<Self, FuzzyError> {
+        let core = TunerCore::new(system, settings)?;
         let window = ErrorWindow::new(settings.window_samples)?;
         Ok(SixLegTuner {
+            ws: core.workspace(),
             core,
             windows: [
                 window.clone(),
@@ -450,16 +502,19 @@ impl SixLegTuner {
     }
 
     /// `F_i in [0, 1]` of leg `leg` (0-based).
-    pub fn output(&self, leg: usize) -> Result<f64, FuzzyError> {
-        let window = self.window(leg)?;
+    pub fn output(&mut self, leg: usize) -> Result<f64, FuzzyError> {
+        let window = self
+            .windows
+            .get(leg)
+            .ok_or(FuzzyError::UnknownLeg { index: leg })?;
         let mean = window.mean().ok_or(FuzzyError::EmptyWindow {
             leg_number: leg + 1,
         })?;
-        self.core.evaluate_mean(mean, leg + 1)
+        self.core.evaluate_mean(mean, leg + 1, &mut self.ws)
     }
 
     /// `F_i in [0, 1]` of all six legs.
-    pub fn outputs(&self) -> Result<[f64; LEGS], FuzzyError> {
+    pub fn outputs(&mut self) -> Result<[f64; LEGS], FuzzyError> {
         let mut f = [0.0; LEGS];
         for (leg, fi) in f.iter_mut().enumerate() {
             *fi = self.output(leg)?;

@@ -175,9 +175,16 @@ fn tuner_engine() -> fuzzy::TunerEngine {
     fuzzy::TunerEngine::from_toml_str(TUNER_TOML).unwrap()
 }
 
-/// x = [position, velocity, |torque|] on the normalised universes.
+/// x = [position, velocity, |torque|] on the normalised universes, through
+/// the tuner's system (its compiled grid), and the same through the TOML
+/// builder's engine: both must agree.
 fn f(x: [f64; 3]) -> f64 {
-    tuner_engine().evaluate_one(&x).unwrap()
+    let t = fuzzy::Tuner::from_toml_str(TUNER_TOML).unwrap();
+    assert!(t.core().uses_grid());
+    let mut ws = t.core().workspace();
+    let y = t.core().evaluate(&x, &mut ws).unwrap();
+    assert_eq!(y, tuner_engine().evaluate_one(&x).unwrap(), "at {x:?}");
+    y
 }
 
 #[test]

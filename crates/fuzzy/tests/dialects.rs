@@ -2,22 +2,22 @@
 //! them (`tests/data/`, written by hand in each tool's layout: MATLAB's
 //! `writefis`, Octave's `writefis` (`mat2str` ranges, `%.4f` weights),
 //! fuzzylite's FisExporter (`1.000` indices, `#` header) and FllExporter),
-//! opened with `SugenoSystem` and evaluated against references computed here
+//! opened with `FuzzySystem` and evaluated against references computed here
 //! from the defining formulas, rule by rule, to 1e-9.
 
 mod common;
 use common::Rng;
 use common::formulas::{bell, gauss, gauss2, sig, smf, trapmf, zmf};
-use fuzzy::{ConfigErrorKind, SugenoSystem};
+use fuzzy::{ConfigErrorKind, FuzzySystem};
 
-fn open(name: &str) -> SugenoSystem {
+fn open(name: &str) -> FuzzySystem {
     let path = format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
-    SugenoSystem::from_file(&path).unwrap_or_else(|e| panic!("{e}"))
+    FuzzySystem::from_file(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Compares the system with `reference` on random points over and beyond
 /// the ranges (NaN must match NaN).
-fn compare(sys: &SugenoSystem, reference: impl Fn(&[f64]) -> Vec<f64>, seed: u64) {
+fn compare(sys: &FuzzySystem, reference: impl Fn(&[f64]) -> Vec<f64>, seed: u64) {
     let mut rng = Rng::new(seed);
     let mut ws = sys.workspace();
     let mut out = vec![0.0; sys.outputs().len()];
@@ -278,15 +278,15 @@ fn refusals_name_the_line_and_reason() {
     for (from, to, says, kind) in cases {
         let text = base.replacen(from, to, 1);
         let line = text.lines().position(|l| l.contains(to)).unwrap() + 1;
-        let err = SugenoSystem::from_fis_named(&text, "h.fis").unwrap_err();
+        let err = FuzzySystem::from_fis_named(&text, "h.fis").unwrap_err();
         assert_eq!((err.line, err.kind), (Some(line), kind), "{err}");
         assert!(err.to_string().contains(says), "{err}");
     }
     let fll = "Engine: e\nInputVariable: x\n  range: 0 1\n  term: a SShape 0.8 0.2\n";
-    let err = SugenoSystem::from_fll_str(fll).unwrap_err();
+    let err = FuzzySystem::from_fll_str(fll).unwrap_err();
     assert_eq!(err.line, Some(4), "{err}");
     let fll = "Engine: e\nInputVariable: x\n  range: 0 1\n  term: a Ramp 0 1\nOutputVariable: y\n  range: 0 1\n  term: b Constant 1\nRuleBlock: r\n  rule: if x is very a and x is a then y is b\n";
-    let err = SugenoSystem::from_fll_str(fll).unwrap_err();
+    let err = FuzzySystem::from_fll_str(fll).unwrap_err();
     assert!(
         err.line == Some(9) && err.to_string().contains("appears twice"),
         "{err}"
@@ -317,7 +317,7 @@ fn no_fixed_ceiling() {
             fis += &format!("{a} {b}, {} (1) : 1\n", (a + b) / 2);
         }
     }
-    let sys = SugenoSystem::from_fis_str(&fis).unwrap();
+    let sys = FuzzySystem::from_fis_str(&fis).unwrap();
     assert_eq!(sys.rules().len(), n * n);
     // At integer points exactly one rule fires: y = c((a + b) / 2).
     let mut out = [0.0];
@@ -332,7 +332,7 @@ fn no_fixed_ceiling() {
 #[test]
 fn empty_and_infinite_ranges() {
     let fis = "[System]\nName='r'\nType='sugeno'\nAndMethod='prod'\n[Input1]\nName='x'\nRange=[-Inf Inf]\nNumMFs=1\nMF1='a':'gaussmf',[1 0]\n[Output1]\nName='y'\nRange=[2 2]\nNumMFs=1\nMF1='c':'constant',[2]\n[Output2]\nName='z'\nRange=[0 Inf]\nNumMFs=1\nMF1='c':'constant',[1]\n[Rules]\n1, 1 0 (1) : 1\n";
-    let sys = SugenoSystem::from_fis_str(fis).unwrap();
+    let sys = FuzzySystem::from_fis_str(fis).unwrap();
     assert_eq!(sys.inputs()[0].range, (f64::NEG_INFINITY, f64::INFINITY));
     assert_eq!(sys.outputs()[0].default, 2.0);
     assert!(sys.outputs()[1].default.is_nan());
@@ -341,11 +341,11 @@ fn empty_and_infinite_ranges() {
         .unwrap();
     assert_eq!(out[0], 2.0);
     assert!(out[1].is_nan(), "nothing concludes on z");
-    let text = fuzzy::sugeno_to_fis(&sys);
+    let text = fuzzy::system_to_fis(&sys);
     assert!(text.contains("Range=[-Inf Inf]"), "{text}");
-    let back = SugenoSystem::from_fis_str(&text).unwrap();
+    let back = FuzzySystem::from_fis_str(&text).unwrap();
     assert_eq!(format!("{back:?}"), format!("{sys:?}"));
     let bad = fis.replace("Range=[2 2]", "Range=[3 2]");
-    let err = SugenoSystem::from_fis_str(&bad).unwrap_err();
+    let err = FuzzySystem::from_fis_str(&bad).unwrap_err();
     assert_eq!(err.kind, ConfigErrorKind::InvalidRange, "{err}");
 }

@@ -1,4 +1,4 @@
-//! `SugenoSystem` evaluates a system that fits the const-generic engine
+//! `FuzzySystem` evaluates a system that fits the const-generic engine
 //! exactly through the engine's compiled form (`uses_engine`), and the rest
 //! through its general path. Both paths must agree to 1e-12 on random systems
 //! that fit (every engine shape, both conjunctions and defuzzifiers, linear
@@ -8,12 +8,12 @@
 mod common;
 use common::{Rng, TUNER_TOML, build, random_desc, random_inputs};
 use fuzzy::{
-    Connective, Consequent, Defuzzifier, Premise, RangePolicy, SNorm, Shape, SugenoInput,
-    SugenoOutput, SugenoRule, SugenoSystem, TNorm,
+    Connective, Consequent, Defuzzifier, FuzzySystem, Input, Output, Premise, RangePolicy, SNorm,
+    Shape, SystemRule, TNorm,
 };
 
 /// Both paths and the engine: the same outputs, or the same error kind.
-fn agree(engine: &fuzzy::System, sys: &SugenoSystem, general: &SugenoSystem, x: &[f64]) {
+fn agree(engine: &fuzzy::System, sys: &FuzzySystem, general: &FuzzySystem, x: &[f64]) {
     let n = sys.outputs().len();
     let (mut a, mut b, mut c) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let (mut wa, mut wb) = (sys.workspace(), general.workspace());
@@ -21,7 +21,7 @@ fn agree(engine: &fuzzy::System, sys: &SugenoSystem, general: &SugenoSystem, x: 
     let rb = general.evaluate(x, &mut b, &mut wb);
     let rc = engine.evaluate(x, &mut c);
     assert_eq!(ra, rb, "fast and general paths differ in result at {x:?}");
-    assert_eq!(ra.is_ok(), rc.is_ok(), "SugenoSystem vs Engine at {x:?}");
+    assert_eq!(ra.is_ok(), rc.is_ok(), "FuzzySystem vs Engine at {x:?}");
     if ra.is_ok() {
         for ((a, b), c) in a.iter().zip(&b).zip(&c) {
             assert!((a - b).abs() <= 1e-12, "fast {a} vs general {b} at {x:?}");
@@ -38,7 +38,7 @@ fn random_fitting_systems_agree_on_both_paths() {
         let midpoint = rng.below(2) == 0;
         let desc = random_desc(&mut rng, midpoint);
         let engine = build(&desc);
-        let sys = SugenoSystem::from_engine(&engine);
+        let sys = FuzzySystem::from_engine(&engine);
         assert!(sys.uses_engine(), "an engine's system fits the engine");
         let general = sys.clone().with_general_path();
         assert!(!general.uses_engine());
@@ -54,7 +54,7 @@ fn random_fitting_systems_agree_on_both_paths() {
 #[test]
 fn the_tuner_agrees_on_both_paths() {
     let engine = fuzzy::System::from_toml_str(TUNER_TOML).unwrap();
-    let sys = SugenoSystem::from_engine(&engine);
+    let sys = FuzzySystem::from_engine(&engine);
     assert!(sys.uses_engine());
     let general = sys.clone().with_general_path();
     let mut rng = Rng::new(3);
@@ -68,8 +68,8 @@ fn the_tuner_agrees_on_both_paths() {
     }
 }
 
-fn one_input(policy: RangePolicy, shape: Shape) -> SugenoInput {
-    SugenoInput {
+fn one_input(policy: RangePolicy, shape: Shape) -> Input {
+    Input {
         name: "x".into(),
         range: (-1.0, 1.0),
         policy,
@@ -87,8 +87,8 @@ fn one_input(policy: RangePolicy, shape: Shape) -> SugenoInput {
     }
 }
 
-fn output(default: f64, clamp: bool) -> SugenoOutput {
-    SugenoOutput {
+fn output(default: f64, clamp: bool) -> Output {
+    Output {
         name: "y".into(),
         range: (-1.0, 1.0),
         default,
@@ -100,8 +100,8 @@ fn output(default: f64, clamp: bool) -> SugenoOutput {
     }
 }
 
-fn rule(term: usize, negated: bool, connective: Connective) -> SugenoRule {
-    SugenoRule {
+fn rule(term: usize, negated: bool, connective: Connective) -> SystemRule {
+    SystemRule {
         premises: vec![Some(Premise {
             term,
             negated,
@@ -113,13 +113,8 @@ fn rule(term: usize, negated: bool, connective: Connective) -> SugenoRule {
     }
 }
 
-fn system(
-    and: TNorm,
-    input: SugenoInput,
-    out: SugenoOutput,
-    rules: Vec<SugenoRule>,
-) -> SugenoSystem {
-    SugenoSystem::new(
+fn system(and: TNorm, input: Input, out: Output, rules: Vec<SystemRule>) -> FuzzySystem {
+    FuzzySystem::new(
         "s",
         and,
         SNorm::Maximum,
@@ -154,7 +149,7 @@ fn only_what_fits_takes_the_engine_path() {
     );
     assert!(fits.uses_engine());
     let nan = fits.evaluate(&[f64::NAN], &mut [0.0], &mut fits.workspace());
-    assert_eq!(nan, Err(fuzzy::SugenoError::NotANumber { input: 0 }));
+    assert_eq!(nan, Err(fuzzy::EvalError::NotANumber { input: 0 }));
     let cases = [
         (
             "a sigmoid",
@@ -226,7 +221,7 @@ fn only_what_fits_takes_the_engine_path() {
             "a clamped input with an infinite range",
             system(
                 TNorm::Product,
-                SugenoInput {
+                Input {
                     range: (f64::NEG_INFINITY, 1.0),
                     ..one_input(RangePolicy::Clamp, tri)
                 },
@@ -312,7 +307,7 @@ MF3='up':'constant',[0.8]
 3 2, 2 (0.7) : 1
 ";
 
-/// A `.fis` file of the kind that opened before `SugenoSystem` existed
+/// A `.fis` file of the kind that opened before `FuzzySystem` existed
 /// (engine shapes, product, AND rules) loads onto the engine path and
 /// computes what the general path computes; a file with MATLAB shapes the
 /// engine lacks does not.
@@ -323,8 +318,8 @@ fn a_plain_fis_file_takes_the_engine_path() {
         "/tests/data/matlab_tank.fis"
     ))
     .unwrap();
-    assert!(!SugenoSystem::from_fis_str(&tank).unwrap().uses_engine());
-    let sys = SugenoSystem::from_fis_str(PLAIN_FIS).unwrap();
+    assert!(!FuzzySystem::from_fis_str(&tank).unwrap().uses_engine());
+    let sys = FuzzySystem::from_fis_str(PLAIN_FIS).unwrap();
     assert!(sys.uses_engine());
     let general = sys.clone().with_general_path();
     let mut rng = Rng::new(11);

@@ -6,7 +6,7 @@
 
 mod common;
 use common::Rng;
-use fuzzy::{Integral, SugenoSystem};
+use fuzzy::{FuzzySystem, Integral};
 
 /// A trapezoid `a <= b <= c <= d` (a triangle when `b == c`).
 #[derive(Clone, Copy, Debug)]
@@ -259,7 +259,7 @@ fn brute(m: &Model, x: [f64; 2], points: impl Iterator<Item = f64> + Clone) -> f
     }
 }
 
-fn eval(sys: &SugenoSystem, x: [f64; 2]) -> f64 {
+fn eval(sys: &FuzzySystem, x: [f64; 2]) -> f64 {
     let mut ws = sys.workspace();
     let mut out = [0.0];
     sys.evaluate(&x, &mut out, &mut ws).unwrap();
@@ -278,7 +278,7 @@ fn a_file_resolution_is_fuzzylites_midpoint_sampling() {
     for (integral, ..) in INTEGRALS {
         for _ in 0..20 {
             let m = random_model(&mut rng, integral);
-            let sys = SugenoSystem::from_fll_str(&to_fll(&m, Some(200))).unwrap();
+            let sys = FuzzySystem::from_fll_str(&to_fll(&m, Some(200))).unwrap();
             for _ in 0..20 {
                 let x = [rng.unit(), rng.unit()];
                 let want = brute(&m, x, midpoints(&m, 200));
@@ -302,8 +302,8 @@ fn without_a_resolution_the_integral_is_exact() {
     for (integral, ..) in INTEGRALS {
         for _ in 0..6 {
             let m = random_model(&mut rng, integral);
-            let fll = SugenoSystem::from_fll_str(&to_fll(&m, None)).unwrap();
-            let fis = SugenoSystem::from_fis_str(&to_fis(&m)).unwrap();
+            let fll = FuzzySystem::from_fll_str(&to_fll(&m, None)).unwrap();
+            let fis = FuzzySystem::from_fis_str(&to_fis(&m)).unwrap();
             for _ in 0..6 {
                 let x = [rng.unit(), rng.unit()];
                 let (lo, hi) = m.out_range;
@@ -350,7 +350,7 @@ fn matlabs_101_points_are_what_docs_say() {
     let mut worst: f64 = 0.0;
     for _ in 0..40 {
         let m = random_model(&mut rng, Integral::Centroid);
-        let sys = SugenoSystem::from_fll_str(&to_fll(&m, None)).unwrap();
+        let sys = FuzzySystem::from_fll_str(&to_fll(&m, None)).unwrap();
         for _ in 0..20 {
             let x = [rng.unit(), rng.unit()];
             let (lo, hi) = m.out_range;
@@ -373,11 +373,11 @@ fn mamdani_round_trips_through_fll_and_fis() {
     let mut rng = Rng::new(14);
     for (integral, ..) in INTEGRALS {
         let m = random_model(&mut rng, integral);
-        let a = SugenoSystem::from_fll_str(&to_fll(&m, Some(300))).unwrap();
-        let back = SugenoSystem::from_fll_str(&fuzzy::sugeno_to_fll(&a)).unwrap();
+        let a = FuzzySystem::from_fll_str(&to_fll(&m, Some(300))).unwrap();
+        let back = FuzzySystem::from_fll_str(&fuzzy::system_to_fll(&a)).unwrap();
         assert_eq!(format!("{a:?}"), format!("{back:?}"));
-        let f = SugenoSystem::from_fis_str(&to_fis(&m)).unwrap();
-        let back = SugenoSystem::from_fis_str(&fuzzy::sugeno_to_fis(&f)).unwrap();
+        let f = FuzzySystem::from_fis_str(&to_fis(&m)).unwrap();
+        let back = FuzzySystem::from_fis_str(&fuzzy::system_to_fis(&f)).unwrap();
         assert_eq!(format!("{f:?}"), format!("{back:?}"));
         assert_eq!(f.mamdani().map(|m| m.integral), Some(integral));
     }
@@ -399,7 +399,7 @@ RuleBlock: r
   implication: Minimum
   rule: if x is low then y is a
 ";
-    let sys = SugenoSystem::from_fll_str(fll).unwrap();
+    let sys = FuzzySystem::from_fll_str(fll).unwrap();
     let mut ws = sys.workspace();
     let mut y = [0.0];
     sys.evaluate(&[0.9], &mut y, &mut ws).unwrap();

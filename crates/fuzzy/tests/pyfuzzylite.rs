@@ -8,11 +8,11 @@
 //! pyfuzzylite evaluates that, so those three cases check the evaluation
 //! against fuzzylite's, while the FIS parsing is checked in `dialects.rs`.
 
-use fuzzy::SugenoSystem;
+use fuzzy::FuzzySystem;
 
 fn check(file: &str) {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
-    let sys = SugenoSystem::from_file(format!("{dir}/{file}")).unwrap_or_else(|e| panic!("{e}"));
+    let sys = FuzzySystem::from_file(format!("{dir}/{file}")).unwrap_or_else(|e| panic!("{e}"));
     let csv = std::fs::read_to_string(format!("{dir}/pyfuzzylite/{file}.csv")).unwrap();
     let mut lines = csv.lines().filter(|l| !l.starts_with('#'));
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

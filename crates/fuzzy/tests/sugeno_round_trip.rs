@@ -1,16 +1,16 @@
-//! Property: export then import is the identity on random `SugenoSystem`s
+//! Property: export then import is the identity on random `FuzzySystem`s
 //! of the full feature set each format carries (every shape, both
 //! consequents, every norm, AND / OR rules, negated premises, weights; FLL
 //! also NaN defaults, clamping inputs and outputs, open shoulders). Equality
 //! is on the `Debug` text, which prints every `f64` exactly (and NaN as NaN).
-//! Also: an `Engine` converted with `SugenoSystem::from_engine` evaluates the
+//! Also: an `Engine` converted with `FuzzySystem::from_engine` evaluates the
 //! same.
 
 mod common;
 use common::{Rng, TUNER_TOML};
 use fuzzy::{
-    Connective, Consequent, Defuzzifier, Hedge, Hedges, Premise, RangePolicy, SNorm, Shape,
-    SugenoInput, SugenoOutput, SugenoRule, SugenoSystem, TNorm,
+    Connective, Consequent, Defuzzifier, FuzzySystem, Hedge, Hedges, Input, Output, Premise,
+    RangePolicy, SNorm, Shape, SystemRule, TNorm,
 };
 
 /// A hedge list both formats write (`.fis` as fuzzylite's codes), none
@@ -157,7 +157,7 @@ fn shape(rng: &mut Rng, lo: f64, hi: f64, format: Format) -> Shape {
     }
 }
 
-fn random_system(rng: &mut Rng, format: Format) -> SugenoSystem {
+fn random_system(rng: &mut Rng, format: Format) -> FuzzySystem {
     let n_in = 1 + rng.below(4);
     let n_out = 1 + rng.below(3);
     let mut inputs = Vec::new();
@@ -171,7 +171,7 @@ fn random_system(rng: &mut Rng, format: Format) -> SugenoSystem {
             Format::Fll if rng.below(2) == 0 => RangePolicy::Clamp,
             Format::Fll => RangePolicy::Extend,
         };
-        inputs.push(SugenoInput {
+        inputs.push(Input {
             name: format!("in_{i}"),
             range: (lo, hi),
             policy,
@@ -210,7 +210,7 @@ fn random_system(rng: &mut Rng, format: Format) -> SugenoSystem {
                 (format!("c_{k}"), c)
             })
             .collect();
-        outputs.push(SugenoOutput {
+        outputs.push(Output {
             name: format!("out_{o}"),
             range: (lo, hi),
             default,
@@ -252,7 +252,7 @@ fn random_system(rng: &mut Rng, format: Format) -> SugenoSystem {
             Connective::And
         };
         let weight = if rng.below(2) == 0 { 1.0 } else { rng.unit() };
-        rules.push(SugenoRule {
+        rules.push(SystemRule {
             premises,
             conclusions,
             weight,
@@ -264,7 +264,7 @@ fn random_system(rng: &mut Rng, format: Format) -> SugenoSystem {
     } else {
         Defuzzifier::WeightedSum
     };
-    SugenoSystem::new(
+    FuzzySystem::new(
         &format!("sys_{}", rng.below(1000)),
         TNORMS[rng.below(TNORMS.len())],
         SNORMS[rng.below(SNORMS.len())],
@@ -281,8 +281,8 @@ fn fis_export_then_import_is_the_identity() {
     let mut rng = Rng::new(0x05EE_DF15);
     for _ in 0..300 {
         let sys = random_system(&mut rng, Format::Fis);
-        let text = fuzzy::sugeno_to_fis(&sys);
-        let back = SugenoSystem::from_fis_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+        let text = fuzzy::system_to_fis(&sys);
+        let back = FuzzySystem::from_fis_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
         assert_eq!(format!("{back:?}"), format!("{sys:?}"), "\n{text}");
     }
 }
@@ -292,8 +292,8 @@ fn fll_export_then_import_is_the_identity() {
     let mut rng = Rng::new(0x05EE_DF11);
     for _ in 0..300 {
         let sys = random_system(&mut rng, Format::Fll);
-        let text = fuzzy::sugeno_to_fll(&sys);
-        let back = SugenoSystem::from_fll_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+        let text = fuzzy::system_to_fll(&sys);
+        let back = FuzzySystem::from_fll_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
         assert_eq!(format!("{back:?}"), format!("{sys:?}"), "\n{text}");
     }
 }
@@ -301,7 +301,7 @@ fn fll_export_then_import_is_the_identity() {
 #[test]
 fn an_engine_converted_evaluates_the_same() {
     let engine = fuzzy::System::from_toml_str(TUNER_TOML).unwrap();
-    let sys = SugenoSystem::from_engine(&engine);
+    let sys = FuzzySystem::from_engine(&engine);
     let mut ws = sys.workspace();
     let mut rng = Rng::new(9);
     let mut out = [0.0];
@@ -323,7 +323,7 @@ fn an_engine_converted_evaluates_the_same() {
 
 /// Every rule, every premise, no masks: what `evaluate` must equal (the
 /// shapes and norms are checked against their formulas in `tests/shapes.rs`).
-fn naive(sys: &SugenoSystem, x: &[f64]) -> Vec<f64> {
+fn naive(sys: &FuzzySystem, x: &[f64]) -> Vec<f64> {
     let x: Vec<f64> = sys
         .inputs()
         .iter()

@@ -1,4 +1,4 @@
-//! `.fis` reading and writing for [`SugenoSystem`] (feature `std`): the
+//! `.fis` reading and writing for [`FuzzySystem`] (feature `std`): the
 //! dialects MATLAB, Octave's fuzzy-logic-toolkit and fuzzylite write
 //! (decimal rule indices, negated terms, OR rules, weights, every Sugeno
 //! membership function and norm). Format notes are in `docs/fuzzy.md`.
@@ -11,9 +11,8 @@ use crate::engine::Defuzzifier;
 use crate::fis::num;
 use crate::mamdani::{Integral, Mamdani};
 use crate::shape::{Hedge, Hedges, SNorm, Shape, TNorm};
-use crate::sugeno::{
-    Connective, Consequent, Premise, RangePolicy, SugenoInput, SugenoOutput, SugenoRule,
-    SugenoSystem,
+use crate::system::{
+    Connective, Consequent, FuzzySystem, Input, Output, Premise, RangePolicy, SystemRule,
 };
 
 /// `(FIS name, norm)`: MATLAB's names first, then fuzzylite's FisExporter names.
@@ -273,7 +272,7 @@ fn join(v: &[f64]) -> String {
 /// output's default (import uses the middle of the range, MATLAB's value) and
 /// output clamping (import: none). Infinite trapezoid shoulders are written
 /// as corners one range width beyond the range (same degrees on the range).
-pub fn sugeno_to_fis(sys: &SugenoSystem) -> String {
+pub fn system_to_fis(sys: &FuzzySystem) -> String {
     let mut s = String::new();
     write_fis_system(&mut s, sys);
     write_fis_inputs(&mut s, sys);
@@ -283,7 +282,7 @@ pub fn sugeno_to_fis(sys: &SugenoSystem) -> String {
 }
 
 /// The `[System]` section: name, counts, norms and defuzzifier.
-fn write_fis_system(s: &mut String, sys: &SugenoSystem) {
+fn write_fis_system(s: &mut String, sys: &FuzzySystem) {
     let and = FIS_TNORMS
         .iter()
         .find(|e| e.1 == sys.and_norm())
@@ -333,7 +332,7 @@ fn write_fis_system(s: &mut String, sys: &SugenoSystem) {
 }
 
 /// The `[InputN]` sections (infinite trapezoid shoulders made finite).
-fn write_fis_inputs(s: &mut String, sys: &SugenoSystem) {
+fn write_fis_inputs(s: &mut String, sys: &FuzzySystem) {
     for (i, v) in sys.inputs().iter().enumerate() {
         let (min, max) = v.range;
         let _ = writeln!(
@@ -361,7 +360,7 @@ fn write_fis_inputs(s: &mut String, sys: &SugenoSystem) {
 }
 
 /// The `[OutputN]` sections (`constant` and `linear` consequents).
-fn write_fis_outputs(s: &mut String, sys: &SugenoSystem) {
+fn write_fis_outputs(s: &mut String, sys: &FuzzySystem) {
     for (o, v) in sys.outputs().iter().enumerate() {
         let _ = writeln!(
             s,
@@ -389,7 +388,7 @@ fn write_fis_outputs(s: &mut String, sys: &SugenoSystem) {
 
 /// The `[Rules]` section: term indices (1-based, 0 absent, negative for
 /// NOT), weight and connection (1 AND, 2 OR).
-fn write_fis_rules(s: &mut String, sys: &SugenoSystem) {
+fn write_fis_rules(s: &mut String, sys: &FuzzySystem) {
     let _ = writeln!(s, "\n[Rules]");
     for r in sys.rules() {
         let ant: Vec<String> = r
@@ -636,9 +635,9 @@ fn index(token: &str) -> Result<i64, String> {
 fn rule(
     src: &Source<'_>,
     e: &Entry,
-    inputs: &[SugenoInput],
-    outputs: &[SugenoOutput],
-) -> Result<SugenoRule, ConfigError> {
+    inputs: &[Input],
+    outputs: &[Output],
+) -> Result<SystemRule, ConfigError> {
     let text = e.key.as_str();
     let bad = |kind, m: String| src.error(Some(e.line), kind, format!("rule `{text}`: {m}"));
     let (body, connection) = text
@@ -743,7 +742,7 @@ fn rule(
             format!("weight {weight} is not in [0, 1]"),
         ));
     }
-    Ok(SugenoRule {
+    Ok(SystemRule {
         premises,
         conclusions,
         weight,
@@ -828,7 +827,7 @@ fn known_sections(src: &Source<'_>, secs: &[Section]) -> Result<(), ConfigError>
 }
 
 /// The `[InputN]` sections as inputs (evaluated out of range as given).
-fn fis_inputs(src: &Source<'_>, secs: &[Section]) -> Result<Vec<SugenoInput>, ConfigError> {
+fn fis_inputs(src: &Source<'_>, secs: &[Section]) -> Result<Vec<Input>, ConfigError> {
     let mut inputs = Vec::new();
     for sec in numbered(src, secs, "Input")? {
         let v = variable(src, sec, "input")?;
@@ -843,7 +842,7 @@ fn fis_inputs(src: &Source<'_>, secs: &[Section]) -> Result<Vec<SugenoInput>, Co
             })?;
             terms.push((n.clone(), shape));
         }
-        inputs.push(SugenoInput {
+        inputs.push(Input {
             name: v.name,
             range: v.range,
             policy: RangePolicy::Extend,
@@ -860,7 +859,7 @@ fn fis_outputs(
     secs: &[Section],
     n_inputs: usize,
     mamdani: bool,
-) -> Result<Vec<SugenoOutput>, ConfigError> {
+) -> Result<Vec<Output>, ConfigError> {
     let mut outputs = Vec::new();
     for sec in numbered(src, secs, "Output")? {
         let v = variable(src, sec, "output")?;
@@ -881,7 +880,7 @@ fn fis_outputs(
         }
         let mid = 0.5 * (v.range.0 + v.range.1);
         let mid = if mid.is_finite() { mid } else { f64::NAN };
-        outputs.push(SugenoOutput {
+        outputs.push(Output {
             name: v.name,
             range: v.range,
             default: mid,
@@ -934,7 +933,7 @@ fn consequent(
     Ok(c)
 }
 
-impl SugenoSystem {
+impl FuzzySystem {
     /// Reads a `.fis` system (MATLAB, Octave or fuzzylite dialect); errors
     /// name `file` and the line. Mamdani systems are refused. Inputs evaluate
     /// out of range as given ([`RangePolicy::Extend`], like MATLAB); each
@@ -984,7 +983,7 @@ impl SugenoSystem {
                 )?,
                 resolution: None,
             };
-            SugenoSystem::new_mamdani(&name, and, or, m, inputs, outputs, rules)
+            FuzzySystem::new_mamdani(&name, and, or, m, inputs, outputs, rules)
         } else {
             let defuzz = method(
                 &src,
@@ -996,7 +995,7 @@ impl SugenoSystem {
                 ],
                 Defuzzifier::WeightedAverage,
             )?;
-            SugenoSystem::new(&name, and, or, defuzz, inputs, outputs, rules)
+            FuzzySystem::new(&name, and, or, defuzz, inputs, outputs, rules)
         };
         built.map_err(|e| src.error(Some(sys.line), K::InvalidValue, e.0))
     }

@@ -1,4 +1,4 @@
-//! fuzzylite FLL reading and writing for [`SugenoSystem`] (feature `std`):
+//! fuzzylite FLL reading and writing for [`FuzzySystem`] (feature `std`):
 //! what fuzzylite 6 and 7 write for Takagi-Sugeno engines. Format notes are
 //! in `docs/fuzzy.md`.
 
@@ -10,11 +10,10 @@ use crate::engine::Defuzzifier;
 use crate::fis::num;
 use crate::mamdani::{Integral, Mamdani};
 use crate::shape::{Hedge, Hedges, SNorm, Shape, TNorm};
-use crate::sugeno::{
-    Connective, Consequent, Premise, RangePolicy, SugenoInput, SugenoOutput, SugenoRule,
-    SugenoSystem,
+use crate::system::{
+    Connective, Consequent, FuzzySystem, Input, Output, Premise, RangePolicy, SystemRule,
 };
-use crate::sugeno_fis::{identifier, read};
+use crate::system_fis::{identifier, read};
 
 const FLL_TNORMS: [(&str, TNorm); 7] = [
     ("Minimum", TNorm::Minimum),
@@ -264,7 +263,7 @@ fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
 /// written as `lock-range: false` with a `#` comment saying so. Everything
 /// else (defaults including `nan`, output clamping, norms, negations, OR
 /// rules, weights) is carried exactly.
-pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
+pub fn system_to_fll(sys: &FuzzySystem) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "Engine: {}", sys.name());
     write_fll_inputs(&mut s, sys);
@@ -274,7 +273,7 @@ pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
 }
 
 /// The `InputVariable:` blocks (range, lock-range, terms).
-fn write_fll_inputs(s: &mut String, sys: &SugenoSystem) {
+fn write_fll_inputs(s: &mut String, sys: &FuzzySystem) {
     for v in sys.inputs() {
         let _ = writeln!(
             s,
@@ -299,7 +298,7 @@ fn write_fll_inputs(s: &mut String, sys: &SugenoSystem) {
 
 /// The `OutputVariable:` blocks (Takagi-Sugeno: no aggregation, the
 /// system's defuzzifier, default, `Constant` / `Linear` terms).
-fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
+fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
     let defuzz = match sys.defuzzifier() {
         Defuzzifier::WeightedAverage => "WeightedAverage",
         Defuzzifier::WeightedSum => "WeightedSum",
@@ -359,7 +358,7 @@ fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
 
 /// The `RuleBlock:` (norms, then one `rule:` line per rule with its weight
 /// when not 1).
-fn write_fll_rules(s: &mut String, sys: &SugenoSystem) {
+fn write_fll_rules(s: &mut String, sys: &FuzzySystem) {
     let and = FLL_TNORMS
         .iter()
         .find(|e| e.1 == sys.and_norm())
@@ -424,8 +423,8 @@ struct Parsed {
     integral: Option<(Integral, Option<usize>)>,
     aggregation: Option<SNorm>,
     implication: Option<TNorm>,
-    inputs: Vec<SugenoInput>,
-    outputs: Vec<SugenoOutput>,
+    inputs: Vec<Input>,
+    outputs: Vec<Output>,
     rules: Vec<(String, usize)>,
 }
 
@@ -469,7 +468,7 @@ fn line(
         ("Engine", _) => p.name = identifier(value),
         ("InputVariable", _) => {
             *at = In::Input;
-            p.inputs.push(SugenoInput {
+            p.inputs.push(Input {
                 name: identifier(value),
                 range: (0.0, 1.0),
                 policy: RangePolicy::Extend,
@@ -478,7 +477,7 @@ fn line(
         }
         ("OutputVariable", _) => {
             *at = In::Output;
-            p.outputs.push(SugenoOutput {
+            p.outputs.push(Output {
                 name: identifier(value),
                 range: (0.0, 1.0),
                 default: f64::NAN,
@@ -760,11 +759,7 @@ fn set<T: PartialEq + Copy>(slot: &mut Option<T>, v: Option<T>) -> Result<(), (K
 
 /// One `rule:` value `if ... then ... [with w]` as a rule over `inputs`
 /// and `outputs`.
-fn rule(
-    text: &str,
-    inputs: &[SugenoInput],
-    outputs: &[SugenoOutput],
-) -> Result<SugenoRule, (K, String)> {
+fn rule(text: &str, inputs: &[Input], outputs: &[Output]) -> Result<SystemRule, (K, String)> {
     let syn = |m: &str| Err((K::RuleSyntax, m.to_string()));
     let Some(body) = text.strip_prefix("if ") else {
         return syn("a rule starts with `if`");
@@ -790,7 +785,7 @@ fn rule(
     if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
         return Err((K::InvalidValue, format!("weight {weight} is not in [0, 1]")));
     }
-    Ok(SugenoRule {
+    Ok(SystemRule {
         premises,
         conclusions,
         weight,
@@ -804,7 +799,7 @@ type PremisesOf = (Vec<Option<Premise>>, Option<Connective>);
 
 /// A premise `x is [not] A (and|or) y is [not] B ...` as one optional
 /// premise per input, and its connective (`None` for a single clause).
-fn premises_of(ante: &str, inputs: &[SugenoInput]) -> Result<PremisesOf, (K, String)> {
+fn premises_of(ante: &str, inputs: &[Input]) -> Result<PremisesOf, (K, String)> {
     let syn = |m: &str| Err((K::RuleSyntax, m.to_string()));
     let words: Vec<&str> = ante.split_whitespace().collect();
     let mut premises = vec![None; inputs.len()];
@@ -877,7 +872,7 @@ fn premises_of(ante: &str, inputs: &[SugenoInput]) -> Result<PremisesOf, (K, Str
 /// Input `var`'s index and its term `term`'s index (a hedge word is refused
 /// as unsupported).
 fn input_term(
-    inputs: &[SugenoInput],
+    inputs: &[Input],
     var: &str,
     term: &str,
     any: bool,
@@ -904,7 +899,7 @@ fn input_term(
 }
 
 /// A conclusion `y is A and z is B ...` as one optional term per output.
-fn conclusions_of(cons: &str, outputs: &[SugenoOutput]) -> Result<Vec<Option<usize>>, (K, String)> {
+fn conclusions_of(cons: &str, outputs: &[Output]) -> Result<Vec<Option<usize>>, (K, String)> {
     let mut conclusions = vec![None; outputs.len()];
     for part in cons.split(" and ") {
         let w: Vec<&str> = part.split_whitespace().collect();
@@ -930,7 +925,7 @@ fn conclusions_of(cons: &str, outputs: &[SugenoOutput]) -> Result<Vec<Option<usi
     Ok(conclusions)
 }
 
-impl SugenoSystem {
+impl FuzzySystem {
     /// Reads a fuzzylite FLL system (fuzzylite 6 / 7, Takagi-Sugeno outputs);
     /// errors name `file` and the line. `lock-range` on inputs clamps (else
     /// [`RangePolicy::Extend`]), on outputs clamps the result; `default` is the
@@ -973,9 +968,9 @@ impl SugenoSystem {
                     integral,
                     resolution,
                 };
-                SugenoSystem::new_mamdani(&p.name, and, or, m, p.inputs, p.outputs, rules)
+                FuzzySystem::new_mamdani(&p.name, and, or, m, p.inputs, p.outputs, rules)
             }
-            None => SugenoSystem::new(
+            None => FuzzySystem::new(
                 &p.name,
                 and,
                 or,

@@ -1,36 +1,44 @@
-//! A Takagi-Sugeno system sized from its file (feature `std`): what `.fis`
-//! and FLL files carry (every MATLAB and fuzzylite membership function, AND and
-//! OR rules, negated premises, rule weights, any T-norm / S-norm, a NaN
-//! default), with no capacity a file can exceed. Storage is allocated once
-//! when the system is built; [`SugenoSystem::evaluate`] allocates nothing,
-//! using a [`Workspace`] the caller creates once.
+//! The fuzzy system: Takagi-Sugeno or Mamdani, sized from its description
+//! (every MATLAB and fuzzylite membership function, AND and OR rules, negated
+//! and hedged premises, rule weights, any T-norm / S-norm, a NaN default),
+//! with no capacity a file can exceed. Storage is allocated once when the
+//! system is built; [`FuzzySystem::evaluate`] allocates nothing, using a
+//! [`Workspace`] the caller creates once. `no_std` (with `alloc`).
 //!
-//! The const-generic [`Engine`](crate::Engine) stays the controller's engine
-//! (and the paper tuner's fast path); this type is for opening what users
-//! have. `docs/fuzzy.md` describes both.
+//! Evaluation runs compiled forms where they compute the same: branch-free
+//! terms ([`crate::compiled`]), the const-generic [`Engine`] for the systems it
+//! holds, and the tuner's dense grid ([`crate::TunerCore`]). `docs/fuzzy.md`
+//! describes the paths.
+
+use alloc::boxed::Box;
+use alloc::format;
+use alloc::string::{String, ToString};
+use alloc::vec;
+use alloc::vec::Vec;
 
 use crate::System;
-use crate::engine::{Compiled, Conjunction, Defuzzifier, Engine, OutOfRange};
+use crate::compiled::Compiled;
+use crate::engine::{Conjunction, Defuzzifier, Engine, OutOfRange};
 use crate::mamdani::{self, Activated, Mamdani, Scratch};
 use crate::membership::Membership;
 use crate::membership::{MembershipError, OutputTerm};
 use crate::shape::{Hedges, SNorm, Shape, TNorm};
 
-/// What an input of a [`SugenoSystem`] does with a value outside its range.
+/// What an input of a [`FuzzySystem`] does with a value outside its range.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RangePolicy {
     /// Clamp to the range (fuzzylite `lock-range: true`).
     Clamp,
-    /// Refuse the evaluation ([`SugenoError::OutOfRange`]).
+    /// Refuse the evaluation ([`EvalError::OutOfRange`]).
     Refuse,
     /// Evaluate the memberships at the value as given (MATLAB, fuzzylite
     /// `lock-range: false`); an infinite value is refused.
     Extend,
 }
 
-/// An input variable of a [`SugenoSystem`].
+/// An input variable of a [`FuzzySystem`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct SugenoInput {
+pub struct Input {
     /// Identifier.
     pub name: String,
     /// `(min, max)`, `min <= max`, possibly infinite.
@@ -52,9 +60,9 @@ pub enum Consequent {
     Set(Shape),
 }
 
-/// An output variable of a [`SugenoSystem`].
+/// An output variable of a [`FuzzySystem`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct SugenoOutput {
+pub struct Output {
     /// Identifier.
     pub name: String,
     /// `(min, max)`, `min <= max`, possibly infinite.
@@ -88,9 +96,9 @@ pub enum Connective {
     Or,
 }
 
-/// A rule of a [`SugenoSystem`].
+/// A rule of a [`FuzzySystem`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct SugenoRule {
+pub struct SystemRule {
     /// One entry per input (`None`: the input is not mentioned).
     pub premises: Vec<Option<Premise>>,
     /// One entry per output (`None`: no conclusion on that output).
@@ -112,8 +120,8 @@ enum Hot {
 
 impl Hot {
     fn new(s: &Shape) -> Hot {
-        match engine_membership(s) {
-            Some(m) => Hot::Fast(Compiled::new(&m)),
+        match Compiled::new(s) {
+            Some(c) => Hot::Fast(c),
             None => Hot::Formula(*s),
         }
     }
@@ -127,15 +135,15 @@ impl Hot {
     }
 }
 
-/// A refused [`SugenoSystem`] description: what is wrong and where.
+/// A refused [`FuzzySystem`] description: what is wrong and where.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{0}")]
 pub struct InvalidSystem(pub String);
 
-/// Errors of [`SugenoSystem::evaluate`]; variables are named by index
+/// Errors of [`FuzzySystem::evaluate`]; variables are named by index
 /// (0-based) so that the error is `Copy` and allocation-free.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-pub enum SugenoError {
+pub enum EvalError {
     /// An input value is NaN.
     #[error("input {input} is NaN")]
     NotANumber {
@@ -172,8 +180,8 @@ pub enum SugenoError {
     Workspace,
 }
 
-/// Scratch storage for [`SugenoSystem::evaluate`], made once by
-/// [`SugenoSystem::workspace`].
+/// Scratch storage for [`FuzzySystem::evaluate`], made once by
+/// [`FuzzySystem::workspace`].
 #[derive(Clone, Debug)]
 pub struct Workspace {
     x: Vec<f64>,
@@ -212,7 +220,7 @@ pub struct Workspace {
 ///   rule: if e is neg then u is minus
 ///   rule: if e is pos then u is plus
 /// ";
-/// let sys = fuzzy::SugenoSystem::from_fll_str(fll)?;
+/// let sys = fuzzy::FuzzySystem::from_fll_str(fll)?;
 /// let mut ws = sys.workspace(); // once; evaluate allocates nothing
 /// let mut u = [0.0];
 /// sys.evaluate(&[0.5], &mut u, &mut ws)?;
@@ -222,14 +230,14 @@ pub struct Workspace {
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Clone, Debug)]
-pub struct SugenoSystem {
+pub struct FuzzySystem {
     name: String,
     and: TNorm,
     or: SNorm,
     defuzzifier: Defuzzifier,
-    inputs: Vec<SugenoInput>,
-    outputs: Vec<SugenoOutput>,
-    rules: Vec<SugenoRule>,
+    inputs: Vec<Input>,
+    outputs: Vec<Output>,
+    rules: Vec<SystemRule>,
     /// Flattened hot data: per input the offset of its first term in `mu`.
     mu_offset: Vec<usize>,
     shapes: Vec<Hot>,
@@ -251,7 +259,7 @@ pub struct SugenoSystem {
     dont_care: Vec<u64>,
     present: Vec<u64>,
     /// The same system in [`System`]'s compiled form when it fits exactly
-    /// (see [`SugenoSystem::uses_engine`]); `None`: the general path.
+    /// (see [`FuzzySystem::uses_engine`]); `None`: the general path.
     fast: Option<EngineForm>,
     /// Mamdani inference (outputs of [`Consequent::Set`] terms); `None`:
     /// Takagi-Sugeno.
@@ -260,7 +268,7 @@ pub struct SugenoSystem {
     y_offset: Vec<usize>,
 }
 
-impl PartialEq for SugenoSystem {
+impl PartialEq for FuzzySystem {
     /// Equal descriptions (the evaluation data is derived from them).
     fn eq(&self, other: &Self) -> bool {
         self.name == other.name
@@ -300,7 +308,7 @@ fn check_unique<'a>(what: &str, names: impl Iterator<Item = &'a str>) -> Result<
     Ok(())
 }
 
-impl SugenoSystem {
+impl FuzzySystem {
     /// Builds a system, checking every part: ranges with `min <= max`,
     /// shapes ([`Shape::validate`]), consequents finite with one coefficient
     /// per input, names unique per level, rules with one entry per input and
@@ -311,16 +319,16 @@ impl SugenoSystem {
         and: TNorm,
         or: SNorm,
         defuzzifier: Defuzzifier,
-        inputs: Vec<SugenoInput>,
-        outputs: Vec<SugenoOutput>,
-        rules: Vec<SugenoRule>,
+        inputs: Vec<Input>,
+        outputs: Vec<Output>,
+        rules: Vec<SystemRule>,
     ) -> Result<Self, InvalidSystem> {
         let mut sys = Self::checked(name, and, or, defuzzifier, inputs, outputs, rules, false)?;
         sys.mamdani = None;
         Ok(sys)
     }
 
-    /// Builds a Mamdani system: as [`SugenoSystem::new`], but every output
+    /// Builds a Mamdani system: as [`FuzzySystem::new`], but every output
     /// term is a [`Consequent::Set`] (checked as a shape), combined per
     /// `mamdani`.
     pub fn new_mamdani(
@@ -328,9 +336,9 @@ impl SugenoSystem {
         and: TNorm,
         or: SNorm,
         mamdani: Mamdani,
-        inputs: Vec<SugenoInput>,
-        outputs: Vec<SugenoOutput>,
-        rules: Vec<SugenoRule>,
+        inputs: Vec<Input>,
+        outputs: Vec<Output>,
+        rules: Vec<SystemRule>,
     ) -> Result<Self, InvalidSystem> {
         if mamdani.resolution == Some(0) {
             return Err(InvalidSystem("a resolution must be at least 1".into()));
@@ -356,9 +364,9 @@ impl SugenoSystem {
         and: TNorm,
         or: SNorm,
         defuzzifier: Defuzzifier,
-        inputs: Vec<SugenoInput>,
-        outputs: Vec<SugenoOutput>,
-        rules: Vec<SugenoRule>,
+        inputs: Vec<Input>,
+        outputs: Vec<Output>,
+        rules: Vec<SystemRule>,
         sets: bool,
     ) -> Result<Self, InvalidSystem> {
         check_unique(
@@ -444,9 +452,9 @@ impl SugenoSystem {
         and: TNorm,
         or: SNorm,
         defuzzifier: Defuzzifier,
-        inputs: Vec<SugenoInput>,
-        outputs: Vec<SugenoOutput>,
-        rules: Vec<SugenoRule>,
+        inputs: Vec<Input>,
+        outputs: Vec<Output>,
+        rules: Vec<SystemRule>,
     ) -> Self {
         let mut mu_offset = Vec::with_capacity(inputs.len());
         let mut shapes = Vec::new();
@@ -475,7 +483,7 @@ impl SugenoSystem {
             .flat_map(|v| v.terms.iter())
             .any(|(_, c)| matches!(c, Consequent::Linear(..)));
         let fast = engine_form(name, and, defuzzifier, &inputs, &outputs, &rules);
-        SugenoSystem {
+        FuzzySystem {
             fast,
             mamdani: None,
             y_offset,
@@ -517,7 +525,7 @@ impl SugenoSystem {
         let inputs = engine
             .inputs()
             .iter()
-            .map(|v| SugenoInput {
+            .map(|v| Input {
                 name: v.name().to_string(),
                 range: v.range(),
                 policy: match v.out_of_range() {
@@ -533,7 +541,7 @@ impl SugenoSystem {
         let outputs = engine
             .outputs()
             .iter()
-            .map(|v| SugenoOutput {
+            .map(|v| Output {
                 name: v.name().to_string(),
                 range: v.range(),
                 default: v.default_value(),
@@ -560,7 +568,7 @@ impl SugenoSystem {
         let rules = engine
             .rules()
             .iter()
-            .map(|r| SugenoRule {
+            .map(|r| SystemRule {
                 premises: (0..n)
                     .map(|i| {
                         r.antecedent(i).map(|term| Premise {
@@ -607,19 +615,19 @@ impl SugenoSystem {
         self.defuzzifier
     }
     /// The inputs in order.
-    pub fn inputs(&self) -> &[SugenoInput] {
+    pub fn inputs(&self) -> &[Input] {
         &self.inputs
     }
     /// The outputs in order.
-    pub fn outputs(&self) -> &[SugenoOutput] {
+    pub fn outputs(&self) -> &[Output] {
         &self.outputs
     }
     /// The rules in order.
-    pub fn rules(&self) -> &[SugenoRule] {
+    pub fn rules(&self) -> &[SystemRule] {
         &self.rules
     }
 
-    /// Whether [`SugenoSystem::evaluate`] runs through the const-generic
+    /// Whether [`FuzzySystem::evaluate`] runs through the const-generic
     /// engine's compiled form ([`System`]): chosen at build time when the
     /// system fits it exactly (trapezoid, triangle, Gaussian and bell terms;
     /// AND rules without negation; product or minimum; inputs that extend
@@ -627,13 +635,13 @@ impl SugenoSystem {
     /// `min < max`; finite defaults, no output clamping;
     /// names and sizes within [`System`]'s capacities). Both paths compute the
     /// same formulas; the engine's costs what `.fis` files cost before
-    /// `SugenoSystem` existed (`docs/fuzzy.md`).
+    /// `FuzzySystem` existed (`docs/fuzzy.md`).
     pub fn uses_engine(&self) -> bool {
         self.fast.is_some()
     }
 
     /// The same system always evaluated by the general (file-sized) path,
-    /// never the engine form of [`SugenoSystem::uses_engine`]: for comparing
+    /// never the engine form of [`FuzzySystem::uses_engine`]: for comparing
     /// the two paths (tests, benches).
     pub fn with_general_path(mut self) -> Self {
         self.fast = None;
@@ -693,15 +701,15 @@ impl SugenoSystem {
         inputs: &[f64],
         outputs: &mut [f64],
         ws: &mut Workspace,
-    ) -> Result<(), SugenoError> {
+    ) -> Result<(), EvalError> {
         if inputs.len() != self.inputs.len() {
-            return Err(SugenoError::InputCount {
+            return Err(EvalError::InputCount {
                 expected: self.inputs.len(),
                 got: inputs.len(),
             });
         }
         if outputs.len() != self.outputs.len() {
-            return Err(SugenoError::OutputCount {
+            return Err(EvalError::OutputCount {
                 expected: self.outputs.len(),
                 got: outputs.len(),
             });
@@ -716,7 +724,7 @@ impl SugenoSystem {
             || ws.term_degree.len() != self.n_consequents()
             || ws.list.capacity() < self.list_capacity()
         {
-            return Err(SugenoError::Workspace);
+            return Err(EvalError::Workspace);
         }
         // The engine refuses exactly the inputs the general path refuses
         // (`engine_form`), leaving `outputs` unchanged; the general path then
@@ -1010,9 +1018,9 @@ fn engine_form(
     name: &str,
     and: TNorm,
     defuzzifier: Defuzzifier,
-    inputs: &[SugenoInput],
-    outputs: &[SugenoOutput],
-    rules: &[SugenoRule],
+    inputs: &[Input],
+    outputs: &[Output],
+    rules: &[SystemRule],
 ) -> Option<EngineForm> {
     let conjunction = match and {
         TNorm::Product => Conjunction::Product,
@@ -1094,7 +1102,7 @@ struct FlatRules {
 impl FlatRules {
     /// Flattens `rules` (`mu_offset`, `y_offset`: each input's first shape and
     /// each output's first term in the flat lists).
-    fn new(rules: &[SugenoRule], mu_offset: &[usize], y_offset: &[usize]) -> Self {
+    fn new(rules: &[SystemRule], mu_offset: &[usize], y_offset: &[usize]) -> Self {
         let mut hot_rules = Vec::with_capacity(rules.len());
         let mut flat_premises = Vec::new();
         let mut flat_conclusions = Vec::new();
@@ -1139,7 +1147,7 @@ struct RuleMasks {
 
 impl RuleMasks {
     /// The masks of `rules` over `n_shapes` shapes and `n_inputs` inputs.
-    fn new(rules: &[SugenoRule], mu_offset: &[usize], n_shapes: usize, n_inputs: usize) -> Self {
+    fn new(rules: &[SystemRule], mu_offset: &[usize], n_shapes: usize, n_inputs: usize) -> Self {
         let words = rules.len().div_ceil(64).max(1);
         let mut pos_masks = vec![0u64; n_shapes * words];
         let mut neg_masks = vec![0u64; n_shapes * words];
@@ -1176,12 +1184,12 @@ impl RuleMasks {
     }
 }
 
-fn accept(i: usize, var: &SugenoInput, raw: f64) -> Result<f64, SugenoError> {
+fn accept(i: usize, var: &Input, raw: f64) -> Result<f64, EvalError> {
     if raw.is_nan() {
-        return Err(SugenoError::NotANumber { input: i });
+        return Err(EvalError::NotANumber { input: i });
     }
     let (min, max) = var.range;
-    let out = SugenoError::OutOfRange {
+    let out = EvalError::OutOfRange {
         input: i,
         value: raw,
     };
@@ -1195,9 +1203,9 @@ fn accept(i: usize, var: &SugenoInput, raw: f64) -> Result<f64, SugenoError> {
 
 fn check_rule(
     number: usize,
-    r: &SugenoRule,
-    inputs: &[SugenoInput],
-    outputs: &[SugenoOutput],
+    r: &SystemRule,
+    inputs: &[Input],
+    outputs: &[Output],
 ) -> Result<(), InvalidSystem> {
     let bad = |m: &str| Err(InvalidSystem(format!("rule {number}: {m}")));
     if r.premises.len() != inputs.len() {
