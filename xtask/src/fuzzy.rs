@@ -28,6 +28,10 @@ enum Command {
         /// Comma-separated inputs in declaration order, e.g. 0.3,-0.1,0.5.
         #[arg(long, allow_hyphen_values = true)]
         input: Option<String>,
+        /// Mamdani systems: sample the output at this many midpoints
+        /// (fuzzylite's resolution) instead of the file's setting.
+        #[arg(long)]
+        resolution: Option<usize>,
     },
     /// Export a system to fuzzylite FLL or MATLAB .fis (standard output by default).
     Export {
@@ -79,7 +83,11 @@ enum Format {
 /// Runs `cargo xtask fuzzy ...`.
 pub fn run(args: FuzzyArgs) -> Result<()> {
     match args.command {
-        Command::Eval { system, input } => eval(&system, input.as_deref()),
+        Command::Eval {
+            system,
+            input,
+            resolution,
+        } => eval(&system, input.as_deref(), resolution),
         Command::Export {
             system,
             format,
@@ -167,12 +175,23 @@ fn is_interchange(path: &Path) -> bool {
 }
 
 impl Loaded {
-    fn open(path: &Path) -> Result<Self> {
+    fn open(path: &Path, resolution: Option<usize>) -> Result<Self> {
         if is_interchange(path) {
             let sys = ::fuzzy::FuzzySystem::from_file(path)
                 .with_context(|| format!("cannot load the fuzzy system {}", path.display()))?;
+            let sys = match resolution {
+                Some(n) => sys
+                    .with_resolution(Some(n))
+                    .with_context(|| format!("--resolution {n}"))?,
+                None => sys,
+            };
             let ws = sys.workspace();
             Ok(Loaded::File(Box::new((sys, ws))))
+        } else if resolution.is_some() {
+            bail!(
+                "{}: --resolution applies to Mamdani .fis / .fll systems",
+                path.display()
+            )
         } else {
             Ok(Loaded::Engine(load(path)?))
         }
@@ -211,8 +230,8 @@ impl Loaded {
     }
 }
 
-fn eval(path: &Path, input: Option<&str>) -> Result<()> {
-    let mut system = Loaded::open(path)?;
+fn eval(path: &Path, input: Option<&str>, resolution: Option<usize>) -> Result<()> {
+    let mut system = Loaded::open(path, resolution)?;
     let (names, n_out) = system.names();
     let mut out = vec![0.0; n_out];
     if let Some(text) = input {
@@ -254,7 +273,7 @@ fn eval(path: &Path, input: Option<&str>) -> Result<()> {
 
 fn export(path: &Path, format: Format, output: Option<&Path>) -> Result<()> {
     if is_interchange(path) {
-        let Loaded::File(f) = Loaded::open(path)? else {
+        let Loaded::File(f) = Loaded::open(path, None)? else {
             bail!("{} did not open as a .fis / .fll system", path.display());
         };
         let text = match format {

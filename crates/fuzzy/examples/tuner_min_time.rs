@@ -15,6 +15,18 @@ fn main() {
     let core = tuner.core();
     let mut ws = core.workspace();
     let mut six = fuzzy::SixLegTuner::from_toml_str(TUNER_TOML).expect("tuner config");
+    // The same tables as a Mamdani system (centroid at resolution 200), as
+    // the AFC reads it from configs/fuzzy_tuner_mamdani.toml.
+    let mamdani = fuzzy::Tuner::from_toml_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/fuzzy_tuner_mamdani.toml"
+    ))
+    .expect("Mamdani tuner config");
+    let mcore = mamdani.core();
+    // The TOML builder's const-generic engine, the tuner's path before it ran
+    // on `FuzzySystem`: measured beside it, under the same load.
+    let engine = fuzzy::TunerEngine::from_toml_str(TUNER_TOML).expect("tuner config");
+    let mut mws = mcore.workspace();
     let mut s = 0x1234_5678_9abc_def0u64;
     let mut next = move || {
         s ^= s << 13;
@@ -25,7 +37,8 @@ fn main() {
     let xs: Vec<[f64; 3]> = (0..4096)
         .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
         .collect();
-    let (mut fixed, mut varied, mut legs) = (f64::MAX, f64::MAX, f64::MAX);
+    let (mut fixed, mut varied, mut legs, mut mam) = (f64::MAX, f64::MAX, f64::MAX, f64::MAX);
+    let mut old = f64::MAX;
     for _ in 0..2000 {
         let t = Instant::now();
         for _ in 0..1000 {
@@ -37,6 +50,16 @@ fn main() {
             black_box(core.evaluate(black_box(x), &mut ws).ok());
         }
         varied = varied.min(t.elapsed().as_nanos() as f64 / 1000.0);
+        let t = Instant::now();
+        for x in xs.iter().take(1000) {
+            black_box(engine.evaluate_one(black_box(x)).ok());
+        }
+        old = old.min(t.elapsed().as_nanos() as f64 / 1000.0);
+        let t = Instant::now();
+        for x in xs.iter().take(100) {
+            black_box(mcore.evaluate(black_box(x), &mut mws).ok());
+        }
+        mam = mam.min(t.elapsed().as_nanos() as f64 / 100.0);
         let t = Instant::now();
         for k in 0..100 {
             let (mut p, mut v, mut q) = ([0.0; 6], [0.0; 6], [0.0; 6]);
@@ -53,6 +76,6 @@ fn main() {
         legs = legs.min(t.elapsed().as_nanos() as f64 / 100.0);
     }
     println!(
-        "minimum of 2000 batches: 45-rule evaluation {fixed:.1} ns (fixed point), {varied:.1} ns (varied inputs); six legs push_all + outputs {legs:.1} ns"
+        "minimum of 2000 batches: 45-rule evaluation {fixed:.1} ns (fixed point), {varied:.1} ns (varied inputs; the engine path it replaced: {old:.1} ns); six legs push_all + outputs {legs:.1} ns; Mamdani 45 rules, centroid at resolution 200: {mam:.1} ns (varied inputs)"
     );
 }

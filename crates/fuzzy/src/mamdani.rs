@@ -18,6 +18,7 @@ use alloc::vec::Vec;
 
 use num_traits::Float;
 
+use crate::compiled::Compiled;
 use crate::shape::{MAX_DISCRETE_POINTS, SNorm, Shape, TNorm};
 
 /// Midpoints used without a file resolution when the exact integral does not
@@ -147,11 +148,23 @@ fn sampled(m: &Mamdani, terms: &[Activated], (min, max): (f64, f64), y: &mut [f6
         } else {
             (((hi - min) / dx + 0.5).ceil().max(0.0) as usize + 1).min(n)
         };
-        for (i, v) in y.iter_mut().enumerate().take(last).skip(first) {
-            let x = min + (i as f64 + 0.5) * dx;
-            *v = m
-                .aggregation
-                .apply(*v, implied(m, t.shape.degree(x), t.degree));
+        let span = y.get_mut(first..last).unwrap_or(&mut []);
+        let w = t.degree;
+        match (Compiled::new(&t.shape), m.implication, m.aggregation) {
+            // MATLAB's and fuzzylite's usual min-max on trapezoids and
+            // triangles: branch-free, no dispatch per sample.
+            (Some(c @ Compiled::Linear(_)), TNorm::Minimum, SNorm::Maximum) => {
+                for (k, v) in span.iter_mut().enumerate() {
+                    let x = min + ((first + k) as f64 + 0.5) * dx;
+                    *v = v.max(c.degree(x).min(w));
+                }
+            }
+            _ => {
+                for (k, v) in span.iter_mut().enumerate() {
+                    let x = min + ((first + k) as f64 + 0.5) * dx;
+                    *v = m.aggregation.apply(*v, implied(m, t.shape.degree(x), w));
+                }
+            }
         }
     }
     let x_of = |i: usize| min + (i as f64 + 0.5) * dx;

@@ -390,10 +390,14 @@ impl FuzzySystem {
         }
         for v in &outputs {
             check_range("output", &v.name, v.range)?;
-            check_unique(
-                &format!("output `{}`", v.name),
-                v.terms.iter().map(|t| t.0.as_str()),
-            )?;
+            // Output term names may repeat (MATLAB's ANFIS writes `out1mf`
+            // for every term); rules name terms by index, FLL by the first.
+            if v.terms.iter().any(|t| t.0.is_empty()) {
+                return Err(InvalidSystem(format!(
+                    "output `{}`: an empty term name",
+                    v.name
+                )));
+            }
             for (t, c) in &v.terms {
                 if let Consequent::Set(shape) = c {
                     if !sets {
@@ -680,6 +684,19 @@ impl FuzzySystem {
     /// The Mamdani settings, `None` for a Takagi-Sugeno system.
     pub fn mamdani(&self) -> Option<&Mamdani> {
         self.mamdani.as_ref()
+    }
+
+    /// The same Mamdani system sampled at `resolution` midpoints (`None`:
+    /// exact where possible); a Takagi-Sugeno system is returned unchanged.
+    /// Make the [`Workspace`] after this call.
+    pub fn with_resolution(mut self, resolution: Option<usize>) -> Result<Self, InvalidSystem> {
+        if resolution == Some(0) {
+            return Err(InvalidSystem("a resolution must be at least 1".into()));
+        }
+        if let Some(m) = &mut self.mamdani {
+            m.resolution = resolution;
+        }
+        Ok(self)
     }
 
     fn n_consequents(&self) -> usize {

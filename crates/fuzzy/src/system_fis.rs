@@ -853,13 +853,20 @@ fn fis_inputs(src: &Source<'_>, secs: &[Section]) -> Result<Vec<Input>, ConfigEr
 }
 
 /// The `[OutputN]` sections as outputs over `n_inputs` inputs, each's default
-/// the middle of its range (MATLAB's no-rule value; NaN for an infinite range).
+/// the middle of its range (MATLAB's no-rule value; NaN for an infinite range,
+/// or for a file fuzzylite wrote, as fuzzylite answers).
 fn fis_outputs(
     src: &Source<'_>,
     secs: &[Section],
     n_inputs: usize,
     mamdani: bool,
 ) -> Result<Vec<Output>, ConfigError> {
+    // fuzzylite's FisExporter opens with this comment.
+    let by_fuzzylite = src
+        .text
+        .lines()
+        .take_while(|l| !l.trim_start().starts_with('['))
+        .any(|l| l.trim_start().starts_with('#') && l.contains("generated with fuzzylite"));
     let mut outputs = Vec::new();
     for sec in numbered(src, secs, "Output")? {
         let v = variable(src, sec, "output")?;
@@ -879,7 +886,12 @@ fn fis_outputs(
             terms.push((n.clone(), c));
         }
         let mid = 0.5 * (v.range.0 + v.range.1);
-        let mid = if mid.is_finite() { mid } else { f64::NAN };
+        // fuzzylite answers NaN when no rule fires, MATLAB the middle.
+        let mid = if mid.is_finite() && !by_fuzzylite {
+            mid
+        } else {
+            f64::NAN
+        };
         outputs.push(Output {
             name: v.name,
             range: v.range,
@@ -934,10 +946,13 @@ fn consequent(
 }
 
 impl FuzzySystem {
-    /// Reads a `.fis` system (MATLAB, Octave or fuzzylite dialect); errors
-    /// name `file` and the line. Mamdani systems are refused. Inputs evaluate
-    /// out of range as given ([`RangePolicy::Extend`], like MATLAB); each
-    /// output's default (no rule fired) is the middle of its range, as MATLAB.
+    /// Reads a `.fis` system (MATLAB, Octave or fuzzylite dialect; `Type`
+    /// `sugeno` or `mamdani`, MATLAB's default); errors name `file` and the
+    /// line. Inputs evaluate out of range as given ([`RangePolicy::Extend`],
+    /// like MATLAB); each output's default (no rule fired) is the middle of
+    /// its range, as MATLAB answers, or NaN in a file fuzzylite wrote (its
+    /// `#Code automatically generated with fuzzylite` header), as fuzzylite
+    /// answers.
     pub fn from_fis_named(text: &str, file: &str) -> Result<Self, ConfigError> {
         let src = Source { file, text };
         let secs = sections(&src)?;

@@ -11,6 +11,12 @@
 use fuzzy::FuzzySystem;
 
 fn check(file: &str) {
+    check_within(file, |_| 1e-9);
+}
+
+/// As [`check`], to `tol(output index)` (the `.fis` Mamdani files: this
+/// crate integrates exactly, pyfuzzylite samples 1000 midpoints).
+fn check_within(file: &str, tol: impl Fn(usize) -> f64) {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
     let sys = FuzzySystem::from_file(format!("{dir}/{file}")).unwrap_or_else(|e| panic!("{e}"));
     let csv = std::fs::read_to_string(format!("{dir}/pyfuzzylite/{file}.csv")).unwrap();
@@ -30,9 +36,9 @@ fn check(file: &str) {
     for line in lines {
         let row: Vec<f64> = line.split(',').map(|s| s.parse().unwrap()).collect();
         sys.evaluate(&row[..n_in], &mut out, &mut ws).unwrap();
-        for (got, want) in out.iter().zip(&row[n_in..]) {
+        for (o, (got, want)) in out.iter().zip(&row[n_in..]).enumerate() {
             assert!(
-                (got.is_nan() && want.is_nan()) || (got - want).abs() <= 1e-9,
+                (got.is_nan() && want.is_nan()) || (got - want).abs() <= tol(o),
                 "{file}: {got} vs fuzzylite {want} at {:?}",
                 &row[..n_in]
             );
@@ -65,4 +71,31 @@ fn matlab_tank_fis_matches_pyfuzzylite() {
 #[test]
 fn octave_heater_fis_matches_pyfuzzylite() {
     check("octave_heater.fis");
+}
+
+#[test]
+fn fuzzylite7_valve_mamdani_matches_pyfuzzylite() {
+    check("fuzzylite7_valve_mamdani.fll");
+}
+
+#[test]
+fn fuzzylite6_damper_mamdani_matches_pyfuzzylite() {
+    check("fuzzylite6_damper_mamdani.fll");
+}
+
+#[test]
+fn fuzzylite7_level_mamdani_matches_pyfuzzylite() {
+    check("fuzzylite7_level_mamdani.fll");
+}
+
+/// Exact integral here, 1000 midpoints in pyfuzzylite: within 1e-4 of the
+/// output range (`docs/fuzzy.md`).
+#[test]
+fn matlab_servo_mamdani_fis_matches_pyfuzzylite_to_its_resolution() {
+    check_within("matlab_servo_mamdani.fis", |_| 20.0 * 1e-4);
+}
+
+#[test]
+fn octave_press_mamdani_fis_matches_pyfuzzylite_to_its_resolution() {
+    check_within("octave_press_mamdani.fis", |_| 2.0 * 1e-4);
 }
