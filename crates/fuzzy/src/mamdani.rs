@@ -242,7 +242,7 @@ fn exact(m: &Mamdani, terms: &[Activated], range: (f64, f64), sc: &mut Scratch) 
     match m.integral {
         Integral::Centroid => moment / area,
         Integral::Bisector => {
-            if !(area > 0.0) {
+            if area.is_nan() || area <= 0.0 {
                 return f64::NAN;
             }
             let (half, mut cum, mut out) = (0.5 * area, 0.0, f64::NAN);
@@ -267,7 +267,7 @@ fn exact(m: &Mamdani, terms: &[Activated], range: (f64, f64), sc: &mut Scratch) 
 /// Smallest, largest or mean point of maximum degree `ymax` (a plateau
 /// counts by its length, isolated peaks by number when there is no plateau).
 fn maxima(m: &Mamdani, terms: &[Activated], sc: &mut Scratch, ymax: f64) -> f64 {
-    if !(ymax > 0.0) {
+    if ymax.is_nan() || ymax <= 0.0 {
         return f64::NAN;
     }
     let tol = 1e-12 * ymax.max(1.0);
@@ -342,7 +342,7 @@ fn for_each_piece(m: &Mamdani, terms: &[Activated], sc: &mut Scratch, mut f: imp
     let ends = ends.get_mut(..terms.len()).unwrap_or(&mut []);
     for w in breaks.windows(2) {
         let &[l, r] = w else { continue };
-        if !(r > l) {
+        if r.is_nan() || r <= l {
             continue;
         }
         // Each term is linear inside (l, r): its values at l+ and r- from two

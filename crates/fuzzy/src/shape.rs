@@ -235,7 +235,7 @@ impl Shape {
     /// odd count, fewer than 2 or more than [`MAX_DISCRETE_POINTS`] points.
     pub fn discrete(xy: &[f64]) -> Option<Shape> {
         let n = xy.len() / 2;
-        if xy.len() % 2 != 0 || !(2..=MAX_DISCRETE_POINTS).contains(&n) {
+        if !xy.len().is_multiple_of(2) || !(2..=MAX_DISCRETE_POINTS).contains(&n) {
             return None;
         }
         let mut out = [0.0; 2 * MAX_DISCRETE_POINTS];

@@ -894,7 +894,7 @@ impl FuzzySystem {
                     continue;
                 };
                 let w = rule.weight * self.strength(rule, &ws.mu);
-                if !(w > 0.0) {
+                if w.is_nan() || w <= 0.0 {
                     continue;
                 }
                 for &(_, k) in self

@@ -362,6 +362,7 @@ fn matlabs_101_points_are_what_docs_say() {
             }
         }
     }
+    eprintln!("MATLAB 101 points against the exact centroid: worst {worst:e} of the range");
     assert!(
         worst > 1e-5 && worst < 0.01,
         "worst relative difference {worst}"
