@@ -122,6 +122,35 @@ fn afc_beats_adaptive_with_20_percent_model_error() {
     }
 }
 
+/// The tuner from a file, as a user configures it: the paper's tables as a
+/// Mamdani system (`configs/fuzzy_tuner_mamdani.toml` with its `.fll`).
+#[test]
+fn afc_with_the_mamdani_tuner_file_beats_adaptive() {
+    let mut setup = Setup::load(configs()).unwrap();
+    setup.tuner =
+        fuzzy::SixLegTuner::from_toml_file(configs().join("fuzzy_tuner_mamdani.toml")).unwrap();
+    assert!(setup.tuner.core().system().mamdani().is_some());
+    let s = paper_sine();
+    let afc = run(&setup, &s, ControllerKind::Afc, 0.2, false);
+    let ada = run(&setup, &s, ControllerKind::Adaptive, 0.2, false);
+    let (a, b) = (leg_rms_mm(&afc), leg_rms_mm(&ada));
+    println!(
+        "20 % model error, paper-sine, Mamdani tuner file: afc {a:.3} mm, adaptive {b:.3} mm, ratio {:.2}",
+        b / a
+    );
+    // Measured ratio 2.63 (afc 1.54 mm, adaptive 4.05 mm); the paper-table
+    // Takagi-Sugeno tuner gives 2.4 (above).
+    assert!(b / a > 2.0, "afc {a} mm, adaptive {b} mm");
+    assert!(afc.theta_in_bounds, "an estimate left its bounds");
+    assert!(
+        afc.commands
+            .iter()
+            .flatten()
+            .all(|v| v.is_finite() && v.abs() <= VALVE_LIMIT_V),
+        "a valve command outside +-10 V"
+    );
+}
+
 #[test]
 fn step_commands_stay_in_range_for_every_controller() {
     let setup = Setup::load(configs()).unwrap();

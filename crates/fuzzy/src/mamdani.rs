@@ -79,7 +79,7 @@ pub(crate) struct Activated {
 }
 
 /// Scratch for one defuzzification, sized by [`Scratch::new`].
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub(crate) struct Scratch {
     /// Sampled aggregated degrees.
     samples: Vec<f64>,
@@ -89,6 +89,23 @@ pub(crate) struct Scratch {
     cross: Vec<f64>,
     /// Per activated term: values at an interval's ends.
     ends: Vec<(f64, f64)>,
+}
+
+/// A clone keeps the capacities the exact path relies on.
+impl Clone for Scratch {
+    fn clone(&self) -> Self {
+        let room = |v: &Vec<f64>| {
+            let mut c = Vec::with_capacity(v.capacity());
+            c.extend_from_slice(v);
+            c
+        };
+        Scratch {
+            samples: self.samples.clone(),
+            breaks: room(&self.breaks),
+            cross: room(&self.cross),
+            ends: self.ends.clone(),
+        }
+    }
 }
 
 impl Scratch {

@@ -182,7 +182,7 @@ pub enum EvalError {
 
 /// Scratch storage for [`FuzzySystem::evaluate`], made once by
 /// [`FuzzySystem::workspace`].
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct Workspace {
     x: Vec<f64>,
     mu: Vec<f64>,
@@ -199,6 +199,33 @@ pub struct Workspace {
     /// Mamdani: one output's activated terms.
     list: Vec<Activated>,
     scratch: Scratch,
+}
+
+/// A clone keeps the capacities evaluation relies on (`Vec::clone` would
+/// not: it allocates only the length).
+impl Clone for Workspace {
+    fn clone(&self) -> Self {
+        let with_room = |v: &Vec<(usize, f64)>| {
+            let mut c = Vec::with_capacity(v.capacity());
+            c.extend_from_slice(v);
+            c
+        };
+        let mut list = Vec::with_capacity(self.list.capacity());
+        list.extend_from_slice(&self.list);
+        Workspace {
+            x: self.x.clone(),
+            mu: self.mu.clone(),
+            y: self.y.clone(),
+            num: self.num.clone(),
+            den: self.den.clone(),
+            active: self.active.clone(),
+            acc: self.acc.clone(),
+            term_degree: self.term_degree.clone(),
+            fired: with_room(&self.fired),
+            list,
+            scratch: self.scratch.clone(),
+        }
+    }
 }
 
 /// A Takagi-Sugeno system of any size, built from validated parts or read

@@ -260,7 +260,8 @@ fn brute(m: &Model, x: [f64; 2], points: impl Iterator<Item = f64> + Clone) -> f
 }
 
 fn eval(sys: &FuzzySystem, x: [f64; 2]) -> f64 {
-    let mut ws = sys.workspace();
+    // A cloned workspace (as a cloned tuner carries) must serve as well.
+    let mut ws = sys.workspace().clone();
     let mut out = [0.0];
     sys.evaluate(&x, &mut out, &mut ws).unwrap();
     out[0]
