@@ -1,31 +1,30 @@
-//! # fuzzy: a fast Takagi-Sugeno engine and the paper's 45-rule tuner
+//! # fuzzy: one fuzzy system (Takagi-Sugeno and Mamdani) and the paper's tuner
 //!
 //! This crate is the fuzzy half of the adaptive fuzzy controller (AFC) of Chang,
 //! Wang and Fu (IFAC 2005):
 //!
-//! - [`Engine`]: a Takagi-Sugeno fuzzy system of fixed capacity (const
-//!   generics), any number of inputs and outputs up to that capacity;
-//!   trapezoid (with open shoulders), triangle, gaussian and generalized-bell
-//!   input terms; constant (singleton) and first-order linear consequents;
-//!   product or minimum conjunction (24); rule weights; weighted-average or
-//!   weighted-sum defuzzification (23). Evaluation is `no_std`, allocates
-//!   nothing and never panics: NaN inputs are errors, out-of-range inputs are
-//!   clamped or refused per variable, and an output with no firing rule takes
-//!   its configured default.
+//! - [`FuzzySystem`]: the fuzzy system, Takagi-Sugeno (constant and linear
+//!   consequents, weighted average or sum (23)) or Mamdani ([`Mamdani`]:
+//!   implication, aggregation, centroid / bisector / mean, smallest, largest
+//!   of maximum, at a file's resolution or exactly), every membership
+//!   function MATLAB and fuzzylite offer ([`Shape`]), any [`TNorm`] /
+//!   [`SNorm`], AND and OR rules, negated and hedged premises ([`Hedges`]).
+//!   `no_std` with `alloc`: storage is allocated when the system is built,
+//!   [`FuzzySystem::evaluate`] allocates nothing (a reusable [`Workspace`]).
+//!   Faster forms computing the same are compiled once (branch-free terms,
+//!   the const-generic [`Engine`], the tuner's dense grid).
 //! - [`Tuner`] / [`SixLegTuner`]: the paper's tuner of Section 5 for one leg or
-//!   six. Each leg keeps the windowed means (8)-(10) of its position, velocity and
-//!   torque (leg force) errors in a fixed ring buffer; the means, divided by the
-//!   configured scales (torque by magnitude), go through the 45 rules of Tables
-//!   1-3 and give `F_i in [0, 1]`.
+//!   six, on a [`FuzzySystem`]. Each leg keeps the windowed means (8)-(10) of
+//!   its position, velocity and torque (leg force) errors in a fixed ring
+//!   buffer; the means, divided by the configured scales (torque by
+//!   magnitude), go through the system (the 45 rules of Tables 1-3, or a
+//!   `.fis` / `.fll` file) and give `F_i in [0, 1]`.
+//! - [`Engine`]: the const-generic Takagi-Sugeno engine the TOML loader
+//!   builds and checks, and one of the compiled forms.
 //! - With the `std` feature (default): loading from TOML with errors that name
-//!   the file, line, variable, term, rule or cell ([`ConfigError`]); export to
-//!   fuzzylite's FLL ([`to_fll`]) and MATLAB's `.fis` ([`to_fis`]), import of
-//!   `.fis` ([`Engine::from_fis_str`]).
-//! - [`FuzzySystem`] (`std`): a Takagi-Sugeno system sized from its file,
-//!   for opening what MATLAB, Octave and fuzzylite write (`.fis` and FLL):
-//!   every membership function they offer for Sugeno systems ([`Shape`]),
-//!   any [`TNorm`] / [`SNorm`], AND and OR rules, negated premises, a NaN
-//!   default; allocation-free evaluation with a reusable [`Workspace`].
+//!   the file, line, variable, term, rule or cell ([`ConfigError`]); `.fis`
+//!   and FLL reading ([`FuzzySystem::from_file`]) and writing
+//!   ([`system_to_fis`], [`system_to_fll`]).
 //!
 //! The paper's tuner lives in `configs/fuzzy_tuner.toml` as data, its three rule
 //! tables written as tables. `docs/fuzzy.md` describes the file format and the
