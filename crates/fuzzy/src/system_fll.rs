@@ -1,4 +1,4 @@
-//! fuzzylite FLL reading and writing for [`SugenoSystem`] (feature `std`):
+//! fuzzylite FLL reading and writing for [`FuzzySystem`] (feature `std`):
 //! what fuzzylite 6 and 7 write for Takagi-Sugeno engines. Format notes are
 //! in `docs/fuzzy.md`.
 
@@ -8,12 +8,12 @@ use std::path::Path;
 use crate::config::{ConfigError, ConfigErrorKind as K, STRING_LABEL, Source};
 use crate::engine::Defuzzifier;
 use crate::fis::num;
-use crate::shape::{SNorm, Shape, TNorm};
-use crate::sugeno::{
-    Connective, Consequent, Premise, RangePolicy, SugenoInput, SugenoOutput, SugenoRule,
-    SugenoSystem,
+use crate::mamdani::{Integral, Mamdani};
+use crate::shape::{Hedge, Hedges, SNorm, Shape, TNorm};
+use crate::system::{
+    Connective, Consequent, FuzzySystem, Input, Output, Premise, RangePolicy, SystemRule,
 };
-use crate::sugeno_fis::{identifier, read};
+use crate::system_fis::{identifier, read};
 
 const FLL_TNORMS: [(&str, TNorm); 7] = [
     ("Minimum", TNorm::Minimum),
@@ -35,6 +35,14 @@ const FLL_SNORMS: [(&str, SNorm); 9] = [
     ("NilpotentMaximum", SNorm::NilpotentMaximum),
     ("NormalizedSum", SNorm::NormalizedSum),
     ("UnboundedSum", SNorm::UnboundedSum),
+];
+
+const FLL_INTEGRALS: [(&str, Integral); 5] = [
+    ("Centroid", Integral::Centroid),
+    ("Bisector", Integral::Bisector),
+    ("MeanOfMaximum", Integral::MeanOfMaximum),
+    ("SmallestOfMaximum", Integral::SmallestOfMaximum),
+    ("LargestOfMaximum", Integral::LargestOfMaximum),
 ];
 
 /// fuzzylite's number spelling: `nan`, `inf`, `-inf`, else shortest round-trip.
@@ -74,6 +82,10 @@ fn fll_term(s: &Shape) -> String {
         Shape::PiShape { a, b, c, d } => ("PiShape", vec![a, b, c, d]),
         Shape::Ramp { start, end } => ("Ramp", vec![start, end]),
         Shape::Rectangle { start, end } => ("Rectangle", vec![start, end]),
+        Shape::Spike { center, width } => ("Spike", vec![center, width]),
+        Shape::Cosine { center, width } => ("Cosine", vec![center, width]),
+        Shape::Concave { inflection, end } => ("Concave", vec![inflection, end]),
+        Shape::Discrete { .. } => ("Discrete", s.points().flat_map(|(x, y)| [x, y]).collect()),
     };
     let p: Vec<String> = p.into_iter().map(fnum).collect();
     format!("{kind} {}", p.join(" "))
@@ -83,9 +95,19 @@ fn fll_term(s: &Shape) -> String {
 /// of 1 is accepted).
 fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
     let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
+    if kind == "Discrete" {
+        let shape = Shape::discrete(p).ok_or_else(|| {
+            format!(
+                "Discrete takes pairs x y, 2 to {} of them",
+                crate::shape::MAX_DISCRETE_POINTS
+            )
+        })?;
+        shape.validate().map_err(|e| e.reason().to_string())?;
+        return Ok(shape);
+    }
     let Some((n, shape)) = fll_shape(kind, p) else {
         return Err(format!(
-            "term type `{kind}` is not supported (Trapezoid, Triangle, Gaussian, GaussianProduct, Bell, Sigmoid, SigmoidDifference, SigmoidProduct, SShape, ZShape, PiShape, Ramp, Rectangle)"
+            "term type `{kind}` is not supported (Trapezoid, Triangle, Gaussian, GaussianProduct, Bell, Sigmoid, SigmoidDifference, SigmoidProduct, SShape, ZShape, PiShape, Ramp, Rectangle, Spike, Cosine, Concave)"
         ));
     };
     // fuzzylite 6+ allows an optional height as the last parameter.
@@ -209,6 +231,27 @@ fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 end: at(1),
             },
         ),
+        "Spike" => (
+            2,
+            Shape::Spike {
+                center: at(0),
+                width: at(1),
+            },
+        ),
+        "Cosine" => (
+            2,
+            Shape::Cosine {
+                center: at(0),
+                width: at(1),
+            },
+        ),
+        "Concave" => (
+            2,
+            Shape::Concave {
+                inflection: at(0),
+                end: at(1),
+            },
+        ),
         _ => return None,
     })
 }
@@ -220,7 +263,7 @@ fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
 /// written as `lock-range: false` with a `#` comment saying so. Everything
 /// else (defaults including `nan`, output clamping, norms, negations, OR
 /// rules, weights) is carried exactly.
-pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
+pub fn system_to_fll(sys: &FuzzySystem) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "Engine: {}", sys.name());
     write_fll_inputs(&mut s, sys);
@@ -230,7 +273,7 @@ pub fn sugeno_to_fll(sys: &SugenoSystem) -> String {
 }
 
 /// The `InputVariable:` blocks (range, lock-range, terms).
-fn write_fll_inputs(s: &mut String, sys: &SugenoSystem) {
+fn write_fll_inputs(s: &mut String, sys: &FuzzySystem) {
     for v in sys.inputs() {
         let _ = writeln!(
             s,
@@ -255,10 +298,28 @@ fn write_fll_inputs(s: &mut String, sys: &SugenoSystem) {
 
 /// The `OutputVariable:` blocks (Takagi-Sugeno: no aggregation, the
 /// system's defuzzifier, default, `Constant` / `Linear` terms).
-fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
+fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
     let defuzz = match sys.defuzzifier() {
         Defuzzifier::WeightedAverage => "WeightedAverage",
         Defuzzifier::WeightedSum => "WeightedSum",
+    };
+    let (aggregation, defuzz) = match sys.mamdani() {
+        Some(m) => {
+            let agg = FLL_SNORMS
+                .iter()
+                .find(|e| e.1 == m.aggregation)
+                .map_or("Maximum", |e| e.0);
+            let integral = FLL_INTEGRALS
+                .iter()
+                .find(|e| e.1 == m.integral)
+                .map_or("Centroid", |e| e.0);
+            let d = match m.resolution {
+                Some(n) => format!("{integral} {n}"),
+                None => integral.to_string(),
+            };
+            (agg, d)
+        }
+        None => ("none", defuzz.to_string()),
     };
     for v in sys.outputs() {
         let _ = writeln!(
@@ -271,7 +332,7 @@ fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
         );
         let _ = writeln!(
             s,
-            "  aggregation: none\n  defuzzifier: {defuzz}\n  default: {}\n  lock-previous: false",
+            "  aggregation: {aggregation}\n  defuzzifier: {defuzz}\n  default: {}\n  lock-previous: false",
             fnum(v.default)
         );
         for (t, c) in &v.terms {
@@ -287,6 +348,9 @@ fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
                         .collect();
                     let _ = writeln!(s, "  term: {t} Linear {}", p.join(" "));
                 }
+                Consequent::Set(shape) => {
+                    let _ = writeln!(s, "  term: {t} {}", fll_term(shape));
+                }
             }
         }
     }
@@ -294,7 +358,7 @@ fn write_fll_outputs(s: &mut String, sys: &SugenoSystem) {
 
 /// The `RuleBlock:` (norms, then one `rule:` line per rule with its weight
 /// when not 1).
-fn write_fll_rules(s: &mut String, sys: &SugenoSystem) {
+fn write_fll_rules(s: &mut String, sys: &FuzzySystem) {
     let and = FLL_TNORMS
         .iter()
         .find(|e| e.1 == sys.and_norm())
@@ -303,9 +367,15 @@ fn write_fll_rules(s: &mut String, sys: &SugenoSystem) {
         .iter()
         .find(|e| e.1 == sys.or_norm())
         .map_or("Maximum", |e| e.0);
+    let implication = sys.mamdani().map_or("none", |m| {
+        FLL_TNORMS
+            .iter()
+            .find(|e| e.1 == m.implication)
+            .map_or("Minimum", |e| e.0)
+    });
     let _ = writeln!(
         s,
-        "RuleBlock: rules\n  enabled: true\n  conjunction: {and}\n  disjunction: {or}\n  implication: none\n  activation: General"
+        "RuleBlock: rules\n  enabled: true\n  conjunction: {and}\n  disjunction: {or}\n  implication: {implication}\n  activation: General"
     );
     for r in sys.rules() {
         let props: Vec<String> = r
@@ -315,11 +385,15 @@ fn write_fll_rules(s: &mut String, sys: &SugenoSystem) {
             .filter_map(|(p, v)| {
                 let p = p.as_ref()?;
                 let t = &v.terms.get(p.term)?.0;
-                Some(format!(
-                    "{} is {}{t}",
-                    v.name,
-                    if p.negated { "not " } else { "" }
-                ))
+                let mut words = String::new();
+                if p.negated {
+                    words.push_str("not ");
+                }
+                for h in p.hedges.iter() {
+                    words.push_str(h.word());
+                    words.push(' ');
+                }
+                Some(format!("{} is {words}{t}", v.name))
             })
             .collect();
         let concl: Vec<String> = r
@@ -346,8 +420,11 @@ struct Parsed {
     and: Option<TNorm>,
     or: Option<SNorm>,
     defuzz: Option<Defuzzifier>,
-    inputs: Vec<SugenoInput>,
-    outputs: Vec<SugenoOutput>,
+    integral: Option<(Integral, Option<usize>)>,
+    aggregation: Option<SNorm>,
+    implication: Option<TNorm>,
+    inputs: Vec<Input>,
+    outputs: Vec<Output>,
     rules: Vec<(String, usize)>,
 }
 
@@ -391,7 +468,7 @@ fn line(
         ("Engine", _) => p.name = identifier(value),
         ("InputVariable", _) => {
             *at = In::Input;
-            p.inputs.push(SugenoInput {
+            p.inputs.push(Input {
                 name: identifier(value),
                 range: (0.0, 1.0),
                 policy: RangePolicy::Extend,
@@ -400,7 +477,7 @@ fn line(
         }
         ("OutputVariable", _) => {
             *at = In::Output;
-            p.outputs.push(SugenoOutput {
+            p.outputs.push(Output {
                 name: identifier(value),
                 range: (0.0, 1.0),
                 default: f64::NAN,
@@ -431,12 +508,10 @@ fn line(
         ("lock-previous", _) => {
             return unsupported(format!("`lock-previous: {value}` is not supported"));
         }
-        ("aggregation", In::Output) if value == "none" => {}
-        ("aggregation", _) => {
-            return unsupported(format!(
-                "aggregation `{value}`: only Takagi-Sugeno outputs (`aggregation: none`) are supported"
-            ));
-        }
+        ("aggregation", In::Output) => set(
+            &mut p.aggregation,
+            norm(&FLL_SNORMS, value).map_err(|m| (K::Unsupported, format!("aggregation {m}")))?,
+        )?,
         ("defuzzifier", In::Output) => defuzzifier(p, value)?,
         ("default", In::Output) => output_default(p, value)?,
         ("term", In::Input | In::Output) => term(p, *at, value)?,
@@ -448,7 +523,10 @@ fn line(
             &mut p.or,
             norm(&FLL_SNORMS, value).map_err(|m| (K::Unsupported, format!("disjunction {m}")))?,
         )?,
-        ("implication", In::Rules) => {} // unused by Takagi-Sugeno outputs
+        ("implication", In::Rules) => set(
+            &mut p.implication,
+            norm(&FLL_TNORMS, value).map_err(|m| (K::Unsupported, format!("implication {m}")))?,
+        )?,
         ("activation", In::Rules) if value == "General" || value.is_empty() => {}
         ("activation", In::Rules) => {
             return unsupported(format!("activation `{value}`: only General is supported"));
@@ -502,6 +580,33 @@ fn lock_range(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
 /// every output must use the same.
 fn defuzzifier(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
     let mut words = value.split_whitespace();
+    if let Some(&(_, integral)) = FLL_INTEGRALS
+        .iter()
+        .find(|e| Some(e.0) == value.split_whitespace().next())
+    {
+        let resolution = match words.nth(1) {
+            None => None,
+            Some(w) => match w.parse::<usize>() {
+                Ok(n) if n > 0 => Some(n),
+                _ => {
+                    return Err((
+                        K::InvalidValue,
+                        format!("defuzzifier `{value}`: the resolution must be a positive integer"),
+                    ));
+                }
+            },
+        };
+        return match p.integral {
+            Some(old) if old != (integral, resolution) => Err((
+                K::Unsupported,
+                "outputs with different defuzzifiers are not supported".into(),
+            )),
+            _ => {
+                p.integral = Some((integral, resolution));
+                Ok(())
+            }
+        };
+    }
     let d = match words.next() {
         Some("WeightedAverage") => Defuzzifier::WeightedAverage,
         Some("WeightedSum") => Defuzzifier::WeightedSum,
@@ -509,7 +614,7 @@ fn defuzzifier(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
             return Err((
                 K::Unsupported,
                 format!(
-                    "defuzzifier `{value}`: only WeightedAverage and WeightedSum (Takagi-Sugeno) are supported"
+                    "defuzzifier `{value}`: not supported (WeightedAverage, WeightedSum, Centroid, Bisector, MeanOfMaximum, SmallestOfMaximum, LargestOfMaximum)"
                 ),
             ));
         }
@@ -587,7 +692,16 @@ fn term(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
         let Some(v) = p.outputs.last_mut() else {
             return Err((K::Syntax, "term outside a variable".into()));
         };
-        let c = consequent_of(&v.name, name, kind, &params, n_in)?;
+        let c = if matches!(kind, "Constant" | "Linear") {
+            consequent_of(&v.name, name, kind, &params, n_in)?
+        } else {
+            Consequent::Set(shape_of(kind, &params).map_err(|m| {
+                (
+                    K::InvalidMembership,
+                    format!("output `{}`, term `{name}`: {m}", v.name),
+                )
+            })?)
+        };
         v.terms.push((identifier(name), c));
     }
     Ok(())
@@ -645,11 +759,7 @@ fn set<T: PartialEq + Copy>(slot: &mut Option<T>, v: Option<T>) -> Result<(), (K
 
 /// One `rule:` value `if ... then ... [with w]` as a rule over `inputs`
 /// and `outputs`.
-fn rule(
-    text: &str,
-    inputs: &[SugenoInput],
-    outputs: &[SugenoOutput],
-) -> Result<SugenoRule, (K, String)> {
+fn rule(text: &str, inputs: &[Input], outputs: &[Output]) -> Result<SystemRule, (K, String)> {
     let syn = |m: &str| Err((K::RuleSyntax, m.to_string()));
     let Some(body) = text.strip_prefix("if ") else {
         return syn("a rule starts with `if`");
@@ -675,7 +785,7 @@ fn rule(
     if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
         return Err((K::InvalidValue, format!("weight {weight} is not in [0, 1]")));
     }
-    Ok(SugenoRule {
+    Ok(SystemRule {
         premises,
         conclusions,
         weight,
@@ -689,7 +799,7 @@ type PremisesOf = (Vec<Option<Premise>>, Option<Connective>);
 
 /// A premise `x is [not] A (and|or) y is [not] B ...` as one optional
 /// premise per input, and its connective (`None` for a single clause).
-fn premises_of(ante: &str, inputs: &[SugenoInput]) -> Result<PremisesOf, (K, String)> {
+fn premises_of(ante: &str, inputs: &[Input]) -> Result<PremisesOf, (K, String)> {
     let syn = |m: &str| Err((K::RuleSyntax, m.to_string()));
     let words: Vec<&str> = ante.split_whitespace().collect();
     let mut premises = vec![None; inputs.len()];
@@ -704,13 +814,36 @@ fn premises_of(ante: &str, inputs: &[SugenoInput]) -> Result<PremisesOf, (K, Str
         if negated {
             k += 1;
         }
-        let Some(term) = words.get(k) else {
-            return syn("a premise lacks its term");
+        let mut list = Vec::new();
+        while let Some(h) = words
+            .get(k)
+            .and_then(|w| Hedge::WORDS.iter().find(|(n, _)| n == w))
+        {
+            list.push(h.1);
+            k += 1;
+        }
+        let hedges = Hedges::new(&list).ok_or((
+            K::Unsupported,
+            "more than three hedges on one premise".to_string(),
+        ))?;
+        let term = match words.get(k).copied() {
+            // `x is any`: the hedge stands alone; any term will do.
+            None | Some("and" | "or") if hedges.has_any() => "",
+            None => return syn("a premise lacks its term"),
+            Some(t) => {
+                k += 1;
+                t
+            }
         };
-        k += 1;
-        let (i, t) = input_term(inputs, var, term)?;
+        let (i, t) = input_term(inputs, var, term, hedges.has_any())?;
         match premises.get_mut(i) {
-            Some(slot @ None) => *slot = Some(Premise { term: t, negated }),
+            Some(slot @ None) => {
+                *slot = Some(Premise {
+                    term: t,
+                    negated,
+                    hedges,
+                })
+            }
             _ => {
                 return Err((
                     K::Unsupported,
@@ -739,33 +872,34 @@ fn premises_of(ante: &str, inputs: &[SugenoInput]) -> Result<PremisesOf, (K, Str
 /// Input `var`'s index and its term `term`'s index (a hedge word is refused
 /// as unsupported).
 fn input_term(
-    inputs: &[SugenoInput],
+    inputs: &[Input],
     var: &str,
     term: &str,
+    any: bool,
 ) -> Result<(usize, usize), (K, String)> {
     let (i, v) = inputs
         .iter()
         .enumerate()
         .find(|(_, v)| v.name == *var)
         .ok_or((K::UnknownVariable, format!("no input `{var}`")))?;
-    let t = v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
-        if matches!(term, "very" | "somewhat" | "extremely" | "seldom" | "any") {
-            (
-                K::Unsupported,
-                format!("hedge `{term}` is not supported (only `not`)"),
-            )
+    if any && term.is_empty() {
+        return if v.terms.is_empty() {
+            Err((K::UnknownTerm, format!("input `{var}` has no terms")))
         } else {
-            (
-                K::UnknownTerm,
-                format!("input `{var}` has no term `{term}`"),
-            )
-        }
+            Ok((i, 0))
+        };
+    }
+    let t = v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
+        (
+            K::UnknownTerm,
+            format!("input `{var}` has no term `{term}`"),
+        )
     })?;
     Ok((i, t))
 }
 
 /// A conclusion `y is A and z is B ...` as one optional term per output.
-fn conclusions_of(cons: &str, outputs: &[SugenoOutput]) -> Result<Vec<Option<usize>>, (K, String)> {
+fn conclusions_of(cons: &str, outputs: &[Output]) -> Result<Vec<Option<usize>>, (K, String)> {
     let mut conclusions = vec![None; outputs.len()];
     for part in cons.split(" and ") {
         let w: Vec<&str> = part.split_whitespace().collect();
@@ -791,7 +925,7 @@ fn conclusions_of(cons: &str, outputs: &[SugenoOutput]) -> Result<Vec<Option<usi
     Ok(conclusions)
 }
 
-impl SugenoSystem {
+impl FuzzySystem {
     /// Reads a fuzzylite FLL system (fuzzylite 6 / 7, Takagi-Sugeno outputs);
     /// errors name `file` and the line. `lock-range` on inputs clamps (else
     /// [`RangePolicy::Extend`]), on outputs clamps the result; `default` is the
@@ -824,16 +958,29 @@ impl SugenoSystem {
                 src.error(Some(*line_no), kind, format!("rule `{text}`: {m}"))
             })?);
         }
-        SugenoSystem::new(
-            &p.name,
-            p.and.unwrap_or(TNorm::Minimum),
-            p.or.unwrap_or(SNorm::Maximum),
-            p.defuzz.unwrap_or(Defuzzifier::WeightedAverage),
-            p.inputs,
-            p.outputs,
-            rules,
-        )
-        .map_err(|e| src.error(None, K::InvalidValue, e.0))
+        let and = p.and.unwrap_or(TNorm::Minimum);
+        let or = p.or.unwrap_or(SNorm::Maximum);
+        let built = match p.integral {
+            Some((integral, resolution)) => {
+                let m = Mamdani {
+                    implication: p.implication.unwrap_or(TNorm::Minimum),
+                    aggregation: p.aggregation.unwrap_or(SNorm::Maximum),
+                    integral,
+                    resolution,
+                };
+                FuzzySystem::new_mamdani(&p.name, and, or, m, p.inputs, p.outputs, rules)
+            }
+            None => FuzzySystem::new(
+                &p.name,
+                and,
+                or,
+                p.defuzz.unwrap_or(Defuzzifier::WeightedAverage),
+                p.inputs,
+                p.outputs,
+                rules,
+            ),
+        };
+        built.map_err(|e| src.error(None, K::InvalidValue, e.0))
     }
 
     /// Reads FLL text (errors name the file as `<string>`).

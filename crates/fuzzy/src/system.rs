@@ -1,35 +1,44 @@
-//! A Takagi-Sugeno system sized from its file (feature `std`): what `.fis`
-//! and FLL files carry (every MATLAB and fuzzylite membership function, AND and
-//! OR rules, negated premises, rule weights, any T-norm / S-norm, a NaN
-//! default), with no capacity a file can exceed. Storage is allocated once
-//! when the system is built; [`SugenoSystem::evaluate`] allocates nothing,
-//! using a [`Workspace`] the caller creates once.
+//! The fuzzy system: Takagi-Sugeno or Mamdani, sized from its description
+//! (every MATLAB and fuzzylite membership function, AND and OR rules, negated
+//! and hedged premises, rule weights, any T-norm / S-norm, a NaN default),
+//! with no capacity a file can exceed. Storage is allocated once when the
+//! system is built; [`FuzzySystem::evaluate`] allocates nothing, using a
+//! [`Workspace`] the caller creates once. `no_std` (with `alloc`).
 //!
-//! The const-generic [`Engine`](crate::Engine) stays the controller's engine
-//! (and the paper tuner's fast path); this type is for opening what users
-//! have. `docs/fuzzy.md` describes both.
+//! Evaluation runs compiled forms where they compute the same: branch-free
+//! terms ([`crate::compiled`]), the const-generic [`Engine`] for the systems it
+//! holds, and the tuner's dense grid ([`crate::TunerCore`]). `docs/fuzzy.md`
+//! describes the paths.
+
+use alloc::boxed::Box;
+use alloc::format;
+use alloc::string::{String, ToString};
+use alloc::vec;
+use alloc::vec::Vec;
 
 use crate::System;
-use crate::engine::{Compiled, Conjunction, Defuzzifier, Engine, OutOfRange};
+use crate::compiled::Compiled;
+use crate::engine::{Conjunction, Defuzzifier, Engine, OutOfRange};
+use crate::mamdani::{self, Activated, Mamdani, Scratch};
 use crate::membership::Membership;
 use crate::membership::{MembershipError, OutputTerm};
-use crate::shape::{SNorm, Shape, TNorm};
+use crate::shape::{Hedges, SNorm, Shape, TNorm};
 
-/// What an input of a [`SugenoSystem`] does with a value outside its range.
+/// What an input of a [`FuzzySystem`] does with a value outside its range.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RangePolicy {
     /// Clamp to the range (fuzzylite `lock-range: true`).
     Clamp,
-    /// Refuse the evaluation ([`SugenoError::OutOfRange`]).
+    /// Refuse the evaluation ([`EvalError::OutOfRange`]).
     Refuse,
     /// Evaluate the memberships at the value as given (MATLAB, fuzzylite
     /// `lock-range: false`); an infinite value is refused.
     Extend,
 }
 
-/// An input variable of a [`SugenoSystem`].
+/// An input variable of a [`FuzzySystem`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct SugenoInput {
+pub struct Input {
     /// Identifier.
     pub name: String,
     /// `(min, max)`, `min <= max`, possibly infinite.
@@ -47,11 +56,13 @@ pub enum Consequent {
     Constant(f64),
     /// First order: one coefficient per input, then the constant.
     Linear(Vec<f64>, f64),
+    /// A fuzzy set over the output's range (Mamdani systems only).
+    Set(Shape),
 }
 
-/// An output variable of a [`SugenoSystem`].
+/// An output variable of a [`FuzzySystem`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct SugenoOutput {
+pub struct Output {
     /// Identifier.
     pub name: String,
     /// `(min, max)`, `min <= max`, possibly infinite.
@@ -72,6 +83,8 @@ pub struct Premise {
     pub term: usize,
     /// `not`: the degree is `1 - mu`.
     pub negated: bool,
+    /// Hedges applied to `mu` before the negation.
+    pub hedges: Hedges,
 }
 
 /// How a rule's premises combine.
@@ -83,9 +96,9 @@ pub enum Connective {
     Or,
 }
 
-/// A rule of a [`SugenoSystem`].
+/// A rule of a [`FuzzySystem`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct SugenoRule {
+pub struct SystemRule {
     /// One entry per input (`None`: the input is not mentioned).
     pub premises: Vec<Option<Premise>>,
     /// One entry per output (`None`: no conclusion on that output).
@@ -107,8 +120,8 @@ enum Hot {
 
 impl Hot {
     fn new(s: &Shape) -> Hot {
-        match engine_membership(s) {
-            Some(m) => Hot::Fast(Compiled::new(&m)),
+        match Compiled::new(s) {
+            Some(c) => Hot::Fast(c),
             None => Hot::Formula(*s),
         }
     }
@@ -122,15 +135,15 @@ impl Hot {
     }
 }
 
-/// A refused [`SugenoSystem`] description: what is wrong and where.
+/// A refused [`FuzzySystem`] description: what is wrong and where.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{0}")]
 pub struct InvalidSystem(pub String);
 
-/// Errors of [`SugenoSystem::evaluate`]; variables are named by index
+/// Errors of [`FuzzySystem::evaluate`]; variables are named by index
 /// (0-based) so that the error is `Copy` and allocation-free.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-pub enum SugenoError {
+pub enum EvalError {
     /// An input value is NaN.
     #[error("input {input} is NaN")]
     NotANumber {
@@ -167,9 +180,9 @@ pub enum SugenoError {
     Workspace,
 }
 
-/// Scratch storage for [`SugenoSystem::evaluate`], made once by
-/// [`SugenoSystem::workspace`].
-#[derive(Clone, Debug)]
+/// Scratch storage for [`FuzzySystem::evaluate`], made once by
+/// [`FuzzySystem::workspace`].
+#[derive(Debug)]
 pub struct Workspace {
     x: Vec<f64>,
     mu: Vec<f64>,
@@ -179,6 +192,40 @@ pub struct Workspace {
     /// Candidate rules (bitmask) and one input's accumulator.
     active: Vec<u64>,
     acc: Vec<u64>,
+    /// Mamdani: per output term, its aggregated activation (maximum
+    /// aggregation), or per conclusion `(term, strength)` in rule order.
+    term_degree: Vec<f64>,
+    fired: Vec<(usize, f64)>,
+    /// Mamdani: one output's activated terms.
+    list: Vec<Activated>,
+    scratch: Scratch,
+}
+
+/// A clone keeps the capacities evaluation relies on (`Vec::clone` would
+/// not: it allocates only the length).
+impl Clone for Workspace {
+    fn clone(&self) -> Self {
+        let with_room = |v: &Vec<(usize, f64)>| {
+            let mut c = Vec::with_capacity(v.capacity());
+            c.extend_from_slice(v);
+            c
+        };
+        let mut list = Vec::with_capacity(self.list.capacity());
+        list.extend_from_slice(&self.list);
+        Workspace {
+            x: self.x.clone(),
+            mu: self.mu.clone(),
+            y: self.y.clone(),
+            num: self.num.clone(),
+            den: self.den.clone(),
+            active: self.active.clone(),
+            acc: self.acc.clone(),
+            term_degree: self.term_degree.clone(),
+            fired: with_room(&self.fired),
+            list,
+            scratch: self.scratch.clone(),
+        }
+    }
 }
 
 /// A Takagi-Sugeno system of any size, built from validated parts or read
@@ -200,7 +247,7 @@ pub struct Workspace {
 ///   rule: if e is neg then u is minus
 ///   rule: if e is pos then u is plus
 /// ";
-/// let sys = fuzzy::SugenoSystem::from_fll_str(fll)?;
+/// let sys = fuzzy::FuzzySystem::from_fll_str(fll)?;
 /// let mut ws = sys.workspace(); // once; evaluate allocates nothing
 /// let mut u = [0.0];
 /// sys.evaluate(&[0.5], &mut u, &mut ws)?;
@@ -210,14 +257,14 @@ pub struct Workspace {
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Clone, Debug)]
-pub struct SugenoSystem {
+pub struct FuzzySystem {
     name: String,
     and: TNorm,
     or: SNorm,
     defuzzifier: Defuzzifier,
-    inputs: Vec<SugenoInput>,
-    outputs: Vec<SugenoOutput>,
-    rules: Vec<SugenoRule>,
+    inputs: Vec<Input>,
+    outputs: Vec<Output>,
+    rules: Vec<SystemRule>,
     /// Flattened hot data: per input the offset of its first term in `mu`.
     mu_offset: Vec<usize>,
     shapes: Vec<Hot>,
@@ -226,7 +273,7 @@ pub struct SugenoSystem {
     /// The consequents when all are constants (`has_linear` false).
     y_const: Vec<f64>,
     has_linear: bool,
-    flat_premises: Vec<(usize, bool)>,
+    flat_premises: Vec<(usize, bool, Hedges)>,
     flat_conclusions: Vec<(usize, usize)>,
     /// Rule bitmasks, `words` 64-bit words each: `pos_masks[k]` the AND rules
     /// with the premise "term k" (candidates only if `mu_k > 0`), `neg_masks[k]`
@@ -239,11 +286,16 @@ pub struct SugenoSystem {
     dont_care: Vec<u64>,
     present: Vec<u64>,
     /// The same system in [`System`]'s compiled form when it fits exactly
-    /// (see [`SugenoSystem::uses_engine`]); `None`: the general path.
+    /// (see [`FuzzySystem::uses_engine`]); `None`: the general path.
     fast: Option<EngineForm>,
+    /// Mamdani inference (outputs of [`Consequent::Set`] terms); `None`:
+    /// Takagi-Sugeno.
+    mamdani: Option<Mamdani>,
+    /// Per output, the offset of its first term in the flat term list.
+    y_offset: Vec<usize>,
 }
 
-impl PartialEq for SugenoSystem {
+impl PartialEq for FuzzySystem {
     /// Equal descriptions (the evaluation data is derived from them).
     fn eq(&self, other: &Self) -> bool {
         self.name == other.name
@@ -253,6 +305,7 @@ impl PartialEq for SugenoSystem {
             && self.inputs == other.inputs
             && self.outputs == other.outputs
             && self.rules == other.rules
+            && self.mamdani == other.mamdani
     }
 }
 
@@ -282,7 +335,7 @@ fn check_unique<'a>(what: &str, names: impl Iterator<Item = &'a str>) -> Result<
     Ok(())
 }
 
-impl SugenoSystem {
+impl FuzzySystem {
     /// Builds a system, checking every part: ranges with `min <= max`,
     /// shapes ([`Shape::validate`]), consequents finite with one coefficient
     /// per input, names unique per level, rules with one entry per input and
@@ -293,9 +346,55 @@ impl SugenoSystem {
         and: TNorm,
         or: SNorm,
         defuzzifier: Defuzzifier,
-        inputs: Vec<SugenoInput>,
-        outputs: Vec<SugenoOutput>,
-        rules: Vec<SugenoRule>,
+        inputs: Vec<Input>,
+        outputs: Vec<Output>,
+        rules: Vec<SystemRule>,
+    ) -> Result<Self, InvalidSystem> {
+        let mut sys = Self::checked(name, and, or, defuzzifier, inputs, outputs, rules, false)?;
+        sys.mamdani = None;
+        Ok(sys)
+    }
+
+    /// Builds a Mamdani system: as [`FuzzySystem::new`], but every output
+    /// term is a [`Consequent::Set`] (checked as a shape), combined per
+    /// `mamdani`.
+    pub fn new_mamdani(
+        name: &str,
+        and: TNorm,
+        or: SNorm,
+        mamdani: Mamdani,
+        inputs: Vec<Input>,
+        outputs: Vec<Output>,
+        rules: Vec<SystemRule>,
+    ) -> Result<Self, InvalidSystem> {
+        if mamdani.resolution == Some(0) {
+            return Err(InvalidSystem("a resolution must be at least 1".into()));
+        }
+        let mut sys = Self::checked(
+            name,
+            and,
+            or,
+            Defuzzifier::WeightedAverage,
+            inputs,
+            outputs,
+            rules,
+            true,
+        )?;
+        sys.fast = None;
+        sys.mamdani = Some(mamdani);
+        Ok(sys)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn checked(
+        name: &str,
+        and: TNorm,
+        or: SNorm,
+        defuzzifier: Defuzzifier,
+        inputs: Vec<Input>,
+        outputs: Vec<Output>,
+        rules: Vec<SystemRule>,
+        sets: bool,
     ) -> Result<Self, InvalidSystem> {
         check_unique(
             "variables",
@@ -318,12 +417,35 @@ impl SugenoSystem {
         }
         for v in &outputs {
             check_range("output", &v.name, v.range)?;
-            check_unique(
-                &format!("output `{}`", v.name),
-                v.terms.iter().map(|t| t.0.as_str()),
-            )?;
+            // Output term names may repeat (MATLAB's ANFIS writes `out1mf`
+            // for every term); rules name terms by index, FLL by the first.
+            if v.terms.iter().any(|t| t.0.is_empty()) {
+                return Err(InvalidSystem(format!(
+                    "output `{}`: an empty term name",
+                    v.name
+                )));
+            }
             for (t, c) in &v.terms {
+                if let Consequent::Set(shape) = c {
+                    if !sets {
+                        return Err(InvalidSystem(format!(
+                            "output `{}`, term `{t}`: a fuzzy set in a Takagi-Sugeno system",
+                            v.name
+                        )));
+                    }
+                    shape.validate().map_err(|e| {
+                        InvalidSystem(format!("output `{}`, term `{t}`: {}", v.name, e.reason()))
+                    })?;
+                    continue;
+                }
+                if sets {
+                    return Err(InvalidSystem(format!(
+                        "output `{}`, term `{t}`: a Mamdani output's terms are fuzzy sets",
+                        v.name
+                    )));
+                }
                 let ok = match c {
+                    Consequent::Set(_) => true,
                     Consequent::Constant(k) => k.is_finite(),
                     Consequent::Linear(cs, k) => {
                         cs.len() == inputs.len()
@@ -361,9 +483,9 @@ impl SugenoSystem {
         and: TNorm,
         or: SNorm,
         defuzzifier: Defuzzifier,
-        inputs: Vec<SugenoInput>,
-        outputs: Vec<SugenoOutput>,
-        rules: Vec<SugenoRule>,
+        inputs: Vec<Input>,
+        outputs: Vec<Output>,
+        rules: Vec<SystemRule>,
     ) -> Self {
         let mut mu_offset = Vec::with_capacity(inputs.len());
         let mut shapes = Vec::new();
@@ -384,7 +506,7 @@ impl SugenoSystem {
             .flat_map(|v| v.terms.iter())
             .map(|(_, c)| match c {
                 Consequent::Constant(k) => *k,
-                Consequent::Linear(..) => 0.0,
+                Consequent::Linear(..) | Consequent::Set(_) => 0.0,
             })
             .collect();
         let has_linear = outputs
@@ -392,8 +514,10 @@ impl SugenoSystem {
             .flat_map(|v| v.terms.iter())
             .any(|(_, c)| matches!(c, Consequent::Linear(..)));
         let fast = engine_form(name, and, defuzzifier, &inputs, &outputs, &rules);
-        SugenoSystem {
+        FuzzySystem {
             fast,
+            mamdani: None,
+            y_offset,
             words: masks.words,
             pos_masks: masks.pos,
             neg_masks: masks.neg,
@@ -432,7 +556,7 @@ impl SugenoSystem {
         let inputs = engine
             .inputs()
             .iter()
-            .map(|v| SugenoInput {
+            .map(|v| Input {
                 name: v.name().to_string(),
                 range: v.range(),
                 policy: match v.out_of_range() {
@@ -448,7 +572,7 @@ impl SugenoSystem {
         let outputs = engine
             .outputs()
             .iter()
-            .map(|v| SugenoOutput {
+            .map(|v| Output {
                 name: v.name().to_string(),
                 range: v.range(),
                 default: v.default_value(),
@@ -475,12 +599,13 @@ impl SugenoSystem {
         let rules = engine
             .rules()
             .iter()
-            .map(|r| SugenoRule {
+            .map(|r| SystemRule {
                 premises: (0..n)
                     .map(|i| {
                         r.antecedent(i).map(|term| Premise {
                             term,
                             negated: false,
+                            hedges: Hedges::NONE,
                         })
                     })
                     .collect(),
@@ -521,19 +646,19 @@ impl SugenoSystem {
         self.defuzzifier
     }
     /// The inputs in order.
-    pub fn inputs(&self) -> &[SugenoInput] {
+    pub fn inputs(&self) -> &[Input] {
         &self.inputs
     }
     /// The outputs in order.
-    pub fn outputs(&self) -> &[SugenoOutput] {
+    pub fn outputs(&self) -> &[Output] {
         &self.outputs
     }
     /// The rules in order.
-    pub fn rules(&self) -> &[SugenoRule] {
+    pub fn rules(&self) -> &[SystemRule] {
         &self.rules
     }
 
-    /// Whether [`SugenoSystem::evaluate`] runs through the const-generic
+    /// Whether [`FuzzySystem::evaluate`] runs through the const-generic
     /// engine's compiled form ([`System`]): chosen at build time when the
     /// system fits it exactly (trapezoid, triangle, Gaussian and bell terms;
     /// AND rules without negation; product or minimum; inputs that extend
@@ -541,13 +666,13 @@ impl SugenoSystem {
     /// `min < max`; finite defaults, no output clamping;
     /// names and sizes within [`System`]'s capacities). Both paths compute the
     /// same formulas; the engine's costs what `.fis` files cost before
-    /// `SugenoSystem` existed (`docs/fuzzy.md`).
+    /// `FuzzySystem` existed (`docs/fuzzy.md`).
     pub fn uses_engine(&self) -> bool {
         self.fast.is_some()
     }
 
     /// The same system always evaluated by the general (file-sized) path,
-    /// never the engine form of [`SugenoSystem::uses_engine`]: for comparing
+    /// never the engine form of [`FuzzySystem::uses_engine`]: for comparing
     /// the two paths (tests, benches).
     pub fn with_general_path(mut self) -> Self {
         self.fast = None;
@@ -564,7 +689,41 @@ impl SugenoSystem {
             den: vec![0.0; self.outputs.len()],
             active: vec![0; self.words],
             acc: vec![0; self.words],
+            term_degree: vec![0.0; self.n_consequents()],
+            fired: Vec::with_capacity(self.flat_conclusions.len()),
+            list: Vec::with_capacity(self.list_capacity()),
+            scratch: Scratch::new(
+                self.mamdani.map_or(0, |m| m.samples()),
+                self.list_capacity(),
+            ),
         }
+    }
+
+    /// Most activated terms one Mamdani output can have at once.
+    fn list_capacity(&self) -> usize {
+        if self.mamdani.is_none() {
+            0
+        } else {
+            self.n_consequents().max(self.flat_conclusions.len())
+        }
+    }
+
+    /// The Mamdani settings, `None` for a Takagi-Sugeno system.
+    pub fn mamdani(&self) -> Option<&Mamdani> {
+        self.mamdani.as_ref()
+    }
+
+    /// The same Mamdani system sampled at `resolution` midpoints (`None`:
+    /// exact where possible); a Takagi-Sugeno system is returned unchanged.
+    /// Make the [`Workspace`] after this call.
+    pub fn with_resolution(mut self, resolution: Option<usize>) -> Result<Self, InvalidSystem> {
+        if resolution == Some(0) {
+            return Err(InvalidSystem("a resolution must be at least 1".into()));
+        }
+        if let Some(m) = &mut self.mamdani {
+            m.resolution = resolution;
+        }
+        Ok(self)
     }
 
     fn n_consequents(&self) -> usize {
@@ -586,15 +745,15 @@ impl SugenoSystem {
         inputs: &[f64],
         outputs: &mut [f64],
         ws: &mut Workspace,
-    ) -> Result<(), SugenoError> {
+    ) -> Result<(), EvalError> {
         if inputs.len() != self.inputs.len() {
-            return Err(SugenoError::InputCount {
+            return Err(EvalError::InputCount {
                 expected: self.inputs.len(),
                 got: inputs.len(),
             });
         }
         if outputs.len() != self.outputs.len() {
-            return Err(SugenoError::OutputCount {
+            return Err(EvalError::OutputCount {
                 expected: self.outputs.len(),
                 got: outputs.len(),
             });
@@ -606,8 +765,10 @@ impl SugenoSystem {
             || ws.den.len() != self.outputs.len()
             || ws.active.len() != self.words
             || ws.acc.len() != self.words
+            || ws.term_degree.len() != self.n_consequents()
+            || ws.list.capacity() < self.list_capacity()
         {
-            return Err(SugenoError::Workspace);
+            return Err(EvalError::Workspace);
         }
         // The engine refuses exactly the inputs the general path refuses
         // (`engine_form`), leaving `outputs` unchanged; the general path then
@@ -627,6 +788,10 @@ impl SugenoSystem {
             *x = accept(i, var, raw)?;
         }
         self.degrees(ws);
+        if let Some(m) = &self.mamdani {
+            self.infer_mamdani(m, outputs, ws);
+            return Ok(());
+        }
         if self.has_linear {
             self.consequents(ws);
         }
@@ -713,6 +878,7 @@ impl SugenoSystem {
                     Consequent::Linear(cs, c0) => {
                         cs.iter().zip(&ws.x).fold(*c0, |acc, (a, x)| acc + a * x)
                     }
+                    Consequent::Set(_) => 0.0,
                 };
                 if let Some(slot) = ws.y.get_mut(k) {
                     *slot = v;
@@ -740,28 +906,108 @@ impl SugenoSystem {
         }
     }
 
+    /// Mamdani: the fired rules' strengths per conclusion, then each
+    /// output's activated terms defuzzified (NaN: the output's default).
+    fn infer_mamdani(&self, m: &Mamdani, outputs: &mut [f64], ws: &mut Workspace) {
+        let merge = m.aggregation == SNorm::Maximum;
+        ws.term_degree.iter_mut().for_each(|v| *v = 0.0);
+        ws.fired.clear();
+        for (word_index, &word) in ws.active.iter().enumerate() {
+            let mut bits = word;
+            while bits != 0 {
+                let r = word_index * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let Some(rule) = self.hot_rules.get(r) else {
+                    continue;
+                };
+                let w = rule.weight * self.strength(rule, &ws.mu);
+                if w.is_nan() || w <= 0.0 {
+                    continue;
+                }
+                for &(_, k) in self
+                    .flat_conclusions
+                    .get(rule.conclusions.clone())
+                    .unwrap_or(&[])
+                {
+                    if merge {
+                        if let Some(d) = ws.term_degree.get_mut(k) {
+                            *d = d.max(w);
+                        }
+                    } else if ws.fired.len() < ws.fired.capacity() {
+                        ws.fired.push((k, w));
+                    }
+                }
+            }
+        }
+        for (o, (out, var)) in outputs.iter_mut().zip(&self.outputs).enumerate() {
+            let start = self.y_offset.get(o).copied().unwrap_or(0);
+            let end = start + var.terms.len();
+            ws.list.clear();
+            let shape_of = |k: usize| match var.terms.get(k.wrapping_sub(start)) {
+                Some((_, Consequent::Set(s))) => Some(*s),
+                _ => None,
+            };
+            if merge {
+                for (t, (_, c)) in var.terms.iter().enumerate() {
+                    let degree = ws.term_degree.get(start + t).copied().unwrap_or(0.0);
+                    if let (Consequent::Set(shape), true) = (c, degree > 0.0) {
+                        ws.list.push(Activated {
+                            shape: *shape,
+                            degree,
+                        });
+                    }
+                }
+            } else {
+                for &(k, degree) in ws.fired.iter().filter(|(k, _)| (start..end).contains(k)) {
+                    if let (Some(shape), true) = (shape_of(k), ws.list.len() < ws.list.capacity()) {
+                        ws.list.push(Activated { shape, degree });
+                    }
+                }
+            }
+            let v = mamdani::defuzzify(m, &ws.list, var.range, &mut ws.scratch);
+            *out = if v.is_nan() {
+                var.default
+            } else if var.clamp {
+                v.clamp(var.range.0, var.range.1)
+            } else {
+                v
+            };
+        }
+    }
+
+    /// A rule's firing strength: its premises by the T-norm (AND) or
+    /// S-norm (OR), a negated premise contributing `1 - mu`.
     #[inline]
-    fn fire_rule(&self, r: usize, mu: &[f64], y: &[f64], num: &mut [f64], den: &mut [f64]) {
-        let Some(rule) = self.hot_rules.get(r) else {
-            return;
-        };
+    fn strength(&self, rule: &HotRule, mu: &[f64]) -> f64 {
         let premises = self
             .flat_premises
             .get(rule.premises.clone())
             .unwrap_or(&[])
             .iter()
-            .map(|&(k, neg)| {
+            .map(|&(k, neg, hedges)| {
                 let m = mu.get(k).copied().unwrap_or(0.0);
+                let m = if hedges.is_empty() {
+                    m
+                } else {
+                    hedges.apply(m)
+                };
                 if neg { 1.0 - m } else { m }
             });
         // The two MATLAB norms without the generic dispatch per premise.
-        let strength = match (rule.or, self.and) {
+        match (rule.or, self.and) {
             (false, TNorm::Product) => premises.fold(1.0, |acc, m| acc * m),
             (false, TNorm::Minimum) => premises.fold(1.0, f64::min),
             (false, t) => premises.fold(1.0, |acc, m| t.apply(acc, m)),
             (true, _) => premises.fold(0.0, |acc, m| self.or.apply(acc, m)),
+        }
+    }
+
+    #[inline]
+    fn fire_rule(&self, r: usize, mu: &[f64], y: &[f64], num: &mut [f64], den: &mut [f64]) {
+        let Some(rule) = self.hot_rules.get(r) else {
+            return;
         };
-        let w = rule.weight * strength;
+        let w = rule.weight * self.strength(rule, mu);
         if w <= 0.0 {
             return;
         }
@@ -816,9 +1062,9 @@ fn engine_form(
     name: &str,
     and: TNorm,
     defuzzifier: Defuzzifier,
-    inputs: &[SugenoInput],
-    outputs: &[SugenoOutput],
-    rules: &[SugenoRule],
+    inputs: &[Input],
+    outputs: &[Output],
+    rules: &[SystemRule],
 ) -> Option<EngineForm> {
     let conjunction = match and {
         TNorm::Product => Conjunction::Product,
@@ -826,7 +1072,11 @@ fn engine_form(
         _ => return None,
     };
     let and_only = rules.iter().all(|r| {
-        r.connective == Connective::And && r.premises.iter().flatten().all(|p| !p.negated)
+        r.connective == Connective::And
+            && r.premises
+                .iter()
+                .flatten()
+                .all(|p| !p.negated && p.hedges.is_empty())
     });
     if !and_only || outputs.iter().any(|o| o.clamp) {
         return None;
@@ -853,6 +1103,7 @@ fn engine_form(
         for (t, c) in &v.terms {
             let term = match c {
                 Consequent::Constant(k) => OutputTerm::Constant(*k),
+                Consequent::Set(_) => return None,
                 Consequent::Linear(cs, k) => {
                     let mut coefficients = [0.0; 8];
                     if cs.len() > coefficients.len() {
@@ -888,14 +1139,14 @@ struct HotRule {
 /// and conclusions (output, output-term index).
 struct FlatRules {
     hot_rules: Vec<HotRule>,
-    premises: Vec<(usize, bool)>,
+    premises: Vec<(usize, bool, Hedges)>,
     conclusions: Vec<(usize, usize)>,
 }
 
 impl FlatRules {
     /// Flattens `rules` (`mu_offset`, `y_offset`: each input's first shape and
     /// each output's first term in the flat lists).
-    fn new(rules: &[SugenoRule], mu_offset: &[usize], y_offset: &[usize]) -> Self {
+    fn new(rules: &[SystemRule], mu_offset: &[usize], y_offset: &[usize]) -> Self {
         let mut hot_rules = Vec::with_capacity(rules.len());
         let mut flat_premises = Vec::new();
         let mut flat_conclusions = Vec::new();
@@ -903,7 +1154,7 @@ impl FlatRules {
             let (p0, c0) = (flat_premises.len(), flat_conclusions.len());
             for (i, p) in r.premises.iter().enumerate() {
                 if let (Some(p), Some(off)) = (p, mu_offset.get(i)) {
-                    flat_premises.push((off + p.term, p.negated));
+                    flat_premises.push((off + p.term, p.negated, p.hedges));
                 }
             }
             for (o, c) in r.conclusions.iter().enumerate() {
@@ -940,7 +1191,7 @@ struct RuleMasks {
 
 impl RuleMasks {
     /// The masks of `rules` over `n_shapes` shapes and `n_inputs` inputs.
-    fn new(rules: &[SugenoRule], mu_offset: &[usize], n_shapes: usize, n_inputs: usize) -> Self {
+    fn new(rules: &[SystemRule], mu_offset: &[usize], n_shapes: usize, n_inputs: usize) -> Self {
         let words = rules.len().div_ceil(64).max(1);
         let mut pos_masks = vec![0u64; n_shapes * words];
         let mut neg_masks = vec![0u64; n_shapes * words];
@@ -951,7 +1202,8 @@ impl RuleMasks {
             present[w] |= bit;
             for (i, p) in rule.premises.iter().enumerate() {
                 match (rule.connective, p) {
-                    (Connective::And, Some(p)) => {
+                    // `any` holds whatever the degree: no constraint.
+                    (Connective::And, Some(p)) if !p.hedges.has_any() => {
                         let k = mu_offset[i] + p.term;
                         let masks = if p.negated {
                             &mut neg_masks
@@ -976,12 +1228,12 @@ impl RuleMasks {
     }
 }
 
-fn accept(i: usize, var: &SugenoInput, raw: f64) -> Result<f64, SugenoError> {
+fn accept(i: usize, var: &Input, raw: f64) -> Result<f64, EvalError> {
     if raw.is_nan() {
-        return Err(SugenoError::NotANumber { input: i });
+        return Err(EvalError::NotANumber { input: i });
     }
     let (min, max) = var.range;
-    let out = SugenoError::OutOfRange {
+    let out = EvalError::OutOfRange {
         input: i,
         value: raw,
     };
@@ -995,9 +1247,9 @@ fn accept(i: usize, var: &SugenoInput, raw: f64) -> Result<f64, SugenoError> {
 
 fn check_rule(
     number: usize,
-    r: &SugenoRule,
-    inputs: &[SugenoInput],
-    outputs: &[SugenoOutput],
+    r: &SystemRule,
+    inputs: &[Input],
+    outputs: &[Output],
 ) -> Result<(), InvalidSystem> {
     let bad = |m: &str| Err(InvalidSystem(format!("rule {number}: {m}")));
     if r.premises.len() != inputs.len() {
