@@ -1,6 +1,6 @@
 //! A general system (not the tuner's shape): the const-generic `System` and
 //! the file-sized `FuzzySystem` on the same rules, and the tuner through
-//! `FuzzySystem`. Issue 15: general systems no slower than before per active
+//! `FuzzySystem`. The aim: general systems no slower than before per active
 //! rule. `FuzzySystem` runs these through the engine's compiled form
 //! (`uses_engine`); `*_general_path` is the same system forced onto the
 //! file-sized path (`with_general_path`), what it cost before. The mean
