@@ -126,6 +126,9 @@ pub fn calibrate_sim(setup: &Setup, cfg: &RigConfig, mut sim: SimRig) -> Result<
         rig,
         &setup.calibration,
         &nominal,
+        // The in-process plant is built where the study wants it, not at a
+        // rest pose: only the stroke checks apply.
+        None,
         &mut reference,
         &mut |s| log.push(s.to_string()),
     )

@@ -23,8 +23,9 @@ use std::time::SystemTime;
 use afc::Calibration;
 use hal_traits::{LEGS, Rig, ValveCommand};
 
-use crate::app::common::{STOP_REQUESTED, check_against_readings, sensing_settings};
+use crate::app::common::{RestLengths, STOP_REQUESTED, check_against_readings, sensing_settings};
 use crate::calibration::{CalibrationRecord, Calibrator, rfc3339_utc, sweep_targets};
+use crate::polarity::{PulseTest, Step};
 use crate::states::{Active, Configured};
 use crate::supervisor::{Demand, FaultReason, Supervisor};
 use afc::{LoopSettings, Reading};
@@ -235,6 +236,46 @@ impl<'a, R: Rig> Mover<'a, R> {
 }
 
 impl<R: Rig> Mover<'_, R> {
+    /// The polarity and identity test ([`crate::polarity`]) on the valves
+    /// just enabled, each period read and supervised; the set point then
+    /// where the legs are.
+    pub(crate) fn pulse_test(&mut self) -> Result<(), FaultReason> {
+        let mut test = PulseTest::new(self.period_s, self.sup.limits().lvdt_noise_rms_m);
+        loop {
+            if STOP_REQUESTED.load(std::sync::atomic::Ordering::Relaxed) {
+                return Err(FaultReason::Operator);
+            }
+            let r = &mut self.reading;
+            if let Err(e) = r.read(&mut self.active.sensors(), &self.settings)
+                && let Some(reason) = FaultReason::from_read(r, e)
+            {
+                return Err(reason);
+            }
+            let demand = Demand {
+                desired_length_m: None,
+                last_command_v: *self.active.last_command().volts(),
+                ramp_from_measured: false,
+            };
+            self.sup.check(r, &demand)?;
+            match test.step(&r.leg_length_m).map_err(FaultReason::Polarity)? {
+                Step::Done(_) => {
+                    self.setpoint = self.reading.leg_length_m;
+                    return Ok(());
+                }
+                Step::Command(c) => {
+                    let cmd = ValveCommand::new(c).map_err(FaultReason::Hardware)?;
+                    self.active
+                        .write_valves(&cmd)
+                        .map_err(FaultReason::Hardware)?;
+                }
+            }
+            self.reading.tick = self
+                .active
+                .wait_next_period()
+                .map_err(FaultReason::Hardware)?;
+        }
+    }
+
     /// One period: read, supervise, P law toward the set point, write, wait.
     fn period(&mut self) -> Result<(), FaultReason> {
         // A signal (systemd stop, Ctrl-C) aborts the calibration: the trip
@@ -401,13 +442,14 @@ fn sweep<R: Rig>(
 }
 
 /// `Configured -> Calibrating -> Inactive` (the previous calibration checked
-/// against the live legs, 0.2 s of readings) `-> Active`; returns the last
-/// reading.
+/// against the rig and the live legs, the rest pose `rest` included, 0.2 s of
+/// readings) `-> Active`; returns the last reading.
 pub(crate) fn activate<R: Rig>(
     cfg: &RigConfig,
     rig: R,
     cal0: &Calibration,
     settings: &LoopSettings,
+    rest: Option<&RestLengths>,
 ) -> Result<(Active<R>, Reading), String> {
     let period_s = rig.period_s();
     let configured =
@@ -418,7 +460,7 @@ pub(crate) fn activate<R: Rig>(
     let mut r = Reading::default();
     r.read(&mut calibrating.sensors(), settings)
         .map_err(|e| e.to_string())?;
-    check_against_readings(cfg, cal0, &r).map_err(|e| {
+    check_against_readings(cfg, cal0, &r, rest).map_err(|e| {
         format!("{e} (the previous calibration is too far off to move the legs with it)")
     })?;
     let mut inactive = calibrating.accept().map_err(|f| f.reason().to_string())?;
@@ -456,13 +498,15 @@ pub(crate) fn end_procedure<R: Rig, T>(
     }
 }
 
-/// Run the calibration on `rig` with the previous calibration `cal0`; return
-/// the new record (not yet written).
+/// Run the calibration on `rig` with the previous calibration `cal0` (checked
+/// first, against the rest pose `rest` too); return the new record (not yet
+/// written).
 pub fn calibrate_on<R: Rig>(
     cfg: &RigConfig,
     rig: R,
     cal0: &Calibration,
     nominal: &afc::NominalActuator,
+    rest: Option<&RestLengths>,
     reference: &mut dyn ReferenceLengths,
     log: &mut dyn FnMut(&str),
 ) -> Result<CalibrationRecord, String> {
@@ -471,10 +515,13 @@ pub fn calibrate_on<R: Rig>(
     let mut sup = Supervisor::new(cfg.supervisor.clone(), period_s);
     crate::needs::check(rig.capabilities(), cfg, None).map_err(|e| e.to_string())?;
     let settings = sensing_settings(cal0);
-    let (active, r) = activate(cfg, rig, cal0, &settings)?;
+    let (active, r) = activate(cfg, rig, cal0, &settings, rest)?;
     let mut m = Mover::new(active, nominal, settings, &mut sup, r, period_s);
     let mut calibrator = Calibrator::new(c.tolerance_rms_m, c.max_repeats);
-    let result = sweep(&mut m, cfg, &mut calibrator, reference, log);
+    let result = m
+        .pulse_test()
+        .map_err(Abort::Trip)
+        .and_then(|()| sweep(&mut m, cfg, &mut calibrator, reference, log));
     end_procedure(m.active, result, "calibration aborted")?;
     let fits = calibrator.fits().ok_or("no fits")?;
     Ok(CalibrationRecord {
@@ -528,6 +575,7 @@ mod tests {
             rig,
             &Calibration::nominal(),
             &nominal,
+            None,
             &mut Fixed,
             &mut |_| {},
         )

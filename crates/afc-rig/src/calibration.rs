@@ -312,8 +312,10 @@ pub fn sibling(path: &Path, suffix: &str) -> PathBuf {
 
 /// Write `text` to `path` atomically: a temporary file in the same directory,
 /// flushed to disk, then renamed over `path`. If `path` existed, its old
-/// contents are kept as `<path>.prev` first. A reader sees either the old or
-/// the new file, never a partial one.
+/// contents are kept as `<path>.prev` first, the same way (copied to a
+/// temporary file, flushed, renamed). A reader, or a process killed at any
+/// point, sees either the old or the new `path` and either the older or the
+/// previous `.prev`, each complete, never an empty or partial one.
 pub fn write_atomic(path: &Path, text: &str) -> Result<(), WriteError> {
     let err = |what, source| WriteError {
         path: path.to_path_buf(),
@@ -321,17 +323,13 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<(), WriteError> {
         source,
     };
     let tmp = sibling(path, ".tmp");
-    {
-        let mut f =
-            std::fs::File::create(&tmp).map_err(|e| err("creating the temporary file", e))?;
-        f.write_all(text.as_bytes())
-            .map_err(|e| err("writing the temporary file", e))?;
-        f.sync_all()
-            .map_err(|e| err("flushing the temporary file", e))?;
-    }
+    write_synced(&tmp, text.as_bytes(), TMP_STEPS).map_err(|(what, e)| err(what, e))?;
     if path.exists() {
-        std::fs::copy(path, sibling(path, ".prev"))
-            .map_err(|e| err("keeping the previous file as .prev", e))?;
+        let old = std::fs::read(path).map_err(|e| err("reading the previous file", e))?;
+        let prev_tmp = sibling(path, ".prev.tmp");
+        write_synced(&prev_tmp, &old, PREV_STEPS).map_err(|(what, e)| err(what, e))?;
+        std::fs::rename(&prev_tmp, sibling(path, ".prev"))
+            .map_err(|e| err("renaming the previous file's copy to .prev", e))?;
     }
     std::fs::rename(&tmp, path).map_err(|e| err("renaming the temporary file into place", e))?;
     if let Some(dir) = path.parent()
@@ -344,6 +342,31 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<(), WriteError> {
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+/// The steps of [`write_synced`] as its errors name them.
+type Steps = [&'static str; 3];
+const TMP_STEPS: Steps = [
+    "creating the temporary file",
+    "writing the temporary file",
+    "flushing the temporary file",
+];
+const PREV_STEPS: Steps = [
+    "creating the previous file's copy",
+    "writing the previous file's copy",
+    "flushing the previous file's copy",
+];
+
+/// Create `tmp`, write `bytes`, flush them to disk; on failure, the step
+/// that failed (from `steps`).
+fn write_synced(
+    tmp: &Path,
+    bytes: &[u8],
+    steps: Steps,
+) -> Result<(), (&'static str, std::io::Error)> {
+    let mut f = std::fs::File::create(tmp).map_err(|e| (steps[0], e))?;
+    f.write_all(bytes).map_err(|e| (steps[1], e))?;
+    f.sync_all().map_err(|e| (steps[2], e))
 }
 
 /// RFC 3339 UTC text (`2026-12-12T08:30:00Z`) for a time.

@@ -108,12 +108,19 @@ impl CycleLog {
                     tracing::warn!(%e, "the log writer could not leave real-time scheduling");
                 }
                 let mut n = 0u64;
-                for r in rx {
-                    w.write(&rig_record(&r))?;
-                    n += 1;
+                let written = rx
+                    .iter()
+                    .try_for_each(|r| {
+                        w.write(&rig_record(&r))?;
+                        n += 1;
+                        Ok(())
+                    })
+                    .and_then(|()| w.finish());
+                if let Err(e) = &written {
+                    // Said at once (the loop learns it at its next record).
+                    tracing::warn!(%e, records = n, "WARNING: the run log cannot be written");
                 }
-                w.finish()?;
-                Ok(n)
+                written.map(|()| n)
             })
             .map_err(|source| LogError::Io {
                 path: "<log writer thread>".into(),
@@ -126,14 +133,21 @@ impl CycleLog {
         })
     }
 
-    /// Hand a record over without blocking.
-    pub fn push(&mut self, r: &CycleRecord) {
-        if let Some(tx) = &self.tx {
-            match tx.try_send(*r) {
-                Ok(()) => {}
-                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                    self.dropped += 1
-                }
+    /// Hand a record over without blocking; false when the writer has
+    /// stopped (it could not write: the records are lost from here on).
+    pub fn push(&mut self, r: &CycleRecord) -> bool {
+        let Some(tx) = &self.tx else {
+            return true;
+        };
+        match tx.try_send(*r) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_)) => {
+                self.dropped += 1;
+                true
+            }
+            Err(TrySendError::Disconnected(_)) => {
+                self.dropped += 1;
+                false
             }
         }
     }

@@ -122,15 +122,19 @@ pub fn identify_on<R: Rig>(
     cal: &Calibration,
     datasheet: &NominalActuator,
     settings: &ValveIdSettings,
+    rest: Option<&crate::app::common::RestLengths>,
     log: &mut dyn FnMut(&str),
 ) -> Result<(CalibrationRecord, ValveIdentification), String> {
     let period_s = rig.period_s();
     let mut sup = Supervisor::new(cfg.supervisor.clone(), period_s);
     crate::needs::check(rig.capabilities(), cfg, None).map_err(|e| e.to_string())?;
     let sensing = sensing_settings(cal);
-    let (active, r) = activate(cfg, rig, cal, &sensing)?;
+    let (active, r) = activate(cfg, rig, cal, &sensing, rest)?;
     let mut m = Mover::new(active, datasheet, sensing, &mut sup, r, period_s);
-    let result = steps(&mut m, cfg, cal, datasheet, settings, log);
+    let result = m
+        .pulse_test()
+        .map_err(Abort::Trip)
+        .and_then(|()| steps(&mut m, cfg, cal, datasheet, settings, log));
     let id = end_procedure(m.active, result, "identification aborted")?;
     let rec = CalibrationRecord {
         created_utc: rfc3339_utc(SystemTime::now()),

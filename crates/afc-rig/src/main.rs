@@ -6,7 +6,7 @@
 //! afc-rig check      [--configs DIR] [--rig FILE] [--duration-s 2]
 //! afc-rig calibrate  [--configs DIR] [--rig FILE] [--out FILE]
 //! afc-rig --dry-run  [--configs DIR] [--rig FILE] [--duration-s 60]
-//! afc-rig serve-sim  --tree DIR [--configs DIR] [--scenario NAME] [--inject KIND:LEG@T_S]...
+//! afc-rig serve-sim  --tree DIR [--configs DIR] [--scenario NAME] [--inject KIND:ARG@T_S]...
 //! afc-rig safe       [--configs DIR] [--rig FILE]
 //! ```
 //!
@@ -163,7 +163,7 @@ enum Cmd {
         /// Start the plant at this scenario's first pose.
         #[arg(long)]
         start_at_scenario: bool,
-        /// Inject a fault: `lvdt-stuck:LEG@T`, `lvdt-nan:LEG@T`, `dac-error:LEG@T`, `supply-lost:LEG@T` (leg 1..6, T in s).
+        /// Inject a fault: `lvdt-stuck:LEG@T`, `lvdt-nan:LEG@T`, `dac-error:LEG@T`, `supply-lost:LEG@T` (leg 1..6, T in s); `clock-stall:MS@T` (one wake-up MS ms late), `clock-jitter:MS@T` (from T on, every wake-up up to MS ms late).
         #[arg(long)]
         inject: Vec<String>,
         /// Stop serving after this long (simulated), s.
@@ -224,16 +224,19 @@ fn report_run(out: &app::run::RunOutcome) -> ExitCode {
     let r = &out.report;
     println!(
         "afc-rig: {} after {} periods ({} missed, worst wake-up {:.1} us late); log: {} records, {} dropped",
-        app::run::describe_ending(&r.ending),
+        app::run::describe_ending(r),
         r.periods,
         r.missed_periods,
         r.max_late_s * 1e6,
         out.log.0,
         out.log.1
     );
-    match r.ending {
-        Ending::Completed => ExitCode::SUCCESS,
-        Ending::Faulted { .. } => ExitCode::from(2),
+    if let Some(e) = &out.log_error {
+        println!("afc-rig: the run log is incomplete: {e}");
+    }
+    match (r.ending, &out.log_error) {
+        (Ending::Completed, None) => ExitCode::SUCCESS,
+        _ => ExitCode::from(2),
     }
 }
 

@@ -28,10 +28,11 @@ use afc::{
     Calibration, ControlError, ControlOutput, Controller, ForceSource, LoopError, LoopSettings,
     Reading, Reference, ReferenceSample, StateEstimator,
 };
-use hal_traits::{FaultKind, HalError, LEGS, Rig, Tick};
+use hal_traits::{FaultKind, HalError, LEGS, Rig, Tick, ValveCommand, ValveOutputs};
 use stewart_kin::{Geometry, Pose, Vector6};
 
 use crate::host::{HostStream, Request};
+use crate::polarity::{PulseTest, Step};
 use crate::states::{Active, Fault, Inactive, StateName};
 use crate::supervisor::{Demand, FaultReason, StopKind, Supervisor};
 
@@ -173,11 +174,28 @@ pub enum Ending {
     },
 }
 
+/// Trips a run report keeps, in order (a run stops at its second trip, a
+/// stop's ramp being the only thing a trip can start).
+pub const TRIPS_KEPT: usize = 4;
+
+/// One trip of a run and the stop it led to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TripRecord {
+    /// Why.
+    pub reason: FaultReason,
+    /// The period it came in.
+    pub period: u64,
+    /// What it started: the ramp to park with the valves live, or the hold.
+    pub stop: StopKind,
+}
+
 /// A finished run: how it ended and counts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunReport {
     /// How it ended.
     pub ending: Ending,
+    /// Every trip, in order (the first [`TRIPS_KEPT`]).
+    pub trips: [Option<TripRecord>; TRIPS_KEPT],
     /// Periods run in all.
     pub periods: u64,
     /// Periods reported missed by the time base.
@@ -187,6 +205,33 @@ pub struct RunReport {
 }
 
 impl RunReport {
+    /// A report of a run that has not ended yet.
+    pub fn new() -> Self {
+        RunReport {
+            ending: Ending::Completed,
+            trips: [None; TRIPS_KEPT],
+            periods: 0,
+            missed_periods: 0,
+            max_late_s: 0.0,
+        }
+    }
+
+    /// Note a trip (after the kept ones: dropped).
+    fn note_trip(&mut self, reason: FaultReason, period: u64, stop: StopKind) {
+        if let Some(slot) = self.trips.iter_mut().find(|t| t.is_none()) {
+            *slot = Some(TripRecord {
+                reason,
+                period,
+                stop,
+            });
+        }
+    }
+
+    /// The trips, in order.
+    pub fn trips(&self) -> impl Iterator<Item = &TripRecord> {
+        self.trips.iter().flatten()
+    }
+
     /// Count a period boundary's missed periods and lateness.
     fn count_tick(&mut self, t: &Tick) {
         self.missed_periods += u64::from(t.missed);
@@ -225,6 +270,9 @@ pub struct LoopParts<'a, C: Controller + ?Sized> {
     /// An operator stop request (set from a signal handler): checked every
     /// period; a set flag trips [`FaultReason::Operator`] (ramp to park).
     pub stop_request: Option<&'a AtomicBool>,
+    /// Set when the per-cycle log cannot be written: checked every period;
+    /// a set flag trips [`FaultReason::LogFailed`] (ramp to park).
+    pub log_failed: Option<&'a AtomicBool>,
 }
 
 /// Where a run's reference comes from.
@@ -316,6 +364,9 @@ struct FaultEnd {
     parked: bool,
     /// This period's trip, for its log row; `None`: the row is written.
     row: Option<FaultReason>,
+    /// What ended the run this period (a trip, or the end of a stop's ramp:
+    /// its first trip), for the report's list of trips.
+    cause: FaultReason,
 }
 
 impl FaultEnd {
@@ -328,6 +379,7 @@ impl FaultEnd {
             trip_period: first.period,
             parked: false,
             row: Some(reason),
+            cause: reason,
         }
     }
 }
@@ -351,7 +403,20 @@ struct Run<'p, 'a, C: Controller + ?Sized> {
     period_s: f64,
     scenario_start: f64,
     scenario_end: f64,
+    /// Settling periods given to the polarity test (a scripted run's
+    /// approach then starts when it would without the test).
+    pulse_reserve: u64,
+    /// The approach starts no earlier than this, s.
+    activate_at_s: f64,
 }
+
+/// The part of a scripted run's settling the polarity test runs in, s (it
+/// takes 0.3-0.4 s on the shipped settings; longer, the approach starts
+/// later).
+const PULSE_RESERVE_S: f64 = 0.45;
+
+/// The least settling in `Inactive` before the polarity test, s.
+const MIN_INACTIVE_SETTLE_S: f64 = 0.05;
 
 fn stop_requested(flag: Option<&AtomicBool>) -> bool {
     flag.is_some_and(|f| f.load(Ordering::Relaxed))
@@ -380,17 +445,19 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
         settings,
         cycle: ControlLoop::new(),
         reference: ReferenceSample::default(),
-        report: RunReport {
-            ending: Ending::Completed,
-            periods: 0,
-            missed_periods: 0,
-            max_late_s: 0.0,
-        },
+        report: RunReport::new(),
         period_s,
         scenario_start: f64::INFINITY,
         scenario_end: f64::INFINITY,
+        pulse_reserve: 0,
+        activate_at_s: 0.0,
     };
     let settle = (plan.settle_s / period_s).ceil() as u64;
+    if matches!(run.parts.source, Source::Scripted { .. }) {
+        let min_inactive = (MIN_INACTIVE_SETTLE_S / period_s).ceil() as u64;
+        run.pulse_reserve =
+            ((PULSE_RESERVE_S / period_s).ceil() as u64).min(settle.saturating_sub(min_inactive));
+    }
     let mut mode = Mode::Settle {
         left: settle.max(1),
     };
@@ -423,7 +490,7 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
             }
         }
         match transition {
-            Transition::Activate(ramp) => match run.activate(lc, ramp, tick.t_s) {
+            Transition::Activate(ramp) => match run.activate(lc, ramp, &mut tick) {
                 Ok((active, m)) => {
                     lc = Lc::Active(active);
                     mode = m;
@@ -543,6 +610,9 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
                 if stop_requested(p.stop_request) {
                     return Err(FaultReason::Operator);
                 }
+                if stop_requested(p.log_failed) {
+                    return Err(FaultReason::LogFailed);
+                }
                 Ok(())
             })
             .and_then(|()| p.supervisor.check(r, &Demand::NONE))
@@ -561,9 +631,11 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             self.report.periods += 1;
         }
         *left = left.saturating_sub(1);
-        if *left > 0 {
+        if *left > self.pulse_reserve {
             return Transition::Continue;
         }
+        // The approach starts where settling would have ended.
+        self.activate_at_s = now + (*left + 1) as f64 * self.period_s;
         // A host stream activates on the host's `Engage` (valves off until then).
         match self.host_request() {
             Some(Request::Parked) => return Transition::Leave,
@@ -593,13 +665,14 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             .map_err(|_| FaultReason::Software("no ramp from the measured pose to the reference"))
     }
 
-    /// Enable the valves and start the approach at `t_s`.
+    /// Enable the valves, run the polarity test ([`crate::polarity`]; its
+    /// periods advance `tick`), and start the approach.
     #[allow(clippy::result_large_err)]
     fn activate<R: Rig>(
         &mut self,
         lc: Lc<R>,
         ramp: PoseRamp,
-        t_s: f64,
+        tick: &mut Tick,
     ) -> Result<(Active<R>, Mode), (Fault<R>, FaultEnd)> {
         let inactive = match lc {
             Lc::Inactive(i) => i,
@@ -610,7 +683,12 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             Lc::Fault(f) => return Err(self.not_activated(f)),
         };
         match inactive.activate() {
-            Ok(a) => {
+            Ok(mut a) => {
+                if let Err(reason) = self.pulse_test(&mut a, tick) {
+                    tracing::warn!(period = self.report.periods, %reason, "supervisor trip");
+                    return Err(self.not_activated(a.trip(reason)));
+                }
+                let t_s = tick.t_s;
                 self.parts.controller.reset();
                 self.scenario_start = t_s + ramp.duration_s();
                 self.scenario_end = match self.parts.source {
@@ -627,6 +705,55 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
                 Ok((a, Mode::Approach { ramp, start_s: t_s }))
             }
             Err(f) => Err(self.not_activated(f)),
+        }
+    }
+
+    /// The polarity and identity test on the valves just enabled, each period
+    /// read (the estimator follows) and supervised as the motion will be.
+    /// Done, the valves stay null until `activate_at_s`.
+    fn pulse_test<R: Rig>(&mut self, a: &mut Active<R>, tick: &mut Tick) -> Result<(), FaultReason> {
+        let limits = self.parts.supervisor.limits();
+        let mut test = PulseTest::new(self.period_s, limits.lvdt_noise_rms_m);
+        let mut done = false;
+        loop {
+            self.sense(&mut a.rig(), tick)?;
+            self.host_poll(tick.t_s, false)?;
+            let demand = Demand {
+                desired_length_m: None,
+                last_command_v: *a.last_command().volts(),
+                ramp_from_measured: false,
+            };
+            self.parts.supervisor.check(self.cycle.reading(), &demand)?;
+            if stop_requested(self.parts.stop_request) {
+                return Err(FaultReason::Operator);
+            }
+            let step = if done {
+                Step::Command([0.0; LEGS])
+            } else {
+                test.step(&self.cycle.reading().leg_length_m)
+                    .map_err(FaultReason::Polarity)?
+            };
+            match step {
+                Step::Done(r) => {
+                    tracing::info!(
+                        periods = r.periods,
+                        moved_mm = ?r.moved_m.map(|m| (m * 1e4).round() / 10.0),
+                        "polarity test passed"
+                    );
+                    done = true;
+                    a.rig().write_valves(&ValveCommand::NULL).map_err(FaultReason::Hardware)?;
+                }
+                Step::Command(c) => {
+                    let cmd = ValveCommand::new(c).map_err(FaultReason::Hardware)?;
+                    a.rig().write_valves(&cmd).map_err(FaultReason::Hardware)?;
+                }
+            }
+            *tick = a.wait_next_period().map_err(FaultReason::Hardware)?;
+            self.report.count_tick(tick);
+            self.report.periods += 1;
+            if done && tick.t_s + 0.5 * self.period_s >= self.activate_at_s {
+                return Ok(());
+            }
         }
     }
 
@@ -668,6 +795,7 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             })
             .and_then(|()| match mode.stop() {
                 None if stop_requested(self.parts.stop_request) => Err(FaultReason::Operator),
+                None if stop_requested(self.parts.log_failed) => Err(FaultReason::LogFailed),
                 _ => Ok(()),
             });
         let mut trip = None;
@@ -675,6 +803,8 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             if let Err(end) = self.start_stop(mode, reason, now) {
                 return Transition::Fault(end);
             }
+            self.report
+                .note_trip(reason, self.report.periods, StopKind::Ramp);
             a.begin_stop(reason);
             tracing::warn!(period = self.report.periods, t_s = now, %reason, "supervisor trip");
             trip = Some(reason);
@@ -784,6 +914,7 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
                     trip_period: trip.period,
                     parked: done,
                     row: None,
+                    cause: trip.reason,
                 }),
                 _ => Transition::Continue,
             },
@@ -870,6 +1001,12 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             trip_period: f.trip_period,
             parked: f.parked,
         };
+        // A ramp that ended (parked or timed out) is no new trip; anything
+        // else is, with the hold it made.
+        let ramp_ended = f.stop == StopKind::Ramp && f.row.is_none();
+        if !ramp_ended || self.report.trips().next().is_none() {
+            self.report.note_trip(f.cause, self.report.periods, f.stop);
+        }
         if let Some(reason) = f.row {
             tracing::warn!(period = self.report.periods, t_s = tick.t_s, %reason, "supervisor trip");
             self.log(StateName::Fault, Phase::Fault, Some(reason), sink);
@@ -958,10 +1095,8 @@ mod tests {
             .activate()
             .unwrap();
         let report = RunReport {
-            ending: Ending::Completed,
             periods: 42,
-            missed_periods: 0,
-            max_late_s: 0.0,
+            ..RunReport::new()
         };
         // A healthy rig leaves normally.
         let (after, rep) = leave_active(active, report);

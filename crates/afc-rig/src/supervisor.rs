@@ -9,6 +9,7 @@
 //! |---|---|---|
 //! | hardware | a read or write of a channel failed | hold |
 //! | NaN | an LVDT or Hall reading is not finite | hold |
+//! | stall | one wake-up missed `deadline_misses_max` periods or more, or came later than `soft_end_stop_mm / max_leg_speed_m_per_s` after its period (a leg at top speed crosses the soft end-stop zone in that time); first after NaN, since every check below assumes the loop's timing | hold |
 //! | range | a raw LVDT voltage or Hall current is outside its plausible band | hold |
 //! | supply pressure | a valve's P-port pressure is below `[supply_pressure].range_bar` (supply lost) or above it (transducer or relief fault); only on rigs with supply transducers | hold |
 //! | chamber pressure | a cap- or rod-side pressure is not finite or outside `[chamber_pressure].range_bar` (transducer fault); only on rigs with chamber transducers | hold |
@@ -19,7 +20,7 @@
 //! | supply residual | without supply transducers (`[supervisor.supply_residual]`): over the last 5 periods a leg's force has fallen short of the nominal model's prediction for the commands written the way a P port at return pressure would make it, at 15 nats of evidence | hold |
 //! | soft end stop | a leg is inside the end-stop zone and still moving into it (hold: lock it before the mechanical stop), or the reference asks for a length inside the zone (ramp; the approach, the park ramp and a stop's ramp start at the measured pose, possibly in the zone, and are not checked) | hold / ramp |
 //! | following error | `|l - l_d| > following_error_max` on a leg | ramp |
-//! | deadlines | `deadline_misses_max` consecutive periods were missed | ramp |
+//! | deadlines | `deadline_misses_max` periods were missed over consecutive late wake-ups | ramp |
 //!
 //! *Hold* means the feedback cannot be trusted, so nothing is steered: valves
 //! null at once (critically centred spools lock the cylinders, the platform
@@ -268,6 +269,21 @@ pub enum FaultReason {
         /// Lateness of the last wake-up, s.
         late_s: f64,
     },
+    /// One wake-up came too late for the loop to steer on: it missed
+    /// `deadline_misses_max` periods or more, or its lateness beyond its own
+    /// period exceeds the time a leg at `max_leg_speed_m_per_s` needs to
+    /// cross the soft end-stop zone.
+    #[error("control loop stalled: one wake-up {:.1} ms after its period, {missed} periods missed (at most {:.1} ms and fewer than {misses_max} periods allowed)", extra_s * 1e3, max_s * 1e3)]
+    LoopStall {
+        /// Periods missed in that wake-up.
+        missed: u32,
+        /// Time beyond one period since the previous wake-up, s.
+        extra_s: f64,
+        /// The time bound, s.
+        max_s: f64,
+        /// `deadline_misses_max`.
+        misses_max: u32,
+    },
     /// The controlled stop did not reach the park pose in time.
     #[error("park pose not reached within {timeout_s:.1} s")]
     ParkTimeout {
@@ -277,6 +293,14 @@ pub enum FaultReason {
     /// The calibration could not be used (missing, malformed, too old).
     #[error("calibration refused")]
     Calibration,
+    /// The polarity and identity test refused the start
+    /// ([`crate::polarity`]).
+    #[error("{0}")]
+    Polarity(crate::polarity::PolarityError),
+    /// The per-cycle log could not be written (disk full, device gone):
+    /// the run's record is lost, so the run stops (a controlled stop).
+    #[error("the run log cannot be written (the writer stopped: see the warning above)")]
+    LogFailed,
     /// An operator stop.
     #[error("stop requested by the operator")]
     Operator,
@@ -344,6 +368,7 @@ impl FaultReason {
             }
             | FaultReason::FollowingError { .. }
             | FaultReason::DeadlineMisses { .. }
+            | FaultReason::LogFailed
             | FaultReason::Operator
             | FaultReason::LocalDisarm
             // Nothing is wrong with the platform: park it.
@@ -713,6 +738,7 @@ impl Supervisor {
                 leg: usize::from(c.leg.unwrap_or(0)),
             });
         }
+        self.check_stall(r)?;
         self.check_ranges(r)?;
         self.check_pressures(r)?;
         // Elapsed time since the last observation (missed periods count).
@@ -962,10 +988,34 @@ impl Supervisor {
         Ok(())
     }
 
-    /// `deadline_misses_max` consecutive missed periods.
+    /// One wake-up too late to steer on: `deadline_misses_max` periods
+    /// missed at once, or later than [`Supervisor::stall_max_s`].
+    fn check_stall(&self, r: &Reading) -> Result<(), FaultReason> {
+        let l = &self.limits;
+        let extra_s = f64::from(r.tick.missed) * self.period_s + r.tick.late_s.max(0.0);
+        let max_s = self.stall_max_s();
+        if r.tick.missed >= l.deadline_misses_max || extra_s > max_s {
+            return Err(FaultReason::LoopStall {
+                missed: r.tick.missed,
+                extra_s,
+                max_s,
+                misses_max: l.deadline_misses_max,
+            });
+        }
+        Ok(())
+    }
+
+    /// The latest a wake-up may come after its period, s: the time a leg at
+    /// `max_leg_speed_m_per_s` takes to cross the soft end-stop zone
+    /// (`soft_end_stop_mm`).
+    pub fn stall_max_s(&self) -> f64 {
+        self.limits.soft_end_stop_m / self.limits.max_leg_speed_m_per_s
+    }
+
+    /// `deadline_misses_max` periods missed over consecutive late wake-ups.
     fn check_deadlines(&mut self, r: &Reading) -> Result<(), FaultReason> {
         if r.tick.missed > 0 {
-            self.deadline_streak = self.deadline_streak.saturating_add(1);
+            self.deadline_streak = self.deadline_streak.saturating_add(r.tick.missed);
         } else {
             self.deadline_streak = 0;
         }
@@ -2051,6 +2101,53 @@ mod tests {
         s.check_obs(&o).unwrap();
         o.ramp_from_measured = false;
         assert!(s.check_obs(&o).is_err());
+    }
+
+    /// One wake-up that missed many periods trips at once, whatever the
+    /// periods before it did (a streak of clean ticks does not dilute it).
+    #[test]
+    fn one_wake_up_that_misses_too_many_periods_is_a_stall_at_once() {
+        let mut s = sup();
+        for k in 0..20 {
+            s.check_obs(&moving(k)).unwrap();
+        }
+        let mut o = moving(20);
+        o.tick.missed = 1995;
+        o.tick.late_s = 0.0004;
+        match s.check_obs(&o) {
+            Err(FaultReason::LoopStall {
+                missed: 1995,
+                extra_s,
+                ..
+            }) => assert!((extra_s - 1.9954).abs() < 1e-9, "{extra_s}"),
+            e => panic!("{e:?}"),
+        }
+        assert_eq!(
+            FaultReason::LoopStall {
+                missed: 3,
+                extra_s: 0.003,
+                max_s: 0.005,
+                misses_max: 3
+            }
+            .stop_kind(),
+            StopKind::Hold
+        );
+        // Exactly `deadline_misses_max` in one wake-up: a stall too.
+        let mut s = sup();
+        s.check_obs(&moving(0)).unwrap();
+        let mut o = moving(1);
+        o.tick.missed = s.limits().deadline_misses_max;
+        assert!(matches!(s.check_obs(&o), Err(FaultReason::LoopStall { .. })));
+        // One missed period is not: lateness below the time bound.
+        let mut s = sup();
+        s.check_obs(&moving(0)).unwrap();
+        let mut o = moving(1);
+        o.tick.missed = 1;
+        o.tick.late_s = 0.0009;
+        s.check_obs(&o).unwrap();
+        // The time bound: soft end-stop zone over the top leg speed.
+        let l = s.limits().clone();
+        assert_eq!(s.stall_max_s(), l.soft_end_stop_m / l.max_leg_speed_m_per_s);
     }
 
     #[test]

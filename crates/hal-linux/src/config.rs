@@ -56,6 +56,9 @@ config_diag::plausible! {
     pub ForceN = [1.0, 1.0e8], "N";
     /// A timeout.
     pub TimeoutS = [0.01, 3600.0], "s";
+    /// The external watchdog relay's heartbeat timeout (a tenth of a
+    /// millisecond to ten seconds).
+    pub WatchdogTimeoutS = [1.0e-4, 10.0], "s";
     /// A log-likelihood threshold.
     pub Nats = [0.1, 1000.0], "nats";
     /// A model error, fraction of the modelled term.
@@ -281,6 +284,8 @@ struct GpioToml {
     #[serde(default)]
     arm: Option<GpioLine>,
     arm_debounce_periods: Option<Int<1, 10_000>>,
+    #[serde(default)]
+    watchdog_timeout_s: Option<Q<WatchdogTimeoutS>>,
 }
 
 /// The default of `gpio.arm_debounce_periods`: 20 periods (20 ms at the
@@ -301,12 +306,17 @@ pub struct ArmLine {
 }
 
 /// `[gpio]`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct GpioConfig {
     /// The valve-enable / interlock output (on = valves may move).
     pub valve_enable: GpioLine,
     /// The external watchdog's heartbeat input, toggled once per period.
     pub heartbeat: Option<GpioLine>,
+    /// The external watchdog relay's timeout, s (`gpio.watchdog_timeout_s`):
+    /// when the heartbeat has not toggled for this long the relay opens the
+    /// valve enable until the enable line goes low. What the hardware is set
+    /// to; the simulated tree and the dry run model it. Needs `heartbeat`.
+    pub watchdog_timeout_s: Option<f64>,
     /// The local arm input, if the rig has one wired (`gpio.arm`).
     pub arm: Option<ArmLine>,
 }
@@ -491,6 +501,23 @@ struct CalibrationToml {
     settle_s: Q<SettleS>,
     move_speed_m_per_s: Q<LegSpeedMS>,
     stroke_margin_mm: Q<MarginMm>,
+    #[serde(default)]
+    rest_position_m: Option<[Q<CoordinateM>; 3]>,
+    #[serde(default)]
+    rest_attitude_deg: Option<[Q<AttitudeDeg>; 3]>,
+    #[serde(default)]
+    rest_tolerance_mm: Option<Q<SmallMm>>,
+}
+
+/// The pose the platform rests at before a run (`[calibration]
+/// rest_position_m`, `rest_attitude_deg`, `rest_tolerance_mm`): the lengths
+/// read at rest must agree with its leg lengths.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestPose {
+    /// `[x, y, z, psi, theta, phi]`, m and rad.
+    pub pose: [f64; 6],
+    /// Largest disagreement of a leg, m.
+    pub tolerance_m: f64,
 }
 
 /// Calibration settings, SI.
@@ -520,6 +547,9 @@ pub struct CalibrationSettings {
     pub move_speed_m_per_s: f64,
     /// Stay this far inside the end stops, m.
     pub stroke_margin_m: f64,
+    /// The known rest pose the lengths read at rest are checked against
+    /// (`None`: not checked).
+    pub rest: Option<RestPose>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -670,6 +700,7 @@ impl RigConfig {
         let gpio = GpioConfig {
             valve_enable: fix(&raw.gpio.valve_enable),
             heartbeat: raw.gpio.heartbeat.as_ref().map(fix),
+            watchdog_timeout_s: check_watchdog(&ck, &raw.gpio)?,
             arm: check_arm(&ck, &raw.gpio)?.map(|a| ArmLine {
                 line: fix(&a.line),
                 ..a
@@ -778,6 +809,17 @@ fn check_legs(ck: &Checker<'_>, raw: &RigToml) -> Result<[LegChannels; LEGS], Co
         .clone()
         .try_into()
         .map_err(|_| ck.invalid_key("legs", "expected six legs"))
+}
+
+/// `gpio.watchdog_timeout_s`: only with a heartbeat line to watch.
+fn check_watchdog(ck: &Checker<'_>, g: &GpioToml) -> Result<Option<f64>, ConfigError> {
+    match (&g.watchdog_timeout_s, &g.heartbeat) {
+        (Some(_), None) => Err(ck.invalid_key(
+            "gpio.watchdog_timeout_s",
+            "is the timeout of the watchdog on the heartbeat line, but there is no gpio.heartbeat: add the line or remove this key",
+        )),
+        (t, _) => Ok(t.as_ref().map(|t| t.get())),
+    }
 }
 
 /// `gpio.arm` and its debounce: a debounce only with an arm line, the arm
@@ -906,7 +948,27 @@ fn check_calibration(
         settle_s: c.settle_s.get(),
         move_speed_m_per_s: c.move_speed_m_per_s.get(),
         stroke_margin_m,
+        rest: rest_pose(ck, c)?,
     })
+}
+
+/// The rest pose: its three keys together or none.
+fn rest_pose(ck: &Checker<'_>, c: &CalibrationToml) -> Result<Option<RestPose>, ConfigError> {
+    match (&c.rest_position_m, &c.rest_attitude_deg, &c.rest_tolerance_mm) {
+        (None, None, None) => Ok(None),
+        (Some(p), Some(a), Some(t)) => {
+            let [x, y, z] = p.map(|v| v.get());
+            let [r, q, w] = a.map(|v| v.get().to_radians());
+            Ok(Some(RestPose {
+                pose: [x, y, z, r, q, w],
+                tolerance_m: t.get() * 1e-3,
+            }))
+        }
+        _ => Err(ck.invalid_key(
+            "calibration.rest_position_m",
+            "the rest pose needs rest_position_m, rest_attitude_deg and rest_tolerance_mm together",
+        )),
+    }
 }
 
 /// Identical LVDT readings in a row that trip "stuck" without any motion

@@ -89,6 +89,10 @@ fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
 ///   clipping), Hall amperes (`i = F / k + i0`, low-passed, noise, ADC), and the
 ///   chamber pressures (true + noise). Readings are latched at each tick, so
 ///   reading twice in a period gives the same values.
+/// - The rig's external heartbeat watchdog, when set
+///   ([`SimRig::set_watchdog_timeout_s`]): a relay in series with the valve
+///   enable that opens when [`ValveOutputs::heartbeat`] has not been called
+///   for the timeout, and stays open until the enable is switched off.
 /// - [`ValveOutputs`]: the written command is latched by the "DAC" and applied
 ///   to the spools while the valve enable is on; with enable off the spool
 ///   command is null (0 V) whatever is written. The rig starts disabled with
@@ -119,7 +123,17 @@ pub struct SimRig {
     rng_pressure: ChaCha8Rng,
     rng_supply: ChaCha8Rng,
     heartbeats: u64,
+    watchdog: Option<Watchdog>,
     last_plant_error: Option<PlantError>,
+}
+
+/// The external watchdog relay: its timeout in control ticks, the tick of
+/// the last heartbeat, and whether it has opened.
+#[derive(Debug, Clone, Copy)]
+struct Watchdog {
+    timeout_ticks: u64,
+    last_beat_tick: u64,
+    open: bool,
 }
 
 impl SimRig {
@@ -154,6 +168,7 @@ impl SimRig {
             rng_pressure: ChaCha8Rng::seed_from_u64(seed ^ 0x5052_4553_0000_0003),
             rng_supply: ChaCha8Rng::seed_from_u64(seed ^ 0x5355_5050_0000_0004),
             heartbeats: 0,
+            watchdog: None,
             last_plant_error: None,
         };
         // Spools follow the (disabled) null command.
@@ -191,6 +206,25 @@ impl SimRig {
         self.period_s = period_s;
         self.substeps = n;
         Ok(())
+    }
+
+    /// Model the rig's external heartbeat watchdog (`None`: none): when no
+    /// heartbeat has come for `timeout_s` (rounded up to whole control
+    /// periods) while the enable is on, its relay opens and the spools see
+    /// null until the enable is switched off and on again.
+    pub fn set_watchdog_timeout_s(&mut self, timeout_s: Option<f64>) {
+        self.watchdog = timeout_s.map(|t| Watchdog {
+            timeout_ticks: (t / self.period_s - 1e-9).ceil().max(1.0) as u64,
+            last_beat_tick: self.tick,
+            open: false,
+        });
+        self.apply();
+    }
+
+    /// Whether the spools see the enable: the enable on and the watchdog's
+    /// relay (if any) closed.
+    pub fn valves_live(&self) -> bool {
+        self.enabled && !self.watchdog.is_some_and(|w| w.open)
     }
 
     /// Latch the plant's static-equilibrium holding command in the DAC and
@@ -292,7 +326,7 @@ impl SimRig {
     }
 
     fn apply(&mut self) {
-        let cmd = if self.enabled {
+        let cmd = if self.valves_live() {
             self.dac_v
         } else {
             [0.0; LEGS]
@@ -429,12 +463,21 @@ impl ValveOutputs for SimRig {
 
     fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
         self.enabled = enabled;
+        if let Some(w) = &mut self.watchdog
+            && !enabled
+        {
+            // The relay re-arms when the enable goes low.
+            w.open = false;
+        }
         self.apply();
         Ok(())
     }
 
     fn heartbeat(&mut self) -> Result<(), HalError> {
         self.heartbeats += 1;
+        if let Some(w) = &mut self.watchdog {
+            w.last_beat_tick = self.tick;
+        }
         Ok(())
     }
 }
@@ -449,6 +492,14 @@ impl TimeBase for SimRig {
     /// last good step, the error is kept ([`SimRig::last_plant_error`]) and
     /// [`HalError::Clock`] with [`FaultKind::BadData`] is returned.
     fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        if let Some(w) = &mut self.watchdog
+            && self.enabled
+            && !w.open
+            && self.tick.saturating_sub(w.last_beat_tick) >= w.timeout_ticks
+        {
+            w.open = true;
+            self.apply();
+        }
         for _ in 0..self.substeps {
             match self.plant.step() {
                 Ok(r) => self.filter(&r),

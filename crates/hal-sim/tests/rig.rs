@@ -160,6 +160,47 @@ fn enable_off_forces_null_and_commands_are_clamped_by_contract() {
     assert_eq!(r.plant().valve_commands_v(), &[0.0; LEGS]);
 }
 
+/// The external heartbeat watchdog: a heartbeat each period keeps the relay
+/// closed; without one for the timeout it opens (spools to null, the enable
+/// line still on), and stays open until the enable goes low and high again.
+#[test]
+fn the_watchdog_relay_opens_after_its_timeout_without_a_heartbeat() {
+    let mut r = rig();
+    let period = r.period_s();
+    r.set_watchdog_timeout_s(Some(10.0 * period));
+    r.write_valves(&ValveCommand::new([2.0; LEGS]).unwrap())
+        .unwrap();
+    r.set_valve_enable(true).unwrap();
+    for _ in 0..50 {
+        r.heartbeat().unwrap();
+        r.wait_next_period().unwrap();
+        assert!(r.valves_live());
+    }
+    assert_eq!(r.plant().valve_commands_v(), &[2.0; LEGS]);
+    // The heartbeat stops: ten periods on the command, then null.
+    let mut live = 0;
+    for _ in 0..30 {
+        r.wait_next_period().unwrap();
+        if r.valves_live() {
+            live += 1;
+        }
+    }
+    assert_eq!(live, 9, "periods the relay stayed closed after the last beat");
+    assert!(r.valves_enabled(), "the enable line is the loop's, still on");
+    assert_eq!(r.plant().valve_commands_v(), &[0.0; LEGS]);
+    // A late heartbeat does not close it again ...
+    r.heartbeat().unwrap();
+    r.wait_next_period().unwrap();
+    assert!(!r.valves_live());
+    // ... the enable cycled low and high does.
+    r.set_valve_enable(false).unwrap();
+    r.set_valve_enable(true).unwrap();
+    r.heartbeat().unwrap();
+    r.wait_next_period().unwrap();
+    assert!(r.valves_live());
+    assert_eq!(r.plant().valve_commands_v(), &[2.0; LEGS]);
+}
+
 #[test]
 fn time_base_advances_one_period_per_call() {
     let mut r = rig();

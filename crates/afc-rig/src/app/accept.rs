@@ -216,6 +216,7 @@ impl Bench<'_> {
             force_source: settings.force_source,
             areas_m2: settings.areas_m2,
             stop_request: self.opts.stop_request,
+            log_failed: None,
         };
         let plan = RunPlan {
             settle_s: self.opts.settle_s,
@@ -297,8 +298,8 @@ pub fn accept_on<R: hal_traits::Rig>(
         let (after, run, samples) = bench.run_test(inactive, &mut t, &warm);
         inactive = match (after, run.ending) {
             (After::Inactive(i), Ending::Completed) => i,
-            (_, ending) => {
-                let why = describe_ending(&ending);
+            (_, _) => {
+                let why = describe_ending(&run);
                 tally.fault = Some(format!("{}: the run stopped: {why}", test.name()));
                 break;
             }

@@ -7,7 +7,7 @@ use afc::Calibration;
 use hal_traits::LEGS;
 use stewart_kin::PlatformConfig;
 
-use super::common::RunOptions;
+use super::common::{RestLengths, RunOptions};
 use super::hw::open_procedure_rig;
 use crate::calibrate::{IioReference, PromptReference, ReferenceLengths, calibrate_on};
 use crate::calibration::write_atomic;
@@ -38,10 +38,17 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         }
         ReferenceKind::Prompt => Box::new(PromptReference::default()),
     };
+    let rest = RestLengths::of(&cfg, &platform.geometry)?;
     let rig = open_procedure_rig(&cfg)?;
-    let rec = calibrate_on(&cfg, rig, &cal0, &nominal, reference.as_mut(), &mut |s| {
-        eprintln!("afc-rig calibrate: {s}")
-    });
+    let rec = calibrate_on(
+        &cfg,
+        rig,
+        &cal0,
+        &nominal,
+        rest.as_ref(),
+        reference.as_mut(),
+        &mut |s| eprintln!("afc-rig calibrate: {s}"),
+    );
     let _ = hal_linux::rt::leave_realtime();
     let rec = rec.map_err(|e| anyhow::anyhow!(e))?;
     let path = out

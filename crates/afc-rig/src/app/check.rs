@@ -1,5 +1,6 @@
 //! `afc-rig check`: every channel read in `Inactive`, supervised, and
-//! reported per leg (ranges, LVDT noise, what the stuck detector assumes).
+//! reported per leg (ranges, LVDT noise, what the stuck detector assumes,
+//! the length read at rest against the rest pose's).
 
 use std::time::SystemTime;
 
@@ -7,8 +8,8 @@ use afc::Reading;
 use hal_traits::{LEGS, Tick};
 
 use super::common::{
-    NOMINAL_SOURCE, Prepared, RunOptions, STOP_REQUESTED, check_against_readings, prepare,
-    sensing_settings,
+    NOMINAL_SOURCE, Prepared, RestLengths, RunOptions, STOP_REQUESTED, check_against_readings,
+    prepare, sensing_settings,
 };
 use super::hw::{HwRig, open_clock, open_io};
 use crate::states::Configured;
@@ -26,6 +27,9 @@ struct Stats {
     noise: [(u64, f64); LEGS],
     repeats: [u64; LEGS],
     last_raw: [f64; LEGS],
+    /// Sum of the lengths read, m, and the readings counted.
+    sum_m: [f64; LEGS],
+    n: u64,
 }
 
 impl Stats {
@@ -40,6 +44,8 @@ impl Stats {
             noise: [(0, 0.0); LEGS],
             repeats: [0; LEGS],
             last_raw: [f64::NAN; LEGS],
+            sum_m: [0.0; LEGS],
+            n: 0,
         }
     }
 
@@ -48,7 +54,9 @@ impl Stats {
     /// of consecutive readings (sigma^2 = E[dx^2] / 2 for white noise), which
     /// a slow drift (a leg settling on its leakage) barely touches.
     fn add(&mut self, r: &Reading) {
+        self.n += 1;
         for i in 0..LEGS {
+            self.sum_m[i] += r.leg_length_m[i];
             self.lo[i] = self.lo[i].min(r.leg_length_m[i]);
             self.hi[i] = self.hi[i].max(r.leg_length_m[i]);
             self.flo[i] = self.flo[i].min(r.leg_force_n[i]);
@@ -71,9 +79,12 @@ impl Stats {
 
 /// `afc-rig check`: open the rig, check the calibration, then stay in
 /// `Inactive` (valves null, enable off) for `duration_s` with the supervisor
-/// running, and report per leg what the channels read. Nothing moves.
+/// running, and report per leg what the channels read. Nothing moves. A leg
+/// whose mean length disagrees with the rest pose (`[calibration] rest_*`)
+/// fails the check, after the report.
 pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     let p = prepare(opts, SystemTime::now())?;
+    let rest = RestLengths::of(&p.rig, p.setup.geometry())?;
     let io = open_io(&p.rig)?;
     let clock = open_clock(&p.rig)?;
     let rig = HwRig::new(io, clock);
@@ -87,7 +98,8 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     let mut r = Reading::default();
     r.read(&mut cal.sensors(), &settings)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    check_against_readings(&p.rig, &p.setup.calibration, &r)?;
+    // The rest pose is compared below, over the whole check.
+    check_against_readings(&p.rig, &p.setup.calibration, &r, None)?;
     let mut inactive = cal
         .accept()
         .map_err(|f| anyhow::anyhow!("fault: {}", f.reason()))?;
@@ -115,7 +127,42 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
             .wait_next_period()
             .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
-    Ok(report(&p, &stats, duration_s, interrupted))
+    let mut text = report(&p, &stats, duration_s, interrupted);
+    let Some(rest) = rest else {
+        text.push_str("afc-rig check: no rest pose in rig.toml ([calibration] rest_*): the offsets are not checked\n");
+        return Ok(text);
+    };
+    let mean: [f64; LEGS] = std::array::from_fn(|i| stats.sum_m[i] / stats.n.max(1) as f64);
+    text.push_str(&rest_report(&rest, &mean));
+    match rest.worst(&mean) {
+        None => Ok(text),
+        Some((leg, d)) => Err(anyhow::anyhow!(
+            "{text}check failed: leg {} reads {:+.1} mm off its rest length (tolerance {:.1} mm, rig.toml calibration.rest_tolerance_mm): an LVDT offset, a wrong channel, or the platform is not at its rest pose",
+            leg + 1,
+            d * 1e3,
+            rest.tolerance_m * 1e3
+        )),
+    }
+}
+
+/// Each leg's mean length read at rest against the rest pose's.
+fn rest_report(rest: &RestLengths, mean_m: &[f64; LEGS]) -> String {
+    let mut s = format!(
+        "afc-rig check: at rest against the rest pose (tolerance {:.1} mm):\n",
+        rest.tolerance_m * 1e3
+    );
+    for i in 0..LEGS {
+        let d = mean_m[i] - rest.lengths_m[i];
+        s.push_str(&format!(
+            "  leg {} at rest: {:.4} m, rest pose {:.4} m, {:+.1} mm{}\n",
+            i + 1,
+            mean_m[i],
+            rest.lengths_m[i],
+            d * 1e3,
+            if d.abs() <= rest.tolerance_m { "" } else { "  OUT OF TOLERANCE" }
+        ));
+    }
+    s
 }
 
 /// The per-leg figures, then what they mean for the stuck detector.

@@ -30,6 +30,40 @@ pub enum CalibrationRefused {
         /// Why.
         source: AgeError,
     },
+    /// A leg's law does not map the LVDT's voltage range onto the stroke.
+    #[error("{}: leg {}'s LVDT law maps [{:.1}, {:.1}] V onto [{lo_m:.3}, {hi_m:.3}] m, which does not cover the stroke [{min:.3}, {max:.3}] m (or is more than twice as wide): wrong gain or offset", path.display(), leg + 1, v[0], v[1])]
+    StrokeMap {
+        /// The file.
+        path: PathBuf,
+        /// The leg.
+        leg: usize,
+        /// The law's image of the voltage range, m.
+        lo_m: f64,
+        /// Its upper end, m.
+        hi_m: f64,
+        /// The voltage range (`supervisor.lvdt_range_v`), V.
+        v: [f64; 2],
+        /// Stroke min, m.
+        min: f64,
+        /// Stroke max, m.
+        max: f64,
+    },
+    /// A leg read at rest disagrees with the rest pose.
+    #[error("{}: at rest leg {} reads {length_m:.4} m through this calibration, the rest pose has {rest_m:.4} m ({:+.1} mm, tolerance {:.1} mm: rig.toml calibration.rest_tolerance_mm): an LVDT offset, a wrong channel, or the platform is not at its rest pose", path.display(), leg + 1, error_m * 1e3, tolerance_m * 1e3)]
+    Rest {
+        /// The file.
+        path: PathBuf,
+        /// The leg.
+        leg: usize,
+        /// What it reads, m.
+        length_m: f64,
+        /// Its length at the rest pose, m.
+        rest_m: f64,
+        /// The difference, m.
+        error_m: f64,
+        /// The tolerance, m.
+        tolerance_m: f64,
+    },
     /// A leg reads outside the stroke through this calibration.
     #[error("{}: with this calibration leg {} reads {length_m:.4} m, outside the stroke [{min:.3}, {max:.3}] m: wrong file or wrong wiring", path.display(), leg + 1)]
     Implausible {
@@ -44,6 +78,48 @@ pub enum CalibrationRefused {
         /// Stroke max, m.
         max: f64,
     },
+}
+
+/// The rest pose's leg lengths and tolerance (`rig.toml` `[calibration]
+/// rest_position_m`, `rest_attitude_deg`, `rest_tolerance_mm`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestLengths {
+    /// Leg lengths at the rest pose, m.
+    pub lengths_m: [f64; LEGS],
+    /// Largest disagreement of a leg read at rest, m.
+    pub tolerance_m: f64,
+}
+
+impl RestLengths {
+    /// The rest pose of `cfg` through `geometry` (`None`: the rig.toml has
+    /// none); refused if the pose is not reachable.
+    pub fn of(
+        cfg: &RigConfig,
+        geometry: &stewart_kin::Geometry,
+    ) -> anyhow::Result<Option<RestLengths>> {
+        let Some(rest) = cfg.calibration.rest else {
+            return Ok(None);
+        };
+        let pose = Pose::from_vector(&stewart_kin::Vector6::from(rest.pose));
+        let legs = geometry.inverse_kinematics_in_stroke(&pose).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: calibration.rest_position_m / rest_attitude_deg: the rest pose is not reachable: {e}",
+                cfg.path.display()
+            )
+        })?;
+        Ok(Some(RestLengths {
+            lengths_m: legs.lengths_m.into(),
+            tolerance_m: rest.tolerance_m,
+        }))
+    }
+
+    /// The first leg whose length `legs_m` disagrees with the rest pose by
+    /// more than the tolerance: (leg, its disagreement, m).
+    pub fn worst(&self, legs_m: &[f64; LEGS]) -> Option<(usize, f64)> {
+        (0..LEGS)
+            .map(|i| (i, legs_m[i] - self.lengths_m[i]))
+            .find(|(_, d)| !(d.abs() <= self.tolerance_m))
+    }
 }
 
 /// Load the calibration the config names (the controller's own loader) and
@@ -63,16 +139,50 @@ pub fn load_calibration(
     Ok(cal)
 }
 
-/// Check live LVDT readings against a calibration: every leg inside the
-/// stroke (with 5 mm of slack for the end-stop cushions).
+/// Check a calibration against the rig and live LVDT readings, before any
+/// motion: each leg's law maps the LVDT's plausible voltage range
+/// (`supervisor.lvdt_range_v`) onto the stroke (covering it, at most twice
+/// as wide); every leg reads inside the stroke (with 5 mm of slack for the
+/// end-stop cushions); and, with a rest pose, every leg reads its rest
+/// length within the tolerance.
 pub fn check_against_readings(
     cfg: &RigConfig,
     cal: &Calibration,
     r: &Reading,
+    rest: Option<&RestLengths>,
 ) -> Result<(), CalibrationRefused> {
     let [min, max] = cfg.supervisor.leg_length_range_m;
+    let [v0, v1] = cfg.supervisor.lvdt_range_v;
+    for leg in 0..LEGS {
+        let (a, b) = (cal.lvdt.gain_m_per_v[leg], cal.lvdt.offset_m[leg]);
+        let (y0, y1) = (a * v0 + b, a * v1 + b);
+        let (lo, hi) = (y0.min(y1), y0.max(y1));
+        let slack = 0.005;
+        if !(lo <= min + slack && hi >= max - slack && hi - lo <= 2.0 * (max - min)) {
+            return Err(CalibrationRefused::StrokeMap {
+                path: cfg.calibration.file.clone(),
+                leg,
+                lo_m: lo,
+                hi_m: hi,
+                v: [v0, v1],
+                min,
+                max,
+            });
+        }
+    }
     let mut legs = [0.0; LEGS];
     cal.lvdt.apply(&r.lvdt_v, &mut legs);
+    if let Some((leg, d)) = rest.and_then(|x| x.worst(&legs)) {
+        let rest = rest.map_or(0.0, |x| x.lengths_m[leg]);
+        return Err(CalibrationRefused::Rest {
+            path: cfg.calibration.file.clone(),
+            leg,
+            length_m: legs[leg],
+            rest_m: rest,
+            error_m: d,
+            tolerance_m: cfg.calibration.rest.map_or(0.0, |x| x.tolerance_m),
+        });
+    }
     for (leg, &y) in legs.iter().enumerate() {
         if !(y >= min - 0.005 && y <= max + 0.005) {
             return Err(CalibrationRefused::Implausible {

@@ -1,5 +1,8 @@
 //! `afc-rig --dry-run`: the loop against the simulated plant, paced by the
-//! real-time clock, for the wake-up latency figures.
+//! real-time clock, for the wake-up latency figures. The supervisor runs in
+//! full, deadlines included (a rig PC that stalls the loop must show it
+//! here), and the plant models the rig's heartbeat watchdog
+//! (`gpio.watchdog_timeout_s`).
 
 use afc::{Calibration, Setup};
 use hal_sim::SimRig;
@@ -139,16 +142,14 @@ fn poisoned() -> HalError {
 
 /// `afc-rig --dry-run`: the loop against the simulated plant at the rig's
 /// period in real time, with the real-time settings applied (refusals
-/// reported, never fatal here), for `duration_s`. Missed deadlines are
-/// counted, not tripped on.
+/// reported, never fatal here), for `duration_s`. A stalled loop trips the
+/// supervisor as on the rig; the clock then runs on to the end, so the
+/// latency figures cover the whole duration.
 pub fn dry_run(opts: &RunOptions, duration_s: f64) -> anyhow::Result<DryRun> {
     // The dry run needs no rig and ignores the calibration's age: it uses the
     // plant's own configs.
     let mut rig_cfg = RigConfig::load(&opts.rig)?;
     rig_cfg.realtime.allow_unprivileged = true;
-    // The dry run measures timing: missed deadlines are counted and reported,
-    // not tripped on (every other check stays).
-    rig_cfg.supervisor.deadline_misses_max = u32::MAX;
     let mut setup = Setup::load(&opts.configs)?;
     if let Ok(c) = Calibration::load(&rig_cfg.calibration.file) {
         setup.calibration = c;
@@ -162,6 +163,12 @@ pub fn dry_run(opts: &RunOptions, duration_s: f64) -> anyhow::Result<DryRun> {
         .map_err(|e| anyhow::anyhow!("scenario `{}`: {e}", scenario.name))?;
     let mut sim = SimRig::from_config_dir(&opts.configs, Some(&Pose::from_vector(&q0)))?;
     sim.set_period_s(rig_cfg.realtime.period_s)?;
+    sim.set_watchdog_timeout_s(rig_cfg.gpio.watchdog_timeout_s);
+    // The simulated rig rests where its plant starts.
+    let q = sim.plant().pose().to_vector();
+    if let Some(rest) = &mut rig_cfg.calibration.rest {
+        rest.pose = std::array::from_fn(|i| q[i]);
+    }
     let rt = hal_linux::rt::apply(&rig_cfg.realtime)?;
     let shared = std::sync::Arc::new(std::sync::Mutex::new(PacedSim {
         sim,

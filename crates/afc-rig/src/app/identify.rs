@@ -9,7 +9,7 @@ use afc::Calibration;
 use hal_traits::LEGS;
 use stewart_kin::PlatformConfig;
 
-use super::common::{NOMINAL_SOURCE, RunOptions, load_calibration};
+use super::common::{NOMINAL_SOURCE, RestLengths, RunOptions, load_calibration};
 use super::hw::open_procedure_rig;
 use crate::calibration::write_atomic;
 use crate::identify::identify_on;
@@ -37,7 +37,8 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
     }
     let rig = open_procedure_rig(&cfg)?;
     let settings = afc::ValveIdSettings::default();
-    let res = identify_on(&cfg, rig, &cal, &datasheet, &settings, &mut |s| {
+    let rest = RestLengths::of(&cfg, &platform.geometry)?;
+    let res = identify_on(&cfg, rig, &cal, &datasheet, &settings, rest.as_ref(), &mut |s| {
         eprintln!("afc-rig identify: {s}")
     });
     let _ = hal_linux::rt::leave_realtime();

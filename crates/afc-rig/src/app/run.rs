@@ -11,6 +11,7 @@ use super::common::{
 use super::hw::{HwRig, open_clock, open_io};
 use crate::cycle_log::{CycleLog, LogMeta};
 use crate::runner::{Ending, LoopParts, RunPlan, RunReport, Source};
+use std::sync::atomic::{AtomicBool, Ordering};
 use crate::states::{Configured, Inactive};
 use crate::supervisor::{FaultReason, Supervisor};
 use hal_linux::rt::RtReport;
@@ -24,6 +25,8 @@ pub struct RunOutcome {
     pub rt: Option<RtReport>,
     /// Log records written and dropped.
     pub log: (u64, u64),
+    /// Why the log is incomplete, if it is.
+    pub log_error: Option<String>,
 }
 
 /// The supervisor of a run with `force_source`: the supply-loss residual
@@ -59,7 +62,8 @@ pub(crate) fn calibrated<R: hal_traits::Rig>(
         let f = calibrating.trip(FaultReason::Hardware(e));
         anyhow::bail!("fault while checking the calibration: {}", f.reason());
     }
-    if let Err(e) = check_against_readings(&p.rig, &p.setup.calibration, &r) {
+    let rest = super::common::RestLengths::of(&p.rig, p.setup.geometry())?;
+    if let Err(e) = check_against_readings(&p.rig, &p.setup.calibration, &r, rest.as_ref()) {
         let _ = calibrating.trip(FaultReason::Calibration);
         return Err(anyhow::anyhow!(e).context("the loop refuses to start on this calibration"));
     }
@@ -132,6 +136,9 @@ pub fn run_on<R: hal_traits::Rig>(
         p.rig.realtime.cpu,
     )?;
     let (inactive, r) = calibrated(p, rig)?;
+    // Set when the log's writer stops: the loop then makes its controlled
+    // stop (docs/rig.md, "Run log").
+    let log_failed = AtomicBool::new(false);
     // Warm start the estimator at the pose the legs give.
     if let Ok(solution) = estimator.forward_kinematics(
         &stewart_kin::Vector6::from(r.leg_length_m),
@@ -149,19 +156,27 @@ pub fn run_on<R: hal_traits::Rig>(
         force_source: settings.force_source,
         areas_m2: settings.areas_m2,
         stop_request: opts.stop_request,
+        log_failed: Some(&log_failed),
     };
     let plan = RunPlan {
         settle_s: opts.settle_s,
         scenario_periods: p.scenario.periods(),
         park_at_end: opts.park_at_end,
     };
-    let (_after, report) =
-        crate::runner::run(inactive, &mut parts, &plan, &mut |rec| log.push(rec));
-    let counts = log.finish()?;
+    let (_after, report) = crate::runner::run(inactive, &mut parts, &plan, &mut |rec| {
+        if !log.push(rec) {
+            log_failed.store(true, Ordering::Relaxed);
+        }
+    });
+    let (log, log_error) = match log.finish() {
+        Ok(counts) => (counts, None),
+        Err(e) => ((0, 0), Some(e.to_string())),
+    };
     Ok(RunOutcome {
         report,
         rt,
-        log: counts,
+        log,
+        log_error,
     })
 }
 
@@ -187,28 +202,56 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<RunOutcome> {
 
 /// One line saying how a run ended: completed, an operator stop ("OPERATOR
 /// STOP", a stop signal or the arm input opened) or a fault ("FAULT"), the
-/// reason and how the platform was stopped.
-pub fn describe_ending(e: &Ending) -> String {
-    match e {
-        Ending::Completed => "completed".into(),
-        Ending::Faulted {
-            reason,
-            stop,
-            trip_period,
-            parked,
-        } => format!(
-            "{} at period {trip_period}: {reason} ({}{})",
-            if reason.is_operator_stop() {
-                "OPERATOR STOP"
-            } else {
-                "FAULT"
-            },
-            match stop {
-                crate::supervisor::StopKind::Ramp => "controlled stop: ramp to park",
-                crate::supervisor::StopKind::Hold =>
-                    "controlled stop: valves nulled at once, cylinders locked",
-            },
-            if *parked { ", park reached" } else { "" }
-        ),
+/// first trip's reason, and every stop executed, in order: a ramp to park
+/// with the valves live (for how long, and whether it reached park), a later
+/// trip and the hold it made.
+pub fn describe_ending(r: &RunReport) -> String {
+    use crate::supervisor::StopKind;
+    const HOLD: &str = "valves nulled at once, cylinders locked";
+    let Ending::Faulted {
+        reason,
+        trip_period,
+        parked,
+        ..
+    } = r.ending
+    else {
+        return "completed".into();
+    };
+    let kind = if reason.is_operator_stop() {
+        "OPERATOR STOP"
+    } else {
+        "FAULT"
+    };
+    let trips: Vec<_> = r.trips().collect();
+    let mut stops = Vec::new();
+    for (k, t) in trips.iter().enumerate() {
+        let then = if k == 0 {
+            String::new()
+        } else {
+            format!("then at period {}: {}: ", t.period, t.reason)
+        };
+        let what = match (t.stop, trips.get(k + 1)) {
+            (StopKind::Hold, _) => HOLD.to_string(),
+            (StopKind::Ramp, Some(next)) => format!(
+                "ramp to park with the valves live for {} periods",
+                next.period - t.period
+            ),
+            (StopKind::Ramp, None) if parked => format!(
+                "ramp to park, park reached after {} periods",
+                r.periods.saturating_sub(t.period)
+            ),
+            (StopKind::Ramp, None) => format!(
+                "ramp to park with the valves live for {} periods, park not reached in time, then {HOLD}",
+                r.periods.saturating_sub(t.period)
+            ),
+        };
+        stops.push(format!("{then}{what}"));
     }
+    if stops.is_empty() {
+        stops.push(HOLD.to_string());
+    }
+    format!(
+        "{kind} at period {trip_period}: {reason} (controlled stop: {})",
+        stops.join("; ")
+    )
 }

@@ -29,10 +29,6 @@ pub fn serve_sim(
     let shipped_cfg = RigConfig::from_str(&shipped, &opts.rig)?;
     let cal = std::fs::canonicalize(&shipped_cfg.calibration.file)
         .unwrap_or(shipped_cfg.calibration.file.clone());
-    let text = crate::simtree::hil_rig_toml(&shipped, &tree.join("sys"), &cal)?;
-    let rig_path = tree.join("rig.toml");
-    std::fs::write(&rig_path, &text).with_context(|| format!("writing {}", rig_path.display()))?;
-    let cfg = RigConfig::from_str(&text, &rig_path)?;
     let pose = if start_at_scenario {
         let setup = Setup::load(&opts.configs)?;
         let scenario = resolve_scenario(&opts.configs, &opts.scenario)?;
@@ -45,6 +41,14 @@ pub fn serve_sim(
         None
     };
     let sim = SimRig::from_config_dir(&opts.configs, pose.as_ref())?;
+    // The simulated rig rests where its plant starts: that is the rest pose
+    // its rig.toml states.
+    let rest = sim.plant().pose().to_vector();
+    let text = crate::simtree::hil_rig_toml(&shipped, &tree.join("sys"), &cal)?;
+    let text = crate::simtree::with_rest_pose(&text, &std::array::from_fn(|i| rest[i]))?;
+    let rig_path = tree.join("rig.toml");
+    std::fs::write(&rig_path, &text).with_context(|| format!("writing {}", rig_path.display()))?;
+    let cfg = RigConfig::from_str(&text, &rig_path)?;
     let mut server = crate::simtree::SimServer::new(sim, &cfg)?;
     if prepare_only {
         return Ok(0);
@@ -65,7 +69,7 @@ pub fn parse_injection(s: &str) -> anyhow::Result<(f64, crate::simtree::Injectio
         .split_once('@')
         .with_context(|| format!("--inject {s}: expected KIND:LEG@T_S"))?;
     let i = crate::simtree::Injection::parse(what).with_context(|| {
-        format!("--inject {s}: unknown fault or leg (lvdt-stuck, lvdt-nan, dac-error, supply-lost; legs 1..6)")
+        format!("--inject {s}: unknown fault or argument (lvdt-stuck, lvdt-nan, dac-error, supply-lost: a leg 1..6; clock-stall, clock-jitter: milliseconds)")
     })?;
     let t: f64 = at
         .parse()

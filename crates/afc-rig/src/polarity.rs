@@ -1,0 +1,394 @@
+//! The polarity and identity test, run when the valves are first enabled
+//! (`run`, `accept`, `calibrate`, `identify`): a small, short valve pulse on
+//! each leg in turn, the others null, under the supervisor. The leg that
+//! moves must be the one commanded, moving the commanded way (a positive
+//! command extends a leg); otherwise the start is refused naming the leg.
+//! This catches what no reading at rest can: a sign-flipped LVDT gain or
+//! valve, and swapped LVDT or valve channels (the six lengths still agree
+//! with a pose, so the supervisor's residual cannot see them).
+//!
+//! [`PulseTest`] is the procedure as a state machine, one period at a time:
+//! it is given the period's leg lengths and answers the valve command to
+//! write, until it is done or refuses. The caller reads, supervises, writes
+//! and waits (the runner with its estimator, the calibration's mover with
+//! its reading), so the test runs under the same checks as the motion that
+//! follows.
+//!
+//! Per leg: the mean of a few readings at rest; a command ramped from 0 V at
+//! `RAMP_V_PER_S` until any leg's reading has moved by the detection
+//! threshold (at most `MAX_V`; none by then: refused); null, settle and
+//! measure every leg's displacement; then the opposite ramp until the leg is
+//! back near where it started. The threshold is the larger of
+//! [`DETECT_MIN_M`] and [`DETECT_NOISE_SIGMAS`] LVDT noise sigmas
+//! (`supervisor.lvdt_noise_rms_mm`). See `docs/rig.md`, "Polarity test",
+//! for the figures.
+
+use hal_traits::LEGS;
+
+/// The command ramp, V/s.
+pub const RAMP_V_PER_S: f64 = 20.0;
+/// The largest pulse command, V.
+pub const MAX_V: f64 = 2.0;
+/// The smallest detection threshold, m.
+pub const DETECT_MIN_M: f64 = 3.0e-4;
+/// The detection threshold in LVDT noise sigmas.
+pub const DETECT_NOISE_SIGMAS: f64 = 10.0;
+/// Readings averaged for a position, and the moving window of the detector.
+const AVERAGE_PERIODS: u32 = 8;
+/// Time the legs get to stop after a pulse, s.
+const SETTLE_S: f64 = 0.03;
+/// Another leg may move at most this fraction of the commanded one.
+const OTHER_LEG_FRACTION: f64 = 0.5;
+
+/// Why the test refused the start.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum PolarityError {
+    /// No leg moved under a pulse up to the largest command.
+    #[error("polarity test: leg {} did not move under its valve pulse (ramped to {max_v:.1} V): valve, supply or LVDT not connected?", leg + 1)]
+    NoMotion {
+        /// The leg pulsed.
+        leg: usize,
+        /// The largest command, V.
+        max_v: f64,
+    },
+    /// Another leg moved more than the one pulsed.
+    #[error("polarity test: a pulse on leg {}'s valve moved leg {} ({:+.2} mm) and leg {} only {:+.2} mm: valve or LVDT channels of legs {} and {} swapped?", leg + 1, moved + 1, moved_m * 1e3, leg + 1, own_m * 1e3, leg + 1, moved + 1)]
+    WrongLeg {
+        /// The leg pulsed.
+        leg: usize,
+        /// The leg that moved most.
+        moved: usize,
+        /// Its displacement, m.
+        moved_m: f64,
+        /// The pulsed leg's displacement, m.
+        own_m: f64,
+    },
+    /// The leg pulsed moved, the wrong way.
+    #[error("polarity test: leg {} moved {:+.2} mm under a {volts:+.2} V pulse that extends it: LVDT gain sign or valve polarity reversed", leg + 1, moved_m * 1e3)]
+    WrongWay {
+        /// The leg.
+        leg: usize,
+        /// Its displacement, m.
+        moved_m: f64,
+        /// The command when motion was detected, V.
+        volts: f64,
+    },
+}
+
+/// What the test found, per leg: the displacement of the pulse (m) and the
+/// command at which it was detected (V).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PulseReport {
+    /// Each leg's displacement under its own pulse, m.
+    pub moved_m: [f64; LEGS],
+    /// The command at which its motion was detected, V.
+    pub volts: [f64; LEGS],
+    /// Periods the test took.
+    pub periods: u64,
+}
+
+/// Where the test is in a leg's sequence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stage {
+    /// Averaging the readings at rest (`n` so far).
+    Baseline { n: u32 },
+    /// Ramping the command up, `k` periods in.
+    Push { k: u32 },
+    /// Null, letting the legs stop (`n` periods left).
+    Settle { n: u32 },
+    /// Averaging the readings after the pulse.
+    Measure { n: u32 },
+    /// Ramping back, `k` periods in.
+    Return { k: u32 },
+    /// Null after the return (`n` periods left), then the next leg.
+    Rest { n: u32 },
+}
+
+/// The test's answer for a period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Step {
+    /// Write this command and wait for the next period.
+    Command([f64; LEGS]),
+    /// Every leg passed: the valves are null, the motion may start.
+    Done(PulseReport),
+}
+
+/// The polarity and identity test (see the module doc).
+#[derive(Debug, Clone)]
+pub struct PulseTest {
+    period_s: f64,
+    detect_m: f64,
+    leg: usize,
+    stage: Stage,
+    sum: [f64; LEGS],
+    base: [f64; LEGS],
+    recent: [[f64; LEGS]; AVERAGE_PERIODS as usize],
+    volts: f64,
+    report: PulseReport,
+}
+
+impl PulseTest {
+    /// A test for a loop of `period_s`, on LVDTs with `lvdt_noise_rms_m` of
+    /// noise per reading.
+    pub fn new(period_s: f64, lvdt_noise_rms_m: f64) -> Self {
+        PulseTest {
+            period_s,
+            detect_m: DETECT_MIN_M.max(DETECT_NOISE_SIGMAS * lvdt_noise_rms_m),
+            leg: 0,
+            stage: Stage::Baseline { n: 0 },
+            sum: [0.0; LEGS],
+            base: [0.0; LEGS],
+            recent: [[0.0; LEGS]; AVERAGE_PERIODS as usize],
+            volts: 0.0,
+            report: PulseReport {
+                moved_m: [0.0; LEGS],
+                volts: [0.0; LEGS],
+                periods: 0,
+            },
+        }
+    }
+
+    /// The detection threshold, m.
+    pub fn detect_m(&self) -> f64 {
+        self.detect_m
+    }
+
+    /// One period: this period's leg lengths in, the command to write out.
+    pub fn step(&mut self, legs_m: &[f64; LEGS]) -> Result<Step, PolarityError> {
+        self.report.periods += 1;
+        let slot = (self.report.periods % u64::from(AVERAGE_PERIODS)) as usize;
+        self.recent[slot] = *legs_m;
+        let settle = (SETTLE_S / self.period_s).ceil() as u32;
+        let mut cmd = [0.0; LEGS];
+        let i = self.leg;
+        match self.stage {
+            Stage::Baseline { n } => {
+                self.add(legs_m, n);
+                self.stage = if n + 1 >= AVERAGE_PERIODS {
+                    self.base = self.mean();
+                    Stage::Push { k: 0 }
+                } else {
+                    Stage::Baseline { n: n + 1 }
+                };
+            }
+            Stage::Push { k } => {
+                let recent = self.recent_mean();
+                let moved = (0..LEGS).any(|j| (recent[j] - self.base[j]).abs() > self.detect_m);
+                if moved {
+                    self.report.volts[i] = self.volts;
+                    self.stage = Stage::Settle { n: settle };
+                } else if self.volts >= MAX_V {
+                    return Err(PolarityError::NoMotion { leg: i, max_v: MAX_V });
+                } else {
+                    self.volts = (RAMP_V_PER_S * f64::from(k + 1) * self.period_s).min(MAX_V);
+                    cmd[i] = self.volts;
+                    self.stage = Stage::Push { k: k + 1 };
+                }
+            }
+            Stage::Settle { n } => {
+                self.stage = match n {
+                    0 => Stage::Measure { n: 0 },
+                    _ => Stage::Settle { n: n - 1 },
+                };
+            }
+            Stage::Measure { n } => {
+                self.add(legs_m, n);
+                if n + 1 < AVERAGE_PERIODS {
+                    self.stage = Stage::Measure { n: n + 1 };
+                } else {
+                    let after = self.mean();
+                    let d: [f64; LEGS] = std::array::from_fn(|j| after[j] - self.base[j]);
+                    self.judge(&d)?;
+                    self.report.moved_m[i] = d[i];
+                    self.stage = Stage::Return { k: 0 };
+                }
+            }
+            Stage::Return { k } => {
+                let back = self.recent_mean()[i] - self.base[i] < 0.25 * self.report.moved_m[i];
+                if back || self.volts <= -MAX_V {
+                    self.stage = Stage::Rest { n: settle };
+                } else {
+                    self.volts = -(RAMP_V_PER_S * f64::from(k + 1) * self.period_s).min(MAX_V);
+                    cmd[i] = self.volts;
+                    self.stage = Stage::Return { k: k + 1 };
+                }
+            }
+            Stage::Rest { n } if n > 0 => self.stage = Stage::Rest { n: n - 1 },
+            Stage::Rest { .. } => {
+                self.volts = 0.0;
+                self.leg += 1;
+                self.stage = Stage::Baseline { n: 0 };
+                if self.leg == LEGS {
+                    return Ok(Step::Done(self.report));
+                }
+            }
+        }
+        Ok(Step::Command(cmd))
+    }
+
+    /// Leg `self.leg` moved `d` (every leg's displacement): the right leg,
+    /// the right way?
+    fn judge(&self, d: &[f64; LEGS]) -> Result<(), PolarityError> {
+        let i = self.leg;
+        let (moved, moved_m) = (0..LEGS)
+            .map(|j| (j, d[j]))
+            .fold((i, d[i]), |a, b| if b.1.abs() > a.1.abs() { b } else { a });
+        let others = (0..LEGS)
+            .filter(|&j| j != i)
+            .map(|j| d[j].abs())
+            .fold(0.0, f64::max);
+        if moved != i || others > OTHER_LEG_FRACTION * d[i].abs() {
+            let (moved, moved_m) = if moved == i {
+                let j = (0..LEGS)
+                    .filter(|&j| j != i)
+                    .fold(if i == 0 { 1 } else { 0 }, |a, j| {
+                        if d[j].abs() > d[a].abs() { j } else { a }
+                    });
+                (j, d[j])
+            } else {
+                (moved, moved_m)
+            };
+            return Err(PolarityError::WrongLeg {
+                leg: i,
+                moved,
+                moved_m,
+                own_m: d[i],
+            });
+        }
+        if d[i] < 0.5 * self.detect_m {
+            return Err(PolarityError::WrongWay {
+                leg: i,
+                moved_m: d[i],
+                volts: self.report.volts[i],
+            });
+        }
+        Ok(())
+    }
+
+    fn add(&mut self, legs_m: &[f64; LEGS], n: u32) {
+        if n == 0 {
+            self.sum = [0.0; LEGS];
+        }
+        for (s, l) in self.sum.iter_mut().zip(legs_m) {
+            *s += l;
+        }
+    }
+
+    fn mean(&self) -> [f64; LEGS] {
+        self.sum.map(|s| s / f64::from(AVERAGE_PERIODS))
+    }
+
+    /// The mean of the last few readings (the detector's window).
+    fn recent_mean(&self) -> [f64; LEGS] {
+        let n = self.report.periods.min(u64::from(AVERAGE_PERIODS)) as usize;
+        let k = n.min(3).max(1);
+        let mut m = [0.0; LEGS];
+        for back in 0..k {
+            let slot = ((self.report.periods as usize) + AVERAGE_PERIODS as usize - back)
+                % AVERAGE_PERIODS as usize;
+            for j in 0..LEGS {
+                m[j] += self.recent[slot][j] / k as f64;
+            }
+        }
+        m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A toy rig: legs move at `gain` m/s per volt on the channels of
+    /// `valve_to_leg`, read through `lvdt_of_leg` with a sign per leg.
+    struct Toy {
+        legs: [f64; LEGS],
+        valve_to_leg: [usize; LEGS],
+        lvdt_of: [usize; LEGS],
+        sign: [f64; LEGS],
+        gain: [f64; LEGS],
+    }
+
+    impl Toy {
+        fn nominal() -> Toy {
+            Toy {
+                legs: [1.3; LEGS],
+                valve_to_leg: [0, 1, 2, 3, 4, 5],
+                lvdt_of: [0, 1, 2, 3, 4, 5],
+                sign: [1.0; LEGS],
+                gain: [0.15; LEGS],
+            }
+        }
+        fn read(&self) -> [f64; LEGS] {
+            std::array::from_fn(|i| 1.3 + self.sign[i] * (self.legs[self.lvdt_of[i]] - 1.3))
+        }
+        fn run(&mut self) -> (Result<PulseReport, PolarityError>, f64) {
+            let mut t = PulseTest::new(0.001, 3e-5);
+            let start = self.legs;
+            let mut worst = 0.0f64;
+            for _ in 0..100_000 {
+                let cmd = match t.step(&self.read()) {
+                    Ok(Step::Command(c)) => c,
+                    Ok(Step::Done(r)) => return (Ok(r), worst),
+                    Err(e) => return (Err(e), worst),
+                };
+                for (ch, u) in cmd.iter().enumerate() {
+                    self.legs[self.valve_to_leg[ch]] += self.gain[ch] * u * 0.001;
+                }
+                for j in 0..LEGS {
+                    worst = worst.max((self.legs[j] - start[j]).abs());
+                }
+            }
+            panic!("the test never ended");
+        }
+    }
+
+    #[test]
+    fn a_healthy_rig_passes_moving_each_leg_under_a_millimetre_and_back() {
+        let mut toy = Toy::nominal();
+        let (r, worst) = toy.run();
+        let r = r.unwrap();
+        assert!(worst < 1e-3, "{worst}");
+        for j in 0..LEGS {
+            assert!(r.moved_m[j] > 3e-4 && r.moved_m[j] < 1e-3, "{r:?}");
+            assert!((toy.legs[j] - 1.3).abs() < 3e-4, "leg {j} not back");
+        }
+        // A few seconds at most.
+        assert!(r.periods < 3000, "{}", r.periods);
+    }
+
+    #[test]
+    fn a_flipped_gain_swapped_lvdts_swapped_valves_and_a_dead_valve_are_named() {
+        let mut toy = Toy::nominal();
+        toy.sign[1] = -1.0;
+        let (r, worst) = toy.run();
+        assert!(
+            matches!(r, Err(PolarityError::WrongWay { leg: 1, .. })),
+            "{r:?}"
+        );
+        assert!(worst < 1e-3);
+        let mut toy = Toy::nominal();
+        toy.lvdt_of.swap(0, 1);
+        let (r, worst) = toy.run();
+        assert!(
+            matches!(r, Err(PolarityError::WrongLeg { leg: 0, moved: 1, .. })),
+            "{r:?}"
+        );
+        assert!(worst < 1e-3);
+        let mut toy = Toy::nominal();
+        toy.valve_to_leg.swap(2, 4);
+        let (r, _) = toy.run();
+        let e = r.unwrap_err();
+        assert!(
+            matches!(e, PolarityError::WrongLeg { leg: 2, moved: 4, .. }),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("legs 3 and 5 swapped"), "{e}");
+        let mut toy = Toy::nominal();
+        toy.gain[3] = 0.0;
+        let (r, _) = toy.run();
+        assert!(
+            matches!(r, Err(PolarityError::NoMotion { leg: 3, .. })),
+            "{r:?}"
+        );
+    }
+}

@@ -1,0 +1,234 @@
+//! A wrong calibration or wiring is refused before it moves the platform,
+//! through the binary against `afc-rig serve-sim` on the shipped settings
+//! (paper-sine from its first pose), asserted on the simulated tree's truth:
+//!
+//! - a +50 mm LVDT offset: refused before the valves are enabled (the law
+//!   does not map the LVDT's voltage range onto the stroke);
+//! - the platform not at the rest pose `rig.toml` states: refused before the
+//!   valves are enabled, and `check` names the leg;
+//! - a sign-flipped LVDT gain, swapped LVDT channels, swapped valve
+//!   channels: stopped by the polarity test with under 2 mm of true motion,
+//!   naming the legs;
+//! - the shipped settings pass, and `check` reports each leg at rest
+//!   against the rest pose.
+
+mod common;
+
+use std::path::Path;
+
+use common::{Truth, finish, run_cmd, serve_at_scenario, text, workdir};
+
+/// The bound on the motion a wrong assumption may cause, m.
+const MOTION_MAX_M: f64 = 2e-3;
+
+/// Edit the calibration file of the work directory `dir`: `edit` gets the
+/// gains and offsets (leg 1 first).
+fn edit_calibration(dir: &Path, edit: impl FnOnce(&mut [f64; 6], &mut [f64; 6])) {
+    let p = dir.join("calibration.toml");
+    let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let get = |t: &toml::Table, k: &str| -> [f64; 6] {
+        let a = t["lvdt"][k].as_array().unwrap();
+        std::array::from_fn(|i| a[i].as_float().unwrap())
+    };
+    let (mut a, mut b) = (get(&t, "gain_m_per_v"), get(&t, "offset_m"));
+    edit(&mut a, &mut b);
+    let lvdt = t["lvdt"].as_table_mut().unwrap();
+    let arr = |v: &[f64; 6]| toml::Value::Array(v.iter().map(|x| toml::Value::Float(*x)).collect());
+    lvdt.insert("gain_m_per_v".into(), arr(&a));
+    lvdt.insert("offset_m".into(), arr(&b));
+    std::fs::write(&p, toml::to_string(&t).unwrap()).unwrap();
+}
+
+/// Edit the rig.toml the loop runs with (the served tree keeps its wiring).
+fn edit_loop_rig(dir: &Path, edit: impl FnOnce(&mut toml::Table)) {
+    let p = dir.join("tree/rig.toml");
+    let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    edit(&mut t);
+    std::fs::write(&p, toml::to_string(&t).unwrap()).unwrap();
+}
+
+fn swap_legs(t: &mut toml::Table, key: &str, a: usize, b: usize) {
+    let legs = t["legs"].as_array_mut().unwrap();
+    let x = legs[a][key].clone();
+    let y = legs[b][key].clone();
+    legs[a].as_table_mut().unwrap().insert(key.into(), y);
+    legs[b].as_table_mut().unwrap().insert(key.into(), x);
+}
+
+/// How a run on an edited calibration or wiring ended.
+enum Ended {
+    /// Refused before the loop connected (exit 1): the valve enable line
+    /// as the tree holds it.
+    Refused { msg: String, enable: String },
+    /// The loop ran: exit code, messages, the truth.
+    Ran(Option<i32>, String, Truth),
+}
+
+/// Serve, apply `calibration` and `rig` to what the loop believes, run.
+fn run_edited(
+    calibration: impl FnOnce(&mut [f64; 6], &mut [f64; 6]),
+    rig: impl FnOnce(&mut toml::Table),
+) -> Ended {
+    let dir = workdir();
+    edit_calibration(dir.path(), calibration);
+    let mut server = serve_at_scenario(dir.path(), &[]);
+    edit_loop_rig(dir.path(), rig);
+    let out = run_cmd(dir.path()).output().unwrap();
+    let msg = text(&out);
+    if out.status.code() == Some(1) {
+        // Refused: the loop never asked for a period; stop the server.
+        let _ = server.kill();
+        let _ = server.wait();
+        let enable =
+            std::fs::read_to_string(dir.path().join("tree/sys/gpio/valve_enable")).unwrap();
+        return Ended::Refused { msg, enable };
+    }
+    finish(server);
+    Ended::Ran(out.status.code(), msg, Truth::read(dir.path()))
+}
+
+/// The run was refused before the valves were enabled, saying `expect`.
+fn assert_refused(e: Ended, expect: &str) {
+    match e {
+        Ended::Refused { msg, enable } => {
+            assert!(msg.contains(expect), "{msg}");
+            assert_eq!(enable.trim(), "0", "the valves were enabled");
+        }
+        Ended::Ran(code, msg, _) => panic!("not refused (exit {code:?}): {msg}"),
+    }
+}
+
+#[test]
+fn an_lvdt_offset_of_50_mm_is_refused_before_the_valves_are_enabled() {
+    assert_refused(run_edited(|_, b| b[1] += 0.05, |_| {}), "leg 2's LVDT law maps");
+}
+
+#[test]
+fn a_platform_away_from_its_rest_pose_is_refused_and_check_names_the_leg() {
+    // 15 mm of heave between where the plant rests and where rig.toml says
+    // it does (each leg about 15 mm off, over the 10 mm tolerance): an
+    // offset the stroke map alone lets through.
+    let lift = |t: &mut toml::Table| {
+        let c = t["calibration"].as_table_mut().unwrap();
+        let z = c["rest_position_m"][2].as_float().unwrap();
+        c["rest_position_m"].as_array_mut().unwrap()[2] = toml::Value::Float(z + 0.015);
+    };
+    assert_refused(run_edited(|_, _| {}, lift), "at rest leg 1 reads");
+    // `check` reports all six and fails.
+    let dir = workdir();
+    let server = serve_at_scenario(dir.path(), &[]);
+    edit_loop_rig(dir.path(), lift);
+    let out = std::process::Command::new(common::BIN)
+        .args(["check", "--duration-s", "0.2", "--configs"])
+        .arg(common::configs())
+        .arg("--rig")
+        .arg(dir.path().join("tree/rig.toml"))
+        .output()
+        .unwrap();
+    finish(server);
+    let msg = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{msg}");
+    assert_eq!(msg.matches("OUT OF TOLERANCE").count(), 6, "{msg}");
+    assert!(msg.contains("check failed: leg 1 reads"), "{msg}");
+}
+
+#[test]
+fn check_reports_each_leg_at_rest_against_the_rest_pose() {
+    let dir = workdir();
+    let server = serve_at_scenario(dir.path(), &[]);
+    let out = std::process::Command::new(common::BIN)
+        .args(["check", "--duration-s", "0.2", "--configs"])
+        .arg(common::configs())
+        .arg("--rig")
+        .arg(dir.path().join("tree/rig.toml"))
+        .output()
+        .unwrap();
+    finish(server);
+    let msg = text(&out);
+    assert!(out.status.success(), "{msg}");
+    for leg in 1..=6 {
+        let line = msg
+            .lines()
+            .find(|l| l.contains(&format!("leg {leg} at rest: ")))
+            .unwrap_or_else(|| panic!("{msg}"));
+        // The nominal calibration is off by up to a few mm.
+        let mm: f64 = line
+            .split(", ")
+            .nth(2)
+            .and_then(|r| r.strip_suffix(" mm"))
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(mm.abs() < 6.0, "{line}");
+    }
+    assert!(!msg.contains("OUT OF TOLERANCE"), "{msg}");
+}
+
+/// A run stopped by the polarity test: exit 2, `expect` in the messages,
+/// under 2 mm of true motion, the enable off at the end.
+fn assert_stopped_by_the_polarity_test(e: Ended, expect: &str) {
+    let Ended::Ran(code, msg, truth) = e else {
+        panic!("refused before the polarity test: {expect}");
+    };
+    assert_eq!(code, Some(2), "{msg}");
+    assert!(msg.contains("polarity test"), "{msg}");
+    assert!(msg.contains(expect), "{msg}");
+    let moved = truth.max_travel_m();
+    eprintln!("{expect}: stopped by the polarity test, true motion {:.2} mm", moved * 1e3);
+    assert!(moved < MOTION_MAX_M, "{moved}");
+    let last = truth.rows.last().unwrap();
+    assert_eq!(truth.get(last, "enabled"), 0.0);
+}
+
+#[test]
+fn a_sign_flipped_lvdt_gain_is_stopped_by_the_polarity_test() {
+    assert_stopped_by_the_polarity_test(run_edited(|a, _| a[1] = -a[1], |_| {}), "leg 2 moved -");
+}
+
+#[test]
+fn swapped_lvdt_channels_are_stopped_by_the_polarity_test() {
+    assert_stopped_by_the_polarity_test(run_edited(|_, _| {}, |t| swap_legs(t, "lvdt", 0, 1)), "legs 1 and 2 swapped");
+}
+
+#[test]
+fn swapped_valve_channels_are_stopped_by_the_polarity_test() {
+    assert_stopped_by_the_polarity_test(run_edited(|_, _| {}, |t| swap_legs(t, "valve", 0, 1)), "legs 1 and 2 swapped");
+}
+
+#[test]
+fn the_shipped_settings_pass_the_polarity_test_moving_each_leg_about_a_millimetre() {
+    let dir = workdir();
+    let server = serve_at_scenario(dir.path(), &[]);
+    let out = run_cmd(dir.path())
+        .args(["--duration-s", "0.5"])
+        .env("AFC_RIG_LOG", "info")
+        .output()
+        .unwrap();
+    finish(server);
+    let msg = text(&out);
+    assert_eq!(out.status.code(), Some(0), "{msg}");
+    assert!(msg.contains("polarity test passed"), "{msg}");
+    // The test's own periods: from the enable on to the approach's start.
+    let truth = Truth::read(dir.path());
+    let on = truth
+        .rows
+        .iter()
+        .find(|r| truth.get(r, "enabled") != 0.0)
+        .map(|r| r[0] as u64)
+        .unwrap();
+    let log = common::Log::read(&dir.path().join("run.csv"));
+    let approach = log
+        .rows
+        .iter()
+        .find(|r| r[log.col("phase")] == 1.0)
+        .map(|r| r[log.col("tick")] as u64)
+        .unwrap();
+    let moved = truth.travel_m(on, on..=approach);
+    eprintln!(
+        "polarity test on the shipped settings: {:.2} s, largest true leg travel {:.2} mm",
+        (approach - on) as f64 * 1e-3,
+        moved * 1e3
+    );
+    assert!(moved < 1.5e-3, "{moved}");
+    assert!(approach - on < 3000, "{} periods", approach - on);
+}
