@@ -14,29 +14,33 @@
 //! its reading), so the test runs under the same checks as the motion that
 //! follows.
 //!
-//! Per leg: the mean of a few readings at rest; a command ramped from 0 V at
-//! `RAMP_V_PER_S` until any leg's reading has moved by the detection
-//! threshold (at most `MAX_V`; none by then: refused); null, settle and
-//! measure every leg's displacement; then the opposite ramp until the leg is
-//! back near where it started. The threshold is the larger of
-//! [`DETECT_MIN_M`] and [`DETECT_NOISE_SIGMAS`] LVDT noise sigmas
-//! (`supervisor.lvdt_noise_rms_mm`). See `docs/rig.md`, "Polarity test",
-//! for the figures.
+//! Per leg: a command ramped from 0 V at [`RAMP_V_PER_S`] until the leg's
+//! reading has moved by the detection threshold, or another leg's by twice
+//! it (at most [`MAX_V`]; no motion by then: refused); then null, and every
+//! leg's mean reading over [`MEASURE_S`] (about one period of the platform's
+//! oscillation on its oil columns, which the pulse excites) against the mean
+//! before the pulse, less the median of the other legs' (what the platform
+//! does as a whole with the valves null is not the pulse's doing). That mean
+//! is the next leg's start. The leg is not driven back: each ends some
+//! tenths of a millimetre out, and the approach is planned from there. The
+//! threshold is the larger of [`DETECT_MIN_M`] and [`DETECT_NOISE_SIGMAS`]
+//! LVDT noise sigmas (`supervisor.lvdt_noise_rms_mm`). See `docs/rig.md`,
+//! "Polarity test", for the figures.
 
 use hal_traits::LEGS;
 
 /// The command ramp, V/s.
-pub const RAMP_V_PER_S: f64 = 20.0;
+pub const RAMP_V_PER_S: f64 = 10.0;
 /// The largest pulse command, V.
 pub const MAX_V: f64 = 2.0;
 /// The smallest detection threshold, m.
-pub const DETECT_MIN_M: f64 = 3.0e-4;
+pub const DETECT_MIN_M: f64 = 2.0e-4;
 /// The detection threshold in LVDT noise sigmas.
-pub const DETECT_NOISE_SIGMAS: f64 = 10.0;
-/// Readings averaged for a position, and the moving window of the detector.
+pub const DETECT_NOISE_SIGMAS: f64 = 7.0;
+/// Readings averaged for the first position, and the detector's window.
 const AVERAGE_PERIODS: u32 = 8;
-/// Time the legs get to stop after a pulse, s.
-const SETTLE_S: f64 = 0.03;
+/// The time a position after a pulse is averaged over, s.
+pub const MEASURE_S: f64 = 0.05;
 /// Another leg may move at most this fraction of the commanded one.
 const OTHER_LEG_FRACTION: f64 = 0.5;
 
@@ -90,18 +94,12 @@ pub struct PulseReport {
 /// Where the test is in a leg's sequence.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Stage {
-    /// Averaging the readings at rest (`n` so far).
+    /// Averaging the readings at rest before the first pulse (`n` so far).
     Baseline { n: u32 },
     /// Ramping the command up, `k` periods in.
     Push { k: u32 },
-    /// Null, letting the legs stop (`n` periods left).
-    Settle { n: u32 },
-    /// Averaging the readings after the pulse.
+    /// Null, averaging the readings after the pulse (`n` so far).
     Measure { n: u32 },
-    /// Ramping back, `k` periods in.
-    Return { k: u32 },
-    /// Null after the return (`n` periods left), then the next leg.
-    Rest { n: u32 },
 }
 
 /// The test's answer for a period.
@@ -158,14 +156,14 @@ impl PulseTest {
         self.report.periods += 1;
         let slot = (self.report.periods % u64::from(AVERAGE_PERIODS)) as usize;
         self.recent[slot] = *legs_m;
-        let settle = (SETTLE_S / self.period_s).ceil() as u32;
+        let measure = ((MEASURE_S / self.period_s).ceil() as u32).max(AVERAGE_PERIODS);
         let mut cmd = [0.0; LEGS];
         let i = self.leg;
         match self.stage {
             Stage::Baseline { n } => {
                 self.add(legs_m, n);
                 self.stage = if n + 1 >= AVERAGE_PERIODS {
-                    self.base = self.mean();
+                    self.base = self.mean(AVERAGE_PERIODS);
                     Stage::Push { k: 0 }
                 } else {
                     Stage::Baseline { n: n + 1 }
@@ -173,10 +171,14 @@ impl PulseTest {
             }
             Stage::Push { k } => {
                 let recent = self.recent_mean();
-                let moved = (0..LEGS).any(|j| (recent[j] - self.base[j]).abs() > self.detect_m);
+                let d = relative(i, &std::array::from_fn(|j| recent[j] - self.base[j]));
+                let moved = (0..LEGS).any(|j| {
+                    let limit = if j == i { 1.0 } else { 2.0 } * self.detect_m;
+                    d[j].abs() > limit
+                });
                 if moved {
                     self.report.volts[i] = self.volts;
-                    self.stage = Stage::Settle { n: settle };
+                    self.stage = Stage::Measure { n: 0 };
                 } else if self.volts >= MAX_V {
                     return Err(PolarityError::NoMotion { leg: i, max_v: MAX_V });
                 } else {
@@ -185,41 +187,22 @@ impl PulseTest {
                     self.stage = Stage::Push { k: k + 1 };
                 }
             }
-            Stage::Settle { n } => {
-                self.stage = match n {
-                    0 => Stage::Measure { n: 0 },
-                    _ => Stage::Settle { n: n - 1 },
-                };
-            }
             Stage::Measure { n } => {
                 self.add(legs_m, n);
-                if n + 1 < AVERAGE_PERIODS {
+                if n + 1 < measure {
                     self.stage = Stage::Measure { n: n + 1 };
                 } else {
-                    let after = self.mean();
-                    let d: [f64; LEGS] = std::array::from_fn(|j| after[j] - self.base[j]);
+                    let after = self.mean(measure);
+                    let d = relative(i, &std::array::from_fn(|j| after[j] - self.base[j]));
                     self.judge(&d)?;
                     self.report.moved_m[i] = d[i];
-                    self.stage = Stage::Return { k: 0 };
-                }
-            }
-            Stage::Return { k } => {
-                let back = self.recent_mean()[i] - self.base[i] < 0.25 * self.report.moved_m[i];
-                if back || self.volts <= -MAX_V {
-                    self.stage = Stage::Rest { n: settle };
-                } else {
-                    self.volts = -(RAMP_V_PER_S * f64::from(k + 1) * self.period_s).min(MAX_V);
-                    cmd[i] = self.volts;
-                    self.stage = Stage::Return { k: k + 1 };
-                }
-            }
-            Stage::Rest { n } if n > 0 => self.stage = Stage::Rest { n: n - 1 },
-            Stage::Rest { .. } => {
-                self.volts = 0.0;
-                self.leg += 1;
-                self.stage = Stage::Baseline { n: 0 };
-                if self.leg == LEGS {
-                    return Ok(Step::Done(self.report));
+                    self.base = after;
+                    self.volts = 0.0;
+                    self.leg += 1;
+                    self.stage = Stage::Push { k: 0 };
+                    if self.leg == LEGS {
+                        return Ok(Step::Done(self.report));
+                    }
                 }
             }
         }
@@ -274,8 +257,8 @@ impl PulseTest {
         }
     }
 
-    fn mean(&self) -> [f64; LEGS] {
-        self.sum.map(|s| s / f64::from(AVERAGE_PERIODS))
+    fn mean(&self, n: u32) -> [f64; LEGS] {
+        self.sum.map(|s| s / f64::from(n))
     }
 
     /// The mean of the last few readings (the detector's window).
@@ -294,6 +277,25 @@ impl PulseTest {
     }
 }
 
+/// Displacements `d` relative to the median of those of the legs other than
+/// `pulsed`: what the platform does as a whole with the valves null (a slow
+/// drift on the valves' null offsets and leakage) is not the pulse's doing.
+/// The median, so that one other leg that truly moved (a swapped channel)
+/// does not shift it.
+fn relative(pulsed: usize, d: &[f64; LEGS]) -> [f64; LEGS] {
+    let mut others = [0.0; LEGS - 1];
+    let mut n = 0;
+    for (j, x) in d.iter().enumerate() {
+        if j != pulsed {
+            others[n] = *x;
+            n += 1;
+        }
+    }
+    others.sort_by(f64::total_cmp);
+    let median = others[(LEGS - 1) / 2];
+    d.map(|x| x - median)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -306,6 +308,7 @@ mod tests {
         lvdt_of: [usize; LEGS],
         sign: [f64; LEGS],
         gain: [f64; LEGS],
+        drift: f64,
     }
 
     impl Toy {
@@ -316,6 +319,7 @@ mod tests {
                 lvdt_of: [0, 1, 2, 3, 4, 5],
                 sign: [1.0; LEGS],
                 gain: [0.15; LEGS],
+                drift: 2.5e-3,
             }
         }
         fn read(&self) -> [f64; LEGS] {
@@ -325,6 +329,7 @@ mod tests {
             let mut t = PulseTest::new(0.001, 3e-5);
             let start = self.legs;
             let mut worst = 0.0f64;
+            let mut k = 0.0;
             for _ in 0..100_000 {
                 let cmd = match t.step(&self.read()) {
                     Ok(Step::Command(c)) => c,
@@ -332,10 +337,14 @@ mod tests {
                     Err(e) => return (Err(e), worst),
                 };
                 for (ch, u) in cmd.iter().enumerate() {
-                    self.legs[self.valve_to_leg[ch]] += self.gain[ch] * u * 0.001;
+                    // A common drift with the valves null, as the plant shows
+                    // (2.5 mm/s), and the channel's flow.
+                    self.legs[self.valve_to_leg[ch]] += (self.gain[ch] * u + self.drift) * 0.001;
                 }
+                // The travel beyond the drift: the test's own.
+                k += 1.0;
                 for j in 0..LEGS {
-                    worst = worst.max((self.legs[j] - start[j]).abs());
+                    worst = worst.max((self.legs[j] - start[j] - self.drift * k * 1e-3).abs());
                 }
             }
             panic!("the test never ended");
@@ -343,14 +352,13 @@ mod tests {
     }
 
     #[test]
-    fn a_healthy_rig_passes_moving_each_leg_under_a_millimetre_and_back() {
+    fn a_healthy_rig_passes_moving_each_leg_under_a_millimetre() {
         let mut toy = Toy::nominal();
         let (r, worst) = toy.run();
         let r = r.unwrap();
         assert!(worst < 1e-3, "{worst}");
         for j in 0..LEGS {
-            assert!(r.moved_m[j] > 3e-4 && r.moved_m[j] < 1e-3, "{r:?}");
-            assert!((toy.legs[j] - 1.3).abs() < 3e-4, "leg {j} not back");
+            assert!(r.moved_m[j] > 2e-4 && r.moved_m[j] < 1e-3, "{r:?}");
         }
         // A few seconds at most.
         assert!(r.periods < 3000, "{}", r.periods);

@@ -411,12 +411,12 @@ struct Run<'p, 'a, C: Controller + ?Sized> {
 }
 
 /// The part of a scripted run's settling the polarity test runs in, s (it
-/// takes 0.3-0.4 s on the shipped settings; longer, the approach starts
+/// takes about 0.4 s on the shipped settings; longer, the approach starts
 /// later).
-const PULSE_RESERVE_S: f64 = 0.45;
+const PULSE_RESERVE_S: f64 = 0.48;
 
 /// The least settling in `Inactive` before the polarity test, s.
-const MIN_INACTIVE_SETTLE_S: f64 = 0.05;
+const MIN_INACTIVE_SETTLE_S: f64 = 0.02;
 
 fn stop_requested(flag: Option<&AtomicBool>) -> bool {
     flag.is_some_and(|f| f.load(Ordering::Relaxed))
@@ -671,7 +671,9 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
     fn activate<R: Rig>(
         &mut self,
         lc: Lc<R>,
-        ramp: PoseRamp,
+        // Planned before the valves were enabled (no ramp: no enable); the
+        // approach is planned again after the polarity test.
+        _planned: PoseRamp,
         tick: &mut Tick,
     ) -> Result<(Active<R>, Mode), (Fault<R>, FaultEnd)> {
         let inactive = match lc {
@@ -684,10 +686,15 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
         };
         match inactive.activate() {
             Ok(mut a) => {
-                if let Err(reason) = self.pulse_test(&mut a, tick) {
-                    tracing::warn!(period = self.report.periods, %reason, "supervisor trip");
-                    return Err(self.not_activated(a.trip(reason)));
-                }
+                // The test leaves each leg a little out: the approach starts
+                // where they are.
+                let ramp = match self.pulse_test(&mut a, tick).and_then(|()| self.plan_approach()) {
+                    Ok(ramp) => ramp,
+                    Err(reason) => {
+                        tracing::warn!(period = self.report.periods, %reason, "supervisor trip");
+                        return Err(self.not_activated(a.trip(reason)));
+                    }
+                };
                 let t_s = tick.t_s;
                 self.parts.controller.reset();
                 self.scenario_start = t_s + ramp.duration_s();
