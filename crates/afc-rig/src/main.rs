@@ -16,7 +16,8 @@
 //! stop (printed after "OPERATOR STOP": `SIGTERM`, `SIGINT` or `SIGHUP`, or
 //! in `run --host` the rig's arm input, `rig.toml` `gpio.arm`, opened while
 //! engaged), both the controlled stop: ramp to park (a lost host's and a
-//! disarm's after a hold), then exit 2.
+//! disarm's after a hold), then exit 2. A run log that cannot be written is
+//! a fault too (the controlled stop, exit 2; the run report is printed).
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -9,7 +9,9 @@
 //! - clock jitter that misses periods on consecutive wake-ups: a deadline
 //!   fault;
 //! - `SIGKILL` mid-motion: the loop leaves the enable on, the watchdog's
-//!   relay opens within its timeout and the legs come to rest.
+//!   relay opens within its timeout and the legs come to rest;
+//! - a run log that cannot be written (a full 2 MB tmpfs): a warning, the
+//!   controlled stop, the run report, exit 2.
 
 mod common;
 
@@ -130,7 +132,78 @@ fn clock_jitter_that_misses_periods_is_a_deadline_fault() {
     truth.assert_inside(s.end_stops_m);
     let last = truth.rows.last().unwrap();
     assert_eq!(truth.get(last, "enabled"), 0.0, "enable still on at the end");
-    eprintln!("clock jitter 0..2.5 ms from {AT} s: {reason} at tick {k}");
+    // The jitter goes on during the stop's ramp: a second trip holds, and
+    // the final line says both, in order, with the stop each made.
+    let last_line = msg
+        .lines()
+        .find(|l| l.starts_with("afc-rig: FAULT"))
+        .unwrap_or_else(|| panic!("{msg}"));
+    assert!(
+        last_line.contains("ramp to park with the valves live for")
+            && last_line.contains("; then at period")
+            && last_line.contains("valves nulled at once"),
+        "{last_line}"
+    );
+    eprintln!("clock jitter 0..2.5 ms from {AT} s: {reason} at tick {k}; {last_line}");
+}
+
+#[test]
+fn a_log_that_cannot_be_written_is_a_controlled_stop_with_a_report() {
+    let s = shipped();
+    let dir = workdir();
+    // A full disk: a 2 MB tmpfs, room for the log's header and about two
+    // seconds of records (a log that cannot even be created is refused before
+    // anything moves, exit 1: `/dev/full` shows that).
+    let full = dir.path().join("full");
+    std::fs::create_dir(&full).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=2m", "tmpfs"])
+        .arg(&full)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        eprintln!("SKIPPED: mounting a small tmpfs needs root");
+        return;
+    }
+    let server = serve(dir.path(), &[]);
+    let out = std::process::Command::new(common::BIN)
+        .args(["run", "--scenario", "paper-sine-1ms", "--log"])
+        .arg(full.join("run.csv"))
+        .args(["--configs"])
+        .arg(configs())
+        .arg("--rig")
+        .arg(dir.path().join("tree/rig.toml"))
+        .output()
+        .unwrap();
+    finish(server);
+    let _ = std::process::Command::new("umount").arg(&full).status();
+    let msg = text(&out);
+    assert_eq!(out.status.code(), Some(2), "{msg}");
+    assert!(msg.contains("WARNING: the run log cannot be written"), "{msg}");
+    let report = msg
+        .lines()
+        .find(|l| l.starts_with("afc-rig: FAULT"))
+        .unwrap_or_else(|| panic!("no run report: {msg}"));
+    assert!(
+        report.contains("the run log cannot be written")
+            && report.contains("ramp to park, park reached"),
+        "{report}"
+    );
+    assert!(msg.contains("afc-rig: the run log is incomplete"), "{msg}");
+    let period: u64 = report
+        .split("FAULT at period ")
+        .nth(1)
+        .and_then(|r| r.split(':').next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    let truth = Truth::read(dir.path());
+    truth.assert_inside(s.end_stops_m);
+    let last = truth.rows.last().unwrap();
+    assert_eq!(truth.get(last, "enabled"), 0.0, "enable still on at the end");
+    eprintln!("run log on /dev/full: {report}");
+    // The writer fails at its first flush: the stop comes early in the run.
+    assert!(period < 5_000, "{period}");
 }
 
 #[test]
