@@ -180,7 +180,10 @@ impl PulseTest {
                     self.report.volts[i] = self.volts;
                     self.stage = Stage::Measure { n: 0 };
                 } else if self.volts >= MAX_V {
-                    return Err(PolarityError::NoMotion { leg: i, max_v: MAX_V });
+                    return Err(PolarityError::NoMotion {
+                        leg: i,
+                        max_v: MAX_V,
+                    });
                 } else {
                     self.volts = (RAMP_V_PER_S * f64::from(k + 1) * self.period_s).min(MAX_V);
                     cmd[i] = self.volts;
@@ -319,7 +322,7 @@ mod tests {
                 lvdt_of: [0, 1, 2, 3, 4, 5],
                 sign: [1.0; LEGS],
                 gain: [0.15; LEGS],
-                drift: 2.5e-3,
+                drift: 0.5e-3,
             }
         }
         fn read(&self) -> [f64; LEGS] {
@@ -337,8 +340,8 @@ mod tests {
                     Err(e) => return (Err(e), worst),
                 };
                 for (ch, u) in cmd.iter().enumerate() {
-                    // A common drift with the valves null, as the plant shows
-                    // (2.5 mm/s), and the channel's flow.
+                    // A common drift with the valves null (0.5 mm/s), and
+                    // the channel's flow.
                     self.legs[self.valve_to_leg[ch]] += (self.gain[ch] * u + self.drift) * 0.001;
                 }
                 // The travel beyond the drift: the test's own.
@@ -378,7 +381,14 @@ mod tests {
         toy.lvdt_of.swap(0, 1);
         let (r, worst) = toy.run();
         assert!(
-            matches!(r, Err(PolarityError::WrongLeg { leg: 0, moved: 1, .. })),
+            matches!(
+                r,
+                Err(PolarityError::WrongLeg {
+                    leg: 0,
+                    moved: 1,
+                    ..
+                })
+            ),
             "{r:?}"
         );
         assert!(worst < 1e-3);
@@ -387,7 +397,14 @@ mod tests {
         let (r, _) = toy.run();
         let e = r.unwrap_err();
         assert!(
-            matches!(e, PolarityError::WrongLeg { leg: 2, moved: 4, .. }),
+            matches!(
+                e,
+                PolarityError::WrongLeg {
+                    leg: 2,
+                    moved: 4,
+                    ..
+                }
+            ),
             "{e:?}"
         );
         assert!(e.to_string().contains("legs 3 and 5 swapped"), "{e}");

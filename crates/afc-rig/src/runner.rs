@@ -688,7 +688,13 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             Ok(mut a) => {
                 // The test leaves each leg a little out: the approach starts
                 // where they are.
-                let ramp = match self.pulse_test(&mut a, tick).and_then(|()| self.plan_approach()) {
+                // Not for a host stream yet: its shaper runs on while the
+                // test holds the platform (docs/rig.md, "Not done").
+                let tested = match self.parts.source {
+                    Source::Scripted { .. } => self.pulse_test(&mut a, tick),
+                    Source::Host(_) => Ok(()),
+                };
+                let ramp = match tested.and_then(|()| self.plan_approach()) {
                     Ok(ramp) => ramp,
                     Err(reason) => {
                         tracing::warn!(period = self.report.periods, %reason, "supervisor trip");
@@ -718,13 +724,16 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
     /// The polarity and identity test on the valves just enabled, each period
     /// read (the estimator follows) and supervised as the motion will be.
     /// Done, the valves stay null until `activate_at_s`.
-    fn pulse_test<R: Rig>(&mut self, a: &mut Active<R>, tick: &mut Tick) -> Result<(), FaultReason> {
+    fn pulse_test<R: Rig>(
+        &mut self,
+        a: &mut Active<R>,
+        tick: &mut Tick,
+    ) -> Result<(), FaultReason> {
         let limits = self.parts.supervisor.limits();
         let mut test = PulseTest::new(self.period_s, limits.lvdt_noise_rms_m);
         let mut done = false;
         loop {
             self.sense(&mut a.rig(), tick)?;
-            self.host_poll(tick.t_s, false)?;
             let demand = Demand {
                 desired_length_m: None,
                 last_command_v: *a.last_command().volts(),
@@ -748,7 +757,9 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
                         "polarity test passed"
                     );
                     done = true;
-                    a.rig().write_valves(&ValveCommand::NULL).map_err(FaultReason::Hardware)?;
+                    a.rig()
+                        .write_valves(&ValveCommand::NULL)
+                        .map_err(FaultReason::Hardware)?;
                 }
                 Step::Command(c) => {
                     let cmd = ValveCommand::new(c).map_err(FaultReason::Hardware)?;

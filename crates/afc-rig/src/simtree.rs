@@ -246,7 +246,8 @@ pub fn with_rest_pose(text: &str, pose: &[f64; 6]) -> Result<String, ServeError>
         .and_then(|v| v.as_table_mut())
         .ok_or_else(|| ServeError::Config("rig.toml has no [calibration] section".into()))?;
     if cal.contains_key("rest_tolerance_mm") {
-        let list = |v: &[f64]| toml::Value::Array(v.iter().map(|x| toml::Value::Float(*x)).collect());
+        let list =
+            |v: &[f64]| toml::Value::Array(v.iter().map(|x| toml::Value::Float(*x)).collect());
         cal.insert("rest_position_m".into(), list(&pose[..3]));
         let deg: Vec<f64> = pose[3..].iter().map(|a| a.to_degrees()).collect();
         cal.insert("rest_attitude_deg".into(), list(&deg));
@@ -786,7 +787,9 @@ impl SimServer {
         });
         let late_s = self.lateness_s();
         let period = self.sim.period_s();
-        let missed = (late_s / period + 1e-9).floor().min(f64::from(u32::MAX - 1)) as u32;
+        let missed = (late_s / period + 1e-9)
+            .floor()
+            .min(f64::from(u32::MAX - 1)) as u32;
         for _ in 0..missed {
             let row = self.step()?;
             self.trace.push(row);

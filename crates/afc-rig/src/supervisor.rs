@@ -2137,7 +2137,10 @@ mod tests {
         s.check_obs(&moving(0)).unwrap();
         let mut o = moving(1);
         o.tick.missed = s.limits().deadline_misses_max;
-        assert!(matches!(s.check_obs(&o), Err(FaultReason::LoopStall { .. })));
+        assert!(matches!(
+            s.check_obs(&o),
+            Err(FaultReason::LoopStall { .. })
+        ));
         // One missed period is not: lateness below the time bound.
         let mut s = sup();
         s.check_obs(&moving(0)).unwrap();

@@ -31,8 +31,20 @@ fn a_kill_at_any_system_call_of_the_write_leaves_both_files_complete() {
     let exe = std::env::current_exe().unwrap();
     let mut kills = 0;
     for syscall in [
-        "openat", "write", "fsync", "rename", "renameat", "renameat2", "read", "close", "statx",
-        "newfstatat", "fstat", "lseek", "fchmod", "ftruncate",
+        "openat",
+        "write",
+        "fsync",
+        "rename",
+        "renameat",
+        "renameat2",
+        "read",
+        "close",
+        "statx",
+        "newfstatat",
+        "fstat",
+        "lseek",
+        "fchmod",
+        "ftruncate",
     ] {
         for n in 1.. {
             let d = tempfile::tempdir().unwrap();

@@ -100,7 +100,10 @@ fn assert_refused(e: Ended, expect: &str) {
 
 #[test]
 fn an_lvdt_offset_of_50_mm_is_refused_before_the_valves_are_enabled() {
-    assert_refused(run_edited(|_, b| b[1] += 0.05, |_| {}), "leg 2's LVDT law maps");
+    assert_refused(
+        run_edited(|_, b| b[1] += 0.05, |_| {}),
+        "leg 2's LVDT law maps",
+    );
 }
 
 #[test]
@@ -174,7 +177,10 @@ fn assert_stopped_by_the_polarity_test(e: Ended, expect: &str) {
     assert!(msg.contains("polarity test"), "{msg}");
     assert!(msg.contains(expect), "{msg}");
     let moved = truth.max_travel_m();
-    eprintln!("{expect}: stopped by the polarity test, true motion {:.2} mm", moved * 1e3);
+    eprintln!(
+        "{expect}: stopped by the polarity test, true motion {:.2} mm",
+        moved * 1e3
+    );
     assert!(moved < MOTION_MAX_M, "{moved}");
     let last = truth.rows.last().unwrap();
     assert_eq!(truth.get(last, "enabled"), 0.0);
@@ -187,12 +193,18 @@ fn a_sign_flipped_lvdt_gain_is_stopped_by_the_polarity_test() {
 
 #[test]
 fn swapped_lvdt_channels_are_stopped_by_the_polarity_test() {
-    assert_stopped_by_the_polarity_test(run_edited(|_, _| {}, |t| swap_legs(t, "lvdt", 0, 1)), "legs 1 and 2 swapped");
+    assert_stopped_by_the_polarity_test(
+        run_edited(|_, _| {}, |t| swap_legs(t, "lvdt", 0, 1)),
+        "legs 1 and 2 swapped",
+    );
 }
 
 #[test]
 fn swapped_valve_channels_are_stopped_by_the_polarity_test() {
-    assert_stopped_by_the_polarity_test(run_edited(|_, _| {}, |t| swap_legs(t, "valve", 0, 1)), "legs 1 and 2 swapped");
+    assert_stopped_by_the_polarity_test(
+        run_edited(|_, _| {}, |t| swap_legs(t, "valve", 0, 1)),
+        "legs 1 and 2 swapped",
+    );
 }
 
 #[test]

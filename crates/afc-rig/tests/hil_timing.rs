@@ -18,7 +18,9 @@ mod common;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{Truth, configs, finish, first_trip, run_cmd, serve_at_scenario as serve, text, workdir};
+use common::{
+    Truth, configs, finish, first_trip, run_cmd, serve_at_scenario as serve, text, workdir,
+};
 
 /// Injections at plant time 2.5 s = scenario time 2.0 s (after 0.5 s of
 /// settling): paper-sine's legs move at about 0.3 m/s then.
@@ -62,7 +64,10 @@ fn a_clock_stall_is_a_stall_fault_and_the_watchdog_opens_within_its_timeout() {
         let (k, reason) = first_trip(dir.path());
         // The first wake-up after the stall trips, whatever came before.
         assert_eq!(k, AT_TICK + missed, "stall {stall_s} s: {reason}");
-        assert!(reason.contains(&format!("{missed} periods missed")), "{reason}");
+        assert!(
+            reason.contains(&format!("{missed} periods missed")),
+            "{reason}"
+        );
         let truth = Truth::read(dir.path());
         // The periods of the stall, the loop asleep: served to no one.
         for t in AT_TICK + 1..=AT_TICK + missed {
@@ -131,7 +136,11 @@ fn clock_jitter_that_misses_periods_is_a_deadline_fault() {
     assert!(skipped >= 3, "{skipped}");
     truth.assert_inside(s.end_stops_m);
     let last = truth.rows.last().unwrap();
-    assert_eq!(truth.get(last, "enabled"), 0.0, "enable still on at the end");
+    assert_eq!(
+        truth.get(last, "enabled"),
+        0.0,
+        "enable still on at the end"
+    );
     // The jitter goes on during the stop's ramp: a second trip holds, and
     // the final line says both, in order, with the stop each made.
     let last_line = msg
@@ -179,7 +188,10 @@ fn a_log_that_cannot_be_written_is_a_controlled_stop_with_a_report() {
     let _ = std::process::Command::new("umount").arg(&full).status();
     let msg = text(&out);
     assert_eq!(out.status.code(), Some(2), "{msg}");
-    assert!(msg.contains("WARNING: the run log cannot be written"), "{msg}");
+    assert!(
+        msg.contains("WARNING: the run log cannot be written"),
+        "{msg}"
+    );
     let report = msg
         .lines()
         .find(|l| l.starts_with("afc-rig: FAULT"))
@@ -200,8 +212,12 @@ fn a_log_that_cannot_be_written_is_a_controlled_stop_with_a_report() {
     let truth = Truth::read(dir.path());
     truth.assert_inside(s.end_stops_m);
     let last = truth.rows.last().unwrap();
-    assert_eq!(truth.get(last, "enabled"), 0.0, "enable still on at the end");
-    eprintln!("run log on /dev/full: {report}");
+    assert_eq!(
+        truth.get(last, "enabled"),
+        0.0,
+        "enable still on at the end"
+    );
+    eprintln!("run log on a full tmpfs: {report}");
     // The writer fails at its first flush: the stop comes early in the run.
     assert!(period < 5_000, "{period}");
 }
@@ -231,7 +247,10 @@ fn after_sigkill_the_watchdog_drops_the_valves_within_its_timeout() {
         if n > 500 {
             break;
         }
-        assert!(t.elapsed() < Duration::from_secs(60), "the scenario never started");
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the scenario never started"
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
     child.kill().unwrap();
@@ -248,7 +267,11 @@ fn after_sigkill_the_watchdog_drops_the_valves_within_its_timeout() {
     // Killed mid-motion: the enable line stays on, nothing else drops it.
     let last = truth.rows.last().unwrap();
     assert_eq!(truth.get(last, "enabled"), 1.0);
-    assert_eq!(truth.get(last, "valves_live"), 0.0, "the relay never opened");
+    assert_eq!(
+        truth.get(last, "valves_live"),
+        0.0,
+        "the relay never opened"
+    );
     let drop = truth
         .rows
         .iter()

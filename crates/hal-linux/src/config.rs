@@ -954,7 +954,11 @@ fn check_calibration(
 
 /// The rest pose: its three keys together or none.
 fn rest_pose(ck: &Checker<'_>, c: &CalibrationToml) -> Result<Option<RestPose>, ConfigError> {
-    match (&c.rest_position_m, &c.rest_attitude_deg, &c.rest_tolerance_mm) {
+    match (
+        &c.rest_position_m,
+        &c.rest_attitude_deg,
+        &c.rest_tolerance_mm,
+    ) {
         (None, None, None) => Ok(None),
         (Some(p), Some(a), Some(t)) => {
             let [x, y, z] = p.map(|v| v.get());

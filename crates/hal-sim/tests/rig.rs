@@ -185,8 +185,14 @@ fn the_watchdog_relay_opens_after_its_timeout_without_a_heartbeat() {
             live += 1;
         }
     }
-    assert_eq!(live, 9, "periods the relay stayed closed after the last beat");
-    assert!(r.valves_enabled(), "the enable line is the loop's, still on");
+    assert_eq!(
+        live, 9,
+        "periods the relay stayed closed after the last beat"
+    );
+    assert!(
+        r.valves_enabled(),
+        "the enable line is the loop's, still on"
+    );
     assert_eq!(r.plant().valve_commands_v(), &[0.0; LEGS]);
     // A late heartbeat does not close it again ...
     r.heartbeat().unwrap();

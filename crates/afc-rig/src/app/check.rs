@@ -159,7 +159,11 @@ fn rest_report(rest: &RestLengths, mean_m: &[f64; LEGS]) -> String {
             mean_m[i],
             rest.lengths_m[i],
             d * 1e3,
-            if d.abs() <= rest.tolerance_m { "" } else { "  OUT OF TOLERANCE" }
+            if d.abs() <= rest.tolerance_m {
+                ""
+            } else {
+                "  OUT OF TOLERANCE"
+            }
         ));
     }
     s

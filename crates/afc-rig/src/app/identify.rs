@@ -38,9 +38,15 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
     let rig = open_procedure_rig(&cfg)?;
     let settings = afc::ValveIdSettings::default();
     let rest = RestLengths::of(&cfg, &platform.geometry)?;
-    let res = identify_on(&cfg, rig, &cal, &datasheet, &settings, rest.as_ref(), &mut |s| {
-        eprintln!("afc-rig identify: {s}")
-    });
+    let res = identify_on(
+        &cfg,
+        rig,
+        &cal,
+        &datasheet,
+        &settings,
+        rest.as_ref(),
+        &mut |s| eprintln!("afc-rig identify: {s}"),
+    );
     let _ = hal_linux::rt::leave_realtime();
     let (rec, id) = res.map_err(|e| anyhow::anyhow!(e))?;
     let path = out

@@ -11,10 +11,10 @@ use super::common::{
 use super::hw::{HwRig, open_clock, open_io};
 use crate::cycle_log::{CycleLog, LogMeta};
 use crate::runner::{Ending, LoopParts, RunPlan, RunReport, Source};
-use std::sync::atomic::{AtomicBool, Ordering};
 use crate::states::{Configured, Inactive};
 use crate::supervisor::{FaultReason, Supervisor};
 use hal_linux::rt::RtReport;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// How a run went, for the binary's exit code and message.
 #[derive(Debug, Clone)]

@@ -152,7 +152,10 @@ pub fn serve_at_scenario(dir: &Path, inject: &[&str]) -> Child {
     let child = c.spawn().unwrap();
     let t = Instant::now();
     while !(dir.join("tree/sys/lockstep.sock").exists() && dir.join("tree/rig.toml").exists()) {
-        assert!(t.elapsed() < Duration::from_secs(30), "serve-sim did not come up");
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "serve-sim did not come up"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     child
@@ -180,7 +183,10 @@ pub fn finish(mut server: Child) {
             assert!(s.success(), "serve-sim failed: {s}");
             return;
         }
-        assert!(t.elapsed() < Duration::from_secs(60), "serve-sim did not finish");
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "serve-sim did not finish"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
 }
@@ -296,4 +302,3 @@ pub fn text(out: &Output) -> String {
         String::from_utf8_lossy(&out.stderr)
     )
 }
-
