@@ -267,13 +267,13 @@ impl PulseTest {
     /// The mean of the last few readings (the detector's window).
     fn recent_mean(&self) -> [f64; LEGS] {
         let n = self.report.periods.min(u64::from(AVERAGE_PERIODS)) as usize;
-        let k = n.min(3).max(1);
+        let k = n.clamp(1, 3);
         let mut m = [0.0; LEGS];
         for back in 0..k {
             let slot = ((self.report.periods as usize) + AVERAGE_PERIODS as usize - back)
                 % AVERAGE_PERIODS as usize;
-            for j in 0..LEGS {
-                m[j] += self.recent[slot][j] / k as f64;
+            for (m, x) in m.iter_mut().zip(&self.recent[slot]) {
+                *m += x / k as f64;
             }
         }
         m
@@ -346,8 +346,8 @@ mod tests {
                 }
                 // The travel beyond the drift: the test's own.
                 k += 1.0;
-                for j in 0..LEGS {
-                    worst = worst.max((self.legs[j] - start[j] - self.drift * k * 1e-3).abs());
+                for (l, l0) in self.legs.iter().zip(&start) {
+                    worst = worst.max((l - l0 - self.drift * k * 1e-3).abs());
                 }
             }
             panic!("the test never ended");

@@ -204,6 +204,12 @@ pub struct RunReport {
     pub max_late_s: f64,
 }
 
+impl Default for RunReport {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl RunReport {
     /// A report of a run that has not ended yet.
     pub fn new() -> Self {
@@ -879,6 +885,7 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
     /// A trip in an `Active` period: a *ramp* reason with a park ramp from
     /// here starts the controlled stop (this period already tracking the
     /// ramp); a *hold* reason, a trip during a stop, or no ramp ends the run.
+    #[allow(clippy::result_large_err)]
     fn start_stop(
         &mut self,
         mode: &mut Mode,

@@ -151,13 +151,11 @@ fn rest_report(rest: &RestLengths, mean_m: &[f64; LEGS]) -> String {
         "afc-rig check: at rest against the rest pose (tolerance {:.1} mm):\n",
         rest.tolerance_m * 1e3
     );
-    for i in 0..LEGS {
-        let d = mean_m[i] - rest.lengths_m[i];
+    for (i, (m, r)) in mean_m.iter().zip(&rest.lengths_m).enumerate() {
+        let d = m - r;
         s.push_str(&format!(
-            "  leg {} at rest: {:.4} m, rest pose {:.4} m, {:+.1} mm{}\n",
+            "  leg {} at rest: {m:.4} m, rest pose {r:.4} m, {:+.1} mm{}\n",
             i + 1,
-            mean_m[i],
-            rest.lengths_m[i],
             d * 1e3,
             if d.abs() <= rest.tolerance_m {
                 ""

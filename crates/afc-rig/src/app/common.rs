@@ -118,7 +118,7 @@ impl RestLengths {
     pub fn worst(&self, legs_m: &[f64; LEGS]) -> Option<(usize, f64)> {
         (0..LEGS)
             .map(|i| (i, legs_m[i] - self.lengths_m[i]))
-            .find(|(_, d)| !(d.abs() <= self.tolerance_m))
+            .find(|(_, d)| d.is_nan() || d.abs() > self.tolerance_m)
     }
 }
 
