@@ -968,10 +968,19 @@ fn rest_pose(ck: &Checker<'_>, c: &CalibrationToml) -> Result<Option<RestPose>, 
                 tolerance_m: t.get() * 1e-3,
             }))
         }
-        _ => Err(ck.invalid_key(
-            "calibration.rest_position_m",
-            "the rest pose needs rest_position_m, rest_attitude_deg and rest_tolerance_mm together",
-        )),
+        (p, a, _) => {
+            let missing = if p.is_none() {
+                "calibration.rest_position_m"
+            } else if a.is_none() {
+                "calibration.rest_attitude_deg"
+            } else {
+                "calibration.rest_tolerance_mm"
+            };
+            Err(ck.invalid_key(
+                missing,
+                "missing: the rest pose needs rest_position_m, rest_attitude_deg and rest_tolerance_mm together (or none of them)",
+            ))
+        }
     }
 }
 
