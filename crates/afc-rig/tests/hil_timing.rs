@@ -278,10 +278,12 @@ fn after_sigkill_the_watchdog_drops_the_valves_within_its_timeout() {
         .find(|r| r[0] as u64 > last_served && truth.get(r, "valves_live") == 0.0)
         .map(|r| r[0] as u64)
         .unwrap();
-    // The last heartbeat came with the last served period (the loop toggles
-    // it after each wake-up; it may have died before toggling).
+    // The loop toggles the heartbeat after each wake-up: its last one came
+    // before or just after the last served period (killed before or after
+    // toggling), so the relay opens within the timeout of that, one period
+    // more at most from the last served period.
     assert!(
-        drop <= last_served + s.watchdog_ticks,
+        drop <= last_served + s.watchdog_ticks + 1,
         "the relay opened {} periods after the loop's last period",
         drop - last_served
     );
