@@ -25,7 +25,7 @@ use hal_traits::{LEGS, Rig, ValveCommand};
 
 use crate::app::common::{RestLengths, STOP_REQUESTED, check_against_readings, sensing_settings};
 use crate::calibration::{CalibrationRecord, Calibrator, rfc3339_utc, sweep_targets};
-use crate::polarity::{PulseTest, Step};
+use crate::polarity::{PulseTest, Step, Wiring};
 use crate::states::{Active, Configured};
 use crate::supervisor::{Demand, FaultReason, Supervisor};
 use afc::{LoopSettings, Reading};
@@ -236,6 +236,14 @@ impl<'a, R: Rig> Mover<'a, R> {
 }
 
 impl<R: Rig> Mover<'_, R> {
+    /// The polarity and identity test when `wiring` asks for it.
+    pub(crate) fn wiring_test(&mut self, wiring: Wiring) -> Result<(), FaultReason> {
+        match wiring {
+            Wiring::Test => self.pulse_test(),
+            Wiring::ByConstruction => Ok(()),
+        }
+    }
+
     /// The polarity and identity test ([`crate::polarity`]) on the valves
     /// just enabled, each period read and supervised; the set point then
     /// where the legs are.
@@ -507,6 +515,7 @@ pub fn calibrate_on<R: Rig>(
     cal0: &Calibration,
     nominal: &afc::NominalActuator,
     rest: Option<&RestLengths>,
+    wiring: Wiring,
     reference: &mut dyn ReferenceLengths,
     log: &mut dyn FnMut(&str),
 ) -> Result<CalibrationRecord, String> {
@@ -519,7 +528,7 @@ pub fn calibrate_on<R: Rig>(
     let mut m = Mover::new(active, nominal, settings, &mut sup, r, period_s);
     let mut calibrator = Calibrator::new(c.tolerance_rms_m, c.max_repeats);
     let result = m
-        .pulse_test()
+        .wiring_test(wiring)
         .map_err(Abort::Trip)
         .and_then(|()| sweep(&mut m, cfg, &mut calibrator, reference, log));
     end_procedure(m.active, result, "calibration aborted")?;
@@ -576,6 +585,7 @@ mod tests {
             &Calibration::nominal(),
             &nominal,
             None,
+            Wiring::Test,
             &mut Fixed,
             &mut |_| {},
         )

@@ -123,6 +123,7 @@ pub fn identify_on<R: Rig>(
     datasheet: &NominalActuator,
     settings: &ValveIdSettings,
     rest: Option<&crate::app::common::RestLengths>,
+    wiring: crate::polarity::Wiring,
     log: &mut dyn FnMut(&str),
 ) -> Result<(CalibrationRecord, ValveIdentification), String> {
     let period_s = rig.period_s();
@@ -132,7 +133,7 @@ pub fn identify_on<R: Rig>(
     let (active, r) = activate(cfg, rig, cal, &sensing, rest)?;
     let mut m = Mover::new(active, datasheet, sensing, &mut sup, r, period_s);
     let result = m
-        .pulse_test()
+        .wiring_test(wiring)
         .map_err(Abort::Trip)
         .and_then(|()| steps(&mut m, cfg, cal, datasheet, settings, log));
     let id = end_procedure(m.active, result, "identification aborted")?;

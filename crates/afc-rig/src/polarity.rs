@@ -44,6 +44,19 @@ pub const MEASURE_S: f64 = 0.05;
 /// Another leg may move at most this fraction of the commanded one.
 const OTHER_LEG_FRACTION: f64 = 0.5;
 
+/// Whether a procedure that moves the platform (`calibrate_on`,
+/// `identify_on`) first runs the polarity and identity test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wiring {
+    /// Test it: a rig, or the simulated IIO tree standing in for one.
+    Test,
+    /// Right by construction: an in-process study plant whose sensor and
+    /// valve channels are its own (the sweeps' drawn plants). The test is
+    /// skipped there because it refuses some drawn plants whose legs drift
+    /// on their valves' null offsets (`docs/rig.md`, "Not done").
+    ByConstruction,
+}
+
 /// Why the test refused the start.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum PolarityError {

@@ -46,6 +46,7 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         &cal0,
         &nominal,
         rest.as_ref(),
+        crate::polarity::Wiring::Test,
         reference.as_mut(),
         &mut |s| eprintln!("afc-rig calibrate: {s}"),
     );

@@ -45,6 +45,7 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         &datasheet,
         &settings,
         rest.as_ref(),
+        crate::polarity::Wiring::Test,
         &mut |s| eprintln!("afc-rig identify: {s}"),
     );
     let _ = hal_linux::rt::leave_realtime();
