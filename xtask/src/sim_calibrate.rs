@@ -128,8 +128,10 @@ pub fn calibrate_sim(setup: &Setup, cfg: &RigConfig, mut sim: SimRig) -> Result<
         &nominal,
         // The in-process plant is built where the study wants it, not at a
         // rest pose: only the stroke checks apply.
-        None,
-        afc_rig::polarity::Wiring::ByConstruction,
+        afc_rig::calibrate::PreMotion {
+            rest: None,
+            wiring: afc_rig::polarity::Wiring::ByConstruction,
+        },
         &mut reference,
         &mut |s| log.push(s.to_string()),
     )

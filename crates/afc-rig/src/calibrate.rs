@@ -506,6 +506,16 @@ pub(crate) fn end_procedure<R: Rig, T>(
     }
 }
 
+/// What a procedure that moves the platform checks first: the legs at rest
+/// against the rest pose (when the rig has one), and its wiring.
+#[derive(Debug, Clone, Copy)]
+pub struct PreMotion<'a> {
+    /// The rest pose's leg lengths, if `rig.toml` gives one.
+    pub rest: Option<&'a RestLengths>,
+    /// Whether the polarity and identity test runs.
+    pub wiring: Wiring,
+}
+
 /// Run the calibration on `rig` with the previous calibration `cal0` (checked
 /// first, against the rest pose `rest` too); return the new record (not yet
 /// written).
@@ -514,8 +524,7 @@ pub fn calibrate_on<R: Rig>(
     rig: R,
     cal0: &Calibration,
     nominal: &afc::NominalActuator,
-    rest: Option<&RestLengths>,
-    wiring: Wiring,
+    checks: PreMotion<'_>,
     reference: &mut dyn ReferenceLengths,
     log: &mut dyn FnMut(&str),
 ) -> Result<CalibrationRecord, String> {
@@ -524,11 +533,11 @@ pub fn calibrate_on<R: Rig>(
     let mut sup = Supervisor::new(cfg.supervisor.clone(), period_s);
     crate::needs::check(rig.capabilities(), cfg, None).map_err(|e| e.to_string())?;
     let settings = sensing_settings(cal0);
-    let (active, r) = activate(cfg, rig, cal0, &settings, rest)?;
+    let (active, r) = activate(cfg, rig, cal0, &settings, checks.rest)?;
     let mut m = Mover::new(active, nominal, settings, &mut sup, r, period_s);
     let mut calibrator = Calibrator::new(c.tolerance_rms_m, c.max_repeats);
     let result = m
-        .wiring_test(wiring)
+        .wiring_test(checks.wiring)
         .map_err(Abort::Trip)
         .and_then(|()| sweep(&mut m, cfg, &mut calibrator, reference, log));
     end_procedure(m.active, result, "calibration aborted")?;
@@ -584,8 +593,10 @@ mod tests {
             rig,
             &Calibration::nominal(),
             &nominal,
-            None,
-            Wiring::Test,
+            PreMotion {
+                rest: None,
+                wiring: Wiring::Test,
+            },
             &mut Fixed,
             &mut |_| {},
         )

@@ -122,18 +122,17 @@ pub fn identify_on<R: Rig>(
     cal: &Calibration,
     datasheet: &NominalActuator,
     settings: &ValveIdSettings,
-    rest: Option<&crate::app::common::RestLengths>,
-    wiring: crate::polarity::Wiring,
+    checks: crate::calibrate::PreMotion<'_>,
     log: &mut dyn FnMut(&str),
 ) -> Result<(CalibrationRecord, ValveIdentification), String> {
     let period_s = rig.period_s();
     let mut sup = Supervisor::new(cfg.supervisor.clone(), period_s);
     crate::needs::check(rig.capabilities(), cfg, None).map_err(|e| e.to_string())?;
     let sensing = sensing_settings(cal);
-    let (active, r) = activate(cfg, rig, cal, &sensing, rest)?;
+    let (active, r) = activate(cfg, rig, cal, &sensing, checks.rest)?;
     let mut m = Mover::new(active, datasheet, sensing, &mut sup, r, period_s);
     let result = m
-        .wiring_test(wiring)
+        .wiring_test(checks.wiring)
         .map_err(Abort::Trip)
         .and_then(|()| steps(&mut m, cfg, cal, datasheet, settings, log));
     let id = end_procedure(m.active, result, "identification aborted")?;

@@ -45,8 +45,10 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         rig,
         &cal0,
         &nominal,
-        rest.as_ref(),
-        crate::polarity::Wiring::Test,
+        crate::calibrate::PreMotion {
+            rest: rest.as_ref(),
+            wiring: crate::polarity::Wiring::Test,
+        },
         reference.as_mut(),
         &mut |s| eprintln!("afc-rig calibrate: {s}"),
     );

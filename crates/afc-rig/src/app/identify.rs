@@ -44,8 +44,10 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         &cal,
         &datasheet,
         &settings,
-        rest.as_ref(),
-        crate::polarity::Wiring::Test,
+        crate::calibrate::PreMotion {
+            rest: rest.as_ref(),
+            wiring: crate::polarity::Wiring::Test,
+        },
         &mut |s| eprintln!("afc-rig identify: {s}"),
     );
     let _ = hal_linux::rt::leave_realtime();
