@@ -250,43 +250,24 @@ impl<R: Rig> Mover<'_, R> {
     pub(crate) fn pulse_test(&mut self) -> Result<(), FaultReason> {
         let mut test = PulseTest::new(self.period_s, self.sup.limits().lvdt_noise_rms_m);
         loop {
-            if STOP_REQUESTED.load(std::sync::atomic::Ordering::Relaxed) {
-                return Err(FaultReason::Operator);
-            }
-            let r = &mut self.reading;
-            if let Err(e) = r.read(&mut self.active.sensors(), &self.settings)
-                && let Some(reason) = FaultReason::from_read(r, e)
+            self.read_supervised(None)?;
+            match test
+                .step(&self.reading.leg_length_m)
+                .map_err(FaultReason::Polarity)?
             {
-                return Err(reason);
-            }
-            let demand = Demand {
-                desired_length_m: None,
-                last_command_v: *self.active.last_command().volts(),
-                ramp_from_measured: false,
-            };
-            self.sup.check(r, &demand)?;
-            match test.step(&r.leg_length_m).map_err(FaultReason::Polarity)? {
                 Step::Done(_) => {
                     self.setpoint = self.reading.leg_length_m;
                     return Ok(());
                 }
-                Step::Command(c) => {
-                    let cmd = ValveCommand::new(c).map_err(FaultReason::Hardware)?;
-                    self.active
-                        .write_valves(&cmd)
-                        .map_err(FaultReason::Hardware)?;
-                }
+                Step::Command(c) => self.write_and_wait(c)?,
             }
-            self.reading.tick = self
-                .active
-                .wait_next_period()
-                .map_err(FaultReason::Hardware)?;
         }
     }
 
-    /// One period: read, supervise, P law toward the set point, write, wait.
-    fn period(&mut self) -> Result<(), FaultReason> {
-        // A signal (systemd stop, Ctrl-C) aborts the calibration: the trip
+    /// The start of a period: an operator stop request, the reading, the
+    /// supervisor's check against `desired` (the set point, if any).
+    fn read_supervised(&mut self, desired: Option<[f64; LEGS]>) -> Result<(), FaultReason> {
+        // A signal (systemd stop, Ctrl-C) aborts the procedure: the trip
         // holds the platform and nothing is written.
         if STOP_REQUESTED.load(std::sync::atomic::Ordering::Relaxed) {
             return Err(FaultReason::Operator);
@@ -298,12 +279,30 @@ impl<R: Rig> Mover<'_, R> {
             return Err(reason);
         }
         let demand = Demand {
-            desired_length_m: Some(self.setpoint),
+            desired_length_m: desired,
             last_command_v: *self.active.last_command().volts(),
             ramp_from_measured: false,
         };
-        self.sup.check(r, &demand)?;
-        let legs = r.leg_length_m;
+        self.sup.check(r, &demand)
+    }
+
+    /// The end of a period: write `volts` to the valves, wait for the next.
+    fn write_and_wait(&mut self, volts: [f64; LEGS]) -> Result<(), FaultReason> {
+        let cmd = ValveCommand::new(volts).map_err(FaultReason::Hardware)?;
+        self.active
+            .write_valves(&cmd)
+            .map_err(FaultReason::Hardware)?;
+        self.reading.tick = self
+            .active
+            .wait_next_period()
+            .map_err(FaultReason::Hardware)?;
+        Ok(())
+    }
+
+    /// One period: read, supervise, P law toward the set point, write, wait.
+    fn period(&mut self) -> Result<(), FaultReason> {
+        self.read_supervised(Some(self.setpoint))?;
+        let legs = self.reading.leg_length_m;
         let mut u = [0.0; LEGS];
         for (i, u) in u.iter_mut().enumerate() {
             // Flow the set point's motion needs (nominal valve model, unloaded
@@ -315,15 +314,7 @@ impl<R: Rig> Mover<'_, R> {
             let ff = if ff.is_finite() { ff } else { 0.0 };
             *u = (ff + KP_V_PER_M * (self.setpoint[i] - legs[i])).clamp(-U_MAX_V, U_MAX_V);
         }
-        let cmd = ValveCommand::new(u).map_err(FaultReason::Hardware)?;
-        self.active
-            .write_valves(&cmd)
-            .map_err(FaultReason::Hardware)?;
-        self.reading.tick = self
-            .active
-            .wait_next_period()
-            .map_err(FaultReason::Hardware)?;
-        Ok(())
+        self.write_and_wait(u)
     }
 
     /// Ramp the set point to `target` at `speed` (accelerating and braking

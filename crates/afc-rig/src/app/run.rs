@@ -172,21 +172,24 @@ pub fn run_on<R: hal_traits::Rig>(
         Ok(counts) => (counts, None),
         Err(e) => ((0, 0), Some(e.to_string())),
     };
-    let host_link = host_stream.as_ref().map(|h| {
-        let (buffer, overwritten) = h.link_figures();
-        format!(
-            "datagrams {}; receive buffer {} KiB, {overwritten} authentic datagrams overwritten in the mailbox",
-            h.counters(),
-            buffer / 1024
-        )
-    });
     Ok(RunOutcome {
         report,
         rt,
         log,
         log_error,
-        host_link,
+        host_link: host_stream.as_ref().map(link_summary),
     })
+}
+
+/// The host link's end-of-run line: its counters by name, its receive
+/// buffer and the authentic datagrams its mailbox overwrote.
+fn link_summary(h: &crate::host::HostStream) -> String {
+    let (buffer, overwritten) = h.link_figures();
+    format!(
+        "datagrams {}; receive buffer {} KiB, {overwritten} authentic datagrams overwritten in the mailbox",
+        h.counters(),
+        buffer / 1024
+    )
 }
 
 /// `afc-rig run`: open the rig the config names and run.
