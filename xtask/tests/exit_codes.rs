@@ -185,3 +185,40 @@ fn refused_files_and_impossible_requests_exit_non_zero() {
         assert!(t.contains(what), "{args:?}: {t}");
     }
 }
+
+/// The README's main job, as CI once ran it in a separate release build: one
+/// scenario, every controller, on the shipped configs, from the repository
+/// root. Every run completes as its scenario expects and writes its time
+/// series and summary.
+#[test]
+fn the_main_job_runs_every_controller_on_the_shipped_configs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sim");
+    let o = xtask(&[
+        "sim",
+        "--scenario",
+        "paper-step",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    let json = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let runs: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let runs = runs.as_array().unwrap();
+    assert!(runs.len() >= 5, "{json}");
+    for run in runs {
+        assert_eq!(run["completed"], true, "{run}");
+        assert_eq!(run["as_expected"], true, "{run}");
+        let dir = PathBuf::from(run["dir"].as_str().unwrap());
+        let dir = if dir.is_absolute() {
+            dir
+        } else {
+            PathBuf::from(ROOT).join(dir)
+        };
+        assert!(dir.join("timeseries.csv").is_file(), "{run}");
+        let rms = run["leg_error_rms_mm"].as_f64().unwrap();
+        assert!(rms.is_finite() && rms > 0.0, "{run}");
+    }
+}
