@@ -86,6 +86,9 @@ pub struct WorkspaceCheck {
     margin_m: f64,
 }
 
+/// The largest excursion [`WorkspaceCheck::reach`] looks for: 1 m or 1 rad.
+pub const REACH_CAP: f64 = 1.0;
+
 impl WorkspaceCheck {
     /// Checks against `geometry` keeping `margin_m` (>= 0, clamped) from both
     /// stroke ends.
@@ -137,6 +140,40 @@ impl WorkspaceCheck {
             leg_length_m: legs.lengths_m,
             leg_rate_mps: legs.jacobian_l() * s.velocity,
         })
+    }
+
+    /// The largest excursion from home along pose coordinate `axis` alone
+    /// (0-2: x, y, z in m; 3-5: roll, pitch, yaw in rad) towards `+` when
+    /// `positive`, else `-`, that this check allows, to 1e-9 of the unit;
+    /// at most [`REACH_CAP`] (1 m or 1 rad). `None` when `axis` is not a
+    /// pose coordinate or home itself is outside the margin.
+    pub fn reach(&self, axis: usize, positive: bool) -> Option<f64> {
+        if axis >= 6 {
+            return None;
+        }
+        let home = self.geometry.home().to_vector();
+        let ok = |a: f64| {
+            let mut pose = home;
+            pose[axis] += if positive { a } else { -a };
+            let s = MotionSample {
+                pose,
+                velocity: Vector6::zeros(),
+                acceleration: Vector6::zeros(),
+            };
+            self.check(0.0, &s).is_ok()
+        };
+        if !ok(0.0) {
+            return None;
+        }
+        if ok(REACH_CAP) {
+            return Some(REACH_CAP);
+        }
+        let (mut lo, mut hi) = (0.0, REACH_CAP);
+        while hi - lo > 1e-9 {
+            let mid = 0.5 * (lo + hi);
+            if ok(mid) { lo = mid } else { hi = mid }
+        }
+        Some(lo)
     }
 
     /// Samples `source` at `t_s` and checks the sample.

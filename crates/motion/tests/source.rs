@@ -148,3 +148,57 @@ fn source_errors_pass_through() {
     let mut s: Box<dyn MotionSource> = Box::new(sines(&geometry()));
     assert!(check.sample(s.as_mut(), 0.3).is_ok());
 }
+
+/// The single-axis reach puts a leg on the margin's edge (or is the cap): at the reach the
+/// nearest leg is within 1e-6 m of `stroke end - margin`, a millimetre (or
+/// milliradian) further is refused, and heave up and down reach the stroke's
+/// two ends with all six legs equal (the analytic case).
+#[test]
+fn the_reach_along_each_axis_ends_on_the_margin() {
+    let g = geometry();
+    let margin = 0.01;
+    let check = WorkspaceCheck::new(g, margin);
+    let s = g.stroke();
+    let at = |axis: usize, a: f64| {
+        let mut pose = g.home().to_vector();
+        pose[axis] += a;
+        MotionSample {
+            pose,
+            velocity: Vector6::zeros(),
+            acceleration: Vector6::zeros(),
+        }
+    };
+    for axis in 0..6 {
+        for positive in [true, false] {
+            let r = check.reach(axis, positive).unwrap();
+            let a = if positive { r } else { -r };
+            assert!(r > 0.01, "axis {axis}: {r}");
+            if r == motion::source::REACH_CAP {
+                // Yaw on the shipped geometry: 1 rad is still inside.
+                assert!(check.check(0.0, &at(axis, a)).is_ok());
+                continue;
+            }
+            let legs = check.check(0.0, &at(axis, a)).unwrap().leg_length_m;
+            let edge = legs
+                .iter()
+                .map(|l| (l - (s.min_length_m + margin)).min(s.max_length_m - margin - l))
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                (0.0..1e-6).contains(&edge),
+                "axis {axis} {positive}: {edge} m from the margin"
+            );
+            assert!(check.check(0.0, &at(axis, a * (1.0 + 1e-3))).is_err());
+        }
+    }
+    let up = check
+        .check(0.0, &at(2, check.reach(2, true).unwrap()))
+        .unwrap();
+    let down = check
+        .check(0.0, &at(2, -check.reach(2, false).unwrap()))
+        .unwrap();
+    for l in 0..6 {
+        assert!((up.leg_length_m[l] - (s.max_length_m - margin)).abs() < 1e-6);
+        assert!((down.leg_length_m[l] - (s.min_length_m + margin)).abs() < 1e-6);
+    }
+    assert_eq!(check.reach(6, true), None);
+}

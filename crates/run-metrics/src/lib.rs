@@ -12,7 +12,10 @@
 //! the step, overshoot as the largest excursion past the target in % of the
 //! step. Smoothness, which the paper does not state, is the acceleration
 //! above a cut-off ([`HighPassAccel`]: differentiated twice, high-passed at
-//! 5 Hz in `cargo xtask sim`, RMS in g per axis).
+//! 5 Hz in `cargo xtask sim`, RMS in g per axis). Cue quality, for motion
+//! cueing, is [`CueChannel`]: a channel's error in the band a person
+//! perceives as motion, the vibration above it, the magnitude ratio and the
+//! false cues.
 //!
 //! Everything is `no_std`, streaming (push one sample at a time, read the
 //! figures at any point) and allocation-free.
@@ -48,9 +51,14 @@
 //! ```
 #![no_std]
 
+mod cue;
 mod smoothness;
 
-pub use smoothness::{G_M_S2, HighPass, HighPassAccel, high_pass_accel_gain};
+pub use cue::CueChannel;
+pub use smoothness::{
+    Above, Band, Below, Butterworth4, G_M_S2, HighPass, HighPassAccel, LowPass, butterworth4_gain,
+    high_pass_accel_gain,
+};
 
 /// Root-mean-square and largest magnitude of a stream of errors: scalars
 /// ([`push`](Self::push)) or the norms of vectors ([`push_norm_sq`](Self::push_norm_sq)).

@@ -20,23 +20,27 @@ pub const G_M_S2: f64 = 9.80665;
 /// `1 / (2 cos(pi/8))` and `1 / (2 cos(3 pi/8))`.
 const BUTTERWORTH4_Q: [f64; 2] = [0.541_196_100_146_197, 1.306_562_964_876_376_5];
 
-/// One high-pass second-order section, direct form II transposed.
+/// One second-order section, direct form II transposed: numerator
+/// `b0 (1 + c z^-1 + z^-2)` (`c` = -2 for a high-pass, +2 for a low-pass).
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct HighPassSection {
+struct Section {
     b0: f64,
+    c: f64,
     a1: f64,
     a2: f64,
     z1: f64,
     z2: f64,
 }
 
-impl HighPassSection {
-    /// `s^2 / (s^2 + (w/Q) s + w^2)` through the bilinear transform, `k =
-    /// tan(pi fc T)` (so that the cut-off is exact).
-    fn new(k: f64, q: f64) -> Self {
+impl Section {
+    /// `s^2 / (s^2 + (w/Q) s + w^2)` (high) or `w^2 / (...)` (low) through
+    /// the bilinear transform, `k = tan(pi fc T)` (so that the cut-off is
+    /// exact).
+    fn new(k: f64, q: f64, high: bool) -> Self {
         let norm = 1.0 / (1.0 + k / q + k * k);
         Self {
-            b0: norm,
+            b0: if high { norm } else { k * k * norm },
+            c: if high { -2.0 } else { 2.0 },
             a1: 2.0 * (k * k - 1.0) * norm,
             a2: (1.0 - k / q + k * k) * norm,
             z1: 0.0,
@@ -44,27 +48,60 @@ impl HighPassSection {
         }
     }
 
-    /// One sample through the section (numerator `b0 (1 - 2 z^-1 + z^-2)`).
+    /// One sample through the section.
     fn push(&mut self, x: f64) -> f64 {
         let y = self.b0 * x + self.z1;
-        self.z1 = -2.0 * self.b0 * x - self.a1 * y + self.z2;
+        self.z1 = self.c * self.b0 * x - self.a1 * y + self.z2;
         self.z2 = self.b0 * x - self.a2 * y;
         y
     }
 }
 
-/// A signal's part above a cut-off frequency: a 4th-order Butterworth
-/// high-pass (bilinear, cut-off pre-warped), RMS and largest magnitude of its
-/// output counted after a settling time; streaming and allocation-free.
+/// Which side of the cut-off a [`Butterworth4`] passes.
+pub trait Band: Copy + core::fmt::Debug + PartialEq + private::Sealed {
+    /// True for the high-pass.
+    const HIGH: bool;
+}
+
+/// The band above the cut-off.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HighPass {
-    sections: [HighPassSection; 2],
+pub struct Above;
+/// The band below the cut-off.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Below;
+
+impl Band for Above {
+    const HIGH: bool = true;
+}
+impl Band for Below {
+    const HIGH: bool = false;
+}
+
+mod private {
+    pub trait Sealed {}
+    impl Sealed for super::Above {}
+    impl Sealed for super::Below {}
+}
+
+/// A signal's part above ([`HighPass`]) or below ([`LowPass`]) a cut-off
+/// frequency: a 4th-order Butterworth (bilinear, cut-off pre-warped), RMS and
+/// largest magnitude of its output counted after a settling time; streaming
+/// and allocation-free.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Butterworth4<B: Band> {
+    sections: [Section; 2],
     seen: usize,
     settle_samples: usize,
     stats: ErrorStats,
+    band: core::marker::PhantomData<B>,
 }
 
-impl HighPass {
+/// The 4th-order Butterworth high-pass.
+pub type HighPass = Butterworth4<Above>;
+/// The 4th-order Butterworth low-pass.
+pub type LowPass = Butterworth4<Below>;
+
+impl<B: Band> Butterworth4<B> {
     /// Samples every `period_s`, cut-off `cutoff_hz`, output counted from
     /// `settle_s` after the first sample on. `None` unless `0 < cutoff_hz <
     /// 1 / (2 period_s)` (below the Nyquist frequency), `period_s > 0` and
@@ -82,10 +119,11 @@ impl HighPass {
         }
         let k = libm::tan(core::f64::consts::PI * cutoff_hz * period_s);
         Some(Self {
-            sections: BUTTERWORTH4_Q.map(|q| HighPassSection::new(k, q)),
+            sections: BUTTERWORTH4_Q.map(|q| Section::new(k, q, B::HIGH)),
             seen: 0,
             settle_samples: libm::ceil(settle_s / period_s - 1e-9) as usize,
             stats: ErrorStats::new(),
+            band: core::marker::PhantomData,
         })
     }
 
@@ -97,6 +135,11 @@ impl HighPass {
         }
         self.seen += 1;
         y
+    }
+
+    /// Whether the next sample is counted (the settling time is over).
+    pub fn settled(&self) -> bool {
+        self.seen >= self.settle_samples
     }
 
     /// RMS of the output counted so far; 0 before any.
@@ -113,6 +156,17 @@ impl HighPass {
     pub fn count(&self) -> usize {
         self.stats.count()
     }
+}
+
+/// The magnitude of a [`Butterworth4`] of cut-off `cutoff_hz` sampled every
+/// `period_s` at `f_hz` (exact for the discrete filter:
+/// `1 / sqrt(1 + r^8)` with `r = tan(pi fc T) / tan(pi f T)` above, its
+/// inverse below).
+pub fn butterworth4_gain<B: Band>(period_s: f64, cutoff_hz: f64, f_hz: f64) -> f64 {
+    let pi = core::f64::consts::PI;
+    let r = libm::tan(pi * cutoff_hz * period_s) / libm::tan(pi * f_hz * period_s);
+    let r = if B::HIGH { r } else { 1.0 / r };
+    1.0 / libm::sqrt(1.0 + libm::pow(r, 8.0))
 }
 
 /// The acceleration of a sampled position above a cut-off frequency: RMS and
@@ -178,16 +232,13 @@ impl HighPassAccel {
     }
 }
 
-/// The magnitude of [`HighPassAccel`]'s filter at `f_hz` (exact for the
-/// discrete filter: `1 / sqrt(1 + (tan(pi fc T) / tan(pi f T))^8)`), and of
-/// the second difference relative to the true acceleration,
-/// `(sin(pi f T) / (pi f T))^2`: what a sine of acceleration amplitude `A`
-/// at `f_hz` reads as, in amplitude, is `A` times their product.
+/// The magnitude of [`HighPassAccel`]'s filter at `f_hz`
+/// ([`butterworth4_gain`]), and of the second difference relative to the true
+/// acceleration, `(sin(pi f T) / (pi f T))^2`: what a sine of acceleration
+/// amplitude `A` at `f_hz` reads as, in amplitude, is `A` times their product.
 pub fn high_pass_accel_gain(period_s: f64, cutoff_hz: f64, f_hz: f64) -> f64 {
-    let pi = core::f64::consts::PI;
-    let r = libm::tan(pi * cutoff_hz * period_s) / libm::tan(pi * f_hz * period_s);
-    let filter = 1.0 / libm::sqrt(1.0 + libm::pow(r, 8.0));
-    let x = pi * f_hz * period_s;
+    let filter = butterworth4_gain::<Above>(period_s, cutoff_hz, f_hz);
+    let x = core::f64::consts::PI * f_hz * period_s;
     let diff = libm::sin(x) / x;
     filter * diff * diff
 }
