@@ -1,10 +1,12 @@
 //! Run the bench's open-loop scenario (10 s simulated) a few times and print
 //! the wall time per run; under `perf stat -e task-clock` this gives the CPU
 //! time on a shared machine. `cargo run --release -p hal-sim --example speed [runs]`.
+//! The final state's fingerprint (its 37 components' bits, folded) shows
+//! whether a change to the plant kept its results to the bit.
 
 use std::time::Instant;
 
-use hal_sim::SimRig;
+use hal_sim::{PlantState, SimRig};
 use hal_traits::{TimeBase, ValveCommand, ValveOutputs};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -28,11 +30,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             rig.wait_next_period()?;
         }
         println!(
-            "10 s simulated in {:.1} ms wall, z = {:.4} m, extra sub-steps {}",
+            "10 s simulated in {:.1} ms wall, z = {:.4} m, extra sub-steps {}, state fingerprint {:016x}",
             t0.elapsed().as_secs_f64() * 1e3,
             rig.plant().pose().position_m.z,
-            rig.plant().extra_substeps()
+            rig.plant().extra_substeps(),
+            fingerprint(rig.plant().state())
         );
     }
     Ok(())
+}
+
+/// The 37 state components' bit patterns folded into one word (FNV-1a).
+fn fingerprint(x: &PlantState) -> u64 {
+    let mut v: Vec<f64> = Vec::new();
+    v.extend(x.position_m.iter());
+    v.extend(x.orientation.coords.iter());
+    v.extend(x.velocity_mps.iter());
+    v.extend(x.angular_velocity_rad_s.iter());
+    for l in &x.legs {
+        v.extend([l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]);
+    }
+    v.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, c| {
+        (h ^ c.to_bits()).wrapping_mul(0x0100_0000_01b3)
+    })
 }

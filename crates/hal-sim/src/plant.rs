@@ -304,16 +304,55 @@ struct Eval {
     readout: LegReadout,
 }
 
-/// The six legs' geometry at a state, in {B}: joint arms `a_i = R p_i`, unit
-/// axes `n_i`, platform-joint velocities `u_i`, lengths, their inverses and
-/// rates.
+/// Six 3-vectors, one per leg, stored by component (`[x; y; z]`, each a row
+/// over the legs), so the legs' arithmetic runs as loops over six lanes that
+/// the compiler vectorises.
+type Lanes3 = [[f64; LEGS]; 3];
+
+/// The six legs' geometry at a state, in {B}, by component: joint arms
+/// `a_i = R p_i`, unit axes `n_i`, platform-joint velocities `u_i`, lengths,
+/// their inverses and rates.
 struct LegGeometry {
-    arm: [Vector3<f64>; LEGS],
-    n: [Vector3<f64>; LEGS],
-    u: [Vector3<f64>; LEGS],
+    arm: Lanes3,
+    n: Lanes3,
+    u: Lanes3,
     len: [f64; LEGS],
     inv_len: [f64; LEGS],
     rate: [f64; LEGS],
+}
+
+/// The legs' terms in the equations of motion, by component: the moving
+/// parts' force `h_i` at the platform joint and its moment `a_i x h_i`, the
+/// rotational Jacobian row `a_i x n_i`, and the point mass `mu_p` (all zero
+/// without leg parts but `jr`).
+struct LegTerms {
+    h: Lanes3,
+    arm_x_h: Lanes3,
+    jr: Lanes3,
+    mu_p: [f64; LEGS],
+}
+
+/// `a x b` lane by lane, in nalgebra's order of operations.
+#[inline(always)]
+fn cross_lanes(a: &Lanes3, b: &Lanes3) -> Lanes3 {
+    let mut c = [[0.0; LEGS]; 3];
+    for i in 0..LEGS {
+        c[0][i] = a[1][i] * b[2][i] - a[2][i] * b[1][i];
+        c[1][i] = a[2][i] * b[0][i] - a[0][i] * b[2][i];
+        c[2][i] = a[0][i] * b[1][i] - a[1][i] * b[0][i];
+    }
+    c
+}
+
+/// Six vectors by component.
+fn lanes(v: &[Vector3<f64>; LEGS]) -> Lanes3 {
+    let mut out = [[0.0; LEGS]; 3];
+    for (i, vi) in v.iter().enumerate() {
+        for k in 0..3 {
+            out[k][i] = vi[k];
+        }
+    }
+    out
 }
 
 /// The equations of motion being accumulated: the generalized force
@@ -333,22 +372,81 @@ struct Dynamics {
 }
 
 impl Dynamics {
-    /// Adds a leg's mass: `mu_p` (a point mass at the joint `arm`) plus
-    /// `k j j^T` (`k = mu_a - mu_p`, `j` the leg's Jacobian row).
+    /// Adds the legs' forces `f` along their axes `n` and the moving parts'
+    /// terms `t`, leg by leg in leg order: the force `f n - h`, the moment
+    /// `f (a x n) - a x h`, and (`with_mass`) each leg's mass: `mu_p` (a point
+    /// mass at the joint `a`) plus `k j j^T` (`k = mu_a - mu_p`, `j` the leg's
+    /// Jacobian row `[n; a x n]`, `mu_a` the rod mass `m0`). The per-leg
+    /// products run over the six lanes; the sums keep leg order.
     #[inline(always)]
-    fn add_leg_mass(&mut self, leg: usize, arm: &Vector3<f64>, j: &[f64; 6], mu_p: f64, k: f64) {
-        self.mass += mu_p;
-        self.s_vec += arm * mu_p;
-        let a2 = arm.norm_squared();
-        let br = &mut self.br;
-        br[0] += mu_p * (a2 - arm.x * arm.x);
-        br[1] -= mu_p * arm.y * arm.x;
-        br[2] += mu_p * (a2 - arm.y * arm.y);
-        br[3] -= mu_p * arm.z * arm.x;
-        br[4] -= mu_p * arm.z * arm.y;
-        br[5] += mu_p * (a2 - arm.z * arm.z);
-        self.kj[leg] = j.map(|v| k * v);
-        self.j[leg] = *j;
+    fn add_legs(
+        &mut self,
+        geo: &LegGeometry,
+        t: &LegTerms,
+        f: &[f64; LEGS],
+        with_mass: bool,
+        m0: f64,
+    ) {
+        let (n, arm) = (&geo.n, &geo.arm);
+        let mut nf = [[0.0; LEGS]; 3];
+        let mut jrf = [[0.0; LEGS]; 3];
+        for k in 0..3 {
+            for i in 0..LEGS {
+                nf[k][i] = n[k][i] * f[i];
+                jrf[k][i] = t.jr[k][i] * f[i];
+            }
+        }
+        if !with_mass {
+            for i in 0..LEGS {
+                for k in 0..3 {
+                    self.force[k] += nf[k][i];
+                    self.torque[k] += jrf[k][i];
+                }
+            }
+            return;
+        }
+        let mu = &t.mu_p;
+        let mut a2 = [0.0; LEGS];
+        let mut sa = [[0.0; LEGS]; 3];
+        let mut brl = [[0.0; LEGS]; 6];
+        for i in 0..LEGS {
+            let (ax, ay, az) = (arm[0][i], arm[1][i], arm[2][i]);
+            a2[i] = ax * ax + ay * ay + az * az;
+            for k in 0..3 {
+                sa[k][i] = arm[k][i] * mu[i];
+            }
+            brl[0][i] = mu[i] * (a2[i] - ax * ax);
+            brl[1][i] = mu[i] * ay * ax;
+            brl[2][i] = mu[i] * (a2[i] - ay * ay);
+            brl[3][i] = mu[i] * az * ax;
+            brl[4][i] = mu[i] * az * ay;
+            brl[5][i] = mu[i] * (a2[i] - az * az);
+        }
+        for i in 0..LEGS {
+            let kk = m0 - mu[i];
+            let j = [n[0][i], n[1][i], n[2][i], t.jr[0][i], t.jr[1][i], t.jr[2][i]];
+            for k in 0..3 {
+                self.force[k] += nf[k][i];
+                self.torque[k] += jrf[k][i];
+            }
+            for k in 0..3 {
+                self.force[k] -= t.h[k][i];
+                self.torque[k] -= t.arm_x_h[k][i];
+            }
+            self.mass += mu[i];
+            for k in 0..3 {
+                self.s_vec[k] += sa[k][i];
+            }
+            let br = &mut self.br;
+            br[0] += brl[0][i];
+            br[1] -= brl[1][i];
+            br[2] += brl[2][i];
+            br[3] -= brl[3][i];
+            br[4] -= brl[4][i];
+            br[5] += brl[5][i];
+            self.kj[i] = j.map(|v| kk * v);
+            self.j[i] = j;
+        }
     }
 
     /// Assembles the mass matrix (its lower triangle; the legs' rank-1 terms
@@ -406,6 +504,9 @@ pub struct Plant {
     mass_kg: f64,
     com_p_m: Vector3<f64>,
     inertia_origin_p: Matrix3<f64>,
+    /// `platform_joints_m` and `base_joints_m` by component.
+    platform_lanes: Lanes3,
+    base_lanes: Lanes3,
     moments: LegMoments,
     hydraulics: [ActuatorParams; LEGS],
     models: [LegModel; LEGS],
@@ -576,6 +677,8 @@ impl Plant {
         Ok(Plant {
             base_joints_m: *geometry.base_joints_m(),
             platform_joints_m: *geometry.platform_joints_m(),
+            platform_lanes: lanes(geometry.platform_joints_m()),
+            base_lanes: lanes(geometry.base_joints_m()),
             min_length_m: stroke.min_length_m,
             geometry: *geometry,
             gravity_m_s2,
@@ -706,19 +809,9 @@ impl Plant {
         let mut dynamics = self.platform_dynamics(x, &r);
         let lm = &self.moments;
         let with_mass = !lm.is_zero();
-        for i in 0..LEGS {
-            let (n, arm, f) = (geo.n[i], geo.arm[i], readout.outputs[i].force_n);
-            let jr = arm.cross(&n);
-            dynamics.force += n * f;
-            dynamics.torque += jr * f;
-            if with_mass {
-                let (h, mu_p) = self.leg_bias(&geo, i, &w);
-                dynamics.force -= h;
-                dynamics.torque -= arm.cross(&h);
-                let j = [n.x, n.y, n.z, jr.x, jr.y, jr.z];
-                dynamics.add_leg_mass(i, &arm, &j, mu_p, lm.m0 - mu_p);
-            }
-        }
+        let terms = self.leg_terms(&geo, &w, with_mass);
+        let forces = readout.outputs.map(|o| o.force_n);
+        dynamics.add_legs(&geo, &terms, &forces, with_mass, lm.m0);
         let acc = dynamics.accelerations(with_mass);
         let q = x.orientation;
         let wq = Quaternion::new(0.0, w.x, w.y, w.z);
@@ -739,24 +832,48 @@ impl Plant {
     fn leg_geometry(&self, x: &PlantState, r: &Matrix3<f64>) -> LegGeometry {
         let w = x.angular_velocity_rad_s;
         let v = x.velocity_mps;
-        let mut geo = LegGeometry {
-            arm: [Vector3::zeros(); LEGS],
-            n: [Vector3::zeros(); LEGS],
-            u: [Vector3::zeros(); LEGS],
-            len: [0.0; LEGS],
-            inv_len: [0.0; LEGS],
-            rate: [0.0; LEGS],
-        };
-        for i in 0..LEGS {
-            geo.arm[i] = r * self.platform_joints_m[i];
-            let lv = x.position_m + geo.arm[i] - self.base_joints_m[i];
-            geo.len[i] = lv.norm();
-            geo.inv_len[i] = 1.0 / geo.len[i];
-            geo.n[i] = lv * geo.inv_len[i];
-            geo.u[i] = v + w.cross(&geo.arm[i]);
-            geo.rate[i] = geo.n[i].dot(&geo.u[i]);
+        let d = x.position_m;
+        let (p, b) = (&self.platform_lanes, &self.base_lanes);
+        let mut arm = [[0.0; LEGS]; 3];
+        let mut lv = [[0.0; LEGS]; 3];
+        for k in 0..3 {
+            let (r0, r1, r2) = (r[(k, 0)], r[(k, 1)], r[(k, 2)]);
+            for i in 0..LEGS {
+                arm[k][i] = r0 * p[0][i] + r1 * p[1][i] + r2 * p[2][i];
+                lv[k][i] = d[k] + arm[k][i] - b[k][i];
+            }
         }
-        geo
+        let mut len = [0.0; LEGS];
+        let mut inv_len = [0.0; LEGS];
+        for i in 0..LEGS {
+            len[i] = (lv[0][i] * lv[0][i] + lv[1][i] * lv[1][i] + lv[2][i] * lv[2][i]).sqrt();
+            inv_len[i] = 1.0 / len[i];
+        }
+        let mut n = [[0.0; LEGS]; 3];
+        for k in 0..3 {
+            for i in 0..LEGS {
+                n[k][i] = lv[k][i] * inv_len[i];
+            }
+        }
+        let wl = [[w.x; LEGS], [w.y; LEGS], [w.z; LEGS]];
+        let mut u = cross_lanes(&wl, &arm);
+        let mut rate = [0.0; LEGS];
+        for k in 0..3 {
+            for i in 0..LEGS {
+                u[k][i] += v[k];
+            }
+        }
+        for i in 0..LEGS {
+            rate[i] = n[0][i] * u[0][i] + n[1][i] * u[1][i] + n[2][i] * u[2][i];
+        }
+        LegGeometry {
+            arm,
+            n,
+            u,
+            len,
+            inv_len,
+            rate,
+        }
     }
 
     /// The legs' hydraulic derivatives and outputs (forces, flows) at `x`
@@ -815,30 +932,63 @@ impl Plant {
         }
     }
 
-    /// Leg `i`'s moving parts (`w` the angular velocity): the velocity-product
-    /// and gravity force `h_i` at the platform joint, and the point mass
-    /// `mu_p` they add there.
+    /// The legs' rotational Jacobian rows and, with leg parts (`with_mass`),
+    /// their moving parts' terms (`w` the angular velocity): the
+    /// velocity-product and gravity force `h_i` at the platform joint, its
+    /// moment, and the point mass `mu_p` they add there.
     #[inline(always)]
-    fn leg_bias(&self, geo: &LegGeometry, i: usize, w: &Vector3<f64>) -> (Vector3<f64>, f64) {
+    fn leg_terms(&self, geo: &LegGeometry, w: &Vector3<f64>, with_mass: bool) -> LegTerms {
+        let (n, arm) = (&geo.n, &geo.arm);
+        let mut t = LegTerms {
+            h: [[0.0; LEGS]; 3],
+            arm_x_h: [[0.0; LEGS]; 3],
+            jr: cross_lanes(arm, n),
+            mu_p: [0.0; LEGS],
+        };
+        if !with_mass {
+            return t;
+        }
         let lm = &self.moments;
         let g = self.gravity_m_s2;
-        let ez = Vector3::z();
         let m2b2 = lm.m2 + lm.b2;
-        let (n, arm) = (geo.n[i], geo.arm[i]);
-        let (l, il, ldot) = (geo.len[i], geo.inv_len[i], geo.rate[i]);
-        let e = (geo.u[i] - n * ldot) * il;
-        // w x (w x a) = w (w . a) - a |w|^2
-        let kap = w * w.dot(&arm) - arm * w.norm_squared();
-        let nk = n.dot(&kap);
-        let e2 = e.norm_squared();
-        let pk = kap - n * nk;
-        let pez = ez - n * n.z;
-        let mu_p = lm.m0 - 2.0 * lm.m1 * il + m2b2 * il * il;
-        let sig1 = lm.m0 - (lm.m1 - lm.b1) * il;
-        let sige = 2.0 * ldot * (lm.m1 * il - m2b2 * il * il);
-        let sign = lm.m0 * (l * e2 + nk + g * n.z) - e2 * (lm.m0 * l - lm.m1);
-        let h = n * sign + e * sige + pk * mu_p + pez * (g * sig1);
-        (h, mu_p)
+        let w2 = w.norm_squared();
+        let (il, ldot, l) = (&geo.inv_len, &geo.rate, &geo.len);
+        let mut e = [[0.0; LEGS]; 3];
+        let mut kap = [[0.0; LEGS]; 3];
+        let mut wa = [0.0; LEGS];
+        for i in 0..LEGS {
+            wa[i] = w.x * arm[0][i] + w.y * arm[1][i] + w.z * arm[2][i];
+        }
+        for k in 0..3 {
+            for i in 0..LEGS {
+                e[k][i] = (geo.u[k][i] - n[k][i] * ldot[i]) * il[i];
+                // w x (w x a) = w (w . a) - a |w|^2
+                kap[k][i] = w[k] * wa[i] - arm[k][i] * w2;
+            }
+        }
+        let mut nk = [0.0; LEGS];
+        let mut e2 = [0.0; LEGS];
+        let mut sign = [0.0; LEGS];
+        let mut sige = [0.0; LEGS];
+        let mut gsig1 = [0.0; LEGS];
+        for i in 0..LEGS {
+            nk[i] = n[0][i] * kap[0][i] + n[1][i] * kap[1][i] + n[2][i] * kap[2][i];
+            e2[i] = e[0][i] * e[0][i] + e[1][i] * e[1][i] + e[2][i] * e[2][i];
+            t.mu_p[i] = lm.m0 - 2.0 * lm.m1 * il[i] + m2b2 * il[i] * il[i];
+            gsig1[i] = g * (lm.m0 - (lm.m1 - lm.b1) * il[i]);
+            sige[i] = 2.0 * ldot[i] * (lm.m1 * il[i] - m2b2 * il[i] * il[i]);
+            sign[i] = lm.m0 * (l[i] * e2[i] + nk[i] + g * n[2][i]) - e2[i] * (lm.m0 * l[i] - lm.m1);
+        }
+        for k in 0..3 {
+            let ez = if k == 2 { 1.0 } else { 0.0 };
+            for i in 0..LEGS {
+                let pk = kap[k][i] - n[k][i] * nk[i];
+                let pez = ez - n[k][i] * n[2][i];
+                t.h[k][i] = n[k][i] * sign[i] + e[k][i] * sige[i] + pk * t.mu_p[i] + pez * gsig1[i];
+            }
+        }
+        t.arm_x_h = cross_lanes(arm, &t.h);
+        t
     }
 
     /// The fastest decay rate of the hydraulics at the current state, 1/s: over
