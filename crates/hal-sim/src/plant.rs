@@ -359,34 +359,24 @@ fn lanes(v: &[Vector3<f64>; LEGS]) -> Lanes3 {
 /// `[force; torque]`, and the mass matrix as its parts,
 /// `[[(m + sum mu) I, -[s]x], [[s]x, I_O + sum mu (|a|^2 I - a a^T)]]`
 /// with `s = m c + sum mu a` (`mass`, `s_vec`, `br`), plus the legs' rank-1
-/// terms `k_i j_i j_i^T` (`kj`: the rows `k_i j_i`, `j`: the rows `j_i`),
-/// assembled only once all legs are in.
+/// terms `k_i j_i j_i^T`, which [`Dynamics::accelerations`] sums straight from
+/// the legs' lanes.
 struct Dynamics {
     force: Vector3<f64>,
     torque: Vector3<f64>,
     mass: f64,
     s_vec: Vector3<f64>,
     br: [f64; 6],
-    kj: [[f64; 6]; LEGS],
-    j: [[f64; 6]; LEGS],
 }
 
 impl Dynamics {
     /// Adds the legs' forces `f` along their axes `n` and the moving parts'
     /// terms `t`, leg by leg in leg order: the force `f n - h`, the moment
-    /// `f (a x n) - a x h`, and (`with_mass`) each leg's mass: `mu_p` (a point
-    /// mass at the joint `a`) plus `k j j^T` (`k = mu_a - mu_p`, `j` the leg's
-    /// Jacobian row `[n; a x n]`, `mu_a` the rod mass `m0`). The per-leg
-    /// products run over the six lanes; the sums keep leg order.
+    /// `f (a x n) - a x h`, and (`with_mass`) each leg's point mass `mu_p` at
+    /// the joint `a` (its rank-1 term is left to [`Dynamics::accelerations`]).
+    /// The per-leg products run over the six lanes; the sums keep leg order.
     #[inline(always)]
-    fn add_legs(
-        &mut self,
-        geo: &LegGeometry,
-        t: &LegTerms,
-        f: &[f64; LEGS],
-        with_mass: bool,
-        m0: f64,
-    ) {
+    fn add_legs(&mut self, geo: &LegGeometry, t: &LegTerms, f: &[f64; LEGS], with_mass: bool) {
         let (n, arm) = (&geo.n, &geo.arm);
         let mut nf = [[0.0; LEGS]; 3];
         let mut jrf = [[0.0; LEGS]; 3];
@@ -423,8 +413,6 @@ impl Dynamics {
             brl[5][i] = mu[i] * (a2[i] - az * az);
         }
         for i in 0..LEGS {
-            let kk = m0 - mu[i];
-            let j = [n[0][i], n[1][i], n[2][i], t.jr[0][i], t.jr[1][i], t.jr[2][i]];
             for k in 0..3 {
                 self.force[k] += nf[k][i];
                 self.torque[k] += jrf[k][i];
@@ -444,24 +432,38 @@ impl Dynamics {
             br[3] -= brl[3][i];
             br[4] -= brl[4][i];
             br[5] += brl[5][i];
-            self.kj[i] = j.map(|v| kk * v);
-            self.j[i] = j;
         }
     }
 
-    /// Assembles the mass matrix (its lower triangle; the legs' rank-1 terms
-    /// summed leg by leg, in leg order, when `with_legs`) and solves for the
+    /// Assembles the mass matrix (its lower triangle) and solves for the
     /// accelerations `[v_dot; w_dot]` (all NaN if the matrix is not positive
-    /// definite).
+    /// definite). With leg parts (`with_legs`) each leg adds the rank-1 term
+    /// `k j j^T` (`k = mu_a - mu_p`, `mu_a` the rod mass `m0`, `j` the leg's
+    /// Jacobian row `[n; a x n]`), summed in leg order: the products `k j_r`
+    /// and `(k j_r) j_c` run over the six lanes, the sums leg by leg.
     #[inline(always)]
-    fn accelerations(&self, with_legs: bool) -> [f64; 6] {
+    fn accelerations(&self, with_legs: bool, geo: &LegGeometry, t: &LegTerms, m0: f64) -> [f64; 6] {
         let mut a = [[0.0f64; 6]; 6];
         if with_legs {
+            let (n, jr) = (&geo.n, &t.jr);
+            let rows = [&n[0], &n[1], &n[2], &jr[0], &jr[1], &jr[2]];
+            let mut kk = [0.0; LEGS];
+            for i in 0..LEGS {
+                kk[i] = m0 - t.mu_p[i];
+            }
             for (r_, row) in a.iter_mut().enumerate() {
+                let mut kj = [0.0; LEGS];
+                for i in 0..LEGS {
+                    kj[i] = kk[i] * rows[r_][i];
+                }
                 for (c_, v) in row.iter_mut().enumerate().take(r_ + 1) {
-                    let mut sum = 0.0;
+                    let mut prod = [0.0; LEGS];
                     for i in 0..LEGS {
-                        sum += self.kj[i][r_] * self.j[i][c_];
+                        prod[i] = kj[i] * rows[c_][i];
+                    }
+                    let mut sum = 0.0;
+                    for p in prod {
+                        sum += p;
                     }
                     *v = sum;
                 }
@@ -811,8 +813,8 @@ impl Plant {
         let with_mass = !lm.is_zero();
         let terms = self.leg_terms(&geo, &w, with_mass);
         let forces = readout.outputs.map(|o| o.force_n);
-        dynamics.add_legs(&geo, &terms, &forces, with_mass, lm.m0);
-        let acc = dynamics.accelerations(with_mass);
+        dynamics.add_legs(&geo, &terms, &forces, with_mass);
+        let acc = dynamics.accelerations(with_mass, &geo, &terms, lm.m0);
         let q = x.orientation;
         let wq = Quaternion::new(0.0, w.x, w.y, w.z);
         Eval {
@@ -927,8 +929,6 @@ impl Plant {
                 io[(2, 1)],
                 io[(2, 2)],
             ],
-            kj: [[0.0; 6]; LEGS],
-            j: [[0.0; 6]; LEGS],
         }
     }
 
