@@ -1,0 +1,132 @@
+//! The plant's trajectory against the implementation it was optimised from.
+//!
+//! The plant step is rewritten for speed from time to time. Each rewrite so
+//! far does the same floating-point operations in the same order, so its
+//! trajectories must be equal to the bit. These tests run three scenarios (the
+//! shipped plant under open-loop commands, the same plant stalled on its end
+//! stops so the stiffness guard splits steps, and a plant without leg parts)
+//! and fold every 10 ms sample of the state and of the legs' forces into one
+//! word. The expected words were recorded from the plant step before the
+//! rewrites (the per-leg loop of `LegModel::derivatives`, the rank-1 mass
+//! rows stored per leg). The commands are piecewise linear and the plant uses
+//! only IEEE-754 arithmetic and square roots, so the words do not depend on
+//! the platform's maths library. A change that alters the arithmetic on
+//! purpose must re-derive its accuracy (`docs/plant.md`) and re-record them.
+
+mod common;
+
+use common::{datasheet, home, plant_config, platform};
+use hal_sim::{LegMasses, Plant, leg_hydraulics};
+
+/// FNV-1a over bit patterns.
+struct Fold(u64);
+
+impl Fold {
+    fn new() -> Self {
+        Fold(0xcbf2_9ce4_8422_2325)
+    }
+    fn add(&mut self, v: f64) {
+        self.0 = (self.0 ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3);
+    }
+    fn add_plant(&mut self, plant: &Plant) {
+        let x = plant.state();
+        x.position_m.iter().for_each(|v| self.add(*v));
+        x.orientation.coords.iter().for_each(|v| self.add(*v));
+        x.velocity_mps.iter().for_each(|v| self.add(*v));
+        x.angular_velocity_rad_s.iter().for_each(|v| self.add(*v));
+        for l in &x.legs {
+            [l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]
+                .iter()
+                .for_each(|v| self.add(*v));
+        }
+        for o in &plant.legs().outputs {
+            self.add(o.force_n);
+        }
+    }
+}
+
+/// A triangle wave of period 1 s between -1 and 1.
+fn triangle(t: f64) -> f64 {
+    let f = t - t.floor();
+    if f < 0.5 {
+        4.0 * f - 1.0
+    } else {
+        3.0 - 4.0 * f
+    }
+}
+
+fn plant(legs: &LegMasses) -> Plant {
+    let pf = platform();
+    let pc = plant_config();
+    Plant::at_rest(
+        &pf.geometry,
+        pf.gravity_m_s2,
+        &pf.payload,
+        &leg_hydraulics(&datasheet(), &pc),
+        legs,
+        pc.step_s,
+        &home(),
+    )
+    .unwrap()
+}
+
+/// Runs `plant` for `periods` periods of 10 ms with `command(t, hold)`,
+/// folding each period's end state into `fold`.
+fn run(
+    plant: &mut Plant,
+    periods: usize,
+    fold: &mut Fold,
+    command: impl Fn(f64, &[f64; 6]) -> [f64; 6],
+) {
+    let hold = *plant.holding_command_v();
+    let per_period = hal_sim::substeps(0.01, plant.step_s()).unwrap();
+    for k in 0..periods {
+        let u = command(k as f64 * 0.01, &hold);
+        plant.set_valve_commands_v(&u).unwrap();
+        plant.advance_steps(per_period).unwrap();
+        fold.add_plant(plant);
+    }
+}
+
+fn open_loop(t: f64, hold: &[f64; 6]) -> [f64; 6] {
+    let mut u = *hold;
+    for (i, c) in u.iter_mut().enumerate() {
+        *c += 2.0 * triangle(t + i as f64 / 6.0);
+    }
+    u
+}
+
+#[test]
+fn open_loop_trajectory_equals_the_reference_to_the_bit() {
+    let mut p = plant(&plant_config().legs);
+    let mut fold = Fold::new();
+    run(&mut p, 200, &mut fold, open_loop);
+    assert_eq!(p.extra_substeps(), 0, "smooth run: no sub-steps");
+    println!("open loop: {:016x}", fold.0);
+    assert_eq!(fold.0, 0x81b1_c0ba_52f4_a34a, "open-loop trajectory moved");
+}
+
+#[test]
+fn stall_trajectory_with_guard_substeps_equals_the_reference_to_the_bit() {
+    let mut p = plant(&plant_config().legs);
+    let mut fold = Fold::new();
+    // Down into the retracted stops at full command, then away at full command.
+    run(&mut p, 150, &mut fold, |_, _| [-10.0; 6]);
+    run(&mut p, 30, &mut fold, |_, _| [10.0; 6]);
+    assert!(p.extra_substeps() > 0, "the guard must have split steps");
+    println!(
+        "stall: {:016x}, extra sub-steps {}",
+        fold.0,
+        p.extra_substeps()
+    );
+    assert_eq!(fold.0, 0x319a_2a98_6ff4_a143, "stall trajectory moved");
+}
+
+#[test]
+fn trajectory_without_leg_parts_equals_the_reference_to_the_bit() {
+    let mut p = plant(&LegMasses::NONE);
+    let mut fold = Fold::new();
+    run(&mut p, 200, &mut fold, open_loop);
+    println!("no leg parts: {:016x}", fold.0);
+    assert_eq!(fold.0, 0x6ea1_a50a_09ab_7dcb, "trajectory moved");
+}
