@@ -7,7 +7,7 @@
 //! stops so the stiffness guard splits steps, and a plant without leg parts)
 //! and fold every 10 ms sample of the state and of the legs' forces into one
 //! word. The expected words were recorded from the plant step before the
-//! rewrites (the per-leg loop of `LegModel::derivatives`, the rank-1 mass
+//! legs' terms were laid out over lanes (per-leg 3-vectors, the rank-1 mass
 //! rows stored per leg). The commands are piecewise linear and the plant uses
 //! only IEEE-754 arithmetic and square roots, so the words do not depend on
 //! the platform's maths library. A change that alters the arithmetic on
