@@ -795,7 +795,24 @@ impl Plant {
         Ok([f[0], f[1], f[2], f[3], f[4], f[5]])
     }
 
-    /// Evaluate the dynamics at `x` with spool commands `cmd`.
+    /// Evaluate the dynamics at `x` with spool commands `cmd`: the
+    /// derivative and the legs' readout.
+    #[inline(always)]
+    fn eval(&self, x: &PlantState, cmd: &[f64; LEGS]) -> Eval {
+        let mut readout = LegReadout::default();
+        let deriv = self.eval_parts(x, cmd, Some(&mut readout));
+        Eval { deriv, readout }
+    }
+
+    /// The derivative alone (the RK4 stages after the first): no readout is
+    /// built, so its stores are not paid four times a step.
+    #[inline(always)]
+    fn deriv(&self, x: &PlantState, cmd: &[f64; LEGS]) -> StateDerivative {
+        self.eval_parts(x, cmd, None)
+    }
+
+    /// The derivative at `x` with spool commands `cmd`, and the legs'
+    /// lengths, rates and outputs into `readout` if one is given.
     ///
     /// Written for speed (it runs four times per step): the legs' geometry,
     /// hydraulics and force/mass terms are three short loops, so the six legs'
@@ -803,29 +820,30 @@ impl Plant {
     /// mass matrix as point-mass blocks plus rank-1 updates. The helpers are
     /// inlined and work on fixed-size arrays (no allocation).
     #[inline(always)]
-    fn eval(&self, x: &PlantState, cmd: &[f64; LEGS]) -> Eval {
+    fn eval_parts(
+        &self,
+        x: &PlantState,
+        cmd: &[f64; LEGS],
+        readout: Option<&mut LegReadout>,
+    ) -> StateDerivative {
         let r = rotation(&x.orientation);
         let w = x.angular_velocity_rad_s;
         let geo = self.leg_geometry(x, &r);
-        let (legs_d, readout) = self.leg_flows(x, &geo, cmd);
+        let (legs_d, forces) = self.leg_flows(x, &geo, cmd, readout);
         let mut dynamics = self.platform_dynamics(x, &r);
         let lm = &self.moments;
         let with_mass = !lm.is_zero();
         let terms = self.leg_terms(&geo, &w, with_mass);
-        let forces = readout.outputs.map(|o| o.force_n);
         dynamics.add_legs(&geo, &terms, &forces, with_mass);
         let acc = dynamics.accelerations(with_mass, &geo, &terms, lm.m0);
         let q = x.orientation;
         let wq = Quaternion::new(0.0, w.x, w.y, w.z);
-        Eval {
-            deriv: StateDerivative {
-                position: x.velocity_mps,
-                orientation: wq * q * 0.5,
-                velocity: Vector3::new(acc[0], acc[1], acc[2]),
-                angular_velocity: Vector3::new(acc[3], acc[4], acc[5]),
-                legs: legs_d,
-            },
-            readout,
+        StateDerivative {
+            position: x.velocity_mps,
+            orientation: wq * q * 0.5,
+            velocity: Vector3::new(acc[0], acc[1], acc[2]),
+            angular_velocity: Vector3::new(acc[3], acc[4], acc[5]),
+            legs: legs_d,
         }
     }
 
@@ -878,17 +896,19 @@ impl Plant {
         }
     }
 
-    /// The legs' hydraulic derivatives and outputs (forces, flows) at `x`
-    /// with spool commands `cmd`, and the readout of lengths and rates.
+    /// The legs' hydraulic derivatives and net forces at `x` with spool
+    /// commands `cmd`; with a `readout`, the legs' lengths, rates and outputs
+    /// (forces, flows) go there too.
     #[inline(always)]
     fn leg_flows(
         &self,
         x: &PlantState,
         geo: &LegGeometry,
         cmd: &[f64; LEGS],
-    ) -> ([LegStateDerivative; LEGS], LegReadout) {
-        let mut readout = LegReadout::default();
+        mut readout: Option<&mut LegReadout>,
+    ) -> ([LegStateDerivative; LEGS], [f64; LEGS]) {
         let mut legs_d = [LegStateDerivative::default(); LEGS];
+        let mut forces = [0.0; LEGS];
         for i in 0..LEGS {
             let (d, out) = self.models[i].derivatives(
                 &x.legs[i],
@@ -898,11 +918,16 @@ impl Plant {
                 &self.supply[i],
             );
             legs_d[i] = d;
-            readout.outputs[i] = out;
+            forces[i] = out.force_n;
+            if let Some(r) = readout.as_deref_mut() {
+                r.outputs[i] = out;
+            }
         }
-        readout.lengths_m = geo.len;
-        readout.rates_mps = geo.rate;
-        (legs_d, readout)
+        if let Some(r) = readout {
+            r.lengths_m = geo.len;
+            r.rates_mps = geo.rate;
+        }
+        (legs_d, forces)
     }
 
     /// The rigid platform alone (`r` its rotation): spatial inertia about its
@@ -1072,9 +1097,9 @@ impl Plant {
 
     /// One RK4 step of size `h` from `x0`, whose derivative `k1` is given.
     fn rk4(&self, x0: &PlantState, k1: &StateDerivative, h: f64, cmd: &[f64; LEGS]) -> PlantState {
-        let k2 = self.eval(&x0.add_scaled(k1, 0.5 * h), cmd).deriv;
-        let k3 = self.eval(&x0.add_scaled(&k2, 0.5 * h), cmd).deriv;
-        let k4 = self.eval(&x0.add_scaled(&k3, h), cmd).deriv;
+        let k2 = self.deriv(&x0.add_scaled(k1, 0.5 * h), cmd);
+        let k3 = self.deriv(&x0.add_scaled(&k2, 0.5 * h), cmd);
+        let k4 = self.deriv(&x0.add_scaled(&k3, h), cmd);
         let mut x1 = x0.add_scaled(&StateDerivative::weighted(k1, &k2, &k3, &k4), h / 6.0);
         x1.orientation = x1.orientation.normalize();
         for (leg, p) in x1.legs.iter_mut().zip(self.hydraulics.iter()) {
@@ -1113,7 +1138,7 @@ impl Plant {
         let hs = h / n as f64;
         let mut x = self.rk4(&self.state, &e1.deriv, hs, &cmd);
         for _ in 1..n {
-            let k1 = self.eval(&x, &cmd).deriv;
+            let k1 = self.deriv(&x, &cmd);
             x = self.rk4(&x, &k1, hs, &cmd);
         }
         // One sum is finite when every state is (the states are far from
@@ -1260,7 +1285,7 @@ impl Plant {
     /// The twist rate `[v_dot; omega_dot]` at the current state with the held
     /// commands (what the integrator integrates).
     pub fn twist_rate(&self) -> Vector6 {
-        let d = self.eval(&self.state, &self.command_v).deriv;
+        let d = self.deriv(&self.state, &self.command_v);
         Vector6::new(
             d.velocity.x,
             d.velocity.y,
@@ -1273,7 +1298,7 @@ impl Plant {
 
     /// Full time derivative of the state at the current state.
     pub fn state_derivative(&self) -> StateDerivative {
-        self.eval(&self.state, &self.command_v).deriv
+        self.deriv(&self.state, &self.command_v)
     }
 
     /// Strokes `|l| - l_min` of the six legs at the current state, m.
