@@ -1,8 +1,8 @@
 //! The plant's trajectory against the implementation it was optimised from.
 //!
-//! The plant step is rewritten for speed from time to time. Each rewrite so
-//! far does the same floating-point operations in the same order, so its
-//! trajectories must be equal to the bit. These tests run three scenarios (the
+//! The plant step is rewritten for speed from time to time. A rewrite that
+//! does the same floating-point operations in the same order must give
+//! trajectories equal to the bit. These tests run three scenarios (the
 //! shipped plant under open-loop commands, the same plant stalled on its end
 //! stops so the stiffness guard splits steps, and a plant without leg parts)
 //! and fold every 10 ms sample of the state and of the legs' forces into one
