@@ -304,66 +304,166 @@ struct Eval {
     readout: LegReadout,
 }
 
-/// The six legs' geometry at a state, in {B}: joint arms `a_i = R p_i`, unit
-/// axes `n_i`, platform-joint velocities `u_i`, lengths, their inverses and
-/// rates.
+/// Six 3-vectors, one per leg, stored by component (`[x; y; z]`, each a row
+/// over the legs), so the legs' arithmetic runs as loops over six lanes that
+/// the compiler vectorises.
+type Lanes3 = [[f64; LEGS]; 3];
+
+/// The six legs' geometry at a state, in {B}, by component: joint arms
+/// `a_i = R p_i`, unit axes `n_i`, platform-joint velocities `u_i`, lengths,
+/// their inverses and rates.
 struct LegGeometry {
-    arm: [Vector3<f64>; LEGS],
-    n: [Vector3<f64>; LEGS],
-    u: [Vector3<f64>; LEGS],
+    arm: Lanes3,
+    n: Lanes3,
+    u: Lanes3,
     len: [f64; LEGS],
     inv_len: [f64; LEGS],
     rate: [f64; LEGS],
+}
+
+/// The legs' terms in the equations of motion, by component: the moving
+/// parts' force `h_i` at the platform joint and its moment `a_i x h_i`, the
+/// rotational Jacobian row `a_i x n_i`, and the point mass `mu_p` (all zero
+/// without leg parts but `jr`).
+struct LegTerms {
+    h: Lanes3,
+    arm_x_h: Lanes3,
+    jr: Lanes3,
+    mu_p: [f64; LEGS],
+}
+
+/// `a x b` lane by lane, in nalgebra's order of operations.
+#[inline(always)]
+fn cross_lanes(a: &Lanes3, b: &Lanes3) -> Lanes3 {
+    let mut c = [[0.0; LEGS]; 3];
+    for i in 0..LEGS {
+        c[0][i] = a[1][i] * b[2][i] - a[2][i] * b[1][i];
+        c[1][i] = a[2][i] * b[0][i] - a[0][i] * b[2][i];
+        c[2][i] = a[0][i] * b[1][i] - a[1][i] * b[0][i];
+    }
+    c
+}
+
+/// Six vectors by component.
+fn lanes(v: &[Vector3<f64>; LEGS]) -> Lanes3 {
+    let mut out = [[0.0; LEGS]; 3];
+    for (i, vi) in v.iter().enumerate() {
+        for k in 0..3 {
+            out[k][i] = vi[k];
+        }
+    }
+    out
 }
 
 /// The equations of motion being accumulated: the generalized force
 /// `[force; torque]`, and the mass matrix as its parts,
 /// `[[(m + sum mu) I, -[s]x], [[s]x, I_O + sum mu (|a|^2 I - a a^T)]]`
 /// with `s = m c + sum mu a` (`mass`, `s_vec`, `br`), plus the legs' rank-1
-/// terms `k_i j_i j_i^T` (`kj`: the rows `k_i j_i`, `j`: the rows `j_i`),
-/// assembled only once all legs are in.
+/// terms `k_i j_i j_i^T`, which [`Dynamics::accelerations`] sums straight from
+/// the legs' lanes.
 struct Dynamics {
     force: Vector3<f64>,
     torque: Vector3<f64>,
     mass: f64,
     s_vec: Vector3<f64>,
     br: [f64; 6],
-    kj: [[f64; 6]; LEGS],
-    j: [[f64; 6]; LEGS],
 }
 
 impl Dynamics {
-    /// Adds a leg's mass: `mu_p` (a point mass at the joint `arm`) plus
-    /// `k j j^T` (`k = mu_a - mu_p`, `j` the leg's Jacobian row).
+    /// Adds the legs' forces `f` along their axes `n` and the moving parts'
+    /// terms `t`, leg by leg in leg order: the force `f n - h`, the moment
+    /// `f (a x n) - a x h`, and (`with_mass`) each leg's point mass `mu_p` at
+    /// the joint `a` (its rank-1 term is left to [`Dynamics::accelerations`]).
+    /// The per-leg products run over the six lanes; the sums keep leg order.
     #[inline(always)]
-    fn add_leg_mass(&mut self, leg: usize, arm: &Vector3<f64>, j: &[f64; 6], mu_p: f64, k: f64) {
-        self.mass += mu_p;
-        self.s_vec += arm * mu_p;
-        let a2 = arm.norm_squared();
-        let br = &mut self.br;
-        br[0] += mu_p * (a2 - arm.x * arm.x);
-        br[1] -= mu_p * arm.y * arm.x;
-        br[2] += mu_p * (a2 - arm.y * arm.y);
-        br[3] -= mu_p * arm.z * arm.x;
-        br[4] -= mu_p * arm.z * arm.y;
-        br[5] += mu_p * (a2 - arm.z * arm.z);
-        self.kj[leg] = j.map(|v| k * v);
-        self.j[leg] = *j;
+    fn add_legs(&mut self, geo: &LegGeometry, t: &LegTerms, f: &[f64; LEGS], with_mass: bool) {
+        let (n, arm) = (&geo.n, &geo.arm);
+        let mut nf = [[0.0; LEGS]; 3];
+        let mut jrf = [[0.0; LEGS]; 3];
+        for k in 0..3 {
+            for i in 0..LEGS {
+                nf[k][i] = n[k][i] * f[i];
+                jrf[k][i] = t.jr[k][i] * f[i];
+            }
+        }
+        if !with_mass {
+            for i in 0..LEGS {
+                for k in 0..3 {
+                    self.force[k] += nf[k][i];
+                    self.torque[k] += jrf[k][i];
+                }
+            }
+            return;
+        }
+        let mu = &t.mu_p;
+        let mut a2 = [0.0; LEGS];
+        let mut sa = [[0.0; LEGS]; 3];
+        let mut brl = [[0.0; LEGS]; 6];
+        for i in 0..LEGS {
+            let (ax, ay, az) = (arm[0][i], arm[1][i], arm[2][i]);
+            a2[i] = ax * ax + ay * ay + az * az;
+            for k in 0..3 {
+                sa[k][i] = arm[k][i] * mu[i];
+            }
+            brl[0][i] = mu[i] * (a2[i] - ax * ax);
+            brl[1][i] = mu[i] * ay * ax;
+            brl[2][i] = mu[i] * (a2[i] - ay * ay);
+            brl[3][i] = mu[i] * az * ax;
+            brl[4][i] = mu[i] * az * ay;
+            brl[5][i] = mu[i] * (a2[i] - az * az);
+        }
+        for i in 0..LEGS {
+            for k in 0..3 {
+                self.force[k] += nf[k][i];
+                self.torque[k] += jrf[k][i];
+            }
+            for k in 0..3 {
+                self.force[k] -= t.h[k][i];
+                self.torque[k] -= t.arm_x_h[k][i];
+            }
+            self.mass += mu[i];
+            for k in 0..3 {
+                self.s_vec[k] += sa[k][i];
+            }
+            let br = &mut self.br;
+            br[0] += brl[0][i];
+            br[1] -= brl[1][i];
+            br[2] += brl[2][i];
+            br[3] -= brl[3][i];
+            br[4] -= brl[4][i];
+            br[5] += brl[5][i];
+        }
     }
 
-    /// Assembles the mass matrix (its lower triangle; the legs' rank-1 terms
-    /// summed leg by leg, in leg order, when `with_legs`) and solves for the
+    /// Assembles the mass matrix (its lower triangle) and solves for the
     /// accelerations `[v_dot; w_dot]` (all NaN if the matrix is not positive
-    /// definite).
+    /// definite). With leg parts (`with_legs`) each leg adds the rank-1 term
+    /// `k j j^T` (`k = mu_a - mu_p`, `mu_a` the rod mass `m0`, `j` the leg's
+    /// Jacobian row `[n; a x n]`), summed in leg order: the products `k j_r`
+    /// and `(k j_r) j_c` run over the six lanes, the sums leg by leg.
     #[inline(always)]
-    fn accelerations(&self, with_legs: bool) -> [f64; 6] {
+    fn accelerations(&self, with_legs: bool, geo: &LegGeometry, t: &LegTerms, m0: f64) -> [f64; 6] {
         let mut a = [[0.0f64; 6]; 6];
         if with_legs {
+            let (n, jr) = (&geo.n, &t.jr);
+            let rows = [&n[0], &n[1], &n[2], &jr[0], &jr[1], &jr[2]];
+            let mut kk = [0.0; LEGS];
+            for i in 0..LEGS {
+                kk[i] = m0 - t.mu_p[i];
+            }
             for (r_, row) in a.iter_mut().enumerate() {
+                let mut kj = [0.0; LEGS];
+                for i in 0..LEGS {
+                    kj[i] = kk[i] * rows[r_][i];
+                }
                 for (c_, v) in row.iter_mut().enumerate().take(r_ + 1) {
-                    let mut sum = 0.0;
+                    let mut prod = [0.0; LEGS];
                     for i in 0..LEGS {
-                        sum += self.kj[i][r_] * self.j[i][c_];
+                        prod[i] = kj[i] * rows[c_][i];
+                    }
+                    let mut sum = 0.0;
+                    for p in prod {
+                        sum += p;
                     }
                     *v = sum;
                 }
@@ -406,6 +506,9 @@ pub struct Plant {
     mass_kg: f64,
     com_p_m: Vector3<f64>,
     inertia_origin_p: Matrix3<f64>,
+    /// `platform_joints_m` and `base_joints_m` by component.
+    platform_lanes: Lanes3,
+    base_lanes: Lanes3,
     moments: LegMoments,
     hydraulics: [ActuatorParams; LEGS],
     models: [LegModel; LEGS],
@@ -576,6 +679,8 @@ impl Plant {
         Ok(Plant {
             base_joints_m: *geometry.base_joints_m(),
             platform_joints_m: *geometry.platform_joints_m(),
+            platform_lanes: lanes(geometry.platform_joints_m()),
+            base_lanes: lanes(geometry.base_joints_m()),
             min_length_m: stroke.min_length_m,
             geometry: *geometry,
             gravity_m_s2,
@@ -690,7 +795,24 @@ impl Plant {
         Ok([f[0], f[1], f[2], f[3], f[4], f[5]])
     }
 
-    /// Evaluate the dynamics at `x` with spool commands `cmd`.
+    /// Evaluate the dynamics at `x` with spool commands `cmd`: the
+    /// derivative and the legs' readout.
+    #[inline(always)]
+    fn eval(&self, x: &PlantState, cmd: &[f64; LEGS]) -> Eval {
+        let mut readout = LegReadout::default();
+        let deriv = self.eval_parts(x, cmd, Some(&mut readout));
+        Eval { deriv, readout }
+    }
+
+    /// The derivative alone (the RK4 stages after the first): no readout is
+    /// built, so its stores are not paid four times a step.
+    #[inline(always)]
+    fn deriv(&self, x: &PlantState, cmd: &[f64; LEGS]) -> StateDerivative {
+        self.eval_parts(x, cmd, None)
+    }
+
+    /// The derivative at `x` with spool commands `cmd`, and the legs'
+    /// lengths, rates and outputs into `readout` if one is given.
     ///
     /// Written for speed (it runs four times per step): the legs' geometry,
     /// hydraulics and force/mass terms are three short loops, so the six legs'
@@ -698,39 +820,30 @@ impl Plant {
     /// mass matrix as point-mass blocks plus rank-1 updates. The helpers are
     /// inlined and work on fixed-size arrays (no allocation).
     #[inline(always)]
-    fn eval(&self, x: &PlantState, cmd: &[f64; LEGS]) -> Eval {
+    fn eval_parts(
+        &self,
+        x: &PlantState,
+        cmd: &[f64; LEGS],
+        readout: Option<&mut LegReadout>,
+    ) -> StateDerivative {
         let r = rotation(&x.orientation);
         let w = x.angular_velocity_rad_s;
         let geo = self.leg_geometry(x, &r);
-        let (legs_d, readout) = self.leg_flows(x, &geo, cmd);
+        let (legs_d, forces) = self.leg_flows(x, &geo, cmd, readout);
         let mut dynamics = self.platform_dynamics(x, &r);
         let lm = &self.moments;
         let with_mass = !lm.is_zero();
-        for i in 0..LEGS {
-            let (n, arm, f) = (geo.n[i], geo.arm[i], readout.outputs[i].force_n);
-            let jr = arm.cross(&n);
-            dynamics.force += n * f;
-            dynamics.torque += jr * f;
-            if with_mass {
-                let (h, mu_p) = self.leg_bias(&geo, i, &w);
-                dynamics.force -= h;
-                dynamics.torque -= arm.cross(&h);
-                let j = [n.x, n.y, n.z, jr.x, jr.y, jr.z];
-                dynamics.add_leg_mass(i, &arm, &j, mu_p, lm.m0 - mu_p);
-            }
-        }
-        let acc = dynamics.accelerations(with_mass);
+        let terms = self.leg_terms(&geo, &w, with_mass);
+        dynamics.add_legs(&geo, &terms, &forces, with_mass);
+        let acc = dynamics.accelerations(with_mass, &geo, &terms, lm.m0);
         let q = x.orientation;
         let wq = Quaternion::new(0.0, w.x, w.y, w.z);
-        Eval {
-            deriv: StateDerivative {
-                position: x.velocity_mps,
-                orientation: wq * q * 0.5,
-                velocity: Vector3::new(acc[0], acc[1], acc[2]),
-                angular_velocity: Vector3::new(acc[3], acc[4], acc[5]),
-                legs: legs_d,
-            },
-            readout,
+        StateDerivative {
+            position: x.velocity_mps,
+            orientation: wq * q * 0.5,
+            velocity: Vector3::new(acc[0], acc[1], acc[2]),
+            angular_velocity: Vector3::new(acc[3], acc[4], acc[5]),
+            legs: legs_d,
         }
     }
 
@@ -739,37 +852,63 @@ impl Plant {
     fn leg_geometry(&self, x: &PlantState, r: &Matrix3<f64>) -> LegGeometry {
         let w = x.angular_velocity_rad_s;
         let v = x.velocity_mps;
-        let mut geo = LegGeometry {
-            arm: [Vector3::zeros(); LEGS],
-            n: [Vector3::zeros(); LEGS],
-            u: [Vector3::zeros(); LEGS],
-            len: [0.0; LEGS],
-            inv_len: [0.0; LEGS],
-            rate: [0.0; LEGS],
-        };
-        for i in 0..LEGS {
-            geo.arm[i] = r * self.platform_joints_m[i];
-            let lv = x.position_m + geo.arm[i] - self.base_joints_m[i];
-            geo.len[i] = lv.norm();
-            geo.inv_len[i] = 1.0 / geo.len[i];
-            geo.n[i] = lv * geo.inv_len[i];
-            geo.u[i] = v + w.cross(&geo.arm[i]);
-            geo.rate[i] = geo.n[i].dot(&geo.u[i]);
+        let d = x.position_m;
+        let (p, b) = (&self.platform_lanes, &self.base_lanes);
+        let mut arm = [[0.0; LEGS]; 3];
+        let mut lv = [[0.0; LEGS]; 3];
+        for k in 0..3 {
+            let (r0, r1, r2) = (r[(k, 0)], r[(k, 1)], r[(k, 2)]);
+            for i in 0..LEGS {
+                arm[k][i] = r0 * p[0][i] + r1 * p[1][i] + r2 * p[2][i];
+                lv[k][i] = d[k] + arm[k][i] - b[k][i];
+            }
         }
-        geo
+        let mut len = [0.0; LEGS];
+        let mut inv_len = [0.0; LEGS];
+        for i in 0..LEGS {
+            len[i] = (lv[0][i] * lv[0][i] + lv[1][i] * lv[1][i] + lv[2][i] * lv[2][i]).sqrt();
+            inv_len[i] = 1.0 / len[i];
+        }
+        let mut n = [[0.0; LEGS]; 3];
+        for k in 0..3 {
+            for i in 0..LEGS {
+                n[k][i] = lv[k][i] * inv_len[i];
+            }
+        }
+        let wl = [[w.x; LEGS], [w.y; LEGS], [w.z; LEGS]];
+        let mut u = cross_lanes(&wl, &arm);
+        let mut rate = [0.0; LEGS];
+        for k in 0..3 {
+            for i in 0..LEGS {
+                u[k][i] += v[k];
+            }
+        }
+        for i in 0..LEGS {
+            rate[i] = n[0][i] * u[0][i] + n[1][i] * u[1][i] + n[2][i] * u[2][i];
+        }
+        LegGeometry {
+            arm,
+            n,
+            u,
+            len,
+            inv_len,
+            rate,
+        }
     }
 
-    /// The legs' hydraulic derivatives and outputs (forces, flows) at `x`
-    /// with spool commands `cmd`, and the readout of lengths and rates.
+    /// The legs' hydraulic derivatives and net forces at `x` with spool
+    /// commands `cmd`; with a `readout`, the legs' lengths, rates and outputs
+    /// (forces, flows) go there too.
     #[inline(always)]
     fn leg_flows(
         &self,
         x: &PlantState,
         geo: &LegGeometry,
         cmd: &[f64; LEGS],
-    ) -> ([LegStateDerivative; LEGS], LegReadout) {
-        let mut readout = LegReadout::default();
+        mut readout: Option<&mut LegReadout>,
+    ) -> ([LegStateDerivative; LEGS], [f64; LEGS]) {
         let mut legs_d = [LegStateDerivative::default(); LEGS];
+        let mut forces = [0.0; LEGS];
         for i in 0..LEGS {
             let (d, out) = self.models[i].derivatives(
                 &x.legs[i],
@@ -779,11 +918,16 @@ impl Plant {
                 &self.supply[i],
             );
             legs_d[i] = d;
-            readout.outputs[i] = out;
+            forces[i] = out.force_n;
+            if let Some(r) = readout.as_deref_mut() {
+                r.outputs[i] = out;
+            }
         }
-        readout.lengths_m = geo.len;
-        readout.rates_mps = geo.rate;
-        (legs_d, readout)
+        if let Some(r) = readout {
+            r.lengths_m = geo.len;
+            r.rates_mps = geo.rate;
+        }
+        (legs_d, forces)
     }
 
     /// The rigid platform alone (`r` its rotation): spatial inertia about its
@@ -810,35 +954,66 @@ impl Plant {
                 io[(2, 1)],
                 io[(2, 2)],
             ],
-            kj: [[0.0; 6]; LEGS],
-            j: [[0.0; 6]; LEGS],
         }
     }
 
-    /// Leg `i`'s moving parts (`w` the angular velocity): the velocity-product
-    /// and gravity force `h_i` at the platform joint, and the point mass
-    /// `mu_p` they add there.
+    /// The legs' rotational Jacobian rows and, with leg parts (`with_mass`),
+    /// their moving parts' terms (`w` the angular velocity): the
+    /// velocity-product and gravity force `h_i` at the platform joint, its
+    /// moment, and the point mass `mu_p` they add there.
     #[inline(always)]
-    fn leg_bias(&self, geo: &LegGeometry, i: usize, w: &Vector3<f64>) -> (Vector3<f64>, f64) {
+    fn leg_terms(&self, geo: &LegGeometry, w: &Vector3<f64>, with_mass: bool) -> LegTerms {
+        let (n, arm) = (&geo.n, &geo.arm);
+        let mut t = LegTerms {
+            h: [[0.0; LEGS]; 3],
+            arm_x_h: [[0.0; LEGS]; 3],
+            jr: cross_lanes(arm, n),
+            mu_p: [0.0; LEGS],
+        };
+        if !with_mass {
+            return t;
+        }
         let lm = &self.moments;
         let g = self.gravity_m_s2;
-        let ez = Vector3::z();
         let m2b2 = lm.m2 + lm.b2;
-        let (n, arm) = (geo.n[i], geo.arm[i]);
-        let (l, il, ldot) = (geo.len[i], geo.inv_len[i], geo.rate[i]);
-        let e = (geo.u[i] - n * ldot) * il;
-        // w x (w x a) = w (w . a) - a |w|^2
-        let kap = w * w.dot(&arm) - arm * w.norm_squared();
-        let nk = n.dot(&kap);
-        let e2 = e.norm_squared();
-        let pk = kap - n * nk;
-        let pez = ez - n * n.z;
-        let mu_p = lm.m0 - 2.0 * lm.m1 * il + m2b2 * il * il;
-        let sig1 = lm.m0 - (lm.m1 - lm.b1) * il;
-        let sige = 2.0 * ldot * (lm.m1 * il - m2b2 * il * il);
-        let sign = lm.m0 * (l * e2 + nk + g * n.z) - e2 * (lm.m0 * l - lm.m1);
-        let h = n * sign + e * sige + pk * mu_p + pez * (g * sig1);
-        (h, mu_p)
+        let w2 = w.norm_squared();
+        let (il, ldot, l) = (&geo.inv_len, &geo.rate, &geo.len);
+        let mut e = [[0.0; LEGS]; 3];
+        let mut kap = [[0.0; LEGS]; 3];
+        let mut wa = [0.0; LEGS];
+        for i in 0..LEGS {
+            wa[i] = w.x * arm[0][i] + w.y * arm[1][i] + w.z * arm[2][i];
+        }
+        for k in 0..3 {
+            for i in 0..LEGS {
+                e[k][i] = (geo.u[k][i] - n[k][i] * ldot[i]) * il[i];
+                // w x (w x a) = w (w . a) - a |w|^2
+                kap[k][i] = w[k] * wa[i] - arm[k][i] * w2;
+            }
+        }
+        let mut nk = [0.0; LEGS];
+        let mut e2 = [0.0; LEGS];
+        let mut sign = [0.0; LEGS];
+        let mut sige = [0.0; LEGS];
+        let mut gsig1 = [0.0; LEGS];
+        for i in 0..LEGS {
+            nk[i] = n[0][i] * kap[0][i] + n[1][i] * kap[1][i] + n[2][i] * kap[2][i];
+            e2[i] = e[0][i] * e[0][i] + e[1][i] * e[1][i] + e[2][i] * e[2][i];
+            t.mu_p[i] = lm.m0 - 2.0 * lm.m1 * il[i] + m2b2 * il[i] * il[i];
+            gsig1[i] = g * (lm.m0 - (lm.m1 - lm.b1) * il[i]);
+            sige[i] = 2.0 * ldot[i] * (lm.m1 * il[i] - m2b2 * il[i] * il[i]);
+            sign[i] = lm.m0 * (l[i] * e2[i] + nk[i] + g * n[2][i]) - e2[i] * (lm.m0 * l[i] - lm.m1);
+        }
+        for k in 0..3 {
+            let ez = if k == 2 { 1.0 } else { 0.0 };
+            for i in 0..LEGS {
+                let pk = kap[k][i] - n[k][i] * nk[i];
+                let pez = ez - n[k][i] * n[2][i];
+                t.h[k][i] = n[k][i] * sign[i] + e[k][i] * sige[i] + pk * t.mu_p[i] + pez * gsig1[i];
+            }
+        }
+        t.arm_x_h = cross_lanes(arm, &t.h);
+        t
     }
 
     /// The fastest decay rate of the hydraulics at the current state, 1/s: over
@@ -922,9 +1097,9 @@ impl Plant {
 
     /// One RK4 step of size `h` from `x0`, whose derivative `k1` is given.
     fn rk4(&self, x0: &PlantState, k1: &StateDerivative, h: f64, cmd: &[f64; LEGS]) -> PlantState {
-        let k2 = self.eval(&x0.add_scaled(k1, 0.5 * h), cmd).deriv;
-        let k3 = self.eval(&x0.add_scaled(&k2, 0.5 * h), cmd).deriv;
-        let k4 = self.eval(&x0.add_scaled(&k3, h), cmd).deriv;
+        let k2 = self.deriv(&x0.add_scaled(k1, 0.5 * h), cmd);
+        let k3 = self.deriv(&x0.add_scaled(&k2, 0.5 * h), cmd);
+        let k4 = self.deriv(&x0.add_scaled(&k3, h), cmd);
         let mut x1 = x0.add_scaled(&StateDerivative::weighted(k1, &k2, &k3, &k4), h / 6.0);
         x1.orientation = x1.orientation.normalize();
         for (leg, p) in x1.legs.iter_mut().zip(self.hydraulics.iter()) {
@@ -963,7 +1138,7 @@ impl Plant {
         let hs = h / n as f64;
         let mut x = self.rk4(&self.state, &e1.deriv, hs, &cmd);
         for _ in 1..n {
-            let k1 = self.eval(&x, &cmd).deriv;
+            let k1 = self.deriv(&x, &cmd);
             x = self.rk4(&x, &k1, hs, &cmd);
         }
         // One sum is finite when every state is (the states are far from
@@ -1110,7 +1285,7 @@ impl Plant {
     /// The twist rate `[v_dot; omega_dot]` at the current state with the held
     /// commands (what the integrator integrates).
     pub fn twist_rate(&self) -> Vector6 {
-        let d = self.eval(&self.state, &self.command_v).deriv;
+        let d = self.deriv(&self.state, &self.command_v);
         Vector6::new(
             d.velocity.x,
             d.velocity.y,
@@ -1123,7 +1298,7 @@ impl Plant {
 
     /// Full time derivative of the state at the current state.
     pub fn state_derivative(&self) -> StateDerivative {
-        self.eval(&self.state, &self.command_v).deriv
+        self.deriv(&self.state, &self.command_v)
     }
 
     /// Strokes `|l| - l_min` of the six legs at the current state, m.
