@@ -29,9 +29,11 @@ use hal_linux::gpio::ReadFault;
 use host_link::{
     Auth, Counters, Fault, HostConfig, Key, LinkError, Phase, Session, Status, UdpLink,
 };
-use motion::{AxisLimits, WorkspaceCheck};
-use stewart_kin::Vector6;
+use motion::{AxisLimits, MotionError, MotionSample, MotionSource, WorkspaceCheck};
+use stewart_kin::{KinError, Vector6};
 use washout::{ClassicalWashout, WashoutError, WashoutParams};
+
+use crate::runner::PoseRamp;
 
 /// What the host's stream asks of the rig this period (the session's phase,
 /// read by the runner's state machine).
@@ -95,7 +97,7 @@ const ARM_REPORT_INTERVAL_S: f64 = 1.0;
 #[derive(Debug)]
 pub struct HostStream {
     link: UdpLink,
-    shaped: ShapedSource<Session>,
+    shaped: ShapedSource<Joined>,
     watchdog_s: f64,
     hold_s: f64,
     status_period_s: f64,
@@ -139,7 +141,11 @@ impl HostStream {
             session = session.with_cueing(ClassicalWashout::new(params, period_s, home)?);
         }
         session.set_armed(arm.poll(), 0.0);
-        let shaped = ShapedSource::new(session, check, limits, period_s, park)?;
+        let joined = Joined {
+            session,
+            join: None,
+        };
+        let shaped = ShapedSource::new(joined, check, limits, period_s, park)?;
         Ok(Self {
             link,
             shaped,
@@ -153,6 +159,45 @@ impl HostStream {
             arm_errors_reported: 0,
             next_arm_report_s: 0.0,
         })
+    }
+
+    /// The session.
+    fn session(&self) -> &Session {
+        &self.shaped.source().session
+    }
+
+    /// The session, mutably.
+    fn session_mut(&mut self) -> &mut Session {
+        &mut self.shaped.source_mut().session
+    }
+
+    /// Start joining the host's motion at `now_s` from `from`, the pose the
+    /// platform was brought to at rest (the end of the runner's approach):
+    /// the shaper is restarted there, and its target is blended from there
+    /// onto the session's over the time a [`PoseRamp`] to the session's
+    /// present target takes at `speed_m_per_s`, so the shaper does not
+    /// catch up with the host's first poses at its own limits. The blend
+    /// ends early when the session leaves `Engaged` (a hold or park is the
+    /// session's own target at once). Returns the blend's length, s.
+    pub fn begin_join(
+        &mut self,
+        now_s: f64,
+        from: &Vector6,
+        speed_m_per_s: f64,
+    ) -> Result<f64, JoinError> {
+        self.shaped.restart_at(from).map_err(JoinError::Shaper)?;
+        let from = *from;
+        let target = self.session().target();
+        let geometry = self.shaped.check().geometry();
+        let duration_s = PoseRamp::new(geometry, &from, &target, speed_m_per_s)
+            .map_err(JoinError::Kinematics)?
+            .duration_s();
+        self.shaped.source_mut().join = Some(Join {
+            from,
+            start_s: now_s,
+            duration_s,
+        });
+        Ok(duration_s)
     }
 
     /// The arm input's failed reads since the last report, at most one
@@ -177,7 +222,7 @@ impl HostStream {
     /// Whether the host's datagrams are authenticated (false: the loopback
     /// development mode, `auth.mode = "none"`).
     pub fn authenticated(&self) -> bool {
-        self.shaped.source().key().authenticates()
+        self.session().key().authenticates()
     }
 
     /// The sources that are not hosts seen since the last report, at most
@@ -204,7 +249,7 @@ impl HostStream {
 
     /// The receiver's counters (accepted and dropped, by reason).
     pub fn counters(&self) -> &Counters {
-        self.shaped.source().counters()
+        self.session().counters()
     }
 
     /// The link's receive buffer as granted, bytes, and the authentic
@@ -223,18 +268,19 @@ impl HostStream {
             return Err(kind);
         }
         self.link
-            .poll(self.shaped.source_mut(), now_s)
+            .poll(&mut self.shaped.source_mut().session, now_s)
             .map_err(|e| link_kind(&e))?;
         let state = *self.shaped.state();
-        let session = self.shaped.source_mut();
-        session.set_armed(self.arm.poll(), now_s);
+        let armed = self.arm.poll();
+        let session = self.session_mut();
+        session.set_armed(armed, now_s);
         session.tick(now_s, &state);
         Ok(())
     }
 
     /// What the host asks for, after this period's [`HostStream::poll`].
     pub fn request(&self) -> Request {
-        let s = self.shaped.source();
+        let s = self.session();
         match s.phase() {
             Phase::Idle if s.stopped() => Request::Parked,
             Phase::Idle => Request::Wait,
@@ -252,7 +298,7 @@ impl HostStream {
     /// Tell the session the controller stopped for a reason of its own (its
     /// watchdog is off from then on; the runner's controlled stop parks).
     pub fn latch_controller_fault(&mut self, now_s: f64) {
-        self.shaped.source_mut().latch(Fault::Controller, now_s);
+        self.session_mut().latch(Fault::Controller, now_s);
     }
 
     /// Send a status at `now_s` if one is due (`udp.status_rate_hz`), or
@@ -279,13 +325,11 @@ impl HostStream {
         let status = Status {
             phase,
             fault,
-            ..self
-                .shaped
-                .source()
-                .status(self.status_sequence, now_s, q, &legs)
+            ..self.session().status(self.status_sequence, now_s, q, &legs)
         };
         self.status_sequence = self.status_sequence.wrapping_add(1);
-        if let Err(e) = self.link.send_status(&status, self.shaped.source().key()) {
+        let key = self.shaped.source().session.key();
+        if let Err(e) = self.link.send_status(&status, key) {
             self.send_failed = Some(link_kind(&e));
         }
     }
@@ -296,6 +340,55 @@ impl Reference for HostStream {
     /// period (call once per period while the host's reference is tracked).
     fn sample(&mut self, t_s: f64, out: &mut ReferenceSample) -> Result<(), ControlError> {
         self.shaped.sample(t_s, out)
+    }
+}
+
+/// Why the host's motion could not be joined ([`HostStream::begin_join`]).
+#[derive(Debug, thiserror::Error)]
+pub enum JoinError {
+    /// No ramp between the poses.
+    #[error("no ramp onto the host's motion")]
+    Kinematics(#[source] KinError),
+    /// The shaper refused the start pose.
+    #[error("the shaper refused the pose the platform is at")]
+    Shaper(#[source] motion::ShapeError),
+}
+
+/// A blend from `from` onto the session's target, started at `start_s`.
+#[derive(Debug, Clone, Copy)]
+struct Join {
+    from: Vector6,
+    start_s: f64,
+    duration_s: f64,
+}
+
+/// The session as the shaper's source, with the blend of
+/// [`HostStream::begin_join`] while it lasts: the target is
+/// `from + h (session - from)`, `h` the smoothstep of the blend's time
+/// (the same profile as a [`PoseRamp`], which it is for a host at rest).
+#[derive(Debug)]
+struct Joined {
+    session: Session,
+    join: Option<Join>,
+}
+
+impl MotionSource for Joined {
+    fn sample(&mut self, t_s: f64) -> Result<MotionSample, MotionError> {
+        let s = self.session.sample(t_s)?;
+        let Some(j) = self.join else {
+            return Ok(s);
+        };
+        let u = (t_s - j.start_s) / j.duration_s;
+        if self.session.phase() != Phase::Engaged || u >= 1.0 {
+            self.join = None;
+            return Ok(s);
+        }
+        let u = u.max(0.0);
+        let h = u * u * (3.0 - 2.0 * u);
+        Ok(MotionSample {
+            pose: j.from + (s.pose - j.from) * h,
+            ..s
+        })
     }
 }
 

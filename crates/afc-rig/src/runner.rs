@@ -328,6 +328,10 @@ enum Mode {
     Settle { left: u64 },
     /// The ramp to the reference's first pose, started at `start_s`.
     Approach { ramp: PoseRamp, start_s: f64 },
+    /// A host stream's reference, blended from where the approach ended onto
+    /// the host's motion ([`HostStream::begin_join`]) until `end_s`; then
+    /// `Track`.
+    Join { end_s: f64 },
     /// The motion source's reference.
     Track,
     /// The host stream's reference, holding (the host's `Hold`).
@@ -528,7 +532,7 @@ impl Mode {
     fn phase(&self) -> Phase {
         match self {
             Mode::Settle { .. } => Phase::Settling,
-            Mode::Approach { .. } => Phase::Approach,
+            Mode::Approach { .. } | Mode::Join { .. } => Phase::Approach,
             Mode::Track => Phase::Scenario,
             Mode::Hold => Phase::Holding,
             Mode::Park { .. } | Mode::HostPark { .. } => Phase::Parking,
@@ -683,15 +687,17 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
     }
 
     /// The approach: a ramp from the sensed pose to the reference's first
-    /// pose (a host stream's: the park pose, where its shaper starts).
+    /// pose; a host stream's holds the sensed pose (the shortest ramp: the
+    /// controller takes over where the platform is), and the host's motion
+    /// is then joined from there ([`Mode::Join`]).
     fn plan_approach(&mut self) -> Result<PoseRamp, FaultReason> {
+        let q = self.cycle.reading().estimate.q;
         let q_start = match &self.parts.source {
             Source::Scripted { first_pose, .. } => *first_pose,
-            Source::Host(_) => Some(Vector6::from(self.parts.supervisor.limits().park_pose)),
+            Source::Host(_) => Some(q),
         }
         .ok_or(FaultReason::Software("the reference has no first pose"))?;
         let speed = self.parts.supervisor.limits().park_speed_m_per_s;
-        let q = self.cycle.reading().estimate.q;
         PoseRamp::new(&self.parts.geometry, &q, &q_start, speed)
             .map_err(|_| FaultReason::Software("no ramp from the measured pose to the reference"))
     }
@@ -719,13 +725,7 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             Ok(mut a) => {
                 // The test leaves each leg a little out: the approach starts
                 // where they are.
-                // Not for a host stream yet: the tracking then starts later
-                // on the host's motion, whose catch-up from the park pose
-                // is marginal already (docs/rig.md, "Not done").
-                let tested = match self.parts.source {
-                    Source::Scripted { .. } => self.pulse_test(&mut a, tick),
-                    Source::Host(_) => Ok(()),
-                };
+                let tested = self.pulse_test(&mut a, tick);
                 let ramp = match tested.and_then(|()| self.plan_approach()) {
                     Ok(ramp) => ramp,
                     Err(reason) => {
@@ -775,6 +775,12 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             if stop_requested(self.parts.stop_request) {
                 return Err(FaultReason::Operator);
             }
+            // A host is served meanwhile: its watchdog, its disarm, the
+            // status (engaged: the valves are on).
+            self.host_poll(tick.t_s, false)?;
+            self.host_status(&Mode::Join {
+                end_s: f64::INFINITY,
+            });
             let step = if done {
                 Step::Command([0.0; LEGS])
             } else {
@@ -824,10 +830,12 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
         sink: &mut dyn FnMut(&CycleRecord),
     ) -> Transition {
         let now = self.cycle.reading().tick.t_s;
-        if matches!(mode, Mode::Approach { .. }) && now >= self.scenario_start {
-            *mode = Mode::Track;
-        }
+        let joined = match mode {
+            Mode::Approach { .. } if now >= self.scenario_start => self.join(mode, now),
+            _ => Ok(()),
+        };
         let checked = sensed
+            .and(joined)
             .and_then(|()| self.host_poll(now, mode.stop().is_some()))
             .and_then(|()| self.sample(mode, now))
             .and_then(|()| {
@@ -838,7 +846,7 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
                     // the platform is, possibly inside a soft end-stop zone.
                     ramp_from_measured: !matches!(
                         mode,
-                        Mode::Track | Mode::Hold | Mode::HostPark { .. }
+                        Mode::Join { .. } | Mode::Track | Mode::Hold | Mode::HostPark { .. }
                     ),
                 };
                 self.parts.supervisor.check(self.cycle.reading(), &demand)
@@ -880,6 +888,29 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
         self.end_of_period(mode, now)
     }
 
+    /// The approach is over at `now`: a scripted reference is tracked from
+    /// here; a host stream's is joined first ([`Mode::Join`]), from the
+    /// approach's end (the pose the platform held) onto the host's motion
+    /// at `supervisor.park_speed_m_per_s`, the approach's speed.
+    fn join(&mut self, mode: &mut Mode, now: f64) -> Result<(), FaultReason> {
+        let Mode::Approach { ramp, .. } = mode else {
+            return Ok(());
+        };
+        let from = ramp.at(ramp.duration_s()).0;
+        *mode = match &mut self.parts.source {
+            Source::Scripted { .. } => Mode::Track,
+            Source::Host(h) => {
+                let speed = self.parts.supervisor.limits().park_speed_m_per_s;
+                let d = h
+                    .begin_join(now, &from, speed)
+                    .map_err(|_| FaultReason::Software("no ramp onto the host's motion"))?;
+                tracing::info!(t_s = now, join_s = d, "joining the host's motion");
+                Mode::Join { end_s: now + d }
+            }
+        };
+        Ok(())
+    }
+
     /// This period's reference in `mode` at `now`.
     fn sample(&mut self, mode: &Mode, now: f64) -> Result<(), FaultReason> {
         let g = &self.parts.geometry;
@@ -889,14 +920,16 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             Mode::Approach { ramp, start_s } => ramp
                 .sample(g, now - start_s, out)
                 .map_err(|_| FaultReason::Software("approach ramp")),
-            Mode::Track | Mode::Hold | Mode::HostPark { .. } => match &mut self.parts.source {
-                Source::Scripted { reference, .. } => reference
-                    .sample(now - self.scenario_start, out)
-                    .map_err(|_| FaultReason::Software("scenario reference")),
-                Source::Host(h) => h
-                    .sample(now, out)
-                    .map_err(|_| FaultReason::Software("host stream reference")),
-            },
+            Mode::Join { .. } | Mode::Track | Mode::Hold | Mode::HostPark { .. } => {
+                match &mut self.parts.source {
+                    Source::Scripted { reference, .. } => reference
+                        .sample(now - self.scenario_start, out)
+                        .map_err(|_| FaultReason::Software("scenario reference")),
+                    Source::Host(h) => h
+                        .sample(now, out)
+                        .map_err(|_| FaultReason::Software("host stream reference")),
+                }
+            }
             Mode::Park { ramp, start_s } => ramp
                 .sample(g, now - start_s, out)
                 .map_err(|_| FaultReason::Software("park ramp")),
@@ -970,7 +1003,7 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
                 _ => Transition::Continue,
             },
             Mode::Park { ramp, start_s } if parked(ramp, now - start_s).1 => Transition::Leave,
-            Mode::Track | Mode::Hold | Mode::HostPark { .. }
+            Mode::Join { .. } | Mode::Track | Mode::Hold | Mode::HostPark { .. }
                 if matches!(self.parts.source, Source::Host(_)) =>
             {
                 self.host_transition(mode, now)

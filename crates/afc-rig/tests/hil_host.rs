@@ -283,6 +283,21 @@ struct Session {
 /// A session armed by `arm`, the host's side played by `drive` (given the
 /// rig's address, the tree's arm file and the rig's process id).
 fn session(arm: Arm, drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide) -> Session {
+    session_edited(arm, false, |_| {}, drive).0
+}
+
+/// [`session`] with `edit` applied to the work directory after the tree is
+/// served (the tree keeps the true wiring and law; the loop reads the
+/// edited `tree/rig.toml` and `calibration.toml`); also the served truth.
+/// `at_scenario`: the plant rests at paper-sine's first pose (legs near
+/// mid-stroke, where a sign-flipped LVDT law still reads about right)
+/// instead of the host's.
+fn session_edited(
+    arm: Arm,
+    at_scenario: bool,
+    edit: impl FnOnce(&Path),
+    drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide,
+) -> (Session, common::Truth) {
     let start = Instant::now();
     let dir = workdir();
     let cfg = host_configs(dir.path());
@@ -295,11 +310,16 @@ fn session(arm: Arm, drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide) -> 
         gpio.remove("arm_debounce_periods");
         std::fs::write(&path, toml::to_string(&rig).unwrap()).unwrap();
     }
-    let mut server = serve(dir.path(), &cfg);
+    let server = if at_scenario {
+        common::serve_at_scenario(dir.path(), &[])
+    } else {
+        serve(dir.path(), &cfg)
+    };
     let arm_file = dir.path().join("tree/sys/gpio/arm");
     if arm == (Arm::Input { closed: true }) {
         write_arm(&arm_file, true);
     }
+    edit(dir.path());
     let mut rig = Command::new(BIN)
         .arg("run")
         .args(["--host", "127.0.0.1:0"])
@@ -339,9 +359,10 @@ fn session(arm: Arm, drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide) -> 
     let host_side = drive(addr, &arm_file, rig.id());
     let out = rig.wait_with_output().unwrap();
     let stderr = reader.join().unwrap();
-    let _ = server.kill();
-    let _ = server.wait();
-    Session {
+    // The loop gone, the server ends by itself and its truth is complete.
+    common::finish(server);
+    let truth = common::Truth::read(dir.path());
+    let session = Session {
         log: Log::read(&dir.path().join("run.csv")),
         log_text: std::fs::read_to_string(dir.path().join("run.csv")).unwrap(),
         out,
@@ -349,7 +370,8 @@ fn session(arm: Arm, drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide) -> 
         host: host_side,
         config: host_link::HostConfig::load(cfg.join("host.toml")).unwrap(),
         wall_s: start.elapsed().as_secs_f64(),
-    }
+    };
+    (session, truth)
 }
 
 /// RMS over `rows` of measured minus reference leg length, mm.
@@ -414,6 +436,29 @@ fn a_host_engages_streams_a_sine_and_parks_through_the_binary() {
         s.wall_s
     );
     assert!(t1 - t0 > 4.0, "tracked only {:.2} s", t1 - t0);
+    // The polarity test at the first engage, then the join onto the host's
+    // motion (logged as the approach), far inside the following-error limit.
+    assert!(s.stderr.contains("polarity test passed"), "{}", s.stderr);
+    assert!(
+        s.stderr.contains("joining the host's motion"),
+        "{}",
+        s.stderr
+    );
+    let joining: Vec<&Vec<f64>> = log.rows.iter().filter(|r| r[phase] == 1.0).collect();
+    let join_max_mm = (1..=6)
+        .flat_map(|i| {
+            let (r, m) = (
+                log.col(&format!("leg_ref_m_{i}")),
+                log.col(&format!("leg_meas_m_{i}")),
+            );
+            joining.iter().map(move |f| ((f[m] - f[r]) * 1e3).abs())
+        })
+        .fold(0.0, f64::max);
+    eprintln!(
+        "afc-rig run --host: approach and join {:.2} s, largest leg error {join_max_mm:.2} mm (limit 10 mm)",
+        joining.len() as f64 * 1e-3
+    );
+    assert!(!joining.is_empty() && join_max_mm < 5.0, "{join_max_mm} mm");
     assert!(zmax > 1.195 && zmin < 1.145, "{zmin} {zmax}");
     assert!(rmax > 0.02 && rmax < 0.03, "{rmax}");
     assert!(rms < 3.0, "leg error RMS {rms} mm");
@@ -867,5 +912,71 @@ fn a_park_before_any_engage_ends_the_run_with_exit_0_and_its_counters() {
     eprintln!(
         "afc-rig run --host, a park before any engage: {line}; wall {:.1} s",
         s.wall_s
+    );
+}
+
+/// Flip the sign of leg `leg`'s LVDT gain in `dir`'s calibration (what the
+/// loop believes; the tree's law is the plant's).
+fn flip_lvdt_gain(dir: &Path, leg: usize) {
+    let p = dir.join("calibration.toml");
+    let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let gain = t["lvdt"]["gain_m_per_v"].as_array_mut().unwrap();
+    let g = gain[leg].as_float().unwrap();
+    gain[leg] = toml::Value::Float(-g);
+    std::fs::write(&p, toml::to_string(&t).unwrap()).unwrap();
+}
+
+/// Swap the LVDT channels of legs `a` and `b` in the rig.toml the loop runs
+/// with (`dir/tree/rig.toml`; the served tree keeps its wiring).
+fn swap_lvdt_channels(dir: &Path, a: usize, b: usize) {
+    let p = dir.join("tree/rig.toml");
+    let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let legs = t["legs"].as_array_mut().unwrap();
+    let (x, y) = (legs[a]["lvdt"].clone(), legs[b]["lvdt"].clone());
+    legs[a].as_table_mut().unwrap().insert("lvdt".into(), y);
+    legs[b].as_table_mut().unwrap().insert("lvdt".into(), x);
+    std::fs::write(&p, toml::to_string(&t).unwrap()).unwrap();
+}
+
+/// A host run on a wrong assumption, the plant at rest where the rest and
+/// stroke checks let it through (`session_edited`'s `at_scenario`; a flipped
+/// law elsewhere is refused before the enable): the host engages, and the
+/// polarity test at that first engage (before any host motion) stops the run saying
+/// `expect`, with under 2 mm of true motion in the served trace, the enable
+/// off at the end, exit 2, and the host told (last status faulted).
+fn assert_host_run_stopped_by_the_polarity_test(edit: impl FnOnce(&Path), expect: &str) {
+    let (s, truth) = session_edited(Arm::Flag, true, edit, |a, arm, _| {
+        host(a, 6.0, Then::Park, arm)
+    });
+    let stdout = String::from_utf8_lossy(&s.out.stdout);
+    assert_eq!(s.out.status.code(), Some(2), "{stdout}\n{}", s.stderr);
+    assert!(stdout.contains("polarity test"), "{stdout}");
+    assert!(stdout.contains(expect), "{stdout}");
+    assert!(truth.ever_live(), "the valves were never enabled");
+    let moved = truth.max_travel_m();
+    eprintln!(
+        "afc-rig run --host, {expect}: stopped by the polarity test, true motion {:.2} mm",
+        moved * 1e3
+    );
+    assert!(moved < 2e-3, "true motion {moved} m");
+    let last_row = truth.rows.last().unwrap();
+    assert_eq!(truth.get(last_row, "enabled"), 0.0, "enable on at the end");
+    // Nothing was tracked: the log has no scenario row.
+    let phase = s.log.col("phase");
+    assert!(!s.log.rows.iter().any(|r| r[phase] == 2.0));
+    let last = s.host.statuses.last().unwrap();
+    assert_eq!(last.phase, Phase::Faulted, "{last:?}");
+}
+
+#[test]
+fn a_sign_flipped_lvdt_gain_stops_a_host_run_at_its_first_engage() {
+    assert_host_run_stopped_by_the_polarity_test(|d| flip_lvdt_gain(d, 1), "leg 2 moved -");
+}
+
+#[test]
+fn swapped_lvdt_channels_stop_a_host_run_at_its_first_engage() {
+    assert_host_run_stopped_by_the_polarity_test(
+        |d| swap_lvdt_channels(d, 0, 1),
+        "legs 1 and 2 swapped",
     );
 }

@@ -54,9 +54,12 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
         };
         let next = now + self.period_s;
         match (request, *mode) {
+            (Request::Engage, Mode::Join { end_s }) if next >= end_s => Transition::To(Mode::Track),
             (Request::Engage, Mode::Hold | Mode::HostPark { .. }) => Transition::To(Mode::Track),
-            (Request::Hold, Mode::Track | Mode::HostPark { .. }) => Transition::To(Mode::Hold),
-            (Request::Park, Mode::Track | Mode::Hold) => {
+            (Request::Hold, Mode::Join { .. } | Mode::Track | Mode::HostPark { .. }) => {
+                Transition::To(Mode::Hold)
+            }
+            (Request::Park, Mode::Join { .. } | Mode::Track | Mode::Hold) => {
                 Transition::To(Mode::HostPark { start_s: next })
             }
             (Request::Parked, Mode::HostPark { start_s }) => {
@@ -133,7 +136,7 @@ impl Mode {
     fn host_phase(&self, now: f64) -> (HostPhase, Option<Fault>) {
         match self {
             Mode::Settle { .. } => (HostPhase::Idle, None),
-            Mode::Approach { .. } | Mode::Track => (HostPhase::Engaged, None),
+            Mode::Approach { .. } | Mode::Join { .. } | Mode::Track => (HostPhase::Engaged, None),
             Mode::Hold => (HostPhase::Holding, None),
             Mode::HostPark { .. } | Mode::Park { .. } => (HostPhase::Parking, None),
             Mode::Stop { trip, start_s, .. } => (
