@@ -1487,7 +1487,7 @@ mod tests {
     fn stuck_detector_keys_convert_and_refuse_bad_values_with_the_line() {
         let c = load(&shipped()).unwrap();
         assert!((c.supervisor.lvdt_noise_rms_m - 3e-5).abs() < 1e-15);
-        assert_eq!(c.supervisor.stuck_max_decel_m_per_s2, 5.0);
+        assert_eq!(c.supervisor.stuck_max_decel_m_per_s2, 10.0);
         assert_eq!(c.supervisor.stuck_false_alarm_per_sample, 1e-12);
         for (from, to, key) in [
             (
@@ -1506,7 +1506,7 @@ mod tests {
                 "supervisor.lvdt_noise_rms_mm",
             ),
             (
-                "stuck_max_decel_m_per_s2 = 5.0",
+                "stuck_max_decel_m_per_s2 = 10.0",
                 "stuck_max_decel_m_per_s2 = 0.0",
                 "supervisor.stuck_max_decel_m_per_s2",
             ),

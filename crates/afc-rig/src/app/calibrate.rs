@@ -18,6 +18,7 @@ use hal_linux::config::{ReferenceKind, RigConfig};
 pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
     use anyhow::Context;
     let cfg = RigConfig::load(&opts.rig)?;
+    super::common::check_stuck_decel(&cfg, &opts.configs)?;
     // The geometry is checked even though heave needs none of it: a wrong
     // geometry file would be caught before anything moves.
     let platform = PlatformConfig::load(opts.configs.join("geometry.toml"))?;

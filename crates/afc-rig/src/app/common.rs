@@ -23,11 +23,12 @@ pub enum CalibrationRefused {
     #[error("{0}")]
     Load(#[from] afc::ConfigError),
     /// Too old, in the future, or an unreadable timestamp.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Age {
         /// The file.
         path: PathBuf,
-        /// Why.
+        /// Why (the error's `source()`, not repeated in its message).
+        #[source]
         source: AgeError,
     },
     /// A leg's law does not map the LVDT's voltage range onto the stroke.
@@ -259,6 +260,41 @@ pub(crate) fn shaping(
     Ok((limits, check, host))
 }
 
+/// The deceleration the shaper can command a leg, m/s^2: the largest of the
+/// shaping file's leg limit (`[legs] acceleration_m_per_s2`) and its
+/// translational pose limits (`[pose.x]`, `[pose.y]`, `[pose.z]`
+/// `acceleration_m_per_s2`; a translation along a leg's axis is that leg's
+/// acceleration).
+pub fn shaper_leg_decel_m_per_s2(shaping: &motion::ShapingConfig) -> f64 {
+    shaping.pose[..3]
+        .iter()
+        .chain(shaping.legs.iter())
+        .map(motion::AxisLimits::acceleration)
+        .fold(0.0, f64::max)
+}
+
+/// The rig's stuck detector must assume at least the deceleration the
+/// shaper can command (`rig.toml` `supervisor.stuck_max_decel_m_per_s2`
+/// against [`shaper_leg_decel_m_per_s2`] of `configs/shaping.toml`): one
+/// that assumes less takes a leg the shaper brakes harder for a stuck
+/// sensor. Refused naming both keys.
+pub fn check_stuck_decel(rig: &RigConfig, configs: &Path) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let path = configs.join("shaping.toml");
+    let shaping = motion::ShapingConfig::load(&path)
+        .with_context(|| format!("loading the shaping limits {}", path.display()))?;
+    let shaper = shaper_leg_decel_m_per_s2(&shaping);
+    let assumed = rig.supervisor.stuck_max_decel_m_per_s2;
+    if assumed < shaper {
+        anyhow::bail!(
+            "{}: supervisor.stuck_max_decel_m_per_s2 = {assumed} m/s^2 is less than the {shaper} m/s^2 the shaper can brake a leg at ({} acceleration_m_per_s2, [legs] and [pose.x/y/z]): the stuck-LVDT detector would take a leg braked that hard for a stuck sensor; set it to at least {shaper}",
+            rig.path.display(),
+            path.display()
+        );
+    }
+    Ok(())
+}
+
 /// A host stream to follow (`run --host`): where to listen, the session's
 /// settings, and the same checks and shaping as a trajectory file's.
 #[derive(Debug, Clone)]
@@ -472,6 +508,7 @@ pub struct Prepared {
 pub fn prepare(opts: &RunOptions, now: SystemTime) -> anyhow::Result<Prepared> {
     use anyhow::Context;
     let rig = RigConfig::load(&opts.rig)?;
+    check_stuck_decel(&rig, &opts.configs)?;
     let mut setup = Setup::load(&opts.configs).with_context(|| {
         format!(
             "loading the controller configs from {}",
@@ -614,8 +651,20 @@ pub fn sensing_settings(cal: &Calibration) -> LoopSettings {
 /// that prints its source and also returns it as `source()`, as
 /// `thiserror`'s `{source}` fields do) is not repeated.
 pub fn error_chain(e: &anyhow::Error) -> String {
+    join_chain(e.chain())
+}
+
+/// [`error_chain`] of a library error: `e` and every `source()` below it
+/// (e.g. a `run_log::LogError`, whose message names the file and whose
+/// source is the OS error).
+pub fn source_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    join_chain(std::iter::successors(Some(e), |c| c.source()))
+}
+
+/// The messages of `chain`, outermost first, joined by ": ", each said once.
+fn join_chain<'a>(chain: impl Iterator<Item = &'a (dyn std::error::Error + 'static)>) -> String {
     let mut text = String::new();
-    for cause in e.chain() {
+    for cause in chain {
         let c = cause.to_string();
         if text.is_empty() {
             text = c;
@@ -628,6 +677,44 @@ pub fn error_chain(e: &anyhow::Error) -> String {
 }
 
 #[cfg(test)]
+mod decel_tests {
+    use super::{check_stuck_decel, shaper_leg_decel_m_per_s2};
+    use hal_linux::config::RigConfig;
+    use std::path::{Path, PathBuf};
+
+    fn shipped() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+    }
+
+    /// The shipped rig.toml agrees with the shipped shaper; one whose stuck
+    /// detector assumes less than the shaper can brake is refused naming
+    /// the key; a faster shaper file is refused against the shipped rig.
+    #[test]
+    fn the_stuck_detector_assumes_at_least_the_shapers_deceleration() {
+        let configs = shipped();
+        let mut rig = RigConfig::load(&configs.join("rig.toml")).unwrap();
+        check_stuck_decel(&rig, &configs).unwrap();
+        let shaping = motion::ShapingConfig::load(configs.join("shaping.toml")).unwrap();
+        let shaper = shaper_leg_decel_m_per_s2(&shaping);
+        assert!(shaper > 0.0);
+        rig.supervisor.stuck_max_decel_m_per_s2 = 0.5 * shaper;
+        let e = check_stuck_decel(&rig, &configs).unwrap_err().to_string();
+        assert!(e.contains("supervisor.stuck_max_decel_m_per_s2"), "{e}");
+        // A shaping file that brakes a leg harder than the shipped rig assumes.
+        let dir = tempfile::tempdir().unwrap();
+        let text = std::fs::read_to_string(configs.join("shaping.toml")).unwrap();
+        let faster = text.replace(
+            &format!("acceleration_m_per_s2 = {shaper:.1}"),
+            &format!("acceleration_m_per_s2 = {:.1}", 4.0 * shaper),
+        );
+        assert_ne!(faster, text);
+        std::fs::write(dir.path().join("shaping.toml"), faster).unwrap();
+        let rig = RigConfig::load(&configs.join("rig.toml")).unwrap();
+        assert!(check_stuck_decel(&rig, dir.path()).is_err());
+    }
+}
+
+#[cfg(test)]
 mod chain_tests {
     use super::error_chain;
 
@@ -635,6 +722,33 @@ mod chain_tests {
     #[error("calibration.toml: {source}")]
     struct Outer {
         source: std::io::Error,
+    }
+
+    /// The calibration's `Age` refusal names the file and returns the age as
+    /// its source: a walk over the chain (the binary's printer, or anyone
+    /// else's, which does not drop repeats) says the age once.
+    #[test]
+    fn the_age_refusal_says_its_cause_once_along_the_chain() {
+        let now = std::time::SystemTime::now();
+        let source =
+            crate::calibration::check_age("2020-01-01T00:00:00Z", now, 86_400.0).unwrap_err();
+        let e = super::CalibrationRefused::Age {
+            path: "calibration.toml".into(),
+            source,
+        };
+        let mut all = Vec::new();
+        let mut at: Option<&(dyn std::error::Error + 'static)> = Some(&e);
+        while let Some(c) = at {
+            all.push(c.to_string());
+            at = c.source();
+        }
+        let all = all.join(": ");
+        assert_eq!(all.matches("days old").count(), 1, "{all}");
+        assert!(
+            all.starts_with("calibration.toml: calibration is "),
+            "{all}"
+        );
+        assert_eq!(super::source_chain(&e), all);
     }
 
     #[test]

@@ -21,6 +21,7 @@ use hal_linux::config::RigConfig;
 pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
     use anyhow::Context;
     let cfg = RigConfig::load(&opts.rig)?;
+    super::common::check_stuck_decel(&cfg, &opts.configs)?;
     let platform = PlatformConfig::load(opts.configs.join("geometry.toml"))?;
     let hydraulics = hydraulic_model::load_params(opts.configs.join("hydraulics.toml"))?;
     let datasheet = afc::NominalActuator::new(hydraulics, platform.geometry.stroke().min_length_m);
