@@ -118,6 +118,7 @@ impl CycleLog {
                     .and_then(|()| w.finish());
                 if let Err(e) = &written {
                     // Said at once (the loop learns it at its next record).
+                    let e = crate::app::common::source_chain(e);
                     tracing::warn!(%e, records = n, "WARNING: the run log cannot be written");
                 }
                 written.map(|()| n)

@@ -44,24 +44,33 @@ pub use record::{Extension, LEGS, POSE_AXES, Record, RigChannels, Truth};
 use std::path::PathBuf;
 
 /// Why a log could not be written or read.
+///
+/// A message names the file (and the line where there is one); the cause
+/// (the OS, `csv`, `serde_json` or `mcap` error) is the error's `source()`
+/// and is not repeated in the message, so a program that prints the chain
+/// (anyhow's `{:#}`, or walking `source()`) says each cause once.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     /// The file could not be opened, read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// What the system said.
+        /// What the system said (the error's `source()`, not repeated in
+        /// its message).
+        #[source]
         source: std::io::Error,
     },
     /// A CSV line could not be written or parsed as a record.
-    #[error("{}: line {line}: {source}", path.display())]
+    #[error("{}: line {line}", path.display())]
     Csv {
         /// The file.
         path: PathBuf,
         /// 1-based line, 0 when unknown.
         line: u64,
-        /// What the csv crate said.
+        /// What the csv crate said (the error's `source()`, not repeated
+        /// in its message).
+        #[source]
         source: csv::Error,
     },
     /// The `# key = value` lines are not a log of the expected kind.
@@ -97,19 +106,21 @@ pub enum LogError {
         found: String,
     },
     /// A message could not be encoded as JSON.
-    #[error("{}: JSON: {source}", path.display())]
+    #[error("{}: JSON", path.display())]
     Json {
         /// The file.
         path: PathBuf,
-        /// What serde_json said.
+        /// What serde_json said (the error's `source()`).
+        #[source]
         source: serde_json::Error,
     },
     /// The MCAP writer failed.
-    #[error("{}: MCAP: {source}", path.display())]
+    #[error("{}: MCAP", path.display())]
     Mcap {
         /// The file.
         path: PathBuf,
-        /// What the mcap crate said.
+        /// What the mcap crate said (the error's `source()`).
+        #[source]
         source: mcap::McapError,
     },
 }

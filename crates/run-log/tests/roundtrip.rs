@@ -258,3 +258,52 @@ fn mcap_holds_what_the_record_holds_on_typed_channels() {
         .unwrap();
     assert_eq!(first.log_time, (sim[7].t_s * 1e9) as u64);
 }
+
+/// The messages of `e` and of each `source()` below it, outermost first.
+fn chain(e: &(dyn std::error::Error + 'static)) -> Vec<String> {
+    let mut out = vec![e.to_string()];
+    let mut at = e.source();
+    while let Some(c) = at {
+        out.push(c.to_string());
+        at = c.source();
+    }
+    out
+}
+
+/// A program that prints every error of the chain (anyhow's `{:#}`, or a
+/// walk over `source()`) says each cause once: the OS error of a missing
+/// file, the csv crate's of a bad number, serde_json's, and each message
+/// still names its file.
+#[test]
+fn each_cause_is_said_once_along_the_error_chain() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("no-such.csv");
+    let io = read_csv::<Truth>(&missing).unwrap_err();
+    let p = dir.path().join("sim.csv");
+    let mut w = CsvLog::create(&p, &meta()).unwrap();
+    w.write(&sim_record(0)).unwrap();
+    w.finish().unwrap();
+    let text = std::fs::read_to_string(&p).unwrap();
+    let bad = dir.path().join("bad.csv");
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let record = lines.len() - 1;
+    let mut fields: Vec<&str> = lines[record].split(',').collect();
+    fields[1] = "oops";
+    lines[record] = fields.join(",");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let csv = read_csv::<Truth>(&bad).unwrap_err();
+    assert!(matches!(csv, LogError::Csv { .. }), "{csv}");
+    let json = LogError::Json {
+        path: "m.mcap".into(),
+        source: serde_json::from_str::<f64>("[").unwrap_err(),
+    };
+    for (e, file) in [(&io, "no-such.csv"), (&csv, "bad.csv"), (&json, "m.mcap")] {
+        let c = chain(e);
+        assert!(c.len() >= 2, "no source: {c:?}");
+        assert!(c[0].contains(file), "{c:?}");
+        let all = c.join(": ");
+        for cause in &c[1..] {
+            assert_eq!(all.matches(cause.as_str()).count(), 1, "{all}");
+        }
+    }
+}

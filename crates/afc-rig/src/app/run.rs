@@ -170,7 +170,7 @@ pub fn run_on<R: hal_traits::Rig>(
     });
     let (log, log_error) = match log.finish() {
         Ok(counts) => (counts, None),
-        Err(e) => ((0, 0), Some(e.to_string())),
+        Err(e) => ((0, 0), Some(super::common::source_chain(&e))),
     };
     Ok(RunOutcome {
         report,
