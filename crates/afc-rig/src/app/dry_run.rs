@@ -2,7 +2,11 @@
 //! real-time clock, for the wake-up latency figures. The supervisor runs in
 //! full, deadlines included (a rig PC that stalls the loop must show it
 //! here), and the plant models the rig's heartbeat watchdog
-//! (`gpio.watchdog_timeout_s`).
+//! (`gpio.watchdog_timeout_s`). The plant keeps real time: after a late
+//! wake-up it is stepped through every period that passed, on the last
+//! command until the watchdog's relay opens, as a real plant would move;
+//! what it truly did (each leg's extremes, the relay's open periods, the
+//! enable at the end: [`PlantWatch`]) is printed with the latency report.
 
 use afc::{Calibration, Setup};
 use hal_sim::SimRig;
@@ -22,6 +26,53 @@ pub struct PacedSim {
     pub sim: SimRig,
     /// The clock.
     pub clock: RtClock,
+    /// What the plant truly did, every plant period.
+    pub truth: PlantWatch,
+    /// Plant periods stepped so far.
+    pub stepped: u64,
+}
+
+/// The dry run's plant truth, watched every plant period (the loop's
+/// missed periods included): what a stall did to the platform.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantWatch {
+    /// Each leg's shortest and longest true length, m.
+    pub leg_m: [[f64; 2]; LEGS],
+    /// Plant periods in which the enable was on but the watchdog's relay
+    /// held the spools at null.
+    pub relay_open_periods: u64,
+    /// Whether the enable line was on at the last plant period.
+    pub enabled: bool,
+}
+
+impl PlantWatch {
+    /// Nothing seen yet.
+    pub const NEW: PlantWatch = PlantWatch {
+        leg_m: [[f64::INFINITY, f64::NEG_INFINITY]; LEGS],
+        relay_open_periods: 0,
+        enabled: false,
+    };
+
+    /// One plant period of `sim`.
+    fn see(&mut self, sim: &SimRig) {
+        let legs = sim.plant().legs().lengths_m;
+        for (m, l) in self.leg_m.iter_mut().zip(legs) {
+            *m = [m[0].min(l), m[1].max(l)];
+        }
+        self.enabled = sim.valves_enabled();
+        if self.enabled && !sim.valves_live() {
+            self.relay_open_periods += 1;
+        }
+    }
+
+    /// The shortest and the longest true length of any leg, m.
+    pub fn extremes_m(&self) -> [f64; 2] {
+        self.leg_m
+            .iter()
+            .fold([f64::INFINITY, f64::NEG_INFINITY], |a, m| {
+                [a[0].min(m[0]), a[1].max(m[1])]
+            })
+    }
 }
 
 impl LegSensors for PacedSim {
@@ -57,11 +108,23 @@ impl TimeBase for PacedSim {
         self.clock.period_s()
     }
     fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        // Sleep to the deadline, then let the plant catch up with real time:
-        // one period, plus any the loop missed (a real plant keeps moving).
+        // Sleep to the deadline, then let the plant catch up with real time
+        // (a real plant keeps moving): to the period the loop woke in, the
+        // periods it missed before its sleep and those a late wake-up slept
+        // through (a stall while asleep: the next tick counts them as
+        // missed, and the plant is not stepped through them twice).
         let t = self.clock.wait_next_period()?;
-        for _ in 0..=t.missed {
+        let period_s = self.clock.period_s();
+        let slept = if t.late_s.is_finite() && t.late_s > 0.0 {
+            (t.late_s / period_s).floor() as u64
+        } else {
+            0
+        };
+        let now = t.index.saturating_add(1).saturating_add(slept);
+        while self.stepped < now {
             self.sim.wait_next_period()?;
+            self.truth.see(&self.sim);
+            self.stepped += 1;
         }
         Ok(t)
     }
@@ -76,6 +139,8 @@ pub struct DryRun {
     pub latency: hal_linux::rt::LatencySummary,
     /// Latency histogram, (bucket start us, count).
     pub buckets: Vec<(u64, u64)>,
+    /// The plant's truth over the whole dry run.
+    pub truth: PlantWatch,
 }
 
 /// Shares the paced sim's clock statistics after the run.
@@ -149,6 +214,7 @@ pub fn dry_run(opts: &RunOptions, duration_s: f64) -> anyhow::Result<DryRun> {
     // The dry run needs no rig and ignores the calibration's age: it uses the
     // plant's own configs.
     let mut rig_cfg = RigConfig::load(&opts.rig)?;
+    super::common::check_stuck_decel(&rig_cfg, &opts.configs)?;
     rig_cfg.realtime.allow_unprivileged = true;
     let mut setup = Setup::load(&opts.configs)?;
     if let Ok(c) = Calibration::load(&rig_cfg.calibration.file) {
@@ -173,6 +239,8 @@ pub fn dry_run(opts: &RunOptions, duration_s: f64) -> anyhow::Result<DryRun> {
     let shared = std::sync::Arc::new(std::sync::Mutex::new(PacedSim {
         sim,
         clock: RtClock::new(rig_cfg.realtime.period_s),
+        truth: PlantWatch::NEW,
+        stepped: 0,
     }));
     let p = Prepared {
         setup,
@@ -215,6 +283,7 @@ pub fn dry_run(opts: &RunOptions, duration_s: f64) -> anyhow::Result<DryRun> {
         outcome,
         latency: g.clock.summary(),
         buckets: g.clock.buckets(1),
+        truth: g.truth,
     })
 }
 
@@ -230,6 +299,12 @@ pub fn latency_report(d: &DryRun) -> String {
     s.push_str(&format!(
         "# Min: {:.1} us  P50: {:.1} us  P99: {:.1} us  P99.9: {:.1} us  Max: {:.1} us  Avg: {:.1} us  Overruns: {}\n",
         l.min_us, l.p50_us, l.p99_us, l.p999_us, l.max_us, l.mean_us, l.overruns
+    ));
+    let [lo, hi] = d.truth.extremes_m();
+    s.push_str(&format!(
+        "# Plant truth: legs {lo:.4}..{hi:.4} m; watchdog relay open {} plant periods with the enable on; enable {} at the end\n",
+        d.truth.relay_open_periods,
+        if d.truth.enabled { "ON" } else { "off" }
     ));
     s.push_str("# Histogram (us, count)\n");
     for (b, c) in &d.buckets {
