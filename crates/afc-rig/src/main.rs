@@ -164,7 +164,7 @@ enum Cmd {
         /// Start the plant at this scenario's first pose.
         #[arg(long)]
         start_at_scenario: bool,
-        /// Inject a fault: `lvdt-stuck:LEG@T`, `lvdt-nan:LEG@T`, `lvdt-noise:LEG@T` (the LVDT's noise five times the plant's), `dac-error:LEG@T`, `supply-lost:LEG@T` (leg 1..6, T in s); `clock-stall:MS@T` (one wake-up MS ms late), `clock-jitter:MS@T` (from T on, every wake-up up to MS ms late).
+        /// Inject a fault: `lvdt-stuck:LEG@T`, `lvdt-nan:LEG@T`, `lvdt-noise:LEG@T` (the LVDT's noise five times the plant's), `dac-error:LEG@T`, `supply-lost:LEG@T`, `valve-stuck:LEG@T` (the valve's drive stuck at +3 V; leg 1..6, T in s); `clock-stall:MS@T` (one wake-up MS ms late), `clock-jitter:MS@T` (from T on, every wake-up up to MS ms late).
         #[arg(long)]
         inject: Vec<String>,
         /// Stop serving after this long (simulated), s.

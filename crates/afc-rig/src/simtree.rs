@@ -58,6 +58,9 @@ pub const REF_SCALE_MV: f64 = 0.001;
 /// The factor of an `lvdt-noise` injection on the LVDT's white noise.
 pub const NOISY_LVDT_FACTOR: f64 = 5.0;
 
+/// The drive of a valve stuck open ([`Injection::ValveStuckOpen`]), V.
+pub const STUCK_OPEN_V: f64 = 3.0;
+
 /// A fault to inject into the served plant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Injection {
@@ -70,6 +73,10 @@ pub enum Injection {
     DacWriteError(usize),
     /// A leg loses its supply pressure.
     SupplyLost(usize),
+    /// A leg's valve drive sticks at [`STUCK_OPEN_V`] whatever the loop
+    /// writes (a failed amplifier or DAC channel): the enable line and the
+    /// watchdog's relay still cut it.
+    ValveStuckOpen(usize),
     /// An LVDT's white noise becomes [`NOISY_LVDT_FACTOR`] times
     /// `plant.toml`'s.
     LvdtNoisy(usize),
@@ -82,7 +89,8 @@ pub enum Injection {
 }
 
 impl Injection {
-    /// Parse `lvdt-stuck:3`, `lvdt-nan:3`, `lvdt-noise:3`, `dac-error:3`, `supply-lost:3`
+    /// Parse `lvdt-stuck:3`, `lvdt-nan:3`, `lvdt-noise:3`, `dac-error:3`, `supply-lost:3`,
+    /// `valve-stuck:3`
     /// (legs 1..6 as people number them), `clock-stall:MS` and
     /// `clock-jitter:MS` (milliseconds, 0..600000).
     pub fn parse(s: &str) -> Option<Injection> {
@@ -106,6 +114,7 @@ impl Injection {
             "lvdt-noise" => Injection::LvdtNoisy(l),
             "dac-error" => Injection::DacWriteError(l),
             "supply-lost" => Injection::SupplyLost(l),
+            "valve-stuck" => Injection::ValveStuckOpen(l),
             _ => return None,
         })
     }
@@ -289,6 +298,8 @@ pub struct SimServer {
     listener: UnixListener,
     injections: Vec<(u64, Injection)>,
     nan_lvdt: [bool; LEGS],
+    /// Legs whose valve drive is stuck at [`STUCK_OPEN_V`].
+    stuck_open: [bool; LEGS],
     /// A stall to serve at the next answer, s.
     stall_s: f64,
     /// Jitter: the largest lateness, s, and the generator's state.
@@ -534,6 +545,7 @@ impl SimServer {
             listener,
             injections: Vec::new(),
             nan_lvdt: [false; LEGS],
+            stuck_open: [false; LEGS],
             stall_s: 0.0,
             jitter: None,
             trace: Vec::new(),
@@ -648,6 +660,11 @@ impl SimServer {
             Injection::SupplyLost(l) => {
                 let _ = self.sim.set_supply_lost(l, true);
             }
+            Injection::ValveStuckOpen(l) => {
+                if let Some(x) = self.stuck_open.get_mut(l) {
+                    *x = true;
+                }
+            }
             Injection::LvdtNoisy(l) => {
                 let _ = self.sim.set_sensor_fault(
                     ChannelKind::Lvdt,
@@ -696,8 +713,10 @@ impl SimServer {
         // The trace keeps what was written, even beyond the limit; the plant
         // gets it through the clamped type (a real DAC saturates too).
         let mut cmd_v = v;
-        for c in cmd_v.iter_mut() {
-            if !c.is_finite() {
+        for (c, stuck) in cmd_v.iter_mut().zip(self.stuck_open) {
+            if stuck {
+                *c = STUCK_OPEN_V;
+            } else if !c.is_finite() {
                 *c = 0.0;
             }
         }
@@ -972,6 +991,10 @@ mod tests {
         assert_eq!(
             Injection::parse("supply-lost:1"),
             Some(Injection::SupplyLost(0))
+        );
+        assert_eq!(
+            Injection::parse("valve-stuck:2"),
+            Some(Injection::ValveStuckOpen(1))
         );
         assert_eq!(Injection::parse("lvdt-nan:0"), None);
         assert_eq!(Injection::parse("bogus:1"), None);

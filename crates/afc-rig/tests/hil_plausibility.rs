@@ -353,3 +353,47 @@ fn lvdt_noise_above_the_stuck_detectors_assumption_is_a_warning_or_a_fault() {
     );
     eprintln!("fault: trip at tick {k}: {report}");
 }
+
+/// A valve stuck open (leg 2's drive at +3 V from scenario time 2.0 s,
+/// `--inject valve-stuck:2@3.06`): the supervisor stops the run; the final
+/// line lists every trip in order with the stop each made; the enable is
+/// off at the end and no leg left the stroke. Prints the latency (periods
+/// from the injection to the first trip) and the true motion from the
+/// injection to the end.
+#[test]
+fn a_valve_stuck_open_is_stopped_and_the_report_lists_every_trip() {
+    let dir = workdir();
+    let server = serve_at_scenario(dir.path(), &["valve-stuck:2@3.06"]);
+    let out = run_cmd(dir.path()).output().unwrap();
+    finish(server);
+    let msg = text(&out);
+    assert_eq!(out.status.code(), Some(2), "{msg}");
+    let report = msg
+        .lines()
+        .find(|l| l.starts_with("afc-rig: FAULT"))
+        .unwrap_or_else(|| panic!("{msg}"));
+    let (k, reason) = common::first_trip(dir.path());
+    assert!(k >= 3060, "tripped at tick {k}, before the injection");
+    assert!(report.contains(reason.as_str()), "{report}\n{reason}");
+    let truth = Truth::read(dir.path());
+    let last = truth.rows.last().unwrap();
+    assert_eq!(truth.get(last, "enabled"), 0.0, "enable on at the end");
+    truth.assert_inside([1.0, 1.6]);
+    // How far leg 2 got from where the loop wanted it, from the injection on.
+    let log = common::Log::read(&dir.path().join("run.csv"));
+    let (tick, r, m) = (
+        log.col("tick"),
+        log.col("leg_ref_m_2"),
+        log.col("leg_meas_m_2"),
+    );
+    let off_mm = log
+        .rows
+        .iter()
+        .filter(|row| row[tick] >= 3060.0)
+        .map(|row| ((row[m] - row[r]) * 1e3).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "valve stuck open on leg 2: first trip {} periods after the injection ({reason}); leg 2 at most {off_mm:.2} mm from its reference; {report}",
+        k - 3060
+    );
+}

@@ -69,7 +69,7 @@ pub fn parse_injection(s: &str) -> anyhow::Result<(f64, crate::simtree::Injectio
         .split_once('@')
         .with_context(|| format!("--inject {s}: expected KIND:LEG@T_S"))?;
     let i = crate::simtree::Injection::parse(what).with_context(|| {
-        format!("--inject {s}: unknown fault or argument (lvdt-stuck, lvdt-nan, lvdt-noise, dac-error, supply-lost: a leg 1..6; clock-stall, clock-jitter: milliseconds)")
+        format!("--inject {s}: unknown fault or argument (lvdt-stuck, lvdt-nan, lvdt-noise, dac-error, supply-lost, valve-stuck: a leg 1..6; clock-stall, clock-jitter: milliseconds)")
     })?;
     let t: f64 = at
         .parse()
