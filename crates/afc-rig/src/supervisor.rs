@@ -57,12 +57,14 @@
 //! up to `a = stuck_max_decel_m_per_s2`: `a L / 2`, and (3) the deceleration
 //! since: `a t`. `d` is that speed floor at the end of the period times T
 //! (0 once it reaches 0). `M` minimises (1) + (2): `L = sqrt(2 sqrt(2) z_v
-//! sigma / a)`, 10.9 ms for the shipped figures (11 periods at 1 kHz, 1 at
+//! sigma / a)`, 7.9 ms for the shipped figures (8 periods at 1 kHz, 1 at
 //! 100 Hz), at most 31 periods. The deceleration bound is an assumption about
 //! the machine, not a law: a hydraulic leg can brake much harder (full supply
-//! on ~40 kg is ~200 m/s^2); 5 m/s^2 is five times paper-sine's 0.99 m/s^2
-//! peak. A leg braking harder than `a` to a standstill within a few periods
-//! could false-trip a live sensor: a hold, the safe side.
+//! on ~40 kg is ~200 m/s^2); it must be at least what the shaper commands
+//! (`configs/shaping.toml`, checked at start-up by
+//! `app::common::check_stuck_decel`). A leg braking harder than `a` to a
+//! standstill within a few periods could false-trip a live sensor: a hold,
+//! the safe side.
 //!
 //! *False alarms.* At most `P_fa` from the likelihood and `P_fa` from the
 //! velocity margin per leg and sample: 2e-12 x 6 legs x 1000 /s = 1.2e-8 per

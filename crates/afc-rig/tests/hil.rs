@@ -792,7 +792,9 @@ fn lvdt_stuck_trips_when_the_evidence_predicts() {
     );
     // paper-sine: 0.1 pi = 314 mm/s at this instant.
     assert!((speed - 0.314).abs() < 0.02, "{speed}");
-    assert!(want <= 3, "{want}");
+    // (5 at the shipped stuck_max_decel_m_per_s2 of 10 m/s^2, which must be
+    // at least the shaper's deceleration: docs/rig.md, "Stuck LVDT")
+    assert!(want <= 5, "{want}");
     // The trip comes with the predicted identical reading, not later.
     assert_eq!(latency, u64::from(want), "{reason}");
     assert!(
