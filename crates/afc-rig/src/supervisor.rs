@@ -84,11 +84,12 @@
 //!
 //! | speed before the freeze | 0.05 | 0.1 | 0.15 | 0.2 | 0.25 | 0.3 | 0.5 | 1.0 m/s |
 //! |---|---|---|---|---|---|---|---|---|
-//! | 1 kHz | 25 | 25 | 25 | 25 | 6 | 3 | 1 | 1 |
-//! | 100 Hz | 25 | 25 | 1 | 1 | 1 | 1 | 1 | 1 |
+//! | 1 kHz | 25 | 25 | 25 | 25 | 25 | 5 | 1 | 1 |
+//! | 100 Hz | 25 | 25 | 25 | 25 | 1 | 1 | 1 | 1 |
 //!
-//! Evidence starts at 0.20 m/s at 1 kHz (one period from 0.42 m/s) and at
-//! 0.14 m/s at 100 Hz (one period from there on).
+//! (At the shipped `stuck_max_decel_m_per_s2` of 10 m/s^2.) Evidence starts
+//! at 0.26 m/s at 1 kHz (one period from 0.45 m/s) and at 0.22 m/s at 100 Hz
+//! (one period from there on).
 //!
 //! The supervisor allocates nothing and never panics; it is called from the
 //! real-time loop.
@@ -1392,7 +1393,7 @@ pub mod tests_support {
             stuck_window_s: 0.05,
             stuck_min_command_v: 3.0,
             lvdt_noise_rms_m: 3e-5,
-            stuck_max_decel_m_per_s2: 5.0,
+            stuck_max_decel_m_per_s2: 10.0,
             stuck_false_alarm_per_sample: 1e-12,
             stuck_rest_identical_samples: super::STUCK_IDENTICAL_SAMPLES,
             following_error_max_m: 0.01,
@@ -1807,7 +1808,7 @@ mod tests {
         let s = Supervisor::new(l.clone(), T);
         let want = predicted_stuck_periods(&l, T, 0.3);
         assert_eq!(s.stuck_trip_periods(0.3), want);
-        assert!(want <= 3, "{want}");
+        assert!(want <= 5, "{want}");
         let (n, e) = freeze_while_ramping(T, 0.3, 200);
         assert_eq!(n, u64::from(want), "{e}");
         let FaultReason::Stuck {
@@ -1825,24 +1826,24 @@ mod tests {
         assert!(evidence_nats >= s.stuck_threshold_nats());
         let msg = e.to_string();
         assert!(
-            msg.starts_with("LVDT of leg 1 is stuck: identical readings for 3 periods while the leg was last seen moving at 300 mm/s"),
+            msg.starts_with("LVDT of leg 1 is stuck: identical readings for 5 periods while the leg was last seen moving at 300 mm/s"),
             "{msg}"
         );
     }
 
     #[test]
-    fn at_100_hz_one_period_suffices_from_0_15_m_per_s_not_at_0_05() {
+    fn at_100_hz_one_period_suffices_from_0_25_m_per_s_not_at_0_05() {
         let l = tests_support::limits();
         let t = 0.01;
         let s = Supervisor::new(l.clone(), t);
         assert_eq!(s.stuck_velocity_window_periods(), 1);
-        // 0.2 m/s: 2 mm per period, one frozen reading is enough.
-        assert_eq!(predicted_stuck_periods(&l, t, 0.2), 1);
-        assert_eq!(s.stuck_trip_periods(0.2), 1);
-        let (n, e) = freeze_while_ramping(t, 0.2, 50);
+        // 0.25 m/s: 2.5 mm per period, one frozen reading is enough.
+        assert_eq!(predicted_stuck_periods(&l, t, 0.25), 1);
+        assert_eq!(s.stuck_trip_periods(0.25), 1);
+        let (n, e) = freeze_while_ramping(t, 0.25, 50);
         assert_eq!(n, 1, "{e}");
         // 0.05 m/s: the speed seen over the last 10 ms, less its noise
-        // (31 mm/s at the false-alarm quantile) and 15 ms at 5 m/s^2, proves
+        // (31 mm/s at the false-alarm quantile) and 15 ms at 10 m/s^2, proves
         // no motion: only the at-rest rule is left.
         assert_eq!(
             predicted_stuck_periods(&l, t, 0.05),
@@ -1859,7 +1860,7 @@ mod tests {
             .map(|i| i as f64 * 1e-3)
             .find(|&v| s.stuck_trip_periods(v) == 1)
             .unwrap();
-        assert!((0.1..0.2).contains(&v1), "{v1}");
+        assert!((0.2..0.25).contains(&v1), "{v1}");
     }
 
     #[test]
@@ -1868,8 +1869,8 @@ mod tests {
         let l = tests_support::limits();
         let speeds = [0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.5, 1.0];
         for (t, want) in [
-            (T, [25, 25, 25, 25, 6, 3, 1, 1]),
-            (0.01, [25, 25, 1, 1, 1, 1, 1, 1]),
+            (T, [25, 25, 25, 25, 25, 5, 1, 1]),
+            (0.01, [25, 25, 25, 25, 1, 1, 1, 1]),
         ] {
             let s = Supervisor::new(l.clone(), t);
             let got: Vec<u32> = speeds.iter().map(|&v| s.stuck_trip_periods(v)).collect();
