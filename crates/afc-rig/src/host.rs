@@ -4,7 +4,11 @@
 //! `cargo xtask sim --host`.
 //!
 //! [`HostStream`] owns the [`UdpLink`] (its receive thread drains the
-//! socket) and the shaped session.
+//! socket) and the shaped session. After the polarity test at the host's
+//! first engage, [`HostStream::begin_join`] restarts the shaper where the
+//! platform is and blends its target onto the session's at the approach's
+//! speed, so the catch-up onto the host's first poses is a shaped approach
+//! of its own, not the shaper at its limits.
 //! The runner calls [`HostStream::poll`] once per period (drain the socket
 //! into the session's filters, tick its watchdog) and reads what the host
 //! asked for with [`HostStream::request`]; the runner's state machine makes

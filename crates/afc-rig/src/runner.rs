@@ -13,8 +13,9 @@
 //! period, the built-in scenarios or a shaped trajectory file; or a host
 //! stream, [`HostStream`], whose commands are this machine's transitions:
 //! engage activates, hold, park ends the run, a lost host is a trip, the
-//! local arm opened while engaged an operator stop), the
-//! ramp to park at the end, or after a *ramp* trip the controlled stop to
+//! local arm opened while engaged an operator stop; after the polarity test
+//! at its first engage, a host's motion is joined from where the platform
+//! is, `Mode::Join`), the ramp to park at the end, or after a *ramp* trip the controlled stop to
 //! park. Every fault, from any phase, leaves through one
 //! function ([`Run::fault_end`]): outputs safe first, then the report and the
 //! log row. The lifecycle types ([`hal_linux::lifecycle`]) stay in charge of

@@ -98,6 +98,13 @@ fn stalled_dry_run(stall_ms: u64) {
         late_ms >= 0.9 * stall_ms as f64,
         "{late_ms} ms late for a {stall_ms} ms stall: {report}"
     );
+    let truth = assert_plant_truth(&stdout);
+    eprintln!("stall {stall_ms} ms: {report}\n  {truth}");
+}
+
+/// The dry run's "# Plant truth" line of `stdout`: every leg inside the
+/// stroke, the watchdog's relay opened, the enable off at the end.
+fn assert_plant_truth(stdout: &str) -> &str {
     let truth = stdout
         .lines()
         .find(|l| l.starts_with("# Plant truth"))
@@ -114,7 +121,7 @@ fn stalled_dry_run(stall_ms: u64) {
     let open = number_before(truth, "plant periods").unwrap();
     assert!(open >= 1.0, "the watchdog's relay never opened: {truth}");
     assert!(truth.ends_with("enable off at the end"), "{truth}");
-    eprintln!("stall {stall_ms} ms: {report}\n  {truth}");
+    truth
 }
 
 #[test]

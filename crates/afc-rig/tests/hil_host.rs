@@ -394,6 +394,40 @@ fn leg_rms_mm(log: &Log, rows: &[&Vec<f64>]) -> f64 {
     (sq / f64::max(n, 1.0)).sqrt()
 }
 
+/// The polarity test ran at the first engage, then the join onto the
+/// host's motion (logged as the approach), far inside the following-error
+/// limit.
+fn assert_tested_then_joined(s: &Session) {
+    assert!(s.stderr.contains("polarity test passed"), "{}", s.stderr);
+    assert!(
+        s.stderr.contains("joining the host's motion"),
+        "{}",
+        s.stderr
+    );
+    let (join_s, join_max_mm) = join_error_mm(&s.log);
+    eprintln!(
+        "afc-rig run --host: approach and join {join_s:.2} s, largest leg error {join_max_mm:.2} mm (limit 10 mm)"
+    );
+    assert!(join_s > 0.0 && join_max_mm < 5.0, "{join_max_mm} mm");
+}
+
+/// The approach and the join onto the host's motion (the log's phase 1):
+/// their length, s (1 ms periods), and the largest leg error in them, mm.
+fn join_error_mm(log: &Log) -> (f64, f64) {
+    let phase = log.col("phase");
+    let joining: Vec<&Vec<f64>> = log.rows.iter().filter(|r| r[phase] == 1.0).collect();
+    let max_mm = (1..=6)
+        .flat_map(|i| {
+            let (r, m) = (
+                log.col(&format!("leg_ref_m_{i}")),
+                log.col(&format!("leg_meas_m_{i}")),
+            );
+            joining.iter().map(move |f| ((f[m] - f[r]) * 1e3).abs())
+        })
+        .fold(0.0, f64::max);
+    (joining.len() as f64 * 1e-3, max_mm)
+}
+
 #[test]
 fn a_host_engages_streams_a_sine_and_parks_through_the_binary() {
     let s = session(Arm::Input { closed: true }, |a, arm, _| {
@@ -436,29 +470,7 @@ fn a_host_engages_streams_a_sine_and_parks_through_the_binary() {
         s.wall_s
     );
     assert!(t1 - t0 > 4.0, "tracked only {:.2} s", t1 - t0);
-    // The polarity test at the first engage, then the join onto the host's
-    // motion (logged as the approach), far inside the following-error limit.
-    assert!(s.stderr.contains("polarity test passed"), "{}", s.stderr);
-    assert!(
-        s.stderr.contains("joining the host's motion"),
-        "{}",
-        s.stderr
-    );
-    let joining: Vec<&Vec<f64>> = log.rows.iter().filter(|r| r[phase] == 1.0).collect();
-    let join_max_mm = (1..=6)
-        .flat_map(|i| {
-            let (r, m) = (
-                log.col(&format!("leg_ref_m_{i}")),
-                log.col(&format!("leg_meas_m_{i}")),
-            );
-            joining.iter().map(move |f| ((f[m] - f[r]) * 1e3).abs())
-        })
-        .fold(0.0, f64::max);
-    eprintln!(
-        "afc-rig run --host: approach and join {:.2} s, largest leg error {join_max_mm:.2} mm (limit 10 mm)",
-        joining.len() as f64 * 1e-3
-    );
-    assert!(!joining.is_empty() && join_max_mm < 5.0, "{join_max_mm} mm");
+    assert_tested_then_joined(&s);
     assert!(zmax > 1.195 && zmin < 1.145, "{zmin} {zmax}");
     assert!(rmax > 0.02 && rmax < 0.03, "{rmax}");
     assert!(rms < 3.0, "leg error RMS {rms} mm");
