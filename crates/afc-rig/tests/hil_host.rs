@@ -938,15 +938,16 @@ fn flip_lvdt_gain(dir: &Path, leg: usize) {
     std::fs::write(&p, toml::to_string(&t).unwrap()).unwrap();
 }
 
-/// Swap the LVDT channels of legs `a` and `b` in the rig.toml the loop runs
-/// with (`dir/tree/rig.toml`; the served tree keeps its wiring).
-fn swap_lvdt_channels(dir: &Path, a: usize, b: usize) {
+/// Swap the `key` channels (`lvdt`, `valve`) of legs `a` and `b` in the
+/// rig.toml the loop runs with (`dir/tree/rig.toml`; the served tree keeps
+/// its wiring).
+fn swap_channels(dir: &Path, key: &str, a: usize, b: usize) {
     let p = dir.join("tree/rig.toml");
     let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
     let legs = t["legs"].as_array_mut().unwrap();
-    let (x, y) = (legs[a]["lvdt"].clone(), legs[b]["lvdt"].clone());
-    legs[a].as_table_mut().unwrap().insert("lvdt".into(), y);
-    legs[b].as_table_mut().unwrap().insert("lvdt".into(), x);
+    let (x, y) = (legs[a][key].clone(), legs[b][key].clone());
+    legs[a].as_table_mut().unwrap().insert(key.into(), y);
+    legs[b].as_table_mut().unwrap().insert(key.into(), x);
     std::fs::write(&p, toml::to_string(&t).unwrap()).unwrap();
 }
 
@@ -988,7 +989,15 @@ fn a_sign_flipped_lvdt_gain_stops_a_host_run_at_its_first_engage() {
 #[test]
 fn swapped_lvdt_channels_stop_a_host_run_at_its_first_engage() {
     assert_host_run_stopped_by_the_polarity_test(
-        |d| swap_lvdt_channels(d, 0, 1),
+        |d| swap_channels(d, "lvdt", 0, 1),
+        "legs 1 and 2 swapped",
+    );
+}
+
+#[test]
+fn swapped_valve_channels_stop_a_host_run_at_its_first_engage() {
+    assert_host_run_stopped_by_the_polarity_test(
+        |d| swap_channels(d, "valve", 0, 1),
         "legs 1 and 2 swapped",
     );
 }
