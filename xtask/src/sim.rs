@@ -138,6 +138,10 @@ pub struct SimArgs {
     /// and compare what the platform delivers at the pilot's head.
     #[arg(long, value_name = "FILE")]
     pub cueing: Option<PathBuf>,
+    /// With --cueing: the washout parameters instead of
+    /// `<configs>/washout.toml` (e.g. `configs/washout/car.toml`).
+    #[arg(long, value_name = "FILE", requires = "cueing")]
+    pub washout: Option<PathBuf>,
 }
 
 /// One logged period of a simulated run: the run-log record with the

@@ -19,6 +19,7 @@ use stewart_kin::{Pose, Vector6};
 use washout::{ClassicalWashout, CueFile, CueSource, Cueing, VehicleCue, WashoutParams};
 
 use crate::accept::{Command, Trace, simulate};
+use crate::cue_score::{AxisUse, ChannelFigures, Scorer, workspace_use};
 use crate::sim::SimArgs;
 
 /// Stroke margin of the workspace check, m.
@@ -110,7 +111,7 @@ impl<S: CueSource> Command for Cued<S> {
 #[derive(Debug, Clone, serde::Serialize)]
 struct CueErrors {
     controller: String,
-    /// RMS and max of |delivered - scaled| specific force, m/s^2.
+    /// RMS and max of |delivered - scaled| specific force, m/s^2 (unfiltered).
     specific_force_rms_mps2: f64,
     specific_force_max_mps2: f64,
     /// The largest of it in the first `STARTUP_S` after the cue starts, m/s^2.
@@ -122,13 +123,21 @@ struct CueErrors {
     origin_excursion_max_m: f64,
     /// Residual offset of the platform from home at the end, m.
     end_offset_m: f64,
+    /// Per cue channel, in the perceived band (`cue_score`).
+    channels: Vec<ChannelFigures>,
+    /// Per pose axis, the share of its single-axis workspace used.
+    workspace: Vec<AxisUse>,
 }
 
-/// Per truth sample: time, vehicle (scaled) cue, delivered cue, head offset.
+/// Per truth sample from the cue's start: time, vehicle (scaled) cue,
+/// delivered cue, the shaped reference and the true pose (offsets from home).
 struct CueSeries {
     t: Vec<f64>,
+    vehicle: Vec<VehicleCue>,
     wanted: Vec<VehicleCue>,
     got: Vec<VehicleCue>,
+    reference: Vec<[f64; 6]>,
+    truth: Vec<[f64; 6]>,
 }
 
 /// What the platform delivers at the reference point at truth sample `k`.
@@ -184,26 +193,73 @@ fn run_one(
         .unwrap_or(setup.settings.model_error.fraction);
     let tr = simulate(setup, kind, period, me, &mut cmd, SETTLE_S + length)?;
     let scaler = ClassicalWashout::new(*params, period, home)?;
-    errors(kind, &tr, cues, &scaler, file, params)
+    let check = WorkspaceCheck::new(*setup.geometry(), MARGIN_M);
+    errors(kind, &tr, cues, &scaler, file, params, &check)
 }
 
 /// The cue errors of a run, from the cue's start (after [`SETTLE_S`]) on.
 fn errors(
     kind: ControllerKind,
     tr: &Trace,
+    file_cues: CueFile,
+    scaler: &ClassicalWashout,
+    file: &Path,
+    params: &WashoutParams,
+    check: &WorkspaceCheck,
+) -> Result<(CueErrors, CueSeries)> {
+    let series = series(tr, file_cues, scaler, file, params)?;
+    let g = params.gravity_m_s2;
+    let mut scorer = Scorer::new(tr.dt_s, STARTUP_S.max(params.fade_s), g)?;
+    let (mut fsq, mut fmax, mut wsq, mut wmax, mut origin, mut startup) =
+        (0.0, 0.0_f64, 0.0, 0.0_f64, 0.0_f64, 0.0_f64);
+    for k in 0..series.t.len() {
+        let (want, got) = (&series.wanted[k], &series.got[k]);
+        scorer.push(&series.vehicle[k], want, got);
+        let d = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>();
+        let df = d(&got.specific_force_mps2, &want.specific_force_mps2);
+        let dw = d(&got.angular_velocity_rad_s, &want.angular_velocity_rad_s);
+        (fsq, fmax, wsq, wmax) = (fsq + df, fmax.max(df.sqrt()), wsq + dw, wmax.max(dw.sqrt()));
+        if series.t[k] < STARTUP_S {
+            startup = startup.max(df.sqrt());
+        }
+        let q = &series.truth[k];
+        origin = origin.max((0..3).map(|i| q[i].powi(2)).sum::<f64>().sqrt());
+    }
+    let n = series.t.len().max(1) as f64;
+    let last = tr.meas.last().copied().unwrap_or([0.0; 6]);
+    let figures = CueErrors {
+        controller: kind.name().into(),
+        specific_force_rms_mps2: (fsq / n).sqrt(),
+        specific_force_max_mps2: fmax,
+        startup_specific_force_max_mps2: startup,
+        angular_rate_rms_deg_s: (wsq / n).sqrt().to_degrees(),
+        angular_rate_max_deg_s: wmax.to_degrees(),
+        origin_excursion_max_m: origin,
+        end_offset_m: (0..3).map(|i| last[i].powi(2)).sum::<f64>().sqrt(),
+        channels: scorer.figures(),
+        workspace: workspace_use(check, &series.truth)?,
+    };
+    Ok((figures, series))
+}
+
+/// The run's samples from the cue's start on: the scaled vehicle cue, the
+/// cue delivered at the head, the reference and the true pose.
+fn series(
+    tr: &Trace,
     mut file_cues: CueFile,
     scaler: &ClassicalWashout,
     file: &Path,
     params: &WashoutParams,
-) -> Result<(CueErrors, CueSeries)> {
+) -> Result<CueSeries> {
     let home = scaler.last().pose;
-    let mut series = CueSeries {
+    let mut s = CueSeries {
         t: vec![],
+        vehicle: vec![],
         wanted: vec![],
         got: vec![],
+        reference: vec![],
+        truth: vec![],
     };
-    let (mut fsq, mut fmax, mut wsq, mut wmax, mut origin, mut startup) =
-        (0.0, 0.0_f64, 0.0, 0.0_f64, 0.0_f64, 0.0_f64);
     for k in 0..tr.t_s.len() {
         let t = tr.t_s[k] - SETTLE_S;
         if t < -1e-9 {
@@ -213,41 +269,17 @@ fn errors(
             .cue(t.max(0.0))
             .map_err(|e| anyhow!("{}: {e}", file.display()))?;
         let (f, w) = scaler.scaled(&raw);
-        let want = VehicleCue {
+        s.t.push(t);
+        s.vehicle.push(raw);
+        s.wanted.push(VehicleCue {
             specific_force_mps2: [f[0], f[1], f[2]],
             angular_velocity_rad_s: [w[0], w[1], w[2]],
-        };
-        let got = delivered(tr, k, &home, params);
-        let df: f64 = (0..3)
-            .map(|i| (got.specific_force_mps2[i] - f[i]).powi(2))
-            .sum();
-        let dw: f64 = (0..3)
-            .map(|i| (got.angular_velocity_rad_s[i] - w[i]).powi(2))
-            .sum();
-        (fsq, fmax, wsq, wmax) = (fsq + df, fmax.max(df.sqrt()), wsq + dw, wmax.max(dw.sqrt()));
-        if t < STARTUP_S {
-            startup = startup.max(df.sqrt());
-        }
-        origin = origin.max((0..3).map(|i| tr.meas[k][i].powi(2)).sum::<f64>().sqrt());
-        series.t.push(t);
-        series.wanted.push(want);
-        series.got.push(got);
+        });
+        s.got.push(delivered(tr, k, &home, params));
+        s.reference.push(tr.cmd[k]);
+        s.truth.push(tr.meas[k]);
     }
-    let n = series.t.len().max(1) as f64;
-    let last = tr.meas.last().copied().unwrap_or([0.0; 6]);
-    Ok((
-        CueErrors {
-            controller: kind.name().into(),
-            specific_force_rms_mps2: (fsq / n).sqrt(),
-            specific_force_max_mps2: fmax,
-            startup_specific_force_max_mps2: startup,
-            angular_rate_rms_deg_s: (wsq / n).sqrt().to_degrees(),
-            angular_rate_max_deg_s: wmax.to_degrees(),
-            origin_excursion_max_m: origin,
-            end_offset_m: (0..3).map(|i| last[i].powi(2)).sum::<f64>().sqrt(),
-        },
-        series,
-    ))
+    Ok(s)
 }
 
 fn plot(path: &Path, title: &str, s: &CueSeries) -> Result<()> {
@@ -333,14 +365,21 @@ fn plot(path: &Path, title: &str, s: &CueSeries) -> Result<()> {
     Ok(())
 }
 
+/// The CSV's columns: the scaled vehicle cue, the cue at the head (truth),
+/// the shaped reference and the true pose (offsets from home).
+const CSV_HEADER: &str = "time_s,\
+cue_scaled_fx_mps2,cue_scaled_fy_mps2,cue_scaled_fz_mps2,\
+cue_scaled_wx_rad_s,cue_scaled_wy_rad_s,cue_scaled_wz_rad_s,\
+head_fx_mps2,head_fy_mps2,head_fz_mps2,head_wx_rad_s,head_wy_rad_s,head_wz_rad_s,\
+ref_x_m,ref_y_m,ref_z_m,ref_roll_rad,ref_pitch_rad,ref_yaw_rad,\
+true_x_m,true_y_m,true_z_m,true_roll_rad,true_pitch_rad,true_yaw_rad";
+
 fn write_csv(path: &Path, s: &CueSeries) -> Result<()> {
     use std::io::Write;
     let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
-    writeln!(
-        w,
-        "time_s,want_fx_mps2,want_fy_mps2,want_fz_mps2,want_wx_rad_s,want_wy_rad_s,want_wz_rad_s,got_fx_mps2,got_fy_mps2,got_fz_mps2,got_wx_rad_s,got_wy_rad_s,got_wz_rad_s"
-    )?;
+    let io = |e: std::io::Error| anyhow!("writing {}: {e}", path.display());
+    writeln!(w, "{CSV_HEADER}").map_err(io)?;
     for k in 0..s.t.len() {
         let (a, b) = (&s.wanted[k], &s.got[k]);
         let mut v = vec![s.t[k]];
@@ -348,10 +387,91 @@ fn write_csv(path: &Path, s: &CueSeries) -> Result<()> {
         v.extend(a.angular_velocity_rad_s);
         v.extend(b.specific_force_mps2);
         v.extend(b.angular_velocity_rad_s);
+        v.extend(s.reference[k]);
+        v.extend(s.truth[k]);
         let t: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
-        writeln!(w, "{}", t.join(","))?;
+        writeln!(w, "{}", t.join(",")).map_err(io)?;
     }
-    Ok(())
+    w.flush().map_err(io)
+}
+
+/// The summary table's header and one controller's line.
+fn print_summary(e: Option<&CueErrors>) {
+    let Some(e) = e else {
+        println!(
+            "{:<10} | {:>12} {:>12} {:>14} | {:>12} {:>12} | {:>12} {:>10}",
+            "ctl",
+            "f rms m/s^2",
+            "f max m/s^2",
+            "f max 1st s",
+            "w rms deg/s",
+            "w max deg/s",
+            "origin max m",
+            "end off m"
+        );
+        return;
+    };
+    println!(
+        "{:<10} | {:>12.3} {:>12.3} {:>14.3} | {:>12.3} {:>12.3} | {:>12.3} {:>10.4}",
+        e.controller,
+        e.specific_force_rms_mps2,
+        e.specific_force_max_mps2,
+        e.startup_specific_force_max_mps2,
+        e.angular_rate_rms_deg_s,
+        e.angular_rate_max_deg_s,
+        e.origin_excursion_max_m,
+        e.end_offset_m
+    );
+}
+
+/// Per controller: each channel's perceived-band figures and each axis's
+/// workspace use.
+fn print_channels(all: &[CueErrors]) {
+    use crate::cue_score::{
+        ANGULAR_RATE_THRESHOLD_DEG_S as W, PERCEIVED_BAND_HZ as B,
+        SPECIFIC_FORCE_THRESHOLD_MPS2 as F,
+    };
+    println!(
+        "\nperceived band (below {B} Hz, from the fade's end on; thresholds {F} m/s^2, {W} deg/s):"
+    );
+    println!(
+        "{:<10} {:<10} | {:>10} {:>10} {:>10} {:>10} | {:>6} {:>7} {:>9} | {:>6} {:>6}",
+        "ctl",
+        "channel",
+        "veh rms",
+        "err rms",
+        "err max",
+        "vib rms",
+        "ratio",
+        "wrong%",
+        "spurious%",
+        "ws+%",
+        "ws-%"
+    );
+    for e in all {
+        for (c, u) in e.channels.iter().zip(&e.workspace) {
+            let ratio = c
+                .magnitude_ratio
+                .map_or_else(|| "-".into(), |r| format!("{r:.2}"));
+            println!(
+                "{:<10} {:<10} | {:>10.3} {:>10.3} {:>10.3} {:>10.3} | {:>6} {:>7.1} {:>9.1} | {:>6.1} {:>6.1}",
+                e.controller,
+                c.channel,
+                c.vehicle_error_rms,
+                c.perceived_error_rms,
+                c.perceived_error_max,
+                c.vibration_rms,
+                ratio,
+                c.wrong_sign_pct,
+                c.spurious_pct,
+                u.positive_pct,
+                u.negative_pct
+            );
+        }
+    }
+    println!(
+        "(m/s^2 for f_x f_y f_z, deg/s for the rates; veh: from the vehicle's own cue, err: from the scaled cue; ws+/ws-: the pose axis x y z roll pitch yaw of the same line, % of its single-axis reach)"
+    );
 }
 
 /// Entry point of `--cueing FILE`.
@@ -362,7 +482,11 @@ pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
         setup.settings = afc::ControllerSettings::load(p)
             .with_context(|| format!("loading the controller config {}", p.display()))?;
     }
-    let params = WashoutParams::load(args.configs.join("washout.toml"))?;
+    let washout_file = args
+        .washout
+        .clone()
+        .unwrap_or_else(|| args.configs.join("washout.toml"));
+    let params = WashoutParams::load(&washout_file)?;
     CueFile::load(file)?;
     let kinds: Vec<ControllerKind> = match args.controller.as_str() {
         "all" => vec![
@@ -384,17 +508,7 @@ pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
         .par_iter()
         .map(|&k| run_one(&setup, k, args, file, &params))
         .collect();
-    println!(
-        "{:<10} | {:>12} {:>12} {:>14} | {:>12} {:>12} | {:>12} {:>10}",
-        "ctl",
-        "f rms m/s^2",
-        "f max m/s^2",
-        "f max 1st s",
-        "w rms deg/s",
-        "w max deg/s",
-        "origin max m",
-        "end off m"
-    );
+    print_summary(None);
     let mut all = Vec::new();
     for r in results {
         let (e, s) = r?;
@@ -403,25 +517,17 @@ pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
         write_csv(&dir.join("cues.csv"), &s)?;
         if !args.no_plots {
             let title = format!(
-                "{}: {} (washout, shaper, simulated platform)",
+                "{}: {} through {} (shaper, simulated platform)",
                 e.controller,
-                file.display()
+                file.display(),
+                washout_file.display()
             );
             plot(&dir.join("cues.svg"), &title, &s)?;
         }
-        println!(
-            "{:<10} | {:>12.3} {:>12.3} {:>14.3} | {:>12.3} {:>12.3} | {:>12.3} {:>10.4}",
-            e.controller,
-            e.specific_force_rms_mps2,
-            e.specific_force_max_mps2,
-            e.startup_specific_force_max_mps2,
-            e.angular_rate_rms_deg_s,
-            e.angular_rate_max_deg_s,
-            e.origin_excursion_max_m,
-            e.end_offset_m
-        );
+        print_summary(Some(&e));
         all.push(e);
     }
+    print_channels(&all);
     std::fs::write(
         out.join("summary.json"),
         serde_json::to_string_pretty(&all)?,

@@ -2,7 +2,8 @@
 //! missing column, a NaN, time not increasing, an unreachable row, a row too
 //! fast for the shaping limits) is refused before anything runs, naming its
 //! line, with a non-zero exit and no run written; a valid file with irregular
-//! timestamps, and a shipped example, track.
+//! timestamps, and a shipped example, track. `sim --cueing FILE`: a vehicle
+//! recording through a vehicle class's washout reports its cue figures.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -169,4 +170,96 @@ fn an_irregular_file_and_a_shipped_example_track() {
     let (rms, sat, done) = leg_rms_mm(&o.stdout);
     eprintln!("ship-seaway.csv: leg error RMS {rms:.3} mm, saturation {sat}");
     assert!(done && rms < 3.0 && sat == 0.0, "{rms} {sat}");
+}
+
+/// `sim --cueing FILE` with a vehicle class's washout: summary.json has the
+/// figures a washout is tuned by, per cue channel and per pose axis, all
+/// finite and in range; the CSV holds the reference and the true pose, which
+/// follow each other; and `--washout` is honoured (the car's set, with the
+/// larger surge scale, uses more surge workspace than the generic one).
+#[test]
+fn a_cueing_run_reports_the_figures_a_washout_is_tuned_by() {
+    let run = |washout: &str| {
+        let out = tempfile::tempdir().unwrap();
+        let o = Command::new(XTASK)
+            .args(["sim", "--no-plots", "--controller", "adaptive", "--cueing"])
+            .arg(configs().join("cueing/car-braking-lane-change.csv"))
+            .arg("--washout")
+            .arg(configs().join(washout))
+            .arg("--configs")
+            .arg(configs())
+            .arg("--out")
+            .arg(out.path())
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(
+            o.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let dir = out.path().join("cueing");
+        let s = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&s).unwrap();
+        let csv = std::fs::read_to_string(dir.join("adaptive/cues.csv")).unwrap();
+        (v[0].clone(), csv)
+    };
+    let (car, csv) = run("washout/car.toml");
+    let channels = car["channels"].as_array().unwrap();
+    assert_eq!(channels.len(), 6, "{car}");
+    for c in channels {
+        for key in ["vehicle_error_rms", "perceived_error_rms", "vibration_rms"] {
+            assert!(c[key].as_f64().unwrap().is_finite(), "{c}");
+        }
+        for key in ["wrong_sign_pct", "spurious_pct"] {
+            assert!((0.0..=100.0).contains(&c[key].as_f64().unwrap()), "{c}");
+        }
+    }
+    // The braking's sustained surge cue is delivered only in part (a
+    // high-pass, and a tilt at its rate limit); the heave cue nearly whole.
+    let ratio = |k: usize| channels[k]["magnitude_ratio"].as_f64().unwrap();
+    assert!((0.2..0.8).contains(&ratio(0)), "surge {}", ratio(0));
+    assert!((0.8..1.25).contains(&ratio(2)), "heave {}", ratio(2));
+    let surge_use = |v: &serde_json::Value| v["workspace"][0]["negative_pct"].as_f64().unwrap();
+    for a in car["workspace"].as_array().unwrap() {
+        for key in ["positive_pct", "negative_pct"] {
+            assert!((0.0..100.0).contains(&a[key].as_f64().unwrap()), "{a}");
+        }
+    }
+    let (generic, _) = run("washout.toml");
+    assert!(
+        surge_use(&car) > 1.2 * surge_use(&generic),
+        "{car}\n{generic}"
+    );
+    // The true pose follows the shaped reference: per translational axis,
+    // the RMS difference under 5 mm (the tracking lag and the LVDT
+    // calibration's residual), and on surge, the braking's 0.3 m, under 5 %
+    // of the reference's own RMS.
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let pairs: Vec<(usize, usize)> = ["x_m", "y_m", "z_m"]
+        .iter()
+        .map(|a| (col(&format!("ref_{a}")), col(&format!("true_{a}"))))
+        .collect();
+    let (mut diff, mut reference, mut rows) = ([0.0; 3], 0.0, 0);
+    for line in lines {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        for (k, &(r, t)) in pairs.iter().enumerate() {
+            diff[k] += (v[r] - v[t]).powi(2);
+        }
+        reference += v[pairs[0].0].powi(2);
+        rows += 1;
+    }
+    let rms = |sum: f64| (sum / rows as f64).sqrt();
+    for (k, d) in diff.iter().enumerate() {
+        assert!(rms(*d) < 5e-3, "axis {k}: {} m", rms(*d));
+    }
+    assert!(
+        rms(diff[0]) < 0.05 * rms(reference),
+        "{} {}",
+        rms(diff[0]),
+        rms(reference)
+    );
+    assert!(rows > 10_000, "{rows}");
 }
