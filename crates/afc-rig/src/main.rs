@@ -113,7 +113,8 @@ enum Cmd {
     /// The motion-system acceptance tests of `cargo xtask accept` on the rig
     /// (docs/acceptance.md): each test one supervised run (settle, approach
     /// to home, the shaped test input, park); report.md and report.json in
-    /// --out. Exit 1 if a test could not run, 2 if a run stopped on a fault.
+    /// --out. Exit 1 if a test could not run, 2 if a run stopped on a fault,
+    /// 3 if every test ran and one fails its criterion.
     Accept {
         /// Comma-separated tests: sweeps, sweep-AXIS (x y z roll pitch yaw),
         /// turnaround, balance, repeatability, delay (default: all).
@@ -252,12 +253,26 @@ fn report_accept(out: &app::accept::AcceptOutcome) -> ExitCode {
         eprintln!("afc-rig accept: {f}; the tests after it did not run");
         return ExitCode::from(2);
     }
-    if out.failures.is_empty() {
-        println!("afc-rig accept: report: {}", out.report_md.display());
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
+    if !out.failures.is_empty() {
+        return ExitCode::from(1);
     }
+    println!("afc-rig accept: report: {}", out.report_md.display());
+    let failed: Vec<String> = out
+        .report
+        .verdicts()
+        .into_iter()
+        .filter(|v| !v.pass)
+        .map(|v| v.test.to_string())
+        .collect();
+    if failed.is_empty() {
+        return ExitCode::SUCCESS;
+    }
+    eprintln!(
+        "afc-rig accept: {} test(s) failed their criterion: {}",
+        failed.len(),
+        failed.join(", ")
+    );
+    ExitCode::from(3)
 }
 
 fn real_main() -> Result<ExitCode> {

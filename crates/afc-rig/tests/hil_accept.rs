@@ -32,7 +32,6 @@ fn accept_runs_the_delay_and_balance_tests_on_the_simulated_rig() {
     let _ = server.wait();
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stdout}\n{stderr}");
     eprintln!("{stdout}");
     let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
     assert!(
@@ -42,6 +41,24 @@ fn accept_runs_the_delay_and_balance_tests_on_the_simulated_rig() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
             .unwrap();
+    // The exit code follows the verdicts: 0 when every test meets its
+    // criterion, 3 when one ran and failed it, naming each.
+    let failed: Vec<&str> = json["verdicts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|v| v["pass"] != true)
+        .map(|v| v["test"].as_str().unwrap())
+        .collect();
+    assert_eq!(json["all_pass"], failed.is_empty(), "{json}");
+    let want = if failed.is_empty() { 0 } else { 3 };
+    assert_eq!(out.status.code(), Some(want), "{stdout}\n{stderr}");
+    for t in &failed {
+        assert!(
+            stderr.contains("failed their criterion") && stderr.contains(t),
+            "{stderr}"
+        );
+    }
     assert_eq!(json["failures"].as_array().map(Vec::len), Some(0), "{json}");
     let c = &json["controllers"][0];
     assert_eq!(c["controller"], "afc");
