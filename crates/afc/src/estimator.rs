@@ -9,7 +9,7 @@
 //! can act on (see [`fk_control_error`]).
 
 use adaptive::{AlphaBeta, AlphaBetaGamma};
-use stewart_kin::{FkError, FkOptions, FkWarmStart, Geometry, KinError, Pose, Vector6};
+use stewart_kin::{FkError, FkOptions, FkStats, FkWarmStart, Geometry, KinError, Pose, Vector6};
 
 use crate::settings::{EstimatorSettings, VelocityFilter};
 use crate::types::{ControlError, Estimate};
@@ -182,20 +182,24 @@ impl StateEstimator {
         pressures_pa: Option<[(f64, f64); 6]>,
         out: &mut Estimate,
     ) -> Result<(), ControlError> {
-        let sol = if self.warm_valid {
-            self.geometry
-                .forward_kinematics_warm(leg_length_m, &self.warm, &self.fk)
+        // In place: the solution's `J L` factored once, for the controller's
+        // leg forces now and forward kinematics' first step next period.
+        let stats = if self.warm_valid {
+            self.warm
+                .advance(&self.geometry, leg_length_m, &self.fk)
                 .map_err(|e| fk_control_error(e, leg_length_m))?
         } else {
-            self.forward_kinematics(leg_length_m, &self.last_pose)?
+            let sol = self.forward_kinematics(leg_length_m, &self.last_pose)?;
+            self.warm.set_solution(&sol);
+            FkStats {
+                iterations: sol.iterations,
+                residual_m: sol.residual_m,
+            }
         };
-        // One factorisation of `J L` at the solution: the controller's leg
-        // forces now, forward kinematics' first step next period.
-        self.warm.set_solution(&sol);
         self.warm_valid = true;
-        self.last_pose = sol.pose;
         let warm = &self.warm;
-        let q = sol.pose.to_vector();
+        self.last_pose = *warm.pose();
+        let q = warm.pose().to_vector();
         let (_, q_dot) = match &mut self.tracker {
             Tracker::Ab(f) => f.update(&q),
             Tracker::Abg(f) => f.update(&q),
@@ -208,8 +212,8 @@ impl StateEstimator {
         out.pressures_pa = pressures_pa;
         out.jl = *warm.jl();
         out.jl_lu = *warm.jl_lu();
-        out.fk_iterations = sol.iterations as usize;
-        out.fk_residual_m = sol.residual_m;
+        out.fk_iterations = stats.iterations as usize;
+        out.fk_residual_m = stats.residual_m;
         Ok(())
     }
 }

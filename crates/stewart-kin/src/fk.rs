@@ -169,17 +169,44 @@ fn check_inputs(leg_lengths_m: &Vector6, options: &FkOptions) -> Result<(), FkEr
     Ok(())
 }
 
+/// Jacobian evaluations and residual of a forward-kinematics solution
+/// ([`FkWarmStart::advance`]: the solution itself is in the warm start).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FkStats {
+    /// Jacobian evaluations used (0 if the initial guess already fitted).
+    pub iterations: u32,
+    /// Largest leg-length residual at the solution, metres.
+    pub residual_m: f64,
+}
+
 /// A forward-kinematics warm start: a solved pose with its inverse
 /// kinematics, `J L` and the LU factors of `J L`, made together (so the
 /// factors always belong to the pose). The leg forces at the pose solve with
-/// [`FkWarmStart::jl_lu`]; the next [`Geometry::forward_kinematics_warm`]
-/// starts from it without an inverse kinematics or a factorisation.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// [`FkWarmStart::jl_lu`]; the next solve ([`FkWarmStart::advance`] in place,
+/// or [`Geometry::forward_kinematics_warm`]) starts from it without an
+/// inverse kinematics or a factorisation.
+///
+/// It holds three leg buffers: the pose's, and two the iteration writes its
+/// trial steps into, so that an accepted step is an index, not a copy, and
+/// the pose's legs stay intact until a solve succeeds.
+#[derive(Debug, Clone, Copy)]
 pub struct FkWarmStart {
     pose: Pose,
-    legs: LegState,
+    legs: [LegState; 3],
+    /// Which of `legs` belongs to `pose`.
+    current: usize,
     jl: Matrix6,
     lu: Lu6,
+}
+
+impl PartialEq for FkWarmStart {
+    /// The same pose, legs, `J L` and factors (the trial buffers aside).
+    fn eq(&self, other: &Self) -> bool {
+        self.pose == other.pose
+            && self.legs() == other.legs()
+            && self.jl == other.jl
+            && self.lu == other.lu
+    }
 }
 
 impl FkWarmStart {
@@ -188,7 +215,8 @@ impl FkWarmStart {
         let jl = solution.legs.jacobian_l();
         Self {
             pose: solution.pose,
-            legs: solution.legs,
+            legs: [solution.legs; 3],
+            current: 0,
             jl,
             lu: Lu6::new(&jl),
         }
@@ -198,14 +226,52 @@ impl FkWarmStart {
     /// [`FkWarmStart::from_solution`] makes, without moving a new one here).
     pub fn set_solution(&mut self, solution: &FkSolution) {
         self.pose = solution.pose;
-        self.legs = solution.legs;
-        self.jl = solution.legs.jacobian_l();
+        self.legs[self.current] = solution.legs;
+        self.set_factors();
+    }
+
+    /// `J L` and its factors at the current legs.
+    fn set_factors(&mut self) {
+        self.jl = self.legs[self.current].jacobian_l();
         self.lu = Lu6::new(&self.jl);
+    }
+
+    /// Forward kinematics of `leg_lengths_m` from this warm start, in place:
+    /// on success the warm start is the solution, its legs, `J L` and
+    /// factors, the same to the bit as [`FkWarmStart::set_solution`] of
+    /// [`Geometry::forward_kinematics_warm`]'s solution, without a solution
+    /// moved; on an error (those of [`Geometry::forward_kinematics`]) it is
+    /// left as it was.
+    pub fn advance(
+        &mut self,
+        geometry: &Geometry,
+        leg_lengths_m: &Vector6,
+        options: &FkOptions,
+    ) -> Result<FkStats, FkError> {
+        check_inputs(leg_lengths_m, options)?;
+        if !self.pose.is_finite() {
+            return Err(FkError::NonFinite {
+                what: "initial pose",
+            });
+        }
+        let q = self.pose.to_vector();
+        let mut it = Iterate::new(q, &mut self.legs, self.current, leg_lengths_m);
+        let stats = geometry.solve(leg_lengths_m, &mut it, Some(&self.lu), options)?;
+        let (q, current) = (it.q, it.current);
+        self.pose = Pose::from_vector(&q);
+        self.current = current;
+        self.set_factors();
+        Ok(stats)
     }
 
     /// The pose.
     pub fn pose(&self) -> &Pose {
         &self.pose
+    }
+
+    /// Inverse kinematics at the pose.
+    pub fn legs(&self) -> &LegState {
+        &self.legs[self.current]
     }
 
     /// `J L` at the pose.
@@ -229,6 +295,75 @@ fn amax_index(r: &Vector6) -> (usize, f64) {
     best
 }
 
+/// The Newton iterate: `q`, its inverse kinematics `bufs[current]`, the
+/// residual `r = |l(q)| - l` and `cost = |r|^2`. Trial steps go to a buffer
+/// that is neither the current one nor `keep` (the start's), so accepting one
+/// moves an index and the start's legs survive a failed solve.
+struct Iterate<'a> {
+    q: Vector6,
+    bufs: &'a mut [LegState; 3],
+    current: usize,
+    keep: usize,
+    r: Vector6,
+    cost: f64,
+}
+
+impl<'a> Iterate<'a> {
+    /// Start at `q` whose legs are `bufs[current]`, towards `target`.
+    fn new(q: Vector6, bufs: &'a mut [LegState; 3], current: usize, target: &Vector6) -> Self {
+        let r = bufs[current].lengths_m - target;
+        Self {
+            q,
+            bufs,
+            current,
+            keep: current,
+            cost: r.norm_squared(),
+            r,
+        }
+    }
+
+    fn legs(&self) -> &LegState {
+        &self.bufs[self.current]
+    }
+
+    /// The buffer a trial step may write.
+    fn spare(&self) -> usize {
+        if self.current == self.keep {
+            (self.current + 1) % 3
+        } else {
+            3 - self.current - self.keep
+        }
+    }
+}
+
+/// A stationary point of the squared residual with a residual left: a
+/// least-squares minimum that fits no pose.
+struct Stationary;
+
+/// The Levenberg-Marquardt step `-(A^T A + damping s I)^-1 A^T r` (`s` the
+/// mean diagonal of `A^T A`, cached in `normal` with `A^T r` for the
+/// iteration's retries), `None` if it is not finite, [`Stationary`] if the
+/// gradient vanishes.
+fn damped_step(
+    a: &Matrix6,
+    r: &Vector6,
+    normal: &mut Option<(Matrix6, Vector6, f64)>,
+    damping: f64,
+) -> Result<Option<Vector6>, Stationary> {
+    let (ata, atr, scale) = *normal.get_or_insert_with(|| {
+        let ata = a.tr_mul(a);
+        let scale = (ata.trace() / LEGS as f64).max(f64::MIN_POSITIVE);
+        (ata, a.tr_mul(r), scale)
+    });
+    if atr.amax() <= STATIONARY * a.amax() * r.amax() {
+        return Err(Stationary);
+    }
+    Ok((ata + Matrix6::identity() * (damping * scale))
+        .cholesky()
+        .map(|c| c.solve(&(-atr)))
+        .filter(|s| s.iter().all(|v| v.is_finite())))
+}
+
 impl Geometry {
     /// Forward kinematics: the pose whose legs have `leg_lengths_m`, by
     /// Newton-Raphson from `initial_guess` (warm start: pass the previous pose).
@@ -237,6 +372,7 @@ impl Geometry {
     /// step if it lowers the residual; otherwise it damps the step
     /// (Levenberg-Marquardt) until it does. Errors are distinct:
     /// [`FkError::NonFinite`], [`FkError::NonPositiveLength`],
+    /// [`FkError::IncompatibleLegs`] (checked when the iteration fails),
     /// [`FkError::NoPose`] (stalled with a residual: the legs describe no pose
     /// near the guess) and [`FkError::NotConverged`] (iteration cap).
     ///
@@ -249,30 +385,23 @@ impl Geometry {
         options: &FkOptions,
     ) -> Result<FkSolution, FkError> {
         check_inputs(leg_lengths_m, options)?;
+        let bad_guess = FkError::NonFinite {
+            what: "initial pose",
+        };
         if !initial_guess.is_finite() {
-            return Err(FkError::NonFinite {
-                what: "initial pose",
-            });
+            return Err(bad_guess);
         }
-        self.check_leg_pairs(leg_lengths_m)?;
-        let mut legs = LegState::default();
-        self.inverse_kinematics_into(initial_guess, &mut legs)
-            .map_err(|_| FkError::NonFinite {
-                what: "initial pose",
-            })?;
-        self.newton(
-            leg_lengths_m,
-            initial_guess.to_vector(),
-            legs,
-            None,
-            options,
-        )
+        let mut bufs = [LegState::default(); 3];
+        self.inverse_kinematics_into(initial_guess, &mut bufs[0])
+            .map_err(|_| bad_guess)?;
+        self.solution(leg_lengths_m, initial_guess.to_vector(), bufs, None, options)
     }
 
     /// [`Geometry::forward_kinematics`] from a warm start that carries its
     /// inverse kinematics and the LU factors of its `J L` (the previous
     /// solution's, which served its leg forces): the first Newton step needs
     /// neither, and the result is the same to the bit as from `warm.pose()`.
+    /// [`FkWarmStart::advance`] does the same in place.
     pub fn forward_kinematics_warm(
         &self,
         leg_lengths_m: &Vector6,
@@ -285,139 +414,176 @@ impl Geometry {
                 what: "initial pose",
             });
         }
-        self.check_leg_pairs(leg_lengths_m)?;
+        let bufs = [*warm.legs(), LegState::default(), LegState::default()];
         let q = warm.pose.to_vector();
-        self.newton(leg_lengths_m, q, warm.legs, Some(&warm.lu), options)
+        self.solution(leg_lengths_m, q, bufs, Some(&warm.lu), options)
     }
 
-    /// The iteration from `q` (whose inverse kinematics is `legs` and, if
-    /// given, the factors of its `J L` `guess_lu`).
-    fn newton(
+    /// The iteration from `q` (legs `bufs[0]`), as a solution.
+    fn solution(
         &self,
         leg_lengths_m: &Vector6,
-        mut q: Vector6,
-        mut legs: LegState,
+        q: Vector6,
+        mut bufs: [LegState; 3],
         guess_lu: Option<&Lu6>,
         options: &FkOptions,
     ) -> Result<FkSolution, FkError> {
+        let mut it = Iterate::new(q, &mut bufs, 0, leg_lengths_m);
+        let stats = self.solve(leg_lengths_m, &mut it, guess_lu, options)?;
+        Ok(FkSolution {
+            pose: Pose::from_vector(&it.q),
+            legs: *it.legs(),
+            iterations: stats.iterations,
+            residual_m: stats.residual_m,
+        })
+    }
+
+    /// The iteration, and when it fails the necessary condition on the leg
+    /// pairs, so that lengths no pose can have are reported as
+    /// [`FkError::IncompatibleLegs`]. (A solution within the tolerance meets
+    /// that condition to within twice the tolerance, so a converged iteration
+    /// needs no check.)
+    fn solve(
+        &self,
+        leg_lengths_m: &Vector6,
+        it: &mut Iterate<'_>,
+        guess_lu: Option<&Lu6>,
+        options: &FkOptions,
+    ) -> Result<FkStats, FkError> {
+        self.newton(leg_lengths_m, it, guess_lu, options)
+            .or_else(|e| {
+                self.check_leg_pairs(leg_lengths_m)?;
+                Err(e)
+            })
+    }
+
+    /// Newton-Raphson from `it` until every residual is within the
+    /// tolerance; the first step from `guess_lu` (the factors of `J L` at the
+    /// start) if given.
+    fn newton(
+        &self,
+        target: &Vector6,
+        it: &mut Iterate<'_>,
+        guess_lu: Option<&Lu6>,
+        options: &FkOptions,
+    ) -> Result<FkStats, FkError> {
         let FkOptions {
             tolerance_m,
             max_iterations,
         } = *options;
-        let mut trial = LegState::default();
-        let mut r = legs.lengths_m - leg_lengths_m;
-        let mut cost = r.norm_squared();
         let mut damping = 0.0;
         let mut stalled = 0;
-
-        for iteration in 0..=max_iterations {
-            let (worst, residual_m) = amax_index(&r);
+        for iteration in 0..max_iterations {
+            let (worst, residual_m) = amax_index(&it.r);
             if residual_m <= tolerance_m {
-                return Ok(FkSolution {
-                    pose: Pose::from_vector(&q),
-                    legs,
+                return Ok(FkStats {
                     iterations: iteration,
                     residual_m,
                 });
             }
-            if iteration == max_iterations {
-                return Err(FkError::NotConverged {
-                    iterations: iteration,
-                    residual_m,
-                    tolerance_m,
-                });
-            }
-            // `J L` only if a factorisation or a damped step needs it.
-            let mut jacobian: Option<Matrix6> = None;
-            // Normal equations, formed only if a damped step is needed.
-            let mut normal: Option<(Matrix6, Vector6, f64)> = None;
-            let cost_before = cost;
-            let mut accepted = false;
-            for _ in 0..MAX_RETRIES {
-                let step = if damping == 0.0 {
-                    // LU with partial pivoting; refuses an exactly singular
-                    // matrix and a non-finite step.
-                    match guess_lu {
-                        Some(lu) if iteration == 0 => lu.solve(&(-r)),
-                        _ => {
-                            Lu6::new(jacobian.get_or_insert_with(|| legs.jacobian_l())).solve(&(-r))
-                        }
-                    }
-                } else {
-                    let a = *jacobian.get_or_insert_with(|| legs.jacobian_l());
-                    let (ata, atr, scale) = *normal.get_or_insert_with(|| {
-                        let ata = a.tr_mul(&a);
-                        let scale = (ata.trace() / LEGS as f64).max(f64::MIN_POSITIVE);
-                        (ata, a.tr_mul(&r), scale)
-                    });
-                    // Stationary point of the squared residual with a residual
-                    // left: a least-squares minimum that fits no pose.
-                    if atr.amax() <= STATIONARY * a.amax() * r.amax() {
-                        return Err(FkError::NoPose {
-                            leg: worst,
-                            residual_m,
-                            iterations: iteration + 1,
-                        });
-                    }
-                    (ata + Matrix6::identity() * (damping * scale))
-                        .cholesky()
-                        .map(|c| c.solve(&(-atr)))
-                        .filter(|s| s.iter().all(|v| v.is_finite()))
-                };
-                if let Some(step) = step {
-                    let trial_q = q + step;
-                    if self
-                        .inverse_kinematics_into(&Pose::from_vector(&trial_q), &mut trial)
-                        .is_ok()
-                    {
-                        let trial_r = trial.lengths_m - leg_lengths_m;
-                        let trial_cost = trial_r.norm_squared();
-                        if trial_cost < cost {
-                            q = trial_q;
-                            core::mem::swap(&mut legs, &mut trial);
-                            r = trial_r;
-                            cost = trial_cost;
-                            damping = if damping < START_DAMPING {
-                                0.0
-                            } else {
-                                damping * 0.1
-                            };
-                            accepted = true;
-                            break;
-                        }
-                    }
-                }
-                damping = if damping == 0.0 {
-                    START_DAMPING
-                } else {
-                    damping * 10.0
-                };
-                if damping > MAX_DAMPING {
-                    break;
-                }
-            }
-            // Accepted steps that no longer lower the residual measurably mean the
-            // same: a minimum with a residual left.
-            if accepted && cost > (1.0 - STALL_DECREASE) * cost_before {
+            let no_pose = FkError::NoPose {
+                leg: worst,
+                residual_m,
+                iterations: iteration + 1,
+            };
+            let cost_before = it.cost;
+            let lu = guess_lu.filter(|_| iteration == 0);
+            let accepted = self
+                .iterate_once(target, it, lu, &mut damping)
+                .map_err(|Stationary| no_pose)?;
+            // Accepted steps that no longer lower the residual measurably mean
+            // the same: a minimum with a residual left.
+            if accepted && it.cost > (1.0 - STALL_DECREASE) * cost_before {
                 stalled += 1;
             } else {
                 stalled = 0;
             }
             if !accepted || stalled >= STALL_ITERATIONS {
-                return Err(FkError::NoPose {
-                    leg: worst,
-                    residual_m,
-                    iterations: iteration + 1,
-                });
+                return Err(no_pose);
             }
         }
-        // The loop returns at iteration == max_iterations at the latest.
-        let (_, residual_m) = amax_index(&r);
+        let (_, residual_m) = amax_index(&it.r);
+        if residual_m <= tolerance_m {
+            return Ok(FkStats {
+                iterations: max_iterations,
+                residual_m,
+            });
+        }
         Err(FkError::NotConverged {
             iterations: max_iterations,
             residual_m,
             tolerance_m,
         })
+    }
+
+    /// One iteration: the full Newton step (from `guess_lu`, or a new
+    /// factorisation of `J L`) if `damping` is zero, else damped steps with
+    /// growing damping, until a step lowers the residual. Whether one did.
+    fn iterate_once(
+        &self,
+        target: &Vector6,
+        it: &mut Iterate<'_>,
+        guess_lu: Option<&Lu6>,
+        damping: &mut f64,
+    ) -> Result<bool, Stationary> {
+        // `J L` only if a factorisation or a damped step needs it; the normal
+        // equations only if a damped step does.
+        let mut jacobian: Option<Matrix6> = None;
+        let mut normal = None;
+        for _ in 0..MAX_RETRIES {
+            let step = if *damping == 0.0 {
+                // LU with partial pivoting; refuses an exactly singular
+                // matrix and a non-finite step.
+                match guess_lu {
+                    Some(lu) => lu.solve(&(-it.r)),
+                    None => Lu6::new(jacobian.get_or_insert_with(|| it.legs().jacobian_l()))
+                        .solve(&(-it.r)),
+                }
+            } else {
+                let a = jacobian.get_or_insert_with(|| it.legs().jacobian_l());
+                damped_step(a, &it.r, &mut normal, *damping)?
+            };
+            if step.is_some_and(|step| self.try_step(target, it, &step)) {
+                *damping = if *damping < START_DAMPING {
+                    0.0
+                } else {
+                    *damping * 0.1
+                };
+                return Ok(true);
+            }
+            *damping = if *damping == 0.0 {
+                START_DAMPING
+            } else {
+                *damping * 10.0
+            };
+            if *damping > MAX_DAMPING {
+                break;
+            }
+        }
+        Ok(false)
+    }
+
+    /// Take `step` if the legs at `q + step` lower the residual.
+    fn try_step(&self, target: &Vector6, it: &mut Iterate<'_>, step: &Vector6) -> bool {
+        let trial_q = it.q + step;
+        let spare = it.spare();
+        let trial = &mut it.bufs[spare];
+        if self
+            .inverse_kinematics_into(&Pose::from_vector(&trial_q), trial)
+            .is_err()
+        {
+            return false;
+        }
+        let trial_r = trial.lengths_m - target;
+        let trial_cost = trial_r.norm_squared();
+        if trial_cost >= it.cost {
+            return false;
+        }
+        it.q = trial_q;
+        it.current = spare;
+        it.r = trial_r;
+        it.cost = trial_cost;
+        true
     }
 
     /// The necessary condition on every pair of legs `i, j`: the platform joints

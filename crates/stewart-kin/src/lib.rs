@@ -94,7 +94,7 @@ mod pose;
 #[cfg(feature = "std")]
 pub use config::{ConfigError, PlatformConfig, STANDARD_GRAVITY_M_S2};
 pub use dynamics::{DynamicsError, RigidBody, regressor};
-pub use fk::{FkError, FkOptions, FkSolution, FkWarmStart};
+pub use fk::{FkError, FkOptions, FkSolution, FkStats, FkWarmStart};
 pub use geometry::{
     COINCIDENT_JOINT_TOLERANCE_M, Geometry, GeometryError, JointCircle, JointSet, LegStroke,
     Pairing, pair_platform_joints,
