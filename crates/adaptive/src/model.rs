@@ -16,7 +16,8 @@ pub trait LinearInParameters<const N: usize, const P: usize> {
     type Error: core::fmt::Debug + core::fmt::Display;
 
     /// Write `Y(q, q_dot, q_dot_r, q_ddot_r)` into `y` (`N x P`), such that
-    /// `y * theta = D(q) q_ddot_r + C(q, q_dot) q_dot_r + G(q)`.
+    /// `y * theta = D(q) q_ddot_r + C(q, q_dot) q_dot_r + G(q)`: every entry
+    /// (`y` holds the previous regressor on entry, not zeros).
     fn regressor(
         &self,
         q: &SVector<f64, N>,

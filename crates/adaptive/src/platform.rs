@@ -35,7 +35,7 @@ impl LinearInParameters<6, 10> for PlatformModel {
                 pitch_rad: pose.pitch_rad,
             });
         }
-        *y = stewart_kin::regressor(&pose, q_dot, q_dot_r, q_ddot_r, self.gravity_m_s2);
+        stewart_kin::regressor_into(&pose, q_dot, q_dot_r, q_ddot_r, self.gravity_m_s2, y);
         Ok(())
     }
 }

@@ -232,7 +232,8 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         self.period_s
     }
 
-    /// The regressor formed at the last successful step.
+    /// The regressor formed at the last step whose model formed one (the
+    /// last successful step's, unless a later step's `tau_d` was refused).
     pub fn last_regressor(&self) -> &SMatrix<f64, N, P> {
         &self.y
     }
@@ -277,26 +278,26 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         let q_ddot_r = reference.q_ddot - lambda.component_mul(&e_dot);
         let s = state.q_dot - q_dot_r;
 
-        let mut y = SMatrix::<f64, N, P>::zeros();
+        // In place: `adapt` reads it only after a successful step.
+        let y = &mut self.y;
         match self.regressor {
             RegressorSource::Estimated => {
-                model.regressor(&state.q, &state.q_dot, &q_dot_r, &q_ddot_r, &mut y)
+                model.regressor(&state.q, &state.q_dot, &q_dot_r, &q_ddot_r, y)
             }
             RegressorSource::Desired { .. } => model.regressor(
                 &reference.q,
                 &reference.q_dot,
                 &reference.q_dot,
                 &reference.q_ddot,
-                &mut y,
+                y,
             ),
         }
         .map_err(StepError::Model)?;
-        let tau_model = y * self.theta_hat;
+        let tau_model = *y * self.theta_hat;
         let tau_d = tau_model - self.gains.kd.component_mul(&s);
         if tau_d.iter().any(|v| !v.is_finite()) {
             return Err(StepError::NonFiniteOutput);
         }
-        self.y = y;
         self.s = s;
         // Outside the Sadegh-Horowitz window the regressor does not describe
         // the plant: no update from this sample.

@@ -12,7 +12,7 @@
 //! `C = L_P^T M_P L_P_dot + L_P^T C_nu(L_P q_dot) L_P` (so `D_dot - 2C` is
 //! skew-symmetric), and `G = -L_P^T w_gravity`.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, SMatrix, Vector3};
 use num_traits::Float;
 
 use crate::pose::{Trig, skew};
@@ -273,13 +273,33 @@ impl RigidBody {
     }
 }
 
-/// `K(w)` with `I w = K(w) [Ixx, Ixy, Ixz, Iyy, Iyz, Izz]`.
-fn inertia_product(w: &Vector3<f64>) -> nalgebra::SMatrix<f64, 3, 6> {
-    nalgebra::SMatrix::<f64, 3, 6>::new(
-        w.x, w.y, w.z, 0.0, 0.0, 0.0, //
-        0.0, w.x, 0.0, w.y, w.z, 0.0, //
-        0.0, 0.0, w.x, 0.0, w.y, w.z,
-    )
+/// `K(a) + [u]x K(w)`, with `K(w)` the 3x6 map `I w = K(w) [Ixx, Ixy,
+/// Ixz, Iyy, Iyz, Izz]`, written out over the non-zero entries of `K(w)`
+/// (the products `[u]x K(w)` in nalgebra's order, the column sums left to
+/// right, so the result is the dense product's to the bit).
+fn inertia_terms(a: &Vector3<f64>, uwx: &Matrix3<f64>, w: &Vector3<f64>) -> SMatrix<f64, 3, 6> {
+    let mut out = SMatrix::<f64, 3, 6>::zeros();
+    for i in 0..3 {
+        let (m0, m1, m2) = (uwx[(i, 0)], uwx[(i, 1)], uwx[(i, 2)]);
+        // Row i of K(a): a.x at column i, then a.y, a.z where K's row has them.
+        let ka = match i {
+            0 => [a.x, a.y, a.z, 0.0, 0.0, 0.0],
+            1 => [0.0, a.x, 0.0, a.y, a.z, 0.0],
+            _ => [0.0, 0.0, a.x, 0.0, a.y, a.z],
+        };
+        let p = [
+            m0 * w.x,
+            m0 * w.y + m1 * w.x,
+            m0 * w.z + m2 * w.x,
+            m1 * w.y,
+            m1 * w.z + m2 * w.y,
+            m2 * w.z,
+        ];
+        for j in 0..6 {
+            out[(i, j)] = ka[j] + p[j];
+        }
+    }
+    out
 }
 
 /// The regressor `Y(q, q_dot, q_dot_r, q_ddot_r)` (6x10) of (6), (14)-(16):
@@ -297,6 +317,20 @@ pub fn regressor(
     q_ddot_r: &Vector6,
     gravity_m_s2: f64,
 ) -> Regressor {
+    let mut y = Regressor::zeros();
+    regressor_into(q, q_dot, q_dot_r, q_ddot_r, gravity_m_s2, &mut y);
+    y
+}
+
+/// [`regressor`] written into `y` (every entry), without a result moved.
+pub fn regressor_into(
+    q: &Pose,
+    q_dot: &Vector6,
+    q_dot_r: &Vector6,
+    q_ddot_r: &Vector6,
+    gravity_m_s2: f64,
+    y: &mut Regressor,
+) {
     let frame = Frame::new(q);
     let BodyMotion {
         v,
@@ -316,16 +350,15 @@ pub fn regressor(
     let bottom_m = u_v.cross(&v);
     let top_s = skew(&a_w) + uwx * wx;
     let bottom_s = -skew(&a_v) + uvx * wx - uwx * skew(&v) + skew(&g_p);
-    let bottom_i = inertia_product(&a_w) + uwx * inertia_product(&w);
+    let bottom_i = inertia_terms(&a_w, &uwx, &w);
 
     // Y = L_P^T W = [R W_top; T^T R W_bottom] = [R W_top; S^T W_bottom].
-    let mut y = Regressor::zeros();
     let r = &frame.r;
     let st = frame.s.transpose();
-    y.fixed_view_mut::<3, 1>(0, 0).copy_from(&(r * top_m));
-    y.fixed_view_mut::<3, 1>(3, 0).copy_from(&(st * bottom_m));
-    y.fixed_view_mut::<3, 3>(0, 1).copy_from(&(r * top_s));
-    y.fixed_view_mut::<3, 3>(3, 1).copy_from(&(st * bottom_s));
-    y.fixed_view_mut::<3, 6>(3, 4).copy_from(&(st * bottom_i));
-    y
+    r.mul_to(&top_m, &mut y.fixed_view_mut::<3, 1>(0, 0));
+    st.mul_to(&bottom_m, &mut y.fixed_view_mut::<3, 1>(3, 0));
+    r.mul_to(&top_s, &mut y.fixed_view_mut::<3, 3>(0, 1));
+    st.mul_to(&bottom_s, &mut y.fixed_view_mut::<3, 3>(3, 1));
+    y.fixed_view_mut::<3, 6>(0, 4).fill(0.0);
+    st.mul_to(&bottom_i, &mut y.fixed_view_mut::<3, 6>(3, 4));
 }

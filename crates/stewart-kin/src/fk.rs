@@ -232,8 +232,8 @@ impl FkWarmStart {
 
     /// `J L` and its factors at the current legs.
     fn set_factors(&mut self) {
-        self.jl = self.legs[self.current].jacobian_l();
-        self.lu = Lu6::new(&self.jl);
+        self.legs[self.current].jacobian_l_into(&mut self.jl);
+        self.lu.factor(&self.jl);
     }
 
     /// Forward kinematics of `leg_lengths_m` from this warm start, in place:
@@ -526,22 +526,30 @@ impl Geometry {
         guess_lu: Option<&Lu6>,
         damping: &mut f64,
     ) -> Result<bool, Stationary> {
-        // `J L` only if a factorisation or a damped step needs it; the normal
+        // `J L` only if a factorisation or a damped step needs it (in place:
+        // `have_jacobian` says whether `jacobian` holds it); the normal
         // equations only if a damped step does.
-        let mut jacobian: Option<Matrix6> = None;
+        let mut jacobian = Matrix6::zeros();
+        let mut have_jacobian = false;
         let mut normal = None;
         for _ in 0..MAX_RETRIES {
+            if !have_jacobian && (*damping != 0.0 || guess_lu.is_none()) {
+                it.legs().jacobian_l_into(&mut jacobian);
+                have_jacobian = true;
+            }
             let step = if *damping == 0.0 {
                 // LU with partial pivoting; refuses an exactly singular
                 // matrix and a non-finite step.
                 match guess_lu {
                     Some(lu) => lu.solve(&(-it.r)),
-                    None => Lu6::new(jacobian.get_or_insert_with(|| it.legs().jacobian_l()))
-                        .solve(&(-it.r)),
+                    None => {
+                        let mut lu = Lu6::ZERO;
+                        lu.factor(&jacobian);
+                        lu.solve(&(-it.r))
+                    }
                 }
             } else {
-                let a = jacobian.get_or_insert_with(|| it.legs().jacobian_l());
-                damped_step(a, &it.r, &mut normal, *damping)?
+                damped_step(&jacobian, &it.r, &mut normal, *damping)?
             };
             if step.is_some_and(|step| self.try_step(target, it, &step)) {
                 *damping = if *damping < START_DAMPING {

@@ -125,8 +125,16 @@ impl LegState {
     /// `J L`: leg rates from Euler-coordinate rates, `l_dot = J L q_dot`; its
     /// transpose maps leg forces to generalized forces, `Q = (J L)^T f` (4).
     pub fn jacobian_l(&self) -> Matrix6 {
-        let t = &self.euler_rate_matrix;
         let mut jl = Matrix6::zeros();
+        self.jacobian_l_into(&mut jl);
+        jl
+    }
+
+    /// [`LegState::jacobian_l`] written into `jl` (every entry; no copy of
+    /// a result).
+    #[inline]
+    pub fn jacobian_l_into(&self, jl: &mut Matrix6) {
+        let t = &self.euler_rate_matrix;
         for i in 0..LEGS {
             let n = self.unit_vectors[i];
             let m = self.joint_arms_m[i].cross(&n);
@@ -137,7 +145,6 @@ impl LegState {
                 jl[(i, 3 + k)] = mt[k];
             }
         }
-        jl
     }
 
     /// The leg furthest outside `stroke`, or `Ok` if all six are inside.

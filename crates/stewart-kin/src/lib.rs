@@ -93,7 +93,7 @@ mod pose;
 
 #[cfg(feature = "std")]
 pub use config::{ConfigError, PlatformConfig, STANDARD_GRAVITY_M_S2};
-pub use dynamics::{DynamicsError, RigidBody, regressor};
+pub use dynamics::{DynamicsError, RigidBody, regressor, regressor_into};
 pub use fk::{FkError, FkOptions, FkSolution, FkStats, FkWarmStart};
 pub use geometry::{
     COINCIDENT_JOINT_TOLERANCE_M, Geometry, GeometryError, JointCircle, JointSet, LegStroke,

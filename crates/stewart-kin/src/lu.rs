@@ -35,21 +35,35 @@ impl Lu6 {
     /// solves then return `None`.
     #[inline(always)]
     pub fn new(a: &Matrix6) -> Self {
-        let mut lu = [[0.0; LEGS]; LEGS];
+        let mut f = Self::ZERO;
+        f.factor(a);
+        f
+    }
+
+    /// No factors (zeros, no swaps): a buffer for [`Lu6::factor`].
+    pub(crate) const ZERO: Self = Self {
+        lu: [[0.0; LEGS]; LEGS],
+        swaps: [0, 1, 2, 3, 4, 5],
+    };
+
+    /// Become the factors of `a`, in place ([`Lu6::new`] without moving
+    /// the result).
+    #[inline(always)]
+    pub fn factor(&mut self, a: &Matrix6) {
+        let Self { lu, swaps } = self;
         for (r, row) in lu.iter_mut().enumerate() {
             for (c, v) in row.iter_mut().enumerate() {
                 *v = a[(r, c)];
             }
         }
-        let mut swaps = [0, 1, 2, 3, 4, 5];
+        *swaps = [0, 1, 2, 3, 4, 5];
         // One step per column, each with constant loop bounds (unrolled).
-        eliminate::<0>(&mut lu, &mut swaps);
-        eliminate::<1>(&mut lu, &mut swaps);
-        eliminate::<2>(&mut lu, &mut swaps);
-        eliminate::<3>(&mut lu, &mut swaps);
-        eliminate::<4>(&mut lu, &mut swaps);
-        eliminate::<5>(&mut lu, &mut swaps);
-        Self { lu, swaps }
+        eliminate::<0>(lu, swaps);
+        eliminate::<1>(lu, swaps);
+        eliminate::<2>(lu, swaps);
+        eliminate::<3>(lu, swaps);
+        eliminate::<4>(lu, swaps);
+        eliminate::<5>(lu, swaps);
     }
 
     /// `x` with `A x = b`, or `None` if `A` is singular (a zero pivot) or `x`
