@@ -421,6 +421,7 @@ impl Controller for Pid {
 /// adaptive, afc-gain, backstepping): the law's output, the desired leg
 /// forces `F_d = (J L)^-T tau_d` and their rate by a backward difference on
 /// `prev` (zero in the first period), which it updates.
+#[inline(always)]
 pub(crate) fn desired_leg_forces(
     law: &mut SlotineLi<6, 10>,
     model: &PlatformModel,

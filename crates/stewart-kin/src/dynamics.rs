@@ -273,6 +273,28 @@ impl RigidBody {
     }
 }
 
+/// The product `a b` of two skew-symmetric matrices over their non-zero
+/// entries (off the diagonal): `(a b)_ij` is `a_ik b_kj` for the one `k`
+/// apart from `i` and `j` when `i != j`, and the two terms `k != i` in
+/// increasing `k` on the diagonal, so the result is nalgebra's dense product
+/// to the bit (the dropped terms are zeros).
+fn skew_product(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    let mut c = Matrix3::zeros();
+    for i in 0..3 {
+        for j in 0..3 {
+            c[(i, j)] = if i == j {
+                let (k1, k2) = ((i + 1) % 3, (i + 2) % 3);
+                let (k1, k2) = (k1.min(k2), k1.max(k2));
+                a[(i, k1)] * b[(k1, j)] + a[(i, k2)] * b[(k2, j)]
+            } else {
+                let k = 3 - i - j;
+                a[(i, k)] * b[(k, j)]
+            };
+        }
+    }
+    c
+}
+
 /// `K(a) + [u]x K(w)`, with `K(w)` the 3x6 map `I w = K(w) [Ixx, Ixy,
 /// Ixz, Iyy, Iyz, Izz]`, written out over the non-zero entries of `K(w)`
 /// (the products `[u]x K(w)` in nalgebra's order, the column sums left to
@@ -348,8 +370,9 @@ pub fn regressor_into(
     let wx = skew(&w);
     let top_m = a_v + u_w.cross(&v) - g_p;
     let bottom_m = u_v.cross(&v);
-    let top_s = skew(&a_w) + uwx * wx;
-    let bottom_s = -skew(&a_v) + uvx * wx - uwx * skew(&v) + skew(&g_p);
+    let top_s = skew(&a_w) + skew_product(&uwx, &wx);
+    let bottom_s =
+        -skew(&a_v) + skew_product(&uvx, &wx) - skew_product(&uwx, &skew(&v)) + skew(&g_p);
     let bottom_i = inertia_terms(&a_w, &uwx, &w);
 
     // Y = L_P^T W = [R W_top; T^T R W_bottom] = [R W_top; S^T W_bottom].

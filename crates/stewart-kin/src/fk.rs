@@ -306,6 +306,9 @@ struct Iterate<'a> {
     keep: usize,
     r: Vector6,
     cost: f64,
+    /// Scratch for an iteration's `J L` and its factors.
+    jacobian: Matrix6,
+    lu: Lu6,
 }
 
 impl<'a> Iterate<'a> {
@@ -319,6 +322,8 @@ impl<'a> Iterate<'a> {
             keep: current,
             cost: r.norm_squared(),
             r,
+            jacobian: Matrix6::zeros(),
+            lu: Lu6::ZERO,
         }
     }
 
@@ -527,14 +532,13 @@ impl Geometry {
         damping: &mut f64,
     ) -> Result<bool, Stationary> {
         // `J L` only if a factorisation or a damped step needs it (in place:
-        // `have_jacobian` says whether `jacobian` holds it); the normal
-        // equations only if a damped step does.
-        let mut jacobian = Matrix6::zeros();
+        // `have_jacobian` says whether `it.jacobian` holds this iteration's);
+        // the normal equations only if a damped step does.
         let mut have_jacobian = false;
         let mut normal = None;
         for _ in 0..MAX_RETRIES {
             if !have_jacobian && (*damping != 0.0 || guess_lu.is_none()) {
-                it.legs().jacobian_l_into(&mut jacobian);
+                it.bufs[it.current].jacobian_l_into(&mut it.jacobian);
                 have_jacobian = true;
             }
             let step = if *damping == 0.0 {
@@ -543,13 +547,12 @@ impl Geometry {
                 match guess_lu {
                     Some(lu) => lu.solve(&(-it.r)),
                     None => {
-                        let mut lu = Lu6::ZERO;
-                        lu.factor(&jacobian);
-                        lu.solve(&(-it.r))
+                        it.lu.factor(&it.jacobian);
+                        it.lu.solve(&(-it.r))
                     }
                 }
             } else {
-                damped_step(&jacobian, &it.r, &mut normal, *damping)?
+                damped_step(&it.jacobian, &it.r, &mut normal, *damping)?
             };
             if step.is_some_and(|step| self.try_step(target, it, &step)) {
                 *damping = if *damping < START_DAMPING {
