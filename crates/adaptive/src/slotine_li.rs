@@ -265,11 +265,21 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         reference: &Reference<N>,
     ) -> Result<AdaptiveOutput<N>, StepError<M::Error>> {
         self.pending = false;
-        check_finite("q_hat", &state.q)?;
-        check_finite("q_dot_hat", &state.q_dot)?;
-        check_finite("q_d", &reference.q)?;
-        check_finite("q_dot_d", &reference.q_dot)?;
-        check_finite("q_ddot_d", &reference.q_ddot)?;
+        // One test for the common case: the sum of finite inputs is finite
+        // unless it overflows; then, and for a NaN or an infinity, the
+        // input-by-input checks run and name the first bad one.
+        let sum = state.q.sum()
+            + state.q_dot.sum()
+            + reference.q.sum()
+            + reference.q_dot.sum()
+            + reference.q_ddot.sum();
+        if !sum.is_finite() {
+            check_finite("q_hat", &state.q)?;
+            check_finite("q_dot_hat", &state.q_dot)?;
+            check_finite("q_d", &reference.q)?;
+            check_finite("q_dot_d", &reference.q_dot)?;
+            check_finite("q_ddot_d", &reference.q_ddot)?;
+        }
 
         let lambda = &self.gains.lambda_per_s;
         let e = state.q - reference.q;
@@ -329,7 +339,9 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         if pause_adaptation || self.s.norm() <= self.gains.adaptation_deadzone {
             return false;
         }
-        let grad = self.y.transpose() * self.s;
+        // `Y^T s` as dot products of Y's columns: the same sums as
+        // `Y.transpose() * s`, without the transposed copy.
+        let grad = self.y.tr_mul(&self.s);
         let update = self.gains.gamma.component_mul(&grad) * self.period_s;
         if update.iter().any(|v| !v.is_finite()) {
             return false;

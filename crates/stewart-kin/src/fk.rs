@@ -399,7 +399,13 @@ impl Geometry {
         let mut bufs = [LegState::default(); 3];
         self.inverse_kinematics_into(initial_guess, &mut bufs[0])
             .map_err(|_| bad_guess)?;
-        self.solution(leg_lengths_m, initial_guess.to_vector(), bufs, None, options)
+        self.solution(
+            leg_lengths_m,
+            initial_guess.to_vector(),
+            bufs,
+            None,
+            options,
+        )
     }
 
     /// [`Geometry::forward_kinematics`] from a warm start that carries its
