@@ -385,3 +385,47 @@ pub fn regressor_into(
     y.fixed_view_mut::<3, 6>(0, 4).fill(0.0);
     st.mul_to(&bottom_i, &mut y.fixed_view_mut::<3, 6>(3, 4));
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{inertia_terms, skew, skew_product};
+    use nalgebra::{SMatrix, Vector3};
+
+    /// A deterministic pseudo-random stream in [-1, 1).
+    fn stream(seed: u64) -> impl FnMut() -> f64 {
+        let mut s = seed;
+        move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    /// `K(w)` as the dense 3x6 matrix the sparse forms stand for.
+    fn k(w: &Vector3<f64>) -> SMatrix<f64, 3, 6> {
+        SMatrix::<f64, 3, 6>::new(
+            w.x, w.y, w.z, 0.0, 0.0, 0.0, //
+            0.0, w.x, 0.0, w.y, w.z, 0.0, //
+            0.0, 0.0, w.x, 0.0, w.y, w.z,
+        )
+    }
+
+    #[test]
+    fn sparse_products_equal_nalgebras_dense_ones_to_the_bit() {
+        let mut rnd = stream(11);
+        for case in 0..1000 {
+            // Scales over many binades, so that rounding differs between orders.
+            let scale = 10f64.powi((case % 13) - 6);
+            let mut v = || Vector3::new(rnd() * scale, rnd(), rnd() / scale);
+            let (a, b, u, w) = (v(), v(), v(), v());
+            let (sa, sb, su) = (skew(&a), skew(&b), skew(&u));
+            assert_eq!(skew_product(&sa, &sb), sa * sb, "case {case}");
+            assert_eq!(
+                inertia_terms(&a, &su, &w),
+                k(&a) + su * k(&w),
+                "case {case}"
+            );
+        }
+    }
+}

@@ -84,8 +84,10 @@ pub enum FkError {
     },
     /// Two legs cannot both have their lengths: the distance between their
     /// platform joints (fixed by the rigid platform) is outside the range the
-    /// two legs allow from their base joints. A pose is impossible; found
-    /// before iterating.
+    /// two legs allow from their base joints. A pose is impossible; checked
+    /// when the iteration fails (a converged iteration meets the condition to
+    /// within twice the tolerance), and reported before the iteration's own
+    /// error.
     #[error(
         "forward kinematics: the leg lengths describe no pose: legs {} and {} put their platform joints {:.4} m to {:.4} m apart, but the platform holds them {:.4} m apart",
         .first + 1, .second + 1, .min_distance_m, .max_distance_m, .platform_distance_m

@@ -251,3 +251,64 @@ fn warm_start_with_factors_equals_the_plain_warm_start_to_the_bit() {
     // The motion made the iteration work (not every sample a zero-step fit).
     assert!(iterations >= 199, "{iterations}");
 }
+
+/// Advancing a warm start in place gives the warm start that the solution
+/// of `forward_kinematics_warm` makes (pose, legs, `J L`, factors, to the
+/// bit) along a moving pose, and a refused solve leaves it as it was.
+#[test]
+fn advancing_in_place_equals_the_warm_solution_and_an_error_changes_nothing() {
+    let g = reference();
+    let opts = options();
+    let home = g.home();
+    let start = g
+        .forward_kinematics(&g.leg_lengths(&home).unwrap(), &home, &opts)
+        .unwrap();
+    let mut moved = stewart_kin::FkWarmStart::from_solution(&start);
+    let mut advanced = moved;
+    let mut iterations = 0;
+    for k in 1..200 {
+        let t = k as f64 * 0.01;
+        let s = (std::f64::consts::TAU * t).sin();
+        let pose = Pose::new(
+            0.03 * s,
+            -0.02 * s,
+            home.position_m.z + 0.08 * s,
+            0.04 * s,
+            0.02,
+            0.1 * s,
+        );
+        let lengths = g.leg_lengths(&pose).unwrap();
+        let b = g.forward_kinematics_warm(&lengths, &moved, &opts).unwrap();
+        moved.set_solution(&b);
+        let stats = advanced.advance(&g, &lengths, &opts).unwrap();
+        assert_eq!(advanced, moved, "sample {k}");
+        assert_eq!(
+            (stats.iterations, stats.residual_m),
+            (b.iterations, b.residual_m)
+        );
+        assert_eq!(*advanced.legs(), b.legs, "sample {k}");
+        iterations += stats.iterations;
+    }
+    assert!(iterations >= 199, "{iterations}");
+    // Refused: a NaN length, lengths no pose has; the warm start is unchanged
+    // and still advances as before.
+    let before = advanced;
+    let mut nan = g.leg_lengths(&home).unwrap();
+    nan[2] = f64::NAN;
+    assert!(advanced.advance(&g, &nan, &opts).is_err());
+    let mut apart = g.leg_lengths(&home).unwrap();
+    apart[0] *= 3.0;
+    assert!(matches!(
+        advanced.advance(&g, &apart, &opts),
+        Err(FkError::IncompatibleLegs { .. } | FkError::NoPose { .. })
+    ));
+    assert_eq!(advanced, before);
+    let lengths = g.leg_lengths(&home).unwrap();
+    assert_eq!(
+        advanced
+            .advance(&g, &lengths, &opts)
+            .map(|_| *advanced.pose()),
+        g.forward_kinematics_warm(&lengths, &before, &opts)
+            .map(|s| s.pose)
+    );
+}
