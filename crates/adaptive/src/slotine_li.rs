@@ -265,21 +265,7 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         reference: &Reference<N>,
     ) -> Result<AdaptiveOutput<N>, StepError<M::Error>> {
         self.pending = false;
-        // One test for the common case: the sum of finite inputs is finite
-        // unless it overflows; then, and for a NaN or an infinity, the
-        // input-by-input checks run and name the first bad one.
-        let sum = state.q.sum()
-            + state.q_dot.sum()
-            + reference.q.sum()
-            + reference.q_dot.sum()
-            + reference.q_ddot.sum();
-        if !sum.is_finite() {
-            check_finite("q_hat", &state.q)?;
-            check_finite("q_dot_hat", &state.q_dot)?;
-            check_finite("q_d", &reference.q)?;
-            check_finite("q_dot_d", &reference.q_dot)?;
-            check_finite("q_ddot_d", &reference.q_ddot)?;
-        }
+        check_inputs(state, reference)?;
 
         let lambda = &self.gains.lambda_per_s;
         let e = state.q - reference.q;
@@ -350,6 +336,29 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         projection.project(&mut self.theta_hat);
         true
     }
+}
+
+/// The law's five inputs finite, or the first that is not named. One test
+/// for the common case: the sum of finite inputs is finite unless it
+/// overflows; then, and for a NaN or an infinity, the input-by-input checks
+/// run.
+fn check_inputs<E: core::fmt::Debug + core::fmt::Display, const N: usize>(
+    state: &StateEstimate<N>,
+    reference: &Reference<N>,
+) -> Result<(), StepError<E>> {
+    let sum = state.q.sum()
+        + state.q_dot.sum()
+        + reference.q.sum()
+        + reference.q_dot.sum()
+        + reference.q_ddot.sum();
+    if !sum.is_finite() {
+        check_finite("q_hat", &state.q)?;
+        check_finite("q_dot_hat", &state.q_dot)?;
+        check_finite("q_d", &reference.q)?;
+        check_finite("q_dot_d", &reference.q_dot)?;
+        check_finite("q_ddot_d", &reference.q_ddot)?;
+    }
+    Ok(())
 }
 
 fn check_finite<E: core::fmt::Debug + core::fmt::Display, const N: usize>(
