@@ -232,7 +232,8 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         self.period_s
     }
 
-    /// The regressor formed at the last successful step.
+    /// The regressor formed at the last step whose model formed one (the
+    /// last successful step's, unless a later step's `tau_d` was refused).
     pub fn last_regressor(&self) -> &SMatrix<f64, N, P> {
         &self.y
     }
@@ -264,11 +265,7 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         reference: &Reference<N>,
     ) -> Result<AdaptiveOutput<N>, StepError<M::Error>> {
         self.pending = false;
-        check_finite("q_hat", &state.q)?;
-        check_finite("q_dot_hat", &state.q_dot)?;
-        check_finite("q_d", &reference.q)?;
-        check_finite("q_dot_d", &reference.q_dot)?;
-        check_finite("q_ddot_d", &reference.q_ddot)?;
+        check_inputs(state, reference)?;
 
         let lambda = &self.gains.lambda_per_s;
         let e = state.q - reference.q;
@@ -277,26 +274,26 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         let q_ddot_r = reference.q_ddot - lambda.component_mul(&e_dot);
         let s = state.q_dot - q_dot_r;
 
-        let mut y = SMatrix::<f64, N, P>::zeros();
+        // In place: `adapt` reads it only after a successful step.
+        let y = &mut self.y;
         match self.regressor {
             RegressorSource::Estimated => {
-                model.regressor(&state.q, &state.q_dot, &q_dot_r, &q_ddot_r, &mut y)
+                model.regressor(&state.q, &state.q_dot, &q_dot_r, &q_ddot_r, y)
             }
             RegressorSource::Desired { .. } => model.regressor(
                 &reference.q,
                 &reference.q_dot,
                 &reference.q_dot,
                 &reference.q_ddot,
-                &mut y,
+                y,
             ),
         }
         .map_err(StepError::Model)?;
-        let tau_model = y * self.theta_hat;
+        let tau_model = *y * self.theta_hat;
         let tau_d = tau_model - self.gains.kd.component_mul(&s);
         if tau_d.iter().any(|v| !v.is_finite()) {
             return Err(StepError::NonFiniteOutput);
         }
-        self.y = y;
         self.s = s;
         // Outside the Sadegh-Horowitz window the regressor does not describe
         // the plant: no update from this sample.
@@ -328,7 +325,9 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         if pause_adaptation || self.s.norm() <= self.gains.adaptation_deadzone {
             return false;
         }
-        let grad = self.y.transpose() * self.s;
+        // `Y^T s` as dot products of Y's columns: the same sums as
+        // `Y.transpose() * s`, without the transposed copy.
+        let grad = self.y.tr_mul(&self.s);
         let update = self.gains.gamma.component_mul(&grad) * self.period_s;
         if update.iter().any(|v| !v.is_finite()) {
             return false;
@@ -337,6 +336,29 @@ impl<const N: usize, const P: usize> SlotineLi<N, P> {
         projection.project(&mut self.theta_hat);
         true
     }
+}
+
+/// The law's five inputs finite, or the first that is not named. One test
+/// for the common case: the sum of finite inputs is finite unless it
+/// overflows; then, and for a NaN or an infinity, the input-by-input checks
+/// run.
+fn check_inputs<E: core::fmt::Debug + core::fmt::Display, const N: usize>(
+    state: &StateEstimate<N>,
+    reference: &Reference<N>,
+) -> Result<(), StepError<E>> {
+    let sum = state.q.sum()
+        + state.q_dot.sum()
+        + reference.q.sum()
+        + reference.q_dot.sum()
+        + reference.q_ddot.sum();
+    if !sum.is_finite() {
+        check_finite("q_hat", &state.q)?;
+        check_finite("q_dot_hat", &state.q_dot)?;
+        check_finite("q_d", &reference.q)?;
+        check_finite("q_dot_d", &reference.q_dot)?;
+        check_finite("q_ddot_d", &reference.q_ddot)?;
+    }
+    Ok(())
 }
 
 fn check_finite<E: core::fmt::Debug + core::fmt::Display, const N: usize>(

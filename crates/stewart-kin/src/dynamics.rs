@@ -12,7 +12,7 @@
 //! `C = L_P^T M_P L_P_dot + L_P^T C_nu(L_P q_dot) L_P` (so `D_dot - 2C` is
 //! skew-symmetric), and `G = -L_P^T w_gravity`.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, SMatrix, Vector3};
 use num_traits::Float;
 
 use crate::pose::{Trig, skew};
@@ -273,13 +273,55 @@ impl RigidBody {
     }
 }
 
-/// `K(w)` with `I w = K(w) [Ixx, Ixy, Ixz, Iyy, Iyz, Izz]`.
-fn inertia_product(w: &Vector3<f64>) -> nalgebra::SMatrix<f64, 3, 6> {
-    nalgebra::SMatrix::<f64, 3, 6>::new(
-        w.x, w.y, w.z, 0.0, 0.0, 0.0, //
-        0.0, w.x, 0.0, w.y, w.z, 0.0, //
-        0.0, 0.0, w.x, 0.0, w.y, w.z,
-    )
+/// The product `a b` of two skew-symmetric matrices over their non-zero
+/// entries (off the diagonal): `(a b)_ij` is `a_ik b_kj` for the one `k`
+/// apart from `i` and `j` when `i != j`, and the two terms `k != i` in
+/// increasing `k` on the diagonal, so the result is nalgebra's dense product
+/// to the bit (the dropped terms are zeros).
+fn skew_product(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
+    let mut c = Matrix3::zeros();
+    for i in 0..3 {
+        for j in 0..3 {
+            c[(i, j)] = if i == j {
+                let (k1, k2) = ((i + 1) % 3, (i + 2) % 3);
+                let (k1, k2) = (k1.min(k2), k1.max(k2));
+                a[(i, k1)] * b[(k1, j)] + a[(i, k2)] * b[(k2, j)]
+            } else {
+                let k = 3 - i - j;
+                a[(i, k)] * b[(k, j)]
+            };
+        }
+    }
+    c
+}
+
+/// `K(a) + [u]x K(w)`, with `K(w)` the 3x6 map `I w = K(w) [Ixx, Ixy,
+/// Ixz, Iyy, Iyz, Izz]`, written out over the non-zero entries of `K(w)`
+/// (the products `[u]x K(w)` in nalgebra's order, the column sums left to
+/// right, so the result is the dense product's to the bit).
+fn inertia_terms(a: &Vector3<f64>, uwx: &Matrix3<f64>, w: &Vector3<f64>) -> SMatrix<f64, 3, 6> {
+    let mut out = SMatrix::<f64, 3, 6>::zeros();
+    for i in 0..3 {
+        let (m0, m1, m2) = (uwx[(i, 0)], uwx[(i, 1)], uwx[(i, 2)]);
+        // Row i of K(a): a.x at column i, then a.y, a.z where K's row has them.
+        let ka = match i {
+            0 => [a.x, a.y, a.z, 0.0, 0.0, 0.0],
+            1 => [0.0, a.x, 0.0, a.y, a.z, 0.0],
+            _ => [0.0, 0.0, a.x, 0.0, a.y, a.z],
+        };
+        let p = [
+            m0 * w.x,
+            m0 * w.y + m1 * w.x,
+            m0 * w.z + m2 * w.x,
+            m1 * w.y,
+            m1 * w.z + m2 * w.y,
+            m2 * w.z,
+        ];
+        for j in 0..6 {
+            out[(i, j)] = ka[j] + p[j];
+        }
+    }
+    out
 }
 
 /// The regressor `Y(q, q_dot, q_dot_r, q_ddot_r)` (6x10) of (6), (14)-(16):
@@ -297,6 +339,20 @@ pub fn regressor(
     q_ddot_r: &Vector6,
     gravity_m_s2: f64,
 ) -> Regressor {
+    let mut y = Regressor::zeros();
+    regressor_into(q, q_dot, q_dot_r, q_ddot_r, gravity_m_s2, &mut y);
+    y
+}
+
+/// [`regressor`] written into `y` (every entry), without a result moved.
+pub fn regressor_into(
+    q: &Pose,
+    q_dot: &Vector6,
+    q_dot_r: &Vector6,
+    q_ddot_r: &Vector6,
+    gravity_m_s2: f64,
+    y: &mut Regressor,
+) {
     let frame = Frame::new(q);
     let BodyMotion {
         v,
@@ -314,18 +370,62 @@ pub fn regressor(
     let wx = skew(&w);
     let top_m = a_v + u_w.cross(&v) - g_p;
     let bottom_m = u_v.cross(&v);
-    let top_s = skew(&a_w) + uwx * wx;
-    let bottom_s = -skew(&a_v) + uvx * wx - uwx * skew(&v) + skew(&g_p);
-    let bottom_i = inertia_product(&a_w) + uwx * inertia_product(&w);
+    let top_s = skew(&a_w) + skew_product(&uwx, &wx);
+    let bottom_s =
+        -skew(&a_v) + skew_product(&uvx, &wx) - skew_product(&uwx, &skew(&v)) + skew(&g_p);
+    let bottom_i = inertia_terms(&a_w, &uwx, &w);
 
     // Y = L_P^T W = [R W_top; T^T R W_bottom] = [R W_top; S^T W_bottom].
-    let mut y = Regressor::zeros();
     let r = &frame.r;
     let st = frame.s.transpose();
-    y.fixed_view_mut::<3, 1>(0, 0).copy_from(&(r * top_m));
-    y.fixed_view_mut::<3, 1>(3, 0).copy_from(&(st * bottom_m));
-    y.fixed_view_mut::<3, 3>(0, 1).copy_from(&(r * top_s));
-    y.fixed_view_mut::<3, 3>(3, 1).copy_from(&(st * bottom_s));
-    y.fixed_view_mut::<3, 6>(3, 4).copy_from(&(st * bottom_i));
-    y
+    r.mul_to(&top_m, &mut y.fixed_view_mut::<3, 1>(0, 0));
+    st.mul_to(&bottom_m, &mut y.fixed_view_mut::<3, 1>(3, 0));
+    r.mul_to(&top_s, &mut y.fixed_view_mut::<3, 3>(0, 1));
+    st.mul_to(&bottom_s, &mut y.fixed_view_mut::<3, 3>(3, 1));
+    y.fixed_view_mut::<3, 6>(0, 4).fill(0.0);
+    st.mul_to(&bottom_i, &mut y.fixed_view_mut::<3, 6>(3, 4));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{inertia_terms, skew, skew_product};
+    use nalgebra::{SMatrix, Vector3};
+
+    /// A deterministic pseudo-random stream in [-1, 1).
+    fn stream(seed: u64) -> impl FnMut() -> f64 {
+        let mut s = seed;
+        move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    /// `K(w)` as the dense 3x6 matrix the sparse forms stand for.
+    fn k(w: &Vector3<f64>) -> SMatrix<f64, 3, 6> {
+        SMatrix::<f64, 3, 6>::new(
+            w.x, w.y, w.z, 0.0, 0.0, 0.0, //
+            0.0, w.x, 0.0, w.y, w.z, 0.0, //
+            0.0, 0.0, w.x, 0.0, w.y, w.z,
+        )
+    }
+
+    #[test]
+    fn sparse_products_equal_nalgebras_dense_ones_to_the_bit() {
+        let mut rnd = stream(11);
+        for case in 0..1000 {
+            // Scales over many binades, so that rounding differs between orders.
+            let scale = 10f64.powi((case % 13) - 6);
+            let mut v = || Vector3::new(rnd() * scale, rnd(), rnd() / scale);
+            let (a, b, u, w) = (v(), v(), v(), v());
+            let (sa, sb, su) = (skew(&a), skew(&b), skew(&u));
+            assert_eq!(skew_product(&sa, &sb), sa * sb, "case {case}");
+            assert_eq!(
+                inertia_terms(&a, &su, &w),
+                k(&a) + su * k(&w),
+                "case {case}"
+            );
+        }
+    }
 }
