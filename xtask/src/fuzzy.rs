@@ -33,6 +33,11 @@ enum Command {
         /// (fuzzylite's resolution) instead of the file's setting.
         #[arg(long)]
         resolution: Option<usize>,
+        /// The smallest rule strength that fires, instead of the file's
+        /// (1e-6 for FLL and for .fis files fuzzylite wrote, as fuzzylite's
+        /// C++ engine; 0 otherwise). 0 reproduces pyfuzzylite.
+        #[arg(long)]
+        firing_threshold: Option<f64>,
     },
     /// Export a system to fuzzylite FLL or MATLAB .fis (standard output by default).
     Export {
@@ -88,7 +93,8 @@ pub fn run(args: FuzzyArgs) -> Result<()> {
             system,
             input,
             resolution,
-        } => eval(&system, input.as_deref(), resolution),
+            firing_threshold,
+        } => eval(&system, input.as_deref(), resolution, firing_threshold),
         Command::Export {
             system,
             format,
@@ -191,8 +197,23 @@ impl Loaded {
     }
 }
 
-fn eval(path: &Path, input: Option<&str>, resolution: Option<usize>) -> Result<()> {
+fn eval(
+    path: &Path,
+    input: Option<&str>,
+    resolution: Option<usize>,
+    firing_threshold: Option<f64>,
+) -> Result<()> {
     let mut system = load(path, resolution)?;
+    if let Some(t) = firing_threshold {
+        let sys = system
+            .sys
+            .with_firing_threshold(t)
+            .with_context(|| format!("--firing-threshold {t}"))?;
+        system = Loaded {
+            ws: sys.workspace(),
+            sys,
+        };
+    }
     let (names, n_out) = system.names();
     let mut out = vec![0.0; n_out];
     if let Some(text) = input {

@@ -278,6 +278,7 @@ impl Draft {
                 .collect(),
             conclusions: consequent.to_vec(),
             conclusion_hedges: Vec::new(),
+            output_premises: Vec::new(),
             weight,
             connective: Connective::And,
         });

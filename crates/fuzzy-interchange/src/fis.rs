@@ -299,7 +299,10 @@ fn join(v: &[f64]) -> String {
 /// (`einstein_product`, ...). What `.fis` cannot say: the inputs' range
 /// policy (import uses [`RangePolicy::Extend`], as MATLAB evaluates), each
 /// output's default (import uses the middle of the range, MATLAB's value) and
-/// output clamping (import: none). Infinite trapezoid shoulders are written
+/// output clamping (import: none), premises on outputs and per-output
+/// defuzzifiers (fuzzylite's FisExporter drops them too), the firing
+/// threshold (import: 0, or fuzzylite's for the file fuzzylite's header
+/// marks). Infinite trapezoid shoulders are written
 /// as corners one range width beyond the range (same degrees on the range).
 pub fn system_to_fis(sys: &FuzzySystem) -> String {
     let mut s = String::new();
@@ -782,6 +785,7 @@ fn rule(
         premises,
         conclusions,
         conclusion_hedges,
+        output_premises: Vec::new(),
         weight,
         connective,
     })
@@ -898,12 +902,7 @@ fn fis_outputs(
     n_inputs: usize,
     mamdani: bool,
 ) -> Result<Vec<Output>, ConfigError> {
-    // fuzzylite's FisExporter opens with this comment.
-    let by_fuzzylite = src
-        .text
-        .lines()
-        .take_while(|l| !l.trim_start().starts_with('['))
-        .any(|l| l.trim_start().starts_with('#') && l.contains("generated with fuzzylite"));
+    let by_fuzzylite = by_fuzzylite(src);
     let mut outputs = Vec::new();
     for sec in numbered(src, secs, "Output")? {
         let v = variable(src, sec, "output")?;
@@ -1048,7 +1047,23 @@ pub(crate) fn from_fis_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
         )?;
         FuzzySystem::new(&name, and, or, defuzz, inputs, outputs, rules)
     };
-    built.map_err(|e| src.error(Some(sys.line), K::InvalidValue, e.0))
+    // A file fuzzylite wrote: its engine's firing threshold.
+    let threshold = if by_fuzzylite(&src) {
+        crate::FUZZYLITE_FIRING_THRESHOLD
+    } else {
+        0.0
+    };
+    built
+        .and_then(|s| s.with_firing_threshold(threshold))
+        .map_err(|e| src.error(Some(sys.line), K::InvalidValue, e.0))
+}
+
+/// Whether fuzzylite's FisExporter wrote the file (its opening comment).
+fn by_fuzzylite(src: &Source<'_>) -> bool {
+    src.text
+        .lines()
+        .take_while(|l| !l.trim_start().starts_with('['))
+        .any(|l| l.trim_start().starts_with('#') && l.contains("generated with fuzzylite"))
 }
 
 pub(crate) fn read(path: &Path) -> Result<(String, String), ConfigError> {

@@ -300,7 +300,7 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
         Defuzzifier::WeightedAverage => "WeightedAverage",
         Defuzzifier::WeightedSum => "WeightedSum",
     };
-    let (aggregation, defuzz) = match sys.mamdani() {
+    let settings = |o: usize| match sys.output_mamdani(o) {
         Some(m) => {
             let agg = FLL_SNORMS
                 .iter()
@@ -318,7 +318,8 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
         }
         None => ("none", defuzz.to_string()),
     };
-    for v in sys.outputs() {
+    for (o, v) in sys.outputs().iter().enumerate() {
+        let (aggregation, defuzz) = settings(o);
         let _ = writeln!(
             s,
             "OutputVariable: {}\n  enabled: true\n  range: {} {}\n  lock-range: {}",
@@ -353,6 +354,19 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
     }
 }
 
+/// `var is [not] [hedges] term`.
+fn proposition(var: &str, term: &str, p: &Premise) -> String {
+    let mut words = String::new();
+    if p.negated {
+        words.push_str("not ");
+    }
+    for h in p.hedges.iter() {
+        words.push_str(h.word());
+        words.push(' ');
+    }
+    format!("{var} is {words}{term}")
+}
+
 /// The `RuleBlock:` (norms, then one `rule:` line per rule with its weight
 /// when not 1).
 fn write_fll_rules(s: &mut String, sys: &FuzzySystem) {
@@ -375,24 +389,15 @@ fn write_fll_rules(s: &mut String, sys: &FuzzySystem) {
         "RuleBlock: rules\n  enabled: true\n  conjunction: {and}\n  disjunction: {or}\n  implication: {implication}\n  activation: General"
     );
     for r in sys.rules() {
-        let props: Vec<String> = r
-            .premises
-            .iter()
-            .zip(sys.inputs())
-            .filter_map(|(p, v)| {
-                let p = p.as_ref()?;
-                let t = &v.terms.get(p.term)?.0;
-                let mut words = String::new();
-                if p.negated {
-                    words.push_str("not ");
-                }
-                for h in p.hedges.iter() {
-                    words.push_str(h.word());
-                    words.push(' ');
-                }
-                Some(format!("{} is {words}{t}", v.name))
-            })
-            .collect();
+        let on_inputs = r.premises.iter().zip(sys.inputs()).filter_map(|(p, v)| {
+            let p = p.as_ref()?;
+            Some(proposition(&v.name, &v.terms.get(p.term)?.0, p))
+        });
+        let on_outputs = r.output_premises.iter().filter_map(|(o, p)| {
+            let v = sys.outputs().get(*o)?;
+            Some(proposition(&v.name, &v.terms.get(p.term)?.0, p))
+        });
+        let props: Vec<String> = on_inputs.chain(on_outputs).collect();
         let concl: Vec<String> = r
             .conclusions
             .iter()
@@ -432,6 +437,8 @@ struct Parsed {
     or: Option<SNorm>,
     defuzz: Option<Defuzzifier>,
     integral: Option<(Integral, Option<usize>)>,
+    /// Per Mamdani output (index): its integral and resolution.
+    integrals: Vec<(usize, Integral, Option<usize>)>,
     aggregation: Option<SNorm>,
     implication: Option<TNorm>,
     inputs: Vec<Input>,
@@ -607,16 +614,12 @@ fn defuzzifier(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
                 }
             },
         };
-        return match p.integral {
-            Some(old) if old != (integral, resolution) => Err((
-                K::Unsupported,
-                "outputs with different defuzzifiers are not supported".into(),
-            )),
-            _ => {
-                p.integral = Some((integral, resolution));
-                Ok(())
-            }
-        };
+        // Each Mamdani output has its own; the first is the system's.
+        let o = p.outputs.len().saturating_sub(1);
+        p.integrals.retain(|e| e.0 != o);
+        p.integrals.push((o, integral, resolution));
+        p.integral.get_or_insert((integral, resolution));
+        return Ok(());
     }
     let d = match words.next() {
         Some("WeightedAverage") => Defuzzifier::WeightedAverage,
@@ -791,7 +794,7 @@ fn rule(text: &str, inputs: &[Input], outputs: &[Output]) -> Result<SystemRule, 
             "parentheses in a premise are not supported".into(),
         ));
     }
-    let (premises, connective) = premises_of(ante, inputs)?;
+    let (premises, output_premises, connective) = premises_of(ante, inputs, outputs)?;
     let (conclusions, conclusion_hedges) = conclusions_of(cons, outputs)?;
     if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
         return Err((K::InvalidValue, format!("weight {weight} is not in [0, 1]")));
@@ -800,21 +803,33 @@ fn rule(text: &str, inputs: &[Input], outputs: &[Output]) -> Result<SystemRule, 
         premises,
         conclusions,
         conclusion_hedges,
+        output_premises,
         weight,
         connective: connective.unwrap_or(Connective::And),
     })
 }
 
-/// One optional premise per input, and the premise's connective (`None` for
-/// a single clause).
-type PremisesOf = (Vec<Option<Premise>>, Option<Connective>);
+/// One optional premise per input, the premises on outputs, and the
+/// premise's connective (`None` for a single clause).
+type PremisesOf = (
+    Vec<Option<Premise>>,
+    Vec<(usize, Premise)>,
+    Option<Connective>,
+);
 
 /// A premise `x is [not] A (and|or) y is [not] B ...` as one optional
-/// premise per input, and its connective (`None` for a single clause).
-fn premises_of(ante: &str, inputs: &[Input]) -> Result<PremisesOf, (K, String)> {
+/// premise per input, the premises on outputs (fuzzylite's chained
+/// systems; an output may appear more than once), and its connective
+/// (`None` for a single clause).
+fn premises_of(
+    ante: &str,
+    inputs: &[Input],
+    outputs: &[Output],
+) -> Result<PremisesOf, (K, String)> {
     let syn = |m: &str| Err((K::RuleSyntax, m.to_string()));
     let words: Vec<&str> = ante.split_whitespace().collect();
     let mut premises = vec![None; inputs.len()];
+    let mut on_outputs = Vec::new();
     let mut connective = None;
     let mut k = 0;
     loop {
@@ -847,21 +862,16 @@ fn premises_of(ante: &str, inputs: &[Input]) -> Result<PremisesOf, (K, String)> 
                 t
             }
         };
-        let (i, t) = input_term(inputs, var, term, hedges.has_any())?;
-        match premises.get_mut(i) {
-            Some(slot @ None) => {
-                *slot = Some(Premise {
-                    term: t,
-                    negated,
-                    hedges,
-                })
-            }
-            _ => {
-                return Err((
-                    K::Unsupported,
-                    format!("input `{var}` appears twice in one premise"),
-                ));
-            }
+        let premise = |term| Premise {
+            term,
+            negated,
+            hedges,
+        };
+        if let Some((o, v)) = outputs.iter().enumerate().find(|(_, v)| v.name == **var) {
+            on_outputs.push((o, premise(output_term(v, term, hedges.has_any())?)));
+        } else {
+            let (i, t) = input_term(inputs, var, term, hedges.has_any())?;
+            place(&mut premises, i, premise(t), var)?;
         }
         let Some(op) = words.get(k) else { break };
         let c = match *op {
@@ -878,7 +888,39 @@ fn premises_of(ante: &str, inputs: &[Input]) -> Result<PremisesOf, (K, String)> 
         connective = Some(c);
         k += 1;
     }
-    Ok((premises, connective))
+    Ok((premises, on_outputs, connective))
+}
+
+/// Stores the premise on input `i` (named `var`), which may appear once.
+fn place(
+    premises: &mut [Option<Premise>],
+    i: usize,
+    p: Premise,
+    var: &str,
+) -> Result<(), (K, String)> {
+    match premises.get_mut(i) {
+        Some(slot @ None) => {
+            *slot = Some(p);
+            Ok(())
+        }
+        _ => Err((
+            K::Unsupported,
+            format!("input `{var}` appears twice in one premise"),
+        )),
+    }
+}
+
+/// The index of output `v`'s term `term` in a premise (`any`: the first).
+fn output_term(v: &Output, term: &str, any: bool) -> Result<usize, (K, String)> {
+    if any && term.is_empty() && !v.terms.is_empty() {
+        return Ok(0);
+    }
+    v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
+        (
+            K::UnknownTerm,
+            format!("output `{}` has no term `{term}`", v.name),
+        )
+    })
 }
 
 /// Input `var`'s index and its term `term`'s index (a hedge word is refused
@@ -893,7 +935,7 @@ fn input_term(
         .iter()
         .enumerate()
         .find(|(_, v)| v.name == *var)
-        .ok_or((K::UnknownVariable, format!("no input `{var}`")))?;
+        .ok_or((K::UnknownVariable, format!("no input or output `{var}`")))?;
     if any && term.is_empty() {
         return if v.terms.is_empty() {
             Err((K::UnknownTerm, format!("input `{var}` has no terms")))
@@ -1017,7 +1059,16 @@ pub(crate) fn from_fll_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
                 integral,
                 resolution,
             };
-            FuzzySystem::new_mamdani(&p.name, and, or, m, p.inputs, p.outputs, rules)
+            let integrals = p.integrals;
+            FuzzySystem::new_mamdani(&p.name, and, or, m, p.inputs, p.outputs, rules).and_then(
+                |sys| {
+                    integrals
+                        .iter()
+                        .try_fold(sys, |sys, &(o, integral, resolution)| {
+                            sys.with_output_integral(o, integral, resolution)
+                        })
+                },
+            )
         }
         None => FuzzySystem::new(
             &p.name,
@@ -1029,5 +1080,8 @@ pub(crate) fn from_fll_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
             rules,
         ),
     };
-    built.map_err(|e| src.error(None, K::InvalidValue, e.0))
+    // fuzzylite's engine fires a rule from strength 1e-6 (its tolerance).
+    built
+        .and_then(|sys| sys.with_firing_threshold(crate::FUZZYLITE_FIRING_THRESHOLD))
+        .map_err(|e| src.error(None, K::InvalidValue, e.0))
 }

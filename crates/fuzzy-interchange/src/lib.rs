@@ -71,6 +71,12 @@ pub use fis::system_to_fis;
 pub use fll::system_to_fll;
 pub use toml::{ConfigError, ConfigErrorKind, STRING_LABEL, load_tuner_toml};
 
+/// The smallest rule strength fuzzylite's C++ engine (6 and 7) fires a rule
+/// at: `Rule::trigger` requires `Op::isGt(w, 0)`, false within its tolerance
+/// `fuzzylite::macheps` = 1e-6. Systems read from FLL, and from `.fis`
+/// files fuzzylite wrote, get it ([`FuzzySystem::with_firing_threshold`]).
+pub const FUZZYLITE_FIRING_THRESHOLD: f64 = 1e-6;
+
 /// Reads a system from a file by its extension: `.fll` (fuzzylite), `.toml`
 /// (this project's format), anything else as `.fis`.
 pub fn system_from_file(path: &Path) -> Result<FuzzySystem, ConfigError> {

@@ -46,6 +46,12 @@ fn compare(sys: &FuzzySystem, reference: impl Fn(&[f64]) -> Vec<f64>, seed: u64)
     }
 }
 
+/// A rule's strength as fuzzylite's C++ engine fires it: not below 1e-6
+/// (the FLL files and the `.fis` file with fuzzylite's header).
+fn fl(w: f64) -> f64 {
+    if w >= 1e-6 { w } else { 0.0 }
+}
+
 fn wtaver(pairs: &[(f64, f64)], default: f64) -> f64 {
     let den: f64 = pairs.iter().map(|p| p.0).sum();
     if den > 0.0 {
@@ -156,10 +162,10 @@ fn fuzzylite_fis_file_with_decimal_indices() {
             let balanced = 0.2 * f + 0.004 * t + 0.1;
             vec![wtaver(
                 &[
-                    (einstein(low, cool), 0.9),
-                    (einstein(high, hot), 0.1),
-                    (0.7 * warm, balanced),
-                    (hamacher(1.0 - low, 1.0 - warm), balanced),
+                    (fl(einstein(low, cool)), 0.9),
+                    (fl(einstein(high, hot)), 0.1),
+                    (fl(0.7 * warm), balanced),
+                    (fl(hamacher(1.0 - low, 1.0 - warm)), balanced),
                 ],
                 0.5,
             )]
@@ -186,10 +192,10 @@ fn fuzzylite7_fll_file_with_nan_default() {
             let b = 0.2 * xv - 0.5 * y - 0.1;
             let v = wtaver(
                 &[
-                    (near1, 0.84),
-                    (0.6 * nilpotent(near5, 1.0 - neg), b),
-                    (nilpotent(near9, pos), -0.99),
-                    (0.3 * (near1 + neg).min(1.0), -0.99),
+                    (fl(near1), 0.84),
+                    (fl(0.6 * nilpotent(near5, 1.0 - neg)), b),
+                    (fl(nilpotent(near9, pos)), -0.99),
+                    (fl(0.3 * (near1 + neg).min(1.0)), -0.99),
                 ],
                 f64::NAN,
             );
@@ -224,9 +230,9 @@ fn fuzzylite6_fll_file_with_drastic_norms_and_shoulders() {
             let hard = zmf(0.0, 1.0, f);
             let up = -0.01 * t + 0.5 * f + 0.2;
             let w = [
-                drastic_t(cold, soft),
-                0.5 * good,
-                drastic_s(hot, 1.0 - hard),
+                fl(drastic_t(cold, soft)),
+                fl(0.5 * good),
+                fl(drastic_s(hot, 1.0 - hard)),
             ];
             // WeightedSum; default 0 when nothing fires.
             vec![if w.iter().sum::<f64>() > 0.0 {

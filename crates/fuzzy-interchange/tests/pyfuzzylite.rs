@@ -20,7 +20,12 @@ fn check(file: &str) {
 /// crate integrates exactly, pyfuzzylite samples 1000 midpoints).
 fn check_within(file: &str, tol: impl Fn(usize) -> f64) {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
-    let sys = FuzzySystem::from_file(format!("{dir}/{file}")).unwrap_or_else(|e| panic!("{e}"));
+    // pyfuzzylite 8 fires a rule at any positive strength; fuzzylite's C++
+    // engine, which the readers follow, from 1e-6.
+    let sys = FuzzySystem::from_file(format!("{dir}/{file}"))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .with_firing_threshold(0.0)
+        .unwrap();
     let csv = std::fs::read_to_string(format!("{dir}/pyfuzzylite/{file}.csv")).unwrap();
     let mut lines = csv.lines().filter(|l| !l.starts_with('#'));
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -58,6 +63,23 @@ fn fuzzylite6_shower_matches_pyfuzzylite() {
 #[test]
 fn fuzzylite7_approx_matches_pyfuzzylite() {
     check("fuzzylite7_approx.fll");
+}
+
+/// Output variables in premises (Mamdani, two resolutions).
+#[test]
+fn fuzzylite7_chained_dryer_matches_pyfuzzylite() {
+    check("fuzzylite7_chained_dryer.fll");
+}
+
+/// Output variables in premises (Takagi-Sugeno, a hedge on one).
+#[test]
+fn fuzzylite7_chained_feeder_matches_pyfuzzylite() {
+    check("fuzzylite7_chained_feeder.fll");
+}
+
+#[test]
+fn fuzzylite7_anfis_arm_matches_pyfuzzylite_without_the_threshold() {
+    check("fuzzylite7_anfis_arm.fll");
 }
 
 #[test]

@@ -273,6 +273,7 @@ fn random_system(rng: &mut Rng, format: Format) -> FuzzySystem {
             premises,
             conclusions,
             conclusion_hedges,
+            output_premises: Vec::new(),
             weight,
             connective,
         });
@@ -309,7 +310,10 @@ fn fis_export_then_import_is_the_identity() {
 fn fll_export_then_import_is_the_identity() {
     let mut rng = Rng::new(0x05EE_DF11);
     for _ in 0..300 {
-        let sys = random_system(&mut rng, Format::Fll);
+        // FLL is fuzzylite's: its reader gives the C++ engine's threshold.
+        let sys = random_system(&mut rng, Format::Fll)
+            .with_firing_threshold(fuzzy_interchange::FUZZYLITE_FIRING_THRESHOLD)
+            .unwrap();
         let text = fuzzy_interchange::system_to_fll(&sys);
         let back = FuzzySystem::from_fll_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
         assert_eq!(format!("{back:?}"), format!("{sys:?}"), "\n{text}");

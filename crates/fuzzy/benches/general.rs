@@ -74,6 +74,7 @@ fn general() -> FuzzySystem {
             premises,
             conclusions: vec![Some((next() * 9.0) as usize % 9)],
             conclusion_hedges: Vec::new(),
+            output_premises: Vec::new(),
             weight: 1.0,
             connective: Connective::And,
         });

@@ -136,7 +136,12 @@ impl Grid {
         let ([i0, i1, i2], [out]) = (sys.inputs(), sys.outputs()) else {
             return None;
         };
-        if sys.mamdani().is_some() || sys.and_norm() != TNorm::Product || out.clamp {
+        if sys.mamdani().is_some()
+            || sys.and_norm() != TNorm::Product
+            || out.clamp
+            || sys.firing_threshold() > 0.0
+            || sys.rules().iter().any(|r| !r.output_premises.is_empty())
+        {
             return None;
         }
         let mut g = Grid {

@@ -50,6 +50,7 @@
 //!     premises: vec![Some(Premise { term, negated: false, hedges: Hedges::NONE })],
 //!     conclusions: vec![Some(conclusion)],
 //!     conclusion_hedges: Vec::new(),
+//!     output_premises: Vec::new(),
 //!     weight: 1.0,
 //!     connective: Connective::And,
 //! };

@@ -140,7 +140,10 @@ pub(crate) fn defuzzify(
     if m.exact_for(terms.iter().map(|t| &t.shape)) && terms.len() <= scratch.ends.len() {
         exact(m, terms, (min, max), scratch)
     } else {
-        sampled(m, terms, (min, max), &mut scratch.samples)
+        // The scratch is sized for the system's largest resolution.
+        let n = m.samples().min(scratch.samples.len());
+        let y = scratch.samples.get_mut(..n).unwrap_or(&mut []);
+        sampled(m, terms, (min, max), y)
     }
 }
 

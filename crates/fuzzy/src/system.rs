@@ -15,7 +15,7 @@ use alloc::vec;
 use alloc::vec::Vec;
 
 use crate::compiled::Compiled;
-use crate::mamdani::{self, Activated, Mamdani, Scratch};
+use crate::mamdani::{self, Activated, Integral, Mamdani, Scratch};
 use crate::shape::{Hedges, MembershipError, SNorm, Shape, TNorm};
 
 /// How a Takagi-Sugeno system's rule outputs combine into its output (23).
@@ -105,6 +105,15 @@ pub enum Connective {
 pub struct SystemRule {
     /// One entry per input (`None`: the input is not mentioned).
     pub premises: Vec<Option<Premise>>,
+    /// Premises on output variables (fuzzylite's chained systems,
+    /// `if Power is LOW then ...`), `(output index, premise on its term)`,
+    /// any number per output; usually empty. The degree of "output `o` is
+    /// term `t`" is, as fuzzylite computes it, the aggregation (Mamdani: the
+    /// output's S-norm; Takagi-Sugeno: the sum) of the strengths with which
+    /// the rules *before* this one concluded `o is t` in the same
+    /// evaluation, 0 if none did. They combine with the input premises by
+    /// the rule's connective, after them.
+    pub output_premises: Vec<(usize, Premise)>,
     /// One entry per output (`None`: no conclusion on that output).
     pub conclusions: Vec<Option<usize>>,
     /// Hedges on the conclusions (fuzzylite's `then y is very B`): one entry
@@ -283,6 +292,15 @@ pub struct FuzzySystem {
     /// The consequents when all are constants (`has_linear` false).
     y_const: Vec<f64>,
     has_linear: bool,
+    /// Some rule has an output premise: `mu` then holds, after the input
+    /// terms' degrees, each output term's activation so far.
+    chained: bool,
+    /// A rule fires when its strength is positive and at least this
+    /// (fuzzylite's C++ engine: 1e-6; [`FuzzySystem::with_firing_threshold`]).
+    firing_threshold: f64,
+    /// Per output: its Mamdani settings (the system's, or its own integral
+    /// and resolution); empty for Takagi-Sugeno.
+    output_mamdani: Vec<Mamdani>,
     flat_premises: Vec<(usize, bool, Hedges)>,
     flat_conclusions: Vec<(usize, usize)>,
     conclusion_hedges: Vec<Hedges>,
@@ -314,6 +332,8 @@ impl PartialEq for FuzzySystem {
             && self.outputs == other.outputs
             && self.rules == other.rules
             && self.mamdani == other.mamdani
+            && self.output_mamdani == other.output_mamdani
+            && self.firing_threshold == other.firing_threshold
     }
 }
 
@@ -360,6 +380,7 @@ impl FuzzySystem {
     ) -> Result<Self, InvalidSystem> {
         let mut sys = Self::checked(name, and, or, defuzzifier, inputs, outputs, rules, false)?;
         sys.mamdani = None;
+        sys.output_mamdani.clear();
         Ok(sys)
     }
 
@@ -389,6 +410,7 @@ impl FuzzySystem {
             true,
         )?;
         sys.mamdani = Some(mamdani);
+        sys.output_mamdani = vec![mamdani; sys.outputs.len()];
         Ok(sys)
     }
 
@@ -506,7 +528,8 @@ impl FuzzySystem {
             y_offset.push(n_y);
             n_y += v.terms.len();
         }
-        let flat = FlatRules::new(&rules, &mu_offset, &y_offset);
+        let flat = FlatRules::new(&rules, &mu_offset, &y_offset, shapes.len());
+        let chained = rules.iter().any(|r| !r.output_premises.is_empty());
         let masks = RuleMasks::new(&rules, &mu_offset, shapes.len(), inputs.len());
         let y_const: Vec<f64> = outputs
             .iter()
@@ -522,6 +545,9 @@ impl FuzzySystem {
             .any(|(_, c)| matches!(c, Consequent::Linear(..)));
         FuzzySystem {
             mamdani: None,
+            output_mamdani: Vec::new(),
+            chained,
+            firing_threshold: 0.0,
             y_offset,
             words: masks.words,
             pos_masks: masks.pos,
@@ -580,7 +606,7 @@ impl FuzzySystem {
     pub fn workspace(&self) -> Workspace {
         Workspace {
             x: vec![0.0; self.inputs.len()],
-            mu: vec![0.0; self.shapes.len()],
+            mu: vec![0.0; self.mu_len()],
             y: vec![0.0; self.n_consequents()],
             num: vec![0.0; self.outputs.len()],
             den: vec![0.0; self.outputs.len()],
@@ -590,10 +616,24 @@ impl FuzzySystem {
             fired: Vec::with_capacity(self.flat_conclusions.len()),
             list: Vec::with_capacity(self.list_capacity()),
             scratch: Scratch::new(
-                self.mamdani.map_or(0, |m| m.samples()),
+                self.output_mamdani
+                    .iter()
+                    .map(Mamdani::samples)
+                    .max()
+                    .unwrap_or(0),
                 self.list_capacity(),
             ),
         }
+    }
+
+    /// Input term degrees, then (chained systems) output term activations.
+    fn mu_len(&self) -> usize {
+        self.shapes.len()
+            + if self.chained {
+                self.n_consequents()
+            } else {
+                0
+            }
     }
 
     /// Most activated terms one Mamdani output can have at once.
@@ -605,9 +645,58 @@ impl FuzzySystem {
         }
     }
 
-    /// The Mamdani settings, `None` for a Takagi-Sugeno system.
+    /// The Mamdani settings, `None` for a Takagi-Sugeno system (each
+    /// output's own integral and resolution: [`FuzzySystem::output_mamdani`]).
     pub fn mamdani(&self) -> Option<&Mamdani> {
         self.mamdani.as_ref()
+    }
+
+    /// Output `o`'s Mamdani settings (the system's, with the output's own
+    /// integral and resolution); `None` for Takagi-Sugeno or no such output.
+    pub fn output_mamdani(&self, o: usize) -> Option<&Mamdani> {
+        self.output_mamdani.get(o)
+    }
+
+    /// The same Mamdani system with output `o` defuzzified by `integral` at
+    /// `resolution` (fuzzylite gives each output its own defuzzifier).
+    /// Make the [`Workspace`] after this call.
+    pub fn with_output_integral(
+        mut self,
+        o: usize,
+        integral: Integral,
+        resolution: Option<usize>,
+    ) -> Result<Self, InvalidSystem> {
+        if resolution == Some(0) {
+            return Err(InvalidSystem("a resolution must be at least 1".into()));
+        }
+        let Some(m) = self.output_mamdani.get_mut(o) else {
+            return Err(InvalidSystem(format!(
+                "output {o}: no such output of a Mamdani system"
+            )));
+        };
+        m.integral = integral;
+        m.resolution = resolution;
+        Ok(self)
+    }
+
+    /// The smallest strength with which a rule fires (default 0: any
+    /// positive strength). fuzzylite's C++ engine (6 and 7) fires a rule
+    /// only when its strength is at least 1e-6 (`Op::isGt(w, 0)` at its
+    /// tolerance); pyfuzzylite 8 fires at any positive strength. The FLL
+    /// reader, and the `.fis` reader for files fuzzylite wrote, set 1e-6.
+    pub fn with_firing_threshold(mut self, threshold: f64) -> Result<Self, InvalidSystem> {
+        if !(threshold.is_finite() && (0.0..=1.0).contains(&threshold)) {
+            return Err(InvalidSystem(format!(
+                "the firing threshold {threshold} must be in [0, 1]"
+            )));
+        }
+        self.firing_threshold = threshold;
+        Ok(self)
+    }
+
+    /// The smallest strength with which a rule fires.
+    pub fn firing_threshold(&self) -> f64 {
+        self.firing_threshold
     }
 
     /// The same Mamdani system sampled at `resolution` midpoints (`None`:
@@ -618,6 +707,9 @@ impl FuzzySystem {
             return Err(InvalidSystem("a resolution must be at least 1".into()));
         }
         if let Some(m) = &mut self.mamdani {
+            m.resolution = resolution;
+        }
+        for m in &mut self.output_mamdani {
             m.resolution = resolution;
         }
         Ok(self)
@@ -656,7 +748,7 @@ impl FuzzySystem {
             });
         }
         if ws.x.len() != self.inputs.len()
-            || ws.mu.len() != self.shapes.len()
+            || ws.mu.len() != self.mu_len()
             || ws.y.len() != self.n_consequents()
             || ws.num.len() != self.outputs.len()
             || ws.den.len() != self.outputs.len()
@@ -677,8 +769,11 @@ impl FuzzySystem {
             *x = accept(i, var, raw)?;
         }
         self.degrees(ws);
-        if let Some(m) = &self.mamdani {
-            self.infer_mamdani(m, outputs, ws);
+        if let Some(chain) = ws.mu.get_mut(self.shapes.len()..) {
+            chain.iter_mut().for_each(|v| *v = 0.0);
+        }
+        if self.mamdani.is_some() {
+            self.infer_mamdani(outputs, ws);
             return Ok(());
         }
         if self.has_linear {
@@ -780,25 +875,43 @@ impl FuzzySystem {
     fn fire(&self, ws: &mut Workspace) {
         ws.num.iter_mut().for_each(|v| *v = 0.0);
         ws.den.iter_mut().for_each(|v| *v = 0.0);
+        let y = if self.has_linear {
+            &ws.y
+        } else {
+            &self.y_const
+        };
         for (word_index, &word) in ws.active.iter().enumerate() {
             let mut bits = word;
             while bits != 0 {
                 let r = word_index * 64 + bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                let y = if self.has_linear {
-                    &ws.y
-                } else {
-                    &self.y_const
-                };
-                self.fire_rule(r, &ws.mu, y, &mut ws.num, &mut ws.den);
+                self.fire_rule(r, &mut ws.mu, y, &mut ws.num, &mut ws.den);
             }
         }
     }
 
+    /// A fired conclusion on output term `k` (flat) with strength `w`
+    /// raises that term's activation seen by later output premises.
+    #[inline]
+    fn chain(&self, mu: &mut [f64], o: usize, k: usize, w: f64) {
+        let agg = self
+            .output_mamdani
+            .get(o)
+            .map_or(SNorm::UnboundedSum, |m| m.aggregation);
+        if let Some(a) = mu.get_mut(self.shapes.len() + k) {
+            *a = agg.apply(*a, w);
+        }
+    }
+
+    /// Whether strength `w` fires a rule (positive, at least the threshold).
+    #[inline(always)]
+    fn fires(&self, w: f64) -> bool {
+        w > 0.0 && w >= self.firing_threshold
+    }
+
     /// Mamdani: the fired rules' strengths per conclusion, then each
     /// output's activated terms defuzzified (NaN: the output's default).
-    fn infer_mamdani(&self, m: &Mamdani, outputs: &mut [f64], ws: &mut Workspace) {
-        let merge = m.aggregation == SNorm::Maximum;
+    fn infer_mamdani(&self, outputs: &mut [f64], ws: &mut Workspace) {
         ws.term_degree.iter_mut().for_each(|v| *v = 0.0);
         ws.fired.clear();
         for (word_index, &word) in ws.active.iter().enumerate() {
@@ -810,10 +923,10 @@ impl FuzzySystem {
                     continue;
                 };
                 let mut w = rule.weight * self.strength(rule, &ws.mu);
-                if w.is_nan() || w <= 0.0 {
+                if !self.fires(w) {
                     continue;
                 }
-                for (c, &(_, k)) in self
+                for (c, &(o, k)) in self
                     .flat_conclusions
                     .get(rule.conclusions.clone())
                     .unwrap_or(&[])
@@ -823,7 +936,10 @@ impl FuzzySystem {
                     if rule.hedged {
                         w = self.hedged(rule, c, w);
                     }
-                    if merge {
+                    if self.chained {
+                        self.chain(&mut ws.mu, o, k, w);
+                    }
+                    if self.merges(o) {
                         if let Some(d) = ws.term_degree.get_mut(k) {
                             *d = d.max(w);
                         }
@@ -834,6 +950,9 @@ impl FuzzySystem {
             }
         }
         for (o, (out, var)) in outputs.iter_mut().zip(&self.outputs).enumerate() {
+            let (Some(m), merge) = (self.output_mamdani.get(o), self.merges(o)) else {
+                continue;
+            };
             let start = self.y_offset.get(o).copied().unwrap_or(0);
             let end = start + var.terms.len();
             ws.list.clear();
@@ -867,6 +986,14 @@ impl FuzzySystem {
                 v
             };
         }
+    }
+
+    /// Whether output `o` aggregates by maximum (kept per term, not listed).
+    #[inline]
+    fn merges(&self, o: usize) -> bool {
+        self.output_mamdani
+            .get(o)
+            .is_some_and(|m| m.aggregation == SNorm::Maximum)
     }
 
     /// A rule's firing strength: its premises by the T-norm (AND) or
@@ -905,12 +1032,12 @@ impl FuzzySystem {
     }
 
     #[inline]
-    fn fire_rule(&self, r: usize, mu: &[f64], y: &[f64], num: &mut [f64], den: &mut [f64]) {
+    fn fire_rule(&self, r: usize, mu: &mut [f64], y: &[f64], num: &mut [f64], den: &mut [f64]) {
         let Some(rule) = self.hot_rules.get(r) else {
             return;
         };
         let mut w = rule.weight * self.strength(rule, mu);
-        if w <= 0.0 {
+        if !self.fires(w) {
             return;
         }
         for (c, &(o, k)) in self
@@ -922,6 +1049,9 @@ impl FuzzySystem {
         {
             if rule.hedged {
                 w = self.hedged(rule, c, w);
+            }
+            if self.chained {
+                self.chain(mu, o, k, w);
             }
             let y = y.get(k).copied().unwrap_or(0.0);
             if let (Some(n), Some(d)) = (num.get_mut(o), den.get_mut(o)) {
@@ -956,7 +1086,8 @@ struct FlatRules {
 impl FlatRules {
     /// Flattens `rules` (`mu_offset`, `y_offset`: each input's first shape and
     /// each output's first term in the flat lists).
-    fn new(rules: &[SystemRule], mu_offset: &[usize], y_offset: &[usize]) -> Self {
+    /// Output premises index `n_shapes + ` the output term's flat index.
+    fn new(rules: &[SystemRule], mu_offset: &[usize], y_offset: &[usize], n_shapes: usize) -> Self {
         let mut hot_rules = Vec::with_capacity(rules.len());
         let mut flat_premises = Vec::new();
         let mut flat_conclusions = Vec::new();
@@ -966,6 +1097,11 @@ impl FlatRules {
             for (i, p) in r.premises.iter().enumerate() {
                 if let (Some(p), Some(off)) = (p, mu_offset.get(i)) {
                     flat_premises.push((off + p.term, p.negated, p.hedges));
+                }
+            }
+            for (o, p) in &r.output_premises {
+                if let Some(off) = y_offset.get(*o) {
+                    flat_premises.push((n_shapes + off + p.term, p.negated, p.hedges));
                 }
             }
             for (o, c) in r.conclusions.iter().enumerate() {
@@ -1072,7 +1208,7 @@ fn check_rule(
     if r.conclusions.len() != outputs.len() {
         return bad("the conclusion must list one entry per output");
     }
-    if r.premises.iter().all(Option::is_none) {
+    if r.premises.iter().all(Option::is_none) && r.output_premises.is_empty() {
         return bad("a rule needs at least one premise");
     }
     if r.conclusions.iter().all(Option::is_none) {
@@ -1089,6 +1225,15 @@ fn check_rule(
             && p.term >= v.terms.len()
         {
             return bad(&format!("input `{}` has no term {}", v.name, p.term + 1));
+        }
+    }
+    for (o, p) in &r.output_premises {
+        match outputs.get(*o) {
+            None => return bad(&format!("a premise names output {o}, which does not exist")),
+            Some(v) if p.term >= v.terms.len() => {
+                return bad(&format!("output `{}` has no term {}", v.name, p.term + 1));
+            }
+            Some(_) => {}
         }
     }
     for (c, v) in r.conclusions.iter().zip(outputs) {

@@ -323,6 +323,7 @@ fn two_inputs() -> Parts {
         premises: vec![premise, premise],
         conclusions: vec![Some(0)],
         conclusion_hedges: Vec::new(),
+        output_premises: Vec::new(),
         weight: 0.5,
         connective: Connective::And,
     }];

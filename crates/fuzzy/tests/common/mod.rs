@@ -304,6 +304,7 @@ pub fn build(desc: &Desc) -> System {
                 .collect(),
             conclusions: cons.clone(),
             conclusion_hedges: Vec::new(),
+            output_premises: Vec::new(),
             weight: *w,
             connective: Connective::And,
         })
