@@ -231,7 +231,7 @@ impl Draft {
         let finite = match &consequent {
             Consequent::Constant(k) => k.is_finite(),
             Consequent::Linear(cs, k) => k.is_finite() && cs.iter().all(|c| c.is_finite()),
-            Consequent::Set(_) => false,
+            Consequent::Set(_) | Consequent::Function(..) => false,
         };
         if !finite {
             return Err(DraftError::InvalidOutputTerm {

@@ -408,6 +408,10 @@ fn write_fis_outputs(s: &mut String, sys: &FuzzySystem) {
                     ("linear", p)
                 }
                 Consequent::Set(shape) => fis_shape(shape),
+                Consequent::Function(text, _) => {
+                    let _ = writeln!(s, "MF{}='{t}':'function',[{text}]", k + 1);
+                    continue;
+                }
             };
             let _ = writeln!(s, "MF{}='{t}':'{kind}',[{}]", k + 1, join(&p));
         }
@@ -526,12 +530,15 @@ struct Var {
     name: String,
     range: (f64, f64),
     mfs: Vec<(String, String, Vec<f64>, usize)>,
+    /// Per MF: the parameter list as written (fuzzylite's `function` text).
+    texts: Vec<String>,
 }
 
 fn variable(src: &Source<'_>, sec: &Section, what: &str) -> Result<Var, ConfigError> {
     let mut name = None;
     let mut range = None;
     let mut mfs = Vec::new();
+    let mut texts = Vec::new();
     let mut declared = None;
     for e in &sec.entries {
         match e.key.as_str() {
@@ -567,7 +574,14 @@ fn variable(src: &Source<'_>, sec: &Section, what: &str) -> Result<Var, ConfigEr
                     )
                 };
                 let (n, kind, params) = mf_value(&e.value).ok_or_else(bad)?;
-                let params = numbers(params).ok_or_else(|| {
+                let text = params.trim().trim_start_matches('[').trim_end_matches(']');
+                texts.push(text.trim().to_string());
+                let parsed = if kind == "function" {
+                    Some(Vec::new())
+                } else {
+                    numbers(params)
+                };
+                let params = parsed.ok_or_else(|| {
                     src.error(
                         Some(e.line),
                         K::Syntax,
@@ -596,7 +610,12 @@ fn variable(src: &Source<'_>, sec: &Section, what: &str) -> Result<Var, ConfigEr
             format!("{what} `{name}`: NumMFs={n} but {} MF lines", mfs.len()),
         ));
     }
-    Ok(Var { name, range, mfs })
+    Ok(Var {
+        name,
+        range,
+        mfs,
+        texts,
+    })
 }
 
 /// An MF value `'name':'type',[params]`, with any spacing around `:` and
@@ -907,8 +926,10 @@ fn fis_outputs(
     for sec in numbered(src, secs, "Output")? {
         let v = variable(src, sec, "output")?;
         let mut terms = Vec::new();
-        for (n, kind, p, line) in &v.mfs {
-            let c = if mamdani {
+        for ((n, kind, p, line), text) in v.mfs.iter().zip(&v.texts) {
+            let c = if kind == "function" && !mamdani {
+                Consequent::Function(text.clone(), Box::new(crate::fll::placeholder()))
+            } else if mamdani {
                 Consequent::Set(shape_of(kind, p).map_err(|m| {
                     src.error(
                         Some(*line),
@@ -1012,7 +1033,9 @@ pub(crate) fn from_fis_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
     let or = method(&src, sys, "OrMethod", &FIS_SNORMS, SNorm::Maximum)?;
     known_sections(&src, &secs)?;
     let inputs = fis_inputs(&src, &secs)?;
-    let outputs = fis_outputs(&src, &secs, inputs.len(), mamdani)?;
+    let mut outputs = fis_outputs(&src, &secs, inputs.len(), mamdani)?;
+    crate::fll::resolve_functions(&mut outputs, &inputs)
+        .map_err(|m| src.error(None, K::InvalidValue, m))?;
     let mut rules = Vec::new();
     for sec in secs.iter().filter(|s| s.head == "Rules") {
         for e in &sec.entries {

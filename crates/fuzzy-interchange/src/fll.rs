@@ -5,8 +5,8 @@
 use std::fmt::Write as _;
 
 use fuzzy::{
-    Connective, Consequent, Defuzzifier, FuzzySystem, Hedge, Hedges, Input, Integral, Mamdani,
-    Output, Premise, RangePolicy, SNorm, Shape, SystemRule, TNorm,
+    Connective, Consequent, Defuzzifier, FuzzySystem, Hedge, Hedges, Input, Integral, Mamdani, Op,
+    Output, Premise, Program, RangePolicy, SNorm, Shape, SystemRule, TNorm,
 };
 
 use crate::fis::{identifier, num};
@@ -330,8 +330,9 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
         );
         let _ = writeln!(
             s,
-            "  aggregation: {aggregation}\n  defuzzifier: {defuzz}\n  default: {}\n  lock-previous: false",
-            fnum(v.default)
+            "  aggregation: {aggregation}\n  defuzzifier: {defuzz}\n  default: {}\n  lock-previous: {}",
+            fnum(v.default),
+            sys.lock_previous(o)
         );
         for (t, c) in &v.terms {
             match c {
@@ -348,6 +349,9 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
                 }
                 Consequent::Set(shape) => {
                     let _ = writeln!(s, "  term: {t} {}", fll_term(shape));
+                }
+                Consequent::Function(text, _) => {
+                    let _ = writeln!(s, "  term: {t} Function {text}");
                 }
             }
         }
@@ -439,6 +443,8 @@ struct Parsed {
     integral: Option<(Integral, Option<usize>)>,
     /// Per Mamdani output (index): its integral and resolution.
     integrals: Vec<(usize, Integral, Option<usize>)>,
+    /// The outputs with `lock-previous: true`.
+    lock_previous: Vec<usize>,
     aggregation: Option<SNorm>,
     implication: Option<TNorm>,
     inputs: Vec<Input>,
@@ -523,6 +529,9 @@ fn line(
         }
         ("lock-range", In::Input | In::Output) => lock_range(p, *at, value)?,
         ("lock-valid" | "lock-previous", In::Output) if value == "false" => {}
+        ("lock-previous", In::Output) if value == "true" => {
+            p.lock_previous.push(p.outputs.len().saturating_sub(1));
+        }
         ("lock-previous", _) => {
             return unsupported(format!("`lock-previous: {value}` is not supported"));
         }
@@ -682,6 +691,15 @@ fn term(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
             format!("term `{value}`: expected `name Type parameters`"),
         ));
     };
+    if let ("Function", In::Output, Some(v)) = (kind, at, p.outputs.last_mut()) {
+        // The expression is read once every variable is known.
+        let text = value.split_once("Function").map_or("", |t| t.1).trim();
+        v.terms.push((
+            identifier(name),
+            Consequent::Function(text.into(), Box::new(placeholder())),
+        ));
+        return Ok(());
+    }
     let params: Vec<f64> = w
         .map(|t| {
             parse_num(t).ok_or((
@@ -1049,8 +1067,11 @@ pub(crate) fn from_fll_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
             })?,
         );
     }
+    resolve_functions(&mut p.outputs, &p.inputs)
+        .map_err(|m| src.error(None, K::InvalidValue, m))?;
     let and = p.and.unwrap_or(TNorm::Minimum);
     let or = p.or.unwrap_or(SNorm::Maximum);
+    let lock_previous = std::mem::take(&mut p.lock_previous);
     let built = match p.integral {
         Some((integral, resolution)) => {
             let m = Mamdani {
@@ -1083,5 +1104,33 @@ pub(crate) fn from_fll_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
     // fuzzylite's engine fires a rule from strength 1e-6 (its tolerance).
     built
         .and_then(|sys| sys.with_firing_threshold(crate::FUZZYLITE_FIRING_THRESHOLD))
+        .and_then(|sys| {
+            lock_previous
+                .iter()
+                .try_fold(sys, |sys, &o| sys.with_lock_previous(o, true))
+        })
         .map_err(|e| src.error(None, K::InvalidValue, e.0))
+}
+
+/// A program standing for a `Function` term until its text is parsed.
+pub(crate) fn placeholder() -> Program {
+    Program::new(&[Op::Num(f64::NAN)]).unwrap_or_else(|_| unreachable!("one number is a program"))
+}
+
+/// Parses every `Function` term of `outputs` over the inputs' and outputs'
+/// names (any output may be named, also one declared later).
+pub(crate) fn resolve_functions(outputs: &mut [Output], inputs: &[Input]) -> Result<(), String> {
+    let ins: Vec<&str> = inputs.iter().map(|v| v.name.as_str()).collect();
+    let names: Vec<String> = outputs.iter().map(|v| v.name.clone()).collect();
+    let outs: Vec<&str> = names.iter().map(String::as_str).collect();
+    for v in outputs.iter_mut() {
+        for (t, c) in &mut v.terms {
+            if let Consequent::Function(text, program) = c {
+                **program = crate::function::parse(text, &ins, &outs).map_err(|m| {
+                    format!("output `{}`, term `{t}`: function `{text}`: {m}", v.name)
+                })?;
+            }
+        }
+    }
+    Ok(())
 }

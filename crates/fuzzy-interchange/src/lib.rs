@@ -64,6 +64,7 @@ use fuzzy::{FuzzySystem, SixLegTuner, Tuner};
 mod draft;
 mod fis;
 mod fll;
+mod function;
 mod toml;
 
 pub use draft::MAX_NAME_LEN;

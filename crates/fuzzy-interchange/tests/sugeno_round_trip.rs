@@ -358,7 +358,9 @@ fn naive(sys: &FuzzySystem, x: &[f64]) -> Vec<f64> {
                     Consequent::Linear(cs, c0) => {
                         c0 + cs.iter().zip(&x).map(|(c, x)| c * x).sum::<f64>()
                     }
-                    Consequent::Set(_) => unreachable!("Takagi-Sugeno systems only"),
+                    Consequent::Set(_) | Consequent::Function(..) => {
+                        unreachable!("Takagi-Sugeno systems of constants and linears only")
+                    }
                 };
                 // Conclusion hedges, cumulative in output order (fuzzylite).
                 let mut w = r.weight * s;

@@ -140,6 +140,7 @@ impl Grid {
             || sys.and_norm() != TNorm::Product
             || out.clamp
             || sys.firing_threshold() > 0.0
+            || sys.lock_previous(0)
             || sys.rules().iter().any(|r| !r.output_premises.is_empty())
         {
             return None;

@@ -81,12 +81,14 @@ extern crate alloc;
 
 mod compiled;
 mod error;
+mod function;
 mod mamdani;
 mod shape;
 mod system;
 mod tuner;
 
 pub use error::{FuzzyError, TunerQuantity};
+pub use function::{Fn1, Fn2, MAX_OPS, MAX_STACK, Op, Program, TOLERANCE};
 pub use mamdani::{FALLBACK_RESOLUTION, Integral, Mamdani};
 pub use shape::{Hedge, Hedges, MAX_DISCRETE_POINTS, MembershipError, SNorm, Shape, TNorm};
 pub use system::{

@@ -9,12 +9,14 @@
 //! terms ([`crate::compiled`]) and the tuner's dense grid
 //! ([`crate::TunerCore`]). `docs/fuzzy.md` describes the paths.
 
+use alloc::boxed::Box;
 use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec;
 use alloc::vec::Vec;
 
 use crate::compiled::Compiled;
+use crate::function::Program;
 use crate::mamdani::{self, Activated, Integral, Mamdani, Scratch};
 use crate::shape::{Hedges, MembershipError, SNorm, Shape, TNorm};
 
@@ -62,6 +64,9 @@ pub enum Consequent {
     Linear(Vec<f64>, f64),
     /// A fuzzy set over the output's range (Mamdani systems only).
     Set(Shape),
+    /// fuzzylite's `Function`: its text as written and its program over the
+    /// input and output values (Takagi-Sugeno only; [`Program`]).
+    Function(String, Box<Program>),
 }
 
 /// An output variable of a [`FuzzySystem`].
@@ -216,6 +221,9 @@ pub struct Workspace {
     /// Mamdani: one output's activated terms.
     list: Vec<Activated>,
     scratch: Scratch,
+    /// Each output's value from the last evaluation (NaN before the first):
+    /// what `Function` terms read of later outputs and `lock-previous` keeps.
+    values: Vec<f64>,
 }
 
 /// A clone keeps the capacities evaluation relies on (`Vec::clone` would
@@ -241,6 +249,7 @@ impl Clone for Workspace {
             fired: with_room(&self.fired),
             list,
             scratch: self.scratch.clone(),
+            values: self.values.clone(),
         }
     }
 }
@@ -292,6 +301,13 @@ pub struct FuzzySystem {
     /// The consequents when all are constants (`has_linear` false).
     y_const: Vec<f64>,
     has_linear: bool,
+    /// Some consequent is a [`Consequent::Function`]: its rules' strengths
+    /// are summed per term (`Workspace::term_degree`) and the function is
+    /// evaluated when its output is defuzzified.
+    has_function: bool,
+    /// Per output: a NaN value takes the previous evaluation's value before
+    /// the default (FLL `lock-previous: true`).
+    lock_previous: Vec<bool>,
     /// Some rule has an output premise: `mu` then holds, after the input
     /// terms' degrees, each output term's activation so far.
     chained: bool,
@@ -334,6 +350,7 @@ impl PartialEq for FuzzySystem {
             && self.mamdani == other.mamdani
             && self.output_mamdani == other.output_mamdani
             && self.firing_threshold == other.firing_threshold
+            && self.lock_previous == other.lock_previous
     }
 }
 
@@ -475,6 +492,10 @@ impl FuzzySystem {
                 }
                 let ok = match c {
                     Consequent::Set(_) => true,
+                    Consequent::Function(_, p) => {
+                        let (i, o) = p.max_indices();
+                        i.is_none_or(|i| i < inputs.len()) && o.is_none_or(|o| o < outputs.len())
+                    }
                     Consequent::Constant(k) => k.is_finite(),
                     Consequent::Linear(cs, k) => {
                         cs.len() == inputs.len()
@@ -484,7 +505,7 @@ impl FuzzySystem {
                 };
                 if !ok {
                     return Err(InvalidSystem(format!(
-                        "output `{}`, term `{t}`: a consequent needs finite values, one coefficient per input ({}) and the constant",
+                        "output `{}`, term `{t}`: a consequent needs finite values, one coefficient per input ({}) and the constant; a function only this system's variables",
                         v.name,
                         inputs.len()
                     )));
@@ -536,9 +557,14 @@ impl FuzzySystem {
             .flat_map(|v| v.terms.iter())
             .map(|(_, c)| match c {
                 Consequent::Constant(k) => *k,
-                Consequent::Linear(..) | Consequent::Set(_) => 0.0,
+                Consequent::Linear(..) | Consequent::Set(_) | Consequent::Function(..) => 0.0,
             })
             .collect();
+        let has_function = outputs
+            .iter()
+            .flat_map(|v| v.terms.iter())
+            .any(|(_, c)| matches!(c, Consequent::Function(..)));
+        let lock_previous = vec![false; outputs.len()];
         let has_linear = outputs
             .iter()
             .flat_map(|v| v.terms.iter())
@@ -567,6 +593,8 @@ impl FuzzySystem {
             hot_rules: flat.hot_rules,
             y_const,
             has_linear,
+            has_function,
+            lock_previous,
             flat_premises: flat.premises,
             flat_conclusions: flat.conclusions,
             conclusion_hedges: flat.hedges,
@@ -623,6 +651,7 @@ impl FuzzySystem {
                     .unwrap_or(0),
                 self.list_capacity(),
             ),
+            values: vec![f64::NAN; self.outputs.len()],
         }
     }
 
@@ -699,6 +728,28 @@ impl FuzzySystem {
         self.firing_threshold
     }
 
+    /// The same system with output `o` keeping its previous value when an
+    /// evaluation gives it none (NaN: no rule fired), before its default
+    /// (fuzzylite's `lock-previous: true`). The previous value lives in the
+    /// [`Workspace`], so evaluations through one workspace are a sequence.
+    pub fn with_lock_previous(mut self, o: usize, lock: bool) -> Result<Self, InvalidSystem> {
+        let Some(slot) = self.lock_previous.get_mut(o) else {
+            return Err(InvalidSystem(format!("output {o}: no such output")));
+        };
+        *slot = lock;
+        Ok(self)
+    }
+
+    /// Whether output `o` keeps its previous value ([`Self::with_lock_previous`]).
+    pub fn lock_previous(&self, o: usize) -> bool {
+        self.lock_previous.get(o) == Some(&true)
+    }
+
+    /// Whether some output term is a [`Consequent::Function`].
+    pub fn has_function(&self) -> bool {
+        self.has_function
+    }
+
     /// The same Mamdani system sampled at `resolution` midpoints (`None`:
     /// exact where possible); a Takagi-Sugeno system is returned unchanged.
     /// Make the [`Workspace`] after this call.
@@ -755,6 +806,7 @@ impl FuzzySystem {
             || ws.active.len() != self.words
             || ws.acc.len() != self.words
             || ws.term_degree.len() != self.n_consequents()
+            || ws.values.len() != self.outputs.len()
             || ws.list.capacity() < self.list_capacity()
         {
             return Err(EvalError::Workspace);
@@ -779,16 +831,22 @@ impl FuzzySystem {
         if self.has_linear {
             self.consequents(ws);
         }
+        if self.has_function {
+            ws.term_degree.iter_mut().for_each(|v| *v = 0.0);
+        }
         self.fire(ws);
-        for ((out, var), (n, d)) in outputs
-            .iter_mut()
-            .zip(&self.outputs)
-            .zip(ws.num.iter().zip(&ws.den))
-        {
-            *out = if *d > 0.0 {
+        for (o, (out, var)) in outputs.iter_mut().zip(&self.outputs).enumerate() {
+            let (mut n, d) = (
+                ws.num.get(o).copied().unwrap_or(0.0),
+                ws.den.get(o).copied().unwrap_or(0.0),
+            );
+            if self.has_function {
+                n += self.function_terms(o, ws);
+            }
+            let v = if d > 0.0 {
                 let v = match self.defuzzifier {
                     Defuzzifier::WeightedAverage => n / d,
-                    Defuzzifier::WeightedSum => *n,
+                    Defuzzifier::WeightedSum => n,
                 };
                 if var.clamp {
                     v.clamp(var.range.0, var.range.1)
@@ -796,10 +854,45 @@ impl FuzzySystem {
                     v
                 }
             } else {
-                var.default
+                f64::NAN
             };
+            *out = self.settle(o, var, v, &mut ws.values);
         }
         Ok(())
+    }
+
+    /// Output `o`'s function terms: each strength sum times the function at
+    /// the inputs and the output values so far (earlier outputs: this
+    /// evaluation's; the others: the previous one's, as in fuzzylite).
+    fn function_terms(&self, o: usize, ws: &Workspace) -> f64 {
+        let start = self.y_offset.get(o).copied().unwrap_or(0);
+        let terms = self.outputs.get(o).map_or(&[][..], |v| &v.terms[..]);
+        let mut sum = 0.0;
+        for (t, (_, c)) in terms.iter().enumerate() {
+            let w = ws.term_degree.get(start + t).copied().unwrap_or(0.0);
+            if let (Consequent::Function(_, p), true) = (c, w > 0.0) {
+                sum += w * p.eval(&ws.x, &ws.values);
+            }
+        }
+        sum
+    }
+
+    /// Output `o`'s value from its defuzzified `v`: NaN (nothing fired, or
+    /// no value) takes the previous value under `lock-previous`, then the
+    /// default; kept in `values` for the next evaluation.
+    #[inline]
+    fn settle(&self, o: usize, var: &Output, v: f64, values: &mut [f64]) -> f64 {
+        let mut v = v;
+        if v.is_nan() && self.lock_previous.get(o) == Some(&true) {
+            v = values.get(o).copied().unwrap_or(f64::NAN);
+        }
+        if v.is_nan() {
+            v = var.default;
+        }
+        if let Some(slot) = values.get_mut(o) {
+            *slot = v;
+        }
+        v
     }
 
     /// Every term's degree, and the candidate rules: the AND over inputs of
@@ -862,7 +955,7 @@ impl FuzzySystem {
                     Consequent::Linear(cs, c0) => {
                         cs.iter().zip(&ws.x).fold(*c0, |acc, (a, x)| acc + a * x)
                     }
-                    Consequent::Set(_) => 0.0,
+                    Consequent::Set(_) | Consequent::Function(..) => 0.0,
                 };
                 if let Some(slot) = ws.y.get_mut(k) {
                     *slot = v;
@@ -885,7 +978,12 @@ impl FuzzySystem {
             while bits != 0 {
                 let r = word_index * 64 + bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                self.fire_rule(r, &mut ws.mu, y, &mut ws.num, &mut ws.den);
+                let sums = (
+                    ws.num.as_mut_slice(),
+                    ws.den.as_mut_slice(),
+                    ws.term_degree.as_mut_slice(),
+                );
+                self.fire_rule(r, &mut ws.mu, y, sums);
             }
         }
     }
@@ -978,13 +1076,12 @@ impl FuzzySystem {
                 }
             }
             let v = mamdani::defuzzify(m, &ws.list, var.range, &mut ws.scratch);
-            *out = if v.is_nan() {
-                var.default
-            } else if var.clamp {
+            let v = if var.clamp && !v.is_nan() {
                 v.clamp(var.range.0, var.range.1)
             } else {
                 v
             };
+            *out = self.settle(o, var, v, &mut ws.values);
         }
     }
 
@@ -1032,7 +1129,8 @@ impl FuzzySystem {
     }
 
     #[inline]
-    fn fire_rule(&self, r: usize, mu: &mut [f64], y: &[f64], num: &mut [f64], den: &mut [f64]) {
+    fn fire_rule(&self, r: usize, mu: &mut [f64], y: &[f64], sums: Sums<'_>) {
+        let (num, den, per_term) = sums;
         let Some(rule) = self.hot_rules.get(r) else {
             return;
         };
@@ -1058,9 +1156,18 @@ impl FuzzySystem {
                 *n += w * y;
                 *d += w;
             }
+            if self.has_function
+                && let Some(t) = per_term.get_mut(k)
+            {
+                *t += w;
+            }
         }
     }
 }
+
+/// Per output: the weighted sum and the strength sum; per output term, its
+/// strength sum (function terms).
+type Sums<'a> = (&'a mut [f64], &'a mut [f64], &'a mut [f64]);
 
 /// A rule's evaluation data.
 #[derive(Clone, Debug)]

@@ -226,7 +226,7 @@ impl TunerCore {
         let terms_ok = output.terms.iter().all(|(_, t)| match t {
             Consequent::Constant(v) => unit(*v),
             Consequent::Set(_) => unit(output.range.0) && unit(output.range.1),
-            Consequent::Linear(..) => false,
+            Consequent::Linear(..) | Consequent::Function(..) => false,
         });
         if !terms_ok || !unit(output.default) {
             return shape(

@@ -351,7 +351,7 @@ pub fn describe(e: &FuzzySystem) -> Desc {
                     .map(|(_, t)| match t {
                         Consequent::Linear(cs, k) => (cs.clone(), *k),
                         Consequent::Constant(c) => (vec![0.0; n_in], *c),
-                        Consequent::Set(_) => (vec![0.0; n_in], 0.0),
+                        Consequent::Set(_) | Consequent::Function(..) => (vec![0.0; n_in], 0.0),
                     })
                     .collect();
                 (v.range.0, v.range.1, v.default, terms)
