@@ -7,6 +7,8 @@ a release build of xtask and `pip install pyfuzzylite`):
     cargo build --release -p xtask
     python3 crates/fuzzy-interchange/scripts/fuzzylite_examples.py EXAMPLES_DIR
 
+(`XTASK=target/debug/xtask` uses another xtask binary.)
+
 For every `.fld` reference file of the Takagi-Sugeno and Mamdani examples it
 evaluates, at the `.fld`'s input points, (a) the `.fll` and `.fis` files as
 fuzzylite re-exported them and (b) the files as MATLAB / Octave / fuzzylite
@@ -30,7 +32,7 @@ warnings.filterwarnings("ignore")
 import fuzzylite as fl  # noqa: E402
 
 TOL = 1e-6
-XTASK = os.path.join("target", "release", "xtask")
+XTASK = os.environ.get("XTASK", os.path.join("target", "release", "xtask"))
 
 
 def run(system, rows, n_in, extra=()):
