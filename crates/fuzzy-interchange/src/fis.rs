@@ -145,6 +145,11 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
 /// `p` (MATLAB's orders; NaN for a missing one); `None` for an unknown type.
 fn fis_shape_of(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
     let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
+    fis_shape_of_basic(kind, &at).or_else(|| fis_shape_of_other(kind, &at))
+}
+
+/// Trapezoid, triangle, the Gaussians and the bell, then the sigmoids.
+fn fis_shape_of_basic(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
     Some(match kind {
         "trapmf" => (
             4,
@@ -187,6 +192,13 @@ fn fis_shape_of(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 center: at(2),
             },
         ),
+        _ => return fis_shape_of_sigmoids(kind, at),
+    })
+}
+
+/// The sigmoid, their difference and their product.
+fn fis_shape_of_sigmoids(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
+    Some(match kind {
         "sigmf" => (
             2,
             Shape::Sigmoid {
@@ -212,6 +224,14 @@ fn fis_shape_of(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 c2: at(3),
             },
         ),
+        _ => return None,
+    })
+}
+
+/// The S, Z and Pi shapes and fuzzylite's ramp, rectangle, spike, cosine
+/// and concave.
+fn fis_shape_of_other(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
+    Some(match kind {
         "smf" => (2, Shape::SShape { a: at(0), b: at(1) }),
         "zmf" => (2, Shape::ZShape { a: at(0), b: at(1) }),
         "pimf" => (
@@ -534,6 +554,18 @@ struct Var {
     texts: Vec<String>,
 }
 
+/// A `Range=[min max]` value (`min <= max`).
+fn fis_range(value: &str) -> Result<(f64, f64), String> {
+    let r = numbers(value).unwrap_or_default();
+    let [min, max] = r.as_slice() else {
+        return Err(format!("Range `{value}` is not [min max]"));
+    };
+    if min.is_nan() || max.is_nan() || min > max {
+        return Err(format!("Range `{value}` needs min <= max"));
+    }
+    Ok((*min, *max))
+}
+
 fn variable(src: &Source<'_>, sec: &Section, what: &str) -> Result<Var, ConfigError> {
     let mut name = None;
     let mut range = None;
@@ -544,22 +576,9 @@ fn variable(src: &Source<'_>, sec: &Section, what: &str) -> Result<Var, ConfigEr
         match e.key.as_str() {
             "Name" => name = Some(identifier(unquote(&e.value))),
             "Range" => {
-                let r = numbers(&e.value).unwrap_or_default();
-                let [min, max] = r.as_slice() else {
-                    return Err(src.error(
-                        Some(e.line),
-                        K::InvalidRange,
-                        format!("Range `{}` is not [min max]", e.value),
-                    ));
-                };
-                if min.is_nan() || max.is_nan() || min > max {
-                    return Err(src.error(
-                        Some(e.line),
-                        K::InvalidRange,
-                        format!("Range `{}` needs min <= max", e.value),
-                    ));
-                }
-                range = Some((*min, *max));
+                range = Some(
+                    fis_range(&e.value).map_err(|m| src.error(Some(e.line), K::InvalidRange, m))?,
+                );
             }
             "NumMFs" => declared = Some((e.value.parse::<f64>().unwrap_or(f64::NAN), e.line)),
             k if k.starts_with("MF") => {
@@ -693,15 +712,43 @@ fn rule(
     outputs: &[Output],
 ) -> Result<SystemRule, ConfigError> {
     let text = e.key.as_str();
-    let bad = |kind, m: String| src.error(Some(e.line), kind, format!("rule `{text}`: {m}"));
+    let bad = |(kind, m): (K, String)| src.error(Some(e.line), kind, format!("rule `{text}`: {m}"));
+    let (body, connective, weight) = rule_frame(text).map_err(bad)?;
+    let (ant, cons) = body.split_once(',').ok_or_else(|| {
+        bad((
+            K::RuleSyntax,
+            "missing `,` between premise and conclusion".into(),
+        ))
+    })?;
+    let premises = rule_premises(ant, inputs).map_err(bad)?;
+    let (conclusions, conclusion_hedges) = rule_conclusions(cons, outputs).map_err(bad)?;
+    if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
+        return Err(bad((
+            K::InvalidValue,
+            format!("weight {weight} is not in [0, 1]"),
+        )));
+    }
+    Ok(SystemRule {
+        premises,
+        conclusions,
+        conclusion_hedges,
+        output_premises: Vec::new(),
+        weight,
+        connective,
+    })
+}
+
+/// A rule line's indices part, its connection (`: 1` AND, `: 2` OR) and its
+/// weight (`(w)`, 1 when absent).
+fn rule_frame(text: &str) -> Result<(&str, Connective, f64), (K, String)> {
     let (body, connection) = text
         .rsplit_once(':')
-        .ok_or_else(|| bad(K::RuleSyntax, "missing `: connection`".into()))?;
+        .ok_or((K::RuleSyntax, "missing `: connection`".to_string()))?;
     let connective = match index(connection.trim()) {
         Ok(1) => Connective::And,
         Ok(2) => Connective::Or,
         _ => {
-            return Err(bad(
+            return Err((
                 K::RuleSyntax,
                 format!(
                     "connection `{}` is neither 1 (AND) nor 2 (OR)",
@@ -710,35 +757,37 @@ fn rule(
             ));
         }
     };
-    let (body, weight) = match body.split_once('(') {
+    match body.split_once('(') {
         Some((b, w)) => {
             let w = w.trim().trim_end_matches(')').trim();
-            (
-                b,
-                w.parse::<f64>()
-                    .map_err(|_| bad(K::RuleSyntax, format!("weight `{w}` is not a number")))?,
-            )
+            let weight = w
+                .parse::<f64>()
+                .map_err(|_| (K::RuleSyntax, format!("weight `{w}` is not a number")))?;
+            Ok((b, connective, weight))
         }
-        None => (body, 1.0),
-    };
-    let (ant, cons) = body.split_once(',').ok_or_else(|| {
-        bad(
-            K::RuleSyntax,
-            "missing `,` between premise and conclusion".into(),
-        )
-    })?;
-    let codes = ant
+        None => Ok((body, connective, 1.0)),
+    }
+}
+
+/// `n` index codes (term and hedges) from `part`.
+fn rule_codes(part: &str, n: usize) -> Result<Vec<(i64, Hedges)>, (K, String)> {
+    let codes = part
         .split_whitespace()
         .map(premise_code)
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|m| bad(K::RuleSyntax, m))?;
-    if codes.len() != inputs.len() {
-        return Err(bad(
+        .map_err(|m| (K::RuleSyntax, m))?;
+    if codes.len() != n {
+        return Err((
             K::RuleSyntax,
-            format!("expected {} indices, found {}", inputs.len(), codes.len()),
+            format!("expected {n} indices, found {}", codes.len()),
         ));
     }
-    let premises = codes
+    Ok(codes)
+}
+
+/// One optional premise per input from the premise indices.
+fn rule_premises(ant: &str, inputs: &[Input]) -> Result<Vec<Option<Premise>>, (K, String)> {
+    rule_codes(ant, inputs.len())?
         .into_iter()
         .zip(inputs)
         .map(|((t, hedges), var)| match t {
@@ -754,60 +803,43 @@ fn rule(
                 negated: t < 0,
                 hedges,
             })),
-            t => Err(bad(
+            t => Err((
                 K::UnknownTerm,
                 format!("input `{}` has no term {}", var.name, t.abs()),
             )),
         })
-        .collect::<Result<Vec<_>, _>>()?;
-    let codes = cons
-        .split_whitespace()
-        .map(premise_code)
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|m| bad(K::RuleSyntax, m))?;
-    if codes.len() != outputs.len() {
-        return Err(bad(
-            K::RuleSyntax,
-            format!("expected {} indices, found {}", outputs.len(), codes.len()),
-        ));
-    }
-    let mut conclusion_hedges = Vec::with_capacity(outputs.len());
-    let conclusions = codes
+        .collect()
+}
+
+/// One optional conclusion per output and their hedges (empty when none).
+type Conclusions = (Vec<Option<usize>>, Vec<Hedges>);
+
+/// The conclusions from the conclusion indices.
+fn rule_conclusions(cons: &str, outputs: &[Output]) -> Result<Conclusions, (K, String)> {
+    let mut hedges_of = Vec::with_capacity(outputs.len());
+    let conclusions = rule_codes(cons, outputs.len())?
         .into_iter()
         .zip(outputs)
         .map(|((t, hedges), var)| {
-            conclusion_hedges.push(hedges);
+            hedges_of.push(hedges);
             match t {
                 0 => Ok(None),
                 t if t > 0 && t as usize <= var.terms.len() => Ok(Some(t as usize - 1)),
-                t if t < 0 => Err(bad(
+                t if t < 0 => Err((
                     K::Unsupported,
                     "negated conclusions are not supported".into(),
                 )),
-                t => Err(bad(
+                t => Err((
                     K::UnknownTerm,
                     format!("output `{}` has no term {t}", var.name),
                 )),
             }
         })
         .collect::<Result<Vec<_>, _>>()?;
-    if conclusion_hedges.iter().all(Hedges::is_empty) {
-        conclusion_hedges.clear();
+    if hedges_of.iter().all(Hedges::is_empty) {
+        hedges_of.clear();
     }
-    if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
-        return Err(bad(
-            K::InvalidValue,
-            format!("weight {weight} is not in [0, 1]"),
-        ));
-    }
-    Ok(SystemRule {
-        premises,
-        conclusions,
-        conclusion_hedges,
-        output_premises: Vec::new(),
-        weight,
-        connective,
-    })
+    Ok((conclusions, hedges_of))
 }
 
 fn method<T: Copy>(

@@ -136,6 +136,11 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
 /// (NaN for a missing one); `None` for an unknown type.
 fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
     let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
+    fll_shape_basic(kind, &at).or_else(|| fll_shape_other(kind, &at))
+}
+
+/// Trapezoid, triangle, the Gaussians and the bell, then the sigmoids.
+fn fll_shape_basic(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
     Some(match kind {
         "Trapezoid" => (
             4,
@@ -178,6 +183,13 @@ fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 slope: at(2),
             },
         ),
+        _ => return fll_shape_sigmoids(kind, at),
+    })
+}
+
+/// The sigmoid, their difference and their product.
+fn fll_shape_sigmoids(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
+    Some(match kind {
         "Sigmoid" => (
             2,
             Shape::Sigmoid {
@@ -203,6 +215,14 @@ fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 c2: at(3),
             },
         ),
+        _ => return None,
+    })
+}
+
+/// The S, Z and Pi shapes and fuzzylite's ramp, rectangle, spike, cosine
+/// and concave.
+fn fll_shape_other(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
+    Some(match kind {
         "SShape" => (2, Shape::SShape { a: at(0), b: at(1) }),
         "ZShape" => (2, Shape::ZShape { a: at(0), b: at(1) }),
         "PiShape" => (
@@ -517,16 +537,7 @@ fn line(
                 "`enabled: {value}`: disabled variables and rule blocks are not supported"
             ));
         }
-        ("range", In::Input) => {
-            if let Some(v) = p.inputs.last_mut() {
-                v.range = range_of(value)?
-            }
-        }
-        ("range", In::Output) => {
-            if let Some(v) = p.outputs.last_mut() {
-                v.range = range_of(value)?
-            }
-        }
+        ("range", In::Input | In::Output) => set_range(p, *at, value)?,
         ("lock-range", In::Input | In::Output) => lock_range(p, *at, value)?,
         ("lock-valid" | "lock-previous", In::Output) if value == "false" => {}
         ("lock-previous", In::Output) if value == "true" => {
@@ -560,6 +571,19 @@ fn line(
         }
         ("rule", In::Rules) => p.rules.push((value.to_string(), line_no)),
         (k, _) => return syn(format!("unexpected key `{k}` here")),
+    }
+    Ok(())
+}
+
+/// The current input's or output's `range:`.
+fn set_range(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
+    let r = range_of(value)?;
+    if at == In::Input {
+        if let Some(v) = p.inputs.last_mut() {
+            v.range = r;
+        }
+    } else if let Some(v) = p.outputs.last_mut() {
+        v.range = r;
     }
     Ok(())
 }

@@ -835,6 +835,13 @@ impl FuzzySystem {
             ws.term_degree.iter_mut().for_each(|v| *v = 0.0);
         }
         self.fire(ws);
+        self.takagi_sugeno_outputs(outputs, ws);
+        Ok(())
+    }
+
+    /// Each Takagi-Sugeno output from its sums, in order (a function term
+    /// reads the outputs before it from this evaluation).
+    fn takagi_sugeno_outputs(&self, outputs: &mut [f64], ws: &mut Workspace) {
         for (o, (out, var)) in outputs.iter_mut().zip(&self.outputs).enumerate() {
             let (mut n, d) = (
                 ws.num.get(o).copied().unwrap_or(0.0),
@@ -858,7 +865,6 @@ impl FuzzySystem {
             };
             *out = self.settle(o, var, v, &mut ws.values);
         }
-        Ok(())
     }
 
     /// Output `o`'s function terms: each strength sum times the function at

@@ -1,0 +1,44 @@
+//! The 45-rule tuner over `ROUNDS` passes of 4096 varied inputs, for counting
+//! instructions: run it under `valgrind --tool=callgrind` with 0 and with 5
+//! rounds; the difference over 5 x 4096 is the instructions per evaluation,
+//! which machine load does not skew (`docs/performance.md`). Prints the sum
+//! of the outputs of one pass, to compare two builds' results.
+//!
+//!     cargo build --release -p fuzzy --example tuner_rounds
+//!     valgrind --tool=callgrind target/release/examples/tuner_rounds 5
+
+use std::hint::black_box;
+
+use fuzzy_interchange::TunerToml;
+
+const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+
+fn main() {
+    let rounds: usize = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(0);
+    let tuner = fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner config");
+    let core = tuner.core();
+    let mut ws = core.workspace();
+    let mut s = 0x1234_5678_9abc_def0u64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let xs: Vec<[f64; 3]> = (0..4096)
+        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
+        .collect();
+    for _ in 0..rounds {
+        for x in &xs {
+            black_box(core.evaluate(black_box(x), &mut ws).ok());
+        }
+    }
+    let sum: f64 = xs
+        .iter()
+        .map(|x| core.evaluate(x, &mut ws).unwrap_or(f64::NAN))
+        .sum();
+    println!("{rounds} rounds of 4096; one pass sums to {sum:.12}");
+}
