@@ -2,10 +2,12 @@
 //! instructions: run it under `valgrind --tool=callgrind` with 0 and with 5
 //! rounds; the difference over 5 x 4096 is the instructions per evaluation,
 //! which machine load does not skew (`docs/performance.md`). Prints the sum
-//! of the outputs of one pass, to compare two builds' results.
+//! of the outputs of one pass, to compare two builds' results. A second
+//! argument `mamdani` takes the Mamdani tuner
+//! (`configs/fuzzy_tuner_mamdani.toml`) instead.
 //!
 //!     cargo build --release -p fuzzy --example tuner_rounds
-//!     valgrind --tool=callgrind target/release/examples/tuner_rounds 5
+//!     valgrind --tool=callgrind target/release/examples/tuner_rounds 5 [mamdani]
 
 use std::hint::black_box;
 
@@ -18,7 +20,15 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(0);
-    let tuner = fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner config");
+    let tuner = if std::env::args().nth(2).as_deref() == Some("mamdani") {
+        fuzzy::Tuner::from_toml_file(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/fuzzy_tuner_mamdani.toml"
+        ))
+        .expect("Mamdani tuner config")
+    } else {
+        fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner config")
+    };
     let core = tuner.core();
     let mut ws = core.workspace();
     let mut s = 0x1234_5678_9abc_def0u64;
