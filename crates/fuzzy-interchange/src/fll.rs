@@ -5,8 +5,8 @@
 use std::fmt::Write as _;
 
 use fuzzy::{
-    Connective, Consequent, Defuzzifier, FuzzySystem, Hedge, Hedges, Input, Integral, Mamdani,
-    Output, Premise, RangePolicy, SNorm, Shape, SystemRule, TNorm,
+    Connective, Consequent, Defuzzifier, FuzzySystem, Hedge, Hedges, Input, Integral, Mamdani, Op,
+    Output, Premise, Program, RangePolicy, SNorm, Shape, SystemRule, TNorm,
 };
 
 use crate::fis::{identifier, num};
@@ -136,6 +136,11 @@ fn shape_of(kind: &str, p: &[f64]) -> Result<Shape, String> {
 /// (NaN for a missing one); `None` for an unknown type.
 fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
     let at = |k: usize| p.get(k).copied().unwrap_or(f64::NAN);
+    fll_shape_basic(kind, &at).or_else(|| fll_shape_other(kind, &at))
+}
+
+/// Trapezoid, triangle, the Gaussians and the bell, then the sigmoids.
+fn fll_shape_basic(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
     Some(match kind {
         "Trapezoid" => (
             4,
@@ -178,6 +183,13 @@ fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 slope: at(2),
             },
         ),
+        _ => return fll_shape_sigmoids(kind, at),
+    })
+}
+
+/// The sigmoid, their difference and their product.
+fn fll_shape_sigmoids(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
+    Some(match kind {
         "Sigmoid" => (
             2,
             Shape::Sigmoid {
@@ -203,6 +215,14 @@ fn fll_shape(kind: &str, p: &[f64]) -> Option<(usize, Shape)> {
                 c2: at(3),
             },
         ),
+        _ => return None,
+    })
+}
+
+/// The S, Z and Pi shapes and fuzzylite's ramp, rectangle, spike, cosine
+/// and concave.
+fn fll_shape_other(kind: &str, at: &dyn Fn(usize) -> f64) -> Option<(usize, Shape)> {
+    Some(match kind {
         "SShape" => (2, Shape::SShape { a: at(0), b: at(1) }),
         "ZShape" => (2, Shape::ZShape { a: at(0), b: at(1) }),
         "PiShape" => (
@@ -300,7 +320,7 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
         Defuzzifier::WeightedAverage => "WeightedAverage",
         Defuzzifier::WeightedSum => "WeightedSum",
     };
-    let (aggregation, defuzz) = match sys.mamdani() {
+    let settings = |o: usize| match sys.output_mamdani(o) {
         Some(m) => {
             let agg = FLL_SNORMS
                 .iter()
@@ -318,7 +338,8 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
         }
         None => ("none", defuzz.to_string()),
     };
-    for v in sys.outputs() {
+    for (o, v) in sys.outputs().iter().enumerate() {
+        let (aggregation, defuzz) = settings(o);
         let _ = writeln!(
             s,
             "OutputVariable: {}\n  enabled: true\n  range: {} {}\n  lock-range: {}",
@@ -329,8 +350,9 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
         );
         let _ = writeln!(
             s,
-            "  aggregation: {aggregation}\n  defuzzifier: {defuzz}\n  default: {}\n  lock-previous: false",
-            fnum(v.default)
+            "  aggregation: {aggregation}\n  defuzzifier: {defuzz}\n  default: {}\n  lock-previous: {}",
+            fnum(v.default),
+            sys.lock_previous(o)
         );
         for (t, c) in &v.terms {
             match c {
@@ -348,9 +370,25 @@ fn write_fll_outputs(s: &mut String, sys: &FuzzySystem) {
                 Consequent::Set(shape) => {
                     let _ = writeln!(s, "  term: {t} {}", fll_term(shape));
                 }
+                Consequent::Function(text, _) => {
+                    let _ = writeln!(s, "  term: {t} Function {text}");
+                }
             }
         }
     }
+}
+
+/// `var is [not] [hedges] term`.
+fn proposition(var: &str, term: &str, p: &Premise) -> String {
+    let mut words = String::new();
+    if p.negated {
+        words.push_str("not ");
+    }
+    for h in p.hedges.iter() {
+        words.push_str(h.word());
+        words.push(' ');
+    }
+    format!("{var} is {words}{term}")
 }
 
 /// The `RuleBlock:` (norms, then one `rule:` line per rule with its weight
@@ -375,24 +413,15 @@ fn write_fll_rules(s: &mut String, sys: &FuzzySystem) {
         "RuleBlock: rules\n  enabled: true\n  conjunction: {and}\n  disjunction: {or}\n  implication: {implication}\n  activation: General"
     );
     for r in sys.rules() {
-        let props: Vec<String> = r
-            .premises
-            .iter()
-            .zip(sys.inputs())
-            .filter_map(|(p, v)| {
-                let p = p.as_ref()?;
-                let t = &v.terms.get(p.term)?.0;
-                let mut words = String::new();
-                if p.negated {
-                    words.push_str("not ");
-                }
-                for h in p.hedges.iter() {
-                    words.push_str(h.word());
-                    words.push(' ');
-                }
-                Some(format!("{} is {words}{t}", v.name))
-            })
-            .collect();
+        let on_inputs = r.premises.iter().zip(sys.inputs()).filter_map(|(p, v)| {
+            let p = p.as_ref()?;
+            Some(proposition(&v.name, &v.terms.get(p.term)?.0, p))
+        });
+        let on_outputs = r.output_premises.iter().filter_map(|(o, p)| {
+            let v = sys.outputs().get(*o)?;
+            Some(proposition(&v.name, &v.terms.get(p.term)?.0, p))
+        });
+        let props: Vec<String> = on_inputs.chain(on_outputs).collect();
         let concl: Vec<String> = r
             .conclusions
             .iter()
@@ -432,6 +461,10 @@ struct Parsed {
     or: Option<SNorm>,
     defuzz: Option<Defuzzifier>,
     integral: Option<(Integral, Option<usize>)>,
+    /// Per Mamdani output (index): its integral and resolution.
+    integrals: Vec<(usize, Integral, Option<usize>)>,
+    /// The outputs with `lock-previous: true`.
+    lock_previous: Vec<usize>,
     aggregation: Option<SNorm>,
     implication: Option<TNorm>,
     inputs: Vec<Input>,
@@ -504,18 +537,12 @@ fn line(
                 "`enabled: {value}`: disabled variables and rule blocks are not supported"
             ));
         }
-        ("range", In::Input) => {
-            if let Some(v) = p.inputs.last_mut() {
-                v.range = range_of(value)?
-            }
-        }
-        ("range", In::Output) => {
-            if let Some(v) = p.outputs.last_mut() {
-                v.range = range_of(value)?
-            }
-        }
+        ("range", In::Input | In::Output) => set_range(p, *at, value)?,
         ("lock-range", In::Input | In::Output) => lock_range(p, *at, value)?,
         ("lock-valid" | "lock-previous", In::Output) if value == "false" => {}
+        ("lock-previous", In::Output) if value == "true" => {
+            p.lock_previous.push(p.outputs.len().saturating_sub(1));
+        }
         ("lock-previous", _) => {
             return unsupported(format!("`lock-previous: {value}` is not supported"));
         }
@@ -544,6 +571,19 @@ fn line(
         }
         ("rule", In::Rules) => p.rules.push((value.to_string(), line_no)),
         (k, _) => return syn(format!("unexpected key `{k}` here")),
+    }
+    Ok(())
+}
+
+/// The current input's or output's `range:`.
+fn set_range(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
+    let r = range_of(value)?;
+    if at == In::Input {
+        if let Some(v) = p.inputs.last_mut() {
+            v.range = r;
+        }
+    } else if let Some(v) = p.outputs.last_mut() {
+        v.range = r;
     }
     Ok(())
 }
@@ -607,16 +647,12 @@ fn defuzzifier(p: &mut Parsed, value: &str) -> Result<(), (K, String)> {
                 }
             },
         };
-        return match p.integral {
-            Some(old) if old != (integral, resolution) => Err((
-                K::Unsupported,
-                "outputs with different defuzzifiers are not supported".into(),
-            )),
-            _ => {
-                p.integral = Some((integral, resolution));
-                Ok(())
-            }
-        };
+        // Each Mamdani output has its own; the first is the system's.
+        let o = p.outputs.len().saturating_sub(1);
+        p.integrals.retain(|e| e.0 != o);
+        p.integrals.push((o, integral, resolution));
+        p.integral.get_or_insert((integral, resolution));
+        return Ok(());
     }
     let d = match words.next() {
         Some("WeightedAverage") => Defuzzifier::WeightedAverage,
@@ -679,6 +715,15 @@ fn term(p: &mut Parsed, at: In, value: &str) -> Result<(), (K, String)> {
             format!("term `{value}`: expected `name Type parameters`"),
         ));
     };
+    if let ("Function", In::Output, Some(v)) = (kind, at, p.outputs.last_mut()) {
+        // The expression is read once every variable is known.
+        let text = value.split_once("Function").map_or("", |t| t.1).trim();
+        v.terms.push((
+            identifier(name),
+            Consequent::Function(text.into(), Box::new(placeholder())),
+        ));
+        return Ok(());
+    }
     let params: Vec<f64> = w
         .map(|t| {
             parse_num(t).ok_or((
@@ -791,7 +836,7 @@ fn rule(text: &str, inputs: &[Input], outputs: &[Output]) -> Result<SystemRule, 
             "parentheses in a premise are not supported".into(),
         ));
     }
-    let (premises, connective) = premises_of(ante, inputs)?;
+    let (premises, output_premises, connective) = premises_of(ante, inputs, outputs)?;
     let (conclusions, conclusion_hedges) = conclusions_of(cons, outputs)?;
     if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
         return Err((K::InvalidValue, format!("weight {weight} is not in [0, 1]")));
@@ -800,21 +845,33 @@ fn rule(text: &str, inputs: &[Input], outputs: &[Output]) -> Result<SystemRule, 
         premises,
         conclusions,
         conclusion_hedges,
+        output_premises,
         weight,
         connective: connective.unwrap_or(Connective::And),
     })
 }
 
-/// One optional premise per input, and the premise's connective (`None` for
-/// a single clause).
-type PremisesOf = (Vec<Option<Premise>>, Option<Connective>);
+/// One optional premise per input, the premises on outputs, and the
+/// premise's connective (`None` for a single clause).
+type PremisesOf = (
+    Vec<Option<Premise>>,
+    Vec<(usize, Premise)>,
+    Option<Connective>,
+);
 
 /// A premise `x is [not] A (and|or) y is [not] B ...` as one optional
-/// premise per input, and its connective (`None` for a single clause).
-fn premises_of(ante: &str, inputs: &[Input]) -> Result<PremisesOf, (K, String)> {
+/// premise per input, the premises on outputs (fuzzylite's chained
+/// systems; an output may appear more than once), and its connective
+/// (`None` for a single clause).
+fn premises_of(
+    ante: &str,
+    inputs: &[Input],
+    outputs: &[Output],
+) -> Result<PremisesOf, (K, String)> {
     let syn = |m: &str| Err((K::RuleSyntax, m.to_string()));
     let words: Vec<&str> = ante.split_whitespace().collect();
     let mut premises = vec![None; inputs.len()];
+    let mut on_outputs = Vec::new();
     let mut connective = None;
     let mut k = 0;
     loop {
@@ -847,21 +904,16 @@ fn premises_of(ante: &str, inputs: &[Input]) -> Result<PremisesOf, (K, String)> 
                 t
             }
         };
-        let (i, t) = input_term(inputs, var, term, hedges.has_any())?;
-        match premises.get_mut(i) {
-            Some(slot @ None) => {
-                *slot = Some(Premise {
-                    term: t,
-                    negated,
-                    hedges,
-                })
-            }
-            _ => {
-                return Err((
-                    K::Unsupported,
-                    format!("input `{var}` appears twice in one premise"),
-                ));
-            }
+        let premise = |term| Premise {
+            term,
+            negated,
+            hedges,
+        };
+        if let Some((o, v)) = outputs.iter().enumerate().find(|(_, v)| v.name == **var) {
+            on_outputs.push((o, premise(output_term(v, term, hedges.has_any())?)));
+        } else {
+            let (i, t) = input_term(inputs, var, term, hedges.has_any())?;
+            place(&mut premises, i, premise(t), var)?;
         }
         let Some(op) = words.get(k) else { break };
         let c = match *op {
@@ -878,7 +930,39 @@ fn premises_of(ante: &str, inputs: &[Input]) -> Result<PremisesOf, (K, String)> 
         connective = Some(c);
         k += 1;
     }
-    Ok((premises, connective))
+    Ok((premises, on_outputs, connective))
+}
+
+/// Stores the premise on input `i` (named `var`), which may appear once.
+fn place(
+    premises: &mut [Option<Premise>],
+    i: usize,
+    p: Premise,
+    var: &str,
+) -> Result<(), (K, String)> {
+    match premises.get_mut(i) {
+        Some(slot @ None) => {
+            *slot = Some(p);
+            Ok(())
+        }
+        _ => Err((
+            K::Unsupported,
+            format!("input `{var}` appears twice in one premise"),
+        )),
+    }
+}
+
+/// The index of output `v`'s term `term` in a premise (`any`: the first).
+fn output_term(v: &Output, term: &str, any: bool) -> Result<usize, (K, String)> {
+    if any && term.is_empty() && !v.terms.is_empty() {
+        return Ok(0);
+    }
+    v.terms.iter().position(|t| t.0 == *term).ok_or_else(|| {
+        (
+            K::UnknownTerm,
+            format!("output `{}` has no term `{term}`", v.name),
+        )
+    })
 }
 
 /// Input `var`'s index and its term `term`'s index (a hedge word is refused
@@ -893,7 +977,7 @@ fn input_term(
         .iter()
         .enumerate()
         .find(|(_, v)| v.name == *var)
-        .ok_or((K::UnknownVariable, format!("no input `{var}`")))?;
+        .ok_or((K::UnknownVariable, format!("no input or output `{var}`")))?;
     if any && term.is_empty() {
         return if v.terms.is_empty() {
             Err((K::UnknownTerm, format!("input `{var}` has no terms")))
@@ -1007,8 +1091,11 @@ pub(crate) fn from_fll_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
             })?,
         );
     }
+    resolve_functions(&mut p.outputs, &p.inputs)
+        .map_err(|m| src.error(None, K::InvalidValue, m))?;
     let and = p.and.unwrap_or(TNorm::Minimum);
     let or = p.or.unwrap_or(SNorm::Maximum);
+    let lock_previous = std::mem::take(&mut p.lock_previous);
     let built = match p.integral {
         Some((integral, resolution)) => {
             let m = Mamdani {
@@ -1017,7 +1104,16 @@ pub(crate) fn from_fll_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
                 integral,
                 resolution,
             };
-            FuzzySystem::new_mamdani(&p.name, and, or, m, p.inputs, p.outputs, rules)
+            let integrals = p.integrals;
+            FuzzySystem::new_mamdani(&p.name, and, or, m, p.inputs, p.outputs, rules).and_then(
+                |sys| {
+                    integrals
+                        .iter()
+                        .try_fold(sys, |sys, &(o, integral, resolution)| {
+                            sys.with_output_integral(o, integral, resolution)
+                        })
+                },
+            )
         }
         None => FuzzySystem::new(
             &p.name,
@@ -1029,5 +1125,36 @@ pub(crate) fn from_fll_named(text: &str, file: &str) -> Result<FuzzySystem, Conf
             rules,
         ),
     };
-    built.map_err(|e| src.error(None, K::InvalidValue, e.0))
+    // fuzzylite's engine fires a rule from strength 1e-6 (its tolerance).
+    built
+        .and_then(|sys| sys.with_firing_threshold(crate::FUZZYLITE_FIRING_THRESHOLD))
+        .and_then(|sys| {
+            lock_previous
+                .iter()
+                .try_fold(sys, |sys, &o| sys.with_lock_previous(o, true))
+        })
+        .map_err(|e| src.error(None, K::InvalidValue, e.0))
+}
+
+/// A program standing for a `Function` term until its text is parsed.
+pub(crate) fn placeholder() -> Program {
+    Program::new(&[Op::Num(f64::NAN)]).unwrap_or_else(|_| unreachable!("one number is a program"))
+}
+
+/// Parses every `Function` term of `outputs` over the inputs' and outputs'
+/// names (any output may be named, also one declared later).
+pub(crate) fn resolve_functions(outputs: &mut [Output], inputs: &[Input]) -> Result<(), String> {
+    let ins: Vec<&str> = inputs.iter().map(|v| v.name.as_str()).collect();
+    let names: Vec<String> = outputs.iter().map(|v| v.name.clone()).collect();
+    let outs: Vec<&str> = names.iter().map(String::as_str).collect();
+    for v in outputs.iter_mut() {
+        for (t, c) in &mut v.terms {
+            if let Consequent::Function(text, program) = c {
+                **program = crate::function::parse(text, &ins, &outs).map_err(|m| {
+                    format!("output `{}`, term `{t}`: function `{text}`: {m}", v.name)
+                })?;
+            }
+        }
+    }
+    Ok(())
 }

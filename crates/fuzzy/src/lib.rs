@@ -50,6 +50,7 @@
 //!     premises: vec![Some(Premise { term, negated: false, hedges: Hedges::NONE })],
 //!     conclusions: vec![Some(conclusion)],
 //!     conclusion_hedges: Vec::new(),
+//!     output_premises: Vec::new(),
 //!     weight: 1.0,
 //!     connective: Connective::And,
 //! };
@@ -80,12 +81,14 @@ extern crate alloc;
 
 mod compiled;
 mod error;
+mod function;
 mod mamdani;
 mod shape;
 mod system;
 mod tuner;
 
 pub use error::{FuzzyError, TunerQuantity};
+pub use function::{Fn1, Fn2, MAX_OPS, MAX_STACK, Op, Program, TOLERANCE};
 pub use mamdani::{FALLBACK_RESOLUTION, Integral, Mamdani};
 pub use shape::{Hedge, Hedges, MAX_DISCRETE_POINTS, MembershipError, SNorm, Shape, TNorm};
 pub use system::{

@@ -9,13 +9,15 @@
 //! terms ([`crate::compiled`]) and the tuner's dense grid
 //! ([`crate::TunerCore`]). `docs/fuzzy.md` describes the paths.
 
+use alloc::boxed::Box;
 use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec;
 use alloc::vec::Vec;
 
 use crate::compiled::Compiled;
-use crate::mamdani::{self, Activated, Mamdani, Scratch};
+use crate::function::Program;
+use crate::mamdani::{self, Activated, Integral, Mamdani, Scratch};
 use crate::shape::{Hedges, MembershipError, SNorm, Shape, TNorm};
 
 /// How a Takagi-Sugeno system's rule outputs combine into its output (23).
@@ -62,6 +64,9 @@ pub enum Consequent {
     Linear(Vec<f64>, f64),
     /// A fuzzy set over the output's range (Mamdani systems only).
     Set(Shape),
+    /// fuzzylite's `Function`: its text as written and its program over the
+    /// input and output values (Takagi-Sugeno only; [`Program`]).
+    Function(String, Box<Program>),
 }
 
 /// An output variable of a [`FuzzySystem`].
@@ -105,6 +110,15 @@ pub enum Connective {
 pub struct SystemRule {
     /// One entry per input (`None`: the input is not mentioned).
     pub premises: Vec<Option<Premise>>,
+    /// Premises on output variables (fuzzylite's chained systems,
+    /// `if Power is LOW then ...`), `(output index, premise on its term)`,
+    /// any number per output; usually empty. The degree of "output `o` is
+    /// term `t`" is, as fuzzylite computes it, the aggregation (Mamdani: the
+    /// output's S-norm; Takagi-Sugeno: the sum) of the strengths with which
+    /// the rules *before* this one concluded `o is t` in the same
+    /// evaluation, 0 if none did. They combine with the input premises by
+    /// the rule's connective, after them.
+    pub output_premises: Vec<(usize, Premise)>,
     /// One entry per output (`None`: no conclusion on that output).
     pub conclusions: Vec<Option<usize>>,
     /// Hedges on the conclusions (fuzzylite's `then y is very B`): one entry
@@ -207,6 +221,9 @@ pub struct Workspace {
     /// Mamdani: one output's activated terms.
     list: Vec<Activated>,
     scratch: Scratch,
+    /// Each output's value from the last evaluation (NaN before the first):
+    /// what `Function` terms read of later outputs and `lock-previous` keeps.
+    values: Vec<f64>,
 }
 
 /// A clone keeps the capacities evaluation relies on (`Vec::clone` would
@@ -232,6 +249,7 @@ impl Clone for Workspace {
             fired: with_room(&self.fired),
             list,
             scratch: self.scratch.clone(),
+            values: self.values.clone(),
         }
     }
 }
@@ -283,6 +301,22 @@ pub struct FuzzySystem {
     /// The consequents when all are constants (`has_linear` false).
     y_const: Vec<f64>,
     has_linear: bool,
+    /// Some consequent is a [`Consequent::Function`]: its rules' strengths
+    /// are summed per term (`Workspace::term_degree`) and the function is
+    /// evaluated when its output is defuzzified.
+    has_function: bool,
+    /// Per output: a NaN value takes the previous evaluation's value before
+    /// the default (FLL `lock-previous: true`).
+    lock_previous: Vec<bool>,
+    /// Some rule has an output premise: `mu` then holds, after the input
+    /// terms' degrees, each output term's activation so far.
+    chained: bool,
+    /// A rule fires when its strength is positive and at least this
+    /// (fuzzylite's C++ engine: 1e-6; [`FuzzySystem::with_firing_threshold`]).
+    firing_threshold: f64,
+    /// Per output: its Mamdani settings (the system's, or its own integral
+    /// and resolution); empty for Takagi-Sugeno.
+    output_mamdani: Vec<Mamdani>,
     flat_premises: Vec<(usize, bool, Hedges)>,
     flat_conclusions: Vec<(usize, usize)>,
     conclusion_hedges: Vec<Hedges>,
@@ -314,6 +348,9 @@ impl PartialEq for FuzzySystem {
             && self.outputs == other.outputs
             && self.rules == other.rules
             && self.mamdani == other.mamdani
+            && self.output_mamdani == other.output_mamdani
+            && self.firing_threshold == other.firing_threshold
+            && self.lock_previous == other.lock_previous
     }
 }
 
@@ -360,6 +397,7 @@ impl FuzzySystem {
     ) -> Result<Self, InvalidSystem> {
         let mut sys = Self::checked(name, and, or, defuzzifier, inputs, outputs, rules, false)?;
         sys.mamdani = None;
+        sys.output_mamdani.clear();
         Ok(sys)
     }
 
@@ -389,6 +427,7 @@ impl FuzzySystem {
             true,
         )?;
         sys.mamdani = Some(mamdani);
+        sys.output_mamdani = vec![mamdani; sys.outputs.len()];
         Ok(sys)
     }
 
@@ -453,6 +492,10 @@ impl FuzzySystem {
                 }
                 let ok = match c {
                     Consequent::Set(_) => true,
+                    Consequent::Function(_, p) => {
+                        let (i, o) = p.max_indices();
+                        i.is_none_or(|i| i < inputs.len()) && o.is_none_or(|o| o < outputs.len())
+                    }
                     Consequent::Constant(k) => k.is_finite(),
                     Consequent::Linear(cs, k) => {
                         cs.len() == inputs.len()
@@ -462,7 +505,7 @@ impl FuzzySystem {
                 };
                 if !ok {
                     return Err(InvalidSystem(format!(
-                        "output `{}`, term `{t}`: a consequent needs finite values, one coefficient per input ({}) and the constant",
+                        "output `{}`, term `{t}`: a consequent needs finite values, one coefficient per input ({}) and the constant; a function only this system's variables",
                         v.name,
                         inputs.len()
                     )));
@@ -506,22 +549,31 @@ impl FuzzySystem {
             y_offset.push(n_y);
             n_y += v.terms.len();
         }
-        let flat = FlatRules::new(&rules, &mu_offset, &y_offset);
+        let flat = FlatRules::new(&rules, &mu_offset, &y_offset, shapes.len());
+        let chained = rules.iter().any(|r| !r.output_premises.is_empty());
         let masks = RuleMasks::new(&rules, &mu_offset, shapes.len(), inputs.len());
         let y_const: Vec<f64> = outputs
             .iter()
             .flat_map(|v| v.terms.iter())
             .map(|(_, c)| match c {
                 Consequent::Constant(k) => *k,
-                Consequent::Linear(..) | Consequent::Set(_) => 0.0,
+                Consequent::Linear(..) | Consequent::Set(_) | Consequent::Function(..) => 0.0,
             })
             .collect();
+        let has_function = outputs
+            .iter()
+            .flat_map(|v| v.terms.iter())
+            .any(|(_, c)| matches!(c, Consequent::Function(..)));
+        let lock_previous = vec![false; outputs.len()];
         let has_linear = outputs
             .iter()
             .flat_map(|v| v.terms.iter())
             .any(|(_, c)| matches!(c, Consequent::Linear(..)));
         FuzzySystem {
             mamdani: None,
+            output_mamdani: Vec::new(),
+            chained,
+            firing_threshold: 0.0,
             y_offset,
             words: masks.words,
             pos_masks: masks.pos,
@@ -541,6 +593,8 @@ impl FuzzySystem {
             hot_rules: flat.hot_rules,
             y_const,
             has_linear,
+            has_function,
+            lock_previous,
             flat_premises: flat.premises,
             flat_conclusions: flat.conclusions,
             conclusion_hedges: flat.hedges,
@@ -580,7 +634,7 @@ impl FuzzySystem {
     pub fn workspace(&self) -> Workspace {
         Workspace {
             x: vec![0.0; self.inputs.len()],
-            mu: vec![0.0; self.shapes.len()],
+            mu: vec![0.0; self.mu_len()],
             y: vec![0.0; self.n_consequents()],
             num: vec![0.0; self.outputs.len()],
             den: vec![0.0; self.outputs.len()],
@@ -590,10 +644,25 @@ impl FuzzySystem {
             fired: Vec::with_capacity(self.flat_conclusions.len()),
             list: Vec::with_capacity(self.list_capacity()),
             scratch: Scratch::new(
-                self.mamdani.map_or(0, |m| m.samples()),
+                self.output_mamdani
+                    .iter()
+                    .map(Mamdani::samples)
+                    .max()
+                    .unwrap_or(0),
                 self.list_capacity(),
             ),
+            values: vec![f64::NAN; self.outputs.len()],
         }
+    }
+
+    /// Input term degrees, then (chained systems) output term activations.
+    fn mu_len(&self) -> usize {
+        self.shapes.len()
+            + if self.chained {
+                self.n_consequents()
+            } else {
+                0
+            }
     }
 
     /// Most activated terms one Mamdani output can have at once.
@@ -605,9 +674,80 @@ impl FuzzySystem {
         }
     }
 
-    /// The Mamdani settings, `None` for a Takagi-Sugeno system.
+    /// The Mamdani settings, `None` for a Takagi-Sugeno system (each
+    /// output's own integral and resolution: [`FuzzySystem::output_mamdani`]).
     pub fn mamdani(&self) -> Option<&Mamdani> {
         self.mamdani.as_ref()
+    }
+
+    /// Output `o`'s Mamdani settings (the system's, with the output's own
+    /// integral and resolution); `None` for Takagi-Sugeno or no such output.
+    pub fn output_mamdani(&self, o: usize) -> Option<&Mamdani> {
+        self.output_mamdani.get(o)
+    }
+
+    /// The same Mamdani system with output `o` defuzzified by `integral` at
+    /// `resolution` (fuzzylite gives each output its own defuzzifier).
+    /// Make the [`Workspace`] after this call.
+    pub fn with_output_integral(
+        mut self,
+        o: usize,
+        integral: Integral,
+        resolution: Option<usize>,
+    ) -> Result<Self, InvalidSystem> {
+        if resolution == Some(0) {
+            return Err(InvalidSystem("a resolution must be at least 1".into()));
+        }
+        let Some(m) = self.output_mamdani.get_mut(o) else {
+            return Err(InvalidSystem(format!(
+                "output {o}: no such output of a Mamdani system"
+            )));
+        };
+        m.integral = integral;
+        m.resolution = resolution;
+        Ok(self)
+    }
+
+    /// The smallest strength with which a rule fires (default 0: any
+    /// positive strength). fuzzylite's C++ engine (6 and 7) fires a rule
+    /// only when its strength is at least 1e-6 (`Op::isGt(w, 0)` at its
+    /// tolerance); pyfuzzylite 8 fires at any positive strength. The FLL
+    /// reader, and the `.fis` reader for files fuzzylite wrote, set 1e-6.
+    pub fn with_firing_threshold(mut self, threshold: f64) -> Result<Self, InvalidSystem> {
+        if !(threshold.is_finite() && (0.0..=1.0).contains(&threshold)) {
+            return Err(InvalidSystem(format!(
+                "the firing threshold {threshold} must be in [0, 1]"
+            )));
+        }
+        self.firing_threshold = threshold;
+        Ok(self)
+    }
+
+    /// The smallest strength with which a rule fires.
+    pub fn firing_threshold(&self) -> f64 {
+        self.firing_threshold
+    }
+
+    /// The same system with output `o` keeping its previous value when an
+    /// evaluation gives it none (NaN: no rule fired), before its default
+    /// (fuzzylite's `lock-previous: true`). The previous value lives in the
+    /// [`Workspace`], so evaluations through one workspace are a sequence.
+    pub fn with_lock_previous(mut self, o: usize, lock: bool) -> Result<Self, InvalidSystem> {
+        let Some(slot) = self.lock_previous.get_mut(o) else {
+            return Err(InvalidSystem(format!("output {o}: no such output")));
+        };
+        *slot = lock;
+        Ok(self)
+    }
+
+    /// Whether output `o` keeps its previous value ([`Self::with_lock_previous`]).
+    pub fn lock_previous(&self, o: usize) -> bool {
+        self.lock_previous.get(o) == Some(&true)
+    }
+
+    /// Whether some output term is a [`Consequent::Function`].
+    pub fn has_function(&self) -> bool {
+        self.has_function
     }
 
     /// The same Mamdani system sampled at `resolution` midpoints (`None`:
@@ -618,6 +758,9 @@ impl FuzzySystem {
             return Err(InvalidSystem("a resolution must be at least 1".into()));
         }
         if let Some(m) = &mut self.mamdani {
+            m.resolution = resolution;
+        }
+        for m in &mut self.output_mamdani {
             m.resolution = resolution;
         }
         Ok(self)
@@ -656,13 +799,14 @@ impl FuzzySystem {
             });
         }
         if ws.x.len() != self.inputs.len()
-            || ws.mu.len() != self.shapes.len()
+            || ws.mu.len() != self.mu_len()
             || ws.y.len() != self.n_consequents()
             || ws.num.len() != self.outputs.len()
             || ws.den.len() != self.outputs.len()
             || ws.active.len() != self.words
             || ws.acc.len() != self.words
             || ws.term_degree.len() != self.n_consequents()
+            || ws.values.len() != self.outputs.len()
             || ws.list.capacity() < self.list_capacity()
         {
             return Err(EvalError::Workspace);
@@ -677,23 +821,39 @@ impl FuzzySystem {
             *x = accept(i, var, raw)?;
         }
         self.degrees(ws);
-        if let Some(m) = &self.mamdani {
-            self.infer_mamdani(m, outputs, ws);
+        if let Some(chain) = ws.mu.get_mut(self.shapes.len()..) {
+            chain.iter_mut().for_each(|v| *v = 0.0);
+        }
+        if self.mamdani.is_some() {
+            self.infer_mamdani(outputs, ws);
             return Ok(());
         }
         if self.has_linear {
             self.consequents(ws);
         }
+        if self.has_function {
+            ws.term_degree.iter_mut().for_each(|v| *v = 0.0);
+        }
         self.fire(ws);
-        for ((out, var), (n, d)) in outputs
-            .iter_mut()
-            .zip(&self.outputs)
-            .zip(ws.num.iter().zip(&ws.den))
-        {
-            *out = if *d > 0.0 {
+        self.takagi_sugeno_outputs(outputs, ws);
+        Ok(())
+    }
+
+    /// Each Takagi-Sugeno output from its sums, in order (a function term
+    /// reads the outputs before it from this evaluation).
+    fn takagi_sugeno_outputs(&self, outputs: &mut [f64], ws: &mut Workspace) {
+        for (o, (out, var)) in outputs.iter_mut().zip(&self.outputs).enumerate() {
+            let (mut n, d) = (
+                ws.num.get(o).copied().unwrap_or(0.0),
+                ws.den.get(o).copied().unwrap_or(0.0),
+            );
+            if self.has_function {
+                n += self.function_terms(o, ws);
+            }
+            let v = if d > 0.0 {
                 let v = match self.defuzzifier {
                     Defuzzifier::WeightedAverage => n / d,
-                    Defuzzifier::WeightedSum => *n,
+                    Defuzzifier::WeightedSum => n,
                 };
                 if var.clamp {
                     v.clamp(var.range.0, var.range.1)
@@ -701,10 +861,44 @@ impl FuzzySystem {
                     v
                 }
             } else {
-                var.default
+                f64::NAN
             };
+            *out = self.settle(o, var, v, &mut ws.values);
         }
-        Ok(())
+    }
+
+    /// Output `o`'s function terms: each strength sum times the function at
+    /// the inputs and the output values so far (earlier outputs: this
+    /// evaluation's; the others: the previous one's, as in fuzzylite).
+    fn function_terms(&self, o: usize, ws: &Workspace) -> f64 {
+        let start = self.y_offset.get(o).copied().unwrap_or(0);
+        let terms = self.outputs.get(o).map_or(&[][..], |v| &v.terms[..]);
+        let mut sum = 0.0;
+        for (t, (_, c)) in terms.iter().enumerate() {
+            let w = ws.term_degree.get(start + t).copied().unwrap_or(0.0);
+            if let (Consequent::Function(_, p), true) = (c, w > 0.0) {
+                sum += w * p.eval(&ws.x, &ws.values);
+            }
+        }
+        sum
+    }
+
+    /// Output `o`'s value from its defuzzified `v`: NaN (nothing fired, or
+    /// no value) takes the previous value under `lock-previous`, then the
+    /// default; kept in `values` for the next evaluation.
+    #[inline]
+    fn settle(&self, o: usize, var: &Output, v: f64, values: &mut [f64]) -> f64 {
+        let mut v = v;
+        if v.is_nan() && self.lock_previous.get(o) == Some(&true) {
+            v = values.get(o).copied().unwrap_or(f64::NAN);
+        }
+        if v.is_nan() {
+            v = var.default;
+        }
+        if let Some(slot) = values.get_mut(o) {
+            *slot = v;
+        }
+        v
     }
 
     /// Every term's degree, and the candidate rules: the AND over inputs of
@@ -767,7 +961,7 @@ impl FuzzySystem {
                     Consequent::Linear(cs, c0) => {
                         cs.iter().zip(&ws.x).fold(*c0, |acc, (a, x)| acc + a * x)
                     }
-                    Consequent::Set(_) => 0.0,
+                    Consequent::Set(_) | Consequent::Function(..) => 0.0,
                 };
                 if let Some(slot) = ws.y.get_mut(k) {
                     *slot = v;
@@ -780,25 +974,48 @@ impl FuzzySystem {
     fn fire(&self, ws: &mut Workspace) {
         ws.num.iter_mut().for_each(|v| *v = 0.0);
         ws.den.iter_mut().for_each(|v| *v = 0.0);
+        let y = if self.has_linear {
+            &ws.y
+        } else {
+            &self.y_const
+        };
         for (word_index, &word) in ws.active.iter().enumerate() {
             let mut bits = word;
             while bits != 0 {
                 let r = word_index * 64 + bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                let y = if self.has_linear {
-                    &ws.y
-                } else {
-                    &self.y_const
-                };
-                self.fire_rule(r, &ws.mu, y, &mut ws.num, &mut ws.den);
+                let sums = (
+                    ws.num.as_mut_slice(),
+                    ws.den.as_mut_slice(),
+                    ws.term_degree.as_mut_slice(),
+                );
+                self.fire_rule(r, &mut ws.mu, y, sums);
             }
         }
     }
 
+    /// A fired conclusion on output term `k` (flat) with strength `w`
+    /// raises that term's activation seen by later output premises.
+    #[inline]
+    fn chain(&self, mu: &mut [f64], o: usize, k: usize, w: f64) {
+        let agg = self
+            .output_mamdani
+            .get(o)
+            .map_or(SNorm::UnboundedSum, |m| m.aggregation);
+        if let Some(a) = mu.get_mut(self.shapes.len() + k) {
+            *a = agg.apply(*a, w);
+        }
+    }
+
+    /// Whether strength `w` fires a rule (positive, at least the threshold).
+    #[inline(always)]
+    fn fires(&self, w: f64) -> bool {
+        w > 0.0 && w >= self.firing_threshold
+    }
+
     /// Mamdani: the fired rules' strengths per conclusion, then each
     /// output's activated terms defuzzified (NaN: the output's default).
-    fn infer_mamdani(&self, m: &Mamdani, outputs: &mut [f64], ws: &mut Workspace) {
-        let merge = m.aggregation == SNorm::Maximum;
+    fn infer_mamdani(&self, outputs: &mut [f64], ws: &mut Workspace) {
         ws.term_degree.iter_mut().for_each(|v| *v = 0.0);
         ws.fired.clear();
         for (word_index, &word) in ws.active.iter().enumerate() {
@@ -810,10 +1027,10 @@ impl FuzzySystem {
                     continue;
                 };
                 let mut w = rule.weight * self.strength(rule, &ws.mu);
-                if w.is_nan() || w <= 0.0 {
+                if !self.fires(w) {
                     continue;
                 }
-                for (c, &(_, k)) in self
+                for (c, &(o, k)) in self
                     .flat_conclusions
                     .get(rule.conclusions.clone())
                     .unwrap_or(&[])
@@ -823,7 +1040,10 @@ impl FuzzySystem {
                     if rule.hedged {
                         w = self.hedged(rule, c, w);
                     }
-                    if merge {
+                    if self.chained {
+                        self.chain(&mut ws.mu, o, k, w);
+                    }
+                    if self.merges(o) {
                         if let Some(d) = ws.term_degree.get_mut(k) {
                             *d = d.max(w);
                         }
@@ -834,6 +1054,9 @@ impl FuzzySystem {
             }
         }
         for (o, (out, var)) in outputs.iter_mut().zip(&self.outputs).enumerate() {
+            let (Some(m), merge) = (self.output_mamdani.get(o), self.merges(o)) else {
+                continue;
+            };
             let start = self.y_offset.get(o).copied().unwrap_or(0);
             let end = start + var.terms.len();
             ws.list.clear();
@@ -859,14 +1082,21 @@ impl FuzzySystem {
                 }
             }
             let v = mamdani::defuzzify(m, &ws.list, var.range, &mut ws.scratch);
-            *out = if v.is_nan() {
-                var.default
-            } else if var.clamp {
+            let v = if var.clamp && !v.is_nan() {
                 v.clamp(var.range.0, var.range.1)
             } else {
                 v
             };
+            *out = self.settle(o, var, v, &mut ws.values);
         }
+    }
+
+    /// Whether output `o` aggregates by maximum (kept per term, not listed).
+    #[inline]
+    fn merges(&self, o: usize) -> bool {
+        self.output_mamdani
+            .get(o)
+            .is_some_and(|m| m.aggregation == SNorm::Maximum)
     }
 
     /// A rule's firing strength: its premises by the T-norm (AND) or
@@ -905,12 +1135,13 @@ impl FuzzySystem {
     }
 
     #[inline]
-    fn fire_rule(&self, r: usize, mu: &[f64], y: &[f64], num: &mut [f64], den: &mut [f64]) {
+    fn fire_rule(&self, r: usize, mu: &mut [f64], y: &[f64], sums: Sums<'_>) {
+        let (num, den, per_term) = sums;
         let Some(rule) = self.hot_rules.get(r) else {
             return;
         };
         let mut w = rule.weight * self.strength(rule, mu);
-        if w <= 0.0 {
+        if !self.fires(w) {
             return;
         }
         for (c, &(o, k)) in self
@@ -923,14 +1154,26 @@ impl FuzzySystem {
             if rule.hedged {
                 w = self.hedged(rule, c, w);
             }
+            if self.chained {
+                self.chain(mu, o, k, w);
+            }
             let y = y.get(k).copied().unwrap_or(0.0);
             if let (Some(n), Some(d)) = (num.get_mut(o), den.get_mut(o)) {
                 *n += w * y;
                 *d += w;
             }
+            if self.has_function
+                && let Some(t) = per_term.get_mut(k)
+            {
+                *t += w;
+            }
         }
     }
 }
+
+/// Per output: the weighted sum and the strength sum; per output term, its
+/// strength sum (function terms).
+type Sums<'a> = (&'a mut [f64], &'a mut [f64], &'a mut [f64]);
 
 /// A rule's evaluation data.
 #[derive(Clone, Debug)]
@@ -956,7 +1199,8 @@ struct FlatRules {
 impl FlatRules {
     /// Flattens `rules` (`mu_offset`, `y_offset`: each input's first shape and
     /// each output's first term in the flat lists).
-    fn new(rules: &[SystemRule], mu_offset: &[usize], y_offset: &[usize]) -> Self {
+    /// Output premises index `n_shapes + ` the output term's flat index.
+    fn new(rules: &[SystemRule], mu_offset: &[usize], y_offset: &[usize], n_shapes: usize) -> Self {
         let mut hot_rules = Vec::with_capacity(rules.len());
         let mut flat_premises = Vec::new();
         let mut flat_conclusions = Vec::new();
@@ -966,6 +1210,11 @@ impl FlatRules {
             for (i, p) in r.premises.iter().enumerate() {
                 if let (Some(p), Some(off)) = (p, mu_offset.get(i)) {
                     flat_premises.push((off + p.term, p.negated, p.hedges));
+                }
+            }
+            for (o, p) in &r.output_premises {
+                if let Some(off) = y_offset.get(*o) {
+                    flat_premises.push((n_shapes + off + p.term, p.negated, p.hedges));
                 }
             }
             for (o, c) in r.conclusions.iter().enumerate() {
@@ -1072,7 +1321,7 @@ fn check_rule(
     if r.conclusions.len() != outputs.len() {
         return bad("the conclusion must list one entry per output");
     }
-    if r.premises.iter().all(Option::is_none) {
+    if r.premises.iter().all(Option::is_none) && r.output_premises.is_empty() {
         return bad("a rule needs at least one premise");
     }
     if r.conclusions.iter().all(Option::is_none) {
@@ -1089,6 +1338,15 @@ fn check_rule(
             && p.term >= v.terms.len()
         {
             return bad(&format!("input `{}` has no term {}", v.name, p.term + 1));
+        }
+    }
+    for (o, p) in &r.output_premises {
+        match outputs.get(*o) {
+            None => return bad(&format!("a premise names output {o}, which does not exist")),
+            Some(v) if p.term >= v.terms.len() => {
+                return bad(&format!("output `{}` has no term {}", v.name, p.term + 1));
+            }
+            Some(_) => {}
         }
     }
     for (c, v) in r.conclusions.iter().zip(outputs) {
