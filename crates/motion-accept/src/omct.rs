@@ -399,18 +399,11 @@ pub fn plot(path: &Path, curves: &[(String, &Curve)]) -> Result<(), Error> {
     let Some((_, first)) = curves.first() else {
         return Ok(());
     };
-    crate::font::register()?;
-    let root = SVGBackend::new(path, (1000, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| perr(path, e))?;
     let title = format!(
         "OMCT test {}: {} (gain in {})",
         first.test.number, first.test.name, first.unit
     );
-    let root = root
-        .titled(&title, ("sans-serif", 22))
-        .map_err(|e| perr(path, e))?;
-    let (top, bottom) = root.split_vertically(390);
-    let w = &first.w_rad_s;
+    let (root, top, bottom) = crate::report::gain_phase_areas(path, &title)?;
     let range = |f: &dyn Fn(&Curve) -> Vec<f64>| {
         let all: Vec<f64> = curves
             .iter()
@@ -428,53 +421,56 @@ pub fn plot(path: &Path, curves: &[(String, &Curve)]) -> Result<(), Error> {
         (&top, "gain, dB", g, true),
         (&bottom, "phase, deg", (p.0 - 10.0, p.1 + 10.0), false),
     ] {
-        let mut chart = ChartBuilder::on(area)
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(64)
-            .build_cartesian_2d((0.08..20.0).log_scale(), y0..y1)
-            .map_err(|e| perr(path, e))?;
-        chart
-            .configure_mesh()
-            .x_desc("frequency, rad/s")
-            .y_desc(y_desc)
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 15))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| perr(path, e))?;
-        let (reference, tol) = if is_gain {
-            (&first.reference_gain_db, GAIN_TOL_DB)
-        } else {
-            (&first.reference_phase_deg, PHASE_TOL_DEG)
-        };
-        let grey = ShapeStyle::from(&RGBColor(120, 120, 120)).stroke_width(1);
-        for sign in [-1.0, 1.0] {
-            let band: Vec<(f64, f64)> = w
-                .iter()
-                .zip(reference)
-                .map(|(w, r)| (*w, r + sign * tol))
-                .collect();
-            chart
-                .draw_series(DashedLineSeries::new(band, 6, 4, grey))
-                .map_err(|e| perr(path, e))?;
-        }
-        let mut lines: Vec<(String, Vec<f64>, RGBColor)> = vec![(
-            "washout alone, ideal platform (criterion band dashed)".into(),
-            reference.clone(),
-            RGBColor(0, 0, 0),
-        )];
-        for (k, (name, c)) in curves.iter().enumerate() {
-            let ys = if is_gain { &c.gain_db } else { &c.phase_deg };
-            lines.push((name.clone(), ys.clone(), crate::report::colour(k)));
-        }
-        let lines = lines
-            .into_iter()
-            .map(|(name, ys, c)| (name, w.iter().copied().zip(ys).collect(), c));
-        crate::report::draw_curves(&mut chart, lines, path)?;
+        let mut chart =
+            crate::report::freq_chart(area, path, 0.08..20.0, "frequency, rad/s", y_desc, y0..y1)?;
+        draw_panel(&mut chart, path, curves, is_gain)?;
     }
     root.present().map_err(|e| perr(path, e))?;
     Ok(())
+}
+
+/// One half of an OMCT plot (gain if `is_gain`, else phase): the criterion
+/// band about the washout alone of the first curve, dashed, then the washout
+/// alone and each controller's chain.
+fn draw_panel<'a, 'b: 'a>(
+    chart: &mut crate::report::FreqChart<'a, 'b>,
+    path: &Path,
+    curves: &[(String, &Curve)],
+    is_gain: bool,
+) -> Result<(), Error> {
+    let Some((_, first)) = curves.first() else {
+        return Ok(());
+    };
+    let w = &first.w_rad_s;
+    let (reference, tol) = if is_gain {
+        (&first.reference_gain_db, GAIN_TOL_DB)
+    } else {
+        (&first.reference_phase_deg, PHASE_TOL_DEG)
+    };
+    let grey = ShapeStyle::from(&RGBColor(120, 120, 120)).stroke_width(1);
+    for sign in [-1.0, 1.0] {
+        let band: Vec<(f64, f64)> = w
+            .iter()
+            .zip(reference)
+            .map(|(w, r)| (*w, r + sign * tol))
+            .collect();
+        chart
+            .draw_series(DashedLineSeries::new(band, 6, 4, grey))
+            .map_err(|e| perr(path, e))?;
+    }
+    let mut lines: Vec<(String, Vec<f64>, RGBColor)> = vec![(
+        "washout alone, ideal platform (criterion band dashed)".into(),
+        reference.clone(),
+        RGBColor(0, 0, 0),
+    )];
+    for (k, (name, c)) in curves.iter().enumerate() {
+        let ys = if is_gain { &c.gain_db } else { &c.phase_deg };
+        lines.push((name.clone(), ys.clone(), crate::report::colour(k)));
+    }
+    let lines = lines
+        .into_iter()
+        .map(|(name, ys, c)| (name, w.iter().copied().zip(ys).collect(), c));
+    crate::report::draw_curves(chart, lines, path)
 }
 
 /// The OMCT's results: per controller its ten curves.
@@ -496,23 +492,11 @@ pub fn write(
     plots: bool,
     wall_s: f64,
 ) -> Result<Vec<PathBuf>, Error> {
-    use std::fmt::Write as _;
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| Error::Io { path, source }
+    let files = if plots {
+        plot_tests(out, reports)?
+    } else {
+        Vec::new()
     };
-    let mut files = Vec::new();
-    if plots {
-        for (k, test) in TESTS.iter().enumerate() {
-            let curves: Vec<(String, &Curve)> = reports
-                .iter()
-                .filter_map(|r| r.curves.get(k).map(|c| (r.controller.clone(), c)))
-                .collect();
-            let p = out.join(format!("omct-{}.svg", test.number));
-            plot(&p, &curves)?;
-            files.push(p);
-        }
-    }
     let verdicts: Vec<(String, Verdict)> = reports
         .iter()
         .flat_map(|r| r.curves.iter().map(|c| (r.controller.clone(), c.verdict())))
@@ -520,15 +504,46 @@ pub fn write(
     let json = out.join("omct.json");
     let body = serde_json::json!({
         "reports": reports,
-        "verdicts": verdicts.iter().map(|(c, v)| {
-            let mut j = serde_json::to_value(v).unwrap_or_default();
-            j["controller"] = c.clone().into();
-            j
-        }).collect::<Vec<_>>(),
+        "verdicts": verdicts
+            .iter()
+            .map(|(c, v)| crate::report::verdict_json(c, v))
+            .collect::<Vec<_>>(),
         "all_pass": verdicts.iter().all(|(_, v)| v.pass),
         "wall_s": wall_s,
     });
-    std::fs::write(&json, serde_json::to_string_pretty(&body)?).map_err(io(&json))?;
+    std::fs::write(&json, serde_json::to_string_pretty(&body)?)
+        .map_err(crate::report::io(&json))?;
+    let md = markdown(reports, &verdicts, &files, wall_s)?;
+    let path = out.join("omct.md");
+    std::fs::write(&path, md).map_err(crate::report::io(&path))?;
+    Ok(files)
+}
+
+/// One plot per test into `out` (`omct-<number>.svg`), every controller's
+/// curve of that test on it; the files written.
+fn plot_tests(out: &Path, reports: &[OmctReport]) -> Result<Vec<PathBuf>, Error> {
+    let mut files = Vec::new();
+    for (k, test) in TESTS.iter().enumerate() {
+        let curves: Vec<(String, &Curve)> = reports
+            .iter()
+            .filter_map(|r| r.curves.get(k).map(|c| (r.controller.clone(), c)))
+            .collect();
+        let p = out.join(format!("omct-{}.svg", test.number));
+        plot(&p, &curves)?;
+        files.push(p);
+    }
+    Ok(files)
+}
+
+/// `omct.md`: the verdicts, per controller its gain and phase table, and the
+/// plots `files`.
+fn markdown(
+    reports: &[OmctReport],
+    verdicts: &[(String, Verdict)],
+    files: &[PathBuf],
+    wall_s: f64,
+) -> Result<String, Error> {
+    use std::fmt::Write as _;
     let mut md = String::new();
     writeln!(
         md,
@@ -543,62 +558,50 @@ pub fn write(
         "| controller | test | figure | value | criterion | verdict | note |"
     )?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;
-    for (c, v) in &verdicts {
-        let value = v.value.map_or("-".into(), |x| format!("{x:.2}"));
-        writeln!(
-            md,
-            "| {c} | {} | {} | {value} | {} | **{}** | {} |",
-            v.test,
-            v.figure,
-            v.criterion,
-            v.word(),
-            v.note
-        )?;
+    for (c, v) in verdicts {
+        crate::report::verdict_row(&mut md, c, v, 2, false)?;
     }
     for r in reports {
-        writeln!(
-            md,
-            "\n## {} at {} s: gain dB / phase deg (washout alone in brackets)\n",
-            r.controller, r.period_s
-        )?;
-        writeln!(
-            md,
-            "| test | {} |",
-            FREQ_RAD_S.map(|w| format!("{w:.3}")).join(" | ")
-        )?;
-        writeln!(md, "|---|{}", "---|".repeat(FREQ_RAD_S.len()))?;
-        for c in &r.curves {
-            let cells: Vec<String> = (0..c.gain_db.len())
-                .map(|k| {
-                    format!(
-                        "{:.1} / {:.0} ({:.1} / {:.0})",
-                        c.gain_db[k],
-                        c.phase_deg[k],
-                        c.reference_gain_db[k],
-                        c.reference_phase_deg[k]
-                    )
-                })
-                .collect();
-            writeln!(
-                md,
-                "| {} {} | {} |",
-                c.test.number,
-                c.test.name,
-                cells.join(" | ")
-            )?;
-        }
+        gain_phase_table(&mut md, r)?;
     }
     writeln!(md)?;
-    for p in &files {
-        let name = p
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        writeln!(md, "![{name}]({name})\n")?;
+    crate::report::image_links(&mut md, files)?;
+    Ok(md)
+}
+
+/// One controller's gain and phase table: a row per test, a column per
+/// frequency, the washout alone in brackets.
+fn gain_phase_table(md: &mut String, r: &OmctReport) -> Result<(), Error> {
+    use std::fmt::Write as _;
+    writeln!(
+        md,
+        "\n## {} at {} s: gain dB / phase deg (washout alone in brackets)\n",
+        r.controller, r.period_s
+    )?;
+    writeln!(
+        md,
+        "| test | {} |",
+        FREQ_RAD_S.map(|w| format!("{w:.3}")).join(" | ")
+    )?;
+    writeln!(md, "|---|{}", "---|".repeat(FREQ_RAD_S.len()))?;
+    for c in &r.curves {
+        let cells: Vec<String> = (0..c.gain_db.len())
+            .map(|k| {
+                format!(
+                    "{:.1} / {:.0} ({:.1} / {:.0})",
+                    c.gain_db[k], c.phase_deg[k], c.reference_gain_db[k], c.reference_phase_deg[k]
+                )
+            })
+            .collect();
+        writeln!(
+            md,
+            "| {} {} | {} |",
+            c.test.number,
+            c.test.name,
+            cells.join(" | ")
+        )?;
     }
-    let path = out.join("omct.md");
-    std::fs::write(&path, md).map_err(io(&path))?;
-    Ok(files)
+    Ok(())
 }
 
 #[cfg(test)]

@@ -77,7 +77,7 @@ fn axis<'a>(r: &'a ControllerReport, name: &str) -> Option<&'a AxisBode> {
     r.bode.iter().find(|b| b.axis == name)
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |source| Error::Io {
         path: path.to_path_buf(),
         source,
@@ -116,11 +116,9 @@ pub fn write(
     let verdicts: Vec<serde_json::Value> = reports
         .iter()
         .flat_map(|r| {
-            r.verdicts().into_iter().map(|v| {
-                let mut j = serde_json::to_value(&v).unwrap_or_default();
-                j["controller"] = r.controller.clone().into();
-                j
-            })
+            r.verdicts()
+                .into_iter()
+                .map(|v| verdict_json(&r.controller, &v))
         })
         .collect();
     let all_pass = failures.is_empty() && verdicts.iter().all(|v| v["pass"] == true);
@@ -163,15 +161,55 @@ pub fn write(
     shaped_table(&mut md, reports)?;
     events_tables(&mut md, reports)?;
     writeln!(md, "\n## Plots\n")?;
-    for p in plots {
+    image_links(&mut md, plots)?;
+    let path = out.join("report.md");
+    std::fs::write(&path, md).map_err(io(&path))?;
+    Ok(())
+}
+
+/// `v` as JSON, with its controller's name added.
+pub(crate) fn verdict_json(controller: &str, v: &crate::verdict::Verdict) -> serde_json::Value {
+    let mut j = serde_json::to_value(v).unwrap_or_default();
+    j["controller"] = controller.into();
+    j
+}
+
+/// A Markdown image line for each of `files`, by file name.
+pub(crate) fn image_links(md: &mut String, files: &[PathBuf]) -> Result<()> {
+    for p in files {
         let name = p
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         writeln!(md, "![{name}]({name})\n")?;
     }
-    let path = out.join("report.md");
-    std::fs::write(&path, md).map_err(io(&path))?;
+    Ok(())
+}
+
+/// One row of a verdict table: controller, test, figure, value (to
+/// `decimals`), criterion, verdict, the source if `with_source`, and note.
+pub(crate) fn verdict_row(
+    md: &mut String,
+    controller: &str,
+    v: &crate::verdict::Verdict,
+    decimals: usize,
+    with_source: bool,
+) -> Result<()> {
+    let value = v.value.map_or("-".into(), |x| format!("{x:.decimals$}"));
+    let source = if with_source {
+        format!(" {} |", v.source)
+    } else {
+        String::new()
+    };
+    writeln!(
+        md,
+        "| {controller} | {} | {} | {value} | {} | **{}** |{source} {} |",
+        v.test,
+        v.figure,
+        v.criterion,
+        v.word(),
+        v.note
+    )?;
     Ok(())
 }
 
@@ -232,17 +270,7 @@ fn verdict_table(md: &mut String, reports: &[ControllerReport], failures: &[Stri
     )?;
     writeln!(md, "|---|---|---|---|---|---|---|---|")?;
     for (c, v) in &rows {
-        let value = v.value.map_or("-".into(), |x| format!("{x:.4}"));
-        writeln!(
-            md,
-            "| {c} | {} | {} | {value} | {} | **{}** | {} | {} |",
-            v.test,
-            v.figure,
-            v.criterion,
-            v.word(),
-            v.source,
-            v.note
-        )?;
+        verdict_row(md, c, v, 4, true)?;
     }
     for f in failures {
         writeln!(
@@ -450,56 +478,27 @@ pub(crate) fn perr<E: std::fmt::Display>(path: &Path, e: E) -> Error {
 
 /// One Bode figure: gain and phase against log frequency, one line per curve.
 fn bode_figure(path: &Path, title: &str, curves: &[(String, &AxisBode)]) -> Result<()> {
-    crate::font::register()?;
-    let root = SVGBackend::new(path, (1000, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| perr(path, e))?;
-    let root = root
-        .titled(title, ("sans-serif", 22))
-        .map_err(|e| perr(path, e))?;
-    let (top, bottom) = root.split_vertically(390);
+    let (root, top, bottom) = gain_phase_areas(path, title)?;
     let f_lo = 0.08;
     let f_hi = curves
         .iter()
         .flat_map(|c| c.1.f_hz.iter().copied())
         .fold(1.0, f64::max)
         * 1.25;
-    let gmin = curves
-        .iter()
-        .flat_map(|c| c.1.gain_db.iter().copied())
-        .filter(|v| v.is_finite())
-        .fold(-6.0, f64::min)
-        - 1.0;
-    let gmax = curves
-        .iter()
-        .flat_map(|c| c.1.gain_db.iter().copied())
-        .filter(|v| v.is_finite())
-        .fold(3.0, f64::max)
-        + 1.0;
-    let pmin = curves
-        .iter()
-        .flat_map(|c| c.1.phase_deg.iter().copied())
-        .filter(|v| v.is_finite())
-        .fold(-100.0, f64::min)
-        - 10.0;
+    let finite = |f: fn(&AxisBode) -> &Vec<f64>| {
+        curves
+            .iter()
+            .flat_map(move |c| f(c.1).iter().copied())
+            .filter(|v| v.is_finite())
+    };
+    let gmin = finite(|b| &b.gain_db).fold(-6.0, f64::min) - 1.0;
+    let gmax = finite(|b| &b.gain_db).fold(3.0, f64::max) + 1.0;
+    let pmin = finite(|b| &b.phase_deg).fold(-100.0, f64::min) - 10.0;
     for (area, y_desc, (y0, y1), is_gain) in [
         (&top, "gain, dB", (gmin, gmax), true),
         (&bottom, "phase, deg", (pmin, 20.0), false),
     ] {
-        let mut chart = ChartBuilder::on(area)
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(64)
-            .build_cartesian_2d((f_lo..f_hi).log_scale(), y0..y1)
-            .map_err(|e| perr(path, e))?;
-        chart
-            .configure_mesh()
-            .x_desc("frequency, Hz")
-            .y_desc(y_desc)
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 15))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| perr(path, e))?;
+        let mut chart = freq_chart(area, path, f_lo..f_hi, "frequency, Hz", y_desc, y0..y1)?;
         let level = if is_gain { -3.0 } else { -90.0 };
         chart
             .draw_series(DashedLineSeries::new(
@@ -518,6 +517,54 @@ fn bode_figure(path: &Path, title: &str, curves: &[(String, &AxisBode)]) -> Resu
     }
     root.present().map_err(|e| perr(path, e))?;
     Ok(())
+}
+
+/// A gain-over-phase figure's drawing areas at `path` (1000 x 800, white,
+/// `title` above): the whole (to present when drawn), the gain half on top
+/// and the phase half below.
+pub(crate) fn gain_phase_areas<'b>(
+    path: &'b Path,
+    title: &str,
+) -> Result<(SvgArea<'b>, SvgArea<'b>, SvgArea<'b>)> {
+    crate::font::register()?;
+    let root = SVGBackend::new(path, (1000, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| perr(path, e))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| perr(path, e))?;
+    let (top, bottom) = root.split_vertically(390);
+    Ok((root, top, bottom))
+}
+
+/// A drawing area on an SVG file.
+pub(crate) type SvgArea<'b> = DrawingArea<SVGBackend<'b>, plotters::coord::Shift>;
+
+/// A frequency-response chart on `area`: log frequency `x` against linear
+/// `y`, with its mesh and axis descriptions drawn.
+pub(crate) fn freq_chart<'a, 'b>(
+    area: &'a SvgArea<'b>,
+    path: &Path,
+    x: std::ops::Range<f64>,
+    x_desc: &str,
+    y_desc: &str,
+    y: std::ops::Range<f64>,
+) -> Result<FreqChart<'a, 'b>> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x.log_scale(), y)
+        .map_err(|e| perr(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| perr(path, e))?;
+    Ok(chart)
 }
 
 /// A frequency-response chart (log frequency, linear value) on SVG.
