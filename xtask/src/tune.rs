@@ -682,26 +682,15 @@ fn grid(configs: &Path, compare: Option<&Path>, calibration: &Path) -> Result<()
     }
     let scenarios = load_scenarios(configs)?;
     let kick = margin::load_kick(configs)?;
-    let mut points = Vec::new();
-    for kp in GRID_KP {
-        for ki in GRID_KI {
-            for kd in GRID_KD {
-                for ff in GRID_FF {
-                    points.push([kp, ki, kd, ff]);
-                }
-            }
-        }
-    }
+    let points = grid_points();
     let t0 = std::time::Instant::now();
     let results: Vec<([f64; 4], Option<Score>)> = points
         .par_iter()
         .map(|&p| {
-            let mut s = setup.clone();
-            s.settings.pid.kp_v_per_m = p[0];
-            s.settings.pid.ki_v_per_m_s = p[1];
-            s.settings.pid.kd_v_s_per_m = p[2];
-            s.settings.pid.velocity_feedforward = p[3];
-            (p, evaluate(&s, &scenarios, ControllerKind::Pid))
+            (
+                p,
+                evaluate(&with_pid(&setup, &p), &scenarios, ControllerKind::Pid),
+            )
         })
         .collect();
     println!(
@@ -718,48 +707,95 @@ fn grid(configs: &Path, compare: Option<&Path>, calibration: &Path) -> Result<()
         bail!("no grid point completed the scenarios");
     }
     ok.sort_by(|a, b| cost(&a.1.rms_mm).total_cmp(&cost(&b.1.rms_mm)));
-    let show = |what: &str, p: &[f64; 4], r: &[f64]| {
-        println!(
-            "{what}: {:.3} / {:.3} mm (paper-sine / multi-axis) at Kp {} Ki {} Kd {} ff {}",
-            r[0], r[1], p[0], p[1], p[2], p[3]
-        );
-    };
-    show("grid best", &ok[0].0, &ok[0].1.rms_mm);
-    // The best point that also passes the tuning's gain-margin check
-    // (checked in order of cost, a few at a time).
-    let with_pid = |p: &[f64; 4]| {
-        let mut s = setup.clone();
-        s.settings.pid.kp_v_per_m = p[0];
-        s.settings.pid.ki_v_per_m_s = p[1];
-        s.settings.pid.kd_v_s_per_m = p[2];
-        s.settings.pid.velocity_feedforward = p[3];
-        s
-    };
-    let mut best_margin = None;
-    for chunk in ok.chunks(4) {
-        let pass: Vec<bool> = chunk
-            .par_iter()
-            .map(|(p, _)| has_margin(&with_pid(p), &kick, ControllerKind::Pid))
-            .collect();
-        if let Some(i) = pass.iter().position(|b| *b) {
-            best_margin = Some(chunk[i].clone());
-            break;
-        }
-    }
-    let best_margin = best_margin.context("no grid point passes the gain-margin check")?;
-    show(
+    show_point("grid best", &ok[0].0, &ok[0].1.rms_mm);
+    let best_margin = first_with_margin(&ok, &setup, &kick)
+        .context("no grid point passes the gain-margin check")?;
+    show_point(
         "grid best with 6 dB gain margin",
         &best_margin.0,
         &best_margin.1.rms_mm,
     );
     let Some(cfg) = compare else { return Ok(()) };
+    compare_tuned(
+        configs,
+        cfg,
+        calibration,
+        &scenarios,
+        &ok[0].1,
+        &best_margin.1,
+    )
+}
+
+/// Every point of the grid, `[Kp, Ki, Kd, ff]`, Kp slowest.
+fn grid_points() -> Vec<[f64; 4]> {
+    let mut points = Vec::new();
+    for kp in GRID_KP {
+        for ki in GRID_KI {
+            for kd in GRID_KD {
+                for ff in GRID_FF {
+                    points.push([kp, ki, kd, ff]);
+                }
+            }
+        }
+    }
+    points
+}
+
+/// `setup` with the PID of grid point `p` (`[Kp, Ki, Kd, ff]`).
+fn with_pid(setup: &Setup, p: &[f64; 4]) -> Setup {
+    let mut s = setup.clone();
+    s.settings.pid.kp_v_per_m = p[0];
+    s.settings.pid.ki_v_per_m_s = p[1];
+    s.settings.pid.kd_v_s_per_m = p[2];
+    s.settings.pid.velocity_feedforward = p[3];
+    s
+}
+
+/// One grid point and its RMS errors on the two tuning scenarios.
+fn show_point(what: &str, p: &[f64; 4], r: &[f64]) {
+    println!(
+        "{what}: {:.3} / {:.3} mm (paper-sine / multi-axis) at Kp {} Ki {} Kd {} ff {}",
+        r[0], r[1], p[0], p[1], p[2], p[3]
+    );
+}
+
+/// The first of `ok` (sorted by cost) that also passes the tuning's
+/// gain-margin check, checked in order, a few at a time.
+fn first_with_margin(
+    ok: &[([f64; 4], Score)],
+    setup: &Setup,
+    kick: &Scenario,
+) -> Option<([f64; 4], Score)> {
+    for chunk in ok.chunks(4) {
+        let pass: Vec<bool> = chunk
+            .par_iter()
+            .map(|(p, _)| has_margin(&with_pid(setup, p), kick, ControllerKind::Pid))
+            .collect();
+        if let Some(i) = pass.iter().position(|b| *b) {
+            return Some(chunk[i].clone());
+        }
+    }
+    None
+}
+
+/// The users' tuned PID (`cfg`) against the grid's `best` and its best with
+/// margin `best_margin`: an error unless within 10 % of the latter on every
+/// tuning scenario.
+fn compare_tuned(
+    configs: &Path,
+    cfg: &Path,
+    calibration: &Path,
+    scenarios: &[Scenario],
+    best: &Score,
+    best_margin: &Score,
+) -> Result<()> {
     let tuned = users_setup(configs, cfg, calibration)?;
-    let r = evaluate(&tuned, &scenarios, ControllerKind::Pid)
+    let r = evaluate(&tuned, scenarios, ControllerKind::Pid)
         .context("the tuned PID does not complete the tuning scenarios")?
         .rms_mm;
     let mut within = true;
     for (i, v) in r.iter().enumerate() {
-        let (a, b) = (v / ok[0].1.rms_mm[i], v / best_margin.1.rms_mm[i]);
+        let (a, b) = (v / best.rms_mm[i], v / best_margin.rms_mm[i]);
         within &= b <= 1.10;
         println!(
             "tuned PID ({}) on {:<11}: {v:.3} mm = {a:.3} x the grid's best, {b:.3} x its best with margin",
