@@ -142,7 +142,9 @@ fn draw_err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("drawing a plot: {e}")
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<()> {
+/// A panel's axis ranges: its own where set, else the span of its lines
+/// (x) and of its fitted lines within that x range, with headroom (y).
+fn panel_ranges(p: &Panel) -> ((f64, f64), (f64, f64)) {
     let (x0, x1) =
         p.x.or_else(|| span(p.lines.iter().flat_map(|l| l.pts.iter().map(|q| q.0)), 0.0))
             .unwrap_or((0.0, 1.0));
@@ -159,6 +161,27 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             .map(|(lo, hi)| (lo, hi + p.headroom * (hi - lo)))
         })
         .unwrap_or((-1.0, 1.0));
+    ((x0, x1), (y0, y1))
+}
+
+/// Segment `k` of five of a legend's 26 px sample of a line dashed `d`
+/// (unused ones collapse onto the first).
+fn legend_segment(d: Dash, k: i32) -> Vec<(i32, i32)> {
+    let (on, off) = match d {
+        Dash::Solid => (26, 0),
+        Dash::Dashed => (8, 4),
+        Dash::Dotted => (2, 4),
+    };
+    let x0 = k * (on + off);
+    if x0 < 26 {
+        vec![(x0, 0), ((x0 + on).min(26), 0)]
+    } else {
+        vec![(0, 0), (on.min(26), 0)]
+    }
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<()> {
+    let ((x0, x1), (y0, y1)) = panel_ranges(p);
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 19))
         .margin_left(10)
@@ -194,21 +217,8 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             let (c, w, d) = (l.colour, l.width, l.dash);
             drawn.label(name.as_str()).legend(move |(x, y)| {
                 let s = ShapeStyle::from(&c).stroke_width(w.max(2));
-                // Five segments of the line's own pattern across 26 px
-                // (unused ones collapse onto the first).
-                let (on, off) = match d {
-                    Dash::Solid => (26, 0),
-                    Dash::Dashed => (8, 4),
-                    Dash::Dotted => (2, 4),
-                };
-                let seg = |k: i32| {
-                    let x0 = k * (on + off);
-                    if x0 < 26 {
-                        vec![(x0, 0), ((x0 + on).min(26), 0)]
-                    } else {
-                        vec![(0, 0), (on.min(26), 0)]
-                    }
-                };
+                // Five segments of the line's own pattern across 26 px.
+                let seg = |k: i32| legend_segment(d, k);
                 EmptyElement::at((x, y))
                     + PathElement::new(seg(0), s)
                     + PathElement::new(seg(1), s)
@@ -267,7 +277,9 @@ fn save(dir: &Path, fig: &Figure) -> Result<Vec<PathBuf>> {
 /// colours form the palette (a plot has a few line colours plus the
 /// anti-aliased shades of its text), every other pixel takes the nearest
 /// palette colour. About a fifth of the size of the RGB encoding.
-fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> {
+/// The up to 256 most frequent colours of `rgb` (ties by colour), most
+/// frequent first.
+fn palette_of(rgb: &[u8]) -> Vec<[u8; 3]> {
     use std::collections::HashMap;
     // Runs of one colour (mostly white) are counted without a lookup.
     let mut count: HashMap<[u8; 3], u64> = HashMap::new();
@@ -289,7 +301,12 @@ fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> 
     }
     let mut by_freq: Vec<([u8; 3], u64)> = count.into_iter().collect();
     by_freq.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-    let palette: Vec<[u8; 3]> = by_freq.iter().take(256).map(|c| c.0).collect();
+    by_freq.iter().take(256).map(|c| c.0).collect()
+}
+
+fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> {
+    use std::collections::HashMap;
+    let palette = palette_of(rgb);
     let mut index: HashMap<[u8; 3], u8> = palette
         .iter()
         .enumerate()
@@ -529,20 +546,7 @@ fn step_comparison<X: Extension>(
     }
     step.legend = SeriesLabelPosition::LowerRight;
 
-    let band_mm = 0.02 * dz.abs() * 1e3;
-    let mut near = Panel::new(
-        format!("Settling: {axis_name} minus its target; dashed: the 2 % band (+-{band_mm:.0} mm)"),
-        format!("{axis_name} - target, mm"),
-    );
-    near.x = Some(x);
-    near.y = Some((-4.0 * band_mm, 2.5 * band_mm));
-    near.lines = controller_lines(runs, |r| (r.tracked_pose()[axis] - z1) * 1e3, 2);
-    for v in [-band_mm, band_mm] {
-        near.lines.push(hline(v, x, GREY, Dash::Dashed));
-    }
-    near.lines.push(hline(0.0, x, GREY, Dash::Solid));
-    near.legend = SeriesLabelPosition::LowerRight;
-
+    let near = settling_panel(runs, axis, (axis_name, z1, dz), x);
     let valve = valve_panel(
         runs,
         x,
@@ -560,6 +564,30 @@ fn step_comparison<X: Extension>(
         size: (1100, 1050),
         panels: vec![step, near, valve],
     }
+}
+
+/// The settling panel of a step of `axis` (`name`) to `z1` by `dz`: each
+/// controller's pose minus the target over `x`, the 2 % band dashed.
+fn settling_panel<X: Extension>(
+    runs: &[&RunData<X>],
+    axis: usize,
+    (axis_name, z1, dz): (&str, f64, f64),
+    x: (f64, f64),
+) -> Panel {
+    let band_mm = 0.02 * dz.abs() * 1e3;
+    let mut near = Panel::new(
+        format!("Settling: {axis_name} minus its target; dashed: the 2 % band (+-{band_mm:.0} mm)"),
+        format!("{axis_name} - target, mm"),
+    );
+    near.x = Some(x);
+    near.y = Some((-4.0 * band_mm, 2.5 * band_mm));
+    near.lines = controller_lines(runs, |r| (r.tracked_pose()[axis] - z1) * 1e3, 2);
+    for v in [-band_mm, band_mm] {
+        near.lines.push(hline(v, x, GREY, Dash::Dashed));
+    }
+    near.lines.push(hline(0.0, x, GREY, Dash::Solid));
+    near.legend = SeriesLabelPosition::LowerRight;
+    near
 }
 
 fn estimates<X: Extension>(
