@@ -14,7 +14,7 @@ use stewart_kin::{Pose, Vector6};
 use thiserror::Error;
 
 use crate::lti::HeldInputFilter;
-use crate::params::{RotationalHighPass, TranslationalHighPass, WashoutParams};
+use crate::params::{RotationalHighPass, Tilt, TranslationalHighPass, WashoutParams};
 
 /// What the vehicle feels at the motion reference point, in the vehicle frame
 /// (x forward, y left, z up): at rest `f = (0, 0, g)`.
@@ -150,6 +150,40 @@ struct TiltChannel {
     max_sin: f64,
 }
 
+impl TiltChannel {
+    /// The channel of the tilt parameters `t`, at rest, stepped every
+    /// `period_s`.
+    fn new(t: &Tilt, period_s: f64) -> Result<Self, WashoutError> {
+        let (w, z) = (t.omega_rad_s, t.zeta);
+        let lp = HeldInputFilter::new(
+            Matrix2::new(0.0, 1.0, -w * w, -2.0 * z * w),
+            Vector2::new(0.0, w * w),
+            period_s,
+        );
+        let lim = AxisLimits::new(
+            t.rate_limit_rad_s,
+            t.acceleration_limit_rad_s2,
+            t.jerk_limit_rad_s3,
+        )
+        .map_err(|_| WashoutError::BadParameter {
+            name: "tilt limits",
+            value: t.rate_limit_rad_s,
+            reason: "must be finite and > 0",
+        })?;
+        let shaper =
+            Shaper::new([lim; 2], period_s, [0.0; 2]).map_err(|_| WashoutError::BadParameter {
+                name: "period_s",
+                value: period_s,
+                reason: "must be finite and > 0",
+            })?;
+        Ok(Self {
+            low_pass: [lp; 2],
+            shaper,
+            max_sin: libm::sin(t.max_tilt_rad),
+        })
+    }
+}
+
 /// The engage/disengage fade: progress `u` in [0, 1] moved by a period per
 /// step towards 1 (engaging) or 0 (disengaging); the cue's weight is the C2
 /// quintic `u^3 (10 - 15 u + 6 u^2)`, so the filters' input starts and ends
@@ -257,21 +291,27 @@ pub fn check_params(p: &WashoutParams) -> Result<(), WashoutError> {
         }
     }
     if let Some(t) = &p.tilt {
-        positive("tilt.omega_rad_s", t.omega_rad_s)?;
-        positive("tilt.zeta", t.zeta)?;
-        positive("tilt.rate_limit", t.rate_limit_rad_s)?;
-        positive("tilt.acceleration_limit", t.acceleration_limit_rad_s2)?;
-        positive("tilt.jerk_limit", t.jerk_limit_rad_s3)?;
-        positive("tilt.max_tilt", t.max_tilt_rad)?;
-        if t.max_tilt_rad >= core::f64::consts::FRAC_PI_2 {
-            return Err(WashoutError::BadParameter {
-                name: "tilt.max_tilt",
-                value: t.max_tilt_rad,
-                reason: "must be below 90 deg",
-            });
-        }
+        check_tilt(t)?;
     }
     non_negative("fade_s", p.fade_s)?;
+    Ok(())
+}
+
+/// Check the tilt coordination's ranges.
+fn check_tilt(t: &Tilt) -> Result<(), WashoutError> {
+    positive("tilt.omega_rad_s", t.omega_rad_s)?;
+    positive("tilt.zeta", t.zeta)?;
+    positive("tilt.rate_limit", t.rate_limit_rad_s)?;
+    positive("tilt.acceleration_limit", t.acceleration_limit_rad_s2)?;
+    positive("tilt.jerk_limit", t.jerk_limit_rad_s3)?;
+    positive("tilt.max_tilt", t.max_tilt_rad)?;
+    if t.max_tilt_rad >= core::f64::consts::FRAC_PI_2 {
+        return Err(WashoutError::BadParameter {
+            name: "tilt.max_tilt",
+            value: t.max_tilt_rad,
+            reason: "must be below 90 deg",
+        });
+    }
     Ok(())
 }
 
@@ -287,36 +327,7 @@ impl ClassicalWashout {
         positive("period_s", period_s)?;
         let tilt = match &params.tilt {
             None => None,
-            Some(t) => {
-                let (w, z) = (t.omega_rad_s, t.zeta);
-                let lp = HeldInputFilter::new(
-                    Matrix2::new(0.0, 1.0, -w * w, -2.0 * z * w),
-                    Vector2::new(0.0, w * w),
-                    period_s,
-                );
-                let lim = AxisLimits::new(
-                    t.rate_limit_rad_s,
-                    t.acceleration_limit_rad_s2,
-                    t.jerk_limit_rad_s3,
-                )
-                .map_err(|_| WashoutError::BadParameter {
-                    name: "tilt limits",
-                    value: t.rate_limit_rad_s,
-                    reason: "must be finite and > 0",
-                })?;
-                let shaper = Shaper::new([lim; 2], period_s, [0.0; 2]).map_err(|_| {
-                    WashoutError::BadParameter {
-                        name: "period_s",
-                        value: period_s,
-                        reason: "must be finite and > 0",
-                    }
-                })?;
-                Some(TiltChannel {
-                    low_pass: [lp; 2],
-                    shaper,
-                    max_sin: libm::sin(t.max_tilt_rad),
-                })
-            }
+            Some(t) => Some(TiltChannel::new(t, period_s)?),
         };
         for v in neutral.iter() {
             if !v.is_finite() {
