@@ -52,6 +52,21 @@ pub struct CueFile {
     hint: usize,
 }
 
+/// Cell `i` of `rec` as a finite number (`header` names its column in the
+/// reason).
+fn cell(header: &csv::StringRecord, rec: &csv::StringRecord, i: usize) -> Result<f64, String> {
+    let name = &header[i];
+    let t = rec.get(i).unwrap_or("");
+    let v: f64 = t
+        .parse()
+        .map_err(|_| format!("column `{name}`: `{t}` is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("column `{name}` is NaN or infinite"))
+    }
+}
+
 fn header_layout(h: &csv::StringRecord) -> Result<(usize, [(usize, f64); 6]), String> {
     let time = h
         .iter()
@@ -123,18 +138,7 @@ impl CueFile {
                 err(line, format!("malformed CSV: {e}"))
             })?;
             let line = rec.position().map_or(0, |p| p.line());
-            let num = |i: usize| -> Result<f64, CueFileError> {
-                let name = &header[i];
-                let t = rec.get(i).unwrap_or("");
-                let v: f64 = t
-                    .parse()
-                    .map_err(|_| err(line, format!("column `{name}`: `{t}` is not a number")))?;
-                if v.is_finite() {
-                    Ok(v)
-                } else {
-                    Err(err(line, format!("column `{name}` is NaN or infinite")))
-                }
-            };
+            let num = |i: usize| cell(&header, &rec, i).map_err(|r| err(line, r));
             let t = num(time)?;
             if let Some(&prev) = times_s.last()
                 && t <= prev
