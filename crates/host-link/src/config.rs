@@ -149,30 +149,7 @@ impl HostConfig {
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
         let ctx = Ctx::new(file, text);
         let raw: Raw = ctx.parse()?;
-        let bind = raw.udp.bind.get_ref().parse::<SocketAddr>().map_err(|e| {
-            ctx.invalid(
-                "udp.bind",
-                &raw.udp.bind,
-                format!("not an IP:port address ({e})"),
-            )
-        })?;
-        let mut allowed_interfaces = Vec::new();
-        for v in &raw.udp.allowed_interfaces {
-            allowed_interfaces.push(v.get_ref().parse::<IpAddr>().map_err(|e| {
-                ctx.invalid(
-                    "udp.allowed_interfaces",
-                    v,
-                    format!("not an IP address ({e})"),
-                )
-            })?);
-        }
-        if !bind.ip().is_loopback() && !allowed_interfaces.contains(&bind.ip()) {
-            return Err(ctx.invalid(
-                "udp.bind",
-                &raw.udp.bind,
-                "not a loopback address and not in `udp.allowed_interfaces`",
-            ));
-        }
+        let (bind, allowed_interfaces) = bind_address(&ctx, &raw.udp)?;
         let hosts = hosts(&ctx, &raw.udp.hosts)?;
         let auth = auth(&ctx, &raw.auth, file)?;
         if auth == AuthMode::Unauthenticated {
@@ -215,6 +192,36 @@ impl HostConfig {
             cueing_washout,
         })
     }
+}
+
+/// `udp.bind` and `udp.allowed_interfaces`: the bind address must be a
+/// loopback address or one of the allowed interfaces.
+fn bind_address(ctx: &Ctx, udp: &RawUdp) -> Result<(SocketAddr, Vec<IpAddr>), ConfigError> {
+    let bind = udp.bind.get_ref().parse::<SocketAddr>().map_err(|e| {
+        ctx.invalid(
+            "udp.bind",
+            &udp.bind,
+            format!("not an IP:port address ({e})"),
+        )
+    })?;
+    let mut allowed_interfaces = Vec::new();
+    for v in &udp.allowed_interfaces {
+        allowed_interfaces.push(v.get_ref().parse::<IpAddr>().map_err(|e| {
+            ctx.invalid(
+                "udp.allowed_interfaces",
+                v,
+                format!("not an IP address ({e})"),
+            )
+        })?);
+    }
+    if !bind.ip().is_loopback() && !allowed_interfaces.contains(&bind.ip()) {
+        return Err(ctx.invalid(
+            "udp.bind",
+            &udp.bind,
+            "not a loopback address and not in `udp.allowed_interfaces`",
+        ));
+    }
+    Ok((bind, allowed_interfaces))
 }
 
 /// `udp.hosts`: "IP" (any port) or "IP:PORT", at least one.
