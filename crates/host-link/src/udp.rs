@@ -279,6 +279,24 @@ struct Inbox {
 }
 
 impl Inbox {
+    /// Nothing received yet, nobody admitted.
+    fn empty() -> Self {
+        Self {
+            ring: [EMPTY; MAILBOX],
+            head: 0,
+            len: 0,
+            start: [(0, EMPTY); START_SLOTS],
+            starts: 0,
+            admission: Admission::default(),
+            received: 0,
+            strangers_read: 0,
+            overwritten: 0,
+            refused: Counters::default(),
+            strangers: Strangers::default(),
+            failed: None,
+        }
+    }
+
     /// Take an authentic datagram, `msg` decoded from `bytes`.
     fn take(&mut self, msg: &FromHost, bytes: &[u8], from: SocketAddr) {
         match msg {
@@ -385,20 +403,7 @@ impl UdpLink {
         socket.set_read_timeout(Some(STOP_CHECK)).map_err(io)?;
         let addr = socket.local_addr().map_err(io)?;
         let shared = Arc::new(Shared {
-            inbox: Mutex::new(Inbox {
-                ring: [EMPTY; MAILBOX],
-                head: 0,
-                len: 0,
-                start: [(0, EMPTY); START_SLOTS],
-                starts: 0,
-                admission: Admission::default(),
-                received: 0,
-                strangers_read: 0,
-                overwritten: 0,
-                refused: Counters::default(),
-                strangers: Strangers::default(),
-                failed: None,
-            }),
+            inbox: Mutex::new(Inbox::empty()),
             stop: AtomicBool::new(false),
         });
         let reader = Reader {
@@ -459,43 +464,7 @@ impl UdpLink {
     /// wrong version). Never waits for a datagram; the mutex is held for a
     /// copy of the mailbox only.
     pub fn poll(&mut self, session: &mut Session, now_s: f64) -> Result<Polled, LinkError> {
-        let (n, mut p, starts) = {
-            let mut inbox = self.shared.inbox();
-            if let Some(source) = inbox.failed.take() {
-                return Err(LinkError::Io {
-                    addr: self.addr,
-                    source,
-                });
-            }
-            inbox.admission.name(
-                session.session_id(),
-                session.pending_session_id(),
-                session.start_nonces(),
-            );
-            let n = inbox.len;
-            for k in 0..n {
-                self.batch[k] = inbox.ring[(inbox.head + k) % MAILBOX];
-            }
-            let starts = inbox.starts;
-            for k in 0..starts {
-                self.batch[n + k] = inbox.start[k].1;
-            }
-            inbox.starts = 0;
-            let p = Polled {
-                received: inbox.received,
-                strangers: inbox.strangers_read,
-                overwritten: inbox.overwritten,
-                ..Polled::default()
-            };
-            session.count_refused(&inbox.refused);
-            inbox.refused = Counters::default();
-            inbox.head = 0;
-            inbox.len = 0;
-            inbox.received = 0;
-            inbox.strangers_read = 0;
-            inbox.overwritten = 0;
-            (n, p, starts)
-        };
+        let (n, mut p, starts) = self.take_inbox(session)?;
         self.overwritten += p.overwritten as u64;
         // The setpoints, then the starts: a park and a new session's start
         // in one period end the old session before the new one waits.
@@ -526,6 +495,48 @@ impl UdpLink {
             }
         }
         Ok(p)
+    }
+
+    /// Copy the mailbox (`n` setpoints, then `starts` starts) into the
+    /// batch under the mutex, naming `session`'s ids to the admission, and
+    /// take the counts since the last poll; a socket failure of the thread
+    /// is the error.
+    fn take_inbox(&mut self, session: &mut Session) -> Result<(usize, Polled, usize), LinkError> {
+        let mut inbox = self.shared.inbox();
+        if let Some(source) = inbox.failed.take() {
+            return Err(LinkError::Io {
+                addr: self.addr,
+                source,
+            });
+        }
+        inbox.admission.name(
+            session.session_id(),
+            session.pending_session_id(),
+            session.start_nonces(),
+        );
+        let n = inbox.len;
+        for k in 0..n {
+            self.batch[k] = inbox.ring[(inbox.head + k) % MAILBOX];
+        }
+        let starts = inbox.starts;
+        for k in 0..starts {
+            self.batch[n + k] = inbox.start[k].1;
+        }
+        inbox.starts = 0;
+        let p = Polled {
+            received: inbox.received,
+            strangers: inbox.strangers_read,
+            overwritten: inbox.overwritten,
+            ..Polled::default()
+        };
+        session.count_refused(&inbox.refused);
+        inbox.refused = Counters::default();
+        inbox.head = 0;
+        inbox.len = 0;
+        inbox.received = 0;
+        inbox.strangers_read = 0;
+        inbox.overwritten = 0;
+        Ok((n, p, starts))
     }
 
     /// Send the ack (`ack`) or the status buffer to `to`; `Ok(false)` when
