@@ -96,7 +96,31 @@ pub fn load_key(path: impl AsRef<Path>) -> Result<Key, KeyError> {
         }
         r => r.map_err(io)?,
     };
-    let meta = file.metadata().map_err(io)?;
+    check_metadata(path, &file.metadata().map_err(io)?)?;
+    let mut bytes = [0u8; KEY_LEN + 1];
+    let mut len = 0;
+    while len < bytes.len() {
+        match file.read(&mut bytes[len..]).map_err(io)? {
+            0 => break,
+            n => len += n,
+        }
+    }
+    let key = match <&[u8; KEY_LEN]>::try_from(&bytes[..len]) {
+        Ok(k) => Key::new(k),
+        Err(_) => {
+            return Err(KeyError::Length {
+                path: path.to_owned(),
+                len,
+            });
+        }
+    };
+    bytes.fill(0);
+    Ok(key)
+}
+
+/// Refuse what `meta` (of the key file opened at `path`) shows unfit: not a
+/// regular file, owned by another user, or open to its group or others.
+fn check_metadata(path: &Path, meta: &std::fs::Metadata) -> Result<(), KeyError> {
     if !meta.is_file() {
         return Err(KeyError::NotAFile {
             path: path.to_owned(),
@@ -117,23 +141,5 @@ pub fn load_key(path: impl AsRef<Path>) -> Result<Key, KeyError> {
             mode,
         });
     }
-    let mut bytes = [0u8; KEY_LEN + 1];
-    let mut len = 0;
-    while len < bytes.len() {
-        match file.read(&mut bytes[len..]).map_err(io)? {
-            0 => break,
-            n => len += n,
-        }
-    }
-    let key = match <&[u8; KEY_LEN]>::try_from(&bytes[..len]) {
-        Ok(k) => Key::new(k),
-        Err(_) => {
-            return Err(KeyError::Length {
-                path: path.to_owned(),
-                len,
-            });
-        }
-    };
-    bytes.fill(0);
-    Ok(key)
+    Ok(())
 }
