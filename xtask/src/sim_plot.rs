@@ -180,8 +180,20 @@ fn legend_segment(d: Dash, k: i32) -> Vec<(i32, i32)> {
     }
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<()> {
-    let ((x0, x1), (y0, y1)) = panel_ranges(p);
+/// A panel's chart on `area` over `x` and `y`: its caption, time axis and
+/// mesh drawn.
+fn panel_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    p: &Panel,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Result<
+    ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+> {
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 19))
         .margin_left(10)
@@ -202,6 +214,12 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         .bold_line_style(RGBColor(205, 205, 205))
         .draw()
         .map_err(draw_err)?;
+    Ok(chart)
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<()> {
+    let ((x0, x1), y) = panel_ranges(p);
+    let mut chart = panel_chart(area, p, (x0, x1), y)?;
     let mut any_label = false;
     for l in &p.lines {
         let style = ShapeStyle::from(&l.colour).stroke_width(l.width);
@@ -514,9 +532,40 @@ fn step_comparison<X: Extension>(
     let (_, t_end) = t_range(runs);
     let x = (at_s - 0.1, (at_s + 1.2).min(t_end));
     let dz = z1 - z0;
-    let unit = if axis < 3 { ("m", 1.0) } else { ("rad", 1.0) };
     let axis_name = ["x", "y", "z (heave)", "roll", "pitch", "yaw"][axis];
 
+    let step = step_panel(runs, axis, (axis_name, z0, z1), x);
+
+    let near = settling_panel(runs, axis, (axis_name, z1, dz), x);
+    let valve = valve_panel(
+        runs,
+        x,
+        "Leg 1 valve command (after the +-10 V clamp): the step is flow-limited",
+        2,
+    );
+    Figure {
+        stem: "comparison",
+        title: format!(
+            "{}: afc vs adaptive vs pid, {} % model error, {} s period",
+            scenario.name,
+            fmt_pct(runs[0].metrics.model_error),
+            scenario.period_s
+        ),
+        size: (1100, 1050),
+        panels: vec![step, near, valve],
+    }
+}
+
+/// The step panel of a step of `axis` (`name`) from `z0` to `z1`: the
+/// reference and each controller's pose over `x`, 10 % and 90 % dotted.
+fn step_panel<X: Extension>(
+    runs: &[&RunData<X>],
+    axis: usize,
+    (axis_name, z0, z1): (&str, f64, f64),
+    x: (f64, f64),
+) -> Panel {
+    let dz = z1 - z0;
+    let unit = if axis < 3 { ("m", 1.0) } else { ("rad", 1.0) };
     let mut step = Panel::new(
         format!(
             "Step of {axis_name}: reference and true pose ({:.0} -> {:.0} {}); dotted: 10 % and 90 %",
@@ -545,25 +594,7 @@ fn step_comparison<X: Extension>(
         step.lines.push(hline(z0 + f * dz, x, GREY, Dash::Dotted));
     }
     step.legend = SeriesLabelPosition::LowerRight;
-
-    let near = settling_panel(runs, axis, (axis_name, z1, dz), x);
-    let valve = valve_panel(
-        runs,
-        x,
-        "Leg 1 valve command (after the +-10 V clamp): the step is flow-limited",
-        2,
-    );
-    Figure {
-        stem: "comparison",
-        title: format!(
-            "{}: afc vs adaptive vs pid, {} % model error, {} s period",
-            scenario.name,
-            fmt_pct(runs[0].metrics.model_error),
-            scenario.period_s
-        ),
-        size: (1100, 1050),
-        panels: vec![step, near, valve],
-    }
+    step
 }
 
 /// The settling panel of a step of `axis` (`name`) to `z1` by `dz`: each
