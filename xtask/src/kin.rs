@@ -56,6 +56,25 @@ enum KinCommand {
     Workspace,
 }
 
+/// `m` as a table under the heading `name`: a row per leg, a column per
+/// entry of `cols`.
+fn matrix_text(o: &mut String, name: &str, m: &Matrix6, cols: [&str; 6]) -> std::fmt::Result {
+    writeln!(o, "{name}")?;
+    write!(o, "leg ")?;
+    for c in cols {
+        write!(o, "{c:>11}")?;
+    }
+    writeln!(o)?;
+    for i in 0..6 {
+        write!(o, "{:>3} ", i + 1)?;
+        for k in 0..6 {
+            write!(o, "{:>11.6}", m[(i, k)])?;
+        }
+        writeln!(o)?;
+    }
+    Ok(())
+}
+
 const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
 /// Runs `cargo xtask kin ...`.
@@ -289,30 +308,13 @@ impl Kin {
         }
         let mut o = String::new();
         writeln!(o, "pose: {}", self.pose_text(pose))?;
-        let print =
-            |o: &mut String, name: &str, m: &Matrix6, cols: [&str; 6]| -> std::fmt::Result {
-                writeln!(o, "{name}")?;
-                write!(o, "leg ")?;
-                for c in cols {
-                    write!(o, "{c:>11}")?;
-                }
-                writeln!(o)?;
-                for i in 0..6 {
-                    write!(o, "{:>3} ", i + 1)?;
-                    for k in 0..6 {
-                        write!(o, "{:>11.6}", m[(i, k)])?;
-                    }
-                    writeln!(o)?;
-                }
-                Ok(())
-            };
-        print(
+        matrix_text(
             &mut o,
             "J (leg rates from the twist [v; omega] in {B}; omega columns in m/rad):",
             &j,
             ["vx", "vy", "vz", "wx", "wy", "wz"],
         )?;
-        print(
+        matrix_text(
             &mut o,
             "J L (leg rates from q_dot; angle columns in m/rad):",
             &jl,
@@ -403,15 +405,7 @@ impl Kin {
             ))
         };
 
-        let mut axes = Vec::new();
-        for (k, name) in AXES.iter().enumerate() {
-            let mut dir = Vector6::zeros();
-            dir[k] = 1.0;
-            let (step, range) = if k < 3 { (1e-3, 5.0) } else { (1e-3, 1.5) };
-            let (plus, plus_reason) = self.limit(&home, &dir, step, range);
-            let (minus, minus_reason) = self.limit(&home, &(-dir), step, range);
-            axes.push((*name, k, minus, minus_reason, plus, plus_reason));
-        }
+        let axes = self.axis_limits(&home);
         let stroke = g.stroke();
         let reason_text = |r: &Option<KinError>| limit_text(&stroke, r);
         if self.json {
@@ -437,6 +431,20 @@ impl Kin {
         }
         let heave = (z_min, z_max, &down_reason, &up_reason);
         emit(&self.workspace_text(heave, &home, &axes, &stroke)?)
+    }
+
+    /// Per axis the limits from `home` both ways, each with what stopped it.
+    fn axis_limits(&self, home: &Pose) -> Vec<AxisLimit> {
+        let mut axes = Vec::new();
+        for (k, name) in AXES.iter().enumerate() {
+            let mut dir = Vector6::zeros();
+            dir[k] = 1.0;
+            let (step, range) = if k < 3 { (1e-3, 5.0) } else { (1e-3, 1.5) };
+            let (plus, plus_reason) = self.limit(home, &dir, step, range);
+            let (minus, minus_reason) = self.limit(home, &(-dir), step, range);
+            axes.push((*name, k, minus, minus_reason, plus, plus_reason));
+        }
+        axes
     }
 
     /// `kin workspace`'s text: the heave range at zero attitude and the
