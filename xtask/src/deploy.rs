@@ -307,24 +307,7 @@ pub fn run(args: DeployArgs) -> Result<()> {
     let target_root = target_dir(&workspace, std::env::var_os("CARGO_TARGET_DIR"));
     let binary = match &args.binary {
         Some(b) => b.clone(),
-        None => {
-            let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-            // From the workspace root, so a relative CARGO_TARGET_DIR means
-            // the same directory to cargo as to `target_dir`.
-            c.current_dir(&workspace).args([
-                "build",
-                "--release",
-                "-p",
-                "afc-rig",
-                "--bin",
-                "afc-rig",
-            ]);
-            if let Some(t) = &target {
-                c.args(["--target", t]);
-            }
-            run_cmd(&mut c)?;
-            built_binary(&target_root, target.as_deref())
-        }
+        None => build_release(&workspace, &target_root, target.as_deref())?,
     };
     let configs = args
         .configs
@@ -353,17 +336,39 @@ pub fn run(args: DeployArgs) -> Result<()> {
         println!("  {name}/{}", f.display());
     }
     if let Some(host) = &args.host {
-        let remote = format!("/tmp/{name}.tar.gz");
-        run_cmd(
-            Command::new("scp")
-                .arg(&archive)
-                .arg(format!("{host}:{remote}")),
-        )?;
-        run_cmd(Command::new("ssh").arg(host).arg(format!(
-            "set -e; cd /tmp && tar -xzf {remote} && sudo /tmp/{name}/install.sh"
-        )))?;
-        println!("installed on {host}");
+        install(host, &archive, &name)?;
     }
+    Ok(())
+}
+
+/// Build the rig binary in release for `target` (the host's when None)
+/// from the workspace root; its path under `target_root`.
+fn build_release(workspace: &Path, target_root: &Path, target: Option<&str>) -> Result<PathBuf> {
+    let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    // From the workspace root, so a relative CARGO_TARGET_DIR means
+    // the same directory to cargo as to `target_dir`.
+    c.current_dir(workspace)
+        .args(["build", "--release", "-p", "afc-rig", "--bin", "afc-rig"]);
+    if let Some(t) = target {
+        c.args(["--target", t]);
+    }
+    run_cmd(&mut c)?;
+    Ok(built_binary(target_root, target))
+}
+
+/// Copy `archive` (the package `name`) to `host` and run its installer
+/// there.
+fn install(host: &str, archive: &Path, name: &str) -> Result<()> {
+    let remote = format!("/tmp/{name}.tar.gz");
+    run_cmd(
+        Command::new("scp")
+            .arg(archive)
+            .arg(format!("{host}:{remote}")),
+    )?;
+    run_cmd(Command::new("ssh").arg(host).arg(format!(
+        "set -e; cd /tmp && tar -xzf {remote} && sudo /tmp/{name}/install.sh"
+    )))?;
+    println!("installed on {host}");
     Ok(())
 }
 
