@@ -128,6 +128,28 @@ pub fn write(
     });
     std::fs::write(&json, serde_json::to_string_pretty(&body)?).map_err(io(&json))?;
     let mut md = String::new();
+    markdown_head(&mut md, origin, reports.len(), modes, failures, wall_s)?;
+    verdict_table(&mut md, reports, failures)?;
+    frequency_table(&mut md, reports, modes)?;
+    shaped_table(&mut md, reports)?;
+    events_tables(&mut md, reports)?;
+    writeln!(md, "\n## Plots\n")?;
+    image_links(&mut md, plots)?;
+    let path = out.join("report.md");
+    std::fs::write(&path, md).map_err(io(&path))?;
+    Ok(())
+}
+
+/// `report.md`'s heading, what ran it (`controllers` of them in `wall_s`),
+/// the origin's notes, the tests that could not run and the platform modes.
+fn markdown_head(
+    md: &mut String,
+    origin: &Origin,
+    controllers: usize,
+    modes: &[Mode],
+    failures: &[String],
+    wall_s: f64,
+) -> Result<()> {
     writeln!(
         md,
         "# Motion-system acceptance tests ({})\n",
@@ -136,8 +158,7 @@ pub fn write(
     writeln!(
         md,
         "`{}`: {} controllers, {wall_s:.1} s wall. Definitions: docs/acceptance.md.\n",
-        origin.command,
-        reports.len()
+        origin.command, controllers
     )?;
     for n in &origin.notes {
         writeln!(md, "{n}\n")?;
@@ -156,14 +177,6 @@ pub fn write(
             mode_list(modes)
         )?;
     }
-    verdict_table(&mut md, reports, failures)?;
-    frequency_table(&mut md, reports, modes)?;
-    shaped_table(&mut md, reports)?;
-    events_tables(&mut md, reports)?;
-    writeln!(md, "\n## Plots\n")?;
-    image_links(&mut md, plots)?;
-    let path = out.join("report.md");
-    std::fs::write(&path, md).map_err(io(&path))?;
     Ok(())
 }
 
@@ -404,42 +417,7 @@ pub fn print_summary(origin: &Origin, reports: &[ControllerReport], modes: &[Mod
         "delay ms"
     );
     for r in reports {
-        let bw = |n: &str| {
-            axis(r, n).map_or("-".into(), |b| {
-                let c = |v: Option<f64>| match (v, b.last_valid_hz) {
-                    (Some(x), _) => format!("{x:.2}"),
-                    (None, Some(l)) => format!(">{l}"),
-                    (None, None) => "invalid".into(),
-                };
-                format!("{} / {}", c(b.bandwidth_3db_hz), c(b.f_90deg_hz))
-            })
-        };
-        let bump = r
-            .turnaround
-            .iter()
-            .find(|t| t.axis == "z")
-            .map_or("-".into(), |t| {
-                format!("{:.4}/{:.4}", t.filtered_g.at_reversal, t.raw_g.at_reversal)
-            });
-        let lb = r
-            .leg_balance
-            .as_ref()
-            .map_or("-".into(), |l| format!("{:.3}", l.spread_peak_mm));
-        let rp = r
-            .repeatability
-            .as_ref()
-            .map_or("-".into(), |p| format!("{:.4}", p.peak_filtered_g));
-        let d = r.delay.as_ref().map_or("-".into(), |d| opt(d.delay_ms, 1));
-        println!(
-            "{:<9} | {:>22} | {:>22} | {:>16} | {:>13} | {:>15} | {:>9}",
-            r.controller,
-            bw("z"),
-            bw("x"),
-            bump,
-            lb,
-            rp,
-            d
-        );
+        summary_row(r);
     }
     for r in reports {
         for v in r.verdicts().iter().filter(|v| !v.pass) {
@@ -454,6 +432,46 @@ pub fn print_summary(origin: &Origin, reports: &[ControllerReport], modes: &[Mod
     println!(
         "{sim:.0} s {} in {wall_s:.1} s wall; report: {}",
         origin.time_word, origin.report_hint
+    );
+}
+
+/// Print one controller's row of the summary table.
+fn summary_row(r: &ControllerReport) {
+    let bw = |n: &str| {
+        axis(r, n).map_or("-".into(), |b| {
+            let c = |v: Option<f64>| match (v, b.last_valid_hz) {
+                (Some(x), _) => format!("{x:.2}"),
+                (None, Some(l)) => format!(">{l}"),
+                (None, None) => "invalid".into(),
+            };
+            format!("{} / {}", c(b.bandwidth_3db_hz), c(b.f_90deg_hz))
+        })
+    };
+    let bump = r
+        .turnaround
+        .iter()
+        .find(|t| t.axis == "z")
+        .map_or("-".into(), |t| {
+            format!("{:.4}/{:.4}", t.filtered_g.at_reversal, t.raw_g.at_reversal)
+        });
+    let lb = r
+        .leg_balance
+        .as_ref()
+        .map_or("-".into(), |l| format!("{:.3}", l.spread_peak_mm));
+    let rp = r
+        .repeatability
+        .as_ref()
+        .map_or("-".into(), |p| format!("{:.4}", p.peak_filtered_g));
+    let d = r.delay.as_ref().map_or("-".into(), |d| opt(d.delay_ms, 1));
+    println!(
+        "{:<9} | {:>22} | {:>22} | {:>16} | {:>13} | {:>15} | {:>9}",
+        r.controller,
+        bw("z"),
+        bw("x"),
+        bump,
+        lb,
+        rp,
+        d
     );
 }
 
