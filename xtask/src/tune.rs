@@ -174,6 +174,16 @@ fn identify(configs: &Path, out: &Path) -> Result<()> {
         );
     }
     println!("largest error against the plant: {:.2} %", worst * 100.0);
+    write_calibration(configs, out, &id)
+}
+
+/// Write to `out` the calibration in `configs` with the identified valves
+/// `id`, checked to load back.
+fn write_calibration(
+    configs: &Path,
+    out: &Path,
+    id: &afc::valve_id::ValveIdentification,
+) -> Result<()> {
     let base_path = configs.join("calibration.toml");
     let base = std::fs::read_to_string(&base_path)
         .with_context(|| format!("reading {}", base_path.display()))?;
@@ -182,7 +192,7 @@ fn identify(configs: &Path, out: &Path) -> Result<()> {
         "source = \"cargo xtask tune identify (hal-sim)\"",
         1,
     );
-    let text = format!("{base}\n{}", afc::valve_section_toml(&id));
+    let text = format!("{base}\n{}", afc::valve_section_toml(id));
     Calibration::from_toml_str(&text, &out.display().to_string())
         .context("the written calibration does not load back")?;
     write(out, &text)?;
@@ -432,18 +442,8 @@ fn search(
     while f > 1.04 {
         let candidates = moves(&ks, &best.settings, f);
         evals += candidates.len();
-        let mut scored: Vec<(f64, Score, Setup)> = candidates
-            .into_par_iter()
-            .filter_map(|c| {
-                let mut s = best.clone();
-                s.settings = c;
-                let sc = evaluate(&s, scenarios, kind)?;
-                Some((cost(&sc.rms_mm), sc, s))
-            })
-            .collect();
-        scored.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut moved = false;
-        for (c, sc, cand) in scored {
+        for (c, sc, cand) in scored(&best, candidates, scenarios, kind) {
             if c >= best_cost * 0.999 {
                 break;
             }
@@ -472,6 +472,27 @@ fn search(
         );
     }
     Ok((best, best_s.rms_mm))
+}
+
+/// `base` with each of the `candidates` settings that completes the
+/// `scenarios`, with its cost and score, cheapest first.
+fn scored(
+    base: &Setup,
+    candidates: Vec<ControllerSettings>,
+    scenarios: &[Scenario],
+    kind: ControllerKind,
+) -> Vec<(f64, Score, Setup)> {
+    let mut scored: Vec<(f64, Score, Setup)> = candidates
+        .into_par_iter()
+        .filter_map(|c| {
+            let mut s = base.clone();
+            s.settings = c;
+            let sc = evaluate(&s, scenarios, kind)?;
+            Some((cost(&sc.rms_mm), sc, s))
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    scored
 }
 
 fn describe(ks: &[Knob], s: &ControllerSettings) -> String {
