@@ -182,6 +182,30 @@ impl TiltChannel {
             max_sin: libm::sin(t.max_tilt_rad),
         })
     }
+
+    /// Tilt coordination over one period: the low-passed specific force
+    /// `f_s` (gravity `g`) as roll and pitch, shaped; the attitude's share
+    /// (angle, rate, acceleration per Euler angle, yaw none).
+    fn step(&mut self, f_s: &Vector3<f64>, g: f64) -> Result<[[f64; 3]; 3], WashoutError> {
+        let fx = self.low_pass[0].step(f_s[0])[0];
+        let fy = self.low_pass[1].step(f_s[1])[0];
+        // f_P = R^T (0, 0, g) = g (-sin theta, sin psi cos theta, ...).
+        let pitch = -libm::asin((fx / g).clamp(-self.max_sin, self.max_sin));
+        let roll = libm::asin((fy / (g * libm::cos(pitch))).clamp(-self.max_sin, self.max_sin));
+        // The targets are finite (clamped asin of a finite filter state):
+        // the shaper's only refusal cannot occur; mapped anyway.
+        let s = self
+            .shaper
+            .step(&[roll, pitch])
+            .map_err(|_| WashoutError::NonFiniteCue {
+                what: "tilt target",
+            })?;
+        let mut beta = [[0.0; 3]; 3];
+        for k in 0..2 {
+            beta[k] = [s[k].position, s[k].velocity, s[k].acceleration];
+        }
+        Ok(beta)
+    }
 }
 
 /// The engage/disengage fade: progress `u` in [0, 1] moved by a period per
@@ -454,26 +478,10 @@ impl ClassicalWashout {
         for (k, h) in head.iter_mut().enumerate() {
             *h = self.trans[k].step(a_base[k]);
         }
-        // Tilt coordination.
-        let mut beta = [[0.0; 3]; 3];
-        if let Some(t) = &mut self.tilt {
-            let fx = t.low_pass[0].step(f_s[0])[0];
-            let fy = t.low_pass[1].step(f_s[1])[0];
-            // f_P = R^T (0, 0, g) = g (-sin theta, sin psi cos theta, ...).
-            let pitch = -libm::asin((fx / g).clamp(-t.max_sin, t.max_sin));
-            let roll = libm::asin((fy / (g * libm::cos(pitch))).clamp(-t.max_sin, t.max_sin));
-            // The targets are finite (clamped asin of a finite filter state):
-            // the shaper's only refusal cannot occur; mapped anyway.
-            let s = t
-                .shaper
-                .step(&[roll, pitch])
-                .map_err(|_| WashoutError::NonFiniteCue {
-                    what: "tilt target",
-                })?;
-            for k in 0..2 {
-                beta[k] = [s[k].position, s[k].velocity, s[k].acceleration];
-            }
-        }
+        let mut beta = match &mut self.tilt {
+            Some(t) => t.step(&f_s, g)?,
+            None => [[0.0; 3]; 3],
+        };
         // Rotational.
         let mut rot_rate = Vector3::zeros();
         for k in 0..3 {
