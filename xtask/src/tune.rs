@@ -231,56 +231,32 @@ impl Knob {
     }
 }
 
+/// A knob on the plain field `section.key` of the settings (the TOML's
+/// section and key of the same names), tuned within `lo..=hi`.
+macro_rules! knob {
+    ($section:ident . $key:ident, $lo:expr, $hi:expr) => {
+        Knob {
+            section: stringify!($section),
+            key: stringify!($key),
+            lo: $lo,
+            hi: $hi,
+            get: |s| s.$section.$key,
+            set: |s, v| s.$section.$key = v,
+            toml: None,
+        }
+    };
+}
+
 fn knobs(kind: ControllerKind) -> Vec<Knob> {
     match kind {
         ControllerKind::Pid => vec![
-            Knob {
-                section: "pid",
-                key: "kp_v_per_m",
-                lo: 5.0,
-                hi: 400.0,
-                get: |s| s.pid.kp_v_per_m,
-                set: |s, v| s.pid.kp_v_per_m = v,
-                toml: None,
-            },
-            Knob {
-                section: "pid",
-                key: "ki_v_per_m_s",
-                lo: 0.0,
-                hi: 5000.0,
-                get: |s| s.pid.ki_v_per_m_s,
-                set: |s, v| s.pid.ki_v_per_m_s = v,
-                toml: None,
-            },
-            Knob {
-                section: "pid",
-                key: "kd_v_s_per_m",
-                lo: 0.0,
-                hi: 10.0,
-                get: |s| s.pid.kd_v_s_per_m,
-                set: |s, v| s.pid.kd_v_s_per_m = v,
-                toml: None,
-            },
+            knob!(pid.kp_v_per_m, 5.0, 400.0),
+            knob!(pid.ki_v_per_m_s, 0.0, 5000.0),
+            knob!(pid.kd_v_s_per_m, 0.0, 10.0),
         ],
         ControllerKind::Afc => vec![
-            Knob {
-                section: "fuzzy",
-                key: "gain_v",
-                lo: 0.0,
-                hi: 5.0,
-                get: |s| s.fuzzy.gain_v,
-                set: |s, v| s.fuzzy.gain_v = v,
-                toml: None,
-            },
-            Knob {
-                section: "fuzzy",
-                key: "sigma_ref_m",
-                lo: 5e-4,
-                hi: 0.05,
-                get: |s| s.fuzzy.sigma_ref_m,
-                set: |s, v| s.fuzzy.sigma_ref_m = v,
-                toml: None,
-            },
+            knob!(fuzzy.gain_v, 0.0, 5.0),
+            knob!(fuzzy.sigma_ref_m, 5e-4, 0.05),
             FORCE_GAIN,
             SLOTINE_LI_DAMPING,
         ],
@@ -315,15 +291,7 @@ const SLOTINE_LI_DAMPING: Knob = Knob {
     }),
 };
 
-const FORCE_GAIN: Knob = Knob {
-    section: "actuator",
-    key: "force_gain_per_s",
-    lo: 5.0,
-    hi: 100.0,
-    get: |s| s.actuator.force_gain_per_s,
-    set: |s, v| s.actuator.force_gain_per_s = v,
-    toml: None,
-};
+const FORCE_GAIN: Knob = knob!(actuator.force_gain_per_s, 5.0, 100.0);
 
 /// One evaluation: measured leg RMS (mm) per tuning scenario.
 #[derive(Debug, Clone)]
