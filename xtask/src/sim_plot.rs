@@ -142,7 +142,9 @@ fn draw_err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("drawing a plot: {e}")
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<()> {
+/// A panel's axis ranges: its own where set, else the span of its lines
+/// (x) and of its fitted lines within that x range, with headroom (y).
+fn panel_ranges(p: &Panel) -> ((f64, f64), (f64, f64)) {
     let (x0, x1) =
         p.x.or_else(|| span(p.lines.iter().flat_map(|l| l.pts.iter().map(|q| q.0)), 0.0))
             .unwrap_or((0.0, 1.0));
@@ -159,6 +161,39 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             .map(|(lo, hi)| (lo, hi + p.headroom * (hi - lo)))
         })
         .unwrap_or((-1.0, 1.0));
+    ((x0, x1), (y0, y1))
+}
+
+/// Segment `k` of five of a legend's 26 px sample of a line dashed `d`
+/// (unused ones collapse onto the first).
+fn legend_segment(d: Dash, k: i32) -> Vec<(i32, i32)> {
+    let (on, off) = match d {
+        Dash::Solid => (26, 0),
+        Dash::Dashed => (8, 4),
+        Dash::Dotted => (2, 4),
+    };
+    let x0 = k * (on + off);
+    if x0 < 26 {
+        vec![(x0, 0), ((x0 + on).min(26), 0)]
+    } else {
+        vec![(0, 0), (on.min(26), 0)]
+    }
+}
+
+/// A panel's chart on `area` over `x` and `y`: its caption, time axis and
+/// mesh drawn.
+fn panel_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    p: &Panel,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Result<
+    ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+> {
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 19))
         .margin_left(10)
@@ -179,6 +214,12 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         .bold_line_style(RGBColor(205, 205, 205))
         .draw()
         .map_err(draw_err)?;
+    Ok(chart)
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<()> {
+    let ((x0, x1), y) = panel_ranges(p);
+    let mut chart = panel_chart(area, p, (x0, x1), y)?;
     let mut any_label = false;
     for l in &p.lines {
         let style = ShapeStyle::from(&l.colour).stroke_width(l.width);
@@ -194,21 +235,8 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             let (c, w, d) = (l.colour, l.width, l.dash);
             drawn.label(name.as_str()).legend(move |(x, y)| {
                 let s = ShapeStyle::from(&c).stroke_width(w.max(2));
-                // Five segments of the line's own pattern across 26 px
-                // (unused ones collapse onto the first).
-                let (on, off) = match d {
-                    Dash::Solid => (26, 0),
-                    Dash::Dashed => (8, 4),
-                    Dash::Dotted => (2, 4),
-                };
-                let seg = |k: i32| {
-                    let x0 = k * (on + off);
-                    if x0 < 26 {
-                        vec![(x0, 0), ((x0 + on).min(26), 0)]
-                    } else {
-                        vec![(0, 0), (on.min(26), 0)]
-                    }
-                };
+                // Five segments of the line's own pattern across 26 px.
+                let seg = |k: i32| legend_segment(d, k);
                 EmptyElement::at((x, y))
                     + PathElement::new(seg(0), s)
                     + PathElement::new(seg(1), s)
@@ -267,7 +295,9 @@ fn save(dir: &Path, fig: &Figure) -> Result<Vec<PathBuf>> {
 /// colours form the palette (a plot has a few line colours plus the
 /// anti-aliased shades of its text), every other pixel takes the nearest
 /// palette colour. About a fifth of the size of the RGB encoding.
-fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> {
+/// The up to 256 most frequent colours of `rgb` (ties by colour), most
+/// frequent first.
+fn palette_of(rgb: &[u8]) -> Vec<[u8; 3]> {
     use std::collections::HashMap;
     // Runs of one colour (mostly white) are counted without a lookup.
     let mut count: HashMap<[u8; 3], u64> = HashMap::new();
@@ -289,7 +319,12 @@ fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> 
     }
     let mut by_freq: Vec<([u8; 3], u64)> = count.into_iter().collect();
     by_freq.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-    let palette: Vec<[u8; 3]> = by_freq.iter().take(256).map(|c| c.0).collect();
+    by_freq.iter().take(256).map(|c| c.0).collect()
+}
+
+fn write_palette_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> {
+    use std::collections::HashMap;
+    let palette = palette_of(rgb);
     let mut index: HashMap<[u8; 3], u8> = palette
         .iter()
         .enumerate()
@@ -497,9 +532,40 @@ fn step_comparison<X: Extension>(
     let (_, t_end) = t_range(runs);
     let x = (at_s - 0.1, (at_s + 1.2).min(t_end));
     let dz = z1 - z0;
-    let unit = if axis < 3 { ("m", 1.0) } else { ("rad", 1.0) };
     let axis_name = ["x", "y", "z (heave)", "roll", "pitch", "yaw"][axis];
 
+    let step = step_panel(runs, axis, (axis_name, z0, z1), x);
+
+    let near = settling_panel(runs, axis, (axis_name, z1, dz), x);
+    let valve = valve_panel(
+        runs,
+        x,
+        "Leg 1 valve command (after the +-10 V clamp): the step is flow-limited",
+        2,
+    );
+    Figure {
+        stem: "comparison",
+        title: format!(
+            "{}: afc vs adaptive vs pid, {} % model error, {} s period",
+            scenario.name,
+            fmt_pct(runs[0].metrics.model_error),
+            scenario.period_s
+        ),
+        size: (1100, 1050),
+        panels: vec![step, near, valve],
+    }
+}
+
+/// The step panel of a step of `axis` (`name`) from `z0` to `z1`: the
+/// reference and each controller's pose over `x`, 10 % and 90 % dotted.
+fn step_panel<X: Extension>(
+    runs: &[&RunData<X>],
+    axis: usize,
+    (axis_name, z0, z1): (&str, f64, f64),
+    x: (f64, f64),
+) -> Panel {
+    let dz = z1 - z0;
+    let unit = if axis < 3 { ("m", 1.0) } else { ("rad", 1.0) };
     let mut step = Panel::new(
         format!(
             "Step of {axis_name}: reference and true pose ({:.0} -> {:.0} {}); dotted: 10 % and 90 %",
@@ -528,7 +594,17 @@ fn step_comparison<X: Extension>(
         step.lines.push(hline(z0 + f * dz, x, GREY, Dash::Dotted));
     }
     step.legend = SeriesLabelPosition::LowerRight;
+    step
+}
 
+/// The settling panel of a step of `axis` (`name`) to `z1` by `dz`: each
+/// controller's pose minus the target over `x`, the 2 % band dashed.
+fn settling_panel<X: Extension>(
+    runs: &[&RunData<X>],
+    axis: usize,
+    (axis_name, z1, dz): (&str, f64, f64),
+    x: (f64, f64),
+) -> Panel {
     let band_mm = 0.02 * dz.abs() * 1e3;
     let mut near = Panel::new(
         format!("Settling: {axis_name} minus its target; dashed: the 2 % band (+-{band_mm:.0} mm)"),
@@ -542,24 +618,7 @@ fn step_comparison<X: Extension>(
     }
     near.lines.push(hline(0.0, x, GREY, Dash::Solid));
     near.legend = SeriesLabelPosition::LowerRight;
-
-    let valve = valve_panel(
-        runs,
-        x,
-        "Leg 1 valve command (after the +-10 V clamp): the step is flow-limited",
-        2,
-    );
-    Figure {
-        stem: "comparison",
-        title: format!(
-            "{}: afc vs adaptive vs pid, {} % model error, {} s period",
-            scenario.name,
-            fmt_pct(runs[0].metrics.model_error),
-            scenario.period_s
-        ),
-        size: (1100, 1050),
-        panels: vec![step, near, valve],
-    }
+    near
 }
 
 fn estimates<X: Extension>(

@@ -174,6 +174,16 @@ fn identify(configs: &Path, out: &Path) -> Result<()> {
         );
     }
     println!("largest error against the plant: {:.2} %", worst * 100.0);
+    write_calibration(configs, out, &id)
+}
+
+/// Write to `out` the calibration in `configs` with the identified valves
+/// `id`, checked to load back.
+fn write_calibration(
+    configs: &Path,
+    out: &Path,
+    id: &afc::valve_id::ValveIdentification,
+) -> Result<()> {
     let base_path = configs.join("calibration.toml");
     let base = std::fs::read_to_string(&base_path)
         .with_context(|| format!("reading {}", base_path.display()))?;
@@ -182,7 +192,7 @@ fn identify(configs: &Path, out: &Path) -> Result<()> {
         "source = \"cargo xtask tune identify (hal-sim)\"",
         1,
     );
-    let text = format!("{base}\n{}", afc::valve_section_toml(&id));
+    let text = format!("{base}\n{}", afc::valve_section_toml(id));
     Calibration::from_toml_str(&text, &out.display().to_string())
         .context("the written calibration does not load back")?;
     write(out, &text)?;
@@ -221,56 +231,32 @@ impl Knob {
     }
 }
 
+/// A knob on the plain field `section.key` of the settings (the TOML's
+/// section and key of the same names), tuned within `lo..=hi`.
+macro_rules! knob {
+    ($section:ident . $key:ident, $lo:expr, $hi:expr) => {
+        Knob {
+            section: stringify!($section),
+            key: stringify!($key),
+            lo: $lo,
+            hi: $hi,
+            get: |s| s.$section.$key,
+            set: |s, v| s.$section.$key = v,
+            toml: None,
+        }
+    };
+}
+
 fn knobs(kind: ControllerKind) -> Vec<Knob> {
     match kind {
         ControllerKind::Pid => vec![
-            Knob {
-                section: "pid",
-                key: "kp_v_per_m",
-                lo: 5.0,
-                hi: 400.0,
-                get: |s| s.pid.kp_v_per_m,
-                set: |s, v| s.pid.kp_v_per_m = v,
-                toml: None,
-            },
-            Knob {
-                section: "pid",
-                key: "ki_v_per_m_s",
-                lo: 0.0,
-                hi: 5000.0,
-                get: |s| s.pid.ki_v_per_m_s,
-                set: |s, v| s.pid.ki_v_per_m_s = v,
-                toml: None,
-            },
-            Knob {
-                section: "pid",
-                key: "kd_v_s_per_m",
-                lo: 0.0,
-                hi: 10.0,
-                get: |s| s.pid.kd_v_s_per_m,
-                set: |s, v| s.pid.kd_v_s_per_m = v,
-                toml: None,
-            },
+            knob!(pid.kp_v_per_m, 5.0, 400.0),
+            knob!(pid.ki_v_per_m_s, 0.0, 5000.0),
+            knob!(pid.kd_v_s_per_m, 0.0, 10.0),
         ],
         ControllerKind::Afc => vec![
-            Knob {
-                section: "fuzzy",
-                key: "gain_v",
-                lo: 0.0,
-                hi: 5.0,
-                get: |s| s.fuzzy.gain_v,
-                set: |s, v| s.fuzzy.gain_v = v,
-                toml: None,
-            },
-            Knob {
-                section: "fuzzy",
-                key: "sigma_ref_m",
-                lo: 5e-4,
-                hi: 0.05,
-                get: |s| s.fuzzy.sigma_ref_m,
-                set: |s, v| s.fuzzy.sigma_ref_m = v,
-                toml: None,
-            },
+            knob!(fuzzy.gain_v, 0.0, 5.0),
+            knob!(fuzzy.sigma_ref_m, 5e-4, 0.05),
             FORCE_GAIN,
             SLOTINE_LI_DAMPING,
         ],
@@ -305,15 +291,7 @@ const SLOTINE_LI_DAMPING: Knob = Knob {
     }),
 };
 
-const FORCE_GAIN: Knob = Knob {
-    section: "actuator",
-    key: "force_gain_per_s",
-    lo: 5.0,
-    hi: 100.0,
-    get: |s| s.actuator.force_gain_per_s,
-    set: |s, v| s.actuator.force_gain_per_s = v,
-    toml: None,
-};
+const FORCE_GAIN: Knob = knob!(actuator.force_gain_per_s, 5.0, 100.0);
 
 /// One evaluation: measured leg RMS (mm) per tuning scenario.
 #[derive(Debug, Clone)]
@@ -432,18 +410,8 @@ fn search(
     while f > 1.04 {
         let candidates = moves(&ks, &best.settings, f);
         evals += candidates.len();
-        let mut scored: Vec<(f64, Score, Setup)> = candidates
-            .into_par_iter()
-            .filter_map(|c| {
-                let mut s = best.clone();
-                s.settings = c;
-                let sc = evaluate(&s, scenarios, kind)?;
-                Some((cost(&sc.rms_mm), sc, s))
-            })
-            .collect();
-        scored.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut moved = false;
-        for (c, sc, cand) in scored {
+        for (c, sc, cand) in scored(&best, candidates, scenarios, kind) {
             if c >= best_cost * 0.999 {
                 break;
             }
@@ -472,6 +440,27 @@ fn search(
         );
     }
     Ok((best, best_s.rms_mm))
+}
+
+/// `base` with each of the `candidates` settings that completes the
+/// `scenarios`, with its cost and score, cheapest first.
+fn scored(
+    base: &Setup,
+    candidates: Vec<ControllerSettings>,
+    scenarios: &[Scenario],
+    kind: ControllerKind,
+) -> Vec<(f64, Score, Setup)> {
+    let mut scored: Vec<(f64, Score, Setup)> = candidates
+        .into_par_iter()
+        .filter_map(|c| {
+            let mut s = base.clone();
+            s.settings = c;
+            let sc = evaluate(&s, scenarios, kind)?;
+            Some((cost(&sc.rms_mm), sc, s))
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    scored
 }
 
 fn describe(ks: &[Knob], s: &ControllerSettings) -> String {
@@ -682,26 +671,15 @@ fn grid(configs: &Path, compare: Option<&Path>, calibration: &Path) -> Result<()
     }
     let scenarios = load_scenarios(configs)?;
     let kick = margin::load_kick(configs)?;
-    let mut points = Vec::new();
-    for kp in GRID_KP {
-        for ki in GRID_KI {
-            for kd in GRID_KD {
-                for ff in GRID_FF {
-                    points.push([kp, ki, kd, ff]);
-                }
-            }
-        }
-    }
+    let points = grid_points();
     let t0 = std::time::Instant::now();
     let results: Vec<([f64; 4], Option<Score>)> = points
         .par_iter()
         .map(|&p| {
-            let mut s = setup.clone();
-            s.settings.pid.kp_v_per_m = p[0];
-            s.settings.pid.ki_v_per_m_s = p[1];
-            s.settings.pid.kd_v_s_per_m = p[2];
-            s.settings.pid.velocity_feedforward = p[3];
-            (p, evaluate(&s, &scenarios, ControllerKind::Pid))
+            (
+                p,
+                evaluate(&with_pid(&setup, &p), &scenarios, ControllerKind::Pid),
+            )
         })
         .collect();
     println!(
@@ -718,48 +696,95 @@ fn grid(configs: &Path, compare: Option<&Path>, calibration: &Path) -> Result<()
         bail!("no grid point completed the scenarios");
     }
     ok.sort_by(|a, b| cost(&a.1.rms_mm).total_cmp(&cost(&b.1.rms_mm)));
-    let show = |what: &str, p: &[f64; 4], r: &[f64]| {
-        println!(
-            "{what}: {:.3} / {:.3} mm (paper-sine / multi-axis) at Kp {} Ki {} Kd {} ff {}",
-            r[0], r[1], p[0], p[1], p[2], p[3]
-        );
-    };
-    show("grid best", &ok[0].0, &ok[0].1.rms_mm);
-    // The best point that also passes the tuning's gain-margin check
-    // (checked in order of cost, a few at a time).
-    let with_pid = |p: &[f64; 4]| {
-        let mut s = setup.clone();
-        s.settings.pid.kp_v_per_m = p[0];
-        s.settings.pid.ki_v_per_m_s = p[1];
-        s.settings.pid.kd_v_s_per_m = p[2];
-        s.settings.pid.velocity_feedforward = p[3];
-        s
-    };
-    let mut best_margin = None;
-    for chunk in ok.chunks(4) {
-        let pass: Vec<bool> = chunk
-            .par_iter()
-            .map(|(p, _)| has_margin(&with_pid(p), &kick, ControllerKind::Pid))
-            .collect();
-        if let Some(i) = pass.iter().position(|b| *b) {
-            best_margin = Some(chunk[i].clone());
-            break;
-        }
-    }
-    let best_margin = best_margin.context("no grid point passes the gain-margin check")?;
-    show(
+    show_point("grid best", &ok[0].0, &ok[0].1.rms_mm);
+    let best_margin = first_with_margin(&ok, &setup, &kick)
+        .context("no grid point passes the gain-margin check")?;
+    show_point(
         "grid best with 6 dB gain margin",
         &best_margin.0,
         &best_margin.1.rms_mm,
     );
     let Some(cfg) = compare else { return Ok(()) };
+    compare_tuned(
+        configs,
+        cfg,
+        calibration,
+        &scenarios,
+        &ok[0].1,
+        &best_margin.1,
+    )
+}
+
+/// Every point of the grid, `[Kp, Ki, Kd, ff]`, Kp slowest.
+fn grid_points() -> Vec<[f64; 4]> {
+    let mut points = Vec::new();
+    for kp in GRID_KP {
+        for ki in GRID_KI {
+            for kd in GRID_KD {
+                for ff in GRID_FF {
+                    points.push([kp, ki, kd, ff]);
+                }
+            }
+        }
+    }
+    points
+}
+
+/// `setup` with the PID of grid point `p` (`[Kp, Ki, Kd, ff]`).
+fn with_pid(setup: &Setup, p: &[f64; 4]) -> Setup {
+    let mut s = setup.clone();
+    s.settings.pid.kp_v_per_m = p[0];
+    s.settings.pid.ki_v_per_m_s = p[1];
+    s.settings.pid.kd_v_s_per_m = p[2];
+    s.settings.pid.velocity_feedforward = p[3];
+    s
+}
+
+/// One grid point and its RMS errors on the two tuning scenarios.
+fn show_point(what: &str, p: &[f64; 4], r: &[f64]) {
+    println!(
+        "{what}: {:.3} / {:.3} mm (paper-sine / multi-axis) at Kp {} Ki {} Kd {} ff {}",
+        r[0], r[1], p[0], p[1], p[2], p[3]
+    );
+}
+
+/// The first of `ok` (sorted by cost) that also passes the tuning's
+/// gain-margin check, checked in order, a few at a time.
+fn first_with_margin(
+    ok: &[([f64; 4], Score)],
+    setup: &Setup,
+    kick: &Scenario,
+) -> Option<([f64; 4], Score)> {
+    for chunk in ok.chunks(4) {
+        let pass: Vec<bool> = chunk
+            .par_iter()
+            .map(|(p, _)| has_margin(&with_pid(setup, p), kick, ControllerKind::Pid))
+            .collect();
+        if let Some(i) = pass.iter().position(|b| *b) {
+            return Some(chunk[i].clone());
+        }
+    }
+    None
+}
+
+/// The users' tuned PID (`cfg`) against the grid's `best` and its best with
+/// margin `best_margin`: an error unless within 10 % of the latter on every
+/// tuning scenario.
+fn compare_tuned(
+    configs: &Path,
+    cfg: &Path,
+    calibration: &Path,
+    scenarios: &[Scenario],
+    best: &Score,
+    best_margin: &Score,
+) -> Result<()> {
     let tuned = users_setup(configs, cfg, calibration)?;
-    let r = evaluate(&tuned, &scenarios, ControllerKind::Pid)
+    let r = evaluate(&tuned, scenarios, ControllerKind::Pid)
         .context("the tuned PID does not complete the tuning scenarios")?
         .rms_mm;
     let mut within = true;
     for (i, v) in r.iter().enumerate() {
-        let (a, b) = (v / ok[0].1.rms_mm[i], v / best_margin.1.rms_mm[i]);
+        let (a, b) = (v / best.rms_mm[i], v / best_margin.rms_mm[i]);
         within &= b <= 1.10;
         println!(
             "tuned PID ({}) on {:<11}: {v:.3} mm = {a:.3} x the grid's best, {b:.3} x its best with margin",

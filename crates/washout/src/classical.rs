@@ -14,7 +14,7 @@ use stewart_kin::{Pose, Vector6};
 use thiserror::Error;
 
 use crate::lti::HeldInputFilter;
-use crate::params::{RotationalHighPass, TranslationalHighPass, WashoutParams};
+use crate::params::{RotationalHighPass, Tilt, TranslationalHighPass, WashoutParams};
 
 /// What the vehicle feels at the motion reference point, in the vehicle frame
 /// (x forward, y left, z up): at rest `f = (0, 0, g)`.
@@ -150,6 +150,64 @@ struct TiltChannel {
     max_sin: f64,
 }
 
+impl TiltChannel {
+    /// The channel of the tilt parameters `t`, at rest, stepped every
+    /// `period_s`.
+    fn new(t: &Tilt, period_s: f64) -> Result<Self, WashoutError> {
+        let (w, z) = (t.omega_rad_s, t.zeta);
+        let lp = HeldInputFilter::new(
+            Matrix2::new(0.0, 1.0, -w * w, -2.0 * z * w),
+            Vector2::new(0.0, w * w),
+            period_s,
+        );
+        let lim = AxisLimits::new(
+            t.rate_limit_rad_s,
+            t.acceleration_limit_rad_s2,
+            t.jerk_limit_rad_s3,
+        )
+        .map_err(|_| WashoutError::BadParameter {
+            name: "tilt limits",
+            value: t.rate_limit_rad_s,
+            reason: "must be finite and > 0",
+        })?;
+        let shaper =
+            Shaper::new([lim; 2], period_s, [0.0; 2]).map_err(|_| WashoutError::BadParameter {
+                name: "period_s",
+                value: period_s,
+                reason: "must be finite and > 0",
+            })?;
+        Ok(Self {
+            low_pass: [lp; 2],
+            shaper,
+            max_sin: libm::sin(t.max_tilt_rad),
+        })
+    }
+
+    /// Tilt coordination over one period: the low-passed specific force
+    /// `f_s` (gravity `g`) as roll and pitch, shaped; the attitude's share
+    /// (angle, rate, acceleration per Euler angle, yaw none).
+    fn step(&mut self, f_s: &Vector3<f64>, g: f64) -> Result<[[f64; 3]; 3], WashoutError> {
+        let fx = self.low_pass[0].step(f_s[0])[0];
+        let fy = self.low_pass[1].step(f_s[1])[0];
+        // f_P = R^T (0, 0, g) = g (-sin theta, sin psi cos theta, ...).
+        let pitch = -libm::asin((fx / g).clamp(-self.max_sin, self.max_sin));
+        let roll = libm::asin((fy / (g * libm::cos(pitch))).clamp(-self.max_sin, self.max_sin));
+        // The targets are finite (clamped asin of a finite filter state):
+        // the shaper's only refusal cannot occur; mapped anyway.
+        let s = self
+            .shaper
+            .step(&[roll, pitch])
+            .map_err(|_| WashoutError::NonFiniteCue {
+                what: "tilt target",
+            })?;
+        let mut beta = [[0.0; 3]; 3];
+        for k in 0..2 {
+            beta[k] = [s[k].position, s[k].velocity, s[k].acceleration];
+        }
+        Ok(beta)
+    }
+}
+
 /// The engage/disengage fade: progress `u` in [0, 1] moved by a period per
 /// step towards 1 (engaging) or 0 (disengaging); the cue's weight is the C2
 /// quintic `u^3 (10 - 15 u + 6 u^2)`, so the filters' input starts and ends
@@ -257,21 +315,27 @@ pub fn check_params(p: &WashoutParams) -> Result<(), WashoutError> {
         }
     }
     if let Some(t) = &p.tilt {
-        positive("tilt.omega_rad_s", t.omega_rad_s)?;
-        positive("tilt.zeta", t.zeta)?;
-        positive("tilt.rate_limit", t.rate_limit_rad_s)?;
-        positive("tilt.acceleration_limit", t.acceleration_limit_rad_s2)?;
-        positive("tilt.jerk_limit", t.jerk_limit_rad_s3)?;
-        positive("tilt.max_tilt", t.max_tilt_rad)?;
-        if t.max_tilt_rad >= core::f64::consts::FRAC_PI_2 {
-            return Err(WashoutError::BadParameter {
-                name: "tilt.max_tilt",
-                value: t.max_tilt_rad,
-                reason: "must be below 90 deg",
-            });
-        }
+        check_tilt(t)?;
     }
     non_negative("fade_s", p.fade_s)?;
+    Ok(())
+}
+
+/// Check the tilt coordination's ranges.
+fn check_tilt(t: &Tilt) -> Result<(), WashoutError> {
+    positive("tilt.omega_rad_s", t.omega_rad_s)?;
+    positive("tilt.zeta", t.zeta)?;
+    positive("tilt.rate_limit", t.rate_limit_rad_s)?;
+    positive("tilt.acceleration_limit", t.acceleration_limit_rad_s2)?;
+    positive("tilt.jerk_limit", t.jerk_limit_rad_s3)?;
+    positive("tilt.max_tilt", t.max_tilt_rad)?;
+    if t.max_tilt_rad >= core::f64::consts::FRAC_PI_2 {
+        return Err(WashoutError::BadParameter {
+            name: "tilt.max_tilt",
+            value: t.max_tilt_rad,
+            reason: "must be below 90 deg",
+        });
+    }
     Ok(())
 }
 
@@ -287,36 +351,7 @@ impl ClassicalWashout {
         positive("period_s", period_s)?;
         let tilt = match &params.tilt {
             None => None,
-            Some(t) => {
-                let (w, z) = (t.omega_rad_s, t.zeta);
-                let lp = HeldInputFilter::new(
-                    Matrix2::new(0.0, 1.0, -w * w, -2.0 * z * w),
-                    Vector2::new(0.0, w * w),
-                    period_s,
-                );
-                let lim = AxisLimits::new(
-                    t.rate_limit_rad_s,
-                    t.acceleration_limit_rad_s2,
-                    t.jerk_limit_rad_s3,
-                )
-                .map_err(|_| WashoutError::BadParameter {
-                    name: "tilt limits",
-                    value: t.rate_limit_rad_s,
-                    reason: "must be finite and > 0",
-                })?;
-                let shaper = Shaper::new([lim; 2], period_s, [0.0; 2]).map_err(|_| {
-                    WashoutError::BadParameter {
-                        name: "period_s",
-                        value: period_s,
-                        reason: "must be finite and > 0",
-                    }
-                })?;
-                Some(TiltChannel {
-                    low_pass: [lp; 2],
-                    shaper,
-                    max_sin: libm::sin(t.max_tilt_rad),
-                })
-            }
+            Some(t) => Some(TiltChannel::new(t, period_s)?),
         };
         for v in neutral.iter() {
             if !v.is_finite() {
@@ -443,26 +478,10 @@ impl ClassicalWashout {
         for (k, h) in head.iter_mut().enumerate() {
             *h = self.trans[k].step(a_base[k]);
         }
-        // Tilt coordination.
-        let mut beta = [[0.0; 3]; 3];
-        if let Some(t) = &mut self.tilt {
-            let fx = t.low_pass[0].step(f_s[0])[0];
-            let fy = t.low_pass[1].step(f_s[1])[0];
-            // f_P = R^T (0, 0, g) = g (-sin theta, sin psi cos theta, ...).
-            let pitch = -libm::asin((fx / g).clamp(-t.max_sin, t.max_sin));
-            let roll = libm::asin((fy / (g * libm::cos(pitch))).clamp(-t.max_sin, t.max_sin));
-            // The targets are finite (clamped asin of a finite filter state):
-            // the shaper's only refusal cannot occur; mapped anyway.
-            let s = t
-                .shaper
-                .step(&[roll, pitch])
-                .map_err(|_| WashoutError::NonFiniteCue {
-                    what: "tilt target",
-                })?;
-            for k in 0..2 {
-                beta[k] = [s[k].position, s[k].velocity, s[k].acceleration];
-            }
-        }
+        let mut beta = match &mut self.tilt {
+            Some(t) => t.step(&f_s, g)?,
+            None => [[0.0; 3]; 3],
+        };
         // Rotational.
         let mut rot_rate = Vector3::zeros();
         for k in 0..3 {
