@@ -70,7 +70,11 @@ def run(cues, washout):
         r = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.DEVNULL,
                            stderr=subprocess.PIPE, text=True)
         if r.returncode != 0:
-            return None
+            # The workspace check stopping the run refuses the variant;
+            # anything else is a failure of the derivation itself.
+            if "margin of its stroke end" in r.stderr or "out of the workspace" in r.stderr:
+                return None
+            raise SystemExit(f"{' '.join(cmd)}:\n{r.stderr}")
         with open(os.path.join(out, "cueing", "summary.json")) as f:
             return json.load(f)[0]
 

@@ -282,6 +282,16 @@ fn series(
     Ok(s)
 }
 
+/// Panel captions of the cue plot, one per cue channel.
+const PANELS: [&str; 6] = [
+    "specific force x, m/s^2",
+    "specific force y, m/s^2",
+    "specific force z, m/s^2",
+    "roll rate, deg/s",
+    "pitch rate, deg/s",
+    "yaw rate, deg/s",
+];
+
 fn plot(path: &Path, title: &str, s: &CueSeries) -> Result<()> {
     crate::font::register()?;
     let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
@@ -290,79 +300,69 @@ fn plot(path: &Path, title: &str, s: &CueSeries) -> Result<()> {
     let root = root
         .titled(title, ("sans-serif", 22))
         .map_err(|e| err(&e))?;
-    let names = [
-        "specific force x, m/s^2",
-        "specific force y, m/s^2",
-        "specific force z, m/s^2",
-        "roll rate, deg/s",
-        "pitch rate, deg/s",
-        "yaw rate, deg/s",
-    ];
-    let t1 = s.t.last().copied().unwrap_or(1.0);
     for (i, area) in root.split_evenly((6, 1)).iter().enumerate() {
-        let val = |c: &VehicleCue| {
-            if i < 3 {
-                c.specific_force_mps2[i]
-            } else {
-                c.angular_velocity_rad_s[i - 3].to_degrees()
-            }
-        };
-        let a: Vec<(f64, f64)> =
-            s.t.iter()
-                .zip(&s.wanted)
-                .map(|(t, c)| (*t, val(c)))
-                .step_by(5)
-                .collect();
-        let b: Vec<(f64, f64)> =
-            s.t.iter()
-                .zip(&s.got)
-                .map(|(t, c)| (*t, val(c)))
-                .step_by(5)
-                .collect();
-        let lo = a
-            .iter()
-            .chain(&b)
-            .map(|p| p.1)
-            .fold(f64::INFINITY, f64::min);
-        let hi = a
-            .iter()
-            .chain(&b)
-            .map(|p| p.1)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let pad = ((hi - lo) * 0.08).max(1e-3);
-        let mut chart = ChartBuilder::on(area)
-            .margin(6)
-            .x_label_area_size(28)
-            .y_label_area_size(60)
-            .caption(names[i], ("sans-serif", 15))
-            .build_cartesian_2d(0.0..t1, (lo - pad)..(hi + pad))
-            .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .label_style(("sans-serif", 12))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| err(&e))?;
-        for (pts, c, name) in [
-            (a, RGBColor(0, 0, 0), "vehicle, scaled"),
-            (b, RGBColor(214, 39, 40), "platform at the head (truth)"),
-        ] {
-            chart
-                .draw_series(LineSeries::new(pts, ShapeStyle::from(&c).stroke_width(2)))
-                .map_err(|e| err(&e))?
-                .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.9))
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(|e| err(&e))?;
+        panel(area, i, s).map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
+}
+
+/// One cue channel's panel: the scaled vehicle cue and the platform's.
+fn panel<D: DrawingBackend>(
+    area: &DrawingArea<D, plotters::coord::Shift>,
+    i: usize,
+    s: &CueSeries,
+) -> Result<(), DrawingAreaErrorKind<D::ErrorType>> {
+    let val = |c: &VehicleCue| {
+        if i < 3 {
+            c.specific_force_mps2[i]
+        } else {
+            c.angular_velocity_rad_s[i - 3].to_degrees()
+        }
+    };
+    let points = |cues: &[VehicleCue]| -> Vec<(f64, f64)> {
+        s.t.iter()
+            .zip(cues)
+            .map(|(t, c)| (*t, val(c)))
+            .step_by(5)
+            .collect()
+    };
+    let (a, b) = (points(&s.wanted), points(&s.got));
+    let values = || a.iter().chain(&b).map(|p| p.1);
+    let lo = values().fold(f64::INFINITY, f64::min);
+    let hi = values().fold(f64::NEG_INFINITY, f64::max);
+    let pad = ((hi - lo) * 0.08).max(1e-3);
+    let t1 = s.t.last().copied().unwrap_or(1.0);
+    let mut chart = ChartBuilder::on(area)
+        .margin(6)
+        .x_label_area_size(28)
+        .y_label_area_size(60)
+        .caption(PANELS[i], ("sans-serif", 15))
+        .build_cartesian_2d(0.0..t1, (lo - pad)..(hi + pad))?;
+    chart
+        .configure_mesh()
+        .label_style(("sans-serif", 12))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    for (pts, c, name) in [
+        (a, RGBColor(0, 0, 0), "vehicle, scaled"),
+        (
+            b.clone(),
+            RGBColor(214, 39, 40),
+            "platform at the head (truth)",
+        ),
+    ] {
+        chart
+            .draw_series(LineSeries::new(pts, ShapeStyle::from(&c).stroke_width(2)))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.9))
+        .label_font(("sans-serif", 12))
+        .draw()
 }
 
 /// The CSV's columns: the scaled vehicle cue, the cue at the head (truth),

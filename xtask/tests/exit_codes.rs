@@ -186,9 +186,8 @@ fn refused_files_and_impossible_requests_exit_non_zero() {
     }
 }
 
-/// The README's main job, as CI once ran it in a separate release build: one
-/// scenario, every controller, on the shipped configs, from the repository
-/// root. Every run completes as its scenario expects and writes its time
+/// The README's main job: one scenario, every controller, on the shipped
+/// configs, from the repository root. Every run completes as its scenario expects and writes its time
 /// series and summary.
 #[test]
 fn the_main_job_runs_every_controller_on_the_shipped_configs() {

@@ -776,12 +776,9 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             if stop_requested(self.parts.stop_request) {
                 return Err(FaultReason::Operator);
             }
-            // A host is served meanwhile: its watchdog, its disarm, the
-            // status (engaged: the valves are on).
+            // A host is served meanwhile: its watchdog and its disarm here,
+            // its status (engaged: the valves are on) after the valve write.
             self.host_poll(tick.t_s, false)?;
-            self.host_status(&Mode::Join {
-                end_s: f64::INFINITY,
-            });
             let step = if done {
                 Step::Command([0.0; LEGS])
             } else {
@@ -805,6 +802,9 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
                     a.rig().write_valves(&cmd).map_err(FaultReason::Hardware)?;
                 }
             }
+            self.host_status(&Mode::Join {
+                end_s: f64::INFINITY,
+            });
             *tick = a.wait_next_period().map_err(FaultReason::Hardware)?;
             self.report.count_tick(tick);
             self.report.periods += 1;

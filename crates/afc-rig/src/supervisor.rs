@@ -60,11 +60,12 @@
 //! sigma / a)`, 7.9 ms for the shipped figures (8 periods at 1 kHz, 1 at
 //! 100 Hz), at most 31 periods. The deceleration bound is an assumption about
 //! the machine, not a law: a hydraulic leg can brake much harder (full supply
-//! on ~40 kg is ~200 m/s^2); it must be at least what the shaper commands
-//! (`configs/shaping.toml`, checked at start-up by
-//! `app::common::check_stuck_decel`). A leg braking harder than `a` to a
-//! standstill within a few periods could false-trip a live sensor: a hold,
-//! the safe side.
+//! on ~40 kg is ~200 m/s^2). It must be at least the shaper's largest
+//! single-axis acceleration limit (`configs/shaping.toml`, checked at
+//! start-up by `app::common::check_stuck_decel`); shaped motion on several
+//! axes at once can still brake one leg harder than that. A leg braking
+//! harder than `a` to a standstill within a few periods could false-trip a
+//! live sensor: a hold, the safe side.
 //!
 //! *False alarms.* At most `P_fa` from the likelihood and `P_fa` from the
 //! velocity margin per leg and sample: 2e-12 x 6 legs x 1000 /s = 1.2e-8 per
@@ -87,7 +88,7 @@
 //! | 1 kHz | 25 | 25 | 25 | 25 | 25 | 5 | 1 | 1 |
 //! | 100 Hz | 25 | 25 | 25 | 25 | 1 | 1 | 1 | 1 |
 //!
-//! (At the shipped `stuck_max_decel_m_per_s2` of 10 m/s^2.) Evidence starts
+//! (With the shipped `stuck_max_decel_m_per_s2`.) Evidence starts
 //! at 0.26 m/s at 1 kHz (one period from 0.45 m/s) and at 0.22 m/s at 100 Hz
 //! (one period from there on).
 //!

@@ -11,14 +11,15 @@ use std::process::Command;
 
 use common::{BIN, configs, serve, workdir};
 
-#[test]
-fn accept_runs_the_delay_and_balance_tests_on_the_simulated_rig() {
+/// `afc-rig accept --tests TESTS` against a served simulated tree: its exit
+/// code, standard error and `report.json`.
+fn accept(tests: &str) -> (Option<i32>, String, serde_json::Value) {
     let dir = workdir();
     let server = serve(dir.path(), &configs());
     let out_dir = dir.path().join("accept");
     let out = Command::new(BIN)
         .arg("accept")
-        .args(["--tests", "delay,balance", "--no-plots"])
+        .args(["--tests", tests, "--no-plots"])
         .arg("--out")
         .arg(&out_dir)
         .arg("--configs")
@@ -31,7 +32,7 @@ fn accept_runs_the_delay_and_balance_tests_on_the_simulated_rig() {
     let _ = server.kill();
     let _ = server.wait();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     eprintln!("{stdout}");
     let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
     assert!(
@@ -41,21 +42,41 @@ fn accept_runs_the_delay_and_balance_tests_on_the_simulated_rig() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
             .unwrap();
-    // The exit code follows the verdicts: 0 when every test meets its
-    // criterion, 3 when one ran and failed it, naming each.
-    let failed: Vec<&str> = json["verdicts"]
-        .as_array()
-        .unwrap()
-        .iter()
+    (out.status.code(), stderr, json)
+}
+
+/// The tests whose verdict in `report.json` is a fail.
+fn failed(json: &serde_json::Value) -> Vec<String> {
+    let v = json["verdicts"].as_array().unwrap();
+    v.iter()
         .filter(|v| v["pass"] != true)
-        .map(|v| v["test"].as_str().unwrap())
-        .collect();
+        .map(|v| v["test"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// The transport delay alone meets its criterion on the simulated rig:
+/// exit 0, every verdict a pass.
+#[test]
+fn accept_exits_zero_when_every_test_meets_its_criterion() {
+    let (code, stderr, json) = accept("delay");
+    assert_eq!(json["all_pass"], true, "{json}");
+    assert!(failed(&json).is_empty(), "{json}");
+    assert_eq!(code, Some(0), "{stderr}");
+}
+
+#[test]
+fn accept_runs_the_delay_and_balance_tests_on_the_simulated_rig() {
+    let (code, stderr, json) = accept("delay,balance");
+    // The exit code follows the verdicts: 3 when a test ran and failed its
+    // criterion, naming each (on the shipped settings the heave
+    // turn-around's bump is at the 0.05 g line).
+    let failed = failed(&json);
     assert_eq!(json["all_pass"], failed.is_empty(), "{json}");
     let want = if failed.is_empty() { 0 } else { 3 };
-    assert_eq!(out.status.code(), Some(want), "{stdout}\n{stderr}");
+    assert_eq!(code, Some(want), "{stderr}");
     for t in &failed {
         assert!(
-            stderr.contains("failed their criterion") && stderr.contains(t),
+            stderr.contains("failed their criterion") && stderr.contains(t.as_str()),
             "{stderr}"
         );
     }

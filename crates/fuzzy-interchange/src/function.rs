@@ -234,10 +234,23 @@ impl Parser<'_> {
     }
 }
 
+/// The most tokens a function's text may have: four per operation of the
+/// longest program (an operation with its parentheses and separator).
+const MAX_TOKENS: usize = 4 * fuzzy::MAX_OPS;
+
 /// `text` as a program over the variables named `inputs` and `outputs`.
 pub(crate) fn parse(text: &str, inputs: &[&str], outputs: &[&str]) -> Result<Program, String> {
+    let toks = tokens(text)?;
+    // The parser recurses once per nesting level: bound the input before it
+    // (a program within the operation limit never needs this many tokens).
+    if toks.len() > MAX_TOKENS {
+        return Err(format!(
+            "a function of {} tokens is longer than {MAX_TOKENS}",
+            toks.len()
+        ));
+    }
     let mut p = Parser {
-        toks: tokens(text)?,
+        toks,
         at: 0,
         inputs,
         outputs,

@@ -103,6 +103,15 @@ fn bad_expressions_are_refused_with_the_term() {
             .to_string()
             .contains("longer than")
     );
+    // Nesting that would recurse once per character is refused before the
+    // parser runs, not a stack overflow.
+    for deep in [
+        format!("{}a{}", "(".repeat(100_000), ")".repeat(100_000)),
+        format!("{}a", "-".repeat(100_000)),
+    ] {
+        let err = system(&deep).unwrap_err().to_string();
+        assert!(err.contains("tokens is longer than"), "{err}");
+    }
 }
 
 /// fuzzylite's approximation pattern: a fitted output, the true curve as a

@@ -146,7 +146,10 @@ impl WorkspaceCheck {
     /// (0-2: x, y, z in m; 3-5: roll, pitch, yaw in rad) towards `+` when
     /// `positive`, else `-`, that this check allows, to 1e-9 of the unit;
     /// at most [`REACH_CAP`] (1 m or 1 rad). `None` when `axis` is not a
-    /// pose coordinate or home itself is outside the margin.
+    /// pose coordinate or home itself is outside the margin. A bisection:
+    /// it assumes that once an excursion along the axis leaves the
+    /// workspace, every larger one does too (true of a leg-stroke limit on
+    /// a single axis from a centred home; `motion`'s tests check the edge).
     pub fn reach(&self, axis: usize, positive: bool) -> Option<f64> {
         if axis >= 6 {
             return None;
