@@ -1086,6 +1086,80 @@ impl Default for ResidualLeg {
     }
 }
 
+impl ResidualLeg {
+    /// Advances the nominal spool one period toward `x_ref` (`phi`, `gamma`:
+    /// its discretisation); returns the period's mean spool position.
+    fn advance_spool(&mut self, phi: &[[f64; 2]; 2], gamma: &[f64; 2], x_ref: f64) -> f64 {
+        let x0 = self.spool;
+        self.spool = phi[0][0] * x0 + phi[0][1] * self.spool_rate + gamma[0] * x_ref;
+        self.spool_rate = phi[1][0] * x0 + phi[1][1] * self.spool_rate + gamma[1] * x_ref;
+        0.5 * (x0 + self.spool)
+    }
+
+    /// Ends a period: stores its terms (residual, lost-supply signature,
+    /// valve term, N) in ring slot `slot` and keeps its readings (leg length
+    /// `y`, Hall and net force) for the next period's prediction.
+    fn record(&mut self, slot: usize, (r, s, v): (f64, f64, f64), y: f64, hall: f64, net: f64) {
+        if let (Some(rs), Some(ss), Some(vs)) = (
+            self.residual_n.get_mut(slot),
+            self.signature_n.get_mut(slot),
+            self.valve_n.get_mut(slot),
+        ) {
+            *rs = r;
+            *ss = s;
+            *vs = v;
+        }
+        self.length_m = y;
+        self.hall_force_n = hall;
+        self.net_force_n = net;
+    }
+
+    /// The window's sums over the `n` periods ending at ring slot `slot`:
+    /// residual, lost-supply signature and valve term, N.
+    fn window_sums(&self, slot: usize, n: usize) -> (f64, f64, f64) {
+        let (mut r, mut s, mut v) = (0.0, 0.0, 0.0);
+        for back in 0..n {
+            let j = (slot + RESIDUAL_RING - back) % RESIDUAL_RING;
+            r += self.residual_n.get(j).copied().unwrap_or(0.0);
+            s += self.signature_n.get(j).copied().unwrap_or(0.0);
+            v += self.valve_n.get(j).copied().unwrap_or(0.0);
+        }
+        (r, s, v)
+    }
+}
+
+/// The chamber pressures the net force `net_force_n` gives on the side the
+/// spool `x` opens, held within the supply's return..supply band, Pa.
+fn clamped_pressures(p: &ActuatorParams, net_force_n: f64, sup: &Supply, x: f64) -> (f64, f64) {
+    let mode = if x > 0.0 {
+        PressureEstimate::Extending
+    } else {
+        PressureEstimate::Retracting
+    };
+    let (p1, p2) = pressures_from_force(p, net_force_n, sup, mode);
+    (
+        p1.clamp(sup.return_pa, sup.supply_pa),
+        p2.clamp(sup.return_pa, sup.supply_pa),
+    )
+}
+
+/// The evidence, nats, for supply lost over nominal from a window's sums
+/// (`r` residual, `s` signature, `v` valve term, N), its variance from the
+/// LVDT noise through the hydraulic stiffness `stiffness_n_per_m`, the Hall
+/// noise and the model error.
+fn window_evidence_nats(
+    limits: &SupplyResidualLimits,
+    lvdt_noise_m: f64,
+    stiffness_n_per_m: f64,
+    (r, s, v): (f64, f64, f64),
+) -> f64 {
+    let noise_n = stiffness_n_per_m * core::f64::consts::SQRT_2 * lvdt_noise_m;
+    let model_n = limits.model_error_fraction * v;
+    let var =
+        noise_n * noise_n + limits.hall_noise_rms_n * limits.hall_noise_rms_n + model_n * model_n;
+    (r * s - 0.5 * s * s) / var
+}
+
 /// The supply-loss residual (`[supervisor.supply_residual]`): the method and
 /// its figures are in docs/rig.md, "Supply loss".
 #[derive(Debug, Clone)]
@@ -1201,20 +1275,26 @@ impl SupplyResidual {
         self.evidence_valid = false;
     }
 
+    /// Starts the prediction again from the readings `o`: spool at rest,
+    /// window empty, no evidence.
+    fn restart(&mut self, o: &Reading) {
+        self.evidence_valid = false;
+        for (i, l) in self.legs.iter_mut().enumerate() {
+            l.spool = 0.0;
+            l.spool_rate = 0.0;
+            l.length_m = o.leg_length_m[i];
+            l.hall_force_n = o.leg_force_n[i];
+            l.net_force_n = o.leg_force_n[i];
+        }
+        self.filled = 1;
+        self.head = 0;
+    }
+
     /// One period: readings now, the command written last period.
     fn update(&mut self, o: &Reading, d: &Demand) -> Result<(), FaultReason> {
         // A missed period breaks the one-period prediction: start again.
         if self.filled == 0 || o.tick.missed > 0 {
-            self.evidence_valid = false;
-            for (i, l) in self.legs.iter_mut().enumerate() {
-                l.spool = 0.0;
-                l.spool_rate = 0.0;
-                l.length_m = o.leg_length_m[i];
-                l.hall_force_n = o.leg_force_n[i];
-                l.net_force_n = o.leg_force_n[i];
-            }
-            self.filled = 1;
-            self.head = 0;
+            self.restart(o);
             return Ok(());
         }
         let n = self.limits.window_periods;
@@ -1228,24 +1308,11 @@ impl SupplyResidual {
         self.evidence_valid = self.filled > n;
         for (i, l) in self.legs.iter_mut().enumerate() {
             let x_ref = d.last_command_v[i] / p.valve.command_full_scale_v;
-            let x0 = l.spool;
-            l.spool = self.phi[0][0] * x0 + self.phi[0][1] * l.spool_rate + self.gamma[0] * x_ref;
-            l.spool_rate =
-                self.phi[1][0] * x0 + self.phi[1][1] * l.spool_rate + self.gamma[1] * x_ref;
-            let x = 0.5 * (x0 + l.spool);
+            let x = l.advance_spool(&self.phi, &self.gamma, x_ref);
             // The net force, the Hall low-pass undone.
             let hall = o.leg_force_n[i];
             let net = l.hall_force_n + (hall - l.hall_force_n) / self.hall_alpha;
-            let mode = if x > 0.0 {
-                PressureEstimate::Extending
-            } else {
-                PressureEstimate::Retracting
-            };
-            let (p1, p2) = pressures_from_force(p, l.net_force_n, sup, mode);
-            let (p1, p2) = (
-                p1.clamp(sup.return_pa, sup.supply_pa),
-                p2.clamp(sup.return_pa, sup.supply_pa),
-            );
+            let (p1, p2) = clamped_pressures(p, l.net_force_n, sup, x);
             let y = o.leg_length_m[i];
             let stroke =
                 (0.5 * (y + l.length_m) - self.min_length_m).clamp(0.0, p.cylinder.stroke_m);
@@ -1257,34 +1324,14 @@ impl SupplyResidual {
             // Hydraulic stiffness, for the LVDT noise through the motion term.
             let stiffness = p.hydraulic_stiffness_n_per_m(stroke);
             let slot = self.head;
-            if let (Some(r), Some(s), Some(v)) = (
-                l.residual_n.get_mut(slot),
-                l.signature_n.get_mut(slot),
-                l.valve_n.get_mut(slot),
-            ) {
-                *r = (net - l.net_force_n) - d_nominal;
-                *s = d_lost - d_nominal;
-                *v = (nominal.gamma2 * nominal.g0 * t).abs();
-            }
-            l.length_m = y;
-            l.hall_force_n = hall;
-            l.net_force_n = net;
+            let residual = (net - l.net_force_n) - d_nominal;
+            let valve = (nominal.gamma2 * nominal.g0 * t).abs();
+            l.record(slot, (residual, d_lost - d_nominal, valve), y, hall, net);
             if self.filled <= n {
                 continue;
             }
-            let (mut r, mut s, mut v) = (0.0, 0.0, 0.0);
-            for back in 0..n {
-                let j = (slot + RESIDUAL_RING - back) % RESIDUAL_RING;
-                r += l.residual_n.get(j).copied().unwrap_or(0.0);
-                s += l.signature_n.get(j).copied().unwrap_or(0.0);
-                v += l.valve_n.get(j).copied().unwrap_or(0.0);
-            }
-            let noise_n = stiffness * core::f64::consts::SQRT_2 * self.lvdt_noise_m;
-            let model_n = self.limits.model_error_fraction * v;
-            let var = noise_n * noise_n
-                + self.limits.hall_noise_rms_n * self.limits.hall_noise_rms_n
-                + model_n * model_n;
-            let nats = (r * s - 0.5 * s * s) / var;
+            let (r, s, v) = l.window_sums(slot, n);
+            let nats = window_evidence_nats(&self.limits, self.lvdt_noise_m, stiffness, (r, s, v));
             if let Some(e) = self.evidence_nats.get_mut(i) {
                 *e = nats;
             }
