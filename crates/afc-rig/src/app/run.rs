@@ -89,63 +89,21 @@ pub fn run_on<R: hal_traits::Rig>(
     let period = p.rig.realtime.period_s;
     let mut controller = p.setup.controller(opts.controller, period, &error)?;
     let mut estimator = p.setup.estimator(period)?;
-    let mut scenario_reference;
-    let mut file_reference;
-    let mut host_stream = None;
-    let source = match (&p.motion, &p.host) {
-        (_, Some(plan)) => {
-            let stream = host_stream.insert(plan.bind(period)?);
-            // Before anything else is touched: a host (or a test) waits for it.
-            eprintln!("afc-rig: host-link: listening on {}", stream.local_addr());
-            Source::Host(stream)
-        }
-        (Some(plan), None) => {
-            let (shaped, q0) = plan.reference(period)?;
-            file_reference = shaped;
-            Source::Scripted {
-                reference: &mut file_reference,
-                first_pose: Some(q0),
-            }
-        }
-        (None, None) => {
-            scenario_reference = p.setup.reference(&p.scenario)?;
-            let q0 = scenario_reference.pose_at(0.0).ok().map(|(q, _, _)| q);
-            Source::Scripted {
-                reference: &mut scenario_reference,
-                first_pose: q0,
-            }
-        }
-    };
+    let mut references = References::default();
+    let source = references.source(p, period)?;
     // The loop's settings for this controller (its force source: the
     // pressures for one that reads them, whatever controller.toml says).
     let settings = p.setup.loop_settings_for(opts.controller, 0);
     let mut supervisor = supervisor_for(p, settings.force_source);
-    let meta = LogMeta {
-        scenario: p.scenario.name.clone(),
-        controller: opts.controller.name().into(),
-        period_s: period,
-        configs: std::fs::canonicalize(&opts.configs).unwrap_or_else(|_| opts.configs.clone()),
-    };
     // The optional channels, once: a missing transducer is refused here.
     let need = controller_need(&p.setup, opts.controller);
     crate::needs::check(rig.capabilities(), &p.rig, Some(need))?;
-    let mut log = CycleLog::start(
-        opts.log.as_deref(),
-        opts.mcap.as_deref(),
-        &meta,
-        p.rig.realtime.cpu,
-    )?;
+    let mut log = start_log(p, opts)?;
     let (inactive, r) = calibrated(p, rig)?;
     // Set when the log's writer stops: the loop then makes its controlled
     // stop (docs/rig.md, "Run log").
     let log_failed = AtomicBool::new(false);
-    // Warm start the estimator at the pose the legs give.
-    if let Ok(solution) = estimator.forward_kinematics(
-        &stewart_kin::Vector6::from(r.leg_length_m),
-        &p.setup.geometry().home(),
-    ) {
-        estimator.reset(solution.pose);
-    }
+    warm_start(&mut estimator, p, &r);
     let mut parts = LoopParts {
         controller: &mut controller,
         estimator: &mut estimator,
@@ -168,17 +126,90 @@ pub fn run_on<R: hal_traits::Rig>(
             log_failed.store(true, Ordering::Relaxed);
         }
     });
-    let (log, log_error) = match log.finish() {
-        Ok(counts) => (counts, None),
-        Err(e) => ((0, 0), Some(super::common::source_chain(&e))),
-    };
+    let (log, log_error) = finish_log(log);
     Ok(RunOutcome {
         report,
         rt,
         log,
         log_error,
-        host_link: host_stream.as_ref().map(link_summary),
+        host_link: references.host.as_ref().map(link_summary),
     })
+}
+
+/// Where a run's reference lives: the host stream, the shaped trajectory
+/// file or the scenario's reference, whichever the run follows.
+#[derive(Default)]
+struct References {
+    host: Option<crate::host::HostStream>,
+    file: Option<afc::ShapedSource<motion::Playback>>,
+    scenario: Option<afc::ReferenceGenerator>,
+}
+
+impl References {
+    /// The run's source, made here: the host stream with `--host` (bound,
+    /// and announced, before anything else is touched), else the shaped
+    /// trajectory file with `--motion`, else the scenario's reference.
+    fn source(&mut self, p: &Prepared, period: f64) -> anyhow::Result<Source<'_>> {
+        Ok(match (&p.motion, &p.host) {
+            (_, Some(plan)) => {
+                let stream = self.host.insert(plan.bind(period)?);
+                // Before anything else is touched: a host (or a test) waits for it.
+                eprintln!("afc-rig: host-link: listening on {}", stream.local_addr());
+                Source::Host(stream)
+            }
+            (Some(plan), None) => {
+                let (shaped, q0) = plan.reference(period)?;
+                Source::Scripted {
+                    reference: self.file.insert(shaped),
+                    first_pose: Some(q0),
+                }
+            }
+            (None, None) => {
+                let reference = self.scenario.insert(p.setup.reference(&p.scenario)?);
+                let q0 = reference.pose_at(0.0).ok().map(|(q, _, _)| q);
+                Source::Scripted {
+                    reference,
+                    first_pose: q0,
+                }
+            }
+        })
+    }
+}
+
+/// The run's per-cycle log (CSV and/or MCAP, as `opts` asks), its metadata
+/// naming the scenario, the controller, the period and the configs.
+fn start_log(p: &Prepared, opts: &RunOptions) -> anyhow::Result<CycleLog> {
+    let meta = LogMeta {
+        scenario: p.scenario.name.clone(),
+        controller: opts.controller.name().into(),
+        period_s: p.rig.realtime.period_s,
+        configs: std::fs::canonicalize(&opts.configs).unwrap_or_else(|_| opts.configs.clone()),
+    };
+    Ok(CycleLog::start(
+        opts.log.as_deref(),
+        opts.mcap.as_deref(),
+        &meta,
+        p.rig.realtime.cpu,
+    )?)
+}
+
+/// Warm starts the estimator at the pose the leg lengths in `r` give (left
+/// as it is where forward kinematics finds none).
+fn warm_start(estimator: &mut afc::StateEstimator, p: &Prepared, r: &Reading) {
+    if let Ok(solution) = estimator.forward_kinematics(
+        &stewart_kin::Vector6::from(r.leg_length_m),
+        &p.setup.geometry().home(),
+    ) {
+        estimator.reset(solution.pose);
+    }
+}
+
+/// The log's end: records written and dropped, or (0, 0) and why it failed.
+fn finish_log(log: CycleLog) -> ((u64, u64), Option<String>) {
+    match log.finish() {
+        Ok(counts) => (counts, None),
+        Err(e) => ((0, 0), Some(super::common::source_chain(&e))),
+    }
 }
 
 /// The host link's end-of-run line: its counters by name, its receive
