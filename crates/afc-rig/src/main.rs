@@ -72,44 +72,7 @@ struct Common {
 #[derive(Subcommand)]
 enum Cmd {
     /// Run a scenario on the rig, supervised.
-    Run {
-        /// Per-cycle log (CSV; `cargo xtask plot LOG` draws it).
-        #[arg(long)]
-        log: Option<PathBuf>,
-        /// The same per-cycle log as MCAP (Foxglove: File > Open local file).
-        #[arg(long, value_name = "FILE")]
-        mcap: Option<PathBuf>,
-        /// Hold where the platform is at the end instead of ramping to park
-        /// (not with --host: the host's park ends that run).
-        #[arg(long, conflicts_with = "host")]
-        hold_at_end: bool,
-        /// Inactive settling before the valves are enabled, s.
-        #[arg(long, default_value_t = 0.5)]
-        settle_s: f64,
-        /// Override the scenario's duration, s (not with --host: the host's
-        /// park ends that run).
-        #[arg(long, conflicts_with = "host")]
-        duration_s: Option<f64>,
-        /// Play this trajectory file (e.g. configs/motion/ship-seaway.csv)
-        /// instead of the scenario: checked whole before anything moves, then
-        /// shaped (configs/shaping.toml) like every reference on the rig
-        /// should be (docs/motion.md).
-        #[arg(long, value_name = "FILE", conflicts_with = "host")]
-        motion: Option<PathBuf>,
-        /// Follow a host stream instead of the scenario (docs/host-protocol.md):
-        /// listen on ADDR (default: CONFIGS/host.toml `udp.bind`), wait for the
-        /// host's engage, follow it shaped; the run ends parked on the host's
-        /// park (exit 0) or in a fault (a lost host: exit 2).
-        #[arg(long, value_name = "ADDR")]
-        host: Option<Option<std::net::SocketAddr>>,
-        /// With --host on a rig without an arm input (rig.toml gpio.arm: the
-        /// simulated tree, development): the local arm, given by the operator
-        /// who starts the run (without it the host's engage is refused and
-        /// reported to the host). Refused when rig.toml has gpio.arm: that
-        /// input alone arms the platform (docs/host-protocol.md).
-        #[arg(long, requires = "host")]
-        arm: bool,
-    },
+    Run(RunArgs),
     /// The motion-system acceptance tests of `cargo xtask accept` on the rig
     /// (docs/acceptance.md): each test one supervised run (settle, approach
     /// to home, the shaped test input, park); report.md and report.json in
@@ -158,23 +121,68 @@ enum Cmd {
     /// systemd unit runs after the service stops, however it stopped).
     Safe,
     /// Serve the simulated plant as a fake IIO sysfs tree (hardware in the loop).
-    ServeSim {
-        /// The tree's directory (created); `DIR/rig.toml` is the config to run against it.
-        #[arg(long)]
-        tree: PathBuf,
-        /// Start the plant at this scenario's first pose.
-        #[arg(long)]
-        start_at_scenario: bool,
-        /// Inject a fault: `lvdt-stuck:LEG@T`, `lvdt-nan:LEG@T`, `lvdt-noise:LEG@T` (the LVDT's noise five times the plant's), `dac-error:LEG@T`, `supply-lost:LEG@T`, `valve-stuck:LEG@T` (the valve's drive stuck at +3 V; leg 1..6, T in s); `clock-stall:MS@T` (one wake-up MS ms late), `clock-jitter:MS@T` (from T on, every wake-up up to MS ms late).
-        #[arg(long)]
-        inject: Vec<String>,
-        /// Stop serving after this long (simulated), s.
-        #[arg(long, default_value_t = 600.0)]
-        max_s: f64,
-        /// Only write the tree and its rig.toml, then exit.
-        #[arg(long)]
-        prepare_only: bool,
-    },
+    ServeSim(ServeSimArgs),
+}
+
+// The flags of `run` (the subcommand's help is its variant's doc).
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Per-cycle log (CSV; `cargo xtask plot LOG` draws it).
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// The same per-cycle log as MCAP (Foxglove: File > Open local file).
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
+    /// Hold where the platform is at the end instead of ramping to park
+    /// (not with --host: the host's park ends that run).
+    #[arg(long, conflicts_with = "host")]
+    hold_at_end: bool,
+    /// Inactive settling before the valves are enabled, s.
+    #[arg(long, default_value_t = 0.5)]
+    settle_s: f64,
+    /// Override the scenario's duration, s (not with --host: the host's
+    /// park ends that run).
+    #[arg(long, conflicts_with = "host")]
+    duration_s: Option<f64>,
+    /// Play this trajectory file (e.g. configs/motion/ship-seaway.csv)
+    /// instead of the scenario: checked whole before anything moves, then
+    /// shaped (configs/shaping.toml) like every reference on the rig
+    /// should be (docs/motion.md).
+    #[arg(long, value_name = "FILE", conflicts_with = "host")]
+    motion: Option<PathBuf>,
+    /// Follow a host stream instead of the scenario (docs/host-protocol.md):
+    /// listen on ADDR (default: CONFIGS/host.toml `udp.bind`), wait for the
+    /// host's engage, follow it shaped; the run ends parked on the host's
+    /// park (exit 0) or in a fault (a lost host: exit 2).
+    #[arg(long, value_name = "ADDR")]
+    host: Option<Option<std::net::SocketAddr>>,
+    /// With --host on a rig without an arm input (rig.toml gpio.arm: the
+    /// simulated tree, development): the local arm, given by the operator
+    /// who starts the run (without it the host's engage is refused and
+    /// reported to the host). Refused when rig.toml has gpio.arm: that
+    /// input alone arms the platform (docs/host-protocol.md).
+    #[arg(long, requires = "host")]
+    arm: bool,
+}
+
+// The flags of `serve-sim` (the subcommand's help is its variant's doc).
+#[derive(clap::Args)]
+struct ServeSimArgs {
+    /// The tree's directory (created); `DIR/rig.toml` is the config to run against it.
+    #[arg(long)]
+    tree: PathBuf,
+    /// Start the plant at this scenario's first pose.
+    #[arg(long)]
+    start_at_scenario: bool,
+    /// Inject a fault: `lvdt-stuck:LEG@T`, `lvdt-nan:LEG@T`, `lvdt-noise:LEG@T` (the LVDT's noise five times the plant's), `dac-error:LEG@T`, `supply-lost:LEG@T`, `valve-stuck:LEG@T` (the valve's drive stuck at +3 V; leg 1..6, T in s); `clock-stall:MS@T` (one wake-up MS ms late), `clock-jitter:MS@T` (from T on, every wake-up up to MS ms late).
+    #[arg(long)]
+    inject: Vec<String>,
+    /// Stop serving after this long (simulated), s.
+    #[arg(long, default_value_t = 600.0)]
+    max_s: f64,
+    /// Only write the tree and its rig.toml, then exit.
+    #[arg(long)]
+    prepare_only: bool,
 }
 
 fn options(c: &Common) -> Result<RunOptions> {
@@ -288,7 +296,7 @@ fn real_main() -> Result<ExitCode> {
         )
         .init();
     let mut opts = options(&cli.common)?;
-    if !matches!(cli.cmd, Some(Cmd::ServeSim { .. })) {
+    if !matches!(cli.cmd, Some(Cmd::ServeSim(_))) {
         opts.stop_request = Some(app::common::install_stop_signals()?);
     }
     if cli.dry_run {
@@ -300,30 +308,53 @@ fn real_main() -> Result<ExitCode> {
     dispatch(cli.cmd, opts)
 }
 
+impl RunArgs {
+    /// Puts the run's flags into the common options `opts`.
+    fn apply(self, opts: &mut RunOptions) {
+        opts.arm = self.arm;
+        opts.log = self.log;
+        opts.mcap = self.mcap;
+        opts.motion = self.motion;
+        opts.host = self.host;
+        opts.park_at_end = !self.hold_at_end;
+        opts.settle_s = self.settle_s;
+        opts.duration_s = self.duration_s;
+    }
+}
+
+impl ServeSimArgs {
+    /// Serves the simulated tree (its injections parsed first) until its
+    /// end, then says how many periods it served and where its trace is.
+    fn serve(&self, opts: &RunOptions) -> Result<()> {
+        let inj = self
+            .inject
+            .iter()
+            .map(|s| app::serve_sim::parse_injection(s))
+            .collect::<Result<Vec<_>>>()?;
+        let n = app::serve_sim::serve_sim(
+            opts,
+            &self.tree,
+            self.start_at_scenario,
+            &inj,
+            self.max_s,
+            self.prepare_only,
+        )?;
+        eprintln!(
+            "afc-rig serve-sim: served {n} periods; trace in {}",
+            self.tree.join("truth.csv").display()
+        );
+        Ok(())
+    }
+}
+
 /// Run the subcommand `cmd` with the common options `opts`; its exit code.
 fn dispatch(cmd: Option<Cmd>, mut opts: RunOptions) -> Result<ExitCode> {
     match cmd {
         None => anyhow::bail!(
             "nothing to do: give a command (run, calibrate, serve-sim) or --dry-run; see --help"
         ),
-        Some(Cmd::Run {
-            log,
-            mcap,
-            hold_at_end,
-            settle_s,
-            duration_s,
-            motion,
-            host,
-            arm,
-        }) => {
-            opts.arm = arm;
-            opts.log = log;
-            opts.mcap = mcap;
-            opts.motion = motion;
-            opts.host = host;
-            opts.park_at_end = !hold_at_end;
-            opts.settle_s = settle_s;
-            opts.duration_s = duration_s;
+        Some(Cmd::Run(a)) => {
+            a.apply(&mut opts);
             let out = app::run::run(&opts)?;
             Ok(report_run(&out))
         }
@@ -361,29 +392,8 @@ fn dispatch(cmd: Option<Cmd>, mut opts: RunOptions) -> Result<ExitCode> {
             println!("{rep}");
             Ok(ExitCode::SUCCESS)
         }
-        Some(Cmd::ServeSim {
-            tree,
-            start_at_scenario,
-            inject,
-            max_s,
-            prepare_only,
-        }) => {
-            let inj = inject
-                .iter()
-                .map(|s| app::serve_sim::parse_injection(s))
-                .collect::<Result<Vec<_>>>()?;
-            let n = app::serve_sim::serve_sim(
-                &opts,
-                &tree,
-                start_at_scenario,
-                &inj,
-                max_s,
-                prepare_only,
-            )?;
-            eprintln!(
-                "afc-rig serve-sim: served {n} periods; trace in {}",
-                tree.join("truth.csv").display()
-            );
+        Some(Cmd::ServeSim(a)) => {
+            a.serve(&opts)?;
             Ok(ExitCode::SUCCESS)
         }
     }
