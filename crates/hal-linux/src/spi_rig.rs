@@ -174,6 +174,18 @@ fn valve_map(
     Ok(map)
 }
 
+/// The device supplied for the config name `name`, taken out of `devices`.
+fn take_device<S>(devices: &mut Vec<(String, S)>, name: &str) -> Result<S, SpiSetupError> {
+    let pos = devices
+        .iter()
+        .position(|(n, _)| n == name)
+        .ok_or_else(|| SpiSetupError::Device {
+            device: name.to_string(),
+            message: "no SPI device supplied for it".into(),
+        })?;
+    Ok(devices.swap_remove(pos).1)
+}
+
 impl<S, E> SpiRig<S>
 where
     S: SpiDevice<Error = E>,
@@ -211,48 +223,16 @@ where
             if !used(name) {
                 continue;
             }
-            let pos = devices.iter().position(|(n, _)| n == name).ok_or_else(|| {
-                SpiSetupError::Device {
-                    device: name.clone(),
-                    message: "no SPI device supplied for it".into(),
-                }
-            })?;
-            let (_, bus) = devices.swap_remove(pos);
+            let bus = take_device(&mut devices, name)?;
             match d {
                 config::SpiDevice::Ads8688 { range, vref_v, .. } => {
-                    let mut adc = ads8688::Ads8688::with_reference(bus, *vref_v);
-                    let range: ads8688::Range = (*range).into();
-                    for i in 0..LEGS {
-                        for c in inputs(i) {
-                            if c.device == *name {
-                                adc.set_range(c.channel as u8, range).map_err(|e| {
-                                    SpiSetupError::Device {
-                                        device: name.clone(),
-                                        message: format!(
-                                            "leg {}: setting the range of channel {}: {e}",
-                                            i + 1,
-                                            c.channel
-                                        ),
-                                    }
-                                })?;
-                            }
-                        }
-                    }
+                    let adc = ads8688::Ads8688::with_reference(bus, *vref_v);
+                    adcs.push(Self::set_ranges(cfg, name, adc, (*range).into())?);
                     adc_names.push(name.clone());
-                    adcs.push(adc);
                 }
                 config::SpiDevice::Ad5754 { coding, vref_v, .. } => {
-                    let coding = match coding {
-                        config::DacCoding::OffsetBinary => ad5754::Coding::OffsetBinary,
-                        config::DacCoding::TwosComplement => ad5754::Coding::TwosComplement,
-                    };
-                    let mut dac = ad5754::Ad5754::with_reference(bus, coding, *vref_v);
-                    dac.init(delay).map_err(|e| SpiSetupError::Device {
-                        device: name.clone(),
-                        message: format!("initialising the DAC: {e}"),
-                    })?;
+                    dacs.push(Self::init_dac(name, bus, *coding, *vref_v, delay)?);
                     dac_names.push(name.clone());
-                    dacs.push(dac);
                 }
             }
         }
@@ -268,6 +248,56 @@ where
             hall_v_per_a: cfg.legs.clone().map(|l| l.hall_v_per_a),
             lines,
         })
+    }
+
+    /// Sets `range` on every channel of the ADC `name` some leg's input
+    /// uses, leg by leg in input order (each write verified by the driver).
+    fn set_ranges(
+        cfg: &RigConfig,
+        name: &str,
+        mut adc: ads8688::Ads8688<S>,
+        range: ads8688::Range,
+    ) -> Result<ads8688::Ads8688<S>, SpiSetupError> {
+        for i in 0..LEGS {
+            for c in Input::ALL
+                .into_iter()
+                .filter_map(|input| input.channel(cfg, i))
+            {
+                if c.device == *name {
+                    adc.set_range(c.channel as u8, range)
+                        .map_err(|e| SpiSetupError::Device {
+                            device: name.to_string(),
+                            message: format!(
+                                "leg {}: setting the range of channel {}: {e}",
+                                i + 1,
+                                c.channel
+                            ),
+                        })?;
+                }
+            }
+        }
+        Ok(adc)
+    }
+
+    /// The DAC `name` on `bus` with its coding and reference, initialised
+    /// to 0 V (verified by readback).
+    fn init_dac(
+        name: &str,
+        bus: S,
+        coding: config::DacCoding,
+        vref_v: f64,
+        delay: &mut impl DelayNs,
+    ) -> Result<ad5754::Ad5754<S>, SpiSetupError> {
+        let coding = match coding {
+            config::DacCoding::OffsetBinary => ad5754::Coding::OffsetBinary,
+            config::DacCoding::TwosComplement => ad5754::Coding::TwosComplement,
+        };
+        let mut dac = ad5754::Ad5754::with_reference(bus, coding, vref_v);
+        dac.init(delay).map_err(|e| SpiSetupError::Device {
+            device: name.to_string(),
+            message: format!("initialising the DAC: {e}"),
+        })?;
+        Ok(dac)
     }
 
     /// Hand back the drivers (ADCs, DACs) in config order.
