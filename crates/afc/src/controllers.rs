@@ -192,6 +192,104 @@ pub fn fuzzy_gain(range: (f64, f64), magnitude: f64, sigma_ratio: f64, u_a_v: f6
     }
 }
 
+impl AdaptiveFuzzy {
+    /// Step 5 of the control step: the actuator law per leg (on a nominal
+    /// leg whose flow gain is the estimate, in the flow-gain variant). Writes
+    /// `out.u_a_v`; returns the commands, the per-leg saturation flags and
+    /// the flow-gain scale used.
+    fn actuator_commands(
+        &mut self,
+        est: &Estimate,
+        r: &ReferenceSample,
+        q_dot_r: &Vector6,
+        f_d: &Vector6,
+        f_d_rate: &Vector6,
+        out: &mut ControlOutput,
+    ) -> ([f64; LEGS], [bool; LEGS], [f64; LEGS]) {
+        let mut flow_gain_scale = [1.0; LEGS];
+        if let Some(fg) = &mut self.flow_gain {
+            let rates: [f64; LEGS] = est.leg_rate_mps.into();
+            let forces: [f64; LEGS] = est.leg_force_n.into();
+            fg.update(&self.nominal, &rates, &forces);
+            flow_gain_scale = *fg.scale();
+        }
+        let leg_rate_reference = est.jl * q_dot_r;
+        let mut u = [0.0; LEGS];
+        let mut saturated = [false; LEGS];
+        for leg in 0..LEGS {
+            let inp = LegActuatorInput {
+                leg_length_m: est.leg_length_m[leg],
+                leg_rate_mps: est.leg_rate_mps[leg],
+                leg_rate_desired_mps: r.leg_rate_mps[leg],
+                leg_rate_reference_mps: leg_rate_reference[leg],
+                force_n: est.leg_force_n[leg],
+                force_desired_n: f_d[leg],
+                force_desired_rate_n_per_s: f_d_rate[leg],
+                pressures_pa: est.pressures_pa.map(|p| p[leg]),
+            };
+            let identified = self
+                .valve_scales
+                .map_or(1.0, |v| v.for_rate(leg, r.leg_rate_mps[leg]));
+            let a = if self.flow_gain.is_some() || self.valve_scales.is_some() {
+                self.nominal
+                    .with_flow_gain_scale(flow_gain_scale[leg] * identified)
+                    .control(&self.actuator, &inp)
+            } else {
+                self.nominal.control(&self.actuator, &inp)
+            };
+            out.u_a_v[leg] = a.command_v;
+            saturated[leg] = a.saturated;
+            u[leg] = a.command_v;
+        }
+        (u, saturated, flow_gain_scale)
+    }
+
+    /// Steps 6-7 of the control step: the fuzzy correction added to the
+    /// commands `u` (or, in the gain reading, the equivalent correction of
+    /// scaling them). Writes `out.u_f_v` and `out.fuzzy_magnitude` (zero
+    /// without a fuzzy term).
+    fn fuzzy_correction(
+        &mut self,
+        est: &Estimate,
+        r: &ReferenceSample,
+        f_d: &Vector6,
+        u: &mut [f64; LEGS],
+        out: &mut ControlOutput,
+    ) -> Result<(), ControlError> {
+        out.u_f_v = [0.0; LEGS];
+        out.fuzzy_magnitude = [0.0; LEGS];
+        if let Some((tuner, fs)) = &mut self.fuzzy {
+            let mut e_pos = [0.0; LEGS];
+            let mut e_vel = [0.0; LEGS];
+            let mut e_tau = [0.0; LEGS];
+            for leg in 0..LEGS {
+                e_pos[leg] = r.leg_length_m[leg] - est.leg_length_m[leg];
+                e_vel[leg] = r.leg_rate_mps[leg] - est.leg_rate_mps[leg];
+                e_tau[leg] = est.leg_force_n[leg] - f_d[leg];
+            }
+            tuner.push_all(&e_pos, &e_vel, &e_tau)?;
+            let mag = tuner.outputs()?;
+            for leg in 0..LEGS {
+                let sigma = e_pos[leg] + fs.lambda_f_s * e_vel[leg];
+                // (26) adds u_f; the gain reading scales u_a (logged as the
+                // equivalent correction (G - 1) u_a).
+                let uf = match &self.gain_reading {
+                    None => fs.gain_v * mag[leg] * sat_unit(sigma / fs.sigma_ref_m),
+                    Some(g) => {
+                        let gain =
+                            fuzzy_gain(g.gain_range, mag[leg], sigma / fs.sigma_ref_m, u[leg]);
+                        (gain - 1.0) * u[leg]
+                    }
+                };
+                out.fuzzy_magnitude[leg] = mag[leg];
+                out.u_f_v[leg] = uf;
+                u[leg] += uf;
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Controller for AdaptiveFuzzy {
     fn kind(&self) -> ControllerKind {
         self.kind
@@ -223,75 +321,12 @@ impl Controller for AdaptiveFuzzy {
             self.period_s,
         )?;
 
-        // Step 5: the actuator law per leg (on a nominal leg whose flow gain
-        // is the estimate, in the flow-gain variant).
-        let mut flow_gain_scale = [1.0; LEGS];
-        if let Some(fg) = &mut self.flow_gain {
-            let rates: [f64; LEGS] = est.leg_rate_mps.into();
-            let forces: [f64; LEGS] = est.leg_force_n.into();
-            fg.update(&self.nominal, &rates, &forces);
-            flow_gain_scale = *fg.scale();
-        }
-        let leg_rate_reference = est.jl * law.q_dot_r;
-        let mut u = [0.0; LEGS];
-        let mut saturated = [false; LEGS];
-        for leg in 0..LEGS {
-            let inp = LegActuatorInput {
-                leg_length_m: est.leg_length_m[leg],
-                leg_rate_mps: est.leg_rate_mps[leg],
-                leg_rate_desired_mps: r.leg_rate_mps[leg],
-                leg_rate_reference_mps: leg_rate_reference[leg],
-                force_n: est.leg_force_n[leg],
-                force_desired_n: f_d[leg],
-                force_desired_rate_n_per_s: f_d_rate[leg],
-                pressures_pa: est.pressures_pa.map(|p| p[leg]),
-            };
-            let identified = self
-                .valve_scales
-                .map_or(1.0, |v| v.for_rate(leg, r.leg_rate_mps[leg]));
-            let a = if self.flow_gain.is_some() || self.valve_scales.is_some() {
-                self.nominal
-                    .with_flow_gain_scale(flow_gain_scale[leg] * identified)
-                    .control(&self.actuator, &inp)
-            } else {
-                self.nominal.control(&self.actuator, &inp)
-            };
-            out.u_a_v[leg] = a.command_v;
-            saturated[leg] = a.saturated;
-            u[leg] = a.command_v;
-        }
+        // Step 5: the actuator law per leg.
+        let (mut u, mut saturated, flow_gain_scale) =
+            self.actuator_commands(est, r, &law.q_dot_r, &f_d, &f_d_rate, out);
 
         // Steps 6-7: the fuzzy correction.
-        out.u_f_v = [0.0; LEGS];
-        out.fuzzy_magnitude = [0.0; LEGS];
-        if let Some((tuner, fs)) = &mut self.fuzzy {
-            let mut e_pos = [0.0; LEGS];
-            let mut e_vel = [0.0; LEGS];
-            let mut e_tau = [0.0; LEGS];
-            for leg in 0..LEGS {
-                e_pos[leg] = r.leg_length_m[leg] - est.leg_length_m[leg];
-                e_vel[leg] = r.leg_rate_mps[leg] - est.leg_rate_mps[leg];
-                e_tau[leg] = est.leg_force_n[leg] - f_d[leg];
-            }
-            tuner.push_all(&e_pos, &e_vel, &e_tau)?;
-            let mag = tuner.outputs()?;
-            for leg in 0..LEGS {
-                let sigma = e_pos[leg] + fs.lambda_f_s * e_vel[leg];
-                // (26) adds u_f; the gain reading scales u_a (logged as the
-                // equivalent correction (G - 1) u_a).
-                let uf = match &self.gain_reading {
-                    None => fs.gain_v * mag[leg] * sat_unit(sigma / fs.sigma_ref_m),
-                    Some(g) => {
-                        let gain =
-                            fuzzy_gain(g.gain_range, mag[leg], sigma / fs.sigma_ref_m, u[leg]);
-                        (gain - 1.0) * u[leg]
-                    }
-                };
-                out.fuzzy_magnitude[leg] = mag[leg];
-                out.u_f_v[leg] = uf;
-                u[leg] += uf;
-            }
-        }
+        self.fuzzy_correction(est, r, &f_d, &mut u, out)?;
 
         // Step 8: u = sat(u_a + u_f).
         if let Some(leg) = u.iter().position(|v| !v.is_finite()) {
