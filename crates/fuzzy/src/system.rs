@@ -354,6 +354,79 @@ impl PartialEq for FuzzySystem {
     }
 }
 
+/// Checks each input variable: its range, unique term names and valid
+/// membership shapes.
+fn check_inputs(inputs: &[Input]) -> Result<(), InvalidSystem> {
+    for v in inputs {
+        check_range("input", &v.name, v.range)?;
+        check_unique(
+            &format!("input `{}`", v.name),
+            v.terms.iter().map(|t| t.0.as_str()),
+        )?;
+        for (t, shape) in &v.terms {
+            shape.validate().map_err(|e: MembershipError| {
+                InvalidSystem(format!("input `{}`, term `{t}`: {}", v.name, e.reason()))
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// Checks each output variable of a system with `n_inputs` inputs: its
+/// range, non-empty term names, and consequents of the system's kind
+/// (fuzzy sets when `sets`, else finite Takagi-Sugeno consequents).
+fn check_outputs(outputs: &[Output], n_inputs: usize, sets: bool) -> Result<(), InvalidSystem> {
+    for v in outputs {
+        check_range("output", &v.name, v.range)?;
+        // Output term names may repeat (MATLAB's ANFIS writes `out1mf`
+        // for every term); rules name terms by index, FLL by the first.
+        if v.terms.iter().any(|t| t.0.is_empty()) {
+            return Err(InvalidSystem(format!(
+                "output `{}`: an empty term name",
+                v.name
+            )));
+        }
+        for (t, c) in &v.terms {
+            if let Consequent::Set(shape) = c {
+                if !sets {
+                    return Err(InvalidSystem(format!(
+                        "output `{}`, term `{t}`: a fuzzy set in a Takagi-Sugeno system",
+                        v.name
+                    )));
+                }
+                shape.validate().map_err(|e| {
+                    InvalidSystem(format!("output `{}`, term `{t}`: {}", v.name, e.reason()))
+                })?;
+                continue;
+            }
+            if sets {
+                return Err(InvalidSystem(format!(
+                    "output `{}`, term `{t}`: a Mamdani output's terms are fuzzy sets",
+                    v.name
+                )));
+            }
+            let ok = match c {
+                Consequent::Set(_) => true,
+                Consequent::Function(_, p) => {
+                    let (i, o) = p.max_indices();
+                    i.is_none_or(|i| i < n_inputs) && o.is_none_or(|o| o < outputs.len())
+                }
+                Consequent::Constant(k) => k.is_finite(),
+                Consequent::Linear(cs, k) => {
+                    cs.len() == n_inputs && k.is_finite() && cs.iter().all(|c| c.is_finite())
+                }
+            };
+            if !ok {
+                return Err(InvalidSystem(format!(
+                    "output `{}`, term `{t}`: a consequent needs finite values, one coefficient per input ({}) and the constant; a function only this system's variables",
+                    v.name, n_inputs
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn check_range(what: &str, name: &str, (min, max): (f64, f64)) -> Result<(), InvalidSystem> {
     // Ranges are informative but for clamping: empty (min == max) and
     // infinite ones are what some tools write, and clamp to them is defined.
@@ -449,69 +522,8 @@ impl FuzzySystem {
                 .map(|v| v.name.as_str())
                 .chain(outputs.iter().map(|v| v.name.as_str())),
         )?;
-        for v in &inputs {
-            check_range("input", &v.name, v.range)?;
-            check_unique(
-                &format!("input `{}`", v.name),
-                v.terms.iter().map(|t| t.0.as_str()),
-            )?;
-            for (t, shape) in &v.terms {
-                shape.validate().map_err(|e: MembershipError| {
-                    InvalidSystem(format!("input `{}`, term `{t}`: {}", v.name, e.reason()))
-                })?;
-            }
-        }
-        for v in &outputs {
-            check_range("output", &v.name, v.range)?;
-            // Output term names may repeat (MATLAB's ANFIS writes `out1mf`
-            // for every term); rules name terms by index, FLL by the first.
-            if v.terms.iter().any(|t| t.0.is_empty()) {
-                return Err(InvalidSystem(format!(
-                    "output `{}`: an empty term name",
-                    v.name
-                )));
-            }
-            for (t, c) in &v.terms {
-                if let Consequent::Set(shape) = c {
-                    if !sets {
-                        return Err(InvalidSystem(format!(
-                            "output `{}`, term `{t}`: a fuzzy set in a Takagi-Sugeno system",
-                            v.name
-                        )));
-                    }
-                    shape.validate().map_err(|e| {
-                        InvalidSystem(format!("output `{}`, term `{t}`: {}", v.name, e.reason()))
-                    })?;
-                    continue;
-                }
-                if sets {
-                    return Err(InvalidSystem(format!(
-                        "output `{}`, term `{t}`: a Mamdani output's terms are fuzzy sets",
-                        v.name
-                    )));
-                }
-                let ok = match c {
-                    Consequent::Set(_) => true,
-                    Consequent::Function(_, p) => {
-                        let (i, o) = p.max_indices();
-                        i.is_none_or(|i| i < inputs.len()) && o.is_none_or(|o| o < outputs.len())
-                    }
-                    Consequent::Constant(k) => k.is_finite(),
-                    Consequent::Linear(cs, k) => {
-                        cs.len() == inputs.len()
-                            && k.is_finite()
-                            && cs.iter().all(|c| c.is_finite())
-                    }
-                };
-                if !ok {
-                    return Err(InvalidSystem(format!(
-                        "output `{}`, term `{t}`: a consequent needs finite values, one coefficient per input ({}) and the constant; a function only this system's variables",
-                        v.name,
-                        inputs.len()
-                    )));
-                }
-            }
-        }
+        check_inputs(&inputs)?;
+        check_outputs(&outputs, inputs.len(), sets)?;
         for (k, r) in rules.iter().enumerate() {
             check_rule(k + 1, r, &inputs, &outputs)?;
         }
