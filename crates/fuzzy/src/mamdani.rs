@@ -154,6 +154,21 @@ fn sampled(m: &Mamdani, terms: &[Activated], (min, max): (f64, f64), y: &mut [f6
         return f64::NAN;
     }
     let dx = (max - min) / n as f64;
+    aggregate_samples(m, terms, (min, max), dx, y);
+    defuzzify_samples(m, min, dx, y)
+}
+
+/// Writes into `y` the aggregated implied set of `terms` at the midpoints
+/// `min + (i + 0.5) dx` of `(min, max)`, each term only over the samples of
+/// its support.
+fn aggregate_samples(
+    m: &Mamdani,
+    terms: &[Activated],
+    (min, max): (f64, f64),
+    dx: f64,
+    y: &mut [f64],
+) {
+    let n = y.len();
     y.iter_mut().for_each(|v| *v = 0.0);
     for t in terms {
         // Outside its support a term is 0, which no S-norm changes.
@@ -187,6 +202,11 @@ fn sampled(m: &Mamdani, terms: &[Activated], (min, max): (f64, f64), y: &mut [f6
             }
         }
     }
+}
+
+/// The defuzzified value (`m.integral`) of the sampled set `y` at the
+/// midpoints `min + (i + 0.5) dx`.
+fn defuzzify_samples(m: &Mamdani, min: f64, dx: f64, y: &[f64]) -> f64 {
     let x_of = |i: usize| min + (i as f64 + 0.5) * dx;
     match m.integral {
         Integral::Centroid => {
