@@ -476,12 +476,13 @@ fn range_of(
     }
 }
 
-fn membership_of(
+/// The one shape kind and its parameters an input term gives (refusing
+/// output-term keys and zero or several shapes).
+fn input_shape_of<'a>(
     src: &Source<'_>,
-    term: &Spanned<RawTerm>,
+    term: &'a Spanned<RawTerm>,
     var: &str,
-    range: (f64, f64),
-) -> Result<Shape, ConfigError> {
+) -> Result<(&'static str, &'a Vec<f64>), ConfigError> {
     use ConfigErrorKind as K;
     let t = term.get_ref();
     let tname = t.name.get_ref();
@@ -499,13 +500,26 @@ fn membership_of(
         t.bell.as_ref().map(|p| ("bell", p)),
     ];
     let mut given = shapes.iter().flatten();
-    let (Some((shape, params)), None) = (given.next(), given.next()) else {
+    let (Some(&(shape, params)), None) = (given.next(), given.next()) else {
         return Err(src.at(
             term,
             K::InvalidValue,
             format!("input `{var}`, term `{tname}`: give exactly one of trapezoid = [a, b, c, d], triangle = [a, b, c], gaussian = [mean, sigma], bell = [center, width, slope]"),
         ));
     };
+    Ok((shape, params))
+}
+
+fn membership_of(
+    src: &Source<'_>,
+    term: &Spanned<RawTerm>,
+    var: &str,
+    range: (f64, f64),
+) -> Result<Shape, ConfigError> {
+    use ConfigErrorKind as K;
+    let t = term.get_ref();
+    let tname = t.name.get_ref();
+    let (shape, params) = input_shape_of(src, term, var)?;
     let wrong_count = |n: usize| {
         src.at(
             term,
@@ -516,12 +530,12 @@ fn membership_of(
             ),
         )
     };
-    let centre = match *shape {
+    let centre = match shape {
         "gaussian" | "bell" => &params[..params.len().min(1)],
         _ => &params[..],
     };
     corners_inside(src, term, var, range, centre)?;
-    let m = match (*shape, params.as_slice()) {
+    let m = match (shape, params.as_slice()) {
         ("trapezoid", [a, b, c, d]) => Shape::Trapezoid {
             a: *a,
             b: *b,
