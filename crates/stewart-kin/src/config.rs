@@ -254,6 +254,23 @@ fn build_geometry(ctx: &Ctx<'_>, raw: &RawFile) -> Result<Geometry, ConfigError>
         min_length_m,
         max_length_m,
     };
+    let generated = (base_generated, platform_generated);
+    let refuse = |e| geometry_refusal(ctx, raw, generated, e);
+    let platform = pair_platform_joints(pairing, &base, &platform).map_err(refuse)?;
+    Geometry::new(base, platform, stroke, home, max_condition_number).map_err(refuse)
+}
+
+/// The configuration error for a geometry the file describes but
+/// [`Geometry`] refuses: the key and span to blame, and the reason.
+/// `generated` says whether the base and platform joints came from a circle.
+fn geometry_refusal(
+    ctx: &Ctx<'_>,
+    raw: &RawFile,
+    (base_generated, platform_generated): (bool, bool),
+    e: GeometryError,
+) -> ConfigError {
+    let legs = &raw.legs;
+    let min_length_m = legs.min_length_m.get_ref().get();
     let set_key = |set: JointSet, generated_key: &str| {
         let generated = match set {
             JointSet::Base => base_generated,
@@ -276,52 +293,47 @@ fn build_geometry(ctx: &Ctx<'_>, raw: &RawFile) -> Result<Geometry, ConfigError>
             raw.joints_m.as_ref().map(|s| s.span())
         }
     };
-    let refuse = |e: GeometryError| -> ConfigError {
-        let (key, span) = match e {
-            GeometryError::NonFiniteJoint { set, .. }
-            | GeometryError::CoincidentJoints { set, .. } => {
-                let generated = match set {
-                    JointSet::Base => base_generated,
-                    JointSet::Platform => platform_generated,
-                };
+    let (key, span) = match e {
+        GeometryError::NonFiniteJoint { set, .. } | GeometryError::CoincidentJoints { set, .. } => {
+            let generated = match set {
+                JointSet::Base => base_generated,
+                JointSet::Platform => platform_generated,
+            };
+            (
+                set_key(set, "pair_half_spread_deg"),
+                set_span(set, generated),
+            )
+        }
+        GeometryError::InvalidRadius { set, .. } => (format!("{set}.radius_m"), None),
+        GeometryError::NonFiniteAngle { set } => (format!("{set}.pair_centres_deg"), None),
+        GeometryError::InvalidStroke { .. } => {
+            if min_length_m > 0.0 {
                 (
-                    set_key(set, "pair_half_spread_deg"),
-                    set_span(set, generated),
+                    "legs.max_length_m".to_string(),
+                    Some(legs.max_length_m.span()),
+                )
+            } else {
+                (
+                    "legs.min_length_m".to_string(),
+                    Some(legs.min_length_m.span()),
                 )
             }
-            GeometryError::InvalidRadius { set, .. } => (format!("{set}.radius_m"), None),
-            GeometryError::NonFiniteAngle { set } => (format!("{set}.pair_centres_deg"), None),
-            GeometryError::InvalidStroke { .. } => {
-                if min_length_m > 0.0 {
-                    (
-                        "legs.max_length_m".to_string(),
-                        Some(legs.max_length_m.span()),
-                    )
-                } else {
-                    (
-                        "legs.min_length_m".to_string(),
-                        Some(legs.min_length_m.span()),
-                    )
-                }
-            }
-            GeometryError::AmbiguousPairing { .. } => (
-                "legs.pairing".to_string(),
-                legs.pairing.as_ref().map(|p| p.span()),
-            ),
-            GeometryError::InvalidConditionLimit(_) => (
-                "legs.max_condition_number".to_string(),
-                Some(legs.max_condition_number.span()),
-            ),
-            GeometryError::Home(_) => ("home".to_string(), Some(raw.home.position_m.span())),
-        };
-        let mut reason = e.to_string();
-        if let GeometryError::Home(crate::KinError::Singular { .. }) = e {
-            reason.push_str(": the legs cannot hold the platform in every direction at home (check the joint layout)");
         }
-        ctx.invalid_at(&key, span, reason)
+        GeometryError::AmbiguousPairing { .. } => (
+            "legs.pairing".to_string(),
+            legs.pairing.as_ref().map(|p| p.span()),
+        ),
+        GeometryError::InvalidConditionLimit(_) => (
+            "legs.max_condition_number".to_string(),
+            Some(legs.max_condition_number.span()),
+        ),
+        GeometryError::Home(_) => ("home".to_string(), Some(raw.home.position_m.span())),
     };
-    let platform = pair_platform_joints(pairing, &base, &platform).map_err(refuse)?;
-    Geometry::new(base, platform, stroke, home, max_condition_number).map_err(refuse)
+    let mut reason = e.to_string();
+    if let GeometryError::Home(crate::KinError::Singular { .. }) = e {
+        reason.push_str(": the legs cannot hold the platform in every direction at home (check the joint layout)");
+    }
+    ctx.invalid_at(&key, span, reason)
 }
 
 fn build_payload(ctx: &Ctx<'_>, raw: &RawPayload) -> Result<InertialParams, ConfigError> {
