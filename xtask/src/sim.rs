@@ -884,6 +884,18 @@ fn print_table(setup: &Setup, all: &[&Metrics], regressor: &str, notes: &[String
     for note in notes {
         println!("{note}");
     }
+    print_adaptive_law(setup, regressor);
+    print_header();
+    for m in all {
+        print_row(m);
+    }
+    println!(
+        "ax>5 ay>5 az>5: the platform's true acceleration above {SMOOTHNESS_CUTOFF_HZ} Hz, RMS after the first {SMOOTHNESS_SETTLE_S} s, milli-g (docs/controller.md \"Smoothness\")"
+    );
+}
+
+/// The line saying which regressor the adaptive law uses.
+fn print_adaptive_law(setup: &Setup, regressor: &str) {
     if regressor == "desired" {
         println!(
             "adaptive law (afc, adaptive): regressor at the reference (Sadegh-Horowitz), adapting while |e| <= {}",
@@ -894,6 +906,10 @@ fn print_table(setup: &Setup, all: &[&Metrics], regressor: &str, notes: &[String
             "adaptive law (afc, adaptive): regressor at the estimate (the paper's (14); --regressor desired for the drift-free variant)"
         );
     }
+}
+
+/// The table's two header lines: column names, then units.
+fn print_header() {
     println!(
         "{:<16} {:<12} {:>7} {:>6} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8} | {:>6} {:>6} {:>6} | {:>6} {:>6} | {:>5} {:>5} {:>5}",
         "scenario",
@@ -938,38 +954,37 @@ fn print_table(setup: &Setup, all: &[&Metrics], regressor: &str, notes: &[String
         "mg",
         "mg"
     );
-    for m in all {
-        println!(
-            "{:<16} {:<12} {:>7} {:>6} | {:>8.3} {:>8.3} {:>8.3} | {:>8.3} {:>8.3} {:>8.3} {:>8.3} | {:>6} {:>6} {:>6} | {:>6.2} {:>6.3} | {:>5.1} {:>5.1} {:>5.1}{}",
-            m.scenario,
-            m.controller,
-            m.period_s,
-            m.model_error,
-            m.leg_error_rms_mm,
-            m.leg_error_max_mm,
-            m.measured_leg_error_rms_mm,
-            m.position_error_rms_mm,
-            m.position_error_max_mm,
-            m.attitude_error_rms_mrad,
-            m.attitude_error_max_mrad,
-            fmt_opt(m.rise_time_s, 3),
-            fmt_opt(m.settling_time_s, 3),
-            fmt_opt(m.overshoot_pct, 1),
-            m.valve_rms_v,
-            m.saturation_fraction,
-            m.accel_hf_rms_g[0] * 1e3,
-            m.accel_hf_rms_g[1] * 1e3,
-            m.accel_hf_rms_g[2] * 1e3,
-            match (&m.error, m.as_expected) {
-                (Some(e), true) => format!("  STOPPED as expected: {e}"),
-                (Some(e), false) => format!("  STOPPED: {e}"),
-                (None, true) => String::new(),
-                (None, false) => "  COMPLETED, but the scenario expects a stop".into(),
-            }
-        );
-    }
+}
+
+/// One run's row of the table, with how it ended when that is not as expected.
+fn print_row(m: &Metrics) {
     println!(
-        "ax>5 ay>5 az>5: the platform's true acceleration above {SMOOTHNESS_CUTOFF_HZ} Hz, RMS after the first {SMOOTHNESS_SETTLE_S} s, milli-g (docs/controller.md \"Smoothness\")"
+        "{:<16} {:<12} {:>7} {:>6} | {:>8.3} {:>8.3} {:>8.3} | {:>8.3} {:>8.3} {:>8.3} {:>8.3} | {:>6} {:>6} {:>6} | {:>6.2} {:>6.3} | {:>5.1} {:>5.1} {:>5.1}{}",
+        m.scenario,
+        m.controller,
+        m.period_s,
+        m.model_error,
+        m.leg_error_rms_mm,
+        m.leg_error_max_mm,
+        m.measured_leg_error_rms_mm,
+        m.position_error_rms_mm,
+        m.position_error_max_mm,
+        m.attitude_error_rms_mrad,
+        m.attitude_error_max_mrad,
+        fmt_opt(m.rise_time_s, 3),
+        fmt_opt(m.settling_time_s, 3),
+        fmt_opt(m.overshoot_pct, 1),
+        m.valve_rms_v,
+        m.saturation_fraction,
+        m.accel_hf_rms_g[0] * 1e3,
+        m.accel_hf_rms_g[1] * 1e3,
+        m.accel_hf_rms_g[2] * 1e3,
+        match (&m.error, m.as_expected) {
+            (Some(e), true) => format!("  STOPPED as expected: {e}"),
+            (Some(e), false) => format!("  STOPPED: {e}"),
+            (None, true) => String::new(),
+            (None, false) => "  COMPLETED, but the scenario expects a stop".into(),
+        }
     );
 }
 
