@@ -517,6 +517,14 @@ pub fn render(s: &Summary) -> String {
         s.duration_s
             .map_or(String::new(), |d| format!(", {d} s per run"))
     );
+    render_groups(&mut o, s);
+    render_ranking(&mut o, s);
+    o
+}
+
+/// The table of each scenario and controller's spread, with its failures.
+fn render_groups(o: &mut String, s: &Summary) {
+    use std::fmt::Write as _;
     let _ = writeln!(
         o,
         "{:<16} {:<12} {:>5} {:>5} | {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} | {:>7} {:>7} | {:>7}",
@@ -566,6 +574,11 @@ pub fn render(s: &Summary) -> String {
             let _ = writeln!(o, "    {n} failed: {why}");
         }
     }
+}
+
+/// Which controller beats which, and the parameters that matter most.
+fn render_ranking(o: &mut String, s: &Summary) {
+    use std::fmt::Write as _;
     let _ = writeln!(
         o,
         "\nfraction of draws where A has the smaller true leg error rms than B:"
@@ -588,7 +601,6 @@ pub fn render(s: &Summary) -> String {
             i.scenario, i.controller, i.parameter, i.spearman
         );
     }
-    o
 }
 
 #[cfg(test)]
