@@ -284,16 +284,7 @@ fn kinds(name: &str) -> Result<Vec<ControllerKind>> {
 
 /// Entry point.
 pub fn run(args: AcceptArgs) -> Result<()> {
-    let mut setup = Setup::load(&args.configs)
-        .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
-    if let Some(p) = &args.controller_config {
-        setup.settings = afc::ControllerSettings::load(p)
-            .with_context(|| format!("loading the controller config {}", p.display()))?;
-    }
-    if let Some(p) = &args.calibration {
-        setup.calibration = afc::Calibration::load(p)
-            .with_context(|| format!("loading the calibration {}", p.display()))?;
-    }
+    let setup = load_setup(&args)?;
     let me = args
         .model_error
         .unwrap_or(setup.settings.model_error.fraction);
@@ -319,21 +310,7 @@ pub fn run(args: AcceptArgs) -> Result<()> {
         .map(|&(k, j)| (k, j, run_job(&setup, k, &args, me, j)))
         .collect();
     let wall = t0.elapsed().as_secs_f64();
-    let mut failures = Vec::new();
-    let mut reports: Vec<ControllerReport> = kinds
-        .iter()
-        .map(|k| ControllerReport::new(k.name(), args.period, me))
-        .collect();
-    for (k, j, r) in results {
-        let rep = reports
-            .iter_mut()
-            .find(|r| r.controller == k.name())
-            .ok_or_else(|| anyhow!("no report for {}", k.name()))?;
-        match r {
-            Err(e) => failures.push(format!("{} {j:?}: {e:#}", k.name())),
-            Ok((o, dur)) => rep.add(o, dur),
-        }
-    }
+    let (reports, failures) = gather(&kinds, &args, me, results)?;
     let plant = hal_sim::PlantConfig::load(args.configs.join("plant.toml"))?;
     let modes = platform_modes(&setup, plant.legs.rod_mass_kg)?;
     let plots = if args.no_plots {
@@ -352,6 +329,53 @@ pub fn run(args: AcceptArgs) -> Result<()> {
         }
         bail!("{} acceptance test(s) could not run", failures.len());
     }
+    check_verdicts(&reports, &args)
+}
+
+/// The setup of `--configs`, with `--controller-config` and `--calibration`
+/// in place of its own files when given.
+fn load_setup(args: &AcceptArgs) -> Result<Setup> {
+    let mut setup = Setup::load(&args.configs)
+        .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
+    if let Some(p) = &args.controller_config {
+        setup.settings = afc::ControllerSettings::load(p)
+            .with_context(|| format!("loading the controller config {}", p.display()))?;
+    }
+    if let Some(p) = &args.calibration {
+        setup.calibration = afc::Calibration::load(p)
+            .with_context(|| format!("loading the calibration {}", p.display()))?;
+    }
+    Ok(setup)
+}
+
+/// Each controller's report of the jobs that ran, and a line for each job
+/// that could not run.
+fn gather(
+    kinds: &[ControllerKind],
+    args: &AcceptArgs,
+    me: f64,
+    results: Vec<JobResult>,
+) -> Result<(Vec<ControllerReport>, Vec<String>)> {
+    let mut failures = Vec::new();
+    let mut reports: Vec<ControllerReport> = kinds
+        .iter()
+        .map(|k| ControllerReport::new(k.name(), args.period, me))
+        .collect();
+    for (k, j, r) in results {
+        let rep = reports
+            .iter_mut()
+            .find(|r| r.controller == k.name())
+            .ok_or_else(|| anyhow!("no report for {}", k.name()))?;
+        match r {
+            Err(e) => failures.push(format!("{} {j:?}: {e:#}", k.name())),
+            Ok((o, dur)) => rep.add(o, dur),
+        }
+    }
+    Ok((reports, failures))
+}
+
+/// An error naming every test that failed its criterion, if any did.
+fn check_verdicts(reports: &[ControllerReport], args: &AcceptArgs) -> Result<()> {
     let failed: Vec<String> = reports
         .iter()
         .flat_map(|r| {
