@@ -319,21 +319,7 @@ fn surface(
     if xi == yi {
         bail!("--x and --y must be different inputs");
     }
-    let oi = match output_var {
-        Some(name) => system
-            .sys
-            .outputs()
-            .iter()
-            .position(|v| v.name == name)
-            .with_context(|| format!("{} has no output `{name}`", path.display()))?,
-        None => 0,
-    };
-    let out_name = system
-        .sys
-        .outputs()
-        .get(oi)
-        .map(|v| v.name.clone())
-        .context("the system has no output")?;
+    let (oi, out_name) = output_of(&system.sys, path, output_var)?;
     if !(2..=400).contains(&resolution) {
         bail!("--resolution must be in 2..=400");
     }
@@ -344,27 +330,15 @@ fn surface(
     let (o_min, o_max) = system.sys.outputs()[oi].range;
     let (z_lo, z_hi) = (z_min.min(o_min), z_max.max(o_max));
 
-    let file = output.unwrap_or_else(|| default_surface_file(path, x_name, y_name));
-    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    // Text needs a font: the embedded DejaVu Sans, never a system font.
-    crate::font::register()?;
+    let file = surface_file(path, x_name, y_name, output)?;
 
-    let fixed: Vec<String> = names
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| *i != xi && *i != yi)
-        .map(|(i, n)| format!("{n} = {}", base[i]))
-        .collect();
-    let caption = format!(
-        "{}: {out_name} over {x_name}, {y_name}{}",
-        system.sys.name(),
-        if fixed.is_empty() {
-            String::new()
-        } else {
-            format!(" ({})", fixed.join(", "))
-        }
+    let caption = surface_caption(
+        &system.sys,
+        &names,
+        &base,
+        (xi, yi),
+        &out_name,
+        (x_name, y_name),
     );
     draw_surface(
         &file,
@@ -384,6 +358,73 @@ fn surface(
         file.display()
     );
     Ok(())
+}
+
+/// The file the surface goes to (`--output`, or the default name), its
+/// directory created and the font registered.
+fn surface_file(
+    path: &Path,
+    x_name: &str,
+    y_name: &str,
+    output: Option<PathBuf>,
+) -> Result<PathBuf> {
+    let file = output.unwrap_or_else(|| default_surface_file(path, x_name, y_name));
+    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    // Text needs a font: the embedded DejaVu Sans, never a system font.
+    crate::font::register()?;
+    Ok(file)
+}
+
+/// The index and name of the output `--output` names (the first output
+/// without it).
+fn output_of(
+    system: &::fuzzy::FuzzySystem,
+    path: &Path,
+    output_var: Option<&str>,
+) -> Result<(usize, String)> {
+    let oi = match output_var {
+        Some(name) => system
+            .outputs()
+            .iter()
+            .position(|v| v.name == name)
+            .with_context(|| format!("{} has no output `{name}`", path.display()))?,
+        None => 0,
+    };
+    let out_name = system
+        .outputs()
+        .get(oi)
+        .map(|v| v.name.clone())
+        .context("the system has no output")?;
+    Ok((oi, out_name))
+}
+
+/// The surface's caption: the system, the output over the two inputs, and
+/// the values the other inputs are held at.
+fn surface_caption(
+    system: &::fuzzy::FuzzySystem,
+    names: &[String],
+    base: &[f64],
+    (xi, yi): (usize, usize),
+    out_name: &str,
+    (x_name, y_name): (&str, &str),
+) -> String {
+    let fixed: Vec<String> = names
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != xi && *i != yi)
+        .map(|(i, n)| format!("{n} = {}", base[i]))
+        .collect();
+    format!(
+        "{}: {out_name} over {x_name}, {y_name}{}",
+        system.name(),
+        if fixed.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", fixed.join(", "))
+        }
+    )
 }
 
 /// Draw `plot` into `file`: SVG for a `.svg` name, a bitmap otherwise.
@@ -565,7 +606,23 @@ impl SurfacePlot {
         chart.draw_series(
             SurfaceSeries::xoz(xs.into_iter(), ys.into_iter(), lookup).style_func(&style),
         )?;
-        // plotters' 3D axes carry no titles: name them in the corner.
+        self.draw_axis_titles(&left)?;
+        self.draw_colour_bar(&right)?;
+        area.present()?;
+        Ok(())
+    }
+
+    /// The axes' names in the chart's corner (plotters' 3D axes carry no
+    /// titles).
+    fn draw_axis_titles<DB>(
+        &self,
+        left: &plotters::drawing::DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<()>
+    where
+        DB: plotters::backend::DrawingBackend,
+        DB::ErrorType: 'static,
+    {
+        use plotters::prelude::*;
         let (_, h) = left.dim_in_pixel();
         let h = h as i32;
         left.draw(&Text::new(
@@ -583,8 +640,21 @@ impl SurfacePlot {
             (16, h - 26),
             ("sans-serif", 15),
         ))?;
+        Ok(())
+    }
 
-        // Colour bar.
+    /// The colour bar beside the chart: the colour scale with five labels
+    /// and the output's name.
+    fn draw_colour_bar<DB>(
+        &self,
+        right: &plotters::drawing::DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<()>
+    where
+        DB: plotters::backend::DrawingBackend,
+        DB::ErrorType: 'static,
+    {
+        use plotters::prelude::*;
+        let (z_lo, z_hi) = self.z_range;
         let (_, h) = right.dim_in_pixel();
         let top = 70i32;
         let bottom = h as i32 - 70;
@@ -609,7 +679,6 @@ impl SurfacePlot {
             (20, top - 30),
             ("sans-serif", 15),
         ))?;
-        area.present()?;
         Ok(())
     }
 }
