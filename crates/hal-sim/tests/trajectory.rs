@@ -15,8 +15,8 @@
 
 mod common;
 
-use common::{datasheet, home, plant_config, platform};
-use hal_sim::{LegMasses, Plant, leg_hydraulics};
+use common::{home, plant_config, shipped_plant_with_legs};
+use hal_sim::{LegMasses, Plant};
 
 /// FNV-1a over bit patterns.
 struct Fold(u64);
@@ -56,18 +56,7 @@ fn triangle(t: f64) -> f64 {
 }
 
 fn plant(legs: &LegMasses) -> Plant {
-    let pf = platform();
-    let pc = plant_config();
-    Plant::at_rest(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &leg_hydraulics(&datasheet(), &pc),
-        legs,
-        pc.step_s,
-        &home(),
-    )
-    .unwrap()
+    shipped_plant_with_legs(&home(), legs)
 }
 
 /// Runs `plant` for `periods` periods of 10 ms with `command(t, hold)`,

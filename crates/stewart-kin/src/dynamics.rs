@@ -389,18 +389,8 @@ pub fn regressor_into(
 #[cfg(test)]
 mod tests {
     use super::{inertia_terms, skew, skew_product};
+    use crate::test_stream::stream;
     use nalgebra::{SMatrix, Vector3};
-
-    /// A deterministic pseudo-random stream in [-1, 1).
-    fn stream(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
 
     /// `K(w)` as the dense 3x6 matrix the sparse forms stand for.
     fn k(w: &Vector3<f64>) -> SMatrix<f64, 3, 6> {

@@ -90,6 +90,8 @@ mod inertia;
 mod kinematics;
 mod lu;
 mod pose;
+#[cfg(test)]
+mod test_stream;
 
 #[cfg(feature = "std")]
 pub use config::{ConfigError, PlatformConfig, STANDARD_GRAVITY_M_S2};

@@ -180,18 +180,8 @@ fn finite(x: [f64; LEGS]) -> Option<Vector6> {
 #[cfg(test)]
 mod tests {
     use super::Lu6;
+    use crate::test_stream::stream;
     use crate::{Matrix6, Vector6};
-
-    /// A deterministic pseudo-random stream in [-1, 1).
-    fn stream(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
 
     #[test]
     fn solve_equals_nalgebra_to_the_bit_and_transpose_to_round_off() {

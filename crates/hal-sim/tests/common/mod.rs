@@ -36,6 +36,11 @@ pub fn plant_at(pose: &Pose, hyd: &ActuatorParams, legs: &LegMasses, step_s: f64
 
 /// The shipped plant at rest at `pose`.
 pub fn shipped_plant_at(pose: &Pose) -> Plant {
+    shipped_plant_with_legs(pose, &plant_config().legs)
+}
+
+/// The shipped plant at rest at `pose`, with the moving leg parts `legs`.
+pub fn shipped_plant_with_legs(pose: &Pose, legs: &LegMasses) -> Plant {
     let pf = platform();
     let pc = plant_config();
     Plant::at_rest(
@@ -43,7 +48,7 @@ pub fn shipped_plant_at(pose: &Pose) -> Plant {
         pf.gravity_m_s2,
         &pf.payload,
         &leg_hydraulics(&datasheet(), &pc),
-        &pc.legs,
+        legs,
         pc.step_s,
         pose,
     )

@@ -1,0 +1,12 @@
+//! A deterministic pseudo-random stream for the unit tests' random cases.
+
+/// Values in [-1, 1) from a 64-bit linear congruential generator seeded with `seed`.
+pub(crate) fn stream(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+}
