@@ -11,73 +11,26 @@
 //! `reference = "iio"` would read), and returns the calibration the
 //! comparison then uses.
 
-use std::cell::Cell;
 use std::path::Path;
-use std::rc::Rc;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use afc::{Calibration, NominalActuator, Setup};
 use anyhow::{Context, Result, anyhow};
-use hal_sim::SimRig;
-use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_sim::{LegLengthTap, SimRig};
+use hal_traits::LEGS;
 use rig_config::RigConfig;
 use rig_loop::calibrate::ReferenceLengths;
 use rig_loop::polarity::Wiring;
-
-/// The simulated rig, publishing the plant's true leg lengths at each LVDT read.
-struct ReferencedRig {
-    inner: SimRig,
-    truth: Rc<Cell<[f64; LEGS]>>,
-    /// Plant time at the last read, s.
-    time_s: Rc<Cell<f64>>,
-}
-
-impl LegSensors for ReferencedRig {
-    fn capabilities(&self) -> hal_traits::Capabilities {
-        self.inner.capabilities()
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.truth.set(self.inner.plant().legs().lengths_m);
-        self.time_s.set(self.inner.plant().time_s());
-        self.inner.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.inner.read_chamber_pressures_pa(out)
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_supply_pressures_pa(out)
-    }
-}
-impl ValveOutputs for ReferencedRig {
-    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
-        self.inner.write_valves(cmd)
-    }
-    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        self.inner.set_valve_enable(enabled)
-    }
-    fn heartbeat(&mut self) -> Result<(), HalError> {
-        self.inner.heartbeat()
-    }
-}
-impl TimeBase for ReferencedRig {
-    fn period_s(&self) -> f64 {
-        self.inner.period_s()
-    }
-    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        self.inner.wait_next_period()
-    }
-}
+use rig_loop::procedure::ReferenceError;
 
 /// Reference transducers that read the plant's true leg lengths exactly.
-struct TruthReference(Rc<Cell<[f64; LEGS]>>);
+struct TruthReference(LegLengthTap);
 
 impl ReferenceLengths for TruthReference {
     fn begin(&mut self, _k: usize, _n: usize, _setpoint_m: f64) {}
-    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String> {
-        Ok(Some(self.0.get()))
+    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, ReferenceError> {
+        Ok(Some(self.0.lengths_m()))
     }
 }
 
@@ -121,28 +74,25 @@ pub fn calibrate_sim_wired(
     let period = cfg.realtime.period_s;
     sim.set_period_s(period)
         .with_context(|| format!("rig.toml [realtime] period_s = {period} s on the plant"))?;
-    let truth = Rc::new(Cell::new(sim.plant().legs().lengths_m));
+    let mut reference = TruthReference(sim.tap_leg_lengths());
     let t0 = sim.plant().time_s();
-    let time_s = Rc::new(Cell::new(t0));
-    let rig = ReferencedRig {
-        inner: sim,
-        truth: truth.clone(),
-        time_s: time_s.clone(),
-    };
     let nominal = NominalActuator::new(
         setup.hydraulics,
         setup.platform.geometry.stroke().min_length_m,
     );
-    let mut reference = TruthReference(truth);
     let mut log = Vec::new();
     let rec = rig_loop::calibrate::calibrate_on(
         cfg,
-        rig,
+        &mut sim,
         &setup.calibration,
         &nominal,
         // The in-process plant is built where the study wants it, not at a
         // rest pose: only the stroke checks apply.
-        rig_loop::calibrate::PreMotion { rest: None, wiring },
+        rig_loop::procedure::Safeguards {
+            rest: None,
+            wiring,
+            stop: &AtomicBool::new(false),
+        },
         &mut reference,
         &mut |s| log.push(s.to_string()),
     )
@@ -155,7 +105,7 @@ pub fn calibrate_sim_wired(
     calibration.lvdt_residual_rms_m = rec.residual_rms_m;
     Ok(SimCalibration {
         calibration,
-        simulated_s: time_s.get() - t0,
+        simulated_s: sim.plant().time_s() - t0,
         wall_s: start.elapsed().as_secs_f64(),
         log,
     })

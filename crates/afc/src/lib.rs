@@ -19,8 +19,9 @@
 //!   chamber pressures with adapted hydraulic parameters); it needs the
 //!   pressures ([`ControllerKind::needs_chamber_pressures`]).
 //!
-//! [`valve_id::identify`] measures each leg's valve flow gain on a rig (or
-//! `hal-sim`) from open-loop steps; with `[actuator] valve_model =
+//! [`ValveIdRun`] measures each leg's valve flow gain on a rig (or
+//! `hal-sim`, driven by [`valve_id::identify`]) from open-loop steps, one
+//! period at a time; with `[actuator] valve_model =
 //! "identified"` every controller's nominal model uses those gains
 //! ([`ValveScales`]) instead of the datasheet's.
 //!
@@ -99,4 +100,6 @@ pub use settings::*;
 pub use setup::{AnyController, ScenarioRefused, Setup, SetupError};
 pub use trajectory::{ReferenceGenerator, Trajectory, WorkspaceError};
 pub use types::{ControlError, ControlOutput, ControllerKind, Estimate, ReferenceSample};
-pub use valve_id::{ValveIdError, ValveIdSettings, ValveIdentification, ValveScales};
+pub use valve_id::{
+    IdStep, ValveIdError, ValveIdRun, ValveIdSettings, ValveIdentification, ValveScales,
+};

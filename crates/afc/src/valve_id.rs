@@ -244,94 +244,195 @@ fn phases(s: &ValveIdSettings) -> [(f64, f64); 8] {
 }
 
 /// Run the identification on `rig` (valves already enabled by the caller,
-/// platform at rest). `calibration` turns LVDT volts and Hall amperes into
-/// lengths and forces; `datasheet` is the controller's nominal leg with the
-/// datasheet flow gain. Ends with the valves at null, also on error.
+/// platform at rest), unsupervised: [`ValveIdRun`] driven one period at a
+/// time by this function's own reads and writes (the simulator's in-process
+/// use; a rig runs the same procedure under its supervisor). `calibration`
+/// turns LVDT volts and Hall amperes into lengths and forces; `datasheet` is
+/// the controller's nominal leg with the datasheet flow gain. Ends with the
+/// valves at null, also on error.
 pub fn identify<R: Rig>(
     rig: &mut R,
     calibration: &Calibration,
     datasheet: &NominalActuator,
     settings: &ValveIdSettings,
 ) -> Result<ValveIdentification, ValveIdError> {
-    let r = run_steps(rig, calibration, datasheet, settings);
+    let r = drive(rig, calibration, datasheet, settings);
     let null = rig.write_valves(&ValveCommand::NULL);
-    let (ext, ret) = r?;
+    let id = r?;
     null?;
-    let kq = datasheet.params().valve.flow_gain_m3_s_per_sqrt_pa;
-    let mut id = ValveIdentification {
-        flow_gain_extend: [0.0; LEGS],
-        flow_gain_retract: [0.0; LEGS],
-        flow_gain_extend_sigma: [0.0; LEGS],
-        flow_gain_retract_sigma: [0.0; LEGS],
-        null_offset_v: [0.0; LEGS],
-        deadband_v: [0.0; LEGS],
-    };
-    for leg in 0..LEGS {
-        let (ke, se, u0e) = ext[leg].line().ok_or(ValveIdError::NoMotion {
-            leg,
-            direction: "extending",
-        })?;
-        let (kr, sr, u0r) = ret[leg].line().ok_or(ValveIdError::NoMotion {
-            leg,
-            direction: "retracting",
-        })?;
-        id.flow_gain_extend[leg] = ke * kq;
-        id.flow_gain_extend_sigma[leg] = se * kq;
-        id.flow_gain_retract[leg] = kr * kq;
-        id.flow_gain_retract_sigma[leg] = sr * kq;
-        id.null_offset_v[leg] = 0.5 * (u0e + u0r);
-        id.deadband_v[leg] = u0e - u0r;
-    }
     Ok(id)
+}
+
+/// Each period: wait, read, calibrate, one step of the procedure, write.
+fn drive<R: Rig>(
+    rig: &mut R,
+    cal: &Calibration,
+    datasheet: &NominalActuator,
+    settings: &ValveIdSettings,
+) -> Result<ValveIdentification, ValveIdError> {
+    let mut run = ValveIdRun::new(datasheet, settings, rig.period_s())?;
+    let (mut volts, mut amps) = ([0.0; LEGS], [0.0; LEGS]);
+    let (mut len, mut force) = ([0.0; LEGS], [0.0; LEGS]);
+    loop {
+        rig.wait_next_period()?;
+        rig.read_lvdt_v(&mut volts)?;
+        rig.read_hall_a(&mut amps)?;
+        check_finite(ChannelKind::Lvdt, &volts)?;
+        check_finite(ChannelKind::Hall, &amps)?;
+        cal.lvdt.apply(&volts, &mut len);
+        cal.hall.apply(&amps, &mut force);
+        match run.step(&len, &force)? {
+            IdStep::Command(c) => rig.write_valves(&c)?,
+            IdStep::Done(id) => return Ok(id),
+        }
+    }
 }
 
 type DirectionPoints = [Points; LEGS];
 
-fn run_steps<R: Rig>(
-    rig: &mut R,
-    cal: &Calibration,
-    datasheet: &NominalActuator,
-    s: &ValveIdSettings,
-) -> Result<(DirectionPoints, DirectionPoints), ValveIdError> {
-    let period = rig.period_s();
-    let long_enough = s.settle_s + 4.0 * period < s.step_s;
-    if !long_enough || s.amplitudes_v.iter().any(|a| a.is_nan() || *a <= 0.0) {
-        return Err(ValveIdError::Settings(
-            "need amplitudes > 0 and steps longer than settle_s + 4 periods",
-        ));
+/// What the procedure asks of the period it was given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum IdStep {
+    /// Write this command to the valves and come back next period.
+    Command(ValveCommand),
+    /// The procedure is over (the caller puts the valves at null).
+    Done(ValveIdentification),
+}
+
+/// The identification as a per-period procedure: each period the caller
+/// reads the sensors once (calibrated leg lengths and forces, `SI`), hands
+/// them to [`ValveIdRun::step`] and writes the command it answers. No I/O,
+/// no allocation: a supervised loop runs its own checks on the same reading
+/// around it. The sequence and the fits are those of the module doc.
+#[derive(Debug, Clone)]
+pub struct ValveIdRun<'d> {
+    datasheet: &'d NominalActuator,
+    settings: ValveIdSettings,
+    period_s: f64,
+    /// Index into [`phases`] of the step under way.
+    phase: usize,
+    /// Periods of that step seen so far.
+    k: u64,
+    sums: [LineSums; LEGS],
+    ext: DirectionPoints,
+    ret: DirectionPoints,
+    start: Option<[f64; LEGS]>,
+}
+
+impl<'d> ValveIdRun<'d> {
+    /// A procedure at its first period, for a loop of period `period_s`;
+    /// refuses settings that cannot give a fit.
+    pub fn new(
+        datasheet: &'d NominalActuator,
+        settings: &ValveIdSettings,
+        period_s: f64,
+    ) -> Result<Self, ValveIdError> {
+        let s = settings;
+        let long_enough = s.settle_s + 4.0 * period_s < s.step_s;
+        if !long_enough || s.amplitudes_v.iter().any(|a| a.is_nan() || *a <= 0.0) {
+            return Err(ValveIdError::Settings(
+                "need amplitudes > 0 and steps longer than settle_s + 4 periods",
+            ));
+        }
+        let mut run = Self {
+            datasheet,
+            settings: *s,
+            period_s,
+            phase: 0,
+            k: 0,
+            sums: [LineSums::default(); LEGS],
+            ext: [Points::default(); LEGS],
+            ret: [Points::default(); LEGS],
+            start: None,
+        };
+        run.skip_empty_phases();
+        Ok(run)
     }
-    let mut ext = [Points::default(); LEGS];
-    let mut ret = [Points::default(); LEGS];
-    let (mut volts, mut amps) = ([0.0; LEGS], [0.0; LEGS]);
-    let (mut len, mut force) = ([0.0; LEGS], [0.0; LEGS]);
-    let mut start: Option<[f64; LEGS]> = None;
-    for (u, duration) in phases(s) {
-        let mut sums = [LineSums::default(); LEGS];
-        let n = (duration / period).round() as u64;
-        for k in 0..n {
-            rig.wait_next_period()?;
-            rig.read_lvdt_v(&mut volts)?;
-            rig.read_hall_a(&mut amps)?;
-            check_finite(ChannelKind::Lvdt, &volts)?;
-            check_finite(ChannelKind::Hall, &amps)?;
-            cal.lvdt.apply(&volts, &mut len);
-            cal.hall.apply(&amps, &mut force);
-            check_excursion(&len, start.get_or_insert(len), s.max_excursion_m)?;
-            let t = k as f64 * period;
-            if u != 0.0 && t >= s.settle_s {
-                for leg in 0..LEGS {
-                    sums[leg].push(t, len[leg], force[leg]);
-                }
+
+    /// Periods in phase `i` (0 when past the last).
+    fn periods_of(&self, i: usize) -> u64 {
+        phases(&self.settings)
+            .get(i)
+            .map_or(0, |(_, d)| (d / self.period_s).round() as u64)
+    }
+
+    /// Move past phases of no period (a zero rest).
+    fn skip_empty_phases(&mut self) {
+        while self.phase < 8 && self.periods_of(self.phase) == 0 {
+            self.phase += 1;
+        }
+    }
+
+    /// One period: this period's calibrated leg lengths `len` (m) and forces
+    /// `force` (N); the command to write for it, or the result once the last
+    /// step is over. A leg past the excursion limit, or one that did not
+    /// move, ends it with the error.
+    pub fn step(&mut self, len: &[f64; LEGS], force: &[f64; LEGS]) -> Result<IdStep, ValveIdError> {
+        if self.phase >= 8 {
+            return self.result().map(IdStep::Done);
+        }
+        check_excursion(
+            len,
+            self.start.get_or_insert(*len),
+            self.settings.max_excursion_m,
+        )?;
+        let (u, _) = phases(&self.settings)[self.phase];
+        let t = self.k as f64 * self.period_s;
+        if u != 0.0 && t >= self.settings.settle_s {
+            for leg in 0..LEGS {
+                self.sums[leg].push(t, len[leg], force[leg]);
             }
-            rig.write_valves(&ValveCommand::new([u; LEGS])?)?;
         }
-        if u == 0.0 {
-            continue;
+        self.k += 1;
+        if self.k == self.periods_of(self.phase) {
+            if u != 0.0 {
+                let side = if u > 0.0 {
+                    &mut self.ext
+                } else {
+                    &mut self.ret
+                };
+                add_step_points(side, &self.sums, u, self.datasheet)?;
+            }
+            self.sums = [LineSums::default(); LEGS];
+            self.k = 0;
+            self.phase += 1;
+            self.skip_empty_phases();
+            if self.phase >= 8 {
+                return self.result().map(IdStep::Done);
+            }
         }
-        let side = if u > 0.0 { &mut ext } else { &mut ret };
-        add_step_points(side, &sums, u, datasheet)?;
+        Ok(IdStep::Command(ValveCommand::new([u; LEGS])?))
     }
-    Ok((ext, ret))
+
+    /// The identification from both directions' points.
+    fn result(&self) -> Result<ValveIdentification, ValveIdError> {
+        let kq = self.datasheet.params().valve.flow_gain_m3_s_per_sqrt_pa;
+        let mut id = ValveIdentification {
+            flow_gain_extend: [0.0; LEGS],
+            flow_gain_retract: [0.0; LEGS],
+            flow_gain_extend_sigma: [0.0; LEGS],
+            flow_gain_retract_sigma: [0.0; LEGS],
+            null_offset_v: [0.0; LEGS],
+            deadband_v: [0.0; LEGS],
+        };
+        for leg in 0..LEGS {
+            let (ke, se, u0e) = self.ext[leg].line().ok_or(ValveIdError::NoMotion {
+                leg,
+                direction: "extending",
+            })?;
+            let (kr, sr, u0r) = self.ret[leg].line().ok_or(ValveIdError::NoMotion {
+                leg,
+                direction: "retracting",
+            })?;
+            id.flow_gain_extend[leg] = ke * kq;
+            id.flow_gain_extend_sigma[leg] = se * kq;
+            id.flow_gain_retract[leg] = kr * kq;
+            id.flow_gain_retract_sigma[leg] = sr * kq;
+            id.null_offset_v[leg] = 0.5 * (u0e + u0r);
+            id.deadband_v[leg] = u0e - u0r;
+        }
+        Ok(id)
+    }
 }
 
 /// Trips when a leg's length `len` left its start `l0` by more than

@@ -14,7 +14,9 @@ use stewart_kin::{PlatformConfig, Pose};
 use crate::config::{ConfigError, HallForceSource, PlantConfig, substeps};
 use crate::plant::{LegReadout, Plant, PlantError};
 
+mod reference;
 mod truth;
+pub use reference::LegLengthTap;
 pub use truth::{PacingReport, TruthSample};
 
 /// A fault injected into one sensor channel.
@@ -165,6 +167,9 @@ pub struct SimRig {
     truth: Vec<TruthSample>,
     /// The wall clock kept, when paced ([`SimRig::pace_real_time`]).
     pacing: Option<truth::Pacing>,
+    /// The true leg lengths published at each LVDT read, when tapped
+    /// ([`SimRig::tap_leg_lengths`]).
+    length_tap: Option<LegLengthTap>,
 }
 
 /// The external watchdog relay: its timeout in control ticks, the tick of
@@ -211,6 +216,7 @@ impl SimRig {
             last_plant_error: None,
             truth: Vec::new(),
             pacing: None,
+            length_tap: None,
         };
         // Spools follow the (disabled) null command.
         let _ = rig.plant.set_valve_commands_v(&[0.0; LEGS]);
@@ -285,6 +291,15 @@ impl SimRig {
     /// The plant, mutable (tests; a control loop must not use this).
     pub fn plant_mut(&mut self) -> &mut Plant {
         &mut self.plant
+    }
+
+    /// From now on, publish the plant's true leg lengths at every LVDT
+    /// read to the returned tap (and to every clone of it): a simulated
+    /// reference instrument for the calibration, read beside the rig.
+    pub fn tap_leg_lengths(&mut self) -> LegLengthTap {
+        let tap = self.length_tap.get_or_insert_with(LegLengthTap::default);
+        tap.set(&self.plant.legs().lengths_m);
+        tap.clone()
     }
 
     /// The sensor truth and seed in use.
@@ -496,6 +511,9 @@ impl LegSensors for SimRig {
     /// The latched LVDT samples. On a dropped channel the error names the
     /// first dropped leg; `out` still holds the other legs' samples.
     fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        if let Some(tap) = &self.length_tap {
+            tap.set(&self.plant.legs().lengths_m);
+        }
         SimRig::read(&self.lvdt, ChannelKind::Lvdt, out)
     }
 

@@ -197,13 +197,6 @@ pub enum HalError {
         /// What went wrong.
         fault: FaultKind,
     },
-    /// A safety supervisor between the procedure and the backend tripped in
-    /// this period: the hardware is fine as far as this layer knows, but the
-    /// procedure must stop. The supervisor keeps its reason and reports it;
-    /// a procedure that only speaks [`HalError`] (such as `afc`'s valve
-    /// identification) sees this instead of a made-up channel fault.
-    #[error("the safety supervisor tripped")]
-    SupervisorTrip,
 }
 
 /// A set of six valve commands, in volts, clamped to `[-10, 10]` V and finite.
@@ -510,14 +503,6 @@ mod tests {
             std::format!("{e}"),
             "reading the LVDT channel of leg 6 failed: reading is not finite"
         );
-    }
-
-    #[cfg(feature = "std")]
-    #[test]
-    fn a_supervisor_trip_is_not_a_channel_fault() {
-        let e = HalError::SupervisorTrip;
-        assert_eq!(std::format!("{e}"), "the safety supervisor tripped");
-        assert!(!matches!(e, HalError::Clock { .. } | HalError::Read { .. }));
     }
 
     #[test]

@@ -21,31 +21,17 @@ use std::sync::mpsc::{Receiver, channel};
 use std::time::SystemTime;
 
 use afc::Calibration;
-use hal_traits::{LEGS, Rig, ValveCommand};
-
-use crate::STOP_REQUESTED;
-use crate::calibration::{CalibrationRecord, Calibrator, rfc3339_utc, sweep_targets};
-use crate::calibration_check::{RestLengths, check_against_readings, sensing_settings};
-use crate::polarity::{PulseTest, Step, Wiring};
-use crate::states::{Active, Configured};
-use crate::supervisor::{Demand, FaultReason, Supervisor};
-use afc::{LoopSettings, Reading};
+use hal_traits::{LEGS, Rig};
 use rig_config::RigConfig;
 
-/// Proportional gain of the calibration mover, V per m of leg error. The
-/// platform rocks on its oil columns at about 12 Hz near mid-stroke, nearly
-/// undamped with the spools at null; against the simulated plant on the
-/// shipped settings the mover goes unstable between 60 and 80 V/m (100 V/m,
-/// the old value, diverged 12.7 s into the up-sweep). 30 V/m keeps a gain
-/// margin of 2 or more; the feed-forward carries the motion. See
-/// `docs/rig.md`, "Calibration".
-const KP_V_PER_M: f64 = 30.0;
-/// Set-point acceleration and braking, m/s^2: a ramp that starts and stops
-/// with a velocity step kicks the rocking mode (1 mm of ringing at each stop
-/// without it, 0.2 mm with it).
-const ACCEL_M_PER_S2: f64 = 0.5;
-/// Largest valve command the mover uses, V.
-const U_MAX_V: f64 = 5.0;
+use crate::calibration::{CalibrationRecord, Calibrator, LineFit, rfc3339_utc, sweep_targets};
+use crate::calibration_check::sensing_settings;
+use crate::procedure::{
+    Abort, AbortCause, Mover, Procedure, ProcedureError, ReferenceError, Safeguards, activate,
+    end_procedure,
+};
+use crate::supervisor::Supervisor;
+
 /// Averaging window at each position, s.
 const AVERAGE_S: f64 = 0.2;
 
@@ -55,7 +41,7 @@ pub trait ReferenceLengths {
     fn begin(&mut self, k: usize, n: usize, setpoint_m: f64);
     /// Poll once per period; `Some` when the six lengths are available. A
     /// transducer answers at once; a person when they have typed them.
-    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String>;
+    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, ReferenceError>;
 }
 
 /// The operator types six lengths in millimetres (a reader thread, so the
@@ -89,7 +75,7 @@ impl ReferenceLengths for PromptReference {
             setpoint_m * 1e3
         );
     }
-    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String> {
+    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, ReferenceError> {
         match self.rx.try_recv() {
             Ok(line) => {
                 let v: Vec<f64> = line
@@ -110,32 +96,8 @@ impl ReferenceLengths for PromptReference {
                 Ok(Some(out))
             }
             Err(std::sync::mpsc::TryRecvError::Empty) => Ok(None),
-            Err(std::sync::mpsc::TryRecvError::Disconnected) => {
-                Err("standard input closed before the measurements were typed".into())
-            }
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => Err(ReferenceError::InputClosed),
         }
-    }
-}
-
-/// Why the moves stopped: a supervisor trip (or a failed channel), or
-/// something else (the reference, the fit). The one reason the report gives.
-#[derive(Debug)]
-pub(crate) enum Abort {
-    /// A supervisor trip or a failed channel.
-    Trip(FaultReason),
-    /// Anything else, with its message.
-    Other(String),
-}
-
-impl From<FaultReason> for Abort {
-    fn from(r: FaultReason) -> Self {
-        Abort::Trip(r)
-    }
-}
-
-impl From<String> for Abort {
-    fn from(e: String) -> Self {
-        Abort::Other(e)
     }
 }
 
@@ -143,165 +105,7 @@ impl From<String> for Abort {
 /// volts and known lengths at each position.
 type Sweep = ([Vec<f64>; LEGS], [Vec<f64>; LEGS]);
 
-/// The calibration's position mover: a P law per leg on a ramped set point,
-/// under the supervisor (also used by `afc-rig identify` to reach its rest
-/// position).
-pub(crate) struct Mover<'a, R: Rig> {
-    pub(crate) active: Active<R>,
-    nominal: &'a afc::NominalActuator,
-    pub(crate) velocity: [f64; LEGS],
-    pub(crate) settings: LoopSettings,
-    pub(crate) sup: &'a mut Supervisor,
-    /// The period's reading (its tick: missed periods and lateness for the
-    /// supervisor).
-    pub(crate) reading: Reading,
-    pub(crate) setpoint: [f64; LEGS],
-    pub(crate) period_s: f64,
-}
-
-impl<'a, R: Rig> Mover<'a, R> {
-    /// A mover at rest on the legs of `reading` (its tick reset).
-    pub(crate) fn new(
-        active: Active<R>,
-        nominal: &'a afc::NominalActuator,
-        settings: LoopSettings,
-        sup: &'a mut Supervisor,
-        mut reading: Reading,
-        period_s: f64,
-    ) -> Self {
-        let setpoint = reading.leg_length_m;
-        reading.tick = hal_traits::Tick::default();
-        Mover {
-            active,
-            nominal,
-            velocity: [0.0; LEGS],
-            settings,
-            sup,
-            reading,
-            setpoint,
-            period_s,
-        }
-    }
-}
-
 impl<R: Rig> Mover<'_, R> {
-    /// The polarity and identity test when `wiring` asks for it.
-    pub(crate) fn wiring_test(&mut self, wiring: Wiring) -> Result<(), FaultReason> {
-        match wiring {
-            Wiring::Test => self.pulse_test(),
-            Wiring::ByConstruction => Ok(()),
-        }
-    }
-
-    /// The polarity and identity test ([`crate::polarity`]) on the valves
-    /// just enabled, each period read and supervised; the set point then
-    /// where the legs are.
-    pub(crate) fn pulse_test(&mut self) -> Result<(), FaultReason> {
-        let mut test = PulseTest::new(self.period_s, self.sup.limits().lvdt_noise_rms_m);
-        loop {
-            self.read_supervised(None)?;
-            match test
-                .step(&self.reading.leg_length_m)
-                .map_err(FaultReason::Polarity)?
-            {
-                Step::Done(_) => {
-                    self.setpoint = self.reading.leg_length_m;
-                    return Ok(());
-                }
-                Step::Command(c) => self.write_and_wait(c)?,
-            }
-        }
-    }
-
-    /// The start of a period: an operator stop request, the reading, the
-    /// supervisor's check against `desired` (the set point, if any).
-    fn read_supervised(&mut self, desired: Option<[f64; LEGS]>) -> Result<(), FaultReason> {
-        // A signal (systemd stop, Ctrl-C) aborts the procedure: the trip
-        // holds the platform and nothing is written.
-        if STOP_REQUESTED.load(std::sync::atomic::Ordering::Relaxed) {
-            return Err(FaultReason::Operator);
-        }
-        let r = &mut self.reading;
-        if let Err(e) = r.read(&mut self.active.sensors(), &self.settings)
-            && let Some(reason) = FaultReason::from_read(r, e)
-        {
-            return Err(reason);
-        }
-        let demand = Demand {
-            desired_length_m: desired,
-            last_command_v: *self.active.last_command().volts(),
-            ramp_from_measured: false,
-        };
-        self.sup.check(r, &demand)
-    }
-
-    /// The end of a period: write `volts` to the valves, wait for the next.
-    fn write_and_wait(&mut self, volts: [f64; LEGS]) -> Result<(), FaultReason> {
-        let cmd = ValveCommand::new(volts).map_err(FaultReason::Hardware)?;
-        self.active
-            .write_valves(&cmd)
-            .map_err(FaultReason::Hardware)?;
-        self.reading.tick = self
-            .active
-            .wait_next_period()
-            .map_err(FaultReason::Hardware)?;
-        Ok(())
-    }
-
-    /// One period: read, supervise, P law toward the set point, write, wait.
-    fn period(&mut self) -> Result<(), FaultReason> {
-        self.read_supervised(Some(self.setpoint))?;
-        let legs = self.reading.leg_length_m;
-        let mut u = [0.0; LEGS];
-        for (i, u) in u.iter_mut().enumerate() {
-            // Flow the set point's motion needs (nominal valve model, unloaded
-            // leg: feeding the measured force in here closes a force path
-            // that rings), plus P.
-            let ff = self
-                .nominal
-                .velocity_feedforward_v(legs[i], self.velocity[i], 0.0);
-            let ff = if ff.is_finite() { ff } else { 0.0 };
-            *u = (ff + KP_V_PER_M * (self.setpoint[i] - legs[i])).clamp(-U_MAX_V, U_MAX_V);
-        }
-        self.write_and_wait(u)
-    }
-
-    /// Ramp the set point to `target` at `speed` (accelerating and braking
-    /// at [`ACCEL_M_PER_S2`]: no velocity step), then hold `settle_s`.
-    pub(crate) fn move_to(
-        &mut self,
-        target: f64,
-        speed: f64,
-        settle_s: f64,
-    ) -> Result<(), FaultReason> {
-        let dt = self.period_s;
-        loop {
-            let mut done = true;
-            for (sp, v) in self.setpoint.iter_mut().zip(self.velocity.iter_mut()) {
-                let d = target - *sp;
-                // Fastest speed that can still brake to rest at the target.
-                let brake = (2.0 * ACCEL_M_PER_S2 * d.abs()).sqrt();
-                let speed_now = speed.min(brake).min(v.abs() + ACCEL_M_PER_S2 * dt);
-                if d.abs() <= speed_now * dt || d.abs() < 1e-9 {
-                    *sp = target;
-                    *v = 0.0;
-                } else {
-                    *v = speed_now * d.signum();
-                    *sp += *v * dt;
-                    done = false;
-                }
-            }
-            self.period()?;
-            if done {
-                break;
-            }
-        }
-        for _ in 0..(settle_s / self.period_s).ceil() as u64 {
-            self.period()?;
-        }
-        Ok(())
-    }
-
     /// Average raw volts and known lengths at the current position.
     fn sample(
         &mut self,
@@ -326,9 +130,7 @@ impl<R: Rig> Mover<'_, R> {
             }
             waited += 1;
             if waited > (3600.0 / self.period_s) as u64 {
-                return Err(Abort::Other(
-                    "no reference measurement within an hour".into(),
-                ));
+                return Err(AbortCause::ReferenceTimeout.into());
             }
         }
         let n = got as f64;
@@ -337,14 +139,15 @@ impl<R: Rig> Mover<'_, R> {
 }
 
 /// The moves: all legs to mid-stroke first, slowly; then sweeps over the
-/// targets, repeated for the legs over tolerance; back to mid-stroke.
+/// targets, repeated for the legs over tolerance; back to mid-stroke. Returns
+/// the six accepted fits.
 fn sweep<R: Rig>(
     m: &mut Mover<'_, R>,
     cfg: &RigConfig,
     calibrator: &mut Calibrator,
     reference: &mut dyn ReferenceLengths,
     log: &mut dyn FnMut(&str),
-) -> Result<(), Abort> {
+) -> Result<[LineFit; LEGS], Abort> {
     let c = &cfg.calibration;
     let targets = sweep_targets(
         cfg.supervisor.leg_length_range_m,
@@ -353,7 +156,7 @@ fn sweep<R: Rig>(
     );
     let mid = 0.5 * (cfg.supervisor.leg_length_range_m[0] + cfg.supervisor.leg_length_range_m[1]);
     m.move_to(mid, c.move_speed_m_per_s, c.settle_s)?;
-    loop {
+    let fits = loop {
         let mut sweep: Sweep = Default::default();
         for (k, &t) in targets.iter().enumerate() {
             m.move_to(t, c.move_speed_m_per_s, c.settle_s)?;
@@ -365,14 +168,14 @@ fn sweep<R: Rig>(
         }
         let pending = calibrator.pending();
         match calibrator.record_sweep(&sweep.0, &sweep.1) {
-            Ok(true) => {
+            Ok(Some(fits)) => {
                 log(&format!(
                     "sweep {}: all legs within tolerance",
                     calibrator.sweeps()
                 ));
-                break;
+                break fits;
             }
-            Ok(false) => log(&format!(
+            Ok(None) => log(&format!(
                 "sweep {}: legs {:?} over tolerance, repeating (were pending: {:?})",
                 calibrator.sweeps(),
                 calibrator
@@ -382,78 +185,11 @@ fn sweep<R: Rig>(
                     .collect::<Vec<_>>(),
                 pending.iter().map(|l| l + 1).collect::<Vec<_>>()
             )),
-            Err(e) => return Err(Abort::Other(e.to_string())),
+            Err(e) => return Err(AbortCause::Fit(e).into()),
         }
-    }
+    };
     m.move_to(mid, c.move_speed_m_per_s, 0.0)?;
-    Ok(())
-}
-
-/// `Configured -> Calibrating -> Inactive` (the previous calibration checked
-/// against the rig and the live legs, the rest pose `rest` included, 0.2 s of
-/// readings) `-> Active`; returns the last reading.
-pub(crate) fn activate<R: Rig>(
-    cfg: &RigConfig,
-    rig: R,
-    cal0: &Calibration,
-    settings: &LoopSettings,
-    rest: Option<&RestLengths>,
-) -> Result<(Active<R>, Reading), String> {
-    let period_s = rig.period_s();
-    let configured =
-        Configured::new(rig).map_err(|(_, e)| format!("making the outputs safe: {e}"))?;
-    let mut calibrating = configured
-        .start_calibration()
-        .map_err(|f| f.reason().to_string())?;
-    let mut r = Reading::default();
-    r.read(&mut calibrating.sensors(), settings)
-        .map_err(|e| e.to_string())?;
-    check_against_readings(cfg, cal0, &r, rest).map_err(|e| {
-        format!("{e} (the previous calibration is too far off to move the legs with it)")
-    })?;
-    let mut inactive = calibrating.accept().map_err(|f| f.reason().to_string())?;
-    for _ in 0..(0.2 / period_s).ceil() as u64 {
-        r.read(&mut inactive.sensors(), settings)
-            .map_err(|e| e.to_string())?;
-        inactive.wait_next_period().map_err(|e| e.to_string())?;
-    }
-    let active = inactive.activate().map_err(|f| f.reason().to_string())?;
-    Ok((active, r))
-}
-
-/// The end of a procedure that moved the platform (`aborted`: "calibration
-/// aborted", "identification aborted"): `Active -> Inactive` when it
-/// succeeded; otherwise the platform stopped, a trip's own reason latched and
-/// reported, anything else a software fault (`aborted`) with its message.
-pub(crate) fn end_procedure<R: Rig, T>(
-    active: Active<R>,
-    result: Result<T, Abort>,
-    aborted: &'static str,
-) -> Result<T, String> {
-    match result {
-        Ok(t) => {
-            active.deactivate().map_err(|f| f.reason().to_string())?;
-            Ok(t)
-        }
-        Err(Abort::Trip(r)) => {
-            let f = active.trip(r);
-            Err(format!("{aborted}, platform stopped: {}", f.reason()))
-        }
-        Err(Abort::Other(e)) => {
-            let _ = active.trip(FaultReason::Software(aborted));
-            Err(format!("{aborted}, platform stopped: {e}"))
-        }
-    }
-}
-
-/// What a procedure that moves the platform checks first: the legs at rest
-/// against the rest pose (when the rig has one), and its wiring.
-#[derive(Debug, Clone, Copy)]
-pub struct PreMotion<'a> {
-    /// The rest pose's leg lengths, if `rig.toml` gives one.
-    pub rest: Option<&'a RestLengths>,
-    /// Whether the polarity and identity test runs.
-    pub wiring: Wiring,
+    Ok(fits)
 }
 
 /// Run the calibration on `rig` with the previous calibration `cal0` (checked
@@ -464,24 +200,23 @@ pub fn calibrate_on<R: Rig>(
     rig: R,
     cal0: &Calibration,
     nominal: &afc::NominalActuator,
-    checks: PreMotion<'_>,
+    checks: Safeguards<'_>,
     reference: &mut dyn ReferenceLengths,
     log: &mut dyn FnMut(&str),
-) -> Result<CalibrationRecord, String> {
+) -> Result<CalibrationRecord, ProcedureError> {
     let period_s = rig.period_s();
     let c = &cfg.calibration;
     let mut sup = Supervisor::new(cfg.supervisor.clone(), period_s);
-    crate::needs::check(rig.capabilities(), cfg, None).map_err(|e| e.to_string())?;
+    crate::needs::check(rig.capabilities(), cfg, None)?;
     let settings = sensing_settings(cal0);
     let (active, r) = activate(cfg, rig, cal0, &settings, checks.rest)?;
-    let mut m = Mover::new(active, nominal, settings, &mut sup, r, period_s);
+    let mut m = Mover::new(active, nominal, settings, &mut sup, r, checks.stop);
     let mut calibrator = Calibrator::new(c.tolerance_rms_m, c.max_repeats);
     let result = m
         .wiring_test(checks.wiring)
         .map_err(Abort::Trip)
         .and_then(|()| sweep(&mut m, cfg, &mut calibrator, reference, log));
-    end_procedure(m.active, result, "calibration aborted")?;
-    let fits = calibrator.fits().ok_or("no fits")?;
+    let fits = end_procedure(m.active, result, Procedure::Calibration)?;
     Ok(CalibrationRecord {
         created_utc: rfc3339_utc(SystemTime::now()),
         source: "afc-rig calibrate".into(),
@@ -497,15 +232,19 @@ pub fn calibrate_on<R: Rig>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::polarity::Wiring;
+    use crate::supervisor::FaultReason;
     use hal_sim::mock_rig::MockRig;
+    use hal_traits::ValveCommand;
     use std::path::Path;
+    use std::sync::atomic::AtomicBool;
     use stewart_kin::PlatformConfig;
 
     /// Known lengths that never change (the mock's legs do not move).
     struct Fixed;
     impl ReferenceLengths for Fixed {
         fn begin(&mut self, _k: usize, _n: usize, _setpoint_m: f64) {}
-        fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String> {
+        fn poll(&mut self) -> Result<Option<[f64; LEGS]>, ReferenceError> {
             Ok(Some([1.3; LEGS]))
         }
     }
@@ -533,20 +272,35 @@ mod tests {
             rig,
             &Calibration::nominal(),
             &nominal,
-            PreMotion {
+            Safeguards {
                 rest: None,
                 wiring: Wiring::Test,
+                stop: &AtomicBool::new(false),
             },
             &mut Fixed,
             &mut |_| {},
         )
         .unwrap_err();
+        let ProcedureError::Tripped {
+            procedure: Procedure::Calibration,
+            reason,
+        } = err
+        else {
+            panic!("not a trip: {err}");
+        };
+        assert!(
+            matches!(
+                reason,
+                FaultReason::Stuck { .. } | FaultReason::FollowingError { .. }
+            ),
+            "{reason}"
+        );
+        let err = err.to_string();
         assert!(
             err.starts_with("calibration aborted, platform stopped: "),
             "{err}"
         );
         assert!(!err.contains("operator"), "{err}");
-        assert!(err.contains("stuck") || err.contains("following"), "{err}");
         let l = log.lock().unwrap();
         assert!(!l.enabled);
         assert_eq!(l.last_valves, ValveCommand::NULL);

@@ -173,14 +173,14 @@ impl Calibrator {
     }
 
     /// Record one sweep: per leg the raw volts and the known lengths at each
-    /// position. Legs already accepted are ignored. Returns `Ok(true)` when all
-    /// six are accepted, `Ok(false)` when another sweep is needed, and the
-    /// failure when `max_repeats` sweeps are used up.
+    /// position. Legs already accepted are ignored. Returns the six accepted
+    /// fits once all six are in, `Ok(None)` when another sweep is needed, and
+    /// the failure when `max_repeats` sweeps are used up.
     pub fn record_sweep(
         &mut self,
         raw_v: &[Vec<f64>; LEGS],
         known_m: &[Vec<f64>; LEGS],
-    ) -> Result<bool, CalibrationFailed> {
+    ) -> Result<Option<[LineFit; LEGS]>, CalibrationFailed> {
         self.sweeps += 1;
         for leg in self.pending() {
             let r = fit_line(&raw_v[leg], &known_m[leg]);
@@ -191,10 +191,10 @@ impl Calibrator {
             }
             self.last_try[leg] = Some(r);
         }
-        let pending = self.pending();
-        if pending.is_empty() {
-            return Ok(true);
+        if let Some(fits) = self.fits() {
+            return Ok(Some(fits));
         }
+        let pending = self.pending();
         if self.sweeps >= self.max_repeats {
             return Err(CalibrationFailed {
                 sweeps: self.sweeps,
@@ -209,7 +209,7 @@ impl Calibrator {
                     .collect(),
             });
         }
-        Ok(false)
+        Ok(None)
     }
 
     /// The accepted fits, once all six are in.
@@ -599,18 +599,18 @@ mod tests {
         let mut n = [1e-4; LEGS];
         n[3] = 1e-3;
         let (r, k) = sweep(n);
-        assert_eq!(c.record_sweep(&r, &k), Ok(false));
+        assert_eq!(c.record_sweep(&r, &k), Ok(None));
         assert_eq!(c.pending(), vec![3]);
         // Second sweep: leg 4 is fine now.
         let (r, k) = sweep([1e-4; LEGS]);
-        assert_eq!(c.record_sweep(&r, &k), Ok(true));
+        let fits = c.record_sweep(&r, &k).unwrap().expect("all six in");
         assert_eq!(c.sweeps(), 2);
-        let fits = c.fits().unwrap();
+        assert_eq!(c.fits(), Some(fits));
         assert!(fits.iter().all(|f| (f.gain - 0.03).abs() < 1e-3));
 
         let mut c = Calibrator::new(0.5e-3, 2);
         let (r, k) = sweep(n);
-        assert_eq!(c.record_sweep(&r, &k), Ok(false));
+        assert_eq!(c.record_sweep(&r, &k), Ok(None));
         let e = c.record_sweep(&r, &k).unwrap_err();
         assert_eq!(e.sweeps, 2);
         assert_eq!(e.legs.len(), 1);

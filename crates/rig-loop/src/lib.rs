@@ -13,8 +13,8 @@
 //!   [`lifecycle`]: the states as types (no valve command outside
 //!   `Active`), generic over the reason a fault latches; [`states`]: those
 //!   states latching the supervisor's reasons;
-//! - [`runner`]: the supervised loop over `afc`'s controller, stopped by an
-//!   operator stop flag ([`STOP_REQUESTED`]); [`host`]: the host stream's end
+//! - [`runner`]: the supervised loop over `afc`'s controller, stopped by the
+//!   operator's stop flag it is given; [`host`]: the host stream's end
 //!   on the rig (`run --host`), whose commands are the runner's transitions;
 //! - [`needs`]: the capability checks (which transducers a run needs);
 //!   [`polarity`]: the polarity and identity pulse test run when the valves
@@ -23,7 +23,9 @@
 //! - [`calibration`] and [`calibrate`]: the paper's Section 7 line fit and the
 //!   procedure, with the atomic writer of `configs/calibration.toml`;
 //!   [`calibration_check`]: the calibration in use checked before any motion;
-//!   [`identify`]: the valve identification on the rig;
+//!   [`identify`]: the valve identification on the rig; [`procedure`]: what
+//!   the two share (into and out of `Active`, the supervised position
+//!   mover, [`procedure::ProcedureError`]);
 //! - [`cycle_log`]: the per-cycle log of a run, written off the loop thread;
 //!   [`error_chain`]: an error and its causes as one line.
 //!
@@ -45,8 +47,6 @@
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
-use std::sync::atomic::AtomicBool;
-
 pub mod calibrate;
 pub mod calibration;
 pub mod calibration_check;
@@ -58,13 +58,7 @@ pub mod lifecycle;
 pub mod needs;
 pub mod noise;
 pub mod polarity;
+pub mod procedure;
 pub mod runner;
 pub mod states;
 pub mod supervisor;
-
-/// The operator's stop request (the binary routes `SIGTERM`, `SIGINT` and
-/// `SIGHUP` to it): the runner, given it as its stop request, makes an
-/// operator stop (ramp to park, valves null, enable off); the calibration
-/// and identification procedures, which read it every period, abort with
-/// the platform held.
-pub static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);

@@ -15,6 +15,7 @@ use rig_config::{ReferenceKind, RigConfig};
 use rig_loop::calibrate::{PromptReference, ReferenceLengths, calibrate_on};
 use rig_loop::calibration::write_atomic;
 use rig_loop::calibration_check::RestLengths;
+use rig_loop::procedure::ReferenceError;
 
 /// `afc-rig calibrate`: measure, write the calibration file (default: the
 /// one rig.toml names), and return the report.
@@ -49,15 +50,16 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         rig,
         &cal0,
         &nominal,
-        rig_loop::calibrate::PreMotion {
+        rig_loop::procedure::Safeguards {
             rest: rest.as_ref(),
             wiring: rig_loop::polarity::Wiring::Test,
+            stop: &super::common::STOP_REQUESTED,
         },
         reference.as_mut(),
         &mut |s| eprintln!("afc-rig calibrate: {s}"),
     );
     let _ = hal_linux::rt::leave_realtime();
-    let rec = rec.map_err(|e| anyhow::anyhow!(e))?;
+    let rec = rec?;
     let path = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| cfg.calibration.file.clone());
@@ -116,13 +118,10 @@ impl IioReference {
 
 impl ReferenceLengths for IioReference {
     fn begin(&mut self, _k: usize, _n: usize, _setpoint_m: f64) {}
-    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, String> {
+    fn poll(&mut self) -> Result<Option<[f64; LEGS]>, ReferenceError> {
         let mut out = [0.0; LEGS];
         for (o, i) in out.iter_mut().zip(self.inputs.iter()) {
-            *o = self.m_per_v
-                * i.read_mv()
-                    .map_err(|e| format!("reference transducer: {e}"))?
-                * 1e-3
+            *o = self.m_per_v * i.read_mv().map_err(ReferenceError::Transducer)? * 1e-3
                 + self.offset_m;
         }
         Ok(Some(out))

@@ -7,9 +7,9 @@ use std::time::SystemTime;
 use afc::Reading;
 use hal_traits::{LEGS, Tick};
 
+use super::common::STOP_REQUESTED;
 use super::common::{NOMINAL_SOURCE, Prepared, RunOptions, prepare};
 use super::hw::{HwRig, open_clock, open_io};
-use rig_loop::STOP_REQUESTED;
 use rig_loop::calibration_check::{RestLengths, check_against_readings, sensing_settings};
 use rig_loop::states::Configured;
 use rig_loop::supervisor::{Demand, FaultReason, Supervisor};

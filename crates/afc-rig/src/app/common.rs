@@ -444,7 +444,12 @@ pub(crate) fn controller_need(
     }
 }
 
-use rig_loop::STOP_REQUESTED;
+/// The operator's stop request, set by `SIGTERM`, `SIGINT` and `SIGHUP`
+/// ([`install_stop_signals`]): the runner, given it as its stop request,
+/// makes an operator stop (ramp to park, valves null, enable off); the
+/// calibration and identification procedures, which read it every period,
+/// abort with the platform held; `check` ends its watch.
+pub static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
 
 /// Route `SIGTERM` (systemd's stop), `SIGINT` (Ctrl-C) and `SIGHUP` to
 /// [`STOP_REQUESTED`] instead of killing the process mid-period.

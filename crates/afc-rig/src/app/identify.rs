@@ -46,14 +46,15 @@ pub fn run(opts: &RunOptions, out: Option<&Path>) -> anyhow::Result<String> {
         &cal,
         &datasheet,
         &settings,
-        rig_loop::calibrate::PreMotion {
+        rig_loop::procedure::Safeguards {
             rest: rest.as_ref(),
             wiring: rig_loop::polarity::Wiring::Test,
+            stop: &super::common::STOP_REQUESTED,
         },
         &mut |s| eprintln!("afc-rig identify: {s}"),
     );
     let _ = hal_linux::rt::leave_realtime();
-    let (rec, id) = res.map_err(|e| anyhow::anyhow!(e))?;
+    let (rec, id) = res?;
     let path = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| cfg.calibration.file.clone());
