@@ -291,6 +291,8 @@ fn drive<R: Rig>(
 type DirectionPoints = [Points; LEGS];
 
 /// What the procedure asks of the period it was given.
+// The result is returned once, by value: boxing it would allocate.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum IdStep {
     /// Write this command to the valves and come back next period.
