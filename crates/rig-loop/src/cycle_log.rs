@@ -35,7 +35,7 @@ pub fn rig_record(r: &CycleRecord) -> Record<RigChannels> {
         supply_bar: core::array::from_fn(|i| supply.map(|p| p[i] * 1e-5)),
         tick: tick.index,
         t_loop_s: tick.t_s,
-        state: r.state.to_string(),
+        state: r.phase.state().to_string(),
         phase: r.phase.code(),
         late_us: tick.late_s * 1e6,
         missed: u64::from(tick.missed),

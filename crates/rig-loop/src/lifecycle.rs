@@ -428,34 +428,6 @@ impl<R: Rig, E: LatchReason> Fault<R, E> {
     }
 }
 
-/// Any state, for a loop that switches between them at run time.
-#[derive(Debug)]
-pub enum Machine<R, E> {
-    /// Configured.
-    Configured(Configured<R, E>),
-    /// Calibrating.
-    Calibrating(Calibrating<R, E>),
-    /// Inactive.
-    Inactive(Inactive<R, E>),
-    /// Active (possibly stopping).
-    Active(Active<R, E>),
-    /// Fault.
-    Fault(Fault<R, E>),
-}
-
-impl<R: Rig, E: LatchReason> Machine<R, E> {
-    /// The state's name.
-    pub fn name(&self) -> StateName {
-        match self {
-            Machine::Configured(_) => StateName::Configured,
-            Machine::Calibrating(_) => StateName::Calibrating,
-            Machine::Inactive(_) => StateName::Inactive,
-            Machine::Active(a) => a.name(),
-            Machine::Fault(_) => StateName::Fault,
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -124,6 +124,20 @@ pub enum Phase {
 }
 
 impl Phase {
+    /// The lifecycle state the loop is in during this phase (the log's
+    /// `state` column): settling is `Inactive`, the controlled stop
+    /// `Active` with a fault latched, the rest `Active`.
+    pub fn state(self) -> StateName {
+        match self {
+            Phase::Settling => StateName::Inactive,
+            Phase::Stopping => StateName::Stopping,
+            Phase::Fault => StateName::Fault,
+            Phase::Approach | Phase::Scenario | Phase::Parking | Phase::Holding => {
+                StateName::Active
+            }
+        }
+    }
+
     /// Small integer for the log.
     pub fn code(self) -> u8 {
         match self {
@@ -147,9 +161,7 @@ pub struct CycleRecord {
     pub reading: Reading,
     /// Time since the scenario started, s (negative before).
     pub t_scenario_s: f64,
-    /// Lifecycle state.
-    pub state: StateName,
-    /// Loop phase.
+    /// Loop phase (the lifecycle state is [`Phase::state`]).
     pub phase: Phase,
     /// The reference tracked.
     pub reference: ReferenceSample,
@@ -668,7 +680,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         self.reference.leg_length_m = Vector6::from(r.leg_length_m);
         self.reference.q = r.estimate.q;
         if *left > 0 {
-            self.log(StateName::Inactive, Phase::Settling, None, sink);
+            self.log(Phase::Settling, None, sink);
         } else {
             // Settled, waiting for a host's `Engage` (a service may wait for
             // hours): supervised and counted, not logged.
@@ -868,7 +880,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         if let Some(reason) = failed {
             return Transition::Fault(FaultEnd::hold(reason, mode.stop(), self.report.periods));
         }
-        self.log(a.name(), mode.phase(), trip, sink);
+        self.log(mode.phase(), trip, sink);
         self.end_of_period(mode, now)
     }
 
@@ -1062,13 +1074,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
     }
 
     /// The period's log row (the reading as read), and count the period.
-    fn log(
-        &mut self,
-        state: StateName,
-        phase: Phase,
-        trip: Option<FaultReason>,
-        sink: &mut dyn FnMut(&CycleRecord),
-    ) {
+    fn log(&mut self, phase: Phase, trip: Option<FaultReason>, sink: &mut dyn FnMut(&CycleRecord)) {
         let output = match phase {
             Phase::Settling | Phase::Fault => ControlOutput::default(),
             _ => *self.cycle.output(),
@@ -1076,7 +1082,6 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         sink(&CycleRecord {
             reading: *self.cycle.reading(),
             t_scenario_s: self.t_scenario_s(),
-            state,
             phase,
             reference: self.reference,
             output,
@@ -1117,7 +1122,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         }
         if let Some(reason) = f.row {
             tracing::warn!(period = self.report.periods, t_s = tick.t_s, %reason, "supervisor trip");
-            self.log(StateName::Fault, Phase::Fault, Some(reason), sink);
+            self.log(Phase::Fault, Some(reason), sink);
         }
         self.host_last_status(Some(f.latched));
         (After::Fault(fault), self.report)
