@@ -7,20 +7,30 @@
 //! table on standard output; a non-zero exit if a test could not run or a
 //! criterion failed.
 //!
-//! Every test is one closed-loop simulation driven here through
-//! [`afc::control_loop::ControlLoop`]'s `sense` / `act` (the period the
-//! rig's runner also runs, here without its supervisor and lifecycle), with
-//! the plant's truth sampled at 1 kHz between control periods
-//! (a finer time base than the controller's, as an accelerometer would be).
-//! The runs go in parallel (rayon). The plan, its inputs, the analysis and
-//! the report are crate `motion-accept`'s (shared with `afc-rig accept`);
-//! definitions and results: `docs/acceptance.md`.
+//! Every test runs as `afc-rig accept` runs it on a rig
+//! ([`afc_rig::app::accept::run_test_on`]): one run of the rig's supervised
+//! runner, with the lifecycle and the supervisor of `configs/rig.toml`
+//! `[supervisor]` (a limit breached here trips as on the rig, and the test
+//! could not run, with the rig's fault text), settling, the approach to
+//! home, the input through the workspace check and the shaper
+//! (`configs/shaping.toml`, the sweeps within the rig's shaping margin), and
+//! the park; each on a fresh hal-sim [`SimRig`] at rest at home. The figures
+//! come from the plant's truth, which the simulated rig records at 1 kHz
+//! ([`SimRig::record_motion`], a finer time base than the controller's, as
+//! an accelerometer would sample), not from the LVDTs. The runs go in
+//! parallel (rayon). The plan, its inputs, the analysis and the report are
+//! crate `motion-accept`'s; definitions and results: `docs/acceptance.md`.
+//!
+//! [`simulate`] is the unsupervised loop `sim --cueing` still runs on.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use afc::control_loop::ControlLoop;
 use afc::{Controller, ControllerKind, ReferenceSample, Setup};
+use afc_rig::app::accept::{Sample, run_test_on};
+use afc_rig::app::common::{Prepared, RunOptions};
+use afc_rig::app::run::describe_ending;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use hal_sim::SimRig;
@@ -30,12 +40,21 @@ use motion_accept::input::{Envelope, Input};
 use motion_accept::plan::{AXES, Test, plan};
 use motion_accept::report::{self, Origin};
 use rayon::prelude::*;
+use rig_loop::runner::{Ending, RunReport};
 use stewart_kin::{Pose, Vector6};
+
+use crate::sim_motion::pseudo_scenario;
 
 pub use motion_accept::Trace;
 
 /// The truth's sampling period, s (a whole number of plant steps).
 const TRUTH_DT_S: f64 = 1e-3;
+/// The report's note on how the simulation runs the tests.
+const SIM_NOTE: &str = "Each test ran through the rig's supervised runner (afc-rig accept's path: \
+    rig.toml [supervisor] limits, settle, approach to home, the input through the workspace check \
+    and the shaper of configs/shaping.toml with the sweeps' amplitudes kept within 80 % of its \
+    limits per axis, park) on a fresh simulated rig; the figures are the plant's truth sampled at \
+    1 kHz, not the LVDTs (docs/acceptance.md).";
 /// Options of `cargo xtask accept`.
 #[derive(Args, Debug, Clone)]
 pub struct AcceptArgs {
@@ -100,66 +119,6 @@ pub trait Command {
     /// goes through a shaper (logged beside the command).
     fn shaped(&self) -> Option<[f64; 6]> {
         None
-    }
-}
-
-/// A test input through the shipped pose shaper (`configs/shaping.toml`), as
-/// every rig reference goes: the transport delay then includes the shaper's
-/// share, which the trace's `shaped` column separates.
-pub struct ShapedInput {
-    input: Input,
-    shaper: motion::Shaper<6>,
-    home: [f64; 6],
-    last: [f64; 6],
-}
-
-impl ShapedInput {
-    /// `input` through the pose shaper of `<configs>/shaping.toml` at `period_s`.
-    pub fn new(
-        input: Input,
-        configs: &std::path::Path,
-        period_s: f64,
-        home: [f64; 6],
-    ) -> Result<Self> {
-        let path = configs.join("shaping.toml");
-        let shaping = motion::ShapingConfig::load(&path)
-            .with_context(|| format!("loading {}", path.display()))?;
-        Ok(Self {
-            input,
-            shaper: shaping.pose_shaper(period_s, home)?,
-            home,
-            last: [0.0; 6],
-        })
-    }
-}
-
-impl Command for ShapedInput {
-    fn control(&mut self, t_s: f64) -> Result<([f64; 6], [f64; 6], [f64; 6])> {
-        let (q, _, _) = self.input.at(t_s);
-        let target: [f64; 6] = core::array::from_fn(|k| self.home[k] + q[k]);
-        let s = *self.shaper.step(&target)?;
-        self.last = core::array::from_fn(|k| s[k].position - self.home[k]);
-        Ok((
-            self.last,
-            core::array::from_fn(|k| s[k].velocity),
-            core::array::from_fn(|k| s[k].acceleration),
-        ))
-    }
-    fn logged(&self, t_s: f64) -> ([f64; 6], [f64; 6]) {
-        self.input.logged(t_s)
-    }
-    fn shaped(&self) -> Option<[f64; 6]> {
-        Some(self.last)
-    }
-}
-
-impl Command for Input {
-    fn control(&mut self, t_s: f64) -> Result<([f64; 6], [f64; 6], [f64; 6])> {
-        Ok(self.at(t_s))
-    }
-    fn logged(&self, t_s: f64) -> ([f64; 6], [f64; 6]) {
-        let (q, _, a) = self.at(t_s);
-        (q, a)
     }
 }
 
@@ -273,22 +232,182 @@ fn record<C: Command + ?Sized>(
 /// A test and what came of it.
 type JobResult = (ControllerKind, Test, Result<(figures::Outcome, f64)>);
 
-/// Run one test: simulate its input, write its trace if asked, analyse it.
+/// Settling with the valves off before each test, s (`afc-rig run`'s default).
+const SETTLE_S: f64 = 0.5;
+/// Room kept in the truth's recording for the approach to home, s.
+const APPROACH_ROOM_S: f64 = 30.0;
+
+/// What the rig's runner needs of the simulated rig: the setup, `rig.toml`
+/// at `--period` with its `[supervisor]` limits, the calibration's rest
+/// pose where the simulated plant rests (at home).
+fn prepared(setup: Setup, a: &AcceptArgs) -> Result<Prepared> {
+    let mut rig = crate::sim_host::rig_at_period(&a.configs, a.period)?;
+    let home = setup.geometry().home().to_vector();
+    crate::sim_host::supervised_plant(&setup, &mut rig, &home, a.period)?;
+    let scenario = pseudo_scenario("accept".into(), "acceptance test".into(), a.period, 0.0);
+    Ok(Prepared {
+        setup,
+        scenario,
+        rig,
+        motion: None,
+        host: None,
+    })
+}
+
+/// The runner's options of a simulated test: no log files, the settling,
+/// the model error `me`.
+pub(crate) fn run_options(a: &AcceptArgs, kind: ControllerKind, me: f64) -> RunOptions {
+    RunOptions {
+        configs: a.configs.clone(),
+        rig: a.configs.join("rig.toml"),
+        scenario: "accept".into(),
+        controller: kind,
+        log: None,
+        mcap: None,
+        park_at_end: true,
+        settle_s: SETTLE_S,
+        duration_s: None,
+        stop_request: None,
+        model_error_fraction: Some(me),
+        motion: None,
+        host: None,
+        arm: false,
+    }
+}
+
+/// A fresh simulated plant at rest at home with the rig's heartbeat
+/// watchdog, recording its truth (the motion at 1 kHz, the legs each
+/// period) for `horizon_s` of plant time.
+pub(crate) fn recording_plant(p: &Prepared, period_s: f64, horizon_s: f64) -> Result<SimRig> {
+    let every = (period_s / TRUTH_DT_S).round();
+    if every < 1.0 || (every * TRUTH_DT_S - period_s).abs() > 1e-12 {
+        bail!(
+            "--period {period_s}: must be a whole number of {TRUTH_DT_S} s (the truth's sampling)"
+        );
+    }
+    let home = p.setup.geometry().home().to_vector();
+    let mut sim = crate::sim_motion::plant_at(&p.setup, &home, period_s)?;
+    sim.set_watchdog_timeout_s(p.rig.gpio.watchdog_timeout_s);
+    sim.record_motion(TRUTH_DT_S, (horizon_s / TRUTH_DT_S).ceil() as usize)
+        .context("the truth's sampling period")?;
+    sim.record_truth((horizon_s / period_s).ceil() as usize + 1);
+    Ok(sim)
+}
+
+/// The plant's time of plant-time horizon to record for a test of
+/// `duration_s`: the settling, the test, the park and room for the approach.
+pub(crate) fn horizon_s(p: &Prepared, duration_s: f64) -> f64 {
+    SETTLE_S + duration_s + p.rig.supervisor.park_timeout_s + APPROACH_ROOM_S
+}
+
+/// Why a supervised run did not complete: the runner's fault text and the
+/// plant's valve enable and commands at the end (its truth).
+pub(crate) fn stopped(report: &RunReport, sim: &SimRig) -> anyhow::Error {
+    let dac_v = sim.dac_v().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    anyhow!(
+        "the run stopped: {}; plant at the end: valve enable {}, valve commands at most {dac_v:.3} V",
+        describe_ending(report),
+        if sim.valves_enabled() { "on" } else { "off" }
+    )
+}
+
+/// One test through the rig's supervised runner on a fresh simulated rig:
+/// its trace from the plant's truth, its input and length.
+fn supervised(
+    p: &Prepared,
+    kind: ControllerKind,
+    a: &AcceptArgs,
+    me: f64,
+    test: Test,
+) -> Result<(Trace, Input, f64)> {
+    let (_, dur) = test.input(&Envelope::SIM);
+    let mut sim = recording_plant(p, a.period, horizon_s(p, dur))?;
+    let run = run_test_on(p, &run_options(a, kind, me), test, &mut sim)?;
+    if !matches!(run.report.ending, Ending::Completed) {
+        return Err(stopped(&run.report, &sim));
+    }
+    let home = p.setup.geometry().home().to_vector();
+    let tr = truth_trace(
+        &sim,
+        &run.samples,
+        (run.duration_s, Some(&run.input)),
+        &home,
+    )?;
+    Ok((tr, run.input, run.duration_s))
+}
+
+/// The trace of a run from the plant's truth: the motion at 1 kHz from the
+/// start of the runner's periods `s` for `duration_s` (with the shaped
+/// reference of the period each sample falls in, and the test's `input` as
+/// the command, else that reference), the legs' errors each period.
+pub(crate) fn truth_trace(
+    sim: &SimRig,
+    s: &[Sample],
+    (duration_s, input): (f64, Option<&Input>),
+    home: &Vector6,
+) -> Result<Trace> {
+    let first = s
+        .first()
+        .context("the run recorded no period of the test")?;
+    let t0 = first.tick as f64 * sim.period_s() - first.t_s;
+    let all = sim.motion_truth();
+    let k0 = all
+        .iter()
+        .position(|m| m.t_s >= t0 - 0.25 * TRUTH_DT_S)
+        .context("the truth's recording ended before the test")?;
+    let n = (duration_s / TRUTH_DT_S).ceil() as usize;
+    let motion = all.get(k0..k0 + n).with_context(|| {
+        format!(
+            "the truth's recording holds {} of the test's {n} samples",
+            all.len() - k0
+        )
+    })?;
+    let off = |v: &Vector6| -> [f64; 6] { core::array::from_fn(|k| v[k] - home[k]) };
+    let mut tr = Trace {
+        dt_s: TRUTH_DT_S,
+        ..Trace::default()
+    };
+    let mut j = 0;
+    for (k, m) in motion.iter().enumerate() {
+        let t = k as f64 * TRUTH_DT_S;
+        while j + 1 < s.len() && s[j + 1].t_s <= t + 1e-9 {
+            j += 1;
+        }
+        let shaped = off(&s[j].reference);
+        let (q, _, qdd) = input.map_or((shaped, [0.0; 6], [0.0; 6]), |i| i.at(t));
+        let a = m.twist_rate;
+        tr.t_s.push(t);
+        tr.cmd.push(q);
+        tr.cmd_acc.push(qdd);
+        tr.shaped.push(shaped);
+        tr.meas.push(core::array::from_fn(|i| m.pose[i] - home[i]));
+        tr.acc.push([a[0], a[1], a[2]]);
+        tr.omega.push(m.angular_velocity_rad_s);
+        tr.omega_dot.push([a[3], a[4], a[5]]);
+    }
+    let end = n as f64 * TRUTH_DT_S - 1e-9;
+    for r in s.iter().take_while(|r| r.t_s < end) {
+        let truth = sim
+            .truth_at(r.tick)
+            .with_context(|| format!("no truth kept at tick {}", r.tick))?;
+        tr.leg_t_s.push(r.t_s);
+        tr.leg_err.push(core::array::from_fn(|i| {
+            truth.leg_length_m[i] - r.reference_legs_m[i]
+        }));
+    }
+    Ok(tr)
+}
+
+/// Run one test: through the supervised runner, write its trace if asked,
+/// analyse it.
 fn run_job(
-    setup: &Setup,
+    p: &Prepared,
     kind: ControllerKind,
     a: &AcceptArgs,
     me: f64,
     test: Test,
 ) -> Result<(figures::Outcome, f64)> {
-    let (mut input, dur) = test.input(&Envelope::SIM);
-    let tr = if test == Test::Step {
-        let home = a6(&setup.geometry().home().to_vector());
-        let mut shaped = ShapedInput::new(input.clone(), &a.configs, a.period, home)?;
-        simulate(setup, kind, a.period, me, &mut shaped, dur)?
-    } else {
-        simulate(setup, kind, a.period, me, &mut input, dur)?
-    };
+    let (tr, input, dur) = supervised(p, kind, a, me, test)?;
     if a.traces {
         let dir = a.out.join(kind.name());
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -325,10 +444,9 @@ pub fn run(args: AcceptArgs) -> Result<()> {
     if !omct && (args.omct_tests.is_some() || args.omct_freqs.is_some()) {
         bail!("--omct-tests and --omct-freqs go with --tests omct");
     }
+    let p = prepared(setup, &args)?;
     if omct {
-        std::fs::create_dir_all(&args.out)
-            .with_context(|| format!("creating {}", args.out.display()))?;
-        return crate::accept_omct::run(&setup, &args, &kinds, me);
+        return crate::accept_omct::run(&p, &args, &kinds, me);
     }
     let tests = match args.tests.as_deref() {
         None => plan(),
@@ -341,18 +459,21 @@ pub fn run(args: AcceptArgs) -> Result<()> {
     let t0 = Instant::now();
     let results: Vec<JobResult> = jobs
         .par_iter()
-        .map(|&(k, j)| (k, j, run_job(&setup, k, &args, me, j)))
+        .map(|&(k, j)| (k, j, run_job(&p, k, &args, me, j)))
         .collect();
     let wall = t0.elapsed().as_secs_f64();
     let (reports, failures) = gather(&kinds, &args, me, results)?;
     let plant = hal_sim::PlantConfig::load(args.configs.join("plant.toml"))?;
-    let modes = platform_modes(&setup, plant.legs.rod_mass_kg)?;
+    let modes = platform_modes(&p.setup, plant.legs.rod_mass_kg)?;
     let plots = if args.no_plots {
         vec![]
     } else {
         report::plots(&args.out, &reports)?
     };
-    let origin = Origin::simulation();
+    let origin = Origin {
+        notes: vec![SIM_NOTE.into()],
+        ..Origin::simulation()
+    };
     report::write(
         &args.out, &origin, &reports, &modes, &failures, &plots, wall,
     )?;

@@ -1,30 +1,37 @@
 //! `cargo xtask accept --tests omct`: the objective motion cueing test of the
 //! whole chain on the simulated platform. Each (controller, input channel,
-//! frequency) is one closed-loop run of the cueing path of `sim --cueing`
-//! (washout of `configs/washout.toml`, workspace check, shaper, controller,
-//! plant), the cue an OMCT dwell (`motion_accept::omct`); the delivered
-//! motion at the reference point from the plant's truth at 1 kHz. The
-//! washout alone on an ideal platform is the reference each curve is judged
-//! against. The runs go in parallel (rayon). Output: `<out>/omct.md`,
-//! `omct.json`, `omct-N.svg`; exit non-zero when a test fails its criterion.
+//! frequency) is one run of the rig's supervised runner as `afc-rig accept
+//! --tests omct` makes it ([`afc_rig::app::accept_omct::run_omct_on`]: the
+//! supervisor of `configs/rig.toml`, settle, approach to home, the cue (an
+//! OMCT dwell, `motion_accept::omct`) through the washout of
+//! `configs/washout.toml`, the workspace check and the shaper, park) on a
+//! fresh simulated rig; the delivered motion at the reference point from the
+//! plant's truth at 1 kHz. The washout alone on an ideal platform is the
+//! reference each curve is judged against. The runs go in parallel (rayon).
+//! Output: `<out>/omct.md`, `omct.json`, `omct-N.svg`; exit non-zero when a
+//! run could not run or a test fails its criterion.
 
 use std::time::Instant;
 
-use afc::{ControllerKind, Setup};
+use afc::ControllerKind;
+use afc_rig::app::accept_omct::run_omct_on;
+use afc_rig::app::common::Prepared;
 use anyhow::{Context, Result, anyhow, bail};
-use motion_accept::omct::{self, Curve, DwellCue, FREQ_RAD_S, OmctReport, OmctTest, Point, TESTS};
+use motion_accept::omct::{self, Curve, FREQ_RAD_S, OmctReport, OmctTest, Point, TESTS};
 use rayon::prelude::*;
-use washout::{ClassicalWashout, WashoutParams};
+use rig_loop::runner::Ending;
+use washout::WashoutParams;
 
-use crate::accept::{AcceptArgs, simulate};
-use crate::sim_cueing::{Cued, delivered};
+use crate::accept::{AcceptArgs, horizon_s, recording_plant, run_options, stopped, truth_trace};
+use crate::sim_cueing::delivered;
 
 /// A frequency's index and the points (test index, point) one run gave.
 type FreqPoints = (usize, Vec<(usize, Point)>);
 
-/// One closed-loop run: the points of every test `input` drives.
+/// One run through the rig's supervised runner on a fresh simulated rig:
+/// the points of every test `input` drives, from the plant's truth.
 fn run_one(
-    setup: &Setup,
+    p: &Prepared,
     a: &AcceptArgs,
     kind: ControllerKind,
     me: f64,
@@ -32,16 +39,17 @@ fn run_one(
     input: usize,
     w: f64,
 ) -> Result<Vec<(usize, Point)>> {
-    let home = setup.geometry().home().to_vector();
+    let home = p.setup.geometry().home().to_vector();
     let (d, dur) = omct::dwell(input, w);
-    let washout = ClassicalWashout::new(*params, a.period, home)?;
-    let cue = DwellCue {
-        dwell: d,
-        g: params.gravity_m_s2,
-    };
-    let mut cmd = Cued::new(setup, &a.configs, washout, cue, a.period)?;
-    let tr = simulate(setup, kind, a.period, me, &mut cmd, dur)
+    let mut sim = recording_plant(p, a.period, horizon_s(p, dur + omct::POSE_PAD_S))?;
+    let opts = run_options(a, kind, me);
+    let samples = run_omct_on(p, &opts, params, (input, w), &mut sim)
+        .and_then(|(r, s)| match r.ending {
+            Ending::Completed => Ok(s),
+            _ => Err(stopped(&r, &sim)),
+        })
         .with_context(|| format!("OMCT input {} at {w:.3} rad/s", omct::CHANNELS[input]))?;
+    let tr = truth_trace(&sim, &samples, (dur, None), &home)?;
     let g = params.gravity_m_s2;
     let out: Vec<[f64; 6]> = (0..tr.t_s.len())
         .map(|k| omct::channels(&delivered(&tr, k, &home, params), g))
@@ -93,7 +101,7 @@ fn write_trace(
 /// test of `tests`, a column per frequency), for the washout alone on an
 /// ideal platform (`kind` `None`) or through the closed loop of `kind`.
 fn points(
-    setup: &Setup,
+    p: &Prepared,
     a: &AcceptArgs,
     kind: Option<ControllerKind>,
     me: f64,
@@ -104,13 +112,13 @@ fn points(
         .into_iter()
         .flat_map(|i| (0..freqs.len()).map(move |f| (i, f)))
         .collect();
-    let home = setup.geometry().home().to_vector();
+    let home = p.setup.geometry().home().to_vector();
     let results: Vec<Result<FreqPoints>> = jobs
         .par_iter()
         .map(|&(i, f)| {
             let w = freqs[f];
             let pts = match kind {
-                Some(k) => run_one(setup, a, k, me, params, i, w)?,
+                Some(k) => run_one(p, a, k, me, params, i, w)?,
                 None => omct::ideal(params, a.period, home, i, w)?
                     .into_iter()
                     .map(|(t, p)| (usize::from(t.number) - 1, p))
@@ -152,14 +160,14 @@ fn selection(a: &AcceptArgs) -> Result<(Vec<OmctTest>, Vec<f64>)> {
 
 /// Run the OMCT for `kinds`, write its report into `a.out`, print the
 /// verdicts; an error when a run failed or a test fails its criterion.
-pub fn run(setup: &Setup, a: &AcceptArgs, kinds: &[ControllerKind], me: f64) -> Result<()> {
+pub fn run(p: &Prepared, a: &AcceptArgs, kinds: &[ControllerKind], me: f64) -> Result<()> {
     let path = a.configs.join("washout.toml");
     let params =
         WashoutParams::load(&path).with_context(|| format!("loading {}", path.display()))?;
     let (tests, freqs) = selection(a)?;
     let t0 = Instant::now();
     // The reference at every frequency: the judged region is the full test's.
-    let full = points(setup, a, None, me, &params, (&tests, &FREQ_RAD_S))?;
+    let full = points(p, a, None, me, &params, (&tests, &FREQ_RAD_S))?;
     let pick: Vec<usize> = freqs
         .iter()
         .filter_map(|w| FREQ_RAD_S.iter().position(|f| f == w))
@@ -167,7 +175,7 @@ pub fn run(setup: &Setup, a: &AcceptArgs, kinds: &[ControllerKind], me: f64) -> 
     let reports: Vec<OmctReport> = kinds
         .iter()
         .map(|&k| {
-            let chain = points(setup, a, Some(k), me, &params, (&tests, &freqs))?;
+            let chain = points(p, a, Some(k), me, &params, (&tests, &freqs))?;
             let curves = (0..tests.len())
                 .map(|t| {
                     let reference: Vec<Point> = pick.iter().map(|&f| full[t][f]).collect();

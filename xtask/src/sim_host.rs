@@ -289,7 +289,7 @@ const SETTLE_S: f64 = 0.5;
 
 /// `rig.toml` of `configs` with the loop at `period_s` (its
 /// `realtime.period_s`), its stuck detector checked against the shaper.
-fn rig_at_period(configs: &Path, period_s: f64) -> Result<RigConfig> {
+pub(crate) fn rig_at_period(configs: &Path, period_s: f64) -> Result<RigConfig> {
     let mut rig = crate::sim_calibrate::rig_config(configs)?;
     rig.realtime.period_s = period_s;
     check_stuck_decel(&rig, configs)?;
@@ -299,7 +299,7 @@ fn rig_at_period(configs: &Path, period_s: f64) -> Result<RigConfig> {
 /// The simulated plant of a supervised run: at rest at `pose`, at the
 /// period, with the rig's heartbeat watchdog (`gpio.watchdog_timeout_s`);
 /// the rig's rest pose (`calibration.rest`) moved to where it rests.
-fn supervised_plant(
+pub(crate) fn supervised_plant(
     setup: &Setup,
     rig: &mut RigConfig,
     pose: &Vector6,

@@ -73,7 +73,7 @@ pub use plant::{
     CAVITATION_LAMBDA_H, DEFAULT_STIFFNESS_LIMIT, Energy, LegReadout, MAX_SUBSTEPS, Plant,
     PlantError, PlantSnapshot, PlantState, StateDerivative, leg_hydraulics, state_from_pose,
 };
-pub use rig::{PacingReport, SensorFault, SimError, SimRig, TruthSample};
+pub use rig::{MotionTruth, PacingReport, SensorFault, SimError, SimRig, TruthSample};
 
 /// Number of legs.
 pub const LEGS: usize = 6;

@@ -15,7 +15,7 @@ use crate::config::{ConfigError, HallForceSource, PlantConfig, substeps};
 use crate::plant::{LegReadout, Plant, PlantError};
 
 mod truth;
-pub use truth::{PacingReport, TruthSample};
+pub use truth::{MotionTruth, PacingReport, TruthSample};
 
 /// A fault injected into one sensor channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -163,6 +163,9 @@ pub struct SimRig {
     last_plant_error: Option<PlantError>,
     /// The plant's truth per tick, when recording ([`SimRig::record_truth`]).
     truth: Vec<TruthSample>,
+    /// The plant's motion on a fine time base, when recording
+    /// ([`SimRig::record_motion`]).
+    motion: truth::MotionRecord,
     /// The wall clock kept, when paced ([`SimRig::pace_real_time`]).
     pacing: Option<truth::Pacing>,
 }
@@ -210,6 +213,7 @@ impl SimRig {
             watchdog: None,
             last_plant_error: None,
             truth: Vec::new(),
+            motion: truth::MotionRecord::default(),
             pacing: None,
         };
         // Spools follow the (disabled) null command.
@@ -414,6 +418,7 @@ impl SimRig {
         let mut from = None;
         for _ in 0..self.substeps {
             let readout = self.plant.step()?;
+            self.keep_motion();
             let start = self.sensor_inputs(&readout);
             if let Some(f) = &from {
                 self.filter(f, &start);

@@ -101,14 +101,54 @@ impl MotionSource for TestSource {
 
 /// What one period of a test leaves for the analysis.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Sample {
-    /// Scenario time, s.
-    pub(super) t_s: f64,
+pub struct Sample {
+    /// The period's tick ([`hal_traits::Tick::index`]).
+    pub tick: u64,
+    /// Scenario time, s (from the test input's start).
+    pub t_s: f64,
     /// The measured pose (the estimator's, from the LVDTs).
-    pub(super) measured: Vector6,
-    legs_m: [f64; 6],
-    reference: Vector6,
-    reference_legs_m: Vector6,
+    pub measured: Vector6,
+    /// The measured leg lengths, m.
+    pub legs_m: [f64; 6],
+    /// The reference the controller was given (after the shaper).
+    pub reference: Vector6,
+    /// The reference's leg lengths, m.
+    pub reference_legs_m: Vector6,
+}
+
+/// One test's run through the supervised runner ([`run_test_on`]).
+#[derive(Debug, Clone)]
+pub struct TestRun {
+    /// The test's input (before the shaper).
+    pub input: Input,
+    /// The input's length, s.
+    pub duration_s: f64,
+    /// How the runner's run went (its ending: completed, or the fault).
+    pub report: rig_loop::runner::RunReport,
+    /// The periods of the test input, in order.
+    pub samples: Vec<Sample>,
+}
+
+/// One test on `rig` (opened, at rest) as `afc-rig accept` runs each: the
+/// calibration checked against the legs, one runner run (settle, approach
+/// to home, the input through the workspace check and the shaper with the
+/// rig's envelope, park) with a fresh controller and estimator. The
+/// simulation's acceptance runs each test so, on its own simulated rig.
+pub fn run_test_on<R: hal_traits::Rig>(
+    p: &Prepared,
+    opts: &RunOptions,
+    test: Test,
+    rig: R,
+) -> anyhow::Result<TestRun> {
+    let (mut bench, inactive, warm) = Bench::open(p, opts, rig)?;
+    let mut t = bench.prepare_test(test)?;
+    let (_after, report, samples) = bench.run_test(inactive, &mut t, &warm);
+    Ok(TestRun {
+        input: t.input,
+        duration_s: t.duration_s,
+        report,
+        samples,
+    })
 }
 
 /// Check the whole input against the workspace (every 10 ms), before anything moves.
@@ -304,6 +344,7 @@ impl<'a> Bench<'a> {
         let mut sink = |rec: &CycleRecord| {
             if rec.phase == Phase::Scenario && buf.len() < buf.capacity() {
                 buf.push(Sample {
+                    tick: rec.reading.tick.index,
                     t_s: rec.t_scenario_s,
                     measured: rec.reading.estimate.q,
                     legs_m: rec.reading.leg_length_m,

@@ -25,7 +25,8 @@ use stewart_kin::Vector6;
 use washout::{ClassicalWashout, Cueing, WashoutParams};
 
 use super::accept::{AcceptOptions, AcceptOutcome, Bench, Drive, Sample};
-use rig_loop::runner::{After, Ending};
+use super::common::{Prepared, RunOptions};
+use rig_loop::runner::{After, Ending, RunReport};
 use rig_loop::states::Inactive;
 
 /// What `--tests omct` runs.
@@ -162,6 +163,37 @@ fn write_trace(
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     f.write_all(text.as_bytes())
         .with_context(|| format!("writing {}", path.display()))
+}
+
+/// One OMCT run of `input` at `w` rad/s on `rig` (opened, at rest) as
+/// `afc-rig accept --tests omct` runs each: the calibration checked against
+/// the legs, the washout `params`' whole output checked against the
+/// workspace, one runner run (settle, approach to home, the cue through the
+/// washout, the workspace check and the shaper, park) with a fresh
+/// controller and estimator for the dwell and [`omct::POSE_PAD_S`]. The
+/// runner's report and the periods of the cue, in order. The simulation's
+/// OMCT runs each so, on its own simulated rig.
+pub fn run_omct_on<R: hal_traits::Rig>(
+    p: &Prepared,
+    opts: &RunOptions,
+    params: &WashoutParams,
+    (input, w): (usize, f64),
+    rig: R,
+) -> anyhow::Result<(RunReport, Vec<Sample>)> {
+    let (mut bench, inactive, warm) = Bench::open(p, opts, rig)?;
+    check_whole(&bench, params, input, w)?;
+    let period = p.rig.realtime.period_s;
+    let c = cueing(params, period, bench.home, input, w)?;
+    let mut shaped = ShapedSource::new(c, bench.check, bench.limits, period, &bench.home)?;
+    let (mut controller, mut estimator) = bench.fresh_loop()?;
+    let drive = Drive {
+        reference: &mut shaped,
+        duration_s: run_length(input, w),
+        controller: &mut controller,
+        estimator: &mut estimator,
+    };
+    let (_after, run, samples) = bench.run_reference(inactive, drive, &warm);
+    Ok((run, samples))
 }
 
 /// What the OMCT met, in order.

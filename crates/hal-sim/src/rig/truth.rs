@@ -1,5 +1,7 @@
 //! What the loop cannot see, kept by the simulated rig itself: the plant's
 //! true pose and leg lengths at each control tick ([`SimRig::record_truth`]),
+//! its motion on a finer time base than the loop's
+//! ([`SimRig::record_motion`], as an accelerometer would sample it),
 //! and the wall-clock pacing of a simulation that keeps real time
 //! ([`SimRig::pace_real_time`]). Neither changes what the loop reads.
 
@@ -7,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use hal_traits::LEGS;
 
-use super::SimRig;
+use super::{SimError, SimRig};
+use crate::config::substeps;
 
 /// The plant's truth at one control tick (its samples latched then).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -19,6 +22,28 @@ pub struct TruthSample {
     pub pose: [f64; 6],
     /// The legs' true lengths, m.
     pub leg_length_m: [f64; LEGS],
+}
+
+/// The plant's motion at one instant of [`SimRig::record_motion`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionTruth {
+    /// The plant's time, s.
+    pub t_s: f64,
+    /// The platform's true pose (x, y, z, roll, pitch, yaw), m and rad.
+    pub pose: [f64; 6],
+    /// The twist's rate ([`crate::Plant::twist_rate`]): the origin's linear
+    /// acceleration (m/s^2) and the angular acceleration (rad/s^2), in {B}.
+    pub twist_rate: [f64; 6],
+    /// The angular velocity in {B}, rad/s.
+    pub angular_velocity_rad_s: [f64; 3],
+}
+
+/// A recording of the plant's motion every `every_steps` integrator steps.
+#[derive(Debug, Clone, Default)]
+pub(super) struct MotionRecord {
+    every_steps: u32,
+    steps: u32,
+    samples: Vec<MotionTruth>,
 }
 
 /// How a simulation paced to the wall clock kept up
@@ -61,6 +86,61 @@ impl SimRig {
         let first = self.truth.first()?.tick;
         let k = usize::try_from(tick.checked_sub(first)?).ok()?;
         self.truth.get(k)
+    }
+
+    /// Keep the plant's motion every `every_s` of plant time (a whole number
+    /// of integrator steps) from now on (now included), for at most
+    /// `samples` samples (reserved here: recording never allocates); a
+    /// recording already kept is dropped.
+    pub fn record_motion(&mut self, every_s: f64, samples: usize) -> Result<(), SimError> {
+        let step_s = self.plant.step_s();
+        let every_steps = substeps(every_s, step_s).ok_or(SimError::BadPeriod {
+            period_s: every_s,
+            step_s,
+        })?;
+        self.motion = MotionRecord {
+            every_steps,
+            steps: 0,
+            samples: Vec::with_capacity(samples),
+        };
+        self.keep_motion_now();
+        Ok(())
+    }
+
+    /// The motion kept since [`SimRig::record_motion`], in time order
+    /// (empty if not recording).
+    pub fn motion_truth(&self) -> &[MotionTruth] {
+        &self.motion.samples
+    }
+
+    /// After an integrator step: the motion, when a sample is due and the
+    /// reserved room lasts.
+    pub(super) fn keep_motion(&mut self) {
+        let m = &mut self.motion;
+        if m.every_steps == 0 || m.samples.len() >= m.samples.capacity() {
+            return;
+        }
+        m.steps += 1;
+        if m.steps >= m.every_steps {
+            m.steps = 0;
+            self.keep_motion_now();
+        }
+    }
+
+    fn keep_motion_now(&mut self) {
+        if self.motion.samples.len() >= self.motion.samples.capacity() {
+            return;
+        }
+        let p = &self.plant;
+        let pose = p.pose().to_vector();
+        let a = p.twist_rate();
+        let w = p.state().angular_velocity_rad_s;
+        self.motion.samples.push(MotionTruth {
+            t_s: p.time_s(),
+            pose: core::array::from_fn(|i| pose[i]),
+            twist_rate: core::array::from_fn(|i| a[i]),
+            angular_velocity_rad_s: [w[0], w[1], w[2]],
+        });
     }
 
     /// This tick's truth, while the reserved room lasts.
@@ -156,6 +236,38 @@ mod tests {
         // Leg 1 moved: the record shows it.
         let l = |k: u64| r.truth_at(k).unwrap().leg_length_m[0];
         assert!(l(4) > l(0) + 1e-4, "{} -> {}", l(0), l(4));
+    }
+
+    /// The motion is kept every 1 ms of plant time from the call on, the
+    /// sample at a tick is the plant's pose then, and it stops at the room
+    /// reserved; a period that is not whole steps is refused.
+    #[test]
+    fn the_motion_is_kept_on_its_own_time_base() {
+        let mut r = rig();
+        r.set_period_s(0.01).unwrap();
+        r.start_holding();
+        let mut cmd = *r.plant().holding_command_v();
+        cmd[0] += 2.0;
+        r.write_valves(&ValveCommand::new(cmd).unwrap()).unwrap();
+        assert!(r.record_motion(r.plant().step_s() * 0.5, 4).is_err());
+        r.record_motion(1e-3, 26).unwrap();
+        r.record_truth(4);
+        for _ in 0..3 {
+            r.wait_next_period().unwrap();
+        }
+        let m = r.motion_truth();
+        assert_eq!(m.len(), 26);
+        for (k, s) in m.iter().enumerate() {
+            assert!((s.t_s - k as f64 * 1e-3).abs() < 1e-9, "{k}: {}", s.t_s);
+        }
+        assert_eq!(m[10].pose, r.truth_at(1).unwrap().pose);
+        assert_eq!(m[20].pose, r.truth_at(2).unwrap().pose);
+        // The platform moves: its pose and acceleration are not frozen.
+        assert_ne!(m[25].pose, m[0].pose);
+        assert!(
+            m.iter()
+                .any(|s| s.twist_rate.iter().any(|a| a.abs() > 1e-6))
+        );
     }
 
     /// Paced, ten ticks of 10 ms after the first take at least 100 ms of
