@@ -99,7 +99,9 @@ fn write_trace(
 
 /// The points of the tests `tests` at the frequencies `freqs` (a row per
 /// test of `tests`, a column per frequency), for the washout alone on an
-/// ideal platform (`kind` `None`) or through the closed loop of `kind`.
+/// ideal platform (`kind` `None`) or through the closed loop of `kind`; and
+/// a line for each run that could not run (its points left blank: a
+/// supervisor trip, say).
 fn points(
     p: &Prepared,
     a: &AcceptArgs,
@@ -107,7 +109,7 @@ fn points(
     me: f64,
     params: &WashoutParams,
     (tests, freqs): (&[OmctTest], &[f64]),
-) -> Result<Vec<Vec<Point>>> {
+) -> Result<(Vec<Vec<Point>>, Vec<String>)> {
     let jobs: Vec<(usize, usize)> = omct::inputs_of(tests)
         .into_iter()
         .flat_map(|i| (0..freqs.len()).map(move |f| (i, f)))
@@ -133,15 +135,23 @@ fn points(
         residual: f64::NAN,
     };
     let mut table = vec![vec![blank; freqs.len()]; tests.len()];
+    let mut failures = Vec::new();
     for r in results {
-        let (f, pts) = r?;
+        let (f, pts) = match (r, kind) {
+            (Ok(x), _) => x,
+            (Err(e), Some(k)) => {
+                failures.push(format!("{} {e:#}", k.name()));
+                continue;
+            }
+            (Err(e), None) => return Err(e),
+        };
         for (t, p) in pts {
             if let Some(row) = tests.iter().position(|x| usize::from(x.number) == t + 1) {
                 table[row][f] = p;
             }
         }
     }
-    Ok(table)
+    Ok((table, failures))
 }
 
 /// The tests and frequencies `--omct-tests` and `--omct-freqs` name
@@ -167,15 +177,17 @@ pub fn run(p: &Prepared, a: &AcceptArgs, kinds: &[ControllerKind], me: f64) -> R
     let (tests, freqs) = selection(a)?;
     let t0 = Instant::now();
     // The reference at every frequency: the judged region is the full test's.
-    let full = points(p, a, None, me, &params, (&tests, &FREQ_RAD_S))?;
+    let (full, _) = points(p, a, None, me, &params, (&tests, &FREQ_RAD_S))?;
     let pick: Vec<usize> = freqs
         .iter()
         .filter_map(|w| FREQ_RAD_S.iter().position(|f| f == w))
         .collect();
+    let mut failures = Vec::new();
     let reports: Vec<OmctReport> = kinds
         .iter()
         .map(|&k| {
-            let chain = points(p, a, Some(k), me, &params, (&tests, &freqs))?;
+            let (chain, failed) = points(p, a, Some(k), me, &params, (&tests, &freqs))?;
+            failures.extend(failed);
             let curves = (0..tests.len())
                 .map(|t| {
                     let reference: Vec<Point> = pick.iter().map(|&f| full[t][f]).collect();
@@ -193,8 +205,35 @@ pub fn run(p: &Prepared, a: &AcceptArgs, kinds: &[ControllerKind], me: f64) -> R
     let wall = t0.elapsed().as_secs_f64();
     omct::write(&a.out, &reports, !a.no_plots, wall)
         .map_err(|e| anyhow!("writing the OMCT report: {e}"))?;
+    let failed = print_verdicts(&reports);
+    println!(
+        "OMCT: {} controller(s) in {wall:.1} s wall; report: {}",
+        reports.len(),
+        a.out.join("omct.md").display()
+    );
+    if !failures.is_empty() {
+        for f in &failures {
+            eprintln!("accept: OMCT run did not run: {f}");
+        }
+        bail!(
+            "{} OMCT run(s) could not run (their points are blank in the report)",
+            failures.len()
+        );
+    }
+    if !failed.is_empty() {
+        bail!(
+            "{} OMCT test(s) failed their criterion: {}",
+            failed.len(),
+            failed.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// Print each curve's verdict; the tests that failed their criterion.
+fn print_verdicts(reports: &[OmctReport]) -> Vec<String> {
     let mut failed = Vec::new();
-    for r in &reports {
+    for r in reports {
         for c in &r.curves {
             let v = c.verdict();
             let value = v.value.map_or("-".into(), |x| format!("{x:.2} dB"));
@@ -210,17 +249,5 @@ pub fn run(p: &Prepared, a: &AcceptArgs, kinds: &[ControllerKind], me: f64) -> R
             }
         }
     }
-    println!(
-        "OMCT: {} controller(s) in {wall:.1} s wall; report: {}",
-        reports.len(),
-        a.out.join("omct.md").display()
-    );
-    if !failed.is_empty() {
-        bail!(
-            "{} OMCT test(s) failed their criterion: {}",
-            failed.len(),
-            failed.join(", ")
-        );
-    }
-    Ok(())
+    failed
 }
