@@ -28,7 +28,7 @@ use std::time::Instant;
 
 use afc::control_loop::ControlLoop;
 use afc::{Controller, ControllerKind, ReferenceSample, Setup};
-use afc_rig::app::accept::{Sample, run_test_on};
+use afc_rig::app::accept::{Sample, Shaping, run_test_on};
 use afc_rig::app::common::{Prepared, RunOptions};
 use afc_rig::app::run::describe_ending;
 use anyhow::{Context, Result, anyhow, bail};
@@ -322,17 +322,27 @@ fn supervised(
 ) -> Result<(Trace, Input, f64)> {
     let (_, dur) = test.input(&Envelope::SIM);
     let mut sim = recording_plant(p, a.period, horizon_s(p, dur))?;
-    let run = run_test_on(p, &run_options(a, kind, me), test, &mut sim)?;
+    // The delay's step through the shaper (the delay includes it, as on a
+    // rig); the other tests' exact input (they measure the platform).
+    let shaping = if test == Test::Step {
+        Shaping::Rig
+    } else {
+        Shaping::Exact
+    };
+    let run = run_test_on(p, &run_options(a, kind, me), (test, shaping), &mut sim)?;
     if !matches!(run.report.ending, Ending::Completed) {
         return Err(stopped(&run.report, &sim));
     }
     let home = p.setup.geometry().home().to_vector();
-    let tr = truth_trace(
+    let mut tr = truth_trace(
         &sim,
         &run.samples,
         (run.duration_s, Some(&run.input)),
         &home,
     )?;
+    if shaping == Shaping::Exact {
+        tr.shaped.clear();
+    }
     Ok((tr, run.input, run.duration_s))
 }
 

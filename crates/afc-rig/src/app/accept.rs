@@ -17,7 +17,7 @@
 use std::path::PathBuf;
 use std::time::{Instant, SystemTime};
 
-use afc::{Reference, ShapedSource};
+use afc::{ControlError, Reference, ReferenceSample, ShapedSource};
 use motion::{MotionError, MotionSample, MotionSource, WorkspaceCheck};
 use motion_accept::Trace;
 use motion_accept::figures::{self, ControllerReport};
@@ -99,6 +99,39 @@ impl MotionSource for TestSource {
     }
 }
 
+/// A test input as the controller's reference without the shaper: each
+/// period the exact input (the pose and its exact derivatives) checked
+/// against the workspace, its legs by inverse kinematics.
+struct ExactSource {
+    source: TestSource,
+    check: WorkspaceCheck,
+}
+
+impl Reference for ExactSource {
+    fn sample(&mut self, t_s: f64, out: &mut ReferenceSample) -> Result<(), ControlError> {
+        let c = self.check.sample(&mut self.source, t_s)?;
+        out.q = c.sample.pose;
+        out.q_dot = c.sample.velocity;
+        out.q_ddot = c.sample.acceleration;
+        out.leg_length_m = c.leg_length_m;
+        out.leg_rate_mps = c.leg_rate_mps;
+        Ok(())
+    }
+}
+
+/// How a test input reaches the controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shaping {
+    /// Through the shaper (`configs/shaping.toml`), the sweeps' amplitudes
+    /// within [`SHAPING_MARGIN`] of its limits: every rig run.
+    Rig,
+    /// The exact input, checked against the workspace each period, the
+    /// sweeps at the simulation's envelope (`Envelope::SIM`): the
+    /// simulation's acceptance, which measures the platform and its
+    /// controller rather than the shaper.
+    Exact,
+}
+
 /// What one period of a test leaves for the analysis.
 #[derive(Debug, Clone, Copy)]
 pub struct Sample {
@@ -131,17 +164,18 @@ pub struct TestRun {
 
 /// One test on `rig` (opened, at rest) as `afc-rig accept` runs each: the
 /// calibration checked against the legs, one runner run (settle, approach
-/// to home, the input through the workspace check and the shaper with the
-/// rig's envelope, park) with a fresh controller and estimator. The
-/// simulation's acceptance runs each test so, on its own simulated rig.
+/// to home, the input through the workspace check and, with
+/// [`Shaping::Rig`], the shaper with the rig's envelope; park) with a fresh
+/// controller and estimator. The simulation's acceptance runs each test so,
+/// on its own simulated rig.
 pub fn run_test_on<R: hal_traits::Rig>(
     p: &Prepared,
     opts: &RunOptions,
-    test: Test,
+    (test, shaping): (Test, Shaping),
     rig: R,
 ) -> anyhow::Result<TestRun> {
     let (mut bench, inactive, warm) = Bench::open(p, opts, rig)?;
-    let mut t = bench.prepare_test(test)?;
+    let mut t = bench.prepare_test(test, shaping)?;
     let (_after, report, samples) = bench.run_test(inactive, &mut t, &warm);
     Ok(TestRun {
         input: t.input,
@@ -205,10 +239,10 @@ pub(super) struct Drive<'r> {
     pub(super) estimator: &'r mut afc::StateEstimator,
 }
 
-/// One test ready to run: its shaped source, controller and estimator.
+/// One test ready to run: its reference, controller and estimator.
 struct Prepped {
     test: Test,
-    shaped: ShapedSource<TestSource>,
+    reference: Box<dyn Reference>,
     input: Input,
     duration_s: f64,
     controller: afc::AnyController,
@@ -268,19 +302,35 @@ impl<'a> Bench<'a> {
     /// Build `test`'s input (checked whole against the workspace), its
     /// shaper from rest at home, a fresh controller and estimator (as every
     /// simulated test has).
-    fn prepare_test(&self, test: Test) -> anyhow::Result<Prepped> {
-        let (input, duration_s) = test.input(&self.envelope);
+    fn prepare_test(&self, test: Test, shaping: Shaping) -> anyhow::Result<Prepped> {
+        let envelope = match shaping {
+            Shaping::Rig => self.envelope,
+            Shaping::Exact => Envelope::SIM,
+        };
+        let (input, duration_s) = test.input(&envelope);
         let mut source = TestSource {
             input: input.clone(),
             home: self.home,
         };
         check_input(&mut source, &self.check, duration_s)?;
         let period = self.p.rig.realtime.period_s;
-        let shaped = ShapedSource::new(source, self.check, self.limits, period, &self.home)?;
+        let reference: Box<dyn Reference> = match shaping {
+            Shaping::Rig => Box::new(ShapedSource::new(
+                source,
+                self.check,
+                self.limits,
+                period,
+                &self.home,
+            )?),
+            Shaping::Exact => Box::new(ExactSource {
+                source,
+                check: self.check,
+            }),
+        };
         let (controller, estimator) = self.fresh_loop()?;
         Ok(Prepped {
             test,
-            shaped,
+            reference,
             input,
             duration_s,
             controller,
@@ -297,7 +347,7 @@ impl<'a> Bench<'a> {
         warm: &Vector6,
     ) -> (After<R>, rig_loop::runner::RunReport, Vec<Sample>) {
         let drive = Drive {
-            reference: &mut t.shaped,
+            reference: &mut *t.reference,
             duration_s: t.duration_s,
             controller: &mut t.controller,
             estimator: &mut t.estimator,
@@ -385,7 +435,7 @@ pub fn accept_on<R: hal_traits::Rig>(
     let mut tally = Tally::default();
     let t0 = Instant::now();
     for &test in &a.tests {
-        let mut t = match bench.prepare_test(test) {
+        let mut t = match bench.prepare_test(test, Shaping::Rig) {
             Ok(t) => t,
             Err(e) => {
                 tally.failures.push(format!(
