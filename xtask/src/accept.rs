@@ -12,9 +12,12 @@
 //! runner, with the lifecycle and the supervisor of `configs/rig.toml`
 //! `[supervisor]` (a limit breached here trips as on the rig, and the test
 //! could not run, with the rig's fault text), settling, the approach to
-//! home, the input through the workspace check and the shaper
-//! (`configs/shaping.toml`, the sweeps within the rig's shaping margin), and
-//! the park; each on a fresh hal-sim [`SimRig`] at rest at home. The figures
+//! home, the test input, and the park; each on a fresh hal-sim [`SimRig`]
+//! at rest at home. The transport delay's step goes through the rig's
+//! shaper (`configs/shaping.toml`: the delay includes it); the other tests
+//! take the exact input ([`Shaping::Exact`], checked against the workspace
+//! each period) at the simulation's envelope, so that they measure the
+//! platform and its controller, not the shaper's lag. The figures
 //! come from the plant's truth, which the simulated rig records at 1 kHz
 //! ([`SimRig::record_motion`], a finer time base than the controller's, as
 //! an accelerometer would sample), not from the LVDTs. The runs go in
@@ -51,10 +54,10 @@ pub use motion_accept::Trace;
 const TRUTH_DT_S: f64 = 1e-3;
 /// The report's note on how the simulation runs the tests.
 const SIM_NOTE: &str = "Each test ran through the rig's supervised runner (afc-rig accept's path: \
-    rig.toml [supervisor] limits, settle, approach to home, the input through the workspace check \
-    and the shaper of configs/shaping.toml with the sweeps' amplitudes kept within 80 % of its \
-    limits per axis, park) on a fresh simulated rig; the figures are the plant's truth sampled at \
-    1 kHz, not the LVDTs (docs/acceptance.md).";
+    rig.toml [supervisor] limits, settle, approach to home, the test, park) on a fresh simulated \
+    rig; the transport delay's step through the shaper of configs/shaping.toml, the other tests' \
+    exact input checked against the workspace each period. The figures are the plant's truth \
+    sampled at 1 kHz, not the LVDTs (docs/acceptance.md).";
 /// Options of `cargo xtask accept`.
 #[derive(Args, Debug, Clone)]
 pub struct AcceptArgs {
