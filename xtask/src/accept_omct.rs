@@ -211,15 +211,7 @@ pub fn run(p: &Prepared, a: &AcceptArgs, kinds: &[ControllerKind], me: f64) -> R
         reports.len(),
         a.out.join("omct.md").display()
     );
-    if !failures.is_empty() {
-        for f in &failures {
-            eprintln!("accept: OMCT run did not run: {f}");
-        }
-        bail!(
-            "{} OMCT run(s) could not run (their points are blank in the report)",
-            failures.len()
-        );
-    }
+    could_not_run(&failures)?;
     if !failed.is_empty() {
         bail!(
             "{} OMCT test(s) failed their criterion: {}",
@@ -250,4 +242,18 @@ fn print_verdicts(reports: &[OmctReport]) -> Vec<String> {
         }
     }
     failed
+}
+
+/// Each run that could not run on standard error, and an error if any.
+fn could_not_run(failures: &[String]) -> Result<()> {
+    if failures.is_empty() {
+        return Ok(());
+    }
+    for f in failures {
+        eprintln!("accept: OMCT run did not run: {f}");
+    }
+    bail!(
+        "{} OMCT run(s) could not run (their points are blank in the report)",
+        failures.len()
+    )
 }
