@@ -5,6 +5,7 @@
 
 mod accept;
 mod accept_omct;
+mod cue_loop;
 mod cue_score;
 mod font;
 mod fuzzy;

@@ -18,7 +18,8 @@ use rayon::prelude::*;
 use stewart_kin::{Pose, Vector6};
 use washout::{ClassicalWashout, CueFile, CueSource, Cueing, VehicleCue, WashoutParams};
 
-use crate::accept::{Command, Trace, simulate};
+use crate::accept::Trace;
+use crate::cue_loop::{Command, simulate};
 use crate::cue_score::{AxisUse, ChannelFigures, Scorer, workspace_use};
 use crate::sim::SimArgs;
 
