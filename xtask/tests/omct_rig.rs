@@ -1,5 +1,6 @@
 //! The OMCT's two runners agree: `cargo xtask accept --tests omct` (the
-//! closed loop stepped here, measured from the plant's truth) and `afc-rig
+//! rig's supervised runner on hal-sim's `SimRig`, measured from the plant's
+//! truth) and `afc-rig
 //! accept --tests omct` (the rig's supervised runner over the simulated IIO
 //! tree, `afc-rig serve-sim`, measured from the LVDTs' pose), on the same
 //! selection (the heave test at three frequencies), controller (afc), period
