@@ -1,0 +1,158 @@
+//! A smooth ride on the users' setting (`configs/tuned/`): the AFC on the
+//! road-like motion (0.3-2 Hz, six axes, a motion no tuning ran on), in
+//! closed loop on the simulated platform with the users' calibration, keeps
+//! the payload's acceleration above 5 Hz (`run_metrics::HighPassAccel` on
+//! the plant's true pose, the figure `cargo xtask sim` prints as `ax>5 ay>5
+//! az>5`) under 20 mg per axis with its tracking kept; the same file with
+//! the four keys of the fix put back (no low-pass on the fuzzy term, the
+//! tuning's force gain, `K_D` a quarter, `Gamma`'s mass entry 3000) rings
+//! at 26-36 mg. docs/controller.md "A smooth ride" gives the mechanism.
+
+use afc::{ControllerKind, Observer, Record, Scenario, Setup, control_loop};
+use hal_sim::SimRig;
+use hal_traits::{
+    Capabilities, HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs,
+};
+use run_metrics::{G_M_S2, HighPassAccel};
+use stewart_kin::Pose;
+
+fn configs() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+/// The users' setting as shipped (controller and calibration files).
+fn users_setup() -> Setup {
+    let dir = configs();
+    let mut setup = Setup::load(&dir).unwrap();
+    setup.settings = afc::ControllerSettings::load(dir.join("tuned/controller.toml")).unwrap();
+    setup.calibration = afc::Calibration::load(dir.join("tuned/calibration.toml")).unwrap();
+    setup
+}
+
+/// The simulated rig with the plant's true pose fed, at each sensor read,
+/// to the smoothness figure of x, y and z.
+struct TruthRig {
+    inner: SimRig,
+    accel: [HighPassAccel; 3],
+}
+
+impl LegSensors for TruthRig {
+    fn capabilities(&self) -> Capabilities {
+        self.inner.capabilities()
+    }
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.inner.read_supply_pressures_pa(out)
+    }
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        let q = self.inner.plant().pose().to_vector();
+        for (axis, a) in self.accel.iter_mut().enumerate() {
+            a.push(q[axis]);
+        }
+        self.inner.read_lvdt_v(out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.inner.read_hall_a(out)
+    }
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        self.inner.read_chamber_pressures_pa(out)
+    }
+}
+
+impl ValveOutputs for TruthRig {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        self.inner.write_valves(cmd)
+    }
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        self.inner.set_valve_enable(enabled)
+    }
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        self.inner.heartbeat()
+    }
+}
+
+impl TimeBase for TruthRig {
+    fn period_s(&self) -> f64 {
+        self.inner.period_s()
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.inner.wait_next_period()
+    }
+}
+
+/// Squared measured leg error summed over the legs, per period.
+#[derive(Default)]
+struct LegError(Vec<f64>);
+
+impl Observer for LegError {
+    fn observe(&mut self, rec: &Record<'_>) {
+        let e: f64 = (0..LEGS)
+            .map(|i| (rec.estimate.leg_length_m[i] - rec.reference.leg_length_m[i]).powi(2))
+            .sum();
+        self.0.push(e);
+    }
+}
+
+/// The AFC on `scenario`: acceleration above 5 Hz per axis (mg, after the
+/// first second) and the measured leg RMS (mm).
+fn ride(setup: &Setup, scenario: &Scenario) -> ([f64; 3], f64) {
+    let mut reference = setup.reference(scenario).unwrap();
+    let (q0, _, _) = reference.pose_at(0.0).unwrap();
+    let mut sim = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
+    sim.set_period_s(scenario.period_s).unwrap();
+    let accel = || HighPassAccel::new(scenario.period_s, 5.0, 1.0).unwrap();
+    let mut rig = TruthRig {
+        inner: sim,
+        accel: [accel(), accel(), accel()],
+    };
+    let err = setup.model_error(None);
+    let kind = ControllerKind::Afc;
+    let mut ctl = setup.controller(kind, scenario.period_s, &err).unwrap();
+    let mut est = setup.estimator(scenario.period_s).unwrap();
+    let settings = setup.loop_settings_for(kind, scenario.periods());
+    let mut log = LegError::default();
+    control_loop::run(
+        &mut rig,
+        &mut ctl,
+        &mut est,
+        &mut reference,
+        &settings,
+        &mut log,
+    )
+    .unwrap();
+    let mg = rig.accel.map(|a| a.rms() / G_M_S2 * 1e3);
+    let leg_mm = (log.0.iter().sum::<f64>() / (LEGS * log.0.len()) as f64).sqrt() * 1e3;
+    (mg, leg_mm)
+}
+
+#[test]
+fn users_afc_rides_road_like_motion_under_20_mg_per_axis_with_its_tracking_kept() {
+    let s = Scenario::load(configs().join("scenarios/road-like.toml")).unwrap();
+    let users = users_setup();
+    assert!(
+        users.settings.fuzzy.lowpass_hz > 0.0,
+        "the users' file low-passes the fuzzy term"
+    );
+    let (mg, leg) = ride(&users, &s);
+    let mut before = users_setup();
+    before.settings.fuzzy.lowpass_hz = 0.0;
+    before.settings.actuator.force_gain_per_s = 95.760328;
+    before.settings.adaptive.gains.kd /= 2.0;
+    before.settings.adaptive.gains.gamma[0] = 3000.0;
+    let (mg_before, leg_before) = ride(&before, &s);
+    println!(
+        "road-like, users' AFC: {:.1} / {:.1} / {:.1} mg above 5 Hz, measured leg RMS {leg:.3} mm; \
+         before the fix {:.1} / {:.1} / {:.1} mg, {leg_before:.3} mm",
+        mg[0], mg[1], mg[2], mg_before[0], mg_before[1], mg_before[2]
+    );
+    // Measured (plant step 1e-3 s): 18.5 / 17.9 / 17.4 mg, 0.160 mm; before
+    // 27.6 / 25.5 / 35.7 mg, 0.156 mm.
+    for axis in 0..3 {
+        assert!(mg[axis] < 20.0, "axis {axis}: {} mg", mg[axis]);
+        assert!(
+            mg_before[axis] > 24.0,
+            "before, axis {axis}: {} mg",
+            mg_before[axis]
+        );
+    }
+    assert!(leg < 1.05 * leg_before, "{leg} mm against {leg_before} mm");
+}
