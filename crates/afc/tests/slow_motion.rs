@@ -130,11 +130,12 @@ fn swell_error_does_not_come_from_large_roll() {
     assert!((frozen / at5 - 1.0).abs() < 0.1, "{at5} vs {frozen}");
 }
 
-/// The adaptive baseline on the swell: on the AFC's force gain (`a T =
-/// 0.96`) its force loop oscillates at 50 Hz and the tracking is lost
-/// (3.0 mm with the estimate frozen: not drift); on its own
-/// `[actuator] adaptive_force_gain_per_s` it tracks the swell as well as
-/// the tuned PID (within 10 %).
+/// The adaptive baseline on the swell: on the tuning's AFC force gain (`a T
+/// = 0.96`; the users' file now runs the AFC lower, "A smooth ride") its
+/// force loop oscillates at 50 Hz and the tracking is lost (3.0 mm with the
+/// estimate frozen: not drift); on its own `[actuator]
+/// adaptive_force_gain_per_s` it tracks the swell as well as the tuned PID
+/// (within 10 %).
 #[test]
 fn users_adaptive_baseline_tracks_the_swell_on_its_own_force_gain() {
     let setup = users_setup();
@@ -143,6 +144,7 @@ fn users_adaptive_baseline_tracks_the_swell_on_its_own_force_gain() {
     let pid = run(&setup, &s, ControllerKind::Pid).leg_rms_mm(0.0, 1.0);
     let mut shared = users_setup();
     shared.settings.actuator.adaptive_force_gain_per_s = None;
+    shared.settings.actuator.force_gain_per_s = 95.760328;
     for g in shared.settings.adaptive.gains.gamma.iter_mut() {
         *g = 0.0;
     }
