@@ -20,9 +20,9 @@ fn line_of(text: &str, needle: &str) -> usize {
 fn shipped_plant_toml() {
     let c = PlantConfig::load(format!("{CONFIGS}/plant.toml")).unwrap();
     assert_eq!(c.scheme, IntegratorScheme::Rk4);
-    assert_eq!(c.step_s, 2e-4);
+    assert_eq!(c.step_s, 1e-3);
     assert_eq!(c.stiffness_limit, 2.5);
-    assert_eq!(substeps(c.control_period_s, c.step_s), Some(50));
+    assert_eq!(substeps(c.control_period_s, c.step_s), Some(10));
     assert_eq!(c.legs.rod_mass_kg, 4.0);
     assert_eq!(c.legs.barrel_mass_kg, 8.0);
     assert_eq!(c.hall.force_source, HallForceSource::Net);
@@ -59,7 +59,8 @@ fn bad_values_name_key_and_line() {
     let t = text().replace("control_period_s = 0.01", "control_period_s = 0.01005");
     let e = PlantConfig::from_toml_str(&t, "p.toml").unwrap_err();
     assert!(e.to_string().contains("integrator.control_period_s"), "{e}");
-    let t = text().replace("step_s = 2.0e-4", "step_s = 0.01");
+    let t = text().replace("step_s = 1.0e-3", "step_s = 0.01");
+    assert_ne!(t, text(), "the step key was not replaced");
     assert!(
         PlantConfig::from_toml_str(&t, "p.toml")
             .unwrap_err()

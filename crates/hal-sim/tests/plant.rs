@@ -114,7 +114,9 @@ fn constructed_equilibrium_carries_jl_inverse_transpose_g() {
         }
         // It stays there for 1 s with the holding command.
         let q0 = plant.pose().to_vector();
-        plant.advance_steps(10_000).unwrap();
+        plant
+            .advance_steps((1.0 / plant.step_s()).round() as u32)
+            .unwrap();
         let drift = (plant.pose().to_vector() - q0).amax();
         assert!(drift < 1e-9, "drift {drift}");
     }
@@ -267,11 +269,11 @@ fn lossless_energy_is_conserved_over_10_s() {
     // to 1e-6 of the kick.
     let fine = lossless_energy_drift(ExpRk4, 1e-4, 1e-6);
     lossless_energy_drift(Rk4, 1e-4, 1e-6);
-    // At the shipped step and the fast setting the drift is RK4's own
+    // At 2e-4 s, the shipped step (1e-3 s) and the fast setting the drift is RK4's own
     // dissipation of the oil-column modes (`(w h)^6` per step, `h^5` over a
     // fixed time): it grows with the step, but by no more than that order
     // predicts (twice, for margin).
-    for (scheme, h) in [(pc.scheme, pc.step_s), FAST] {
+    for (scheme, h) in [(Rk4, 2e-4), (pc.scheme, pc.step_s), FAST] {
         let coarse = lossless_energy_drift(scheme, h, 1.0);
         let order5 = (h / 1e-4).powi(5);
         eprintln!(
@@ -323,7 +325,7 @@ fn exp_rk4_is_rk4_where_no_chamber_decays() {
 /// projected on heave (the geometric stiffness of the static leg forces,
 /// about 1e-4 of it, is neglected) and `m` the platform's mass. The
 /// frequency is measured from the zero crossings of the heave velocity over
-/// 1 s, at 1e-4 s and at the default step (default scheme).
+/// 1 s, at 1e-4 s, at the shipped step and scheme, and by exp-RK4 at 1e-3 s.
 #[test]
 fn heave_oil_column_mode_is_merritts() {
     let pc = plant_config();
@@ -614,8 +616,14 @@ fn default_step_converges_over_2_s() {
         let (first, last) = (at(scheme, steps[0]).0, at(scheme, steps[3]).0);
         assert!(first > 8.0 * last, "{scheme:?}: {first:e} vs {last:e}");
     }
-    // The shipped setting (guarded RK4 at 2e-4 s) under its own tolerances.
-    assert_eq!((pc.scheme, pc.step_s), (Rk4, 2e-4));
+    // The shipped setting (configs/plant.toml: guarded RK4 at 1e-3 s) under
+    // the fast setting's tolerances: 10 um is a third of the LVDT's noise
+    // (30 um rms), 0.05 bar the pressure transducers' noise.
+    assert_eq!((pc.scheme, pc.step_s), (Rk4, 1e-3));
+    let (dq, dp, dx) = at(pc.scheme, pc.step_s);
+    assert!(dq < 1e-5 && dp < 5e3 && dx < 1e-4, "{dq:e} {dp:e} {dx:e}");
+    // 2e-4 s (the step for end-stop studies' neighbours, and the default
+    // before 1e-3 s) under its own, tighter tolerances.
     let (dq, dp, dx) = max_differences(&open_loop_run(Rk4, 2e-4, 2.0), &fine);
     eprintln!("| Rk4 | 2e-4 | {dq:.2e} | {:.2e} | {dx:.2e} |", dp * 1e-5);
     assert!(dq < 1e-7 && dp < 50.0 && dx < 1e-6, "{dq:e} {dp:e} {dx:e}");
@@ -673,9 +681,10 @@ fn stiffness_guard_keeps_the_stiffest_point_stable() {
     let (j_guard, _) = stall_jitter(Rk4, 2e-4, 2.5);
     let (j_exp, _) = stall_jitter(ExpRk4, FAST.1, pc.stiffness_limit);
     let (j_exp_bare, _) = stall_jitter(ExpRk4, FAST.1, f64::INFINITY);
+    let (j_shipped, _) = stall_jitter(pc.scheme, pc.step_s, pc.stiffness_limit);
     eprintln!(
         "lambda {lambda:.3e} 1/s; P1 jitter: RK4 1e-4 {j_ref:.3e} Pa, RK4 2e-4 {j_plain:.3e} Pa, guarded 2e-4 {j_guard:.3e} Pa, \
-         exp-RK4 {:e} s, guard {}: {j_exp:.3e} Pa, exp-RK4 unguarded {j_exp_bare:.3e} Pa",
+         exp-RK4 {:e} s, guard {}: {j_exp:.3e} Pa, exp-RK4 unguarded {j_exp_bare:.3e} Pa, shipped {j_shipped:.3e} Pa",
         FAST.1, pc.stiffness_limit
     );
     assert!(lambda > 1.5e4, "not at the stiff point: {lambda}");
@@ -688,6 +697,12 @@ fn stiffness_guard_keeps_the_stiffest_point_stable() {
     assert!(j_ref < 10.0, "{j_ref}");
     assert!(j_guard < 10.0, "{j_guard}");
     assert!(j_exp < 10.0, "exp-RK4 at 1e-3 s, guarded: {j_exp}");
+    assert!(
+        j_shipped < 10.0,
+        "shipped {:?} at {:e} s, guarded: {j_shipped}",
+        pc.scheme,
+        pc.step_s
+    );
     assert!(
         j_plain > 100.0 * j_guard.max(1.0),
         "plain RK4 2e-4 did not ring: {j_plain}"

@@ -14,7 +14,9 @@
 //! purpose must re-derive its accuracy (`docs/plant.md`) and re-record them.
 //! The three RK4 words run guarded RK4 at 2e-4 s (the scheme and step they
 //! were recorded with); the exponential RK4 at 1e-3 s has its own word,
-//! recorded when that scheme was added. The stall's and the exponential RK4's
+//! recorded when that scheme was added, and the shipped integrator (guarded
+//! RK4 at `integrator.step_s` = 1e-3 s) its own, recorded when the shipped
+//! step became 1e-3 s. The stall's and the exponential RK4's
 //! words were re-recorded when the guard began to sub-step chambers below the
 //! cavitation knee (`hal_sim::CAVITATION_LAMBDA_H`; the stall drains a
 //! chamber there): the open-loop runs never go below the knee and kept theirs.
@@ -61,18 +63,13 @@ fn triangle(t: f64) -> f64 {
     }
 }
 
-/// The shipped plant, whose integrator the words were recorded with:
-/// guarded RK4 at 2e-4 s, the guard at 2.5 (a change of the shipped
-/// integrator must re-record them, so it stops here).
+/// The shipped plant with the integrator these words were recorded with:
+/// guarded RK4 at 2e-4 s, the guard at 2.5 (set here, not read from
+/// configs/plant.toml, whose step is 1e-3 s: the words check the step's
+/// arithmetic, which does not depend on the configured step).
 fn plant(legs: &LegMasses) -> Plant {
-    let c = plant_config();
-    assert_eq!(
-        (c.scheme, c.step_s, c.stiffness_limit),
-        (IntegratorScheme::Rk4, 2e-4, 2.5),
-        "configs/plant.toml's integrator is not the one these words were recorded with"
-    );
-    let mut p = plant_with(legs, c.scheme, c.step_s);
-    p.set_stiffness_limit(c.stiffness_limit).unwrap();
+    let mut p = plant_with(legs, IntegratorScheme::Rk4, 2e-4);
+    p.set_stiffness_limit(2.5).unwrap();
     p
 }
 
@@ -163,4 +160,33 @@ fn exp_rk4_trajectory_equals_its_reference_to_the_bit() {
         p.extra_substeps()
     );
     assert_eq!(fold.0, 0xbc18_f53c_b749_0670, "exp-RK4 trajectory moved");
+}
+
+/// The shipped integrator (configs/plant.toml: guarded RK4 at 1e-3 s): the
+/// open-loop run, then the stall, where the guard splits steps.
+#[test]
+fn shipped_integrator_trajectory_equals_its_reference_to_the_bit() {
+    let c = plant_config();
+    assert_eq!(
+        (c.scheme, c.step_s, c.stiffness_limit),
+        (IntegratorScheme::Rk4, 1e-3, 2.5),
+        "configs/plant.toml's integrator is not the one this word was recorded with"
+    );
+    let mut p = plant_with(&c.legs, c.scheme, c.step_s);
+    p.set_stiffness_limit(c.stiffness_limit).unwrap();
+    let mut fold = Fold::new();
+    run(&mut p, 200, &mut fold, open_loop);
+    assert_eq!(p.extra_substeps(), 0, "smooth run: no sub-steps");
+    run(&mut p, 150, &mut fold, |_, _| [-10.0; 6]);
+    run(&mut p, 30, &mut fold, |_, _| [10.0; 6]);
+    assert!(p.extra_substeps() > 0, "the guard must have split steps");
+    println!(
+        "shipped RK4 at 1e-3 s: {:016x}, extra sub-steps {}",
+        fold.0,
+        p.extra_substeps()
+    );
+    assert_eq!(
+        fold.0, 0xf7bf_949c_b287_76c7,
+        "shipped-integrator trajectory moved"
+    );
 }
