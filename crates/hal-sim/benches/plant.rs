@@ -1,7 +1,8 @@
 //! Plant speed: one step, and 10 s of simulated time with open-loop valve
 //! commands through the SimRig (sensors included), by the scheme and step of
 //! `configs/plant.toml`, by the exponential RK4 at 1e-3 s, and by RK4 at
-//! 1e-4 s, each with the stiffness guard of plant.toml.
+//! 2e-4 s (the default before 1e-3 s) and 1e-4 s (end-stop and energy
+//! studies), each with the stiffness guard of plant.toml.
 #![allow(missing_docs)]
 
 use std::hint::black_box;
@@ -53,6 +54,7 @@ fn bench(c: &mut Criterion) {
             shipped.step_s,
         ),
         ("ExpRk4 1e-3 s".to_string(), IntegratorScheme::ExpRk4, 1e-3),
+        ("Rk4 2e-4 s".to_string(), IntegratorScheme::Rk4, 2e-4),
         ("Rk4 1e-4 s".to_string(), IntegratorScheme::Rk4, 1e-4),
     ];
     for (label, scheme, step) in &runs {
