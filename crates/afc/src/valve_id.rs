@@ -228,8 +228,11 @@ impl Points {
     }
 }
 
+/// Steps in the sequence.
+const PHASES: usize = 8;
+
 /// One step of the sequence: command and duration.
-fn phases(s: &ValveIdSettings) -> [(f64, f64); 8] {
+fn phases(s: &ValveIdSettings) -> [(f64, f64); PHASES] {
     let [a, b] = s.amplitudes_v;
     [
         (a, s.step_s),
@@ -360,7 +363,7 @@ impl<'d> ValveIdRun<'d> {
 
     /// Move past phases of no period (a zero rest).
     fn skip_empty_phases(&mut self) {
-        while self.phase < 8 && self.periods_of(self.phase) == 0 {
+        while self.phase < PHASES && self.periods_of(self.phase) == 0 {
             self.phase += 1;
         }
     }
@@ -370,7 +373,7 @@ impl<'d> ValveIdRun<'d> {
     /// step is over. A leg past the excursion limit, or one that did not
     /// move, ends it with the error.
     pub fn step(&mut self, len: &[f64; LEGS], force: &[f64; LEGS]) -> Result<IdStep, ValveIdError> {
-        if self.phase >= 8 {
+        if self.phase >= PHASES {
             return self.result().map(IdStep::Done);
         }
         check_excursion(
@@ -399,7 +402,7 @@ impl<'d> ValveIdRun<'d> {
             self.k = 0;
             self.phase += 1;
             self.skip_empty_phases();
-            if self.phase >= 8 {
+            if self.phase >= PHASES {
                 return self.result().map(IdStep::Done);
             }
         }

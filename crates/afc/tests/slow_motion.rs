@@ -81,7 +81,9 @@ fn swell() -> Scenario {
 /// The fix's figure: with the tuning's full `K_D` and mass adaptation gain
 /// the AFC tracked the swell at 0.102 mm against the PID's 0.057 (22-24 Hz
 /// ringing plus a mass estimate that took the whole run to leave its 20 %
-/// error); with the shipped `K_D / 4` and mass `Gamma` x15 it is 0.049.
+/// error); with the users' file's `K_D` and mass `Gamma` (lowered and raised
+/// by hand since the tuning, `docs/controller.md`) it is 0.045 at the 1e-3 s
+/// plant step.
 #[test]
 fn users_afc_at_or_below_the_tuned_pid_on_the_swell() {
     let setup = users_setup();
@@ -93,8 +95,9 @@ fn users_afc_at_or_below_the_tuned_pid_on_the_swell() {
     println!(
         "swell, users' setting, LVDTs calibrated: afc {a:.3} mm, pid {p:.3} mm (measured leg RMS); afc mass estimate at 10 s {m_late:.0} kg"
     );
-    // Measured: afc 0.049, pid 0.057 mm (before: afc 0.102); mass 161 kg at the start, 224 kg
-    // at 10 s (the payload's 200 kg plus the six rods, 24 kg).
+    // Measured: afc 0.045, pid 0.060 mm (before the hand-set `K_D` and mass `Gamma`: afc
+    // 0.102); mass 161 kg at the start, 224 kg at 10 s (the payload's 200 kg plus the six
+    // rods, 24 kg).
     assert!(a < 0.92 * p, "afc {a} mm, pid {p} mm");
     assert!(m_late > 205.0, "mass estimate at 10 s: {m_late} kg");
 }
@@ -124,8 +127,8 @@ fn swell_error_does_not_come_from_large_roll() {
     println!(
         "swell afc: roll 5 deg {at5:.3} mm, roll 1 deg {at1:.3} mm, only the mass adapting {frozen:.3} mm"
     );
-    // Measured: 0.049, 0.050, 0.049 mm (before the fix of the shipped
-    // `K_D` and mass `Gamma`: 0.102, 0.121, 0.101).
+    // Measured: 0.045, 0.051, 0.045 mm (before the hand-set `K_D` and mass
+    // `Gamma`: 0.102, 0.121, 0.101).
     assert!(at1 > 0.9 * at5, "roll 5 deg {at5} mm, 1 deg {at1} mm");
     assert!((frozen / at5 - 1.0).abs() < 0.1, "{at5} vs {frozen}");
 }

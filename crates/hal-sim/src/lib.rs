@@ -6,7 +6,7 @@
 //!   origin, quaternion attitude) plus six [`hydraulic_model`] legs plus the
 //!   moving leg parts the controller does not model (rod + piston sliding with
 //!   the platform joint, barrel swinging about the base joint), integrated
-//!   jointly by classical RK4 at a fixed step (default 2e-4 s, `plant.toml`)
+//!   jointly by classical RK4 at a fixed step (`plant.toml` `integrator.step_s`)
 //!   with a stiffness guard that sub-steps at the plant's stiffest point
 //!   ([`Plant::stiffest_rate_1_s`]; evidence in `docs/plant.md`), the valve
 //!   command held between control samples. Built at rest in

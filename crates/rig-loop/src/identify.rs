@@ -1,10 +1,10 @@
 //! `afc-rig identify`: each leg's valve flow gain measured on the rig, under
 //! the supervisor, and written into the calibration file's `[valve]` section.
 //!
-//! The procedure is the controller crate's own ([`afc::valve_id::identify`]:
-//! short open-loop voltage steps `+a, 0, -a, 0` at rest, a speed fit per leg
-//! and direction), the code `cargo xtask tune identify` runs in process on the
-//! simulated plant. Here it runs on the rig's `Active` state: the platform is
+//! The procedure is the controller crate's own ([`afc::ValveIdRun`]: short
+//! open-loop voltage steps `+a, 0, -a, 0` at rest, a speed fit per leg and
+//! direction, one period at a time), the step `cargo xtask tune identify`
+//! drives in process on the simulated plant ([`afc::valve_id::identify`]). Here it runs on the rig's `Active` state: the platform is
 //! first brought to mid-stroke by the calibration's mover (a P law on the
 //! current calibration, ramped), then every period of the steps reads the
 //! sensors once, runs the supervisor's checks on that reading (ranges,

@@ -15,7 +15,8 @@ use hal_traits::LEGS;
 pub struct LegLengthTap(Arc<[AtomicU64; LEGS]>);
 
 impl LegLengthTap {
-    /// The lengths, m (zero before the first read).
+    /// The lengths, m (as of the last LVDT read, or of the tap's creation
+    /// before it).
     pub fn lengths_m(&self) -> [f64; LEGS] {
         core::array::from_fn(|i| f64::from_bits(self.0[i].load(Ordering::Relaxed)))
     }
