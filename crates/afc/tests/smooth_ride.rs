@@ -10,9 +10,7 @@
 
 use afc::{ControllerKind, Observer, Record, Scenario, Setup, control_loop};
 use hal_sim::SimRig;
-use hal_traits::{
-    Capabilities, HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs,
-};
+use hal_traits::LEGS;
 use run_metrics::{G_M_S2, HighPassAccel};
 use stewart_kin::Pose;
 
@@ -27,56 +25,6 @@ fn users_setup() -> Setup {
     setup.settings = afc::ControllerSettings::load(dir.join("tuned/controller.toml")).unwrap();
     setup.calibration = afc::Calibration::load(dir.join("tuned/calibration.toml")).unwrap();
     setup
-}
-
-/// The simulated rig with the plant's true pose fed, at each sensor read,
-/// to the smoothness figure of x, y and z.
-struct TruthRig {
-    inner: SimRig,
-    accel: [HighPassAccel; 3],
-}
-
-impl LegSensors for TruthRig {
-    fn capabilities(&self) -> Capabilities {
-        self.inner.capabilities()
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_supply_pressures_pa(out)
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        let q = self.inner.plant().pose().to_vector();
-        for (axis, a) in self.accel.iter_mut().enumerate() {
-            a.push(q[axis]);
-        }
-        self.inner.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.inner.read_chamber_pressures_pa(out)
-    }
-}
-
-impl ValveOutputs for TruthRig {
-    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
-        self.inner.write_valves(cmd)
-    }
-    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        self.inner.set_valve_enable(enabled)
-    }
-    fn heartbeat(&mut self) -> Result<(), HalError> {
-        self.inner.heartbeat()
-    }
-}
-
-impl TimeBase for TruthRig {
-    fn period_s(&self) -> f64 {
-        self.inner.period_s()
-    }
-    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        self.inner.wait_next_period()
-    }
 }
 
 /// Squared measured leg error summed over the legs, per period.
@@ -99,11 +47,8 @@ fn ride(setup: &Setup, scenario: &Scenario) -> ([f64; 3], f64) {
     let (q0, _, _) = reference.pose_at(0.0).unwrap();
     let mut sim = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
     sim.set_period_s(scenario.period_s).unwrap();
-    let accel = || HighPassAccel::new(scenario.period_s, 5.0, 1.0).unwrap();
-    let mut rig = TruthRig {
-        inner: sim,
-        accel: [accel(), accel(), accel()],
-    };
+    // The plant's true pose at every tick, for the smoothness figure.
+    sim.record_truth(scenario.periods() as usize + 1);
     let err = setup.model_error(None);
     let kind = ControllerKind::Afc;
     let mut ctl = setup.controller(kind, scenario.period_s, &err).unwrap();
@@ -111,7 +56,7 @@ fn ride(setup: &Setup, scenario: &Scenario) -> ([f64; 3], f64) {
     let settings = setup.loop_settings_for(kind, scenario.periods());
     let mut log = LegError::default();
     control_loop::run(
-        &mut rig,
+        &mut sim,
         &mut ctl,
         &mut est,
         &mut reference,
@@ -119,7 +64,14 @@ fn ride(setup: &Setup, scenario: &Scenario) -> ([f64; 3], f64) {
         &mut log,
     )
     .unwrap();
-    let mg = rig.accel.map(|a| a.rms() / G_M_S2 * 1e3);
+    let mut accel: [HighPassAccel; 3] =
+        core::array::from_fn(|_| HighPassAccel::new(scenario.period_s, 5.0, 1.0).unwrap());
+    for t in sim.truth() {
+        for (axis, a) in accel.iter_mut().enumerate() {
+            a.push(t.pose[axis]);
+        }
+    }
+    let mg = accel.map(|a| a.rms() / G_M_S2 * 1e3);
     let leg_mm = (log.0.iter().sum::<f64>() / (LEGS * log.0.len()) as f64).sqrt() * 1e3;
     (mg, leg_mm)
 }
