@@ -549,17 +549,20 @@ fn a_streamed_surge_cue_tilts_the_platform_to_the_washouts_steady_pitch() {
     // (up to 2 mm RMS at the 10 ms period), and two LVDT samples either side
     // of a peak can be equal, which the stuck detector (rig.toml
     // `[supervisor]`) takes for a stuck sensor in some runs.
-    // The plant at 2e-4 s: at the shipped 1e-3 s (`integrator.step_s`) this
-    // run trips leg 1's following error during the join (10.27 mm against
-    // the 10 mm limit at 3.9 s), at 2e-4 s it does not; not understood yet
-    // (docs/plant.md, "Closed-loop figures and the plant step").
-    let cfg = configs_with(
-        &dir.path().join("step"),
-        "plant.toml",
-        "step_s = 1.0e-3",
-        "step_s = 2.0e-4",
+    // The controller with a gain margin: the paper's AFC has 0.5 dB (`cargo
+    // xtask tune margin`: it rings at 1.059 times its gain, 14.5 Hz), and at
+    // the shipped plant step its join rings past leg 1's 10 mm following
+    // error limit (10.27 mm at 3.9 s); with `K_D / 4` (7 dB,
+    // configs/smooth/controller.toml) the run gives the same pitch at 1e-3 s
+    // and 2e-4 s (docs/plant.md, "Closed-loop figures and the plant step").
+    let smooth = configs().join("smooth/controller.toml");
+    let smooth = smooth.to_str().unwrap();
+    let sim = spawn_sim_on(
+        &configs(),
+        dir.path(),
+        true,
+        &["--model-error", "0", "--controller-config", smooth],
     );
-    let sim = spawn_sim_on(&cfg, dir.path(), true, &["--model-error", "0"]);
     // 13 s of cue: the runner joins the host's motion from the park pose at
     // `supervisor.park_speed_m_per_s` (about 7.6 s onto this tilt and surge,
     // after 1.6 s of settling and the polarity test). Then 5 s of the resting
