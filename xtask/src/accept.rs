@@ -357,6 +357,7 @@ pub fn run(args: AcceptArgs) -> Result<()> {
     };
     let origin = Origin {
         notes: vec![SIM_NOTE.into()],
+        report_hint: args.out.join("report.md").display().to_string(),
         ..Origin::simulation()
     };
     report::write(
