@@ -5,22 +5,17 @@
 //! these tests pin down; `cargo xtask sim --scenario swell ... --calibrate`
 //! gives the same figures.
 
-use afc::{ControllerKind, Observer, Record, Scenario, Setup, control_loop};
-use hal_sim::{PlantConfig, SimRig};
-use stewart_kin::Pose;
+mod common;
 
-fn configs() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
-}
+use afc::{ControllerKind, Observer, Record, Scenario, Setup};
+use common::configs;
+use hal_sim::PlantConfig;
 
 /// The users' setting, with the LVDT calibration the plant's true law (what
 /// `afc-rig calibrate` recovers to 0.001 %).
 fn users_setup() -> Setup {
-    let dir = configs();
-    let mut setup = Setup::load(&dir).unwrap();
-    setup.settings = afc::ControllerSettings::load(dir.join("tuned/controller.toml")).unwrap();
-    setup.calibration = afc::Calibration::load(dir.join("tuned/calibration.toml")).unwrap();
-    let plant = PlantConfig::load(dir.join("plant.toml")).unwrap();
+    let mut setup = common::users_setup();
+    let plant = PlantConfig::load(configs().join("plant.toml")).unwrap();
     setup.calibration.lvdt.gain_m_per_v = plant.lvdt.gain_m_per_v;
     setup.calibration.lvdt.offset_m = plant.lvdt.offset_m;
     setup
@@ -53,24 +48,8 @@ impl Log {
 }
 
 fn run(setup: &Setup, scenario: &Scenario, kind: ControllerKind) -> Log {
-    let mut reference = setup.reference(scenario).unwrap();
-    let (q0, _, _) = reference.pose_at(0.0).unwrap();
-    let mut rig = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
-    rig.set_period_s(scenario.period_s).unwrap();
-    let err = setup.model_error(None);
-    let mut ctl = setup.controller(kind, scenario.period_s, &err).unwrap();
-    let mut est = setup.estimator(scenario.period_s).unwrap();
-    let settings = setup.loop_settings_for(kind, scenario.periods());
     let mut log = Log::default();
-    control_loop::run(
-        &mut rig,
-        &mut ctl,
-        &mut est,
-        &mut reference,
-        &settings,
-        &mut log,
-    )
-    .unwrap();
+    common::run(setup, scenario, kind, &mut log, false);
     log
 }
 

@@ -8,24 +8,12 @@
 //! tuning's force gain, `K_D` a quarter, `Gamma`'s mass entry 3000) rings
 //! at 26-36 mg. docs/controller.md "A smooth ride" gives the mechanism.
 
-use afc::{ControllerKind, Observer, Record, Scenario, Setup, control_loop};
-use hal_sim::SimRig;
+mod common;
+
+use afc::{ControllerKind, Observer, Record, Scenario, Setup};
+use common::{configs, users_setup};
 use hal_traits::LEGS;
 use run_metrics::{G_M_S2, HighPassAccel};
-use stewart_kin::Pose;
-
-fn configs() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
-}
-
-/// The users' setting as shipped (controller and calibration files).
-fn users_setup() -> Setup {
-    let dir = configs();
-    let mut setup = Setup::load(&dir).unwrap();
-    setup.settings = afc::ControllerSettings::load(dir.join("tuned/controller.toml")).unwrap();
-    setup.calibration = afc::Calibration::load(dir.join("tuned/calibration.toml")).unwrap();
-    setup
-}
 
 /// Squared measured leg error summed over the legs, per period.
 #[derive(Default)]
@@ -43,27 +31,9 @@ impl Observer for LegError {
 /// The AFC on `scenario`: acceleration above 5 Hz per axis (mg, after the
 /// first second) and the measured leg RMS (mm).
 fn ride(setup: &Setup, scenario: &Scenario) -> ([f64; 3], f64) {
-    let mut reference = setup.reference(scenario).unwrap();
-    let (q0, _, _) = reference.pose_at(0.0).unwrap();
-    let mut sim = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
-    sim.set_period_s(scenario.period_s).unwrap();
-    // The plant's true pose at every tick, for the smoothness figure.
-    sim.record_truth(scenario.periods() as usize + 1);
-    let err = setup.model_error(None);
-    let kind = ControllerKind::Afc;
-    let mut ctl = setup.controller(kind, scenario.period_s, &err).unwrap();
-    let mut est = setup.estimator(scenario.period_s).unwrap();
-    let settings = setup.loop_settings_for(kind, scenario.periods());
     let mut log = LegError::default();
-    control_loop::run(
-        &mut sim,
-        &mut ctl,
-        &mut est,
-        &mut reference,
-        &settings,
-        &mut log,
-    )
-    .unwrap();
+    // The plant's true pose at every tick, for the smoothness figure.
+    let sim = common::run(setup, scenario, ControllerKind::Afc, &mut log, true);
     let mut accel: [HighPassAccel; 3] =
         core::array::from_fn(|_| HighPassAccel::new(scenario.period_s, 5.0, 1.0).unwrap());
     for t in sim.truth() {
