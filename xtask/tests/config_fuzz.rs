@@ -9,6 +9,10 @@
 //! `cargo test -p xtask --test config_fuzz -- --ignored --nocapture` runs
 //! 1000 and prints the counts (docs/configs.md).
 
+mod common;
+
+use common::copy_dir;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -132,19 +136,6 @@ fn mutate(text: &str, csv: bool, rng: &mut ChaCha8Rng) -> (String, String) {
             let g = garbage[pick(rng, garbage.len())];
             let out = format!("{}{g}{}", &text[..at], &text[at..]);
             (out, format!("{g:?} inserted at byte {at}"))
-        }
-    }
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let p = e.path();
-        if p.is_dir() {
-            copy_dir(&p, &to.join(e.file_name()));
-        } else {
-            std::fs::copy(&p, to.join(e.file_name())).unwrap();
         }
     }
 }

@@ -3,6 +3,10 @@
 //! come, a refused file or an impossible request. Each case runs the binary
 //! as a user would and asserts its exit status and what it says.
 
+mod common;
+
+use common::copy_dir;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -47,19 +51,6 @@ fn diverging_configs(expect: Option<&str>) -> tempfile::TempDir {
         std::fs::write(&s, t).unwrap();
     }
     dir
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dest = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_dir(&p, &dest);
-        } else {
-            std::fs::copy(&p, &dest).unwrap();
-        }
-    }
 }
 
 fn sim(configs: &Path, extra: &[&str]) -> Output {

@@ -35,6 +35,8 @@
 //!
 //! Each session runs in real time (about 5 s of wall time, sleeping).
 
+mod common;
+
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
 use std::os::unix::fs::PermissionsExt;
@@ -458,20 +460,8 @@ fn configs_with_rig(dir: &Path, from: &str, to: &str) -> PathBuf {
 /// A copy of the shipped config directory in `dir` with `from` replaced by
 /// `to` in its file `file`.
 fn configs_with(dir: &Path, file: &str, from: &str, to: &str) -> PathBuf {
-    fn copy(from: &Path, to: &Path) {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let e = e.unwrap();
-            let target = to.join(e.file_name());
-            if e.file_type().unwrap().is_dir() {
-                copy(&e.path(), &target);
-            } else {
-                std::fs::copy(e.path(), &target).unwrap();
-            }
-        }
-    }
     let out = dir.join("configs");
-    copy(&configs(), &out);
+    common::copy_dir(&configs(), &out);
     let path = out.join(file);
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.contains(from), "{file} has no `{from}`");
