@@ -440,33 +440,23 @@ impl Dynamics {
     /// accelerations `[v_dot; w_dot]` (all NaN if the matrix is not positive
     /// definite). With leg parts (`with_legs`) each leg adds the rank-1 term
     /// `k j j^T` (`k = mu_a - mu_p`, `mu_a` the rod mass `m0`, `j` the leg's
-    /// Jacobian row `[n; a x n]`), summed in leg order: the products `k j_r`
-    /// and `(k j_r) j_c` run over the six lanes, the sums leg by leg.
+    /// Jacobian row `[n; a x n]`), summed in leg order: leg by leg, the
+    /// products `(k j_r) j_c` are added to the entries of each row at once.
     #[inline(always)]
     fn accelerations(&self, with_legs: bool, geo: &LegGeometry, t: &LegTerms, m0: f64) -> [f64; 6] {
         let mut a = [[0.0f64; 6]; 6];
         if with_legs {
             let (n, jr) = (&geo.n, &t.jr);
-            let rows = [&n[0], &n[1], &n[2], &jr[0], &jr[1], &jr[2]];
-            let mut kk = [0.0; LEGS];
+            // Leg by leg: its Jacobian row j and k j, added to every entry
+            // of the lower triangle (each entry's sum in leg order from 0).
             for i in 0..LEGS {
-                kk[i] = m0 - t.mu_p[i];
-            }
-            for (r_, row) in a.iter_mut().enumerate() {
-                let mut kj = [0.0; LEGS];
-                for i in 0..LEGS {
-                    kj[i] = kk[i] * rows[r_][i];
-                }
-                for (c_, v) in row.iter_mut().enumerate().take(r_ + 1) {
-                    let mut prod = [0.0; LEGS];
-                    for i in 0..LEGS {
-                        prod[i] = kj[i] * rows[c_][i];
+                let j = [n[0][i], n[1][i], n[2][i], jr[0][i], jr[1][i], jr[2][i]];
+                let k = m0 - t.mu_p[i];
+                for (r_, row) in a.iter_mut().enumerate() {
+                    let kj = k * j[r_];
+                    for (v, jc) in row.iter_mut().zip(j.iter()).take(r_ + 1) {
+                        *v += kj * jc;
                     }
-                    let mut sum = 0.0;
-                    for p in prod {
-                        sum += p;
-                    }
-                    *v = sum;
                 }
             }
         }
@@ -558,7 +548,7 @@ fn ldlt_solve6(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> bool {
             v[k] = a[j][k] * dd[k];
             d -= a[j][k] * v[k];
         }
-        ok &= d > 0.0 && d < f64::INFINITY;
+        ok &= (d > 0.0) & (d < f64::INFINITY);
         let inv = 1.0 / d;
         dd[j] = d;
         inv_d[j] = inv;
