@@ -360,7 +360,7 @@ fn lanes(v: &[Vector3<f64>; LEGS]) -> Lanes3 {
 /// `[force; torque]`, and the mass matrix as its parts,
 /// `[[(m + sum mu) I, -[s]x], [[s]x, I_O + sum mu (|a|^2 I - a a^T)]]`
 /// with `s = m c + sum mu a` (`mass`, `s_vec`, `br`), plus the legs' rank-1
-/// terms `k_i j_i j_i^T`, which [`Dynamics::accelerations`] sums straight from
+/// terms `k_i j_i j_i^T`, which [`Dynamics::factor_mass_matrix`] sums straight from
 /// the legs' lanes.
 struct Dynamics {
     force: Vector3<f64>,
@@ -371,31 +371,12 @@ struct Dynamics {
 }
 
 impl Dynamics {
-    /// Adds the legs' forces `f` along their axes `n` and the moving parts'
-    /// terms `t`, leg by leg in leg order: the force `f n - h`, the moment
-    /// `f (a x n) - a x h`, and (`with_mass`) each leg's point mass `mu_p` at
-    /// the joint `a` (its rank-1 term is left to [`Dynamics::accelerations`]).
-    /// The per-leg products run over the six lanes; the sums keep leg order.
+    /// Adds each leg's point mass `mu_p` at its joint `a` (the moving
+    /// parts; their rank-1 term is left to [`Dynamics::factor_mass_matrix`]),
+    /// leg by leg in leg order. The per-leg products run over the six lanes.
     #[inline(always)]
-    fn add_legs(&mut self, geo: &LegGeometry, t: &LegTerms, f: &[f64; LEGS], with_mass: bool) {
-        let (n, arm) = (&geo.n, &geo.arm);
-        let mut nf = [[0.0; LEGS]; 3];
-        let mut jrf = [[0.0; LEGS]; 3];
-        for k in 0..3 {
-            for i in 0..LEGS {
-                nf[k][i] = n[k][i] * f[i];
-                jrf[k][i] = t.jr[k][i] * f[i];
-            }
-        }
-        if !with_mass {
-            for i in 0..LEGS {
-                for k in 0..3 {
-                    self.force[k] += nf[k][i];
-                    self.torque[k] += jrf[k][i];
-                }
-            }
-            return;
-        }
+    fn add_leg_masses(&mut self, geo: &LegGeometry, t: &LegTerms) {
+        let arm = &geo.arm;
         let mu = &t.mu_p;
         let mut a2 = [0.0; LEGS];
         let mut sa = [[0.0; LEGS]; 3];
@@ -414,14 +395,6 @@ impl Dynamics {
             brl[5][i] = mu[i] * (a2[i] - az * az);
         }
         for i in 0..LEGS {
-            for k in 0..3 {
-                self.force[k] += nf[k][i];
-                self.torque[k] += jrf[k][i];
-            }
-            for k in 0..3 {
-                self.force[k] -= t.h[k][i];
-                self.torque[k] -= t.arm_x_h[k][i];
-            }
             self.mass += mu[i];
             for k in 0..3 {
                 self.s_vec[k] += sa[k][i];
@@ -436,14 +409,55 @@ impl Dynamics {
         }
     }
 
-    /// Assembles the mass matrix (its lower triangle) and solves for the
-    /// accelerations `[v_dot; w_dot]` (all NaN if the matrix is not positive
-    /// definite). With leg parts (`with_legs`) each leg adds the rank-1 term
+    /// Adds the legs' forces `f` along their axes `n` and (`with_mass`) the
+    /// moving parts' terms `t`, leg by leg in leg order: the force `f n - h`
+    /// and the moment `f (a x n) - a x h`. The per-leg products run over the
+    /// six lanes; the sums keep leg order.
+    #[inline(always)]
+    fn add_leg_forces(
+        &mut self,
+        geo: &LegGeometry,
+        t: &LegTerms,
+        f: &[f64; LEGS],
+        with_mass: bool,
+    ) {
+        let n = &geo.n;
+        let mut nf = [[0.0; LEGS]; 3];
+        let mut jrf = [[0.0; LEGS]; 3];
+        for k in 0..3 {
+            for i in 0..LEGS {
+                nf[k][i] = n[k][i] * f[i];
+                jrf[k][i] = t.jr[k][i] * f[i];
+            }
+        }
+        for i in 0..LEGS {
+            for k in 0..3 {
+                self.force[k] += nf[k][i];
+                self.torque[k] += jrf[k][i];
+            }
+            if with_mass {
+                for k in 0..3 {
+                    self.force[k] -= t.h[k][i];
+                    self.torque[k] -= t.arm_x_h[k][i];
+                }
+            }
+        }
+    }
+
+    /// Assembles the mass matrix (its lower triangle) from the parts added
+    /// so far and factors it ([`ldlt_factor6`]). With leg parts (`with_legs`)
+    /// each leg adds the rank-1 term
     /// `k j j^T` (`k = mu_a - mu_p`, `mu_a` the rod mass `m0`, `j` the leg's
     /// Jacobian row `[n; a x n]`), summed in leg order: leg by leg, the
     /// products `(k j_r) j_c` are added to the entries of each row at once.
     #[inline(always)]
-    fn accelerations(&self, with_legs: bool, geo: &LegGeometry, t: &LegTerms, m0: f64) -> [f64; 6] {
+    fn factor_mass_matrix(
+        &self,
+        with_legs: bool,
+        geo: &LegGeometry,
+        t: &LegTerms,
+        m0: f64,
+    ) -> MassFactor {
         let mut a = [[0.0f64; 6]; 6];
         if with_legs {
             let (n, jr) = (&geo.n, &t.jr);
@@ -477,13 +491,27 @@ impl Dynamics {
         a[5][3] += br[3];
         a[5][4] += br[4];
         a[5][5] += br[5];
+        let (inv_d, ok) = ldlt_factor6(&mut a);
+        MassFactor { l: a, inv_d, ok }
+    }
+
+    /// The accelerations `[v_dot; w_dot]` for the forces added so far, by the
+    /// factored mass matrix `m` (all NaN if it is not positive definite).
+    #[inline(always)]
+    fn accelerations(&self, m: &MassFactor) -> [f64; 6] {
         let (f, t) = (self.force, self.torque);
         let mut acc = [f.x, f.y, f.z, t.x, t.y, t.z];
-        if !ldlt_solve6(&mut a, &mut acc) {
-            acc = [f64::NAN; 6];
-        }
-        acc
+        ldlt_substitute6(&m.l, &m.inv_d, &mut acc);
+        if m.ok { acc } else { [f64::NAN; 6] }
     }
+}
+
+/// The mass matrix factored by [`ldlt_factor6`]: the unit-lower factor, the
+/// pivots' reciprocals, and whether all pivots were positive and finite.
+struct MassFactor {
+    l: [[f64; 6]; 6],
+    inv_d: [f64; 6],
+    ok: bool,
 }
 
 /// The simulated platform's physics (no sensors: see [`crate::SimRig`]).
@@ -530,14 +558,14 @@ pub const CAVITATION_LAMBDA_H: f64 = 0.5;
 /// Classical RK4 is stable on the negative real axis up to 2.785.
 pub const DEFAULT_STIFFNESS_LIMIT: f64 = 2.5;
 
-/// Solve `A x = b` for a symmetric positive definite 6x6 `A` given by its lower
-/// triangle (`a[row][col]`, `col <= row`), in place by `L D L^T` (no square
-/// roots): `b` becomes `x`, `a` holds the unit-lower factor. Returns `false`
-/// (leaving garbage) if a pivot is not positive or not finite. The pivots are
-/// checked once at the end (a bad one only spoils numbers, which are then
-/// thrown away), so the elimination runs without a branch.
+/// Factor a symmetric positive definite 6x6 `A` given by its lower triangle
+/// (`a[row][col]`, `col <= row`) in place as `L D L^T` (no square roots): `a`
+/// then holds the unit-lower factor `L`; returns the pivots' reciprocals and
+/// `false` (leaving garbage) if a pivot is not positive or not finite. The
+/// pivots are checked once at the end (a bad one only spoils numbers, which
+/// are then thrown away), so the elimination runs without a branch.
 #[inline(always)]
-fn ldlt_solve6(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> bool {
+fn ldlt_factor6(a: &mut [[f64; 6]; 6]) -> ([f64; 6], bool) {
     let mut inv_d = [0.0; 6];
     let mut dd = [0.0; 6];
     let mut ok = true;
@@ -560,10 +588,17 @@ fn ldlt_solve6(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> bool {
             a[i][j] = s * inv;
         }
     }
+    (inv_d, ok)
+}
+
+/// Solve `L D L^T x = b` in place (`l`, `inv_d` from [`ldlt_factor6`]): `b`
+/// becomes `x`.
+#[inline(always)]
+fn ldlt_substitute6(l: &[[f64; 6]; 6], inv_d: &[f64; 6], b: &mut [f64; 6]) {
     for i in 0..6 {
         let mut s = b[i];
         for k in 0..i {
-            s -= a[i][k] * b[k];
+            s -= l[i][k] * b[k];
         }
         b[i] = s;
     }
@@ -573,11 +608,10 @@ fn ldlt_solve6(a: &mut [[f64; 6]; 6], b: &mut [f64; 6]) -> bool {
     for i in (0..6).rev() {
         let mut s = b[i];
         for k in (i + 1)..6 {
-            s -= a[k][i] * b[k];
+            s -= l[k][i] * b[k];
         }
         b[i] = s;
     }
-    ok
 }
 
 /// Rotation matrix of a (not necessarily unit) quaternion: exactly orthogonal.
@@ -834,13 +868,20 @@ impl Plant {
         let r = rotation(&x.orientation);
         let w = x.angular_velocity_rad_s;
         let geo = self.leg_geometry(x, &r);
-        let (legs_d, forces) = self.leg_flows(x, &geo, cmd, readout);
         let mut dynamics = self.platform_dynamics(x, &r);
         let lm = &self.moments;
         let with_mass = !lm.is_zero();
         let terms = self.leg_terms(&geo, &w, with_mass);
-        dynamics.add_legs(&geo, &terms, &forces, with_mass);
-        let acc = dynamics.accelerations(with_mass, &geo, &terms, lm.m0);
+        if with_mass {
+            dynamics.add_leg_masses(&geo, &terms);
+        }
+        // The mass matrix is factored before the legs' hydraulics are
+        // evaluated: they do not depend on each other, so the processor
+        // overlaps the factor's chain of divisions with the legs' arithmetic.
+        let mass = dynamics.factor_mass_matrix(with_mass, &geo, &terms, lm.m0);
+        let (legs_d, forces) = self.leg_flows(x, &geo, cmd, readout);
+        dynamics.add_leg_forces(&geo, &terms, &forces, with_mass);
+        let acc = dynamics.accelerations(&mass);
         let q = x.orientation;
         let wq = Quaternion::new(0.0, w.x, w.y, w.z);
         StateDerivative {
