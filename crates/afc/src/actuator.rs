@@ -24,6 +24,8 @@ use hydraulic_model::{
     ActuatorParams, PressureEstimate, command_for_force_rate, pressures_from_force,
 };
 
+use hal_traits::LEGS;
+
 use crate::settings::{ActuatorSettings, MotionVelocity};
 
 /// What the actuator law needs about one leg at this sample.
@@ -164,6 +166,17 @@ impl NominalActuator {
 
     /// The actuator law of docs/design.md 4.3 for one leg.
     pub fn control(&self, s: &ActuatorSettings, inp: &LegActuatorInput) -> LegActuatorOutput {
+        self.control_on_force_error(s, inp, inp.force_n - inp.force_desired_n)
+    }
+
+    /// The same law with the force error `F - F_d` given (filtered by the
+    /// caller: `[actuator] force_error_smoothing`, [`ForceErrorFir`]).
+    pub fn control_on_force_error(
+        &self,
+        s: &ActuatorSettings,
+        inp: &LegActuatorInput,
+        force_error_n: f64,
+    ) -> LegActuatorOutput {
         let v = match s.motion_velocity {
             MotionVelocity::Measured => inp.leg_rate_mps,
             MotionVelocity::Desired => inp.leg_rate_desired_mps,
@@ -175,7 +188,7 @@ impl NominalActuator {
         } else {
             0.0
         };
-        let demand = ff - s.force_gain_per_s * (inp.force_n - inp.force_desired_n);
+        let demand = ff - s.force_gain_per_s * force_error_n;
         self.command_for(inp.leg_length_m, v, inp.force_n, inp.pressures_pa, demand)
     }
 
@@ -189,6 +202,61 @@ impl NominalActuator {
     ) -> f64 {
         self.command_for(leg_length_m, velocity_mps, force_n, None, 0.0)
             .command_v
+    }
+}
+
+/// The force loop's error filter per leg, `y_k = (e_k + b e_(k-1)) / (1 + b)`
+/// (`[actuator] force_error_smoothing` = `b` in `[0, 1]`): unit DC gain, a
+/// zero at `z = -b`, so the gain at the Nyquist frequency is `(1 - b) / (1 +
+/// b)` while the phase lag at `f` is only `atan(b sin w / (1 + b cos w))`,
+/// `w = 2 pi f T`. `b = 0` passes the error through to the bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceErrorFir {
+    b: f64,
+    prev: [f64; LEGS],
+    primed: bool,
+}
+
+impl ForceErrorFir {
+    /// The filter with weight `b`; `None` outside `[0, 1]` or not finite.
+    pub fn new(b: f64) -> Option<Self> {
+        (0.0..=1.0).contains(&b).then_some(Self {
+            b,
+            prev: [0.0; LEGS],
+            primed: false,
+        })
+    }
+
+    /// One sample of every leg's force error, N; the filtered errors. The
+    /// first sample after [`ForceErrorFir::reset`] is its own predecessor.
+    pub fn push(&mut self, e: &[f64; LEGS]) -> [f64; LEGS] {
+        if self.b == 0.0 {
+            return *e;
+        }
+        if !self.primed {
+            self.prev = *e;
+            self.primed = true;
+        }
+        let mut y = [0.0; LEGS];
+        for leg in 0..LEGS {
+            y[leg] = (e[leg] + self.b * self.prev[leg]) / (1.0 + self.b);
+        }
+        self.prev = *e;
+        y
+    }
+
+    /// Forget the past.
+    pub fn reset(&mut self) {
+        self.primed = false;
+    }
+
+    /// The filter's complex response at `f_hz` for period `period_s`:
+    /// `(magnitude, phase in rad)`.
+    pub fn response(&self, f_hz: f64, period_s: f64) -> (f64, f64) {
+        use num_traits::Float as F;
+        let w = 2.0 * core::f64::consts::PI * f_hz * period_s;
+        let (re, im) = (1.0 + self.b * F::cos(w), -self.b * F::sin(w));
+        (F::hypot(re, im) / (1.0 + self.b), F::atan2(im, re))
     }
 }
 
@@ -212,6 +280,9 @@ mod tests {
             flow_gain: None,
             valve_model: crate::settings::ValveModel::Datasheet,
             adaptive_force_gain_per_s: None,
+            force_error_smoothing: 0.0,
+            force_error_biquad: None,
+            command_biquad: None,
         };
         let (p1, p2) = rest_pressures_pa(&p, 500.0, &p.supply);
         let inp = LegActuatorInput {
@@ -263,6 +334,9 @@ mod tests {
             flow_gain: None,
             valve_model: crate::settings::ValveModel::Datasheet,
             adaptive_force_gain_per_s: None,
+            force_error_smoothing: 0.0,
+            force_error_biquad: None,
+            command_biquad: None,
         };
         let inp = LegActuatorInput {
             force_n: f64::NAN,
@@ -271,5 +345,57 @@ mod tests {
         };
         let out = n.control(&s, &inp);
         assert!(out.command_v.is_finite());
+    }
+
+    /// The force error's filter against its transfer function `(1 + b
+    /// z^-1) / (1 + b)`: unit DC gain, the sampled sine's amplitude and
+    /// phase at 12 Hz and at Nyquist against [`ForceErrorFir::response`]
+    /// and the analytic `(1 - b) / (1 + b)` there; `b = 0` is the identity.
+    #[test]
+    fn force_error_fir_matches_its_transfer_function() {
+        let (b, t) = (0.3, 0.01);
+        let mut fir = ForceErrorFir::new(b).unwrap();
+        // A constant passes unchanged, from the first sample on.
+        for _ in 0..3 {
+            assert!((fir.push(&[2.0; LEGS])[0] - 2.0).abs() < 1e-15);
+        }
+        for f in [12.0, 50.0] {
+            let w = 2.0 * core::f64::consts::PI * f * t;
+            let mut fir = ForceErrorFir::new(b).unwrap();
+            let (mut ps, mut pc) = (0.0, 0.0);
+            let n = 1000;
+            for k in 0..n {
+                // A phase offset so the Nyquist sine is not sampled at zeros.
+                let ph = w * k as f64 + 0.3;
+                let y = fir.push(&[ph.cos(); LEGS])[3];
+                if k > 0 {
+                    ps += y * ph.sin();
+                    pc += y * ph.cos();
+                }
+            }
+            let (mag, phase) = fir.response(f, t);
+            if f == 50.0 {
+                // At Nyquist cos(pi k + 0.3) alternates: the amplitude is
+                // the real gain (1 - b) / (1 + b) on it, no phase.
+                assert!((mag - (1.0 - b) / (1.0 + b)).abs() < 1e-12, "{mag}");
+                assert!(phase.abs() < 1e-12, "{phase}");
+                let amp = pc / ((n - 1) as f64 * 0.3f64.cos().powi(2));
+                assert!((amp - mag).abs() < 1e-9, "{amp} vs {mag}");
+            } else {
+                let scale = 2.0 / (n - 1) as f64;
+                let (re, im) = (pc * scale, -ps * scale);
+                let got = (re.hypot(im), im.atan2(re));
+                assert!((got.0 - mag).abs() < 5e-3, "{f} Hz: {got:?} vs {mag}");
+                assert!((got.1 - phase).abs() < 5e-3, "{f} Hz: {got:?} vs {phase}");
+                let analytic = (b * w.sin()).atan2(1.0 + b * w.cos());
+                assert!((phase + analytic).abs() < 1e-12);
+            }
+        }
+        let mut pass = ForceErrorFir::new(0.0).unwrap();
+        let x = [1.732340106813079, -2.4368424793545906, 0.1, 0.2, 0.3, 0.4];
+        assert_eq!(pass.push(&x), x);
+        assert!(ForceErrorFir::new(-0.1).is_none());
+        assert!(ForceErrorFir::new(f64::NAN).is_none());
+        assert!(ForceErrorFir::new(1.5).is_none());
     }
 }

@@ -55,6 +55,8 @@ config_diag::plausible! {
     pub FeedForward = [0.0, 1.0e4], "V s/m";
     /// The deliberate model error.
     pub ModelErrorFraction = [0.0, 0.99], "";
+    /// A coefficient of a shaping filter (biquad).
+    pub FilterCoef = [-10.0, 10.0], "";
     /// A coupling fraction of the backstepping law.
     pub Coupling = [0.0, 2.0], "";
     /// An adaptation gain of the backstepping law.
@@ -136,6 +138,9 @@ struct RawBounds {
 struct RawActuator {
     force_gain_per_s: Q<RatePerS>,
     adaptive_force_gain_per_s: Option<Q<RatePerS>>,
+    force_error_smoothing: Option<Q<Fraction>>,
+    force_error_biquad: Option<[Q<FilterCoef>; 5]>,
+    command_biquad: Option<[Q<FilterCoef>; 5]>,
     motion_velocity: S<MotionName>,
     motion_velocity_blend: Option<Q<Fraction>>,
     force_rate_feedforward: bool,
@@ -168,6 +173,9 @@ struct RawFuzzy {
     lambda_f_s: Q<TimeS>,
     sigma_ref_m: Q<LengthScaleM>,
     lowpass_hz: Option<Q<FrequencyHz>>,
+    lowpass_second_hz: Option<Q<FrequencyHz>>,
+    lowpass_passthrough: Option<Q<Fraction>>,
+    biquad: Option<[Q<FilterCoef>; 5]>,
 }
 
 #[derive(Deserialize)]
@@ -232,6 +240,9 @@ impl ControllerSettings {
                 lambda_f_s: f.lambda_f_s.get(),
                 sigma_ref_m: f.sigma_ref_m.get(),
                 lowpass_hz: f.lowpass_hz.map_or(0.0, |q| q.get()),
+                lowpass_second_hz: f.lowpass_second_hz.map_or(0.0, |q| q.get()),
+                lowpass_passthrough: f.lowpass_passthrough.map_or(0.0, |q| q.get()),
+                biquad: f.biquad.map(|c| c.map(|q| q.get())),
             },
             pid: PidSettings {
                 kp_v_per_m: p.kp_v_per_m.get(),
@@ -330,6 +341,9 @@ fn actuator(c: &Ctx<'_>, act: &RawActuator) -> Result<ActuatorSettings, ConfigEr
             }),
         valve_model: act.valve_model.unwrap_or_default(),
         adaptive_force_gain_per_s: act.adaptive_force_gain_per_s.map(|q| q.get()),
+        force_error_smoothing: act.force_error_smoothing.map_or(0.0, |q| q.get()),
+        force_error_biquad: act.force_error_biquad.map(|c| c.map(|q| q.get())),
+        command_biquad: act.command_biquad.map(|c| c.map(|q| q.get())),
     })
 }
 

@@ -9,7 +9,8 @@ use hal_traits::{LEGS, VALVE_LIMIT_V, ValveCommand};
 use nalgebra::SVector;
 use stewart_kin::{Vector6, leg_forces_from_factored};
 
-use crate::actuator::{LegActuatorInput, NominalActuator};
+use crate::actuator::{ForceErrorFir, LegActuatorInput, NominalActuator};
+use crate::biquad::Biquad;
 use crate::flow_gain::FlowGainEstimator;
 use crate::settings::{
     ActuatorSettings, AdaptiveSettings, FuzzyGainSettings, FuzzyTermSettings, PidSettings,
@@ -66,6 +67,14 @@ pub struct AdaptiveFuzzy {
     fuzzy: Option<(SixLegTuner, FuzzyTermSettings)>,
     /// The low-pass on `u_f` (`[fuzzy] lowpass_hz`; pass-through without it).
     fuzzy_lowpass: LowPass,
+    /// Its second section (`[fuzzy] lowpass_second_hz`; pass-through without it).
+    fuzzy_lowpass_second: LowPass,
+    /// The force error's filter (`[actuator] force_error_smoothing`).
+    force_error_fir: ForceErrorFir,
+    /// Optional biquads on the force error, `u_f` and the command.
+    force_error_biquad: Option<Biquad>,
+    fuzzy_biquad: Option<Biquad>,
+    command_biquad: Option<Biquad>,
     /// `Some`: the gain reading `u = G u_a` of the fuzzy output (`afc-gain`).
     gain_reading: Option<FuzzyGainSettings>,
     period_s: f64,
@@ -94,6 +103,17 @@ impl AdaptiveFuzzy {
             actuator,
             fuzzy: None,
             fuzzy_lowpass: LowPass::PASS,
+            fuzzy_lowpass_second: LowPass::PASS,
+            force_error_fir: ForceErrorFir::new(actuator.force_error_smoothing).ok_or(
+                adaptive::AdaptiveError::BadGain {
+                    gain: "actuator.force_error_smoothing (0..1)",
+                    index: 0,
+                    value: actuator.force_error_smoothing,
+                },
+            )?,
+            force_error_biquad: biquad(actuator.force_error_biquad, "actuator.force_error_biquad")?,
+            fuzzy_biquad: None,
+            command_biquad: biquad(actuator.command_biquad, "actuator.command_biquad")?,
             gain_reading: None,
             period_s,
             prev_force_desired_n: None,
@@ -138,6 +158,21 @@ impl AdaptiveFuzzy {
                 index: 0,
                 value: fuzzy.lowpass_hz,
             })?;
+        c.fuzzy_lowpass_second = LowPass::new(fuzzy.lowpass_second_hz, period_s).ok_or(
+            adaptive::AdaptiveError::BadGain {
+                gain: "fuzzy.lowpass_second_hz (0 = none, or > 0 and finite)",
+                index: 0,
+                value: fuzzy.lowpass_second_hz,
+            },
+        )?;
+        if !(0.0..=1.0).contains(&fuzzy.lowpass_passthrough) {
+            return Err(adaptive::AdaptiveError::BadGain {
+                gain: "fuzzy.lowpass_passthrough (0..1)",
+                index: 0,
+                value: fuzzy.lowpass_passthrough,
+            });
+        }
+        c.fuzzy_biquad = biquad(fuzzy.biquad, "fuzzy.biquad")?;
         c.fuzzy = Some((tuner, fuzzy));
         Ok(c)
     }
@@ -180,6 +215,23 @@ impl AdaptiveFuzzy {
     /// The projection set of the estimate.
     pub fn bounds(&self) -> &InertialBounds {
         &self.bounds
+    }
+}
+
+/// A configured biquad, or the refusal naming its key.
+fn biquad(
+    c: Option<[f64; 5]>,
+    key: &'static str,
+) -> Result<Option<Biquad>, adaptive::AdaptiveError> {
+    match c {
+        None => Ok(None),
+        Some(c) => Biquad::new(c)
+            .map(Some)
+            .ok_or(adaptive::AdaptiveError::BadGain {
+                gain: key,
+                index: 0,
+                value: c[0],
+            }),
     }
 }
 
@@ -276,6 +328,11 @@ impl AdaptiveFuzzy {
             flow_gain_scale = *fg.scale();
         }
         let leg_rate_reference = est.jl * q_dot_r;
+        let force_error: [f64; LEGS] = (est.leg_force_n - f_d).into();
+        let mut force_error = self.force_error_fir.push(&force_error);
+        if let Some(bq) = &mut self.force_error_biquad {
+            force_error = bq.push(&force_error);
+        }
         let mut u = [0.0; LEGS];
         let mut saturated = [false; LEGS];
         for leg in 0..LEGS {
@@ -295,9 +352,10 @@ impl AdaptiveFuzzy {
             let a = if self.flow_gain.is_some() || self.valve_scales.is_some() {
                 self.nominal
                     .with_flow_gain_scale(flow_gain_scale[leg] * identified)
-                    .control(&self.actuator, &inp)
+                    .control_on_force_error(&self.actuator, &inp, force_error[leg])
             } else {
-                self.nominal.control(&self.actuator, &inp)
+                self.nominal
+                    .control_on_force_error(&self.actuator, &inp, force_error[leg])
             };
             out.u_a_v[leg] = a.command_v;
             saturated[leg] = a.saturated;
@@ -343,10 +401,21 @@ impl AdaptiveFuzzy {
                         (gain - 1.0) * u[leg]
                     }
                 };
-                let uf = self.fuzzy_lowpass.push(leg, uf);
+                let lp = self.fuzzy_lowpass.push(leg, uf);
+                let lp = self.fuzzy_lowpass_second.push(leg, lp);
+                let r = fs.lowpass_passthrough;
+                out.u_f_v[leg] = if r == 0.0 {
+                    lp
+                } else {
+                    r * uf + (1.0 - r) * lp
+                };
                 out.fuzzy_magnitude[leg] = mag[leg];
-                out.u_f_v[leg] = uf;
-                u[leg] += uf;
+            }
+            if let Some(bq) = &mut self.fuzzy_biquad {
+                out.u_f_v = bq.push(&out.u_f_v);
+            }
+            for leg in 0..LEGS {
+                u[leg] += out.u_f_v[leg];
             }
         }
         Ok(())
@@ -364,6 +433,18 @@ impl Controller for AdaptiveFuzzy {
             tuner.reset();
         }
         self.fuzzy_lowpass.reset();
+        self.fuzzy_lowpass_second.reset();
+        self.force_error_fir.reset();
+        for bq in [
+            &mut self.force_error_biquad,
+            &mut self.fuzzy_biquad,
+            &mut self.command_biquad,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            bq.reset();
+        }
         if let Some(fg) = &mut self.flow_gain {
             fg.reset();
         }
@@ -393,6 +474,9 @@ impl Controller for AdaptiveFuzzy {
         self.fuzzy_correction(est, r, &f_d, &mut u, out)?;
 
         // Step 8: u = sat(u_a + u_f).
+        if let Some(bq) = &mut self.command_biquad {
+            u = bq.push(&u);
+        }
         if let Some(leg) = u.iter().position(|v| !v.is_finite()) {
             return Err(ControlError::NonFiniteCommand { leg });
         }

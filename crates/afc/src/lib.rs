@@ -62,6 +62,7 @@
 
 mod actuator;
 mod backstepping;
+mod biquad;
 mod calibration;
 #[cfg(feature = "std")]
 mod config;
@@ -79,8 +80,9 @@ mod trajectory;
 mod types;
 pub mod valve_id;
 
-pub use actuator::{LegActuatorInput, LegActuatorOutput, NominalActuator};
+pub use actuator::{ForceErrorFir, LegActuatorInput, LegActuatorOutput, NominalActuator};
 pub use backstepping::{Backstepping, mid_stroke_stiffness_n_per_m};
+pub use biquad::Biquad;
 #[cfg(feature = "std")]
 pub use calibration::valve_section_toml;
 pub use calibration::{Calibration, HallCalibration};

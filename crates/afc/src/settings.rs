@@ -115,6 +115,18 @@ pub struct ActuatorSettings {
     /// can be past its limit there: `docs/controller.md`, "Slow, large
     /// motion".
     pub adaptive_force_gain_per_s: Option<f64>,
+    /// `b` of the force error's filter `(e_k + b e_(k-1)) / (1 + b)`
+    /// ([`crate::ForceErrorFir`]), in `[0, 1]`; `0` = none (the paper's
+    /// law). It lowers the force loop's gain at the Nyquist frequency, where
+    /// the discrete loop reaches its limit first, with little phase lag at
+    /// the platform's modes: `docs/controller.md`, "A smooth ride".
+    pub force_error_smoothing: f64,
+    /// A biquad `[b0, b1, b2, a1, a2]` on the force error after
+    /// `force_error_smoothing` ([`crate::Biquad`]; `None` = none).
+    pub force_error_biquad: Option<[f64; 5]>,
+    /// A biquad on each leg's command `u_a + u_f` before the valve's
+    /// saturation (`None` = none).
+    pub command_biquad: Option<[f64; 5]>,
 }
 
 impl ActuatorSettings {
@@ -147,6 +159,18 @@ pub struct FuzzyTermSettings {
     /// reading (`afc-gain`) it filters the equivalent correction
     /// `(G - 1) u_a`, so the command is `u_a + LP((G - 1) u_a)`, not `G u_a`.
     pub lowpass_hz: f64,
+    /// Corner of a second first-order section after the first, Hz; `0` =
+    /// none (`[fuzzy] lowpass_second_hz`).
+    pub lowpass_second_hz: f64,
+    /// The fraction `r` of the unfiltered `u_f` added back to the filtered
+    /// one, `r u_f + (1 - r) LP(u_f)` (`[fuzzy] lowpass_passthrough`, in
+    /// `[0, 1]`, `0` = the low-pass alone): with one section a lag
+    /// compensator, its zero at `lowpass_hz / r`, less phase lag at the
+    /// position loop's crossover, a gain `r` far above the corner.
+    pub lowpass_passthrough: f64,
+    /// A biquad `[b0, b1, b2, a1, a2]` on `u_f` after the low-pass
+    /// sections and the pass-through (`[fuzzy] biquad`; `None` = none).
+    pub biquad: Option<[f64; 5]>,
 }
 
 /// The gain reading of the fuzzy output (`afc-gain`, the paper's Section 5:
