@@ -282,6 +282,7 @@ mod tests {
             adaptive_force_gain_per_s: None,
             force_error_smoothing: 0.0,
             force_error_biquad: None,
+            force_error_common_biquad: None,
             command_biquad: None,
         };
         let (p1, p2) = rest_pressures_pa(&p, 500.0, &p.supply);
@@ -336,6 +337,7 @@ mod tests {
             adaptive_force_gain_per_s: None,
             force_error_smoothing: 0.0,
             force_error_biquad: None,
+            force_error_common_biquad: None,
             command_biquad: None,
         };
         let inp = LegActuatorInput {

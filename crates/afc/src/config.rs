@@ -140,6 +140,7 @@ struct RawActuator {
     adaptive_force_gain_per_s: Option<Q<RatePerS>>,
     force_error_smoothing: Option<Q<Fraction>>,
     force_error_biquad: Option<[Q<FilterCoef>; 5]>,
+    force_error_common_biquad: Option<[Q<FilterCoef>; 5]>,
     command_biquad: Option<[Q<FilterCoef>; 5]>,
     motion_velocity: S<MotionName>,
     motion_velocity_blend: Option<Q<Fraction>>,
@@ -343,6 +344,7 @@ fn actuator(c: &Ctx<'_>, act: &RawActuator) -> Result<ActuatorSettings, ConfigEr
         adaptive_force_gain_per_s: act.adaptive_force_gain_per_s.map(|q| q.get()),
         force_error_smoothing: act.force_error_smoothing.map_or(0.0, |q| q.get()),
         force_error_biquad: act.force_error_biquad.map(|c| c.map(|q| q.get())),
+        force_error_common_biquad: act.force_error_common_biquad.map(|c| c.map(|q| q.get())),
         command_biquad: act.command_biquad.map(|c| c.map(|q| q.get())),
     })
 }

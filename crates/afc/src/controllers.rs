@@ -73,6 +73,7 @@ pub struct AdaptiveFuzzy {
     force_error_fir: ForceErrorFir,
     /// Optional biquads on the force error, `u_f` and the command.
     force_error_biquad: Option<Biquad>,
+    force_error_common_biquad: Option<Biquad>,
     fuzzy_biquad: Option<Biquad>,
     command_biquad: Option<Biquad>,
     /// `Some`: the gain reading `u = G u_a` of the fuzzy output (`afc-gain`).
@@ -112,6 +113,10 @@ impl AdaptiveFuzzy {
                 },
             )?,
             force_error_biquad: biquad(actuator.force_error_biquad, "actuator.force_error_biquad")?,
+            force_error_common_biquad: biquad(
+                actuator.force_error_common_biquad,
+                "actuator.force_error_common_biquad",
+            )?,
             fuzzy_biquad: None,
             command_biquad: biquad(actuator.command_biquad, "actuator.command_biquad")?,
             gain_reading: None,
@@ -333,6 +338,13 @@ impl AdaptiveFuzzy {
         if let Some(bq) = &mut self.force_error_biquad {
             force_error = bq.push(&force_error);
         }
+        if let Some(bq) = &mut self.force_error_common_biquad {
+            let mean = force_error.iter().sum::<f64>() / LEGS as f64;
+            let common = bq.push(&[mean; LEGS])[0];
+            for e in &mut force_error {
+                *e += common - mean;
+            }
+        }
         let mut u = [0.0; LEGS];
         let mut saturated = [false; LEGS];
         for leg in 0..LEGS {
@@ -437,6 +449,7 @@ impl Controller for AdaptiveFuzzy {
         self.force_error_fir.reset();
         for bq in [
             &mut self.force_error_biquad,
+            &mut self.force_error_common_biquad,
             &mut self.fuzzy_biquad,
             &mut self.command_biquad,
         ]

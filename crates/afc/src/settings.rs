@@ -124,6 +124,10 @@ pub struct ActuatorSettings {
     /// A biquad `[b0, b1, b2, a1, a2]` on the force error after
     /// `force_error_smoothing` ([`crate::Biquad`]; `None` = none).
     pub force_error_biquad: Option<[f64; 5]>,
+    /// A biquad on the legs' mean force error only (the common mode, the
+    /// heave direction near home): `e - mean(e) + BQ(mean(e))`, after
+    /// `force_error_biquad` (`None` = none).
+    pub force_error_common_biquad: Option<[f64; 5]>,
     /// A biquad on each leg's command `u_a + u_f` before the valve's
     /// saturation (`None` = none).
     pub command_biquad: Option<[f64; 5]>,
