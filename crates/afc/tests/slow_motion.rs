@@ -106,7 +106,7 @@ fn swell_error_does_not_come_from_large_roll() {
     println!(
         "swell afc: roll 5 deg {at5:.3} mm, roll 1 deg {at1:.3} mm, only the mass adapting {frozen:.3} mm"
     );
-    // Measured: 0.045, 0.051, 0.045 mm (before the hand-set `K_D` and mass
+    // Measured: 0.040, 0.041, 0.040 mm (before the hand-set `K_D` and mass
     // `Gamma`: 0.102, 0.121, 0.101).
     assert!(at1 > 0.9 * at5, "roll 5 deg {at5} mm, 1 deg {at1} mm");
     assert!((frozen / at5 - 1.0).abs() < 0.1, "{at5} vs {frozen}");
@@ -127,6 +127,10 @@ fn users_adaptive_baseline_tracks_the_swell_on_its_own_force_gain() {
     let mut shared = users_setup();
     shared.settings.actuator.adaptive_force_gain_per_s = None;
     shared.settings.actuator.force_gain_per_s = 95.760328;
+    // The force law as it was then: without the force error's filters
+    // (with them the baseline at this gain is at 0.25 mm).
+    shared.settings.actuator.force_error_smoothing = 0.0;
+    shared.settings.actuator.force_error_common_biquad = None;
     for g in shared.settings.adaptive.gains.gamma.iter_mut() {
         *g = 0.0;
     }
@@ -134,7 +138,7 @@ fn users_adaptive_baseline_tracks_the_swell_on_its_own_force_gain() {
     println!(
         "swell adaptive: own force gain {own:.3} mm, the AFC's (estimate frozen) {at_afc_gain:.3} mm; pid {pid:.3} mm"
     );
-    // Measured: 0.054, 3.007, 0.057 mm (before the baseline had its own
+    // Measured: 0.050, 5.024, 0.060 mm (before the baseline had its own
     // force gain: 2.79 mm).
     assert!(own < 1.1 * pid, "adaptive {own} mm, pid {pid} mm");
     assert!(at_afc_gain > 10.0 * own, "{at_afc_gain} vs {own}");
