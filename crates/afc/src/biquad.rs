@@ -43,10 +43,8 @@ impl Biquad {
     pub fn push(&mut self, x: &[f64; LEGS]) -> [f64; LEGS] {
         if !self.primed {
             let g = self.dc_gain();
-            for leg in 0..LEGS {
-                self.x[leg] = [x[leg]; 2];
-                self.y[leg] = [g * x[leg]; 2];
-            }
+            self.x = x.map(|v| [v; 2]);
+            self.y = x.map(|v| [g * v; 2]);
             self.primed = true;
         }
         let mut out = [0.0; LEGS];

@@ -426,8 +426,8 @@ impl AdaptiveFuzzy {
             if let Some(bq) = &mut self.fuzzy_biquad {
                 out.u_f_v = bq.push(&out.u_f_v);
             }
-            for leg in 0..LEGS {
-                u[leg] += out.u_f_v[leg];
+            for (u, uf) in u.iter_mut().zip(out.u_f_v) {
+                *u += uf;
             }
         }
         Ok(())

@@ -1,0 +1,76 @@
+//! The control law's optional shaping filters (`[actuator]
+//! force_error_smoothing`, `force_error_common_biquad`, `force_error_biquad`,
+//! `command_biquad`; `[fuzzy] lowpass_second_hz`, `lowpass_passthrough`,
+//! `biquad`): absent in the shipped file (the paper's law), read when set,
+//! a value out of range refused on load and a biquad with a pole outside
+//! the unit circle refused when the controller is built.
+
+use std::path::PathBuf;
+
+use afc::{ControllerKind, ControllerSettings, Setup};
+
+fn configs() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+fn shipped() -> String {
+    std::fs::read_to_string(configs().join("controller.toml")).unwrap()
+}
+
+fn with(text: &str, section: &str, line: &str) -> String {
+    let head = format!("[{section}]\n");
+    assert!(text.contains(&head), "{section}");
+    text.replacen(&head, &format!("{head}{line}\n"), 1)
+}
+
+#[test]
+fn filters_are_optional_read_and_checked() {
+    let text = shipped();
+    let none = ControllerSettings::from_toml_str(&text, "shipped").unwrap();
+    assert_eq!(none.actuator.force_error_smoothing, 0.0);
+    assert_eq!(none.actuator.force_error_common_biquad, None);
+    assert_eq!(none.actuator.force_error_biquad, None);
+    assert_eq!(none.actuator.command_biquad, None);
+    assert_eq!(none.fuzzy.lowpass_second_hz, 0.0);
+    assert_eq!(none.fuzzy.lowpass_passthrough, 0.0);
+    assert_eq!(none.fuzzy.biquad, None);
+
+    let set = with(&text, "actuator", "force_error_smoothing = 0.25");
+    let set = with(
+        &set,
+        "actuator",
+        "force_error_common_biquad = [0.5, 0.0, 0.0, 0.0, 0.0]",
+    );
+    let set = with(&set, "fuzzy", "lowpass_passthrough = 0.1");
+    let s = ControllerSettings::from_toml_str(&set, "set").unwrap();
+    assert_eq!(s.actuator.force_error_smoothing, 0.25);
+    assert_eq!(
+        s.actuator.force_error_common_biquad,
+        Some([0.5, 0.0, 0.0, 0.0, 0.0])
+    );
+    assert_eq!(s.fuzzy.lowpass_passthrough, 0.1);
+    assert_eq!(s.actuator.force_gain_per_s, none.actuator.force_gain_per_s);
+
+    for (section, line) in [
+        ("actuator", "force_error_smoothing = 1.5"),
+        ("fuzzy", "lowpass_passthrough = -0.1"),
+        ("actuator", "command_biquad = [1.0, 0.0, 0.0, 0.0, 50.0]"),
+    ] {
+        let bad = with(&text, section, line);
+        assert!(
+            ControllerSettings::from_toml_str(&bad, "bad").is_err(),
+            "{line}"
+        );
+    }
+
+    // In range, but a pole on the unit circle: the controller refuses it.
+    let mut setup = Setup::load(configs()).unwrap();
+    let unstable = with(
+        &text,
+        "actuator",
+        "force_error_biquad = [1.0, 0.0, 0.0, 0.0, 1.0]",
+    );
+    setup.settings = ControllerSettings::from_toml_str(&unstable, "unstable").unwrap();
+    let err = setup.model_error(None);
+    assert!(setup.controller(ControllerKind::Afc, 0.01, &err).is_err());
+}
