@@ -139,9 +139,9 @@ struct RawActuator {
     force_gain_per_s: Q<RatePerS>,
     adaptive_force_gain_per_s: Option<Q<RatePerS>>,
     force_error_smoothing: Option<Q<Fraction>>,
-    force_error_biquad: Option<[Q<FilterCoef>; 5]>,
-    force_error_common_biquad: Option<[Q<FilterCoef>; 5]>,
-    command_biquad: Option<[Q<FilterCoef>; 5]>,
+    force_error_biquad: Option<S<[Q<FilterCoef>; 5]>>,
+    force_error_common_biquad: Option<S<[Q<FilterCoef>; 5]>>,
+    command_biquad: Option<S<[Q<FilterCoef>; 5]>>,
     motion_velocity: S<MotionName>,
     motion_velocity_blend: Option<Q<Fraction>>,
     force_rate_feedforward: bool,
@@ -176,7 +176,7 @@ struct RawFuzzy {
     lowpass_hz: Option<Q<FrequencyHz>>,
     lowpass_second_hz: Option<Q<FrequencyHz>>,
     lowpass_passthrough: Option<Q<Fraction>>,
-    biquad: Option<[Q<FilterCoef>; 5]>,
+    biquad: Option<S<[Q<FilterCoef>; 5]>>,
 }
 
 #[derive(Deserialize)]
@@ -243,7 +243,7 @@ impl ControllerSettings {
                 lowpass_hz: f.lowpass_hz.map_or(0.0, |q| q.get()),
                 lowpass_second_hz: f.lowpass_second_hz.map_or(0.0, |q| q.get()),
                 lowpass_passthrough: f.lowpass_passthrough.map_or(0.0, |q| q.get()),
-                biquad: f.biquad.map(|c| c.map(|q| q.get())),
+                biquad: biquad(&c, "fuzzy.biquad", f.biquad.as_ref())?,
             },
             pid: PidSettings {
                 kp_v_per_m: p.kp_v_per_m.get(),
@@ -311,6 +311,25 @@ fn adaptive(c: &Ctx<'_>, a: &RawAdaptive) -> Result<AdaptiveSettings, ConfigErro
     })
 }
 
+/// A biquad's coefficients `[b0, b1, b2, a1, a2]`, refused unless its poles
+/// are inside the unit circle and its DC gain is not zero ([`crate::Biquad`]).
+fn biquad(
+    c: &Ctx<'_>,
+    key: &str,
+    raw: Option<&S<[Q<FilterCoef>; 5]>>,
+) -> Result<Option<[f64; 5]>, ConfigError> {
+    let Some(raw) = raw else { return Ok(None) };
+    let v = raw.get_ref().map(|q| q.get());
+    if crate::Biquad::new(v).is_none() {
+        return c.err(
+            key,
+            Some(raw.span()),
+            "[b0, b1, b2, a1, a2] needs |a2| < 1, |a1| < 1 + a2 (stable poles) and b0 + b1 + b2 != 0",
+        );
+    }
+    Ok(Some(v))
+}
+
 /// `[actuator]`: the motion velocity (a blend needs its weight), the
 /// optional flow-gain adaptation and the valve model.
 fn actuator(c: &Ctx<'_>, act: &RawActuator) -> Result<ActuatorSettings, ConfigError> {
@@ -343,9 +362,17 @@ fn actuator(c: &Ctx<'_>, act: &RawActuator) -> Result<ActuatorSettings, ConfigEr
         valve_model: act.valve_model.unwrap_or_default(),
         adaptive_force_gain_per_s: act.adaptive_force_gain_per_s.map(|q| q.get()),
         force_error_smoothing: act.force_error_smoothing.map_or(0.0, |q| q.get()),
-        force_error_biquad: act.force_error_biquad.map(|c| c.map(|q| q.get())),
-        force_error_common_biquad: act.force_error_common_biquad.map(|c| c.map(|q| q.get())),
-        command_biquad: act.command_biquad.map(|c| c.map(|q| q.get())),
+        force_error_biquad: biquad(
+            c,
+            "actuator.force_error_biquad",
+            act.force_error_biquad.as_ref(),
+        )?,
+        force_error_common_biquad: biquad(
+            c,
+            "actuator.force_error_common_biquad",
+            act.force_error_common_biquad.as_ref(),
+        )?,
+        command_biquad: biquad(c, "actuator.command_biquad", act.command_biquad.as_ref())?,
     })
 }
 

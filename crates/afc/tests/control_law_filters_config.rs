@@ -2,12 +2,12 @@
 //! force_error_smoothing`, `force_error_common_biquad`, `force_error_biquad`,
 //! `command_biquad`; `[fuzzy] lowpass_second_hz`, `lowpass_passthrough`,
 //! `biquad`): absent in the shipped file (the paper's law), read when set,
-//! a value out of range refused on load and a biquad with a pole outside
-//! the unit circle refused when the controller is built.
+//! a value out of range, a biquad with a pole not inside the unit circle or
+//! without DC gain refused on load, naming the key.
 
 use std::path::PathBuf;
 
-use afc::{ControllerKind, ControllerSettings, Setup};
+use afc::ControllerSettings;
 
 fn configs() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
@@ -55,22 +55,13 @@ fn filters_are_optional_read_and_checked() {
         ("actuator", "force_error_smoothing = 1.5"),
         ("fuzzy", "lowpass_passthrough = -0.1"),
         ("actuator", "command_biquad = [1.0, 0.0, 0.0, 0.0, 50.0]"),
+        // In range, but a pole on the unit circle, or no DC gain.
+        ("actuator", "force_error_biquad = [1.0, 0.0, 0.0, 0.0, 1.0]"),
+        ("fuzzy", "biquad = [1.0, -1.0, 0.0, 0.0, 0.0]"),
     ] {
         let bad = with(&text, section, line);
-        assert!(
-            ControllerSettings::from_toml_str(&bad, "bad").is_err(),
-            "{line}"
-        );
+        let e = ControllerSettings::from_toml_str(&bad, "bad").unwrap_err();
+        let key = line.split(' ').next().unwrap();
+        assert!(e.to_string().contains(key), "{line}: {e}");
     }
-
-    // In range, but a pole on the unit circle: the controller refuses it.
-    let mut setup = Setup::load(configs()).unwrap();
-    let unstable = with(
-        &text,
-        "actuator",
-        "force_error_biquad = [1.0, 0.0, 0.0, 0.0, 1.0]",
-    );
-    setup.settings = ControllerSettings::from_toml_str(&unstable, "unstable").unwrap();
-    let err = setup.model_error(None);
-    assert!(setup.controller(ControllerKind::Afc, 0.01, &err).is_err());
 }
