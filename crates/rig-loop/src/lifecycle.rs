@@ -112,14 +112,37 @@ fn make_safe<R: ValveOutputs>(rig: &mut R) -> Result<(), HalError> {
     a.and(b)
 }
 
+/// Make the outputs safe once more and latch `reason`.
+fn fault<R: ValveOutputs, E>(mut rig: R, reason: E) -> Fault<R, E> {
+    let safe = make_safe(&mut rig);
+    Fault {
+        rig,
+        reason,
+        safe_error: safe.err(),
+    }
+}
+
+/// Make the outputs safe and enter the state `next` builds; if that fails,
+/// `Fault` with the hardware error.
+fn enter<R: ValveOutputs, E: LatchReason, S>(
+    mut rig: R,
+    next: impl FnOnce(R) -> S,
+) -> Result<S, Fault<R, E>> {
+    match make_safe(&mut rig) {
+        Ok(()) => Ok(next(rig)),
+        Err(e) => Err(fault(rig, E::hardware(e))),
+    }
+}
+
 macro_rules! sensing {
     ($t:ident) => {
         impl<R: Rig, E: LatchReason> $t<R, E> {
             /// The sensors alone, as a [`LegSensors`] for `afc`'s
-            /// `Reading::read` and `ControlLoop::sense`: no valve output is
+            /// `Reading::read` and `ControlLoop::sense`: the rig behind a
+            /// type that offers nothing else, so no valve output is
             /// reachable through it.
-            pub fn sensors(&mut self) -> Sensors<'_, R> {
-                Sensors { rig: &mut self.rig }
+            pub fn sensors(&mut self) -> impl LegSensors + '_ {
+                &mut self.rig
             }
             /// Wait for the next period (and toggle the watchdog heartbeat).
             pub fn wait_next_period(&mut self) -> Result<Tick, HalError> {
@@ -132,42 +155,11 @@ macro_rules! sensing {
                 self.rig.period_s()
             }
             /// Trip into `Fault` (null, enable off, reason latched).
-            pub fn trip(mut self, reason: E) -> Fault<R, E> {
-                let safe = make_safe(&mut self.rig);
-                Fault {
-                    rig: self.rig,
-                    reason,
-                    safe_error: safe.err(),
-                }
+            pub fn trip(self, reason: E) -> Fault<R, E> {
+                fault(self.rig, reason)
             }
         }
     };
-}
-
-/// A borrow of a state's sensors that implements [`LegSensors`] and nothing
-/// else: how the sensing half of `afc`'s control loop reads the rig in a state
-/// where valves must stay null.
-#[derive(Debug)]
-pub struct Sensors<'a, R> {
-    rig: &'a mut R,
-}
-
-impl<R: Rig> LegSensors for Sensors<'_, R> {
-    fn capabilities(&self) -> hal_traits::Capabilities {
-        self.rig.capabilities()
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.rig.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.rig.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.rig.read_chamber_pressures_pa(out)
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.rig.read_supply_pressures_pa(out)
-    }
 }
 
 /// Hardware open, outputs safe.
@@ -191,14 +183,11 @@ impl<R: Rig, E: LatchReason> Configured<R, E> {
     }
 
     /// Go on to establish the calibration.
-    pub fn start_calibration(mut self) -> Result<Calibrating<R, E>, Fault<R, E>> {
-        match make_safe(&mut self.rig) {
-            Ok(()) => Ok(Calibrating {
-                rig: self.rig,
-                why: PhantomData,
-            }),
-            Err(e) => Err(self.trip(E::hardware(e))),
-        }
+    pub fn start_calibration(self) -> Result<Calibrating<R, E>, Fault<R, E>> {
+        enter(self.rig, |rig| Calibrating {
+            rig,
+            why: PhantomData,
+        })
     }
 }
 sensing!(Configured);
@@ -212,14 +201,8 @@ pub struct Calibrating<R, E> {
 
 impl<R: Rig, E: LatchReason> Calibrating<R, E> {
     /// The calibration was found good: go to `Inactive`.
-    pub fn accept(mut self) -> Result<Inactive<R, E>, Fault<R, E>> {
-        match make_safe(&mut self.rig) {
-            Ok(()) => Ok(Inactive {
-                rig: self.rig,
-                why: PhantomData,
-            }),
-            Err(e) => Err(self.trip(E::hardware(e))),
-        }
+    pub fn accept(self) -> Result<Inactive<R, E>, Fault<R, E>> {
+        enter(self.rig, inactive)
     }
 }
 sensing!(Calibrating);
@@ -229,6 +212,14 @@ sensing!(Calibrating);
 pub struct Inactive<R, E> {
     rig: R,
     why: PhantomData<fn() -> E>,
+}
+
+/// `Inactive` on `rig`, whose outputs were just made safe.
+fn inactive<R, E>(rig: R) -> Inactive<R, E> {
+    Inactive {
+        rig,
+        why: PhantomData,
+    }
 }
 
 impl<R: Rig, E: LatchReason> Inactive<R, E> {
@@ -302,17 +293,11 @@ impl<R: Rig, E: LatchReason> Active<R, E> {
     }
 
     /// Leave `Active` normally (no fault): null, enable off.
-    pub fn deactivate(mut self) -> Result<Inactive<R, E>, Fault<R, E>> {
+    pub fn deactivate(self) -> Result<Inactive<R, E>, Fault<R, E>> {
         if let Some(r) = self.latched {
             return Err(self.trip(r));
         }
-        match make_safe(&mut self.rig) {
-            Ok(()) => Ok(Inactive {
-                rig: self.rig,
-                why: PhantomData,
-            }),
-            Err(e) => Err(self.trip(E::hardware(e))),
-        }
+        enter(self.rig, inactive)
     }
 
     /// The rig as a control loop sees it (sensors, valve outputs, time base);
@@ -327,6 +312,9 @@ sensing!(Active);
 /// loop written against the traits. Valve enable cannot be switched on
 /// through it (only off, which trips nothing by itself: the next write still
 /// goes to a disabled driver).
+/// It stays a wrapper rather than the bare rig because its valve writes must
+/// pass [`Active::write_valves`] (the last command, which the supervisor's
+/// demand check reads) and its enable must not switch on.
 #[derive(Debug)]
 pub struct ActiveRig<'a, R, E> {
     active: &'a mut Active<R, E>,
@@ -396,8 +384,8 @@ impl<R: Rig, E: LatchReason> Fault<R, E> {
     }
 
     /// The sensors alone (a fault still shows what the platform does).
-    pub fn sensors(&mut self) -> Sensors<'_, R> {
-        Sensors { rig: &mut self.rig }
+    pub fn sensors(&mut self) -> impl LegSensors + '_ {
+        &mut self.rig
     }
 
     /// Wait for the next period (heartbeat stops: the watchdog drops the
@@ -410,21 +398,12 @@ impl<R: Rig, E: LatchReason> Fault<R, E> {
     /// decides that the cause is gone; the supervisor will trip again if not.
     pub fn reset(mut self) -> Result<Inactive<R, E>, Fault<R, E>> {
         match make_safe(&mut self.rig) {
-            Ok(()) => Ok(Inactive {
-                rig: self.rig,
-                why: PhantomData,
-            }),
+            Ok(()) => Ok(inactive(self.rig)),
             Err(e) => {
                 self.safe_error = Some(e);
                 Err(self)
             }
         }
-    }
-
-    /// Give the rig back (shutdown), outputs made safe once more.
-    pub fn into_rig(mut self) -> R {
-        let _ = make_safe(&mut self.rig);
-        self.rig
     }
 }
 

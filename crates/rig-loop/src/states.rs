@@ -4,7 +4,7 @@
 
 use crate::supervisor::FaultReason;
 
-pub use crate::lifecycle::{Sensors, StateName};
+pub use crate::lifecycle::StateName;
 
 /// Hardware open, outputs safe.
 pub type Configured<R> = crate::lifecycle::Configured<R, FaultReason>;
