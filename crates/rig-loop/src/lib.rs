@@ -25,9 +25,7 @@
 //!   [`calibration_check`]: the calibration in use checked before any motion;
 //!   [`identify`]: the valve identification on the rig; [`procedure`]: what
 //!   the two share (into and out of `Active`, the supervised position
-//!   mover, [`procedure::ProcedureError`]);
-//! - [`cycle_log`]: the per-cycle log of a run, written off the loop thread;
-//!   [`error_chain`]: an error and its causes as one line.
+//!   mover, [`procedure::ProcedureError`]).
 //!
 //! See `docs/rig.md`.
 //!
@@ -50,8 +48,6 @@
 pub mod calibrate;
 pub mod calibration;
 pub mod calibration_check;
-pub mod cycle_log;
-pub mod error_chain;
 pub mod host;
 pub mod identify;
 pub mod lifecycle;

@@ -8,12 +8,12 @@ use afc::Calibration;
 use hal_traits::LEGS;
 use stewart_kin::PlatformConfig;
 
+use super::atomic_file::write_atomic;
 use super::common::RunOptions;
 use super::hw::open_procedure_rig;
 use hal_linux::iio::{IioError, IioInput, find_device};
 use rig_config::{ReferenceKind, RigConfig};
 use rig_loop::calibrate::{PromptReference, ReferenceLengths, calibrate_on};
-use rig_loop::calibration::write_atomic;
 use rig_loop::calibration_check::RestLengths;
 use rig_loop::procedure::ReferenceError;
 

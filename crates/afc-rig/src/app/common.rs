@@ -467,7 +467,31 @@ pub fn install_stop_signals() -> anyhow::Result<&'static AtomicBool> {
 /// that prints its source and also returns it as `source()`, as
 /// `thiserror`'s `{source}` fields do) is not repeated.
 pub fn error_chain(e: &anyhow::Error) -> String {
-    rig_loop::error_chain::join_chain(e.chain())
+    join_chain(e.chain())
+}
+
+/// A library error as one line: `e` and every `source()` below it
+/// (e.g. a `run_log::LogError`, whose message names the file and whose
+/// source is the OS error).
+pub fn source_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    join_chain(std::iter::successors(Some(e), |c| c.source()))
+}
+
+/// The messages of `chain`, outermost first, joined by ": ", each said once.
+pub fn join_chain<'a>(
+    chain: impl Iterator<Item = &'a (dyn std::error::Error + 'static)>,
+) -> String {
+    let mut text = String::new();
+    for cause in chain {
+        let c = cause.to_string();
+        if text.is_empty() {
+            text = c;
+        } else if !text.ends_with(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
 }
 
 #[cfg(test)]
@@ -542,7 +566,7 @@ mod chain_tests {
             all.starts_with("calibration.toml: calibration is "),
             "{all}"
         );
-        assert_eq!(rig_loop::error_chain::source_chain(&e), all);
+        assert_eq!(super::source_chain(&e), all);
     }
 
     #[test]

@@ -9,10 +9,10 @@ use afc::Calibration;
 use hal_traits::LEGS;
 use stewart_kin::PlatformConfig;
 
+use super::atomic_file::write_atomic;
 use super::common::{NOMINAL_SOURCE, RunOptions};
 use super::hw::open_procedure_rig;
 use rig_config::RigConfig;
-use rig_loop::calibration::write_atomic;
 use rig_loop::calibration_check::{RestLengths, load_calibration};
 use rig_loop::identify::identify_on;
 

@@ -1,13 +1,16 @@
 //! What the `afc-rig` binary does, one module per subcommand, as functions
 //! the binary calls; [`common`] holds what they share (options, the configs
-//! loaded and checked before the rig is touched, the stop signals) and [`hw`]
-//! opens the rig a `rig.toml` describes.
+//! loaded and checked before the rig is touched, the stop signals), [`hw`]
+//! opens the rig a `rig.toml` describes and [`cycle_log`] writes a run's
+//! per-cycle log off the loop thread.
 
 pub mod accept;
 pub mod accept_omct;
+pub mod atomic_file;
 pub mod calibrate;
 pub mod check;
 pub mod common;
+pub mod cycle_log;
 pub mod dry_run;
 pub mod hw;
 pub mod identify;

@@ -5,10 +5,10 @@ use std::time::SystemTime;
 use afc::Reading;
 
 use super::common::{NOMINAL_SOURCE, Prepared, RunOptions, controller_need, prepare};
+use super::cycle_log::{CycleLog, LogMeta};
 use super::hw::{HwRig, open_clock, open_io};
 use hal_linux::rt::RtReport;
 use rig_loop::calibration_check::{RestLengths, check_against_readings, sensing_settings};
-use rig_loop::cycle_log::{CycleLog, LogMeta};
 use rig_loop::runner::{CycleRecord, Ending, LoopParts, RunPlan, RunReport, Source};
 use rig_loop::states::{Configured, Inactive};
 use rig_loop::supervisor::{FaultReason, Supervisor};
@@ -56,10 +56,11 @@ pub(crate) fn calibrated<R: hal_traits::Rig>(
         .start_calibration()
         .map_err(|f| anyhow::anyhow!("fault before calibration: {}", f.reason()))?;
     let mut r = Reading::default();
-    if let Err(e) = r.read(
+    let read = r.read(
         &mut calibrating.sensors(),
         &sensing_settings(&p.setup.calibration),
-    ) {
+    );
+    if let Err(e) = read {
         let f = calibrating.trip(FaultReason::Hardware(e));
         anyhow::bail!("fault while checking the calibration: {}", f.reason());
     }
@@ -231,7 +232,7 @@ fn warm_start(estimator: &mut afc::StateEstimator, p: &Prepared, r: &Reading) {
 fn finish_log(log: CycleLog) -> ((u64, u64), Option<String>) {
     match log.finish() {
         Ok(counts) => (counts, None),
-        Err(e) => ((0, 0), Some(rig_loop::error_chain::source_chain(&e))),
+        Err(e) => ((0, 0), Some(super::common::source_chain(&e))),
     }
 }
 

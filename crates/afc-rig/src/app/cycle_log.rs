@@ -1,5 +1,5 @@
 //! The per-cycle log of `afc-rig run`: a bounded channel to a writer
-//! thread, so the real-time loop never waits on the disk. The writer turns
+//! thread, so the real-time loop (crate `rig-loop`) never waits on the disk. The writer turns
 //! each [`CycleRecord`] into the run-log schema's `Record<RigChannels>`
 //! (crate `run-log`: the same record `cargo xtask sim` writes, with the rig's
 //! raw channels instead of a truth it cannot know) and writes it as CSV
@@ -11,7 +11,7 @@ use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 
 use run_log::{CsvLog, LogError, McapLog, Record, RigChannels};
 
-use crate::runner::CycleRecord;
+use rig_loop::runner::CycleRecord;
 
 /// The log's `# key = value` lines (and the MCAP file's `run` metadata).
 pub use run_log::Meta as LogMeta;
@@ -116,7 +116,7 @@ impl CycleLog {
                     .and_then(|()| w.finish());
                 if let Err(e) = &written {
                     // Said at once (the loop learns it at its next record).
-                    let e = crate::error_chain::source_chain(e);
+                    let e = super::common::source_chain(e);
                     tracing::warn!(%e, records = n, "WARNING: the run log cannot be written");
                 }
                 written.map(|()| n)
