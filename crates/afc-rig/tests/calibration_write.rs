@@ -1,4 +1,4 @@
-//! The calibration file's writer (`afc_rig::app::atomic_file::write_atomic`, what
+//! The calibration file's writer (`afc_rig::app::calibration_file::write_atomic`, what
 //! `calibrate` and `identify` write with) killed at every system call: the
 //! file is always the old or the new one, complete, and `.prev` always the
 //! older or the previous one, complete (never empty). The kill is injected
@@ -18,7 +18,7 @@ const NEW: &str = "new calibration\n";
 #[test]
 fn child_write() {
     if let Ok(p) = std::env::var(CHILD) {
-        afc_rig::app::atomic_file::write_atomic(Path::new(&p), NEW).unwrap();
+        afc_rig::app::calibration_file::write_atomic(Path::new(&p), NEW).unwrap();
     }
 }
 

@@ -1,11 +1,11 @@
 //! LVDT calibration (the paper's Section 7): fit `y = a x + b` per leg from
 //! pairs of raw LVDT volts `x` and known leg lengths `y`, repeat a leg until
 //! its residual is under tolerance, and the text of `configs/calibration.toml`
-//! (written by `afc-rig`'s `app::atomic_file`, the previous file kept as
+//! (written by `afc-rig`'s `app::calibration_file`, the previous file kept as
 //! `calibration.toml.prev`).
 //!
-//! Reading the file is the controller's loader (`afc::calibration`); this module
-//! adds what the rig checks on top: the file's age.
+//! Reading the file is the controller's loader (`afc::calibration`); its age
+//! is checked by `afc-rig`'s `app::calibration_file`.
 //!
 //! ```
 //! use rig_loop::calibration::fit_line;
@@ -15,7 +15,7 @@
 //! assert!(f.residual_rms < 1e-12);
 //! ```
 
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{SystemTime, UNIX_EPOCH};
 
 use hal_traits::LEGS;
 
@@ -304,67 +304,7 @@ pub fn rfc3339_utc(t: SystemTime) -> String {
     )
 }
 
-/// Parse RFC 3339 (`YYYY-MM-DDTHH:MM:SS[.frac](Z|+HH:MM|-HH:MM)`).
-pub fn parse_rfc3339(s: &str) -> Option<SystemTime> {
-    let b = s.trim().as_bytes();
-    let num = |r: core::ops::Range<usize>| -> Option<i64> {
-        let t = core::str::from_utf8(b.get(r)?).ok()?;
-        if !t.bytes().all(|c| c.is_ascii_digit()) {
-            return None;
-        }
-        t.parse().ok()
-    };
-    let (y, mo, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
-    let (h, mi, sec) = (num(11..13)?, num(14..16)?, num(17..19)?);
-    if b.get(4) != Some(&b'-')
-        || b.get(7) != Some(&b'-')
-        || !matches!(b.get(10), Some(b'T' | b't' | b' '))
-    {
-        return None;
-    }
-    if !(1..=12).contains(&mo) || !(1..=31).contains(&d) || h > 23 || mi > 59 || sec > 60 {
-        return None;
-    }
-    let mut i = 19;
-    let mut frac = 0.0;
-    if b.get(i) == Some(&b'.') {
-        let start = i + 1;
-        i = start;
-        while b.get(i).is_some_and(|c| c.is_ascii_digit()) {
-            i += 1;
-        }
-        frac = format!("0.{}", core::str::from_utf8(b.get(start..i)?).ok()?)
-            .parse()
-            .ok()?;
-    }
-    let offset_s = match b.get(i) {
-        Some(b'Z' | b'z') if i + 1 == b.len() => 0,
-        Some(c @ (b'+' | b'-')) if i + 6 == b.len() => {
-            let oh = num(i + 1..i + 3)?;
-            let om = num(i + 4..i + 6)?;
-            let o = oh * 3600 + om * 60;
-            if *c == b'+' { o } else { -o }
-        }
-        _ => return None,
-    };
-    let secs = days_from_civil(y, mo, d) * 86_400 + h * 3600 + mi * 60 + sec - offset_s;
-    if secs < 0 {
-        return None;
-    }
-    Some(UNIX_EPOCH + Duration::from_secs(secs as u64) + Duration::from_secs_f64(frac))
-}
-
-// Howard Hinnant's civil-calendar algorithms (proleptic Gregorian).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
-}
-
+// Howard Hinnant's civil-calendar algorithm (proleptic Gregorian).
 fn civil_from_days(z: i64) -> (i64, i64, i64) {
     let z = z + 719_468;
     let era = z.div_euclid(146_097);
@@ -376,60 +316,6 @@ fn civil_from_days(z: i64) -> (i64, i64, i64) {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     (if m <= 2 { y + 1 } else { y }, m, d)
-}
-
-/// The calibration's timestamp is not acceptable.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum AgeError {
-    /// Not RFC 3339.
-    #[error("created_utc = {0:?} is not an RFC 3339 time")]
-    Unparsable(String),
-    /// Older than allowed.
-    #[error("calibration is {:.1} days old (created {created}), the limit is {:.1} days: run `afc-rig calibrate`", age_s / 86_400.0, max_s / 86_400.0)]
-    TooOld {
-        /// When it was made.
-        created: String,
-        /// Its age, s.
-        age_s: f64,
-        /// The limit, s.
-        max_s: f64,
-    },
-    /// Made more than a day in the future: the clock or the file is wrong.
-    #[error("calibration claims to be made {:.1} days in the future (created {created}): check the system clock", ahead_s / 86_400.0)]
-    InTheFuture {
-        /// When it claims to be made.
-        created: String,
-        /// How far ahead, s.
-        ahead_s: f64,
-    },
-}
-
-/// Refuse a calibration older than `max_age_s` at time `now`.
-pub fn check_age(created_utc: &str, now: SystemTime, max_age_s: f64) -> Result<(), AgeError> {
-    let t = parse_rfc3339(created_utc).ok_or_else(|| AgeError::Unparsable(created_utc.into()))?;
-    match now.duration_since(t) {
-        Ok(age) => {
-            let age_s = age.as_secs_f64();
-            if age_s > max_age_s {
-                return Err(AgeError::TooOld {
-                    created: created_utc.into(),
-                    age_s,
-                    max_s: max_age_s,
-                });
-            }
-            Ok(())
-        }
-        Err(e) => {
-            let ahead_s = e.duration().as_secs_f64();
-            if ahead_s > 86_400.0 {
-                return Err(AgeError::InTheFuture {
-                    created: created_utc.into(),
-                    ahead_s,
-                });
-            }
-            Ok(())
-        }
-    }
 }
 
 #[cfg(test)]
@@ -603,51 +489,11 @@ mod tests {
     }
 
     #[test]
-    fn rfc3339_both_ways() {
-        let t = UNIX_EPOCH + Duration::from_secs(1_797_065_400); // 2026-12-12T08:50:00Z
+    fn rfc3339_text() {
+        let t = UNIX_EPOCH + std::time::Duration::from_secs(1_797_065_400);
         assert_eq!(rfc3339_utc(t), "2026-12-12T08:50:00Z");
-        assert_eq!(parse_rfc3339("2026-12-12T08:50:00Z"), Some(t));
-        assert_eq!(parse_rfc3339("2026-12-12T10:50:00+02:00"), Some(t));
-        assert_eq!(
-            parse_rfc3339("2026-12-12T08:50:00.5Z"),
-            Some(t + Duration::from_millis(500))
-        );
-        assert_eq!(parse_rfc3339("1970-01-01T00:00:00Z"), Some(UNIX_EPOCH));
-        assert_eq!(
-            parse_rfc3339("2024-02-29T00:00:00Z")
-                .map(rfc3339_utc)
-                .as_deref(),
-            Some("2024-02-29T00:00:00Z")
-        );
-        for bad in [
-            "2026-13-01T00:00:00Z",
-            "2026-12-12 08:50",
-            "yesterday",
-            "2026-12-12T08:50:00",
-        ] {
-            assert_eq!(parse_rfc3339(bad), None, "{bad}");
-        }
-    }
-
-    #[test]
-    fn age_check() {
-        let now = parse_rfc3339("2026-12-12T00:00:00Z").unwrap();
-        let day = 86_400.0;
-        assert!(check_age("2026-12-01T00:00:00Z", now, 30.0 * day).is_ok());
-        let e = check_age("2026-10-01T00:00:00Z", now, 30.0 * day).unwrap_err();
-        assert!(matches!(e, AgeError::TooOld { .. }));
-        assert!(e.to_string().contains("72.0 days old"), "{e}");
-        assert!(matches!(
-            check_age("2027-01-01T00:00:00Z", now, 30.0 * day),
-            Err(AgeError::InTheFuture { .. })
-        ));
-        assert!(
-            check_age("2026-12-12T06:00:00Z", now, 30.0 * day).is_ok(),
-            "a few hours of clock skew is fine"
-        );
-        assert!(matches!(
-            check_age("soon", now, day),
-            Err(AgeError::Unparsable(_))
-        ));
+        assert_eq!(rfc3339_utc(UNIX_EPOCH), "1970-01-01T00:00:00Z");
+        let leap = UNIX_EPOCH + std::time::Duration::from_secs(1_709_164_800);
+        assert_eq!(rfc3339_utc(leap), "2024-02-29T00:00:00Z");
     }
 }

@@ -1,33 +1,18 @@
-//! The calibration in use, checked before any motion: its age, its laws
-//! against the stroke and the LVDT's plausible range, the legs read at rest
+//! The calibration in use, checked before any motion (its age is checked
+//! when `afc-rig` loads it): its laws against the stroke and the LVDT's plausible range, the legs read at rest
 //! against the rest pose; and how the procedures without the controller
 //! (`check`, `calibrate`, `identify`) read the rig through it.
 
 use std::path::PathBuf;
-use std::time::SystemTime;
 
 use afc::{Calibration, ForceSource, LoopSettings, Reading};
 use hal_traits::LEGS;
 use rig_config::RigConfig;
 use stewart_kin::Pose;
 
-use crate::calibration::{AgeError, check_age};
-
 /// Why the calibration was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationRefused {
-    /// Missing or malformed (the controller's loader says which).
-    #[error("{0}")]
-    Load(#[from] afc::ConfigError),
-    /// Too old, in the future, or an unreadable timestamp.
-    #[error("{}", path.display())]
-    Age {
-        /// The file.
-        path: PathBuf,
-        /// Why (the error's `source()`, not repeated in its message).
-        #[source]
-        source: AgeError,
-    },
     /// A leg's law does not map the LVDT's voltage range onto the stroke.
     #[error("{}: leg {}'s LVDT law maps [{:.1}, {:.1}] V onto [{lo_m:.3}, {hi_m:.3}] m, which does not cover the stroke [{min:.3}, {max:.3}] m (or is more than twice as wide): wrong gain or offset", path.display(), leg + 1, v[0], v[1])]
     StrokeMap {
@@ -128,23 +113,6 @@ impl RestLengths {
             .map(|i| (i, legs_m[i] - self.lengths_m[i]))
             .find(|(_, d)| d.is_nan() || d.abs() > self.tolerance_m)
     }
-}
-
-/// Load the calibration the config names (the controller's own loader) and
-/// check its age.
-pub fn load_calibration(
-    cfg: &RigConfig,
-    now: SystemTime,
-) -> Result<Calibration, CalibrationRefused> {
-    let path = &cfg.calibration.file;
-    let cal = Calibration::load(path)?;
-    check_age(&cal.created_utc, now, cfg.calibration.max_age_s).map_err(|source| {
-        CalibrationRefused::Age {
-            path: path.clone(),
-            source,
-        }
-    })?;
-    Ok(cal)
 }
 
 /// Check a calibration against the rig and live LVDT readings, before any

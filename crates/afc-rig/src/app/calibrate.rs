@@ -8,7 +8,7 @@ use afc::Calibration;
 use hal_traits::LEGS;
 use stewart_kin::PlatformConfig;
 
-use super::atomic_file::write_atomic;
+use super::calibration_file::write_atomic;
 use super::common::RunOptions;
 use super::hw::open_procedure_rig;
 use hal_linux::iio::{IioError, IioInput, find_device};

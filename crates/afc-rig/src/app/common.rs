@@ -331,7 +331,7 @@ pub fn prepare(opts: &RunOptions, now: SystemTime) -> anyhow::Result<Prepared> {
             opts.configs.display()
         )
     })?;
-    setup.calibration = rig_loop::calibration_check::load_calibration(&rig, now)
+    setup.calibration = super::calibration_file::load_calibration(&rig, now)
         .context("the loop refuses to start on this calibration")?;
     let park_pose = stewart_kin::Vector6::from(rig.supervisor.park_pose);
     let (mut scenario, motion, host) = match (&opts.motion, opts.host) {
@@ -549,8 +549,9 @@ mod chain_tests {
     fn the_age_refusal_says_its_cause_once_along_the_chain() {
         let now = std::time::SystemTime::now();
         let source =
-            rig_loop::calibration::check_age("2020-01-01T00:00:00Z", now, 86_400.0).unwrap_err();
-        let e = rig_loop::calibration_check::CalibrationRefused::Age {
+            super::super::calibration_file::check_age("2020-01-01T00:00:00Z", now, 86_400.0)
+                .unwrap_err();
+        let e = super::super::calibration_file::CalibrationFileRefused::Age {
             path: "calibration.toml".into(),
             source,
         };

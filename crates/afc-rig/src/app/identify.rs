@@ -9,11 +9,12 @@ use afc::Calibration;
 use hal_traits::LEGS;
 use stewart_kin::PlatformConfig;
 
-use super::atomic_file::write_atomic;
+use super::calibration_file::load_calibration;
+use super::calibration_file::write_atomic;
 use super::common::{NOMINAL_SOURCE, RunOptions};
 use super::hw::open_procedure_rig;
 use rig_config::RigConfig;
-use rig_loop::calibration_check::{RestLengths, load_calibration};
+use rig_loop::calibration_check::RestLengths;
 use rig_loop::identify::identify_on;
 
 /// `afc-rig identify`: measure every valve, write the calibration file

@@ -6,8 +6,8 @@
 
 pub mod accept;
 pub mod accept_omct;
-pub mod atomic_file;
 pub mod calibrate;
+pub mod calibration_file;
 pub mod check;
 pub mod common;
 pub mod cycle_log;

@@ -1,6 +1,6 @@
-//! Limits for examples and tests: the shipped `configs/rig.toml` values
-//! (held to that by `tests_support::tests::are_the_shipped_ones`),
-//! except the supply and chamber pressure bands, left `None` here.
+//! Limits and observations for examples, tests and benches: the shipped
+//! `configs/rig.toml` limits, except the supply pressure band, left `None`
+//! here.
 use super::{Demand, FaultReason, Supervisor};
 use afc::Reading;
 use hal_traits::LEGS;
@@ -76,41 +76,18 @@ impl CheckObservation for Supervisor {
     }
 }
 
-/// The shipped limits.
+/// The shipped limits (`configs/rig.toml`'s `[supervisor]`, read at compile
+/// time), but for the supply band: `None`, so that tests whose observations
+/// carry no pressures do not trip (the tests of that check set the shipped
+/// band themselves).
+#[allow(clippy::expect_used)]
 pub fn limits() -> SupervisorLimits {
+    let text = include_str!("../../../../configs/rig.toml");
+    let rig = rig_config::RigConfig::from_str(text, std::path::Path::new("configs/rig.toml"))
+        .expect("the shipped configs/rig.toml loads");
     SupervisorLimits {
-        lvdt_range_v: [-10.2, 10.2],
-        hall_range_a: [-6.0, 6.0],
-        leg_length_range_m: [1.0, 1.6],
-        max_leg_speed_m_per_s: 2.0,
-        lvdt_noise_band_m: 5e-5,
-        stuck_window_s: 0.05,
-        stuck_min_command_v: 3.0,
-        lvdt_noise_rms_m: 3e-5,
-        stuck_max_decel_m_per_s2: 10.0,
-        stuck_false_alarm_per_sample: 1e-12,
-        stuck_rest_identical_samples: super::STUCK_IDENTICAL_SAMPLES,
-        following_error_max_m: 0.01,
-        soft_end_stop_m: 0.01,
-        force_max_n: 12000.0,
-        fk_residual_max_m: 0.001,
-        deadline_misses_max: 3,
-        park_pose: [0.0, 0.0, 0.95, 0.0, 0.0, 0.0],
-        park_speed_m_per_s: 0.05,
-        park_tolerance_m: 0.005,
-        park_timeout_s: 20.0,
-        // No supply transducers: the tests of that check set the
-        // shipped [supply_pressure] band themselves.
         supply_range_pa: None,
-        chamber_range_pa: None,
-        lvdt_noise_excess: rig_config::LvdtNoisePolicy::Warn,
-        supply_residual: Some(rig_config::SupplyResidualLimits {
-            threshold_nats: 15.0,
-            window_periods: 5,
-            model_error_fraction: 0.1,
-            hall_bandwidth_hz: 100.0,
-            hall_noise_rms_n: 35.0,
-        }),
+        ..rig.supervisor
     }
 }
 
@@ -119,8 +96,8 @@ mod tests {
     use rig_config::RigConfig;
 
     /// `limits()` says it holds the shipped values: it does, but for the
-    /// supply and chamber bands (None there, so tests that do not build an
-    /// observation with pressures do not trip).
+    /// supply band (None there, so tests that do not build an observation
+    /// with pressures do not trip); the shipped file has no chamber band.
     #[test]
     fn are_the_shipped_ones() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/rig.toml");
