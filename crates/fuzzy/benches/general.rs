@@ -12,23 +12,15 @@ use fuzzy::{
 };
 use fuzzy_interchange::TunerToml;
 
-const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+mod common;
+use common::TUNER_TOML;
 
-fn xorshift(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed;
-    move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// Four inputs on [0, 1] with seven triangles each (a partition: two active
 /// per input), 300 rules on two to four inputs, product, weighted average,
 /// one output of constants.
 fn general() -> FuzzySystem {
-    let mut next = xorshift(0x0dd_ba11);
+    let mut next = common::xorshift(0x0dd_ba11);
     let inputs = (0..4)
         .map(|i| Input {
             name: format!("x{i}"),
@@ -115,7 +107,7 @@ fn run<const N: usize>(
 
 fn bench(c: &mut Criterion) {
     let sugeno = general();
-    let mut next = xorshift(42);
+    let mut next = common::xorshift(42);
     let xs: Vec<[f64; 4]> = (0..4096)
         .map(|_| [next(), next(), next(), next()])
         .collect();
@@ -140,10 +132,7 @@ fn bench(c: &mut Criterion) {
     run(c, "general_300_rules", "sugeno_system", &sugeno, &xs);
 
     let tuner = fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner");
-    let mut next = xorshift(0x1234_5678_9abc_def0);
-    let ts: Vec<[f64; 3]> = (0..4096)
-        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
-        .collect();
+    let ts = common::tuner_inputs(4096);
     run(
         c,
         "tuner_as_sugeno_system",

@@ -11,20 +11,9 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use fuzzy::{Consequent, FuzzySystem, Integral, Mamdani, Output, SNorm, Shape, TNorm};
 use fuzzy_interchange::TunerToml;
 
-const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+mod common;
+use common::TUNER_TOML;
 
-fn inputs(n: usize) -> Vec<[f64; 3]> {
-    let mut s = 0x1234_5678_9abc_def0u64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    (0..n)
-        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
-        .collect()
-}
 
 fn mamdani(resolution: Option<usize>) -> FuzzySystem {
     let ts = fuzzy::Tuner::from_toml_str(TUNER_TOML)
@@ -76,7 +65,7 @@ fn mamdani(resolution: Option<usize>) -> FuzzySystem {
 }
 
 fn bench(c: &mut Criterion) {
-    let xs = inputs(4096);
+    let xs = common::tuner_inputs(4096);
     let mut g = c.benchmark_group("mamdani_45_rules");
     for (label, resolution) in [
         ("centroid_resolution_200", Some(200)),

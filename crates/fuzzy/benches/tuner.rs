@@ -9,23 +9,9 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use fuzzy_interchange::TunerToml;
 
-const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+mod common;
+use common::TUNER_TOML;
 
-/// Deterministic inputs spread over (and a little beyond) the universes, so
-/// every branch of the memberships is taken and the branch predictor is not
-/// flattered by a fixed point.
-fn inputs(n: usize) -> Vec<[f64; 3]> {
-    let mut s = 0x1234_5678_9abc_def0u64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    (0..n)
-        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
-        .collect()
-}
 
 fn bench(c: &mut Criterion) {
     // The paper's system as a `FuzzySystem`, through its compiled grid.
@@ -33,7 +19,7 @@ fn bench(c: &mut Criterion) {
     let core = tuner.core();
     assert!(core.uses_grid(), "the paper's tuner runs its compiled grid");
     let mut ws = core.workspace();
-    let xs = inputs(4096);
+    let xs = common::tuner_inputs(4096);
 
     let mut g = c.benchmark_group("tuner_45_rules");
     g.bench_function("evaluate_fixed_point", |b| {

@@ -10,7 +10,9 @@ use std::time::Instant;
 
 use fuzzy_interchange::TunerToml;
 
-const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+#[path = "../benches/common/mod.rs"]
+mod common;
+use common::TUNER_TOML;
 
 fn main() {
     let tuner = fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner config");
@@ -31,16 +33,7 @@ fn main() {
     let mut gws = general.workspace();
     let mut out = [0.0];
     let mut mws = mcore.workspace();
-    let mut s = 0x1234_5678_9abc_def0u64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let xs: Vec<[f64; 3]> = (0..4096)
-        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
-        .collect();
+    let xs = common::tuner_inputs(4096);
     let (mut fixed, mut varied, mut legs, mut mam) = (f64::MAX, f64::MAX, f64::MAX, f64::MAX);
     let mut old = f64::MAX;
     for _ in 0..2000 {

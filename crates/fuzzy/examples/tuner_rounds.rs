@@ -13,7 +13,9 @@ use std::hint::black_box;
 
 use fuzzy_interchange::TunerToml;
 
-const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
+#[path = "../benches/common/mod.rs"]
+mod common;
+use common::TUNER_TOML;
 
 fn main() {
     let rounds: usize = std::env::args()
@@ -31,16 +33,7 @@ fn main() {
     };
     let core = tuner.core();
     let mut ws = core.workspace();
-    let mut s = 0x1234_5678_9abc_def0u64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let xs: Vec<[f64; 3]> = (0..4096)
-        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
-        .collect();
+    let xs = common::tuner_inputs(4096);
     for _ in 0..rounds {
         for x in &xs {
             black_box(core.evaluate(black_box(x), &mut ws).ok());

@@ -104,8 +104,10 @@ impl PoseRamp {
     }
 }
 
-/// What the loop is doing in a period (the log's `phase` column).
+/// What the loop is doing in a period (the log's `phase` column: its
+/// [`Phase::code`] is the place in this list, from 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Phase {
     /// Inactive: sensors only.
     Settling,
@@ -140,15 +142,7 @@ impl Phase {
 
     /// Small integer for the log.
     pub fn code(self) -> u8 {
-        match self {
-            Phase::Settling => 0,
-            Phase::Approach => 1,
-            Phase::Scenario => 2,
-            Phase::Parking => 3,
-            Phase::Stopping => 4,
-            Phase::Fault => 5,
-            Phase::Holding => 6,
-        }
+        self as u8
     }
 }
 
@@ -172,9 +166,10 @@ pub struct CycleRecord {
 }
 
 /// How the run ended.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum Ending {
     /// The scenario ran to the end (then parked or held).
+    #[default]
     Completed,
     /// A fault; the platform was stopped.
     Faulted {
@@ -205,7 +200,7 @@ pub struct TripRecord {
 }
 
 /// A finished run: how it ended and counts.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RunReport {
     /// How it ended.
     pub ending: Ending,
@@ -219,22 +214,10 @@ pub struct RunReport {
     pub max_late_s: f64,
 }
 
-impl Default for RunReport {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
 impl RunReport {
     /// A report of a run that has not ended yet.
     pub fn new() -> Self {
-        RunReport {
-            ending: Ending::Completed,
-            trips: [None; TRIPS_KEPT],
-            periods: 0,
-            missed_periods: 0,
-            max_late_s: 0.0,
-        }
+        Self::default()
     }
 
     /// Note a trip (after the kept ones: dropped).
