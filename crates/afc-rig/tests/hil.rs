@@ -12,18 +12,15 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 use afc::{Calibration, ControllerKind, NoObserver, Setup};
 use hal_sim::{PlantConfig, SimRig};
 use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
 use stewart_kin::Pose;
 
-const BIN: &str = env!("CARGO_BIN_EXE_afc-rig");
-
-fn configs() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs"))
-}
+mod common;
+use common::{BIN, configs, copy_dir, finish, split_csv};
 
 struct Hil {
     dir: tempfile::TempDir,
@@ -50,36 +47,16 @@ impl Hil {
     }
 
     fn build(edit: impl FnOnce(&mut toml::Table), quick_calibration: bool) -> Hil {
-        let dir = tempfile::tempdir().unwrap();
-        let nominal = std::fs::read_to_string(configs().join("calibration.toml")).unwrap();
-        let now = rig_loop::calibration::rfc3339_utc(SystemTime::now());
-        let fresh: String = nominal
-            .lines()
-            .map(|l| {
-                if l.starts_with("created_utc") {
-                    format!("created_utc = \"{now}\"")
-                } else {
-                    l.to_string()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join("\n");
-        std::fs::write(dir.path().join("calibration.toml"), fresh + "\n").unwrap();
-        let mut rig: toml::Table =
-            toml::from_str(&std::fs::read_to_string(configs().join("rig.toml")).unwrap()).unwrap();
-        edit(&mut rig);
-        let cal = rig["calibration"].as_table_mut().unwrap();
-        cal.insert(
-            "file".into(),
-            toml::Value::String(dir.path().join("calibration.toml").display().to_string()),
-        );
-        if quick_calibration {
-            // Keep the test short: faster moves, shorter settling.
-            cal.insert("move_speed_m_per_s".into(), toml::Value::Float(0.1));
-            cal.insert("settle_s".into(), toml::Value::Float(0.3));
-            cal.insert("points".into(), toml::Value::Integer(5));
-        }
-        std::fs::write(dir.path().join("rig.toml"), toml::to_string(&rig).unwrap()).unwrap();
+        let dir = common::workdir_with(|rig| {
+            edit(rig);
+            if quick_calibration {
+                // Keep the test short: faster moves, shorter settling.
+                let cal = rig["calibration"].as_table_mut().unwrap();
+                cal.insert("move_speed_m_per_s".into(), toml::Value::Float(0.1));
+                cal.insert("settle_s".into(), toml::Value::Float(0.3));
+                cal.insert("points".into(), toml::Value::Integer(5));
+            }
+        });
         Hil {
             dir,
             configs: configs(),
@@ -142,34 +119,17 @@ impl Hil {
 
     /// As [`Hil::serve`], for `scenario` (its start pose).
     fn serve_scenario(&self, scenario: &str, start_at_scenario: bool, inject: &[&str]) -> Child {
-        let mut c = Command::new(BIN);
-        c.arg("serve-sim")
-            .arg("--configs")
-            .arg(&self.configs)
-            .arg("--rig")
-            .arg(self.path("rig.toml"))
-            .arg("--tree")
-            .arg(self.path("tree"))
-            .args(["--scenario", scenario, "--max-s", "120"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped());
+        let mut args = vec!["--scenario", scenario];
         if start_at_scenario {
-            c.arg("--start-at-scenario");
+            args.push("--start-at-scenario");
         }
-        for i in inject {
-            c.args(["--inject", i]);
-        }
-        let child = c.spawn().unwrap();
-        let sock = self.path("tree/sys/lockstep.sock");
-        let t = Instant::now();
-        while !(sock.exists() && self.path("tree/rig.toml").exists()) {
-            assert!(
-                t.elapsed() < Duration::from_secs(30),
-                "serve-sim did not come up"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        child
+        common::serve_sim(
+            self.dir.path(),
+            &self.configs,
+            &args,
+            inject,
+            Stdio::piped(),
+        )
     }
 
     /// Serve `scenario` (plant starting at its first pose, `inject`ed faults)
@@ -211,21 +171,6 @@ impl Hil {
     }
 }
 
-fn finish(mut server: Child) {
-    let t = Instant::now();
-    loop {
-        if let Some(s) = server.try_wait().unwrap() {
-            assert!(s.success(), "serve-sim failed: {s}");
-            return;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(30),
-            "serve-sim did not finish"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
 /// A CSV (lines starting with `#` skipped) as a header index and rows.
 struct Csv {
     head: Vec<String>,
@@ -249,21 +194,6 @@ impl Csv {
     fn f(&self, row: &[String], name: &str) -> f64 {
         row[self.col(name)].parse().unwrap()
     }
-}
-
-fn split_csv(l: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut q = false;
-    for c in l.chars() {
-        match c {
-            '"' => q = !q,
-            ',' if !q => out.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
 }
 
 /// Every valve command the plant saw is within +-10 V (plus one DAC code).
@@ -470,18 +400,6 @@ struct Obs {
 impl afc::Observer for Obs {
     fn observe(&mut self, r: &afc::Record<'_>) {
         self.ref_legs.push(r.reference.leg_length_m.into());
-    }
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &to.join(e.file_name()));
-        } else {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
     }
 }
 

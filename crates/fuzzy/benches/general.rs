@@ -15,7 +15,6 @@ use fuzzy_interchange::TunerToml;
 mod common;
 use common::TUNER_TOML;
 
-
 /// Four inputs on [0, 1] with seven triangles each (a partition: two active
 /// per input), 300 rules on two to four inputs, product, weighted average,
 /// one output of constants.

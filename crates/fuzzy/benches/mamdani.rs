@@ -14,7 +14,6 @@ use fuzzy_interchange::TunerToml;
 mod common;
 use common::TUNER_TOML;
 
-
 fn mamdani(resolution: Option<usize>) -> FuzzySystem {
     let ts = fuzzy::Tuner::from_toml_str(TUNER_TOML)
         .expect("tuner config")

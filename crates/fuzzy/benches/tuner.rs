@@ -12,7 +12,6 @@ use fuzzy_interchange::TunerToml;
 mod common;
 use common::TUNER_TOML;
 
-
 fn bench(c: &mut Criterion) {
     // The paper's system as a `FuzzySystem`, through its compiled grid.
     let tuner = fuzzy::Tuner::from_toml_str(TUNER_TOML).expect("tuner config");

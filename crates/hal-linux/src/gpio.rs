@@ -113,14 +113,56 @@ pub enum GpioError {
     },
 }
 
-/// One output line of a GPIO character device (`/dev/gpiochipN`), requested
-/// inactive. The kernel keeps the request for the life of this value; on
-/// drop the line is released (and typically returns to its default).
-pub struct CdevLine {
+/// A line requested on a GPIO character device (`/dev/gpiochipN`): what
+/// [`CdevLine`] and [`CdevInput`] share. The kernel keeps the request for the
+/// life of this value; on drop the line is released (and typically returns
+/// to its default).
+struct Requested {
     request: gpiocdev::Request,
     line: u32,
     chip: PathBuf,
 }
+
+impl Requested {
+    /// Request `line` on `chip` as an output driven inactive (`output`) or
+    /// as an input; `active_low`: physical low is active.
+    fn new(
+        chip: &Path,
+        line: u32,
+        active_low: bool,
+        consumer: &str,
+        output: bool,
+    ) -> Result<Self, GpioError> {
+        let chip = chip_path(chip);
+        let mut b = gpiocdev::Request::builder();
+        b.on_chip(&chip).with_consumer(consumer).with_line(line);
+        if output {
+            b.as_output(gpiocdev::line::Value::Inactive);
+        } else {
+            b.as_input();
+        }
+        if active_low {
+            b.as_active_low();
+        }
+        let request = b.request().map_err(|e| GpioError::Request {
+            chip: chip.clone(),
+            line,
+            message: e.to_string(),
+        })?;
+        Ok(Requested {
+            request,
+            line,
+            chip,
+        })
+    }
+
+    fn describe(&self) -> String {
+        format!("GPIO {} line {}", self.chip.display(), self.line)
+    }
+}
+
+/// One output line of a GPIO character device, requested inactive.
+pub struct CdevLine(Requested);
 
 impl CdevLine {
     /// Request `line` on `chip` as an output, initially inactive.
@@ -130,25 +172,7 @@ impl CdevLine {
         active_low: bool,
         consumer: &str,
     ) -> Result<Self, GpioError> {
-        let chip = chip_path(chip);
-        let mut b = gpiocdev::Request::builder();
-        b.on_chip(&chip)
-            .with_consumer(consumer)
-            .with_line(line)
-            .as_output(gpiocdev::line::Value::Inactive);
-        if active_low {
-            b.as_active_low();
-        }
-        let request = b.request().map_err(|e| GpioError::Request {
-            chip: chip.clone(),
-            line,
-            message: e.to_string(),
-        })?;
-        Ok(CdevLine {
-            request,
-            line,
-            chip,
-        })
+        Requested::new(chip, line, active_low, consumer, true).map(CdevLine)
     }
 }
 
@@ -159,15 +183,14 @@ impl DigitalOutput for CdevLine {
         } else {
             gpiocdev::line::Value::Inactive
         };
-        self.request
-            .set_value(self.line, v)
-            .map_err(|e| GpioError::Set {
-                what: self.describe(),
-                message: e.to_string(),
-            })
+        let r = &self.0;
+        r.request.set_value(r.line, v).map_err(|e| GpioError::Set {
+            what: r.describe(),
+            message: e.to_string(),
+        })
     }
     fn describe(&self) -> String {
-        format!("GPIO {} line {}", self.chip.display(), self.line)
+        self.0.describe()
     }
 }
 
@@ -295,12 +318,8 @@ pub enum ReadFault {
     Cdev,
 }
 
-/// One input line of a GPIO character device (`/dev/gpiochipN`).
-pub struct CdevInput {
-    request: gpiocdev::Request,
-    line: u32,
-    chip: PathBuf,
-}
+/// One input line of a GPIO character device.
+pub struct CdevInput(Requested);
 
 impl CdevInput {
     /// Request `line` on `chip` as an input (`active_low`: physical low reads
@@ -311,37 +330,19 @@ impl CdevInput {
         active_low: bool,
         consumer: &str,
     ) -> Result<Self, GpioError> {
-        let chip = chip_path(chip);
-        let mut b = gpiocdev::Request::builder();
-        b.on_chip(&chip)
-            .with_consumer(consumer)
-            .with_line(line)
-            .as_input();
-        if active_low {
-            b.as_active_low();
-        }
-        let request = b.request().map_err(|e| GpioError::Request {
-            chip: chip.clone(),
-            line,
-            message: e.to_string(),
-        })?;
-        Ok(CdevInput {
-            request,
-            line,
-            chip,
-        })
+        Requested::new(chip, line, active_low, consumer, false).map(CdevInput)
     }
 }
 
 impl DigitalInput for CdevInput {
     fn read(&mut self) -> Result<bool, ReadFault> {
-        match self.request.value(self.line) {
+        match self.0.request.value(self.0.line) {
             Ok(v) => Ok(v == gpiocdev::line::Value::Active),
             Err(_) => Err(ReadFault::Cdev),
         }
     }
     fn describe(&self) -> String {
-        format!("GPIO {} line {}", self.chip.display(), self.line)
+        self.0.describe()
     }
 }
 

@@ -481,56 +481,24 @@ mod tests {
             assert!(r.moved_m[j] > 2e-4 && r.moved_m[j] < 1e-3, "{r:?}");
         }
         assert!(worst < 1e-3, "{worst}");
-        let mut toy = drifting();
-        toy.sign[1] = -1.0;
-        let (r, _) = toy.run();
-        assert!(
-            matches!(r, Err(PolarityError::WrongWay { leg: 1, .. })),
-            "{r:?}"
-        );
-        let mut toy = drifting();
-        toy.lvdt_of.swap(0, 1);
-        let (r, _) = toy.run();
-        assert!(
-            matches!(
-                r,
-                Err(PolarityError::WrongLeg {
-                    leg: 0,
-                    moved: 1,
-                    ..
-                })
-            ),
-            "{r:?}"
-        );
-        let mut toy = drifting();
-        toy.valve_to_leg.swap(2, 4);
-        let (r, _) = toy.run();
-        assert!(
-            matches!(
-                r,
-                Err(PolarityError::WrongLeg {
-                    leg: 2,
-                    moved: 4,
-                    ..
-                })
-            ),
-            "{r:?}"
-        );
+        wiring_faults_are_named(drifting);
     }
 
-    #[test]
-    fn a_flipped_gain_swapped_lvdts_swapped_valves_and_a_dead_valve_are_named() {
-        let mut toy = Toy::nominal();
+    /// The three wiring faults on toys from `make`, each named: leg 2's
+    /// gain flipped, the LVDTs of legs 1 and 2 swapped, the valves of legs 3
+    /// and 5 swapped. Answers the worst excursion of the first two runs and
+    /// the third's error.
+    fn wiring_faults_are_named(make: impl Fn() -> Toy) -> (f64, f64, PolarityError) {
+        let mut toy = make();
         toy.sign[1] = -1.0;
-        let (r, worst) = toy.run();
+        let (r, worst_flipped) = toy.run();
         assert!(
             matches!(r, Err(PolarityError::WrongWay { leg: 1, .. })),
             "{r:?}"
         );
-        assert!(worst < 1e-3);
-        let mut toy = Toy::nominal();
+        let mut toy = make();
         toy.lvdt_of.swap(0, 1);
-        let (r, worst) = toy.run();
+        let (r, worst_swapped) = toy.run();
         assert!(
             matches!(
                 r,
@@ -542,11 +510,9 @@ mod tests {
             ),
             "{r:?}"
         );
-        assert!(worst < 1e-3);
-        let mut toy = Toy::nominal();
+        let mut toy = make();
         toy.valve_to_leg.swap(2, 4);
-        let (r, _) = toy.run();
-        let e = r.unwrap_err();
+        let e = toy.run().0.unwrap_err();
         assert!(
             matches!(
                 e,
@@ -558,6 +524,13 @@ mod tests {
             ),
             "{e:?}"
         );
+        (worst_flipped, worst_swapped, e)
+    }
+
+    #[test]
+    fn a_flipped_gain_swapped_lvdts_swapped_valves_and_a_dead_valve_are_named() {
+        let (worst_flipped, worst_swapped, e) = wiring_faults_are_named(Toy::nominal);
+        assert!(worst_flipped < 1e-3 && worst_swapped < 1e-3);
         assert!(e.to_string().contains("legs 3 and 5 swapped"), "{e}");
         let mut toy = Toy::nominal();
         toy.gain[3] = 0.0;

@@ -19,6 +19,12 @@ pub fn configs() -> PathBuf {
 
 /// A work directory with a fresh nominal calibration and the shipped rig.toml using it.
 pub fn workdir() -> tempfile::TempDir {
+    workdir_with(|_| {})
+}
+
+/// As [`workdir`], with `edit` applied to the rig.toml (its calibration
+/// file already set to the fresh one).
+pub fn workdir_with(edit: impl FnOnce(&mut toml::Table)) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let nominal = std::fs::read_to_string(configs().join("calibration.toml")).unwrap();
     let now = rig_loop::calibration::rfc3339_utc(SystemTime::now());
@@ -39,6 +45,7 @@ pub fn workdir() -> tempfile::TempDir {
         "file".into(),
         toml::Value::String(dir.path().join("calibration.toml").display().to_string()),
     );
+    edit(&mut rig);
     std::fs::write(dir.path().join("rig.toml"), toml::to_string(&rig).unwrap()).unwrap();
     dir
 }
@@ -66,6 +73,19 @@ pub fn serve(dir: &Path, configs: &Path) -> Child {
 
 /// [`serve`] with `--inject KIND:LEG@T_S` faults.
 pub fn serve_injecting(dir: &Path, configs: &Path, inject: &[&str]) -> Child {
+    serve_sim(dir, configs, &[], inject, Stdio::null())
+}
+
+/// Start `afc-rig serve-sim` for `dir`'s rig.toml with `configs`, the
+/// extra `args` (a scenario, `--start-at-scenario`) and `--inject`ed faults,
+/// its stderr to `stderr`; returns once the tree and its socket are up.
+pub fn serve_sim(
+    dir: &Path,
+    configs: &Path,
+    args: &[&str],
+    inject: &[&str],
+    stderr: Stdio,
+) -> Child {
     let mut cmd = Command::new(BIN);
     cmd.arg("serve-sim")
         .arg("--configs")
@@ -74,15 +94,12 @@ pub fn serve_injecting(dir: &Path, configs: &Path, inject: &[&str]) -> Child {
         .arg(dir.join("rig.toml"))
         .arg("--tree")
         .arg(dir.join("tree"))
+        .args(args)
         .args(["--max-s", "120"]);
     for i in inject {
         cmd.args(["--inject", i]);
     }
-    let child = cmd
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = cmd.stdout(Stdio::null()).stderr(stderr).spawn().unwrap();
     let t = Instant::now();
     while !(dir.join("tree/sys/lockstep.sock").exists() && dir.join("tree/rig.toml").exists()) {
         assert!(
@@ -134,31 +151,8 @@ impl Log {
 /// Serve paper-sine from its first pose with `inject`; returns once the
 /// tree is up.
 pub fn serve_at_scenario(dir: &Path, inject: &[&str]) -> Child {
-    let mut c = Command::new(BIN);
-    c.arg("serve-sim")
-        .arg("--configs")
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.join("rig.toml"))
-        .arg("--tree")
-        .arg(dir.join("tree"))
-        .args(["--scenario", "paper-sine-1ms", "--start-at-scenario"])
-        .args(["--max-s", "120"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
-    for i in inject {
-        c.args(["--inject", i]);
-    }
-    let child = c.spawn().unwrap();
-    let t = Instant::now();
-    while !(dir.join("tree/sys/lockstep.sock").exists() && dir.join("tree/rig.toml").exists()) {
-        assert!(
-            t.elapsed() < Duration::from_secs(30),
-            "serve-sim did not come up"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child
+    let args = ["--scenario", "paper-sine-1ms", "--start-at-scenario"];
+    serve_sim(dir, &configs(), &args, inject, Stdio::null())
 }
 
 /// `afc-rig run` of paper-sine (held at the end, the per-cycle log at
