@@ -7,9 +7,7 @@
 
 mod common;
 
-use std::process::Command;
-
-use common::{BIN, configs, serve, workdir};
+use common::{configs, serve, workdir};
 
 /// `afc-rig accept --tests TESTS` against a served simulated tree: its exit
 /// code, standard error and `report.json`.
@@ -17,17 +15,17 @@ fn accept(tests: &str) -> (Option<i32>, String, serde_json::Value) {
     let dir = workdir();
     let server = serve(dir.path(), &configs());
     let out_dir = dir.path().join("accept");
-    let out = Command::new(BIN)
-        .arg("accept")
-        .args(["--tests", tests, "--no-plots"])
-        .arg("--out")
-        .arg(&out_dir)
-        .arg("--configs")
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.path().join("tree/rig.toml"))
-        .output()
-        .unwrap();
+    let out = common::afc_rig(
+        &[
+            "accept",
+            "--tests",
+            tests,
+            "--no-plots",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ],
+        &dir.path().join("tree/rig.toml"),
+    );
     let mut server = server;
     let _ = server.kill();
     let _ = server.wait();
@@ -122,15 +120,10 @@ fn accept_runs_the_delay_and_balance_tests_on_the_simulated_rig() {
 fn an_unknown_test_is_refused_before_the_rig_is_touched() {
     let dir = workdir();
     // No plant served: the refusal comes before the rig is opened.
-    let out = Command::new(BIN)
-        .arg("accept")
-        .args(["--tests", "delay,wobble"])
-        .arg("--configs")
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.path().join("rig.toml"))
-        .output()
-        .unwrap();
+    let out = common::afc_rig(
+        &["accept", "--tests", "delay,wobble"],
+        &dir.path().join("rig.toml"),
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("`wobble` names no acceptance test"), "{err}");

@@ -9,9 +9,9 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-use common::{BIN, configs, copy_dir, serve_injecting, workdir};
+use common::{configs, copy_dir, serve_injecting, workdir};
 
 /// The plant's valves against the datasheet's (the rig believes 1 / 1.25).
 const PLANT_OVER_DATASHEET: f64 = 1.25;
@@ -53,16 +53,10 @@ fn calibrated(dir: &Path, plant: &Path) {
 }
 
 fn identify(dir: &Path, out: &Path) -> Output {
-    Command::new(BIN)
-        .arg("identify")
-        .arg("--out")
-        .arg(out)
-        .arg("--configs")
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.join("tree/rig.toml"))
-        .output()
-        .unwrap()
+    common::afc_rig(
+        &["identify", "--out", out.to_str().unwrap()],
+        &dir.join("tree/rig.toml"),
+    )
 }
 
 fn run_against(inject: &[&str]) -> (tempfile::TempDir, Output, [f64; 6]) {

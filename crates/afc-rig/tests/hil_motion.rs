@@ -6,24 +6,24 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-use common::{BIN, Log, configs, serve, workdir};
+use common::{Log, configs, serve, workdir};
 
 fn run(dir: &Path, file: &Path) -> Output {
-    Command::new(BIN)
-        .arg("run")
-        .arg("--motion")
-        .arg(file)
-        .arg("--log")
-        .arg(dir.join("run.csv"))
-        .args(["--model-error", "0.2"])
-        .arg("--configs")
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.join("tree/rig.toml"))
-        .output()
-        .unwrap()
+    let log = dir.join("run.csv");
+    common::afc_rig(
+        &[
+            "run",
+            "--motion",
+            file.to_str().unwrap(),
+            "--log",
+            log.to_str().unwrap(),
+            "--model-error",
+            "0.2",
+        ],
+        &dir.join("tree/rig.toml"),
+    )
 }
 
 /// 3 s of heave and roll at irregular timestamps, starting at home.
@@ -121,16 +121,10 @@ fn a_bad_file_is_refused_before_the_rig_is_touched() {
     let file = dir.path().join("bad.csv");
     std::fs::write(&file, rows.join("\n") + "\n").unwrap();
     // No plant served: the refusal comes before the rig is opened.
-    let out = Command::new(BIN)
-        .arg("run")
-        .arg("--motion")
-        .arg(&file)
-        .arg("--configs")
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.path().join("rig.toml"))
-        .output()
-        .unwrap();
+    let out = common::afc_rig(
+        &["run", "--motion", file.to_str().unwrap()],
+        &dir.path().join("rig.toml"),
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("refused before any motion"), "{err}");

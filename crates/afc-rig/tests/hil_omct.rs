@@ -18,9 +18,8 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 
-use common::{BIN, Truth, configs, serve, workdir};
+use common::{Truth, configs, serve, workdir};
 use motion_accept::input::Dwell;
 use motion_accept::omct;
 use stewart_kin::Vector6;
@@ -190,24 +189,22 @@ fn the_omct_on_the_simulated_rig_measures_what_the_platform_did() {
     let dir = workdir();
     let server = serve(dir.path(), &configs());
     let out_dir = dir.path().join("accept");
-    let out = Command::new(BIN)
-        .arg("accept")
-        .args([
+    let out = common::afc_rig(
+        &[
+            "accept",
             "--tests",
             "omct",
             "--omct-tests",
             TEST,
             "--omct-freqs",
             FREQS,
-        ])
-        .args(["--no-plots", "--traces", "--out"])
-        .arg(&out_dir)
-        .arg("--configs")
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.path().join("tree/rig.toml"))
-        .output()
-        .unwrap();
+            "--no-plots",
+            "--traces",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ],
+        &dir.path().join("tree/rig.toml"),
+    );
     common::finish(server);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);

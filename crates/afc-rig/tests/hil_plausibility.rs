@@ -122,13 +122,10 @@ fn a_platform_away_from_its_rest_pose_is_refused_and_check_names_the_leg() {
     let dir = workdir();
     let server = serve_at_scenario(dir.path(), &[]);
     edit_loop_rig(dir.path(), lift);
-    let out = std::process::Command::new(common::BIN)
-        .args(["check", "--duration-s", "0.2", "--configs"])
-        .arg(common::configs())
-        .arg("--rig")
-        .arg(dir.path().join("tree/rig.toml"))
-        .output()
-        .unwrap();
+    let out = common::afc_rig(
+        &["check", "--duration-s", "0.2"],
+        &dir.path().join("tree/rig.toml"),
+    );
     finish(server);
     let msg = text(&out);
     assert_eq!(out.status.code(), Some(1), "{msg}");
@@ -140,13 +137,10 @@ fn a_platform_away_from_its_rest_pose_is_refused_and_check_names_the_leg() {
 fn check_reports_each_leg_at_rest_against_the_rest_pose() {
     let dir = workdir();
     let server = serve_at_scenario(dir.path(), &[]);
-    let out = std::process::Command::new(common::BIN)
-        .args(["check", "--duration-s", "0.2", "--configs"])
-        .arg(common::configs())
-        .arg("--rig")
-        .arg(dir.path().join("tree/rig.toml"))
-        .output()
-        .unwrap();
+    let out = common::afc_rig(
+        &["check", "--duration-s", "0.2"],
+        &dir.path().join("tree/rig.toml"),
+    );
     finish(server);
     let msg = text(&out);
     assert!(out.status.success(), "{msg}");

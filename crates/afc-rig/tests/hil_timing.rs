@@ -193,15 +193,17 @@ fn a_log_that_cannot_be_written_is_a_controlled_stop_with_a_report() {
         return;
     }
     let server = serve(dir.path(), &[]);
-    let out = std::process::Command::new(common::BIN)
-        .args(["run", "--scenario", "paper-sine-1ms", "--log"])
-        .arg(full.join("run.csv"))
-        .args(["--configs"])
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.path().join("tree/rig.toml"))
-        .output()
-        .unwrap();
+    let log = full.join("run.csv");
+    let out = common::afc_rig(
+        &[
+            "run",
+            "--scenario",
+            "paper-sine-1ms",
+            "--log",
+            log.to_str().unwrap(),
+        ],
+        &dir.path().join("tree/rig.toml"),
+    );
     finish(server);
     let _ = std::process::Command::new("umount").arg(&full).status();
     let msg = text(&out);

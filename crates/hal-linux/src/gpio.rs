@@ -470,16 +470,22 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "0\n");
     }
 
+    /// A missing chip is refused naming the chip and the line, for an
+    /// output and for an input.
     #[test]
     fn missing_chip_is_a_clear_error() {
-        let e = CdevLine::open(Path::new("/nonexistent/gpiochip9"), 3, false, "test")
-            .err()
-            .unwrap()
-            .to_string();
-        assert!(
-            e.contains("/nonexistent/gpiochip9") && e.contains("line 3"),
-            "{e}"
-        );
+        let chip = Path::new("/nonexistent/gpiochip9");
+        let output = CdevLine::open(chip, 3, false, "test").err().unwrap();
+        let input = CdevInput::open(chip, 22, true, "test").err().unwrap();
+        for (e, line) in [
+            (output.to_string(), "line 3"),
+            (input.to_string(), "line 22"),
+        ] {
+            assert!(
+                e.contains("/nonexistent/gpiochip9") && e.contains(line),
+                "{e}"
+            );
+        }
     }
 
     #[test]
@@ -496,18 +502,6 @@ mod tests {
         assert_eq!(l.read(), Err(ReadFault::NotABit(Some(b'x'))));
         std::fs::write(&p, "").unwrap();
         assert_eq!(l.read(), Err(ReadFault::NotABit(None)));
-    }
-
-    #[test]
-    fn missing_input_chip_is_a_clear_error() {
-        let e = CdevInput::open(Path::new("/nonexistent/gpiochip9"), 22, true, "test")
-            .err()
-            .unwrap()
-            .to_string();
-        assert!(
-            e.contains("/nonexistent/gpiochip9") && e.contains("line 22"),
-            "{e}"
-        );
     }
 
     #[test]

@@ -169,6 +169,19 @@ pub fn run_cmd(dir: &Path) -> Command {
     c
 }
 
+/// `afc-rig` with `args`, the shipped configs and the rig.toml at `rig`
+/// (the served tree's, or the work directory's when no plant is served).
+pub fn afc_rig(args: &[&str], rig: &Path) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .arg("--configs")
+        .arg(configs())
+        .arg("--rig")
+        .arg(rig)
+        .output()
+        .unwrap()
+}
+
 /// Wait for serve-sim to end (the loop gone), successfully.
 pub fn finish(mut server: Child) {
     let t = Instant::now();
