@@ -408,7 +408,7 @@ impl<R: Rig, E: LatchReason> Fault<R, E> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use hal_sim::mock_rig::MockRig;
 
@@ -432,10 +432,18 @@ mod tests {
     type Configured<R> = super::Configured<R, Why>;
     use hal_traits::{Channel, ChannelKind, FaultKind};
 
-    fn to_active(rig: MockRig) -> Active<MockRig> {
-        Configured::new(rig)
-            .unwrap()
-            .start_calibration()
+    /// `rig` taken through every state up to `Active` (the runner's tests
+    /// too).
+    pub(crate) fn to_active<R: Rig + core::fmt::Debug, E: LatchReason>(
+        rig: R,
+    ) -> super::Active<R, E> {
+        activate_from(super::Configured::new(rig).unwrap())
+    }
+
+    fn activate_from<R: Rig + core::fmt::Debug, E: LatchReason>(
+        c: super::Configured<R, E>,
+    ) -> super::Active<R, E> {
+        c.start_calibration()
             .unwrap()
             .accept()
             .unwrap()
@@ -452,13 +460,7 @@ mod tests {
             let l = log.lock().unwrap();
             assert_eq!(l.events, vec!["valves 0", "enable false"]);
         }
-        let mut a = c
-            .start_calibration()
-            .unwrap()
-            .accept()
-            .unwrap()
-            .activate()
-            .unwrap();
+        let mut a = activate_from(c);
         a.write_valves(&ValveCommand::new([2.0; LEGS]).unwrap())
             .unwrap();
         let i = a.deactivate().unwrap();
@@ -546,7 +548,7 @@ mod tests {
     fn the_active_rig_view_cannot_enable() {
         let rig = MockRig::default();
         let log = rig.log();
-        let mut a = to_active(rig);
+        let mut a: Active<MockRig> = to_active(rig);
         {
             let mut r = a.rig();
             r.set_valve_enable(false).unwrap();
