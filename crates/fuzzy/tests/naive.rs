@@ -182,11 +182,7 @@ fn grid_shaped_systems_match_naive_evaluator() {
         }
         let desc = Desc {
             conjunction: Conjunction::Product,
-            defuzzifier: if rng.below(3) == 0 {
-                Defuzzifier::WeightedSum
-            } else {
-                Defuzzifier::WeightedAverage
-            },
+            defuzzifier: random_defuzzifier(&mut rng),
             inputs,
             outputs,
             rules,

@@ -55,9 +55,6 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-/// The tests of this file one at a time (the count is process-wide).
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 fn loopback() -> SocketAddr {
     "127.0.0.1:0".parse().unwrap()
 }
@@ -69,6 +66,11 @@ fn hosts() -> [SocketAddr; 1] {
 
 fn link() -> UdpLink {
     UdpLink::bind(loopback(), &[], &hosts(), &key()).unwrap()
+}
+
+/// The controller's link and a host's socket, on loopback.
+fn link_and_host() -> (UdpLink, UdpSocket) {
+    (link(), UdpSocket::bind(loopback()).unwrap())
 }
 
 fn status_of(bytes: &[u8], key: &Key) -> Option<Status> {
@@ -99,7 +101,6 @@ fn drain(link: &mut UdpLink, s: &mut Session, n: usize, t: f64) -> usize {
 #[test]
 fn a_non_loopback_address_is_refused_unless_allowed_and_never_unauthenticated() {
     let _serial = one_at_a_time();
-    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let addr: SocketAddr = "0.0.0.0:0".parse().unwrap();
     assert!(matches!(
         UdpLink::bind(addr, &[], &hosts(), &key()),
@@ -126,9 +127,7 @@ fn a_non_loopback_address_is_refused_unless_allowed_and_never_unauthenticated() 
 #[test]
 fn a_session_start_is_acknowledged_to_its_host_with_the_tag() {
     let _serial = one_at_a_time();
-    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let mut link = link();
-    let host = UdpSocket::bind(loopback()).unwrap();
+    let (mut link, host) = link_and_host();
     host.set_read_timeout(Some(std::time::Duration::from_secs(2)))
         .unwrap();
     let mut s = new_session();
@@ -157,10 +156,8 @@ fn a_session_start_is_acknowledged_to_its_host_with_the_tag() {
 #[test]
 fn strangers_forgeries_and_replays_are_dropped_while_the_host_keeps_tracking() {
     let _serial = one_at_a_time();
-    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let mut link = link();
+    let (mut link, host) = link_and_host();
     let to = link.local_addr();
-    let host = UdpSocket::bind(loopback()).unwrap();
     host.set_nonblocking(true).unwrap();
     // A second loopback address: the right key, the right session, not a host.
     let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
@@ -251,9 +248,7 @@ fn strangers_forgeries_and_replays_are_dropped_while_the_host_keeps_tracking() {
 #[test]
 fn setpoints_in_status_out_and_no_allocation_per_datagram() {
     let _serial = one_at_a_time();
-    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let mut link = link();
-    let host = UdpSocket::bind(loopback()).unwrap();
+    let (mut link, host) = link_and_host();
     host.set_read_timeout(Some(std::time::Duration::from_secs(2)))
         .unwrap();
     let mut s = session();
@@ -314,10 +309,8 @@ fn setpoints_in_status_out_and_no_allocation_per_datagram() {
 #[test]
 fn a_burst_of_strangers_and_bad_tags_never_crowds_out_the_genuine_setpoint() {
     let _serial = one_at_a_time();
-    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let mut link = link();
+    let (mut link, host) = link_and_host();
     let to = link.local_addr();
-    let host = UdpSocket::bind(loopback()).unwrap();
     let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
     let mut s = session();
     let mut forged = datagram(1, 0.01, Command::Engage, &home());
@@ -376,10 +369,8 @@ fn poll_until(link: &mut UdpLink, s: &mut Session, n: usize, t: f64) -> host_lin
 #[test]
 fn a_replay_flood_of_recorded_authentic_datagrams_never_crowds_out_the_host() {
     let _serial = one_at_a_time();
-    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let mut link = link();
+    let (mut link, host) = link_and_host();
     let to = link.local_addr();
-    let host = UdpSocket::bind(loopback()).unwrap();
     host.set_read_timeout(Some(std::time::Duration::from_secs(2)))
         .unwrap();
     let attacker = UdpSocket::bind(loopback()).unwrap();

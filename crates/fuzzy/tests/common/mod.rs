@@ -196,32 +196,8 @@ pub fn random_desc(rng: &mut Rng, midpoint_defaults: bool) -> Desc {
     let n_rules = 1 + rng.below(60);
     let mut rules = Vec::new();
     for _ in 0..n_rules {
-        let mut ant: Vec<Option<usize>> = inputs
-            .iter()
-            .map(|(_, _, _, t)| {
-                if rng.below(4) == 0 {
-                    None
-                } else {
-                    Some(rng.below(t.len()))
-                }
-            })
-            .collect();
-        if ant.iter().all(Option::is_none) {
-            ant[0] = Some(0);
-        }
-        let mut cons: Vec<Option<usize>> = outputs
-            .iter()
-            .map(|(_, _, _, t)| {
-                if rng.below(4) == 0 {
-                    None
-                } else {
-                    Some(rng.below(t.len()))
-                }
-            })
-            .collect();
-        if cons.iter().all(Option::is_none) {
-            cons[0] = Some(0);
-        }
+        let ant = random_terms(rng, inputs.iter().map(|(_, _, _, t)| t.len()));
+        let cons = random_terms(rng, outputs.iter().map(|(_, _, _, t)| t.len()));
         let weight = if rng.below(2) == 0 { 1.0 } else { rng.unit() };
         rules.push((ant, cons, weight));
     }
@@ -231,14 +207,37 @@ pub fn random_desc(rng: &mut Rng, midpoint_defaults: bool) -> Desc {
         } else {
             Conjunction::Minimum
         },
-        defuzzifier: if rng.below(3) == 0 {
-            Defuzzifier::WeightedSum
-        } else {
-            Defuzzifier::WeightedAverage
-        },
+        defuzzifier: random_defuzzifier(rng),
         inputs,
         outputs,
         rules,
+    }
+}
+
+/// One term of each variable of `terms` terms (none one time in four), at
+/// least one term in all.
+fn random_terms(rng: &mut Rng, terms: impl Iterator<Item = usize>) -> Vec<Option<usize>> {
+    let mut t: Vec<Option<usize>> = terms
+        .map(|n| {
+            if rng.below(4) == 0 {
+                None
+            } else {
+                Some(rng.below(n))
+            }
+        })
+        .collect();
+    if t.iter().all(Option::is_none) {
+        t[0] = Some(0);
+    }
+    t
+}
+
+/// The weighted sum one time in three, else the weighted average.
+pub fn random_defuzzifier(rng: &mut Rng) -> Defuzzifier {
+    if rng.below(3) == 0 {
+        Defuzzifier::WeightedSum
+    } else {
+        Defuzzifier::WeightedAverage
     }
 }
 
