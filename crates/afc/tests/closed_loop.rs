@@ -9,9 +9,8 @@ use hal_sim::{Plant, PlantConfig, SimRig};
 use hal_traits::VALVE_LIMIT_V;
 use stewart_kin::Pose;
 
-fn configs() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
-}
+mod common;
+use common::configs;
 
 struct Log {
     leg_err_sq: Vec<f64>,
@@ -23,10 +22,7 @@ struct Log {
 
 impl Observer for Log {
     fn observe(&mut self, rec: &Record<'_>) {
-        let e: f64 = (0..6)
-            .map(|i| (rec.estimate.leg_length_m[i] - rec.reference.leg_length_m[i]).powi(2))
-            .sum();
-        self.leg_err_sq.push(e);
+        self.leg_err_sq.push(common::leg_err_sq(rec));
         self.commands.push(*rec.output.command.volts());
         self.outputs.push(*rec.output);
         if rec.output.theta_hat.iter().any(|v| *v != 0.0)
@@ -56,10 +52,6 @@ fn run(
         SimRig::from_config_dir(configs(), Some(&pose0)).unwrap()
     };
     rig.set_period_s(scenario.period_s).unwrap();
-    let err = setup.model_error(Some(fraction));
-    let mut ctl = setup.controller(kind, scenario.period_s, &err).unwrap();
-    let mut est = setup.estimator(scenario.period_s).unwrap();
-    let settings = setup.loop_settings_for(kind, scenario.periods());
     let mut log = Log {
         leg_err_sq: vec![],
         commands: vec![],
@@ -67,15 +59,16 @@ fn run(
         outputs: vec![],
         bounds: setup.settings.adaptive.bounds,
     };
-    control_loop::run(
+    let fraction = Some(fraction);
+    common::close_loop(
+        setup,
+        scenario,
+        kind,
+        fraction,
         &mut rig,
-        &mut ctl,
-        &mut est,
         &mut reference,
-        &settings,
         &mut log,
-    )
-    .unwrap();
+    );
     log
 }
 

@@ -27,6 +27,27 @@ fn parts() -> Parts {
     Parts { setup, scenario }
 }
 
+impl Parts {
+    /// A fresh run of the AFC on the scenario: its reference, the rig at
+    /// its first pose, the controller (the setup's model error) and the
+    /// estimator.
+    fn fresh(
+        &self,
+    ) -> (
+        afc::ReferenceGenerator,
+        SimRig,
+        afc::AnyController,
+        afc::StateEstimator,
+    ) {
+        let (s, period_s) = (&self.setup, self.scenario.period_s);
+        let mut reference = s.reference(&self.scenario).unwrap();
+        let sim = rig(self, &mut reference);
+        let err = s.model_error(None);
+        let ctl = s.controller(ControllerKind::Afc, period_s, &err).unwrap();
+        (reference, sim, ctl, s.estimator(period_s).unwrap())
+    }
+}
+
 fn rig(p: &Parts, reference: &mut afc::ReferenceGenerator) -> SimRig {
     let (q0, _, _) = reference.pose_at(0.0).unwrap();
     let mut rig = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
@@ -47,16 +68,9 @@ impl Observer for Keep {
 fn stepping_the_period_by_hand_is_run_to_the_bit() {
     const N: u64 = 200;
     let p = parts();
-    let s = &p.setup;
-    let err = s.model_error(None);
-    let settings = s.loop_settings(N);
+    let settings = p.setup.loop_settings(N);
 
-    let mut reference = s.reference(&p.scenario).unwrap();
-    let mut sim = rig(&p, &mut reference);
-    let mut ctl = s
-        .controller(ControllerKind::Afc, p.scenario.period_s, &err)
-        .unwrap();
-    let mut est = s.estimator(p.scenario.period_s).unwrap();
+    let (mut reference, mut sim, mut ctl, mut est) = p.fresh();
     let mut kept = Keep::default();
     control_loop::run(
         &mut sim,
@@ -68,12 +82,7 @@ fn stepping_the_period_by_hand_is_run_to_the_bit() {
     )
     .unwrap();
 
-    let mut reference = s.reference(&p.scenario).unwrap();
-    let mut sim = rig(&p, &mut reference);
-    let mut ctl = s
-        .controller(ControllerKind::Afc, p.scenario.period_s, &err)
-        .unwrap();
-    let mut est = s.estimator(p.scenario.period_s).unwrap();
+    let (mut reference, mut sim, mut ctl, mut est) = p.fresh();
     sim.write_valves(&ValveCommand::NULL).unwrap();
     sim.set_valve_enable(true).unwrap();
     afc::Controller::reset(&mut ctl);

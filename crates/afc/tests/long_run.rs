@@ -7,13 +7,12 @@
 //! `cargo test --release -p afc --test long_run -- --ignored` (about 4 min
 //! of CPU per controller). Figures: docs/results.md, "Long runs".
 
-use afc::{ControllerKind, Observer, Record, Scenario, Setup, control_loop};
+use afc::{ControllerKind, Observer, Record, Scenario, Setup};
 use hal_sim::SimRig;
 use stewart_kin::Pose;
 
-fn configs() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
-}
+mod common;
+use common::configs;
 
 /// Worst errors per window of `window_s`, and the range of the mass estimate.
 struct Worst {
@@ -65,10 +64,6 @@ fn run(kind: ControllerKind, duration_s: f64, window_s: f64) -> Worst {
     let (q0, _, _) = reference.pose_at(0.0).unwrap();
     let mut rig = SimRig::from_config_dir(configs(), Some(&Pose::from_vector(&q0))).unwrap();
     rig.set_period_s(scenario.period_s).unwrap();
-    let err = setup.model_error(scenario.model_error_fraction);
-    let mut ctl = setup.controller(kind, scenario.period_s, &err).unwrap();
-    let mut est = setup.estimator(scenario.period_s).unwrap();
-    let settings = setup.loop_settings_for(kind, scenario.periods());
     let mut worst = Worst {
         window_s,
         windows: Vec::with_capacity((duration_s / window_s) as usize + 1),
@@ -77,15 +72,16 @@ fn run(kind: ControllerKind, duration_s: f64, window_s: f64) -> Worst {
         bounds: setup.settings.adaptive.bounds,
         adaptive: kind != ControllerKind::Pid,
     };
-    control_loop::run(
+    let fraction = scenario.model_error_fraction;
+    common::close_loop(
+        &setup,
+        &scenario,
+        kind,
+        fraction,
         &mut rig,
-        &mut ctl,
-        &mut est,
         &mut reference,
-        &settings,
         &mut worst,
-    )
-    .unwrap();
+    );
     worst
 }
 

@@ -30,10 +30,7 @@ struct Log {
 
 impl Observer for Log {
     fn observe(&mut self, rec: &Record<'_>) {
-        let e: f64 = (0..6)
-            .map(|i| (rec.estimate.leg_length_m[i] - rec.reference.leg_length_m[i]).powi(2))
-            .sum();
-        self.leg_err_sq.push(e);
+        self.leg_err_sq.push(common::leg_err_sq(rec));
         self.mass_kg.push(rec.output.theta_hat[0]);
     }
 }

@@ -1,8 +1,9 @@
 //! What the users'-setting closed-loop tests share: the shipped configs, the
 //! users' files, and one closed-loop run on the simulated rig started at the
 //! scenario's first pose.
+#![allow(dead_code)]
 
-use afc::{ControllerKind, Observer, Scenario, Setup, control_loop};
+use afc::{ControllerKind, Observer, Record, ReferenceGenerator, Scenario, Setup, control_loop};
 use hal_sim::SimRig;
 use stewart_kin::Pose;
 
@@ -37,18 +38,41 @@ pub fn run<O: Observer>(
     if record_truth {
         sim.record_truth(scenario.periods() as usize + 1);
     }
-    let err = setup.model_error(None);
+    close_loop(
+        setup,
+        scenario,
+        kind,
+        None,
+        &mut sim,
+        &mut reference,
+        observer,
+    );
+    sim
+}
+
+/// `kind` on `scenario` in closed loop on `rig` from `reference` (the
+/// setup's model error with the `fraction` given, else its own), each
+/// period given to `observer`.
+pub fn close_loop<O: Observer>(
+    setup: &Setup,
+    scenario: &Scenario,
+    kind: ControllerKind,
+    fraction: Option<f64>,
+    rig: &mut SimRig,
+    reference: &mut ReferenceGenerator,
+    observer: &mut O,
+) {
+    let err = setup.model_error(fraction);
     let mut ctl = setup.controller(kind, scenario.period_s, &err).unwrap();
     let mut est = setup.estimator(scenario.period_s).unwrap();
     let settings = setup.loop_settings_for(kind, scenario.periods());
-    control_loop::run(
-        &mut sim,
-        &mut ctl,
-        &mut est,
-        &mut reference,
-        &settings,
-        observer,
-    )
-    .unwrap();
-    sim
+    control_loop::run(rig, &mut ctl, &mut est, reference, &settings, observer).unwrap();
+}
+
+/// A period's squared leg error, estimate against reference, summed over
+/// the legs, m^2.
+pub fn leg_err_sq(rec: &Record<'_>) -> f64 {
+    (0..6)
+        .map(|i| (rec.estimate.leg_length_m[i] - rec.reference.leg_length_m[i]).powi(2))
+        .sum()
 }
