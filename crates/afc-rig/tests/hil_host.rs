@@ -565,28 +565,17 @@ fn a_silent_host_is_lost_the_platform_stops_and_the_exit_code_is_a_faults() {
         "{stdout}"
     );
     let log = &s.log;
-    let (t, phase) = (log.col("t_loop_s"), log.col("phase"));
+    let (t, z) = (log.col("t_loop_s"), log.col("ref_z_m"));
     // The trip row's text says why.
     assert!(
         s.log_text.contains("host lost"),
         "the log does not say host lost"
     );
-    let z = log.col("ref_z_m");
-    let first_stop = log
-        .rows
-        .iter()
-        .position(|r| r[phase] == 4.0)
-        .expect("no controlled stop in the log");
-    let t_trip = log.rows[first_stop][t];
-    let reaction = t_trip - s.host.last_setpoint_at_s;
     let (watchdog_s, hold_s) = (s.config.session.watchdog_s, s.config.session.hold_s);
     // The hold: the reference stands still for session.hold_s, then ramps.
-    let held: Vec<f64> = log.rows[first_stop..]
-        .iter()
-        .take_while(|r| r[t] < t_trip + hold_s - 0.05)
-        .map(|r| r[z])
-        .collect();
-    let spread = held.iter().fold(0.0_f64, |a, v| a.max((v - held[0]).abs()));
+    let stop = ControlledStop::of(log, hold_s);
+    let (first_stop, t_trip, held, spread) = (stop.first, stop.t_trip, &stop.held, stop.spread);
+    let reaction = t_trip - s.host.last_setpoint_at_s;
     let end_z = log.rows.last().unwrap()[z];
     let ramped = log.rows[first_stop..]
         .iter()
@@ -604,12 +593,7 @@ fn a_silent_host_is_lost_the_platform_stops_and_the_exit_code_is_a_faults() {
         (watchdog_s..watchdog_s + 0.1).contains(&reaction),
         "watchdog reaction {reaction} s"
     );
-    // (the rig's 1 ms period)
-    assert!(
-        held.len() as f64 > (hold_s - 0.1) * 1e3 && spread < 1e-9,
-        "{} {spread}",
-        held.len()
-    );
+    stop.assert_held_still(hold_s);
     assert!(
         ramped > 5e-3,
         "1 s after the hold the ramp moved {ramped} m"
@@ -780,27 +764,17 @@ fn opening_the_arm_input_while_tracking_is_an_operator_stop_hold_then_park() {
         s.stderr
     );
     let log = &s.log;
-    let (t, phase, z) = (log.col("t_loop_s"), log.col("phase"), log.col("ref_z_m"));
+    let (phase, z) = (log.col("phase"), log.col("ref_z_m"));
     let tracked = log.rows.iter().filter(|r| r[phase] == 2.0).count();
     assert!(
         tracked > 1000,
         "tracked {tracked} periods before the disarm"
     );
-    let first_stop = log
-        .rows
-        .iter()
-        .position(|r| r[phase] == 4.0)
-        .expect("no controlled stop in the log");
-    let t_trip = log.rows[first_stop][t];
+    let hold_s = s.config.session.hold_s;
+    let stop = ControlledStop::of(log, hold_s);
+    let (t_trip, held, spread) = (stop.t_trip, &stop.held, stop.spread);
     let opened = s.host.disarmed_at_s.expect("the host never opened the arm");
     let reaction = t_trip - opened;
-    let hold_s = s.config.session.hold_s;
-    let held: Vec<f64> = log.rows[first_stop..]
-        .iter()
-        .take_while(|r| r[t] < t_trip + hold_s - 0.05)
-        .map(|r| r[z])
-        .collect();
-    let spread = held.iter().fold(0.0_f64, |a, v| a.max((v - held[0]).abs()));
     let end_z = log.rows.last().unwrap()[z];
     eprintln!(
         "afc-rig run --host, arm opened after the status at {opened:.3} s: operator stop at {t_trip:.3} s ({:.0} ms, debounce rig.toml gpio.arm_debounce_periods); hold spread {:.3} mm over {} periods; reference at the end z {end_z:.4} m; wall {:.1} s",
@@ -814,11 +788,7 @@ fn opening_the_arm_input_while_tracking_is_an_operator_stop_hold_then_park() {
         (0.02..0.5).contains(&reaction),
         "the stop came {reaction} s after the arm opened"
     );
-    assert!(
-        held.len() as f64 > (hold_s - 0.1) * 1e3 && spread < 1e-9,
-        "{} {spread}",
-        held.len()
-    );
+    stop.assert_held_still(hold_s);
     assert!(
         (end_z - park_z_m()).abs() < 1e-3,
         "the stop ended at z {end_z}"
@@ -1000,4 +970,50 @@ fn swapped_valve_channels_stop_a_host_run_at_its_first_engage() {
         |d| swap_channels(d, "valve", 0, 1),
         "legs 1 and 2 swapped",
     );
+}
+
+/// A run's controlled stop in its log: its first row, the time of the trip,
+/// and the reference's z over the hold that begins it (and how far it
+/// strayed from its first value), m.
+struct ControlledStop {
+    first: usize,
+    t_trip: f64,
+    held: Vec<f64>,
+    spread: f64,
+}
+
+impl ControlledStop {
+    /// The first controlled stop in `log`, its hold `hold_s` long.
+    fn of(log: &Log, hold_s: f64) -> ControlledStop {
+        let (t, phase, z) = (log.col("t_loop_s"), log.col("phase"), log.col("ref_z_m"));
+        let first = log
+            .rows
+            .iter()
+            .position(|r| r[phase] == 4.0)
+            .expect("no controlled stop in the log");
+        let t_trip = log.rows[first][t];
+        let held: Vec<f64> = log.rows[first..]
+            .iter()
+            .take_while(|r| r[t] < t_trip + hold_s - 0.05)
+            .map(|r| r[z])
+            .collect();
+        let spread = held.iter().fold(0.0_f64, |a, v| a.max((v - held[0]).abs()));
+        ControlledStop {
+            first,
+            t_trip,
+            held,
+            spread,
+        }
+    }
+
+    /// The reference stood still for the hold, `hold_s` of the rig's 1 ms
+    /// periods.
+    fn assert_held_still(&self, hold_s: f64) {
+        assert!(
+            self.held.len() as f64 > (hold_s - 0.1) * 1e3 && self.spread < 1e-9,
+            "{} {}",
+            self.held.len(),
+            self.spread
+        );
+    }
 }

@@ -113,30 +113,35 @@ pub enum GpioError {
     },
 }
 
-/// A line requested on a GPIO character device (`/dev/gpiochipN`): what
-/// [`CdevLine`] and [`CdevInput`] share. The kernel keeps the request for the
-/// life of this value; on drop the line is released (and typically returns
-/// to its default).
-struct Requested {
+/// A line requested on a GPIO character device (`/dev/gpiochipN`): an
+/// output driven inactive at first ([`CdevLine`], `OUTPUT`) or an input
+/// ([`CdevInput`]). The kernel keeps the request for the life of this value;
+/// on drop the line is released (and typically returns to its default).
+pub struct Cdev<const OUTPUT: bool> {
     request: gpiocdev::Request,
     line: u32,
     chip: PathBuf,
 }
 
-impl Requested {
-    /// Request `line` on `chip` as an output driven inactive (`output`) or
-    /// as an input; `active_low`: physical low is active.
-    fn new(
+/// One output line of a GPIO character device, requested inactive.
+pub type CdevLine = Cdev<true>;
+
+/// One input line of a GPIO character device.
+pub type CdevInput = Cdev<false>;
+
+impl<const OUTPUT: bool> Cdev<OUTPUT> {
+    /// Request `line` on `chip` (an output initially inactive, or an input;
+    /// `active_low`: physical low is active).
+    pub fn open(
         chip: &Path,
         line: u32,
         active_low: bool,
         consumer: &str,
-        output: bool,
     ) -> Result<Self, GpioError> {
         let chip = chip_path(chip);
         let mut b = gpiocdev::Request::builder();
         b.on_chip(&chip).with_consumer(consumer).with_line(line);
-        if output {
+        if OUTPUT {
             b.as_output(gpiocdev::line::Value::Inactive);
         } else {
             b.as_input();
@@ -149,30 +154,15 @@ impl Requested {
             line,
             message: e.to_string(),
         })?;
-        Ok(Requested {
+        Ok(Cdev {
             request,
             line,
             chip,
         })
     }
 
-    fn describe(&self) -> String {
+    fn name(&self) -> String {
         format!("GPIO {} line {}", self.chip.display(), self.line)
-    }
-}
-
-/// One output line of a GPIO character device, requested inactive.
-pub struct CdevLine(Requested);
-
-impl CdevLine {
-    /// Request `line` on `chip` as an output, initially inactive.
-    pub fn open(
-        chip: &Path,
-        line: u32,
-        active_low: bool,
-        consumer: &str,
-    ) -> Result<Self, GpioError> {
-        Requested::new(chip, line, active_low, consumer, true).map(CdevLine)
     }
 }
 
@@ -183,14 +173,15 @@ impl DigitalOutput for CdevLine {
         } else {
             gpiocdev::line::Value::Inactive
         };
-        let r = &self.0;
-        r.request.set_value(r.line, v).map_err(|e| GpioError::Set {
-            what: r.describe(),
-            message: e.to_string(),
-        })
+        self.request
+            .set_value(self.line, v)
+            .map_err(|e| GpioError::Set {
+                what: self.name(),
+                message: e.to_string(),
+            })
     }
     fn describe(&self) -> String {
-        self.0.describe()
+        self.name()
     }
 }
 
@@ -318,31 +309,15 @@ pub enum ReadFault {
     Cdev,
 }
 
-/// One input line of a GPIO character device.
-pub struct CdevInput(Requested);
-
-impl CdevInput {
-    /// Request `line` on `chip` as an input (`active_low`: physical low reads
-    /// active).
-    pub fn open(
-        chip: &Path,
-        line: u32,
-        active_low: bool,
-        consumer: &str,
-    ) -> Result<Self, GpioError> {
-        Requested::new(chip, line, active_low, consumer, false).map(CdevInput)
-    }
-}
-
 impl DigitalInput for CdevInput {
     fn read(&mut self) -> Result<bool, ReadFault> {
-        match self.0.request.value(self.0.line) {
+        match self.request.value(self.line) {
             Ok(v) => Ok(v == gpiocdev::line::Value::Active),
             Err(_) => Err(ReadFault::Cdev),
         }
     }
     fn describe(&self) -> String {
-        self.0.describe()
+        self.name()
     }
 }
 
