@@ -333,18 +333,10 @@ fn lvdt_noise_above_the_stuck_detectors_assumption_is_a_warning_or_a_fault() {
     assert!(reason.contains("leg 3's LVDT noise is"), "{reason}");
     // Within a second of the noise's start (plant tick 2500).
     assert!((2500..3500).contains(&k), "{k}");
-    let report = msg
-        .lines()
-        .find(|l| l.starts_with("afc-rig: FAULT"))
-        .unwrap_or_else(|| panic!("{msg}"));
+    let report = common::fault_report(&msg);
     assert!(report.contains("ramp to park"), "{report}");
     let truth = Truth::read(dir.path());
-    let last = truth.rows.last().unwrap();
-    assert_eq!(
-        truth.get(last, "enabled"),
-        0.0,
-        "enable still on at the end"
-    );
+    truth.assert_disabled_at_end();
     eprintln!("fault: trip at tick {k}: {report}");
 }
 
@@ -362,10 +354,7 @@ fn a_valve_stuck_open_is_stopped_and_the_report_lists_every_trip() {
     finish(server);
     let msg = text(&out);
     assert_eq!(out.status.code(), Some(2), "{msg}");
-    let report = msg
-        .lines()
-        .find(|l| l.starts_with("afc-rig: FAULT"))
-        .unwrap_or_else(|| panic!("{msg}"));
+    let report = common::fault_report(&msg);
     let (k, reason) = common::first_trip(dir.path());
     assert!(k >= 3060, "tripped at tick {k}, before the injection");
     assert!(report.contains(reason.as_str()), "{report}\n{reason}");

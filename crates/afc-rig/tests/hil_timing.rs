@@ -153,18 +153,10 @@ fn clock_jitter_that_misses_periods_is_a_deadline_fault() {
         .count();
     assert!(skipped >= 3, "{skipped}");
     truth.assert_inside(s.end_stops_m);
-    let last = truth.rows.last().unwrap();
-    assert_eq!(
-        truth.get(last, "enabled"),
-        0.0,
-        "enable still on at the end"
-    );
+    truth.assert_disabled_at_end();
     // The jitter goes on during the stop's ramp: a second trip holds, and
     // the final line says both, in order, with the stop each made.
-    let last_line = msg
-        .lines()
-        .find(|l| l.starts_with("afc-rig: FAULT"))
-        .unwrap_or_else(|| panic!("{msg}"));
+    let last_line = common::fault_report(&msg);
     assert!(
         last_line.contains("ramp to park with the valves live for")
             && last_line.contains("; then at period")
@@ -212,10 +204,7 @@ fn a_log_that_cannot_be_written_is_a_controlled_stop_with_a_report() {
         msg.contains("WARNING: the run log cannot be written"),
         "{msg}"
     );
-    let report = msg
-        .lines()
-        .find(|l| l.starts_with("afc-rig: FAULT"))
-        .unwrap_or_else(|| panic!("no run report: {msg}"));
+    let report = common::fault_report(&msg);
     assert!(
         report.contains("the run log cannot be written")
             && report.contains("ramp to park, park reached"),
@@ -231,12 +220,7 @@ fn a_log_that_cannot_be_written_is_a_controlled_stop_with_a_report() {
         .unwrap();
     let truth = Truth::read(dir.path());
     truth.assert_inside(s.end_stops_m);
-    let last = truth.rows.last().unwrap();
-    assert_eq!(
-        truth.get(last, "enabled"),
-        0.0,
-        "enable still on at the end"
-    );
+    truth.assert_disabled_at_end();
     eprintln!("run log on a full tmpfs: {report}");
     // The writer fails at its first flush: the stop comes early in the run.
     assert!(period < 5_000, "{period}");

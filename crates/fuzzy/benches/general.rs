@@ -3,8 +3,6 @@
 //! itself runs its compiled grid: `benches/tuner.rs`). The mean number of
 //! active rules is printed once.
 
-use std::hint::black_box;
-
 use criterion::{Criterion, criterion_group, criterion_main};
 use fuzzy::{
     Connective, Consequent, Defuzzifier, FuzzySystem, Hedges, Input, Output, Premise, RangePolicy,
@@ -91,16 +89,7 @@ fn run<const N: usize>(
     xs: &[[f64; N]],
 ) {
     let mut g = c.benchmark_group(group);
-    g.bench_function(name, |b| {
-        let mut ws = sys.workspace();
-        let mut out = [0.0];
-        let mut k = 0usize;
-        b.iter(|| {
-            k = (k + 1) & 4095;
-            sys.evaluate(black_box(&xs[k]), &mut out, &mut ws).ok();
-            out[0]
-        })
-    });
+    common::bench_in_turn(&mut g, name, sys, xs);
     g.finish();
 }
 

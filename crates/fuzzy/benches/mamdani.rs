@@ -5,8 +5,6 @@
 //! aggregated set exactly (a `.fis` file, no resolution). Target: <= 1 us
 //! at resolution 200, varied inputs.
 
-use std::hint::black_box;
-
 use criterion::{Criterion, criterion_group, criterion_main};
 use fuzzy::{Consequent, FuzzySystem, Integral, Mamdani, Output, SNorm, Shape, TNorm};
 use fuzzy_interchange::TunerToml;
@@ -70,17 +68,7 @@ fn bench(c: &mut Criterion) {
         ("centroid_resolution_200", Some(200)),
         ("centroid_exact", None),
     ] {
-        let sys = mamdani(resolution);
-        let mut ws = sys.workspace();
-        let mut out = [0.0];
-        g.bench_function(label, |b| {
-            let mut k = 0usize;
-            b.iter(|| {
-                k = (k + 1) & 4095;
-                sys.evaluate(black_box(&xs[k]), &mut out, &mut ws).ok();
-                out[0]
-            })
-        });
+        common::bench_in_turn(&mut g, label, &mamdani(resolution), &xs);
     }
     g.finish();
 }

@@ -252,6 +252,11 @@ impl Truth {
         let last = self.rows.last().map_or(first, |r| r[0] as u64);
         self.travel_m(first, first..=last)
     }
+    /// The valve enable is off at the last step.
+    pub fn assert_disabled_at_end(&self) {
+        let last = self.rows.last().unwrap();
+        assert_eq!(self.get(last, "enabled"), 0.0, "enable still on at the end");
+    }
     /// Whether the spools ever saw the valve enable.
     pub fn ever_live(&self) -> bool {
         self.rows.iter().any(|r| self.get(r, "valves_live") != 0.0)
@@ -269,6 +274,14 @@ impl Truth {
             }
         }
     }
+}
+
+/// The binary's run report after a fault (its `afc-rig: FAULT` line) in
+/// `msg`.
+pub fn fault_report(msg: &str) -> &str {
+    msg.lines()
+        .find(|l| l.starts_with("afc-rig: FAULT"))
+        .unwrap_or_else(|| panic!("no run report: {msg}"))
 }
 
 /// The log's first trip: its tick and its reason.

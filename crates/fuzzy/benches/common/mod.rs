@@ -17,6 +17,27 @@ pub fn xorshift(seed: u64) -> impl FnMut() -> f64 {
     }
 }
 
+/// `sys` evaluated at each of `xs` in turn (4096 of them), as `name` in
+/// the group `g`.
+pub fn bench_in_turn<const N: usize>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    sys: &fuzzy::FuzzySystem,
+    xs: &[[f64; N]],
+) {
+    g.bench_function(name, |b| {
+        let mut ws = sys.workspace();
+        let mut out = [0.0];
+        let mut k = 0usize;
+        b.iter(|| {
+            k = (k + 1) & 4095;
+            sys.evaluate(std::hint::black_box(&xs[k]), &mut out, &mut ws)
+                .ok();
+            out[0]
+        })
+    });
+}
+
 /// `n` deterministic inputs spread over (and a little beyond) the tuner's
 /// universes, so every branch of the memberships is taken and the branch
 /// predictor is not flattered by a fixed point.
