@@ -208,10 +208,7 @@ impl TrajectoryFile {
             line,
             reason,
         };
-        let mut rd = csv::ReaderBuilder::new()
-            .comment(Some(b'#'))
-            .trim(csv::Trim::All)
-            .from_reader(text.as_bytes());
+        let mut rd = csv_reader(text);
         let header = rd
             .headers()
             .map_err(|e| row(1, RowReason::Csv(e.to_string())))?
@@ -448,6 +445,15 @@ fn natural_spline(t: &[f64], q: &[Vector6]) -> Vec<Vector6> {
         m[i] = d[i] - m[i + 1] * c[i];
     }
     m
+}
+
+/// A reader of the project's CSV files (trajectories, cues): `#` starts a
+/// comment line, cells are trimmed.
+pub fn csv_reader(text: &str) -> csv::Reader<&[u8]> {
+    csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes())
 }
 
 #[cfg(test)]

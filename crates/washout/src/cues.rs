@@ -124,10 +124,7 @@ impl CueFile {
             line,
             reason,
         };
-        let mut rd = csv::ReaderBuilder::new()
-            .comment(Some(b'#'))
-            .trim(csv::Trim::All)
-            .from_reader(text.as_bytes());
+        let mut rd = motion::file::csv_reader(text);
         let header = rd.headers().map_err(|e| err(1, e.to_string()))?.clone();
         let header_line = header.position().map_or(1, |p| p.line());
         let (time, cols) = header_layout(&header).map_err(|r| err(header_line, r))?;
