@@ -1,25 +1,10 @@
 //! SPI devices that fail on purpose, for the SPI backend's error paths
-//! (embedded-hal-mock's SPI mock cannot inject an error).
+//! (embedded-hal-mock's SPI mock cannot inject an error): always
+//! (`spi-converters`' own), or one chosen transaction.
 
 use embedded_hal::spi::{ErrorKind, ErrorType, Operation, SpiDevice};
 
-/// Fails every transaction with `ErrorKind::Other`, counting them.
-#[derive(Debug, Default)]
-pub struct FailingSpi {
-    /// Transactions attempted.
-    pub attempts: usize,
-}
-
-impl ErrorType for FailingSpi {
-    type Error = ErrorKind;
-}
-
-impl SpiDevice for FailingSpi {
-    fn transaction(&mut self, _ops: &mut [Operation<'_, u8>]) -> Result<(), ErrorKind> {
-        self.attempts += 1;
-        Err(ErrorKind::Other)
-    }
-}
+pub use spi_converters::testutil::FailingSpi;
 
 /// An embedded-hal-mock SPI device that fails one chosen transaction:
 /// armed with `Some(n)` through [`FlakySpi::arm`]'s handle, the next `n`

@@ -35,10 +35,11 @@ extern crate std;
 pub mod ad5754;
 pub mod ads8688;
 
-#[cfg(test)]
-pub(crate) mod testutil {
-    //! An SPI device whose every transfer fails, for the error paths
-    //! (embedded-hal-mock's SPI mock cannot inject an error).
+#[cfg(any(test, feature = "test-util"))]
+pub mod testutil {
+    //! An SPI device whose every transfer fails, for the error paths of the
+    //! drivers and of the backends on them (feature `test-util`;
+    //! embedded-hal-mock's SPI mock cannot inject an error).
     use embedded_hal::spi::{ErrorKind, ErrorType, Operation, SpiDevice};
 
     /// Fails every transaction with `ErrorKind::Other`, counting them.
