@@ -12,7 +12,7 @@ use crate::plan::{
 use crate::{Error, Trace};
 
 /// One axis's Bode data.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct AxisBode {
     /// `x`, `y`, `z`, `roll`, `pitch`, `yaw`.
     pub axis: &'static str,

@@ -682,13 +682,8 @@ mod tests {
             amplitude: vec![0.001; n],
             residual: vec![0.0; n],
             valid: vec![true; n],
-            last_valid_hz: None,
-            peak_gain_db: None,
             f_hz,
-            bandwidth_3db_hz: None,
-            f_90deg_hz: None,
-            shaped_gain_db: None,
-            shaped_phase_deg: None,
+            ..AxisBode::default()
         }
     }
 

@@ -179,14 +179,9 @@ mod tests {
             phase_deg: vec![-10.0; n],
             amplitude: vec![0.01; n],
             residual,
-            last_valid_hz: None,
-            peak_gain_db: None,
             gain_db,
             f_hz,
-            bandwidth_3db_hz: None,
-            f_90deg_hz: None,
-            shaped_gain_db: None,
-            shaped_phase_deg: None,
+            ..AxisBode::default()
         }
     }
 
