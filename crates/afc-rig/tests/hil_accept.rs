@@ -7,26 +7,14 @@
 
 mod common;
 
-use common::{configs, serve, workdir};
+use common::workdir;
 
 /// `afc-rig accept --tests TESTS` against a served simulated tree: its exit
 /// code, standard error and `report.json`.
 fn accept(tests: &str) -> (Option<i32>, String, serde_json::Value) {
     let dir = workdir();
-    let server = serve(dir.path(), &configs());
     let out_dir = dir.path().join("accept");
-    let out = common::afc_rig(
-        &[
-            "accept",
-            "--tests",
-            tests,
-            "--no-plots",
-            "--out",
-            out_dir.to_str().unwrap(),
-        ],
-        &dir.path().join("tree/rig.toml"),
-    );
-    let mut server = server;
+    let (mut server, out) = common::accept_served(dir.path(), &["--tests", tests, "--no-plots"]);
     let _ = server.kill();
     let _ = server.wait();
     let stdout = String::from_utf8_lossy(&out.stdout);

@@ -19,7 +19,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{Truth, configs, serve, workdir};
+use common::{Truth, configs, workdir};
 use motion_accept::input::Dwell;
 use motion_accept::omct;
 use stewart_kin::Vector6;
@@ -187,24 +187,18 @@ fn assert_legs_follow(truth: &Truth, tr: &RunTrace, o: usize, g_rig: f64) -> Dwe
 #[test]
 fn the_omct_on_the_simulated_rig_measures_what_the_platform_did() {
     let dir = workdir();
-    let server = serve(dir.path(), &configs());
     let out_dir = dir.path().join("accept");
-    let out = common::afc_rig(
-        &[
-            "accept",
-            "--tests",
-            "omct",
-            "--omct-tests",
-            TEST,
-            "--omct-freqs",
-            FREQS,
-            "--no-plots",
-            "--traces",
-            "--out",
-            out_dir.to_str().unwrap(),
-        ],
-        &dir.path().join("tree/rig.toml"),
-    );
+    let args = [
+        "--tests",
+        "omct",
+        "--omct-tests",
+        TEST,
+        "--omct-freqs",
+        FREQS,
+        "--no-plots",
+        "--traces",
+    ];
+    let (server, out) = common::accept_served(dir.path(), &args);
     common::finish(server);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);

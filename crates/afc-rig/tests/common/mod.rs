@@ -182,6 +182,15 @@ pub fn afc_rig(args: &[&str], rig: &Path) -> Output {
         .unwrap()
 }
 
+/// `afc-rig accept` with `args` against the plant served for `dir`, its
+/// reports in `dir/accept`: the server (to finish or end) and the output.
+pub fn accept_served(dir: &Path, args: &[&str]) -> (Child, Output) {
+    let server = serve(dir, &configs());
+    let out_dir = dir.join("accept");
+    let args = [&["accept"], args, &["--out", out_dir.to_str().unwrap()]].concat();
+    (server, afc_rig(&args, &dir.join("tree/rig.toml")))
+}
+
 /// Wait for serve-sim to end (the loop gone), successfully.
 pub fn finish(mut server: Child) {
     let t = Instant::now();
