@@ -20,6 +20,8 @@ use rig_config::RigConfig;
 
 /// A paced simulation: the real-time clock sleeps to the deadline, then the
 /// plant advances as many periods as really passed. What `--dry-run` runs.
+/// It stays a wrapper because its time base is not the plant's: each wait
+/// steps the plant through the periods that really passed and watches it.
 #[derive(Debug)]
 pub struct PacedSim {
     /// The plant.

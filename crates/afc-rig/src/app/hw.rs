@@ -16,7 +16,9 @@ use rig_config::{Backend, RigConfig};
 pub trait RigIo: LegSensors + ValveOutputs + Send {}
 impl<T: LegSensors + ValveOutputs + Send> RigIo for T {}
 
-/// A rig: its I/O and its clock.
+/// A rig: its I/O and its clock. It stays a wrapper because it joins two
+/// parts chosen at run time (the backend, the real-time or lock-step clock)
+/// into one [`hal_traits::Rig`] and makes the outputs safe when dropped.
 pub struct HwRig {
     io: Box<dyn RigIo>,
     clock: Box<dyn TimeBase + Send>,
