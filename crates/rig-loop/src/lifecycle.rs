@@ -407,8 +407,12 @@ impl<R: Rig, E: LatchReason> Fault<R, E> {
     }
 }
 
+/// The lifecycle's test rig taken to `Active` (the runner's tests too).
 #[cfg(test)]
-pub(crate) mod tests {
+pub(crate) use tests::to_active;
+
+#[cfg(test)]
+mod tests {
     use super::*;
     use hal_sim::mock_rig::MockRig;
 

@@ -1182,7 +1182,7 @@ mod tests {
         use hal_sim::mock_rig::MockRig;
         let rig = MockRig::default();
         let log = rig.log();
-        let active: Active<MockRig> = crate::lifecycle::tests::to_active(rig);
+        let active: Active<MockRig> = crate::lifecycle::to_active(rig);
         let report = RunReport {
             periods: 42,
             ..RunReport::new()
