@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use afc::{Calibration, ControllerKind, NoObserver, Setup};
 use hal_sim::{PlantConfig, SimRig};
-use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_traits::LEGS;
 use stewart_kin::Pose;
 
 mod common;
@@ -351,49 +351,6 @@ fn calibrate_and_check(h: Hil) {
     eprintln!("{stdout}");
 }
 
-/// What `cargo xtask sim` does for one run, with the plant's truth recorded.
-struct Truth {
-    inner: SimRig,
-    legs: Vec<[f64; LEGS]>,
-}
-impl LegSensors for Truth {
-    fn capabilities(&self) -> hal_traits::Capabilities {
-        self.inner.capabilities()
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_supply_pressures_pa(out)
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.legs.push(self.inner.plant().legs().lengths_m);
-        self.inner.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.inner.read_chamber_pressures_pa(out)
-    }
-}
-impl ValveOutputs for Truth {
-    fn write_valves(&mut self, c: &ValveCommand) -> Result<(), HalError> {
-        self.inner.write_valves(c)
-    }
-    fn set_valve_enable(&mut self, e: bool) -> Result<(), HalError> {
-        self.inner.set_valve_enable(e)
-    }
-    fn heartbeat(&mut self) -> Result<(), HalError> {
-        self.inner.heartbeat()
-    }
-}
-impl TimeBase for Truth {
-    fn period_s(&self) -> f64 {
-        self.inner.period_s()
-    }
-    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        self.inner.wait_next_period()
-    }
-}
-
 struct Obs {
     ref_legs: Vec<[f64; LEGS]>,
 }
@@ -411,10 +368,8 @@ fn in_process_paper_sine_rms_mm(cal: &Calibration, configs: &Path) -> f64 {
     let (q0, _, _) = reference.pose_at(0.0).unwrap();
     let mut sim = SimRig::from_config_dir(configs, Some(&Pose::from_vector(&q0))).unwrap();
     sim.set_period_s(scenario.period_s).unwrap();
-    let mut rig = Truth {
-        inner: sim,
-        legs: Vec::new(),
-    };
+    // What `cargo xtask sim` does for one run, with the plant's truth kept.
+    sim.record_truth(scenario.periods() as usize + 1);
     let error = setup.model_error(scenario.model_error_fraction);
     let mut c = setup
         .controller(ControllerKind::Afc, scenario.period_s, &error)
@@ -425,7 +380,7 @@ fn in_process_paper_sine_rms_mm(cal: &Calibration, configs: &Path) -> f64 {
         ref_legs: Vec::new(),
     };
     afc::control_loop::run(
-        &mut rig,
+        &mut sim,
         &mut c,
         &mut est,
         &mut reference,
@@ -435,7 +390,8 @@ fn in_process_paper_sine_rms_mm(cal: &Calibration, configs: &Path) -> f64 {
     .unwrap();
     let _ = NoObserver;
     let (mut ss, mut n) = (0.0, 0);
-    for (t, d) in rig.legs.iter().zip(obs.ref_legs.iter()) {
+    let truth = sim.truth().iter().map(|t| t.leg_length_m);
+    for (t, d) in truth.zip(obs.ref_legs.iter()) {
         for i in 0..LEGS {
             ss += (t[i] - d[i]).powi(2);
             n += 1;
