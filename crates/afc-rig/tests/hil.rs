@@ -12,18 +12,15 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 use afc::{Calibration, ControllerKind, NoObserver, Setup};
 use hal_sim::{PlantConfig, SimRig};
-use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_traits::LEGS;
 use stewart_kin::Pose;
 
-const BIN: &str = env!("CARGO_BIN_EXE_afc-rig");
-
-fn configs() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs"))
-}
+mod common;
+use common::{BIN, configs, copy_dir, finish, split_csv};
 
 struct Hil {
     dir: tempfile::TempDir,
@@ -50,36 +47,16 @@ impl Hil {
     }
 
     fn build(edit: impl FnOnce(&mut toml::Table), quick_calibration: bool) -> Hil {
-        let dir = tempfile::tempdir().unwrap();
-        let nominal = std::fs::read_to_string(configs().join("calibration.toml")).unwrap();
-        let now = rig_loop::calibration::rfc3339_utc(SystemTime::now());
-        let fresh: String = nominal
-            .lines()
-            .map(|l| {
-                if l.starts_with("created_utc") {
-                    format!("created_utc = \"{now}\"")
-                } else {
-                    l.to_string()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join("\n");
-        std::fs::write(dir.path().join("calibration.toml"), fresh + "\n").unwrap();
-        let mut rig: toml::Table =
-            toml::from_str(&std::fs::read_to_string(configs().join("rig.toml")).unwrap()).unwrap();
-        edit(&mut rig);
-        let cal = rig["calibration"].as_table_mut().unwrap();
-        cal.insert(
-            "file".into(),
-            toml::Value::String(dir.path().join("calibration.toml").display().to_string()),
-        );
-        if quick_calibration {
-            // Keep the test short: faster moves, shorter settling.
-            cal.insert("move_speed_m_per_s".into(), toml::Value::Float(0.1));
-            cal.insert("settle_s".into(), toml::Value::Float(0.3));
-            cal.insert("points".into(), toml::Value::Integer(5));
-        }
-        std::fs::write(dir.path().join("rig.toml"), toml::to_string(&rig).unwrap()).unwrap();
+        let dir = common::workdir_with(|rig| {
+            edit(rig);
+            if quick_calibration {
+                // Keep the test short: faster moves, shorter settling.
+                let cal = rig["calibration"].as_table_mut().unwrap();
+                cal.insert("move_speed_m_per_s".into(), toml::Value::Float(0.1));
+                cal.insert("settle_s".into(), toml::Value::Float(0.3));
+                cal.insert("points".into(), toml::Value::Integer(5));
+            }
+        });
         Hil {
             dir,
             configs: configs(),
@@ -142,34 +119,17 @@ impl Hil {
 
     /// As [`Hil::serve`], for `scenario` (its start pose).
     fn serve_scenario(&self, scenario: &str, start_at_scenario: bool, inject: &[&str]) -> Child {
-        let mut c = Command::new(BIN);
-        c.arg("serve-sim")
-            .arg("--configs")
-            .arg(&self.configs)
-            .arg("--rig")
-            .arg(self.path("rig.toml"))
-            .arg("--tree")
-            .arg(self.path("tree"))
-            .args(["--scenario", scenario, "--max-s", "120"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped());
+        let mut args = vec!["--scenario", scenario];
         if start_at_scenario {
-            c.arg("--start-at-scenario");
+            args.push("--start-at-scenario");
         }
-        for i in inject {
-            c.args(["--inject", i]);
-        }
-        let child = c.spawn().unwrap();
-        let sock = self.path("tree/sys/lockstep.sock");
-        let t = Instant::now();
-        while !(sock.exists() && self.path("tree/rig.toml").exists()) {
-            assert!(
-                t.elapsed() < Duration::from_secs(30),
-                "serve-sim did not come up"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        child
+        common::serve_sim(
+            self.dir.path(),
+            &self.configs,
+            &args,
+            inject,
+            Stdio::piped(),
+        )
     }
 
     /// Serve `scenario` (plant starting at its first pose, `inject`ed faults)
@@ -211,21 +171,6 @@ impl Hil {
     }
 }
 
-fn finish(mut server: Child) {
-    let t = Instant::now();
-    loop {
-        if let Some(s) = server.try_wait().unwrap() {
-            assert!(s.success(), "serve-sim failed: {s}");
-            return;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(30),
-            "serve-sim did not finish"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
 /// A CSV (lines starting with `#` skipped) as a header index and rows.
 struct Csv {
     head: Vec<String>,
@@ -249,21 +194,6 @@ impl Csv {
     fn f(&self, row: &[String], name: &str) -> f64 {
         row[self.col(name)].parse().unwrap()
     }
-}
-
-fn split_csv(l: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut q = false;
-    for c in l.chars() {
-        match c {
-            '"' => q = !q,
-            ',' if !q => out.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
 }
 
 /// Every valve command the plant saw is within +-10 V (plus one DAC code).
@@ -421,67 +351,12 @@ fn calibrate_and_check(h: Hil) {
     eprintln!("{stdout}");
 }
 
-/// What `cargo xtask sim` does for one run, with the plant's truth recorded.
-struct Truth {
-    inner: SimRig,
-    legs: Vec<[f64; LEGS]>,
-}
-impl LegSensors for Truth {
-    fn capabilities(&self) -> hal_traits::Capabilities {
-        self.inner.capabilities()
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_supply_pressures_pa(out)
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.legs.push(self.inner.plant().legs().lengths_m);
-        self.inner.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.inner.read_chamber_pressures_pa(out)
-    }
-}
-impl ValveOutputs for Truth {
-    fn write_valves(&mut self, c: &ValveCommand) -> Result<(), HalError> {
-        self.inner.write_valves(c)
-    }
-    fn set_valve_enable(&mut self, e: bool) -> Result<(), HalError> {
-        self.inner.set_valve_enable(e)
-    }
-    fn heartbeat(&mut self) -> Result<(), HalError> {
-        self.inner.heartbeat()
-    }
-}
-impl TimeBase for Truth {
-    fn period_s(&self) -> f64 {
-        self.inner.period_s()
-    }
-    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        self.inner.wait_next_period()
-    }
-}
-
 struct Obs {
     ref_legs: Vec<[f64; LEGS]>,
 }
 impl afc::Observer for Obs {
     fn observe(&mut self, r: &afc::Record<'_>) {
         self.ref_legs.push(r.reference.leg_length_m.into());
-    }
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &to.join(e.file_name()));
-        } else {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
     }
 }
 
@@ -493,10 +368,8 @@ fn in_process_paper_sine_rms_mm(cal: &Calibration, configs: &Path) -> f64 {
     let (q0, _, _) = reference.pose_at(0.0).unwrap();
     let mut sim = SimRig::from_config_dir(configs, Some(&Pose::from_vector(&q0))).unwrap();
     sim.set_period_s(scenario.period_s).unwrap();
-    let mut rig = Truth {
-        inner: sim,
-        legs: Vec::new(),
-    };
+    // What `cargo xtask sim` does for one run, with the plant's truth kept.
+    sim.record_truth(scenario.periods() as usize + 1);
     let error = setup.model_error(scenario.model_error_fraction);
     let mut c = setup
         .controller(ControllerKind::Afc, scenario.period_s, &error)
@@ -507,7 +380,7 @@ fn in_process_paper_sine_rms_mm(cal: &Calibration, configs: &Path) -> f64 {
         ref_legs: Vec::new(),
     };
     afc::control_loop::run(
-        &mut rig,
+        &mut sim,
         &mut c,
         &mut est,
         &mut reference,
@@ -517,7 +390,8 @@ fn in_process_paper_sine_rms_mm(cal: &Calibration, configs: &Path) -> f64 {
     .unwrap();
     let _ = NoObserver;
     let (mut ss, mut n) = (0.0, 0);
-    for (t, d) in rig.legs.iter().zip(obs.ref_legs.iter()) {
+    let truth = sim.truth().iter().map(|t| t.leg_length_m);
+    for (t, d) in truth.zip(obs.ref_legs.iter()) {
         for i in 0..LEGS {
             ss += (t[i] - d[i]).powi(2);
             n += 1;

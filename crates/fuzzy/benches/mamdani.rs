@@ -5,26 +5,12 @@
 //! aggregated set exactly (a `.fis` file, no resolution). Target: <= 1 us
 //! at resolution 200, varied inputs.
 
-use std::hint::black_box;
-
 use criterion::{Criterion, criterion_group, criterion_main};
 use fuzzy::{Consequent, FuzzySystem, Integral, Mamdani, Output, SNorm, Shape, TNorm};
 use fuzzy_interchange::TunerToml;
 
-const TUNER_TOML: &str = include_str!("../../../configs/fuzzy_tuner.toml");
-
-fn inputs(n: usize) -> Vec<[f64; 3]> {
-    let mut s = 0x1234_5678_9abc_def0u64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    (0..n)
-        .map(|_| [next() * 2.4 - 1.2, next() * 2.4 - 1.2, next() * 1.2 - 0.1])
-        .collect()
-}
+mod common;
+use common::TUNER_TOML;
 
 fn mamdani(resolution: Option<usize>) -> FuzzySystem {
     let ts = fuzzy::Tuner::from_toml_str(TUNER_TOML)
@@ -76,23 +62,13 @@ fn mamdani(resolution: Option<usize>) -> FuzzySystem {
 }
 
 fn bench(c: &mut Criterion) {
-    let xs = inputs(4096);
+    let xs = common::tuner_inputs(4096);
     let mut g = c.benchmark_group("mamdani_45_rules");
     for (label, resolution) in [
         ("centroid_resolution_200", Some(200)),
         ("centroid_exact", None),
     ] {
-        let sys = mamdani(resolution);
-        let mut ws = sys.workspace();
-        let mut out = [0.0];
-        g.bench_function(label, |b| {
-            let mut k = 0usize;
-            b.iter(|| {
-                k = (k + 1) & 4095;
-                sys.evaluate(black_box(&xs[k]), &mut out, &mut ws).ok();
-                out[0]
-            })
-        });
+        common::bench_in_turn(&mut g, label, &mamdani(resolution), &xs);
     }
     g.finish();
 }

@@ -113,17 +113,25 @@ pub enum GpioError {
     },
 }
 
-/// One output line of a GPIO character device (`/dev/gpiochipN`), requested
-/// inactive. The kernel keeps the request for the life of this value; on
-/// drop the line is released (and typically returns to its default).
-pub struct CdevLine {
+/// A line requested on a GPIO character device (`/dev/gpiochipN`): an
+/// output driven inactive at first ([`CdevLine`], `OUTPUT`) or an input
+/// ([`CdevInput`]). The kernel keeps the request for the life of this value;
+/// on drop the line is released (and typically returns to its default).
+pub struct Cdev<const OUTPUT: bool> {
     request: gpiocdev::Request,
     line: u32,
     chip: PathBuf,
 }
 
-impl CdevLine {
-    /// Request `line` on `chip` as an output, initially inactive.
+/// One output line of a GPIO character device, requested inactive.
+pub type CdevLine = Cdev<true>;
+
+/// One input line of a GPIO character device.
+pub type CdevInput = Cdev<false>;
+
+impl<const OUTPUT: bool> Cdev<OUTPUT> {
+    /// Request `line` on `chip` (an output initially inactive, or an input;
+    /// `active_low`: physical low is active).
     pub fn open(
         chip: &Path,
         line: u32,
@@ -132,10 +140,12 @@ impl CdevLine {
     ) -> Result<Self, GpioError> {
         let chip = chip_path(chip);
         let mut b = gpiocdev::Request::builder();
-        b.on_chip(&chip)
-            .with_consumer(consumer)
-            .with_line(line)
-            .as_output(gpiocdev::line::Value::Inactive);
+        b.on_chip(&chip).with_consumer(consumer).with_line(line);
+        if OUTPUT {
+            b.as_output(gpiocdev::line::Value::Inactive);
+        } else {
+            b.as_input();
+        }
         if active_low {
             b.as_active_low();
         }
@@ -144,11 +154,15 @@ impl CdevLine {
             line,
             message: e.to_string(),
         })?;
-        Ok(CdevLine {
+        Ok(Cdev {
             request,
             line,
             chip,
         })
+    }
+
+    fn name(&self) -> String {
+        format!("GPIO {} line {}", self.chip.display(), self.line)
     }
 }
 
@@ -162,12 +176,12 @@ impl DigitalOutput for CdevLine {
         self.request
             .set_value(self.line, v)
             .map_err(|e| GpioError::Set {
-                what: self.describe(),
+                what: self.name(),
                 message: e.to_string(),
             })
     }
     fn describe(&self) -> String {
-        format!("GPIO {} line {}", self.chip.display(), self.line)
+        self.name()
     }
 }
 
@@ -295,44 +309,6 @@ pub enum ReadFault {
     Cdev,
 }
 
-/// One input line of a GPIO character device (`/dev/gpiochipN`).
-pub struct CdevInput {
-    request: gpiocdev::Request,
-    line: u32,
-    chip: PathBuf,
-}
-
-impl CdevInput {
-    /// Request `line` on `chip` as an input (`active_low`: physical low reads
-    /// active).
-    pub fn open(
-        chip: &Path,
-        line: u32,
-        active_low: bool,
-        consumer: &str,
-    ) -> Result<Self, GpioError> {
-        let chip = chip_path(chip);
-        let mut b = gpiocdev::Request::builder();
-        b.on_chip(&chip)
-            .with_consumer(consumer)
-            .with_line(line)
-            .as_input();
-        if active_low {
-            b.as_active_low();
-        }
-        let request = b.request().map_err(|e| GpioError::Request {
-            chip: chip.clone(),
-            line,
-            message: e.to_string(),
-        })?;
-        Ok(CdevInput {
-            request,
-            line,
-            chip,
-        })
-    }
-}
-
 impl DigitalInput for CdevInput {
     fn read(&mut self) -> Result<bool, ReadFault> {
         match self.request.value(self.line) {
@@ -341,7 +317,7 @@ impl DigitalInput for CdevInput {
         }
     }
     fn describe(&self) -> String {
-        format!("GPIO {} line {}", self.chip.display(), self.line)
+        self.name()
     }
 }
 
@@ -469,16 +445,22 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "0\n");
     }
 
+    /// A missing chip is refused naming the chip and the line, for an
+    /// output and for an input.
     #[test]
     fn missing_chip_is_a_clear_error() {
-        let e = CdevLine::open(Path::new("/nonexistent/gpiochip9"), 3, false, "test")
-            .err()
-            .unwrap()
-            .to_string();
-        assert!(
-            e.contains("/nonexistent/gpiochip9") && e.contains("line 3"),
-            "{e}"
-        );
+        let chip = Path::new("/nonexistent/gpiochip9");
+        let output = CdevLine::open(chip, 3, false, "test").err().unwrap();
+        let input = CdevInput::open(chip, 22, true, "test").err().unwrap();
+        for (e, line) in [
+            (output.to_string(), "line 3"),
+            (input.to_string(), "line 22"),
+        ] {
+            assert!(
+                e.contains("/nonexistent/gpiochip9") && e.contains(line),
+                "{e}"
+            );
+        }
     }
 
     #[test]
@@ -495,18 +477,6 @@ mod tests {
         assert_eq!(l.read(), Err(ReadFault::NotABit(Some(b'x'))));
         std::fs::write(&p, "").unwrap();
         assert_eq!(l.read(), Err(ReadFault::NotABit(None)));
-    }
-
-    #[test]
-    fn missing_input_chip_is_a_clear_error() {
-        let e = CdevInput::open(Path::new("/nonexistent/gpiochip9"), 22, true, "test")
-            .err()
-            .unwrap()
-            .to_string();
-        assert!(
-            e.contains("/nonexistent/gpiochip9") && e.contains("line 22"),
-            "{e}"
-        );
     }
 
     #[test]

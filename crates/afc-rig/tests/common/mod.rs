@@ -19,6 +19,12 @@ pub fn configs() -> PathBuf {
 
 /// A work directory with a fresh nominal calibration and the shipped rig.toml using it.
 pub fn workdir() -> tempfile::TempDir {
+    workdir_with(|_| {})
+}
+
+/// As [`workdir`], with `edit` applied to the rig.toml (its calibration
+/// file already set to the fresh one).
+pub fn workdir_with(edit: impl FnOnce(&mut toml::Table)) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let nominal = std::fs::read_to_string(configs().join("calibration.toml")).unwrap();
     let now = rig_loop::calibration::rfc3339_utc(SystemTime::now());
@@ -39,6 +45,7 @@ pub fn workdir() -> tempfile::TempDir {
         "file".into(),
         toml::Value::String(dir.path().join("calibration.toml").display().to_string()),
     );
+    edit(&mut rig);
     std::fs::write(dir.path().join("rig.toml"), toml::to_string(&rig).unwrap()).unwrap();
     dir
 }
@@ -66,6 +73,19 @@ pub fn serve(dir: &Path, configs: &Path) -> Child {
 
 /// [`serve`] with `--inject KIND:LEG@T_S` faults.
 pub fn serve_injecting(dir: &Path, configs: &Path, inject: &[&str]) -> Child {
+    serve_sim(dir, configs, &[], inject, Stdio::null())
+}
+
+/// Start `afc-rig serve-sim` for `dir`'s rig.toml with `configs`, the
+/// extra `args` (a scenario, `--start-at-scenario`) and `--inject`ed faults,
+/// its stderr to `stderr`; returns once the tree and its socket are up.
+pub fn serve_sim(
+    dir: &Path,
+    configs: &Path,
+    args: &[&str],
+    inject: &[&str],
+    stderr: Stdio,
+) -> Child {
     let mut cmd = Command::new(BIN);
     cmd.arg("serve-sim")
         .arg("--configs")
@@ -74,15 +94,12 @@ pub fn serve_injecting(dir: &Path, configs: &Path, inject: &[&str]) -> Child {
         .arg(dir.join("rig.toml"))
         .arg("--tree")
         .arg(dir.join("tree"))
+        .args(args)
         .args(["--max-s", "120"]);
     for i in inject {
         cmd.args(["--inject", i]);
     }
-    let child = cmd
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = cmd.stdout(Stdio::null()).stderr(stderr).spawn().unwrap();
     let t = Instant::now();
     while !(dir.join("tree/sys/lockstep.sock").exists() && dir.join("tree/rig.toml").exists()) {
         assert!(
@@ -134,31 +151,8 @@ impl Log {
 /// Serve paper-sine from its first pose with `inject`; returns once the
 /// tree is up.
 pub fn serve_at_scenario(dir: &Path, inject: &[&str]) -> Child {
-    let mut c = Command::new(BIN);
-    c.arg("serve-sim")
-        .arg("--configs")
-        .arg(configs())
-        .arg("--rig")
-        .arg(dir.join("rig.toml"))
-        .arg("--tree")
-        .arg(dir.join("tree"))
-        .args(["--scenario", "paper-sine-1ms", "--start-at-scenario"])
-        .args(["--max-s", "120"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
-    for i in inject {
-        c.args(["--inject", i]);
-    }
-    let child = c.spawn().unwrap();
-    let t = Instant::now();
-    while !(dir.join("tree/sys/lockstep.sock").exists() && dir.join("tree/rig.toml").exists()) {
-        assert!(
-            t.elapsed() < Duration::from_secs(30),
-            "serve-sim did not come up"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child
+    let args = ["--scenario", "paper-sine-1ms", "--start-at-scenario"];
+    serve_sim(dir, &configs(), &args, inject, Stdio::null())
 }
 
 /// `afc-rig run` of paper-sine (held at the end, the per-cycle log at
@@ -173,6 +167,28 @@ pub fn run_cmd(dir: &Path) -> Command {
         .arg("--rig")
         .arg(dir.join("tree/rig.toml"));
     c
+}
+
+/// `afc-rig` with `args`, the shipped configs and the rig.toml at `rig`
+/// (the served tree's, or the work directory's when no plant is served).
+pub fn afc_rig(args: &[&str], rig: &Path) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .arg("--configs")
+        .arg(configs())
+        .arg("--rig")
+        .arg(rig)
+        .output()
+        .unwrap()
+}
+
+/// `afc-rig accept` with `args` against the plant served for `dir`, its
+/// reports in `dir/accept`: the server (to finish or end) and the output.
+pub fn accept_served(dir: &Path, args: &[&str]) -> (Child, Output) {
+    let server = serve(dir, &configs());
+    let out_dir = dir.join("accept");
+    let args = [&["accept"], args, &["--out", out_dir.to_str().unwrap()]].concat();
+    (server, afc_rig(&args, &dir.join("tree/rig.toml")))
 }
 
 /// Wait for serve-sim to end (the loop gone), successfully.
@@ -245,6 +261,11 @@ impl Truth {
         let last = self.rows.last().map_or(first, |r| r[0] as u64);
         self.travel_m(first, first..=last)
     }
+    /// The valve enable is off at the last step.
+    pub fn assert_disabled_at_end(&self) {
+        let last = self.rows.last().unwrap();
+        assert_eq!(self.get(last, "enabled"), 0.0, "enable still on at the end");
+    }
     /// Whether the spools ever saw the valve enable.
     pub fn ever_live(&self) -> bool {
         self.rows.iter().any(|r| self.get(r, "valves_live") != 0.0)
@@ -262,6 +283,14 @@ impl Truth {
             }
         }
     }
+}
+
+/// The binary's run report after a fault (its `afc-rig: FAULT` line) in
+/// `msg`.
+pub fn fault_report(msg: &str) -> &str {
+    msg.lines()
+        .find(|l| l.starts_with("afc-rig: FAULT"))
+        .unwrap_or_else(|| panic!("no run report: {msg}"))
 }
 
 /// The log's first trip: its tick and its reason.
