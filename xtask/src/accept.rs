@@ -24,7 +24,7 @@
 //! parallel (rayon). The plan, its inputs, the analysis and the report are
 //! crate `motion-accept`'s; definitions and results: `docs/acceptance.md`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use afc::{ControllerKind, Setup};
@@ -115,11 +115,11 @@ const APPROACH_ROOM_S: f64 = 30.0;
 /// What the rig's runner needs of the simulated rig: the setup, `rig.toml`
 /// at `--period` with its `[supervisor]` limits, the calibration's rest
 /// pose where the simulated plant rests (at home).
-fn prepared(setup: Setup, a: &AcceptArgs) -> Result<Prepared> {
-    let mut rig = crate::sim_host::rig_at_period(&a.configs, a.period)?;
+pub(crate) fn prepared(setup: Setup, configs: &Path, period_s: f64) -> Result<Prepared> {
+    let mut rig = crate::sim_host::rig_at_period(configs, period_s)?;
     let home = setup.geometry().home().to_vector();
-    crate::sim_host::supervised_plant(&setup, &mut rig, &home, a.period)?;
-    let scenario = pseudo_scenario("accept".into(), "acceptance test".into(), a.period, 0.0);
+    crate::sim_host::supervised_plant(&setup, &mut rig, &home, period_s)?;
+    let scenario = pseudo_scenario("accept".into(), "acceptance test".into(), period_s, 0.0);
     Ok(Prepared {
         setup,
         scenario,
@@ -131,10 +131,10 @@ fn prepared(setup: Setup, a: &AcceptArgs) -> Result<Prepared> {
 
 /// The runner's options of a simulated test: no log files, the settling,
 /// the model error `me`.
-pub(crate) fn run_options(a: &AcceptArgs, kind: ControllerKind, me: f64) -> RunOptions {
+pub(crate) fn run_options(configs: &Path, kind: ControllerKind, me: f64) -> RunOptions {
     RunOptions {
-        configs: a.configs.clone(),
-        rig: a.configs.join("rig.toml"),
+        configs: configs.to_path_buf(),
+        rig: configs.join("rig.toml"),
         scenario: "accept".into(),
         controller: kind,
         log: None,
@@ -204,7 +204,12 @@ fn supervised(
     } else {
         Shaping::Exact
     };
-    let run = run_test_on(p, &run_options(a, kind, me), (test, shaping), &mut sim)?;
+    let run = run_test_on(
+        p,
+        &run_options(&a.configs, kind, me),
+        (test, shaping),
+        &mut sim,
+    )?;
     if !matches!(run.report.ending, Ending::Completed) {
         return Err(stopped(&run.report, &sim));
     }
@@ -329,7 +334,7 @@ pub fn run(args: AcceptArgs) -> Result<()> {
     if !omct && (args.omct_tests.is_some() || args.omct_freqs.is_some()) {
         bail!("--omct-tests and --omct-freqs go with --tests omct");
     }
-    let p = prepared(setup, &args)?;
+    let p = prepared(setup, &args.configs, args.period)?;
     if omct {
         return crate::accept_omct::run(&p, &args, &kinds, me);
     }

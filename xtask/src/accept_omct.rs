@@ -42,7 +42,7 @@ fn run_one(
     let home = p.setup.geometry().home().to_vector();
     let (d, dur) = omct::dwell(input, w);
     let mut sim = recording_plant(p, a.period, horizon_s(p, dur + omct::POSE_PAD_S))?;
-    let opts = run_options(a, kind, me);
+    let opts = run_options(&a.configs, kind, me);
     let samples = run_omct_on(p, &opts, params, (input, w), &mut sim)
         .and_then(|(r, s)| match r.ending {
             Ending::Completed => Ok(s),

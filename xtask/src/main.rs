@@ -5,7 +5,6 @@
 
 mod accept;
 mod accept_omct;
-mod cue_loop;
 mod cue_score;
 mod font;
 mod fuzzy;

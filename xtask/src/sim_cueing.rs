@@ -1,7 +1,8 @@
 //! `cargo xtask sim --cueing FILE`: a vehicle cue recording through the
 //! classical washout (`crates/washout`, `configs/washout.toml`), the workspace
 //! check and the jerk-limited shaper, then the controller against the
-//! simulated platform. What the platform delivers at the pilot's head is
+//! simulated platform, through the rig's supervised runner
+//! (`afc_rig::app::cueing`, a fresh simulated rig per controller). What the platform delivers at the pilot's head is
 //! computed from the plant's truth (pose, twist and its rate at 1 kHz) and
 //! compared with what the washout was asked to reproduce (the scaled cue).
 //! Output per controller under `<out>/cueing/<controller>/`: `cues.csv`, the
@@ -10,103 +11,27 @@
 use std::path::Path;
 
 use afc::{ControllerKind, Setup};
+use afc_rig::app::cueing::{CueRun, run_cueing_on};
 use anyhow::{Context, Result, anyhow};
-use motion::{Shaper, ShapingConfig, WorkspaceCheck};
+use motion::WorkspaceCheck;
 use nalgebra::Vector3;
 use plotters::prelude::*;
 use rayon::prelude::*;
+use rig_loop::runner::Ending;
 use stewart_kin::{Pose, Vector6};
-use washout::{ClassicalWashout, CueFile, CueSource, Cueing, VehicleCue, WashoutParams};
+use washout::{ClassicalWashout, CueFile, CueSource, VehicleCue, WashoutParams};
 
-use crate::accept::Trace;
-use crate::cue_loop::{Command, simulate};
+use crate::accept::{
+    Trace, horizon_s, prepared, recording_plant, run_options, stopped, truth_trace,
+};
 use crate::cue_score::{AxisUse, ChannelFigures, Scorer, workspace_use};
 use crate::sim::SimArgs;
 
-/// Stroke margin of the workspace check, m.
+/// Stroke margin of the workspace check of the workspace-use figures, m.
 const MARGIN_M: f64 = 0.01;
-/// The loop holds home this long before the cue starts, s (as a rig's
-/// runner settles before it moves: the simulated plant's start from rest
-/// rings for some tens of ms whatever it is commanded).
-pub(crate) const SETTLE_S: f64 = 1.0;
 /// The start-up window after the cue starts, s: its largest specific-force
 /// error is reported on its own.
 const STARTUP_S: f64 = 1.0;
-
-/// The washout's reference through the check and the shaper, as offsets from
-/// home (also the OMCT's chain, `accept_omct`).
-pub(crate) struct Cued<S> {
-    source: Cueing<S>,
-    check: WorkspaceCheck,
-    shaper: Shaper<6>,
-    home: Vector6,
-    last: ([f64; 6], [f64; 6]),
-    /// The cue's time 0 on the loop's clock, s.
-    start_s: f64,
-    /// The cue's time at which the washout's fade-out begins (s), if any.
-    disengage_s: Option<f64>,
-}
-
-impl<S: CueSource> Cued<S> {
-    /// Hold home until `start_s`, then the cues from their time 0; fade the
-    /// washout out from cue time `disengage_s` on.
-    pub(crate) fn starting(mut self, start_s: f64, disengage_s: Option<f64>) -> Self {
-        self.start_s = start_s;
-        self.disengage_s = disengage_s;
-        self
-    }
-
-    /// `cues` through `washout`, the workspace check of `setup`'s geometry
-    /// and the pose shaper of `<configs>/shaping.toml` at `period_s`.
-    pub(crate) fn new(
-        setup: &Setup,
-        configs: &Path,
-        washout: ClassicalWashout,
-        cues: S,
-        period_s: f64,
-    ) -> Result<Self> {
-        let home = setup.geometry().home().to_vector();
-        let shaping = ShapingConfig::load(configs.join("shaping.toml"))?;
-        Ok(Self {
-            source: Cueing::new(washout, cues),
-            check: WorkspaceCheck::new(*setup.geometry(), MARGIN_M),
-            shaper: shaping.pose_shaper(period_s, core::array::from_fn(|k| home[k]))?,
-            home,
-            last: ([0.0; 6], [0.0; 6]),
-            start_s: 0.0,
-            disengage_s: None,
-        })
-    }
-}
-
-impl<S: CueSource> Command for Cued<S> {
-    fn control(&mut self, t_s: f64) -> Result<([f64; 6], [f64; 6], [f64; 6])> {
-        let cue_t = t_s - self.start_s;
-        if self.disengage_s.is_some_and(|d| cue_t >= d) {
-            self.source.washout_mut().disengage();
-        }
-        let q: [f64; 6] = if cue_t < 0.0 {
-            core::array::from_fn(|k| self.home[k])
-        } else {
-            let target = self.check.sample(&mut self.source, cue_t)?;
-            core::array::from_fn(|k| target.sample.pose[k])
-        };
-        let s = *self.shaper.step(&q)?;
-        let shaped = motion::MotionSample {
-            pose: Vector6::from_fn(|k, _| s[k].position),
-            velocity: Vector6::from_fn(|k, _| s[k].velocity),
-            acceleration: Vector6::from_fn(|k, _| s[k].acceleration),
-        };
-        self.check.check(t_s, &shaped)?;
-        let off = core::array::from_fn(|k| s[k].position - self.home[k]);
-        let acc = core::array::from_fn(|k| s[k].acceleration);
-        self.last = (off, acc);
-        Ok((off, core::array::from_fn(|k| s[k].velocity), acc))
-    }
-    fn logged(&self, _t_s: f64) -> ([f64; 6], [f64; 6]) {
-        self.last
-    }
-}
 
 /// Cue error figures of one run.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -173,6 +98,9 @@ fn cue_length(args: &SimArgs, file: &Path, span_s: f64, period: f64) -> Result<f
     }
 }
 
+/// One controller's run of the cues of `file` through the rig's supervised
+/// runner on a fresh simulated rig (`afc_rig::app::cueing`): its cue errors
+/// and time series from the plant's truth.
 fn run_one(
     setup: &Setup,
     kind: ControllerKind,
@@ -185,20 +113,33 @@ fn run_one(
     let cues = CueFile::load(file)?;
     let (t0, t1) = cues.span_s();
     let length = cue_length(args, file, t1 - t0, period)?;
-    let washout = ClassicalWashout::new(*params, period, home)?;
-    let fade_out = (length - params.fade_s).max(0.0);
-    let mut cmd = Cued::new(setup, &args.configs, washout, cues.clone(), period)?
-        .starting(SETTLE_S, Some(fade_out));
     let me = args
         .model_error
         .unwrap_or(setup.settings.model_error.fraction);
-    let tr = simulate(setup, kind, period, me, &mut cmd, SETTLE_S + length)?;
+    let p = prepared(setup.clone(), &args.configs, period)?;
+    let mut sim = recording_plant(&p, period, horizon_s(&p, length))?;
+    let run = CueRun {
+        params,
+        cues: &cues,
+        length_s: length,
+        fade_out_s: (length - params.fade_s).max(0.0),
+    };
+    let (report, samples) = run_cueing_on(&p, &run_options(&args.configs, kind, me), run, &mut sim)
+        .with_context(|| format!("{} on {}", kind.name(), file.display()))?;
+    if !matches!(report.ending, Ending::Completed) {
+        return Err(stopped(&report, &sim).context(format!(
+            "{} on {}",
+            kind.name(),
+            file.display()
+        )));
+    }
+    let tr = truth_trace(&sim, &samples, (length, None), &home)?;
     let scaler = ClassicalWashout::new(*params, period, home)?;
     let check = WorkspaceCheck::new(*setup.geometry(), MARGIN_M);
     errors(kind, &tr, cues, &scaler, file, params, &check)
 }
 
-/// The cue errors of a run, from the cue's start (after [`SETTLE_S`]) on.
+/// The cue errors of a run, from the cue's start on.
 fn errors(
     kind: ControllerKind,
     tr: &Trace,
@@ -262,10 +203,7 @@ fn series(
         truth: vec![],
     };
     for k in 0..tr.t_s.len() {
-        let t = tr.t_s[k] - SETTLE_S;
-        if t < -1e-9 {
-            continue;
-        }
+        let t = tr.t_s[k];
         let raw = file_cues
             .cue(t.max(0.0))
             .map_err(|e| anyhow!("{}: {e}", file.display()))?;
@@ -511,8 +449,15 @@ pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
         .collect();
     print_summary(None);
     let mut all = Vec::new();
+    let mut failed = Vec::new();
     for r in results {
-        let (e, s) = r?;
+        let (e, s) = match r {
+            Ok(x) => x,
+            Err(e) => {
+                failed.push(format!("{e:#}"));
+                continue;
+            }
+        };
         let dir = out.join(&e.controller);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         write_csv(&dir.join("cues.csv"), &s)?;
@@ -529,13 +474,21 @@ pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
         all.push(e);
     }
     print_channels(&all);
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&all)?,
-    )?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let summary = out.join("summary.json");
+    std::fs::write(&summary, serde_json::to_string_pretty(&all)?)
+        .with_context(|| format!("writing {}", summary.display()))?;
     println!(
         "files: {}/<controller>/{{cues.csv,cues.svg}}, summary.json",
         out.display()
     );
+    if !failed.is_empty() {
+        anyhow::bail!(
+            "{} of {} cueing runs did not complete:\n  {}",
+            failed.len(),
+            kinds.len(),
+            failed.join("\n  ")
+        );
+    }
     Ok(())
 }

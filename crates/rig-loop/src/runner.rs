@@ -325,6 +325,11 @@ pub struct RunPlan {
     pub scenario_periods: u64,
     /// Ramp to park at the end (else hold where it is).
     pub park_at_end: bool,
+    /// How long a scripted reference's first pose is held after the
+    /// approach, the controller running, before the reference's `t = 0`, s
+    /// (the ringing of the pulse test and the ramp and the fresh
+    /// controller's start die out first; a host stream is joined at once).
+    pub hold_s: f64,
 }
 
 /// The first trip of a controlled stop: what the fault latches.
@@ -756,7 +761,11 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                 };
                 let t_s = tick.t_s;
                 self.parts.controller.reset();
-                self.scenario_start = t_s + ramp.duration_s();
+                let hold = match self.parts.source {
+                    Source::Scripted { .. } => self.plan.hold_s.max(0.0),
+                    Source::Host(_) => 0.0,
+                };
+                self.scenario_start = t_s + ramp.duration_s() + hold;
                 self.scenario_end = match self.parts.source {
                     Source::Scripted { .. } => {
                         self.scenario_start + self.plan.scenario_periods as f64 * self.period_s

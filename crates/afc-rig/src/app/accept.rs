@@ -237,6 +237,9 @@ pub(super) struct Drive<'r> {
     pub(super) duration_s: f64,
     pub(super) controller: &'r mut afc::AnyController,
     pub(super) estimator: &'r mut afc::StateEstimator,
+    /// The hold at the reference's first pose before its `t = 0`, s
+    /// (`rig_loop::runner::RunPlan::hold_s`).
+    pub(super) hold_s: f64,
 }
 
 /// One test ready to run: its reference, controller and estimator.
@@ -351,6 +354,7 @@ impl<'a> Bench<'a> {
             duration_s: t.duration_s,
             controller: &mut t.controller,
             estimator: &mut t.estimator,
+            hold_s: 0.0,
         };
         self.run_reference(inactive, drive, warm)
     }
@@ -389,6 +393,7 @@ impl<'a> Bench<'a> {
             settle_s: self.opts.settle_s,
             scenario_periods: periods,
             park_at_end: true,
+            hold_s: d.hold_s,
         };
         let mut buf: Vec<Sample> = Vec::with_capacity(periods as usize + 16);
         let mut sink = |rec: &CycleRecord| {

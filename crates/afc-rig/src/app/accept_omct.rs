@@ -191,6 +191,7 @@ pub fn run_omct_on<R: hal_traits::Rig>(
         duration_s: run_length(input, w),
         controller: &mut controller,
         estimator: &mut estimator,
+        hold_s: 0.0,
     };
     let (_after, run, samples) = bench.run_reference(inactive, drive, &warm);
     Ok((run, samples))
@@ -236,6 +237,7 @@ fn one_run<R: hal_traits::Rig>(
         duration_s: run_length(input, w),
         controller: &mut controller,
         estimator: &mut estimator,
+        hold_s: 0.0,
     };
     let (after, run, samples) = bench.run_reference(inactive, drive, warm);
     match (after, run.ending) {

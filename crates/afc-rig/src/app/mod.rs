@@ -8,6 +8,7 @@ pub mod accept_omct;
 pub mod calibrate;
 pub mod check;
 pub mod common;
+pub mod cueing;
 pub mod dry_run;
 pub mod hw;
 pub mod identify;

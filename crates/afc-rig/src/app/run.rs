@@ -131,6 +131,7 @@ pub fn run_on_observed<R: hal_traits::Rig>(
         settle_s: opts.settle_s,
         scenario_periods: p.scenario.periods(),
         park_at_end: opts.park_at_end,
+        hold_s: 0.0,
     };
     let (_after, report) = rig_loop::runner::run(inactive, &mut parts, &plan, &mut |rec| {
         observe(rec);
