@@ -10,6 +10,7 @@ pub mod calibrate;
 pub mod calibration_file;
 pub mod check;
 pub mod common;
+pub mod cueing;
 pub mod cycle_log;
 pub mod dry_run;
 pub mod hw;
