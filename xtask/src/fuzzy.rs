@@ -373,7 +373,7 @@ fn surface_file(
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     // Text needs a font: the embedded DejaVu Sans, never a system font.
-    crate::font::register()?;
+    sim_harness::font::register()?;
     Ok(file)
 }
 

@@ -4,23 +4,11 @@
 //! simulations and numerics never run in a debug build.
 
 mod accept;
-mod accept_omct;
-mod cue_loop;
-mod cue_score;
-mod font;
 mod fuzzy;
 mod sim;
-mod sim_calibrate;
-mod sim_cueing;
-mod sim_host;
 #[cfg(test)]
 mod sim_logs_test;
-mod sim_motion;
-mod sim_plot;
 mod sweep;
-mod sweep_config;
-mod sweep_plot;
-mod sweep_summary;
 mod tune;
 
 use anyhow::Result;
@@ -28,7 +16,6 @@ use clap::{Parser, Subcommand};
 
 mod deploy;
 mod kin;
-mod margin;
 mod plot;
 
 /// The project's tasks.

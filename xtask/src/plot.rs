@@ -14,7 +14,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use run_log::{Extension, LogError, Meta, Record, RigChannels, Truth, read_csv};
 
-use crate::sim::{RunData, metrics};
+use sim_harness::sim::{RunData, metrics};
 
 /// Options of `cargo xtask plot`.
 #[derive(Args, Debug, Clone)]
@@ -89,7 +89,7 @@ fn draw<X: Extension>(args: &PlotArgs, meta: &Meta, rows: Vec<Record<X>>) -> Res
         .with_context(|| format!("loading the nominal payload from {}", geometry.display()))?;
     let mut nominal = [0.0; 10];
     nominal.copy_from_slice(platform.payload.theta.as_slice());
-    let files = crate::sim_plot::plot_scenario(&out, &scenario, &[&run], &nominal)?;
+    let files = sim_harness::plot::plot_scenario(&out, &scenario, &[&run], &nominal)?;
     println!(
         "{}: {} {} log, {} scenario periods, leg error RMS {:.3} mm ({}), max {:.3} mm",
         args.log.display(),

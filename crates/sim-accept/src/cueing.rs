@@ -21,7 +21,7 @@ use washout::{ClassicalWashout, CueFile, CueSource, Cueing, VehicleCue, WashoutP
 use crate::accept::Trace;
 use crate::cue_loop::{Command, simulate};
 use crate::cue_score::{AxisUse, ChannelFigures, Scorer, workspace_use};
-use crate::sim::SimArgs;
+use sim_harness::sim::SimArgs;
 
 /// Stroke margin of the workspace check, m.
 const MARGIN_M: f64 = 0.01;
@@ -294,7 +294,7 @@ const PANELS: [&str; 6] = [
 ];
 
 fn plot(path: &Path, title: &str, s: &CueSeries) -> Result<()> {
-    crate::font::register()?;
+    sim_harness::font::register()?;
     let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
     let root = SVGBackend::new(path, (1100, 1300)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;

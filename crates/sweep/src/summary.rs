@@ -12,9 +12,9 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use crate::sim::Metrics;
-use crate::sweep::Manifest;
-use crate::sweep_config::Draw;
+use crate::config::Draw;
+use crate::manifest::Manifest;
+use sim_harness::sim::Metrics;
 
 /// The metric columns of a record, in table order.
 pub const METRICS: [&str; 9] = [

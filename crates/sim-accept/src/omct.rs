@@ -23,7 +23,7 @@ use rig_loop::runner::Ending;
 use washout::WashoutParams;
 
 use crate::accept::{AcceptArgs, horizon_s, recording_plant, run_options, stopped, truth_trace};
-use crate::sim_cueing::delivered;
+use crate::cueing::delivered;
 
 /// A frequency's index and the points (test index, point) one run gave.
 type FreqPoints = (usize, Vec<(usize, Point)>);

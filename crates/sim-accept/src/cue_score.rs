@@ -13,25 +13,27 @@ use washout::VehicleCue;
 
 /// Top of the band perceived as motion, Hz: the vestibular organs' band;
 /// above it a cue error is vibration.
-pub(crate) const PERCEIVED_BAND_HZ: f64 = 10.0;
+pub const PERCEIVED_BAND_HZ: f64 = 10.0;
 /// Perception threshold of a specific-force cue, m/s^2 (the otoliths':
 /// 0.1-0.2 m/s^2, `configs/washout.toml`'s comments).
-pub(crate) const SPECIFIC_FORCE_THRESHOLD_MPS2: f64 = 0.15;
+pub const SPECIFIC_FORCE_THRESHOLD_MPS2: f64 = 0.15;
 /// Perception threshold of an angular-rate cue, deg/s (the semicircular
 /// canals': 2-3 deg/s, the same comments).
-pub(crate) const ANGULAR_RATE_THRESHOLD_DEG_S: f64 = 3.0;
+pub const ANGULAR_RATE_THRESHOLD_DEG_S: f64 = 3.0;
 
 /// Cue channels: specific force x, y, z (z as its deviation from 1 g),
 /// roll, pitch and yaw rate.
-pub(crate) const CHANNELS: [&str; 6] = ["f_x", "f_y", "f_z", "roll rate", "pitch rate", "yaw rate"];
+pub const CHANNELS: [&str; 6] = ["f_x", "f_y", "f_z", "roll rate", "pitch rate", "yaw rate"];
 /// Pose axes, as offsets from home.
-pub(crate) const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
 /// One cue channel's perceived-band figures (specific force in m/s^2, rates
 /// in deg/s).
 #[derive(Debug, Clone, serde::Serialize)]
-pub(crate) struct ChannelFigures {
+pub struct ChannelFigures {
+    /// Channel name.
     pub channel: &'static str,
+    /// Unit of the figures.
     pub unit: &'static str,
     /// RMS of the perceived-band difference from the vehicle's own
     /// (unscaled) cue: what the occupant misses of the vehicle.
@@ -39,25 +41,31 @@ pub(crate) struct ChannelFigures {
     /// The same from the scaled cue: what the platform misses of what the
     /// washout asked.
     pub perceived_error_rms: f64,
+    /// Largest magnitude of the same.
     pub perceived_error_max: f64,
     /// RMS of the error above the band.
     pub vibration_rms: f64,
     /// RMS delivered over RMS wanted in the band; absent when nothing was wanted.
     pub magnitude_ratio: Option<f64>,
+    /// Counted samples with a wrong-sign cue (`run_metrics::CueChannel`), %.
     pub wrong_sign_pct: f64,
+    /// Counted samples with a spurious cue (`run_metrics::CueChannel`), %.
     pub spurious_pct: f64,
 }
 
 /// One pose axis's use of its single-axis workspace, % of the reach each way.
 #[derive(Debug, Clone, serde::Serialize)]
-pub(crate) struct AxisUse {
+pub struct AxisUse {
+    /// Axis name.
     pub axis: &'static str,
+    /// Largest use towards the positive end, %.
     pub positive_pct: f64,
+    /// Largest use towards the negative end, %.
     pub negative_pct: f64,
 }
 
 /// The channels' accumulators over a run.
-pub(crate) struct Scorer {
+pub struct Scorer {
     channels: [CueChannel; 6],
     vehicle: [CueChannel; 6],
     gravity_m_s2: f64,
@@ -65,7 +73,7 @@ pub(crate) struct Scorer {
 
 impl Scorer {
     /// Samples every `dt_s`, counted from `settle_s` on.
-    pub(crate) fn new(dt_s: f64, settle_s: f64, gravity_m_s2: f64) -> Result<Self> {
+    pub fn new(dt_s: f64, settle_s: f64, gravity_m_s2: f64) -> Result<Self> {
         let one = |k: usize| {
             let thr = if k < 3 {
                 SPECIFIC_FORCE_THRESHOLD_MPS2
@@ -85,7 +93,7 @@ impl Scorer {
 
     /// The next sample: the vehicle's cue, the cue wanted (scaled) and the
     /// cue delivered.
-    pub(crate) fn push(&mut self, vehicle: &VehicleCue, wanted: &VehicleCue, got: &VehicleCue) {
+    pub fn push(&mut self, vehicle: &VehicleCue, wanted: &VehicleCue, got: &VehicleCue) {
         let g = self.gravity_m_s2;
         let value = |c: &VehicleCue, k: usize| match k {
             0 | 1 => c.specific_force_mps2[k],
@@ -99,7 +107,7 @@ impl Scorer {
     }
 
     /// The figures per channel.
-    pub(crate) fn figures(&self) -> Vec<ChannelFigures> {
+    pub fn figures(&self) -> Vec<ChannelFigures> {
         self.channels
             .iter()
             .enumerate()
@@ -128,7 +136,7 @@ impl Scorer {
 
 /// Each pose axis's largest excursion each way over `offsets` (from home), in
 /// % of what `check` allows along that axis alone.
-pub(crate) fn workspace_use(check: &WorkspaceCheck, offsets: &[[f64; 6]]) -> Result<Vec<AxisUse>> {
+pub fn workspace_use(check: &WorkspaceCheck, offsets: &[[f64; 6]]) -> Result<Vec<AxisUse>> {
     (0..6)
         .map(|k| {
             let reach = |positive| {

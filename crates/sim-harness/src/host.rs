@@ -41,12 +41,12 @@ use rig_loop::supervisor::FaultReason;
 use run_log::Truth;
 use stewart_kin::Vector6;
 
+use crate::motion::{Shaping, host_config, host_key, kinds, period, plant_at, pseudo_scenario};
 use crate::sim::{Row, RunData, SimArgs, duration_arg, metrics};
-use crate::sim_motion::{Shaping, host_config, host_key, kinds, period, plant_at, pseudo_scenario};
 
 /// How a host session ended.
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) enum Ending {
+pub enum Ending {
     /// Parked on the host's command (or the host parked before engaging).
     Parked,
     /// A fault ended the run (host lost, a supervisor trip, ...): the
@@ -58,7 +58,7 @@ pub(crate) enum Ending {
 
 /// A host run: its scenario record, its rows and metrics, how it ended, the
 /// end-of-session line, and the setup it ran on.
-pub(crate) type HostRun = (Scenario, RunData, Ending, String, Setup);
+pub type HostRun = (Scenario, RunData, Ending, String, Setup);
 
 /// At most this many periods of a host session are logged (33 min at 0.01 s).
 const MAX_LOGGED_PERIODS: usize = 200_000;
@@ -67,7 +67,7 @@ const MAX_LOGGED_PERIODS: usize = 200_000;
 static DURATION_OVER: AtomicBool = AtomicBool::new(false);
 
 /// `cargo xtask sim --host`: the session through the rig's runner.
-pub(crate) fn run_host(args: &SimArgs, setup: Setup) -> Result<HostRun> {
+pub fn run_host(args: &SimArgs, setup: Setup) -> Result<HostRun> {
     log_to_stderr();
     let cfg = host_config(&args.configs)?;
     let addr = host_addr(args, &cfg)?;
@@ -289,8 +289,8 @@ const SETTLE_S: f64 = 0.5;
 
 /// `rig.toml` of `configs` with the loop at `period_s` (its
 /// `realtime.period_s`), its stuck detector checked against the shaper.
-pub(crate) fn rig_at_period(configs: &Path, period_s: f64) -> Result<RigConfig> {
-    let mut rig = crate::sim_calibrate::rig_config(configs)?;
+pub fn rig_at_period(configs: &Path, period_s: f64) -> Result<RigConfig> {
+    let mut rig = crate::calibrate::rig_config(configs)?;
     rig.realtime.period_s = period_s;
     check_stuck_decel(&rig, configs)?;
     Ok(rig)
@@ -299,7 +299,7 @@ pub(crate) fn rig_at_period(configs: &Path, period_s: f64) -> Result<RigConfig> 
 /// The simulated plant of a supervised run: at rest at `pose`, at the
 /// period, with the rig's heartbeat watchdog (`gpio.watchdog_timeout_s`);
 /// the rig's rest pose (`calibration.rest`) moved to where it rests.
-pub(crate) fn supervised_plant(
+pub fn supervised_plant(
     setup: &Setup,
     rig: &mut RigConfig,
     pose: &Vector6,

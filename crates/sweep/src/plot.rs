@@ -12,7 +12,7 @@ use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::sweep_summary::{Record, Summary};
+use crate::summary::{Record, Summary};
 
 fn colour(i: usize) -> RGBColor {
     const C: [RGBColor; 8] = [
@@ -173,7 +173,7 @@ pub fn plot_all(
     recs: &[Record],
     n_influence: usize,
 ) -> Result<Vec<PathBuf>> {
-    crate::font::register()?;
+    sim_harness::font::register()?;
     let mut files = Vec::new();
     let mut scenarios: Vec<&str> = s.groups.iter().map(|g| g.scenario.as_str()).collect();
     scenarios.dedup();

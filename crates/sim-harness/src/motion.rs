@@ -1,6 +1,6 @@
 //! `cargo xtask sim --motion FILE`: the simulated platform driven by a
 //! trajectory file, with the same table, CSV and plots as the scenarios; and
-//! what it shares with `--host` (`crate::sim_host`): the shaping, the host
+//! what it shares with `--host` (`crate::host`): the shaping, the host
 //! config and key, the period, the plant. (`--motion` runs on the plain
 //! loop, `afc::control_loop::run`, without the supervisor.)
 //!
@@ -21,8 +21,8 @@ use motion::{AxisLimits, MotionSource, Playback, ShapingConfig, TrajectoryFile, 
 use rayon::prelude::*;
 use stewart_kin::{Geometry, Pose, Vector6};
 
+use crate::host::Ending;
 use crate::sim::{RunData, SimArgs, finish, run_reference};
-use crate::sim_host::Ending;
 
 /// The checks and limits every motion source passes through.
 #[derive(Debug, Clone, Copy)]
@@ -58,13 +58,14 @@ impl Shaping {
     }
 }
 
-pub(crate) fn host_config(configs: &Path) -> Result<HostConfig> {
+/// `<configs>/host.toml`.
+pub fn host_config(configs: &Path) -> Result<HostConfig> {
     let path = configs.join("host.toml");
     HostConfig::load(&path).with_context(|| format!("loading {}", path.display()))
 }
 
 /// The key of `--key`, `--unauthenticated` or the config's `[auth]`.
-pub(crate) fn host_key(args: &SimArgs, cfg: &HostConfig) -> Result<Key> {
+pub fn host_key(args: &SimArgs, cfg: &HostConfig) -> Result<Key> {
     if args.unauthenticated {
         return Ok(Key::unauthenticated());
     }
@@ -83,7 +84,7 @@ pub(crate) fn host_key(args: &SimArgs, cfg: &HostConfig) -> Result<Key> {
 
 /// A scenario record for a run that has no scenario file (the name, the
 /// period and the duration for the table, the files and the plots).
-pub(crate) fn pseudo_scenario(
+pub fn pseudo_scenario(
     name: String,
     description: String,
     period_s: f64,
@@ -107,7 +108,8 @@ pub(crate) fn pseudo_scenario(
     }
 }
 
-pub(crate) fn kinds(args: &SimArgs, host: bool) -> Result<Vec<ControllerKind>> {
+/// The controllers of `--controller` (`all`: afc alone with `--host`).
+pub fn kinds(args: &SimArgs, host: bool) -> Result<Vec<ControllerKind>> {
     Ok(match args.controller.as_str() {
         "all" if host => vec![ControllerKind::Afc],
         "all" => ControllerKind::ALL.to_vec(),
@@ -118,7 +120,8 @@ pub(crate) fn kinds(args: &SimArgs, host: bool) -> Result<Vec<ControllerKind>> {
     })
 }
 
-pub(crate) fn period(args: &SimArgs) -> Result<f64> {
+/// `--period` (0.01 s by default), checked to lie in (0, 0.1] s.
+pub fn period(args: &SimArgs) -> Result<f64> {
     let p = args.period.unwrap_or(0.01);
     if !(p > 0.0 && p <= 0.1) {
         bail!("--period {p}: must be in (0, 0.1] s");
@@ -126,7 +129,8 @@ pub(crate) fn period(args: &SimArgs) -> Result<f64> {
     Ok(p)
 }
 
-pub(crate) fn plant_at(setup: &Setup, pose: &Vector6, period: f64) -> Result<SimRig> {
+/// The simulated plant of `setup`'s configs at rest at `pose`, stepped every `period` s.
+pub fn plant_at(setup: &Setup, pose: &Vector6, period: f64) -> Result<SimRig> {
     let mut sim = SimRig::from_config_dir(&setup.dir, Some(&Pose::from_vector(pose)))
         .with_context(|| format!("building the simulated plant from {}", setup.dir.display()))?;
     sim.set_period_s(period)
@@ -147,7 +151,7 @@ pub fn run(
         notes.push(note);
         return finish(args, &setup, &[scenario], runs, wall, regressor, &notes);
     }
-    let (scenario, data, ending, note, setup) = crate::sim_host::run_host(args, setup)?;
+    let (scenario, data, ending, note, setup) = crate::host::run_host(args, setup)?;
     notes.push(note);
     let wall = data.metrics.wall_s;
     let written = finish(

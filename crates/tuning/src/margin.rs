@@ -23,7 +23,7 @@ use hal_traits::LEGS;
 use run_metrics::HighPass;
 use stewart_kin::Pose;
 
-use crate::sim;
+use sim_harness::sim;
 
 /// The kick's scenario, in the configs' `scenarios/`.
 pub const KICK_SCENARIO: &str = "margin-kick";

@@ -1,0 +1,28 @@
+//! # sim-harness: the simulated runs behind `cargo xtask sim`
+//!
+//! The plant of `configs/plant.toml` (hal-sim's [`hal_sim::SimRig`]) and a
+//! controller of `configs/controller.toml` in closed loop, as the command
+//! line asks for them: the scenarios of `configs/scenarios/` ([`sim`]), a
+//! trajectory file ([`motion`]), a host stream through the rig's supervised
+//! runner ([`host`]), the LVDT calibration of the simulated plant
+//! ([`calibrate`]); each run's metrics, logs, the table on standard output
+//! and the comparison plots ([`plot`]). The sweeps (crate `sweep`), the
+//! tuning (crate `tuning`) and the acceptance tests (crate `sim-accept`)
+//! build on these runs; `xtask` is their command line.
+//!
+//! ```
+//! use sim_harness::sim::duration_arg;
+//!
+//! // `--duration` is checked as every config's duration is.
+//! assert_eq!(duration_arg(2.5).unwrap(), 2.5);
+//! assert!(duration_arg(-1.0).is_err());
+//! assert!(duration_arg(f64::NAN).is_err());
+//! ```
+#![warn(missing_docs)]
+
+pub mod calibrate;
+pub mod font;
+pub mod host;
+pub mod motion;
+pub mod plot;
+pub mod sim;
