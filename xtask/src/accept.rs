@@ -1,4 +1,5 @@
 //! `cargo xtask accept`: the motion-system acceptance tests on the simulated
 //! platform (crate `sim-accept`).
 
-pub use sim_accept::accept::{AcceptArgs, run};
+pub use sim_accept::accept::run;
+pub use sim_accept::rig::AcceptArgs;

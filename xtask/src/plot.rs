@@ -14,7 +14,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use run_log::{Extension, LogError, Meta, Record, RigChannels, Truth, read_csv};
 
-use sim_harness::sim::{RunData, metrics};
+use sim_harness::run::{RunData, metrics};
 
 /// Options of `cargo xtask plot`.
 #[derive(Args, Debug, Clone)]

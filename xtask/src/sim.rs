@@ -9,12 +9,13 @@
 use adaptive::RegressorSource;
 use afc::{ControllerKind, Setup};
 use anyhow::{Context, Result};
-use sim_harness::motion::{self, Shaping};
-use sim_harness::sim::{
-    RunData, apply_overrides, calibrate_setup, finish, load_scenarios, run_jobs,
-};
+use sim_harness::common::Shaping;
+use sim_harness::motion;
+use sim_harness::report::finish;
+use sim_harness::run::RunData;
+use sim_harness::scenarios::{apply_overrides, calibrate_setup, load_scenarios, run_jobs};
 
-pub use sim_harness::sim::SimArgs;
+pub use sim_harness::args::SimArgs;
 
 /// Entry point.
 pub fn run(args: SimArgs) -> Result<()> {

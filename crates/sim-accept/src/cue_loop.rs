@@ -3,7 +3,7 @@
 //! `sense` / `act` on hal-sim's [`SimRig`] (without the rig's supervisor and
 //! lifecycle), the plant's truth sampled at 1 kHz between control periods.
 //! `cargo xtask accept` runs through the rig's supervised runner instead
-//! (`crate::accept`).
+//! (`crate::rig`).
 
 use afc::control_loop::ControlLoop;
 use afc::{Controller, ControllerKind, ReferenceSample, Setup};
@@ -13,7 +13,7 @@ use hal_traits::{TimeBase, ValveCommand, ValveOutputs};
 use motion_accept::Trace;
 use stewart_kin::{Pose, Vector6};
 
-use crate::accept::TRUTH_DT_S;
+use crate::rig::TRUTH_DT_S;
 
 fn a6(v: &Vector6) -> [f64; 6] {
     core::array::from_fn(|k| v[k])

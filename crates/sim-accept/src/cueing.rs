@@ -18,10 +18,10 @@ use rayon::prelude::*;
 use stewart_kin::{Pose, Vector6};
 use washout::{ClassicalWashout, CueFile, CueSource, Cueing, VehicleCue, WashoutParams};
 
-use crate::accept::Trace;
 use crate::cue_loop::{Command, simulate};
 use crate::cue_score::{AxisUse, ChannelFigures, Scorer, workspace_use};
-use sim_harness::sim::SimArgs;
+use crate::rig::Trace;
+use sim_harness::args::SimArgs;
 
 /// Stroke margin of the workspace check, m.
 const MARGIN_M: f64 = 0.01;
@@ -34,7 +34,7 @@ pub(crate) const SETTLE_S: f64 = 1.0;
 const STARTUP_S: f64 = 1.0;
 
 /// The washout's reference through the check and the shaper, as offsets from
-/// home (also the OMCT's chain, `accept_omct`).
+/// home (also the OMCT's chain, `crate::omct`).
 pub(crate) struct Cued<S> {
     source: Cueing<S>,
     check: WorkspaceCheck,

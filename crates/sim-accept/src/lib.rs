@@ -6,7 +6,7 @@
 //! `cargo xtask sim --cueing` ([`cueing`]: a vehicle cue recording through
 //! the washout, the workspace check and the shaper, then the controller
 //! against the plant). Both judge what the platform delivers from the
-//! plant's truth sampled at 1 kHz ([`accept::TRUTH_DT_S`]); the cue errors
+//! plant's truth sampled at 1 kHz ([`rig::TRUTH_DT_S`]); the cue errors
 //! and the workspace use are [`cue_score`]'s, the plain cueing loop
 //! [`cue_loop`]'s. The plan, the analysis and the report of the acceptance
 //! tests are crate `motion-accept`'s; the plant and the runs `sim-harness`'s.
@@ -26,3 +26,4 @@ pub mod cue_loop;
 pub mod cue_score;
 pub mod cueing;
 pub mod omct;
+pub mod rig;

@@ -22,8 +22,8 @@ use rayon::prelude::*;
 use rig_loop::runner::Ending;
 use washout::WashoutParams;
 
-use crate::accept::{AcceptArgs, horizon_s, recording_plant, run_options, stopped, truth_trace};
 use crate::cueing::delivered;
+use crate::rig::{AcceptArgs, horizon_s, recording_plant, run_options, stopped, truth_trace};
 
 /// A frequency's index and the points (test index, point) one run gave.
 type FreqPoints = (usize, Vec<(usize, Point)>);
@@ -74,7 +74,7 @@ fn run_one(
 fn write_trace(
     path: &std::path::Path,
     d: &motion_accept::input::Dwell,
-    tr: &crate::accept::Trace,
+    tr: &crate::rig::Trace,
     out: &[[f64; 6]],
 ) -> Result<()> {
     use std::io::Write as _;

@@ -118,7 +118,7 @@ mod tests {
     use std::path::PathBuf;
 
     fn configs() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
     }
 
     fn calibrated(setup: &Setup) -> SimCalibration {
@@ -165,7 +165,7 @@ mod tests {
         let scenario = Scenario::load(configs().join("scenarios/paper-sine.toml")).unwrap();
         let me = setup.settings.model_error.fraction;
         let run = |s: &Setup| {
-            let m = crate::sim::run_one(s, &scenario, ControllerKind::Afc, me)
+            let m = crate::run::run_one(s, &scenario, ControllerKind::Afc, me)
                 .unwrap()
                 .metrics;
             assert!(m.completed, "{:?}", m.error);

@@ -41,8 +41,9 @@ use rig_loop::supervisor::FaultReason;
 use run_log::Truth;
 use stewart_kin::Vector6;
 
-use crate::motion::{Shaping, host_config, host_key, kinds, period, plant_at, pseudo_scenario};
-use crate::sim::{Row, RunData, SimArgs, duration_arg, metrics};
+use crate::args::{SimArgs, duration_arg};
+use crate::common::{Shaping, host_config, host_key, kinds, period, plant_at, pseudo_scenario};
+use crate::run::{Row, RunData, metrics};
 
 /// How a host session ended.
 #[derive(Debug, Clone, PartialEq)]

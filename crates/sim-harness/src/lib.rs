@@ -11,7 +11,7 @@
 //! build on these runs; `xtask` is their command line.
 //!
 //! ```
-//! use sim_harness::sim::duration_arg;
+//! use sim_harness::args::duration_arg;
 //!
 //! // `--duration` is checked as every config's duration is.
 //! assert_eq!(duration_arg(2.5).unwrap(), 2.5);
@@ -20,9 +20,13 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod args;
 pub mod calibrate;
+pub mod common;
 pub mod font;
 pub mod host;
 pub mod motion;
 pub mod plot;
-pub mod sim;
+pub mod report;
+pub mod run;
+pub mod scenarios;

@@ -1,8 +1,8 @@
 //! `cargo xtask sim --motion FILE`: the simulated platform driven by a
 //! trajectory file, with the same table, CSV and plots as the scenarios; and
-//! what it shares with `--host` (`crate::host`): the shaping, the host
-//! config and key, the period, the plant. (`--motion` runs on the plain
-//! loop, `afc::control_loop::run`, without the supervisor.)
+//! `--host` (`crate::host`), which it dispatches to. (`--motion` runs on the
+//! plain loop, `afc::control_loop::run`, without the supervisor; what the
+//! two share is `crate::common`'s.)
 //!
 //! Every sample of either source reaches the controller through
 //! `afc::ShapedSource`: the workspace check (`configs/host.toml`
@@ -13,130 +13,16 @@
 use std::path::Path;
 use std::time::Instant;
 
-use afc::{ControllerKind, Scenario, Setup, ShapedSource};
+use afc::{ControllerKind, Scenario, Setup};
 use anyhow::{Context, Result, bail};
-use hal_sim::SimRig;
-use host_link::{AuthMode, HostConfig, Key};
-use motion::{AxisLimits, MotionSource, Playback, ShapingConfig, TrajectoryFile, WorkspaceCheck};
+use motion::{Playback, TrajectoryFile};
 use rayon::prelude::*;
-use stewart_kin::{Geometry, Pose, Vector6};
 
+use crate::args::{SimArgs, duration_arg};
+use crate::common::{Shaping, kinds, period, plant_at, pseudo_scenario};
 use crate::host::Ending;
-use crate::sim::{RunData, SimArgs, finish, run_reference};
-
-/// The checks and limits every motion source passes through.
-#[derive(Debug, Clone, Copy)]
-pub struct Shaping {
-    /// Pose limits (x, y, z, roll, pitch, yaw), `configs/shaping.toml`.
-    pub limits: [AxisLimits; 6],
-    /// Workspace check with `configs/host.toml` `motion.workspace_margin_mm`.
-    pub check: WorkspaceCheck,
-}
-
-impl Shaping {
-    /// Load the limits and the margin from the config directory.
-    pub fn load(configs: &Path, geometry: &Geometry) -> Result<Self> {
-        let path = configs.join("shaping.toml");
-        let cfg = ShapingConfig::load(&path)
-            .with_context(|| format!("loading the shaping limits {}", path.display()))?;
-        let host = host_config(configs)?;
-        Ok(Self {
-            limits: cfg.pose,
-            check: WorkspaceCheck::new(*geometry, host.workspace_margin_m),
-        })
-    }
-
-    /// `source` shaped at `period_s`, starting at rest at `start`.
-    pub fn shape<S: MotionSource>(
-        &self,
-        source: S,
-        period_s: f64,
-        start: &Vector6,
-    ) -> Result<ShapedSource<S>> {
-        ShapedSource::new(source, self.check, self.limits, period_s, start)
-            .with_context(|| format!("shaper at period {period_s} s"))
-    }
-}
-
-/// `<configs>/host.toml`.
-pub fn host_config(configs: &Path) -> Result<HostConfig> {
-    let path = configs.join("host.toml");
-    HostConfig::load(&path).with_context(|| format!("loading {}", path.display()))
-}
-
-/// The key of `--key`, `--unauthenticated` or the config's `[auth]`.
-pub fn host_key(args: &SimArgs, cfg: &HostConfig) -> Result<Key> {
-    if args.unauthenticated {
-        return Ok(Key::unauthenticated());
-    }
-    let path = match (&args.key, &cfg.auth) {
-        (Some(p), _) => p.clone(),
-        (None, AuthMode::Key(p)) => p.clone(),
-        (None, AuthMode::Unauthenticated) => return Ok(Key::unauthenticated()),
-    };
-    host_link::load_key(&path).with_context(|| {
-        format!(
-            "the host link's key (create one: `head -c 32 /dev/urandom > {p}; chmod 600 {p}`, and give the host the same file; or --unauthenticated on loopback)",
-            p = path.display()
-        )
-    })
-}
-
-/// A scenario record for a run that has no scenario file (the name, the
-/// period and the duration for the table, the files and the plots).
-pub fn pseudo_scenario(
-    name: String,
-    description: String,
-    period_s: f64,
-    duration_s: f64,
-) -> Scenario {
-    let z = Vector6::zeros();
-    Scenario {
-        name,
-        description,
-        period_s,
-        duration_s,
-        model_error_fraction: None,
-        trajectory: afc::Trajectory::Sines {
-            centre: z,
-            amplitude: z,
-            frequency_hz: z,
-            phase_rad: z,
-        },
-        kind: afc::ScenarioKind::Sines,
-        expect: afc::Expected::Completed,
-    }
-}
-
-/// The controllers of `--controller` (`all`: afc alone with `--host`).
-pub fn kinds(args: &SimArgs, host: bool) -> Result<Vec<ControllerKind>> {
-    Ok(match args.controller.as_str() {
-        "all" if host => vec![ControllerKind::Afc],
-        "all" => ControllerKind::ALL.to_vec(),
-        n => vec![ControllerKind::from_name(n).with_context(|| {
-            let names: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-            format!("--controller `{n}`: expected {} or all", names.join(", "))
-        })?],
-    })
-}
-
-/// `--period` (0.01 s by default), checked to lie in (0, 0.1] s.
-pub fn period(args: &SimArgs) -> Result<f64> {
-    let p = args.period.unwrap_or(0.01);
-    if !(p > 0.0 && p <= 0.1) {
-        bail!("--period {p}: must be in (0, 0.1] s");
-    }
-    Ok(p)
-}
-
-/// The simulated plant of `setup`'s configs at rest at `pose`, stepped every `period` s.
-pub fn plant_at(setup: &Setup, pose: &Vector6, period: f64) -> Result<SimRig> {
-    let mut sim = SimRig::from_config_dir(&setup.dir, Some(&Pose::from_vector(pose)))
-        .with_context(|| format!("building the simulated plant from {}", setup.dir.display()))?;
-    sim.set_period_s(period)
-        .with_context(|| format!("control period {period} s"))?;
-    Ok(sim)
-}
+use crate::report::finish;
+use crate::run::{RunData, run_reference};
 
 /// Entry point of `--motion` and `--host`.
 pub fn run(
@@ -193,7 +79,7 @@ fn run_file(args: &SimArgs, setup: &Setup, path: &Path) -> Result<FileRuns> {
     let period = period(args)?;
     let (t0, t1) = file.time_range_s();
     // The file, then 1 s at its last pose (the shaper and the platform settle).
-    let duration = crate::sim::duration_arg(args.duration.unwrap_or(t1 - t0 + 1.0))?;
+    let duration = duration_arg(args.duration.unwrap_or(t1 - t0 + 1.0))?;
     let stem = path
         .file_stem()
         .map_or("file".into(), |s| s.to_string_lossy().into_owned());
@@ -268,10 +154,12 @@ fn file_run(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use motion::MotionSource;
+    use stewart_kin::Vector6;
 
     #[test]
     fn file_playback_holds_the_last_pose_at_rest() {
-        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let setup = Setup::load(&configs).unwrap();
         let sh = Shaping::load(&configs, setup.geometry()).unwrap();
         let file = TrajectoryFile::load(

@@ -20,7 +20,7 @@ use plotters::prelude::*;
 
 use run_log::{Extension, Record};
 
-use crate::sim::RunData;
+use crate::run::RunData;
 
 const BLACK_REF: RGBColor = RGBColor(0, 0, 0);
 const GREY: RGBColor = RGBColor(120, 120, 120);

@@ -411,7 +411,7 @@ mod tests {
     use super::*;
 
     fn shipped() -> SweepConfig {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/sweep.toml");
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/sweep.toml");
         SweepConfig::load(&path).expect("the shipped sweep.toml loads")
     }
 

@@ -335,7 +335,7 @@ impl Plan {
                     .as_ref()
                     .map_err(|e| anyhow::anyhow!("{e:#}"))
                     .and_then(|sim| {
-                        sim_harness::sim::run_on(
+                        sim_harness::run::run_on(
                             &setup,
                             scenario,
                             kind,
@@ -595,7 +595,7 @@ mod tests {
     use super::*;
 
     fn args(out: &Path, shard: Option<&str>) -> SweepArgs {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         SweepArgs {
             cmd: None,
             sweep: root.join("configs/sweep.toml"),

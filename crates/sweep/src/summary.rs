@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use crate::config::Draw;
 use crate::manifest::Manifest;
-use sim_harness::sim::Metrics;
+use sim_harness::run::Metrics;
 
 /// The metric columns of a record, in table order.
 pub const METRICS: [&str; 9] = [

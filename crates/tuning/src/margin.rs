@@ -23,7 +23,7 @@ use hal_traits::LEGS;
 use run_metrics::HighPass;
 use stewart_kin::Pose;
 
-use sim_harness::sim;
+use sim_harness::run as sim;
 
 /// The kick's scenario, in the configs' `scenarios/`.
 pub const KICK_SCENARIO: &str = "margin-kick";
@@ -220,7 +220,7 @@ mod tests {
     use std::path::Path;
 
     fn configs() -> std::path::PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
     }
 
     fn setup_with(controller: Option<&str>) -> Setup {

@@ -26,7 +26,7 @@ use hal_traits::ValveOutputs;
 use rayon::prelude::*;
 
 use crate::margin::{self, GainMargin};
-use sim_harness::sim;
+use sim_harness::run as sim;
 
 /// Options of `cargo xtask tune`.
 #[derive(Args, Debug, Clone)]
@@ -945,7 +945,7 @@ mod tests {
     /// paper-sine an order better than the shipped PID on the datasheet.
     #[test]
     fn users_setting_loads_and_its_pid_beats_the_shipped_one() {
-        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let tuned = users_setup(
             &configs,
             &configs.join("tuned/controller.toml"),
@@ -986,7 +986,7 @@ mod tests {
     /// every entry.
     #[test]
     fn array_knobs_scale_all_entries_alike() {
-        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let mut s = Setup::load(&configs).unwrap().settings;
         for k in [SLOTINE_LI_DAMPING, SLOTINE_LI_LAMBDA, ADAPTATION_GAIN] {
             let before: Vec<f64> = match k.key {
@@ -1015,7 +1015,7 @@ mod tests {
     /// back as 0 (no filter), never as the heaviest filter.
     #[test]
     fn the_lowpass_knob_starts_from_no_filter() {
-        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let mut s = Setup::load(&configs).unwrap().settings;
         s.fuzzy.lowpass_hz = 0.0;
         let k = FUZZY_LOWPASS;

@@ -1,0 +1,476 @@
+//! One controller against the simulated plant in closed loop on the plain
+//! loop (`afc::control_loop::run`): a scenario, raw or shaped, or any
+//! reference; the run's logged periods with the plant's truth, and its
+//! [`Metrics`] (the figures of `run-metrics`).
+
+use std::time::Instant;
+
+use afc::{
+    ControlOutput, ControllerKind, Estimate, Observer, ReferenceSample, Scenario, ScenarioKind,
+    Setup,
+};
+use anyhow::{Context, Result};
+use hal_sim::SimRig;
+use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use run_log::{Extension, Record, Truth};
+use run_metrics::{
+    ErrorStats, G_M_S2, HighPassAccel, LimitFraction, StepSpec, StepTracker, diff_norm_sq,
+};
+use serde::Serialize;
+use stewart_kin::{Pose, Vector6};
+
+use crate::common::Shaping;
+
+/// One logged period of a simulated run: the run-log record with the
+/// plant's truth (the one schema `cargo xtask plot` and `afc-rig` share).
+pub type Row = Record<Truth>;
+
+/// The rig wrapped so that the plant's truth is sampled with each sensor read.
+pub(crate) struct TruthRig {
+    inner: SimRig,
+    /// Plant pose and true leg lengths at each sensor read (reserved up front).
+    truths: Vec<([f64; 6], [f64; LEGS])>,
+    /// Multiplier on every valve command on its way to the plant (1: none):
+    /// the loop-gain multiplier of the stability margin (`tuning::margin`).
+    loop_gain: f64,
+}
+
+impl TruthRig {
+    /// `sim` whose truth is kept for `periods` sensor reads.
+    pub(crate) fn new(sim: SimRig, periods: usize) -> Self {
+        Self {
+            inner: sim,
+            truths: Vec::with_capacity(periods),
+            loop_gain: 1.0,
+        }
+    }
+}
+
+impl LegSensors for TruthRig {
+    fn capabilities(&self) -> hal_traits::Capabilities {
+        self.inner.capabilities()
+    }
+    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.inner.read_supply_pressures_pa(out)
+    }
+    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        if self.truths.len() < self.truths.capacity() {
+            let p = self.inner.plant();
+            self.truths
+                .push((a6(&p.pose().to_vector()), p.legs().lengths_m));
+        }
+        self.inner.read_lvdt_v(out)
+    }
+    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+        self.inner.read_hall_a(out)
+    }
+    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+        self.inner.read_chamber_pressures_pa(out)
+    }
+}
+impl ValveOutputs for TruthRig {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        if self.loop_gain == 1.0 {
+            return self.inner.write_valves(cmd);
+        }
+        let scaled = ValveCommand::new(cmd.volts().map(|v| v * self.loop_gain))?;
+        self.inner.write_valves(&scaled)
+    }
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        self.inner.set_valve_enable(enabled)
+    }
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        self.inner.heartbeat()
+    }
+}
+impl TimeBase for TruthRig {
+    fn period_s(&self) -> f64 {
+        self.inner.period_s()
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.inner.wait_next_period()
+    }
+}
+
+fn a6(v: &Vector6) -> [f64; 6] {
+    [v[0], v[1], v[2], v[3], v[4], v[5]]
+}
+
+/// One period as a log row; its truth is filled from the plant after the run.
+pub fn row(tick: &Tick, e: &Estimate, r: &ReferenceSample, o: &ControlOutput) -> Row {
+    Row::from_period(tick.t_s, r, e, o, Truth::default())
+}
+
+/// Logs into a buffer reserved before the run: no allocation in the loop.
+pub struct Logger<'a> {
+    /// The buffer, reserved for the run's periods.
+    pub rows: &'a mut Vec<Row>,
+}
+
+impl Observer for Logger<'_> {
+    fn observe(&mut self, rec: &afc::Record<'_>) {
+        if self.rows.len() < self.rows.capacity() {
+            self.rows
+                .push(row(&rec.tick, rec.estimate, rec.reference, rec.output));
+        }
+    }
+}
+
+/// Metrics of one run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Metrics {
+    /// Scenario name.
+    pub scenario: String,
+    /// Controller name.
+    pub controller: String,
+    /// Control period, s.
+    pub period_s: f64,
+    /// Model error fraction.
+    pub model_error: f64,
+    /// Leg length error (true minus desired) RMS over legs and samples, mm.
+    pub leg_error_rms_mm: f64,
+    /// Its largest magnitude, mm.
+    pub leg_error_max_mm: f64,
+    /// Leg error as the controller measures it (calibrated LVDT minus
+    /// desired) RMS, mm: what feedback can remove; the true error also holds
+    /// the calibration's error.
+    pub measured_leg_error_rms_mm: f64,
+    /// Position error norm RMS, mm.
+    pub position_error_rms_mm: f64,
+    /// Position error norm max, mm.
+    pub position_error_max_mm: f64,
+    /// Attitude error norm RMS, mrad.
+    pub attitude_error_rms_mrad: f64,
+    /// Attitude error norm max, mrad.
+    pub attitude_error_max_mrad: f64,
+    /// Step: 10-90 % rise time, s.
+    pub rise_time_s: Option<f64>,
+    /// Step: 2 % settling time after the step, s.
+    pub settling_time_s: Option<f64>,
+    /// Step: overshoot, % of the step.
+    pub overshoot_pct: Option<f64>,
+    /// Valve command RMS, V.
+    pub valve_rms_v: f64,
+    /// Fraction of leg-samples at the +-10 V limit.
+    pub saturation_fraction: f64,
+    /// Smoothness: the tracked pose's acceleration above
+    /// [`SMOOTHNESS_CUTOFF_HZ`] (differentiated twice, high-passed), RMS
+    /// after the first [`SMOOTHNESS_SETTLE_S`], per axis x, y, z, g.
+    pub accel_hf_rms_g: [f64; 3],
+    /// The same of roll, pitch and yaw, rad/s^2.
+    pub angular_accel_hf_rms_rad_s2: [f64; 3],
+    /// The same figure of the reference pose, g: the floor the commanded
+    /// motion itself puts into the band (its leakage through the filter).
+    pub reference_accel_hf_rms_g: [f64; 3],
+    /// Where the adaptive law evaluated its regressor (`estimated`, `desired`).
+    pub regressor: String,
+    /// Whether the run finished (false: the loop stopped on an error).
+    pub completed: bool,
+    /// How the scenario meant it to end (its `expect` key).
+    pub expected: afc::Expected,
+    /// Whether it ended so: the command exits non-zero if any run did not.
+    pub as_expected: bool,
+    /// The error that stopped it.
+    pub error: Option<String>,
+    /// Wall time of the run, s.
+    pub wall_s: f64,
+    /// Where its files are.
+    pub dir: String,
+}
+
+/// Result of one run (a simulated one by default; `cargo xtask plot` reads a
+/// rig log into `RunData<RigChannels>`).
+pub struct RunData<X = Truth> {
+    /// Logged periods.
+    pub rows: Vec<Record<X>>,
+    /// The plant's true flow gain over the controller's nominal one, per leg.
+    pub flow_gain_truth: [f64; 6],
+    /// Metrics.
+    pub metrics: Metrics,
+}
+
+/// Run one controller on one scenario (its raw reference).
+pub fn run_one(
+    setup: &Setup,
+    scenario: &Scenario,
+    kind: ControllerKind,
+    model_error: f64,
+) -> Result<RunData> {
+    run_one_with(setup, scenario, kind, model_error, None)
+}
+
+/// [`run_one`], the reference shaped by `shaping` when given (the scenario
+/// as a `motion::MotionSource` through `afc::ShapedSource`).
+pub fn run_one_with(
+    setup: &Setup,
+    scenario: &Scenario,
+    kind: ControllerKind,
+    model_error: f64,
+    shaping: Option<&Shaping>,
+) -> Result<RunData> {
+    let start = Instant::now();
+    let period = scenario.period_s;
+    let error = setup.model_error(Some(model_error));
+    let mut reference = setup.reference(scenario)?;
+    let (q0, _, _) = reference
+        .pose_at(0.0)
+        .map_err(|e| anyhow::anyhow!("scenario `{}`: {e}", scenario.name))?;
+    let pose0 = Pose::from_vector(&q0);
+    let mut sim = SimRig::from_config_dir(&setup.dir, Some(&pose0))
+        .with_context(|| format!("building the simulated plant from {}", setup.dir.display()))?;
+    sim.set_period_s(period)
+        .with_context(|| format!("control period {period} s"))?;
+    let mut flow_gain_truth = sim.config().hydraulics_per_leg.flow_gain_scale;
+    for r in &mut flow_gain_truth {
+        *r /= error.flow_gain_factor();
+    }
+    let mut data = match shaping {
+        None => run_on(setup, scenario, kind, &error, sim, reference)?,
+        Some(sh) => {
+            let mut shaped = sh.shape(reference, period, &q0)?;
+            run_reference(setup, scenario, kind, &error, sim, &mut shaped)?
+        }
+    };
+    data.flow_gain_truth = flow_gain_truth;
+    data.metrics.model_error = model_error;
+    data.metrics.wall_s = start.elapsed().as_secs_f64();
+    Ok(data)
+}
+
+/// Run one controller on one scenario against a plant built by the caller
+/// (`sim`, at the scenario's period, resting at its start pose) with the
+/// controller's knowledge off by `error` and `reference` from
+/// [`Setup::reference`]. `flow_gain_truth` of the result is left at 1 and
+/// `metrics.model_error` at `error.fraction`.
+pub fn run_on(
+    setup: &Setup,
+    scenario: &Scenario,
+    kind: ControllerKind,
+    error: &afc::ModelError,
+    sim: SimRig,
+    mut reference: afc::ReferenceGenerator,
+) -> Result<RunData> {
+    run_reference(setup, scenario, kind, error, sim, &mut reference)
+}
+
+/// [`run_on`] with any [`afc::Reference`] (a scenario raw or shaped, a
+/// trajectory file through `afc::ShapedSource`): `scenario` gives the name,
+/// the period and the number of periods, and the step metrics when it is a
+/// step. The seam other tasks (acceptance, cueing) reuse.
+pub fn run_reference<F: afc::Reference + ?Sized>(
+    setup: &Setup,
+    scenario: &Scenario,
+    kind: ControllerKind,
+    error: &afc::ModelError,
+    sim: SimRig,
+    reference: &mut F,
+) -> Result<RunData> {
+    run_reference_at_gain(setup, scenario, kind, error, sim, reference, 1.0)
+}
+
+/// [`run_reference`] with every valve command multiplied by `loop_gain` on
+/// its way to the plant (the controller does not know): the loop-gain
+/// multiplier of the stability margin (`tuning::margin`).
+pub fn run_reference_at_gain<F: afc::Reference + ?Sized>(
+    setup: &Setup,
+    scenario: &Scenario,
+    kind: ControllerKind,
+    error: &afc::ModelError,
+    sim: SimRig,
+    reference: &mut F,
+    loop_gain: f64,
+) -> Result<RunData> {
+    let start = Instant::now();
+    let period = scenario.period_s;
+    let model_error = error.fraction;
+    let flow_gain_truth = [1.0; 6];
+    let periods = scenario.periods();
+    let mut rig = TruthRig::new(sim, periods as usize);
+    rig.loop_gain = loop_gain;
+    let mut controller = setup.controller(kind, period, error)?;
+    let mut estimator = setup.estimator(period)?;
+    let settings = setup.loop_settings_for(kind, periods);
+    let mut rows = Vec::with_capacity(periods as usize);
+    let result = {
+        let mut obs = Logger { rows: &mut rows };
+        afc::control_loop::run(
+            &mut rig,
+            &mut controller,
+            &mut estimator,
+            reference,
+            &settings,
+            &mut obs,
+        )
+    };
+    for (r, (q, l)) in rows.iter_mut().zip(rig.truths.iter()) {
+        r.ext = Truth {
+            pose: *q,
+            leg_length_m: *l,
+        };
+    }
+    // A diverged plant shows in the loop as a failed clock: say what diverged.
+    let (completed, err) = match (result, rig.inner.last_plant_error()) {
+        (Ok(_), _) => (true, None),
+        (Err(e), Some(p)) => (false, Some(format!("{p} (the loop saw: {e})"))),
+        (Err(e), None) => (false, Some(e.to_string())),
+    };
+    let mut metrics = metrics(&rows, scenario, kind, model_error);
+    metrics.completed = completed;
+    metrics.as_expected = scenario.expect.met_by(completed);
+    metrics.error = err;
+    metrics.wall_s = start.elapsed().as_secs_f64();
+    Ok(RunData {
+        rows,
+        flow_gain_truth,
+        metrics,
+    })
+}
+
+/// Smoothness: the cut-off of the acceleration figure, Hz.
+pub const SMOOTHNESS_CUTOFF_HZ: f64 = 5.0;
+/// Smoothness: the start of a run not counted (the start transient from
+/// rest and the filter's own), s.
+pub const SMOOTHNESS_SETTLE_S: f64 = 1.0;
+
+/// Six [`HighPassAccel`]s, one per pose axis, at the smoothness settings;
+/// `None` when the period puts the cut-off at or beyond Nyquist.
+fn accel_filters(period_s: f64) -> Option<[HighPassAccel; 6]> {
+    let h = HighPassAccel::new(period_s, SMOOTHNESS_CUTOFF_HZ, SMOOTHNESS_SETTLE_S)?;
+    Some([h; 6])
+}
+
+/// The RMS of `f`'s translations in g and of its rotations in rad/s^2
+/// (NaN without filters).
+fn accel_rms(f: &Option<[HighPassAccel; 6]>) -> ([f64; 3], [f64; 3]) {
+    match f {
+        Some(f) => (
+            core::array::from_fn(|k| f[k].rms() / G_M_S2),
+            core::array::from_fn(|k| f[k + 3].rms()),
+        ),
+        None => ([f64::NAN; 3], [f64::NAN; 3]),
+    }
+}
+
+/// The step of a step scenario, on the axis that steps most: what the rise,
+/// settling and overshoot columns are measured on.
+fn step_of(scenario: &Scenario) -> Option<(usize, StepSpec)> {
+    let (ScenarioKind::Step, afc::Trajectory::Step { from, to, at_s }) =
+        (scenario.kind, scenario.trajectory)
+    else {
+        return None;
+    };
+    let axis = (0..6)
+        .max_by(|&a, &b| (to[a] - from[a]).abs().total_cmp(&(to[b] - from[b]).abs()))
+        .unwrap_or(2);
+    Some((axis, StepSpec::new(from[axis], to[axis], at_s)))
+}
+
+/// Compute the metrics of a run (the figures from `run-metrics`) on its
+/// tracked pose and legs: the plant's truth in a simulation, the estimate
+/// and the measured legs in a rig log.
+pub fn metrics<X: Extension>(
+    rows: &[Record<X>],
+    scenario: &Scenario,
+    kind: ControllerKind,
+    model_error: f64,
+) -> Metrics {
+    let [mut leg, mut meas, mut pos, mut att] = [ErrorStats::new(); 4];
+    let (mut valve, mut sat) = (
+        ErrorStats::new(),
+        LimitFraction::new(hal_traits::VALVE_LIMIT_V),
+    );
+    let step = step_of(scenario);
+    let mut tracker = step.and_then(|(_, s)| StepTracker::new(s));
+    let (mut acc, mut acc_ref) = (
+        accel_filters(scenario.period_s),
+        accel_filters(scenario.period_s),
+    );
+    for r in rows {
+        let (q, l) = (r.tracked_pose(), r.tracked_legs());
+        for (i, li) in l.iter().enumerate() {
+            leg.push(li - r.leg_ref_m[i]);
+            meas.push(r.leg_meas_m[i] - r.leg_ref_m[i]);
+            valve.push(r.valve_v[i]);
+            sat.push(r.valve_requested_v[i]);
+        }
+        pos.push_norm_sq(diff_norm_sq(&q[..3], &r.reference[..3]));
+        att.push_norm_sq(diff_norm_sq(&q[3..], &r.reference[3..]));
+        if let (Some(t), Some((axis, _))) = (tracker.as_mut(), step) {
+            t.push(r.t_s, q[axis]);
+        }
+        for (f, x) in acc.iter_mut().flatten().zip(q) {
+            f.push(*x);
+        }
+        for (f, x) in acc_ref.iter_mut().flatten().zip(&r.reference) {
+            f.push(*x);
+        }
+    }
+    let step = tracker.map(|t| t.response()).unwrap_or_default();
+    let (accel_hf_rms_g, angular_accel_hf_rms_rad_s2) = accel_rms(&acc);
+    Metrics {
+        scenario: scenario.name.clone(),
+        controller: kind.name().into(),
+        period_s: scenario.period_s,
+        model_error,
+        leg_error_rms_mm: leg.rms() * 1e3,
+        leg_error_max_mm: leg.max() * 1e3,
+        measured_leg_error_rms_mm: meas.rms() * 1e3,
+        position_error_rms_mm: pos.rms() * 1e3,
+        position_error_max_mm: pos.max() * 1e3,
+        attitude_error_rms_mrad: att.rms() * 1e3,
+        attitude_error_max_mrad: att.max() * 1e3,
+        rise_time_s: step.rise_time_s,
+        settling_time_s: step.settling_time_s,
+        overshoot_pct: step.overshoot_pct,
+        valve_rms_v: valve.rms(),
+        saturation_fraction: sat.fraction(),
+        accel_hf_rms_g,
+        angular_accel_hf_rms_rad_s2,
+        reference_accel_hf_rms_g: accel_rms(&acc_ref).0,
+        regressor: String::new(),
+        completed: true,
+        expected: scenario.expect,
+        as_expected: scenario.expect.met_by(true),
+        error: None,
+        wall_s: 0.0,
+        dir: String::new(),
+    }
+}
+
+#[cfg(test)]
+mod smoothness_tests {
+    use super::*;
+    use std::path::Path;
+
+    fn road(controller: Option<&str>) -> Metrics {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut setup = Setup::load(&configs).unwrap();
+        if let Some(c) = controller {
+            setup.settings = afc::ControllerSettings::load(configs.join(c)).unwrap();
+        }
+        let s = Scenario::load(configs.join("scenarios/road-like.toml")).unwrap();
+        run_one(&setup, &s, ControllerKind::Afc, 0.2)
+            .unwrap()
+            .metrics
+    }
+
+    /// The shipped AFC's 13.8 Hz ringing shows in the smoothness figure on
+    /// road-like motion (above 0.08 g in surge and sway), and a quarter of
+    /// the Slotine-Li damping (`configs/smooth/`) takes it below a third,
+    /// with the measured tracking within 2 %. The commanded motion itself
+    /// puts under 2 mg into the band.
+    #[test]
+    fn a_quarter_kd_removes_the_afc_ringing_on_road_like_motion() {
+        let (shipped, smooth) = (road(None), road(Some("smooth/controller.toml")));
+        for axis in 0..2 {
+            let (a, b) = (shipped.accel_hf_rms_g[axis], smooth.accel_hf_rms_g[axis]);
+            assert!(a > 0.08 && b < a / 3.0, "axis {axis}: {a} g -> {b} g");
+        }
+        assert!(shipped.reference_accel_hf_rms_g.iter().all(|g| *g < 2e-3));
+        let (e0, e1) = (
+            shipped.measured_leg_error_rms_mm,
+            smooth.measured_leg_error_rms_mm,
+        );
+        assert!((e1 / e0 - 1.0).abs() < 0.02, "{e0} mm -> {e1} mm");
+    }
+}
