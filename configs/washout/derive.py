@@ -12,7 +12,7 @@ the AFC on the simulated platform):
 - chosen: the least cost, the perceived-band difference of each cue channel
   from the vehicle's own (unscaled) cue in units of its perception
   threshold, summed (specific force over
-  0.15 m/s^2, rates over 3 deg/s: xtask/src/cue_score.rs), plus each
+  0.15 m/s^2, rates over 3 deg/s: crates/sim-accept/src/cue_score.rs), plus each
   channel's wrong-sign and spurious-cue percentages over 10.
 
     python3 configs/washout/derive.py car        # writes configs/washout/car.toml

@@ -173,6 +173,9 @@ pub struct SimRig {
     /// The true leg lengths published at each LVDT read, when tapped
     /// ([`SimRig::tap_leg_lengths`]).
     length_tap: Option<LegLengthTap>,
+    /// Multiplier on every valve command on its way to the plant
+    /// ([`SimRig::set_command_gain`]; 1: none).
+    command_gain: f64,
 }
 
 /// The external watchdog relay: its timeout in control ticks, the tick of
@@ -221,6 +224,7 @@ impl SimRig {
             motion: truth::MotionRecord::default(),
             pacing: None,
             length_tap: None,
+            command_gain: 1.0,
         };
         // Spools follow the (disabled) null command.
         let _ = rig.plant.set_valve_commands_v(&[0.0; LEGS]);
@@ -304,6 +308,13 @@ impl SimRig {
         let tap = self.length_tap.get_or_insert_with(LegLengthTap::default);
         tap.set(&self.plant.legs().lengths_m);
         tap.clone()
+    }
+
+    /// Multiply every valve command by `gain` on its way to the plant from
+    /// now on (clamped as any command is; 1: none): a change of loop gain
+    /// the controller does not know of, as a stability margin's test makes.
+    pub fn set_command_gain(&mut self, gain: f64) {
+        self.command_gain = gain;
     }
 
     /// The sensor truth and seed in use.
@@ -550,7 +561,11 @@ impl ValveOutputs for SimRig {
                 fault: FaultKind::Bus,
             });
         }
-        self.dac_v = *cmd.volts();
+        self.dac_v = if self.command_gain == 1.0 {
+            *cmd.volts()
+        } else {
+            *ValveCommand::new(cmd.volts().map(|v| v * self.command_gain))?.volts()
+        };
         self.apply();
         Ok(())
     }

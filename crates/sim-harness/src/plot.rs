@@ -684,6 +684,23 @@ fn mass_panel<X: Extension>(adaptive: &[&RunData<X>], x: (f64, f64), truth: &[f6
     mass
 }
 
+/// Per run, one line per parameter estimate `(index into theta, dash,
+/// name)`, in the run's colour.
+fn theta_lines<X: Extension>(runs: &[&RunData<X>], params: &[(usize, Dash, &str)]) -> Vec<Line> {
+    let mut lines = Vec::new();
+    for r in runs {
+        let c = r.metrics.controller.as_str();
+        for &(k, d, n) in params {
+            lines.push(
+                Line::new(format!("{c} {n}"), series(r, |w| w.theta[k]), colour(c))
+                    .width(2)
+                    .dash(d),
+            );
+        }
+    }
+    lines
+}
+
 /// The inertia diagonal's estimates (Ixx, Izz) against the truth.
 fn inertia_panel<X: Extension>(
     adaptive: &[&RunData<X>],
@@ -696,17 +713,10 @@ fn inertia_panel<X: Extension>(
         "inertia, kg m^2",
     );
     inertia.x = Some(x);
-    for r in adaptive {
-        let c = r.metrics.controller.as_str();
-        inertia
-            .lines
-            .push(Line::new(format!("{c} Ixx"), series(r, |w| w.theta[4]), colour(c)).width(2));
-        inertia.lines.push(
-            Line::new(format!("{c} Izz"), series(r, |w| w.theta[9]), colour(c))
-                .width(2)
-                .dash(Dash::Dashed),
-        );
-    }
+    inertia.lines = theta_lines(
+        adaptive,
+        &[(4, Dash::Solid, "Ixx"), (9, Dash::Dashed, "Izz")],
+    );
     for (k, d, n) in [(4, Dash::Solid, "Ixx"), (9, Dash::Dashed, "Izz")] {
         let mut l = hline(truth[k], x, GREY, d).width(2);
         l.name = Some(format!("true {n} {:.1}", truth[k]));
@@ -725,20 +735,14 @@ fn moments_panel<X: Extension>(adaptive: &[&RunData<X>], x: (f64, f64)) -> Panel
         "m c, kg m",
     );
     moments.x = Some(x);
-    for r in adaptive {
-        let c = r.metrics.controller.as_str();
-        for (k, d, n) in [
-            (1, Dash::Solid, "x"),
-            (2, Dash::Dashed, "y"),
-            (3, Dash::Dotted, "z"),
-        ] {
-            moments.lines.push(
-                Line::new(format!("{c} m c{n}"), series(r, |w| w.theta[k]), colour(c))
-                    .width(2)
-                    .dash(d),
-            );
-        }
-    }
+    moments.lines = theta_lines(
+        adaptive,
+        &[
+            (1, Dash::Solid, "m cx"),
+            (2, Dash::Dashed, "m cy"),
+            (3, Dash::Dotted, "m cz"),
+        ],
+    );
     moments.legend = SeriesLabelPosition::UpperLeft;
 
     moments

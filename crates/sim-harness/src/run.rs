@@ -11,90 +11,19 @@ use afc::{
 };
 use anyhow::{Context, Result};
 use hal_sim::SimRig;
-use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_traits::Tick;
 use run_log::{Extension, Record, Truth};
 use run_metrics::{
     ErrorStats, G_M_S2, HighPassAccel, LimitFraction, StepSpec, StepTracker, diff_norm_sq,
 };
 use serde::Serialize;
-use stewart_kin::{Pose, Vector6};
+use stewart_kin::Pose;
 
 use crate::common::Shaping;
 
 /// One logged period of a simulated run: the run-log record with the
 /// plant's truth (the one schema `cargo xtask plot` and `afc-rig` share).
 pub type Row = Record<Truth>;
-
-/// The rig wrapped so that the plant's truth is sampled with each sensor read.
-pub(crate) struct TruthRig {
-    inner: SimRig,
-    /// Plant pose and true leg lengths at each sensor read (reserved up front).
-    truths: Vec<([f64; 6], [f64; LEGS])>,
-    /// Multiplier on every valve command on its way to the plant (1: none):
-    /// the loop-gain multiplier of the stability margin (`tuning::margin`).
-    loop_gain: f64,
-}
-
-impl TruthRig {
-    /// `sim` whose truth is kept for `periods` sensor reads.
-    pub(crate) fn new(sim: SimRig, periods: usize) -> Self {
-        Self {
-            inner: sim,
-            truths: Vec::with_capacity(periods),
-            loop_gain: 1.0,
-        }
-    }
-}
-
-impl LegSensors for TruthRig {
-    fn capabilities(&self) -> hal_traits::Capabilities {
-        self.inner.capabilities()
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_supply_pressures_pa(out)
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        if self.truths.len() < self.truths.capacity() {
-            let p = self.inner.plant();
-            self.truths
-                .push((a6(&p.pose().to_vector()), p.legs().lengths_m));
-        }
-        self.inner.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.inner.read_chamber_pressures_pa(out)
-    }
-}
-impl ValveOutputs for TruthRig {
-    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
-        if self.loop_gain == 1.0 {
-            return self.inner.write_valves(cmd);
-        }
-        let scaled = ValveCommand::new(cmd.volts().map(|v| v * self.loop_gain))?;
-        self.inner.write_valves(&scaled)
-    }
-    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        self.inner.set_valve_enable(enabled)
-    }
-    fn heartbeat(&mut self) -> Result<(), HalError> {
-        self.inner.heartbeat()
-    }
-}
-impl TimeBase for TruthRig {
-    fn period_s(&self) -> f64 {
-        self.inner.period_s()
-    }
-    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        self.inner.wait_next_period()
-    }
-}
-
-fn a6(v: &Vector6) -> [f64; 6] {
-    [v[0], v[1], v[2], v[3], v[4], v[5]]
-}
 
 /// One period as a log row; its truth is filled from the plant after the run.
 pub fn row(tick: &Tick, e: &Estimate, r: &ReferenceSample, o: &ControlOutput) -> Row {
@@ -285,8 +214,9 @@ pub fn run_reference_at_gain<F: afc::Reference + ?Sized>(
     let model_error = error.fraction;
     let flow_gain_truth = [1.0; 6];
     let periods = scenario.periods();
-    let mut rig = TruthRig::new(sim, periods as usize);
-    rig.loop_gain = loop_gain;
+    let mut rig = sim;
+    rig.record_truth(periods as usize);
+    rig.set_command_gain(loop_gain);
     let mut controller = setup.controller(kind, period, error)?;
     let mut estimator = setup.estimator(period)?;
     let settings = setup.loop_settings_for(kind, periods);
@@ -302,14 +232,15 @@ pub fn run_reference_at_gain<F: afc::Reference + ?Sized>(
             &mut obs,
         )
     };
-    for (r, (q, l)) in rows.iter_mut().zip(rig.truths.iter()) {
+    // One truth a tick from the run's first reading on, as one row a period.
+    for (r, t) in rows.iter_mut().zip(rig.truth()) {
         r.ext = Truth {
-            pose: *q,
-            leg_length_m: *l,
+            pose: t.pose,
+            leg_length_m: t.leg_length_m,
         };
     }
     // A diverged plant shows in the loop as a failed clock: say what diverged.
-    let (completed, err) = match (result, rig.inner.last_plant_error()) {
+    let (completed, err) = match (result, rig.last_plant_error()) {
         (Ok(_), _) => (true, None),
         (Err(e), Some(p)) => (false, Some(format!("{p} (the loop saw: {e})"))),
         (Err(e), None) => (false, Some(e.to_string())),
