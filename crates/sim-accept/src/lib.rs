@@ -16,8 +16,9 @@
 //!
 //! // A cue error scorer at 1 kHz after a 1 s settle, under standard gravity.
 //! assert!(Scorer::new(1e-3, 1.0, 9.81).is_ok());
-//! // A time step that is not positive is refused.
-//! assert!(Scorer::new(0.0, 1.0, 9.81).is_err());
+//! // The perceived band (10 Hz) must lie below the truth's Nyquist
+//! // frequency: samples every 0.05 s (Nyquist 10 Hz) are refused.
+//! assert!(Scorer::new(0.05, 1.0, 9.81).is_err());
 //! ```
 #![warn(missing_docs)]
 

@@ -241,13 +241,10 @@ pub(crate) fn kinds(name: &str) -> Result<Vec<ControllerKind>> {
 pub(crate) fn load_setup(args: &AcceptArgs) -> Result<Setup> {
     let mut setup = Setup::load(&args.configs)
         .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
-    if let Some(p) = &args.controller_config {
-        setup.settings = afc::ControllerSettings::load(p)
-            .with_context(|| format!("loading the controller config {}", p.display()))?;
-    }
-    if let Some(p) = &args.calibration {
-        setup.calibration = afc::Calibration::load(p)
-            .with_context(|| format!("loading the calibration {}", p.display()))?;
-    }
+    sim_harness::scenarios::override_files(
+        &mut setup,
+        args.controller_config.as_deref(),
+        args.calibration.as_deref(),
+    )?;
     Ok(setup)
 }

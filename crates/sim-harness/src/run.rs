@@ -194,21 +194,6 @@ pub fn run_reference<F: afc::Reference + ?Sized>(
     sim: SimRig,
     reference: &mut F,
 ) -> Result<RunData> {
-    run_reference_at_gain(setup, scenario, kind, error, sim, reference, 1.0)
-}
-
-/// [`run_reference`] with every valve command multiplied by `loop_gain` on
-/// its way to the plant (the controller does not know): the loop-gain
-/// multiplier of the stability margin (`tuning::margin`).
-pub fn run_reference_at_gain<F: afc::Reference + ?Sized>(
-    setup: &Setup,
-    scenario: &Scenario,
-    kind: ControllerKind,
-    error: &afc::ModelError,
-    sim: SimRig,
-    reference: &mut F,
-    loop_gain: f64,
-) -> Result<RunData> {
     let start = Instant::now();
     let period = scenario.period_s;
     let model_error = error.fraction;
@@ -216,7 +201,6 @@ pub fn run_reference_at_gain<F: afc::Reference + ?Sized>(
     let periods = scenario.periods();
     let mut rig = sim;
     rig.record_truth(periods as usize);
-    rig.set_command_gain(loop_gain);
     let mut controller = setup.controller(kind, period, error)?;
     let mut estimator = setup.estimator(period)?;
     let settings = setup.loop_settings_for(kind, periods);

@@ -122,17 +122,32 @@ pub fn calibrate_setup(setup: &mut Setup, configs: &Path) -> Result<String> {
     ))
 }
 
-/// The command line's overrides of the loaded configs: another controller
-/// config or calibration, the regressor, the flow-gain fit.
-pub fn apply_overrides(args: &SimArgs, setup: &mut Setup) -> Result<()> {
-    if let Some(p) = &args.controller_config {
+/// `--controller-config` and `--calibration`: the files given, loaded in
+/// place of the config directory's own.
+pub fn override_files(
+    setup: &mut Setup,
+    controller: Option<&Path>,
+    calibration: Option<&Path>,
+) -> Result<()> {
+    if let Some(p) = controller {
         setup.settings = afc::ControllerSettings::load(p)
             .with_context(|| format!("loading the controller config {}", p.display()))?;
     }
-    if let Some(p) = &args.calibration {
+    if let Some(p) = calibration {
         setup.calibration = afc::Calibration::load(p)
             .with_context(|| format!("loading the calibration {}", p.display()))?;
     }
+    Ok(())
+}
+
+/// The command line's overrides of the loaded configs: another controller
+/// config or calibration, the regressor, the flow-gain fit.
+pub fn apply_overrides(args: &SimArgs, setup: &mut Setup) -> Result<()> {
+    override_files(
+        setup,
+        args.controller_config.as_deref(),
+        args.calibration.as_deref(),
+    )?;
     check_valve_pair(args, setup)?;
     match args.regressor.as_deref() {
         None => {}

@@ -11,8 +11,10 @@
 //! ```
 //! use sweep::summary::{quantile, spearman};
 //!
-//! // The median of three values, and a perfect rank correlation.
-//! assert_eq!(quantile(&[3.0, 1.0, 2.0], 0.5), 2.0);
+//! // The median and the lower quartile of sorted values (linear between
+//! // order statistics), and a perfect rank correlation.
+//! assert_eq!(quantile(&[1.0, 2.0, 4.0], 0.5), 2.0);
+//! assert_eq!(quantile(&[1.0, 2.0, 4.0], 0.25), 1.5);
 //! assert_eq!(spearman(&[1.0, 2.0, 3.0], &[10.0, 20.0, 40.0]), 1.0);
 //! ```
 #![warn(missing_docs)]

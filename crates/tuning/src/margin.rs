@@ -2,7 +2,7 @@
 //! measures it on a rig: a loop-gain multiplier at the plant input.
 //!
 //! Every valve command is multiplied by `k` on its way to the plant
-//! ([`sim::run_reference_at_gain`]; the controller does not know), the
+//! ([`SimRig::set_command_gain`]; the controller does not know), the
 //! platform is kicked (`configs/scenarios/margin-kick.toml`: every axis
 //! stepped a little at once, then held), and the loop *rings* at `k` when
 //! the valve commands' part above [`CUTOFF_HZ`] has not died out 2.5 s after
@@ -93,7 +93,8 @@ pub fn ringing(
         .with_context(|| format!("building the simulated plant from {}", setup.dir.display()))?;
     rig.set_period_s(kick.period_s)
         .with_context(|| format!("control period {} s", kick.period_s))?;
-    let d = sim::run_reference_at_gain(setup, kick, kind, &error, rig, &mut reference, loop_gain)?;
+    rig.set_command_gain(loop_gain);
+    let d = sim::run_reference(setup, kick, kind, &error, rig, &mut reference)?;
     let t = kick.period_s;
     let mut filtered = vec![[0.0; LEGS]; d.rows.len()];
     for leg in 0..LEGS {
