@@ -232,6 +232,24 @@ mod tests {
         s
     }
 
+    /// The loop-gain multiplier acts where the margin needs it, between
+    /// the controller's command and the plant: the DAC latches the command
+    /// times the gain, clamped to the valve's range as any command is.
+    #[test]
+    fn the_command_gain_scales_and_clamps_what_reaches_the_plant() {
+        use hal_traits::{ValveCommand, ValveOutputs};
+        let mut rig = SimRig::from_config_dir(configs(), None).unwrap();
+        let cmd = ValveCommand::new([1.0, -2.0, 0.5, 0.0, 3.0, -0.25]).unwrap();
+        rig.write_valves(&cmd).unwrap();
+        assert_eq!(rig.dac_v(), cmd.volts());
+        rig.set_command_gain(2.0);
+        rig.write_valves(&cmd).unwrap();
+        assert_eq!(*rig.dac_v(), [2.0, -4.0, 1.0, 0.0, 6.0, -0.5]);
+        rig.set_command_gain(5.0);
+        rig.write_valves(&cmd).unwrap();
+        assert_eq!(*rig.dac_v(), [5.0, -10.0, 2.5, 0.0, 10.0, -1.25]);
+    }
+
     /// The shipped AFC rings near the surge/sway mode with 1 dB more loop
     /// gain (no margin); with a quarter of the Slotine-Li damping
     /// (`configs/smooth/`) it keeps 6 dB. The truth the test reads: the
