@@ -12,14 +12,14 @@
 //! runner, with the lifecycle and the supervisor of `configs/rig.toml`
 //! `[supervisor]` (a limit breached here trips as on the rig, and the test
 //! could not run, with the rig's fault text), settling, the approach to
-//! home, the test input, and the park; each on a fresh hal-sim [`SimRig`]
+//! home, the test input, and the park; each on a fresh hal-sim [`hal_sim::SimRig`]
 //! at rest at home. The transport delay's step goes through the rig's
 //! shaper (`configs/shaping.toml`: the delay includes it); the other tests
 //! take the exact input ([`Shaping::Exact`], checked against the workspace
 //! each period) at the simulation's envelope, so that they measure the
 //! platform and its controller, not the shaper's lag. The figures
 //! come from the plant's truth, which the simulated rig records at 1 kHz
-//! ([`SimRig::record_motion`], a finer time base than the controller's, as
+//! ([`hal_sim::SimRig::record_motion`], a finer time base than the controller's, as
 //! an accelerometer would sample), not from the LVDTs. The runs go in
 //! parallel (rayon). The plan, its inputs, the analysis and the report are
 //! crate `motion-accept`'s; definitions and results: `docs/acceptance.md`.

@@ -24,7 +24,7 @@ use sim_harness::common::pseudo_scenario;
 pub use motion_accept::Trace;
 
 /// The truth's sampling period, s (a whole number of plant steps).
-pub(crate) const TRUTH_DT_S: f64 = 1e-3;
+pub const TRUTH_DT_S: f64 = 1e-3;
 /// The report's note on how the simulation runs the tests.
 pub(crate) const SIM_NOTE: &str = "Each test ran through the rig's supervised runner (afc-rig accept's path: \
     rig.toml [supervisor] limits, settle, approach to home, the test, park) on a fresh simulated \

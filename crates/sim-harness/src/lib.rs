@@ -2,11 +2,13 @@
 //!
 //! The plant of `configs/plant.toml` (hal-sim's [`hal_sim::SimRig`]) and a
 //! controller of `configs/controller.toml` in closed loop, as the command
-//! line asks for them: the scenarios of `configs/scenarios/` ([`sim`]), a
-//! trajectory file ([`motion`]), a host stream through the rig's supervised
-//! runner ([`host`]), the LVDT calibration of the simulated plant
-//! ([`calibrate`]); each run's metrics, logs, the table on standard output
-//! and the comparison plots ([`plot`]). The sweeps (crate `sweep`), the
+//! line ([`args`]) asks for them: the scenarios of `configs/scenarios/` with
+//! the command line's overrides ([`scenarios`]), one run on the plain loop
+//! and its metrics ([`run`]), a trajectory file ([`motion`]), a host stream
+//! through the rig's supervised runner ([`host`]; what the two share is
+//! [`common`]'s), the LVDT calibration of the simulated plant
+//! ([`calibrate`]); each run's logs, the table on standard output and the
+//! comparison plots ([`report`], [`plot`]). The sweeps (crate `sweep`), the
 //! tuning (crate `tuning`) and the acceptance tests (crate `sim-accept`)
 //! build on these runs; `xtask` is their command line.
 //!
