@@ -2,7 +2,7 @@
 //! measures it on a rig: a loop-gain multiplier at the plant input.
 //!
 //! Every valve command is multiplied by `k` on its way to the plant
-//! ([`sim::run_reference_at_gain`]; the controller does not know), the
+//! ([`SimRig::set_command_gain`]; the controller does not know), the
 //! platform is kicked (`configs/scenarios/margin-kick.toml`: every axis
 //! stepped a little at once, then held), and the loop *rings* at `k` when
 //! the valve commands' part above [`CUTOFF_HZ`] has not died out 2.5 s after
@@ -23,7 +23,7 @@ use hal_traits::LEGS;
 use run_metrics::HighPass;
 use stewart_kin::Pose;
 
-use crate::sim;
+use sim_harness::run as sim;
 
 /// The kick's scenario, in the configs' `scenarios/`.
 pub const KICK_SCENARIO: &str = "margin-kick";
@@ -93,7 +93,8 @@ pub fn ringing(
         .with_context(|| format!("building the simulated plant from {}", setup.dir.display()))?;
     rig.set_period_s(kick.period_s)
         .with_context(|| format!("control period {} s", kick.period_s))?;
-    let d = sim::run_reference_at_gain(setup, kick, kind, &error, rig, &mut reference, loop_gain)?;
+    rig.set_command_gain(loop_gain);
+    let d = sim::run_reference(setup, kick, kind, &error, rig, &mut reference)?;
     let t = kick.period_s;
     let mut filtered = vec![[0.0; LEGS]; d.rows.len()];
     for leg in 0..LEGS {
@@ -220,7 +221,7 @@ mod tests {
     use std::path::Path;
 
     fn configs() -> std::path::PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
     }
 
     fn setup_with(controller: Option<&str>) -> Setup {
@@ -229,6 +230,24 @@ mod tests {
             s.settings = afc::ControllerSettings::load(configs().join(c)).unwrap();
         }
         s
+    }
+
+    /// The loop-gain multiplier acts where the margin needs it, between
+    /// the controller's command and the plant: the DAC latches the command
+    /// times the gain, clamped to the valve's range as any command is.
+    #[test]
+    fn the_command_gain_scales_and_clamps_what_reaches_the_plant() {
+        use hal_traits::{ValveCommand, ValveOutputs};
+        let mut rig = SimRig::from_config_dir(configs(), None).unwrap();
+        let cmd = ValveCommand::new([1.0, -2.0, 0.5, 0.0, 3.0, -0.25]).unwrap();
+        rig.write_valves(&cmd).unwrap();
+        assert_eq!(rig.dac_v(), cmd.volts());
+        rig.set_command_gain(2.0);
+        rig.write_valves(&cmd).unwrap();
+        assert_eq!(*rig.dac_v(), [2.0, -4.0, 1.0, 0.0, 6.0, -0.5]);
+        rig.set_command_gain(5.0);
+        rig.write_valves(&cmd).unwrap();
+        assert_eq!(*rig.dac_v(), [5.0, -10.0, 2.5, 0.0, 10.0, -1.25]);
     }
 
     /// The shipped AFC rings near the surge/sway mode with 1 dB more loop

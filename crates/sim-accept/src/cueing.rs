@@ -21,11 +21,11 @@ use rig_loop::runner::Ending;
 use stewart_kin::{Pose, Vector6};
 use washout::{ClassicalWashout, CueFile, CueSource, VehicleCue, WashoutParams};
 
-use crate::accept::{
+use crate::cue_score::{AxisUse, ChannelFigures, Scorer, workspace_use};
+use crate::rig::{
     Trace, horizon_s, prepared, recording_plant, run_options, stopped, truth_trace,
 };
-use crate::cue_score::{AxisUse, ChannelFigures, Scorer, workspace_use};
-use crate::sim::SimArgs;
+use sim_harness::args::SimArgs;
 
 /// Stroke margin of the workspace check of the workspace-use figures, m.
 const MARGIN_M: f64 = 0.01;
@@ -232,7 +232,7 @@ const PANELS: [&str; 6] = [
 ];
 
 fn plot(path: &Path, title: &str, s: &CueSeries) -> Result<()> {
-    crate::font::register()?;
+    sim_harness::font::register()?;
     let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
     let root = SVGBackend::new(path, (1100, 1300)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
