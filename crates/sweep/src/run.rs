@@ -20,6 +20,7 @@ use afc::{ControllerKind, ModelError, ReferenceGenerator, Scenario, Setup};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use hal_sim::{Plant, PlantConfig, SimRig};
+use hal_traits::ValveOutputs;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use stewart_kin::{InertialParams, Pose};
@@ -281,7 +282,10 @@ impl Plan {
 
     /// Draw `k`'s calibration (`d` the draw, `setup` its controllers' setup):
     /// the procedure of `afc-rig calibrate` on the drawn plant at rest at
-    /// home, run once per draw (the first scenario to ask runs it, the others
+    /// home, then, when the setting's calibration holds identified valves
+    /// (`[valve]`, what `[actuator] valve_model = "identified"` uses), the
+    /// valve identification on the drawn plant ([`Plan::identify_valves`]);
+    /// run once per draw (the first scenario to ask runs it, the others
     /// wait for it and share the result: the same plant truth gives the same
     /// calibration). Without `rig` (not calibrated) it is `setup`'s own.
     fn calibration(&self, k: u64, d: &Draw, setup: &Setup) -> Result<afc::Calibration, String> {
@@ -294,8 +298,11 @@ impl Plan {
             let c = self
                 .plant(d, &home, cfg.realtime.period_s)
                 .and_then(|cal_sim| sim_harness::calibrate::calibrate_sim(setup, cfg, cal_sim))
-                .map(|c| c.calibration)
-                .map_err(|e| format!("calibration: {e:#}"));
+                .map_err(|e| format!("calibration: {e:#}"))
+                .and_then(|c| {
+                    self.identify_valves(d, setup, c.calibration, cfg.realtime.period_s)
+                        .map_err(|e| format!("valve identification: {e:#}"))
+                });
             self.calibration_ns.fetch_add(
                 t0.elapsed().as_nanos() as u64,
                 std::sync::atomic::Ordering::Relaxed,
@@ -306,6 +313,32 @@ impl Plan {
             Some(cell) => cell.get_or_init(make).clone(),
             None => make(),
         }
+    }
+
+    /// `cal` with draw `d`'s valves identified on its own plant at rest at
+    /// home (`afc::valve_id::identify`, as `afc-rig identify` and `cargo
+    /// xtask tune identify` run it, at `period_s`), as a user identifies each
+    /// rig's valves before its runs, when the setting's calibration has
+    /// identified valves; else `cal` unchanged.
+    fn identify_valves(
+        &self,
+        d: &Draw,
+        setup: &Setup,
+        mut cal: afc::Calibration,
+        period_s: f64,
+    ) -> Result<afc::Calibration> {
+        if setup.calibration.valve.is_none() {
+            return Ok(cal);
+        }
+        let mut sim = self.plant(d, &self.setup.platform.geometry.home(), period_s)?;
+        sim.set_valve_enable(true)
+            .context("switching the valves on")?;
+        let believed = setup.nominal_actuator(&setup.settings.model_error);
+        let settings = afc::ValveIdSettings::default();
+        cal.valve = Some(afc::valve_id::identify(
+            &mut sim, &cal, &believed, &settings,
+        )?);
+        Ok(cal)
     }
 
     /// Every controller on scenario `si` of draw `k`: one record each.
@@ -732,5 +765,66 @@ mod tests {
         let e = calibrate_sim_wired(&setup, cfg, sim, Wiring::Test).unwrap_err();
         let e = format!("{e:#}");
         assert!(e.contains("leg 2 moved") && e.contains("reversed"), "{e}");
+    }
+
+    fn copy_dir(from: &Path, to: &Path) {
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let e = e.unwrap();
+            let (src, dst) = (e.path(), to.join(e.file_name()));
+            if src.is_dir() {
+                copy_dir(&src, &dst);
+            } else {
+                std::fs::copy(&src, &dst).unwrap();
+            }
+        }
+    }
+
+    /// The users' setting (identified valves, `configs/tuned/`): each drawn
+    /// plant's valves are identified on that plant, so the calibration of a
+    /// draw holds its own flow gains (within the identification's few % of
+    /// the drawn truth: within 1.6 % on the nominal plant, `cargo xtask tune
+    /// identify`; the drawn leakage, friction and supply pressure add to it),
+    /// not the nominal plant's that the users' file holds.
+    #[test]
+    fn a_users_sweep_identifies_each_drawn_plants_valves() {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let dir = tmp.path().join("configs");
+        copy_dir(&root, &dir);
+        for f in ["controller.toml", "calibration.toml"] {
+            std::fs::copy(root.join("tuned").join(f), dir.join(f)).unwrap();
+        }
+        let mut a = args(&tmp.path().join("out"), None);
+        a.configs = dir;
+        let plan = Plan::load(&a).unwrap();
+        let nominal = plan.setup.calibration.valve.clone().unwrap();
+        let kq = plan.setup.hydraulics.valve.flow_gain_m3_s_per_sqrt_pa;
+        let (mut worst_draw, mut worst_nominal) = (0.0f64, 0.0f64);
+        for k in 0..2 {
+            let d = plan.config.draw(k);
+            let cal = plan.calibration(k, &d, &plan.controller_setup(&d)).unwrap();
+            let id = cal.valve.expect("the draw's valves");
+            for i in 0..6 {
+                let truth = kq * d.flow_gain_scale[i];
+                for (got, file) in [
+                    (id.flow_gain_extend[i], nominal.flow_gain_extend[i]),
+                    (id.flow_gain_retract[i], nominal.flow_gain_retract[i]),
+                ] {
+                    worst_draw = worst_draw.max((got / truth - 1.0).abs());
+                    worst_nominal = worst_nominal.max((file / truth - 1.0).abs());
+                }
+            }
+        }
+        eprintln!(
+            "flow gains against the drawn plants: identified per draw within {:.2} %, the users' file's within {:.2} %",
+            worst_draw * 100.0,
+            worst_nominal * 100.0
+        );
+        assert!(worst_draw < 0.05, "{worst_draw}");
+        assert!(
+            worst_nominal > 2.0 * worst_draw,
+            "{worst_nominal} {worst_draw}"
+        );
     }
 }
