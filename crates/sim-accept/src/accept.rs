@@ -64,7 +64,12 @@ fn supervised(
     } else {
         Shaping::Exact
     };
-    let run = run_test_on(p, &run_options(&a.configs, kind, me), (test, shaping), &mut sim)?;
+    let run = run_test_on(
+        p,
+        &run_options(&a.configs, kind, me),
+        (test, shaping),
+        &mut sim,
+    )?;
     if !matches!(run.report.ending, Ending::Completed) {
         return Err(stopped(&run.report, &sim));
     }

@@ -22,9 +22,7 @@ use stewart_kin::{Pose, Vector6};
 use washout::{ClassicalWashout, CueFile, CueSource, VehicleCue, WashoutParams};
 
 use crate::cue_score::{AxisUse, ChannelFigures, Scorer, workspace_use};
-use crate::rig::{
-    Trace, horizon_s, prepared, recording_plant, run_options, stopped, truth_trace,
-};
+use crate::rig::{Trace, horizon_s, prepared, recording_plant, run_options, stopped, truth_trace};
 use sim_harness::args::SimArgs;
 
 /// Stroke margin of the workspace check of the workspace-use figures, m.
