@@ -798,7 +798,7 @@ mod tests {
         let mut a = args(&tmp.path().join("out"), None);
         a.configs = dir;
         let plan = Plan::load(&a).unwrap();
-        let nominal = plan.setup.calibration.valve.clone().unwrap();
+        let nominal = plan.setup.calibration.valve.unwrap();
         let kq = plan.setup.hydraulics.valve.flow_gain_m3_s_per_sqrt_pa;
         let (mut worst_draw, mut worst_nominal) = (0.0f64, 0.0f64);
         for k in 0..2 {
