@@ -16,14 +16,33 @@ pub struct Biquad {
     primed: bool,
 }
 
+/// The largest DC gain a shaping filter may have: 2 (6 dB), the gain
+/// margin the tuning keeps, so a filter cannot spend it as a gain.
+pub const MAX_DC_GAIN: f64 = 2.0;
+
 impl Biquad {
     /// `[b0, b1, b2, a1, a2]`; `None` when a coefficient is not finite, the
     /// poles are not strictly inside the unit circle (`|a2| < 1`, `|a1| <
-    /// 1 + a2`) or the DC gain is zero.
+    /// 1 + a2`) or the DC gain is not in `(0, MAX_DC_GAIN]` (a negative one
+    /// would turn the loop it filters into positive feedback).
     pub fn new(c: [f64; 5]) -> Option<Self> {
+        Self::checked(c).ok()
+    }
+
+    /// [`Biquad::new`], or the index into `c` and the value that fail: a
+    /// coefficient that is not finite, `a2` or `a1` for unstable poles, the
+    /// DC gain (index 0) outside `(0, MAX_DC_GAIN]`.
+    pub fn checked(c: [f64; 5]) -> Result<Self, (usize, f64)> {
         let [b0, b1, b2, a1, a2] = c;
-        let finite = c.iter().all(|v| v.is_finite());
-        let stable = a2.abs() < 1.0 && a1.abs() < 1.0 + a2;
+        if let Some(i) = c.iter().position(|v| !v.is_finite()) {
+            return Err((i, c[i]));
+        }
+        if a2.abs() >= 1.0 {
+            return Err((4, a2));
+        }
+        if a1.abs() >= 1.0 + a2 {
+            return Err((3, a1));
+        }
         let f = Self {
             b: [b0, b1, b2],
             a: [a1, a2],
@@ -31,7 +50,12 @@ impl Biquad {
             y: [[0.0; 2]; LEGS],
             primed: false,
         };
-        (finite && stable && f.dc_gain() != 0.0).then_some(f)
+        let g = f.dc_gain();
+        if g > 0.0 && g <= MAX_DC_GAIN {
+            Ok(f)
+        } else {
+            Err((0, g))
+        }
     }
 
     /// The gain at DC, `(b0 + b1 + b2) / (1 + a1 + a2)`.
@@ -134,5 +158,12 @@ mod tests {
         assert!(Biquad::new([1.0, 0.0, 0.0, -2.1, 0.5]).is_none());
         assert!(Biquad::new([1.0, -1.0, 0.0, 0.0, 0.0]).is_none());
         assert!(Biquad::new([f64::NAN, 0.0, 0.0, 0.0, 0.0]).is_none());
+        // A sign flip, or a gain that would spend the margin, is refused:
+        // a filter shapes the loop, it does not invert or amplify it.
+        assert_eq!(Biquad::checked([-1.0, 0.0, 0.0, 0.0, 0.0]), Err((0, -1.0)));
+        let near = Biquad::checked([1.0, 0.0, 0.0, -1.999, 0.9995]);
+        assert!(matches!(near, Err((0, g)) if g > 1000.0), "{near:?}");
+        assert!(Biquad::new([2.0, 0.0, 0.0, 0.0, 0.0]).is_some());
+        assert_eq!(Biquad::checked([1.0, 0.0, 0.0, -2.1, 0.5]), Err((3, -2.1)));
     }
 }

@@ -312,7 +312,8 @@ fn adaptive(c: &Ctx<'_>, a: &RawAdaptive) -> Result<AdaptiveSettings, ConfigErro
 }
 
 /// A biquad's coefficients `[b0, b1, b2, a1, a2]`, refused unless its poles
-/// are inside the unit circle and its DC gain is not zero ([`crate::Biquad`]).
+/// are inside the unit circle and its DC gain is in `(0, 2]`
+/// ([`crate::Biquad::checked`]).
 fn biquad(
     c: &Ctx<'_>,
     key: &str,
@@ -324,7 +325,7 @@ fn biquad(
         return c.err(
             key,
             Some(raw.span()),
-            "[b0, b1, b2, a1, a2] needs |a2| < 1, |a1| < 1 + a2 (stable poles) and b0 + b1 + b2 != 0",
+            "[b0, b1, b2, a1, a2] needs |a2| < 1, |a1| < 1 + a2 (stable poles) and a DC gain (b0 + b1 + b2) / (1 + a1 + a2) in (0, 2]",
         );
     }
     Ok(Some(v))

@@ -230,13 +230,13 @@ fn biquad(
 ) -> Result<Option<Biquad>, adaptive::AdaptiveError> {
     match c {
         None => Ok(None),
-        Some(c) => Biquad::new(c)
-            .map(Some)
-            .ok_or(adaptive::AdaptiveError::BadGain {
+        Some(c) => Biquad::checked(c).map(Some).map_err(|(index, value)| {
+            adaptive::AdaptiveError::BadGain {
                 gain: key,
-                index: 0,
-                value: c[0],
-            }),
+                index,
+                value,
+            }
+        }),
     }
 }
 

@@ -58,6 +58,10 @@ fn filters_are_optional_read_and_checked() {
         // In range, but a pole on the unit circle, or no DC gain.
         ("actuator", "force_error_biquad = [1.0, 0.0, 0.0, 0.0, 1.0]"),
         ("fuzzy", "biquad = [1.0, -1.0, 0.0, 0.0, 0.0]"),
+        // A sign flip (positive feedback), or a DC gain that would spend the
+        // 6 dB margin (poles just inside the circle).
+        ("actuator", "force_error_common_biquad = [-1.0, 0.0, 0.0, 0.0, 0.0]"),
+        ("actuator", "force_error_biquad = [1.0, 0.0, 0.0, -1.999, 0.9995]"),
     ] {
         let bad = with(&text, section, line);
         let e = ControllerSettings::from_toml_str(&bad, "bad").unwrap_err();
