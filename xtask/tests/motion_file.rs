@@ -205,6 +205,10 @@ fn a_cueing_run_reports_the_figures_a_washout_is_tuned_by() {
         (v[0].clone(), csv)
     };
     let (car, csv) = run("washout/car.toml");
+    // No start-up jolt: the runner holds home after its approach, and the
+    // washout fades the cue in (at most 3 m/s^2 in the first second).
+    let startup = car["startup_specific_force_max_mps2"].as_f64().unwrap();
+    assert!(startup < 3.0, "start-up specific-force error {startup} m/s^2");
     let channels = car["channels"].as_array().unwrap();
     assert_eq!(channels.len(), 6, "{car}");
     for c in channels {
@@ -262,4 +266,36 @@ fn a_cueing_run_reports_the_figures_a_washout_is_tuned_by() {
         rms(reference)
     );
     assert!(rows > 10_000, "{rows}");
+}
+
+/// `sim --cueing` runs through the rig's supervised runner: the paper's PID
+/// trips its following-error limit on the car recording (its 0.5 dB gain
+/// margin), and the command says so, names what the plant's valve enable and
+/// commands were at the end (off, null: the controlled stop's truth), and
+/// exits non-zero, while the run that completed is still written.
+#[test]
+fn a_cueing_run_the_supervisor_stops_is_reported_and_fails_the_command() {
+    let out = tempfile::tempdir().unwrap();
+    let o = Command::new(XTASK)
+        .args(["sim", "--no-plots", "--controller", "pid", "--cueing"])
+        .arg(configs().join("cueing/car-braking-lane-change.csv"))
+        .arg("--configs")
+        .arg(configs())
+        .arg("--out")
+        .arg(out.path())
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("1 of 1 cueing runs did not complete") && err.contains("following error"),
+        "{err}"
+    );
+    assert!(
+        err.contains("valve enable off, valve commands at most 0.000 V"),
+        "{err}"
+    );
+    let s = std::fs::read_to_string(out.path().join("cueing/summary.json")).unwrap();
+    assert_eq!(serde_json::from_str::<serde_json::Value>(&s).unwrap(), serde_json::json!([]));
 }

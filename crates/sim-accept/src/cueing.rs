@@ -415,10 +415,9 @@ fn print_channels(all: &[CueErrors]) {
 pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
     let mut setup = Setup::load(&args.configs)
         .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
-    if let Some(p) = &args.controller_config {
-        setup.settings = afc::ControllerSettings::load(p)
-            .with_context(|| format!("loading the controller config {}", p.display()))?;
-    }
+    // --controller-config, --calibration, --regressor, --flow-gain-adaptation
+    // as the scenarios take them.
+    sim_harness::scenarios::apply_overrides(args, &mut setup)?;
     let washout_file = args
         .washout
         .clone()

@@ -111,7 +111,11 @@ pub struct SimArgs {
     /// `configs/cueing/car-braking-lane-change.csv`) through the classical
     /// washout (`configs/washout.toml`), the workspace check and the shaper,
     /// and compare what the platform delivers at the pilot's head.
-    #[arg(long, value_name = "FILE")]
+    #[arg(
+        long,
+        value_name = "FILE",
+        conflicts_with_all = ["scenarios", "motion", "host", "calibrate", "shape", "json", "mcap"]
+    )]
     pub cueing: Option<PathBuf>,
     /// With --cueing: the washout parameters instead of
     /// `<configs>/washout.toml` (e.g. `configs/washout/car.toml`).
