@@ -20,6 +20,11 @@ pub struct Manifest {
     pub duration_s: Option<f64>,
     /// Whether each draw's sensors were calibrated first.
     pub calibrated: bool,
+    /// Whether each draw's valves were identified on its plant first (a
+    /// calibrated sweep in a setting with identified valves); absent in a
+    /// manifest written before it existed, read as `false`.
+    #[serde(default)]
+    pub valves_identified: bool,
     /// How many influential parameters the plots show.
     pub influence_plots: usize,
     /// This shard `(K, N)`.

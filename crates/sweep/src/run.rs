@@ -217,6 +217,7 @@ impl Plan {
             controllers: kinds.iter().map(|k| k.name().to_string()).collect(),
             duration_s: args.duration,
             calibrated,
+            valves_identified: calibrated && setup.calibration.valve.is_some(),
             influence_plots: config.influence_plots,
             shard,
         };
@@ -798,6 +799,8 @@ mod tests {
         let mut a = args(&tmp.path().join("out"), None);
         a.configs = dir;
         let plan = Plan::load(&a).unwrap();
+        // Recorded, so `sweep merge` refuses to mix such shards with others.
+        assert!(plan.manifest.valves_identified);
         let nominal = plan.setup.calibration.valve.unwrap();
         let kq = plan.setup.hydraulics.valve.flow_gain_m3_s_per_sqrt_pa;
         let (mut worst_draw, mut worst_nominal) = (0.0f64, 0.0f64);
