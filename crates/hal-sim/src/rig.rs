@@ -69,6 +69,9 @@ pub enum SimError {
         /// Integrator step, s.
         step_s: f64,
     },
+    /// A loop-gain multiplier that is not finite and positive.
+    #[error("command gain {0}: must be finite and positive")]
+    BadCommandGain(f64),
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -313,8 +316,12 @@ impl SimRig {
     /// Multiply every valve command by `gain` on its way to the plant from
     /// now on (clamped as any command is; 1: none): a change of loop gain
     /// the controller does not know of, as a stability margin's test makes.
-    pub fn set_command_gain(&mut self, gain: f64) {
+    pub fn set_command_gain(&mut self, gain: f64) -> Result<(), SimError> {
+        if !(gain.is_finite() && gain > 0.0) {
+            return Err(SimError::BadCommandGain(gain));
+        }
         self.command_gain = gain;
+        Ok(())
     }
 
     /// The sensor truth and seed in use.

@@ -93,7 +93,8 @@ pub fn ringing(
         .with_context(|| format!("building the simulated plant from {}", setup.dir.display()))?;
     rig.set_period_s(kick.period_s)
         .with_context(|| format!("control period {} s", kick.period_s))?;
-    rig.set_command_gain(loop_gain);
+    rig.set_command_gain(loop_gain)
+        .with_context(|| format!("loop gain {loop_gain}"))?;
     let d = sim::run_reference(setup, kick, kind, &error, rig, &mut reference)?;
     let t = kick.period_s;
     let mut filtered = vec![[0.0; LEGS]; d.rows.len()];
@@ -242,10 +243,16 @@ mod tests {
         let cmd = ValveCommand::new([1.0, -2.0, 0.5, 0.0, 3.0, -0.25]).unwrap();
         rig.write_valves(&cmd).unwrap();
         assert_eq!(rig.dac_v(), cmd.volts());
-        rig.set_command_gain(2.0);
+        rig.set_command_gain(2.0).unwrap();
         rig.write_valves(&cmd).unwrap();
         assert_eq!(*rig.dac_v(), [2.0, -4.0, 1.0, 0.0, 6.0, -0.5]);
-        rig.set_command_gain(5.0);
+        rig.set_command_gain(5.0).unwrap();
+        rig.write_valves(&cmd).unwrap();
+        assert_eq!(*rig.dac_v(), [5.0, -10.0, 2.5, 0.0, 10.0, -1.25]);
+        // A gain that is not finite and positive is refused, the last kept.
+        for bad in [f64::NAN, 0.0, -1.0, f64::INFINITY] {
+            assert!(rig.set_command_gain(bad).is_err(), "{bad}");
+        }
         rig.write_valves(&cmd).unwrap();
         assert_eq!(*rig.dac_v(), [5.0, -10.0, 2.5, 0.0, 10.0, -1.25]);
     }
