@@ -48,7 +48,7 @@ enum Task {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    match cli.task {
+    let done = match cli.task {
         Task::Sim(args) => sim::run(args),
         Task::Sweep(args) => sweep::run(args),
         Task::Tune(args) => tune::run(args),
@@ -57,5 +57,15 @@ fn main() -> Result<()> {
         Task::Plot(args) => plot::run(args),
         Task::Accept(args) => accept::run(args),
         Task::Deploy(args) => deploy::run(args),
+    };
+    // A host session's fault exits as the rig binary's does.
+    if let Some(f) = done
+        .as_ref()
+        .err()
+        .and_then(|e| e.downcast_ref::<sim_harness::motion::HostFault>())
+    {
+        eprintln!("{f}");
+        std::process::exit(sim_harness::motion::HostFault::EXIT_CODE)
     }
+    done
 }

@@ -208,7 +208,10 @@ fn a_cueing_run_reports_the_figures_a_washout_is_tuned_by() {
     // No start-up jolt: the runner holds home after its approach, and the
     // washout fades the cue in (at most 3 m/s^2 in the first second).
     let startup = car["startup_specific_force_max_mps2"].as_f64().unwrap();
-    assert!(startup < 3.0, "start-up specific-force error {startup} m/s^2");
+    assert!(
+        startup < 3.0,
+        "start-up specific-force error {startup} m/s^2"
+    );
     let channels = car["channels"].as_array().unwrap();
     assert_eq!(channels.len(), 6, "{car}");
     for c in channels {
@@ -297,5 +300,8 @@ fn a_cueing_run_the_supervisor_stops_is_reported_and_fails_the_command() {
         "{err}"
     );
     let s = std::fs::read_to_string(out.path().join("cueing/summary.json")).unwrap();
-    assert_eq!(serde_json::from_str::<serde_json::Value>(&s).unwrap(), serde_json::json!([]));
+    assert_eq!(
+        serde_json::from_str::<serde_json::Value>(&s).unwrap(),
+        serde_json::json!([])
+    );
 }

@@ -60,8 +60,14 @@ fn filters_are_optional_read_and_checked() {
         ("fuzzy", "biquad = [1.0, -1.0, 0.0, 0.0, 0.0]"),
         // A sign flip (positive feedback), or a DC gain that would spend the
         // 6 dB margin (poles just inside the circle).
-        ("actuator", "force_error_common_biquad = [-1.0, 0.0, 0.0, 0.0, 0.0]"),
-        ("actuator", "force_error_biquad = [1.0, 0.0, 0.0, -1.999, 0.9995]"),
+        (
+            "actuator",
+            "force_error_common_biquad = [-1.0, 0.0, 0.0, 0.0, 0.0]",
+        ),
+        (
+            "actuator",
+            "force_error_biquad = [1.0, 0.0, 0.0, -1.999, 0.9995]",
+        ),
     ] {
         let bad = with(&text, section, line);
         let e = ControllerSettings::from_toml_str(&bad, "bad").unwrap_err();

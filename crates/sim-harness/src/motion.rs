@@ -54,9 +54,7 @@ pub fn run(
             if let Err(e) = written {
                 eprintln!("error: {e:#}");
             }
-            eprintln!("host session ended in a fault: {why}");
-            // The rig binary's exit code of a fault (afc-rig: 2).
-            std::process::exit(2)
+            Err(HostFault(why.to_string()).into())
         }
         (_, Err(e)) => Err(e),
         (Ending::Parked, Ok(())) => Ok(()),
@@ -65,6 +63,25 @@ pub fn run(
         ),
     }
 }
+
+/// A host session that ended in a supervisor fault (the run's files are
+/// written): the command line exits with the rig binary's fault code
+/// ([`HostFault::EXIT_CODE`]) on it.
+#[derive(Debug)]
+pub struct HostFault(pub String);
+
+impl HostFault {
+    /// `afc-rig`'s exit code of a fault.
+    pub const EXIT_CODE: i32 = 2;
+}
+
+impl std::fmt::Display for HostFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "host session ended in a fault: {}", self.0)
+    }
+}
+
+impl std::error::Error for HostFault {}
 
 type FileRuns = (Scenario, Vec<RunData>, f64, String);
 
