@@ -424,17 +424,7 @@ pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
         .unwrap_or_else(|| args.configs.join("washout.toml"));
     let params = WashoutParams::load(&washout_file)?;
     CueFile::load(file)?;
-    let kinds: Vec<ControllerKind> = match args.controller.as_str() {
-        "all" => vec![
-            ControllerKind::Afc,
-            ControllerKind::Adaptive,
-            ControllerKind::Pid,
-        ],
-        n => vec![
-            ControllerKind::from_name(n)
-                .with_context(|| format!("--controller `{n}`: not a controller name"))?,
-        ],
-    };
+    let kinds = crate::rig::kinds(&args.controller)?;
     let out = args
         .out
         .clone()
