@@ -212,6 +212,10 @@ fn a_cueing_run_reports_the_figures_a_washout_is_tuned_by() {
         startup < 3.0,
         "start-up specific-force error {startup} m/s^2"
     );
+    // The tracking the cue asked of the legs, from the plant's truth: under
+    // the LVDTs' calibration error of calibration.toml (about 2 mm), not 0.
+    let legs = car["true_leg_error_rms_mm"].as_f64().unwrap();
+    assert!(legs > 0.0 && legs < 3.0, "true leg error {legs} mm");
     let channels = car["channels"].as_array().unwrap();
     assert_eq!(channels.len(), 6, "{car}");
     for c in channels {

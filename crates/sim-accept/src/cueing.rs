@@ -47,6 +47,10 @@ struct CueErrors {
     origin_excursion_max_m: f64,
     /// Residual offset of the platform from home at the end, m.
     end_offset_m: f64,
+    /// RMS over the run's control periods and the six legs of the true leg
+    /// length against the shaped reference's, mm (the tracking the cue
+    /// asked of the platform).
+    true_leg_error_rms_mm: f64,
     /// Per cue channel, in the perceived band (`cue_score`).
     channels: Vec<ChannelFigures>,
     /// Per pose axis, the share of its single-axis workspace used.
@@ -176,10 +180,17 @@ fn errors(
         angular_rate_max_deg_s: wmax.to_degrees(),
         origin_excursion_max_m: origin,
         end_offset_m: (0..3).map(|i| last[i].powi(2)).sum::<f64>().sqrt(),
+        true_leg_error_rms_mm: leg_rms_mm(&tr.leg_err),
         channels: scorer.figures(),
         workspace: workspace_use(check, &series.truth)?,
     };
     Ok((figures, series))
+}
+
+/// RMS of every leg's error over every period, mm.
+fn leg_rms_mm(err: &[[f64; 6]]) -> f64 {
+    let sq: f64 = err.iter().flatten().map(|e| e * e).sum();
+    (sq / (6 * err.len()).max(1) as f64).sqrt() * 1e3
 }
 
 /// The run's samples from the cue's start on: the scaled vehicle cue, the
@@ -336,7 +347,7 @@ fn write_csv(path: &Path, s: &CueSeries) -> Result<()> {
 fn print_summary(e: Option<&CueErrors>) {
     let Some(e) = e else {
         println!(
-            "{:<10} | {:>12} {:>12} {:>14} | {:>12} {:>12} | {:>12} {:>10}",
+            "{:<10} | {:>12} {:>12} {:>14} | {:>12} {:>12} | {:>12} {:>10} | {:>11}",
             "ctl",
             "f rms m/s^2",
             "f max m/s^2",
@@ -344,12 +355,13 @@ fn print_summary(e: Option<&CueErrors>) {
             "w rms deg/s",
             "w max deg/s",
             "origin max m",
-            "end off m"
+            "end off m",
+            "true leg mm"
         );
         return;
     };
     println!(
-        "{:<10} | {:>12.3} {:>12.3} {:>14.3} | {:>12.3} {:>12.3} | {:>12.3} {:>10.4}",
+        "{:<10} | {:>12.3} {:>12.3} {:>14.3} | {:>12.3} {:>12.3} | {:>12.3} {:>10.4} | {:>11.3}",
         e.controller,
         e.specific_force_rms_mps2,
         e.specific_force_max_mps2,
@@ -357,7 +369,8 @@ fn print_summary(e: Option<&CueErrors>) {
         e.angular_rate_rms_deg_s,
         e.angular_rate_max_deg_s,
         e.origin_excursion_max_m,
-        e.end_offset_m
+        e.end_offset_m,
+        e.true_leg_error_rms_mm
     );
 }
 
@@ -418,6 +431,11 @@ pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
     // --controller-config, --calibration, --regressor, --flow-gain-adaptation
     // as the scenarios take them.
     sim_harness::scenarios::apply_overrides(args, &mut setup)?;
+    if args.calibrate {
+        // The LVDTs calibrated on the simulated plant first, as on a rig.
+        let note = sim_harness::scenarios::calibrate_setup(&mut setup, &args.configs)?;
+        println!("{note}");
+    }
     let washout_file = args
         .washout
         .clone()

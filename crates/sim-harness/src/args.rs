@@ -114,7 +114,7 @@ pub struct SimArgs {
     #[arg(
         long,
         value_name = "FILE",
-        conflicts_with_all = ["scenarios", "motion", "host", "calibrate", "shape", "json", "mcap"]
+        conflicts_with_all = ["scenarios", "motion", "host", "shape", "json", "mcap"]
     )]
     pub cueing: Option<PathBuf>,
     /// With --cueing: the washout parameters instead of
