@@ -424,18 +424,35 @@ fn print_channels(all: &[CueErrors]) {
     );
 }
 
-/// Entry point of `--cueing FILE`.
-pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
+/// The setup of `--configs` with the scenarios' overrides
+/// (`--controller-config`, `--calibration`, `--regressor`,
+/// `--flow-gain-adaptation`) and, with `--calibrate`, the LVDTs calibrated on
+/// the simulated plant first, as on a rig.
+fn cue_setup(args: &SimArgs) -> Result<Setup> {
     let mut setup = Setup::load(&args.configs)
         .with_context(|| format!("loading the configs in {}", args.configs.display()))?;
-    // --controller-config, --calibration, --regressor, --flow-gain-adaptation
-    // as the scenarios take them.
     sim_harness::scenarios::apply_overrides(args, &mut setup)?;
     if args.calibrate {
-        // The LVDTs calibrated on the simulated plant first, as on a rig.
         let note = sim_harness::scenarios::calibrate_setup(&mut setup, &args.configs)?;
         println!("{note}");
     }
+    Ok(setup)
+}
+
+/// One controller's files in `dir`: `cues.csv`, and `cues.svg` titled
+/// `title` unless plots are off (`None`).
+fn write_run(dir: &Path, s: &CueSeries, title: Option<&str>) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    write_csv(&dir.join("cues.csv"), s)?;
+    match title {
+        Some(t) => plot(&dir.join("cues.svg"), t, s),
+        None => Ok(()),
+    }
+}
+
+/// Entry point of `--cueing FILE`.
+pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
+    let setup = cue_setup(args)?;
     let washout_file = args
         .washout
         .clone()
@@ -463,18 +480,15 @@ pub fn run(args: &SimArgs, file: &Path) -> Result<()> {
                 continue;
             }
         };
-        let dir = out.join(&e.controller);
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        write_csv(&dir.join("cues.csv"), &s)?;
-        if !args.no_plots {
-            let title = format!(
+        let title = (!args.no_plots).then(|| {
+            format!(
                 "{}: {} through {} (shaper, simulated platform)",
                 e.controller,
                 file.display(),
                 washout_file.display()
-            );
-            plot(&dir.join("cues.svg"), &title, &s)?;
-        }
+            )
+        });
+        write_run(&out.join(&e.controller), &s, title.as_deref())?;
         print_summary(Some(&e));
         all.push(e);
     }
