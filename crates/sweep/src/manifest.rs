@@ -44,3 +44,41 @@ impl Manifest {
         } == *o
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(driver: &str, shard: (u64, u64)) -> Manifest {
+        Manifest {
+            sweep_toml: "[sweep]\n".into(),
+            seed: 14,
+            draws: 6,
+            scenarios: vec!["paper-sine".into()],
+            controllers: vec!["afc".into()],
+            duration_s: None,
+            calibrated: true,
+            valves_identified: false,
+            driver: driver.into(),
+            influence_plots: 5,
+            shard,
+        }
+    }
+
+    /// Shards of one plan on different loops ran different sweeps (`sweep
+    /// merge` refuses them); a manifest written before the loop was named
+    /// reads as the unsupervised loop, the only one then, and merges with
+    /// today's unsupervised shards.
+    #[test]
+    fn the_driver_is_part_of_the_plan() {
+        let (a, b) = (manifest("unsupervised", (0, 2)), manifest("supervised", (1, 2)));
+        assert!(a.same_plan(&manifest("unsupervised", (1, 2))));
+        assert!(!a.same_plan(&b));
+        let mut old = serde_json::to_value(&a).unwrap();
+        old.as_object_mut().unwrap().remove("driver");
+        let old: Manifest = serde_json::from_value(old).unwrap();
+        assert_eq!(old.driver, "unsupervised");
+        assert!(old.same_plan(&manifest("unsupervised", (1, 2))));
+        assert!(!old.same_plan(&b));
+    }
+}
