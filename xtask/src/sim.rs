@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use sim_harness::common::Shaping;
 use sim_harness::motion;
 use sim_harness::report::finish;
-use sim_harness::run::RunData;
+use sim_harness::run::{Driver, RunData};
 use sim_harness::scenarios::{apply_overrides, calibrate_setup, load_scenarios, run_jobs};
 
 pub use sim_harness::args::SimArgs;
@@ -50,6 +50,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             format!("--controller `{n}`: expected {} or all", names.join(", "))
         })?],
     };
+    let driver = Driver::parse(args.driver.as_deref(), false, &args.configs)?;
     let (results, wall) = run_jobs(
         &args,
         &setup,
@@ -57,6 +58,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         &kinds,
         shaping.as_ref(),
         regressor,
+        &driver,
     );
     let runs: Vec<RunData> = results.into_iter().collect::<Result<_>>()?;
     let notes: Vec<String> = calibration_note.into_iter().collect();

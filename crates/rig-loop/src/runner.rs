@@ -446,48 +446,40 @@ pub fn run<R: Rig, C: Controller + ?Sized>(
     sink: &mut dyn FnMut(&CycleRecord),
 ) -> (After<R>, RunReport) {
     let (mut run, settle) = Run::start(parts, plan, inactive.period_s());
-    let mut mode = Mode::Settle {
+    let mode = Mode::Settle {
         left: settle.max(1),
     };
-    let mut lc = Lc::Inactive(inactive);
-    let mut tick = Tick::default();
-    loop {
-        let (next, transition) = run.period(lc, &mut mode, &tick, sink);
-        lc = match transition {
-            Transition::Fault(f) => return run.fault_end(next, f, &tick, sink),
-            Transition::Leave => return run.leave(next),
-            _ => next,
-        };
-        // Wait for the next period, then change phase.
-        let waited = match &mut lc {
-            Lc::Inactive(i) => i.wait_next_period(),
-            Lc::Active(a) => a.wait_next_period(),
-            Lc::Fault(_) => Ok(tick),
-        };
-        match waited {
-            Ok(t) => {
-                tick = t;
-                run.report.count_tick(&t);
-            }
-            Err(e) => {
-                let f = FaultEnd {
-                    row: None,
-                    ..FaultEnd::hold(FaultReason::Hardware(e), mode.stop(), run.report.periods)
-                };
-                return run.fault_end(lc, f, &tick, sink);
-            }
-        }
-        match transition {
-            Transition::Activate(ramp) => match run.activate(lc, ramp, &mut tick) {
-                Ok((active, m)) => {
-                    lc = Lc::Active(active);
-                    mode = m;
-                }
-                Err((f, end)) => return run.fault_end(Lc::Fault(f), end, &tick, sink),
-            },
-            Transition::To(m) => mode = m,
-            _ => {}
-        }
+    run.drive(Lc::Inactive(inactive), mode, sink)
+}
+
+/// A simulated scenario's run on the supervised loop, started as the plain
+/// loop (`afc::control_loop::run`) starts: valves nulled, enable on, the
+/// controller reset, then `Active` on the scripted reference from its
+/// `t = 0` at the first period (the platform is taken to rest at its first
+/// pose). No settling, polarity test, approach or hold before it and no
+/// park ramp after: the run leaves `Active` after `periods` periods. Each
+/// period is the rig's (read once, the supervisor on the reading and the
+/// demand, act, log, wait with the heartbeat), and a trip is the rig's: a
+/// *ramp* reason starts the controlled stop to park, a *hold* reason ends
+/// the run at once, both in `Fault` through the runner's one fault exit.
+/// A host stream has no such start: the run ends in `Fault` before the
+/// enable.
+pub fn run_from_reference<R: Rig, C: Controller + ?Sized>(
+    inactive: Inactive<R>,
+    parts: &mut LoopParts<'_, C>,
+    periods: u64,
+    sink: &mut dyn FnMut(&CycleRecord),
+) -> (After<R>, RunReport) {
+    let plan = RunPlan {
+        settle_s: 0.0,
+        scenario_periods: periods,
+        park_at_end: false,
+        hold_s: 0.0,
+    };
+    let (mut run, _) = Run::start(parts, &plan, inactive.period_s());
+    match run.start_at_reference(inactive) {
+        Ok(active) => run.drive(Lc::Active(active), Mode::Track, sink),
+        Err((f, end)) => run.fault_end(Lc::Fault(f), end, &Tick::default(), sink),
     }
 }
 
@@ -549,6 +541,74 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             noise,
         };
         (run, settle)
+    }
+
+    /// The periods from `lc` in `mode` on, until the run leaves `Active`
+    /// normally or ends in `Fault`.
+    fn drive<R: Rig>(
+        &mut self,
+        mut lc: Lc<R>,
+        mut mode: Mode,
+        sink: &mut dyn FnMut(&CycleRecord),
+    ) -> (After<R>, RunReport) {
+        let mut tick = Tick::default();
+        loop {
+            let (next, transition) = self.period(lc, &mut mode, &tick, sink);
+            lc = match transition {
+                Transition::Fault(f) => return self.fault_end(next, f, &tick, sink),
+                Transition::Leave => return self.leave(next),
+                _ => next,
+            };
+            // Wait for the next period, then change phase.
+            let waited = match &mut lc {
+                Lc::Inactive(i) => i.wait_next_period(),
+                Lc::Active(a) => a.wait_next_period(),
+                Lc::Fault(_) => Ok(tick),
+            };
+            match waited {
+                Ok(t) => {
+                    tick = t;
+                    self.report.count_tick(&t);
+                }
+                Err(e) => {
+                    let f = FaultEnd {
+                        row: None,
+                        ..FaultEnd::hold(FaultReason::Hardware(e), mode.stop(), self.report.periods)
+                    };
+                    return self.fault_end(lc, f, &tick, sink);
+                }
+            }
+            match transition {
+                Transition::Activate(ramp) => match self.activate(lc, ramp, &mut tick) {
+                    Ok((active, m)) => {
+                        lc = Lc::Active(active);
+                        mode = m;
+                    }
+                    Err((f, end)) => return self.fault_end(Lc::Fault(f), end, &tick, sink),
+                },
+                Transition::To(m) => mode = m,
+                _ => {}
+            }
+        }
+    }
+
+    /// [`run_from_reference`]'s start: enable (valves null), the controller
+    /// reset, the scripted reference's `t = 0` at this first period and its
+    /// end after the plan's periods.
+    #[allow(clippy::result_large_err)]
+    fn start_at_reference<R: Rig>(
+        &mut self,
+        inactive: Inactive<R>,
+    ) -> Result<Active<R>, (Fault<R>, FaultEnd)> {
+        if !matches!(self.parts.source, Source::Scripted { .. }) {
+            let f = inactive.trip(FaultReason::Software("a host stream has no scripted start"));
+            return Err(self.not_activated(f));
+        }
+        let active = inactive.activate().map_err(|f| self.not_activated(f))?;
+        self.parts.controller.reset();
+        self.scenario_start = Tick::default().t_s;
+        self.scenario_end = self.scenario_start + self.plan.scenario_periods as f64 * self.period_s;
+        Ok(active)
     }
 
     /// One period: read, then the phase's step on the reading.

@@ -97,6 +97,14 @@ pub struct SimArgs {
     /// only) instead of configs/host.toml `[auth]`.
     #[arg(long, requires = "host")]
     pub unauthenticated: bool,
+    /// The loop the runs go through: `supervised` (the rig's runner with
+    /// configs/rig.toml `[supervisor]`: a limit breached trips as on the
+    /// rig, and the run counts as stopped) or `unsupervised` (the plain
+    /// loop, the paper comparison's driver). Default: unsupervised for the
+    /// scenarios (the paper's raw 0.5 m step trips the following-error
+    /// limit at once), supervised for --motion.
+    #[arg(long, value_name = "supervised|unsupervised", conflicts_with_all = ["host", "cueing"])]
+    pub driver: Option<String>,
     /// Shape the scenarios' references (jerk-limited, configs/shaping.toml)
     /// instead of running the paper's raw references.
     #[arg(long)]

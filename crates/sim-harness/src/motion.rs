@@ -1,8 +1,9 @@
 //! `cargo xtask sim --motion FILE`: the simulated platform driven by a
 //! trajectory file, with the same table, CSV and plots as the scenarios; and
 //! `--host` (`crate::host`), which it dispatches to. (`--motion` runs on the
-//! plain loop, `afc::control_loop::run`, without the supervisor; what the
-//! two share is `crate::common`'s.)
+//! rig's supervised runner by default, `rig_loop::runner::run_from_reference`
+//! with `configs/rig.toml` `[supervisor]`, or on `--driver unsupervised`'s
+//! plain loop; what the two share is `crate::common`'s.)
 //!
 //! Every sample of either source reaches the controller through
 //! `afc::ShapedSource`: the workspace check (`configs/host.toml`
@@ -22,7 +23,7 @@ use crate::args::{SimArgs, duration_arg};
 use crate::common::{Shaping, kinds, period, plant_at, pseudo_scenario};
 use crate::host::Ending;
 use crate::report::finish;
-use crate::run::{RunData, run_reference};
+use crate::run::{Driver, RunData, run_reference};
 
 /// Entry point of `--motion` and `--host`.
 pub fn run(
@@ -114,12 +115,14 @@ fn run_file(args: &SimArgs, setup: &Setup, path: &Path) -> Result<FileRuns> {
     let model_error = args
         .model_error
         .unwrap_or(setup.settings.model_error.fraction);
+    let driver = Driver::parse(args.driver.as_deref(), true, &args.configs)?;
     let start = Instant::now();
     let runs: Vec<(RunData, f64)> = kinds(args, false)?
         .par_iter()
         .map(|&kind| {
             let play = Playback::new(file.clone());
-            file_run(setup, &scenario, &shaping, play, kind, model_error)
+            let job = (kind, model_error);
+            file_run(setup, &scenario, &shaping, play, job, &driver)
         })
         .collect::<Result<_>>()?;
     let wall = start.elapsed().as_secs_f64();
@@ -142,22 +145,21 @@ fn run_file(args: &SimArgs, setup: &Setup, path: &Path) -> Result<FileRuns> {
 
 /// One controller on the file `play`: its run, and the position error RMS
 /// (mm) of the platform against the file itself (shaping lag included).
-/// (The plain loop, `afc::control_loop::run`, without the supervisor: the
-/// figures of docs/results.md are on it.)
+/// On `driver` (for a run that trips nothing both give the same figures).
 fn file_run(
     setup: &Setup,
     scenario: &Scenario,
     shaping: &Shaping,
     mut play: Playback,
-    kind: ControllerKind,
-    model_error: f64,
+    (kind, model_error): (ControllerKind, f64),
+    driver: &Driver,
 ) -> Result<(RunData, f64)> {
     let period = scenario.period_s;
     let q0 = play.file_sample(0.0)?.pose;
     let mut shaped = shaping.shape(play.clone(), period, &q0)?;
     let error = setup.model_error(Some(model_error));
     let sim = plant_at(setup, &q0, period)?;
-    let mut data = run_reference(setup, scenario, kind, &error, sim, &mut shaped)?;
+    let mut data = run_reference(setup, scenario, kind, &error, sim, &mut shaped, driver)?;
     data.metrics.model_error = model_error;
     let mut sq = 0.0;
     for r in &data.rows {

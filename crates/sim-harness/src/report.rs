@@ -70,6 +70,7 @@ fn print_table(setup: &Setup, all: &[&Metrics], regressor: &str, notes: &[String
         println!("{note}");
     }
     print_adaptive_law(setup, regressor);
+    print_driver(all);
     print_header();
     for m in all {
         print_row(m);
@@ -77,6 +78,23 @@ fn print_table(setup: &Setup, all: &[&Metrics], regressor: &str, notes: &[String
     println!(
         "ax>5 ay>5 az>5: the platform's true acceleration above {SMOOTHNESS_CUTOFF_HZ} Hz, RMS after the first {SMOOTHNESS_SETTLE_S} s, milli-g (docs/controller.md \"Smoothness\")"
     );
+}
+
+/// The line saying which loop ran the runs ([`crate::run::Driver`]).
+fn print_driver(all: &[&Metrics]) {
+    let mut names: Vec<&str> = all.iter().map(|m| m.driver.as_str()).collect();
+    names.dedup();
+    for name in names {
+        match name {
+            "supervised" => println!(
+                "loop: supervised (the rig's runner, configs/rig.toml [supervisor]: a trip stops the run)"
+            ),
+            "unsupervised" => println!(
+                "loop: unsupervised (the plain loop of the paper comparison; --driver supervised for the rig's runner)"
+            ),
+            _ => {}
+        }
+    }
 }
 
 /// The line saying which regressor the adaptive law uses.

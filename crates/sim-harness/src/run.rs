@@ -1,17 +1,26 @@
-//! One controller against the simulated plant in closed loop on the plain
-//! loop (`afc::control_loop::run`): a scenario, raw or shaped, or any
-//! reference; the run's logged periods with the plant's truth, and its
-//! [`Metrics`] (the figures of `run-metrics`).
+//! One controller against the simulated plant in closed loop: a scenario,
+//! raw or shaped, or any reference; the run's logged periods with the
+//! plant's truth, and its [`Metrics`] (the figures of `run-metrics`).
+//!
+//! The loop is the run's [`Driver`]: the rig's supervised runner
+//! (`rig_loop::runner::run_from_reference`, with `rig.toml` `[supervisor]`:
+//! a limit breached here trips as on the rig), or the plain loop
+//! (`afc::control_loop::run`), the paper comparison's unsupervised driver.
+//! For a run that trips nothing the two give the same rows, to the bit.
 
+use std::path::Path;
 use std::time::Instant;
 
 use afc::{
-    ControlOutput, ControllerKind, Estimate, Observer, ReferenceSample, Scenario, ScenarioKind,
-    Setup,
+    ControlOutput, ControllerKind, Estimate, LoopSettings, Observer, ReferenceSample, Scenario,
+    ScenarioKind, Setup,
 };
 use anyhow::{Context, Result};
 use hal_sim::SimRig;
 use hal_traits::Tick;
+use rig_config::SupervisorLimits;
+use rig_loop::runner::{CycleRecord, Ending, LoopParts, Phase, Source};
+use rig_loop::supervisor::Supervisor;
 use run_log::{Extension, Record, Truth};
 use run_metrics::{
     ErrorStats, G_M_S2, HighPassAccel, LimitFraction, StepSpec, StepTracker, diff_norm_sq,
@@ -41,6 +50,53 @@ impl Observer for Logger<'_> {
         if self.rows.len() < self.rows.capacity() {
             self.rows
                 .push(row(&rec.tick, rec.estimate, rec.reference, rec.output));
+        }
+    }
+}
+
+/// Which loop drives a simulated closed-loop run.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Driver {
+    /// The plain loop (`afc::control_loop::run`): no supervisor, no
+    /// lifecycle; only a diverged plant or a failed controller ends the run
+    /// early. The paper comparison's unsupervised driver.
+    Unsupervised,
+    /// The rig's supervised runner (`rig_loop::runner::run_from_reference`)
+    /// with these limits (`rig.toml` `[supervisor]`): a trip ends the run
+    /// (a *ramp* trip after the rig's controlled stop to park), the run not
+    /// completed and its error the rig's fault text.
+    Supervised(Box<SupervisorLimits>),
+}
+
+impl Driver {
+    /// The supervised driver with `configs/rig.toml` `[supervisor]` (its
+    /// stuck detector's deceleration checked against `shaping.toml`, as the
+    /// rig binary checks it).
+    pub fn supervised(configs: &Path) -> Result<Self> {
+        let rig = crate::calibrate::rig_config(configs)?;
+        afc_rig::app::common::check_stuck_decel(&rig, configs)?;
+        Ok(Driver::Supervised(Box::new(rig.supervisor)))
+    }
+
+    /// `--driver NAME` (`supervised` or `unsupervised`; `None`: the
+    /// command's default, supervised when `default_supervised`), the
+    /// supervised one's limits from `configs`.
+    pub fn parse(name: Option<&str>, default_supervised: bool, configs: &Path) -> Result<Self> {
+        match name {
+            Some("supervised") => Self::supervised(configs),
+            Some("unsupervised") => Ok(Driver::Unsupervised),
+            Some(other) => anyhow::bail!("--driver `{other}`: expected supervised or unsupervised"),
+            None if default_supervised => Self::supervised(configs),
+            None => Ok(Driver::Unsupervised),
+        }
+    }
+
+    /// Its name in tables, `summary.json` and sweep manifests:
+    /// `supervised` or `unsupervised`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Driver::Unsupervised => "unsupervised",
+            Driver::Supervised(_) => "supervised",
         }
     }
 }
@@ -93,6 +149,9 @@ pub struct Metrics {
     pub reference_accel_hf_rms_g: [f64; 3],
     /// Where the adaptive law evaluated its regressor (`estimated`, `desired`).
     pub regressor: String,
+    /// The loop that ran it ([`Driver::name`]: `supervised`,
+    /// `unsupervised`; empty for a rig log).
+    pub driver: String,
     /// Whether the run finished (false: the loop stopped on an error).
     pub completed: bool,
     /// How the scenario meant it to end (its `expect` key).
@@ -118,24 +177,33 @@ pub struct RunData<X = Truth> {
     pub metrics: Metrics,
 }
 
-/// Run one controller on one scenario (its raw reference).
+/// Run one controller on one scenario (its raw reference) on the plain
+/// loop ([`Driver::Unsupervised`]).
 pub fn run_one(
     setup: &Setup,
     scenario: &Scenario,
     kind: ControllerKind,
     model_error: f64,
 ) -> Result<RunData> {
-    run_one_with(setup, scenario, kind, model_error, None)
+    run_one_with(
+        setup,
+        scenario,
+        kind,
+        model_error,
+        None,
+        &Driver::Unsupervised,
+    )
 }
 
-/// [`run_one`], the reference shaped by `shaping` when given (the scenario
-/// as a `motion::MotionSource` through `afc::ShapedSource`).
+/// [`run_one`] on `driver`, the reference shaped by `shaping` when given
+/// (the scenario as a `motion::MotionSource` through `afc::ShapedSource`).
 pub fn run_one_with(
     setup: &Setup,
     scenario: &Scenario,
     kind: ControllerKind,
     model_error: f64,
     shaping: Option<&Shaping>,
+    driver: &Driver,
 ) -> Result<RunData> {
     let start = Instant::now();
     let period = scenario.period_s;
@@ -153,12 +221,16 @@ pub fn run_one_with(
     for r in &mut flow_gain_truth {
         *r /= error.flow_gain_factor();
     }
+    let run = Run {
+        setup,
+        scenario,
+        kind,
+        error: &error,
+        driver,
+    };
     let mut data = match shaping {
-        None => run_on(setup, scenario, kind, &error, sim, reference)?,
-        Some(sh) => {
-            let mut shaped = sh.shape(reference, period, &q0)?;
-            run_reference(setup, scenario, kind, &error, sim, &mut shaped)?
-        }
+        None => run.on(sim, &mut reference)?,
+        Some(sh) => run.on(sim, &mut sh.shape(reference, period, &q0)?)?,
     };
     data.flow_gain_truth = flow_gain_truth;
     data.metrics.model_error = model_error;
@@ -169,8 +241,8 @@ pub fn run_one_with(
 /// Run one controller on one scenario against a plant built by the caller
 /// (`sim`, at the scenario's period, resting at its start pose) with the
 /// controller's knowledge off by `error` and `reference` from
-/// [`Setup::reference`]. `flow_gain_truth` of the result is left at 1 and
-/// `metrics.model_error` at `error.fraction`.
+/// [`Setup::reference`], on `driver`. `flow_gain_truth` of the result is
+/// left at 1 and `metrics.model_error` at `error.fraction`.
 pub fn run_on(
     setup: &Setup,
     scenario: &Scenario,
@@ -178,67 +250,174 @@ pub fn run_on(
     error: &afc::ModelError,
     sim: SimRig,
     mut reference: afc::ReferenceGenerator,
+    driver: &Driver,
 ) -> Result<RunData> {
-    run_reference(setup, scenario, kind, error, sim, &mut reference)
+    run_reference(setup, scenario, kind, error, sim, &mut reference, driver)
 }
 
 /// [`run_on`] with any [`afc::Reference`] (a scenario raw or shaped, a
 /// trajectory file through `afc::ShapedSource`): `scenario` gives the name,
 /// the period and the number of periods, and the step metrics when it is a
 /// step. The seam other tasks (acceptance, cueing) reuse.
-pub fn run_reference<F: afc::Reference + ?Sized>(
+pub fn run_reference<F: afc::Reference>(
     setup: &Setup,
     scenario: &Scenario,
     kind: ControllerKind,
     error: &afc::ModelError,
     sim: SimRig,
     reference: &mut F,
+    driver: &Driver,
 ) -> Result<RunData> {
-    let start = Instant::now();
-    let period = scenario.period_s;
-    let model_error = error.fraction;
-    let flow_gain_truth = [1.0; 6];
-    let periods = scenario.periods();
-    let mut rig = sim;
-    rig.record_truth(periods as usize);
-    let mut controller = setup.controller(kind, period, error)?;
-    let mut estimator = setup.estimator(period)?;
-    let settings = setup.loop_settings_for(kind, periods);
-    let mut rows = Vec::with_capacity(periods as usize);
-    let result = {
-        let mut obs = Logger { rows: &mut rows };
-        afc::control_loop::run(
-            &mut rig,
-            &mut controller,
-            &mut estimator,
-            reference,
-            &settings,
-            &mut obs,
-        )
+    let run = Run {
+        setup,
+        scenario,
+        kind,
+        error,
+        driver,
     };
-    // One truth a tick from the run's first reading on, as one row a period.
-    for (r, t) in rows.iter_mut().zip(rig.truth()) {
-        r.ext = Truth {
-            pose: t.pose,
-            leg_length_m: t.leg_length_m,
+    run.on(sim, reference)
+}
+
+/// One run's inputs besides the plant and the reference.
+struct Run<'a> {
+    setup: &'a Setup,
+    scenario: &'a Scenario,
+    kind: ControllerKind,
+    error: &'a afc::ModelError,
+    driver: &'a Driver,
+}
+
+/// The controller, the estimator and the loop settings of a run.
+type Loop = (afc::AnyController, afc::StateEstimator, LoopSettings);
+
+impl Run<'_> {
+    /// The run on `sim` following `reference`: rows with the plant's truth,
+    /// metrics, how it ended.
+    fn on<F: afc::Reference>(&self, sim: SimRig, reference: &mut F) -> Result<RunData> {
+        let start = Instant::now();
+        let (scenario, period) = (self.scenario, self.scenario.period_s);
+        let periods = scenario.periods();
+        let mut rig = sim;
+        rig.record_truth(periods as usize);
+        let parts: Loop = (
+            self.setup.controller(self.kind, period, self.error)?,
+            self.setup.estimator(period)?,
+            self.setup.loop_settings_for(self.kind, periods),
+        );
+        let mut rows = Vec::with_capacity(periods as usize);
+        let ended = match self.driver {
+            Driver::Unsupervised => plain(&mut rig, parts, reference, &mut rows),
+            Driver::Supervised(limits) => {
+                self.supervised(limits, &mut rig, parts, reference, &mut rows)
+            }
         };
+        // One truth a tick from the run's first reading on, as one row a period.
+        for (r, t) in rows.iter_mut().zip(rig.truth()) {
+            r.ext = Truth {
+                pose: t.pose,
+                leg_length_m: t.leg_length_m,
+            };
+        }
+        let completed = ended.is_ok();
+        let mut metrics = metrics(&rows, scenario, self.kind, self.error.fraction);
+        metrics.completed = completed;
+        metrics.as_expected = scenario.expect.met_by(completed);
+        metrics.error = ended.err();
+        metrics.driver = self.driver.name().into();
+        metrics.wall_s = start.elapsed().as_secs_f64();
+        Ok(RunData {
+            rows,
+            flow_gain_truth: [1.0; 6],
+            metrics,
+        })
     }
-    // A diverged plant shows in the loop as a failed clock: say what diverged.
-    let (completed, err) = match (result, rig.last_plant_error()) {
-        (Ok(_), _) => (true, None),
-        (Err(e), Some(p)) => (false, Some(format!("{p} (the loop saw: {e})"))),
-        (Err(e), None) => (false, Some(e.to_string())),
-    };
-    let mut metrics = metrics(&rows, scenario, kind, model_error);
-    metrics.completed = completed;
-    metrics.as_expected = scenario.expect.met_by(completed);
-    metrics.error = err;
-    metrics.wall_s = start.elapsed().as_secs_f64();
-    Ok(RunData {
-        rows,
-        flow_gain_truth,
-        metrics,
-    })
+
+    /// The supervised run ([`Driver::Supervised`]): the rig's lifecycle and
+    /// runner from `rig_loop::runner::run_from_reference`, the supervisor
+    /// on `limits` at the scenario's period (with the supply-loss residual
+    /// on the nominal hydraulics when the force comes from the Hall
+    /// channel, as `afc-rig run`'s); the scenario's periods kept as rows.
+    /// A trip's text is the rig's.
+    fn supervised<F: afc::Reference>(
+        &self,
+        limits: &SupervisorLimits,
+        rig: &mut SimRig,
+        (mut controller, mut estimator, settings): Loop,
+        reference: &mut F,
+        rows: &mut Vec<Row>,
+    ) -> Result<(), String> {
+        let period = self.scenario.period_s;
+        let mut supervisor = Supervisor::new(limits.clone(), period);
+        if settings.force_source == afc::ForceSource::Hall {
+            supervisor = supervisor.with_hydraulics(self.setup.hydraulics);
+        }
+        let mut parts = LoopParts {
+            controller: &mut controller,
+            estimator: &mut estimator,
+            source: Source::Scripted {
+                reference,
+                // Not used: the run starts at the reference, no approach.
+                first_pose: None,
+            },
+            calibration: &self.setup.calibration,
+            geometry: *self.setup.geometry(),
+            supervisor: &mut supervisor,
+            force_source: settings.force_source,
+            areas_m2: settings.areas_m2,
+            stop_request: None,
+            log_failed: None,
+        };
+        let inactive = inactive(rig)?;
+        let mut keep = |rec: &CycleRecord| {
+            if rec.phase == Phase::Scenario && rows.len() < rows.capacity() {
+                let r = &rec.reading;
+                rows.push(row(&r.tick, &r.estimate, &rec.reference, &rec.output));
+            }
+        };
+        let periods = self.scenario.periods();
+        let (_, report) =
+            rig_loop::runner::run_from_reference(inactive, &mut parts, periods, &mut keep);
+        match report.ending {
+            Ending::Completed => Ok(()),
+            Ending::Faulted { .. } => Err(afc_rig::app::run::describe_ending(&report)),
+        }
+    }
+}
+
+/// The plain loop's run ([`Driver::Unsupervised`]) on `rig`, each period a
+/// row. A diverged plant shows in the loop as a failed clock: the error
+/// says what diverged.
+fn plain<F: afc::Reference>(
+    rig: &mut SimRig,
+    (mut controller, mut estimator, settings): Loop,
+    reference: &mut F,
+    rows: &mut Vec<Row>,
+) -> Result<(), String> {
+    let mut obs = Logger { rows };
+    let result = afc::control_loop::run(
+        rig,
+        &mut controller,
+        &mut estimator,
+        reference,
+        &settings,
+        &mut obs,
+    );
+    match (result, rig.last_plant_error()) {
+        (Ok(_), _) => Ok(()),
+        (Err(e), Some(p)) => Err(format!("{p} (the loop saw: {e})")),
+        (Err(e), None) => Err(e.to_string()),
+    }
+}
+
+/// The simulated plant through the lifecycle to `Inactive` (outputs made
+/// safe; the calibration is the setup's own, nothing to check against).
+fn inactive(rig: &mut SimRig) -> Result<rig_loop::states::Inactive<&mut SimRig>, String> {
+    let configured = rig_loop::states::Configured::new(rig)
+        .map_err(|(_, e)| format!("making the outputs safe at start: {e}"))?;
+    configured
+        .start_calibration()
+        .and_then(|c| c.accept())
+        .map_err(|f| format!("fault before the run: {}", f.reason()))
 }
 
 /// Smoothness: the cut-off of the acceleration figure, Hz.
@@ -343,6 +522,7 @@ pub fn metrics<X: Extension>(
         angular_accel_hf_rms_rad_s2,
         reference_accel_hf_rms_g: accel_rms(&acc_ref).0,
         regressor: String::new(),
+        driver: String::new(),
         completed: true,
         expected: scenario.expect,
         as_expected: scenario.expect.met_by(true),

@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use crate::args::{SimArgs, duration_arg};
 use crate::common::Shaping;
-use crate::run::{RunData, run_one_with};
+use crate::run::{Driver, RunData, run_one_with};
 
 /// The scenario named or given as a file, and its file.
 fn resolve_scenario_file(configs: &Path, s: &str) -> Result<(Scenario, PathBuf)> {
@@ -213,6 +213,7 @@ pub fn run_jobs(
     kinds: &[ControllerKind],
     shaping: Option<&Shaping>,
     regressor: &str,
+    driver: &Driver,
 ) -> (Vec<Result<RunData>>, f64) {
     let jobs: Vec<(usize, ControllerKind)> = (0..scenarios.len())
         .flat_map(|i| kinds.iter().map(move |&k| (i, k)))
@@ -236,7 +237,7 @@ pub fn run_jobs(
                 .model_error
                 .or(s.model_error_fraction)
                 .unwrap_or(setup.settings.model_error.fraction);
-            let r = run_one_with(setup, s, k, me, shaping).map(|mut d| {
+            let r = run_one_with(setup, s, k, me, shaping, driver).map(|mut d| {
                 d.metrics.regressor = regressor.into();
                 d
             });

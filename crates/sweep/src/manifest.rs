@@ -25,10 +25,21 @@ pub struct Manifest {
     /// manifest written before it existed, read as `false`.
     #[serde(default)]
     pub valves_identified: bool,
+    /// The loop the runs went through (`sim_harness::run::Driver::name`:
+    /// `supervised`, `unsupervised`); absent in a manifest written before
+    /// it existed, read as `unsupervised` (the only loop then). Shards that
+    /// differ in it ran different sweeps.
+    #[serde(default = "unsupervised")]
+    pub driver: String,
     /// How many influential parameters the plots show.
     pub influence_plots: usize,
     /// This shard `(K, N)`.
     pub shard: (u64, u64),
+}
+
+/// The driver of a manifest that does not name one.
+fn unsupervised() -> String {
+    "unsupervised".into()
 }
 
 impl Manifest {

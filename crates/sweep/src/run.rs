@@ -74,6 +74,13 @@ pub struct SweepArgs {
     /// Print the summary as JSON on standard output, nothing else there.
     #[arg(long)]
     pub json: bool,
+    /// The loop the runs go through: `unsupervised` (default: the plain
+    /// loop of the paper comparison) or `supervised` (the rig's runner with
+    /// configs/rig.toml `[supervisor]`: a trip stops the run, counted as
+    /// failed). Written to `manifest.json`: shards that differ in it are
+    /// not merged.
+    #[arg(long, value_name = "supervised|unsupervised")]
+    pub driver: Option<String>,
 }
 
 /// Subcommands of `cargo xtask sweep`.
@@ -151,6 +158,8 @@ pub struct Plan {
     pub scenarios: Vec<(Scenario, ReferenceGenerator)>,
     /// The controllers.
     pub kinds: Vec<ControllerKind>,
+    /// The loop every run goes through.
+    pub driver: sim_harness::run::Driver,
     /// rig.toml, when each draw is calibrated first (its `[calibration]`).
     pub rig: Option<rig_config::RigConfig>,
     /// Wall time spent calibrating, ns (summed over threads).
@@ -209,6 +218,7 @@ impl Plan {
             None => (0, 1),
         };
         let calibrated = config.calibrated && !args.no_calibrate;
+        let driver = sim_harness::run::Driver::parse(args.driver.as_deref(), false, &args.configs)?;
         let manifest = Manifest {
             sweep_toml: config.text.clone(),
             seed: config.seed,
@@ -218,6 +228,7 @@ impl Plan {
             duration_s: args.duration,
             calibrated,
             valves_identified: calibrated && setup.calibration.valve.is_some(),
+            driver: driver.name().into(),
             influence_plots: config.influence_plots,
             shard,
         };
@@ -227,6 +238,7 @@ impl Plan {
             plant,
             scenarios,
             kinds,
+            driver,
             rig: if calibrated {
                 Some(sim_harness::calibrate::rig_config(&args.configs)?)
             } else {
@@ -376,6 +388,7 @@ impl Plan {
                             &ModelError::NONE,
                             sim.clone(),
                             *reference,
+                            &self.driver,
                         )
                     });
                 let mut rec = Record::new(&d, &scenario.name, kind.name(), scenario.period_s);
@@ -452,6 +465,7 @@ fn report(
         return Ok(());
     }
     print!("{}", summary::render(s));
+    println!("loop: {} (--driver)", m.driver);
     println!(
         "files: {0}/draws.csv, {0}/summary.json, {0}/manifest.json",
         out.display()
@@ -553,7 +567,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>)> {
     for (d, m) in &manifests {
         if !first.same_plan(m) {
             bail!(
-                "{} and {} ran different sweeps (sweep.toml, seed, draws, scenarios, controllers or duration differ)",
+                "{} and {} ran different sweeps (sweep.toml, seed, draws, scenarios, controllers, duration or driver differ)",
                 d0.display(),
                 d.display()
             );

@@ -95,7 +95,15 @@ pub fn ringing(
         .with_context(|| format!("control period {} s", kick.period_s))?;
     rig.set_command_gain(loop_gain)
         .with_context(|| format!("loop gain {loop_gain}"))?;
-    let d = sim::run_reference(setup, kick, kind, &error, rig, &mut reference)?;
+    let d = sim::run_reference(
+        setup,
+        kick,
+        kind,
+        &error,
+        rig,
+        &mut reference,
+        &sim::Driver::Unsupervised,
+    )?;
     let t = kick.period_s;
     let mut filtered = vec![[0.0; LEGS]; d.rows.len()];
     for leg in 0..LEGS {
