@@ -197,4 +197,33 @@ mod tests {
         let mid = MotionSource::sample(&mut p, 0.5 * (t1 - t0)).unwrap();
         assert_eq!(mid, p.file_sample(0.5 * (t1 - t0)).unwrap());
     }
+
+    /// `--motion`'s default loop, the rig's supervised runner, trips
+    /// nothing on the ship-seaway file with the shipped AFC and gives the
+    /// plain loop's rows to the bit, and the same error against the file.
+    #[test]
+    fn a_motion_file_runs_the_same_on_the_supervised_runner_as_on_the_plain_loop() {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let setup = Setup::load(&configs).unwrap();
+        let sh = Shaping::load(&configs, setup.geometry()).unwrap();
+        let path = configs.join("motion/ship-seaway.csv");
+        let file = TrajectoryFile::load(&path, &sh.check, &sh.limits).unwrap();
+        let (t0, t1) = file.time_range_s();
+        let scenario = pseudo_scenario("motion-ship".into(), "ship".into(), 0.01, t1 - t0 + 1.0);
+        let supervised = Driver::parse(None, true, &configs).unwrap();
+        assert_eq!(supervised.name(), "supervised");
+        let run = |d: &Driver| {
+            let play = Playback::new(file.clone());
+            file_run(&setup, &scenario, &sh, play, (ControllerKind::Afc, 0.2), d).unwrap()
+        };
+        let ((a, ea), (b, eb)) = (run(&Driver::Unsupervised), run(&supervised));
+        assert!(
+            a.metrics.completed && b.metrics.completed,
+            "{:?}",
+            b.metrics.error
+        );
+        assert_eq!(a.rows.len() as u64, scenario.periods());
+        crate::run::driver_tests::assert_same_rows(&a, &b);
+        assert_eq!(ea.to_bits(), eb.to_bits());
+    }
 }

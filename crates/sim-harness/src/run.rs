@@ -569,3 +569,98 @@ mod smoothness_tests {
         assert!((e1 / e0 - 1.0).abs() < 0.02, "{e0} mm -> {e1} mm");
     }
 }
+
+#[cfg(test)]
+pub(crate) mod driver_tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn configs() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+    }
+
+    fn scenario(name: &str) -> Scenario {
+        Scenario::load(configs().join(format!("scenarios/{name}.toml"))).unwrap()
+    }
+
+    /// Every number of two runs' rows, bit for bit: the plant's true leg
+    /// lengths and pose, the estimate, the reference, the commands.
+    pub(crate) fn assert_same_rows(a: &RunData, b: &RunData) {
+        assert_eq!(a.rows.len(), b.rows.len());
+        let bits = |r: &Row| -> Vec<u64> {
+            let mut v: Vec<f64> = vec![r.t_s];
+            v.extend(r.ext.leg_length_m);
+            v.extend(r.ext.pose);
+            v.extend(r.leg_ref_m);
+            v.extend(r.leg_meas_m);
+            v.extend(r.estimate);
+            v.extend(r.force_n);
+            v.extend(r.theta);
+            v.extend(r.reference);
+            v.extend(r.valve_v);
+            v.extend(r.valve_requested_v);
+            v.iter().map(|x| x.to_bits()).collect()
+        };
+        for (k, (x, y)) in a.rows.iter().zip(&b.rows).enumerate() {
+            assert_eq!(bits(x), bits(y), "row {k}");
+        }
+    }
+
+    /// The shipped AFC on paper-sine trips nothing, and the rig's
+    /// supervised runner (started at the reference) gives the plain loop's
+    /// rows to the bit: the same one reading a period, reference sample and
+    /// command. Its metrics are the same numbers.
+    #[test]
+    fn the_supervised_runner_gives_the_plain_loops_rows_on_paper_sine() {
+        let setup = Setup::load(&configs()).unwrap();
+        let s = scenario("paper-sine");
+        let supervised = Driver::supervised(&configs()).unwrap();
+        let run = |d: &Driver| run_one_with(&setup, &s, ControllerKind::Afc, 0.2, None, d).unwrap();
+        let (a, b) = (run(&Driver::Unsupervised), run(&supervised));
+        assert!(
+            a.metrics.completed && b.metrics.completed,
+            "{:?}",
+            b.metrics.error
+        );
+        assert_eq!(a.rows.len() as u64, s.periods());
+        assert_same_rows(&a, &b);
+        assert_eq!(
+            a.metrics.leg_error_rms_mm.to_bits(),
+            b.metrics.leg_error_rms_mm.to_bits()
+        );
+        assert_eq!(
+            (a.metrics.driver.as_str(), b.metrics.driver.as_str()),
+            ("unsupervised", "supervised")
+        );
+    }
+
+    /// A trip ends a supervised run where the plain loop goes on: the
+    /// paper's raw step (0.5 m at once) breaches the following-error limit
+    /// of `rig.toml` `[supervisor]` in its first period after the step; the
+    /// run is not completed, its error the rig's fault text, and its rows
+    /// stop before the plain loop's (which are the same up to there).
+    #[test]
+    fn the_raw_step_trips_the_following_error_limit_on_the_supervised_runner() {
+        let setup = Setup::load(&configs()).unwrap();
+        let s = scenario("paper-step");
+        let supervised = Driver::supervised(&configs()).unwrap();
+        let run = |d: &Driver| run_one_with(&setup, &s, ControllerKind::Afc, 0.2, None, d).unwrap();
+        let (a, b) = (run(&Driver::Unsupervised), run(&supervised));
+        assert!(a.metrics.completed);
+        assert!(!b.metrics.completed && !b.metrics.as_expected);
+        let err = b.metrics.error.clone().unwrap_or_default();
+        assert!(err.contains("following error"), "{err}");
+        assert!(b.rows.len() < a.rows.len() && !b.rows.is_empty());
+        let at_s = match s.trajectory {
+            afc::Trajectory::Step { at_s, .. } => at_s,
+            _ => unreachable!(),
+        };
+        let last = b.rows.last().unwrap().t_s;
+        assert!(last < at_s + 0.1, "kept up to {last} s, step at {at_s} s");
+        let head = RunData {
+            rows: a.rows[..b.rows.len()].to_vec(),
+            ..a
+        };
+        assert_same_rows(&head, &b);
+    }
+}
