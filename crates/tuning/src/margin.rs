@@ -74,12 +74,28 @@ pub fn load_kick(configs: &std::path::Path) -> Result<Scenario> {
     Scenario::load(&p).with_context(|| format!("loading {}", p.display()))
 }
 
-/// Run `kind` on the kick with every valve command multiplied by `loop_gain`.
+/// Run `kind` on the kick with every valve command multiplied by `loop_gain`,
+/// on the plain loop ([`sim::Driver::Unsupervised`]): the margin measures
+/// where the loop stops damping its own ringing, and a supervisor trip (the
+/// following error or the leg speed of a kick at a raised gain) ends a run
+/// before that is known; the margin's driver is the unsupervised one.
 pub fn ringing(
     setup: &Setup,
     kick: &Scenario,
     kind: ControllerKind,
     loop_gain: f64,
+) -> Result<Ringing> {
+    ringing_on(setup, kick, kind, loop_gain, &sim::Driver::Unsupervised)
+}
+
+/// [`ringing`] on `driver` (a supervised run that trips counts as stopped,
+/// so as ringing).
+pub fn ringing_on(
+    setup: &Setup,
+    kick: &Scenario,
+    kind: ControllerKind,
+    loop_gain: f64,
+    driver: &sim::Driver,
 ) -> Result<Ringing> {
     let fraction = kick
         .model_error_fraction
@@ -95,15 +111,7 @@ pub fn ringing(
         .with_context(|| format!("control period {} s", kick.period_s))?;
     rig.set_command_gain(loop_gain)
         .with_context(|| format!("loop gain {loop_gain}"))?;
-    let d = sim::run_reference(
-        setup,
-        kick,
-        kind,
-        &error,
-        rig,
-        &mut reference,
-        &sim::Driver::Unsupervised,
-    )?;
+    let d = sim::run_reference(setup, kick, kind, &error, rig, &mut reference, driver)?;
     let t = kick.period_s;
     let mut filtered = vec![[0.0; LEGS]; d.rows.len()];
     for leg in 0..LEGS {
@@ -168,7 +176,17 @@ impl GainMargin {
 /// 1 in [`STEP_DB`] steps until the loop rings (at most [`MAX_DB`]), then
 /// bisect (in dB) inside that step to [`RESOLUTION_DB`].
 pub fn gain_margin(setup: &Setup, kick: &Scenario, kind: ControllerKind) -> Result<GainMargin> {
-    let at = |d: f64| ringing(setup, kick, kind, 10f64.powf(d / 20.0));
+    gain_margin_on(setup, kick, kind, &sim::Driver::Unsupervised)
+}
+
+/// [`gain_margin`] on `driver`.
+pub fn gain_margin_on(
+    setup: &Setup,
+    kick: &Scenario,
+    kind: ControllerKind,
+    driver: &sim::Driver,
+) -> Result<GainMargin> {
+    let at = |d: f64| ringing_on(setup, kick, kind, 10f64.powf(d / 20.0), driver);
     let nominal = at(0.0)?;
     if nominal.sustained() {
         return Ok(GainMargin {

@@ -352,16 +352,16 @@ struct Score {
 }
 
 /// Run `kind` on every scenario; `None` if a run stopped.
-fn evaluate(setup: &Setup, scenarios: &[Scenario], kind: ControllerKind) -> Option<Score> {
+fn evaluate(setup: &Setup, scenarios: &TuningRuns, kind: ControllerKind) -> Option<Score> {
     let mut sc = Score {
         rms_mm: Vec::new(),
         accel_mg: Vec::new(),
     };
-    for s in scenarios {
+    for s in &scenarios.scenarios {
         let me = s
             .model_error_fraction
             .unwrap_or(setup.settings.model_error.fraction);
-        let d = sim::run_one(setup, s, kind, me).ok()?;
+        let d = sim::run_one_with(setup, s, kind, me, None, &scenarios.driver).ok()?;
         if !d.metrics.completed || !d.metrics.measured_leg_error_rms_mm.is_finite() {
             return None;
         }
@@ -405,14 +405,26 @@ fn has_margin(setup: &Setup, kick: &Scenario, kind: ControllerKind) -> bool {
     margin::keeps(setup, kick, kind, REQUIRED_MARGIN_DB)
 }
 
-fn load_scenarios(configs: &Path) -> Result<Vec<Scenario>> {
-    TUNING_SCENARIOS
+/// The tuning scenarios and the loop a candidate runs them on: the rig's
+/// supervised runner (`configs/rig.toml` `[supervisor]`), so a candidate
+/// that trips a limit is a failed candidate, as one that diverges.
+struct TuningRuns {
+    scenarios: Vec<Scenario>,
+    driver: sim::Driver,
+}
+
+fn load_scenarios(configs: &Path) -> Result<TuningRuns> {
+    let scenarios = TUNING_SCENARIOS
         .iter()
         .map(|n| {
             let p = configs.join("scenarios").join(format!("{n}.toml"));
             Scenario::load(&p).with_context(|| format!("loading {}", p.display()))
         })
-        .collect()
+        .collect::<Result<_>>()?;
+    Ok(TuningRuns {
+        scenarios,
+        driver: sim::Driver::supervised(configs)?,
+    })
 }
 
 /// Neighbours of `x` for knob `k` at step factor `f`.
@@ -471,7 +483,7 @@ const PAIRED_KNOBS: usize = 4;
 /// step factor when nothing improves.
 fn search(
     setup: &Setup,
-    scenarios: &[Scenario],
+    scenarios: &TuningRuns,
     kick: &Scenario,
     kind: ControllerKind,
 ) -> Result<(Setup, Score)> {
@@ -520,7 +532,10 @@ fn search(
             f = f.sqrt();
         }
     }
-    println!("{evals} evaluations ({} scenarios each)", scenarios.len());
+    println!(
+        "{evals} evaluations ({} scenarios each)",
+        scenarios.scenarios.len()
+    );
     if best_cost == f64::INFINITY {
         bail!(
             "no gains with a {REQUIRED_MARGIN_DB} dB gain margin found near the start (`cargo xtask tune margin` shows the start's)"
@@ -534,7 +549,7 @@ fn search(
 fn scored(
     base: &Setup,
     candidates: Vec<ControllerSettings>,
-    scenarios: &[Scenario],
+    scenarios: &TuningRuns,
     kind: ControllerKind,
 ) -> Vec<(f64, Score, Setup)> {
     let mut scored: Vec<(f64, Score, Setup)> = candidates
@@ -820,7 +835,7 @@ fn grid(configs: &Path, compare: Option<&Path>, calibration: &Path) -> Result<()
     println!(
         "grid: {} points x {} scenarios in {:.1} s wall",
         points.len(),
-        scenarios.len(),
+        scenarios.scenarios.len(),
         t0.elapsed().as_secs_f64()
     );
     let mut ok: Vec<([f64; 4], Score)> = results
@@ -909,7 +924,7 @@ fn compare_tuned(
     configs: &Path,
     cfg: &Path,
     calibration: &Path,
-    scenarios: &[Scenario],
+    scenarios: &TuningRuns,
     best: &Score,
     best_margin: &Score,
 ) -> Result<()> {
