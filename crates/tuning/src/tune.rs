@@ -413,6 +413,13 @@ struct TuningRuns {
     driver: sim::Driver,
 }
 
+impl TuningRuns {
+    /// How many scenarios a candidate runs.
+    fn len(&self) -> usize {
+        self.scenarios.len()
+    }
+}
+
 fn load_scenarios(configs: &Path) -> Result<TuningRuns> {
     let scenarios = TUNING_SCENARIOS
         .iter()
@@ -532,10 +539,7 @@ fn search(
             f = f.sqrt();
         }
     }
-    println!(
-        "{evals} evaluations ({} scenarios each)",
-        scenarios.scenarios.len()
-    );
+    println!("{evals} evaluations ({} scenarios each)", scenarios.len());
     if best_cost == f64::INFINITY {
         bail!(
             "no gains with a {REQUIRED_MARGIN_DB} dB gain margin found near the start (`cargo xtask tune margin` shows the start's)"
@@ -835,7 +839,7 @@ fn grid(configs: &Path, compare: Option<&Path>, calibration: &Path) -> Result<()
     println!(
         "grid: {} points x {} scenarios in {:.1} s wall",
         points.len(),
-        scenarios.scenarios.len(),
+        scenarios.len(),
         t0.elapsed().as_secs_f64()
     );
     let mut ok: Vec<([f64; 4], Score)> = results
