@@ -612,7 +612,7 @@ pub(crate) mod driver_tests {
     /// command. Its metrics are the same numbers.
     #[test]
     fn the_supervised_runner_gives_the_plain_loops_rows_on_paper_sine() {
-        let setup = Setup::load(&configs()).unwrap();
+        let setup = Setup::load(configs()).unwrap();
         let s = scenario("paper-sine");
         let supervised = Driver::supervised(&configs()).unwrap();
         let run = |d: &Driver| run_one_with(&setup, &s, ControllerKind::Afc, 0.2, None, d).unwrap();
@@ -641,7 +641,7 @@ pub(crate) mod driver_tests {
     /// stop before the plain loop's (which are the same up to there).
     #[test]
     fn the_raw_step_trips_the_following_error_limit_on_the_supervised_runner() {
-        let setup = Setup::load(&configs()).unwrap();
+        let setup = Setup::load(configs()).unwrap();
         let s = scenario("paper-step");
         let supervised = Driver::supervised(&configs()).unwrap();
         let run = |d: &Driver| run_one_with(&setup, &s, ControllerKind::Afc, 0.2, None, d).unwrap();

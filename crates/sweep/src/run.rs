@@ -658,6 +658,7 @@ mod tests {
             no_calibrate: false,
             no_plots: true,
             json: true,
+            driver: None,
         }
     }
 
@@ -695,6 +696,37 @@ mod tests {
         assert!(e.contains("missing: 2/3"), "{e}");
         let e = merge(&[dirs[0].clone(), dirs[0].clone(), dirs[2].clone()]).unwrap_err();
         assert!(e.to_string().contains("twice"), "{e}");
+    }
+
+    /// Shards on the supervised runner merge to the supervised run's
+    /// summary to the bit; a shard on the plain loop is refused with them.
+    #[test]
+    fn supervised_shards_merge_to_the_bit_and_not_with_unsupervised_ones() {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = |name: &str, shard: Option<&str>, driver: &str| {
+            let out = tmp.path().join(name);
+            let a = SweepArgs {
+                driver: Some(driver.into()),
+                ..args(&out, shard)
+            };
+            let plan = Plan::load(&a).unwrap();
+            let recs = plan.execute(true);
+            let s = summary::summarise(&plan.manifest, &recs);
+            write_outputs(&out, &plan.manifest, &recs, &s).unwrap();
+            (out, plan.manifest, recs)
+        };
+        let (_, m, single) = run("one", None, "supervised");
+        assert_eq!(m.driver, "supervised");
+        let (d0, ..) = run("s0", Some("0/2"), "supervised");
+        let (d1, ..) = run("s1", Some("1/2"), "supervised");
+        let (u1, ..) = run("u1", Some("1/2"), "unsupervised");
+        let (mm, merged) = merge(&[d0.clone(), d1]).unwrap();
+        assert_eq!(mm, m);
+        let a = serde_json::to_string(&summary::summarise(&m, &single)).unwrap();
+        let b = serde_json::to_string(&summary::summarise(&mm, &merged)).unwrap();
+        assert_eq!(a, b);
+        let e = merge(&[d0, u1]).unwrap_err().to_string();
+        assert!(e.contains("driver"), "{e}");
     }
 
     #[test]
