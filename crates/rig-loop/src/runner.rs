@@ -19,8 +19,10 @@
 //! park. Every fault, from any phase, leaves through one
 //! function ([`Run::fault_end`]): outputs safe first, then the report and the
 //! log row. The lifecycle types ([`crate::lifecycle`]) stay in charge of
-//! the outputs: `act` is only ever given an [`Active::rig`]. See
-//! `docs/rig.md`, "Runner".
+//! the outputs: `act` is only ever given an [`Active::rig`]. A simulated
+//! scenario starts the same machine in `Active` at its reference
+//! ([`run_from_reference`]: no settling, pulse test, approach or park ramp,
+//! the periods and the trips the rig's). See `docs/rig.md`, "Runner".
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
