@@ -3,8 +3,8 @@
 //! The plant of `configs/plant.toml` (hal-sim's [`hal_sim::SimRig`]) and a
 //! controller of `configs/controller.toml` in closed loop, as the command
 //! line ([`args`]) asks for them: the scenarios of `configs/scenarios/` with
-//! the command line's overrides ([`scenarios`]), one run on the plain loop
-//! and its metrics ([`run`]), a trajectory file ([`motion`]), a host stream
+//! the command line's overrides ([`scenarios`]), one run on its driver (the
+//! rig's supervised runner or the plain loop) and its metrics ([`run`]), a trajectory file ([`motion`]), a host stream
 //! through the rig's supervised runner ([`host`]; what the two share is
 //! [`common`]'s), the LVDT calibration of the simulated plant
 //! ([`calibrate`]); each run's logs, the table on standard output and the

@@ -12,6 +12,10 @@
 //! - `grid`: the PID grid over Kp, Ki, Kd and feed-forward on the datasheet
 //!   model (the check that the procedure's PID is near the best one).
 //!
+//! Every candidate runs on the rig's supervised runner (`configs/rig.toml`
+//! `[supervisor]`): one that trips a limit fails as one that diverges. The
+//! margin runs on the plain loop ([`crate::margin::ringing`]).
+//!
 //! The method and its figures: `docs/controller.md` "Tuning", `docs/results.md`.
 
 use std::path::{Path, PathBuf};
