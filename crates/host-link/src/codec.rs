@@ -110,36 +110,61 @@ impl core::fmt::Debug for Key {
     }
 }
 
-/// What the six values of a setpoint are.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// Pose `x, y, z` (m), `roll, pitch, yaw` (rad), absolute, in the base frame.
-    Pose = 0,
-    /// Six leg lengths, m (turned into a pose by forward kinematics).
-    Legs = 1,
-    /// The vehicle's cue at the motion reference point, in the vehicle frame
-    /// (x forward, y left, z up): specific force `f_x, f_y, f_z` (m/s^2,
-    /// gravity included: `0, 0, 9.81` at rest) and angular velocity `p, q,
-    /// r` (rad/s). The controller turns it into a pose with its classical
-    /// washout (`configs/washout.toml`); a controller without one
-    /// (`configs/host.toml` `[cueing]` absent) drops a cue engage as
-    /// malformed (a cue hold, park or reset uses no values and is taken).
-    Cues = 2,
+/// Declares a field of the wire format as an enum: its variants with their
+/// byte values, and `from_wire`, the variant a byte stands for (`None` for any
+/// other byte).
+macro_rules! wire_enum {
+    ($(#[$doc:meta])* pub enum $name:ident { $($(#[$vdoc:meta])* $variant:ident = $byte:literal,)+ }) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum $name {
+            $($(#[$vdoc])* $variant = $byte,)+
+        }
+
+        impl $name {
+            /// The variant whose byte on the wire is `byte`, if any.
+            fn from_wire(byte: u8) -> Option<Self> {
+                match byte {
+                    $($byte => Some(Self::$variant),)+
+                    _ => None,
+                }
+            }
+        }
+    };
 }
 
-/// The state the host asks for; sent with every setpoint (level, not edge:
-/// a lost datagram loses nothing but one setpoint).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Command {
-    /// Follow the setpoints (from idle: engage, only when armed locally;
-    /// from hold: resume).
-    Engage = 1,
-    /// Stop where the shaped reference is and stay there.
-    Hold = 2,
-    /// Ramp to the park pose, then idle.
-    Park = 3,
-    /// Clear a latched fault (only once the controlled stop has ended).
-    Reset = 4,
+wire_enum! {
+    /// What the six values of a setpoint are.
+    pub enum Mode {
+        /// Pose `x, y, z` (m), `roll, pitch, yaw` (rad), absolute, in the base frame.
+        Pose = 0,
+        /// Six leg lengths, m (turned into a pose by forward kinematics).
+        Legs = 1,
+        /// The vehicle's cue at the motion reference point, in the vehicle frame
+        /// (x forward, y left, z up): specific force `f_x, f_y, f_z` (m/s^2,
+        /// gravity included: `0, 0, 9.81` at rest) and angular velocity `p, q,
+        /// r` (rad/s). The controller turns it into a pose with its classical
+        /// washout (`configs/washout.toml`); a controller without one
+        /// (`configs/host.toml` `[cueing]` absent) drops a cue engage as
+        /// malformed (a cue hold, park or reset uses no values and is taken).
+        Cues = 2,
+    }
+}
+
+wire_enum! {
+    /// The state the host asks for; sent with every setpoint (level, not edge:
+    /// a lost datagram loses nothing but one setpoint).
+    pub enum Command {
+        /// Follow the setpoints (from idle: engage, only when armed locally;
+        /// from hold: resume).
+        Engage = 1,
+        /// Stop where the shaped reference is and stay there.
+        Hold = 2,
+        /// Ramp to the park pose, then idle.
+        Park = 3,
+        /// Clear a latched fault (only once the controlled stop has ended).
+        Reset = 4,
+    }
 }
 
 /// A session start (host to controller): the host begins a session (at its
@@ -201,35 +226,37 @@ pub enum FromController {
     Status(Status),
 }
 
-/// The controller's phase, as the status reports it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    /// At the park pose, waiting for `Engage`.
-    Idle = 0,
-    /// Following the host's setpoints.
-    Engaged = 1,
-    /// Holding still on the host's `Hold`.
-    Holding = 2,
-    /// Ramping to the park pose on the host's `Park`.
-    Parking = 3,
-    /// A fault is latched: holding still (first half of the controlled stop).
-    FaultHolding = 4,
-    /// A fault is latched: ramping to the park pose.
-    FaultParking = 5,
-    /// A fault is latched and the platform is parked: `Reset` returns to idle.
-    Faulted = 6,
+wire_enum! {
+    /// The controller's phase, as the status reports it.
+    pub enum Phase {
+        /// At the park pose, waiting for `Engage`.
+        Idle = 0,
+        /// Following the host's setpoints.
+        Engaged = 1,
+        /// Holding still on the host's `Hold`.
+        Holding = 2,
+        /// Ramping to the park pose on the host's `Park`.
+        Parking = 3,
+        /// A fault is latched: holding still (first half of the controlled stop).
+        FaultHolding = 4,
+        /// A fault is latched: ramping to the park pose.
+        FaultParking = 5,
+        /// A fault is latched and the platform is parked: `Reset` returns to idle.
+        Faulted = 6,
+    }
 }
 
-/// A latched fault.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Fault {
-    /// No valid setpoint for the watchdog's time while engaged or holding.
-    HostLost = 1,
-    /// The controller side stopped for a reason of its own (a sensor, the
-    /// supervisor, the reference).
-    Controller = 2,
-    /// Disarmed locally while engaged or holding: the operator's stop.
-    Disarmed = 3,
+wire_enum! {
+    /// A latched fault.
+    pub enum Fault {
+        /// No valid setpoint for the watchdog's time while engaged or holding.
+        HostLost = 1,
+        /// The controller side stopped for a reason of its own (a sensor, the
+        /// supervisor, the reference).
+        Controller = 2,
+        /// Disarmed locally while engaged or holding: the operator's stop.
+        Disarmed = 3,
+    }
 }
 
 /// Datagrams dropped, by reason, and accepted (each a wrapping u32).
@@ -565,19 +592,8 @@ pub fn decode_from_host(bytes: &[u8], key: &Key) -> Result<FromHost, DecodeError
 }
 
 fn decode_setpoint(b: &[u8; SETPOINT_LEN]) -> Result<Setpoint, DecodeError> {
-    let mode = match b[28] {
-        0 => Mode::Pose,
-        1 => Mode::Legs,
-        2 => Mode::Cues,
-        _ => return Err(DecodeError::Field("mode")),
-    };
-    let command = match b[29] {
-        1 => Command::Engage,
-        2 => Command::Hold,
-        3 => Command::Park,
-        4 => Command::Reset,
-        _ => return Err(DecodeError::Field("command")),
-    };
+    let mode = Mode::from_wire(b[28]).ok_or(DecodeError::Field("mode"))?;
+    let command = Command::from_wire(b[29]).ok_or(DecodeError::Field("command"))?;
     if b[30] != 0 || b[31] != 0 {
         return Err(DecodeError::Field("reserved"));
     }
@@ -609,22 +625,10 @@ pub fn decode_from_controller(bytes: &[u8], key: &Key) -> Result<FromController,
 }
 
 fn decode_status(b: &[u8; STATUS_LEN]) -> Result<Status, DecodeError> {
-    let phase = match b[32] {
-        0 => Phase::Idle,
-        1 => Phase::Engaged,
-        2 => Phase::Holding,
-        3 => Phase::Parking,
-        4 => Phase::FaultHolding,
-        5 => Phase::FaultParking,
-        6 => Phase::Faulted,
-        _ => return Err(DecodeError::Field("phase")),
-    };
+    let phase = Phase::from_wire(b[32]).ok_or(DecodeError::Field("phase"))?;
     let fault = match b[33] {
         0 => None,
-        1 => Some(Fault::HostLost),
-        2 => Some(Fault::Controller),
-        3 => Some(Fault::Disarmed),
-        _ => return Err(DecodeError::Field("fault")),
+        f => Some(Fault::from_wire(f).ok_or(DecodeError::Field("fault"))?),
     };
     if b[34] & !(STATUS_HAS_LAST | STATUS_ARMED) != 0 || b[35] != 0 {
         return Err(DecodeError::Field("status flags"));

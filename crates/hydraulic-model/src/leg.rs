@@ -296,12 +296,7 @@ pub fn derivatives(
     let c = &params.cylinder;
 
     // Spool.
-    let u = if command_v.is_finite() {
-        command_v
-    } else {
-        0.0
-    };
-    let x_ref = u / v.command_full_scale_v;
+    let x_ref = null_if_not_finite(command_v) / v.command_full_scale_v;
     let wn = v.spool_natural_frequency_rad_s;
     let spool_acc =
         wn * wn * (x_ref - state.spool_pos) - 2.0 * v.spool_damping_ratio * wn * state.spool_vel;
@@ -324,6 +319,37 @@ pub fn derivatives(
     let fric = friction_n(params, stroke_rate_mps);
     let stop = end_stop_n(params, stroke_m, stroke_rate_mps);
 
+    assemble(
+        state,
+        spool_acc,
+        [p1_dot, p2_dot],
+        [hyd, fric, stop],
+        [q1, q2, leak],
+    )
+}
+
+/// A valve command as the model takes it: a non-finite one is 0 V (valve
+/// null), the defined safe reaction.
+#[inline(always)]
+pub(crate) fn null_if_not_finite(command_v: f64) -> f64 {
+    if command_v.is_finite() {
+        command_v
+    } else {
+        0.0
+    }
+}
+
+/// The result of [`derivatives`] from its parts: the spool's acceleration,
+/// the chambers' pressure rates (Pa/s), the forces (pressure, friction, end
+/// stop; N) and the flows (`Q1`, `Q2`, leakage; m^3/s).
+#[inline(always)]
+pub(crate) fn assemble(
+    state: &LegState,
+    spool_acc: f64,
+    [p1_dot, p2_dot]: [f64; 2],
+    [hyd, fric, stop]: [f64; 3],
+    [q1, q2, leak]: [f64; 3],
+) -> (LegStateDerivative, LegOutputs) {
     (
         LegStateDerivative {
             spool_pos: state.spool_vel,

@@ -1,7 +1,7 @@
 //! [`LegModel`]: a leg's parameters with the constants that the derivative
 //! needs precomputed, for plants that evaluate it millions of times.
 
-use crate::leg::{LegOutputs, LegState, LegStateDerivative};
+use crate::leg::{LegOutputs, LegState, LegStateDerivative, assemble, null_if_not_finite};
 use crate::{ActuatorParams, Supply};
 
 #[allow(unused_imports)] // needed for sqrt in no_std builds
@@ -110,11 +110,7 @@ impl LegModel {
         let c = &p.cylinder;
         let lim = p.valve.spool_limit;
 
-        let u = if command_v.is_finite() {
-            command_v
-        } else {
-            0.0
-        };
+        let u = null_if_not_finite(command_v);
         let spool_acc = self.wn2 * (u * self.inv_full_scale - state.spool_pos)
             - self.two_zeta_wn * state.spool_vel;
         let x = state.spool_pos.clamp(-lim, lim);
@@ -148,22 +144,12 @@ impl LegModel {
         let fric = f.viscous_n_s_per_m * r + f.coulomb_n * r / (r * r + self.vs2).sqrt();
         let stop = self.end_stop(stroke_m, r);
 
-        (
-            LegStateDerivative {
-                spool_pos: state.spool_vel,
-                spool_vel: spool_acc,
-                p1_pa: p1_dot,
-                p2_pa: p2_dot,
-            },
-            LegOutputs {
-                force_n: hyd - fric + stop,
-                hydraulic_force_n: hyd,
-                friction_n: fric,
-                end_stop_n: stop,
-                q1_m3_s: q1,
-                q2_m3_s: q2,
-                leakage_m3_s: leak,
-            },
+        assemble(
+            state,
+            spool_acc,
+            [p1_dot, p2_dot],
+            [hyd, fric, stop],
+            [q1, q2, leak],
         )
     }
 }

@@ -10,51 +10,31 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * (a.abs() + b.abs())
 }
 
+/// The named fields of two parameter sets, side by side: `(name, a, b)`.
+macro_rules! field_pairs {
+    ($a:ident, $b:ident; $($($field:ident).+),+ $(,)?) => {
+        [$((stringify!($($field).+), $a.$($field).+, $b.$($field).+)),+]
+    };
+}
+
 #[test]
 fn shipped_file_is_the_reference_leg() {
     let p = load_params(SHIPPED).unwrap();
     let r = ActuatorParams::reference();
-    let pairs = [
-        (p.cylinder.cap_area_m2, r.cylinder.cap_area_m2),
-        (p.cylinder.annulus_area_m2, r.cylinder.annulus_area_m2),
-        (p.cylinder.stroke_m, r.cylinder.stroke_m),
-        (p.cylinder.cap_dead_volume_m3, r.cylinder.cap_dead_volume_m3),
-        (p.cylinder.rod_dead_volume_m3, r.cylinder.rod_dead_volume_m3),
-        (p.oil.bulk_modulus_pa, r.oil.bulk_modulus_pa),
-        (p.oil.density_kg_m3, r.oil.density_kg_m3),
-        (p.oil.cavitation_knee_pa, r.oil.cavitation_knee_pa),
-        (p.oil.vapour_pressure_pa, r.oil.vapour_pressure_pa),
-        (p.supply.supply_pa, r.supply.supply_pa),
-        (p.supply.return_pa, r.supply.return_pa),
-        (
-            p.valve.flow_gain_m3_s_per_sqrt_pa,
-            r.valve.flow_gain_m3_s_per_sqrt_pa,
-        ),
-        (p.valve.discharge_coefficient, r.valve.discharge_coefficient),
-        (p.valve.laminar_band_pa, r.valve.laminar_band_pa),
-        (
-            p.valve.spool_natural_frequency_rad_s,
-            r.valve.spool_natural_frequency_rad_s,
-        ),
-        (p.valve.spool_damping_ratio, r.valve.spool_damping_ratio),
-        (p.valve.command_full_scale_v, r.valve.command_full_scale_v),
-        (p.valve.spool_limit, r.valve.spool_limit),
-        (
-            p.internal_leakage_m3_s_per_pa,
-            r.internal_leakage_m3_s_per_pa,
-        ),
-        (p.friction.viscous_n_s_per_m, r.friction.viscous_n_s_per_m),
-        (p.friction.coulomb_n, r.friction.coulomb_n),
-        (
-            p.friction.coulomb_smoothing_m_s,
-            r.friction.coulomb_smoothing_m_s,
-        ),
-        (p.end_stops.stiffness_n_per_m, r.end_stops.stiffness_n_per_m),
-        (p.end_stops.damping_n_s_per_m, r.end_stops.damping_n_s_per_m),
-        (p.end_stops.damping_ramp_m, r.end_stops.damping_ramp_m),
-    ];
-    for (i, (a, b)) in pairs.iter().enumerate() {
-        assert!(close(*a, *b), "field {i}: {a} vs {b}");
+    let pairs = field_pairs!(p, r;
+        cylinder.cap_area_m2, cylinder.annulus_area_m2, cylinder.stroke_m,
+        cylinder.cap_dead_volume_m3, cylinder.rod_dead_volume_m3,
+        oil.bulk_modulus_pa, oil.density_kg_m3, oil.cavitation_knee_pa, oil.vapour_pressure_pa,
+        supply.supply_pa, supply.return_pa,
+        valve.flow_gain_m3_s_per_sqrt_pa, valve.discharge_coefficient, valve.laminar_band_pa,
+        valve.spool_natural_frequency_rad_s, valve.spool_damping_ratio,
+        valve.command_full_scale_v, valve.spool_limit,
+        internal_leakage_m3_s_per_pa,
+        friction.viscous_n_s_per_m, friction.coulomb_n, friction.coulomb_smoothing_m_s,
+        end_stops.stiffness_n_per_m, end_stops.damping_n_s_per_m, end_stops.damping_ramp_m,
+    );
+    for (field, a, b) in pairs {
+        assert!(close(a, b), "{field}: {a} vs {b}");
     }
     // The design values: Ci = 1e-13 m^3/(s Pa), Kq = 5.35e-7.
     assert!(close(p.internal_leakage_m3_s_per_pa, 1e-13));
