@@ -46,8 +46,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use host_link::codec::{self, Command as HostCommand, FromController, Key, Mode, Setpoint, Start};
+use host_link::codec::{self, Command as HostCommand, FromController, Key, Mode, Start};
 use host_link::{Fault, Phase, Status};
+
+#[path = "../../crates/host-link/tests/common/seal.rs"]
+mod seal;
+use seal::seal;
 
 const XTASK: &str = env!("CARGO_BIN_EXE_xtask");
 const PARK_Z: f64 = 0.95; // configs/rig.toml [supervisor] park_position_m
@@ -191,33 +195,7 @@ fn encode_with(
     z: f64,
 ) -> [u8; codec::SETPOINT_LEN] {
     let values = [0.0, 0.0, z, 0.0, 0.0, 0.0];
-    seal(key, id, seq, t, command, Mode::Pose, values)
-}
-
-/// A setpoint of session `id` at host time `t` s, sealed with `key`.
-fn seal(
-    key: &Key,
-    id: u64,
-    seq: u32,
-    t: f64,
-    command: HostCommand,
-    mode: Mode,
-    values: [f64; 6],
-) -> [u8; codec::SETPOINT_LEN] {
-    let mut b = [0u8; codec::SETPOINT_LEN];
-    codec::encode_setpoint(
-        &Setpoint {
-            session_id: id,
-            sequence: seq,
-            host_time_us: (t * 1e6).round() as u64,
-            mode,
-            command,
-            values,
-        },
-        key,
-        &mut b,
-    );
-    b
+    seal(id, key, seq, t, command, Mode::Pose, values)
 }
 
 /// The host: starts a session, then `plan(id, k)` gives the datagrams to
@@ -256,21 +234,41 @@ fn host(
             }
         }
         assert!(stranger.recv(&mut rx).is_err(), "status reached 127.0.0.2");
-        if let Some(s) =
-            last.filter(|s| k > slots && matches!(s.phase, Phase::Idle | Phase::Faulted))
-        {
+        if let Some(s) = session_end(last, k, slots, start, dt) {
             return s;
-        }
-        assert!(
-            t < f64::from(slots) * dt + 20.0,
-            "no end of session: {last:?}"
-        );
-        let due = start + Duration::from_secs_f64(t + dt);
-        if let Some(w) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(w);
         }
     }
     unreachable!()
+}
+
+/// The last status once it reports the session's end (idle or faulted after
+/// the plan's `slots`); else fails once the end is 20 s late, or sleeps until
+/// period `k + 1` of `dt` from `start`.
+fn session_end(
+    last: Option<Status>,
+    k: u32,
+    slots: u32,
+    start: Instant,
+    dt: f64,
+) -> Option<Status> {
+    if let Some(s) = last.filter(|s| k > slots && matches!(s.phase, Phase::Idle | Phase::Faulted)) {
+        return Some(s);
+    }
+    let t = f64::from(k) * dt;
+    assert!(
+        t < f64::from(slots) * dt + 20.0,
+        "no end of session: {last:?}"
+    );
+    sleep_until(start, t + dt);
+    None
+}
+
+/// Sleeps until `t_s` after `start` (at once if that has passed).
+fn sleep_until(start: Instant, t_s: f64) {
+    let due = start + Duration::from_secs_f64(t_s);
+    if let Some(w) = due.checked_duration_since(Instant::now()) {
+        std::thread::sleep(w);
+    }
 }
 
 /// Leg error RMS (true minus desired, mm) over the rows where the reference
@@ -527,7 +525,7 @@ fn a_supervisor_limit_lowered_in_rig_toml_trips_the_simulated_host_run() {
 /// A cue setpoint (mode 2): the vehicle's surge specific force `fx` at 1 g.
 fn surge_cue(id: u64, seq: u32, t: f64, fx: f64) -> [u8; codec::SETPOINT_LEN] {
     let values = [fx, 0.0, 9.80665, 0.0, 0.0, 0.0];
-    seal(&key(), id, seq, t, HostCommand::Engage, Mode::Cues, values)
+    seal(id, &key(), seq, t, HostCommand::Engage, Mode::Cues, values)
 }
 
 #[test]
@@ -650,10 +648,7 @@ fn without_the_local_arm_the_hosts_engage_is_refused_and_reported() {
         while let Ok(n) = sock.recv(&mut rx) {
             last = status_of(&rx[..n]).or(last);
         }
-        let due = start + Duration::from_secs_f64(f64::from(k + 1) / RATE_HZ);
-        if let Some(w) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(w);
-        }
+        sleep_until(start, f64::from(k + 1) / RATE_HZ);
     }
     std::thread::sleep(Duration::from_millis(50));
     while let Ok(n) = sock.recv(&mut rx) {
@@ -770,20 +765,10 @@ fn flooded_host(
                 last = Some(s);
             }
         }
-        if let Some(s) =
-            last.filter(|s| k > slots && matches!(s.phase, Phase::Idle | Phase::Faulted))
-        {
+        if let Some(s) = session_end(last, k, slots, start, dt) {
             stop.store(true, Ordering::Relaxed);
             let sent: Vec<(u64, f64)> = floods.into_iter().map(|h| h.join().unwrap()).collect();
             return (s, [sent[0], sent[1]], k - slots);
-        }
-        assert!(
-            t < f64::from(slots) * dt + 20.0,
-            "no end of session: {last:?}"
-        );
-        let due = start + Duration::from_secs_f64(t + dt);
-        if let Some(w) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(w);
         }
     }
     unreachable!()
@@ -967,10 +952,7 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
         while let Ok(n) = sock.recv(&mut rx) {
             last = status_of(&rx[..n]).or(last);
         }
-        let due = start + Duration::from_secs_f64(f64::from(k + 1) / RATE_HZ);
-        if let Some(w) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(w);
-        }
+        sleep_until(start, f64::from(k + 1) / RATE_HZ);
     }
     let mid = last.expect("statuses while engaged");
     assert_eq!(

@@ -13,19 +13,9 @@ use adaptive::{AlphaBeta, AlphaBetaGamma};
 use nalgebra::Vector1;
 use std::f64::consts::PI;
 
-struct Noise(u64);
-impl Noise {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn gauss(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
-    }
-}
+#[path = "../tests/common/noise.rs"]
+mod noise;
+use noise::Noise;
 
 const AMP_M: f64 = 0.10;
 const FREQ_HZ: f64 = 0.5;

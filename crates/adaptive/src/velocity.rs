@@ -44,6 +44,22 @@ pub struct AlphaBeta<const N: usize> {
     initialised: bool,
 }
 
+/// The trackers' error pole `exp(-bandwidth_rad_s * period_s)`; refused when
+/// the period or bandwidth is not positive and finite, or when
+/// `bandwidth * period >= 2`.
+fn error_pole(period_s: f64, bandwidth_rad_s: f64) -> Result<f64, AdaptiveError> {
+    if !(period_s > 0.0 && period_s.is_finite()) {
+        return Err(AdaptiveError::BadPeriod { period_s });
+    }
+    if !(bandwidth_rad_s > 0.0 && bandwidth_rad_s * period_s < 2.0) {
+        return Err(AdaptiveError::BadFilterBandwidth {
+            bandwidth_rad_s,
+            period_s,
+        });
+    }
+    Ok(num_traits::Float::exp(-bandwidth_rad_s * period_s))
+}
+
 impl<const N: usize> AlphaBeta<N> {
     /// A tracker with both error poles at `exp(-bandwidth_rad_s * period_s)`.
     ///
@@ -51,16 +67,7 @@ impl<const N: usize> AlphaBeta<N> {
     /// `bandwidth * period >= 2` (above that the discrete poles are so close to
     /// zero that the "filter" only passes noise through).
     pub fn new(period_s: f64, bandwidth_rad_s: f64) -> Result<Self, AdaptiveError> {
-        if !(period_s > 0.0 && period_s.is_finite()) {
-            return Err(AdaptiveError::BadPeriod { period_s });
-        }
-        if !(bandwidth_rad_s > 0.0 && bandwidth_rad_s * period_s < 2.0) {
-            return Err(AdaptiveError::BadFilterBandwidth {
-                bandwidth_rad_s,
-                period_s,
-            });
-        }
-        let rho = num_traits::Float::exp(-bandwidth_rad_s * period_s);
+        let rho = error_pole(period_s, bandwidth_rad_s)?;
         let alpha = 1.0 - rho * rho;
         let beta = (1.0 - rho) * (1.0 - rho);
         Ok(Self {
@@ -155,16 +162,7 @@ impl<const N: usize> AlphaBetaGamma<N> {
     /// A tracker with its three error poles at `exp(-bandwidth_rad_s * period_s)`;
     /// same refusals as [`AlphaBeta::new`].
     pub fn new(period_s: f64, bandwidth_rad_s: f64) -> Result<Self, AdaptiveError> {
-        if !(period_s > 0.0 && period_s.is_finite()) {
-            return Err(AdaptiveError::BadPeriod { period_s });
-        }
-        if !(bandwidth_rad_s > 0.0 && bandwidth_rad_s * period_s < 2.0) {
-            return Err(AdaptiveError::BadFilterBandwidth {
-                bandwidth_rad_s,
-                period_s,
-            });
-        }
-        let rho = num_traits::Float::exp(-bandwidth_rad_s * period_s);
+        let rho = error_pole(period_s, bandwidth_rad_s)?;
         let alpha = 1.0 - rho * rho * rho;
         let gamma = 2.0 * (1.0 - rho) * (1.0 - rho) * (1.0 - rho);
         let beta = 2.0 - 3.0 * rho + rho * rho * rho - 0.25 * gamma;

@@ -2,7 +2,10 @@
 //! key, a session (armed, started), datagrams of that session.
 #![allow(dead_code)]
 
-use host_link::codec::{self, Command, Key, Mode, Setpoint, Start};
+mod seal;
+pub use seal::seal;
+
+use host_link::codec::{self, Command, Key, Mode, Start};
 use host_link::{Auth, LinkSettings, Received, Session};
 use motion::{AxisLimits, WorkspaceCheck};
 use stewart_kin::{Geometry, Vector6};
@@ -109,32 +112,6 @@ pub fn datagram_with(
 ) -> [u8; codec::SETPOINT_LEN] {
     let values = core::array::from_fn(|k| pose[k]);
     seal(session_id, key, sequence, t_s, command, Mode::Pose, values)
-}
-
-/// A setpoint of `mode` with `values`, sealed with `key`.
-pub fn seal(
-    session_id: u64,
-    key: &Key,
-    sequence: u32,
-    t_s: f64,
-    command: Command,
-    mode: Mode,
-    values: [f64; 6],
-) -> [u8; codec::SETPOINT_LEN] {
-    let mut b = [0u8; codec::SETPOINT_LEN];
-    codec::encode_setpoint(
-        &Setpoint {
-            session_id,
-            sequence,
-            host_time_us: (t_s * 1e6).round() as u64,
-            mode,
-            command,
-            values,
-        },
-        key,
-        &mut b,
-    );
-    b
 }
 
 /// The shaper's state resting at `p` (for [`Session::tick`]).
