@@ -5,7 +5,7 @@
 use afc::{ControlOutput, Controller, ControllerKind, Estimate, ReferenceSample, Setup};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
-use stewart_kin::{Pose, Vector6};
+use stewart_kin::{Geometry, Pose, Vector6};
 
 fn bench(c: &mut Criterion) {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
@@ -44,10 +44,7 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 // A pose 10 ms further along a 0.5 Hz heave sine each time.
                 k += 1;
-                let t = (k % 200) as f64 * period;
-                let dz = 0.05 * (std::f64::consts::TAU * 0.5 * t).sin();
-                let pose = Pose::new(0.0, 0.0, home.position_m.z + dz, 0.0, 0.0, 0.0);
-                let legs = geometry.leg_lengths(&pose).expect("ik");
+                let (pose, legs) = heave(&geometry, home.position_m.z, k, period);
                 est.update(black_box(&legs), &Vector6::repeat(400.0), pressures, &mut e)
                     .expect("estimate");
                 let mut r = ReferenceSample {
@@ -69,16 +66,23 @@ fn bench(c: &mut Criterion) {
     group.bench_function("estimator_update_six_legs", |b| {
         b.iter(|| {
             k += 1;
-            let t = (k % 200) as f64 * period;
-            let dz = 0.05 * (std::f64::consts::TAU * 0.5 * t).sin();
-            let pose = Pose::new(0.0, 0.0, home.position_m.z + dz, 0.0, 0.0, 0.0);
-            let legs = geometry.leg_lengths(&pose).expect("ik");
+            let (_, legs) = heave(&geometry, home.position_m.z, k, period);
             est.update(black_box(&legs), &Vector6::repeat(400.0), None, &mut e)
                 .expect("estimate");
             black_box(&e);
         })
     });
     group.finish();
+}
+
+/// The pose `k` periods along a 0.5 Hz, 50 mm heave sine about `home_z`
+/// (starting over every 200 periods), and its leg lengths.
+fn heave(geometry: &Geometry, home_z: f64, k: u64, period: f64) -> (Pose, Vector6) {
+    let t = (k % 200) as f64 * period;
+    let dz = 0.05 * (std::f64::consts::TAU * 0.5 * t).sin();
+    let pose = Pose::new(0.0, 0.0, home_z + dz, 0.0, 0.0, 0.0);
+    let legs = geometry.leg_lengths(&pose).expect("ik");
+    (pose, legs)
 }
 
 criterion_group!(benches, bench);

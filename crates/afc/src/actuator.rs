@@ -269,13 +269,12 @@ mod tests {
         NominalActuator::new(ActuatorParams::reference(), 1.0)
     }
 
-    #[test]
-    fn command_reproduces_the_demanded_force_rate_in_the_model() {
-        let n = nominal();
-        let p = *n.params();
-        let s = ActuatorSettings {
+    /// The paper's law (40 /s force gain, the force-rate feed-forward, the
+    /// datasheet valve, no filters) with `motion_velocity`.
+    fn settings(motion_velocity: MotionVelocity) -> ActuatorSettings {
+        ActuatorSettings {
             force_gain_per_s: 40.0,
-            motion_velocity: MotionVelocity::Measured,
+            motion_velocity,
             force_rate_feedforward: true,
             flow_gain: None,
             valve_model: crate::settings::ValveModel::Datasheet,
@@ -284,7 +283,14 @@ mod tests {
             force_error_biquad: None,
             force_error_common_biquad: None,
             command_biquad: None,
-        };
+        }
+    }
+
+    #[test]
+    fn command_reproduces_the_demanded_force_rate_in_the_model() {
+        let n = nominal();
+        let p = *n.params();
+        let s = settings(MotionVelocity::Measured);
         let (p1, p2) = rest_pressures_pa(&p, 500.0, &p.supply);
         let inp = LegActuatorInput {
             leg_length_m: 1.3,
@@ -328,18 +334,7 @@ mod tests {
     #[test]
     fn nan_input_gives_a_finite_command() {
         let n = nominal();
-        let s = ActuatorSettings {
-            force_gain_per_s: 40.0,
-            motion_velocity: MotionVelocity::Desired,
-            force_rate_feedforward: true,
-            flow_gain: None,
-            valve_model: crate::settings::ValveModel::Datasheet,
-            adaptive_force_gain_per_s: None,
-            force_error_smoothing: 0.0,
-            force_error_biquad: None,
-            force_error_common_biquad: None,
-            command_biquad: None,
-        };
+        let s = settings(MotionVelocity::Desired);
         let inp = LegActuatorInput {
             force_n: f64::NAN,
             leg_length_m: 1.3,

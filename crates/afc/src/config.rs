@@ -205,9 +205,7 @@ fn vector<R, const N: usize>(v: &[Q<R>; N]) -> SVector<f64, N> {
 impl ControllerSettings {
     /// Load and validate `configs/controller.toml` (or any path).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 
     /// Parse and validate controller settings; `file` names the text in errors.

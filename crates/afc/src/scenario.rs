@@ -34,7 +34,7 @@ use config_diag::common::{
     TimeS,
 };
 
-use crate::config::{ConfigError, Ctx, read_file};
+use crate::config::{ConfigError, Ctx};
 use crate::trajectory::Trajectory;
 
 /// The shape of a scenario's reference (what metrics apply).
@@ -167,9 +167,7 @@ impl<'de> Deserialize<'de> for Frequencies {
 impl Scenario {
     /// Load and validate a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 
     /// Parse and validate scenario text; `file` names it in errors.

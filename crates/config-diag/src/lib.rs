@@ -227,6 +227,18 @@ pub fn read_file(path: impl AsRef<Path>) -> Result<String, ConfigError> {
     })
 }
 
+/// Reads the config file at `path` ([`read_file`]) and parses its text with
+/// `parse`, given the text and the file's name (its path, displayed) for its
+/// messages: the `load` of a config type in one call.
+pub fn load_file<T>(
+    path: impl AsRef<Path>,
+    parse: impl FnOnce(&str, &str) -> Result<T, ConfigError>,
+) -> Result<T, ConfigError> {
+    let path = path.as_ref();
+    let text = read_file(path)?;
+    parse(&text, &path.display().to_string())
+}
+
 /// One file being checked: its name (for messages) and its text (to turn
 /// spans into lines and columns).
 #[derive(Debug, Clone, Copy)]

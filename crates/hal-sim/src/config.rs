@@ -275,9 +275,7 @@ impl PlantConfig {
 
     /// Read, parse and validate a plant config file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = config_diag::read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 }
 

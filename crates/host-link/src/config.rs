@@ -120,9 +120,7 @@ struct RawSession {
 impl HostConfig {
     /// Load and check `path`.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = config_diag::read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 
     /// The key of `auth`: loaded from its file (refused when its group or

@@ -238,7 +238,5 @@ fn cross_checks(ctx: &Ctx<'_>, raw: &RawFile) -> Result<(), ConfigError> {
 
 /// Read, parse and validate a hydraulics config file.
 pub fn load_params(path: impl AsRef<Path>) -> Result<ActuatorParams, ConfigError> {
-    let path = path.as_ref();
-    let text = config_diag::read_file(path)?;
-    params_from_toml_str(&text, &path.display().to_string())
+    config_diag::load_file(path, params_from_toml_str)
 }

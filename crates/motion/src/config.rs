@@ -83,9 +83,7 @@ pub struct ShapingConfig {
 impl ShapingConfig {
     /// Reads and validates a shaping file (e.g. `configs/shaping.toml`).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = config_diag::read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 
     /// Parses and validates the text of a shaping file; `file` names it in errors.

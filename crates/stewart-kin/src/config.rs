@@ -150,9 +150,7 @@ impl PlatformConfig {
 
     /// Reads and validates a geometry file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = config_diag::read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 
     /// The nominal rigid body: `[payload]` under `gravity_m_s2`.
@@ -177,9 +175,7 @@ impl Geometry {
 
     /// Reads and validates the geometry part of a geometry file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = config_diag::read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 }
 

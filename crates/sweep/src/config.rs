@@ -219,8 +219,7 @@ fn dist<R: Plausible>(ctx: &Ctx<'_>, key: &str, v: &D<R>) -> Result<Dist, Config
 impl SweepConfig {
     /// Load and validate `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = config_diag::read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 
     /// Parse and validate TOML text (`file` names it in errors).

@@ -197,9 +197,7 @@ impl Check<'_> {
 impl WashoutParams {
     /// Load and check a washout config file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = config_diag::read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 
     /// Parse and check the text of a washout config (`file` names it in errors).
