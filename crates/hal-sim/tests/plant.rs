@@ -423,18 +423,7 @@ fn open_loop_run(
     t_end: f64,
 ) -> Vec<(Vector6, [LegState; 6])> {
     let pose = home();
-    let pf = platform();
-    let pc = plant_config();
-    let mut plant = Plant::at_rest(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &hal_sim::leg_hydraulics(&datasheet(), &pc),
-        &pc.legs,
-        step_s,
-        &pose,
-    )
-    .unwrap();
+    let mut plant = shipped_plant_stepped(&pose, &plant_config().legs, step_s);
     plant.set_scheme(scheme);
     let hold = *plant.holding_command_v();
     let per_period = hal_sim::substeps(0.01, step_s).unwrap();
@@ -635,19 +624,8 @@ fn default_step_converges_over_2_s() {
 /// (lambda about 2.3e4 1/s). Returns the largest step-to-step jump of any cap
 /// pressure over the last 0.1 s, and lambda there.
 fn stall_jitter(scheme: IntegratorScheme, step_s: f64, guard: f64) -> (f64, f64) {
-    let pf = platform();
-    let pc = plant_config();
     let bottom = Pose::new(0.0, 0.0, 0.90, 0.0, 0.0, 0.0);
-    let mut plant = Plant::at_rest(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &hal_sim::leg_hydraulics(&datasheet(), &pc),
-        &pc.legs,
-        step_s,
-        &bottom,
-    )
-    .unwrap();
+    let mut plant = shipped_plant_stepped(&bottom, &plant_config().legs, step_s);
     plant.set_stiffness_limit(guard).unwrap();
     plant.set_scheme(scheme);
     plant.set_valve_commands_v(&[-10.0; 6]).unwrap();

@@ -156,28 +156,21 @@ impl Trig {
         )
     }
 
+    /// `(sin theta, cos theta, sin phi, cos phi)`: what `T` and `T_dot` use.
+    fn pitch_yaw(&self) -> (f64, f64, f64, f64) {
+        (self.s_theta, self.c_theta, self.s_phi, self.c_phi)
+    }
+
     /// `T(theta, phi)`: its columns are the x axis after yaw and pitch, the y axis
     /// after yaw, and the z axis, all in {B}.
     pub fn t_matrix(&self) -> Matrix3<f64> {
-        let Trig {
-            s_theta: st,
-            c_theta: ct,
-            s_phi: sf,
-            c_phi: cf,
-            ..
-        } = *self;
+        let (st, ct, sf, cf) = self.pitch_yaw();
         Matrix3::new(ct * cf, -sf, 0.0, ct * sf, cf, 0.0, -st, 0.0, 1.0)
     }
 
     /// `T_dot` for the Euler rates `theta_dot`, `phi_dot`.
     pub fn t_dot(&self, theta_dot: f64, phi_dot: f64) -> Matrix3<f64> {
-        let Trig {
-            s_theta: st,
-            c_theta: ct,
-            s_phi: sf,
-            c_phi: cf,
-            ..
-        } = *self;
+        let (st, ct, sf, cf) = self.pitch_yaw();
         Matrix3::new(
             -st * cf * theta_dot - ct * sf * phi_dot,
             -cf * phi_dot,

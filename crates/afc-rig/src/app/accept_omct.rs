@@ -182,10 +182,40 @@ pub fn run_omct_on<R: hal_traits::Rig>(
 ) -> anyhow::Result<(RunReport, Vec<Sample>)> {
     let (mut bench, inactive, warm) = Bench::open(p, opts, rig)?;
     check_whole(&bench, params, input, w)?;
-    let period = p.rig.realtime.period_s;
+    let cue = prepare_cue(&bench, params, input, w)?;
+    let (_after, run, samples) = run_cue(&mut bench, inactive, cue, (input, w), &warm);
+    Ok((run, samples))
+}
+
+/// A cue's run, prepared: the cue through the washout and the shaper, and a
+/// fresh controller and estimator.
+type CueRun = (
+    ShapedSource<Cueing<DwellCue>>,
+    (afc::AnyController, afc::StateEstimator),
+);
+
+/// The cue of `input` at `w` rad/s prepared for its run (see [`CueRun`]).
+fn prepare_cue(
+    bench: &Bench<'_>,
+    params: &WashoutParams,
+    input: usize,
+    w: f64,
+) -> anyhow::Result<CueRun> {
+    let period = bench.p.rig.realtime.period_s;
     let c = cueing(params, period, bench.home, input, w)?;
-    let mut shaped = ShapedSource::new(c, bench.check, bench.limits, period, &bench.home)?;
-    let (mut controller, mut estimator) = bench.fresh_loop()?;
+    let shaped = ShapedSource::new(c, bench.check, bench.limits, period, &bench.home)?;
+    Ok((shaped, bench.fresh_loop()?))
+}
+
+/// One runner run of the prepared cue of `input` at `w` rad/s from
+/// `inactive`, the estimator warm-started at `warm`.
+fn run_cue<R: hal_traits::Rig>(
+    bench: &mut Bench<'_>,
+    inactive: Inactive<R>,
+    (mut shaped, (mut controller, mut estimator)): CueRun,
+    (input, w): (usize, f64),
+    warm: &Vector6,
+) -> (After<R>, RunReport, Vec<Sample>) {
     let drive = Drive {
         reference: &mut shaped,
         duration_s: run_length(input, w),
@@ -193,8 +223,7 @@ pub fn run_omct_on<R: hal_traits::Rig>(
         estimator: &mut estimator,
         hold_s: 0.0,
     };
-    let (_after, run, samples) = bench.run_reference(inactive, drive, &warm);
-    Ok((run, samples))
+    bench.run_reference(inactive, drive, warm)
 }
 
 /// What the OMCT met, in order.
@@ -219,12 +248,9 @@ fn one_run<R: hal_traits::Rig>(
     let w = o.freqs[f];
     let name = format!("OMCT {} at {w:.3} rad/s", omct::CHANNELS[input]);
     let period = bench.p.rig.realtime.period_s;
-    let prepared = check_whole(bench, params, input, w).and_then(|()| {
-        let c = cueing(params, period, bench.home, input, w)?;
-        let shaped = ShapedSource::new(c, bench.check, bench.limits, period, &bench.home)?;
-        Ok((shaped, bench.fresh_loop()?))
-    });
-    let (mut shaped, (mut controller, mut estimator)) = match prepared {
+    let prepared =
+        check_whole(bench, params, input, w).and_then(|()| prepare_cue(bench, params, input, w));
+    let cue = match prepared {
         Ok(x) => x,
         Err(e) => {
             let why = super::common::error_chain(&e);
@@ -232,14 +258,7 @@ fn one_run<R: hal_traits::Rig>(
             return Some(inactive);
         }
     };
-    let drive = Drive {
-        reference: &mut shaped,
-        duration_s: run_length(input, w),
-        controller: &mut controller,
-        estimator: &mut estimator,
-        hold_s: 0.0,
-    };
-    let (after, run, samples) = bench.run_reference(inactive, drive, warm);
+    let (after, run, samples) = run_cue(bench, inactive, cue, (input, w), warm);
     match (after, run.ending) {
         (After::Inactive(i), Ending::Completed) if gaps(&samples, period) > 0 => {
             let n = gaps(&samples, period);

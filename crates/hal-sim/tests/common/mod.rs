@@ -41,6 +41,12 @@ pub fn shipped_plant_at(pose: &Pose) -> Plant {
 
 /// The shipped plant at rest at `pose`, with the moving leg parts `legs`.
 pub fn shipped_plant_with_legs(pose: &Pose, legs: &LegMasses) -> Plant {
+    shipped_plant_stepped(pose, legs, plant_config().step_s)
+}
+
+/// The shipped plant at rest at `pose`, with the moving leg parts `legs`,
+/// integrating in steps of `step_s`.
+pub fn shipped_plant_stepped(pose: &Pose, legs: &LegMasses, step_s: f64) -> Plant {
     let pf = platform();
     let pc = plant_config();
     Plant::at_rest(
@@ -49,7 +55,7 @@ pub fn shipped_plant_with_legs(pose: &Pose, legs: &LegMasses) -> Plant {
         &pf.payload,
         &leg_hydraulics(&datasheet(), &pc),
         legs,
-        pc.step_s,
+        step_s,
         pose,
     )
     .unwrap()
