@@ -14,12 +14,15 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 use afc_rig::app::accept::AcceptOptions;
 use afc_rig::app::accept_omct::OmctOptions;
 use afc_rig::app::common::RunOptions;
 use motion_accept::omct;
+
+#[path = "../../crates/afc-rig/tests/common/workdir.rs"]
+mod workdir;
 
 const XTASK: &str = env!("CARGO_BIN_EXE_xtask");
 const TESTS: &str = "6";
@@ -39,47 +42,16 @@ fn configs() -> PathBuf {
 /// A work directory with a fresh copy of the nominal calibration and the
 /// shipped rig.toml using it (a rig refuses a stale calibration).
 fn workdir() -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let nominal = std::fs::read_to_string(configs().join("calibration.toml")).unwrap();
-    let now = rig_loop::calibration::rfc3339_utc(SystemTime::now());
-    let fresh: Vec<String> = nominal
-        .lines()
-        .map(|l| {
-            if l.starts_with("created_utc") {
-                format!("created_utc = \"{now}\"")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
-    std::fs::write(dir.path().join("calibration.toml"), fresh.join("\n") + "\n").unwrap();
-    let mut rig: toml::Table =
-        toml::from_str(&std::fs::read_to_string(configs().join("rig.toml")).unwrap()).unwrap();
-    rig["calibration"].as_table_mut().unwrap().insert(
-        "file".into(),
-        toml::Value::String(dir.path().join("calibration.toml").display().to_string()),
-    );
-    std::fs::write(dir.path().join("rig.toml"), toml::to_string(&rig).unwrap()).unwrap();
-    dir
+    workdir::fresh_workdir(&configs(), |_| {})
 }
 
 fn run_options(rig: PathBuf) -> RunOptions {
-    RunOptions {
-        configs: configs(),
+    RunOptions::new(
+        configs(),
         rig,
-        scenario: "paper-sine-1ms".into(),
-        controller: afc::ControllerKind::Afc,
-        log: None,
-        mcap: None,
-        park_at_end: true,
-        settle_s: 0.5,
-        duration_s: None,
-        stop_request: None,
-        model_error_fraction: None,
-        motion: None,
-        host: None,
-        arm: false,
-    }
+        "paper-sine-1ms".into(),
+        afc::ControllerKind::Afc,
+    )
 }
 
 /// `afc-rig accept --tests omct` on the simulated tree: its `omct.json`.

@@ -203,21 +203,10 @@ fn options(c: &Common) -> Result<RunOptions> {
             c.controller
         )
     })?;
+    let rig = c.rig.clone().unwrap_or_else(|| c.configs.join("rig.toml"));
     Ok(RunOptions {
-        configs: c.configs.clone(),
-        rig: c.rig.clone().unwrap_or_else(|| c.configs.join("rig.toml")),
-        scenario: c.scenario.clone(),
-        controller,
-        log: None,
-        mcap: None,
-        park_at_end: true,
-        settle_s: 0.5,
-        duration_s: None,
-        stop_request: None,
         model_error_fraction: c.model_error,
-        motion: None,
-        host: None,
-        arm: false,
+        ..RunOptions::new(c.configs.clone(), rig, c.scenario.clone(), controller)
     })
 }
 

@@ -21,7 +21,7 @@
 //! `centre_attitude_deg`, `amplitude_position_m`, `amplitude_attitude_deg`,
 //! `frequency_hz` (six) and `phase_deg` (six).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::string::String;
 
 use serde::Deserialize;
@@ -165,6 +165,18 @@ impl<'de> Deserialize<'de> for Frequencies {
 }
 
 impl Scenario {
+    /// The file of the scenario `s`, given by name or as a path: the path
+    /// itself when it exists, else `configs/scenarios/<s>.toml` below
+    /// `configs` (which may not exist either: the caller says so).
+    pub fn file_of(configs: &Path, s: &str) -> PathBuf {
+        let p = Path::new(s);
+        if p.exists() {
+            p.to_path_buf()
+        } else {
+            configs.join("scenarios").join(format!("{s}.toml"))
+        }
+    }
+
     /// Load and validate a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         config_diag::load_file(path, Self::from_toml_str)

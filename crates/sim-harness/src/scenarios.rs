@@ -23,12 +23,7 @@ use crate::run::{RunData, run_one_with};
 
 /// The scenario named or given as a file, and its file.
 fn resolve_scenario_file(configs: &Path, s: &str) -> Result<(Scenario, PathBuf)> {
-    let p = Path::new(s);
-    let path = if p.exists() {
-        p.to_path_buf()
-    } else {
-        configs.join("scenarios").join(format!("{s}.toml"))
-    };
+    let path = Scenario::file_of(configs, s);
     if !path.exists() {
         bail!(
             "scenario `{s}`: no such file, and no {} (scenarios there: {})",

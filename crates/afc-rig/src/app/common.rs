@@ -53,6 +53,35 @@ pub struct RunOptions {
     pub arm: bool,
 }
 
+impl RunOptions {
+    /// A plain run of `scenario` with `controller`: no logs, parked at the
+    /// end after a 0.5 s settle, the scenario's own duration, no stop
+    /// request, no model error, no motion file or host stream, no local arm.
+    pub fn new(
+        configs: PathBuf,
+        rig: PathBuf,
+        scenario: String,
+        controller: ControllerKind,
+    ) -> Self {
+        RunOptions {
+            configs,
+            rig,
+            scenario,
+            controller,
+            log: None,
+            mcap: None,
+            park_at_end: true,
+            settle_s: 0.5,
+            duration_s: None,
+            stop_request: None,
+            model_error_fraction: None,
+            motion: None,
+            host: None,
+            arm: false,
+        }
+    }
+}
+
 /// The pose shaping limits (`configs/shaping.toml` `[pose.*]`) and the host
 /// config (`configs/host.toml`, whose `motion.workspace_margin_mm` is every
 /// motion source's workspace margin) of `configs`.
@@ -293,12 +322,7 @@ impl MotionPlan {
 
 /// Find a scenario by name (in `configs/scenarios/`) or path.
 pub fn resolve_scenario(configs: &Path, s: &str) -> anyhow::Result<Scenario> {
-    let p = Path::new(s);
-    let path = if p.exists() {
-        p.to_path_buf()
-    } else {
-        configs.join("scenarios").join(format!("{s}.toml"))
-    };
+    let path = Scenario::file_of(configs, s);
     if !path.exists() {
         anyhow::bail!("scenario `{s}`: neither a file nor {}", path.display());
     }

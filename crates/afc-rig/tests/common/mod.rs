@@ -5,9 +5,11 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 use hal_traits::LEGS;
+
+mod workdir;
 
 /// The binary under test, unmodified.
 pub const BIN: &str = env!("CARGO_BIN_EXE_afc-rig");
@@ -25,29 +27,7 @@ pub fn workdir() -> tempfile::TempDir {
 /// As [`workdir`], with `edit` applied to the rig.toml (its calibration
 /// file already set to the fresh one).
 pub fn workdir_with(edit: impl FnOnce(&mut toml::Table)) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let nominal = std::fs::read_to_string(configs().join("calibration.toml")).unwrap();
-    let now = rig_loop::calibration::rfc3339_utc(SystemTime::now());
-    let fresh: Vec<String> = nominal
-        .lines()
-        .map(|l| {
-            if l.starts_with("created_utc") {
-                format!("created_utc = \"{now}\"")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
-    std::fs::write(dir.path().join("calibration.toml"), fresh.join("\n") + "\n").unwrap();
-    let mut rig: toml::Table =
-        toml::from_str(&std::fs::read_to_string(configs().join("rig.toml")).unwrap()).unwrap();
-    rig["calibration"].as_table_mut().unwrap().insert(
-        "file".into(),
-        toml::Value::String(dir.path().join("calibration.toml").display().to_string()),
-    );
-    edit(&mut rig);
-    std::fs::write(dir.path().join("rig.toml"), toml::to_string(&rig).unwrap()).unwrap();
-    dir
+    workdir::fresh_workdir(&configs(), edit)
 }
 
 /// Copy the directory `from` (recursively) to `to`, e.g. the shipped
