@@ -8,16 +8,15 @@ washout (crates/washout, docs/washout.md) turns them into platform motion.
     python3 configs/cueing/generate.py
 """
 import math
+import os
 import random
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from synthetic import smoothstep, write_csv  # noqa: E402
 
 G = 9.80665
 RATE_HZ = 100.0
-
-
-def smoothstep(u):
-    """C2 ramp 0 -> 1 on u in [0, 1] (quintic), 0 below, 1 above."""
-    u = min(max(u, 0.0), 1.0)
-    return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
 
 
 def pulse(t, t0, rise, t1, fall):
@@ -37,12 +36,7 @@ def specific_force(a, roll, pitch):
 
 def write(name, rows, comment):
     header = ["time_s", "fx_mps2", "fy_mps2", "fz_mps2", "wx_deg_s", "wy_deg_s", "wz_deg_s"]
-    with open(name, "w") as f:
-        for line in comment.strip().splitlines():
-            f.write("# " + line + "\n")
-        f.write(",".join(header) + "\n")
-        for r in rows:
-            f.write(",".join(f"{v:.6f}" for v in r) + "\n")
+    write_csv(name, header, rows, comment, ",")
 
 
 def car_braking_lane_change():

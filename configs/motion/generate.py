@@ -6,24 +6,23 @@ the home pose of configs/geometry.toml (z = 1.17 m). See docs/motion.md.
     python3 configs/motion/generate.py
 """
 import math
+import os
 import random
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from synthetic import smoothstep, write_csv  # noqa: E402
 
 HOME_Z = 1.17
 
 
-def smoothstep(u):
-    """C2 ramp 0 -> 1 on u in [0, 1] (quintic), 0 outside below, 1 above."""
-    u = min(max(u, 0.0), 1.0)
-    return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+# A pose file's columns, the attitude in degrees or in radians.
+POSE_DEG = ["time_s", "x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg"]
+POSE_RAD = ["time_s", "x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad"]
 
 
 def write(name, header, rows, comment):
-    with open(name, "w") as f:
-        for line in comment.strip().splitlines():
-            f.write("# " + line + "\n")
-        f.write(", ".join(header) + "\n")
-        for r in rows:
-            f.write(", ".join(f"{v:.6f}" for v in r) + "\n")
+    write_csv(name, header, rows, comment, ", ")
 
 
 def braking_lane_change():
@@ -37,7 +36,7 @@ def braking_lane_change():
         lane = 0.5 * (1 - math.cos(2 * math.pi * (t - 3.0) / 4.0)) if 3.0 <= t <= 7.0 else 0.0
         side = math.sin(2 * math.pi * (t - 3.0) / 4.0) if 3.0 <= t <= 7.0 else 0.0
         rows.append([t, -0.06 * brake, 0.08 * lane, HOME_Z, 2.0 * side, -3.0 * brake, 0.0])
-    write("braking-lane-change.csv", ["time_s", "x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg"], rows,
+    write("braking-lane-change.csv", POSE_DEG, rows,
           "Braking then lane change (synthetic, configs/motion/generate.py): 50 Hz, 10 s.\n"
           "Braking 1-2.5 s: x to -0.06 m, pitch -3 deg; released 5-6 s. Lane change 3-7 s:\n"
           "y one cosine period, 0.08 m peak, roll 2 deg. Quintic smoothstep ramps (C2).")
@@ -57,7 +56,7 @@ def ship_seaway():
         yaw = math.radians(1.0) * math.sin(2 * math.pi * 0.05 * t)
         rows.append([t, 0.0, 0.0, HOME_Z + fade * z, fade * roll, fade * pitch, fade * yaw])
         t += 0.05 * (1.0 + 0.4 * (rng.random() - 0.5))
-    write("ship-seaway.csv", ["time_s", "x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad"], rows,
+    write("ship-seaway.csv", POSE_RAD, rows,
           "A ship in a seaway (synthetic, configs/motion/generate.py): irregular timestamps\n"
           "(20 Hz +-20 %), 60 s, 5 s fade in/out. Heave 0.06 m @ 0.11 Hz + 0.03 m @ 0.17 Hz,\n"
           "roll 4 deg @ 0.08 Hz, pitch 1.5 deg @ 0.13 Hz, yaw 1 deg @ 0.05 Hz.")
@@ -77,7 +76,7 @@ def random_test_signal():
         fade = smoothstep(t / 2.0) * smoothstep((20.0 - t) / 2.0)
         q = [fade * amp[i] * sum(math.sin(2 * math.pi * f * t + p) for f, p in comps[i]) for i in range(6)]
         rows.append([t, q[0], q[1], HOME_Z + q[2], math.degrees(q[3]), math.degrees(q[4]), math.degrees(q[5])])
-    write("random-test-signal.csv", ["time_s", "x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg"], rows,
+    write("random-test-signal.csv", POSE_DEG, rows,
           "Band-limited random test signal (synthetic, configs/motion/generate.py): 100 Hz, 20 s,\n"
           "per axis 16 sines uniform in 0.1-2 Hz, random phases (seed 7), RMS 15 mm / 1 deg,\n"
           "2 s fades.")
@@ -97,7 +96,7 @@ def chirp():
         ph = 2 * math.pi * f0 * dur * (math.exp(lnr * t / dur) - 1.0) / lnr
         q = [fade * amp[i] * math.sin(ph + i * math.pi / 2) for i in range(6)]
         rows.append([t, q[0], q[1], HOME_Z + q[2], q[3], q[4], q[5]])
-    write("chirp.csv", ["time_s", "x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg"], rows,
+    write("chirp.csv", POSE_DEG, rows,
           "Six-axis chirp (synthetic, configs/motion/generate.py): 100 Hz, 30 s, one logarithmic\n"
           "sweep 0.2 -> 3 Hz on every axis (a quarter period apart), 10 / 10 / 8 mm,\n"
           "0.8 / 0.8 / 0.5 deg, 2 s fades.")

@@ -182,34 +182,13 @@ impl AdaptiveFuzzy {
         Ok(c)
     }
 
-    /// The AFC with the gain reading of the fuzzy output (`afc-gain`): the
-    /// same tuner and `sigma`, `u = G u_a` with `G` in `gain.gain_range`
-    /// (see [`FuzzyGainSettings`] and [`fuzzy_gain`]).
-    #[allow(clippy::too_many_arguments)]
-    pub fn afc_gain(
-        settings: &AdaptiveSettings,
-        theta0: SVector<f64, 10>,
-        gravity_m_s2: f64,
-        nominal: NominalActuator,
-        actuator: ActuatorSettings,
-        tuner: SixLegTuner,
-        fuzzy: FuzzyTermSettings,
-        gain: FuzzyGainSettings,
-        period_s: f64,
-    ) -> Result<Self, adaptive::AdaptiveError> {
-        let mut c = Self::afc(
-            settings,
-            theta0,
-            gravity_m_s2,
-            nominal,
-            actuator,
-            tuner,
-            fuzzy,
-            period_s,
-        )?;
-        c.kind = ControllerKind::AfcGain;
-        c.gain_reading = Some(gain);
-        Ok(c)
+    /// This AFC (from [`afc`](Self::afc)) with the gain reading of the fuzzy
+    /// output (`afc-gain`): the same tuner and `sigma`, `u = G u_a` with `G`
+    /// in `gain.gain_range` (see [`FuzzyGainSettings`] and [`fuzzy_gain`]).
+    pub fn with_gain_reading(mut self, gain: FuzzyGainSettings) -> Self {
+        self.kind = ControllerKind::AfcGain;
+        self.gain_reading = Some(gain);
+        self
     }
 
     /// The current inertial estimate.

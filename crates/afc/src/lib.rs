@@ -11,7 +11,7 @@
 //!   `u = sat_10V(u_a + u_f)` (26) with adaptation paused on saturation;
 //! - [`AdaptiveFuzzy::adaptive`]: the paper's baseline, the same without `u_f`;
 //! - [`Pid`]: per-leg PID on leg length with velocity feed-forward;
-//! - [`AdaptiveFuzzy::afc_gain`] (`afc-gain`): the paper's other reading of
+//! - [`AdaptiveFuzzy::with_gain_reading`] (`afc-gain`): the paper's other reading of
 //!   the tuner's output (Section 5), a gain `u = G u_a` near 1 from the same
 //!   45 rules;
 //! - [`Backstepping`]: Sirouspour and Salcudean's adaptive backstepping, the

@@ -165,6 +165,29 @@ impl<'de> Deserialize<'de> for Frequencies {
 }
 
 impl Scenario {
+    /// A scenario record for a run that has no scenario file (a motion file,
+    /// a host stream, an acceptance test): the name, the period and the
+    /// duration for the logs and tables; its trajectory (still at zero) is
+    /// not used.
+    pub fn record(name: String, description: String, period_s: f64, duration_s: f64) -> Self {
+        let z = Vector6::zeros();
+        Scenario {
+            name,
+            description,
+            period_s,
+            duration_s,
+            model_error_fraction: None,
+            trajectory: Trajectory::Sines {
+                centre: z,
+                amplitude: z,
+                frequency_hz: z,
+                phase_rad: z,
+            },
+            kind: ScenarioKind::Sines,
+            expect: Expected::Completed,
+        }
+    }
+
     /// The file of the scenario `s`, given by name or as a path: the path
     /// itself when it exists, else `configs/scenarios/<s>.toml` below
     /// `configs` (which may not exist either: the caller says so).

@@ -189,27 +189,22 @@ impl Setup {
                 s.actuator.for_adaptive_baseline(),
                 period_s,
             )?),
-            ControllerKind::Afc => AnyController::AdaptiveFuzzy(AdaptiveFuzzy::afc(
-                &s.adaptive,
-                theta0,
-                g,
-                nominal,
-                s.actuator,
-                self.tuner.clone(),
-                s.fuzzy,
-                period_s,
-            )?),
-            ControllerKind::AfcGain => AnyController::AdaptiveFuzzy(AdaptiveFuzzy::afc_gain(
-                &s.adaptive,
-                theta0,
-                g,
-                nominal,
-                s.actuator,
-                self.tuner.clone(),
-                s.fuzzy,
-                s.fuzzy_gain,
-                period_s,
-            )?),
+            ControllerKind::Afc | ControllerKind::AfcGain => {
+                let afc = AdaptiveFuzzy::afc(
+                    &s.adaptive,
+                    theta0,
+                    g,
+                    nominal,
+                    s.actuator,
+                    self.tuner.clone(),
+                    s.fuzzy,
+                    period_s,
+                )?;
+                AnyController::AdaptiveFuzzy(match kind {
+                    ControllerKind::AfcGain => afc.with_gain_reading(s.fuzzy_gain),
+                    _ => afc,
+                })
+            }
             ControllerKind::Pid => AnyController::Pid(Pid::new(s.pid, nominal, period_s)),
             ControllerKind::Backstepping => AnyController::Backstepping(Backstepping::new(
                 &s.adaptive,

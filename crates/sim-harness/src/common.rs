@@ -80,22 +80,7 @@ pub fn pseudo_scenario(
     period_s: f64,
     duration_s: f64,
 ) -> Scenario {
-    let z = Vector6::zeros();
-    Scenario {
-        name,
-        description,
-        period_s,
-        duration_s,
-        model_error_fraction: None,
-        trajectory: afc::Trajectory::Sines {
-            centre: z,
-            amplitude: z,
-            frequency_hz: z,
-            phase_rad: z,
-        },
-        kind: afc::ScenarioKind::Sines,
-        expect: afc::Expected::Completed,
-    }
+    Scenario::record(name, description, period_s, duration_s)
 }
 
 /// The controllers of `--controller` (`all`: afc alone with `--host`).

@@ -436,25 +436,15 @@ fn host_scenario(plan: &HostPlan, period_s: f64) -> Scenario {
 /// The scenario record of a file run (name, period, duration: the file and
 /// 1 s at its last pose); its trajectory is not used.
 fn motion_scenario(file: &Path, file_duration_s: f64, period_s: f64) -> Scenario {
-    let z = stewart_kin::Vector6::zeros();
     let stem = file
         .file_stem()
         .map_or("file".into(), |s| s.to_string_lossy().into_owned());
-    Scenario {
-        name: format!("motion-{stem}"),
-        description: format!("{}, shaped", file.display()),
+    Scenario::record(
+        format!("motion-{stem}"),
+        format!("{}, shaped", file.display()),
         period_s,
-        duration_s: file_duration_s + 1.0,
-        model_error_fraction: None,
-        trajectory: afc::Trajectory::Sines {
-            centre: z,
-            amplitude: z,
-            frequency_hz: z,
-            phase_rad: z,
-        },
-        kind: afc::ScenarioKind::Sines,
-        expect: afc::Expected::Completed,
-    }
+        file_duration_s + 1.0,
+    )
 }
 
 /// What `kind` asks of the rig with `setup`'s `controller.toml`.
