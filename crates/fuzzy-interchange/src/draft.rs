@@ -5,8 +5,8 @@
 use std::fmt;
 
 use fuzzy::{
-    Connective, Consequent, Defuzzifier, FuzzySystem, Hedges, Input, InvalidSystem, Output,
-    Premise, RangePolicy, SNorm, Shape, SystemRule, TNorm,
+    Consequent, Defuzzifier, FuzzySystem, Input, InvalidSystem, Output, RangePolicy, SNorm, Shape,
+    SystemRule, TNorm,
 };
 
 /// Longest name of a system, variable or term, in bytes.
@@ -265,23 +265,11 @@ impl Draft {
         if !(weight.is_finite() && (0.0..=1.0).contains(&weight)) {
             return Err(bad("the weight must be in [0, 1]"));
         }
-        self.rules.push(SystemRule {
-            premises: antecedent
-                .iter()
-                .map(|t| {
-                    t.map(|term| Premise {
-                        term,
-                        negated: false,
-                        hedges: Hedges::NONE,
-                    })
-                })
-                .collect(),
-            conclusions: consequent.to_vec(),
-            conclusion_hedges: Vec::new(),
-            output_premises: Vec::new(),
+        self.rules.push(SystemRule::and_of_terms(
+            antecedent,
+            consequent.to_vec(),
             weight,
-            connective: Connective::And,
-        });
+        ));
         Ok(())
     }
 

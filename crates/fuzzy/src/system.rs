@@ -132,6 +132,35 @@ pub struct SystemRule {
     pub connective: Connective,
 }
 
+impl SystemRule {
+    /// A plain rule: each input's term (`None`: the input is not mentioned),
+    /// none negated or hedged, joined by AND, concluding `conclusions`
+    /// (no conclusion hedges, no output premises), of `weight`.
+    pub fn and_of_terms(
+        terms: &[Option<usize>],
+        conclusions: Vec<Option<usize>>,
+        weight: f64,
+    ) -> Self {
+        SystemRule {
+            premises: terms
+                .iter()
+                .map(|t| {
+                    t.map(|term| Premise {
+                        term,
+                        negated: false,
+                        hedges: Hedges::NONE,
+                    })
+                })
+                .collect(),
+            conclusions,
+            conclusion_hedges: Vec::new(),
+            output_premises: Vec::new(),
+            weight,
+            connective: Connective::And,
+        }
+    }
+}
+
 /// A term prepared for evaluation: a branch-free form for trapezoid,
 /// triangle, Gaussian and bell, else the defining formula.
 #[derive(Clone, Copy, Debug)]

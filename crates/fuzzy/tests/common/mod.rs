@@ -11,8 +11,7 @@ pub use fuzzy::Shape as Membership;
 /// The two MATLAB T-norms the random systems use.
 pub use fuzzy::TNorm as Conjunction;
 use fuzzy::{
-    Connective, Consequent, EvalError, FuzzySystem, Hedges, Input, Output, Premise, RangePolicy,
-    SNorm, SystemRule, Workspace,
+    Consequent, EvalError, FuzzySystem, Input, Output, RangePolicy, SNorm, SystemRule, Workspace,
 };
 use fuzzy_interchange::{ConfigError, SystemFile};
 
@@ -290,23 +289,7 @@ pub fn build(desc: &Desc) -> System {
     let rules = desc
         .rules
         .iter()
-        .map(|(ant, cons, w)| SystemRule {
-            premises: ant
-                .iter()
-                .map(|t| {
-                    t.map(|term| Premise {
-                        term,
-                        negated: false,
-                        hedges: Hedges::NONE,
-                    })
-                })
-                .collect(),
-            conclusions: cons.clone(),
-            conclusion_hedges: Vec::new(),
-            output_premises: Vec::new(),
-            weight: *w,
-            connective: Connective::And,
-        })
+        .map(|(ant, cons, w)| SystemRule::and_of_terms(ant, cons.clone(), *w))
         .collect();
     System::new(
         FuzzySystem::new(
