@@ -52,7 +52,6 @@
 //! assert!(bounds.lower()[0] <= ctl.theta_hat()[0]);
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

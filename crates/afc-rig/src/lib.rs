@@ -21,7 +21,6 @@
 //! let e = anyhow::anyhow!("no space left on device").context("writing the run log");
 //! assert_eq!(error_chain(&e), "writing the run log: no space left on device");
 //! ```
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

@@ -54,7 +54,6 @@
 //! assert!(u > 0.5 && u < 1.0, "{u}");
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

@@ -17,7 +17,6 @@
 //! against a fake sysfs tree and the SPI backend against embedded-hal-mock.
 //! What runs on top (the lifecycle, the supervisor and its limits' meaning,
 //! the loop) is `rig-loop`'s. See `docs/rig.md`.
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

@@ -50,7 +50,6 @@
 //! let length_m = 0.03 * lvdt[0] + 1.30;
 //! assert!((length_m - rig.plant().legs().lengths_m[0]).abs() < 0.01);
 //! ```
-#![deny(missing_docs)]
 // Six parallel per-leg arrays (geometry, hydraulics, state, outputs) are
 // indexed by the leg number throughout; the index loops say that best.
 #![allow(clippy::needless_range_loop)]

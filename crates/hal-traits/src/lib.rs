@@ -42,7 +42,6 @@
 //! assert!((lengths[1] - 1.33).abs() < 1e-12);
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

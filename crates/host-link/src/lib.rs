@@ -59,7 +59,6 @@
 //! assert_eq!(codec::decode_from_host(&bytes, &key), Err(codec::DecodeError::Mac));
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

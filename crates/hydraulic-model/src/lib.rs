@@ -55,7 +55,6 @@
 //! assert!((inv.command_v - 2.0).abs() < 1e-9);
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

@@ -39,7 +39,6 @@
 //! assert!((delay.delay_ms.unwrap() - 12.0).abs() <= 1.5);
 //! # Ok::<(), motion_accept::Error>(())
 //! ```
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

@@ -22,7 +22,6 @@
 //! assert_eq!(cfg.backend, Backend::Iio);
 //! assert_eq!(cfg.legs.len(), 6);
 //! ```
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

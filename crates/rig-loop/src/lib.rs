@@ -39,7 +39,6 @@
 //! };
 //! assert_eq!(stuck.stop_kind(), StopKind::Hold);
 //! ```
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

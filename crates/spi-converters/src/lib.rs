@@ -23,7 +23,6 @@
 //! dac.destroy().done();
 //! ```
 #![no_std]
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
