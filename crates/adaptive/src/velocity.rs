@@ -60,6 +60,11 @@ fn error_pole(period_s: f64, bandwidth_rad_s: f64) -> Result<f64, AdaptiveError>
     Ok(num_traits::Float::exp(-bandwidth_rad_s * period_s))
 }
 
+/// `z` with each non-finite component 0: the first sample a tracker starts at.
+fn finite_or_zero<const N: usize>(z: &SVector<f64, N>) -> SVector<f64, N> {
+    z.map(|v| if v.is_finite() { v } else { 0.0 })
+}
+
 impl<const N: usize> AlphaBeta<N> {
     /// A tracker with both error poles at `exp(-bandwidth_rad_s * period_s)`.
     ///
@@ -105,13 +110,7 @@ impl<const N: usize> AlphaBeta<N> {
     /// supervisor decides what a bad reading means.
     pub fn update(&mut self, z: &SVector<f64, N>) -> (SVector<f64, N>, SVector<f64, N>) {
         if !self.initialised {
-            let mut p = *z;
-            for v in p.iter_mut() {
-                if !v.is_finite() {
-                    *v = 0.0;
-                }
-            }
-            self.reset(p, SVector::zeros());
+            self.reset(finite_or_zero(z), SVector::zeros());
             return (self.position, self.velocity);
         }
         for i in 0..N {
@@ -198,13 +197,7 @@ impl<const N: usize> AlphaBetaGamma<N> {
     /// First-sample and non-finite handling as [`AlphaBeta::update`].
     pub fn update(&mut self, z: &SVector<f64, N>) -> (SVector<f64, N>, SVector<f64, N>) {
         if !self.initialised {
-            let mut p = *z;
-            for v in p.iter_mut() {
-                if !v.is_finite() {
-                    *v = 0.0;
-                }
-            }
-            self.reset(p, SVector::zeros());
+            self.reset(finite_or_zero(z), SVector::zeros());
             return (self.position, self.velocity);
         }
         let t = self.period_s;

@@ -226,10 +226,23 @@ pub fn friction_n(params: &ActuatorParams, stroke_rate_mps: f64) -> f64 {
 /// `c min(d / ramp, 1) d_dot`, never pulling (clipped at zero).
 #[inline]
 pub fn end_stop_n(params: &ActuatorParams, stroke_m: f64, stroke_rate_mps: f64) -> f64 {
+    let ramp_m = params.end_stops.damping_ramp_m;
+    end_stop_with(params, stroke_m, stroke_rate_mps, |depth| depth / ramp_m)
+}
+
+/// [`end_stop_n`] with the damping ramp's fraction `depth / ramp` given by
+/// `ramp_of(depth)` (the fast model multiplies by the inverse it keeps).
+#[inline(always)]
+pub(crate) fn end_stop_with(
+    params: &ActuatorParams,
+    stroke_m: f64,
+    stroke_rate_mps: f64,
+    ramp_of: impl Fn(f64) -> f64,
+) -> f64 {
     let e = &params.end_stops;
     let s_max = params.cylinder.stroke_m;
     let cushion = |depth: f64, depth_rate: f64| -> f64 {
-        let ramp = depth / e.damping_ramp_m;
+        let ramp = ramp_of(depth);
         let ramp = if ramp < 1.0 { ramp } else { 1.0 };
         let f = e.stiffness_n_per_m * depth + e.damping_n_s_per_m * ramp * depth_rate;
         if f > 0.0 { f } else { 0.0 }

@@ -1,7 +1,9 @@
 //! [`LegModel`]: a leg's parameters with the constants that the derivative
 //! needs precomputed, for plants that evaluate it millions of times.
 
-use crate::leg::{LegOutputs, LegState, LegStateDerivative, assemble, null_if_not_finite};
+use crate::leg::{
+    LegOutputs, LegState, LegStateDerivative, assemble, end_stop_with, null_if_not_finite,
+};
 use crate::{ActuatorParams, Supply};
 
 #[allow(unused_imports)] // needed for sqrt in no_std builds
@@ -77,21 +79,7 @@ impl LegModel {
 
     #[inline(always)]
     fn end_stop(&self, stroke_m: f64, rate: f64) -> f64 {
-        let e = &self.params.end_stops;
-        let s_max = self.params.cylinder.stroke_m;
-        let cushion = |depth: f64, depth_rate: f64| -> f64 {
-            let ramp = depth * self.inv_ramp;
-            let ramp = if ramp < 1.0 { ramp } else { 1.0 };
-            let f = e.stiffness_n_per_m * depth + e.damping_n_s_per_m * ramp * depth_rate;
-            if f > 0.0 { f } else { 0.0 }
-        };
-        if stroke_m < 0.0 {
-            cushion(-stroke_m, -rate)
-        } else if stroke_m > s_max {
-            -cushion(stroke_m - s_max, rate)
-        } else {
-            0.0
-        }
+        end_stop_with(&self.params, stroke_m, rate, |depth| depth * self.inv_ramp)
     }
 
     /// Time derivative of the leg's state and its forces: exactly the model
