@@ -148,27 +148,41 @@ fn spawn_sim_on(configs: &Path, out: &Path, arm: bool, extra: &[&str]) -> Sim {
 
 /// Start a session with the sim (a new nonce per try): its id.
 fn start_session(sock: &UdpSocket, to: SocketAddr) -> u64 {
-    let mut rx = [0u8; 512];
     for nonce in 1..=50u64 {
-        let mut b = [0u8; codec::START_LEN];
-        let st = Start {
-            host_nonce: nonce,
-            host_time_us: 0,
-        };
-        codec::encode_start(&st, &key(), &mut b);
-        sock.send_to(&b, to).unwrap();
-        let until = Instant::now() + Duration::from_millis(100);
-        while Instant::now() < until {
-            if let Ok(n) = sock.recv(&mut rx)
-                && let Ok(FromController::Ack(a)) = codec::decode_from_controller(&rx[..n], &key())
-                && a.host_nonce == nonce
-            {
-                return a.session_id;
-            }
-            std::thread::sleep(Duration::from_millis(1));
+        sock.send_to(&start_datagram(nonce, 0), to).unwrap();
+        if let Some(id) = ack_of(sock, nonce) {
+            return id;
         }
     }
     panic!("no session ack");
+}
+
+/// A session start with `nonce` dated `host_time_us`, sealed with the key.
+fn start_datagram(nonce: u64, host_time_us: u64) -> [u8; codec::START_LEN] {
+    let mut b = [0u8; codec::START_LEN];
+    let st = Start {
+        host_nonce: nonce,
+        host_time_us,
+    };
+    codec::encode_start(&st, &key(), &mut b);
+    b
+}
+
+/// The session id of the ack of the start with `nonce`, if one reaches
+/// `sock` within 100 ms.
+fn ack_of(sock: &UdpSocket, nonce: u64) -> Option<u64> {
+    let mut rx = [0u8; 512];
+    let until = Instant::now() + Duration::from_millis(100);
+    while Instant::now() < until {
+        if let Ok(n) = sock.recv(&mut rx)
+            && let Ok(FromController::Ack(a)) = codec::decode_from_controller(&rx[..n], &key())
+            && a.host_nonce == nonce
+        {
+            return Some(a.session_id);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    None
 }
 
 fn status_of(bytes: &[u8]) -> Option<Status> {
@@ -875,24 +889,11 @@ fn a_park_before_any_engage_ends_the_session_with_exit_0() {
 /// A session start with `nonce` dated `host_time_us`, sent until its ack:
 /// the datagram (for a replay) and the session id.
 fn start_at(sock: &UdpSocket, to: SocketAddr, nonce: u64, host_time_us: u64) -> (Vec<u8>, u64) {
-    let mut b = [0u8; codec::START_LEN];
-    let st = Start {
-        host_nonce: nonce,
-        host_time_us,
-    };
-    codec::encode_start(&st, &key(), &mut b);
-    let mut rx = [0u8; 512];
+    let b = start_datagram(nonce, host_time_us);
     for _ in 0..50 {
         sock.send_to(&b, to).unwrap();
-        let until = Instant::now() + Duration::from_millis(100);
-        while Instant::now() < until {
-            if let Ok(n) = sock.recv(&mut rx)
-                && let Ok(FromController::Ack(a)) = codec::decode_from_controller(&rx[..n], &key())
-                && a.host_nonce == nonce
-            {
-                return (b.to_vec(), a.session_id);
-            }
-            std::thread::sleep(Duration::from_millis(1));
+        if let Some(id) = ack_of(sock, nonce) {
+            return (b.to_vec(), id);
         }
     }
     panic!("no ack of start {nonce}");
@@ -940,13 +941,7 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
             sock.send_to(&ahead, to).unwrap();
             seq += 1;
             let back = ((t - 10.0).max(0.0) * 1e6) as u64;
-            let mut b = [0u8; codec::START_LEN];
-            let st = Start {
-                host_nonce: 99,
-                host_time_us: back,
-            };
-            codec::encode_start(&st, &key(), &mut b);
-            sock.send_to(&b, to).unwrap();
+            sock.send_to(&start_datagram(99, back), to).unwrap();
             replayer.send_to(&first, to).unwrap();
         }
         while let Ok(n) = sock.recv(&mut rx) {

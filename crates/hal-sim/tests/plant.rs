@@ -518,17 +518,21 @@ fn unreachable_or_unholdable_poses_are_refused() {
     let pf = platform();
     let pc = plant_config();
     let hyd = hal_sim::leg_hydraulics(&datasheet(), &pc);
+    // The refusal of a plant carrying `payload` at `pose`, stepped at `step_s`.
+    let refusal = |payload: &stewart_kin::InertialParams, step_s: f64, pose: &Pose| {
+        Plant::at_rest(
+            &pf.geometry,
+            pf.gravity_m_s2,
+            payload,
+            &hyd,
+            &pc.legs,
+            step_s,
+            pose,
+        )
+        .unwrap_err()
+    };
     let too_high = Pose::new(0.0, 0.0, 1.7, 0.0, 0.0, 0.0);
-    let e = Plant::at_rest(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &hyd,
-        &pc.legs,
-        1e-4,
-        &too_high,
-    )
-    .unwrap_err();
+    let e = refusal(&pf.payload, 1e-4, &too_high);
     assert!(matches!(e, PlantError::Kinematics(_)), "{e}");
     // A 20 t payload cannot be carried at 100 bar.
     let heavy = stewart_kin::InertialParams::from_mass_com_inertia(
@@ -536,28 +540,10 @@ fn unreachable_or_unholdable_poses_are_refused() {
         nalgebra::Vector3::zeros(),
         nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1250.0, 1250.0, 2500.0)),
     );
-    let e = Plant::at_rest(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &heavy,
-        &hyd,
-        &pc.legs,
-        1e-4,
-        &home(),
-    )
-    .unwrap_err();
+    let e = refusal(&heavy, 1e-4, &home());
     assert!(matches!(e, PlantError::CannotHold { .. }), "{e}");
     assert!(e.to_string().contains("cannot hold"));
-    let e = Plant::at_rest(
-        &pf.geometry,
-        pf.gravity_m_s2,
-        &pf.payload,
-        &hyd,
-        &pc.legs,
-        0.01,
-        &home(),
-    )
-    .unwrap_err();
+    let e = refusal(&pf.payload, 0.01, &home());
     assert!(
         matches!(e, PlantError::Invalid { key: "step_s", .. }),
         "{e}"
