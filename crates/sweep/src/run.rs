@@ -65,7 +65,15 @@ pub struct SweepArgs {
     /// the procedure of `afc-rig calibrate`).
     #[arg(long)]
     pub no_calibrate: bool,
-    /// Output directory (default target/sweep/).
+    /// The outputs.
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+/// Where and how a sweep or a merge reports.
+#[derive(Args, Debug, Clone)]
+pub struct OutputArgs {
+    /// Output directory (default target/sweep/, for a merge target/sweep/merged).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Skip the plots.
@@ -74,6 +82,13 @@ pub struct SweepArgs {
     /// Print the summary as JSON on standard output, nothing else there.
     #[arg(long)]
     pub json: bool,
+}
+
+impl OutputArgs {
+    /// The output directory: `--out`, else `default`.
+    fn dir(&self, default: &str) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| PathBuf::from(default))
+    }
 }
 
 /// Subcommands of `cargo xtask sweep`.
@@ -89,15 +104,9 @@ pub struct MergeArgs {
     /// The shards' output directories (each with manifest.json and draws.csv).
     #[arg(required = true)]
     pub dirs: Vec<PathBuf>,
-    /// Output directory (default target/sweep/merged).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Skip the plots.
-    #[arg(long)]
-    pub no_plots: bool,
-    /// Print the summary as JSON on standard output, nothing else there.
-    #[arg(long)]
-    pub json: bool,
+    /// The outputs.
+    #[command(flatten)]
+    pub output: OutputArgs,
 }
 
 fn parse_shard(s: &str) -> Result<(u64, u64)> {
@@ -468,13 +477,10 @@ pub fn run(args: SweepArgs) -> Result<()> {
         return merge_cmd(m);
     }
     let plan = Plan::load(&args)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("target/sweep"));
+    let out = args.output.dir("target/sweep");
     let t0 = Instant::now();
     let cpu0 = cpu_time_s();
-    let recs = plan.execute(args.json);
+    let recs = plan.execute(args.output.json);
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_time_s() - cpu0;
     let summary = summary::summarise(&plan.manifest, &recs);
@@ -484,10 +490,10 @@ pub fn run(args: SweepArgs) -> Result<()> {
         &plan.manifest,
         &summary,
         &recs,
-        !args.no_plots,
-        args.json,
+        !args.output.no_plots,
+        args.output.json,
     )?;
-    if !args.json {
+    if !args.output.json {
         let sim_s: f64 = plan
             .scenarios
             .iter()
@@ -599,13 +605,17 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(Manifest, Vec<Record>)> {
 
 fn merge_cmd(args: MergeArgs) -> Result<()> {
     let (manifest, recs) = merge(&args.dirs)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("target/sweep/merged"));
+    let out = args.output.dir("target/sweep/merged");
     let summary = summary::summarise(&manifest, &recs);
     write_outputs(&out, &manifest, &recs, &summary)?;
-    report(&out, &manifest, &summary, &recs, !args.no_plots, args.json)?;
+    report(
+        &out,
+        &manifest,
+        &summary,
+        &recs,
+        !args.output.no_plots,
+        args.output.json,
+    )?;
     all_completed(&recs)
 }
 
@@ -640,10 +650,12 @@ mod tests {
             controllers: vec!["all".into()],
             duration: Some(1.0),
             shard: shard.map(String::from),
-            out: Some(out.to_path_buf()),
             no_calibrate: false,
-            no_plots: true,
-            json: true,
+            output: OutputArgs {
+                out: Some(out.to_path_buf()),
+                no_plots: true,
+                json: true,
+            },
         }
     }
 
