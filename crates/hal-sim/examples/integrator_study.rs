@@ -162,16 +162,7 @@ fn run(
 
 /// Pack / unpack the plant state as 37 numbers.
 fn pack(p: &Plant) -> Vec<f64> {
-    let s = p.state();
-    let mut v = Vec::with_capacity(37);
-    v.extend(s.position_m.iter());
-    v.extend(s.orientation.coords.iter());
-    v.extend(s.velocity_mps.iter());
-    v.extend(s.angular_velocity_rad_s.iter());
-    for l in &s.legs {
-        v.extend([l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]);
-    }
-    v
+    p.state().components().to_vec()
 }
 
 fn unpack(p: &mut Plant, v: &[f64]) {
@@ -193,16 +184,7 @@ fn unpack(p: &mut Plant, v: &[f64]) {
 }
 
 fn rate(p: &Plant) -> Vec<f64> {
-    let d = p.state_derivative();
-    let mut v = Vec::with_capacity(37);
-    v.extend(d.position.iter());
-    v.extend(d.orientation.coords.iter());
-    v.extend(d.velocity.iter());
-    v.extend(d.angular_velocity.iter());
-    for l in &d.legs {
-        v.extend([l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]);
-    }
-    v
+    p.state_derivative().components().to_vec()
 }
 
 /// Eigenvalues of the plant linearised at its current state (central

@@ -66,15 +66,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
 /// The 37 state components' bit patterns folded into one word (FNV-1a).
 fn fingerprint(x: &PlantState) -> u64 {
-    let mut v: Vec<f64> = Vec::new();
-    v.extend(x.position_m.iter());
-    v.extend(x.orientation.coords.iter());
-    v.extend(x.velocity_mps.iter());
-    v.extend(x.angular_velocity_rad_s.iter());
-    for l in &x.legs {
-        v.extend([l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]);
-    }
-    v.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, c| {
-        (h ^ c.to_bits()).wrapping_mul(0x0100_0000_01b3)
-    })
+    x.components()
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, c| {
+            (h ^ c.to_bits()).wrapping_mul(0x0100_0000_01b3)
+        })
 }

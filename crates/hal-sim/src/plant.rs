@@ -101,7 +101,40 @@ pub struct PlantState {
     pub legs: [LegState; LEGS],
 }
 
+/// The components of a state or of its derivative in
+/// [`PlantState::components`]' order.
+fn components(rigid: [&[f64]; 4], legs: &[[f64; 4]; LEGS]) -> [f64; PlantState::COMPONENTS] {
+    let mut v = [0.0; PlantState::COMPONENTS];
+    let mut k = 0;
+    for part in rigid.into_iter().chain(legs.iter().map(|l| &l[..])) {
+        v[k..k + part.len()].copy_from_slice(part);
+        k += part.len();
+    }
+    v
+}
+
 impl PlantState {
+    /// How many numbers a state (or its [`StateDerivative`]) is: position 3,
+    /// orientation 4, velocity 3, angular velocity 3, and 4 per leg.
+    pub const COMPONENTS: usize = 13 + 4 * LEGS;
+
+    /// The state as numbers: position, orientation (the quaternion's
+    /// coordinates `i, j, k, w`), velocity, angular velocity, then each
+    /// leg's spool position, spool velocity, `P1` and `P2`.
+    pub fn components(&self) -> [f64; Self::COMPONENTS] {
+        components(
+            [
+                self.position_m.as_slice(),
+                self.orientation.coords.as_slice(),
+                self.velocity_mps.as_slice(),
+                self.angular_velocity_rad_s.as_slice(),
+            ],
+            &self
+                .legs
+                .map(|l| [l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]),
+        )
+    }
+
     /// All components finite.
     pub fn is_finite(&self) -> bool {
         self.position_m.iter().all(|v| v.is_finite())
@@ -186,6 +219,21 @@ pub struct StateDerivative {
 }
 
 impl StateDerivative {
+    /// The derivative as numbers, in [`PlantState::components`]' order.
+    pub fn components(&self) -> [f64; PlantState::COMPONENTS] {
+        components(
+            [
+                self.position.as_slice(),
+                self.orientation.coords.as_slice(),
+                self.velocity.as_slice(),
+                self.angular_velocity.as_slice(),
+            ],
+            &self
+                .legs
+                .map(|l| [l.spool_pos, l.spool_vel, l.p1_pa, l.p2_pa]),
+        )
+    }
+
     fn weighted(k1: &Self, k2: &Self, k3: &Self, k4: &Self) -> Self {
         let mut legs = k1.legs;
         for i in 0..LEGS {
