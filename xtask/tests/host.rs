@@ -146,6 +146,13 @@ fn spawn_sim_on(configs: &Path, out: &Path, arm: bool, extra: &[&str]) -> Sim {
     Sim { child, addr, log }
 }
 
+/// A non-blocking UDP socket bound to a free port of `ip`.
+fn nonblocking_socket(ip: &str) -> UdpSocket {
+    let sock = UdpSocket::bind((ip, 0)).unwrap();
+    sock.set_nonblocking(true).unwrap();
+    sock
+}
+
 /// Start a session with the sim (a new nonce per try): its id.
 fn start_session(sock: &UdpSocket, to: SocketAddr) -> u64 {
     for nonce in 1..=50u64 {
@@ -223,10 +230,8 @@ fn host(
     park: bool,
     plan: impl Fn(u64, u32) -> Vec<(usize, Vec<u8>)>,
 ) -> Status {
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
-    let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
-    stranger.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
+    let stranger = nonblocking_socket("127.0.0.2");
     let id = start_session(&sock, to);
     let start = Instant::now();
     let dt = 1.0 / RATE_HZ;
@@ -651,8 +656,7 @@ fn the_python_example_host_drives_a_session_to_its_park() {
 fn without_the_local_arm_the_hosts_engage_is_refused_and_reported() {
     let dir = tempfile::tempdir().unwrap();
     let mut sim = spawn_sim(dir.path(), false);
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
     let id = start_session(&sock, sim.addr);
     let mut rx = [0u8; 512];
     let mut last: Option<Status> = None;
@@ -734,8 +738,7 @@ fn flooded_host(
     flood_s: f64,
     rate_hz: f64,
 ) -> (Status, [(u64, f64); 2], u32) {
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
     let id = start_session(&sock, to);
     let other = Key::new(&[0x3d; codec::KEY_LEN]);
     let forged = encode_with(&other, id, 7, 0.07, HostCommand::Engage, PARK_Z + 0.1).to_vec();
@@ -860,8 +863,7 @@ fn a_flood_at_line_rate_from_anyone_stops_no_session_at_10_and_1_ms() {
 fn a_park_before_any_engage_ends_the_session_with_exit_0() {
     let dir = tempfile::tempdir().unwrap();
     let sim = spawn_sim(dir.path(), true);
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
     let id = start_session(&sock, sim.addr);
     let started = Instant::now();
     for k in 0..20u32 {
@@ -904,8 +906,7 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
     let dir = tempfile::tempdir().unwrap();
     let sim = spawn_sim(dir.path(), true);
     let to = sim.addr;
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
     // Another port of the host's address: a configured host, for the replays.
     let replayer = UdpSocket::bind("127.0.0.1:0").unwrap();
     let clock = Instant::now();

@@ -288,23 +288,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t_end = 2.0;
     let (rk4, exp) = (IntegratorScheme::Rk4, IntegratorScheme::ExpRk4);
     let off = f64::INFINITY;
-    let methods: [(&str, IntegratorScheme, f64, f64); 15] = [
-        ("RK4", rk4, 5e-5, off),
-        ("RK4", rk4, 1e-4, off),
-        ("RK4", rk4, 1.25e-4, off),
-        ("RK4", rk4, 2e-4, off),
-        ("RK4 + guard 2.5", rk4, 1e-4, 2.5),
-        ("RK4 + guard 2.5", rk4, 2e-4, 2.5),
-        ("RK4 + guard 2.5", rk4, 2.5e-4, 2.5),
-        ("RK4 + guard 2.5", rk4, 5e-4, 2.5),
-        ("RK4 + guard 2.5", rk4, 1e-3, 2.5),
-        ("exp-RK4", exp, 2e-4, off),
-        ("exp-RK4", exp, 5e-4, off),
-        ("exp-RK4", exp, 1e-3, off),
-        ("exp-RK4 + guard 2.5", exp, 5e-4, 2.5),
-        ("exp-RK4 + guard 2.5", exp, 1e-3, 2.5),
-        ("exp-RK4 + guard 10", exp, 1e-3, 10.0),
+    // Each method (name, scheme, stiffness guard) at its steps.
+    let families: [(&str, IntegratorScheme, f64, &[f64]); 5] = [
+        ("RK4", rk4, off, &[5e-5, 1e-4, 1.25e-4, 2e-4]),
+        (
+            "RK4 + guard 2.5",
+            rk4,
+            2.5,
+            &[1e-4, 2e-4, 2.5e-4, 5e-4, 1e-3],
+        ),
+        ("exp-RK4", exp, off, &[2e-4, 5e-4, 1e-3]),
+        ("exp-RK4 + guard 2.5", exp, 2.5, &[5e-4, 1e-3]),
+        ("exp-RK4 + guard 10", exp, 10.0, &[1e-3]),
     ];
+    let methods: Vec<(&str, IntegratorScheme, f64, f64)> = families
+        .iter()
+        .flat_map(|&(name, scheme, guard, steps)| {
+            steps.iter().map(move |&h| (name, scheme, h, guard))
+        })
+        .collect();
     for sc in [
         Scenario::Sine,
         Scenario::Step,
@@ -321,7 +323,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "| method | step (s) | result | max pose error (m or rad) | max pressure error (bar) | extra sub-steps | wall per simulated s (ms) |"
         );
         println!("|---|---|---|---|---|---|---|");
-        for (name, scheme, h, guard) in methods {
+        for &(name, scheme, h, guard) in &methods {
             let r = run(&s, sc, scheme, h, guard, t_end);
             let (mut dq, mut dp) = (0.0f64, 0.0f64);
             for ((qa, pa), (qb, pb)) in r.samples.iter().zip(reference.samples.iter()) {
