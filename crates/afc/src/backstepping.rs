@@ -16,16 +16,15 @@
 //! the Lyapunov function and what was chosen where the paper's details were
 //! not at hand are in `docs/controller.md` ("Backstepping").
 
-use adaptive::{InertialBounds, PlatformModel, SlotineLi};
+use adaptive::InertialBounds;
 use hal_traits::{LEGS, VALVE_LIMIT_V, ValveCommand};
 use hydraulic_model::{
     command_for_force_rate, gamma1, gamma2, leakage_term, motion_term_f0, valve_term_g0,
 };
 use nalgebra::SVector;
-use stewart_kin::Vector6;
 
 use crate::actuator::NominalActuator;
-use crate::controllers::{Controller, desired_leg_forces};
+use crate::controllers::{Controller, SlotineLiStage};
 use crate::settings::{AdaptiveSettings, BacksteppingSettings};
 use crate::types::{ControlError, ControlOutput, ControllerKind, Estimate, ReferenceSample};
 use crate::valve_id::ValveScales;
@@ -35,16 +34,13 @@ use crate::valve_id::ValveScales;
 /// chamber pressures.
 #[derive(Debug, Clone)]
 pub struct Backstepping {
-    law: SlotineLi<6, 10>,
-    model: PlatformModel,
+    stage: SlotineLiStage,
     bounds: InertialBounds,
     nominal: NominalActuator,
     settings: BacksteppingSettings,
     coupling_n_per_m: f64,
-    period_s: f64,
     /// `(beta, beta Kq)` over their nominal values, per leg.
     scale: [[f64; 2]; LEGS],
-    prev_force_desired_n: Option<Vector6>,
 }
 
 /// The nominal hydraulic stiffness `beta (A1^2/V1 + A2^2/V2)` of a leg at
@@ -78,16 +74,12 @@ impl Backstepping {
             });
         }
         Ok(Self {
-            law: SlotineLi::new(adaptive.gains, period_s, theta0, &adaptive.bounds)?
-                .with_regressor(adaptive.regressor),
-            model: PlatformModel { gravity_m_s2 },
+            stage: SlotineLiStage::new(adaptive, theta0, gravity_m_s2, period_s)?,
             bounds: adaptive.bounds,
             coupling_n_per_m: settings.coupling_fraction * mid_stroke_stiffness_n_per_m(&nominal),
             nominal,
             settings,
-            period_s,
             scale: [[1.0; 2]; LEGS],
-            prev_force_desired_n: None,
         })
     }
 
@@ -105,7 +97,7 @@ impl Backstepping {
 
     /// The inertial estimate.
     pub fn theta_hat(&self) -> &SVector<f64, 10> {
-        self.law.theta_hat()
+        self.stage.theta_hat()
     }
 
     /// The hydraulic scales `(beta, beta Kq) / nominal` per leg.
@@ -149,7 +141,7 @@ impl Controller for Backstepping {
     }
 
     fn reset(&mut self) {
-        self.prev_force_desired_n = None;
+        self.stage.reset();
     }
 
     fn step(
@@ -162,14 +154,7 @@ impl Controller for Backstepping {
             controller: ControllerKind::Backstepping.name(),
         })?;
         // Stage 1: Slotine-Li, desired leg forces and their rate.
-        let (law, f_d, f_d_rate) = desired_leg_forces(
-            &mut self.law,
-            &self.model,
-            est,
-            r,
-            &mut self.prev_force_desired_n,
-            self.period_s,
-        )?;
+        let (law, f_d, f_d_rate) = self.stage.desired_leg_forces(est, r)?;
         let s_leg = est.jl * law.s;
 
         // Stage 2: the force loop per leg on the measured pressures.
@@ -207,20 +192,20 @@ impl Controller for Backstepping {
             for (scale, du) in self.scale.iter_mut().zip(update.iter()) {
                 for k in 0..2 {
                     let leak = self.settings.leakage_per_s * (scale[k] - 1.0);
-                    let next = scale[k] + self.period_s * (du[k] - leak);
+                    let next = scale[k] + self.stage.period_s * (du[k] - leak);
                     if next.is_finite() {
                         scale[k] = next.clamp(lo, hi);
                     }
                 }
             }
         }
-        out.adapted = self.law.adapt(&self.bounds, any_sat);
+        out.adapted = self.stage.adapt(&self.bounds, any_sat);
         for leg in 0..LEGS {
             out.flow_gain_scale[leg] = self.scale[leg][1] / self.scale[leg][0];
         }
         out.tau_d = law.tau_d;
         out.force_desired_n = f_d;
-        out.theta_hat = *self.law.theta_hat();
+        out.theta_hat = *self.stage.theta_hat();
         Ok(())
     }
 }

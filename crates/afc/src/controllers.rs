@@ -59,8 +59,7 @@ pub trait Controller {
 #[derive(Debug, Clone)]
 pub struct AdaptiveFuzzy {
     kind: ControllerKind,
-    law: SlotineLi<6, 10>,
-    model: PlatformModel,
+    stage: SlotineLiStage,
     bounds: InertialBounds,
     nominal: NominalActuator,
     actuator: ActuatorSettings,
@@ -78,8 +77,6 @@ pub struct AdaptiveFuzzy {
     command_biquad: Option<Biquad>,
     /// `Some`: the gain reading `u = G u_a` of the fuzzy output (`afc-gain`).
     gain_reading: Option<FuzzyGainSettings>,
-    period_s: f64,
-    prev_force_desired_n: Option<Vector6>,
     flow_gain: Option<FlowGainEstimator>,
     valve_scales: Option<ValveScales>,
 }
@@ -96,9 +93,7 @@ impl AdaptiveFuzzy {
     ) -> Result<Self, adaptive::AdaptiveError> {
         Ok(Self {
             kind: ControllerKind::Adaptive,
-            law: SlotineLi::new(settings.gains, period_s, theta0, &settings.bounds)?
-                .with_regressor(settings.regressor),
-            model: PlatformModel { gravity_m_s2 },
+            stage: SlotineLiStage::new(settings, theta0, gravity_m_s2, period_s)?,
             bounds: settings.bounds,
             nominal,
             actuator,
@@ -120,8 +115,6 @@ impl AdaptiveFuzzy {
             fuzzy_biquad: None,
             command_biquad: biquad(actuator.command_biquad, "actuator.command_biquad")?,
             gain_reading: None,
-            period_s,
-            prev_force_desired_n: None,
             flow_gain: match actuator.flow_gain {
                 Some(fg) if fg.enabled => Some(FlowGainEstimator::new(fg, period_s).ok_or(
                     adaptive::AdaptiveError::BadGain {
@@ -193,7 +186,7 @@ impl AdaptiveFuzzy {
 
     /// The current inertial estimate.
     pub fn theta_hat(&self) -> &SVector<f64, 10> {
-        self.law.theta_hat()
+        self.stage.theta_hat()
     }
 
     /// The projection set of the estimate.
@@ -419,7 +412,7 @@ impl Controller for AdaptiveFuzzy {
     }
 
     fn reset(&mut self) {
-        self.prev_force_desired_n = None;
+        self.stage.reset();
         if let Some((tuner, _)) = &mut self.fuzzy {
             tuner.reset();
         }
@@ -449,14 +442,7 @@ impl Controller for AdaptiveFuzzy {
         out: &mut ControlOutput,
     ) -> Result<(), ControlError> {
         // Steps 3-4: the adaptive law and the desired leg forces.
-        let (law, f_d, f_d_rate) = desired_leg_forces(
-            &mut self.law,
-            &self.model,
-            est,
-            r,
-            &mut self.prev_force_desired_n,
-            self.period_s,
-        )?;
+        let (law, f_d, f_d_rate) = self.stage.desired_leg_forces(est, r)?;
 
         // Step 5: the actuator law per leg.
         let (mut u, mut saturated, flow_gain_scale) =
@@ -485,10 +471,10 @@ impl Controller for AdaptiveFuzzy {
         out.saturated = saturated;
 
         // Adaptation (15), paused while any leg saturates (no wind-up).
-        out.adapted = self.law.adapt(&self.bounds, saturated.iter().any(|&s| s));
+        out.adapted = self.stage.adapt(&self.bounds, saturated.iter().any(|&s| s));
         out.tau_d = law.tau_d;
         out.force_desired_n = f_d;
-        out.theta_hat = *self.law.theta_hat();
+        out.theta_hat = *self.stage.theta_hat();
         Ok(())
     }
 }
@@ -592,38 +578,81 @@ impl Controller for Pid {
     }
 }
 
-/// Steps 3-4, shared by every controller on the Slotine-Li law (afc,
-/// adaptive, afc-gain, backstepping): the law's output, the desired leg
-/// forces `F_d = (J L)^-T tau_d` and their rate by a backward difference on
-/// `prev` (zero in the first period), which it updates.
-#[inline(always)]
-pub(crate) fn desired_leg_forces(
-    law: &mut SlotineLi<6, 10>,
-    model: &PlatformModel,
-    est: &Estimate,
-    r: &ReferenceSample,
-    prev: &mut Option<Vector6>,
-    period_s: f64,
-) -> Result<(AdaptiveOutput<6>, Vector6, Vector6), ControlError> {
-    let out = law.control(
-        model,
-        &StateEstimate {
-            q: est.q,
-            q_dot: est.q_dot,
-        },
-        &Reference {
-            q: r.q,
-            q_dot: r.q_dot,
-            q_ddot: r.q_ddot,
-        },
-    )?;
-    let f_d = leg_forces_from_factored(&est.jl_lu, &out.tau_d)?;
-    let f_d_rate = match *prev {
-        Some(p) => (f_d - p) / period_s,
-        None => Vector6::zeros(),
-    };
-    *prev = Some(f_d);
-    Ok((out, f_d, f_d_rate))
+/// The Slotine-Li stage every controller on the law shares (afc, adaptive,
+/// afc-gain, backstepping): the law, the platform model, the period and the
+/// previous period's desired leg forces.
+#[derive(Debug, Clone)]
+pub(crate) struct SlotineLiStage {
+    law: SlotineLi<6, 10>,
+    model: PlatformModel,
+    /// The control period, s.
+    pub(crate) period_s: f64,
+    prev_force_desired_n: Option<Vector6>,
+}
+
+impl SlotineLiStage {
+    /// The law from `settings` (gains, bounds, regressor) with the initial
+    /// estimate `theta0`, at `period_s`.
+    pub(crate) fn new(
+        settings: &AdaptiveSettings,
+        theta0: SVector<f64, 10>,
+        gravity_m_s2: f64,
+        period_s: f64,
+    ) -> Result<Self, adaptive::AdaptiveError> {
+        Ok(Self {
+            law: SlotineLi::new(settings.gains, period_s, theta0, &settings.bounds)?
+                .with_regressor(settings.regressor),
+            model: PlatformModel { gravity_m_s2 },
+            period_s,
+            prev_force_desired_n: None,
+        })
+    }
+
+    /// Forget the previous desired forces (the next rate is zero).
+    pub(crate) fn reset(&mut self) {
+        self.prev_force_desired_n = None;
+    }
+
+    /// The current inertial estimate.
+    pub(crate) fn theta_hat(&self) -> &SVector<f64, 10> {
+        self.law.theta_hat()
+    }
+
+    /// The adaptation (15) with projection on `bounds`, skipped when
+    /// `paused`; whether it adapted.
+    pub(crate) fn adapt(&mut self, bounds: &InertialBounds, paused: bool) -> bool {
+        self.law.adapt(bounds, paused)
+    }
+
+    /// Steps 3-4: the law's output, the desired leg forces
+    /// `F_d = (J L)^-T tau_d` and their rate by a backward difference on the
+    /// previous period's (zero in the first period), which it updates.
+    #[inline(always)]
+    pub(crate) fn desired_leg_forces(
+        &mut self,
+        est: &Estimate,
+        r: &ReferenceSample,
+    ) -> Result<(AdaptiveOutput<6>, Vector6, Vector6), ControlError> {
+        let out = self.law.control(
+            &self.model,
+            &StateEstimate {
+                q: est.q,
+                q_dot: est.q_dot,
+            },
+            &Reference {
+                q: r.q,
+                q_dot: r.q_dot,
+                q_ddot: r.q_ddot,
+            },
+        )?;
+        let f_d = leg_forces_from_factored(&est.jl_lu, &out.tau_d)?;
+        let f_d_rate = match self.prev_force_desired_n {
+            Some(p) => (f_d - p) / self.period_s,
+            None => Vector6::zeros(),
+        };
+        self.prev_force_desired_n = Some(f_d);
+        Ok((out, f_d, f_d_rate))
+    }
 }
 
 #[cfg(test)]
