@@ -146,6 +146,15 @@ fn spawn_sim_on(configs: &Path, out: &Path, arm: bool, extra: &[&str]) -> Sim {
     Sim { child, addr, log }
 }
 
+/// Reads every datagram waiting on `sock`; the last status among them, if
+/// any, into `last`.
+fn drain_statuses(sock: &UdpSocket, last: &mut Option<Status>) {
+    let mut rx = [0u8; 512];
+    while let Ok(n) = sock.recv(&mut rx) {
+        *last = status_of(&rx[..n]).or(*last);
+    }
+}
+
 /// A non-blocking UDP socket bound to a free port of `ip`.
 fn nonblocking_socket(ip: &str) -> UdpSocket {
     let sock = UdpSocket::bind((ip, 0)).unwrap();
@@ -247,11 +256,7 @@ fn host(
             sock.send_to(&encode(id, k, t, HostCommand::Park, PARK_Z), to)
                 .unwrap();
         }
-        while let Ok(n) = sock.recv(&mut rx) {
-            if let Some(s) = status_of(&rx[..n]) {
-                last = Some(s);
-            }
-        }
+        drain_statuses(&sock, &mut last);
         assert!(stranger.recv(&mut rx).is_err(), "status reached 127.0.0.2");
         if let Some(s) = session_end(last, k, slots, start, dt) {
             return s;
@@ -658,20 +663,15 @@ fn without_the_local_arm_the_hosts_engage_is_refused_and_reported() {
     let mut sim = spawn_sim(dir.path(), false);
     let sock = nonblocking_socket("127.0.0.1");
     let id = start_session(&sock, sim.addr);
-    let mut rx = [0u8; 512];
     let mut last: Option<Status> = None;
     let start = Instant::now();
     for k in 0..50u32 {
         sock.send_to(&sine(id, k), sim.addr).unwrap();
-        while let Ok(n) = sock.recv(&mut rx) {
-            last = status_of(&rx[..n]).or(last);
-        }
+        drain_statuses(&sock, &mut last);
         sleep_until(start, f64::from(k + 1) / RATE_HZ);
     }
     std::thread::sleep(Duration::from_millis(50));
-    while let Ok(n) = sock.recv(&mut rx) {
-        last = status_of(&rx[..n]).or(last);
-    }
+    drain_statuses(&sock, &mut last);
     // This test's own child: stopped by its handle.
     sim.child.kill().unwrap();
     sim.child.wait().unwrap();
@@ -748,7 +748,6 @@ fn flooded_host(
     let start = Instant::now();
     let dt = 1.0 / RATE_HZ;
     let mut last: Option<Status> = None;
-    let mut rx = [0u8; 512];
     for k in 0.. {
         let t = f64::from(k) * dt;
         if k == 50 {
@@ -777,11 +776,7 @@ fn flooded_host(
         };
         // After the park the sim may be gone (a refused port): not an error.
         let _ = sock.send_to(&d, to);
-        while let Ok(n) = sock.recv(&mut rx) {
-            if let Some(s) = status_of(&rx[..n]) {
-                last = Some(s);
-            }
-        }
+        drain_statuses(&sock, &mut last);
         if let Some(s) = session_end(last, k, slots, start, dt) {
             stop.store(true, Ordering::Relaxed);
             let sent: Vec<(u64, f64)> = floods.into_iter().map(|h| h.join().unwrap()).collect();
@@ -927,7 +922,6 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
     // Idle: the first start replayed (acknowledged to the replayer, begins nothing).
     replayer.send_to(&first, to).unwrap();
     std::thread::sleep(Duration::from_millis(30));
-    let mut rx = [0u8; 512];
     let mut last: Option<Status> = None;
     let start = Instant::now();
     for k in 0..200u32 {
@@ -945,9 +939,7 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
             sock.send_to(&start_datagram(99, back), to).unwrap();
             replayer.send_to(&first, to).unwrap();
         }
-        while let Ok(n) = sock.recv(&mut rx) {
-            last = status_of(&rx[..n]).or(last);
-        }
+        drain_statuses(&sock, &mut last);
         sleep_until(start, f64::from(k + 1) / RATE_HZ);
     }
     let mid = last.expect("statuses while engaged");
@@ -959,9 +951,7 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
     for _ in 0..1000 {
         let _ = sock.send_to(&encode(id, seq, host_s(), HostCommand::Park, PARK_Z), to);
         seq += 1;
-        while let Ok(n) = sock.recv(&mut rx) {
-            last = status_of(&rx[..n]).or(last);
-        }
+        drain_statuses(&sock, &mut last);
         if last.is_some_and(|s| s.phase == Phase::Idle) {
             break;
         }

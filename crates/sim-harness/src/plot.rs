@@ -684,6 +684,20 @@ fn mass_panel<X: Extension>(adaptive: &[&RunData<X>], x: (f64, f64), truth: &[f6
     mass
 }
 
+/// A panel over `x` of the estimates `params` ([`theta_lines`]).
+fn estimates_panel<X: Extension>(
+    adaptive: &[&RunData<X>],
+    x: (f64, f64),
+    title: &str,
+    y_desc: &str,
+    params: &[(usize, Dash, &str)],
+) -> Panel {
+    let mut p = Panel::new(title, y_desc);
+    p.x = Some(x);
+    p.lines = theta_lines(adaptive, params);
+    p
+}
+
 /// Per run, one line per parameter estimate `(index into theta, dash,
 /// name)`, in the run's colour.
 fn theta_lines<X: Extension>(runs: &[&RunData<X>], params: &[(usize, Dash, &str)]) -> Vec<Line> {
@@ -708,16 +722,15 @@ fn inertia_panel<X: Extension>(
     truth: &[f64; 10],
 ) -> Panel {
     // Ixx solid, Izz dashed; truths in grey.
-    let mut inertia = Panel::new(
+    let params = [(4, Dash::Solid, "Ixx"), (9, Dash::Dashed, "Izz")];
+    let mut inertia = estimates_panel(
+        adaptive,
+        x,
         "Inertia estimates about the platform origin: Ixx (solid), Izz (dashed); grey: true",
         "inertia, kg m^2",
+        &params,
     );
-    inertia.x = Some(x);
-    inertia.lines = theta_lines(
-        adaptive,
-        &[(4, Dash::Solid, "Ixx"), (9, Dash::Dashed, "Izz")],
-    );
-    for (k, d, n) in [(4, Dash::Solid, "Ixx"), (9, Dash::Dashed, "Izz")] {
+    for (k, d, n) in params {
         let mut l = hline(truth[k], x, GREY, d).width(2);
         l.name = Some(format!("true {n} {:.1}", truth[k]));
         l.fit = true;
@@ -730,13 +743,11 @@ fn inertia_panel<X: Extension>(
 
 /// The first-moment estimates `m c` (x, y, z).
 fn moments_panel<X: Extension>(adaptive: &[&RunData<X>], x: (f64, f64)) -> Panel {
-    let mut moments = Panel::new(
+    let mut moments = estimates_panel(
+        adaptive,
+        x,
         "First-moment estimates m c: x (solid), y (dashed), z (dotted); true 0 for a centred payload",
         "m c, kg m",
-    );
-    moments.x = Some(x);
-    moments.lines = theta_lines(
-        adaptive,
         &[
             (1, Dash::Solid, "m cx"),
             (2, Dash::Dashed, "m cy"),
