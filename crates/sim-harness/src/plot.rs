@@ -504,6 +504,17 @@ fn sine_comparison<X: Extension>(scenario: &Scenario, runs: &[&RunData<X>]) -> F
     all.legend = SeriesLabelPosition::UpperRight;
 
     let valve = valve_panel(runs, x, "Leg 1 valve command (after the +-10 V clamp)", 1);
+    comparison_figure(scenario, runs, 1300, vec![track, err, all, valve])
+}
+
+/// The controllers' comparison figure of `scenario` with `panels`, `height`
+/// pixels tall.
+fn comparison_figure<X: Extension>(
+    scenario: &Scenario,
+    runs: &[&RunData<X>],
+    height: u32,
+    panels: Vec<Panel>,
+) -> Figure {
     Figure {
         stem: "comparison",
         title: format!(
@@ -512,8 +523,8 @@ fn sine_comparison<X: Extension>(scenario: &Scenario, runs: &[&RunData<X>]) -> F
             fmt_pct(runs[0].metrics.model_error),
             scenario.period_s
         ),
-        size: (1100, 1300),
-        panels: vec![track, err, all, valve],
+        size: (1100, height),
+        panels,
     }
 }
 
@@ -543,17 +554,7 @@ fn step_comparison<X: Extension>(
         "Leg 1 valve command (after the +-10 V clamp): the step is flow-limited",
         2,
     );
-    Figure {
-        stem: "comparison",
-        title: format!(
-            "{}: afc vs adaptive vs pid, {} % model error, {} s period",
-            scenario.name,
-            fmt_pct(runs[0].metrics.model_error),
-            scenario.period_s
-        ),
-        size: (1100, 1050),
-        panels: vec![step, near, valve],
-    }
+    comparison_figure(scenario, runs, 1050, vec![step, near, valve])
 }
 
 /// The step panel of a step of `axis` (`name`) from `z0` to `z1`: the
