@@ -46,8 +46,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use host_link::codec::{self, Command as HostCommand, FromController, Key, Mode, Setpoint, Start};
+use host_link::codec::{self, Command as HostCommand, FromController, Key, Mode, Start};
 use host_link::{Fault, Phase, Status};
+
+#[path = "../../crates/host-link/tests/common/seal.rs"]
+mod seal;
+use seal::seal;
 
 const XTASK: &str = env!("CARGO_BIN_EXE_xtask");
 const PARK_Z: f64 = 0.95; // configs/rig.toml [supervisor] park_position_m
@@ -142,29 +146,59 @@ fn spawn_sim_on(configs: &Path, out: &Path, arm: bool, extra: &[&str]) -> Sim {
     Sim { child, addr, log }
 }
 
+/// Reads every datagram waiting on `sock`; the last status among them, if
+/// any, into `last`.
+fn drain_statuses(sock: &UdpSocket, last: &mut Option<Status>) {
+    let mut rx = [0u8; 512];
+    while let Ok(n) = sock.recv(&mut rx) {
+        *last = status_of(&rx[..n]).or(*last);
+    }
+}
+
+/// A non-blocking UDP socket bound to a free port of `ip`.
+fn nonblocking_socket(ip: &str) -> UdpSocket {
+    let sock = UdpSocket::bind((ip, 0)).unwrap();
+    sock.set_nonblocking(true).unwrap();
+    sock
+}
+
 /// Start a session with the sim (a new nonce per try): its id.
 fn start_session(sock: &UdpSocket, to: SocketAddr) -> u64 {
-    let mut rx = [0u8; 512];
     for nonce in 1..=50u64 {
-        let mut b = [0u8; codec::START_LEN];
-        let st = Start {
-            host_nonce: nonce,
-            host_time_us: 0,
-        };
-        codec::encode_start(&st, &key(), &mut b);
-        sock.send_to(&b, to).unwrap();
-        let until = Instant::now() + Duration::from_millis(100);
-        while Instant::now() < until {
-            if let Ok(n) = sock.recv(&mut rx)
-                && let Ok(FromController::Ack(a)) = codec::decode_from_controller(&rx[..n], &key())
-                && a.host_nonce == nonce
-            {
-                return a.session_id;
-            }
-            std::thread::sleep(Duration::from_millis(1));
+        sock.send_to(&start_datagram(nonce, 0), to).unwrap();
+        if let Some(id) = ack_of(sock, nonce) {
+            return id;
         }
     }
     panic!("no session ack");
+}
+
+/// A session start with `nonce` dated `host_time_us`, sealed with the key.
+fn start_datagram(nonce: u64, host_time_us: u64) -> [u8; codec::START_LEN] {
+    let mut b = [0u8; codec::START_LEN];
+    let st = Start {
+        host_nonce: nonce,
+        host_time_us,
+    };
+    codec::encode_start(&st, &key(), &mut b);
+    b
+}
+
+/// The session id of the ack of the start with `nonce`, if one reaches
+/// `sock` within 100 ms.
+fn ack_of(sock: &UdpSocket, nonce: u64) -> Option<u64> {
+    let mut rx = [0u8; 512];
+    let until = Instant::now() + Duration::from_millis(100);
+    while Instant::now() < until {
+        if let Ok(n) = sock.recv(&mut rx)
+            && let Ok(FromController::Ack(a)) = codec::decode_from_controller(&rx[..n], &key())
+            && a.host_nonce == nonce
+        {
+            return Some(a.session_id);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    None
 }
 
 fn status_of(bytes: &[u8]) -> Option<Status> {
@@ -191,33 +225,7 @@ fn encode_with(
     z: f64,
 ) -> [u8; codec::SETPOINT_LEN] {
     let values = [0.0, 0.0, z, 0.0, 0.0, 0.0];
-    seal(key, id, seq, t, command, Mode::Pose, values)
-}
-
-/// A setpoint of session `id` at host time `t` s, sealed with `key`.
-fn seal(
-    key: &Key,
-    id: u64,
-    seq: u32,
-    t: f64,
-    command: HostCommand,
-    mode: Mode,
-    values: [f64; 6],
-) -> [u8; codec::SETPOINT_LEN] {
-    let mut b = [0u8; codec::SETPOINT_LEN];
-    codec::encode_setpoint(
-        &Setpoint {
-            session_id: id,
-            sequence: seq,
-            host_time_us: (t * 1e6).round() as u64,
-            mode,
-            command,
-            values,
-        },
-        key,
-        &mut b,
-    );
-    b
+    seal(id, key, seq, t, command, Mode::Pose, values)
 }
 
 /// The host: starts a session, then `plan(id, k)` gives the datagrams to
@@ -231,10 +239,8 @@ fn host(
     park: bool,
     plan: impl Fn(u64, u32) -> Vec<(usize, Vec<u8>)>,
 ) -> Status {
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
-    let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
-    stranger.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
+    let stranger = nonblocking_socket("127.0.0.2");
     let id = start_session(&sock, to);
     let start = Instant::now();
     let dt = 1.0 / RATE_HZ;
@@ -250,27 +256,43 @@ fn host(
             sock.send_to(&encode(id, k, t, HostCommand::Park, PARK_Z), to)
                 .unwrap();
         }
-        while let Ok(n) = sock.recv(&mut rx) {
-            if let Some(s) = status_of(&rx[..n]) {
-                last = Some(s);
-            }
-        }
+        drain_statuses(&sock, &mut last);
         assert!(stranger.recv(&mut rx).is_err(), "status reached 127.0.0.2");
-        if let Some(s) =
-            last.filter(|s| k > slots && matches!(s.phase, Phase::Idle | Phase::Faulted))
-        {
+        if let Some(s) = session_end(last, k, slots, start, dt) {
             return s;
-        }
-        assert!(
-            t < f64::from(slots) * dt + 20.0,
-            "no end of session: {last:?}"
-        );
-        let due = start + Duration::from_secs_f64(t + dt);
-        if let Some(w) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(w);
         }
     }
     unreachable!()
+}
+
+/// The last status once it reports the session's end (idle or faulted after
+/// the plan's `slots`); else fails once the end is 20 s late, or sleeps until
+/// period `k + 1` of `dt` from `start`.
+fn session_end(
+    last: Option<Status>,
+    k: u32,
+    slots: u32,
+    start: Instant,
+    dt: f64,
+) -> Option<Status> {
+    if let Some(s) = last.filter(|s| k > slots && matches!(s.phase, Phase::Idle | Phase::Faulted)) {
+        return Some(s);
+    }
+    let t = f64::from(k) * dt;
+    assert!(
+        t < f64::from(slots) * dt + 20.0,
+        "no end of session: {last:?}"
+    );
+    sleep_until(start, t + dt);
+    None
+}
+
+/// Sleeps until `t_s` after `start` (at once if that has passed).
+fn sleep_until(start: Instant, t_s: f64) {
+    let due = start + Duration::from_secs_f64(t_s);
+    if let Some(w) = due.checked_duration_since(Instant::now()) {
+        std::thread::sleep(w);
+    }
 }
 
 /// Leg error RMS (true minus desired, mm) over the rows where the reference
@@ -527,7 +549,7 @@ fn a_supervisor_limit_lowered_in_rig_toml_trips_the_simulated_host_run() {
 /// A cue setpoint (mode 2): the vehicle's surge specific force `fx` at 1 g.
 fn surge_cue(id: u64, seq: u32, t: f64, fx: f64) -> [u8; codec::SETPOINT_LEN] {
     let values = [fx, 0.0, 9.80665, 0.0, 0.0, 0.0];
-    seal(&key(), id, seq, t, HostCommand::Engage, Mode::Cues, values)
+    seal(id, &key(), seq, t, HostCommand::Engage, Mode::Cues, values)
 }
 
 #[test]
@@ -639,26 +661,17 @@ fn the_python_example_host_drives_a_session_to_its_park() {
 fn without_the_local_arm_the_hosts_engage_is_refused_and_reported() {
     let dir = tempfile::tempdir().unwrap();
     let mut sim = spawn_sim(dir.path(), false);
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
     let id = start_session(&sock, sim.addr);
-    let mut rx = [0u8; 512];
     let mut last: Option<Status> = None;
     let start = Instant::now();
     for k in 0..50u32 {
         sock.send_to(&sine(id, k), sim.addr).unwrap();
-        while let Ok(n) = sock.recv(&mut rx) {
-            last = status_of(&rx[..n]).or(last);
-        }
-        let due = start + Duration::from_secs_f64(f64::from(k + 1) / RATE_HZ);
-        if let Some(w) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(w);
-        }
+        drain_statuses(&sock, &mut last);
+        sleep_until(start, f64::from(k + 1) / RATE_HZ);
     }
     std::thread::sleep(Duration::from_millis(50));
-    while let Ok(n) = sock.recv(&mut rx) {
-        last = status_of(&rx[..n]).or(last);
-    }
+    drain_statuses(&sock, &mut last);
     // This test's own child: stopped by its handle.
     sim.child.kill().unwrap();
     sim.child.wait().unwrap();
@@ -725,8 +738,7 @@ fn flooded_host(
     flood_s: f64,
     rate_hz: f64,
 ) -> (Status, [(u64, f64); 2], u32) {
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
     let id = start_session(&sock, to);
     let other = Key::new(&[0x3d; codec::KEY_LEN]);
     let forged = encode_with(&other, id, 7, 0.07, HostCommand::Engage, PARK_Z + 0.1).to_vec();
@@ -736,7 +748,6 @@ fn flooded_host(
     let start = Instant::now();
     let dt = 1.0 / RATE_HZ;
     let mut last: Option<Status> = None;
-    let mut rx = [0u8; 512];
     for k in 0.. {
         let t = f64::from(k) * dt;
         if k == 50 {
@@ -765,25 +776,11 @@ fn flooded_host(
         };
         // After the park the sim may be gone (a refused port): not an error.
         let _ = sock.send_to(&d, to);
-        while let Ok(n) = sock.recv(&mut rx) {
-            if let Some(s) = status_of(&rx[..n]) {
-                last = Some(s);
-            }
-        }
-        if let Some(s) =
-            last.filter(|s| k > slots && matches!(s.phase, Phase::Idle | Phase::Faulted))
-        {
+        drain_statuses(&sock, &mut last);
+        if let Some(s) = session_end(last, k, slots, start, dt) {
             stop.store(true, Ordering::Relaxed);
             let sent: Vec<(u64, f64)> = floods.into_iter().map(|h| h.join().unwrap()).collect();
             return (s, [sent[0], sent[1]], k - slots);
-        }
-        assert!(
-            t < f64::from(slots) * dt + 20.0,
-            "no end of session: {last:?}"
-        );
-        let due = start + Duration::from_secs_f64(t + dt);
-        if let Some(w) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(w);
         }
     }
     unreachable!()
@@ -861,8 +858,7 @@ fn a_flood_at_line_rate_from_anyone_stops_no_session_at_10_and_1_ms() {
 fn a_park_before_any_engage_ends_the_session_with_exit_0() {
     let dir = tempfile::tempdir().unwrap();
     let sim = spawn_sim(dir.path(), true);
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
     let id = start_session(&sock, sim.addr);
     let started = Instant::now();
     for k in 0..20u32 {
@@ -890,24 +886,11 @@ fn a_park_before_any_engage_ends_the_session_with_exit_0() {
 /// A session start with `nonce` dated `host_time_us`, sent until its ack:
 /// the datagram (for a replay) and the session id.
 fn start_at(sock: &UdpSocket, to: SocketAddr, nonce: u64, host_time_us: u64) -> (Vec<u8>, u64) {
-    let mut b = [0u8; codec::START_LEN];
-    let st = Start {
-        host_nonce: nonce,
-        host_time_us,
-    };
-    codec::encode_start(&st, &key(), &mut b);
-    let mut rx = [0u8; 512];
+    let b = start_datagram(nonce, host_time_us);
     for _ in 0..50 {
         sock.send_to(&b, to).unwrap();
-        let until = Instant::now() + Duration::from_millis(100);
-        while Instant::now() < until {
-            if let Ok(n) = sock.recv(&mut rx)
-                && let Ok(FromController::Ack(a)) = codec::decode_from_controller(&rx[..n], &key())
-                && a.host_nonce == nonce
-            {
-                return (b.to_vec(), a.session_id);
-            }
-            std::thread::sleep(Duration::from_millis(1));
+        if let Some(id) = ack_of(sock, nonce) {
+            return (b.to_vec(), id);
         }
     }
     panic!("no ack of start {nonce}");
@@ -918,8 +901,7 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
     let dir = tempfile::tempdir().unwrap();
     let sim = spawn_sim(dir.path(), true);
     let to = sim.addr;
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_nonblocking(true).unwrap();
+    let sock = nonblocking_socket("127.0.0.1");
     // Another port of the host's address: a configured host, for the replays.
     let replayer = UdpSocket::bind("127.0.0.1:0").unwrap();
     let clock = Instant::now();
@@ -940,7 +922,6 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
     // Idle: the first start replayed (acknowledged to the replayer, begins nothing).
     replayer.send_to(&first, to).unwrap();
     std::thread::sleep(Duration::from_millis(30));
-    let mut rx = [0u8; 512];
     let mut last: Option<Status> = None;
     let start = Instant::now();
     for k in 0..200u32 {
@@ -955,22 +936,11 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
             sock.send_to(&ahead, to).unwrap();
             seq += 1;
             let back = ((t - 10.0).max(0.0) * 1e6) as u64;
-            let mut b = [0u8; codec::START_LEN];
-            let st = Start {
-                host_nonce: 99,
-                host_time_us: back,
-            };
-            codec::encode_start(&st, &key(), &mut b);
-            sock.send_to(&b, to).unwrap();
+            sock.send_to(&start_datagram(99, back), to).unwrap();
             replayer.send_to(&first, to).unwrap();
         }
-        while let Ok(n) = sock.recv(&mut rx) {
-            last = status_of(&rx[..n]).or(last);
-        }
-        let due = start + Duration::from_secs_f64(f64::from(k + 1) / RATE_HZ);
-        if let Some(w) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(w);
-        }
+        drain_statuses(&sock, &mut last);
+        sleep_until(start, f64::from(k + 1) / RATE_HZ);
     }
     let mid = last.expect("statuses while engaged");
     assert_eq!(
@@ -981,9 +951,7 @@ fn replayed_starts_a_start_dated_back_and_a_setpoint_dated_ahead_stop_nothing() 
     for _ in 0..1000 {
         let _ = sock.send_to(&encode(id, seq, host_s(), HostCommand::Park, PARK_Z), to);
         seq += 1;
-        while let Ok(n) = sock.recv(&mut rx) {
-            last = status_of(&rx[..n]).or(last);
-        }
+        drain_statuses(&sock, &mut last);
         if last.is_some_and(|s| s.phase == Phase::Idle) {
             break;
         }

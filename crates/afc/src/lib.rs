@@ -11,7 +11,7 @@
 //!   `u = sat_10V(u_a + u_f)` (26) with adaptation paused on saturation;
 //! - [`AdaptiveFuzzy::adaptive`]: the paper's baseline, the same without `u_f`;
 //! - [`Pid`]: per-leg PID on leg length with velocity feed-forward;
-//! - [`AdaptiveFuzzy::afc_gain`] (`afc-gain`): the paper's other reading of
+//! - [`AdaptiveFuzzy::with_gain_reading`] (`afc-gain`): the paper's other reading of
 //!   the tuner's output (Section 5), a gain `u = G u_a` near 1 from the same
 //!   45 rules;
 //! - [`Backstepping`]: Sirouspour and Salcudean's adaptive backstepping, the
@@ -54,7 +54,6 @@
 //! assert!(u > 0.5 && u < 1.0, "{u}");
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
-#![deny(missing_docs)]
 #![cfg_attr(
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)

@@ -21,7 +21,7 @@
 //! `centre_attitude_deg`, `amplitude_position_m`, `amplitude_attitude_deg`,
 //! `frequency_hz` (six) and `phase_deg` (six).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::string::String;
 
 use serde::Deserialize;
@@ -34,7 +34,7 @@ use config_diag::common::{
     TimeS,
 };
 
-use crate::config::{ConfigError, Ctx, read_file};
+use crate::config::{ConfigError, Ctx};
 use crate::trajectory::Trajectory;
 
 /// The shape of a scenario's reference (what metrics apply).
@@ -165,11 +165,44 @@ impl<'de> Deserialize<'de> for Frequencies {
 }
 
 impl Scenario {
+    /// A scenario record for a run that has no scenario file (a motion file,
+    /// a host stream, an acceptance test): the name, the period and the
+    /// duration for the logs and tables; its trajectory (still at zero) is
+    /// not used.
+    pub fn record(name: String, description: String, period_s: f64, duration_s: f64) -> Self {
+        let z = Vector6::zeros();
+        Scenario {
+            name,
+            description,
+            period_s,
+            duration_s,
+            model_error_fraction: None,
+            trajectory: Trajectory::Sines {
+                centre: z,
+                amplitude: z,
+                frequency_hz: z,
+                phase_rad: z,
+            },
+            kind: ScenarioKind::Sines,
+            expect: Expected::Completed,
+        }
+    }
+
+    /// The file of the scenario `s`, given by name or as a path: the path
+    /// itself when it exists, else `configs/scenarios/<s>.toml` below
+    /// `configs` (which may not exist either: the caller says so).
+    pub fn file_of(configs: &Path, s: &str) -> PathBuf {
+        let p = Path::new(s);
+        if p.exists() {
+            p.to_path_buf()
+        } else {
+            configs.join("scenarios").join(format!("{s}.toml"))
+        }
+    }
+
     /// Load and validate a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
-        let path = path.as_ref();
-        let text = read_file(path)?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_diag::load_file(path, Self::from_toml_str)
     }
 
     /// Parse and validate scenario text; `file` names it in errors.

@@ -226,10 +226,23 @@ pub fn friction_n(params: &ActuatorParams, stroke_rate_mps: f64) -> f64 {
 /// `c min(d / ramp, 1) d_dot`, never pulling (clipped at zero).
 #[inline]
 pub fn end_stop_n(params: &ActuatorParams, stroke_m: f64, stroke_rate_mps: f64) -> f64 {
+    let ramp_m = params.end_stops.damping_ramp_m;
+    end_stop_with(params, stroke_m, stroke_rate_mps, |depth| depth / ramp_m)
+}
+
+/// [`end_stop_n`] with the damping ramp's fraction `depth / ramp` given by
+/// `ramp_of(depth)` (the fast model multiplies by the inverse it keeps).
+#[inline(always)]
+pub(crate) fn end_stop_with(
+    params: &ActuatorParams,
+    stroke_m: f64,
+    stroke_rate_mps: f64,
+    ramp_of: impl Fn(f64) -> f64,
+) -> f64 {
     let e = &params.end_stops;
     let s_max = params.cylinder.stroke_m;
     let cushion = |depth: f64, depth_rate: f64| -> f64 {
-        let ramp = depth / e.damping_ramp_m;
+        let ramp = ramp_of(depth);
         let ramp = if ramp < 1.0 { ramp } else { 1.0 };
         let f = e.stiffness_n_per_m * depth + e.damping_n_s_per_m * ramp * depth_rate;
         if f > 0.0 { f } else { 0.0 }
@@ -296,12 +309,7 @@ pub fn derivatives(
     let c = &params.cylinder;
 
     // Spool.
-    let u = if command_v.is_finite() {
-        command_v
-    } else {
-        0.0
-    };
-    let x_ref = u / v.command_full_scale_v;
+    let x_ref = null_if_not_finite(command_v) / v.command_full_scale_v;
     let wn = v.spool_natural_frequency_rad_s;
     let spool_acc =
         wn * wn * (x_ref - state.spool_pos) - 2.0 * v.spool_damping_ratio * wn * state.spool_vel;
@@ -324,6 +332,37 @@ pub fn derivatives(
     let fric = friction_n(params, stroke_rate_mps);
     let stop = end_stop_n(params, stroke_m, stroke_rate_mps);
 
+    assemble(
+        state,
+        spool_acc,
+        [p1_dot, p2_dot],
+        [hyd, fric, stop],
+        [q1, q2, leak],
+    )
+}
+
+/// A valve command as the model takes it: a non-finite one is 0 V (valve
+/// null), the defined safe reaction.
+#[inline(always)]
+pub(crate) fn null_if_not_finite(command_v: f64) -> f64 {
+    if command_v.is_finite() {
+        command_v
+    } else {
+        0.0
+    }
+}
+
+/// The result of [`derivatives`] from its parts: the spool's acceleration,
+/// the chambers' pressure rates (Pa/s), the forces (pressure, friction, end
+/// stop; N) and the flows (`Q1`, `Q2`, leakage; m^3/s).
+#[inline(always)]
+pub(crate) fn assemble(
+    state: &LegState,
+    spool_acc: f64,
+    [p1_dot, p2_dot]: [f64; 2],
+    [hyd, fric, stop]: [f64; 3],
+    [q1, q2, leak]: [f64; 3],
+) -> (LegStateDerivative, LegOutputs) {
     (
         LegStateDerivative {
             spool_pos: state.spool_vel,

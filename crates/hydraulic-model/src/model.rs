@@ -1,7 +1,9 @@
 //! [`LegModel`]: a leg's parameters with the constants that the derivative
 //! needs precomputed, for plants that evaluate it millions of times.
 
-use crate::leg::{LegOutputs, LegState, LegStateDerivative};
+use crate::leg::{
+    LegOutputs, LegState, LegStateDerivative, assemble, end_stop_with, null_if_not_finite,
+};
 use crate::{ActuatorParams, Supply};
 
 #[allow(unused_imports)] // needed for sqrt in no_std builds
@@ -77,21 +79,7 @@ impl LegModel {
 
     #[inline(always)]
     fn end_stop(&self, stroke_m: f64, rate: f64) -> f64 {
-        let e = &self.params.end_stops;
-        let s_max = self.params.cylinder.stroke_m;
-        let cushion = |depth: f64, depth_rate: f64| -> f64 {
-            let ramp = depth * self.inv_ramp;
-            let ramp = if ramp < 1.0 { ramp } else { 1.0 };
-            let f = e.stiffness_n_per_m * depth + e.damping_n_s_per_m * ramp * depth_rate;
-            if f > 0.0 { f } else { 0.0 }
-        };
-        if stroke_m < 0.0 {
-            cushion(-stroke_m, -rate)
-        } else if stroke_m > s_max {
-            -cushion(stroke_m - s_max, rate)
-        } else {
-            0.0
-        }
+        end_stop_with(&self.params, stroke_m, rate, |depth| depth * self.inv_ramp)
     }
 
     /// Time derivative of the leg's state and its forces: exactly the model
@@ -110,11 +98,7 @@ impl LegModel {
         let c = &p.cylinder;
         let lim = p.valve.spool_limit;
 
-        let u = if command_v.is_finite() {
-            command_v
-        } else {
-            0.0
-        };
+        let u = null_if_not_finite(command_v);
         let spool_acc = self.wn2 * (u * self.inv_full_scale - state.spool_pos)
             - self.two_zeta_wn * state.spool_vel;
         let x = state.spool_pos.clamp(-lim, lim);
@@ -148,22 +132,12 @@ impl LegModel {
         let fric = f.viscous_n_s_per_m * r + f.coulomb_n * r / (r * r + self.vs2).sqrt();
         let stop = self.end_stop(stroke_m, r);
 
-        (
-            LegStateDerivative {
-                spool_pos: state.spool_vel,
-                spool_vel: spool_acc,
-                p1_pa: p1_dot,
-                p2_pa: p2_dot,
-            },
-            LegOutputs {
-                force_n: hyd - fric + stop,
-                hydraulic_force_n: hyd,
-                friction_n: fric,
-                end_stop_n: stop,
-                q1_m3_s: q1,
-                q2_m3_s: q2,
-                leakage_m3_s: leak,
-            },
+        assemble(
+            state,
+            spool_acc,
+            [p1_dot, p2_dot],
+            [hyd, fric, stop],
+            [q1, q2, leak],
         )
     }
 }

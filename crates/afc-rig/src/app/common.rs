@@ -53,6 +53,35 @@ pub struct RunOptions {
     pub arm: bool,
 }
 
+impl RunOptions {
+    /// A plain run of `scenario` with `controller`: no logs, parked at the
+    /// end after a 0.5 s settle, the scenario's own duration, no stop
+    /// request, no model error, no motion file or host stream, no local arm.
+    pub fn new(
+        configs: PathBuf,
+        rig: PathBuf,
+        scenario: String,
+        controller: ControllerKind,
+    ) -> Self {
+        RunOptions {
+            configs,
+            rig,
+            scenario,
+            controller,
+            log: None,
+            mcap: None,
+            park_at_end: true,
+            settle_s: 0.5,
+            duration_s: None,
+            stop_request: None,
+            model_error_fraction: None,
+            motion: None,
+            host: None,
+            arm: false,
+        }
+    }
+}
+
 /// The pose shaping limits (`configs/shaping.toml` `[pose.*]`) and the host
 /// config (`configs/host.toml`, whose `motion.workspace_margin_mm` is every
 /// motion source's workspace margin) of `configs`.
@@ -293,12 +322,7 @@ impl MotionPlan {
 
 /// Find a scenario by name (in `configs/scenarios/`) or path.
 pub fn resolve_scenario(configs: &Path, s: &str) -> anyhow::Result<Scenario> {
-    let p = Path::new(s);
-    let path = if p.exists() {
-        p.to_path_buf()
-    } else {
-        configs.join("scenarios").join(format!("{s}.toml"))
-    };
+    let path = Scenario::file_of(configs, s);
     if !path.exists() {
         anyhow::bail!("scenario `{s}`: neither a file nor {}", path.display());
     }
@@ -412,25 +436,15 @@ fn host_scenario(plan: &HostPlan, period_s: f64) -> Scenario {
 /// The scenario record of a file run (name, period, duration: the file and
 /// 1 s at its last pose); its trajectory is not used.
 fn motion_scenario(file: &Path, file_duration_s: f64, period_s: f64) -> Scenario {
-    let z = stewart_kin::Vector6::zeros();
     let stem = file
         .file_stem()
         .map_or("file".into(), |s| s.to_string_lossy().into_owned());
-    Scenario {
-        name: format!("motion-{stem}"),
-        description: format!("{}, shaped", file.display()),
+    Scenario::record(
+        format!("motion-{stem}"),
+        format!("{}, shaped", file.display()),
         period_s,
-        duration_s: file_duration_s + 1.0,
-        model_error_fraction: None,
-        trajectory: afc::Trajectory::Sines {
-            centre: z,
-            amplitude: z,
-            frequency_hz: z,
-            phase_rad: z,
-        },
-        kind: afc::ScenarioKind::Sines,
-        expect: afc::Expected::Completed,
-    }
+        file_duration_s + 1.0,
+    )
 }
 
 /// What `kind` asks of the rig with `setup`'s `controller.toml`.
