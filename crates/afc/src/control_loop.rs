@@ -5,9 +5,10 @@
 //! The work of one period is [`ControlLoop`], in two halves:
 //!
 //! - [`ControlLoop::sense`] (any [`LegSensors`]): read the period's
-//!   [`Reading`] once (the six LVDT and six Hall channels, the pressure
-//!   transducers the rig has), apply the calibration, check once that every
-//!   value is finite, estimate (forward kinematics and velocity filter);
+//!   [`Reading`] once, in one call (the six LVDT and six Hall channels, the
+//!   pressure transducers the rig has, into one [`SensorFrame`]), apply the
+//!   calibration, check once that every value is finite, estimate (forward
+//!   kinematics and velocity filter);
 //! - [`ControlLoop::act`] (any [`ValveOutputs`]): run the controller on the
 //!   estimate and a reference sample, write the command to the valves.
 //!
@@ -20,8 +21,8 @@
 //! method allocates.
 
 use hal_traits::{
-    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Rig, Tick, ValveCommand,
-    ValveOutputs,
+    Capabilities, Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Rig, SensorFrame,
+    Tick, ValveCommand, ValveOutputs,
 };
 use stewart_kin::Vector6;
 
@@ -117,24 +118,18 @@ pub struct LoopSummary {
     pub max_late_s: f64,
 }
 
-/// One period's reading: every channel the rig has, read once, calibrated,
-/// checked for non-finite values once, and (when every value is finite) the
-/// estimate. The one struct the estimator, the rig's supervisor, the
-/// controller and the logs all see; [`ControlLoop::sense`] fills it in place.
+/// One period's reading: every channel the rig has, read once in one call
+/// ([`LegSensors::read`]), calibrated, checked for non-finite values once,
+/// and (when every value is finite) the estimate. The one struct the
+/// estimator, the rig's supervisor, the controller and the logs all see;
+/// [`ControlLoop::sense`] fills it in place.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Reading {
     /// The period's tick (index, time, lateness, missed periods).
     pub tick: Tick,
-    /// Raw LVDT readings, V.
-    pub lvdt_v: [f64; LEGS],
-    /// Raw Hall readings, A.
-    pub hall_a: [f64; LEGS],
-    /// Chamber pressures `(p1, p2)`, Pa: read when the rig has the
-    /// transducers (its capabilities) or the force comes from them.
-    pub chamber_pa: Option<[(f64, f64); LEGS]>,
-    /// Supply pressures at the valves' P ports, Pa: read when the rig has
-    /// the transducers.
-    pub supply_pa: Option<[f64; LEGS]>,
+    /// The raw readings, as the rig gave them: LVDT volts, Hall amperes,
+    /// and the optional transducers the rig has.
+    pub raw: SensorFrame,
     /// Calibrated leg lengths, m.
     pub leg_length_m: [f64; LEGS],
     /// Leg forces, N (Hall calibration, or `A1 p1 - A2 p2`).
@@ -151,45 +146,33 @@ pub struct Reading {
 }
 
 impl Reading {
-    /// Read every channel the sensors have (the optional ones by their
-    /// capabilities; the chamber pressures always when the force comes from
-    /// them), calibrate, and look for non-finite values. Every channel is
-    /// read before any is checked, so after a `NotFinite` error the whole
-    /// period's readings are here. The estimate is left as it was.
+    /// Read every channel the sensors have, in one call, calibrate, and
+    /// look for non-finite values. A force taken from the chamber pressures
+    /// on a rig without them is refused ([`FaultKind::Unsupported`]). After
+    /// a `NotFinite` error the whole period's readings are here. The
+    /// estimate is left as it was.
     pub fn read<S: LegSensors + ?Sized>(
         &mut self,
         sensors: &mut S,
         settings: &LoopSettings,
     ) -> Result<(), HalError> {
-        let caps = sensors.capabilities();
-        let use_pressures = settings.force_source == ForceSource::Pressure;
         self.fk_residual_m = None;
         self.non_finite = None;
-        sensors.read_lvdt_v(&mut self.lvdt_v)?;
-        sensors.read_hall_a(&mut self.hall_a)?;
-        self.chamber_pa = if caps.chamber_pressures || use_pressures {
-            let mut p = [(0.0, 0.0); LEGS];
-            sensors.read_chamber_pressures_pa(&mut p)?;
-            Some(p)
-        } else {
-            None
-        };
-        self.supply_pa = if caps.supply_pressures {
-            let mut p = [0.0; LEGS];
-            sensors.read_supply_pressures_pa(&mut p)?;
-            Some(p)
-        } else {
-            None
-        };
-        settings.lvdt.apply(&self.lvdt_v, &mut self.leg_length_m);
-        match (use_pressures, self.chamber_pa) {
-            (true, Some(p)) => {
+        sensors.read(&mut self.raw)?;
+        settings
+            .lvdt
+            .apply(&self.raw.lvdt_v, &mut self.leg_length_m);
+        match (settings.force_source, self.raw.chamber_pa) {
+            (ForceSource::Pressure, Some(p)) => {
                 let (a1, a2) = settings.areas_m2;
                 for (f, (p1, p2)) in self.leg_force_n.iter_mut().zip(p.iter()) {
                     *f = a1 * p1 - a2 * p2;
                 }
             }
-            _ => settings.hall.apply(&self.hall_a, &mut self.leg_force_n),
+            (ForceSource::Pressure, None) => {
+                return Err(Capabilities::unsupported(ChannelKind::Pressure));
+            }
+            (ForceSource::Hall, _) => settings.hall.apply(&self.raw.hall_a, &mut self.leg_force_n),
         }
         match self.find_non_finite() {
             None => Ok(()),
@@ -200,25 +183,20 @@ impl Reading {
         }
     }
 
-    /// The one non-finite check of a reading: the first LVDT, Hall, chamber
-    /// or supply channel (raw or calibrated) that is NaN or infinite, stored
-    /// in [`non_finite`](Self::non_finite) and returned.
+    /// The one non-finite check of a reading: the first raw channel that is
+    /// NaN or infinite ([`SensorFrame::first_non_finite`]), else the first
+    /// calibrated leg length (named as its LVDT channel) or leg force (named
+    /// as its Hall channel) that is; stored in
+    /// [`non_finite`](Self::non_finite) and returned.
     pub fn find_non_finite(&mut self) -> Option<Channel> {
-        let bad = |x: f64| !x.is_finite();
+        let bad = |x: &f64| !x.is_finite();
         let leg = |kind, i: Option<usize>| i.map(|i| Channel::leg(kind, i));
-        let lvdt = (0..LEGS).find(|&i| bad(self.lvdt_v[i]) || bad(self.leg_length_m[i]));
-        let hall = (0..LEGS).find(|&i| bad(self.hall_a[i]));
-        let chamber = self
-            .chamber_pa
-            .and_then(|p| (0..LEGS).find(|&i| bad(p[i].0) || bad(p[i].1)));
-        let supply = self.supply_pa.and_then(|p| (0..LEGS).find(|&i| bad(p[i])));
-        // With every raw value finite, a force that is not is its calibration's.
-        let force = (0..LEGS).find(|&i| bad(self.leg_force_n[i]));
-        self.non_finite = leg(ChannelKind::Lvdt, lvdt)
-            .or(leg(ChannelKind::Hall, hall))
-            .or(leg(ChannelKind::Pressure, chamber))
-            .or(leg(ChannelKind::Supply, supply))
-            .or(leg(ChannelKind::Hall, force));
+        // With every raw value finite, a value that is not is its calibration's.
+        self.non_finite = self
+            .raw
+            .first_non_finite()
+            .or_else(|| leg(ChannelKind::Lvdt, self.leg_length_m.iter().position(bad)))
+            .or_else(|| leg(ChannelKind::Hall, self.leg_force_n.iter().position(bad)));
         self.non_finite
     }
 }
@@ -288,7 +266,7 @@ impl ControlLoop {
         r.read(sensors, settings)
             .map_err(|error| LoopError::Hal { period, error })?;
         let pressures = match settings.force_source {
-            ForceSource::Pressure => r.chamber_pa,
+            ForceSource::Pressure => r.raw.chamber_pa,
             ForceSource::Hall => None,
         };
         estimator
@@ -396,8 +374,8 @@ where
         let reading = cycle.reading();
         observer.observe(&Record {
             tick,
-            lvdt_v: &reading.lvdt_v,
-            hall_a: &reading.hall_a,
+            lvdt_v: &reading.raw.lvdt_v,
+            hall_a: &reading.raw.hall_a,
             estimate: &reading.estimate,
             reference: &sample,
             output: cycle.output(),

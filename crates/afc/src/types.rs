@@ -105,7 +105,7 @@ impl ControllerKind {
     }
 
     /// Whether this controller needs the twelve chamber pressures
-    /// (`LegSensors::read_chamber_pressures_pa`) every period: a rig without
+    /// (`SensorFrame::chamber_pa`, `hal_traits`) every period: a rig without
     /// `[chamber_pressure]` transducers must refuse it at start-up. Such a
     /// controller also takes its leg force from the pressures
     /// ([`ControllerKind::force_source`]).

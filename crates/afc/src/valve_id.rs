@@ -23,7 +23,7 @@
 //! the `hal_traits` rig traits: the same code runs on `hal-sim` in process and
 //! on a rig. Derivation and figures: `docs/controller.md`, "Valve identification".
 
-use hal_traits::{ChannelKind, HalError, LEGS, Rig, ValveCommand, check_finite};
+use hal_traits::{FaultKind, HalError, LEGS, Rig, SensorFrame, ValveCommand};
 #[allow(unused_imports)] // the methods are inherent with std
 use num_traits::Float;
 
@@ -274,16 +274,17 @@ fn drive<R: Rig>(
     settings: &ValveIdSettings,
 ) -> Result<ValveIdentification, ValveIdError> {
     let mut run = ValveIdRun::new(datasheet, settings, rig.period_s())?;
-    let (mut volts, mut amps) = ([0.0; LEGS], [0.0; LEGS]);
+    let mut raw = SensorFrame::default();
     let (mut len, mut force) = ([0.0; LEGS], [0.0; LEGS]);
     loop {
         rig.wait_next_period()?;
-        rig.read_lvdt_v(&mut volts)?;
-        rig.read_hall_a(&mut amps)?;
-        check_finite(ChannelKind::Lvdt, &volts)?;
-        check_finite(ChannelKind::Hall, &amps)?;
-        cal.lvdt.apply(&volts, &mut len);
-        cal.hall.apply(&amps, &mut force);
+        rig.read(&mut raw)?;
+        if let Some(channel) = raw.first_non_finite() {
+            let fault = FaultKind::NotFinite;
+            return Err(HalError::Read { channel, fault }.into());
+        }
+        cal.lvdt.apply(&raw.lvdt_v, &mut len);
+        cal.hall.apply(&raw.hall_a, &mut force);
         match run.step(&len, &force)? {
             IdStep::Command(c) => rig.write_valves(&c)?,
             IdStep::Done(id) => return Ok(id),

@@ -7,8 +7,8 @@ use afc::control_loop::{self, ControlLoop, Observer, Record};
 use afc::{ControlOutput, ControllerKind, LoopError, ReferenceSample, Setup};
 use hal_sim::SimRig;
 use hal_traits::{
-    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, TimeBase, ValveCommand,
-    ValveOutputs,
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, SensorFrame, TimeBase,
+    ValveCommand, ValveOutputs,
 };
 use stewart_kin::Pose;
 
@@ -96,7 +96,11 @@ fn stepping_the_period_by_hand_is_run_to_the_bit() {
         reference.sample(t_s, &mut sample).unwrap();
         let out = *cycle.act(&mut sim, &mut ctl, &sample, period, t_s).unwrap();
         let (lvdt, expected) = &kept.0[period as usize];
-        assert_eq!(&cycle.reading().lvdt_v, lvdt, "period {period}: readings");
+        assert_eq!(
+            &cycle.reading().raw.lvdt_v,
+            lvdt,
+            "period {period}: readings"
+        );
         assert_eq!(&out, expected, "period {period}: output");
         t_s = sim.wait_next_period().unwrap().t_s;
     }
@@ -116,22 +120,10 @@ impl LegSensors for Faulty {
     fn capabilities(&self) -> hal_traits::Capabilities {
         hal_traits::Capabilities::NONE
     }
-    fn read_chamber_pressures_pa(&mut self, _: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        Err(hal_traits::Capabilities::unsupported(
-            hal_traits::ChannelKind::Pressure,
-        ))
-    }
-    fn read_supply_pressures_pa(&mut self, _: &mut [f64; LEGS]) -> Result<(), HalError> {
-        Err(hal_traits::Capabilities::unsupported(
-            hal_traits::ChannelKind::Supply,
-        ))
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.sim.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.sim.read_hall_a(out)?;
-        out[2] = f64::NAN;
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        self.sim.read(frame)?;
+        frame.hall_a[2] = f64::NAN;
+        (frame.chamber_pa, frame.supply_pa) = (None, None);
         Ok(())
     }
 }
@@ -179,11 +171,12 @@ fn a_nan_reading_names_its_channel_and_act_writes_the_controllers_command() {
     let sensed = cycle.reading();
     assert!(
         sensed
+            .raw
             .lvdt_v
             .iter()
             .all(|v| v.is_finite() && v.abs() < 10.0)
     );
-    assert!(sensed.lvdt_v.iter().any(|v| *v != 0.0));
+    assert!(sensed.raw.lvdt_v.iter().any(|v| *v != 0.0));
     assert!(sensed.leg_length_m.iter().all(|l| (1.0..1.6).contains(l)));
     assert!(sensed.leg_force_n[2].is_nan());
 
@@ -212,23 +205,15 @@ impl LegSensors for NanPressure {
     fn capabilities(&self) -> hal_traits::Capabilities {
         hal_traits::Capabilities {
             chamber_pressures: true,
-            supply_pressures: false,
+            ..hal_traits::Capabilities::NONE
         }
     }
-    fn read_supply_pressures_pa(&mut self, _: &mut [f64; LEGS]) -> Result<(), HalError> {
-        Err(hal_traits::Capabilities::unsupported(
-            hal_traits::ChannelKind::Supply,
-        ))
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.0.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.0.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.0.read_chamber_pressures_pa(out)?;
-        out[4].1 = f64::NAN;
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        self.0.read(frame)?;
+        frame.supply_pa = None;
+        if let Some(p) = &mut frame.chamber_pa {
+            p[4].1 = f64::NAN;
+        }
         Ok(())
     }
 }
@@ -280,4 +265,40 @@ fn with_the_pressure_force_source_a_nan_pressure_names_its_leg() {
         err.to_string(),
         "at period 3: reading the chamber pressure channel of leg 5 failed: reading is not finite"
     );
+}
+
+#[test]
+fn the_pressure_force_source_on_a_rig_without_chamber_transducers_is_refused() {
+    let p = parts();
+    let s = &p.setup;
+    let mut settings = s.loop_settings(1);
+    settings.force_source = afc::ForceSource::Pressure;
+    let mut reference = s.reference(&p.scenario).unwrap();
+    let mut f = Faulty {
+        sim: rig(&p, &mut reference),
+        written: Vec::new(),
+    };
+    let mut est = s.estimator(p.scenario.period_s).unwrap();
+    let mut cycle = ControlLoop::new();
+    let err = cycle
+        .sense(&mut f, &settings, &mut est, 2, 0.02)
+        .unwrap_err();
+    assert_eq!(
+        err,
+        LoopError::Hal {
+            period: 2,
+            error: HalError::Read {
+                channel: Channel::global(ChannelKind::Pressure),
+                fault: FaultKind::Unsupported,
+            },
+        }
+    );
+    assert_eq!(cycle.reading().raw.chamber_pa, None);
+    // The same rig's sensors with the chamber transducers: the force is theirs.
+    let r = cycle
+        .sense(&mut f.sim, &settings, &mut est, 2, 0.02)
+        .unwrap();
+    let (a1, a2) = settings.areas_m2;
+    let (p1, p2) = r.raw.chamber_pa.unwrap()[0];
+    assert_eq!(r.leg_force_n[0], a1 * p1 - a2 * p2);
 }

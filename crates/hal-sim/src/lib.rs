@@ -14,7 +14,9 @@
 //!   (pose, rates, pressures, spools, leg forces, energy) is readable.
 //! - [`SimRig`]: the plant behind [`hal_traits::LegSensors`],
 //!   [`hal_traits::ValveOutputs`] and [`hal_traits::TimeBase`], with LVDT and
-//!   Hall sensor models (true per-leg calibration, filters, noise, ADC), a
+//!   Hall sensor models (true per-leg calibration, filters, noise, ADC) and
+//!   the pressure transducers, read in one call into a
+//!   [`hal_traits::SensorFrame`], a
 //!   valve enable, seeded deterministic noise, and fault injection
 //!   ([`SensorFault`], [`SimRig::set_dac_failing`], [`SimRig::set_supply_lost`]);
 //!   it keeps the plant's truth per tick for the logs
@@ -26,7 +28,7 @@
 //!
 //! ```
 //! use hal_sim::SimRig;
-//! use hal_traits::{LegSensors, TimeBase, ValveCommand, ValveOutputs, LEGS};
+//! use hal_traits::{LegSensors, SensorFrame, TimeBase, ValveCommand, ValveOutputs};
 //!
 //! let configs = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
 //! let mut rig = SimRig::from_config_dir(configs, None).unwrap();
@@ -45,9 +47,9 @@
 //! assert!(rig.plant().pose().position_m.z > z0 + 0.01);
 //!
 //! // The controller sees volts; with the nominal calibration that is a length.
-//! let mut lvdt = [0.0; LEGS];
-//! rig.read_lvdt_v(&mut lvdt).unwrap();
-//! let length_m = 0.03 * lvdt[0] + 1.30;
+//! let mut frame = SensorFrame::default();
+//! rig.read(&mut frame).unwrap();
+//! let length_m = 0.03 * frame.lvdt_v[0] + 1.30;
 //! assert!((length_m - rig.plant().legs().lengths_m[0]).abs() < 0.01);
 //! ```
 #![deny(missing_docs)]

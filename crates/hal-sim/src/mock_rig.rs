@@ -3,13 +3,14 @@
 //!
 //! ```
 //! use hal_sim::mock_rig::MockRig;
-//! use hal_traits::{LegSensors, ValveOutputs, ValveCommand};
+//! use hal_traits::{LegSensors, SensorFrame, ValveOutputs, ValveCommand};
 //! let mut rig = MockRig::default();
 //! let log = rig.log();
 //! log.lock().unwrap().lvdt_v = [1.0; 6];
-//! let mut v = [0.0; 6];
-//! rig.read_lvdt_v(&mut v).unwrap();
-//! assert_eq!(v, [1.0; 6]);
+//! let mut frame = SensorFrame::default();
+//! rig.read(&mut frame).unwrap();
+//! assert_eq!(frame.lvdt_v, [1.0; 6]);
+//! assert_eq!(frame.supply_pa, None); // no pressure transducers
 //! rig.set_valve_enable(true).unwrap();
 //! assert_eq!(log.lock().unwrap().events, vec!["enable true"]);
 //! ```
@@ -17,8 +18,8 @@
 use std::sync::{Arc, Mutex};
 
 use hal_traits::{
-    Capabilities, Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Tick, TimeBase,
-    ValveCommand, ValveOutputs,
+    Capabilities, Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, SensorFrame, Tick,
+    TimeBase, ValveCommand, ValveOutputs,
 };
 
 /// What the mock shows and what it saw.
@@ -72,37 +73,21 @@ impl LegSensors for MockRig {
     fn capabilities(&self) -> Capabilities {
         Capabilities::NONE
     }
-    fn read_chamber_pressures_pa(&mut self, _out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        Err(Capabilities::unsupported(ChannelKind::Pressure))
-    }
-    fn read_supply_pressures_pa(&mut self, _out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        Err(Capabilities::unsupported(ChannelKind::Supply))
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        let r = self
-            .with(|l| (l.fail_reads, l.lvdt_v))
-            .unwrap_or((true, [0.0; LEGS]));
-        if r.0 {
-            return Err(HalError::Read {
+    /// The LVDT and Hall values it was told; with `fail_reads`, a bus error
+    /// on the first LVDT channel.
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        let r = self.with(|l| (l.fail_reads, l.lvdt_v, l.hall_a));
+        match r {
+            Some((false, lvdt_v, hall_a)) => {
+                frame.lvdt_v = lvdt_v;
+                frame.hall_a = hall_a;
+                Ok(())
+            }
+            _ => Err(HalError::Read {
                 channel: Channel::leg(ChannelKind::Lvdt, 0),
                 fault: FaultKind::Bus,
-            });
+            }),
         }
-        *out = r.1;
-        Ok(())
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        let r = self
-            .with(|l| (l.fail_reads, l.hall_a))
-            .unwrap_or((true, [0.0; LEGS]));
-        if r.0 {
-            return Err(HalError::Read {
-                channel: Channel::leg(ChannelKind::Hall, 0),
-                fault: FaultKind::Bus,
-            });
-        }
-        *out = r.1;
-        Ok(())
     }
 }
 

@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use hal_traits::{
-    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand,
-    ValveOutputs,
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, SensorFrame, Tick, TimeBase,
+    ValveCommand, ValveOutputs,
 };
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
@@ -506,7 +506,7 @@ impl SimRig {
         }
     }
 
-    fn read(
+    fn read_channels(
         channels: &[SensorChannel; LEGS],
         kind: ChannelKind,
         out: &mut [f64; LEGS],
@@ -531,31 +531,20 @@ impl LegSensors for SimRig {
         hal_traits::Capabilities::ALL
     }
 
-    /// The latched LVDT samples. On a dropped channel the error names the
-    /// first dropped leg; `out` still holds the other legs' samples.
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+    /// The samples latched at the tick: LVDT and Hall channels, chamber
+    /// pressures (true plus transducer noise) and the pressure at each
+    /// valve's P port (supply, or return once the leg's supply is lost, plus
+    /// noise; the transducer is taken as fast against the control period).
+    /// On a dropped LVDT or Hall channel the error names the first dropped
+    /// leg; that kind's other legs still hold their samples.
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
         if let Some(tap) = &self.length_tap {
             tap.set(&self.plant.legs().lengths_m);
         }
-        SimRig::read(&self.lvdt, ChannelKind::Lvdt, out)
-    }
-
-    /// The latched Hall samples (same error convention as the LVDT).
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        SimRig::read(&self.hall, ChannelKind::Hall, out)
-    }
-
-    /// True chamber pressures plus transducer noise, latched at the tick.
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        *out = self.pressure;
-        Ok(())
-    }
-
-    /// The pressure at each valve's P port (supply, or return once the leg's
-    /// supply is lost) plus transducer noise, latched at the tick. The
-    /// transducer is taken as fast against the control period.
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        *out = self.supply;
+        SimRig::read_channels(&self.lvdt, ChannelKind::Lvdt, &mut frame.lvdt_v)?;
+        SimRig::read_channels(&self.hall, ChannelKind::Hall, &mut frame.hall_a)?;
+        frame.chamber_pa = Some(self.pressure);
+        frame.supply_pa = Some(self.supply);
         Ok(())
     }
 }

@@ -8,24 +8,30 @@ mod common;
 use common::*;
 use hal_sim::{PlantConfig, SensorFault, SimError, SimRig};
 use hal_traits::{
-    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, TimeBase, ValveCommand,
-    ValveOutputs,
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, SensorFrame, TimeBase,
+    ValveCommand, ValveOutputs,
 };
 
 fn rig() -> SimRig {
     SimRig::from_config_dir(CONFIGS, None).unwrap()
 }
 
+fn frame(r: &mut SimRig) -> SensorFrame {
+    let mut f = SensorFrame::default();
+    r.read(&mut f).unwrap();
+    f
+}
+
 fn lvdt(r: &mut SimRig) -> [f64; LEGS] {
-    let mut v = [0.0; LEGS];
-    r.read_lvdt_v(&mut v).unwrap();
-    v
+    frame(r).lvdt_v
 }
 
 fn hall(r: &mut SimRig) -> [f64; LEGS] {
-    let mut v = [0.0; LEGS];
-    r.read_hall_a(&mut v).unwrap();
-    v
+    frame(r).hall_a
+}
+
+fn supply(r: &mut SimRig) -> [f64; LEGS] {
+    frame(r).supply_pa.unwrap()
 }
 
 #[test]
@@ -282,8 +288,8 @@ fn sensor_faults_stuck_dropped_nan_spike_offset() {
     // Dropped: the read fails naming the channel; the others are still filled.
     r.set_sensor_fault(ChannelKind::Hall, 5, Some(SensorFault::Dropped))
         .unwrap();
-    let mut h = [0.0; LEGS];
-    let e = r.read_hall_a(&mut h).unwrap_err();
+    let mut f = SensorFrame::default();
+    let e = r.read(&mut f).unwrap_err();
     assert_eq!(
         e,
         HalError::Read {
@@ -292,10 +298,10 @@ fn sensor_faults_stuck_dropped_nan_spike_offset() {
         }
     );
     assert!(e.to_string().contains("leg 6"));
-    assert!(h[0].is_finite() && h[0] != 0.0);
+    assert!(f.hall_a[0].is_finite() && f.hall_a[0] != 0.0);
     // Clearing restores the channel.
     r.set_sensor_fault(ChannelKind::Hall, 5, None).unwrap();
-    r.read_hall_a(&mut h).unwrap();
+    r.read(&mut f).unwrap();
     r.set_sensor_fault(ChannelKind::Lvdt, 1, None).unwrap();
     r.wait_next_period().unwrap();
     assert_ne!(lvdt(&mut r)[1], before[1]);
@@ -383,9 +389,7 @@ fn supply_transducers_read_the_p_port_and_see_a_loss_at_once() {
     let sup = hydraulic_model::load_params(format!("{CONFIGS}/hydraulics.toml"))
         .unwrap()
         .supply;
-    let mut p = [0.0; LEGS];
-    r.read_supply_pressures_pa(&mut p).unwrap();
-    for v in p {
+    for v in supply(&mut r) {
         // plant.toml: 0.05 bar rms noise; 1 bar is 20 sigma.
         assert!(
             (v - sup.supply_pa).abs() < 1e5,
@@ -395,14 +399,14 @@ fn supply_transducers_read_the_p_port_and_see_a_loss_at_once() {
     }
     r.set_supply_lost(4, true).unwrap();
     // No period has passed: the latched reading already shows the loss.
-    r.read_supply_pressures_pa(&mut p).unwrap();
+    let p = supply(&mut r);
     assert!((p[4] - sup.return_pa).abs() < 1e5, "{} Pa", p[4]);
     assert!((p[3] - sup.supply_pa).abs() < 1e5);
     r.wait_next_period().unwrap();
-    r.read_supply_pressures_pa(&mut p).unwrap();
+    let p = supply(&mut r);
     assert!((p[4] - sup.return_pa).abs() < 1e5, "{} Pa", p[4]);
     r.set_supply_lost(4, false).unwrap();
-    r.read_supply_pressures_pa(&mut p).unwrap();
+    let p = supply(&mut r);
     assert!((p[4] - sup.supply_pa).abs() < 1e5, "{} Pa", p[4]);
 }
 
@@ -429,8 +433,9 @@ fn a_diverging_plant_is_stopped_and_reported() {
 #[test]
 fn pressures_are_offered() {
     let mut r = rig();
-    let mut p = [(0.0, 0.0); LEGS];
-    r.read_chamber_pressures_pa(&mut p).unwrap();
+    let p = frame(&mut r)
+        .chamber_pa
+        .expect("the simulated rig has chamber transducers");
     for (i, (p1, p2)) in p.iter().enumerate() {
         let l = r.plant().state().legs[i];
         assert!((p1 - l.p1_pa).abs() < 5.0 * r.config().pressure_noise_rms_pa + 1.0);

@@ -3,12 +3,13 @@
 //! The hydraulic Stewart platform is reached through exactly these interfaces,
 //! whether it is the simulated plant (`hal-sim`) or a real rig PC (`hal-linux`):
 //!
-//! - six LVDT channels, read as raw volts ([`LegSensors::read_lvdt_v`]); the
-//!   calibrated leg length is `y = a x + b` per leg ([`LvdtCalibration`], the
-//!   paper's Section 7);
-//! - six Hall current channels on the valve driver board, read in amperes
-//!   ([`LegSensors::read_hall_a`]); what the current means as a leg force is a
-//!   calibration of the controller's, not of the hardware;
+//! - the sensors, read once a period in one call ([`LegSensors::read`]) into
+//!   one [`SensorFrame`]: six LVDT channels as raw volts (the calibrated leg
+//!   length is `y = a x + b` per leg, [`LvdtCalibration`], the paper's
+//!   Section 7), six Hall current channels on the valve driver board in
+//!   amperes (what the current means as a leg force is a calibration of the
+//!   controller's, not of the hardware), and the optional pressure
+//!   transducers a rig has ([`Capabilities`]) as `Option`s;
 //! - six valve command outputs in volts ([`ValveOutputs::write_valves`]). The
 //!   +-10 V limit is the contract of the type [`ValveCommand`]: a command can only
 //!   be built clamped and finite, so no caller can forget it and no driver can be
@@ -265,35 +266,75 @@ impl LvdtCalibration {
     }
 }
 
-/// The sensor side of the rig: six LVDT and six Hall channels.
+/// One period's raw readings: every sensor channel of the rig, as the
+/// converters give them. The optional transducers are `Option`s: a rig
+/// fills the ones it has ([`LegSensors::read`]) and leaves the others
+/// `None`.
+///
+/// A new kind of sensor is a field here and a line in each backend that
+/// has it; code that does not use it is not touched.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorFrame {
+    /// The six LVDT channels, raw volts.
+    pub lvdt_v: [f64; LEGS],
+    /// The six Hall current channels of the valve drivers, amperes.
+    pub hall_a: [f64; LEGS],
+    /// The six legs' chamber pressures `(P1, P2)`, pascals, on rigs that
+    /// have the transducers.
+    pub chamber_pa: Option<[(f64, f64); LEGS]>,
+    /// The supply pressure at each leg's valve P port, pascals (gauge), on
+    /// rigs that have the transducers. Several legs may share one
+    /// transducer (a manifold).
+    pub supply_pa: Option<[f64; LEGS]>,
+}
+
+impl SensorFrame {
+    /// The first channel whose reading is NaN or infinite (the LVDT
+    /// channels, then the Hall channels, then the optional transducers the
+    /// frame holds), or `None` when every reading is finite.
+    ///
+    /// ```
+    /// use hal_traits::{Channel, ChannelKind, SensorFrame};
+    /// let mut f = SensorFrame { supply_pa: Some([1e7; 6]), ..SensorFrame::default() };
+    /// assert_eq!(f.first_non_finite(), None);
+    /// f.supply_pa = Some([1e7, 1e7, f64::NAN, 1e7, 1e7, 1e7]);
+    /// assert_eq!(f.first_non_finite(), Some(Channel::leg(ChannelKind::Supply, 2)));
+    /// ```
+    pub fn first_non_finite(&self) -> Option<Channel> {
+        let bad = |x: &f64| !x.is_finite();
+        let leg = |kind, i: Option<usize>| i.map(|i| Channel::leg(kind, i));
+        let chamber = |p: [(f64, f64); LEGS]| p.iter().position(|(a, b)| bad(a) || bad(b));
+        leg(ChannelKind::Lvdt, self.lvdt_v.iter().position(bad))
+            .or_else(|| leg(ChannelKind::Hall, self.hall_a.iter().position(bad)))
+            .or_else(|| leg(ChannelKind::Pressure, self.chamber_pa.and_then(chamber)))
+            .or_else(|| {
+                let supply = self.supply_pa.and_then(|p| p.iter().position(bad));
+                leg(ChannelKind::Supply, supply)
+            })
+    }
+}
+
+/// The sensor side of the rig: six LVDT and six Hall channels, and the
+/// optional transducers its [`Capabilities`] name.
 ///
 /// Implementations return the readings as the converter gives them, converted to
-/// volts (LVDT) and amperes (Hall). A reading that the converter cannot produce
-/// is reported as an error naming the channel; plausibility (rates, stuck
-/// channels, ranges of a working leg) is the supervisor's job, not the driver's.
+/// volts (LVDT), amperes (Hall) and pascals (pressures). A reading that the
+/// converter cannot produce is reported as an error naming the channel;
+/// plausibility (finite values, rates, stuck channels, ranges of a working
+/// leg) is the consumer's job, not the driver's.
 pub trait LegSensors {
-    /// Read the six LVDT channels, raw volts.
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError>;
-
-    /// Read the six Hall current channels of the valve drivers, amperes.
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError>;
-
-    /// Which optional channels this rig has. Required, like the two reads
-    /// below: a wrapper that forwards a backend must say what it forwards,
-    /// so it cannot drop a channel without the compiler noticing. Fixed for
-    /// the life of the rig; a loop checks it once, at start-up, against
-    /// what its supervisor and controller need ([`Capabilities::missing`]).
+    /// Which optional channels this rig has. Fixed for the life of the rig;
+    /// a loop checks it once, at start-up, against what its supervisor and
+    /// controller need ([`Capabilities::missing`]).
     fn capabilities(&self) -> Capabilities;
 
-    /// Read the six legs' chamber pressures `(P1, P2)` in pascals. A rig
-    /// whose [`capabilities`](LegSensors::capabilities) say it has none
-    /// answers [`FaultKind::Unsupported`].
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError>;
-
-    /// Read the supply pressure at each leg's valve P port, pascals (gauge).
-    /// Several legs may share one transducer (a manifold). A rig without
-    /// supply transducers answers [`FaultKind::Unsupported`].
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError>;
+    /// Read every channel this rig has into `frame`, once a period: the
+    /// LVDT and Hall channels always, each optional transducer it has as
+    /// `Some` (one it lacks is left as it is: `None` in a frame built with
+    /// [`SensorFrame::default`]). On a failed channel the error names it
+    /// (`HalError::Read { channel, fault }`); the channels read before it
+    /// hold this period's values.
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError>;
 }
 
 /// The optional channels of a rig (the LVDT, Hall and valve channels are
@@ -412,20 +453,11 @@ impl<T: LegSensors + ValveOutputs + TimeBase> Rig for T {}
 /// A borrowed rig is a rig: a procedure can run on `&mut rig` and hand the
 /// rig back to its owner afterwards, with no forwarding wrapper.
 impl<T: LegSensors + ?Sized> LegSensors for &mut T {
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        (**self).read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        (**self).read_hall_a(out)
-    }
     fn capabilities(&self) -> Capabilities {
         (**self).capabilities()
     }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        (**self).read_chamber_pressures_pa(out)
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        (**self).read_supply_pressures_pa(out)
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        (**self).read(frame)
     }
 }
 
@@ -452,19 +484,6 @@ impl<T: TimeBase + ?Sized> TimeBase for &mut T {
     }
 }
 
-/// Check that six readings are finite, naming the first channel that is not.
-pub fn check_finite(kind: ChannelKind, values: &[f64; LEGS]) -> Result<(), HalError> {
-    for (leg, v) in values.iter().enumerate() {
-        if !v.is_finite() {
-            return Err(HalError::Read {
-                channel: Channel::leg(kind, leg),
-                fault: FaultKind::NotFinite,
-            });
-        }
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -487,20 +506,37 @@ mod tests {
     }
 
     #[test]
-    fn check_finite_names_channel() {
-        let mut v = [1.0; LEGS];
-        v[5] = f64::INFINITY;
-        let e = check_finite(ChannelKind::Lvdt, &v).unwrap_err();
+    fn non_finite_names_channel() {
+        let mut f = SensorFrame {
+            chamber_pa: Some([(1e6, 2e6); LEGS]),
+            ..SensorFrame::default()
+        };
+        assert_eq!(f.first_non_finite(), None);
+        f.chamber_pa = Some([
+            (1e6, 2e6),
+            (1e6, 2e6),
+            (1e6, f64::NAN),
+            (1e6, 2e6),
+            (1e6, 2e6),
+            (1e6, 2e6),
+        ]);
         assert_eq!(
-            e,
-            HalError::Read {
-                channel: Channel::leg(ChannelKind::Lvdt, 5),
-                fault: FaultKind::NotFinite
-            }
+            f.first_non_finite(),
+            Some(Channel::leg(ChannelKind::Pressure, 2))
         );
+        // A LVDT channel is named before any other.
+        f.lvdt_v[5] = f64::INFINITY;
+        let channel = f.first_non_finite().unwrap();
+        assert_eq!(channel, Channel::leg(ChannelKind::Lvdt, 5));
         #[cfg(feature = "std")]
         assert_eq!(
-            std::format!("{e}"),
+            std::format!(
+                "{}",
+                HalError::Read {
+                    channel,
+                    fault: FaultKind::NotFinite
+                }
+            ),
             "reading the LVDT channel of leg 6 failed: reading is not finite"
         );
     }
