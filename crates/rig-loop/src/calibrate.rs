@@ -123,7 +123,7 @@ impl<R: Rig> Mover<'_, R> {
             self.period()?;
             if let Some(y) = reference.poll()? {
                 for i in 0..LEGS {
-                    sum_v[i] += self.reading.lvdt_v[i];
+                    sum_v[i] += self.reading.raw.lvdt_v[i];
                     sum_y[i] += y[i];
                 }
                 got += 1;

@@ -147,7 +147,7 @@ pub fn check_against_readings(
         }
     }
     let mut legs = [0.0; LEGS];
-    cal.lvdt.apply(&r.lvdt_v, &mut legs);
+    cal.lvdt.apply(&r.raw.lvdt_v, &mut legs);
     if let Some((leg, d)) = rest.and_then(|x| x.worst(&legs)) {
         let rest = rest.map_or(0.0, |x| x.lengths_m[leg]);
         return Err(CalibrationRefused::Rest {

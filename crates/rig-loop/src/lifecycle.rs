@@ -59,7 +59,9 @@
 //! assert_eq!(log.lock().unwrap().last_valves, ValveCommand::NULL);
 //! ```
 
-use hal_traits::{HalError, LEGS, LegSensors, Rig, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_traits::{
+    HalError, LegSensors, Rig, SensorFrame, Tick, TimeBase, ValveCommand, ValveOutputs,
+};
 
 use core::marker::PhantomData;
 
@@ -324,17 +326,8 @@ impl<R: Rig, E: LatchReason> LegSensors for ActiveRig<'_, R, E> {
     fn capabilities(&self) -> hal_traits::Capabilities {
         self.active.rig.capabilities()
     }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.active.rig.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.active.rig.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.active.rig.read_chamber_pressures_pa(out)
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.active.rig.read_supply_pressures_pa(out)
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        self.active.rig.read(frame)
     }
 }
 
@@ -434,7 +427,7 @@ mod tests {
     type Active<R> = super::Active<R, Why>;
     type Inactive<R> = super::Inactive<R, Why>;
     type Configured<R> = super::Configured<R, Why>;
-    use hal_traits::{Channel, ChannelKind, FaultKind};
+    use hal_traits::{Channel, ChannelKind, FaultKind, LEGS};
 
     /// `rig` taken through every state up to `Active` (the runner's tests
     /// too).

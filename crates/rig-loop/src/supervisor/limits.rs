@@ -16,8 +16,8 @@ impl Supervisor {
     pub(super) fn check_ranges(&self, r: &Reading) -> Result<(), FaultReason> {
         let l = &self.limits;
         for leg in 0..LEGS {
-            in_band(ChannelKind::Lvdt, leg, r.lvdt_v[leg], l.lvdt_range_v)?;
-            in_band(ChannelKind::Hall, leg, r.hall_a[leg], l.hall_range_a)?;
+            in_band(ChannelKind::Lvdt, leg, r.raw.lvdt_v[leg], l.lvdt_range_v)?;
+            in_band(ChannelKind::Hall, leg, r.raw.hall_a[leg], l.hall_range_a)?;
         }
         Ok(())
     }
@@ -32,7 +32,7 @@ impl Supervisor {
                 fault: FaultKind::Missing,
             }))
         };
-        match (l.supply_range_pa, r.supply_pa) {
+        match (l.supply_range_pa, r.raw.supply_pa) {
             (Some(_), None) => return missing(ChannelKind::Supply),
             (Some([lo, hi]), Some(p)) => {
                 if let Some((leg, &pa)) = p
@@ -50,7 +50,7 @@ impl Supervisor {
             }
             _ => {}
         }
-        match (l.chamber_range_pa, r.chamber_pa) {
+        match (l.chamber_range_pa, r.raw.chamber_pa) {
             (Some(_), None) => return missing(ChannelKind::Pressure),
             (Some(range_pa), Some(p)) => {
                 for (leg, &(p1, p2)) in p.iter().enumerate() {

@@ -47,7 +47,7 @@
 //! let mut r = Reading { leg_length_m: [1.3; 6], ..Reading::default() };
 //! assert!(sup.check(&r, &Demand::NONE).is_ok());
 //! // A NaN on leg 3's LVDT, found once (by `Reading::read` on a rig).
-//! r.lvdt_v[2] = f64::NAN;
+//! r.raw.lvdt_v[2] = f64::NAN;
 //! r.find_non_finite();
 //! assert!(matches!(sup.check(&r, &Demand::NONE), Err(FaultReason::NotFinite { leg: 2, .. })));
 //! ```

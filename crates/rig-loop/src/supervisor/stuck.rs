@@ -211,7 +211,7 @@ impl Supervisor {
         let alpha = dt / (VELOCITY_TAU_S + dt);
         for leg in 0..LEGS {
             let y = r.leg_length_m[leg];
-            let raw = r.lvdt_v[leg];
+            let raw = r.raw.lvdt_v[leg];
             let h = &mut self.legs[leg];
             if self.primed {
                 self.stuck.track_run(&mut h.stuck, raw == h.last_raw_v, dt);

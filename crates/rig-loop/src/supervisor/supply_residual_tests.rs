@@ -35,10 +35,10 @@ fn obs(k: u64, y: [f64; LEGS], f: [f64; LEGS], u: [f64; LEGS]) -> Observation {
     o.tick.t_s = k as f64 * T;
     for i in 0..LEGS {
         let dither = 1e-6 * ((k as f64) * 1.7 + i as f64).sin();
-        o.lvdt_v[i] = (y[i] - LVDT_OFFSET_M) / LVDT_M_PER_V + dither;
-        o.leg_length_m[i] = LVDT_M_PER_V * o.lvdt_v[i] + LVDT_OFFSET_M;
+        o.raw.lvdt_v[i] = (y[i] - LVDT_OFFSET_M) / LVDT_M_PER_V + dither;
+        o.leg_length_m[i] = LVDT_M_PER_V * o.raw.lvdt_v[i] + LVDT_OFFSET_M;
         o.leg_force_n[i] = f[i];
-        o.hall_a[i] = f[i] / HALL_N_PER_A;
+        o.raw.hall_a[i] = f[i] / HALL_N_PER_A;
     }
     o.last_command_v = u;
     o

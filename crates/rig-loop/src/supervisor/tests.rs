@@ -13,10 +13,10 @@ fn moving(k: u64) -> Observation {
     let t = k as f64 * T;
     let mut o = Observation::at_rest(1.3 + 0.1 * (std::f64::consts::PI * t).sin());
     o.tick.index = k;
-    for (i, v) in o.lvdt_v.iter_mut().enumerate() {
+    for (i, v) in o.raw.lvdt_v.iter_mut().enumerate() {
         *v += 1e-6 * ((k as f64) * 1.7 + i as f64).sin();
     }
-    o.leg_length_m = o.lvdt_v.map(|v| 0.03 * v + 1.3);
+    o.leg_length_m = o.raw.lvdt_v.map(|v| 0.03 * v + 1.3);
     o.desired_length_m = Some(o.leg_length_m);
     o
 }
@@ -38,7 +38,7 @@ fn nan_and_infinity_trip_with_the_leg() {
     let mut s = sup();
     run_ok(&mut s, 10);
     let mut o = moving(10);
-    o.hall_a[4] = f64::NAN;
+    o.raw.hall_a[4] = f64::NAN;
     assert_eq!(
         s.check_obs(&o),
         Err(FaultReason::NotFinite {
@@ -47,7 +47,7 @@ fn nan_and_infinity_trip_with_the_leg() {
         })
     );
     let mut o = moving(10);
-    o.lvdt_v[0] = f64::INFINITY;
+    o.raw.lvdt_v[0] = f64::INFINITY;
     let e = s.check_obs(&o).unwrap_err();
     assert_eq!(e.to_string(), "LVDT reading of leg 1 is not finite");
     assert_eq!(e.stop_kind(), StopKind::Hold);
@@ -63,7 +63,7 @@ fn supply_pressure_below_or_above_its_band_trips_a_hold_in_that_period() {
     let mut s = sup();
     let healthy = |k| {
         let mut o = moving(k);
-        o.supply_pa = Some([100e5; LEGS]);
+        o.raw.supply_pa = Some([100e5; LEGS]);
         o
     };
     for k in 0..100 {
@@ -71,7 +71,7 @@ fn supply_pressure_below_or_above_its_band_trips_a_hold_in_that_period() {
     }
     // The P port of leg 5 falls to the return pressure (2 bar).
     let mut o = healthy(100);
-    o.supply_pa.as_mut().unwrap()[4] = 2e5;
+    o.raw.supply_pa.as_mut().unwrap()[4] = 2e5;
     let e = s.check_obs(&o).unwrap_err();
     assert_eq!(
         e,
@@ -90,10 +90,10 @@ fn supply_pressure_below_or_above_its_band_trips_a_hold_in_that_period() {
     // Just inside the band passes; above it is a sensor or relief fault.
     let mut s = sup();
     let mut o = healthy(0);
-    o.supply_pa.as_mut().unwrap()[1] = 70e5;
+    o.raw.supply_pa.as_mut().unwrap()[1] = 70e5;
     s.check_obs(&o).unwrap();
     let mut o = healthy(1);
-    o.supply_pa.as_mut().unwrap()[1] = 170e5;
+    o.raw.supply_pa.as_mut().unwrap()[1] = 170e5;
     assert!(matches!(
         s.check_obs(&o),
         Err(FaultReason::SupplyPressure {
@@ -103,7 +103,7 @@ fn supply_pressure_below_or_above_its_band_trips_a_hold_in_that_period() {
         })
     ));
     let mut o = healthy(2);
-    o.supply_pa.as_mut().unwrap()[5] = f64::NAN;
+    o.raw.supply_pa.as_mut().unwrap()[5] = f64::NAN;
     assert_eq!(
         s.check_obs(&o),
         Err(FaultReason::NotFinite {
@@ -132,7 +132,7 @@ fn chamber_pressures_are_checked_when_fitted() {
     let mut s = Supervisor::new(l, T);
     let with = |k, p: [(f64, f64); LEGS]| {
         let mut o = moving(k);
-        o.chamber_pa = Some(p);
+        o.raw.chamber_pa = Some(p);
         o
     };
     let healthy = [(40e5, 60e5); LEGS];
@@ -170,7 +170,7 @@ fn chamber_pressures_are_checked_when_fitted() {
 fn range_check_on_raw_volts_and_amperes() {
     let mut s = sup();
     let mut o = Observation::at_rest(1.3);
-    o.lvdt_v[3] = 10.5;
+    o.raw.lvdt_v[3] = 10.5;
     assert!(matches!(
         s.check_obs(&o),
         Err(FaultReason::OutOfRange {
@@ -180,7 +180,7 @@ fn range_check_on_raw_volts_and_amperes() {
         })
     ));
     let mut o = Observation::at_rest(1.3);
-    o.hall_a[1] = -7.0;
+    o.raw.hall_a[1] = -7.0;
     assert!(matches!(
         s.check_obs(&o),
         Err(FaultReason::OutOfRange {
@@ -191,7 +191,7 @@ fn range_check_on_raw_volts_and_amperes() {
     ));
     // Just inside passes.
     let mut o = Observation::at_rest(1.3);
-    o.hall_a[1] = -5.99;
+    o.raw.hall_a[1] = -5.99;
     assert!(sup().check_obs(&o).is_ok());
 }
 
@@ -205,13 +205,13 @@ fn rate_of_change_trips_on_a_jump_not_on_fast_motion() {
     for k in 1..4 {
         let mut n = o;
         n.leg_length_m[2] += 0.0019 * k as f64;
-        n.lvdt_v[2] += 0.0019 * k as f64 / 0.03;
-        n.lvdt_v[0] += 1e-5 * k as f64; // keep others from looking identical
+        n.raw.lvdt_v[2] += 0.0019 * k as f64 / 0.03;
+        n.raw.lvdt_v[0] += 1e-5 * k as f64; // keep others from looking identical
         s.check_obs(&n).unwrap();
     }
     let mut n = o;
     n.leg_length_m[2] += 0.0019 * 3.0 + 0.003;
-    n.lvdt_v[2] += 0.1;
+    n.raw.lvdt_v[2] += 0.1;
     let e = s.check_obs(&n).unwrap_err();
     assert!(matches!(e, FaultReason::RateOfChange { leg: 2, .. }), "{e}");
 }
@@ -274,10 +274,10 @@ fn no_motion_under_hard_command_trips_stuck() {
     while k < 200 {
         let mut o = Observation::at_rest(1.3);
         // Noise inside the band, so readings are not identical.
-        for (i, v) in o.lvdt_v.iter_mut().enumerate() {
+        for (i, v) in o.raw.lvdt_v.iter_mut().enumerate() {
             *v += 1e-4 * ((k as f64) * 0.9 + i as f64).sin();
         }
-        o.leg_length_m = o.lvdt_v.map(|v| 0.03 * v + 1.3);
+        o.leg_length_m = o.raw.lvdt_v.map(|v| 0.03 * v + 1.3);
         o.last_command_v[5] = 5.0;
         if let Err(e) = s.check_obs(&o) {
             tripped = Some((k, e));
@@ -337,12 +337,12 @@ fn freeze_while_ramping(period_s: f64, speed: f64, freeze_at: u64) -> (u64, Faul
         let mut o = Observation::at_rest(1.3);
         o.tick.index = k;
         o.leg_length_m[0] = 1.2 + speed * k as f64 * period_s;
-        o.lvdt_v = o
+        o.raw.lvdt_v = o
             .leg_length_m
             .map(|y| (y - 1.3) / 0.03 + 1e-6 * (k % 2) as f64);
         if k >= freeze_at {
-            let (v, y) = *frozen.get_or_insert((o.lvdt_v[0], o.leg_length_m[0]));
-            o.lvdt_v[0] = v;
+            let (v, y) = *frozen.get_or_insert((o.raw.lvdt_v[0], o.leg_length_m[0]));
+            o.raw.lvdt_v[0] = v;
             o.leg_length_m[0] = y;
         }
         if let Err(e) = s.check_obs(&o) {
@@ -505,8 +505,8 @@ fn live_noisy_lvdts_never_trip_stuck_in_a_minute() {
                 1.3 + 0.1 * (std::f64::consts::PI * t + leg as f64).sin()
             };
             let v = ((y - 1.3) / 0.03 + 1e-3 * g.next()) / lsb;
-            o.lvdt_v[leg] = v.round() * lsb;
-            o.leg_length_m[leg] = 0.03 * o.lvdt_v[leg] + 1.3;
+            o.raw.lvdt_v[leg] = v.round() * lsb;
+            o.leg_length_m[leg] = 0.03 * o.raw.lvdt_v[leg] + 1.3;
         }
         if let Err(e) = s.check_obs(&o) {
             panic!("tripped at {t:.3} s: {e}");
@@ -557,8 +557,8 @@ fn a_live_leg_braking_at_the_bound_then_resting_does_not_trip() {
         for leg in 0..LEGS {
             let yl = if leg == 0 { y } else { 1.3 };
             let x = ((yl - 1.3) / 0.03 + 1e-3 * g.next()) / lsb;
-            o.lvdt_v[leg] = x.round() * lsb;
-            o.leg_length_m[leg] = 0.03 * o.lvdt_v[leg] + 1.3;
+            o.raw.lvdt_v[leg] = x.round() * lsb;
+            o.leg_length_m[leg] = 0.03 * o.raw.lvdt_v[leg] + 1.3;
         }
         if let Err(e) = s.check_obs(&o) {
             panic!("tripped at tick {k}: {e}");
@@ -570,7 +570,7 @@ fn a_live_leg_braking_at_the_bound_then_resting_does_not_trip() {
 fn force_and_fk_residual() {
     let mut s = sup();
     let mut o = Observation::at_rest(1.3);
-    o.lvdt_v[0] += 1e-3;
+    o.raw.lvdt_v[0] += 1e-3;
     o.leg_force_n[2] = -12500.0;
     assert!(matches!(
         s.check_obs(&o),
@@ -619,7 +619,7 @@ fn soft_end_stop_moving_in_trips_moving_out_does_not() {
     for k in 0..100u64 {
         let mut o = Observation::at_rest(1.3);
         o.leg_length_m[1] = 1.002 + 0.0001 * k as f64; // +0.1 m/s
-        o.lvdt_v = o.leg_length_m.map(|y| (y - 1.3) / 0.03 + 1e-7 * k as f64);
+        o.raw.lvdt_v = o.leg_length_m.map(|y| (y - 1.3) / 0.03 + 1e-7 * k as f64);
         s.check_obs(&o).unwrap();
     }
     // Moving in at 0.1 m/s trips once the filtered velocity passes the creep speed.
@@ -628,7 +628,7 @@ fn soft_end_stop_moving_in_trips_moving_out_does_not() {
     for k in 0..100u64 {
         let mut o = Observation::at_rest(1.3);
         o.leg_length_m[1] = 1.009 - 0.0001 * k as f64;
-        o.lvdt_v = o.leg_length_m.map(|y| (y - 1.3) / 0.03 + 1e-7 * k as f64);
+        o.raw.lvdt_v = o.leg_length_m.map(|y| (y - 1.3) / 0.03 + 1e-7 * k as f64);
         if let Err(e) = s.check_obs(&o) {
             tripped = Some((k, e));
             break;

@@ -3,7 +3,7 @@
 //! here.
 use super::{Demand, FaultReason, Supervisor};
 use afc::Reading;
-use hal_traits::LEGS;
+use hal_traits::{LEGS, SensorFrame};
 use rig_config::SupervisorLimits;
 
 /// A period's reading with what the loop asks, in one owned value for
@@ -25,8 +25,12 @@ impl Observation {
     /// LVDT calibration (a = 0.03 m/V, b = 1.30 m), no command, no
     /// reference.
     pub fn at_rest(length_m: f64) -> Self {
-        let reading = Reading {
+        let raw = SensorFrame {
             lvdt_v: [(length_m - 1.30) / 0.03; LEGS],
+            ..SensorFrame::default()
+        };
+        let reading = Reading {
+            raw,
             leg_length_m: [length_m; LEGS],
             ..Reading::default()
         };
