@@ -31,7 +31,8 @@ use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 
 use hal_traits::{
-    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, ValveCommand, ValveOutputs,
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, SensorFrame, ValveCommand,
+    ValveOutputs,
 };
 
 use crate::gpio::{DigitalOutput, GpioError, SafetyLines, open_line};
@@ -555,59 +556,58 @@ fn open_inputs(
     }
 }
 
-impl LegSensors for IioRig {
-    fn capabilities(&self) -> hal_traits::Capabilities {
-        hal_traits::Capabilities {
-            chamber_pressures: self.chamber.is_some(),
-            supply_pressures: self.supply.is_some(),
-        }
-    }
-
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        for (o, ch) in out.iter_mut().zip(self.lvdt.iter()) {
-            *o = ch.read_mv()? * 1e-3;
-        }
-        Ok(())
-    }
-
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        for ((o, ch), k) in out
-            .iter_mut()
-            .zip(self.hall.iter())
-            .zip(self.hall_v_per_a.iter())
-        {
-            *o = ch.read_mv()? * 1e-3 / k;
-        }
-        Ok(())
-    }
-
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
+impl IioRig {
+    /// The chamber pressures `(P1, P2)`, Pa, when the rig has them.
+    fn read_chamber(&self) -> Result<Option<[(f64, f64); LEGS]>, HalError> {
         let Some(c) = &self.chamber else {
-            return Err(HalError::Read {
-                channel: Channel::global(ChannelKind::Pressure),
-                fault: FaultKind::Unsupported,
-            });
+            return Ok(None);
         };
         let t = c.transducer;
-        for ((o, cap), rod) in out.iter_mut().zip(c.cap.iter()).zip(c.rod.iter()) {
+        let mut p = [(0.0, 0.0); LEGS];
+        for ((o, cap), rod) in p.iter_mut().zip(c.cap.iter()).zip(c.rod.iter()) {
             *o = (
                 t.pressure_pa(cap.read_mv()? * 1e-3),
                 t.pressure_pa(rod.read_mv()? * 1e-3),
             );
         }
-        Ok(())
+        Ok(Some(p))
     }
 
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
+    /// The supply pressures, Pa, when the rig has them.
+    fn read_supply(&self) -> Result<Option<[f64; LEGS]>, HalError> {
         let Some((inputs, sp)) = &self.supply else {
-            return Err(HalError::Read {
-                channel: Channel::global(ChannelKind::Supply),
-                fault: FaultKind::Unsupported,
-            });
+            return Ok(None);
         };
-        for (o, ch) in out.iter_mut().zip(inputs.iter()) {
+        let mut p = [0.0; LEGS];
+        for (o, ch) in p.iter_mut().zip(inputs.iter()) {
             *o = sp.transducer.pressure_pa(ch.read_mv()? * 1e-3);
         }
+        Ok(Some(p))
+    }
+}
+
+impl LegSensors for IioRig {
+    fn capabilities(&self) -> hal_traits::Capabilities {
+        hal_traits::Capabilities {
+            chamber_pressures: self.chamber.is_some(),
+            supply_pressures: self.supply.is_some(),
+            ..hal_traits::Capabilities::NONE
+        }
+    }
+
+    /// The LVDT, Hall and configured pressure inputs, one sysfs read each;
+    /// the first failed input is returned (those read before it hold this
+    /// period's values).
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        for (o, ch) in frame.lvdt_v.iter_mut().zip(self.lvdt.iter()) {
+            *o = ch.read_mv()? * 1e-3;
+        }
+        let hall = self.hall.iter().zip(self.hall_v_per_a.iter());
+        for (a, (ch, k)) in frame.hall_a.iter_mut().zip(hall) {
+            *a = ch.read_mv()? * 1e-3 / k;
+        }
+        frame.chamber_pa = self.read_chamber()?;
+        frame.supply_pa = self.read_supply()?;
         Ok(())
     }
 }
@@ -712,20 +712,21 @@ mod tests {
         fs::write(d.path().join("iio:device0/in_voltage1_raw"), "65535\n").unwrap();
         fs::write(d.path().join("iio:device1/in_voltage3_raw"), "0\n").unwrap();
         let (mut rig, _, _) = open(d.path());
-        let mut v = [0.0; LEGS];
-        rig.read_lvdt_v(&mut v).unwrap();
+        // Supply: 25600 codes x 0.15625 mV = 4 V = 100 bar at 25 bar/V; leg 5
+        // (channel 4) reads 640 codes = 0.1 V = 2.5 bar.
+        fs::write(d.path().join("iio:device4/in_voltage4_raw"), "640\n").unwrap();
+        let mut frame = SensorFrame::default();
+        rig.read(&mut frame).unwrap();
+        let v = frame.lvdt_v;
         assert!(
             (v[1] - (65535.0 - 32768.0) * 0.3125e-3).abs() < 1e-12,
             "{v:?}"
         );
         assert_eq!(v[0], 0.0);
-        rig.read_hall_a(&mut v).unwrap();
+        let v = frame.hall_a;
         // hall_v_per_a = 1: -10.24 V -> -10.24 A.
         assert!((v[3] + 10.24).abs() < 1e-12, "{v:?}");
-        // Supply: 25600 codes x 0.15625 mV = 4 V = 100 bar at 25 bar/V; leg 5
-        // (channel 4) reads 640 codes = 0.1 V = 2.5 bar.
-        fs::write(d.path().join("iio:device4/in_voltage4_raw"), "640\n").unwrap();
-        rig.read_supply_pressures_pa(&mut v).unwrap();
+        let v = frame.supply_pa.unwrap();
         for (i, p) in v.iter().enumerate() {
             let want = if i == 4 { 2.5e5 } else { 100e5 };
             assert!((p - want).abs() < 1e-6, "{v:?}");
@@ -739,18 +740,14 @@ mod tests {
         let mut cfg = config(d.path());
         cfg.supply_pressure = None;
         let mut rig = IioRig::open_with_lines(&cfg, Box::new(MockLine::default()), None).unwrap();
-        let mut v = [0.0; LEGS];
-        assert!(matches!(
-            rig.read_supply_pressures_pa(&mut v),
-            Err(HalError::Read {
-                fault: FaultKind::Unsupported,
-                ..
-            })
-        ));
+        let mut frame = SensorFrame::default();
+        rig.read(&mut frame).unwrap();
+        assert_eq!(frame.supply_pa, None);
         assert!(!rig.capabilities().supply_pressures);
         let (mut rig, _, _) = open(d.path());
         assert!(rig.capabilities().supply_pressures);
-        assert!(rig.read_supply_pressures_pa(&mut v).is_ok());
+        rig.read(&mut frame).unwrap();
+        assert!(frame.supply_pa.is_some());
     }
 
     #[test]
@@ -761,9 +758,9 @@ mod tests {
         fs::write(d.path().join("iio:device0/in_voltage0_offset"), "0\n").unwrap();
         fs::write(d.path().join("iio:device0/in_voltage0_raw"), "1500\n").unwrap();
         let (mut rig, _, _) = open(d.path());
-        let mut v = [0.0; LEGS];
-        rig.read_lvdt_v(&mut v).unwrap();
-        assert!((v[0] - 1.5).abs() < 1e-12);
+        let mut frame = SensorFrame::default();
+        rig.read(&mut frame).unwrap();
+        assert!((frame.lvdt_v[0] - 1.5).abs() < 1e-12);
     }
 
     #[test]
@@ -826,8 +823,7 @@ mod tests {
         tree(d.path());
         let (mut rig, _, _) = open(d.path());
         fs::write(d.path().join("iio:device0/in_voltage4_raw"), "nan\n").unwrap();
-        let mut v = [0.0; LEGS];
-        let e = rig.read_lvdt_v(&mut v).unwrap_err();
+        let e = rig.read(&mut SensorFrame::default()).unwrap_err();
         assert_eq!(
             e,
             HalError::Read {

@@ -12,7 +12,8 @@ use std::path::PathBuf;
 use embedded_hal::delay::DelayNs;
 use embedded_hal::spi::SpiDevice;
 use hal_traits::{
-    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, ValveCommand, ValveOutputs,
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, SensorFrame, ValveCommand,
+    ValveOutputs,
 };
 
 use crate::gpio::{DigitalOutput, GpioError, SafetyLines};
@@ -338,13 +339,6 @@ where
     }
 }
 
-fn unsupported(kind: ChannelKind) -> HalError {
-    HalError::Read {
-        channel: Channel::global(kind),
-        fault: FaultKind::Unsupported,
-    }
-}
-
 impl<S, E> LegSensors for SpiRig<S>
 where
     S: SpiDevice<Error = E>,
@@ -354,35 +348,36 @@ where
         hal_traits::Capabilities {
             chamber_pressures: self.chamber.is_some(),
             supply_pressures: self.supply.is_some(),
+            ..hal_traits::Capabilities::NONE
         }
     }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.read_volts(Input::Lvdt, out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.read_volts(Input::Hall, out)?;
-        for (o, k) in out.iter_mut().zip(self.hall_v_per_a.iter()) {
+    /// One burst per ADC and input: LVDT, Hall, then the configured
+    /// pressure transducers; the first failed burst is returned.
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        self.read_volts(Input::Lvdt, &mut frame.lvdt_v)?;
+        self.read_volts(Input::Hall, &mut frame.hall_a)?;
+        for (o, k) in frame.hall_a.iter_mut().zip(self.hall_v_per_a.iter()) {
             *o /= k;
         }
-        Ok(())
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        let t = self.supply.ok_or(unsupported(ChannelKind::Supply))?;
-        self.read_volts(Input::Supply, out)?;
-        for o in out.iter_mut() {
-            *o = t.pressure_pa(*o);
-        }
-        Ok(())
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        let t = self.chamber.ok_or(unsupported(ChannelKind::Pressure))?;
-        let mut cap = [0.0; LEGS];
-        let mut rod = [0.0; LEGS];
-        self.read_volts(Input::Cap, &mut cap)?;
-        self.read_volts(Input::Rod, &mut rod)?;
-        for ((o, c), r) in out.iter_mut().zip(cap).zip(rod) {
-            *o = (t.pressure_pa(c), t.pressure_pa(r));
-        }
+        frame.chamber_pa = match self.chamber {
+            Some(t) => {
+                let (mut cap, mut rod) = ([0.0; LEGS], [0.0; LEGS]);
+                self.read_volts(Input::Cap, &mut cap)?;
+                self.read_volts(Input::Rod, &mut rod)?;
+                Some(core::array::from_fn(|i| {
+                    (t.pressure_pa(cap[i]), t.pressure_pa(rod[i]))
+                }))
+            }
+            None => None,
+        };
+        frame.supply_pa = match self.supply {
+            Some(t) => {
+                let mut p = [0.0; LEGS];
+                self.read_volts(Input::Supply, &mut p)?;
+                Some(p.map(|v| t.pressure_pa(v)))
+            }
+            None => None,
+        };
         Ok(())
     }
 }
@@ -582,7 +577,8 @@ mod tests {
         let mut lvdt = adc_setup();
         // One pipelined burst of channels 0..5: results one frame late.
         lvdt.extend(burst([0x8000, 0xC000, 0x4000, 0x0000, 0xFFFF, 0x8001]));
-        let hall = adc_setup();
+        let mut hall = adc_setup();
+        hall.extend(burst([0xC000, 0x4000, 0x8000, 0x8000, 0x8000, 0x8000]));
         // Supply transducers on 0..10.24 V (range code 0x05): 25600 codes
         // are 4.000 V = 100 bar at 25 bar/V; 1024 codes 0.16 V = 4 bar.
         let mut supply = adc_setup_range(0x05);
@@ -609,8 +605,10 @@ mod tests {
             ("dac_valves_2".to_string(), Mock::new(&dac2)),
         ];
         let en = MockLine::default();
+        let mut c = cfg();
+        c.legs[1].hall_v_per_a = 2.0;
         let mut rig = SpiRig::new(
-            &cfg(),
+            &c,
             devices,
             Box::new(en.clone()),
             None,
@@ -618,15 +616,22 @@ mod tests {
         )
         .unwrap();
         assert_eq!(en.history(), vec![false]);
-        let mut v = [0.0; LEGS];
-        rig.read_lvdt_v(&mut v).unwrap();
+        let mut frame = SensorFrame::default();
+        rig.read(&mut frame).unwrap();
+        let v = frame.lvdt_v;
         let lsb = 20.48 / 65536.0;
         let expect = [0.0, 5.12, -5.12, -10.24, 10.24 - lsb, lsb];
         for (a, b) in v.iter().zip(expect.iter()) {
             assert!((a - b).abs() < 1e-12, "{v:?}");
         }
-        let mut p = [0.0; LEGS];
-        rig.read_supply_pressures_pa(&mut p).unwrap();
+        // Hall: +5.12 V at 1 V/A, -5.12 V at 2 V/A.
+        let expect = [5.12, -2.56, 0.0, 0.0, 0.0, 0.0];
+        for (a, b) in frame.hall_a.iter().zip(expect.iter()) {
+            assert!((a - b).abs() < 1e-12, "{:?}", frame.hall_a);
+        }
+        // The shipped rig has no chamber transducers.
+        assert_eq!(frame.chamber_pa, None);
+        let p = frame.supply_pa.unwrap();
         let expect = [100e5, 100e5, 100e5, 100e5, 4e5, 0.0];
         for (a, b) in p.iter().zip(expect.iter()) {
             assert!((a - b).abs() < 1e-6, "{p:?}");
