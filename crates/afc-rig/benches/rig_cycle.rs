@@ -6,7 +6,7 @@
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use hal_linux::gpio::MockLine;
 use hal_linux::iio::IioRig;
-use hal_traits::{LEGS, LegSensors, ValveCommand, ValveOutputs};
+use hal_traits::{LEGS, LegSensors, SensorFrame, ValveCommand, ValveOutputs};
 use rig_config::RigConfig;
 use rig_loop::supervisor::Supervisor;
 use rig_loop::supervisor::tests_support::{self, Observation};
@@ -17,10 +17,10 @@ use std::hint::black_box;
 fn moving(k: u64) -> Observation {
     let t = k as f64 * 1e-3;
     let mut o = Observation::at_rest(1.3 + 0.1 * (3.0 * t).sin());
-    for (i, v) in o.lvdt_v.iter_mut().enumerate() {
+    for (i, v) in o.raw.lvdt_v.iter_mut().enumerate() {
         *v += 1e-4 * ((k * 7 + i as u64 * 3) % 11) as f64;
     }
-    o.leg_length_m = o.lvdt_v.map(|v| 0.03 * v + 1.3);
+    o.leg_length_m = o.raw.lvdt_v.map(|v| 0.03 * v + 1.3);
     o.desired_length_m = Some(o.leg_length_m);
     o.tick.index = k;
     o
@@ -39,7 +39,7 @@ fn supervisor(c: &mut Criterion) {
             || {
                 k += 1;
                 let mut o = moving(k);
-                o.supply_pa = Some([100e5 + (k % 5) as f64; LEGS]);
+                o.raw.supply_pa = Some([100e5 + (k % 5) as f64; LEGS]);
                 let d = o.demand();
                 (o, d)
             },
@@ -89,27 +89,30 @@ fn iio_cycle(c: &mut Criterion) {
     let cfg = RigConfig::from_str(&text, &dir.path().join("rig.toml")).unwrap();
     let sim = hal_sim::SimRig::from_config_dir(configs, None).unwrap();
     let _server = afc_rig::simtree::SimServer::new(sim, &cfg).unwrap();
-    let mut rig = IioRig::open_with_lines(&cfg, Box::new(MockLine::default()), None).unwrap();
+    let open = |cfg: &RigConfig| {
+        IioRig::open_with_lines(cfg, Box::new(MockLine::default()), None).unwrap()
+    };
     let cmd = ValveCommand::new([1.0, -1.0, 0.5, -0.5, 0.25, -0.25]).unwrap();
-    let mut v = [0.0; LEGS];
-    let mut a = [0.0; LEGS];
+    let mut frame = SensorFrame::default();
+    // A rig without the supply transducers: the LVDT and Hall channels.
+    let mut bare = open(&RigConfig {
+        supply_pressure: None,
+        ..cfg.clone()
+    });
     c.bench_function("iio_cycle_12_reads_6_writes", |b| {
         b.iter(|| {
-            rig.read_lvdt_v(&mut v).unwrap();
-            rig.read_hall_a(&mut a).unwrap();
-            rig.write_valves(black_box(&cmd)).unwrap();
-            black_box((v[0], a[0]))
+            bare.read(&mut frame).unwrap();
+            bare.write_valves(black_box(&cmd)).unwrap();
+            black_box((frame.lvdt_v[0], frame.hall_a[0]))
         })
     });
     // With the six supply transducers of the shipped rig.toml.
-    let mut p = [0.0; LEGS];
+    let mut rig = open(&cfg);
     c.bench_function("iio_cycle_18_reads_6_writes", |b| {
         b.iter(|| {
-            rig.read_lvdt_v(&mut v).unwrap();
-            rig.read_hall_a(&mut a).unwrap();
-            rig.read_supply_pressures_pa(&mut p).unwrap();
+            rig.read(&mut frame).unwrap();
             rig.write_valves(black_box(&cmd)).unwrap();
-            black_box((v[0], a[0], p[0]))
+            black_box((frame.lvdt_v[0], frame.hall_a[0], frame.supply_pa))
         })
     });
     // The runner's read of a period: the same 18 reads through

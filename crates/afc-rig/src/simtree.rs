@@ -38,8 +38,8 @@ use std::time::{Duration, Instant};
 
 use hal_sim::{SensorFault, SimRig};
 use hal_traits::{
-    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand,
-    ValveOutputs,
+    Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, SensorFrame, Tick, TimeBase,
+    ValveCommand, ValveOutputs,
 };
 
 use rig_config::{ChannelRef, GpioLine, IioDeviceRef, RigConfig};
@@ -557,46 +557,31 @@ impl SimServer {
     }
 
     fn write_sensors(&mut self) -> std::io::Result<()> {
-        let mut lvdt = [0.0; LEGS];
-        let mut hall = [0.0; LEGS];
+        let mut frame = SensorFrame::default();
         // The sim's readings cannot fail unless a fault is injected into it;
         // a failed read is served as garbage, like a broken driver.
-        let lok = self.sim.read_lvdt_v(&mut lvdt).is_ok();
-        let hok = self.sim.read_hall_a(&mut hall).is_ok();
+        let ok = self.sim.read(&mut frame).is_ok();
+        let or_nan = |v: f64| if ok { v } else { f64::NAN };
         for leg in 0..LEGS {
-            let v = if self.nan_lvdt[leg] || !lok {
+            let v = if self.nan_lvdt[leg] {
                 f64::NAN
             } else {
-                lvdt[leg]
+                or_nan(frame.lvdt_v[leg])
             };
             write_code(&self.lvdt_files[leg], v * 1e3)?;
-            let h = if hok {
-                hall[leg] * self.hall_v_per_a[leg]
-            } else {
-                f64::NAN
-            };
+            let h = or_nan(frame.hall_a[leg] * self.hall_v_per_a[leg]);
             write_code(&self.hall_files[leg], h * 1e3)?;
         }
-        if let Some(sp) = &self.supply {
-            let mut p = [0.0; LEGS];
-            let ok = self.sim.read_supply_pressures_pa(&mut p).is_ok();
+        if let (Some(sp), Some(p)) = (&self.supply, frame.supply_pa) {
             for (f, pa) in self.supply_files.iter().zip(p) {
                 // The transducer's output volts for this pressure.
-                let v = if ok {
-                    sp.transducer.volts(pa)
-                } else {
-                    f64::NAN
-                };
-                write_code(f, v * 1e3)?;
+                write_code(f, or_nan(sp.transducer.volts(pa)) * 1e3)?;
             }
         }
-        if let Some(t) = self.chamber {
-            let mut p = [(0.0, 0.0); LEGS];
-            let ok = self.sim.read_chamber_pressures_pa(&mut p).is_ok();
+        if let (Some(t), Some(p)) = (self.chamber, frame.chamber_pa) {
             for ((cap, rod), (p1, p2)) in self.chamber_files.iter().zip(p) {
-                let v = |pa: f64| if ok { t.volts(pa) } else { f64::NAN };
-                write_code(cap, v(p1) * 1e3)?;
-                write_code(rod, v(p2) * 1e3)?;
+                write_code(cap, or_nan(t.volts(p1)) * 1e3)?;
+                write_code(rod, or_nan(t.volts(p2)) * 1e3)?;
             }
         }
         let truth = self.sim.plant().legs().lengths_m;
@@ -1021,8 +1006,9 @@ mod tests {
         let offsets = sim.config().lvdt.offset_m;
         let mut server = SimServer::new(sim, &cfg).unwrap();
         let mut rig = IioRig::open(&cfg).unwrap();
-        let mut v = [0.0; LEGS];
-        rig.read_lvdt_v(&mut v).unwrap();
+        let mut frame = SensorFrame::default();
+        rig.read(&mut frame).unwrap();
+        let v = frame.lvdt_v;
         for leg in 0..LEGS {
             let y = gains[leg] * v[leg] + offsets[leg];
             // 1 mV noise * 0.03 m/V plus quantisation: well under 0.3 mm.
@@ -1055,7 +1041,7 @@ mod tests {
         // NaN LVDT: refused as malformed data on that leg.
         server.apply(Injection::LvdtNan(1)).unwrap();
         server.write_sensors().unwrap();
-        let e = rig.read_lvdt_v(&mut v).unwrap_err();
+        let e = rig.read(&mut frame).unwrap_err();
         assert_eq!(
             e,
             HalError::Read {

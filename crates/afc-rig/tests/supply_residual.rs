@@ -23,7 +23,9 @@ use std::path::PathBuf;
 
 use afc::{ControllerKind, Setup};
 use hal_sim::SimRig;
-use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_traits::{
+    HalError, LEGS, LegSensors, SensorFrame, Tick, TimeBase, ValveCommand, ValveOutputs,
+};
 use rig_config::SupplyResidualLimits;
 use rig_loop::supervisor::tests_support::{self, CheckObservation, Observation};
 use rig_loop::supervisor::{FaultReason, Supervisor};
@@ -43,21 +45,10 @@ impl LegSensors for Faulty {
     fn capabilities(&self) -> hal_traits::Capabilities {
         hal_traits::Capabilities::NONE
     }
-    fn read_chamber_pressures_pa(&mut self, _: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        Err(hal_traits::Capabilities::unsupported(
-            hal_traits::ChannelKind::Pressure,
-        ))
-    }
-    fn read_supply_pressures_pa(&mut self, _: &mut [f64; LEGS]) -> Result<(), HalError> {
-        Err(hal_traits::Capabilities::unsupported(
-            hal_traits::ChannelKind::Supply,
-        ))
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.inner.read_hall_a(out)
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        self.inner.read(frame)?;
+        (frame.chamber_pa, frame.supply_pa) = (None, None);
+        Ok(())
     }
 }
 impl ValveOutputs for Faulty {
@@ -155,9 +146,12 @@ impl afc::Observer for Bank {
         let o = Observation {
             reading: afc::Reading {
                 tick: r.tick,
-                lvdt_v: *r.lvdt_v,
+                raw: SensorFrame {
+                    lvdt_v: *r.lvdt_v,
+                    hall_a: *r.hall_a,
+                    ..SensorFrame::default()
+                },
                 leg_length_m,
-                hall_a: *r.hall_a,
                 leg_force_n,
                 estimate: *r.estimate,
                 fk_residual_m: Some(fk),

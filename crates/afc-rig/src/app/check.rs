@@ -60,11 +60,11 @@ impl Stats {
             self.hi[i] = self.hi[i].max(r.leg_length_m[i]);
             self.flo[i] = self.flo[i].min(r.leg_force_n[i]);
             self.fhi[i] = self.fhi[i].max(r.leg_force_n[i]);
-            if let Some(p) = r.supply_pa {
+            if let Some(p) = r.raw.supply_pa {
                 self.plo[i] = self.plo[i].min(p[i]);
                 self.phi[i] = self.phi[i].max(p[i]);
             }
-            let x = r.lvdt_v[i];
+            let x = r.raw.lvdt_v[i];
             if self.last_raw[i].is_finite() {
                 let (n, ss) = &mut self.noise[i];
                 *n += 1;

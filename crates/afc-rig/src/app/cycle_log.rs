@@ -28,10 +28,10 @@ pub struct CycleLog {
 /// One period in the run-log schema (on the writer thread: it allocates).
 pub fn rig_record(r: &CycleRecord) -> Record<RigChannels> {
     let tick = &r.reading.tick;
-    let supply = r.reading.supply_pa;
+    let supply = r.reading.raw.supply_pa;
     let ext = RigChannels {
-        lvdt_v: r.reading.lvdt_v,
-        hall_a: r.reading.hall_a,
+        lvdt_v: r.reading.raw.lvdt_v,
+        hall_a: r.reading.raw.hall_a,
         supply_bar: core::array::from_fn(|i| supply.map(|p| p[i] * 1e-5)),
         tick: tick.index,
         t_loop_s: tick.t_s,

@@ -10,7 +10,9 @@
 
 use afc::{Calibration, Setup};
 use hal_sim::SimRig;
-use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_traits::{
+    HalError, LEGS, LegSensors, SensorFrame, Tick, TimeBase, ValveCommand, ValveOutputs,
+};
 use stewart_kin::Pose;
 
 use super::common::{Prepared, RunOptions, resolve_scenario};
@@ -81,17 +83,8 @@ impl LegSensors for PacedSim {
     fn capabilities(&self) -> hal_traits::Capabilities {
         self.sim.capabilities()
     }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.sim.read_chamber_pressures_pa(out)
-    }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.sim.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.sim.read_hall_a(out)
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.sim.read_supply_pressures_pa(out)
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        self.sim.read(frame)
     }
 }
 impl ValveOutputs for PacedSim {
@@ -235,10 +228,10 @@ fn dry_run_plant(
 /// Keep the clock running (valves null, plant stepping) from period `done`
 /// to `total`.
 fn run_out_the_clock(rest: &mut PacedSim, mut done: u64, total: u64) -> anyhow::Result<()> {
-    let mut lv = [0.0; LEGS];
+    let mut frame = SensorFrame::default();
     while done < total {
         let t = rest.wait_next_period()?;
-        let _ = rest.read_lvdt_v(&mut lv);
+        let _ = rest.read(&mut frame);
         done += 1 + u64::from(t.missed);
     }
     Ok(())

@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use hal_traits::{HalError, LEGS, LegSensors, Tick, TimeBase, ValveCommand, ValveOutputs};
+use hal_traits::{HalError, LegSensors, SensorFrame, Tick, TimeBase, ValveCommand, ValveOutputs};
 
 use crate::simtree::LockstepClock;
 use hal_linux::gpio::open_line;
@@ -54,17 +54,8 @@ impl LegSensors for HwRig {
     fn capabilities(&self) -> hal_traits::Capabilities {
         self.io.capabilities()
     }
-    fn read_lvdt_v(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.io.read_lvdt_v(out)
-    }
-    fn read_hall_a(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.io.read_hall_a(out)
-    }
-    fn read_chamber_pressures_pa(&mut self, out: &mut [(f64, f64); LEGS]) -> Result<(), HalError> {
-        self.io.read_chamber_pressures_pa(out)
-    }
-    fn read_supply_pressures_pa(&mut self, out: &mut [f64; LEGS]) -> Result<(), HalError> {
-        self.io.read_supply_pressures_pa(out)
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        self.io.read(frame)
     }
 }
 impl ValveOutputs for HwRig {
