@@ -21,7 +21,7 @@ impl ForceSource {
     pub const fn required_channels(self) -> hal_traits::Capabilities {
         hal_traits::Capabilities {
             chamber_pressures: matches!(self, ForceSource::Pressure),
-            supply_pressures: false,
+            ..hal_traits::Capabilities::NONE
         }
     }
 }
