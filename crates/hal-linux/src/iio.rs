@@ -588,11 +588,11 @@ impl IioRig {
 
 impl LegSensors for IioRig {
     fn capabilities(&self) -> hal_traits::Capabilities {
-        hal_traits::Capabilities {
-            chamber_pressures: self.chamber.is_some(),
-            supply_pressures: self.supply.is_some(),
-            ..hal_traits::Capabilities::NONE
-        }
+        // Built up from none, so a channel added later is off here.
+        let mut have = hal_traits::Capabilities::NONE;
+        have.chamber_pressures = self.chamber.is_some();
+        have.supply_pressures = self.supply.is_some();
+        have
     }
 
     /// The LVDT, Hall and configured pressure inputs, one sysfs read each;

@@ -345,11 +345,11 @@ where
     E: core::fmt::Debug,
 {
     fn capabilities(&self) -> hal_traits::Capabilities {
-        hal_traits::Capabilities {
-            chamber_pressures: self.chamber.is_some(),
-            supply_pressures: self.supply.is_some(),
-            ..hal_traits::Capabilities::NONE
-        }
+        // Built up from none, so a channel added later is off here.
+        let mut have = hal_traits::Capabilities::NONE;
+        have.chamber_pressures = self.chamber.is_some();
+        have.supply_pressures = self.supply.is_some();
+        have
     }
     /// One burst per ADC and input: LVDT, Hall, then the configured
     /// pressure transducers; the first failed burst is returned.
