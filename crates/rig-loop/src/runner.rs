@@ -425,6 +425,9 @@ struct Run<'p, 'a, C: Controller + ?Sized> {
     activate_at_s: f64,
     /// Each leg's LVDT noise against the stuck detector's assumption.
     noise: NoiseWatch,
+    /// This period's host I/O, done before its read
+    /// ([`Run::host_receive`]); checked with the period's other checks.
+    host_polled: Result<(), FaultReason>,
 }
 
 /// The part of a scripted run's settling the polarity test runs in, s (it
@@ -541,6 +544,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             pulse_reserve,
             activate_at_s: 0.0,
             noise,
+            host_polled: Ok(()),
         };
         (run, settle)
     }
@@ -621,6 +625,11 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         tick: &Tick,
         sink: &mut dyn FnMut(&CycleRecord),
     ) -> (Lc<R>, Transition) {
+        // The period's I/O other than the rig's (the host's datagrams, the
+        // arm input) before its read: none between the read and the write.
+        if !matches!(lc, Lc::Fault(_)) {
+            self.host_receive(tick.t_s);
+        }
         let sensed = match &mut lc {
             Lc::Inactive(i) => self.sense(&mut i.sensors(), tick),
             Lc::Active(a) => self.sense(&mut a.rig(), tick),
@@ -722,7 +731,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                 Ok(())
             })
             .and_then(|()| p.supervisor.check(r, &Demand::NONE))
-            .and_then(|()| self.host_poll(now, false));
+            .and_then(|()| self.host_check(false));
         if let Err(reason) = checked {
             return Transition::Fault(FaultEnd::hold(reason, None, self.report.periods));
         }
@@ -840,6 +849,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         let mut test = PulseTest::new(self.period_s, limits.lvdt_noise_rms_m);
         let mut done = false;
         loop {
+            self.host_receive(tick.t_s);
             self.sense(&mut a.rig(), tick)?;
             let demand = Demand {
                 desired_length_m: None,
@@ -852,7 +862,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             }
             // A host is served meanwhile: its watchdog and its disarm here,
             // its status (engaged: the valves are on) after the valve write.
-            self.host_poll(tick.t_s, false)?;
+            self.host_check(false)?;
             let step = if done {
                 Step::Command([0.0; LEGS])
             } else {
@@ -956,7 +966,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         };
         sensed
             .and(joined)
-            .and_then(|()| self.host_poll(now, mode.stop().is_some()))
+            .and_then(|()| self.host_check(mode.stop().is_some()))
             .and_then(|()| self.sample(mode, now))
             .and_then(|()| {
                 let demand = Demand {

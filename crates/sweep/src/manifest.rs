@@ -82,7 +82,10 @@ mod tests {
     /// today's unsupervised shards.
     #[test]
     fn the_driver_is_part_of_the_plan() {
-        let (a, b) = (manifest("unsupervised", (0, 2)), manifest("supervised", (1, 2)));
+        let (a, b) = (
+            manifest("unsupervised", (0, 2)),
+            manifest("supervised", (1, 2)),
+        );
         assert!(a.same_plan(&manifest("unsupervised", (1, 2))));
         assert!(!a.same_plan(&b));
         let mut old = serde_json::to_value(&a).unwrap();

@@ -1,5 +1,6 @@
-//! The runner's part of a host stream ([`Source::Host`]): the socket drained
-//! and the watchdog ticked each period (a lost host or a failed socket is a
+//! The runner's part of a host stream ([`Source::Host`]): the socket drained,
+//! the arm input read and the watchdog ticked each period before the
+//! period's read (a lost host or a failed socket is a
 //! trip like any other; the local arm opened while engaged is an operator
 //! stop, [`FaultReason::LocalDisarm`]), the host's requests made transitions
 //! of the runner's [`Mode`], and the status datagrams carrying the runner's
@@ -14,18 +15,27 @@ use crate::host::Request;
 use afc::Controller;
 
 impl<C: Controller + ?Sized> Run<'_, '_, C> {
-    /// A host stream's period at `now`: the datagrams waiting into the
-    /// session and its watchdog. A failed socket or a lost host trips,
-    /// except during a controlled stop (the host has no say in it then).
-    pub(super) fn host_poll(&mut self, now: f64, stopping: bool) -> Result<(), FaultReason> {
-        let Source::Host(h) = &mut self.parts.source else {
+    /// A host stream's I/O for the period at `now`, done before the
+    /// period's read: the datagrams waiting into the session, the arm input,
+    /// the session's watchdog. Its answer waits for [`Self::host_check`].
+    pub(super) fn host_receive(&mut self, now: f64) {
+        if let Source::Host(h) = &mut self.parts.source {
+            self.host_polled = h.poll(now).map_err(|kind| FaultReason::HostLink { kind });
+        }
+    }
+
+    /// This period's host answer, among the period's checks: a failed socket
+    /// or a lost host trips, except during a controlled stop (the host has no
+    /// say in it then); the local arm opened is an operator stop.
+    pub(super) fn host_check(&mut self, stopping: bool) -> Result<(), FaultReason> {
+        let polled = core::mem::replace(&mut self.host_polled, Ok(()));
+        let Source::Host(h) = &self.parts.source else {
             return Ok(());
         };
-        let polled = h.poll(now);
         if stopping {
             return Ok(());
         }
-        polled.map_err(|kind| FaultReason::HostLink { kind })?;
+        polled?;
         match h.request() {
             Request::Lost => Err(FaultReason::HostLost {
                 watchdog_s: h.watchdog_s(),
