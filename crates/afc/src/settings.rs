@@ -159,7 +159,7 @@ pub struct FuzzyTermSettings {
     /// added to `u_a`), Hz; `0` = none (the paper's `u_f`). It keeps the
     /// broadband part of the fuzzy term (LVDT noise times the fuzzy term's
     /// position gain, and the tuner's switching) off the valves:
-    /// `docs/controller.md`, "The fuzzy term's low-pass". With the gain
+    /// `docs/controller.md`, "A smooth ride". With the gain
     /// reading (`afc-gain`) it filters the equivalent correction
     /// `(G - 1) u_a`, so the command is `u_a + LP((G - 1) u_a)`, not `G u_a`.
     pub lowpass_hz: f64,

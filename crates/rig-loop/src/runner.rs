@@ -425,9 +425,6 @@ struct Run<'p, 'a, C: Controller + ?Sized> {
     activate_at_s: f64,
     /// Each leg's LVDT noise against the stuck detector's assumption.
     noise: NoiseWatch,
-    /// This period's host I/O, done before its read
-    /// ([`Run::host_receive`]); checked with the period's other checks.
-    host_polled: Result<(), FaultReason>,
 }
 
 /// The part of a scripted run's settling the polarity test runs in, s (it
@@ -544,7 +541,6 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             pulse_reserve,
             activate_at_s: 0.0,
             noise,
-            host_polled: Ok(()),
         };
         (run, settle)
     }
@@ -627,17 +623,15 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
     ) -> (Lc<R>, Transition) {
         // The period's I/O other than the rig's (the host's datagrams, the
         // arm input) before its read: none between the read and the write.
-        if !matches!(lc, Lc::Fault(_)) {
-            self.host_receive(tick.t_s);
-        }
+        let polled = self.host_receive(tick.t_s);
         let sensed = match &mut lc {
             Lc::Inactive(i) => self.sense(&mut i.sensors(), tick),
             Lc::Active(a) => self.sense(&mut a.rig(), tick),
             Lc::Fault(_) => Ok(()),
         };
         let transition = match (&mut lc, &mut *mode) {
-            (Lc::Inactive(_), Mode::Settle { left }) => self.settle(left, sensed, sink),
-            (Lc::Active(a), m) => self.active(a, m, sensed, sink),
+            (Lc::Inactive(_), Mode::Settle { left }) => self.settle(left, sensed, polled, sink),
+            (Lc::Active(a), m) => self.active(a, m, sensed, polled, sink),
             // Not reached: settling is `Inactive`'s only phase, the others
             // `Active`'s.
             _ => Transition::Fault(FaultEnd::hold(
@@ -651,8 +645,9 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
     }
 
     /// One period's reading ([`ControlLoop::sense_tick`]), its errors turned
-    /// into fault reasons; a non-finite value is left to the supervisor (the
-    /// reading names the channel).
+    /// into fault reasons; a non-finite value the reading found is left to
+    /// the supervisor (the reading names the channel); one a backend
+    /// reported itself is a hardware fault.
     fn sense<S: hal_traits::LegSensors>(
         &mut self,
         sensors: &mut S,
@@ -660,11 +655,13 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
     ) -> Result<(), FaultReason> {
         let max_m = self.parts.supervisor.limits().fk_residual_max_m;
         let p = &mut *self.parts;
-        match self
+        let sensed = self
             .cycle
             .sense_tick(sensors, &self.settings, &mut *p.estimator, tick)
-        {
-            Ok(_) => self.watch_noise(),
+            .map(|_| ());
+        let found = self.cycle.reading().non_finite.is_some();
+        match sensed {
+            Ok(()) => self.watch_noise(),
             Err(LoopError::Hal {
                 error:
                     HalError::Read {
@@ -672,7 +669,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                         ..
                     },
                 ..
-            }) => Ok(()),
+            }) if found => Ok(()),
             Err(LoopError::Hal { error, .. }) => Err(FaultReason::Hardware(error)),
             Err(LoopError::Control { error, .. }) => Err(FaultReason::FkResidual {
                 residual_m: match error {
@@ -715,6 +712,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         &mut self,
         left: &mut u64,
         sensed: Result<(), FaultReason>,
+        polled: Result<(), FaultReason>,
         sink: &mut dyn FnMut(&CycleRecord),
     ) -> Transition {
         let p = &mut *self.parts;
@@ -731,7 +729,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                 Ok(())
             })
             .and_then(|()| p.supervisor.check(r, &Demand::NONE))
-            .and_then(|()| self.host_check(false));
+            .and_then(|()| self.host_check(polled, false));
         if let Err(reason) = checked {
             return Transition::Fault(FaultEnd::hold(reason, None, self.report.periods));
         }
@@ -849,7 +847,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         let mut test = PulseTest::new(self.period_s, limits.lvdt_noise_rms_m);
         let mut done = false;
         loop {
-            self.host_receive(tick.t_s);
+            let polled = self.host_receive(tick.t_s);
             self.sense(&mut a.rig(), tick)?;
             let demand = Demand {
                 desired_length_m: None,
@@ -862,7 +860,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             }
             // A host is served meanwhile: its watchdog and its disarm here,
             // its status (engaged: the valves are on) after the valve write.
-            self.host_check(false)?;
+            self.host_check(polled, false)?;
             let step = if done {
                 Step::Command([0.0; LEGS])
             } else {
@@ -912,10 +910,11 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         a: &mut Active<R>,
         mode: &mut Mode,
         sensed: Result<(), FaultReason>,
+        polled: Result<(), FaultReason>,
         sink: &mut dyn FnMut(&CycleRecord),
     ) -> Transition {
         let now = self.cycle.reading().tick.t_s;
-        let checked = self.checks(mode, sensed, *a.last_command().volts(), now);
+        let checked = self.checks(mode, sensed, polled, *a.last_command().volts(), now);
         let mut trip = None;
         if let Err(reason) = checked {
             if let Err(end) = self.start_stop(mode, reason, now) {
@@ -957,6 +956,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         &mut self,
         mode: &mut Mode,
         sensed: Result<(), FaultReason>,
+        polled: Result<(), FaultReason>,
         last_command_v: [f64; LEGS],
         now: f64,
     ) -> Result<(), FaultReason> {
@@ -966,7 +966,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         };
         sensed
             .and(joined)
-            .and_then(|()| self.host_check(mode.stop().is_some()))
+            .and_then(|()| self.host_check(polled, mode.stop().is_some()))
             .and_then(|()| self.sample(mode, now))
             .and_then(|()| {
                 let demand = Demand {

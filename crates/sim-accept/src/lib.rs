@@ -19,7 +19,6 @@
 //! // frequency: samples every 0.05 s (Nyquist 10 Hz) are refused.
 //! assert!(Scorer::new(0.05, 1.0, 9.81).is_err());
 //! ```
-#![warn(missing_docs)]
 
 pub mod accept;
 pub mod cue_score;

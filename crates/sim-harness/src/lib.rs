@@ -20,7 +20,6 @@
 //! assert!(duration_arg(-1.0).is_err());
 //! assert!(duration_arg(f64::NAN).is_err());
 //! ```
-#![warn(missing_docs)]
 
 pub mod args;
 pub mod calibrate;

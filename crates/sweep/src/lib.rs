@@ -17,7 +17,6 @@
 //! assert_eq!(quantile(&[1.0, 2.0, 4.0], 0.25), 1.5);
 //! assert_eq!(spearman(&[1.0, 2.0, 3.0], &[10.0, 20.0, 40.0]), 1.0);
 //! ```
-#![warn(missing_docs)]
 
 pub mod config;
 pub mod manifest;

@@ -12,7 +12,6 @@
 //! // The margin search steps up to its ceiling, then bisects to its resolution.
 //! assert!(STEP_DB > RESOLUTION_DB && MAX_DB > STEP_DB);
 //! ```
-#![warn(missing_docs)]
 
 pub mod margin;
 pub mod tune;

@@ -17,18 +17,24 @@ use afc::Controller;
 impl<C: Controller + ?Sized> Run<'_, '_, C> {
     /// A host stream's I/O for the period at `now`, done before the
     /// period's read: the datagrams waiting into the session, the arm input,
-    /// the session's watchdog. Its answer waits for [`Self::host_check`].
-    pub(super) fn host_receive(&mut self, now: f64) {
-        if let Source::Host(h) = &mut self.parts.source {
-            self.host_polled = h.poll(now).map_err(|kind| FaultReason::HostLink { kind });
+    /// the session's watchdog. Its answer goes to [`Self::host_check`] with
+    /// the period's other checks.
+    pub(super) fn host_receive(&mut self, now: f64) -> Result<(), FaultReason> {
+        match &mut self.parts.source {
+            Source::Host(h) => h.poll(now).map_err(|kind| FaultReason::HostLink { kind }),
+            Source::Scripted { .. } => Ok(()),
         }
     }
 
-    /// This period's host answer, among the period's checks: a failed socket
-    /// or a lost host trips, except during a controlled stop (the host has no
-    /// say in it then); the local arm opened is an operator stop.
-    pub(super) fn host_check(&mut self, stopping: bool) -> Result<(), FaultReason> {
-        let polled = core::mem::replace(&mut self.host_polled, Ok(()));
+    /// This period's host answer (`polled`, from [`Self::host_receive`]),
+    /// among the period's checks: a failed socket or a lost host trips,
+    /// except during a controlled stop (the host has no say in it then); the
+    /// local arm opened is an operator stop.
+    pub(super) fn host_check(
+        &self,
+        polled: Result<(), FaultReason>,
+        stopping: bool,
+    ) -> Result<(), FaultReason> {
         let Source::Host(h) = &self.parts.source else {
             return Ok(());
         };

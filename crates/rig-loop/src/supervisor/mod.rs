@@ -41,7 +41,9 @@
 //! ```
 //! use afc::{LoopSettings, Reading};
 //! use rig_loop::supervisor::{Demand, FaultReason, Supervisor};
-//! # let limits = rig_loop::supervisor::tests_support::limits();
+//! # let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/rig.toml");
+//! # let rig = rig_config::RigConfig::load(std::path::Path::new(path)).unwrap();
+//! # let limits = rig_config::SupervisorLimits { supply_range_pa: None, ..rig.supervisor };
 //! let mut sup = Supervisor::new(limits, 0.001);
 //! // Every leg at mid-stroke (1.3 m through the nominal calibration).
 //! let mut r = Reading { leg_length_m: [1.3; 6], ..Reading::default() };
@@ -66,7 +68,7 @@ mod supply_residual;
 mod supply_residual_tests;
 #[cfg(test)]
 mod tests;
-#[doc(hidden)]
+#[cfg(any(test, feature = "test-support"))]
 pub mod tests_support;
 
 pub use reason::{FaultReason, StopKind};
