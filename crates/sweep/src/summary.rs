@@ -307,6 +307,9 @@ pub struct Summary {
     pub draws: usize,
     /// Whether the sensors were calibrated before each run.
     pub calibrated: bool,
+    /// The loop the runs went through (`manifest.driver`: `unsupervised`,
+    /// the paper comparison's plain loop, or `supervised`, the rig's runner).
+    pub driver: String,
     /// Duration override, s.
     pub duration_s: Option<f64>,
     /// Per scenario and controller.
@@ -493,6 +496,7 @@ pub fn summarise(m: &Manifest, recs: &[Record]) -> Summary {
         seed: m.seed,
         draws: ks.len(),
         calibrated: m.calibrated,
+        driver: m.driver.clone(),
         duration_s: m.duration_s,
         groups,
         beats,
