@@ -773,7 +773,10 @@ impl SimServer {
                 Err(_) => vec![b'e'],
             };
             n += 1;
+            // A loop killed between its request and this reply is gone too:
+            // the plant goes on as after any disconnect.
             if stream.write_all(&reply).is_err() {
+                self.after_the_loop();
                 break;
             }
         }
