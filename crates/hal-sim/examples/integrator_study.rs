@@ -242,12 +242,8 @@ fn print_modes(label: &str, plant: &Plant) {
     );
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let s = Setup {
-        platform: PlatformConfig::load(format!("{CONFIGS}/geometry.toml"))?,
-        hydraulics: hydraulic_model::load_params(format!("{CONFIGS}/hydraulics.toml"))?,
-        plant: PlantConfig::load(format!("{CONFIGS}/plant.toml"))?,
-    };
+/// The linearised plant's modes at three operating points.
+fn print_mode_studies(s: &Setup) -> Result<(), Box<dyn std::error::Error>> {
     // Modes of the linearised plant: at home at rest (valves at null), and at the
     // stiffest point (on the retracted stops, valves fully open downwards),
     // reached by guarded RK4 at 2e-4 s whatever plant.toml ships.
@@ -284,7 +280,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "on the retracted stops, valves fully open downwards",
         &stall,
     );
+    Ok(())
+}
 
+/// Each integration scheme at its steps against the fine RK4 reference, per
+/// scenario: a markdown table.
+fn print_scheme_tables(s: &Setup) {
     let t_end = 2.0;
     let (rk4, exp) = (IntegratorScheme::Rk4, IntegratorScheme::ExpRk4);
     let off = f64::INFINITY;
@@ -313,7 +314,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Scenario::Square,
         Scenario::Stall,
     ] {
-        let reference = run(&s, sc, rk4, 1e-5, 2.5, t_end);
+        let reference = run(s, sc, rk4, 1e-5, 2.5, t_end);
         println!(
             "\n### {} (2 s; reference RK4 at 1e-5 s, max stiff rate {:.3e} 1/s)\n",
             sc.name(),
@@ -324,34 +325,49 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         println!("|---|---|---|---|---|---|---|");
         for &(name, scheme, h, guard) in &methods {
-            let r = run(&s, sc, scheme, h, guard, t_end);
-            let (mut dq, mut dp) = (0.0f64, 0.0f64);
-            for ((qa, pa), (qb, pb)) in r.samples.iter().zip(reference.samples.iter()) {
-                dq = dq.max((qa - qb).amax());
-                for (x, y) in pa.iter().zip(pb.iter()) {
-                    dp = dp.max((x - y).abs());
-                }
-            }
-            let result = match r.diverged_at {
-                Some(t) => format!("diverged at {t:.4} s"),
-                None => "stable".to_owned(),
-            };
-            println!(
-                "| {name} | {h:.2e} | {result} | {} | {} | {:.2} % | {:.1} |",
-                if r.diverged_at.is_some() {
-                    "-".to_owned()
-                } else {
-                    format!("{dq:.2e}")
-                },
-                if r.diverged_at.is_some() {
-                    "-".to_owned()
-                } else {
-                    format!("{:.2e}", dp / 1e5)
-                },
-                100.0 * r.extra as f64 / r.steps.max(1) as f64,
-                1e3 * r.wall_s / t_end
-            );
+            let r = run(s, sc, scheme, h, guard, t_end);
+            println!("{}", table_row(name, h, &r, &reference, t_end));
         }
     }
+}
+
+/// One row of a scheme table: `r` against the `reference` run.
+fn table_row(name: &str, h: f64, r: &Run, reference: &Run, t_end: f64) -> String {
+    let (mut dq, mut dp) = (0.0f64, 0.0f64);
+    for ((qa, pa), (qb, pb)) in r.samples.iter().zip(reference.samples.iter()) {
+        dq = dq.max((qa - qb).amax());
+        for (x, y) in pa.iter().zip(pb.iter()) {
+            dp = dp.max((x - y).abs());
+        }
+    }
+    let result = match r.diverged_at {
+        Some(t) => format!("diverged at {t:.4} s"),
+        None => "stable".to_owned(),
+    };
+    format!(
+        "| {name} | {h:.2e} | {result} | {} | {} | {:.2} % | {:.1} |",
+        if r.diverged_at.is_some() {
+            "-".to_owned()
+        } else {
+            format!("{dq:.2e}")
+        },
+        if r.diverged_at.is_some() {
+            "-".to_owned()
+        } else {
+            format!("{:.2e}", dp / 1e5)
+        },
+        100.0 * r.extra as f64 / r.steps.max(1) as f64,
+        1e3 * r.wall_s / t_end
+    )
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let s = Setup {
+        platform: PlatformConfig::load(format!("{CONFIGS}/geometry.toml"))?,
+        hydraulics: hydraulic_model::load_params(format!("{CONFIGS}/hydraulics.toml"))?,
+        plant: PlantConfig::load(format!("{CONFIGS}/plant.toml"))?,
+    };
+    print_mode_studies(&s)?;
+    print_scheme_tables(&s);
     Ok(())
 }
