@@ -50,7 +50,7 @@ pub fn run(args: SimArgs) -> Result<()> {
             format!("--controller `{n}`: expected {} or all", names.join(", "))
         })?],
     };
-    let driver = Driver::parse(args.driver.as_deref(), false, &args.configs)?;
+    let driver = Driver::parse(args.driver, false, &args.configs)?;
     let (results, wall) = run_jobs(
         &args,
         &setup,

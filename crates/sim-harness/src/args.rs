@@ -103,8 +103,8 @@ pub struct SimArgs {
     /// loop, the paper comparison's driver). Default: unsupervised for the
     /// scenarios (the paper's raw 0.5 m step trips the following-error
     /// limit at once), supervised for --motion.
-    #[arg(long, value_name = "supervised|unsupervised", conflicts_with_all = ["host", "cueing"])]
-    pub driver: Option<String>,
+    #[arg(long, value_enum, conflicts_with_all = ["host", "cueing"])]
+    pub driver: Option<crate::run::DriverKind>,
     /// Shape the scenarios' references (jerk-limited, configs/shaping.toml)
     /// instead of running the paper's raw references.
     #[arg(long)]

@@ -273,7 +273,7 @@ fn run_data(
 ) -> RunData {
     let rows = with_truth(rows, sim);
     let mut m = metrics(&rows, scenario, kind, model_error);
-    m.driver = "supervised".into();
+    m.driver = Some(crate::run::DriverKind::Supervised);
     m.wall_s = wall_s;
     if let Ending::Faulted(why) = ending {
         m.completed = false;

@@ -115,7 +115,7 @@ fn run_file(args: &SimArgs, setup: &Setup, path: &Path) -> Result<FileRuns> {
     let model_error = args
         .model_error
         .unwrap_or(setup.settings.model_error.fraction);
-    let driver = Driver::parse(args.driver.as_deref(), true, &args.configs)?;
+    let driver = Driver::parse(args.driver, true, &args.configs)?;
     let start = Instant::now();
     let runs: Vec<(RunData, f64)> = kinds(args, false)?
         .par_iter()
@@ -211,7 +211,7 @@ mod tests {
         let (t0, t1) = file.time_range_s();
         let scenario = pseudo_scenario("motion-ship".into(), "ship".into(), 0.01, t1 - t0 + 1.0);
         let supervised = Driver::parse(None, true, &configs).unwrap();
-        assert_eq!(supervised.name(), "supervised");
+        assert_eq!(supervised.kind(), crate::run::DriverKind::Supervised);
         let run = |d: &Driver| {
             let play = Playback::new(file.clone());
             file_run(&setup, &scenario, &sh, play, (ControllerKind::Afc, 0.2), d).unwrap()

@@ -13,7 +13,7 @@ use run_log::{CsvLog, McapLog, Meta};
 
 use crate::args::SimArgs;
 use crate::plot;
-use crate::run::{Metrics, RunData, SMOOTHNESS_CUTOFF_HZ, SMOOTHNESS_SETTLE_S};
+use crate::run::{DriverKind, Metrics, RunData, SMOOTHNESS_CUTOFF_HZ, SMOOTHNESS_SETTLE_S};
 
 /// The run's time series, as CSV (always, unless `--no-timeseries`) and as
 /// MCAP (`--mcap`), through the one run-log schema.
@@ -82,17 +82,16 @@ fn print_table(setup: &Setup, all: &[&Metrics], regressor: &str, notes: &[String
 
 /// The line saying which loop ran the runs ([`crate::run::Driver`]).
 fn print_driver(all: &[&Metrics]) {
-    let mut names: Vec<&str> = all.iter().map(|m| m.driver.as_str()).collect();
-    names.dedup();
-    for name in names {
-        match name {
-            "supervised" => println!(
+    let mut kinds: Vec<DriverKind> = all.iter().filter_map(|m| m.driver).collect();
+    kinds.dedup();
+    for kind in kinds {
+        match kind {
+            DriverKind::Supervised => println!(
                 "loop: supervised (the rig's runner, configs/rig.toml [supervisor]: a trip stops the run)"
             ),
-            "unsupervised" => println!(
+            DriverKind::Unsupervised => println!(
                 "loop: unsupervised (the plain loop of the paper comparison; --driver supervised for the rig's runner)"
             ),
-            _ => {}
         }
     }
 }

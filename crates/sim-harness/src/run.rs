@@ -54,6 +54,37 @@ impl Observer for Logger<'_> {
     }
 }
 
+/// Which loop a run went through, by name: what `--driver` takes, and what
+/// the tables, each run's `summary.json` and a sweep's manifest and summary
+/// write (`supervised`, `unsupervised`).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum DriverKind {
+    /// The plain loop of the paper comparison ([`Driver::Unsupervised`]).
+    #[default]
+    Unsupervised,
+    /// The rig's runner ([`Driver::Supervised`]).
+    Supervised,
+}
+
+impl DriverKind {
+    /// Its name: `supervised` or `unsupervised`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DriverKind::Unsupervised => "unsupervised",
+            DriverKind::Supervised => "supervised",
+        }
+    }
+}
+
+impl std::fmt::Display for DriverKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Which loop drives a simulated closed-loop run.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Driver {
@@ -78,25 +109,30 @@ impl Driver {
         Ok(Driver::Supervised(Box::new(rig.supervisor)))
     }
 
-    /// `--driver NAME` (`supervised` or `unsupervised`; `None`: the
-    /// command's default, supervised when `default_supervised`), the
-    /// supervised one's limits from `configs`.
-    pub fn parse(name: Option<&str>, default_supervised: bool, configs: &Path) -> Result<Self> {
-        match name {
-            Some("supervised") => Self::supervised(configs),
-            Some("unsupervised") => Ok(Driver::Unsupervised),
-            Some(other) => anyhow::bail!("--driver `{other}`: expected supervised or unsupervised"),
-            None if default_supervised => Self::supervised(configs),
-            None => Ok(Driver::Unsupervised),
+    /// The driver `--driver` names (`None`: the command's default,
+    /// supervised when `default_supervised`), the supervised one's limits
+    /// from `configs`.
+    pub fn parse(
+        kind: Option<DriverKind>,
+        default_supervised: bool,
+        configs: &Path,
+    ) -> Result<Self> {
+        let supervised = DriverKind::Supervised;
+        match kind.unwrap_or(if default_supervised {
+            supervised
+        } else {
+            DriverKind::Unsupervised
+        }) {
+            DriverKind::Supervised => Self::supervised(configs),
+            DriverKind::Unsupervised => Ok(Driver::Unsupervised),
         }
     }
 
-    /// Its name in tables, `summary.json` and sweep manifests:
-    /// `supervised` or `unsupervised`.
-    pub fn name(&self) -> &'static str {
+    /// Its kind, as tables, `summary.json` and sweep manifests name it.
+    pub fn kind(&self) -> DriverKind {
         match self {
-            Driver::Unsupervised => "unsupervised",
-            Driver::Supervised(_) => "supervised",
+            Driver::Unsupervised => DriverKind::Unsupervised,
+            Driver::Supervised(_) => DriverKind::Supervised,
         }
     }
 }
@@ -149,9 +185,9 @@ pub struct Metrics {
     pub reference_accel_hf_rms_g: [f64; 3],
     /// Where the adaptive law evaluated its regressor (`estimated`, `desired`).
     pub regressor: String,
-    /// The loop that ran it ([`Driver::name`]: `supervised`,
-    /// `unsupervised`; empty for a rig log).
-    pub driver: String,
+    /// The loop that ran it (`None` for a rig log: not written).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub driver: Option<DriverKind>,
     /// Whether the run finished (false: the loop stopped on an error).
     pub completed: bool,
     /// How the scenario meant it to end (its `expect` key).
@@ -323,7 +359,7 @@ impl Run<'_> {
         metrics.completed = completed;
         metrics.as_expected = scenario.expect.met_by(completed);
         metrics.error = ended.err();
-        metrics.driver = self.driver.name().into();
+        metrics.driver = Some(self.driver.kind());
         metrics.wall_s = start.elapsed().as_secs_f64();
         Ok(RunData {
             rows,
@@ -522,7 +558,7 @@ pub fn metrics<X: Extension>(
         angular_accel_hf_rms_rad_s2,
         reference_accel_hf_rms_g: accel_rms(&acc_ref).0,
         regressor: String::new(),
-        driver: String::new(),
+        driver: None,
         completed: true,
         expected: scenario.expect,
         as_expected: scenario.expect.met_by(true),
@@ -628,9 +664,11 @@ pub(crate) mod driver_tests {
             a.metrics.leg_error_rms_mm.to_bits(),
             b.metrics.leg_error_rms_mm.to_bits()
         );
+        // Each run's `summary.json` names its loop.
+        let named = |d: &RunData| serde_json::to_value(&d.metrics).unwrap()["driver"].clone();
         assert_eq!(
-            (a.metrics.driver.as_str(), b.metrics.driver.as_str()),
-            ("unsupervised", "supervised")
+            (named(&a), named(&b)),
+            ("unsupervised".into(), "supervised".into())
         );
     }
 

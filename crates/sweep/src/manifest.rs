@@ -2,6 +2,7 @@
 //! `sweep merge` checks the shards agree on.
 
 use serde::{Deserialize, Serialize};
+use sim_harness::run::DriverKind;
 
 /// What a sweep (or one shard of it) runs: written as `manifest.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -25,21 +26,15 @@ pub struct Manifest {
     /// manifest written before it existed, read as `false`.
     #[serde(default)]
     pub valves_identified: bool,
-    /// The loop the runs went through (`sim_harness::run::Driver::name`:
-    /// `supervised`, `unsupervised`); absent in a manifest written before
+    /// The loop the runs went through (`supervised`, `unsupervised`); absent in a manifest written before
     /// it existed, read as `unsupervised` (the only loop then). Shards that
     /// differ in it ran different sweeps.
-    #[serde(default = "unsupervised")]
-    pub driver: String,
+    #[serde(default)]
+    pub driver: DriverKind,
     /// How many influential parameters the plots show.
     pub influence_plots: usize,
     /// This shard `(K, N)`.
     pub shard: (u64, u64),
-}
-
-/// The driver of a manifest that does not name one.
-fn unsupervised() -> String {
-    "unsupervised".into()
 }
 
 impl Manifest {
@@ -60,7 +55,7 @@ impl Manifest {
 mod tests {
     use super::*;
 
-    fn manifest(driver: &str, shard: (u64, u64)) -> Manifest {
+    fn manifest(driver: DriverKind, shard: (u64, u64)) -> Manifest {
         Manifest {
             sweep_toml: "[sweep]\n".into(),
             seed: 14,
@@ -70,7 +65,7 @@ mod tests {
             duration_s: None,
             calibrated: true,
             valves_identified: false,
-            driver: driver.into(),
+            driver,
             influence_plots: 5,
             shard,
         }
@@ -83,16 +78,16 @@ mod tests {
     #[test]
     fn the_driver_is_part_of_the_plan() {
         let (a, b) = (
-            manifest("unsupervised", (0, 2)),
-            manifest("supervised", (1, 2)),
+            manifest(DriverKind::Unsupervised, (0, 2)),
+            manifest(DriverKind::Supervised, (1, 2)),
         );
-        assert!(a.same_plan(&manifest("unsupervised", (1, 2))));
+        assert!(a.same_plan(&manifest(DriverKind::Unsupervised, (1, 2))));
         assert!(!a.same_plan(&b));
         let mut old = serde_json::to_value(&a).unwrap();
         old.as_object_mut().unwrap().remove("driver");
         let old: Manifest = serde_json::from_value(old).unwrap();
-        assert_eq!(old.driver, "unsupervised");
-        assert!(old.same_plan(&manifest("unsupervised", (1, 2))));
+        assert_eq!(old.driver, DriverKind::Unsupervised);
+        assert!(old.same_plan(&manifest(DriverKind::Unsupervised, (1, 2))));
         assert!(!old.same_plan(&b));
     }
 }

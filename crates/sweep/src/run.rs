@@ -70,8 +70,8 @@ pub struct SweepArgs {
     /// configs/rig.toml `[supervisor]`: a trip stops the run, counted as
     /// failed). Written to `manifest.json`: shards that differ in it are
     /// not merged.
-    #[arg(long, value_name = "supervised|unsupervised")]
-    pub driver: Option<String>,
+    #[arg(long, value_enum)]
+    pub driver: Option<sim_harness::run::DriverKind>,
     /// The outputs.
     #[command(flatten)]
     pub output: OutputArgs,
@@ -227,7 +227,7 @@ impl Plan {
             None => (0, 1),
         };
         let calibrated = config.calibrated && !args.no_calibrate;
-        let driver = sim_harness::run::Driver::parse(args.driver.as_deref(), false, &args.configs)?;
+        let driver = sim_harness::run::Driver::parse(args.driver, false, &args.configs)?;
         let manifest = Manifest {
             sweep_toml: config.text.clone(),
             seed: config.seed,
@@ -237,7 +237,7 @@ impl Plan {
             duration_s: args.duration,
             calibrated,
             valves_identified: calibrated && setup.calibration.valve.is_some(),
-            driver: driver.name().into(),
+            driver: driver.kind(),
             influence_plots: config.influence_plots,
             shard,
         };
@@ -651,6 +651,7 @@ fn cpu_time_s() -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sim_harness::run::DriverKind;
 
     fn args(out: &Path, shard: Option<&str>) -> SweepArgs {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -715,10 +716,10 @@ mod tests {
     #[test]
     fn supervised_shards_merge_to_the_bit_and_not_with_unsupervised_ones() {
         let tmp = tempfile::tempdir().unwrap();
-        let run = |name: &str, shard: Option<&str>, driver: &str| {
+        let run = |name: &str, shard: Option<&str>, driver: DriverKind| {
             let out = tmp.path().join(name);
             let a = SweepArgs {
-                driver: Some(driver.into()),
+                driver: Some(driver),
                 ..args(&out, shard)
             };
             let plan = Plan::load(&a).unwrap();
@@ -727,11 +728,11 @@ mod tests {
             write_outputs(&out, &plan.manifest, &recs, &s).unwrap();
             (out, plan.manifest, recs)
         };
-        let (_, m, single) = run("one", None, "supervised");
-        assert_eq!(m.driver, "supervised");
-        let (d0, ..) = run("s0", Some("0/2"), "supervised");
-        let (d1, ..) = run("s1", Some("1/2"), "supervised");
-        let (u1, ..) = run("u1", Some("1/2"), "unsupervised");
+        let (_, m, single) = run("one", None, DriverKind::Supervised);
+        assert_eq!(m.driver, DriverKind::Supervised);
+        let (d0, ..) = run("s0", Some("0/2"), DriverKind::Supervised);
+        let (d1, ..) = run("s1", Some("1/2"), DriverKind::Supervised);
+        let (u1, ..) = run("u1", Some("1/2"), DriverKind::Unsupervised);
         let (mm, merged) = merge(&[d0.clone(), d1]).unwrap();
         assert_eq!(mm, m);
         let a = serde_json::to_string(&summary::summarise(&m, &single)).unwrap();

@@ -309,7 +309,7 @@ pub struct Summary {
     pub calibrated: bool,
     /// The loop the runs went through (`manifest.driver`: `unsupervised`,
     /// the paper comparison's plain loop, or `supervised`, the rig's runner).
-    pub driver: String,
+    pub driver: sim_harness::run::DriverKind,
     /// Duration override, s.
     pub duration_s: Option<f64>,
     /// Per scenario and controller.
@@ -496,7 +496,7 @@ pub fn summarise(m: &Manifest, recs: &[Record]) -> Summary {
         seed: m.seed,
         draws: ks.len(),
         calibrated: m.calibrated,
-        driver: m.driver.clone(),
+        driver: m.driver,
         duration_s: m.duration_s,
         groups,
         beats,
