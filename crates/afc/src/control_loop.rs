@@ -9,20 +9,21 @@
 //!   pressure transducers the rig has, into one [`SensorFrame`]), apply the
 //!   calibration, check once that every value is finite, estimate (forward
 //!   kinematics and velocity filter);
-//! - [`ControlLoop::act`] (any [`ValveOutputs`]): run the controller on the
-//!   estimate and a reference sample, write the command to the valves.
+//! - [`ControlLoop::act`] (a valve write, any
+//!   `FnMut(&ValveCommand) -> Result<(), HalError>`): run the controller on
+//!   the estimate and a reference sample, hand the command to the write.
 //!
 //! Between the two the driver picks the reference, and may look at what was
 //! sensed before anything is written. [`run`] is the plain loop over them
 //! that `cargo xtask sim` drives on the simulated plant (`hal-sim`); the rig
 //! binary's supervised loop (`rig-loop`'s `runner`) calls the same two
-//! methods each period, with its safety supervisor between them and its
-//! lifecycle types deciding whether `act` may be called at all. Neither
-//! method allocates.
+//! methods each period, with its safety supervisor between them; the write
+//! it gives `act` is its lifecycle's `Active::write_valves`, so `act` moves
+//! a valve only while the rig is `Active`. Neither method allocates.
 
 use hal_traits::{
     Capabilities, Channel, ChannelKind, FaultKind, HalError, LEGS, LegSensors, Rig, SensorFrame,
-    Tick, ValveCommand, ValveOutputs,
+    Tick, ValveCommand,
 };
 use stewart_kin::Vector6;
 
@@ -148,9 +149,17 @@ pub struct Reading {
 impl Reading {
     /// Read every channel the sensors have, in one call, calibrate, and
     /// look for non-finite values. A force taken from the chamber pressures
-    /// on a rig without them is refused ([`FaultKind::Unsupported`]). After
-    /// a `NotFinite` error the whole period's readings are here. The
+    /// on a rig without them is refused ([`FaultKind::Unsupported`]). The
     /// estimate is left as it was.
+    ///
+    /// Before the read, every channel is set to NaN: the LVDT and Hall
+    /// channels, and each optional transducer the sensors have
+    /// ([`LegSensors::capabilities`]) as `Some` of NaN (one they lack is
+    /// `None`). So after a read that fails part-way, the channels read
+    /// before the failed one hold this period's values and the others NaN,
+    /// never the last period's; the calibrated values are computed from
+    /// them all the same (NaN where the channel was not read). After a
+    /// `NotFinite` error the whole period's readings are here.
     pub fn read<S: LegSensors + ?Sized>(
         &mut self,
         sensors: &mut S,
@@ -158,7 +167,23 @@ impl Reading {
     ) -> Result<(), HalError> {
         self.fk_residual_m = None;
         self.non_finite = None;
-        sensors.read(&mut self.raw)?;
+        unread(&mut self.raw, sensors.capabilities());
+        let read = sensors.read(&mut self.raw);
+        let calibrated = self.calibrate(settings);
+        read.and(calibrated)?;
+        match self.find_non_finite() {
+            None => Ok(()),
+            Some(channel) => Err(HalError::Read {
+                channel,
+                fault: FaultKind::NotFinite,
+            }),
+        }
+    }
+
+    /// The leg lengths and forces from the raw readings. A force from the
+    /// chamber pressures of a frame without them is refused (the forces are
+    /// then NaN).
+    fn calibrate(&mut self, settings: &LoopSettings) -> Result<(), HalError> {
         settings
             .lvdt
             .apply(&self.raw.lvdt_v, &mut self.leg_length_m);
@@ -170,17 +195,12 @@ impl Reading {
                 }
             }
             (ForceSource::Pressure, None) => {
+                self.leg_force_n = [f64::NAN; LEGS];
                 return Err(Capabilities::unsupported(ChannelKind::Pressure));
             }
             (ForceSource::Hall, _) => settings.hall.apply(&self.raw.hall_a, &mut self.leg_force_n),
         }
-        match self.find_non_finite() {
-            None => Ok(()),
-            Some(channel) => Err(HalError::Read {
-                channel,
-                fault: FaultKind::NotFinite,
-            }),
-        }
+        Ok(())
     }
 
     /// The one non-finite check of a reading: the first raw channel that is
@@ -199,6 +219,21 @@ impl Reading {
             .or_else(|| leg(ChannelKind::Hall, self.leg_force_n.iter().position(bad)));
         self.non_finite
     }
+}
+
+/// `frame` as no channel read yet: NaN on every channel, the optional
+/// transducers `have` names as `Some` of NaN, the others `None` (every
+/// field named: a new channel in [`SensorFrame`] does not compile here
+/// until it has its line).
+fn unread(frame: &mut SensorFrame, have: Capabilities) {
+    *frame = SensorFrame {
+        lvdt_v: [f64::NAN; LEGS],
+        hall_a: [f64::NAN; LEGS],
+        chamber_pa: have
+            .chamber_pressures
+            .then_some([(f64::NAN, f64::NAN); LEGS]),
+        supply_pa: have.supply_pressures.then_some([f64::NAN; LEGS]),
+    };
 }
 
 /// The work of one control period, with the buffers it needs (reserved once,
@@ -221,8 +256,9 @@ impl ControlLoop {
 
     /// What the last [`sense`](Self::sense) read and estimated. After an
     /// error the readings and calibrated values of that period are there
-    /// (a supervisor can name the bad channel); the estimate is the last
-    /// good one.
+    /// (a supervisor can name the bad channel), NaN on the channels a read
+    /// that failed part-way did not reach ([`Reading::read`]); the estimate
+    /// is the last good one.
     pub fn reading(&self) -> &Reading {
         &self.reading
     }
@@ -284,22 +320,28 @@ impl ControlLoop {
         Ok(&self.reading)
     }
 
-    /// Run the controller on the last estimate and `reference`, and write
-    /// its command to the valves. `period` and `t_s` only label the errors.
-    pub fn act<V: ValveOutputs + ?Sized, C: Controller + ?Sized>(
+    /// Run the controller on the last estimate and `reference`, and hand
+    /// its command to `write`, the valve write: a plain loop passes
+    /// `|c| rig.write_valves(c)` ([`hal_traits::ValveOutputs::write_valves`]); the rig's
+    /// runner passes its lifecycle's `Active::write_valves`, the one way to
+    /// move a valve there. The closure is generic (monomorphised: no `dyn`,
+    /// no allocation). `period` and `t_s` only label the errors.
+    pub fn act<W, C>(
         &mut self,
-        valves: &mut V,
+        mut write: W,
         controller: &mut C,
         reference: &ReferenceSample,
         period: u64,
         t_s: f64,
-    ) -> Result<&ControlOutput, LoopError> {
+    ) -> Result<&ControlOutput, LoopError>
+    where
+        W: FnMut(&ValveCommand) -> Result<(), HalError>,
+        C: Controller + ?Sized,
+    {
         controller
             .step(&self.reading.estimate, reference, &mut self.output)
             .map_err(|error| LoopError::Control { t_s, error })?;
-        valves
-            .write_valves(&self.output.command)
-            .map_err(|error| LoopError::Hal { period, error })?;
+        write(&self.output.command).map_err(|error| LoopError::Hal { period, error })?;
         Ok(&self.output)
     }
 }
@@ -369,7 +411,7 @@ where
         reference
             .sample(t_s, &mut sample)
             .map_err(|error| LoopError::Control { t_s, error })?;
-        cycle.act(rig, controller, &sample, period, t_s)?;
+        cycle.act(|c| rig.write_valves(c), controller, &sample, period, t_s)?;
         rig.heartbeat().map_err(hal(period))?;
         let reading = cycle.reading();
         observer.observe(&Record {

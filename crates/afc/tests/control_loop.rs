@@ -94,7 +94,9 @@ fn stepping_the_period_by_hand_is_run_to_the_bit() {
             .sense(&mut sim, &settings, &mut est, period, t_s)
             .unwrap();
         reference.sample(t_s, &mut sample).unwrap();
-        let out = *cycle.act(&mut sim, &mut ctl, &sample, period, t_s).unwrap();
+        let out = *cycle
+            .act(|c| sim.write_valves(c), &mut ctl, &sample, period, t_s)
+            .unwrap();
         let (lvdt, expected) = &kept.0[period as usize];
         assert_eq!(
             &cycle.reading().raw.lvdt_v,
@@ -193,7 +195,9 @@ fn a_nan_reading_names_its_channel_and_act_writes_the_controllers_command() {
     cycle
         .sense(&mut f.sim, &settings, &mut est, 0, 0.0)
         .unwrap();
-    let out = *cycle.act(&mut f, &mut ctl, &sample, 0, 0.0).unwrap();
+    let out = *cycle
+        .act(|c| f.write_valves(c), &mut ctl, &sample, 0, 0.0)
+        .unwrap();
     assert_eq!(f.written, vec![out.command]);
 }
 

@@ -104,7 +104,9 @@ fn run(shaped: bool, setting: Setting) -> (Vec<f64>, bool, f64) {
         r.leg_length_m = legs.lengths_m;
         r.leg_rate_mps = legs.jacobian_l() * r.q_dot;
         peak_leg_rate = peak_leg_rate.max(r.leg_rate_mps.amax());
-        let out = cycle.act(&mut rig, &mut ctl, &r, period, t_s).unwrap();
+        let out = cycle
+            .act(|c| rig.write_valves(c), &mut ctl, &r, period, t_s)
+            .unwrap();
         saturated |= out.saturated.iter().any(|&s| s);
         z.push(cycle.reading().estimate.q[2]);
 

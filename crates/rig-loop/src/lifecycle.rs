@@ -9,8 +9,8 @@
 //! - [`Inactive`]: sensors read and supervised every period; valves null,
 //!   enable off.
 //! - [`Active`]: enable on; the only state with a method that writes a valve
-//!   command ([`Active::write_valves`]), and the only one that hands out a
-//!   [`hal_traits::Rig`] ([`Active::rig`]) for a control loop. A controlled
+//!   command ([`Active::write_valves`]: a control loop is given it as its
+//!   valve write), and none that switches the enable. A controlled
 //!   stop (the ramp to the park pose after a trip) is the last phase of
 //!   `Active`: the fault is already latched ([`Active::latched`]) and the loop
 //!   tracks the park ramp instead of its reference.
@@ -59,9 +59,7 @@
 //! assert_eq!(log.lock().unwrap().last_valves, ValveCommand::NULL);
 //! ```
 
-use hal_traits::{
-    HalError, LegSensors, Rig, SensorFrame, Tick, TimeBase, ValveCommand, ValveOutputs,
-};
+use hal_traits::{HalError, LegSensors, Rig, Tick, ValveCommand, ValveOutputs};
 
 use core::marker::PhantomData;
 
@@ -244,6 +242,48 @@ impl<R: Rig, E: LatchReason> Inactive<R, E> {
 sensing!(Inactive);
 
 /// Enable on, commands written.
+///
+/// A valve command is written through [`Active::write_valves`] (which keeps
+/// the last one for the supervisor's demand check); the enable is this
+/// state's entry ([`Inactive::activate`]) and its exits (`trip`, `stopped`,
+/// `deactivate`), nothing else. A control loop gets the write as
+/// `|c| active.write_valves(c)` and the sensors as [`Active::sensors`]:
+///
+/// ```
+/// use rig_loop::states::Active;
+/// use hal_traits::{HalError, LegSensors, Rig, SensorFrame, ValveCommand, ValveOutputs};
+/// fn period<R: Rig>(a: &mut Active<R>) -> Result<(), HalError> {
+///     a.sensors().read(&mut SensorFrame::default())?;
+///     let mut write = |c: &ValveCommand| a.write_valves(c);
+///     write(&ValveCommand::NULL)?;
+///     a.wait_next_period().map(|_| ())
+/// }
+/// ```
+///
+/// The same with the valve enable asked of `Active` does not compile:
+/// `Active` has no such method (the `ValveOutputs` trait in scope or not),
+///
+/// ```compile_fail,E0599
+/// use rig_loop::states::Active;
+/// use hal_traits::{HalError, LegSensors, Rig, SensorFrame, ValveCommand, ValveOutputs};
+/// fn period<R: Rig>(a: &mut Active<R>) -> Result<(), HalError> {
+///     a.sensors().read(&mut SensorFrame::default())?;
+///     a.set_valve_enable(true)?;
+///     a.wait_next_period().map(|_| ())
+/// }
+/// ```
+///
+/// nor of its sensors (a `LegSensors` and nothing else):
+///
+/// ```compile_fail,E0599
+/// use rig_loop::states::Active;
+/// use hal_traits::{HalError, LegSensors, Rig, SensorFrame, ValveCommand, ValveOutputs};
+/// fn period<R: Rig>(a: &mut Active<R>) -> Result<(), HalError> {
+///     a.sensors().read(&mut SensorFrame::default())?;
+///     a.sensors().set_valve_enable(true)?;
+///     a.wait_next_period().map(|_| ())
+/// }
+/// ```
 #[derive(Debug)]
 pub struct Active<R, E> {
     rig: R,
@@ -301,60 +341,8 @@ impl<R: Rig, E: LatchReason> Active<R, E> {
         }
         enter(self.rig, inactive)
     }
-
-    /// The rig as a control loop sees it (sensors, valve outputs, time base);
-    /// it exists only while `Active` is borrowed.
-    pub fn rig(&mut self) -> ActiveRig<'_, R, E> {
-        ActiveRig { active: self }
-    }
 }
 sensing!(Active);
-
-/// A borrow of [`Active`] that implements [`hal_traits::Rig`], for a control
-/// loop written against the traits. Valve enable cannot be switched on
-/// through it (only off, which trips nothing by itself: the next write still
-/// goes to a disabled driver).
-/// It stays a wrapper rather than the bare rig because its valve writes must
-/// pass [`Active::write_valves`] (the last command, which the supervisor's
-/// demand check reads) and its enable must not switch on.
-#[derive(Debug)]
-pub struct ActiveRig<'a, R, E> {
-    active: &'a mut Active<R, E>,
-}
-
-impl<R: Rig, E: LatchReason> LegSensors for ActiveRig<'_, R, E> {
-    fn capabilities(&self) -> hal_traits::Capabilities {
-        self.active.rig.capabilities()
-    }
-    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
-        self.active.rig.read(frame)
-    }
-}
-
-impl<R: Rig, E: LatchReason> ValveOutputs for ActiveRig<'_, R, E> {
-    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
-        self.active.write_valves(cmd)
-    }
-    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        if enabled {
-            Ok(())
-        } else {
-            self.active.rig.set_valve_enable(false)
-        }
-    }
-    fn heartbeat(&mut self) -> Result<(), HalError> {
-        self.active.rig.heartbeat()
-    }
-}
-
-impl<R: Rig, E: LatchReason> TimeBase for ActiveRig<'_, R, E> {
-    fn period_s(&self) -> f64 {
-        self.active.rig.period_s()
-    }
-    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        self.active.wait_next_period()
-    }
-}
 
 /// Latched fault: valves null, enable off.
 #[derive(Debug)]
@@ -424,7 +412,6 @@ mod tests {
             Why::Operator
         }
     }
-    type Active<R> = super::Active<R, Why>;
     type Inactive<R> = super::Inactive<R, Why>;
     type Configured<R> = super::Configured<R, Why>;
     use hal_traits::{Channel, ChannelKind, FaultKind, LEGS};
@@ -539,22 +526,5 @@ mod tests {
         // The null write failed too, but the enable went off.
         assert!(f.safe_error().is_some());
         assert!(!log.lock().unwrap().enabled);
-    }
-
-    #[test]
-    fn the_active_rig_view_cannot_enable() {
-        let rig = MockRig::default();
-        let log = rig.log();
-        let mut a: Active<MockRig> = to_active(rig);
-        {
-            let mut r = a.rig();
-            r.set_valve_enable(false).unwrap();
-            assert!(!log.lock().unwrap().enabled);
-            r.set_valve_enable(true).unwrap();
-            assert!(!log.lock().unwrap().enabled, "the view must not re-enable");
-            r.write_valves(&ValveCommand::new([0.5; LEGS]).unwrap())
-                .unwrap();
-        }
-        assert_eq!(a.last_command().volts()[0], 0.5);
     }
 }

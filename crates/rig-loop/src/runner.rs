@@ -19,7 +19,8 @@
 //! park. Every fault, from any phase, leaves through one
 //! function ([`Run::fault_end`]): outputs safe first, then the report and the
 //! log row. The lifecycle types ([`crate::lifecycle`]) stay in charge of
-//! the outputs: `act` is only ever given an [`Active::rig`]. A simulated
+//! the outputs: `act`'s valve write is only ever [`Active::write_valves`],
+//! and the sensors are read through a state's `sensors()`. A simulated
 //! scenario starts the same machine in `Active` at its reference
 //! ([`run_from_reference`]: no settling, pulse test, approach or park ramp,
 //! the periods and the trips the rig's). See `docs/rig.md`, "Runner".
@@ -31,7 +32,7 @@ use afc::{
     Calibration, ControlError, ControlOutput, Controller, ForceSource, LoopError, LoopSettings,
     Reading, Reference, ReferenceSample, StateEstimator,
 };
-use hal_traits::{FaultKind, HalError, LEGS, Rig, Tick, ValveCommand, ValveOutputs};
+use hal_traits::{FaultKind, HalError, LEGS, Rig, Tick, ValveCommand};
 use stewart_kin::{Geometry, Pose, Vector6};
 
 use crate::host::{HostStream, Request};
@@ -425,6 +426,36 @@ struct Run<'p, 'a, C: Controller + ?Sized> {
     activate_at_s: f64,
     /// Each leg's LVDT noise against the stuck detector's assumption.
     noise: NoiseWatch,
+    /// The period's messages, logged after its valve write.
+    deferred: Deferred,
+}
+
+/// What a period has to log, kept until its valve write is done (or its
+/// outputs made safe): no formatting between the read and the write.
+#[derive(Debug, Clone, Copy, Default)]
+struct Deferred {
+    /// An LVDT noise excess (the period, the excess).
+    noise: Option<(u64, FaultReason)>,
+    /// The join onto the host's motion (its start, its length), s.
+    join: Option<(f64, f64)>,
+    /// A trip that started the controlled stop (the period, its time, why).
+    trip: Option<(u64, f64, FaultReason)>,
+}
+
+impl Deferred {
+    /// Log what was kept, in the order it came, and forget it.
+    fn emit(&mut self) {
+        let d = core::mem::take(self);
+        if let Some((period, reason)) = d.noise {
+            tracing::warn!(period, "{reason}");
+        }
+        if let Some((t_s, join_s)) = d.join {
+            tracing::info!(t_s, join_s, "joining the host's motion");
+        }
+        if let Some((period, t_s, reason)) = d.trip {
+            tracing::warn!(period, t_s, %reason, "supervisor trip");
+        }
+    }
 }
 
 /// The part of a scripted run's settling the polarity test runs in, s (it
@@ -541,6 +572,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             pulse_reserve,
             activate_at_s: 0.0,
             noise,
+            deferred: Deferred::default(),
         };
         (run, settle)
     }
@@ -561,6 +593,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                 Transition::Leave => return self.leave(next),
                 _ => next,
             };
+            self.deferred.emit();
             // Wait for the next period, then change phase.
             let waited = match &mut lc {
                 Lc::Inactive(i) => i.wait_next_period(),
@@ -626,7 +659,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         let polled = self.host_receive(tick.t_s);
         let sensed = match &mut lc {
             Lc::Inactive(i) => self.sense(&mut i.sensors(), tick),
-            Lc::Active(a) => self.sense(&mut a.rig(), tick),
+            Lc::Active(a) => self.sense(&mut a.sensors(), tick),
             Lc::Fault(_) => Ok(()),
         };
         let transition = match (&mut lc, &mut *mode) {
@@ -699,7 +732,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             rms_m: x.rms_m,
             assumed_m: x.assumed_m,
         };
-        tracing::warn!(period = self.report.periods, "{reason}");
+        self.deferred.noise = Some((self.report.periods, reason));
         match self.parts.supervisor.limits().lvdt_noise_excess {
             LvdtNoisePolicy::Warn => Ok(()),
             LvdtNoisePolicy::Fault => Err(reason),
@@ -807,8 +840,10 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                 let ramp = match tested.and_then(|()| self.plan_approach()) {
                     Ok(ramp) => ramp,
                     Err(reason) => {
+                        let f = a.trip(reason);
+                        self.deferred.emit();
                         tracing::warn!(period = self.report.periods, %reason, "supervisor trip");
-                        return Err(self.not_activated(a.trip(reason)));
+                        return Err(self.not_activated(f));
                     }
                 };
                 let t_s = tick.t_s;
@@ -848,7 +883,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         let mut done = false;
         loop {
             let polled = self.host_receive(tick.t_s);
-            self.sense(&mut a.rig(), tick)?;
+            self.sense(&mut a.sensors(), tick)?;
             let demand = Demand {
                 desired_length_m: None,
                 last_command_v: *a.last_command().volts(),
@@ -869,21 +904,21 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             };
             match step {
                 Step::Done(r) => {
+                    done = true;
+                    a.write_valves(&ValveCommand::NULL)
+                        .map_err(FaultReason::Hardware)?;
                     tracing::info!(
                         periods = r.periods,
                         moved_mm = ?r.moved_m.map(|m| (m * 1e4).round() / 10.0),
                         "polarity test passed"
                     );
-                    done = true;
-                    a.rig()
-                        .write_valves(&ValveCommand::NULL)
-                        .map_err(FaultReason::Hardware)?;
                 }
                 Step::Command(c) => {
                     let cmd = ValveCommand::new(c).map_err(FaultReason::Hardware)?;
-                    a.rig().write_valves(&cmd).map_err(FaultReason::Hardware)?;
+                    a.write_valves(&cmd).map_err(FaultReason::Hardware)?;
                 }
             }
+            self.deferred.emit();
             self.host_status(&Mode::Join {
                 end_s: f64::INFINITY,
             });
@@ -923,13 +958,13 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             self.report
                 .note_trip(reason, self.report.periods, StopKind::Ramp);
             a.begin_stop(reason);
-            tracing::warn!(period = self.report.periods, t_s = now, %reason, "supervisor trip");
+            self.deferred.trip = Some((self.report.periods, now, reason));
             trip = Some(reason);
         }
         // Control and write (only ever through `Active`).
         let p = &mut *self.parts;
         let acted = self.cycle.act(
-            &mut a.rig(),
+            |c| a.write_valves(c),
             &mut *p.controller,
             &self.reference,
             self.report.periods,
@@ -1004,7 +1039,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                 let d = h
                     .begin_join(now, &from, speed)
                     .map_err(|_| FaultReason::Software("no ramp onto the host's motion"))?;
-                tracing::info!(t_s = now, join_s = d, "joining the host's motion");
+                self.deferred.join = Some((now, d));
                 Mode::Join { end_s: now + d }
             }
         };
@@ -1172,6 +1207,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
             }
             Lc::Fault(x) => x,
         };
+        self.deferred.emit();
         self.report.ending = Ending::Faulted {
             reason: f.latched,
             stop: f.stop,
@@ -1195,7 +1231,7 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
     /// The normal end: leave `Active` ([`leave_active`]).
     fn leave<R: Rig>(&mut self, lc: Lc<R>) -> (After<R>, RunReport) {
         self.host_last_status(None);
-        match lc {
+        let left = match lc {
             Lc::Active(a) => leave_active(a, self.report),
             Lc::Inactive(i) => (After::Inactive(i), self.report),
             Lc::Fault(f) => {
@@ -1203,7 +1239,9 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                 report.ending = faulted(f.reason(), report.periods);
                 (After::Fault(f), report)
             }
-        }
+        };
+        self.deferred.emit();
+        left
     }
 }
 
