@@ -306,3 +306,74 @@ fn the_pressure_force_source_on_a_rig_without_chamber_transducers_is_refused() {
     let (p1, p2) = r.raw.chamber_pa.unwrap()[0];
     assert_eq!(r.leg_force_n[0], a1 * p1 - a2 * p2);
 }
+
+/// A rig's sensors that read the LVDT channels, then fail on the Hall
+/// channels from period `fail_from` on; with chamber transducers (never
+/// reached after a failure) and no supply transducers.
+struct HallFails {
+    period: u64,
+    fail_from: u64,
+}
+
+impl LegSensors for HallFails {
+    fn capabilities(&self) -> hal_traits::Capabilities {
+        hal_traits::Capabilities {
+            chamber_pressures: true,
+            ..hal_traits::Capabilities::NONE
+        }
+    }
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        let k = self.period as f64;
+        self.period += 1;
+        frame.lvdt_v = core::array::from_fn(|i| 0.1 * k + 0.01 * i as f64);
+        if self.period > self.fail_from {
+            return Err(HalError::Read {
+                channel: Channel::leg(ChannelKind::Hall, 0),
+                fault: FaultKind::Bus,
+            });
+        }
+        frame.hall_a = [0.5 + k; LEGS];
+        frame.chamber_pa = Some([(1e6 + k, 2e6 + k); LEGS]);
+        Ok(())
+    }
+}
+
+#[test]
+fn a_read_that_fails_part_way_leaves_nan_not_the_last_periods_values() {
+    let p = parts();
+    let settings = p.setup.loop_settings(1);
+    let mut sensors = HallFails {
+        period: 0,
+        fail_from: 1,
+    };
+    let mut r = afc::Reading::default();
+    r.read(&mut sensors, &settings).unwrap();
+    assert_eq!(r.raw.hall_a, [0.5; LEGS]);
+    assert_eq!(r.raw.chamber_pa, Some([(1e6, 2e6); LEGS]));
+    assert_eq!(r.raw.supply_pa, None);
+    let err = r.read(&mut sensors, &settings).unwrap_err();
+    assert_eq!(
+        err,
+        HalError::Read {
+            channel: Channel::leg(ChannelKind::Hall, 0),
+            fault: FaultKind::Bus,
+        }
+    );
+    // The LVDT channels, read before the failure, hold this period's values
+    // (and their calibrated lengths), not the last period's.
+    let lvdt: [f64; LEGS] = core::array::from_fn(|i| 0.1 + 0.01 * i as f64);
+    assert_eq!(r.raw.lvdt_v, lvdt);
+    let mut lengths = [0.0; LEGS];
+    settings.lvdt.apply(&lvdt, &mut lengths);
+    assert_eq!(r.leg_length_m, lengths);
+    // The channels not reached are NaN: the Hall channels and their forces,
+    // the chamber transducers the rig has; the supply it lacks stays `None`.
+    assert!(r.raw.hall_a.iter().all(|a| a.is_nan()));
+    assert!(r.leg_force_n.iter().all(|f| f.is_nan()));
+    let chamber = r.raw.chamber_pa.expect("a transducer the rig has is Some");
+    assert!(chamber.iter().all(|(a, b)| a.is_nan() && b.is_nan()));
+    assert_eq!(r.raw.supply_pa, None);
+    // The failed read is the error, not a non-finite value found after it.
+    assert_eq!(r.non_finite, None);
+    assert_eq!(r.fk_residual_m, None);
+}
