@@ -1279,6 +1279,8 @@ fn at_pose(geometry: &Geometry, legs: &[f64; LEGS], pose: &Vector6, tol_m: f64) 
 }
 
 mod host;
+#[cfg(test)]
+mod run_tests;
 
 #[cfg(test)]
 mod tests {

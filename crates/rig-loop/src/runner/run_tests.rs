@@ -1,0 +1,269 @@
+//! [`run_from_reference`] on the simulated plant, its output calls and reads
+//! recorded in order, a read error injected from a chosen period on.
+
+use std::sync::{Arc, Mutex};
+
+use afc::{ControllerKind, Scenario, Setup};
+use hal_sim::SimRig;
+use hal_traits::{
+    Capabilities, Channel, ChannelKind, LegSensors, SensorFrame, TimeBase, ValveOutputs,
+};
+
+use super::*;
+use crate::states::Configured;
+use crate::supervisor::tests_support;
+
+/// What the rig saw, in order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Event {
+    /// A read (its number, from 0).
+    Read(u64),
+    /// A valve command written.
+    Valves([f64; LEGS]),
+    /// The enable line switched.
+    Enable(bool),
+}
+
+/// The simulated plant behind a recorder. From read `fail_at` on, a read
+/// copies the plant's LVDT channels, then fails with `error` (the Hall
+/// channels and the transducers are not reached).
+#[derive(Debug)]
+struct Probe<'a> {
+    sim: &'a mut SimRig,
+    events: Arc<Mutex<Vec<Event>>>,
+    reads: u64,
+    fail_at: u64,
+    error: HalError,
+}
+
+impl LegSensors for Probe<'_> {
+    fn capabilities(&self) -> Capabilities {
+        self.sim.capabilities()
+    }
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        let k = self.reads;
+        self.reads += 1;
+        self.events.lock().unwrap().push(Event::Read(k));
+        if k < self.fail_at {
+            return self.sim.read(frame);
+        }
+        let mut all = SensorFrame::default();
+        self.sim.read(&mut all)?;
+        frame.lvdt_v = all.lvdt_v;
+        Err(self.error)
+    }
+}
+
+impl ValveOutputs for Probe<'_> {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        self.events
+            .lock()
+            .unwrap()
+            .push(Event::Valves(*cmd.volts()));
+        self.sim.write_valves(cmd)
+    }
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        self.events.lock().unwrap().push(Event::Enable(enabled));
+        self.sim.set_valve_enable(enabled)
+    }
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        self.sim.heartbeat()
+    }
+}
+
+impl TimeBase for Probe<'_> {
+    fn period_s(&self) -> f64 {
+        self.sim.period_s()
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.sim.wait_next_period()
+    }
+}
+
+/// What a run gave: its log rows, its report, the rig's events, and the
+/// plant after it (enable line, DAC).
+struct Ran {
+    rows: Vec<CycleRecord>,
+    report: RunReport,
+    events: Vec<Event>,
+    enabled: bool,
+    dac_v: [f64; LEGS],
+    period_s: f64,
+}
+
+/// `run_from_reference` of the shipped AFC on `paper-sine` for `periods`
+/// periods, the plant at rest at the reference's first pose, the shipped
+/// supervisor limits; reads fail with `error` from read `fail_at` on.
+fn run(periods: u64, fail_at: u64, error: HalError) -> Ran {
+    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let setup = Setup::load(&configs).unwrap();
+    let scenario = Scenario::load(configs.join("scenarios/paper-sine.toml")).unwrap();
+    let period_s = scenario.period_s;
+    let mut reference = setup.reference(&scenario).unwrap();
+    let (q0, _, _) = reference.pose_at(0.0).unwrap();
+    let mut sim = SimRig::from_config_dir(&configs, Some(&Pose::from_vector(&q0))).unwrap();
+    sim.set_period_s(period_s).unwrap();
+    let kind = ControllerKind::Afc;
+    let mut controller = setup
+        .controller(kind, period_s, &setup.model_error(None))
+        .unwrap();
+    let mut estimator = setup.estimator(period_s).unwrap();
+    let settings = setup.loop_settings_for(kind, periods);
+    let mut supervisor = Supervisor::new(tests_support::limits(), period_s);
+    let mut parts = LoopParts {
+        controller: &mut controller,
+        estimator: &mut estimator,
+        source: Source::Scripted {
+            reference: &mut reference,
+            first_pose: None,
+        },
+        calibration: &setup.calibration,
+        geometry: *setup.geometry(),
+        supervisor: &mut supervisor,
+        force_source: settings.force_source,
+        areas_m2: settings.areas_m2,
+        stop_request: None,
+        log_failed: None,
+    };
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let probe = Probe {
+        sim: &mut sim,
+        events: events.clone(),
+        reads: 0,
+        fail_at,
+        error,
+    };
+    let inactive = Configured::new(probe)
+        .unwrap()
+        .start_calibration()
+        .unwrap()
+        .accept()
+        .unwrap();
+    let mut rows = Vec::new();
+    let (after, report) = run_from_reference(inactive, &mut parts, periods, &mut |r| rows.push(*r));
+    drop(after);
+    let events = events.lock().unwrap().clone();
+    Ran {
+        rows,
+        report,
+        events,
+        enabled: sim.valves_enabled(),
+        dac_v: *sim.dac_v(),
+        period_s,
+    }
+}
+
+/// The run ended in the runner's one fault exit on `error`, at the read
+/// `fail_at`, with the outputs made safe before anything else was written.
+fn assert_held_safe(ran: &Ran, fail_at: u64, error: HalError) {
+    let reason = FaultReason::Hardware(error);
+    assert_eq!(
+        ran.report.ending,
+        Ending::Faulted {
+            reason,
+            stop: StopKind::Hold,
+            trip_period: fail_at,
+            parked: false,
+        }
+    );
+    let trips: Vec<_> = ran.report.trips().copied().collect();
+    assert_eq!(
+        trips,
+        vec![TripRecord {
+            reason,
+            period: fail_at,
+            stop: StopKind::Hold,
+        }]
+    );
+    assert_eq!(ran.report.periods, fail_at + 1);
+    // The failed read's period wrote no command: null, then the enable off.
+    let tail = &ran.events[ran.events.len() - 3..];
+    assert_eq!(
+        tail,
+        [
+            Event::Read(fail_at),
+            Event::Valves([0.0; LEGS]),
+            Event::Enable(false)
+        ]
+    );
+    assert!(!ran.enabled, "the plant's enable line is off");
+    assert_eq!(ran.dac_v, [0.0; LEGS], "the plant's DAC holds the null");
+    // The fault's row: its phase, its trip, the channels read this period
+    // (the LVDTs) and NaN for those the failed read did not reach.
+    let last = ran.rows.last().unwrap();
+    assert_eq!((last.phase, last.trip), (Phase::Fault, Some(reason)));
+    assert_eq!(last.reading.tick.index, fail_at);
+    assert!(last.reading.raw.lvdt_v.iter().all(|v| v.is_finite()));
+    assert!(last.reading.raw.hall_a.iter().all(|a| a.is_nan()));
+}
+
+#[test]
+fn run_from_reference_is_active_on_the_reference_from_period_0_and_a_trip_ends_safe() {
+    const FAIL_AT: u64 = 150;
+    let error = HalError::Read {
+        channel: Channel::leg(ChannelKind::Hall, 0),
+        fault: hal_traits::FaultKind::Bus,
+    };
+    let ran = run(400, FAIL_AT, error);
+    // Before the enable: only the null and the enable off (the lifecycle's
+    // entries), and no read; the enable's last write is the null.
+    let on = ran
+        .events
+        .iter()
+        .position(|e| *e == Event::Enable(true))
+        .expect("the run enabled the valves");
+    assert!(
+        ran.events[..on]
+            .iter()
+            .all(|e| matches!(e, Event::Valves(v) if *v == [0.0; LEGS])
+                || *e == Event::Enable(false)),
+        "{:?}",
+        &ran.events[..on]
+    );
+    assert_eq!(ran.events[on - 1], Event::Valves([0.0; LEGS]));
+    assert_eq!(ran.events[on + 1], Event::Read(0));
+    // Active on the reference from period 0: every period before the trip
+    // is the scenario's, at its own time since the reference's start.
+    assert_eq!(ran.rows.len() as u64, FAIL_AT + 1);
+    for (k, r) in ran.rows[..FAIL_AT as usize].iter().enumerate() {
+        assert_eq!((r.phase, r.trip), (Phase::Scenario, None), "period {k}");
+        assert_eq!(r.reading.tick.index, k as u64);
+        let t = k as f64 * ran.period_s;
+        assert!((r.t_scenario_s - t).abs() < 1e-9, "period {k}");
+    }
+    // Each period wrote its controller's command, and they moved the valves.
+    let written: Vec<[f64; LEGS]> = ran.events[on..]
+        .iter()
+        .filter_map(|e| match e {
+            Event::Valves(v) => Some(*v),
+            _ => None,
+        })
+        .collect();
+    for (k, r) in ran.rows[..FAIL_AT as usize].iter().enumerate() {
+        assert_eq!(&written[k], r.output.command.volts(), "period {k}");
+    }
+    assert!(written.iter().flatten().any(|v| v.abs() > 0.1));
+    assert_held_safe(&ran, FAIL_AT, error);
+}
+
+/// A backend that reports a non-finite value itself (`NotFinite` from its
+/// read, the reading having found none) is a hardware fault naming its
+/// channel, not left to the supervisor's finite check.
+#[test]
+fn a_backends_own_not_finite_error_is_a_hardware_fault_naming_its_channel() {
+    const FAIL_AT: u64 = 40;
+    let error = HalError::Read {
+        channel: Channel::leg(ChannelKind::Hall, 4),
+        fault: hal_traits::FaultKind::NotFinite,
+    };
+    let ran = run(100, FAIL_AT, error);
+    assert_held_safe(&ran, FAIL_AT, error);
+    let Ending::Faulted { reason, .. } = ran.report.ending else {
+        unreachable!()
+    };
+    let text = reason.to_string();
+    assert!(
+        text.starts_with("hardware: ") && text.contains("Hall") && text.contains("leg 5"),
+        "{text}"
+    );
+}
