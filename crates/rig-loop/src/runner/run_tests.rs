@@ -22,6 +22,48 @@ enum Event {
     Valves([f64; LEGS]),
     /// The enable line switched.
     Enable(bool),
+    /// The host stream's arm input read.
+    Arm,
+    /// A wait for the next period.
+    Wait,
+}
+
+/// An arm input that is always closed and records its reads.
+#[derive(Debug)]
+struct OrderArm(Arc<Mutex<Vec<Event>>>);
+
+impl hal_traits::ArmSwitch for OrderArm {
+    fn poll(&mut self) -> bool {
+        self.0.lock().unwrap().push(Event::Arm);
+        true
+    }
+    fn read_errors(&self) -> u64 {
+        0
+    }
+    fn last_fault(&self) -> Option<&dyn core::fmt::Display> {
+        None
+    }
+}
+
+/// A host stream on a loopback port no host talks to, its arm input
+/// recording into `events`.
+fn host_stream(
+    configs: &std::path::Path,
+    setup: &Setup,
+    park: &Vector6,
+    period_s: f64,
+    events: &Arc<Mutex<Vec<Event>>>,
+) -> crate::host::HostStream {
+    let cfg = host_link::HostConfig::load(configs.join("host.toml")).unwrap();
+    let limits = motion::ShapingConfig::load(configs.join("shaping.toml"))
+        .unwrap()
+        .pose;
+    let check = motion::WorkspaceCheck::new(*setup.geometry(), cfg.workspace_margin_m);
+    let arm = crate::host::LocalArm::Input(Box::new(OrderArm(events.clone())));
+    let addr = "127.0.0.1:0".parse().unwrap();
+    let key = host_link::Key::new(&[7; 32]);
+    crate::host::HostStream::bind(addr, &cfg, key, arm, limits, check, park, period_s, None)
+        .unwrap()
 }
 
 /// The simulated plant behind a recorder. From read `fail_at` on, a read
@@ -76,6 +118,7 @@ impl TimeBase for Probe<'_> {
         self.sim.period_s()
     }
     fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.events.lock().unwrap().push(Event::Wait);
         self.sim.wait_next_period()
     }
 }
@@ -93,8 +136,10 @@ struct Ran {
 
 /// `run_from_reference` of the shipped AFC on `paper-sine` for `periods`
 /// periods, the plant at rest at the reference's first pose, the shipped
-/// supervisor limits; reads fail with `error` from read `fail_at` on.
-fn run(periods: u64, fail_at: u64, error: HalError) -> Ran {
+/// supervisor limits; reads fail with `error` from read `fail_at` on. With
+/// `host`, the runner's `run` instead, settling on a host stream that is
+/// never engaged.
+fn run(periods: u64, fail_at: u64, error: HalError, host: bool) -> Ran {
     let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
     let setup = Setup::load(&configs).unwrap();
     let scenario = Scenario::load(configs.join("scenarios/paper-sine.toml")).unwrap();
@@ -109,13 +154,20 @@ fn run(periods: u64, fail_at: u64, error: HalError) -> Ran {
         .unwrap();
     let mut estimator = setup.estimator(period_s).unwrap();
     let settings = setup.loop_settings_for(kind, periods);
-    let mut supervisor = Supervisor::new(tests_support::limits(), period_s);
+    let limits = tests_support::limits();
+    let park = Vector6::from(limits.park_pose);
+    let mut supervisor = Supervisor::new(limits, period_s);
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let mut stream = host.then(|| host_stream(&configs, &setup, &park, period_s, &events));
     let mut parts = LoopParts {
         controller: &mut controller,
         estimator: &mut estimator,
-        source: Source::Scripted {
-            reference: &mut reference,
-            first_pose: None,
+        source: match &mut stream {
+            Some(h) => Source::Host(h),
+            None => Source::Scripted {
+                reference: &mut reference,
+                first_pose: None,
+            },
         },
         calibration: &setup.calibration,
         geometry: *setup.geometry(),
@@ -125,7 +177,6 @@ fn run(periods: u64, fail_at: u64, error: HalError) -> Ran {
         stop_request: None,
         log_failed: None,
     };
-    let events = Arc::new(Mutex::new(Vec::new()));
     let probe = Probe {
         sim: &mut sim,
         events: events.clone(),
@@ -140,7 +191,18 @@ fn run(periods: u64, fail_at: u64, error: HalError) -> Ran {
         .accept()
         .unwrap();
     let mut rows = Vec::new();
-    let (after, report) = run_from_reference(inactive, &mut parts, periods, &mut |r| rows.push(*r));
+    let mut sink = |r: &CycleRecord| rows.push(*r);
+    let (after, report) = if host {
+        let plan = RunPlan {
+            settle_s: 1.0,
+            scenario_periods: periods,
+            park_at_end: false,
+            hold_s: 0.0,
+        };
+        super::run(inactive, &mut parts, &plan, &mut sink)
+    } else {
+        run_from_reference(inactive, &mut parts, periods, &mut sink)
+    };
     drop(after);
     let events = events.lock().unwrap().clone();
     Ran {
@@ -204,7 +266,7 @@ fn run_from_reference_is_active_on_the_reference_from_period_0_and_a_trip_ends_s
         channel: Channel::leg(ChannelKind::Hall, 0),
         fault: hal_traits::FaultKind::Bus,
     };
-    let ran = run(400, FAIL_AT, error);
+    let ran = run(400, FAIL_AT, error, false);
     // Before the enable: only the null and the enable off (the lifecycle's
     // entries), and no read; the enable's last write is the null.
     let on = ran
@@ -256,7 +318,7 @@ fn a_backends_own_not_finite_error_is_a_hardware_fault_naming_its_channel() {
         channel: Channel::leg(ChannelKind::Hall, 4),
         fault: hal_traits::FaultKind::NotFinite,
     };
-    let ran = run(100, FAIL_AT, error);
+    let ran = run(100, FAIL_AT, error, false);
     assert_held_safe(&ran, FAIL_AT, error);
     let Ending::Faulted { reason, .. } = ran.report.ending else {
         unreachable!()
@@ -266,4 +328,34 @@ fn a_backends_own_not_finite_error_is_a_hardware_fault_naming_its_channel() {
         text.starts_with("hardware: ") && text.contains("Hall") && text.contains("leg 5"),
         "{text}"
     );
+}
+
+/// A host stream's I/O (the socket drained, the arm input read) comes
+/// before the period's read, never between the read and the write.
+#[test]
+fn the_host_poll_comes_before_the_periods_read() {
+    const FAIL_AT: u64 = 30;
+    let error = HalError::Read {
+        channel: Channel::leg(ChannelKind::Lvdt, 2),
+        fault: hal_traits::FaultKind::Bus,
+    };
+    let ran = run(100, FAIL_AT, error, true);
+    // Settling in `Inactive` (the host never engages) until the read fails.
+    assert_held_safe(&ran, FAIL_AT, error);
+    // The stream's start reads the arm once; then every period polls (the
+    // arm read), reads, and waits.
+    let order: Vec<Event> = ran
+        .events
+        .iter()
+        .copied()
+        .filter(|e| matches!(e, Event::Arm | Event::Read(_) | Event::Wait))
+        .collect();
+    let mut expected = vec![Event::Arm];
+    for k in 0..=FAIL_AT {
+        expected.extend([Event::Arm, Event::Read(k)]);
+        if k < FAIL_AT {
+            expected.push(Event::Wait);
+        }
+    }
+    assert_eq!(order, expected);
 }
