@@ -260,8 +260,9 @@ sensing!(Inactive);
 /// }
 /// ```
 ///
-/// The same with the valve enable asked of `Active` does not compile:
-/// `Active` has no such method (the `ValveOutputs` trait in scope or not),
+/// The same with the valve enable asked of `Active` does not compile
+/// (`Active` is no `ValveOutputs` and has no such method of its own; the
+/// trait is in scope),
 ///
 /// ```compile_fail,E0599
 /// use rig_loop::states::Active;
