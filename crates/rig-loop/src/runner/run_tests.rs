@@ -184,26 +184,8 @@ fn run(periods: u64, fail_at: u64, error: HalError, host: bool) -> Ran {
         fail_at,
         error,
     };
-    let inactive = Configured::new(probe)
-        .unwrap()
-        .start_calibration()
-        .unwrap()
-        .accept()
-        .unwrap();
     let mut rows = Vec::new();
-    let mut sink = |r: &CycleRecord| rows.push(*r);
-    let (after, report) = if host {
-        let plan = RunPlan {
-            settle_s: 1.0,
-            scenario_periods: periods,
-            park_at_end: false,
-            hold_s: 0.0,
-        };
-        super::run(inactive, &mut parts, &plan, &mut sink)
-    } else {
-        run_from_reference(inactive, &mut parts, periods, &mut sink)
-    };
-    drop(after);
+    let report = drive(probe, &mut parts, periods, host, &mut rows);
     let events = events.lock().unwrap().clone();
     Ran {
         rows,
@@ -213,6 +195,36 @@ fn run(periods: u64, fail_at: u64, error: HalError, host: bool) -> Ran {
         dac_v: *sim.dac_v(),
         period_s,
     }
+}
+
+/// `probe` taken to `Inactive`, then `run_from_reference` for `periods`
+/// (`host`: the runner's `run`, settling for 1 s), its rows into `rows`.
+fn drive<C: Controller + ?Sized>(
+    probe: Probe<'_>,
+    parts: &mut LoopParts<'_, C>,
+    periods: u64,
+    host: bool,
+    rows: &mut Vec<CycleRecord>,
+) -> RunReport {
+    let inactive = Configured::new(probe)
+        .unwrap()
+        .start_calibration()
+        .unwrap()
+        .accept()
+        .unwrap();
+    let mut sink = |r: &CycleRecord| rows.push(*r);
+    let (_, report) = if host {
+        let plan = RunPlan {
+            settle_s: 1.0,
+            scenario_periods: periods,
+            park_at_end: false,
+            hold_s: 0.0,
+        };
+        super::run(inactive, parts, &plan, &mut sink)
+    } else {
+        run_from_reference(inactive, parts, periods, &mut sink)
+    };
+    report
 }
 
 /// The run ended in the runner's one fault exit on `error`, at the read
