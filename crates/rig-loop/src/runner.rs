@@ -3,9 +3,10 @@
 //! Each period the rig is read once into `afc`'s [`Reading`]
 //! ([`ControlLoop::sense_tick`]: every channel, calibrated, checked for
 //! non-finite values once, estimated); the phase the run is in then takes
-//! one [`Mode::step`] on that reading and answers a [`Transition`]. The
-//! estimator, the [`Supervisor`], the controller ([`ControlLoop::act`]) and
-//! the log ([`CycleRecord`] holds the reading) all see that one reading.
+//! its step (`Run::settle` or `Run::active`) on that reading and answers a
+//! `Transition`. The estimator, the [`Supervisor`], the controller
+//! ([`ControlLoop::act`]) and the log ([`CycleRecord`] holds the reading) all
+//! see that one reading.
 //!
 //! The phases: settling in `Inactive` (sensors supervised, estimate warming
 //! up), then `Active`: the approach ramp to the reference's first pose, the
@@ -17,7 +18,7 @@
 //! at its first engage, a host's motion is joined from where the platform
 //! is, `Mode::Join`), the ramp to park at the end, or after a *ramp* trip the controlled stop to
 //! park. Every fault, from any phase, leaves through one
-//! function ([`Run::fault_end`]): outputs safe first, then the report and the
+//! function (`Run::fault_end`): outputs safe first, then the report and the
 //! log row. The lifecycle types ([`crate::lifecycle`]) stay in charge of
 //! the outputs: `act`'s valve write is only ever [`Active::write_valves`],
 //! and the sensors are read through a state's `sensors()`. A simulated

@@ -246,7 +246,7 @@ impl crate::lifecycle::LatchReason for FaultReason {
 
 impl FaultReason {
     /// A failed [`Reading::read`] as a trip: `None` for a non-finite value
-    /// (the reading names the channel and [`Supervisor::check`] trips on
+    /// (the reading names the channel and [`crate::supervisor::Supervisor::check`] trips on
     /// it), a hardware fault for anything else.
     pub fn from_read(reading: &Reading, e: HalError) -> Option<Self> {
         match reading.non_finite {
