@@ -25,7 +25,9 @@
 //! implements these traits on top of its `SpiDevice`; a Linux IIO sysfs backend
 //! implements them on files. Errors ([`HalError`]) say which channel failed and how.
 //!
-//! The crate is `no_std` (build with `--no-default-features`) and allocates nothing.
+//! The crate is `no_std` (build with `--no-default-features`) and allocates
+//! nothing; the `alloc` feature (on with `std`) makes a `Box` of a sensor,
+//! output or time base one too.
 //!
 //! ```
 //! use hal_traits::{LvdtCalibration, ValveCommand, LEGS, VALVE_LIMIT_V};
@@ -47,6 +49,9 @@
     not(test),
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
 
 /// Number of legs (and of each kind of channel) on a Stewart platform.
 pub const LEGS: usize = 6;
@@ -483,6 +488,131 @@ impl<T: TimeBase + ?Sized> TimeBase for &mut T {
     }
 }
 
+/// A boxed sensor side is one (feature `alloc`): a backend chosen at run
+/// time, `Box<dyn LegSensors>`, is used like the concrete one.
+#[cfg(feature = "alloc")]
+impl<T: LegSensors + ?Sized> LegSensors for alloc::boxed::Box<T> {
+    fn capabilities(&self) -> Capabilities {
+        (**self).capabilities()
+    }
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        (**self).read(frame)
+    }
+}
+
+/// See the [`LegSensors`] impl for `Box<T>`.
+#[cfg(feature = "alloc")]
+impl<T: ValveOutputs + ?Sized> ValveOutputs for alloc::boxed::Box<T> {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        (**self).write_valves(cmd)
+    }
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        (**self).set_valve_enable(enabled)
+    }
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        (**self).heartbeat()
+    }
+}
+
+/// See the [`LegSensors`] impl for `Box<T>`.
+#[cfg(feature = "alloc")]
+impl<T: TimeBase + ?Sized> TimeBase for alloc::boxed::Box<T> {
+    fn period_s(&self) -> f64 {
+        (**self).period_s()
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        (**self).wait_next_period()
+    }
+}
+
+/// A rig is its I/O and its clock: a pair `(io, clock)` is a [`Rig`], the
+/// sensors and outputs those of `io`, the time base `clock`'s. This is how
+/// two parts chosen apart (a backend, and the real-time clock or a
+/// lock-step one) make one rig with no wrapper type. The fields drop in
+/// order, the I/O first: a backend that makes its outputs safe when
+/// dropped does so before its clock goes.
+///
+/// ```
+/// use hal_traits::{
+///     Capabilities, HalError, LegSensors, Rig, SensorFrame, Tick, TimeBase, ValveCommand,
+///     ValveOutputs,
+/// };
+///
+/// /// I/O that counts what it is asked to do.
+/// #[derive(Default)]
+/// struct Io { reads: u32, enabled: bool }
+/// impl LegSensors for Io {
+///     fn capabilities(&self) -> Capabilities { Capabilities::NONE }
+///     fn read(&mut self, f: &mut SensorFrame) -> Result<(), HalError> {
+///         self.reads += 1;
+///         f.lvdt_v = [f64::from(self.reads); 6];
+///         Ok(())
+///     }
+/// }
+/// impl ValveOutputs for Io {
+///     fn write_valves(&mut self, _: &ValveCommand) -> Result<(), HalError> { Ok(()) }
+///     fn set_valve_enable(&mut self, on: bool) -> Result<(), HalError> {
+///         self.enabled = on;
+///         Ok(())
+///     }
+///     fn heartbeat(&mut self) -> Result<(), HalError> { Ok(()) }
+/// }
+/// /// A clock that only counts.
+/// struct Clock(u64);
+/// impl TimeBase for Clock {
+///     fn period_s(&self) -> f64 { 0.002 }
+///     fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+///         self.0 += 1;
+///         Ok(Tick { index: self.0, t_s: self.0 as f64 * 0.002, ..Tick::default() })
+///     }
+/// }
+///
+/// fn one_period(rig: &mut impl Rig) -> Result<(u64, f64), HalError> {
+///     let t = rig.wait_next_period()?;
+///     let mut f = SensorFrame::default();
+///     rig.read(&mut f)?;
+///     rig.set_valve_enable(true)?;
+///     Ok((t.index, f.lvdt_v[0]))
+/// }
+///
+/// let mut rig = (Io::default(), Clock(0));
+/// assert_eq!(one_period(&mut rig), Ok((1, 1.0)));
+/// assert_eq!(one_period(&mut rig), Ok((2, 2.0)));
+/// assert_eq!(rig.period_s(), 0.002);
+/// assert!(rig.0.enabled && rig.0.reads == 2);
+/// ```
+impl<I: LegSensors, C> LegSensors for (I, C) {
+    fn capabilities(&self) -> Capabilities {
+        self.0.capabilities()
+    }
+    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+        self.0.read(frame)
+    }
+}
+
+/// See the [`LegSensors`] impl for `(I, C)`: the outputs are the I/O's.
+impl<I: ValveOutputs, C> ValveOutputs for (I, C) {
+    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+        self.0.write_valves(cmd)
+    }
+    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+        self.0.set_valve_enable(enabled)
+    }
+    fn heartbeat(&mut self) -> Result<(), HalError> {
+        self.0.heartbeat()
+    }
+}
+
+/// See the [`LegSensors`] impl for `(I, C)`: the time base is the clock's.
+impl<I, C: TimeBase> TimeBase for (I, C) {
+    fn period_s(&self) -> f64 {
+        self.1.period_s()
+    }
+    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.1.wait_next_period()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -538,6 +668,95 @@ mod tests {
             ),
             "reading the LVDT channel of leg 6 failed: reading is not finite"
         );
+    }
+
+    /// A clock whose period is its field, counting its ticks.
+    struct Count(f64, u64);
+    impl TimeBase for Count {
+        fn period_s(&self) -> f64 {
+            self.0
+        }
+        fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+            self.1 += 1;
+            Ok(Tick {
+                index: self.1,
+                ..Tick::default()
+            })
+        }
+    }
+
+    /// I/O reading its field on every LVDT channel, keeping the enable.
+    struct Io(f64, bool);
+    impl LegSensors for Io {
+        fn capabilities(&self) -> Capabilities {
+            Capabilities::ALL
+        }
+        fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+            frame.lvdt_v = [self.0; LEGS];
+            Ok(())
+        }
+    }
+    impl ValveOutputs for Io {
+        fn write_valves(&mut self, _: &ValveCommand) -> Result<(), HalError> {
+            Err(HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 2),
+                fault: FaultKind::Bus,
+            })
+        }
+        fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+            self.1 = enabled;
+            Ok(())
+        }
+        fn heartbeat(&mut self) -> Result<(), HalError> {
+            Err(HalError::Clock {
+                fault: FaultKind::Timeout,
+            })
+        }
+    }
+
+    fn is_rig<R: Rig>(r: R) -> R {
+        r
+    }
+
+    /// A pair of boxed parts, chosen at run time, is a rig: every call
+    /// reaches the part it belongs to, results and errors unchanged.
+    #[cfg(feature = "alloc")]
+    #[test]
+    fn boxed_parts_make_a_rig() {
+        use alloc::boxed::Box;
+        trait IoPart: LegSensors + ValveOutputs {}
+        impl<T: LegSensors + ValveOutputs> IoPart for T {}
+        let io: Box<dyn IoPart> = Box::new(Io(1.5, false));
+        let clock: Box<dyn TimeBase> = Box::new(Count(0.004, 7));
+        let mut rig = is_rig((io, clock));
+        assert_eq!(rig.period_s(), 0.004);
+        assert_eq!(rig.wait_next_period().unwrap().index, 8);
+        assert_eq!(rig.capabilities(), Capabilities::ALL);
+        let mut f = SensorFrame::default();
+        rig.read(&mut f).unwrap();
+        assert_eq!(f.lvdt_v, [1.5; LEGS]);
+        assert_eq!(
+            rig.write_valves(&ValveCommand::NULL),
+            Err(HalError::Write {
+                channel: Channel::leg(ChannelKind::Valve, 2),
+                fault: FaultKind::Bus
+            })
+        );
+        assert!(rig.heartbeat().is_err());
+        rig.set_valve_enable(true).unwrap();
+        assert_eq!(rig.wait_next_period().unwrap().index, 9);
+    }
+
+    /// A pair takes the period from its clock, not its I/O, and a borrowed
+    /// pair is still a rig.
+    #[test]
+    fn a_pair_is_a_rig_by_reference_too() {
+        let mut rig = (Io(-2.0, false), Count(0.001, 0));
+        let r = is_rig(&mut rig);
+        r.set_valve_enable(true).unwrap();
+        assert_eq!(r.wait_next_period().unwrap().index, 1);
+        assert!(rig.0.1);
+        assert_eq!(rig.1.1, 1);
     }
 
     #[test]
