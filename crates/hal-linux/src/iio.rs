@@ -409,7 +409,9 @@ fn format_i64(v: i64, buf: &mut [u8; 24]) -> usize {
 }
 
 /// The rig on IIO: six LVDT and six Hall inputs, six valve outputs, the
-/// valve-enable and heartbeat lines.
+/// valve-enable and heartbeat lines. However it goes (normal end, error,
+/// panic unwinding), a dropped rig makes its outputs safe: every valve null,
+/// then the enable off, each attempted whatever the other did.
 pub struct IioRig {
     lvdt: [IioInput; LEGS],
     hall: [IioInput; LEGS],
@@ -636,6 +638,15 @@ impl ValveOutputs for IioRig {
     }
 }
 
+/// Valves null, then enable off, errors ignored (there is no one to report
+/// them to); see [`IioRig`].
+impl Drop for IioRig {
+    fn drop(&mut self) {
+        let _ = self.write_valves(&ValveCommand::NULL);
+        let _ = self.set_valve_enable(false);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -804,6 +815,39 @@ mod tests {
         assert_eq!(expect(-10_000.0), 0);
         rig.set_valve_enable(true).unwrap();
         assert_eq!(en.last(), Some(true));
+    }
+
+    /// Dropping the rig nulls every valve it can and switches the enable
+    /// off, a broken valve channel notwithstanding.
+    #[test]
+    fn a_dropped_rig_leaves_the_valves_null_and_the_enable_off() {
+        let d = tempfile::tempdir().unwrap();
+        tree(d.path());
+        let (mut rig, en, _) = open(d.path());
+        let raw = |dev: &str, n: u32| {
+            let p = d.path().join(format!("{dev}/out_voltage{n}_raw"));
+            parse_raw(fs::read_to_string(p).unwrap_or_default().as_bytes())
+        };
+        let outputs = [(2, 0), (2, 1), (2, 2), (2, 3), (3, 0), (3, 1)];
+        rig.write_valves(&ValveCommand::new([5.0; LEGS]).unwrap())
+            .unwrap();
+        rig.set_valve_enable(true).unwrap();
+        for &(dev, n) in &outputs {
+            assert_ne!(raw(&format!("iio:device{dev}"), n), Some(32768));
+        }
+        // Leg 1's DAC channel breaks before the drop.
+        let broken = d.path().join("iio:device2/out_voltage0_raw");
+        fs::remove_file(&broken).unwrap();
+        fs::create_dir(&broken).unwrap();
+        drop(rig);
+        for &(dev, n) in &outputs[1..] {
+            assert_eq!(
+                raw(&format!("iio:device{dev}"), n),
+                Some(32768),
+                "{dev}/{n}"
+            );
+        }
+        assert_eq!(en.history(), vec![false, true, false]);
     }
 
     #[test]

@@ -89,8 +89,10 @@ struct ReadPlan {
     codes: Vec<u16>,
 }
 
-/// The rig on direct SPI.
-pub struct SpiRig<S> {
+/// The rig on direct SPI. However it goes (normal end, error, panic
+/// unwinding), a dropped rig makes its outputs safe: every valve null, then
+/// the enable off, each attempted whatever the other did.
+pub struct SpiRig<S: SpiDevice> {
     adcs: Vec<ads8688::Ads8688<S>>,
     dacs: Vec<ad5754::Ad5754<S>>,
     /// Read bursts per [`Input`] (indexed by it).
@@ -102,7 +104,7 @@ pub struct SpiRig<S> {
     lines: SafetyLines,
 }
 
-impl<S> std::fmt::Debug for SpiRig<S> {
+impl<S: SpiDevice> std::fmt::Debug for SpiRig<S> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SpiRig")
             .field("adcs", &self.adcs.len())
@@ -301,9 +303,14 @@ where
         Ok(dac)
     }
 
-    /// Hand back the drivers (ADCs, DACs) in config order.
-    pub fn destroy(self) -> (Vec<ads8688::Ads8688<S>>, Vec<ad5754::Ad5754<S>>) {
-        (self.adcs, self.dacs)
+    /// Hand back the drivers (ADCs, DACs) in config order, the enable
+    /// switched off; the DAC outputs are left as they are (the drivers are
+    /// the caller's now).
+    pub fn destroy(mut self) -> (Vec<ads8688::Ads8688<S>>, Vec<ad5754::Ad5754<S>>) {
+        let adcs = std::mem::take(&mut self.adcs);
+        let dacs = std::mem::take(&mut self.dacs);
+        // `self` drops here with no DAC left: only the enable goes off.
+        (adcs, dacs)
     }
 
     /// One input's volts on every leg that has it.
@@ -355,10 +362,23 @@ where
     /// pressure transducers; the first failed burst is returned.
     fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
         self.read_volts(Input::Lvdt, &mut frame.lvdt_v)?;
-        self.read_volts(Input::Hall, &mut frame.hall_a)?;
-        for (o, k) in frame.hall_a.iter_mut().zip(self.hall_v_per_a.iter()) {
-            *o /= k;
+        // Read as volts aside and convert into the frame, so that the
+        // frame's Hall channels never hold volts: after a failed burst the
+        // legs read before it hold this period's amperes, the others what
+        // they held (NaN marks a leg not read: a converter gives no NaN).
+        let mut hall_v = [f64::NAN; LEGS];
+        let read = self.read_volts(Input::Hall, &mut hall_v);
+        for ((o, v), k) in frame
+            .hall_a
+            .iter_mut()
+            .zip(hall_v.iter())
+            .zip(self.hall_v_per_a.iter())
+        {
+            if !v.is_nan() {
+                *o = v / k;
+            }
         }
+        read?;
         frame.chamber_pa = match self.chamber {
             Some(t) => {
                 let (mut cap, mut rod) = ([0.0; LEGS], [0.0; LEGS]);
@@ -427,6 +447,15 @@ where
 
     fn heartbeat(&mut self) -> Result<(), HalError> {
         self.lines.heartbeat()
+    }
+}
+
+/// Valves null, then enable off, errors ignored (there is no one to report
+/// them to); see [`SpiRig`].
+impl<S: SpiDevice> Drop for SpiRig<S> {
+    fn drop(&mut self) {
+        let _ = self.write_valves(&ValveCommand::NULL);
+        let _ = self.set_valve_enable(false);
     }
 }
 
@@ -719,6 +748,130 @@ mod tests {
             })
         );
         assert_eq!(*arm.lock().unwrap(), None, "the failure happened");
+        let (adcs, dacs) = rig.destroy();
+        for a in adcs {
+            a.destroy().into_inner().done();
+        }
+        for d in dacs {
+            d.destroy().into_inner().done();
+        }
+    }
+
+    /// `code` on DAC channel `ch`, then nothing else.
+    fn dac_code(ch: u8, code: u16) -> Vec<T<u8>> {
+        let [h, l] = code.to_be_bytes();
+        w([ch, h, l])
+    }
+
+    /// Dropping the rig writes every valve null (code 0 in two's
+    /// complement) and LOADs each DAC, then switches the enable off: the
+    /// mocks list those writes last, and `done()` checks they all came.
+    #[test]
+    fn a_dropped_rig_leaves_the_valves_null_and_the_enable_off() {
+        let mut dac1 = dac_init();
+        let mut dac2 = dac_init();
+        for code in [0x4000u16, 0x0000] {
+            for ch in 0..4u8 {
+                dac1.extend(dac_code(ch, code));
+            }
+            dac1.extend(w([0x1D, 0, 0]));
+            for ch in 0..2u8 {
+                dac2.extend(dac_code(ch, code));
+            }
+            dac2.extend(w([0x1D, 0, 0]));
+        }
+        let mocks = [
+            ("adc_lvdt", Mock::new(&adc_setup())),
+            ("adc_hall", Mock::new(&adc_setup())),
+            ("adc_supply", Mock::new(&adc_setup_range(0x05))),
+            ("dac_valves", Mock::new(&dac1)),
+            ("dac_valves_2", Mock::new(&dac2)),
+        ];
+        let devices = mocks.iter().map(|(n, m)| (n.to_string(), m.clone()));
+        let en = MockLine::default();
+        let mut rig = SpiRig::new(
+            &cfg(),
+            devices.collect(),
+            Box::new(en.clone()),
+            None,
+            &mut NoopDelay::new(),
+        )
+        .unwrap();
+        rig.write_valves(&ValveCommand::new([5.0; LEGS]).unwrap())
+            .unwrap();
+        rig.set_valve_enable(true).unwrap();
+        drop(rig);
+        for (_, mut m) in mocks {
+            m.done();
+        }
+        assert_eq!(en.history(), vec![false, true, false]);
+    }
+
+    /// The Hall channels on two ADCs, the second burst failing: the legs of
+    /// the first hold this period's amperes (not volts), the others what
+    /// they held.
+    #[test]
+    fn a_failed_hall_burst_leaves_no_volts_in_the_frame() {
+        use crate::spi_fakes::FlakySpi;
+        let ranges = |chs: &[u8]| -> Vec<T<u8>> {
+            chs.iter()
+                .flat_map(|&ch| tx(&[(&[(0x05 + ch) << 1 | 1, 0, 0], &[0, 0, 0])]))
+                .collect()
+        };
+        let mut c = cfg();
+        // Legs 5, 6's Hall sensors on the LVDT converter's channels 6, 7.
+        c.legs[4].hall.device = "adc_lvdt".into();
+        c.legs[4].hall.channel = 6;
+        c.legs[5].hall.device = "adc_lvdt".into();
+        c.legs[5].hall.channel = 7;
+        c.legs[1].hall_v_per_a = 2.0;
+        let mut lvdt = ranges(&[0, 1, 2, 3, 4, 6, 5, 7]);
+        lvdt.extend(burst([0x8000; 6]));
+        // The Hall burst on adc_hall: channels 0..3 at +5.12 V.
+        let mut hall = ranges(&[0, 1, 2, 3]);
+        for k in 0..=4usize {
+            let cmd = if k < 4 {
+                (0xC000u16 + 0x400 * k as u16).to_be_bytes()
+            } else {
+                [0, 0]
+            };
+            let res = if k == 0 { [0, 0] } else { [0xC0, 0x00] };
+            hall.extend(tx(&[(&[cmd[0], cmd[1], 0, 0], &[0, 0, res[0], res[1]])]));
+        }
+        let mocks = [
+            ("adc_lvdt", Mock::new(&lvdt)),
+            ("adc_hall", Mock::new(&hall)),
+            ("adc_supply", Mock::new(&adc_setup_range(0x05))),
+            ("dac_valves", Mock::new(&dac_init())),
+            ("dac_valves_2", Mock::new(&dac_init())),
+        ];
+        let devices: Vec<_> = mocks
+            .iter()
+            .map(|(n, m)| (n.to_string(), FlakySpi::new(m.clone())))
+            .collect();
+        let arm = devices[0].1.arm();
+        let mut rig = SpiRig::new(
+            &c,
+            devices,
+            Box::new(MockLine::default()),
+            None,
+            &mut NoopDelay::new(),
+        )
+        .unwrap();
+        // The LVDT burst (7 transfers) goes through, the Hall one after it fails.
+        *arm.lock().unwrap() = Some(7);
+        let mut frame = SensorFrame {
+            hall_a: [9.0; LEGS],
+            ..SensorFrame::default()
+        };
+        assert_eq!(
+            rig.read(&mut frame),
+            Err(HalError::Read {
+                channel: Channel::leg(ChannelKind::Hall, 4),
+                fault: FaultKind::Bus
+            })
+        );
+        assert_eq!(frame.hall_a, [5.12, 2.56, 5.12, 5.12, 9.0, 9.0]);
         let (adcs, dacs) = rig.destroy();
         for a in adcs {
             a.destroy().into_inner().done();
