@@ -27,7 +27,7 @@ use motion_accept::report::{self, Origin};
 use stewart_kin::Vector6;
 
 use super::common::{NOMINAL_SOURCE, Prepared, RunOptions, controller_need, prepare, shaping};
-use super::hw::{HwRig, open_clock, open_io};
+use super::hw::{open_clock, open_io};
 use super::run::{calibrated, describe_ending, supervisor_for};
 use rig_loop::runner::{After, CycleRecord, Ending, LoopParts, Phase, RunPlan, Source};
 use rig_loop::states::Inactive;
@@ -561,7 +561,7 @@ pub fn accept(opts: &RunOptions, a: &AcceptOptions) -> anyhow::Result<AcceptOutc
     for r in &rt.refused {
         eprintln!("afc-rig: WARNING: real-time refused, running anyway (allow_unprivileged): {r}");
     }
-    let out = accept_on(&p, opts, a, HwRig::new(io, clock));
+    let out = accept_on(&p, opts, a, (io, clock));
     let _ = hal_linux::rt::leave_realtime();
     out
 }

@@ -86,7 +86,7 @@ pub fn check(opts: &RunOptions, duration_s: f64) -> anyhow::Result<String> {
     let rest = RestLengths::of(&p.rig, p.setup.geometry())?;
     let io = open_io(&p.rig)?;
     let clock = open_clock(&p.rig)?;
-    let rig = HwRig::new(io, clock);
+    let rig: HwRig = (io, clock);
     let period = p.rig.realtime.period_s;
     let settings = sensing_settings(&p.setup.calibration);
     let configured =

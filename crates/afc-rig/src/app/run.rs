@@ -262,7 +262,7 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<RunOutcome> {
     let io = open_io(&p.rig)?;
     let clock = open_clock(&p.rig)?;
     let rt = hal_linux::rt::apply(&p.rig.realtime)?;
-    let rig = HwRig::new(io, clock);
+    let rig: HwRig = (io, clock);
     let out = run_on(&p, opts, rig, Some(rt));
     let _ = hal_linux::rt::leave_realtime();
     out
