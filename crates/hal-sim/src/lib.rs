@@ -20,8 +20,10 @@
 //!   valve enable, seeded deterministic noise, and fault injection
 //!   ([`SensorFault`], [`SimRig::set_dac_failing`], [`SimRig::set_supply_lost`]);
 //!   it keeps the plant's truth per tick for the logs
-//!   ([`SimRig::record_truth`]) and, asked to, the wall clock
-//!   ([`SimRig::pace_real_time`]).
+//!   ([`SimRig::record_truth`]) and what the plant did every plant period
+//!   ([`SimRig::plant_watch`]); asked to, it keeps the wall clock
+//!   ([`SimRig::pace_real_time`]) or is paced by an external clock, the
+//!   plant stepped through every period that passed ([`SimRig::pace_by`]).
 //! - [`PlantConfig`]: the contents of `configs/plant.toml`.
 //! - [`mock_rig`]: a recording rig double for tests (no plant: sensors
 //!   return what they are told, outputs are logged).
@@ -75,7 +77,8 @@ pub use plant::{
     PlantError, PlantSnapshot, PlantState, StateDerivative, leg_hydraulics, state_from_pose,
 };
 pub use rig::{
-    LegLengthTap, MotionTruth, PacingReport, SensorFault, SimError, SimRig, TruthSample,
+    LegLengthTap, MotionTruth, Pacer, PacingReport, PlantWatch, SensorFault, SimError, SimRig,
+    TruthSample,
 };
 
 /// Number of legs.

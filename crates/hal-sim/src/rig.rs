@@ -14,8 +14,10 @@ use stewart_kin::{PlatformConfig, Pose};
 use crate::config::{ConfigError, HallForceSource, PlantConfig, substeps};
 use crate::plant::{LegReadout, Plant, PlantError};
 
+mod pace;
 mod reference;
 mod truth;
+pub use pace::{Pacer, PlantWatch};
 pub use reference::LegLengthTap;
 pub use truth::{MotionTruth, PacingReport, TruthSample};
 
@@ -68,6 +70,14 @@ pub enum SimError {
         period_s: f64,
         /// Integrator step, s.
         step_s: f64,
+    },
+    /// A pacing clock whose period is not the rig's ([`SimRig::pace_by`]).
+    #[error("the pacing clock's period {pacer_s} s is not the rig's control period {period_s} s")]
+    PacerPeriod {
+        /// The clock's period, s.
+        pacer_s: f64,
+        /// The rig's control period, s.
+        period_s: f64,
     },
     /// A loop-gain multiplier that is not finite and positive.
     #[error("command gain {0}: must be finite and positive")]
@@ -139,7 +149,13 @@ fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
 ///   command is null (0 V) whatever is written. The rig starts disabled with
 ///   the DAC at 0 V.
 /// - [`TimeBase`]: [`TimeBase::wait_next_period`] integrates the plant over
-///   one control period with the held command, then samples the sensors.
+///   one control period with the held command, then samples the sensors;
+///   paced by an external clock ([`SimRig::pace_by`]), it waits on the
+///   clock, then steps the plant through every period that passed.
+/// - What the loop cannot see, kept by the rig: the truth per tick
+///   ([`SimRig::record_truth`]), the motion ([`SimRig::record_motion`]) and
+///   the leg extremes and watchdog relay every plant period
+///   ([`SimRig::plant_watch`]).
 ///
 /// Every noise stream is a ChaCha8 generator seeded from `plant.toml`: the
 /// same seed and the same calls give bit-identical runs.
@@ -173,6 +189,11 @@ pub struct SimRig {
     motion: truth::MotionRecord,
     /// The wall clock kept, when paced ([`SimRig::pace_real_time`]).
     pacing: Option<truth::Pacing>,
+    /// The external clock, when paced by one ([`SimRig::pace_by`]; a clone
+    /// is not paced).
+    paced: pace::PacedBy,
+    /// The plant's truth, every plant period ([`SimRig::plant_watch`]).
+    watch: PlantWatch,
     /// The true leg lengths published at each LVDT read, when tapped
     /// ([`SimRig::tap_leg_lengths`]).
     length_tap: Option<LegLengthTap>,
@@ -226,6 +247,8 @@ impl SimRig {
             truth: Vec::new(),
             motion: truth::MotionRecord::default(),
             pacing: None,
+            paced: pace::PacedBy::default(),
+            watch: PlantWatch::NEW,
             length_tap: None,
             command_gain: 1.0,
         };
@@ -255,8 +278,10 @@ impl SimRig {
         SimRig::new(plant, &config)
     }
 
-    /// Change the control period (a whole number of integrator steps).
+    /// Change the control period (a whole number of integrator steps; the
+    /// pacing clock's, when paced by one).
     pub fn set_period_s(&mut self, period_s: f64) -> Result<(), SimError> {
+        self.check_pacer_period(period_s)?;
         let n = substeps(period_s, self.plant.step_s()).ok_or(SimError::BadPeriod {
             period_s,
             step_s: self.plant.step_s(),
@@ -447,7 +472,8 @@ impl SimRig {
     /// input goes from the step's start readout to the next one's, the last
     /// to the state at the tick, so the samples latched at the tick hold no
     /// lag from the plant's step.
-    fn advance_period(&mut self) -> Result<(), PlantError> {
+    /// Returns the legs' true lengths at the tick.
+    fn advance_period(&mut self) -> Result<[f64; LEGS], PlantError> {
         let mut from = None;
         for _ in 0..self.substeps {
             let readout = self.plant.step()?;
@@ -458,11 +484,12 @@ impl SimRig {
             }
             from = Some(start);
         }
+        let now = self.plant.legs();
         if let Some(f) = &from {
-            let end = self.sensor_inputs(&self.plant.legs());
+            let end = self.sensor_inputs(&now);
             self.filter(f, &end);
         }
-        Ok(())
+        Ok(now.lengths_m)
     }
 
     fn sample(&mut self) {
@@ -595,8 +622,17 @@ impl TimeBase for SimRig {
     /// Integrate the plant over one control period with the held command, then
     /// latch new sensor samples. If the plant diverges the state stays at the
     /// last good step, the error is kept ([`SimRig::last_plant_error`]) and
-    /// [`HalError::Clock`] with [`FaultKind::BadData`] is returned.
+    /// [`HalError::Clock`] with [`FaultKind::BadData`] is returned. Paced by
+    /// an external clock ([`SimRig::pace_by`]): wait on it, then do that for
+    /// every period that passed; the clock's tick is returned.
     fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+        self.next_period()
+    }
+}
+
+impl SimRig {
+    /// One plant period (the unpaced [`TimeBase::wait_next_period`]).
+    fn step_period(&mut self) -> Result<Tick, HalError> {
         if let Some(w) = &mut self.watchdog
             && self.enabled
             && !w.open
@@ -605,12 +641,16 @@ impl TimeBase for SimRig {
             w.open = true;
             self.apply();
         }
-        if let Err(e) = self.advance_period() {
-            self.last_plant_error = Some(e);
-            return Err(HalError::Clock {
-                fault: FaultKind::BadData,
-            });
-        }
+        let legs_m = match self.advance_period() {
+            Ok(l) => l,
+            Err(e) => {
+                self.last_plant_error = Some(e);
+                return Err(HalError::Clock {
+                    fault: FaultKind::BadData,
+                });
+            }
+        };
+        self.watch.see(&legs_m, self.enabled, self.valves_live());
         self.tick += 1;
         self.sample();
         self.keep_truth();
