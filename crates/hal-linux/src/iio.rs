@@ -590,11 +590,7 @@ impl IioRig {
 
 impl LegSensors for IioRig {
     fn capabilities(&self) -> hal_traits::Capabilities {
-        // Built up from none, so a channel added later is off here.
-        let mut have = hal_traits::Capabilities::NONE;
-        have.chamber_pressures = self.chamber.is_some();
-        have.supply_pressures = self.supply.is_some();
-        have
+        hal_traits::Capabilities::pressures(self.chamber.is_some(), self.supply.is_some())
     }
 
     /// The LVDT, Hall and configured pressure inputs, one sysfs read each;

@@ -352,11 +352,7 @@ where
     E: core::fmt::Debug,
 {
     fn capabilities(&self) -> hal_traits::Capabilities {
-        // Built up from none, so a channel added later is off here.
-        let mut have = hal_traits::Capabilities::NONE;
-        have.chamber_pressures = self.chamber.is_some();
-        have.supply_pressures = self.supply.is_some();
-        have
+        hal_traits::Capabilities::pressures(self.chamber.is_some(), self.supply.is_some())
     }
     /// One burst per ADC and input: LVDT, Hall, then the configured
     /// pressure transducers; the first failed burst is returned.

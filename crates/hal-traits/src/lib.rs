@@ -363,6 +363,23 @@ impl Capabilities {
         supply_pressures: true,
     };
 
+    /// A rig with these pressure transducers and no other optional
+    /// channel: what a backend answers from the transducers its config
+    /// names (a channel kind added later is a field to set here, once).
+    ///
+    /// ```
+    /// use hal_traits::Capabilities;
+    /// assert_eq!(Capabilities::pressures(false, false), Capabilities::NONE);
+    /// assert_eq!(Capabilities::pressures(true, true), Capabilities::ALL);
+    /// assert!(Capabilities::pressures(false, true).supply_pressures);
+    /// ```
+    pub const fn pressures(chamber: bool, supply: bool) -> Capabilities {
+        Capabilities {
+            chamber_pressures: chamber,
+            supply_pressures: supply,
+        }
+    }
+
     /// The first channel `need` asks for that `self` lacks, named for an
     /// operator, or `None` when everything needed is there.
     ///
