@@ -347,6 +347,12 @@ mod tests {
         assert_eq!(clock.next, 5);
         assert!(!r.is_paced());
         assert_eq!(r.wait_next_period().unwrap().index, 8);
+        // The wall-clock pacing and an external clock replace each other.
+        r.pace_real_time();
+        r.pace_by(script(vec![])).unwrap();
+        assert!(r.is_paced() && r.pacing_report().is_none());
+        r.pace_real_time();
+        assert!(!r.is_paced() && r.pacing_report().is_some());
     }
 
     /// The watch counts the plant periods the watchdog's relay held the

@@ -163,7 +163,9 @@ impl SimRig {
     /// does (a host on a socket). The plant stays lock-step with the loop: a tick that comes
     /// late is counted ([`SimRig::pacing_report`]), not made up, and the
     /// tick says it came on time (the plant did not move meanwhile).
+    /// Replaces an external clock's pacing ([`SimRig::pace_by`]).
     pub fn pace_real_time(&mut self) {
+        self.paced = super::pace::PacedBy::default();
         self.pacing = Some(Pacing {
             start: None,
             start_tick: 0,
