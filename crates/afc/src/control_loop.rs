@@ -167,7 +167,7 @@ impl Reading {
     ) -> Result<(), HalError> {
         self.fk_residual_m = None;
         self.non_finite = None;
-        unread(&mut self.raw, sensors.capabilities());
+        self.raw = SensorFrame::unread(sensors.capabilities());
         let read = sensors.read(&mut self.raw);
         let calibrated = self.calibrate(settings);
         read.and(calibrated)?;
@@ -219,21 +219,6 @@ impl Reading {
             .or_else(|| leg(ChannelKind::Hall, self.leg_force_n.iter().position(bad)));
         self.non_finite
     }
-}
-
-/// `frame` as no channel read yet: NaN on every channel, the optional
-/// transducers `have` names as `Some` of NaN, the others `None` (every
-/// field named: a new channel in [`SensorFrame`] does not compile here
-/// until it has its line).
-fn unread(frame: &mut SensorFrame, have: Capabilities) {
-    *frame = SensorFrame {
-        lvdt_v: [f64::NAN; LEGS],
-        hall_a: [f64::NAN; LEGS],
-        chamber_pa: have
-            .chamber_pressures
-            .then_some([(f64::NAN, f64::NAN); LEGS]),
-        supply_pa: have.supply_pressures.then_some([f64::NAN; LEGS]),
-    };
 }
 
 /// The work of one control period, with the buffers it needs (reserved once,

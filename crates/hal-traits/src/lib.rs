@@ -293,6 +293,35 @@ pub struct SensorFrame {
 }
 
 impl SensorFrame {
+    /// The frame before a read: NaN on every channel, each optional
+    /// transducer `have` names as `Some` of NaN, the others `None`. A read
+    /// that fails part-way into it leaves NaN, never an earlier period's
+    /// value, on the channels it did not reach. (Every field is named here:
+    /// a new channel does not compile until it has its line.)
+    ///
+    /// ```
+    /// use hal_traits::{Capabilities, SensorFrame};
+    /// let f = SensorFrame::unread(Capabilities::pressures(false, true));
+    /// assert!(f.lvdt_v[0].is_nan() && f.chamber_pa.is_none());
+    /// assert!(f.supply_pa.is_some_and(|p| p[5].is_nan()));
+    /// ```
+    pub const fn unread(have: Capabilities) -> SensorFrame {
+        SensorFrame {
+            lvdt_v: [f64::NAN; LEGS],
+            hall_a: [f64::NAN; LEGS],
+            chamber_pa: if have.chamber_pressures {
+                Some([(f64::NAN, f64::NAN); LEGS])
+            } else {
+                None
+            },
+            supply_pa: if have.supply_pressures {
+                Some([f64::NAN; LEGS])
+            } else {
+                None
+            },
+        }
+    }
+
     /// The first channel whose reading is NaN or infinite (the LVDT
     /// channels, then the Hall channels, then the optional transducers the
     /// frame holds), or `None` when every reading is finite.
@@ -337,7 +366,9 @@ pub trait LegSensors {
     /// `Some` (one it lacks is left as it is: `None` in a frame built with
     /// [`SensorFrame::default`]). On a failed channel the error names it
     /// (`HalError::Read { channel, fault }`); the channels read before it
-    /// hold this period's values.
+    /// hold this period's values, the others what the caller put there
+    /// (`afc`'s reading starts each read from [`SensorFrame::unread`], so
+    /// they are NaN, never the last period's).
     fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError>;
 }
 
