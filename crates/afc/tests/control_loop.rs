@@ -207,10 +207,7 @@ struct NanPressure(SimRig);
 impl LegSensors for NanPressure {
     /// Chamber transducers only.
     fn capabilities(&self) -> hal_traits::Capabilities {
-        hal_traits::Capabilities {
-            chamber_pressures: true,
-            ..hal_traits::Capabilities::NONE
-        }
+        hal_traits::Capabilities::pressures(true, false)
     }
     fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
         self.0.read(frame)?;
@@ -317,10 +314,7 @@ struct HallFails {
 
 impl LegSensors for HallFails {
     fn capabilities(&self) -> hal_traits::Capabilities {
-        hal_traits::Capabilities {
-            chamber_pressures: true,
-            ..hal_traits::Capabilities::NONE
-        }
+        hal_traits::Capabilities::pressures(true, false)
     }
     fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
         let k = self.period as f64;

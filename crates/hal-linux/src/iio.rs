@@ -636,6 +636,8 @@ impl ValveOutputs for IioRig {
 
 /// Valves null, then enable off, errors ignored (there is no one to report
 /// them to); see [`IioRig`].
+impl crate::SafeOnDrop for IioRig {}
+
 impl Drop for IioRig {
     fn drop(&mut self) {
         let _ = self.write_valves(&ValveCommand::NULL);

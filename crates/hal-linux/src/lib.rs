@@ -22,6 +22,12 @@
     warn(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+/// A backend that makes its outputs safe when it is dropped (every valve
+/// null, then the enable off, whatever the process is leaving by): what the
+/// rig binary requires of the I/O it runs on. Implemented beside each
+/// backend's `Drop`, so a new backend without one does not compile there.
+pub trait SafeOnDrop {}
+
 pub mod arm;
 pub mod gpio;
 pub mod iio;

@@ -305,8 +305,9 @@ where
 
     /// Hand back the drivers (ADCs, DACs) in config order, the enable
     /// switched off; the DAC outputs are left as they are (the drivers are
-    /// the caller's now).
-    pub fn destroy(mut self) -> (Vec<ads8688::Ads8688<S>>, Vec<ad5754::Ad5754<S>>) {
+    /// the caller's now). For the tests' mocks, which check what was sent.
+    #[cfg(test)]
+    pub(crate) fn destroy(mut self) -> (Vec<ads8688::Ads8688<S>>, Vec<ad5754::Ad5754<S>>) {
         let adcs = std::mem::take(&mut self.adcs);
         let dacs = std::mem::take(&mut self.dacs);
         // `self` drops here with no DAC left: only the enable goes off.
@@ -448,6 +449,8 @@ where
 
 /// Valves null, then enable off, errors ignored (there is no one to report
 /// them to); see [`SpiRig`].
+impl<S: SpiDevice> crate::SafeOnDrop for SpiRig<S> {}
+
 impl<S: SpiDevice> Drop for SpiRig<S> {
     fn drop(&mut self) {
         let _ = self.write_valves(&ValveCommand::NULL);

@@ -366,7 +366,9 @@ pub trait LegSensors {
     /// `Some` (one it lacks is left as it is: `None` in a frame built with
     /// [`SensorFrame::default`]). On a failed channel the error names it
     /// (`HalError::Read { channel, fault }`); the channels read before it
-    /// hold this period's values, the others what the caller put there
+    /// hold this period's values (a backend may read a kind of channel, the
+    /// six chamber pressures say, all or nothing), the others what the caller
+    /// put there
     /// (`afc`'s reading starts each read from [`SensorFrame::unread`], so
     /// they are NaN, never the last period's).
     fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError>;
@@ -452,8 +454,8 @@ pub trait ValveOutputs {
 
     /// Toggle the external watchdog heartbeat, once a period (the lifecycle
     /// does it as it waits for the period). Required: a backend without a
-    /// watchdog line answers `Ok(())` in its own impl, and a wrapper forwards
-    /// it, so neither can drop a watchdog by forgetting the method.
+    /// watchdog line answers `Ok(())` in its own impl, and the blanket impls
+    /// forward it, so none can drop a watchdog by forgetting the method.
     fn heartbeat(&mut self) -> Result<(), HalError>;
 }
 
@@ -578,7 +580,9 @@ impl<T: TimeBase + ?Sized> TimeBase for alloc::boxed::Box<T> {
 /// two parts chosen apart (a backend, and the real-time clock or a
 /// lock-step one) make one rig with no wrapper type. The fields drop in
 /// order, the I/O first: a backend that makes its outputs safe when
-/// dropped does so before its clock goes.
+/// dropped does so before its clock goes. Not for a simulated plant: its
+/// own time base is what steps it, so a pair with another clock would
+/// never move it (`hal-sim`'s `SimRig::pace_by` paces a plant by a clock).
 ///
 /// ```
 /// use hal_traits::{

@@ -262,7 +262,9 @@ sensing!(Inactive);
 ///
 /// The same with the valve enable asked of `Active` does not compile
 /// (`Active` is no `ValveOutputs` and has no such method of its own; the
-/// trait is in scope),
+/// trait is in scope). Stable rustdoc does not check the error code: each
+/// body below is the passing one above with the one forbidden call added,
+/// so that call is what fails,
 ///
 /// ```compile_fail,E0599
 /// use rig_loop::states::Active;

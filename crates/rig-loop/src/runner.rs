@@ -1229,9 +1229,10 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
         (After::Fault(fault), self.report)
     }
 
-    /// The normal end: leave `Active` ([`leave_active`]).
+    /// The normal end: leave `Active` ([`leave_active`]), then the host's
+    /// last status (idle, or the fault if making the outputs safe failed),
+    /// sent once the outputs are safe.
     fn leave<R: Rig>(&mut self, lc: Lc<R>) -> (After<R>, RunReport) {
-        self.host_last_status(None);
         let left = match lc {
             Lc::Active(a) => leave_active(a, self.report),
             Lc::Inactive(i) => (After::Inactive(i), self.report),
@@ -1241,6 +1242,11 @@ impl<'p, 'a, C: Controller + ?Sized> Run<'p, 'a, C> {
                 (After::Fault(f), report)
             }
         };
+        let latched = match &left.0 {
+            After::Fault(f) => Some(f.reason()),
+            _ => None,
+        };
+        self.host_last_status(latched);
         self.deferred.emit();
         left
     }

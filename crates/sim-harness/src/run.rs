@@ -117,12 +117,12 @@ impl Driver {
         default_supervised: bool,
         configs: &Path,
     ) -> Result<Self> {
-        let supervised = DriverKind::Supervised;
-        match kind.unwrap_or(if default_supervised {
-            supervised
+        let default = if default_supervised {
+            DriverKind::Supervised
         } else {
             DriverKind::Unsupervised
-        }) {
+        };
+        match kind.unwrap_or(default) {
             DriverKind::Supervised => Self::supervised(configs),
             DriverKind::Unsupervised => Ok(Driver::Unsupervised),
         }

@@ -29,12 +29,17 @@ pub struct Manifest {
     /// The loop the runs went through (`supervised`, `unsupervised`); absent in a manifest written before
     /// it existed, read as `unsupervised` (the only loop then). Shards that
     /// differ in it ran different sweeps.
-    #[serde(default)]
+    #[serde(default = "unsupervised")]
     pub driver: DriverKind,
     /// How many influential parameters the plots show.
     pub influence_plots: usize,
     /// This shard `(K, N)`.
     pub shard: (u64, u64),
+}
+
+/// The driver of a manifest that does not name one.
+fn unsupervised() -> DriverKind {
+    DriverKind::Unsupervised
 }
 
 impl Manifest {

@@ -11,7 +11,7 @@
 //! ([`SimRig::pace_by`]), watching its plant ([`SimRig::plant_watch`]).
 
 use afc::{Calibration, Setup};
-pub use hal_sim::PlantWatch;
+use hal_sim::PlantWatch;
 use hal_sim::SimRig;
 use hal_traits::{LegSensors, SensorFrame, TimeBase};
 use stewart_kin::Pose;

@@ -7,20 +7,22 @@ use std::time::Duration;
 use hal_traits::{LegSensors, TimeBase, ValveOutputs};
 
 use crate::simtree::LockstepClock;
+use hal_linux::SafeOnDrop;
 use hal_linux::gpio::open_line;
 use hal_linux::iio::IioRig;
 use hal_linux::rt::RtClock;
 use rig_config::{Backend, RigConfig};
 
-/// Sensors and outputs of a rig, whatever the backend.
-pub trait RigIo: LegSensors + ValveOutputs + Send {}
-impl<T: LegSensors + ValveOutputs + Send> RigIo for T {}
+/// Sensors and outputs of a rig, whatever the backend: one that makes its
+/// outputs safe when dropped ([`SafeOnDrop`]).
+pub trait RigIo: LegSensors + ValveOutputs + SafeOnDrop + Send {}
+impl<T: LegSensors + ValveOutputs + SafeOnDrop + Send> RigIo for T {}
 
 /// A rig: its I/O and its clock, two parts chosen at run time (the
 /// backend; the real-time or lock-step clock), a [`hal_traits::Rig`] as a
 /// pair. Dropping it drops the I/O first, and both backends make their
-/// outputs safe when dropped (every valve null, enable off: `hal_linux`'s
-/// `IioRig` and `SpiRig`), however the process leaves the rig (normal end,
+/// outputs safe when dropped (every valve null, enable off: [`RigIo`]
+/// requires [`SafeOnDrop`]), however the process leaves the rig (normal end,
 /// error, panic unwinding). A `SIGKILL` skips that; the systemd unit's
 /// `ExecStopPost=afc-rig safe` and the external watchdog cover it.
 pub type HwRig = (Box<dyn RigIo>, Box<dyn TimeBase + Send>);

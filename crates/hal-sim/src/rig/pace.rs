@@ -49,6 +49,7 @@ impl core::fmt::Debug for PacedBy {
 }
 
 /// The plant's truth, watched every plant period since the rig was built
+/// (a clone carries its original's watch on)
 /// ([`SimRig::plant_watch`]), a paced rig's catch-up periods included: what
 /// a stalled loop did to the platform.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -98,9 +99,10 @@ impl Default for PlantWatch {
     }
 }
 
-/// Whether two periods are the same to within float rounding.
+/// Whether two periods are the same to within float rounding, or to
+/// within a clock that keeps its period in whole nanoseconds (half of one).
 fn same_period(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+    (a - b).abs() <= (1e-9 * a.abs().max(b.abs())).max(0.5e-9)
 }
 
 impl SimRig {
@@ -145,7 +147,8 @@ impl SimRig {
         self.paced.0.is_some()
     }
 
-    /// What the plant truly did, every plant period since the rig was built.
+    /// What the plant truly did, every plant period since the rig was built
+    /// (for a clone: since its original was).
     pub fn plant_watch(&self) -> &PlantWatch {
         &self.watch
     }

@@ -13,6 +13,7 @@ use host_link::{Fault, Phase as HostPhase};
 use super::{FaultReason, Mode, Run, Source, Transition, Vector6, at_pose};
 use crate::host::Request;
 use afc::Controller;
+use hal_traits::LEGS;
 
 impl<C: Controller + ?Sized> Run<'_, '_, C> {
     /// A host stream's I/O for the period at `now`, done before the
@@ -115,13 +116,17 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
     }
 
     /// The status datagram, when one is due, with the runner's phase in
-    /// `mode`. A failed send is the next poll's trip.
+    /// `mode`. A failed send is the next poll's trip. The pose and the leg
+    /// lengths are the estimate's (the last good reading's: a read that
+    /// failed part-way leaves NaN in the reading, which the host's decoder
+    /// would refuse).
     pub(super) fn host_status(&mut self, mode: &Mode) {
         let r = self.cycle.reading();
         let now = r.tick.t_s;
         let (phase, fault) = mode.host_phase(now);
         if let Source::Host(h) = &mut self.parts.source {
-            h.status(now, phase, fault, &r.estimate.q, &r.leg_length_m, false);
+            let legs: [f64; LEGS] = r.estimate.leg_length_m.into();
+            h.status(now, phase, fault, &r.estimate.q, &legs, false);
             log_reports(h, now);
         }
     }
@@ -135,14 +140,8 @@ impl<C: Controller + ?Sized> Run<'_, '_, C> {
             Some(reason) => (HostPhase::Faulted, Some(host_fault(reason))),
         };
         if let Source::Host(h) = &mut self.parts.source {
-            h.status(
-                r.tick.t_s,
-                phase,
-                fault,
-                &r.estimate.q,
-                &r.leg_length_m,
-                true,
-            );
+            let legs: [f64; LEGS] = r.estimate.leg_length_m.into();
+            h.status(r.tick.t_s, phase, fault, &r.estimate.q, &legs, true);
         }
     }
 }

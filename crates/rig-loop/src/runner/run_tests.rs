@@ -343,7 +343,11 @@ fn a_backends_own_not_finite_error_is_a_hardware_fault_naming_its_channel() {
 }
 
 /// A host stream's I/O (the socket drained, the arm input read) comes
-/// before the period's read, never between the read and the write.
+/// before the period's read. The host never engages here, so the run stays
+/// `Inactive` and writes no valve command: this holds the poll's place at
+/// the head of the period, not the absence of I/O in an `Active` period
+/// (the same `period` function runs both; `Active`'s path is read, checks,
+/// controller, write).
 #[test]
 fn the_host_poll_comes_before_the_periods_read() {
     const FAIL_AT: u64 = 30;
