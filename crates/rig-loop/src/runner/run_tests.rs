@@ -12,6 +12,7 @@ use hal_traits::{
 use super::*;
 use crate::states::Configured;
 use crate::supervisor::tests_support;
+use rig_config::SupervisorLimits;
 
 /// What the rig saw, in order.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,6 +27,28 @@ enum Event {
     Arm,
     /// A wait for the next period.
     Wait,
+    /// A message logged at `WARN` or above ([`Warnings`]).
+    Warn,
+}
+
+/// A `tracing` subscriber that records each warning (or error) into the
+/// run's events, where the rig's reads and writes are.
+struct Warnings(Arc<Mutex<Vec<Event>>>);
+
+impl tracing::Subscriber for Warnings {
+    fn enabled(&self, metadata: &tracing::Metadata<'_>) -> bool {
+        *metadata.level() <= tracing::Level::WARN
+    }
+    fn new_span(&self, _: &tracing::span::Attributes<'_>) -> tracing::span::Id {
+        tracing::span::Id::from_u64(1)
+    }
+    fn record(&self, _: &tracing::span::Id, _: &tracing::span::Record<'_>) {}
+    fn record_follows_from(&self, _: &tracing::span::Id, _: &tracing::span::Id) {}
+    fn event(&self, _: &tracing::Event<'_>) {
+        self.0.lock().unwrap().push(Event::Warn);
+    }
+    fn enter(&self, _: &tracing::span::Id) {}
+    fn exit(&self, _: &tracing::span::Id) {}
 }
 
 /// An arm input that is always closed and records its reads.
@@ -140,6 +163,27 @@ struct Ran {
 /// `host`, the runner's `run` instead, settling on a host stream that is
 /// never engaged.
 fn run(periods: u64, fail_at: u64, error: HalError, host: bool) -> Ran {
+    let events = Arc::new(Mutex::new(Vec::new()));
+    run_with(
+        periods,
+        fail_at,
+        error,
+        host,
+        tests_support::limits(),
+        events,
+    )
+}
+
+/// [`run`] with these supervisor `limits`, the rig's events recorded into
+/// `events`.
+fn run_with(
+    periods: u64,
+    fail_at: u64,
+    error: HalError,
+    host: bool,
+    limits: SupervisorLimits,
+    events: Arc<Mutex<Vec<Event>>>,
+) -> Ran {
     let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
     let setup = Setup::load(&configs).unwrap();
     let scenario = Scenario::load(configs.join("scenarios/paper-sine.toml")).unwrap();
@@ -154,10 +198,8 @@ fn run(periods: u64, fail_at: u64, error: HalError, host: bool) -> Ran {
         .unwrap();
     let mut estimator = setup.estimator(period_s).unwrap();
     let settings = setup.loop_settings_for(kind, periods);
-    let limits = tests_support::limits();
     let park = Vector6::from(limits.park_pose);
     let mut supervisor = Supervisor::new(limits, period_s);
-    let events = Arc::new(Mutex::new(Vec::new()));
     let mut stream = host.then(|| host_stream(&configs, &setup, &park, period_s, &events));
     let mut parts = LoopParts {
         controller: &mut controller,
@@ -374,4 +416,59 @@ fn the_host_poll_comes_before_the_periods_read() {
         }
     }
     assert_eq!(order, expected);
+}
+
+/// A supervisor trip's warning is logged after its period's valve write
+/// (the controlled stop's first command), never between a read and the
+/// write that follows it: no formatting on the path from the sensors to the
+/// valves.
+#[test]
+fn a_trips_warning_comes_after_its_periods_valve_write() {
+    let limits = SupervisorLimits {
+        following_error_max_m: 1e-4,
+        ..tests_support::limits()
+    };
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let never = HalError::Clock {
+        fault: hal_traits::FaultKind::Bus,
+    };
+    let ran = tracing::subscriber::with_default(Warnings(events.clone()), || {
+        run_with(300, u64::MAX, never, false, limits, events)
+    });
+    let first = ran.report.trips().next().expect("the tight limit trips");
+    assert_eq!(first.stop, StopKind::Ramp);
+    let warn = ran.events.iter().position(|e| *e == Event::Warn);
+    let warn = warn.expect("the trip was logged");
+    // Its period: the read before it, then the write, then the warning.
+    let read = ran.events[..warn]
+        .iter()
+        .rposition(|e| matches!(e, Event::Read(_)))
+        .unwrap();
+    assert_eq!(ran.events[read], Event::Read(first.period));
+    assert!(
+        ran.events[read..warn]
+            .iter()
+            .any(|e| matches!(e, Event::Valves(_))),
+        "{:?}",
+        &ran.events[read..=warn]
+    );
+    // And for every period of the run: no warning between a read and the
+    // valve write after it.
+    for (r, _) in ran
+        .events
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| matches!(e, Event::Read(_)))
+    {
+        let rest = &ran.events[r + 1..];
+        let next = rest
+            .iter()
+            .position(|e| matches!(e, Event::Valves(_) | Event::Read(_) | Event::Wait));
+        let upto = next.unwrap_or(rest.len());
+        assert!(
+            !rest[..upto].contains(&Event::Warn),
+            "after event {r}: {:?}",
+            &rest[..upto]
+        );
+    }
 }
