@@ -33,7 +33,7 @@ use std::process::{Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use common::{BIN, Log, configs, copy_dir, serve, workdir};
+use common::{BIN, Log, configs, copy_dir, workdir};
 use host_link::codec::{self, Command as HostCommand, FromController, Key, Mode, Setpoint, Start};
 use host_link::{Fault, Phase, Status};
 
@@ -283,7 +283,7 @@ struct Session {
 /// A session armed by `arm`, the host's side played by `drive` (given the
 /// rig's address, the tree's arm file and the rig's process id).
 fn session(arm: Arm, drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide) -> Session {
-    session_edited(arm, false, |_| {}, drive).0
+    session_edited(arm, false, &[], |_| {}, drive).0
 }
 
 /// [`session`] with `edit` applied to the work directory after the tree is
@@ -295,6 +295,7 @@ fn session(arm: Arm, drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide) -> 
 fn session_edited(
     arm: Arm,
     at_scenario: bool,
+    inject: &[&str],
     edit: impl FnOnce(&Path),
     drive: impl FnOnce(SocketAddr, &Path, u32) -> HostSide,
 ) -> (Session, common::Truth) {
@@ -311,9 +312,9 @@ fn session_edited(
         std::fs::write(&path, toml::to_string(&rig).unwrap()).unwrap();
     }
     let server = if at_scenario {
-        common::serve_at_scenario(dir.path(), &[])
+        common::serve_at_scenario(dir.path(), inject)
     } else {
-        serve(dir.path(), &cfg)
+        common::serve_injecting(dir.path(), &cfg, inject)
     };
     let arm_file = dir.path().join("tree/sys/gpio/arm");
     if arm == (Arm::Input { closed: true }) {
@@ -928,7 +929,7 @@ fn swap_channels(dir: &Path, key: &str, a: usize, b: usize) {
 /// `expect`, with under 2 mm of true motion in the served trace, the enable
 /// off at the end, exit 2, and the host told (last status faulted).
 fn assert_host_run_stopped_by_the_polarity_test(edit: impl FnOnce(&Path), expect: &str) {
-    let (s, truth) = session_edited(Arm::Flag, true, edit, |a, arm, _| {
+    let (s, truth) = session_edited(Arm::Flag, true, &[], edit, |a, arm, _| {
         host(a, 6.0, Then::Park, arm)
     });
     let stdout = String::from_utf8_lossy(&s.out.stdout);
@@ -1016,4 +1017,52 @@ impl ControlledStop {
             self.spread
         );
     }
+}
+
+/// An LVDT channel that answers garbage while a host tracks (served as
+/// `nan`; the backend's read fails there, so the later channels of the
+/// period are not read): the loop holds at once, the plant's outputs are
+/// safe, and the host is told. Its last status decodes (a non-finite leg
+/// length would not): faulted, with the estimate's pose and legs, those of
+/// the last good reading.
+#[test]
+fn a_failed_lvdt_read_while_a_host_tracks_stops_the_rig_and_the_host_is_told() {
+    const AT_S: f64 = 6.0;
+    let inject = format!("lvdt-nan:3@{AT_S}");
+    let (s, truth) = session_edited(
+        Arm::Flag,
+        false,
+        &[inject.as_str()],
+        |_| {},
+        |a, arm, _| host(a, 12.0, Then::Park, arm),
+    );
+    let stdout = String::from_utf8_lossy(&s.out.stdout);
+    assert_eq!(s.out.status.code(), Some(2), "{stdout}\n{}", s.stderr);
+    assert!(stdout.contains("LVDT channel of leg 3"), "{stdout}");
+    assert!(stdout.contains("valves nulled at once"), "{stdout}");
+    let engaged = s
+        .host
+        .statuses
+        .iter()
+        .filter(|st| st.phase == Phase::Engaged);
+    assert!(engaged.count() > 10, "the host never tracked");
+    let last = s.host.statuses.last().unwrap();
+    assert_eq!(
+        (last.phase, last.fault),
+        (Phase::Faulted, Some(Fault::Controller))
+    );
+    assert!(
+        past(last, AT_S - 1.0),
+        "the last status came before the fault: {last:?}"
+    );
+    // The estimate's: near the platform's true legs at the end, finite.
+    let true_legs = truth.legs(truth.rows.last().unwrap());
+    for (leg, (got, at)) in last.legs_m.iter().zip(true_legs).enumerate() {
+        assert!(
+            (got - at).abs() < 5e-3,
+            "leg {}: status {got} m, truth {at} m",
+            leg + 1
+        );
+    }
+    truth.assert_disabled_at_end();
 }
