@@ -504,76 +504,57 @@ pub trait Rig: LegSensors + ValveOutputs + TimeBase {}
 
 impl<T: LegSensors + ValveOutputs + TimeBase> Rig for T {}
 
-/// A borrowed rig is a rig: a procedure can run on `&mut rig` and hand the
-/// rig back to its owner afterwards, with no forwarding wrapper.
-impl<T: LegSensors + ?Sized> LegSensors for &mut T {
-    fn capabilities(&self) -> Capabilities {
-        (**self).capabilities()
-    }
-    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
-        (**self).read(frame)
-    }
+/// The three traits through a pointer to an implementation (`$ptr`, a type
+/// in `T`), each method forwarded to `**self`: written once for `&mut T`
+/// and `Box<T>`.
+macro_rules! through_pointer {
+    ($(#[$attr:meta])* $ptr:ty) => {
+        $(#[$attr])*
+        impl<T: LegSensors + ?Sized> LegSensors for $ptr {
+            fn capabilities(&self) -> Capabilities {
+                (**self).capabilities()
+            }
+            fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
+                (**self).read(frame)
+            }
+        }
+
+        $(#[$attr])*
+        impl<T: ValveOutputs + ?Sized> ValveOutputs for $ptr {
+            fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
+                (**self).write_valves(cmd)
+            }
+            fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
+                (**self).set_valve_enable(enabled)
+            }
+            fn heartbeat(&mut self) -> Result<(), HalError> {
+                (**self).heartbeat()
+            }
+        }
+
+        $(#[$attr])*
+        impl<T: TimeBase + ?Sized> TimeBase for $ptr {
+            fn period_s(&self) -> f64 {
+                (**self).period_s()
+            }
+            fn wait_next_period(&mut self) -> Result<Tick, HalError> {
+                (**self).wait_next_period()
+            }
+        }
+    };
 }
 
-/// See the [`LegSensors`] impl for `&mut T`.
-impl<T: ValveOutputs + ?Sized> ValveOutputs for &mut T {
-    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
-        (**self).write_valves(cmd)
-    }
-    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        (**self).set_valve_enable(enabled)
-    }
-    fn heartbeat(&mut self) -> Result<(), HalError> {
-        (**self).heartbeat()
-    }
-}
+// A borrowed rig is a rig: a procedure can run on `&mut rig` and hand the
+// rig back to its owner afterwards, with no forwarding wrapper.
+through_pointer!(&mut T);
 
-/// See the [`LegSensors`] impl for `&mut T`.
-impl<T: TimeBase + ?Sized> TimeBase for &mut T {
-    fn period_s(&self) -> f64 {
-        (**self).period_s()
-    }
-    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        (**self).wait_next_period()
-    }
-}
-
-/// A boxed sensor side is one (feature `alloc`): a backend chosen at run
-/// time, `Box<dyn LegSensors>`, is used like the concrete one.
-#[cfg(feature = "alloc")]
-impl<T: LegSensors + ?Sized> LegSensors for alloc::boxed::Box<T> {
-    fn capabilities(&self) -> Capabilities {
-        (**self).capabilities()
-    }
-    fn read(&mut self, frame: &mut SensorFrame) -> Result<(), HalError> {
-        (**self).read(frame)
-    }
-}
-
-/// See the [`LegSensors`] impl for `Box<T>`.
-#[cfg(feature = "alloc")]
-impl<T: ValveOutputs + ?Sized> ValveOutputs for alloc::boxed::Box<T> {
-    fn write_valves(&mut self, cmd: &ValveCommand) -> Result<(), HalError> {
-        (**self).write_valves(cmd)
-    }
-    fn set_valve_enable(&mut self, enabled: bool) -> Result<(), HalError> {
-        (**self).set_valve_enable(enabled)
-    }
-    fn heartbeat(&mut self) -> Result<(), HalError> {
-        (**self).heartbeat()
-    }
-}
-
-/// See the [`LegSensors`] impl for `Box<T>`.
-#[cfg(feature = "alloc")]
-impl<T: TimeBase + ?Sized> TimeBase for alloc::boxed::Box<T> {
-    fn period_s(&self) -> f64 {
-        (**self).period_s()
-    }
-    fn wait_next_period(&mut self) -> Result<Tick, HalError> {
-        (**self).wait_next_period()
-    }
-}
+// A boxed sensor side, output side or time base is one (feature `alloc`):
+// a backend chosen at run time, `Box<dyn LegSensors>`, is used like the
+// concrete one.
+through_pointer!(
+    #[cfg(feature = "alloc")]
+    alloc::boxed::Box<T>
+);
 
 /// A rig is its I/O and its clock: a pair `(io, clock)` is a [`Rig`], the
 /// sensors and outputs those of `io`, the time base `clock`'s. This is how
